@@ -1,0 +1,61 @@
+cmake_minimum_required(VERSION 3.20)
+project(cadfit VERSION 0.1.0 LANGUAGES CXX
+        DESCRIPTION "Header-only C++20 library that fits CAD models to 3D scans")
+
+if(NOT DEFINED PROJECT_IS_TOP_LEVEL)
+  string(COMPARE EQUAL "${CMAKE_SOURCE_DIR}" "${PROJECT_SOURCE_DIR}" PROJECT_IS_TOP_LEVEL)
+endif()
+
+option(CADFIT_BUILD_TESTS "Build cadfit's tests" ${PROJECT_IS_TOP_LEVEL})
+option(CADFIT_BUILD_EXAMPLES "Build cadfit's example programs" ${PROJECT_IS_TOP_LEVEL})
+option(CADFIT_BUILD_BENCH "Build cadfit's Google Benchmark programs" ${PROJECT_IS_TOP_LEVEL})
+option(CADFIT_INSTALL "Generate cadfit's install target" ${PROJECT_IS_TOP_LEVEL})
+option(CADFIT_WARNINGS_AS_ERRORS "Treat warnings as errors in cadfit's own targets" OFF)
+option(CADFIT_SANITIZE "Build cadfit's own targets with ASan + UBSan" OFF)
+option(CADFIT_NATIVE "Compile cadfit's own targets with -march=native" OFF)
+option(CADFIT_OPENMP "Use OpenMP in cadfit's own targets when available" ON)
+
+list(APPEND CMAKE_MODULE_PATH "${PROJECT_SOURCE_DIR}/cmake")
+include(GNUInstallDirs)
+
+find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+# Debian's nanoflann 1.4.3 calls itself 1.4.2: never ask for a version here.
+find_package(nanoflann REQUIRED)
+
+add_library(cadfit INTERFACE)
+add_library(cadfit::cadfit ALIAS cadfit)
+target_compile_features(cadfit INTERFACE cxx_std_20)
+target_include_directories(cadfit INTERFACE
+  $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}/include>
+  $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+target_link_libraries(cadfit INTERFACE Eigen3::Eigen nanoflann::nanoflann)
+
+if(CADFIT_BUILD_TESTS OR CADFIT_BUILD_EXAMPLES OR CADFIT_BUILD_BENCH)
+  include(cadfit_project_options)
+endif()
+
+if(CADFIT_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()
+if(CADFIT_BUILD_EXAMPLES)
+  add_subdirectory(examples)
+endif()
+if(CADFIT_BUILD_BENCH)
+  add_subdirectory(bench)
+endif()
+
+if(CADFIT_INSTALL)
+  include(CMakePackageConfigHelpers)
+  install(TARGETS cadfit EXPORT cadfitTargets)
+  install(DIRECTORY include/ DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+  install(EXPORT cadfitTargets NAMESPACE cadfit::
+          DESTINATION ${CMAKE_INSTALL_DATADIR}/cmake/cadfit)
+  configure_package_config_file(cmake/cadfitConfig.cmake.in
+    ${PROJECT_BINARY_DIR}/cadfitConfig.cmake
+    INSTALL_DESTINATION ${CMAKE_INSTALL_DATADIR}/cmake/cadfit)
+  write_basic_package_version_file(${PROJECT_BINARY_DIR}/cadfitConfigVersion.cmake
+    COMPATIBILITY SameMinorVersion ARCH_INDEPENDENT)
+  install(FILES ${PROJECT_BINARY_DIR}/cadfitConfig.cmake ${PROJECT_BINARY_DIR}/cadfitConfigVersion.cmake
+          DESTINATION ${CMAKE_INSTALL_DATADIR}/cmake/cadfit)
+endif()

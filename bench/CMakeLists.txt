@@ -1,0 +1,10 @@
+# Every bench/bench_*.cpp is one Google Benchmark program.
+find_package(benchmark REQUIRED)
+file(GLOB cadfit_bench_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/bench_*.cpp)
+foreach(src ${cadfit_bench_sources})
+  get_filename_component(name ${src} NAME_WE)
+  add_executable(${name} ${src})
+  target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+  target_link_libraries(${name} PRIVATE cadfit::cadfit cadfit_project_options benchmark::benchmark)
+  target_compile_definitions(${name} PRIVATE CADFIT_DATA_DIR="${PROJECT_SOURCE_DIR}/../shared/data")
+endforeach()

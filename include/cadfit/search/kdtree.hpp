@@ -1,0 +1,249 @@
+#pragma once
+/// \file
+/// `KdTree<S>`: a 3-D kd-tree over any `PointCloud`, backed by nanoflann.
+///
+/// The tree owns a contiguous 3×N copy of the points, so it does not depend on the lifetime or
+/// layout of the cloud it was built from, and queries read coordinates straight from that copy
+/// (the adaptor costs nothing over raw nanoflann). A built tree is immutable: every query is
+/// `const` and safe to call from many threads at once.
+///
+/// Works with nanoflann 1.4.x (Debian 12: `SearchParams`, `std::pair` results; 1.4.3 reports
+/// itself as 0x142) and 1.5+ (`SearchParameters`, `ResultItem`). cadfit never passes nanoflann
+/// a parameter whose meaning differs between them (1.4's `SearchParams(x)` sets the ignored
+/// `checks`, not eps) and never uses nanoflann's result containers, only its callback interface.
+
+#include <algorithm>
+#include <cmath>
+#include <concepts>
+#include <cstdint>
+#include <limits>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+#include <nanoflann.hpp>
+
+#include "cadfit/cloud/traits.hpp"
+#include "cadfit/core/status.hpp"
+
+namespace cadfit {
+
+/// One search result: index into the indexed cloud and the squared Euclidean distance.
+template <std::floating_point S>
+struct Neighbor {
+  std::uint32_t index = 0;
+  S squared_distance = std::numeric_limits<S>::infinity();
+  friend bool operator==(const Neighbor&, const Neighbor&) = default;
+};
+
+namespace detail {
+
+#if NANOFLANN_VERSION >= 0x150
+using NanoflannParams = nanoflann::SearchParameters;
+inline NanoflannParams make_search_params(float eps, bool sorted) { return NanoflannParams(eps, sorted); }
+#else
+using NanoflannParams = nanoflann::SearchParams;
+inline NanoflannParams make_search_params(float eps, bool sorted) {
+  return NanoflannParams(/*checks_IGNORED_=*/32, eps, sorted);
+}
+#endif
+
+/// The dataset adaptor nanoflann reads: a 3×N column-major matrix.
+template <class S>
+struct KdDataset {
+  Eigen::Matrix<S, 3, Eigen::Dynamic> points;
+  [[nodiscard]] std::size_t kdtree_get_point_count() const { return static_cast<std::size_t>(points.cols()); }
+  [[nodiscard]] S kdtree_get_pt(std::size_t idx, std::size_t dim) const {
+    return points.data()[3 * idx + dim];
+  }
+  template <class BBox>
+  bool kdtree_get_bbox(BBox&) const { return false; }
+};
+
+/// nanoflann result set keeping the single nearest point.
+template <class S>
+class NearestResultSet {
+ public:
+  void init() { best_ = Neighbor<S>{}; }
+  void clear() { init(); }
+  [[nodiscard]] std::size_t size() const { return best_.squared_distance < std::numeric_limits<S>::infinity() ? 1 : 0; }
+  [[nodiscard]] bool empty() const { return size() == 0; }
+  [[nodiscard]] bool full() const { return true; }
+  bool addPoint(S dist, std::uint32_t index) {
+    if (dist < best_.squared_distance) best_ = {index, dist};
+    return true;
+  }
+  [[nodiscard]] S worstDist() const { return best_.squared_distance; }
+  [[nodiscard]] const Neighbor<S>& best() const { return best_; }
+
+ private:
+  Neighbor<S> best_;
+};
+
+/// nanoflann result set keeping the k nearest, sorted ascending (insertion into a small array).
+template <class S>
+class KnnResultSet {
+ public:
+  KnnResultSet(Neighbor<S>* out, std::size_t k) : out_(out), k_(k) {}
+  void init() { count_ = 0; }
+  void clear() { init(); }
+  [[nodiscard]] std::size_t size() const { return count_; }
+  [[nodiscard]] bool empty() const { return count_ == 0; }
+  [[nodiscard]] bool full() const { return count_ == k_; }
+  bool addPoint(S dist, std::uint32_t index) {
+    std::size_t i = count_;
+    if (count_ < k_) {
+      ++count_;
+    } else if (dist >= out_[k_ - 1].squared_distance) {
+      return true;
+    } else {
+      i = k_ - 1;
+    }
+    // Ties keep the lower index first, so results do not depend on traversal order.
+    while (i > 0 && (out_[i - 1].squared_distance > dist ||
+                     (out_[i - 1].squared_distance == dist && out_[i - 1].index > index))) {
+      out_[i] = out_[i - 1];
+      --i;
+    }
+    out_[i] = {index, dist};
+    return true;
+  }
+  [[nodiscard]] S worstDist() const {
+    return full() ? out_[k_ - 1].squared_distance : std::numeric_limits<S>::max();
+  }
+
+ private:
+  Neighbor<S>* out_;
+  std::size_t k_;
+  std::size_t count_ = 0;
+};
+
+/// nanoflann result set collecting every point within a squared radius.
+template <class S>
+class RadiusResultSet {
+ public:
+  RadiusResultSet(std::vector<Neighbor<S>>& out, S radius_sq) : out_(out), radius_sq_(radius_sq) {}
+  void init() { out_.clear(); }
+  void clear() { init(); }
+  [[nodiscard]] std::size_t size() const { return out_.size(); }
+  [[nodiscard]] bool empty() const { return out_.empty(); }
+  [[nodiscard]] bool full() const { return true; }
+  bool addPoint(S dist, std::uint32_t index) {
+    if (dist < radius_sq_) out_.push_back({index, dist});
+    return true;
+  }
+  [[nodiscard]] S worstDist() const { return radius_sq_; }
+
+ private:
+  std::vector<Neighbor<S>>& out_;
+  S radius_sq_;
+};
+
+}  // namespace detail
+
+/// A kd-tree over a copy of a cloud's points, scalar `S`.
+///
+/// Build: O(N log N). Queries: O(log N) expected. Thread safety: all queries are const and may
+/// run concurrently; the tree is immutable after construction. Movable, not copyable.
+template <std::floating_point S = double>
+class KdTree {
+ public:
+  using Scalar = S;
+  using Vector3 = Eigen::Matrix<S, 3, 1>;
+  using Matrix3X = Eigen::Matrix<S, 3, Eigen::Dynamic>;
+
+  /// Builds the tree over the points of `cloud` (converted to `S`). Throws `Error` with
+  /// `empty_input` for an empty cloud, `non_finite_input` for a NaN/Inf coordinate, and
+  /// `invalid_argument` for more than 2³²−1 points or `leaf_size` < 1.
+  template <PointCloud C>
+  explicit KdTree(const C& cloud, int leaf_size = 10) : dataset_(std::make_unique<detail::KdDataset<S>>()) {
+    const std::size_t n = point_count(cloud);
+    if (n == 0) throw Error(Status::empty_input, "KdTree: the cloud to index is empty");
+    if (n >= std::numeric_limits<std::uint32_t>::max())
+      throw Error(Status::invalid_argument, "KdTree: more than 2^32-1 points");
+    if (leaf_size < 1) throw Error(Status::invalid_argument, "KdTree: leaf_size must be at least 1");
+    dataset_->points.resize(3, static_cast<Eigen::Index>(n));
+    for (std::size_t i = 0; i < n; ++i) {
+      const Vector3 p = point_at(cloud, i).template cast<S>();
+      if (!p.allFinite())
+        throw Error(Status::non_finite_input,
+                    "KdTree: point " + std::to_string(i) + " has a non-finite coordinate");
+      dataset_->points.col(static_cast<Eigen::Index>(i)) = p;
+    }
+    index_ = std::make_unique<Index>(3, *dataset_, nanoflann::KDTreeSingleIndexAdaptorParams(
+                                                         static_cast<std::size_t>(leaf_size)));
+    index_->buildIndex();
+  }
+
+  KdTree(KdTree&&) noexcept = default;
+  KdTree& operator=(KdTree&&) noexcept = default;
+  KdTree(const KdTree&) = delete;
+  KdTree& operator=(const KdTree&) = delete;
+
+  /// Number of indexed points.
+  [[nodiscard]] std::size_t size() const noexcept { return static_cast<std::size_t>(dataset_->points.cols()); }
+  /// The indexed points (3×N), in the order of the cloud the tree was built from.
+  [[nodiscard]] const Matrix3X& points() const noexcept { return dataset_->points; }
+  /// Indexed point `i`.
+  [[nodiscard]] Vector3 point(std::size_t i) const { return dataset_->points.col(static_cast<Eigen::Index>(i)); }
+
+  /// The nearest indexed point to `query`. With `eps` > 0 the search is approximate: the
+  /// returned distance is at most (1+eps) times the true one.
+  [[nodiscard]] Neighbor<S> nearest(const Vector3& query, float eps = 0.0f) const {
+    detail::NearestResultSet<S> result;
+    result.init();
+    index_->findNeighbors(result, query.data(), detail::make_search_params(eps, false));
+    return result.best();
+  }
+
+  /// The `k` nearest points, ascending by distance (ties by index), written to `out[0..count)`;
+  /// returns count = min(k, size()). `out` must have room for k entries. No allocation.
+  std::size_t knn(const Vector3& query, std::size_t k, Neighbor<S>* out) const {
+    if (k == 0) return 0;
+    detail::KnnResultSet<S> result(out, k);
+    result.init();
+    index_->findNeighbors(result, query.data(), detail::make_search_params(0.0f, true));
+    return result.size();
+  }
+
+  /// The `k` nearest points, ascending by distance (ties by index).
+  [[nodiscard]] std::vector<Neighbor<S>> knn(const Vector3& query, std::size_t k) const {
+    std::vector<Neighbor<S>> out(std::min(k, size()));
+    out.resize(knn(query, out.size(), out.data()));
+    return out;
+  }
+
+  /// Every point strictly within Euclidean distance `radius` (not squared) of `query`, sorted
+  /// ascending by distance (ties by index), into `out` (cleared first; its capacity is reused).
+  void radius(const Vector3& query, S radius, std::vector<Neighbor<S>>& out, bool sorted = true) const {
+    out.clear();
+    if (!(radius > S(0))) return;
+    detail::RadiusResultSet<S> result(out, radius * radius);
+    index_->findNeighbors(result, query.data(), detail::make_search_params(0.0f, false));
+    if (sorted)
+      std::sort(out.begin(), out.end(), [](const Neighbor<S>& a, const Neighbor<S>& b) {
+        return a.squared_distance < b.squared_distance ||
+               (a.squared_distance == b.squared_distance && a.index < b.index);
+      });
+  }
+
+  /// Every point strictly within `radius` of `query`, sorted ascending.
+  [[nodiscard]] std::vector<Neighbor<S>> radius(const Vector3& query, S radius) const {
+    std::vector<Neighbor<S>> out;
+    this->radius(query, radius, out);
+    return out;
+  }
+
+ private:
+  using Index = nanoflann::KDTreeSingleIndexAdaptor<
+      nanoflann::L2_Simple_Adaptor<S, detail::KdDataset<S>, S, std::uint32_t>, detail::KdDataset<S>, 3,
+      std::uint32_t>;
+  std::unique_ptr<detail::KdDataset<S>> dataset_;
+  std::unique_ptr<Index> index_;
+};
+
+template <PointCloud C>
+KdTree(const C&, int = 10) -> KdTree<cloud_scalar_t<C>>;
+
+}  // namespace cadfit

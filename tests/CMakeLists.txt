@@ -1,0 +1,68 @@
+# Each folder tests/<module>/ holds test_*.cpp files; they build into one executable
+# cadfit_test_<module> (Catch2 2.x or 3.x) registered with CTest.
+find_package(Catch2 REQUIRED)
+option(CADFIT_HEADER_TESTS "Compile every public header in a translation unit of its own" ON)
+
+set(CADFIT_DATA_DIR "${PROJECT_SOURCE_DIR}/../shared/data" CACHE PATH "Folder of the shared test data")
+
+add_library(cadfit_test_support STATIC support/main.cpp)
+target_include_directories(cadfit_test_support PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(cadfit_test_support PUBLIC cadfit::cadfit cadfit_project_options)
+target_compile_definitions(cadfit_test_support PUBLIC CADFIT_DATA_DIR="${CADFIT_DATA_DIR}"
+  CADFIT_TEST_BINARY_DIR="${CMAKE_CURRENT_BINARY_DIR}")
+if(Catch2_VERSION VERSION_GREATER_EQUAL 3)
+  target_link_libraries(cadfit_test_support PUBLIC Catch2::Catch2)
+  target_compile_definitions(cadfit_test_support PUBLIC CADFIT_CATCH3=1)
+else()
+  target_link_libraries(cadfit_test_support PUBLIC Catch2::Catch2)
+endif()
+
+file(GLOB cadfit_test_dirs LIST_DIRECTORIES true CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*)
+foreach(dir ${cadfit_test_dirs})
+  if(NOT IS_DIRECTORY ${dir})
+    continue()
+  endif()
+  get_filename_component(module ${dir} NAME)
+  if(EXISTS ${dir}/CMakeLists.txt)
+    add_subdirectory(${dir})
+    continue()
+  endif()
+  file(GLOB sources CONFIGURE_DEPENDS ${dir}/test_*.cpp)
+  if(NOT sources)
+    continue()
+  endif()
+  add_executable(cadfit_test_${module} ${sources})
+  target_link_libraries(cadfit_test_${module} PRIVATE cadfit_test_support)
+  if(EXISTS ${dir}/extra.cmake)
+    include(${dir}/extra.cmake)
+  endif()
+  add_test(NAME ${module} COMMAND cadfit_test_${module})
+  set_tests_properties(${module} PROPERTIES TIMEOUT 900)
+endforeach()
+
+# Every public header compiles on its own.
+if(CADFIT_HEADER_TESTS)
+  file(GLOB_RECURSE cadfit_headers RELATIVE ${PROJECT_SOURCE_DIR}/include CONFIGURE_DEPENDS
+       ${PROJECT_SOURCE_DIR}/include/cadfit/*.hpp)
+  set(header_sources "")
+  foreach(h ${cadfit_headers})
+    string(MAKE_C_IDENTIFIER ${h} id)
+    set(src ${CMAKE_CURRENT_BINARY_DIR}/headers/${id}.cpp)
+    file(CONFIGURE OUTPUT ${src} CONTENT "#include <${h}>\n#include <${h}>\nint ${id}_compiles = 0;\n")
+    list(APPEND header_sources ${src})
+  endforeach()
+  file(CONFIGURE OUTPUT ${CMAKE_CURRENT_BINARY_DIR}/headers/main.cpp CONTENT "int main() { return 0; }\n")
+  add_executable(cadfit_header_tests ${header_sources} ${CMAKE_CURRENT_BINARY_DIR}/headers/main.cpp)
+  target_link_libraries(cadfit_header_tests PRIVATE cadfit::cadfit cadfit_project_options)
+  add_test(NAME headers_stand_alone COMMAND cadfit_header_tests)
+endif()
+
+# Build-level tests: a consumer through find_package (after an install into a temporary prefix)
+# and one through add_subdirectory.
+add_test(NAME consumer_find_package
+  COMMAND ${CMAKE_COMMAND} -DSOURCE_DIR=${PROJECT_SOURCE_DIR} -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/consumer_fp
+          -DMODE=find_package -DGENERATOR=${CMAKE_GENERATOR} -P ${CMAKE_CURRENT_SOURCE_DIR}/consumer/run_consumer.cmake)
+add_test(NAME consumer_add_subdirectory
+  COMMAND ${CMAKE_COMMAND} -DSOURCE_DIR=${PROJECT_SOURCE_DIR} -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/consumer_sub
+          -DMODE=add_subdirectory -DGENERATOR=${CMAKE_GENERATOR} -P ${CMAKE_CURRENT_SOURCE_DIR}/consumer/run_consumer.cmake)
+set_tests_properties(consumer_find_package consumer_add_subdirectory PROPERTIES TIMEOUT 600)

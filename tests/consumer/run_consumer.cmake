@@ -1,0 +1,39 @@
+# Builds a tiny downstream project against cadfit, either through find_package after installing
+# cadfit into a temporary prefix (MODE=find_package) or through add_subdirectory. The project's
+# main.cpp is the usage example of README.md, extracted here so that README's code always compiles.
+cmake_minimum_required(VERSION 3.20)
+file(REMOVE_RECURSE ${WORK_DIR})
+file(MAKE_DIRECTORY ${WORK_DIR}/project)
+
+file(READ ${SOURCE_DIR}/README.md readme)
+string(REGEX MATCH "<!-- usage-begin -->[^`]*```cpp\n(.*)```[^`]*<!-- usage-end -->" _ "${readme}")
+if(NOT CMAKE_MATCH_1)
+  message(FATAL_ERROR "README.md has no usage example between <!-- usage-begin --> and <!-- usage-end -->")
+endif()
+file(WRITE ${WORK_DIR}/project/main.cpp "${CMAKE_MATCH_1}")
+configure_file(${SOURCE_DIR}/tests/consumer/project/CMakeLists.txt ${WORK_DIR}/project/CMakeLists.txt COPYONLY)
+
+function(run)
+  execute_process(COMMAND ${ARGN} RESULT_VARIABLE rc OUTPUT_VARIABLE out ERROR_VARIABLE err)
+  if(NOT rc EQUAL 0)
+    message(FATAL_ERROR "command failed (${rc}): ${ARGN}\n${out}\n${err}")
+  endif()
+endfunction()
+
+if(MODE STREQUAL "find_package")
+  run(${CMAKE_COMMAND} -S ${SOURCE_DIR} -B ${WORK_DIR}/cadfit-build -G ${GENERATOR}
+      -DCADFIT_BUILD_TESTS=OFF -DCADFIT_BUILD_EXAMPLES=OFF -DCADFIT_BUILD_BENCH=OFF
+      -DCMAKE_INSTALL_PREFIX=${WORK_DIR}/prefix)
+  run(${CMAKE_COMMAND} --install ${WORK_DIR}/cadfit-build)
+  if(NOT EXISTS ${WORK_DIR}/prefix/share/cmake/cadfit/cadfitConfigVersion.cmake)
+    message(FATAL_ERROR "install did not write cadfitConfigVersion.cmake")
+  endif()
+  run(${CMAKE_COMMAND} -S ${WORK_DIR}/project -B ${WORK_DIR}/build -G ${GENERATOR}
+      -DCMAKE_PREFIX_PATH=${WORK_DIR}/prefix -DCADFIT_CONSUMER_MODE=find_package)
+else()
+  run(${CMAKE_COMMAND} -S ${WORK_DIR}/project -B ${WORK_DIR}/build -G ${GENERATOR}
+      -DCADFIT_SOURCE_DIR=${SOURCE_DIR} -DCADFIT_CONSUMER_MODE=add_subdirectory)
+endif()
+run(${CMAKE_COMMAND} --build ${WORK_DIR}/build)
+run(${WORK_DIR}/build/consumer)
+message(STATUS "consumer (${MODE}) built and ran")
