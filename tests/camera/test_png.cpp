@@ -1,0 +1,103 @@
+// PNG round trips, real depth files (with their documented median depth) and corrupt input.
+#include <algorithm>
+#include <cstdint>
+#include <filesystem>
+#include <random>
+#include <string>
+#include <vector>
+
+#include <cadfit/image/png.hpp>
+
+#include "support/catch.hpp"
+#include "support/data.hpp"
+
+namespace {
+template <class T>
+cadfit::Image<T> random_image(int w, int h, int c, unsigned seed) {
+  std::mt19937 rng(seed);
+  std::uniform_int_distribution<int> d(0, sizeof(T) == 1 ? 255 : 65535);
+  cadfit::Image<T> im(w, h, c);
+  for (auto& x : im.data) x = static_cast<T>(d(rng));
+  return im;
+}
+std::string temp_path(const std::string& name) {
+  return (std::filesystem::path(CADFIT_TEST_BINARY_DIR) / name).string();
+}
+}  // namespace
+
+TEST_CASE("PNG round trips: 8-bit grey/grey+alpha/RGB/RGBA and 16-bit depth", "[image][png]") {
+  for (int c = 1; c <= 4; ++c) {
+    const auto im = random_image<std::uint8_t>(37, 23, c, 10u + unsigned(c));
+    const auto bytes = cadfit::encode_png(im);
+    const cadfit::DecodedPng d = cadfit::decode_png(bytes.data(), bytes.size());
+    REQUIRE(d.bit_depth == 8);
+    CHECK(d.u8.width == 37);
+    CHECK(d.u8.height == 23);
+    CHECK(d.u8.channels == c);
+    CHECK(d.u8.data == im.data);
+  }
+  auto depth = random_image<std::uint16_t>(64, 48, 1, 3u);
+  depth(0, 0) = 0x0102;  // distinct bytes: a swap would show
+  const std::string path = temp_path("camera_depth16.png");
+  cadfit::write_png(path, depth);
+  const auto back = cadfit::read_png_u16(path);
+  CHECK(back.width == 64);
+  CHECK(back.channels == 1);
+  CHECK(back.data == depth.data);
+  CHECK(back(0, 0) == 0x0102);
+  CHECK_THROWS_AS(cadfit::read_png_u8(path), cadfit::Error);
+  const auto rgb16 = random_image<std::uint16_t>(5, 4, 3, 4u);
+  const auto b16 = cadfit::encode_png(rgb16);
+  CHECK(cadfit::decode_png(b16.data(), b16.size()).u16.data == rgb16.data);
+}
+
+TEST_CASE("real 16-bit depth PNGs decode to their documented depth", "[image][png]") {
+  // SOURCES.md: YCB-Video frame 000001, uint16, factor 10000, median depth about 0.96 m.
+  CADFIT_REQUIRE_DATA(ycb, "rgbd/ycb_video_posecnn_demo/000001-depth.png");
+  const auto depth = cadfit::read_png_u16(ycb.string());
+  CHECK(depth.width == 640);
+  CHECK(depth.height == 480);
+  CHECK(depth.channels == 1);
+  std::vector<std::uint16_t> valid;
+  for (auto d : depth.data)
+    if (d != 0) valid.push_back(d);
+  REQUIRE(valid.size() > depth.pixel_count() / 2);
+  std::nth_element(valid.begin(), valid.begin() + static_cast<std::ptrdiff_t>(valid.size() / 2), valid.end());
+  const double median_m = valid[valid.size() / 2] / 10000.0;
+  CHECK(median_m > 0.9);
+  CHECK(median_m < 1.02);
+
+  CADFIT_REQUIRE_DATA(tum, "rgbd/tum_open3d/TUM_color.png");
+  const auto colour = cadfit::read_png_u8(tum.string());
+  CHECK(colour.width == 640);
+  CHECK(colour.channels >= 3);
+}
+
+TEST_CASE("corrupt PNGs give a clear Error", "[image][png]") {
+  const auto im = random_image<std::uint8_t>(40, 30, 3, 1u);
+  const auto bytes = cadfit::encode_png(im);
+  auto status_of = [](const std::vector<unsigned char>& b) {
+    try {
+      (void)cadfit::decode_png(b.data(), b.size(), "broken.png");
+    } catch (const cadfit::Error& e) {
+      CHECK(std::string(e.what()).find("broken.png") != std::string::npos);
+      return e.status();
+    }
+    return cadfit::Status::ok;
+  };
+  CHECK(status_of({}) == cadfit::Status::parse_error);
+  std::vector<unsigned char> truncated(bytes.begin(), bytes.begin() + static_cast<std::ptrdiff_t>(bytes.size() / 2));
+  CHECK(status_of(truncated) == cadfit::Status::parse_error);
+  std::vector<unsigned char> signature = bytes;
+  signature[1] = 'X';
+  CHECK(status_of(signature) == cadfit::Status::parse_error);
+  std::vector<unsigned char> flipped = bytes;
+  flipped[bytes.size() / 2] ^= 0x5a;  // inside IDAT: CRC (or zlib) error
+  CHECK(status_of(flipped) == cadfit::Status::parse_error);
+  std::vector<unsigned char> header = bytes;
+  header[18] ^= 0xff;  // image width in IHDR: CRC error on a critical chunk
+  CHECK(status_of(header) == cadfit::Status::parse_error);
+  CHECK_THROWS_AS(cadfit::read_png("/nonexistent/x.png"), cadfit::Error);
+  cadfit::Image<std::uint8_t> five(2, 2, 5);
+  CHECK_THROWS_AS(cadfit::encode_png(five), cadfit::Error);
+}
