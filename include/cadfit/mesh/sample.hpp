@@ -1,0 +1,325 @@
+#pragma once
+/// \file
+/// Surface sampling of a `TriangleMesh`: the deterministic grid sampler of Günther et al.
+/// ("Matching CAD Object Models in Semantic Mapping", Algorithm 1), a whole-mesh grid sampler
+/// that emits each shared-edge point once, an area-weighted random sampler, and the choice of
+/// the grid spacing from a scan's density.
+///
+/// All samplers compute in double internally and return points in the mesh frame.
+
+#include <algorithm>
+#include <cmath>
+#include <concepts>
+#include <cstddef>
+#include <cstdint>
+#include <limits>
+#include <random>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+
+#include "cadfit/cloud/cloud.hpp"
+#include "cadfit/cloud/traits.hpp"
+#include "cadfit/core/status.hpp"
+#include "cadfit/mesh/detail/point_merge.hpp"
+#include "cadfit/mesh/triangle_mesh.hpp"
+#include "cadfit/search/kdtree.hpp"
+
+namespace cadfit {
+
+/// Tolerance of the grid sampler's inside test, in barycentric units: a lattice point is inside
+/// when u ≥ 0, v ≥ 0 and u + v ≤ 1 + `grid_inside_tolerance` (u, v along the two generators).
+/// Points that lie exactly on an edge (up to rounding) are therefore always kept.
+inline constexpr double grid_inside_tolerance = 1e-9;
+
+/// Relative tolerance below which a triangle counts as degenerate in the grid sampler:
+/// |(b−a)×(c−a)| ≤ `grid_degenerate_tolerance`·|b−a|² (the sine of its angle at a is tiny) or a
+/// side of zero length.
+inline constexpr double grid_degenerate_tolerance = 1e-12;
+
+namespace detail {
+
+/// The lattice of Algorithm 1 for one triangle: p(i, j) = a + (i·d)·e1 + (j·d)·e2 with e1 the
+/// unit direction of the longest side a→b and e2 that of the shortest side a→c.
+struct GridFrame {
+  Eigen::Vector3d a, e1, e2;
+  double l1 = 0.0;  ///< |b − a|, the longest side
+  double l2 = 0.0;  ///< |c − a|, the shortest side
+};
+
+/// Labels the vertices as the paper does. Sides are ranked by (length, index of the opposite
+/// vertex), so ties (isosceles, equilateral) resolve deterministically. Returns false for a
+/// degenerate triangle.
+inline bool make_grid_frame(const Eigen::Vector3d& v0, const Eigen::Vector3d& v1, const Eigen::Vector3d& v2,
+                            GridFrame& f) {
+  const Eigen::Vector3d* v[3] = {&v0, &v1, &v2};
+  // side k is opposite vertex k
+  const double len[3] = {(v2 - v1).norm(), (v0 - v2).norm(), (v1 - v0).norm()};
+  int order[3] = {0, 1, 2};
+  std::sort(order, order + 3, [&](int x, int y) { return len[x] < len[y] || (len[x] == len[y] && x < y); });
+  const int shortest = order[0], medium = order[1], longest = order[2];
+  // a joins the shortest and longest sides: it is the vertex opposite the medium side;
+  // b joins the longest and medium sides (opposite the shortest); c is opposite the longest.
+  const Eigen::Vector3d& a = *v[medium];
+  const Eigen::Vector3d& b = *v[shortest];
+  const Eigen::Vector3d& c = *v[longest];
+  f.l1 = len[longest];
+  f.l2 = len[shortest];
+  if (!(f.l2 > 0.0) || !std::isfinite(f.l1)) return false;
+  if (!((b - a).cross(c - a).norm() > grid_degenerate_tolerance * f.l1 * f.l1)) return false;
+  f.a = a;
+  f.e1 = (b - a) / f.l1;
+  f.e2 = (c - a) / f.l2;
+  return true;
+}
+
+/// Calls `emit(p)` for every lattice point of the triangle at spacing d (> 0), rows along e1.
+template <class Emit>
+void for_each_grid_point(const GridFrame& f, double d, Emit&& emit) {
+  const double limit = 1.0 + grid_inside_tolerance;
+  for (std::int64_t i = 0;; ++i) {
+    const double si = static_cast<double>(i) * d;  // i·d, so that the lattice at d/2 holds it
+    const double u = si / f.l1;
+    if (!(u <= limit)) break;
+    const Eigen::Vector3d row = f.a + si * f.e1;
+    for (std::int64_t j = 0;; ++j) {
+      const double sj = static_cast<double>(j) * d;
+      if (!(u + sj / f.l2 <= limit)) break;
+      emit(Eigen::Vector3d(row + sj * f.e2));
+    }
+  }
+}
+
+/// Number of points `for_each_grid_point` emits, computed row by row in O(l1/d) (it may differ
+/// from the true count by a point per row where a row ends on the tolerance; used to reserve).
+inline double grid_point_estimate(const GridFrame& f, double d) {
+  double total = 0.0;
+  const double rows = std::floor(f.l1 / d * (1.0 + grid_inside_tolerance));
+  for (double i = 0.0; i <= rows; i += 1.0) {
+    const double u = i * d / f.l1;
+    total += std::floor(std::max(0.0, 1.0 + grid_inside_tolerance - u) * f.l2 / d) + 1.0;
+  }
+  return total;
+}
+
+inline void require_spacing(double d, const char* what) {
+  if (!(d > 0.0) || !std::isfinite(d))
+    throw Error(Status::invalid_argument, std::string(what) + ": the spacing d must be positive and finite, got " +
+                                              std::to_string(d));
+}
+
+/// Uniform double in [0, 1) from the top 53 bits of a 64-bit draw: independent of the standard
+/// library's distributions, so sequences are the same on every platform.
+inline double uniform01(std::mt19937_64& rng) { return static_cast<double>(rng() >> 11) * 0x1.0p-53; }
+
+}  // namespace detail
+
+/// Appends to `out` the grid samples of triangle (a, b, c) at spacing `d` — Algorithm 1 of
+/// Günther et al., "Matching CAD Object Models in Semantic Mapping" (ICRA 2011 workshop).
+///
+/// The vertices are relabelled so that a is the common vertex of the shortest and the longest
+/// side and b that of the longest and the medium side (c the remaining one; ties in length are
+/// broken by the position of the vertex in the argument list). With the generators
+/// g1 = d·(b−a)/|b−a| (along the longest side) and g2 = d·(c−a)/|c−a| (along the shortest side),
+/// the samples are p = a + i·g1 + j·g2 for all integers i, j ≥ 0 with p inside the triangle,
+/// i.e. i·d/|b−a| + j·d/|c−a| ≤ 1 + `grid_inside_tolerance`. Points on an edge, and the vertex a,
+/// are always emitted; b and c are emitted when |b−a| (resp. |c−a|) is a multiple of d.
+///
+/// Count: Σ_{i=0}^{⌊L1/d⌋} (⌊(L2/d)·(1 − i·d/L1)⌋ + 1), L1 = |b−a|, L2 = |c−a|.
+/// Property the paper relies on: the samples at d are a subset of the samples at d/2 (the
+/// positions are computed as a + (i·d)·e1 + (j·d)·e2, so they are even bit-identical).
+///
+/// Degenerate triangles (collinear or coincident vertices, see `grid_degenerate_tolerance`) emit
+/// nothing: they have no area and no normal, and their edges belong to the neighbouring faces.
+///
+/// Returns the number of points appended. Throws `Error(invalid_argument)` when d is not
+/// positive and finite. Complexity O(area/d² + perimeter/d). Thread safety: pure function.
+template <std::floating_point S, class Alloc>
+std::size_t sample_triangle_grid(const Eigen::Matrix<S, 3, 1>& a, const Eigen::Matrix<S, 3, 1>& b,
+                                 const Eigen::Matrix<S, 3, 1>& c, S d,
+                                 std::vector<Eigen::Matrix<S, 3, 1>, Alloc>& out) {
+  detail::require_spacing(static_cast<double>(d), "sample_triangle_grid");
+  detail::GridFrame f;
+  if (!detail::make_grid_frame(a.template cast<double>(), b.template cast<double>(), c.template cast<double>(), f))
+    return 0;
+  const std::size_t before = out.size();
+  detail::for_each_grid_point(f, static_cast<double>(d),
+                              [&](const Eigen::Vector3d& p) { out.push_back(p.template cast<S>()); });
+  return out.size() - before;
+}
+
+/// Options of `sample_mesh_grid`.
+struct GridSampleOptions {
+  /// Points closer than `merge_fraction`·d to an earlier emitted point are dropped (greedy, in
+  /// face order). The default, ≪ 1, removes only the copies that neighbouring faces emit on a
+  /// shared edge or vertex (and points of duplicated faces) and keeps the subset property
+  /// between d and d/2. Values up to 1 thin the cloud to a minimum distance of merge_fraction·d
+  /// (this drops lattice points next to edges and breaks the subset property). 0 disables.
+  double merge_fraction = 1e-3;
+  /// Upper bound on the number of emitted points; a spacing that would exceed it (estimated
+  /// before sampling) throws `Error(invalid_argument)` instead of exhausting memory.
+  std::size_t max_points = 200'000'000;
+};
+
+/// Grid-samples every face of `mesh` at spacing `d` (see `sample_triangle_grid`) and merges the
+/// points that neighbouring faces both emit on their shared edges and vertices (see
+/// `GridSampleOptions::merge_fraction`), keeping the first emission (faces in index order).
+///
+/// Returns a `Cloud<S>` in the mesh frame whose normal per point is the unit face normal
+/// (b−a)×(c−a) of the face that emitted it (the mesh's winding, not the sampler's relabelling).
+/// Degenerate faces emit nothing.
+///
+/// Throws `Error`: invalid_argument for a bad d, options or mesh indices, non_finite_input for a
+/// non-finite vertex, empty_input for a mesh with no faces. Complexity O(F + N) expected for N
+/// samples. Thread safety: pure function.
+template <std::floating_point S>
+[[nodiscard]] Cloud<S> sample_mesh_grid(const TriangleMesh<S>& mesh, S d, const GridSampleOptions& options = {}) {
+  detail::require_spacing(static_cast<double>(d), "sample_mesh_grid");
+  if (!(options.merge_fraction >= 0.0) || !(options.merge_fraction <= 1.0))
+    throw Error(Status::invalid_argument, "sample_mesh_grid: merge_fraction must lie in [0, 1]");
+  mesh.validate("sample_mesh_grid: mesh");
+  if (mesh.empty()) throw Error(Status::empty_input, "sample_mesh_grid: mesh has no triangles");
+  const double dd = static_cast<double>(d);
+  const std::size_t faces = mesh.triangle_count();
+
+  std::vector<detail::GridFrame> frames(faces);
+  std::vector<char> valid(faces, 0);
+  double estimate = 0.0;
+  for (std::size_t f = 0; f < faces; ++f) {
+    valid[f] = detail::make_grid_frame(mesh.corner(f, 0).template cast<double>(),
+                                       mesh.corner(f, 1).template cast<double>(),
+                                       mesh.corner(f, 2).template cast<double>(), frames[f]);
+    if (valid[f]) estimate += detail::grid_point_estimate(frames[f], dd);
+    if (estimate > static_cast<double>(options.max_points))
+      throw Error(Status::invalid_argument, "sample_mesh_grid: spacing " + std::to_string(dd) +
+                                                " would emit more than max_points = " +
+                                                std::to_string(options.max_points) + " points");
+  }
+  if (estimate >= static_cast<double>(std::numeric_limits<std::uint32_t>::max()))
+    throw Error(Status::invalid_argument, "sample_mesh_grid: more than 2^32-1 points");
+
+  std::vector<Eigen::Vector3d> points;
+  std::vector<std::uint32_t> owner;
+  points.reserve(static_cast<std::size_t>(estimate) + faces);
+  owner.reserve(points.capacity());
+  for (std::size_t f = 0; f < faces; ++f) {
+    if (!valid[f]) continue;
+    detail::for_each_grid_point(frames[f], dd, [&](const Eigen::Vector3d& p) {
+      points.push_back(p);
+      owner.push_back(static_cast<std::uint32_t>(f));
+    });
+  }
+
+  std::vector<char> keep;
+  if (options.merge_fraction > 0.0) keep = detail::merge_close_points(points, options.merge_fraction * dd);
+  else keep.assign(points.size(), 1);
+  const auto kept = static_cast<Eigen::Index>(std::count(keep.begin(), keep.end(), char(1)));
+
+  Cloud<S> out;
+  out.points.resize(3, kept);
+  out.normals.resize(3, kept);
+  Eigen::Index k = 0;
+  for (std::size_t i = 0; i < points.size(); ++i) {
+    if (!keep[i]) continue;
+    const std::size_t f = owner[i];
+    const Eigen::Vector3d a = mesh.corner(f, 0).template cast<double>();
+    const Eigen::Vector3d n = (mesh.corner(f, 1).template cast<double>() - a)
+                                  .cross(mesh.corner(f, 2).template cast<double>() - a)
+                                  .normalized();
+    out.points.col(k) = points[i].template cast<S>();
+    out.normals.col(k) = n.template cast<S>();
+    ++k;
+  }
+  return out;
+}
+
+/// Draws `count` points uniformly over the surface of `mesh` (faces chosen with probability
+/// proportional to their area, then a uniform point inside the face by the square-root
+/// barycentric map p = (1−√r1)·a + √r1·(1−r2)·b + √r1·r2·c). Each point carries the unit
+/// normal of its face. Reproducible: the same mesh, count and seed give the same cloud on every
+/// platform (std::mt19937_64 with cadfit's own mapping to [0, 1), not the standard library's
+/// distributions).
+///
+/// Throws `Error`: invalid_argument / non_finite_input for a malformed mesh, empty_input for a
+/// mesh without faces, degenerate_input when the total area is zero. Complexity
+/// O(F + count·log F). Thread safety: pure function.
+template <std::floating_point S>
+[[nodiscard]] Cloud<S> sample_mesh_random(const TriangleMesh<S>& mesh, std::size_t count, std::uint64_t seed) {
+  mesh.validate("sample_mesh_random: mesh");
+  if (mesh.empty()) throw Error(Status::empty_input, "sample_mesh_random: mesh has no triangles");
+  const std::size_t faces = mesh.triangle_count();
+  std::vector<double> cdf(faces);
+  double total = 0.0;
+  std::size_t last_positive = 0;
+  for (std::size_t f = 0; f < faces; ++f) {
+    const Eigen::Vector3d a = mesh.corner(f, 0).template cast<double>();
+    const double area =
+        0.5 * (mesh.corner(f, 1).template cast<double>() - a).cross(mesh.corner(f, 2).template cast<double>() - a).norm();
+    total += area;
+    cdf[f] = total;
+    if (area > 0.0) last_positive = f;
+  }
+  if (!(total > 0.0)) throw Error(Status::degenerate_input, "sample_mesh_random: mesh has zero surface area");
+
+  std::mt19937_64 rng(seed);
+  Cloud<S> out;
+  const auto n = static_cast<Eigen::Index>(count);
+  out.points.resize(3, n);
+  out.normals.resize(3, n);
+  for (Eigen::Index i = 0; i < n; ++i) {
+    const double target = detail::uniform01(rng) * total;
+    auto f = static_cast<std::size_t>(std::upper_bound(cdf.begin(), cdf.end(), target) - cdf.begin());
+    if (f >= faces) f = last_positive;  // rounding at the top of the cdf
+    const Eigen::Vector3d a = mesh.corner(f, 0).template cast<double>();
+    const Eigen::Vector3d b = mesh.corner(f, 1).template cast<double>();
+    const Eigen::Vector3d c = mesh.corner(f, 2).template cast<double>();
+    const double s1 = std::sqrt(detail::uniform01(rng));
+    const double r2 = detail::uniform01(rng);
+    const Eigen::Vector3d p = (1.0 - s1) * a + s1 * (1.0 - r2) * b + s1 * r2 * c;
+    out.points.col(i) = p.template cast<S>();
+    out.normals.col(i) = (b - a).cross(c - a).normalized().template cast<S>();
+  }
+  return out;
+}
+
+/// The typical point spacing of a scan: the median over points of the distance to the nearest
+/// other point (a kd-tree over all points; the median over at most `max_samples` query points
+/// taken at a fixed stride, so the result is deterministic). Exact duplicate points contribute a
+/// distance of 0. For an even number of queries the mean of the two middle values is returned.
+///
+/// Throws `Error`: too_few_points for fewer than 2 points, non_finite_input for NaN/Inf,
+/// invalid_argument for max_samples = 0. Complexity O(N log N). Thread safety: pure function.
+template <PointCloud C>
+[[nodiscard]] double scan_spacing(const C& cloud, std::size_t max_samples = 20000) {
+  using S = cloud_scalar_t<C>;
+  const std::size_t n = point_count(cloud);
+  if (n < 2) throw Error(Status::too_few_points, "scan_spacing: the cloud needs at least 2 points");
+  if (max_samples == 0) throw Error(Status::invalid_argument, "scan_spacing: max_samples must be positive");
+  const KdTree<S> tree(cloud);
+  const std::size_t m = std::min(n, max_samples);
+  std::vector<double> nn(m);
+  Neighbor<S> found[2];
+  for (std::size_t k = 0; k < m; ++k) {
+    const std::size_t i = static_cast<std::size_t>((static_cast<unsigned long long>(k) * n) / m);
+    const std::size_t got = tree.knn(tree.point(i), 2, found);
+    // The query point itself is one of the two (distance 0); the other is its neighbour.
+    const S d2 = got < 2 ? S(0) : (found[0].index == i ? found[1].squared_distance : found[0].squared_distance);
+    nn[k] = std::sqrt(static_cast<double>(d2));
+  }
+  std::sort(nn.begin(), nn.end());
+  return (m % 2 == 1) ? nn[m / 2] : 0.5 * (nn[m / 2 - 1] + nn[m / 2]);
+}
+
+/// A grid spacing for sampling a model to compare with `cloud`: `factor`·`scan_spacing(cloud)`,
+/// by default 0.8 ("slightly denser than the scan"). Throws as `scan_spacing`, and
+/// invalid_argument for a factor that is not positive and finite.
+template <PointCloud C>
+[[nodiscard]] double spacing_for_scan(const C& cloud, double factor = 0.8) {
+  if (!(factor > 0.0) || !std::isfinite(factor))
+    throw Error(Status::invalid_argument, "spacing_for_scan: factor must be positive and finite");
+  return factor * scan_spacing(cloud);
+}
+
+}  // namespace cadfit
