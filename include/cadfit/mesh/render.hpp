@@ -1,0 +1,166 @@
+#pragma once
+/// \file
+/// Depth rendering of triangle meshes: a z-buffer rasteriser with perspective-correct depth that
+/// produces a float depth image plus an instance-label and a triangle-index buffer, so that
+/// occlusion between several objects is exact. Uses the camera model of
+/// `camera/intrinsics.hpp`: the camera looks down +z, x right, y down, and integer pixel
+/// coordinates are pixel centres — so back-projecting the rendered depth with the same
+/// intrinsics lands on the mesh surface.
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <cstddef>
+#include <cstdint>
+#include <limits>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "cadfit/camera/intrinsics.hpp"
+#include "cadfit/cloud/similarity.hpp"
+#include "cadfit/core/status.hpp"
+#include "cadfit/image/image.hpp"
+#include "cadfit/mesh/triangle_mesh.hpp"
+
+namespace cadfit {
+
+/// Renders meshes at poses into depth, label and triangle buffers.
+///
+/// For every pixel centre `(u, v)` the buffers hold the nearest surface along the pixel's ray:
+/// `depth` its z (metres, or whatever unit the poses map into; 0 where nothing was drawn),
+/// `labels` the label passed to `draw` (0 = background), `triangles` the triangle index within
+/// that mesh (−1 = background). Depth is exact for planar triangles: 1/z is interpolated
+/// linearly in screen space (perspective-correct interpolation). Triangles are clipped against
+/// the near plane `z = near`. Both faces are drawn (no back-face culling), so open meshes show
+/// their inside. A pixel centre exactly on a shared edge is drawn by both triangles with the
+/// same depth; the first drawn wins ties.
+///
+/// Complexity: O(T + covered pixels) per `draw`. Thread safety: one renderer per thread.
+/// Lens distortion is not rendered: intrinsics with distortion throw `Error(unsupported)`.
+class DepthRenderer {
+ public:
+  /// Prepares empty buffers of the intrinsics' size. Throws `Error(invalid_argument)` for
+  /// invalid intrinsics or `near_m ≤ 0`, `Error(unsupported)` for non-zero distortion.
+  explicit DepthRenderer(const PinholeIntrinsics& K, double near_m = 1e-3) : K_(K), near_(near_m) {
+    K.validate("DepthRenderer: intrinsics");
+    if (!K.distortion.is_zero())
+      throw Error(Status::unsupported, "DepthRenderer: lens distortion is not rendered; pass undistorted intrinsics");
+    if (!(near_m > 0) || !std::isfinite(near_m))
+      throw Error(Status::invalid_argument, "DepthRenderer: near_m must be positive");
+    depth_ = Image<float>(K.width, K.height, 1, 0.f);
+    labels_ = Image<std::int32_t>(K.width, K.height, 1, 0);
+    triangles_ = Image<std::int32_t>(K.width, K.height, 1, -1);
+    zbuf_.assign(depth_.pixel_count(), std::numeric_limits<double>::infinity());
+  }
+
+  /// Empties every buffer.
+  void clear() {
+    std::fill(depth_.data.begin(), depth_.data.end(), 0.f);
+    std::fill(labels_.data.begin(), labels_.data.end(), 0);
+    std::fill(triangles_.data.begin(), triangles_.data.end(), -1);
+    std::fill(zbuf_.begin(), zbuf_.end(), std::numeric_limits<double>::infinity());
+  }
+
+  /// Draws `mesh` mapped into the camera frame by `T_camera_model` (`x_cam = s·R·x + t`, so
+  /// a CAD model in millimetres is drawn in metres with s = 0.001), with instance `label`
+  /// (non-zero). Throws for an invalid mesh or label 0.
+  template <std::floating_point S>
+  void draw(const TriangleMesh<S>& mesh, const Similarity3<S>& T_camera_model, std::int32_t label = 1) {
+    mesh.validate("DepthRenderer::draw: mesh");
+    if (label == 0) throw Error(Status::invalid_argument, "DepthRenderer::draw: label 0 is the background");
+    const Similarity3<double> T = T_camera_model.template cast<double>();
+    cam_.resize(3, mesh.vertices.cols());
+    for (Eigen::Index i = 0; i < mesh.vertices.cols(); ++i) cam_.col(i) = T * Eigen::Vector3d(mesh.vertices.col(i).template cast<double>());
+    for (Eigen::Index f = 0; f < mesh.triangles.cols(); ++f) {
+      std::array<Eigen::Vector3d, 4> poly;
+      int n = 0;
+      clip_near({cam_.col(mesh.triangles(0, f)), cam_.col(mesh.triangles(1, f)), cam_.col(mesh.triangles(2, f))}, poly, n);
+      for (int k = 1; k + 1 < n; ++k) raster(poly[0], poly[static_cast<std::size_t>(k)], poly[static_cast<std::size_t>(k + 1)], label, static_cast<std::int32_t>(f));
+    }
+  }
+
+  /// Depth (z) of the nearest surface per pixel; 0 = nothing drawn.
+  [[nodiscard]] const Image<float>& depth() const noexcept { return depth_; }
+  /// Label of the nearest surface per pixel; 0 = background.
+  [[nodiscard]] const Image<std::int32_t>& labels() const noexcept { return labels_; }
+  /// Triangle index (within its mesh) of the nearest surface per pixel; −1 = background.
+  [[nodiscard]] const Image<std::int32_t>& triangles() const noexcept { return triangles_; }
+  /// The intrinsics rendered with.
+  [[nodiscard]] const PinholeIntrinsics& intrinsics() const noexcept { return K_; }
+
+ private:
+  // Sutherland–Hodgman against z >= near: a triangle becomes 0, 3 or 4 vertices.
+  void clip_near(const std::array<Eigen::Vector3d, 3>& tri, std::array<Eigen::Vector3d, 4>& out, int& n) const {
+    n = 0;
+    for (int i = 0; i < 3; ++i) {
+      const Eigen::Vector3d& a = tri[static_cast<std::size_t>(i)];
+      const Eigen::Vector3d& b = tri[static_cast<std::size_t>((i + 1) % 3)];
+      const bool ain = a.z() >= near_, bin = b.z() >= near_;
+      if (ain) out[static_cast<std::size_t>(n++)] = a;
+      if (ain != bin) {
+        const double t = (near_ - a.z()) / (b.z() - a.z());
+        Eigen::Vector3d p = a + t * (b - a);
+        p.z() = near_;
+        if (n < 4) out[static_cast<std::size_t>(n++)] = p;
+      }
+    }
+  }
+
+  void raster(const Eigen::Vector3d& a, const Eigen::Vector3d& b, const Eigen::Vector3d& c, std::int32_t label,
+              std::int32_t tri) {
+    const auto px = [&](const Eigen::Vector3d& p) {
+      return Eigen::Vector2d(K_.fx * p.x() / p.z() + K_.cx, K_.fy * p.y() / p.z() + K_.cy);
+    };
+    const Eigen::Vector2d pa = px(a), pb = px(b), pc = px(c);
+    const double area = (pb.x() - pa.x()) * (pc.y() - pa.y()) - (pb.y() - pa.y()) * (pc.x() - pa.x());
+    if (!(std::abs(area) > 1e-12) || !std::isfinite(area)) return;
+    const double minx = std::min({pa.x(), pb.x(), pc.x()}), maxx = std::max({pa.x(), pb.x(), pc.x()});
+    const double miny = std::min({pa.y(), pb.y(), pc.y()}), maxy = std::max({pa.y(), pb.y(), pc.y()});
+    const int u0 = static_cast<int>(std::max(0.0, std::ceil(minx)));
+    const int u1 = static_cast<int>(std::min(double(K_.width - 1), std::floor(maxx)));
+    const int v0 = static_cast<int>(std::max(0.0, std::ceil(miny)));
+    const int v1 = static_cast<int>(std::min(double(K_.height - 1), std::floor(maxy)));
+    if (u0 > u1 || v0 > v1) return;
+    const double inv_area = 1.0 / area;
+    const double iza = 1.0 / a.z(), izb = 1.0 / b.z(), izc = 1.0 / c.z();
+    for (int v = v0; v <= v1; ++v) {
+      const double y = v;
+      for (int u = u0; u <= u1; ++u) {
+        const double x = u;
+        // Barycentric weights from edge functions (signed by the area, so either winding works).
+        const double w0 = ((pb.x() - x) * (pc.y() - y) - (pb.y() - y) * (pc.x() - x)) * inv_area;
+        const double w1 = ((pc.x() - x) * (pa.y() - y) - (pc.y() - y) * (pa.x() - x)) * inv_area;
+        const double w2 = 1.0 - w0 - w1;
+        if (w0 < 0 || w1 < 0 || w2 < 0) continue;
+        const double z = 1.0 / (w0 * iza + w1 * izb + w2 * izc);
+        const std::size_t i = depth_.index(u, v);
+        if (!(z < zbuf_[i])) continue;
+        zbuf_[i] = z;
+        depth_.data[i] = static_cast<float>(z);
+        labels_.data[i] = label;
+        triangles_.data[i] = tri;
+      }
+    }
+  }
+
+  PinholeIntrinsics K_;
+  double near_;
+  Image<float> depth_;
+  Image<std::int32_t> labels_;
+  Image<std::int32_t> triangles_;
+  std::vector<double> zbuf_;
+  Eigen::Matrix3Xd cam_;
+};
+
+/// Renders one mesh at a pose and returns its depth image (0 = background). See `DepthRenderer`.
+template <std::floating_point S>
+[[nodiscard]] Image<float> render_depth(const TriangleMesh<S>& mesh, const Similarity3<S>& T_camera_model,
+                                        const PinholeIntrinsics& K, double near_m = 1e-3) {
+  DepthRenderer r(K, near_m);
+  r.draw(mesh, T_camera_model);
+  return r.depth();
+}
+
+}  // namespace cadfit

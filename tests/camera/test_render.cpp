@@ -1,0 +1,216 @@
+// The depth renderer against the analytic depth of a plane and a sphere, occlusion between
+// objects, near-plane clipping, and consistency with back-projection.
+#include <cmath>
+#include <cstdint>
+#include <numbers>
+
+#include <Eigen/Geometry>
+
+#include <cadfit/camera/backproject.hpp>
+#include <cadfit/mesh/render.hpp>
+
+#include "support/catch.hpp"
+
+namespace {
+
+cadfit::PinholeIntrinsics camera() { return {525, 520, 319.5, 241.25, 640, 480, {}}; }
+
+// A square of half-size h in the model's z = 0 plane, two triangles.
+template <class S>
+cadfit::TriangleMesh<S> square(S h) {
+  cadfit::TriangleMesh<S> m;
+  m.vertices.resize(3, 4);
+  m.vertices << -h, h, h, -h, -h, -h, h, h, 0, 0, 0, 0;
+  m.triangles.resize(3, 2);
+  m.triangles << 0, 0, 1, 2, 2, 3;
+  return m;
+}
+
+// A UV sphere of radius r with `seg` longitudes and seg/2 latitudes; vertices lie on the sphere.
+cadfit::TriangleMesh<double> uv_sphere(double r, int seg) {
+  cadfit::TriangleMesh<double> m;
+  const int rings = seg / 2;
+  m.vertices.resize(3, (rings - 1) * seg + 2);
+  int k = 0;
+  for (int i = 1; i < rings; ++i) {
+    const double th = std::numbers::pi * i / rings;
+    for (int j = 0; j < seg; ++j) {
+      const double ph = 2 * std::numbers::pi * j / seg;
+      m.vertices.col(k++) = r * Eigen::Vector3d(std::sin(th) * std::cos(ph), std::sin(th) * std::sin(ph), std::cos(th));
+    }
+  }
+  const int top = k, bottom = k + 1;
+  m.vertices.col(top) = Eigen::Vector3d(0, 0, r);
+  m.vertices.col(bottom) = Eigen::Vector3d(0, 0, -r);
+  std::vector<Eigen::Vector3i> tris;
+  for (int j = 0; j < seg; ++j) {
+    const int j1 = (j + 1) % seg;
+    tris.emplace_back(top, j1, j);
+    tris.emplace_back(bottom, (rings - 2) * seg + j, (rings - 2) * seg + j1);
+    for (int i = 0; i + 2 < rings; ++i) {
+      const int a = i * seg + j, b = i * seg + j1, c = (i + 1) * seg + j, d = (i + 1) * seg + j1;
+      tris.emplace_back(a, b, d);
+      tris.emplace_back(a, d, c);
+    }
+  }
+  m.triangles.resize(3, static_cast<Eigen::Index>(tris.size()));
+  for (std::size_t f = 0; f < tris.size(); ++f) m.triangles.col(static_cast<Eigen::Index>(f)) = tris[f].cast<std::uint32_t>();
+  return m;
+}
+
+Eigen::Vector3d ray(const cadfit::PinholeIntrinsics& K, int u, int v) {
+  return {(u - K.cx) / K.fx, (v - K.cy) / K.fy, 1.0};
+}
+
+}  // namespace
+
+TEMPLATE_TEST_CASE("rendered depth of a tilted plane equals the analytic ray-plane depth", "[render]", float, double) {
+  using S = TestType;
+  const auto K = camera();
+  // Model in millimetres, drawn in metres (scale 0.001), tilted 35° about x and 20° about y.
+  cadfit::Similarity3<S> T;
+  T.rotation = (Eigen::AngleAxis<S>(S(0.61), Eigen::Matrix<S, 3, 1>::UnitX()) *
+                Eigen::AngleAxis<S>(S(0.35), Eigen::Matrix<S, 3, 1>::UnitY()))
+                   .toRotationMatrix();
+  T.translation = {S(0.05), S(-0.03), S(1.2)};
+  T.scale = S(0.001);
+  cadfit::DepthRenderer r(K);
+  r.draw(square<S>(S(300)), T, 7);
+  const Eigen::Vector3d n = T.rotation.col(2).template cast<double>();
+  const double c = n.dot(T.translation.template cast<double>());
+  // Corners of the drawn square in the image, for an inside test with margin.
+  const auto sq = square<double>(0.3);
+  const cadfit::Similarity3d Td = T.template cast<double>();
+  Eigen::Matrix<double, 2, 4> corners;
+  for (int i = 0; i < 4; ++i) {
+    Eigen::Vector3d p = Td.rotation * sq.vertices.col(i) + Td.translation;
+    corners.col(i) = K.project(p);
+  }
+  int inside = 0, outside = 0;
+  for (int v = 0; v < K.height; ++v)
+    for (int u = 0; u < K.width; ++u) {
+      // Signed distances to the projected quad's edges (convex): > 0.5 px inside, < -0.5 outside.
+      double dmin = 1e9;
+      for (int e = 0; e < 4; ++e) {
+        const Eigen::Vector2d a = corners.col(e), b = corners.col((e + 1) % 4);
+        const Eigen::Vector2d t = (b - a).normalized();
+        const double d = t.x() * (v - a.y()) - t.y() * (u - a.x());
+        dmin = std::min(dmin, d);
+      }
+      const float z = r.depth()(u, v);
+      if (std::abs(dmin) < 0.5) continue;
+      const bool expect_inside = dmin > 0;
+      if (expect_inside) {
+        ++inside;
+        const double z_true = c / n.dot(ray(K, u, v));
+        REQUIRE(z == Approx(z_true).epsilon(std::is_same_v<S, float> ? 2e-5 : 1e-6));
+        REQUIRE(r.labels()(u, v) == 7);
+        REQUIRE(r.triangles()(u, v) >= 0);
+      } else {
+        ++outside;
+        REQUIRE(z == 0.f);
+        REQUIRE(r.labels()(u, v) == 0);
+        REQUIRE(r.triangles()(u, v) == -1);
+      }
+    }
+  CHECK(inside > 10000);
+  CHECK(outside > 10000);
+}
+
+TEST_CASE("rendered depth of a sphere is within the tessellation error of the analytic sphere", "[render]") {
+  const auto K = camera();
+  const double radius = 0.15;
+  const int seg = 128;
+  const Eigen::Vector3d centre(-0.04, 0.02, 0.9);
+  cadfit::DepthRenderer r(K);
+  r.draw(uv_sphere(radius, seg), cadfit::Similarity3d::translation_only(centre), 3);
+  // The inscribed polyhedron lies inside the sphere by at most r(1 - cos(pi/seg)) per direction
+  // (twice that at a facet's centre across both angles).
+  const double sagitta = 2 * radius * (1 - std::cos(std::numbers::pi / seg));
+  int hits = 0;
+  for (int v = 0; v < K.height; ++v)
+    for (int u = 0; u < K.width; ++u) {
+      const Eigen::Vector3d d = ray(K, u, v);
+      // Ray x = t d, |t d - c|^2 = r^2; depth z = t (d.z = 1).
+      const double a = d.squaredNorm(), b = -2 * d.dot(centre), cc = centre.squaredNorm() - radius * radius;
+      const double disc = b * b - 4 * a * cc;
+      const double dist = std::sqrt(std::max(0.0, (d.cross(centre)).squaredNorm() / a));  // ray-centre distance
+      if (dist < radius * 0.97) {
+        ++hits;
+        const double t = (-b - std::sqrt(disc)) / (2 * a);
+        const double z = r.depth()(u, v);
+        REQUIRE(z >= t - 1e-6);  // never in front of the true sphere
+        // Depth error along the ray grows as the surface tilts: bound by sagitta / cos(incidence).
+        const Eigen::Vector3d p = t * d;
+        const double cos_inc = std::abs((p - centre).normalized().dot(d.normalized()));
+        REQUIRE(z - t <= sagitta / cos_inc * 1.05 + 1e-6);
+        REQUIRE(r.labels()(u, v) == 3);
+      } else if (dist > radius * 1.01) {
+        REQUIRE(r.depth()(u, v) == 0.f);
+      }
+    }
+  CHECK(hits > 10000);
+}
+
+TEST_CASE("occlusion between objects and near-plane clipping are exact", "[render]") {
+  const auto K = camera();
+  cadfit::DepthRenderer r(K);
+  // A wall at z = 2 (label 1), then a sphere in front (label 2), then a plane behind the wall
+  // (label 3, fully hidden).
+  r.draw(square<double>(5.0), cadfit::Similarity3d::translation_only({0, 0, 2}), 1);
+  r.draw(uv_sphere(0.2, 64), cadfit::Similarity3d::translation_only({0, 0, 1.0}), 2);
+  r.draw(square<double>(5.0), cadfit::Similarity3d::translation_only({0, 0, 3}), 3);
+  int sphere = 0;
+  for (int v = 0; v < K.height; ++v)
+    for (int u = 0; u < K.width; ++u) {
+      const int l = r.labels()(u, v);
+      REQUIRE(l != 3);
+      if (l == 1) REQUIRE(r.depth()(u, v) == Approx(2.0));
+      if (l == 2) {
+        ++sphere;
+        REQUIRE(r.depth()(u, v) < 1.0);
+      }
+    }
+  CHECK(sphere > 1000);
+  CHECK(r.labels()(320, 241) == 2);
+
+  // A floor plane that passes behind the camera is clipped at the near plane, not wrapped.
+  cadfit::DepthRenderer floor(K, 0.05);
+  cadfit::Similarity3d Tf;
+  Tf.rotation = Eigen::AngleAxisd(std::numbers::pi / 2, Eigen::Vector3d::UnitX()).toRotationMatrix();
+  Tf.translation = {0, 0.5, 0};  // the plane y = 0.5 (below the camera), spanning z in [-5, 5]
+  floor.draw(square<double>(5.0), Tf, 1);
+  for (int v = 0; v < K.height; ++v)
+    for (int u = 0; u < K.width; u += 7) {
+      const float z = floor.depth()(u, v);
+      if (v <= K.cy + 1) {
+        REQUIRE(z == 0.f);  // the upper half sees no floor
+      } else if (z > 0) {
+        REQUIRE(z == Approx(0.5 / ((v - K.cy) / K.fy)).epsilon(1e-5));
+        REQUIRE(z >= 0.05f - 1e-6f);
+      }
+    }
+  CHECK(floor.depth()(320, 479) == Approx(0.5 / ((479 - K.cy) / K.fy)).epsilon(1e-5));
+  floor.clear();
+  CHECK(floor.labels()(320, 479) == 0);
+  cadfit::PinholeIntrinsics dist = K;
+  dist.distortion.k1 = 0.1;
+  CHECK_THROWS_AS(cadfit::DepthRenderer(dist), cadfit::Error);
+  CHECK_THROWS_AS(r.draw(square<double>(1.0), cadfit::Similarity3d{}, 0), cadfit::Error);
+}
+
+TEST_CASE("back-projected rendered depth lies on the rendered surface", "[render][backproject]") {
+  const auto K = camera();
+  const double radius = 0.1;
+  const Eigen::Vector3d centre(0.03, -0.02, 0.7);
+  const cadfit::Image<float> depth =
+      cadfit::render_depth(uv_sphere(radius, 96), cadfit::Similarity3d::translation_only(centre), K);
+  const auto cloud = cadfit::backproject(depth, K);
+  REQUIRE(cloud.cloud.size() > 5000);
+  const double sagitta = 2 * radius * (1 - std::cos(std::numbers::pi / 96));
+  for (std::size_t i = 0; i < cloud.cloud.size(); ++i) {
+    const double d = (cloud.cloud.point(i) - centre).norm();
+    REQUIRE(d <= radius + 1e-5);
+    REQUIRE(d >= radius - sagitta - 1e-5);
+  }
+}
