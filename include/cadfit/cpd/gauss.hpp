@@ -1,0 +1,119 @@
+#pragma once
+/// \file
+/// The Gauss-transform role of Coherent Point Drift (Myronenko and Song, "Point Set
+/// Registration: Coherent Point Drift", TPAMI 2010, eqs. 6-7 and Fig. 2): `GaussTerms`, what
+/// one E-step produces, and the `CpdGauss` concept every back end (`ExactGauss`,
+/// `TruncatedGauss`, `AutoGauss`) models.
+///
+/// Definitions (X: N fixed points x_n, Y: M moving points y_m, all 3-D, σ² the common variance,
+/// c the outlier constant c = w/(1−w) · M/N · (2πσ²)^{D/2}):
+///   K_mn  = exp(−‖x_n − y_m‖² / 2σ²)
+///   s_n   = Σ_m K_mn + c                     (never formed as K_mn/s_n in full: no M×N matrix)
+///   P1_m  = Σ_n K_mn / s_n                   (M)
+///   Pt1_n = 1 − c / s_n  = Σ_m K_mn / s_n    (N)
+///   PX_m  = Σ_n (K_mn / s_n) · x_n           (3×M, one column per moving point)
+///   Σ_n log s_n                              (the data part of the negative log-likelihood)
+
+#include <algorithm>
+#include <cmath>
+#include <concepts>
+#include <cstddef>
+#include <limits>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "cadfit/search/kdtree.hpp"
+
+namespace cadfit {
+
+/// The outputs of one CPD E-step (see the file comment for the formulas), plus the buffers a
+/// back end reuses between iterations. A solve allocates one `GaussTerms` and passes it to every
+/// `compute` call, so iterations do not allocate (except a back end's per-iteration index).
+struct GaussTerms {
+  Eigen::VectorXd P1;      ///< M: Σ_n posterior(m | x_n)
+  Eigen::VectorXd Pt1;     ///< N: Σ_m posterior(m | x_n) = 1 − c/s_n
+  Eigen::Matrix3Xd PX;     ///< 3×M: Σ_n posterior(m | x_n) · x_n
+  double sum_log_s = 0.0;  ///< Σ_n log s_n (finite whenever every s_n > 0)
+  double Np = 0.0;         ///< Σ_m P1_m = Σ_n Pt1_n (filled by the back end)
+
+  /// Back-end scratch (per-chunk partial sums and per-chunk buffers); not part of the result.
+  std::vector<Eigen::VectorXd> chunk_p1;                    ///< per chunk: partial P1 (M)
+  std::vector<Eigen::MatrixX3d> chunk_px;                   ///< per chunk: partial PXᵀ (M×3)
+  std::vector<Eigen::ArrayXd> chunk_buffer;                 ///< per chunk: kernel values
+  std::vector<std::vector<Neighbor<double>>> chunk_neighbors;  ///< per chunk: radius results
+  Eigen::MatrixX3d y_soa;                                   ///< Y with contiguous coordinates
+  std::size_t pairs_evaluated = 0;  ///< kernel evaluations of the last call (diagnostics)
+};
+
+/// A CPD Gauss-transform back end: fills `terms` from the fixed set X (3×N), the current moving
+/// set Y (3×M), the variance σ² > 0 and the outlier constant c ≥ 0, never holding an M×N
+/// matrix. Requirements: a const `compute(X, Y, sigma2, c, terms)`; the results do not depend
+/// on the thread count (bit-identical); `compute` is safe to call concurrently with distinct
+/// `terms`. Models: `ExactGauss`, `TruncatedGauss`, `AutoGauss`.
+template <class G>
+concept CpdGauss = requires(const G& g, const Eigen::Matrix3Xd& X, const Eigen::Matrix3Xd& Y, double sigma2,
+                            double c, GaussTerms& terms) {
+  { g.compute(X, Y, sigma2, c, terms) } -> std::same_as<void>;
+};
+
+namespace detail {
+
+/// log(exp(a) + exp(b)) without overflow; handles −∞ arguments.
+inline double log_add_exp(double a, double b) {
+  if (a < b) std::swap(a, b);
+  if (b == -std::numeric_limits<double>::infinity()) return a;
+  return a + std::log1p(std::exp(b - a));
+}
+
+/// Number of fixed-order chunks the N fixed points are split into. It depends on N only, never
+/// on the thread count, so partial sums are added in the same order whatever the threads.
+inline Eigen::Index gauss_chunk_count(Eigen::Index n) {
+  return std::clamp<Eigen::Index>(n / 256, 1, 16);
+}
+
+/// Sizes the per-chunk buffers of `terms` for M moving points, N fixed points and `chunks`
+/// chunks (allocates only when a size grows or changes).
+inline void prepare_gauss_terms(GaussTerms& terms, Eigen::Index m, Eigen::Index n, Eigen::Index chunks,
+                                Eigen::Index buffer_size) {
+  terms.P1.resize(m);
+  terms.Pt1.resize(n);
+  terms.PX.resize(3, m);
+  const auto k = static_cast<std::size_t>(chunks);
+  if (terms.chunk_p1.size() != k) {
+    terms.chunk_p1.resize(k);
+    terms.chunk_px.resize(k);
+    terms.chunk_buffer.resize(k);
+    terms.chunk_neighbors.resize(k);
+  }
+  for (std::size_t i = 0; i < k; ++i) {
+    terms.chunk_p1[i].setZero(m);
+    terms.chunk_px[i].setZero(m, 3);
+    if (terms.chunk_buffer[i].size() < buffer_size) terms.chunk_buffer[i].resize(buffer_size);
+  }
+}
+
+/// Sums the per-chunk partials of `terms` into P1 and PX in chunk order, and fills Np.
+inline void reduce_gauss_chunks(GaussTerms& terms, Eigen::Index chunks) {
+  for (Eigen::Index i = 1; i < chunks; ++i) {
+    terms.chunk_p1[0] += terms.chunk_p1[static_cast<std::size_t>(i)];
+    terms.chunk_px[0] += terms.chunk_px[static_cast<std::size_t>(i)];
+  }
+  terms.P1 = terms.chunk_p1[0];
+  terms.PX = terms.chunk_px[0].transpose();
+  terms.Np = terms.Pt1.sum();
+}
+
+/// Per-fixed-point posterior normalisation, stable for tiny σ²: given the kernel exponents'
+/// maximum a = −d²_min/2σ² and the shifted kernel sum S' = Σ_m exp(−d²_m/2σ² − a) ≥ 1,
+/// returns log s_n = log(exp(a)·S' + c) and writes the factor f = exp(a − log s_n) by which the
+/// shifted kernels are multiplied to give the posteriors, and Pt1_n = S'·f.
+inline double gauss_normalise(double a, double shifted_sum, double log_c, double& factor, double& pt1) {
+  const double log_s = log_add_exp(a + std::log(shifted_sum), log_c);
+  factor = std::exp(a - log_s);
+  pt1 = shifted_sum * factor;
+  return log_s;
+}
+
+}  // namespace detail
+}  // namespace cadfit
