@@ -5,6 +5,7 @@
 /// OpenMP. Every parallel loop in cadfit writes per-index results or per-block partial sums
 /// that are reduced in a fixed order afterwards, so results are identical for any thread count.
 
+#include <concepts>
 #include <cstddef>
 
 #if defined(_OPENMP)
@@ -43,5 +44,45 @@ inline void set_threads(int n) noexcept {
   (void)n;
 #endif
 }
+
+}  // namespace cadfit
+
+namespace cadfit {
+
+/// Parallel policy: run on the calling thread only.
+struct Serial {
+  [[nodiscard]] static constexpr int threads() noexcept { return 1; }
+};
+
+/// Parallel policy: OpenMP threads (`threads == 0`: the machine's count, never more). Without
+/// -fopenmp it runs serially. Results are identical to `Serial` (fixed-order reductions).
+struct OpenMP {
+  int thread_count = 0;  ///< 0 = omp_get_max_threads()
+  [[nodiscard]] int threads() const noexcept { return thread_count > 0 ? thread_count : max_threads(); }
+};
+
+/// What a parallel policy must offer: `threads()`, the number of threads to use (≥ 1).
+template <class P>
+concept ParallelPolicy = requires(const P& p) {
+  { p.threads() } -> std::convertible_to<int>;
+};
+
+namespace detail {
+/// Calls `f(i)` for i in [0, n) on `threads` threads (static schedule). `f` must only write
+/// state owned by index i.
+template <class F>
+void parallel_for(int threads, std::ptrdiff_t n, F&& f) {
+#if defined(_OPENMP)
+  if (threads > 1 && n > 1) {
+    CADFIT_OMP(parallel for num_threads(threads) schedule(static))
+    for (std::ptrdiff_t i = 0; i < n; ++i) f(i);
+    return;
+  }
+#else
+  (void)threads;
+#endif
+  for (std::ptrdiff_t i = 0; i < n; ++i) f(i);
+}
+}  // namespace detail
 
 }  // namespace cadfit

@@ -65,7 +65,9 @@ struct KdDataset {
 template <class S>
 class NearestResultSet {
  public:
-  void init() { best_ = Neighbor<S>{}; }
+  NearestResultSet() = default;
+  explicit NearestResultSet(Neighbor<S> start) : start_(start), best_(start) {}
+  void init() { best_ = start_; }
   void clear() { init(); }
   [[nodiscard]] std::size_t size() const { return best_.squared_distance < std::numeric_limits<S>::infinity() ? 1 : 0; }
   [[nodiscard]] bool empty() const { return size() == 0; }
@@ -78,6 +80,7 @@ class NearestResultSet {
   [[nodiscard]] const Neighbor<S>& best() const { return best_; }
 
  private:
+  Neighbor<S> start_;
   Neighbor<S> best_;
 };
 
@@ -194,6 +197,17 @@ class KdTree {
     detail::NearestResultSet<S> result;
     result.init();
     index_->findNeighbors(result, query.data(), detail::make_search_params(eps, false));
+    return result.best();
+  }
+
+  /// The nearest point when one is strictly closer than `bound_squared`; otherwise
+  /// `{fallback_index, bound_squared}`. With `bound_squared` the squared distance to a known
+  /// point `fallback_index`, this is an exact nearest query that prunes far more of the tree
+  /// (ICP warm start: the previous iteration's match).
+  [[nodiscard]] Neighbor<S> nearest_within(const Vector3& query, std::uint32_t fallback_index, S bound_squared) const {
+    detail::NearestResultSet<S> result(Neighbor<S>{fallback_index, bound_squared});
+    result.init();
+    index_->findNeighbors(result, query.data(), detail::make_search_params(0.0f, false));
     return result.best();
   }
 

@@ -1,0 +1,275 @@
+#pragma once
+/// \file
+/// The policy roles of `cadfit::Icp` — Estimator, Matcher, Rejector — each a named concept, and
+/// the policies cadfit ships. A policy is a small aggregate: its type is the compile-time choice,
+/// its members (with defaults) the run-time settings. See icp/icp.hpp for the loop they plug into.
+
+#include <algorithm>
+#include <cmath>
+#include <concepts>
+#include <cstddef>
+#include <cstdint>
+#include <limits>
+#include <memory>
+#include <span>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "cadfit/cloud/similarity.hpp"
+#include "cadfit/estimate/normals.hpp"
+#include "cadfit/estimate/point_to_plane.hpp"
+#include "cadfit/estimate/umeyama.hpp"
+#include "cadfit/search/kdtree.hpp"
+
+namespace cadfit {
+
+/// Index value meaning "no correspondence".
+inline constexpr std::uint32_t no_match = std::numeric_limits<std::uint32_t>::max();
+
+/// A prepared ICP target: its kd-tree (shared, immutable; may be reused by many solves and
+/// threads), its normals when the estimator needs them (3×N, else empty), and its centroid.
+struct IcpTarget {
+  std::shared_ptr<const KdTree<double>> tree;
+  Eigen::Matrix3Xd normals;
+  Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
+};
+
+/// What a matcher sees of the current solve.
+struct MatchContext {
+  const IcpTarget& target;
+  const KdTree<double>* source_tree;  ///< the source in its own frame, when the matcher asks for it
+  const Similarity3d& T_target_source;
+  const Similarity3d& T_source_target;
+};
+
+// ---------------------------------------------------------------------------------------------
+// Estimator role
+
+/// Estimator role: turns weighted correspondences into a new transform.
+/// Required: `Sums` (mergeable statistics with `merge(const Sums&)`), `needs_target_normals`,
+/// `estimates_scale`, `make_sums(source_centroid, target_centroid, T)`, `add(sums, p_source,
+/// p_transformed, q, n, w)`, `update(sums, T_current) -> Similarity3d` (may throw `Error`).
+/// Models: `PointToPoint`, `PointToPlane`, `ScaledPointToPoint`.
+template <class E>
+concept IcpEstimator = requires(const E& e, typename E::Sums& sums, const typename E::Sums& csums,
+                                const Eigen::Vector3d& v, const Similarity3d& T) {
+  typename E::Sums;
+  { E::needs_target_normals } -> std::convertible_to<bool>;
+  { E::estimates_scale } -> std::convertible_to<bool>;
+  { e.make_sums(v, v, T) } -> std::same_as<typename E::Sums>;
+  e.add(sums, v, v, v, v, 1.0);
+  sums.merge(csums);
+  { e.update(csums, T) } -> std::same_as<Similarity3d>;
+};
+
+/// Point-to-point (Kabsch): min Σ w‖ΔR·p' + Δt − q‖² over the currently transformed source
+/// points p' = T·p, then T ← ΔT·T, so the initial guess's scale is kept (Besl & McKay, "A method
+/// for registration of 3-D shapes", 1992).
+struct PointToPoint {
+  static constexpr bool needs_target_normals = false;
+  static constexpr bool estimates_scale = false;
+  using Sums = CorrespondenceSums;
+  [[nodiscard]] Sums make_sums(const Eigen::Vector3d& source_centroid, const Eigen::Vector3d& target_centroid,
+                               const Similarity3d& T) const {
+    return Sums(T * source_centroid, target_centroid);
+  }
+  void add(Sums& s, const Eigen::Vector3d&, const Eigen::Vector3d& pt, const Eigen::Vector3d& q,
+           const Eigen::Vector3d&, double w) const {
+    s.add(pt, q, w);
+  }
+  [[nodiscard]] Similarity3d update(const Sums& s, const Similarity3d& T) const { return kabsch(s) * T; }
+};
+
+/// Scale-ICP step: min Σ w‖s R p + t − q‖² with s ∈ [bounds.lo, bounds.hi] (Umeyama with the exact
+/// scale clamp; Du et al., "Scaling iterative closest point algorithm for registration of m-D
+/// point sets", 2010). The bounds keep the scale from collapsing onto a part of the target.
+struct ScaledPointToPoint {
+  static constexpr bool needs_target_normals = false;
+  static constexpr bool estimates_scale = true;
+  ScaleBounds bounds{0.1, 10.0};
+  using Sums = CorrespondenceSums;
+  [[nodiscard]] Sums make_sums(const Eigen::Vector3d& source_centroid, const Eigen::Vector3d& target_centroid,
+                               const Similarity3d&) const {
+    return Sums(source_centroid, target_centroid);
+  }
+  void add(Sums& s, const Eigen::Vector3d& p, const Eigen::Vector3d&, const Eigen::Vector3d& q,
+           const Eigen::Vector3d&, double w) const {
+    s.add(p, q, w);
+  }
+  [[nodiscard]] Similarity3d update(const Sums& s, const Similarity3d&) const { return umeyama(s, bounds); }
+};
+
+/// Point-to-plane: min Σ w((R p + t − q)·n)², linearised per iteration (Chen & Medioni 1992).
+/// Needs target normals; when the target has none, `prepare` estimates them with `normals`.
+/// The scale of the initial guess is kept.
+struct PointToPlane {
+  static constexpr bool needs_target_normals = true;
+  static constexpr bool estimates_scale = false;
+  NormalOptions normals{};
+  using Sums = PointToPlaneSums;
+  [[nodiscard]] Sums make_sums(const Eigen::Vector3d&, const Eigen::Vector3d& target_centroid,
+                               const Similarity3d&) const {
+    return Sums(target_centroid);
+  }
+  void add(Sums& s, const Eigen::Vector3d&, const Eigen::Vector3d& pt, const Eigen::Vector3d& q,
+           const Eigen::Vector3d& n, double w) const {
+    s.add(pt, q, n, w);
+  }
+  [[nodiscard]] Similarity3d update(const Sums& s, const Similarity3d& T) const { return point_to_plane_step(s) * T; }
+};
+
+// ---------------------------------------------------------------------------------------------
+// Matcher role
+
+/// Matcher role: finds the target point matched to one transformed source point.
+/// Required: `needs_source_index` and `match(ctx, i, p_transformed, previous) -> Neighbor<double>`
+/// (index `no_match` for none; squared distance in target units). `previous` is the match of
+/// the previous iteration (or `no_match`). Models: `KdTreeMatcher`, `BruteForceMatcher`,
+/// `ReciprocalMatcher`.
+template <class M>
+concept IcpMatcher = requires(const M& m, const MatchContext& ctx, const Eigen::Vector3d& p) {
+  { M::needs_source_index } -> std::convertible_to<bool>;
+  { m.match(ctx, std::size_t{0}, p, std::uint32_t{0}) } -> std::same_as<Neighbor<double>>;
+};
+
+namespace detail {
+/// Exact nearest neighbour, starting from the bound given by a previous match: a correct upper
+/// bound on the nearest distance prunes most of the tree without changing the answer.
+inline Neighbor<double> nearest_from(const KdTree<double>& tree, const Eigen::Vector3d& p, std::uint32_t previous) {
+  if (previous == no_match) return tree.nearest(p);
+  const double bound = (tree.point(previous) - p).squaredNorm();
+  return tree.nearest_within(p, previous, bound);
+}
+}  // namespace detail
+
+/// Nearest target point through the target's kd-tree, warm-started from the previous match
+/// (exact either way). O(log N) per point.
+struct KdTreeMatcher {
+  static constexpr bool needs_source_index = false;
+  bool warm_start = true;
+  [[nodiscard]] Neighbor<double> match(const MatchContext& ctx, std::size_t, const Eigen::Vector3d& p,
+                                       std::uint32_t previous) const {
+    return detail::nearest_from(*ctx.target.tree, p, warm_start ? previous : no_match);
+  }
+};
+
+/// Nearest target point by exhaustive search (for tests: the truth the kd-tree must match). O(N).
+struct BruteForceMatcher {
+  static constexpr bool needs_source_index = false;
+  [[nodiscard]] Neighbor<double> match(const MatchContext& ctx, std::size_t, const Eigen::Vector3d& p,
+                                       std::uint32_t) const {
+    const auto& pts = ctx.target.tree->points();
+    Neighbor<double> best;
+    for (Eigen::Index j = 0; j < pts.cols(); ++j) {
+      const double d = (pts.col(j) - p).squaredNorm();
+      if (d < best.squared_distance) best = {static_cast<std::uint32_t>(j), d};
+    }
+    return best;
+  }
+};
+
+/// Mutual nearest neighbours: source point i matches target j only when j is i's nearest target
+/// point and i is j's nearest source point (in the current pose). The source index is built once
+/// per solve in the source frame; the back query maps j into it (nearest neighbours are invariant
+/// under a similarity).
+struct ReciprocalMatcher {
+  static constexpr bool needs_source_index = true;
+  [[nodiscard]] Neighbor<double> match(const MatchContext& ctx, std::size_t i, const Eigen::Vector3d& p,
+                                       std::uint32_t) const {
+    const Neighbor<double> forward = ctx.target.tree->nearest(p);
+    const Eigen::Vector3d back = ctx.T_source_target * ctx.target.tree->point(forward.index);
+    const Neighbor<double> reverse = ctx.source_tree->nearest(back);
+    if (reverse.index != i) return {no_match, std::numeric_limits<double>::infinity()};
+    return forward;
+  }
+};
+
+// ---------------------------------------------------------------------------------------------
+// Rejector role
+
+/// Rejector role: weights the correspondences of one iteration (0 rejects).
+/// Required: `uses_max_distance` (whether the solver's `max_correspondence_distance` gate applies
+/// first), `prepare(squared_distances_of_gated_matches, scratch)` called once per iteration, and
+/// `weight(squared_distance) -> double` in [0, 1]. Models: `NoRejection`, `MaxDistance`,
+/// `Trimmed`, `Robust<Kernel>`.
+template <class R>
+concept IcpRejector = requires(R& r, const R& cr, std::span<const double> d2, std::vector<double>& scratch) {
+  { R::uses_max_distance } -> std::convertible_to<bool>;
+  r.prepare(d2, scratch);
+  { cr.weight(1.0) } -> std::convertible_to<double>;
+};
+
+/// Keeps every correspondence (ignores the distance gate too).
+struct NoRejection {
+  static constexpr bool uses_max_distance = false;
+  void prepare(std::span<const double>, std::vector<double>&) {}
+  [[nodiscard]] double weight(double) const { return 1.0; }
+};
+
+/// Keeps the correspondences within the solver's `max_correspondence_distance`.
+struct MaxDistance {
+  static constexpr bool uses_max_distance = true;
+  void prepare(std::span<const double>, std::vector<double>&) {}
+  [[nodiscard]] double weight(double) const { return 1.0; }
+};
+
+/// Trimmed ICP (Chetverikov et al., "The Trimmed Iterative Closest Point algorithm", 2002):
+/// keeps the `overlap` fraction of gated correspondences with the smallest distances.
+struct Trimmed {
+  static constexpr bool uses_max_distance = true;
+  double overlap = 0.8;  ///< fraction kept, in (0, 1]
+  void prepare(std::span<const double> d2, std::vector<double>& scratch) {
+    threshold_ = std::numeric_limits<double>::infinity();
+    if (d2.empty() || overlap >= 1.0) return;
+    scratch.assign(d2.begin(), d2.end());
+    const auto keep = static_cast<std::size_t>(std::ceil(std::clamp(overlap, 0.0, 1.0) * static_cast<double>(d2.size())));
+    const std::size_t k = std::max<std::size_t>(keep, 1) - 1;
+    std::nth_element(scratch.begin(), scratch.begin() + static_cast<std::ptrdiff_t>(k), scratch.end());
+    threshold_ = scratch[k];
+  }
+  [[nodiscard]] double weight(double d2) const { return d2 <= threshold_ ? 1.0 : 0.0; }
+  double threshold_ = std::numeric_limits<double>::infinity();  ///< set by prepare
+};
+
+/// Robust kernel: Huber, w(r) = 1 for r ≤ k, k/r beyond (`scale` = k).
+struct Huber {
+  double scale = 0.01;
+  [[nodiscard]] double weight(double r) const { return r <= scale ? 1.0 : scale / r; }
+};
+/// Robust kernel: Tukey's biweight, w(r) = (1 − (r/c)²)² for r < c, 0 beyond (`scale` = c).
+struct Tukey {
+  double scale = 0.03;
+  [[nodiscard]] double weight(double r) const {
+    if (r >= scale) return 0.0;
+    const double u = 1.0 - (r / scale) * (r / scale);
+    return u * u;
+  }
+};
+/// Robust kernel: Geman–McClure, ρ(r) = r²/(σ² + r²), IRLS weight w(r) = σ⁴/(σ² + r²)² (`scale` = σ).
+struct GemanMcClure {
+  double scale = 0.01;
+  [[nodiscard]] double weight(double r) const {
+    const double s2 = scale * scale;
+    const double d = s2 + r * r;
+    return s2 * s2 / (d * d);
+  }
+};
+
+/// A robust kernel as the role a kernel must fill: `weight(residual) -> double`.
+template <class K>
+concept RobustKernel = requires(const K& k) {
+  { k.weight(1.0) } -> std::convertible_to<double>;
+};
+
+/// Wraps a robust kernel into a rejector: iteratively reweighted least squares with weights
+/// `kernel.weight(distance)`, after the distance gate.
+template <RobustKernel K>
+struct Robust {
+  static constexpr bool uses_max_distance = true;
+  K kernel{};
+  void prepare(std::span<const double>, std::vector<double>&) {}
+  [[nodiscard]] double weight(double d2) const { return kernel.weight(std::sqrt(d2)); }
+};
+
+}  // namespace cadfit
