@@ -103,7 +103,14 @@ inline FileFormat detect_format(const std::filesystem::path& path, std::string_v
   if (by_ext != FileFormat::unknown) return by_ext;
   using detail::io::is_space;
   std::size_t i = 0;
-  while (i < bytes.size() && is_space(bytes[i])) ++i;
+  while (i < bytes.size()) {  // skip blank and '#' comment lines
+    while (i < bytes.size() && is_space(bytes[i])) ++i;
+    if (i < bytes.size() && bytes[i] == '#') {
+      while (i < bytes.size() && bytes[i] != '\n') ++i;
+      continue;
+    }
+    break;
+  }
   const std::string_view w = bytes.substr(i, 7);
   for (std::string_view k : {"v ", "f ", "o ", "g ", "vn ", "vt ", "mtllib", "usemtl"})
     if (w.substr(0, k.size()) == k) return FileFormat::obj;

@@ -295,6 +295,14 @@ template <std::floating_point S = double>
           const PlyProperty& pr = e.properties[pi];
           if (!pr.is_list) {
             need(type_size(pr.type), "property '" + pr.name + "' of element '" + e.name + "' " + std::to_string(i));
+            if (is_vertex) {
+              for (int s = 0; s < (has_normals ? 6 : 3); ++s)
+                if (slot_prop[s] == static_cast<int>(pi)) {
+                  const auto v = static_cast<S>(load_as_double(p, pr.type, swap));
+                  if (s < 3) pts[3 * i + static_cast<std::uint64_t>(s)] = v;
+                  else nrm[3 * i + static_cast<std::uint64_t>(s - 3)] = v;
+                }
+            }
             p += type_size(pr.type);
             continue;
           }

@@ -116,9 +116,10 @@ template <std::floating_point S = double>
       const std::string_view t = cur.token();
       if (t == "vertex") {
         if (!in_facet) cur.fail("'vertex' outside a facet");
-        const S x = cur.number<S>("a vertex x", false);
-        const S y = cur.number<S>("a vertex y", false);
-        const S z = cur.number<S>("a vertex z", false);
+        // STL is a single-precision format: ascii values are rounded to float like binary ones.
+        const auto x = static_cast<S>(cur.number<float>("a vertex x", false));
+        const auto y = static_cast<S>(cur.number<float>("a vertex y", false));
+        const auto z = static_cast<S>(cur.number<float>("a vertex z", false));
         corners.push_back(weld.add(x, y, z));
       } else if (t == "facet") {
         if (in_facet) cur.fail("'facet' inside a facet (missing 'endfacet')");
