@@ -1,0 +1,79 @@
+#pragma once
+/// \file
+/// Per-point local geometry for plane extraction: PCA normal, surface variation ("curvature",
+/// Pauly et al. 2002) and the k-nearest-neighbour lists, from one k-NN pass. Private to
+/// `cadfit/scene/`: the public `estimate_normals` (estimate/normals.hpp) gives normals only,
+/// while region growing also needs the curvature (to order seeds) and the neighbour lists (to
+/// grow), so computing all three here saves a second k-NN pass over the cloud.
+
+#include <algorithm>
+#include <cstddef>
+#include <cstdint>
+#include <vector>
+
+#include <Eigen/Core>
+#include <Eigen/Eigenvalues>
+
+#include "cadfit/search/kdtree.hpp"
+
+namespace cadfit::detail::scene {
+
+/// Normals (unnormalised sign: largest-magnitude component positive), curvature λ₀/(λ₀+λ₁+λ₂)
+/// and `k` neighbour indices per point (row-major, the point itself included; fewer than `k`
+/// only when the cloud is smaller, padded with the point's own index).
+struct LocalGeometry {
+  std::vector<Eigen::Vector3d> normals;
+  std::vector<double> curvature;
+  std::vector<std::uint32_t> neighbors;  ///< N·k
+  std::size_t k = 0;
+};
+
+/// Computes `LocalGeometry` from the points of `tree`. O(N k log N); points are independent,
+/// so OpenMP threads give identical results.
+template <class S>
+[[nodiscard]] LocalGeometry local_geometry(const KdTree<S>& tree, std::size_t k) {
+  LocalGeometry g;
+  const std::size_t n = tree.size();
+  g.k = std::max<std::size_t>(1, k);
+  g.normals.assign(n, Eigen::Vector3d::UnitZ());
+  g.curvature.assign(n, 1.0);
+  g.neighbors.assign(n * g.k, 0);
+  const auto count = static_cast<std::ptrdiff_t>(n);
+#if defined(_OPENMP)
+#pragma omp parallel
+#endif
+  {
+    std::vector<Neighbor<S>> nb(g.k);
+#if defined(_OPENMP)
+#pragma omp for schedule(static)
+#endif
+    for (std::ptrdiff_t ii = 0; ii < count; ++ii) {
+      const auto i = static_cast<std::size_t>(ii);
+      const Eigen::Matrix<S, 3, 1> p = tree.point(i);
+      const std::size_t found = tree.knn(p, g.k, nb.data());
+      Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+      for (std::size_t j = 0; j < found; ++j) mean += tree.point(nb[j].index).template cast<double>();
+      mean /= static_cast<double>(found);
+      Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
+      for (std::size_t j = 0; j < found; ++j) {
+        const Eigen::Vector3d d = tree.point(nb[j].index).template cast<double>() - mean;
+        cov.noalias() += d * d.transpose();
+      }
+      for (std::size_t j = 0; j < g.k; ++j)
+        g.neighbors[i * g.k + j] = j < found ? nb[j].index : static_cast<std::uint32_t>(i);
+      const double trace = cov.trace();
+      if (found >= 3 && trace > 0.0) {
+        const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(cov);
+        Eigen::Vector3d normal = eig.eigenvectors().col(0).normalized();
+        Eigen::Index largest = 0;
+        normal.cwiseAbs().maxCoeff(&largest);
+        if (normal(largest) < 0.0) normal = -normal;
+        g.normals[i] = normal;
+        g.curvature[i] = std::max(0.0, eig.eigenvalues()(0)) / trace;
+      }
+    }
+  }
+  return g;
+}
+
+}  // namespace cadfit::detail::scene
