@@ -4,11 +4,12 @@
 /// camera-frame `Cloud<S>`.
 ///
 /// For pixel `(u, v)` with raw depth `d`: `z = d · depth_scale`,
-/// `X = (u − cx)·(1/fx)·z`, `Y = (v − cy)·(1/fy)·z`, `Z = z` (pinhole; with lens distortion the
+/// `X = ((u − cx)·z)·(1/fx)`, `Y = ((v − cy)·z)·(1/fy)`, `Z = z` (pinhole; with lens distortion the
 /// normalised coordinates are undistorted first). Depth is the distance along the optical axis
 /// (what Kinect, RealSense and PrimeSense sensors store), not along the ray. Zero depth (sensor
 /// shadow), non-finite depth and depth outside `[near, far]` are skipped. The arithmetic is
-/// done in `S` in the order above, which reproduces PCL's `ImageGrabber` bit for bit in float.
+/// done in `S` in the order above (1/f computed first), which reproduces PCL's `ImageGrabber`
+/// bit for bit in float (tests/camera/test_pcl_grabber.cpp, ORACLES.md D4).
 
 #include <algorithm>
 #include <cmath>
@@ -94,7 +95,7 @@ DepthCloud<S> backproject_impl(const Image<T>& depth, const PinholeIntrinsics& K
           if (distorted) {
             p = K.unproject(u, v, static_cast<double>(z)).template cast<S>();
           } else {
-            p = {(static_cast<S>(u) - cx) * inv_fx * z, (static_cast<S>(v) - cy) * inv_fy * z, z};
+            p = {(static_cast<S>(u) - cx) * z * inv_fx, (static_cast<S>(v) - cy) * z * inv_fy, z};
           }
           out.cloud.points.col(static_cast<Eigen::Index>(k)) = p;
           out.pixels[k] = static_cast<std::uint32_t>(v) * static_cast<std::uint32_t>(depth.width) +
