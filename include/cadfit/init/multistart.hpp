@@ -1,0 +1,174 @@
+#pragma once
+/// \file
+/// The multi-start driver: one registration solve per initial rotation of a set (the cube
+/// group's 24 by default), each scored, all returned ranked — Table 1 of the RGB-D CAD paper
+/// ("per start, the score"), best first. Works with any `Registration` solver (ICP, scale-ICP,
+/// CPD).
+///
+/// Start k: both clouds are centred and the source rotated by R_k about its centroid:
+///   T_k(x) = s0 · R_k · (x − c_source) + c_target,
+/// with s0 = 1 for solvers that keep the scale, and for scale-estimating solvers the ratio of
+/// the clouds' RMS spreads about their centroids (clamped to `scale_guess_bounds`). Every result
+/// is scored by the inlier rate of the source: the share of source points within `score_epsilon`
+/// (source units) of the target under the result's transform.
+
+#include <algorithm>
+#include <cmath>
+#include <cstddef>
+#include <limits>
+#include <memory>
+#include <optional>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "cadfit/cloud/cloud.hpp"
+#include "cadfit/cloud/similarity.hpp"
+#include "cadfit/core/parallel.hpp"
+#include "cadfit/core/registration.hpp"
+#include "cadfit/core/result.hpp"
+#include "cadfit/estimate/umeyama.hpp"
+#include "cadfit/init/rotations.hpp"
+#include "cadfit/search/kdtree.hpp"
+
+namespace cadfit {
+
+/// Settings of `multi_start`.
+struct MultiStartOptions {
+  /// Initial rotations (applied to the centred source). Default: the 24 of the cube group.
+  std::vector<Eigen::Matrix3d> rotations = cube_rotations();
+  /// Inlier distance of the score, in source units (metres for a scan). Must be > 0.
+  double score_epsilon = 0.01;
+  /// When set, stop launching starts once one scores at least this (never the default). With
+  /// several threads, starts are launched in batches of the thread count, so which starts ran
+  /// depends on the thread count; the ranking of those that ran does not.
+  std::optional<double> stop_at_score{};
+  /// Bounds of the first scale guess for scale-estimating solvers.
+  ScaleBounds scale_guess_bounds{1e-6, 1e6};
+  /// Threads over starts (0: the machine's count). Each solve itself runs on one thread.
+  int threads = 0;
+};
+
+/// One start of the multi-start driver.
+struct Start {
+  std::size_t rotation_index = 0;  ///< index into `MultiStartOptions::rotations`
+  double score = 0.0;              ///< inlier rate of the source at `score_epsilon`
+  Similarity3d initial;            ///< the initial guess of this start
+  Result result;                   ///< the solve from it (transform: T_target_source)
+};
+
+/// All starts, ranked by score (descending; ties by rotation index).
+struct MultiStartResult {
+  std::vector<Start> starts;
+  [[nodiscard]] const Start& best() const {
+    if (starts.empty()) throw Error(Status::empty_input, "MultiStartResult: no start ran");
+    return starts.front();
+  }
+};
+
+namespace detail {
+template <class Tree>
+double rms_spread(const Tree& pts, const Eigen::Vector3d& c) {
+  return std::sqrt((pts.colwise() - c).colwise().squaredNorm().mean());
+}
+
+/// Share of source points whose nearest target point lies within epsilon, measured in source
+/// units (target-frame distance divided by the transform's scale).
+inline double source_inlier_rate(const Eigen::Matrix3Xd& src, const KdTree<double>& target, const Similarity3d& T,
+                                 double epsilon) {
+  const double eps_target = epsilon * T.scale;
+  const double eps2 = eps_target * eps_target;
+  std::size_t inliers = 0;
+  const Eigen::Matrix3d sR = T.scale * T.rotation;
+  for (Eigen::Index i = 0; i < src.cols(); ++i) {
+    const Eigen::Vector3d p = sR * src.col(i) + T.translation;
+    if (target.nearest(p).squared_distance <= eps2) ++inliers;
+  }
+  return static_cast<double>(inliers) / static_cast<double>(src.cols());
+}
+}  // namespace detail
+
+/// The initial guesses `multi_start` uses (see the file comment), one per rotation.
+template <bool EstimatesScale>
+[[nodiscard]] std::vector<Similarity3d> centred_starts(const Eigen::Matrix3Xd& source, const Eigen::Matrix3Xd& target,
+                                                       const MultiStartOptions& options) {
+  const Eigen::Vector3d cs = source.rowwise().mean(), ct = target.rowwise().mean();
+  double s0 = 1.0;
+  if constexpr (EstimatesScale) {
+    const double ss = detail::rms_spread(source, cs), st = detail::rms_spread(target, ct);
+    if (ss > 0.0 && st > 0.0) s0 = std::clamp(st / ss, options.scale_guess_bounds.lo, options.scale_guess_bounds.hi);
+  }
+  std::vector<Similarity3d> out;
+  out.reserve(options.rotations.size());
+  for (const auto& R : options.rotations) out.push_back({R, ct - s0 * (R * cs), s0});
+  return out;
+}
+
+/// Runs `solver` from every start and ranks the results.
+///
+/// `target` is the solver's prepared target; `target_points` indexes the same target cloud for
+/// scoring (for ICP pass the prepared target's own tree). Throws `Error` for an empty or
+/// non-finite source, no rotations, or score_epsilon ≤ 0; a start whose solve throws gets score
+/// 0 and that error's status. Complexity: one solve per rotation. Thread safety: reads
+/// everything; solves run concurrently (Registration solvers are const-callable). Results are
+/// identical for any thread count (unless `stop_at_score` is set).
+template <Registration Solver, PointCloud Source>
+[[nodiscard]] MultiStartResult multi_start(const Solver& solver, const Source& source, const typename Solver::Target& target,
+                                           const KdTree<double>& target_points, const MultiStartOptions& options = {}) {
+  require_valid_cloud(source, "multi_start source");
+  if (options.rotations.empty()) throw Error(Status::invalid_argument, "multi_start: no initial rotations");
+  if (!(options.score_epsilon > 0.0)) throw Error(Status::invalid_argument, "multi_start: score_epsilon must be positive");
+  const Eigen::Matrix3Xd src = to_matrix<double>(source);
+  const auto initials = centred_starts<Solver::estimates_scale>(src, target_points.points(), options);
+  const std::size_t count = initials.size();
+  std::vector<Start> starts(count);
+  std::vector<char> ran(count, 0);
+  const int threads = options.threads > 0 ? options.threads : max_threads();
+  const std::size_t batch = options.stop_at_score ? static_cast<std::size_t>(std::max(threads, 1)) : count;
+  for (std::size_t first = 0; first < count; first += batch) {
+    const std::size_t last = std::min(count, first + batch);
+    detail::parallel_for(threads, static_cast<std::ptrdiff_t>(last - first), [&](std::ptrdiff_t k) {
+      const std::size_t i = first + static_cast<std::size_t>(k);
+      Start& s = starts[i];
+      s.rotation_index = i;
+      s.initial = initials[i];
+      try {
+        s.result = solver.solve(src, target, initials[i]);
+        s.score = detail::source_inlier_rate(src, target_points, s.result.transform, options.score_epsilon);
+      } catch (const Error& e) {
+        s.result = Result{};
+        s.result.transform = initials[i];
+        s.result.status = e.status();
+        s.score = 0.0;
+      }
+      ran[i] = 1;
+    });
+    if (options.stop_at_score) {
+      bool reached = false;
+      for (std::size_t i = first; i < last; ++i) reached = reached || starts[i].score >= *options.stop_at_score;
+      if (reached) break;
+    }
+  }
+  MultiStartResult out;
+  for (std::size_t i = 0; i < count; ++i)
+    if (ran[i]) out.starts.push_back(std::move(starts[i]));
+  std::stable_sort(out.starts.begin(), out.starts.end(), [](const Start& a, const Start& b) {
+    return a.score > b.score || (a.score == b.score && a.rotation_index < b.rotation_index);
+  });
+  return out;
+}
+
+/// Prepares `target` for `solver`, indexes it for scoring, and runs `multi_start`.
+template <Registration Solver, PointCloud Source, PointCloud TargetCloud>
+[[nodiscard]] MultiStartResult multi_start_align(const Solver& solver, const Source& source, const TargetCloud& target,
+                                                 const MultiStartOptions& options = {}) {
+  const auto prepared = solver.prepare(target);
+  if constexpr (requires { prepared.tree->nearest(Eigen::Vector3d::Zero()); }) {
+    return multi_start(solver, source, prepared, *prepared.tree, options);
+  } else {
+    const KdTree<double> tree(target);
+    return multi_start(solver, source, prepared, tree, options);
+  }
+}
+
+}  // namespace cadfit

@@ -1,0 +1,80 @@
+#include <cadfit/icp/icp.hpp>
+#include <cadfit/init/multistart.hpp>
+
+#include "support/catch.hpp"
+#include "support/random.hpp"
+
+namespace {
+using cadfit::Similarity3d;
+Eigen::Matrix3Xd apply(const Similarity3d& T, const Eigen::Matrix3Xd& x) {
+  return ((T.scale * T.rotation) * x).colwise() + T.translation;
+}
+bool recovered(const Similarity3d& est, const Similarity3d& truth) {
+  // Success = the right basin: within 10 degrees (the sparse, independently sampled scan leaves
+  // a shallow valley around the optimum) and 2% in scale.
+  return cadfit::rotation_distance(est.rotation, truth.rotation) < 10.0 * 3.14159265358979 / 180.0 &&
+         std::abs(est.scale / truth.scale - 1.0) < 0.02;
+}
+}  // namespace
+
+TEST_CASE("random SO(3) orientations: single-start scale-ICP fails often, the 24-pose driver succeeds", "[init]") {
+  std::mt19937_64 rng(20240);
+  const int cases = 50;
+  int single_ok = 0, multi_ok = 0;
+  cadfit::ScaleIcp sicp;
+  sicp.estimator.bounds = {0.05, 20.0};
+  sicp.options.max_iterations = 80;
+  for (int c = 0; c < cases; ++c) {
+    const Eigen::Matrix3Xd model = cadfit_test::asymmetric_surface(rng, 1500);  // the "CAD model"
+    const Similarity3d truth{cadfit_test::uniform_rotation(rng), cadfit_test::random_cloud(rng, 1).col(0),
+                             cadfit_test::uniform(rng, 0.3, 3.0)};
+    // The scan: an independent sampling of the model surface, posed by truth⁻¹ (scan → model = truth).
+    const Eigen::Matrix3Xd scan = apply(truth.inverse(), cadfit_test::asymmetric_surface(rng, 400));
+    const auto prepared = sicp.prepare(model);
+    cadfit::MultiStartOptions single;
+    single.rotations = {Eigen::Matrix3d::Identity()};
+    single.score_epsilon = 0.06 / truth.scale;  // about the model's point spacing
+    cadfit::MultiStartOptions cube;
+    cube.score_epsilon = single.score_epsilon;
+    const auto one = cadfit::multi_start(sicp, scan, prepared, *prepared.tree, single);
+    const auto all = cadfit::multi_start(sicp, scan, prepared, *prepared.tree, cube);
+    REQUIRE(all.starts.size() == 24);
+    for (std::size_t k = 1; k < all.starts.size(); ++k) CHECK(all.starts[k - 1].score >= all.starts[k].score);
+    single_ok += recovered(one.best().result.transform, truth);
+    multi_ok += recovered(all.best().result.transform, truth);
+  }
+  INFO("single-start " << single_ok << "/" << cases << ", 24 starts " << multi_ok << "/" << cases);
+  CHECK(single_ok <= cases / 2);
+  CHECK(multi_ok >= cases * 9 / 10);
+}
+
+TEST_CASE("multi-start is identical for any thread count; early exit is opt-in", "[init]") {
+  std::mt19937_64 rng(4);
+  const Eigen::Matrix3Xd model = cadfit_test::asymmetric_surface(rng, 600);
+  const Similarity3d truth{cadfit_test::uniform_rotation(rng), Eigen::Vector3d(0.5, 0, 0), 1.0};
+  const Eigen::Matrix3Xd scan = apply(truth.inverse(), cadfit_test::asymmetric_surface(rng, 300));
+  cadfit::PointToPointIcp icp;
+  cadfit::MultiStartOptions o1, o2;
+  o1.threads = 1;
+  o2.threads = 2;
+  o1.score_epsilon = o2.score_epsilon = 0.1;
+  const auto a = cadfit::multi_start_align(icp, scan, model, o1);
+  const auto b = cadfit::multi_start_align(icp, scan, model, o2);
+  REQUIRE(a.starts.size() == b.starts.size());
+  for (std::size_t k = 0; k < a.starts.size(); ++k) {
+    CHECK(a.starts[k].rotation_index == b.starts[k].rotation_index);
+    CHECK(a.starts[k].score == b.starts[k].score);
+    CHECK(a.starts[k].result.transform.matrix() == b.starts[k].result.transform.matrix());
+  }
+  cadfit::MultiStartOptions early = o1;
+  early.stop_at_score = 0.5;
+  const auto e = cadfit::multi_start_align(icp, scan, model, early);
+  CHECK(e.starts.size() <= a.starts.size());
+  CHECK(e.best().score >= 0.5);
+  cadfit::MultiStartOptions bad = o1;
+  bad.rotations.clear();
+  CHECK_THROWS_AS(cadfit::multi_start_align(icp, scan, model, bad), cadfit::Error);
+  bad = o1;
+  bad.score_epsilon = 0.0;
+  CHECK_THROWS_AS(cadfit::multi_start_align(icp, scan, model, bad), cadfit::Error);
+}
