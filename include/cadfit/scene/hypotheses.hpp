@@ -1,0 +1,261 @@
+#pragma once
+/// \file
+/// Furniture hypotheses from planar patches: the rules of `scene/rules.hpp` applied to a
+/// `PlaneSegmentation`, each hypothesis with its candidate initial poses and a crop box for the
+/// later model fit (Günther et al., "Matching CAD Object Models in Semantic Mapping", §III).
+///
+/// Model frames: a hypothesis's poses are T_scene_model for a model in the canonical frame of
+/// `cadfit/sim/office.hpp`: z up, x along the long side of the defining plane, origin at the
+/// centre of the defining plane (table top, seat) or, for `origin ground` classes (shelves), on
+/// the floor below it; chairs face −y (the backrest at +y). PCA gives the long axis only up to
+/// sign, so PCA-yaw hypotheses carry both candidates (θ and θ + π) for the fit to try.
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <cstddef>
+#include <cstdint>
+#include <limits>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "cadfit/cloud/similarity.hpp"
+#include "cadfit/cloud/traits.hpp"
+#include "cadfit/scene/planes.hpp"
+#include "cadfit/scene/rules.hpp"
+
+namespace cadfit {
+
+/// An oriented box: points x with |axesᵀ(x − centre)| ≤ half_extents componentwise.
+struct OrientedBox {
+  Eigen::Vector3d centre = Eigen::Vector3d::Zero();
+  Eigen::Matrix3d axes = Eigen::Matrix3d::Identity();  ///< columns: the box axes (a rotation)
+  Eigen::Vector3d half_extents = Eigen::Vector3d::Zero();
+  /// Whether `p` lies inside or on the box.
+  [[nodiscard]] bool contains(const Eigen::Vector3d& p) const {
+    return ((axes.transpose() * (p - centre)).cwiseAbs().array() <= half_extents.array()).all();
+  }
+};
+
+/// One object hypothesis.
+struct Hypothesis {
+  std::string class_name;
+  std::size_t rule_index = 0;    ///< index of its class in the `RuleSet`
+  std::size_t anchor_plane = 0;  ///< the plane the pose comes from (index into the segmentation)
+  std::size_t seed_plane = 0;    ///< the plane that met the class's conditions
+  /// Planes its relations matched (sorted, unique; may include the anchor when it is not the seed).
+  std::vector<std::size_t> support_planes;
+  /// T_scene_model candidates: two (yaw θ and θ + π) for PCA yaw, one for normal yaw.
+  std::vector<Similarity3d> initial_poses;
+  /// Box around the anchor and support planes, enlarged by the class's crop margin, aligned with
+  /// the first pose; down to 2 cm above the ground for `crop_to_ground` classes.
+  OrientedBox crop_box;
+};
+
+namespace detail::scene {
+
+inline bool orientation_ok(OrientationRequirement r, PlaneOrientation o) {
+  switch (r) {
+    case OrientationRequirement::horizontal: return o == PlaneOrientation::horizontal;
+    case OrientationRequirement::vertical: return o == PlaneOrientation::vertical;
+    case OrientationRequirement::other: return o == PlaneOrientation::other;
+    case OrientationRequirement::any: break;
+  }
+  return true;
+}
+
+/// A horizontal unit direction in the plane of `p`: its major axis without the up component, or
+/// up × normal when the major axis is (nearly) vertical.
+inline Eigen::Vector3d horizontal_axis(const Plane& p, const Eigen::Vector3d& up) {
+  Eigen::Vector3d h = p.rectangle.major_axis - p.rectangle.major_axis.dot(up) * up;
+  if (p.orientation != PlaneOrientation::horizontal || h.norm() < 0.5) h = up.cross(p.normal);
+  if (h.norm() < 1e-9) h = up.cross(Eigen::Vector3d::UnitX()).norm() > 1e-6 ? up.cross(Eigen::Vector3d::UnitX()) : up.cross(Eigen::Vector3d::UnitY());
+  return h.normalized();
+}
+
+/// Horizontal distance from `q` to the footprint of `p`'s rectangle (0 inside): measured in the
+/// horizontal frame (e1 = horizontal_axis, e2 = up × e1) against the bounding box of the
+/// rectangle's projected corners — exact for horizontal planes.
+inline double footprint_gap(const Plane& p, const Eigen::Vector3d& q, const Eigen::Vector3d& up) {
+  const Eigen::Vector3d e1 = horizontal_axis(p, up), e2 = up.cross(e1);
+  double lo1 = std::numeric_limits<double>::infinity(), hi1 = -lo1, lo2 = lo1, hi2 = -lo1;
+  for (const Eigen::Vector3d& c : p.rectangle.corners()) {
+    lo1 = std::min(lo1, c.dot(e1));
+    hi1 = std::max(hi1, c.dot(e1));
+    lo2 = std::min(lo2, c.dot(e2));
+    hi2 = std::max(hi2, c.dot(e2));
+  }
+  const double a = q.dot(e1), b = q.dot(e2);
+  const double da = std::max({lo1 - a, 0.0, a - hi1}), db = std::max({lo2 - b, 0.0, b - hi2});
+  return std::hypot(da, db);
+}
+
+}  // namespace detail::scene
+
+/// Whether plane `p` meets the class's own conditions (orientation, height, top, area, sides);
+/// relations are not checked.
+[[nodiscard]] inline bool meets_conditions(const Plane& p, const ClassRule& rule) {
+  const double lo = std::min(p.rectangle.extents(0), p.rectangle.extents(1));
+  const double hi = std::max(p.rectangle.extents(0), p.rectangle.extents(1));
+  return detail::scene::orientation_ok(rule.orientation, p.orientation) && rule.height.contains(p.height) &&
+         rule.top.contains(p.height_max) && rule.area.contains(p.area) && rule.long_side.contains(hi) &&
+         rule.short_side.contains(lo);
+}
+
+/// The planes other than `self` that satisfy `relation` with respect to plane `self`, in index
+/// order. O(planes).
+[[nodiscard]] inline std::vector<std::size_t> relation_matches(const PlaneSegmentation& seg, std::size_t self,
+                                                               const PlaneRelation& relation) {
+  std::vector<std::size_t> out;
+  const Plane& a = seg.planes.at(self);
+  for (std::size_t j = 0; j < seg.planes.size(); ++j) {
+    if (j == self) continue;
+    const Plane& b = seg.planes[j];
+    if (!detail::scene::orientation_ok(relation.orientation, b.orientation)) continue;
+    if (!relation.top_above.contains(b.height_max - a.height) || !relation.above.contains(b.height - a.height) ||
+        !relation.vertical_distance.contains(std::abs(b.height - a.height)) || !relation.area.contains(b.area))
+      continue;
+    if (!(detail::scene::footprint_gap(a, b.rectangle.centre, seg.up) <= relation.max_gap)) continue;
+    out.push_back(j);
+  }
+  return out;
+}
+
+/// The candidate poses T_scene_model of a model anchored on plane `anchor` (see the file
+/// comment): rotation columns (x, y, z) = (h, up × h, up) with h the anchor's horizontal major
+/// axis, for h and −h; or, when `yaw_plane` is given, y = the horizontal normal of that plane
+/// pointing away from the anchor, x = y × up (one pose). The origin is the anchor's rectangle
+/// centre, or its foot on the ground plane for `PoseOrigin::ground`.
+[[nodiscard]] inline std::vector<Similarity3d> initial_poses(const PlaneSegmentation& seg, std::size_t anchor,
+                                                             PoseOrigin origin,
+                                                             std::optional<std::size_t> yaw_plane = std::nullopt) {
+  const Plane& a = seg.planes.at(anchor);
+  const Eigen::Vector3d up = seg.up;
+  Eigen::Vector3d t = a.rectangle.centre;
+  if (origin == PoseOrigin::ground) {
+    const Eigen::Vector3d n = seg.ground ? seg.planes[*seg.ground].normal : up;
+    t -= a.height * n;
+  }
+  auto frame = [&](const Eigen::Vector3d& x) {
+    Eigen::Matrix3d R;
+    R.col(0) = x;
+    R.col(1) = up.cross(x);
+    R.col(2) = up;
+    return Similarity3d::rigid(R, t);
+  };
+  if (yaw_plane) {
+    const Plane& b = seg.planes.at(*yaw_plane);
+    Eigen::Vector3d y = b.normal - b.normal.dot(up) * up;
+    if (y.norm() > 1e-6) {
+      y.normalize();
+      Eigen::Vector3d away = b.rectangle.centre - a.rectangle.centre;
+      away -= away.dot(up) * up;
+      if (y.dot(away) < 0.0) y = -y;
+      return {frame(y.cross(up))};
+    }
+  }
+  const Eigen::Vector3d h = detail::scene::horizontal_axis(a, up);
+  return {frame(h), frame(-h)};
+}
+
+/// Applies `rules` to the planes of `seg` and returns the hypotheses, class by class in rule
+/// order, planes in segmentation order within a class.
+///
+/// A plane seeds a hypothesis of a class when it is not yet claimed, meets the class's
+/// conditions and every relation matches at least its count of planes (claimed or not). The
+/// anchor is then chosen among the seed and the matched planes (`AnchorChoice`); the seed, the
+/// anchor and every matched plane become claimed, so each plane anchors at most one object and a
+/// shelf's boards give one shelf, not one per board. The yaw plane of a `yaw normal` class is the
+/// largest plane its relation matched (ties: lower index). O(classes · planes²).
+[[nodiscard]] inline std::vector<Hypothesis> make_hypotheses(const PlaneSegmentation& seg,
+                                                             const RuleSet& rules = default_rules()) {
+  std::vector<Hypothesis> out;
+  std::vector<bool> claimed(seg.planes.size(), false);
+  const Eigen::Vector3d up = seg.up;
+  for (std::size_t r = 0; r < rules.classes.size(); ++r) {
+    const ClassRule& rule = rules.classes[r];
+    for (std::size_t i = 0; i < seg.planes.size(); ++i) {
+      if (claimed[i] || !meets_conditions(seg.planes[i], rule)) continue;
+      std::vector<std::size_t> support;
+      std::optional<std::size_t> yaw_plane;
+      bool ok = true;
+      for (const PlaneRelation& rel : rule.relations) {
+        const std::vector<std::size_t> m = relation_matches(seg, i, rel);
+        if (m.size() < static_cast<std::size_t>(rel.min_count)) {
+          ok = false;
+          break;
+        }
+        support.insert(support.end(), m.begin(), m.end());
+        if (rel.name == rule.yaw_relation && !rule.yaw_relation.empty()) {
+          std::size_t best = m.front();
+          for (const auto j : m)
+            if (seg.planes[j].area > seg.planes[best].area) best = j;
+          yaw_plane = best;
+        }
+      }
+      if (!ok) continue;
+      std::sort(support.begin(), support.end());
+      support.erase(std::unique(support.begin(), support.end()), support.end());
+      std::size_t anchor = i;
+      for (const auto j : support) {
+        const Plane &pj = seg.planes[j], &pa = seg.planes[anchor];
+        const bool better = rule.anchor == AnchorChoice::largest ? pj.area > pa.area
+                            : rule.anchor == AnchorChoice::lowest ? pj.height < pa.height
+                            : rule.anchor == AnchorChoice::highest ? pj.height > pa.height
+                                                                    : false;
+        if (better) anchor = j;
+      }
+      Hypothesis h;
+      h.class_name = rule.name;
+      h.rule_index = r;
+      h.anchor_plane = anchor;
+      h.seed_plane = i;
+      h.support_planes = support;
+      h.initial_poses = initial_poses(seg, anchor, rule.origin, yaw_plane);
+      claimed[i] = claimed[anchor] = true;
+      for (const auto j : support) claimed[j] = true;
+
+      // Crop box in the frame of the first pose.
+      const Similarity3d& T = h.initial_poses.front();
+      Eigen::Vector3d lo = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity()), hi = -lo;
+      auto extend = [&](const Plane& p) {
+        for (const Eigen::Vector3d& c : p.rectangle.corners()) {
+          const Eigen::Vector3d q = T.rotation.transpose() * (c - T.translation);
+          lo = lo.cwiseMin(q);
+          hi = hi.cwiseMax(q);
+        }
+      };
+      extend(seg.planes[i]);
+      extend(seg.planes[anchor]);
+      for (const auto j : support) extend(seg.planes[j]);
+      lo.array() -= rule.crop_margin;
+      hi.array() += rule.crop_margin;
+      if (rule.crop_to_ground) {
+        const Eigen::Vector3d n = seg.ground ? seg.planes[*seg.ground].normal : up;
+        const double d = seg.ground ? seg.planes[*seg.ground].offset : 0.0;
+        lo.z() = -(n.dot(T.translation) - d) + 0.02;  // T's z axis is up
+        hi.z() = std::max(hi.z(), lo.z());
+      }
+      h.crop_box.axes = T.rotation;
+      h.crop_box.centre = T * Eigen::Vector3d(0.5 * (lo + hi));
+      h.crop_box.half_extents = 0.5 * (hi - lo);
+      out.push_back(std::move(h));
+    }
+  }
+  return out;
+}
+
+/// Indices of the points of `cloud` inside `box`, ascending. O(N).
+template <PointCloud C>
+[[nodiscard]] std::vector<std::uint32_t> points_in_box(const C& cloud, const OrientedBox& box) {
+  std::vector<std::uint32_t> out;
+  const std::size_t n = point_count(cloud);
+  for (std::size_t i = 0; i < n; ++i)
+    if (box.contains(point_at(cloud, i).template cast<double>())) out.push_back(static_cast<std::uint32_t>(i));
+  return out;
+}
+
+}  // namespace cadfit

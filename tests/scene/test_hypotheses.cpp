@@ -1,0 +1,168 @@
+// Rules → hypotheses → initial poses (cadfit/scene/hypotheses.hpp) on the simulated office.
+#include <cadfit/scene/hypotheses.hpp>
+
+#include <cmath>
+#include <map>
+#include <numbers>
+#include <string>
+
+#include "office_fixture.hpp"
+#include "support/catch.hpp"
+
+using Eigen::Vector3d;
+using scene_test::angle_diff_deg;
+using scene_test::majority_object;
+using scene_test::yaw_deg;
+
+namespace {
+
+/// The hypotheses of the default office, with the ground-truth object of each anchor plane.
+struct Matched {
+  std::vector<cadfit::Hypothesis> hyps;
+  std::vector<std::uint32_t> object;  // per hypothesis: majority object of its anchor plane
+};
+
+Matched office_hypotheses(const cadfit::RuleSet& rules = cadfit::default_rules()) {
+  const auto& f = scene_test::office();
+  Matched m;
+  m.hyps = cadfit::make_hypotheses(f.seg, rules);
+  for (const auto& h : m.hyps) m.object.push_back(majority_object(f.seg.planes[h.anchor_plane], f.scan.object_ids).first);
+  return m;
+}
+
+}  // namespace
+
+TEST_CASE("office: one hypothesis of the right class per piece of furniture", "[scene][hypotheses]") {
+  const auto& f = scene_test::office();
+  const Matched m = office_hypotheses();
+  std::map<std::uint32_t, std::vector<std::size_t>> per_object;
+  std::map<std::string, int> per_class;
+  for (std::size_t k = 0; k < m.hyps.size(); ++k) {
+    per_object[m.object[k]].push_back(k);
+    ++per_class[m.hyps[k].class_name];
+    // Every hypothesis's class is its anchor object's class: in particular no table from a seat.
+    INFO("hypothesis " << k << " " << m.hyps[k].class_name);
+    CHECK(m.hyps[k].class_name == f.scene.objects[m.object[k]].class_name);
+  }
+  for (std::size_t obj = 0; obj < f.scene.objects.size(); ++obj) {
+    INFO("object " << obj << " " << f.scene.objects[obj].class_name);
+    CHECK(per_object[static_cast<std::uint32_t>(obj)].size() == 1);
+  }
+  CHECK(per_class["floor"] == 1);
+  CHECK(per_class["wall"] == 4);
+  CHECK(per_class["desk"] == 3);
+  CHECK(per_class["conference_table"] == 1);
+  CHECK(per_class["chair"] == 5);
+  CHECK(per_class["shelf"] == 1);
+  CHECK(per_class.count("ceiling") == 0);
+  // The shelf's hypothesis gathered its boards.
+  for (const auto& h : m.hyps)
+    if (h.class_name == "shelf") CHECK(h.support_planes.size() >= 2);
+}
+
+// Pose tolerances: translation within 5 cm horizontally (20 cm for chairs, whose seats are partly
+// hidden by the desks in front of them, which shifts the seen seat's centre) and 2 cm vertically
+// of the truth; PCA yaw within 5° modulo 180° (one of the two candidates within 5°); backrest yaw
+// within 5° (not modulo 180°).
+TEST_CASE("office: initial poses and crop boxes match the ground truth", "[scene][hypotheses]") {
+  const auto& f = scene_test::office();
+  const Matched m = office_hypotheses();
+  for (std::size_t k = 0; k < m.hyps.size(); ++k) {
+    const cadfit::Hypothesis& h = m.hyps[k];
+    if (h.class_name == "floor" || h.class_name == "wall") continue;
+    INFO("hypothesis " << k << " " << h.class_name);
+    const cadfit::sim::SceneObject& truth = f.scene.objects[m.object[k]];
+    const double true_yaw = yaw_deg(truth.pose.rotation);
+    REQUIRE(!h.initial_poses.empty());
+    for (const auto& T : h.initial_poses) {
+      CHECK((T.rotation.col(2) - Vector3d::UnitZ()).norm() < 1e-12);  // model z = up
+      CHECK(std::abs(T.rotation.determinant() - 1.0) < 1e-12);
+      CHECK(T.scale == 1.0);
+      const Vector3d dt = T.translation - truth.pose.translation;
+      CHECK(std::hypot(dt.x(), dt.y()) < (h.class_name == "chair" ? 0.2 : 0.05));
+      CHECK(std::abs(dt.z()) < 0.02);
+    }
+    if (h.class_name == "chair") {
+      REQUIRE(h.initial_poses.size() == 1);  // the backrest resolves the direction
+      CHECK(angle_diff_deg(yaw_deg(h.initial_poses[0].rotation), true_yaw) < 5.0);
+    } else {
+      REQUIRE(h.initial_poses.size() == 2);
+      const double y0 = yaw_deg(h.initial_poses[0].rotation), y1 = yaw_deg(h.initial_poses[1].rotation);
+      CHECK(angle_diff_deg(y0, y1) == Approx(180.0).margin(1e-9));
+      CHECK(std::min(angle_diff_deg(y0, true_yaw), angle_diff_deg(y1, true_yaw)) < 5.0);
+    }
+    // The crop box holds nearly all the object's scan points (legs included).
+    std::size_t total = 0, inside = 0;
+    for (std::size_t i = 0; i < f.scan.cloud.size(); ++i) {
+      if (f.scan.object_ids[i] != m.object[k]) continue;
+      ++total;
+      inside += h.crop_box.contains(f.scan.cloud.point(i)) ? 1 : 0;
+    }
+    CHECK(static_cast<double>(inside) >= 0.95 * static_cast<double>(total));
+    // ... and no floor point (it starts 2 cm above the ground).
+    const auto in_box = cadfit::points_in_box(f.scan.cloud, h.crop_box);
+    for (const auto i : in_box) CHECK(f.scan.cloud.point(i).z() > 0.0);
+  }
+}
+
+TEST_CASE("rules from text give the same hypotheses; a user class replaces a built-in one", "[scene][hypotheses]") {
+  const Matched builtin = office_hypotheses();
+  const Matched from_text = office_hypotheses(cadfit::parse_rules(cadfit::to_text(cadfit::default_rules())));
+  REQUIRE(from_text.hyps.size() == builtin.hyps.size());
+  for (std::size_t k = 0; k < builtin.hyps.size(); ++k) {
+    CHECK(from_text.hyps[k].class_name == builtin.hyps[k].class_name);
+    CHECK(from_text.hyps[k].anchor_plane == builtin.hyps[k].anchor_plane);
+  }
+  // Rename the chair to "office_chair" through text, and drop the shelf: its boards go unclaimed.
+  std::string text = cadfit::to_text(cadfit::default_rules());
+  text.replace(text.find("class chair"), 11, "class office_chair");
+  const auto begin = text.find("class shelf"), end = text.find("end\n", begin) + 4;
+  text.erase(begin, end - begin);
+  const Matched edited = office_hypotheses(cadfit::parse_rules(text));
+  std::map<std::string, int> per_class;
+  for (const auto& h : edited.hyps) ++per_class[h.class_name];
+  CHECK(per_class["office_chair"] == 5);
+  CHECK(per_class.count("chair") == 0);
+  CHECK(per_class.count("shelf") == 0);
+  CHECK(per_class["desk"] == 3);
+}
+
+// The paper's Table I experiment: a table top rotated to 12, 25, 55, 90, 125 and 160 degrees,
+// its yaw estimated by PCA of the scanned top. Günther et al. report PCA errors of 3–9°; the
+// density-independent PCA over occupied cells keeps the error modulo 180° under 3° here.
+TEST_CASE("PCA yaw of a scanned table top at the paper's Table I angles", "[scene][hypotheses][table1]") {
+  for (const double yaw : {12.0, 25.0, 55.0, 90.0, 125.0, 160.0}) {
+    INFO("yaw " << yaw);
+    cadfit::sim::Room room;
+    room.length = 5.0;
+    room.width = 5.0;
+    const auto pose = cadfit::sim::pose_xyz_yaw(2.5, 2.5, 0.72, yaw * std::numbers::pi / 180.0);
+    const cadfit::sim::OfficeScene scene =
+        cadfit::sim::make_scene(room, {{"desk", pose, cadfit::sim::make_table(cadfit::sim::desk_size())}});
+    cadfit::sim::ScannerOptions opt;
+    opt.stations = {{0.9, 1.2, 1.2}};  // one station, off-axis: a partial, density-varying view
+    opt.azimuth_step_deg = 0.25;
+    opt.elevation_step_deg = 0.25;
+    opt.min_elevation_deg = -60;
+    opt.max_elevation_deg = 0;
+    const cadfit::sim::Scan scan = cadfit::sim::scan_scene(scene, opt);
+    // Keep the desk and the floor around it (walls add nothing here but time).
+    std::vector<Eigen::Index> keep;
+    for (std::size_t i = 0; i < scan.cloud.size(); ++i) {
+      const Vector3d p = scan.cloud.point(i);
+      if (scan.object_ids[i] == 5 || (scan.object_ids[i] == 0 && std::hypot(p.x() - 2.5, p.y() - 2.5) < 1.5))
+        keep.push_back(static_cast<Eigen::Index>(i));
+    }
+    Eigen::Matrix3Xd pts(3, static_cast<Eigen::Index>(keep.size()));
+    for (std::size_t i = 0; i < keep.size(); ++i) pts.col(static_cast<Eigen::Index>(i)) = scan.cloud.points.col(keep[i]);
+    const cadfit::PlaneSegmentation seg = cadfit::extract_planes(pts);
+    const auto hyps = cadfit::make_hypotheses(seg);
+    const cadfit::Hypothesis* desk = nullptr;
+    for (const auto& h : hyps)
+      if (h.class_name == "desk") desk = &h;
+    REQUIRE(desk != nullptr);
+    REQUIRE(desk->initial_poses.size() == 2);
+    const double error = angle_diff_deg(yaw_deg(desk->initial_poses[0].rotation), yaw, 180.0);
+    CHECK(error < 3.0);
+  }
+}
