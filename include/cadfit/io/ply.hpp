@@ -280,9 +280,12 @@ template <std::floating_point S = double>
             } else {
               for (int s = 0; s < 3; ++s) pts[3 * i + static_cast<std::uint64_t>(s)] = static_cast<S>(load_as_double(p + off[s], typ[s], swap));
             }
-            if (has_normals)
+            if (has_normals) {
               for (int s = 3; s < 6; ++s)
-                nrm[3 * i + static_cast<std::uint64_t>(s - 3)] = static_cast<S>(load_as_double(p + off[s], typ[s], swap));
+                nrm[3 * i + static_cast<std::uint64_t>(s - 3)] =
+                    typ[s] == ScalarType::f32 ? static_cast<S>(load<float>(p + off[s], swap))
+                                              : static_cast<S>(load_as_double(p + off[s], typ[s], swap));
+            }
           }
         } else {
           p += static_cast<std::size_t>(e.count) * stride;
