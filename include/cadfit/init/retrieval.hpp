@@ -1,0 +1,157 @@
+#pragma once
+/// \file
+/// Model retrieval (Table 2 of the RGB-D CAD paper): a scan is aligned to every model of a
+/// library with the multi-start driver and the models are ranked by their best score.
+///
+/// A `ModelLibrary` holds each CAD model once: its mesh, its surface samples and a kd-tree of
+/// them, built at load time and shared (immutable) by every later solve on any thread.
+
+#include <algorithm>
+#include <cctype>
+#include <cmath>
+#include <cstddef>
+#include <filesystem>
+#include <memory>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "cadfit/cloud/cloud.hpp"
+#include "cadfit/core/registration.hpp"
+#include "cadfit/core/status.hpp"
+#include "cadfit/init/multistart.hpp"
+#include "cadfit/io/io.hpp"
+#include "cadfit/mesh/sample.hpp"
+#include "cadfit/mesh/triangle_mesh.hpp"
+#include "cadfit/search/kdtree.hpp"
+
+namespace cadfit {
+
+/// How a library samples its meshes: a fixed grid spacing (model units) when `spacing` > 0,
+/// else the spacing that gives about `target_points` grid samples (d = sqrt(area / target_points)).
+struct SamplingSpec {
+  double spacing = 0.0;
+  std::size_t target_points = 3000;
+};
+
+/// One model of a library.
+struct LibraryModel {
+  std::string name;                              ///< e.g. the file path relative to the library root
+  TriangleMeshD mesh;                            ///< in the model's own frame and units
+  CloudD samples;                                ///< grid samples of the surface, with face normals
+  std::shared_ptr<const KdTree<double>> tree;    ///< kd-tree of `samples`
+  double spacing = 0.0;                          ///< the grid spacing used (model units)
+};
+
+/// A set of CAD models, each sampled and indexed once. Not thread-safe to modify; once built,
+/// concurrent reads (and solves against its trees) are safe.
+class ModelLibrary {
+ public:
+  /// Adds a model. Throws `Error` for a mesh with no faces, bad indices or non-finite vertices.
+  void add(std::string name, TriangleMeshD mesh, const SamplingSpec& spec = {}) {
+    mesh.validate(name);
+    if (mesh.empty()) throw Error(Status::empty_input, "model " + name + " has no triangles");
+    const double area = mesh.surface_area();
+    if (!(area > 0.0)) throw Error(Status::degenerate_input, "model " + name + " has zero surface area");
+    if (!(spec.spacing >= 0.0) || (spec.spacing == 0.0 && spec.target_points == 0))
+      throw Error(Status::invalid_argument, "ModelLibrary: sampling needs a positive spacing or target_points");
+    LibraryModel m;
+    m.name = std::move(name);
+    m.spacing = spec.spacing > 0.0 ? spec.spacing : std::sqrt(area / static_cast<double>(spec.target_points));
+    m.samples = sample_mesh_grid(mesh, m.spacing);
+    if (m.samples.size() < 3) {  // a very coarse spacing on a tiny model: fall back to random samples
+      m.samples = sample_mesh_random(mesh, std::max<std::size_t>(spec.target_points, 100), 1);
+    }
+    m.tree = std::make_shared<const KdTree<double>>(m.samples.points);
+    m.mesh = std::move(mesh);
+    models_.push_back(std::move(m));
+  }
+
+  /// Loads every .off .ply .obj .stl under `root` (recursively; case-insensitive extensions),
+  /// sorted by relative path, which is also each model's name. Throws `Error(io_error)` when
+  /// `root` is not a directory, `Error(empty_input)` when it holds no mesh, and the reader's
+  /// error (naming the file) for a bad file.
+  [[nodiscard]] static ModelLibrary load_directory(const std::filesystem::path& root, const SamplingSpec& spec = {}) {
+    std::error_code ec;
+    if (!std::filesystem::is_directory(root, ec))
+      throw Error(Status::io_error, "model directory " + root.string() + " does not exist or is not a directory");
+    std::vector<std::filesystem::path> files;
+    for (const auto& entry : std::filesystem::recursive_directory_iterator(root, ec)) {
+      if (!entry.is_regular_file()) continue;
+      if (is_mesh_file(entry.path())) files.push_back(entry.path());
+    }
+    if (ec) throw Error(Status::io_error, "cannot list " + root.string() + ": " + ec.message());
+    std::sort(files.begin(), files.end());
+    if (files.empty()) throw Error(Status::empty_input, "model directory " + root.string() + " holds no .off/.ply/.obj/.stl mesh");
+    ModelLibrary lib;
+    for (const auto& f : files) lib.add(std::filesystem::relative(f, root).generic_string(), read_mesh<double>(f), spec);
+    return lib;
+  }
+
+  /// Whether a path has a mesh extension the library loads.
+  [[nodiscard]] static bool is_mesh_file(const std::filesystem::path& p) {
+    std::string ext = p.extension().string();
+    std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
+    return ext == ".off" || ext == ".ply" || ext == ".obj" || ext == ".stl";
+  }
+
+  [[nodiscard]] const std::vector<LibraryModel>& models() const noexcept { return models_; }
+  [[nodiscard]] std::size_t size() const noexcept { return models_.size(); }
+  [[nodiscard]] bool empty() const noexcept { return models_.empty(); }
+  [[nodiscard]] const LibraryModel& operator[](std::size_t i) const { return models_.at(i); }
+
+ private:
+  std::vector<LibraryModel> models_;
+};
+
+/// One row of a retrieval ranking.
+struct RetrievalEntry {
+  std::size_t model_index = 0;  ///< index into the library
+  double score = 0.0;           ///< best start's score
+  MultiStartResult fits;        ///< every start against this model, ranked
+  /// T_model_scan of the best start (scan → model); invert for the model's pose in the scan.
+  [[nodiscard]] const Similarity3d& transform() const { return fits.best().result.transform; }
+};
+
+namespace detail {
+template <Registration Solver>
+typename Solver::Target prepare_library_model(const Solver& solver, const LibraryModel& model) {
+  if constexpr (requires { solver.prepare(model.tree); }) {
+    return solver.prepare(model.tree);
+  } else {
+    return solver.prepare(model.samples);
+  }
+}
+}  // namespace detail
+
+/// Aligns `scan` (source) to every model of `library` (target) with `multi_start` and ranks the
+/// models by best score (descending; ties by the best start's RMSE in scan units, then index).
+/// Throws `Error` for an empty library or an invalid scan. Thread safety as `multi_start`.
+template <Registration Solver, PointCloud Scan>
+[[nodiscard]] std::vector<RetrievalEntry> retrieve(const Scan& scan, const ModelLibrary& library, const Solver& solver,
+                                                   const MultiStartOptions& options = {}) {
+  if (library.empty()) throw Error(Status::empty_input, "retrieve: the model library is empty");
+  require_valid_cloud(scan, "retrieve scan");
+  std::vector<RetrievalEntry> out;
+  out.reserve(library.size());
+  for (std::size_t i = 0; i < library.size(); ++i) {
+    const LibraryModel& model = library[i];
+    const auto prepared = detail::prepare_library_model(solver, model);
+    RetrievalEntry e;
+    e.model_index = i;
+    e.fits = multi_start(solver, scan, prepared, *model.tree, options);
+    e.score = e.fits.best().score;
+    out.push_back(std::move(e));
+  }
+  auto rmse_scan = [](const RetrievalEntry& e) {
+    const auto& r = e.fits.best().result;
+    return r.rmse / r.transform.scale;
+  };
+  std::stable_sort(out.begin(), out.end(), [&](const RetrievalEntry& a, const RetrievalEntry& b) {
+    if (a.score != b.score) return a.score > b.score;
+    return rmse_scan(a) < rmse_scan(b);
+  });
+  return out;
+}
+
+}  // namespace cadfit

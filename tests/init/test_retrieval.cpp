@@ -1,0 +1,107 @@
+#include <cadfit/icp/icp.hpp>
+#include <cadfit/init/retrieval.hpp>
+#include <cadfit/io/io.hpp>
+
+#include <filesystem>
+#include <fstream>
+
+#include "support/catch.hpp"
+#include "support/random.hpp"
+
+namespace {
+using cadfit::Similarity3d;
+
+/// A closed UV ellipsoid with semi-axes a, and a bump at +x+y so that it has no symmetry.
+cadfit::TriangleMeshD blob(const Eigen::Vector3d& a, double bump) {
+  const int nu = 32, nv = 16;
+  cadfit::TriangleMeshD m;
+  m.vertices.resize(3, 2 + nu * (nv - 1));
+  m.vertices.col(0) = Eigen::Vector3d(0, 0, a.z());
+  m.vertices.col(1) = Eigen::Vector3d(0, 0, -a.z());
+  for (int j = 1; j < nv; ++j)
+    for (int i = 0; i < nu; ++i) {
+      const double th = 3.14159265358979 * j / nv, ph = 2 * 3.14159265358979 * i / nu;
+      const Eigen::Vector3d u(std::sin(th) * std::cos(ph), std::sin(th) * std::sin(ph), std::cos(th));
+      const double r = 1.0 + bump * std::exp(-6.0 * (u - Eigen::Vector3d(0.7, 0.7, 0).normalized()).squaredNorm());
+      m.vertices.col(2 + (j - 1) * nu + i) = r * a.cwiseProduct(u);
+    }
+  std::vector<Eigen::Matrix<std::uint32_t, 3, 1>> tris;
+  auto v = [&](int j, int i) { return static_cast<std::uint32_t>(2 + (j - 1) * nu + (i % nu)); };
+  for (int i = 0; i < nu; ++i) {
+    tris.push_back({0, v(1, i), v(1, i + 1)});
+    tris.push_back({1, v(nv - 1, i + 1), v(nv - 1, i)});
+    for (int j = 1; j < nv - 1; ++j) {
+      tris.push_back({v(j, i), v(j + 1, i), v(j + 1, i + 1)});
+      tris.push_back({v(j, i), v(j + 1, i + 1), v(j, i + 1)});
+    }
+  }
+  m.triangles.resize(3, static_cast<Eigen::Index>(tris.size()));
+  for (std::size_t k = 0; k < tris.size(); ++k) m.triangles.col(static_cast<Eigen::Index>(k)) = tris[k];
+  return m;
+}
+}  // namespace
+
+TEST_CASE("retrieval ranks the right model first under noise and partial views", "[init][retrieval]") {
+  // Models that differ in proportions, in "CAD units" (tens of units across).
+  const std::vector<Eigen::Vector3d> axes{{10, 10, 10}, {16, 10, 7}, {20, 6, 6}, {12, 12, 4}};
+  cadfit::ModelLibrary lib;
+  for (std::size_t k = 0; k < axes.size(); ++k) lib.add("blob" + std::to_string(k), blob(axes[k], 0.3), {0.0, 5000});
+  REQUIRE(lib.size() == 4);
+  cadfit::ScaleIcp sicp;
+  sicp.estimator.bounds = {10.0, 1000.0};  // scan (metres) -> model (CAD units): about x100
+  sicp.options.max_iterations = 40;
+  std::mt19937_64 rng(17);
+  for (std::size_t truth_model = 0; truth_model < axes.size(); ++truth_model) {
+    // A partial scan in metres: the half facing a random view direction, with noise.
+    const auto surface = cadfit::sample_mesh_random(lib[truth_model].mesh, 1200, 100 + truth_model);
+    const Eigen::Vector3d view = cadfit_test::random_unit(rng);
+    const Similarity3d scan_from_model{cadfit_test::uniform_rotation(rng), cadfit_test::random_cloud(rng, 1).col(0),
+                                       cadfit_test::uniform(rng, 0.008, 0.012)};
+    std::vector<Eigen::Vector3d> pts;
+    for (std::size_t i = 0; i < surface.size(); ++i)
+      if (surface.normal(i).dot(view) > 0.1) {
+        Eigen::Vector3d p = scan_from_model * surface.point(i);
+        for (int c = 0; c < 3; ++c) p(c) += 0.001 * cadfit_test::gaussian(rng);
+        pts.push_back(p);
+      }
+    cadfit::MultiStartOptions opt;
+    opt.score_epsilon = 0.005;  // about the model sample spacing in metres
+    const auto ranking = cadfit::retrieve(pts, lib, sicp, opt);
+    REQUIRE(ranking.size() == 4);
+    INFO("truth " << truth_model << ": top " << ranking[0].model_index << " score " << ranking[0].score << ", second "
+                  << ranking[1].model_index << " score " << ranking[1].score);
+    CHECK(ranking[0].model_index == truth_model);
+    // Scale from a half view is looser than from a full one (scale-ICP can slide a partial scan
+    // along a smooth surface); the ranking is what retrieval is for.
+    CHECK(std::abs(ranking[0].transform().scale * scan_from_model.scale - 1.0) < 0.15);
+  }
+}
+
+TEST_CASE("model libraries load directories and report bad input", "[init][retrieval]") {
+  const auto dir = std::filesystem::temp_directory_path() / "cadfit_test_library";
+  std::filesystem::remove_all(dir);
+  std::filesystem::create_directories(dir / "mugs");
+  cadfit::write_mesh(dir / "mugs" / "a.ply", blob({1, 1, 1}, 0.2));
+  cadfit::write_mesh(dir / "b.off", blob({2, 1, 1}, 0.2));
+  {
+    std::ofstream(dir / "notes.txt") << "not a mesh\n";
+  }
+  const auto lib = cadfit::ModelLibrary::load_directory(dir);
+  REQUIRE(lib.size() == 2);
+  CHECK(lib[0].name == "b.off");
+  CHECK(lib[1].name == "mugs/a.ply");
+  CHECK(lib[0].samples.size() > 1000);
+  CHECK(lib[0].samples.has_normals());
+  CHECK_THROWS_AS(cadfit::ModelLibrary::load_directory(dir / "missing"), cadfit::Error);
+  std::filesystem::create_directories(dir / "empty");
+  CHECK_THROWS_AS(cadfit::ModelLibrary::load_directory(dir / "empty"), cadfit::Error);
+  {
+    std::ofstream(dir / "mugs" / "broken.off") << "OFF\n3 1 0\n0 0 0\n1 0\n";
+  }
+  CHECK_THROWS_AS(cadfit::ModelLibrary::load_directory(dir), cadfit::Error);
+  cadfit::ModelLibrary empty;
+  cadfit::ScaleIcp sicp;
+  const Eigen::Matrix3Xd scan = Eigen::Matrix3Xd::Random(3, 10);
+  CHECK_THROWS_AS(cadfit::retrieve(scan, empty, sicp), cadfit::Error);
+  std::filesystem::remove_all(dir);
+}
