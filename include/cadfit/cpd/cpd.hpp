@@ -46,8 +46,10 @@ struct CpdOptions {
   /// σ² guard in the normalised frame (> 0): a step that would bring σ² below it ends the solve
   /// as converged (the moving set fits the fixed set to within this variance).
   double sigma2_min = 1e-12;
-  /// Centre both sets on their centroids and divide both by the target's RMS radius before EM
-  /// (as the reference implementations do); the result is mapped back to target units.
+  /// Centre both sets on the target's centroid and divide both by the target's RMS radius
+  /// before EM (one common similarity, so T_initial is kept as the start and σ², β, λ are in
+  /// units of the target's size; the reference implementations centre each set on its own
+  /// centroid, which CPD's first, wide-σ iterations do anyway); results are mapped back.
   bool normalize = true;
   IterationObserver observer;  ///< optional, called after each iteration (sigma2 in target units²)
 };
@@ -156,15 +158,14 @@ struct Cpd {
     const double N = static_cast<double>(n);
     const Eigen::Matrix3Xd& X = target.points;
 
-    // Source under T_initial, then into the target's normalised frame (own centroid, target scale).
+    // Source under T_initial, then into the target's normalised frame (the target's centroid and
+    // scale for both sets, so the identity there is T_initial itself: a partial source keeps its
+    // initial placement instead of being moved onto the target's centroid).
     Eigen::Matrix3Xd Y = to_matrix<double>(source);
     Y = (T_initial.scale * T_initial.rotation) * Y;
     Y.colwise() += T_initial.translation;
-    Eigen::Vector3d mu_y = Eigen::Vector3d::Zero();
-    if (options.normalize) {
-      mu_y = Y.rowwise().mean();
-      Y.colwise() -= mu_y;
-    }
+    const Eigen::Vector3d mu_y = target.centroid;
+    Y.colwise() -= mu_y;
     Y /= target.scale;
 
     double sigma2 = options.sigma2_initial > 0.0
