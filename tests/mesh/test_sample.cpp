@@ -1,4 +1,4 @@
-// Grid triangle sampler (Günther et al., Algorithm 1), whole-mesh grid sampler, random sampler
+// Grid triangle sampler ("Matching CAD Object Models in Semantic Mapping", Algorithm 1), whole-mesh grid sampler, random sampler
 // and scan spacing, checked against closed-form counts and brute force.
 #include <algorithm>
 #include <cmath>

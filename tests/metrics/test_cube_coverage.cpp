@@ -1,4 +1,4 @@
-// Cube coverage (Günther et al.) against brute force, partial scans and the d vs d/2 property.
+// Cube coverage ("Matching CAD Object Models in Semantic Mapping") against brute force, partial scans and the d vs d/2 property.
 #include <algorithm>
 #include <array>
 #include <cmath>
@@ -203,4 +203,36 @@ TEST_CASE("cube_coverage rejects bad options", "[metrics][coverage]") {
   Eigen::Matrix3Xd nan = model;
   nan(0, 3) = std::nan("");
   CHECK_THROWS_AS(cadfit::cube_coverage(nan, tree, I, {}), cadfit::Error);
+}
+
+#include "cadfit/core/parallel.hpp"
+
+TEST_CASE("metrics are bit-identical for any thread count", "[metrics][threads]") {
+  const auto box = cadfit_test::make_box(1.0, 0.6, 0.4);
+  const cadfit::CloudD model = cadfit::sample_mesh_grid(box, 0.02);
+  const cadfit::CloudD surface = cadfit::sample_mesh_random(box, 5000, 4);
+  const cadfit::Similarity3d T = pose(0.3, {0, 0, 1}, {1, 1, 1}, 1.3);
+  const Eigen::Matrix3Xd scan = posed(surface.points, T, 0.01, 5);
+  const cadfit::KdTree<double> tree(model.points), scan_tree(scan);
+  const int threads = cadfit::max_threads();
+  cadfit::set_threads(1);
+  const auto a = cadfit::inlier_score(scan, tree, T, 0.01);
+  const auto sa = cadfit::symmetric_inlier_score(scan_tree, tree, T, 0.01);
+  const auto da = cadfit::nn_distance_stats(scan, tree, T);
+  const auto ca = cadfit::cube_coverage(scan, tree, T, {0.1, 0.02, 3, 0.5});
+  cadfit::set_threads(std::max(2, threads));
+  const auto b = cadfit::inlier_score(scan, tree, T, 0.01);
+  const auto sb = cadfit::symmetric_inlier_score(scan_tree, tree, T, 0.01);
+  const auto db = cadfit::nn_distance_stats(scan, tree, T);
+  const auto cb = cadfit::cube_coverage(scan, tree, T, {0.1, 0.02, 3, 0.5});
+  cadfit::set_threads(threads);
+  CHECK(a.inliers == b.inliers);
+  CHECK(a.inlier_rmse == b.inlier_rmse);
+  CHECK(sa.inlier_rate == sb.inlier_rate);
+  CHECK(sa.inlier_rmse == sb.inlier_rmse);
+  CHECK(da.mean == db.mean);
+  CHECK(da.rmse == db.rmse);
+  CHECK(ca.present == cb.present);
+  CHECK(a.inliers > 0);
+  CHECK(a.inliers < a.total);
 }

@@ -1,6 +1,6 @@
 #pragma once
 /// \file
-/// Surface sampling of a `TriangleMesh`: the deterministic grid sampler of Günther et al.
+/// Surface sampling of a `TriangleMesh`: the deterministic grid sampler
 /// ("Matching CAD Object Models in Semantic Mapping", Algorithm 1), a whole-mesh grid sampler
 /// that emits each shared-edge point once, an area-weighted random sampler, and the choice of
 /// the grid spacing from a scan's density.
@@ -117,7 +117,7 @@ inline double uniform01(std::mt19937_64& rng) { return static_cast<double>(rng()
 }  // namespace detail
 
 /// Appends to `out` the grid samples of triangle (a, b, c) at spacing `d` — Algorithm 1 of
-/// Günther et al., "Matching CAD Object Models in Semantic Mapping" (ICRA 2011 workshop).
+/// "Matching CAD Object Models in Semantic Mapping".
 ///
 /// The vertices are relabelled so that a is the common vertex of the shortest and the longest
 /// side and b that of the longest and the medium side (c the remaining one; ties in length are
@@ -217,19 +217,23 @@ template <std::floating_point S>
   else keep.assign(points.size(), 1);
   const auto kept = static_cast<Eigen::Index>(std::count(keep.begin(), keep.end(), char(1)));
 
+  // Unit normals in the mesh's winding (the frame's relabelling may flip orientation).
+  Eigen::Matrix<S, 3, Eigen::Dynamic> face_normal(3, static_cast<Eigen::Index>(faces));
+  for (std::size_t f = 0; f < faces; ++f) {
+    const Eigen::Vector3d a = mesh.corner(f, 0).template cast<double>();
+    const Eigen::Vector3d n = (mesh.corner(f, 1).template cast<double>() - a)
+                                  .cross(mesh.corner(f, 2).template cast<double>() - a);
+    const double len = n.norm();
+    face_normal.col(static_cast<Eigen::Index>(f)) = (len > 0.0 ? Eigen::Vector3d(n / len) : Eigen::Vector3d::Zero()).template cast<S>();
+  }
   Cloud<S> out;
   out.points.resize(3, kept);
   out.normals.resize(3, kept);
   Eigen::Index k = 0;
   for (std::size_t i = 0; i < points.size(); ++i) {
     if (!keep[i]) continue;
-    const std::size_t f = owner[i];
-    const Eigen::Vector3d a = mesh.corner(f, 0).template cast<double>();
-    const Eigen::Vector3d n = (mesh.corner(f, 1).template cast<double>() - a)
-                                  .cross(mesh.corner(f, 2).template cast<double>() - a)
-                                  .normalized();
     out.points.col(k) = points[i].template cast<S>();
-    out.normals.col(k) = n.template cast<S>();
+    out.normals.col(k) = face_normal.col(static_cast<Eigen::Index>(owner[i]));
     ++k;
   }
   return out;

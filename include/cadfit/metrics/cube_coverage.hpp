@@ -1,6 +1,6 @@
 #pragma once
 /// \file
-/// Cube coverage: the verification heuristic of Günther et al., "Matching CAD Object Models in
+/// Cube coverage: the verification heuristic of "Matching CAD Object Models in
 /// Semantic Mapping". The posed model's points are binned into cubes of edge c; a cube is
 /// *present* when at least k scan points lie within δ of the cube's model points; the coverage
 /// is the share of present cubes among the non-empty ones, and a fit is accepted when it
