@@ -8,6 +8,11 @@ if(CADFIT_SANITIZE)
   target_compile_options(cadfit_project_options INTERFACE
     -fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=all)
   target_link_options(cadfit_project_options INTERFACE -fsanitize=address,undefined)
+  # GCC's -Wmaybe-uninitialized gives false positives on sanitizer-instrumented code (libstdc++'s
+  # <regex> inside Catch2, Eigen's small fixed-size solvers); the sanitizers check the real thing.
+  if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+    target_compile_options(cadfit_project_options INTERFACE -Wno-maybe-uninitialized)
+  endif()
 endif()
 if(CADFIT_NATIVE)
   target_compile_options(cadfit_project_options INTERFACE -march=native)

@@ -1,0 +1,122 @@
+// cadfit-align SOURCE TARGET [options]: aligns SOURCE onto TARGET with any cadfit solver and
+// prints one JSON object: {"method", "transform" (4x4 rows, source -> target), "scale",
+// "fitness", "rmse", "iterations", "converged", "seconds", ...}; with a multi-start --init, also
+// "starts" ranked best first (the top-level fields are the best start's).
+#include <chrono>
+#include <cstdio>
+#include <iostream>
+
+#include <cadfit/io/io.hpp>
+#include <cadfit/mesh/sample.hpp>
+
+#include "cli.hpp"
+#include "json.hpp"
+#include "methods.hpp"
+
+namespace ex = cadfit_examples;
+
+namespace {
+
+const char* usage =
+    "usage: cadfit-align SOURCE TARGET [options]\n"
+    "Aligns SOURCE onto TARGET (any of .ply .pcd .off .obj .stl .xyz .csv .vtk) and prints JSON.\n"
+    "options:\n";
+
+const char* own_flags =
+    "  --output aligned.ply    write the aligned source\n"
+    "  --help                  this text\n";
+
+template <class Solver>
+int run(const Solver& solver, const ex::MethodConfig& config, const cadfit::CloudD& source, const cadfit::CloudD& target,
+        const std::string& output) {
+  const auto t0 = std::chrono::steady_clock::now();
+  cadfit::MultiStartOptions ms;
+  ms.rotations = ex::init_rotations(config.init);
+  ms.threads = config.threads;
+  ms.score_epsilon = config.score_epsilon > 0.0 ? config.score_epsilon : 2.0 * cadfit::scan_spacing(source.points);
+  const bool multi = config.init != "identity";
+  cadfit::MultiStartResult fits;
+  const auto prepared = solver.prepare(target);
+  if (multi) {
+    const cadfit::KdTree<double> tree(target.points);
+    fits = cadfit::multi_start(solver, source.points, prepared, tree, ms);
+  } else {
+    cadfit::Start s;
+    s.result = solver.solve(source.points, prepared, cadfit::Similarity3d{});
+    const cadfit::KdTree<double> tree(target.points);
+    s.score = cadfit::detail::source_inlier_rate(source.points, tree, s.result.transform, ms.score_epsilon);
+    fits.starts.push_back(s);
+  }
+  const auto& best = fits.best();
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  if (!output.empty()) {
+    cadfit::CloudD aligned;
+    if constexpr (requires { solver.solve_detailed(source.points, prepared, best.initial); }) {
+      aligned.points = solver.solve_detailed(source.points, prepared, best.initial).moved;
+    } else {
+      const auto& T = best.result.transform;
+      aligned.points = ((T.scale * T.rotation) * source.points).colwise() + T.translation;
+    }
+    cadfit::write_cloud(output, aligned);
+  }
+  ex::Json j;
+  j.begin_object();
+  j.key("method").value(config.method);
+  j.key("transform").matrix(best.result.transform.matrix());
+  j.key("scale").value(best.result.transform.scale);
+  j.key("fitness").value(best.result.fitness);
+  j.key("rmse").value(best.result.rmse);
+  j.key("iterations").value(best.result.iterations);
+  j.key("converged").value(best.result.converged);
+  j.key("status").value(cadfit::to_string(best.result.status));
+  j.key("score").value(best.score);
+  j.key("score_epsilon").value(ms.score_epsilon);
+  j.key("source_points").value(source.size());
+  j.key("target_points").value(target.size());
+  j.key("seconds").value(seconds);
+  if (multi) {
+    j.key("starts").begin_array();
+    for (const auto& s : fits.starts) {
+      j.begin_object();
+      j.key("rotation_index").value(s.rotation_index);
+      j.key("score").value(s.score);
+      j.key("transform").matrix(s.result.transform.matrix());
+      j.key("scale").value(s.result.transform.scale);
+      j.key("rmse").value(s.result.rmse);
+      j.end_object();
+    }
+    j.end_array();
+  }
+  j.end_object();
+  std::cout << j.str() << "\n";
+  return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  try {
+    std::set<std::string> value_flags{"--output"};
+    for (const auto& f : ex::method_value_flags()) value_flags.insert(f);
+    const ex::Args args(argc, argv, value_flags, {"--help", "--no-scale"});
+    if (args.has("--help")) {
+      std::cout << usage << ex::method_flags_help() << own_flags;
+      return 0;
+    }
+    if (args.positional().size() != 2) throw ex::UsageError("expected SOURCE and TARGET (see --help)");
+    const ex::MethodConfig config = ex::parse_method(args);
+    if (config.threads > 0) cadfit::set_threads(config.threads);
+    const auto source = cadfit::read_cloud<double>(args.positional()[0]);
+    const auto target = cadfit::read_cloud<double>(args.positional()[1]);
+    return ex::with_solver(config, [&](const auto& solver) { return run(solver, config, source, target, args.text("--output")); });
+  } catch (const ex::UsageError& e) {
+    std::cerr << "cadfit-align: " << e.what() << "\n";
+    return 2;
+  } catch (const cadfit::Error& e) {
+    std::cerr << "cadfit-align: " << e.what() << "\n";
+    return 2;
+  } catch (const std::exception& e) {
+    std::cerr << "cadfit-align: " << e.what() << "\n";
+    return 2;
+  }
+}

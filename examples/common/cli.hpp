@@ -1,0 +1,83 @@
+// Command-line parsing for the example programs: positional arguments, `--flag value` options,
+// and one-line errors (exit code 2) for bad flags and values.
+#pragma once
+#include <charconv>
+#include <cstdlib>
+#include <map>
+#include <optional>
+#include <set>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+namespace cadfit_examples {
+
+/// A bad command line: the message is printed as one line on stderr and the program exits 2.
+struct UsageError : std::runtime_error {
+  using std::runtime_error::runtime_error;
+};
+
+/// Parsed arguments. `options` maps a flag ("--max-distance") to its value ("" for switches).
+class Args {
+ public:
+  /// `with_value`: the flags that take a value; `switches`: those that do not.
+  Args(int argc, char** argv, const std::set<std::string>& with_value, const std::set<std::string>& switches) {
+    for (int i = 1; i < argc; ++i) {
+      const std::string a = argv[i];
+      if (a.size() > 2 && a.rfind("--", 0) == 0) {
+        std::string flag = a, value;
+        const auto eq = a.find('=');
+        if (eq != std::string::npos) {
+          flag = a.substr(0, eq);
+          value = a.substr(eq + 1);
+        }
+        if (switches.count(flag)) {
+          if (eq != std::string::npos) throw UsageError(flag + " takes no value");
+          options_[flag] = "";
+        } else if (with_value.count(flag)) {
+          if (eq == std::string::npos) {
+            if (i + 1 >= argc) throw UsageError(flag + " needs a value");
+            value = argv[++i];
+          }
+          options_[flag] = value;
+        } else {
+          throw UsageError("unknown option " + flag + " (see --help)");
+        }
+      } else {
+        positional_.push_back(a);
+      }
+    }
+  }
+  [[nodiscard]] bool has(const std::string& flag) const { return options_.count(flag) != 0; }
+  [[nodiscard]] const std::vector<std::string>& positional() const { return positional_; }
+  [[nodiscard]] std::string text(const std::string& flag, const std::string& fallback = "") const {
+    const auto it = options_.find(flag);
+    return it == options_.end() ? fallback : it->second;
+  }
+  [[nodiscard]] double number(const std::string& flag, double fallback) const {
+    const auto it = options_.find(flag);
+    if (it == options_.end()) return fallback;
+    return parse_number(flag, it->second);
+  }
+  [[nodiscard]] int integer(const std::string& flag, int fallback) const {
+    const auto it = options_.find(flag);
+    if (it == options_.end()) return fallback;
+    int v = 0;
+    const auto& s = it->second;
+    const auto [p, ec] = std::from_chars(s.data(), s.data() + s.size(), v);
+    if (ec != std::errc() || p != s.data() + s.size()) throw UsageError(flag + ": '" + s + "' is not an integer");
+    return v;
+  }
+  static double parse_number(const std::string& what, const std::string& s) {
+    char* end = nullptr;
+    const double v = std::strtod(s.c_str(), &end);
+    if (s.empty() || end != s.c_str() + s.size()) throw UsageError(what + ": '" + s + "' is not a number");
+    return v;
+  }
+
+ private:
+  std::map<std::string, std::string> options_;
+  std::vector<std::string> positional_;
+};
+
+}  // namespace cadfit_examples

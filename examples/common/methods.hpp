@@ -1,0 +1,145 @@
+// The solver choices of the example programs (--method, --init, ...), mapped onto cadfit's
+// compile-time policies: `with_solver(config, f)` calls `f(solver)` with the configured solver.
+#pragma once
+#include <algorithm>
+#include <cmath>
+#include <cstdlib>
+#include <limits>
+#include <string>
+#include <vector>
+
+#include <cadfit/cpd/cpd.hpp>
+#include <cadfit/icp/icp.hpp>
+#include <cadfit/init/multistart.hpp>
+#include <cadfit/init/rotations.hpp>
+
+#include "cli.hpp"
+
+namespace cadfit_examples {
+
+/// What --method, --init and their numbers ask for.
+struct MethodConfig {
+  std::string method = "icp";  ///< icp | icp-plane | sicp | cpd-rigid | cpd-affine | cpd-nonrigid
+  int max_iterations = 0;      ///< 0: the method's default
+  double max_distance = std::numeric_limits<double>::infinity();
+  double scale_min = 0.1, scale_max = 10.0;
+  double trim = 1.0;  ///< kept fraction of correspondences (1: no trimming)
+  double w = 0.1;
+  bool no_scale = false;
+  std::string gauss = "auto";  ///< exact | fast | auto
+  std::string init = "identity";
+  double score_epsilon = 0.0;  ///< 0: automatic (2 × the source's point spacing)
+  int threads = 0;
+};
+
+inline const char* method_flags_help() {
+  return "  --method icp|icp-plane|sicp|cpd-rigid|cpd-affine|cpd-nonrigid   solver (default icp)\n"
+         "  --max-distance D        reject correspondences farther than D (ICP; default: none)\n"
+         "  --max-iterations N      iteration budget (default 50 for ICP, 150 for CPD)\n"
+         "  --scale-min A --scale-max B   scale bounds for sicp and cpd-rigid (default 0.1, 10)\n"
+         "  --trim F                keep the best fraction F of correspondences (ICP; default 1)\n"
+         "  --w W                   CPD outlier weight in [0, 1) (default 0.1)\n"
+         "  --no-scale              rigid CPD without scale\n"
+         "  --gauss exact|fast|auto CPD Gauss-transform back end (default auto)\n"
+         "  --init identity|cube24|so3-N   initial rotations (default identity)\n"
+         "  --score-epsilon E       inlier distance of the multi-start score (default: 2x point spacing)\n"
+         "  --threads N             threads (default: the machine's)\n";
+}
+
+inline std::vector<std::string> method_value_flags() {
+  return {"--method", "--max-distance", "--max-iterations", "--scale-min", "--scale-max", "--trim",
+          "--w", "--gauss", "--init", "--score-epsilon", "--threads"};
+}
+
+/// The rotation set of --init: identity, cube24 (the cube group) or so3-N (N near-uniform).
+inline std::vector<Eigen::Matrix3d> init_rotations(const std::string& init) {
+  if (init == "identity") return {Eigen::Matrix3d::Identity()};
+  if (init == "cube24") return cadfit::cube_rotations();
+  if (init.rfind("so3-", 0) == 0) {
+    const std::string n = init.substr(4);
+    char* end = nullptr;
+    const long count = std::strtol(n.c_str(), &end, 10);
+    if (n.empty() || end != n.c_str() + n.size() || count < 1 || count > 100000)
+      throw UsageError("--init so3-N needs 1 <= N <= 100000, got '" + init + "'");
+    return cadfit::near_uniform_rotations(static_cast<std::size_t>(count));
+  }
+  throw UsageError("--init must be identity, cube24 or so3-N, got '" + init + "'");
+}
+
+/// Reads and checks the method flags; throws `UsageError` naming a bad one.
+inline MethodConfig parse_method(const Args& args, const std::string& default_method = "icp") {
+  MethodConfig c;
+  c.method = args.text("--method", default_method);
+  const std::vector<std::string> methods{"icp", "icp-plane", "sicp", "cpd-rigid", "cpd-affine", "cpd-nonrigid"};
+  if (std::find(methods.begin(), methods.end(), c.method) == methods.end())
+    throw UsageError("--method: unknown method '" + c.method + "'");
+  c.max_iterations = args.integer("--max-iterations", 0);
+  if (args.has("--max-iterations") && c.max_iterations < 1) throw UsageError("--max-iterations must be at least 1");
+  c.max_distance = args.number("--max-distance", c.max_distance);
+  if (!(c.max_distance > 0.0)) throw UsageError("--max-distance must be positive");
+  c.scale_min = args.number("--scale-min", c.scale_min);
+  c.scale_max = args.number("--scale-max", c.scale_max);
+  if (!(c.scale_min > 0.0) || !(c.scale_min <= c.scale_max) || !std::isfinite(c.scale_max))
+    throw UsageError("--scale-min/--scale-max need 0 < min <= max");
+  c.trim = args.number("--trim", c.trim);
+  if (!(c.trim > 0.0 && c.trim <= 1.0)) throw UsageError("--trim must be in (0, 1]");
+  c.w = args.number("--w", c.w);
+  if (!(c.w >= 0.0 && c.w < 1.0)) throw UsageError("--w must be in [0, 1)");
+  c.no_scale = args.has("--no-scale");
+  c.gauss = args.text("--gauss", c.gauss);
+  if (c.gauss != "exact" && c.gauss != "fast" && c.gauss != "auto") throw UsageError("--gauss must be exact, fast or auto");
+  c.init = args.text("--init", c.init);
+  c.score_epsilon = args.number("--score-epsilon", 0.0);
+  if (args.has("--score-epsilon") && !(c.score_epsilon > 0.0)) throw UsageError("--score-epsilon must be positive");
+  c.threads = args.integer("--threads", 0);
+  if (c.threads < 0) throw UsageError("--threads must be >= 0");
+  (void)init_rotations(c.init);  // validates
+  return c;
+}
+
+namespace detail {
+template <class Transform, class F>
+decltype(auto) with_cpd_gauss(const MethodConfig& c, Transform transform, F&& f) {
+  auto configure = [&](auto solver) -> decltype(auto) {
+    solver.transform = transform;
+    solver.options.w = c.w;
+    if (c.max_iterations > 0) solver.options.max_iterations = c.max_iterations;
+    return f(solver);
+  };
+  if (c.gauss == "exact") return configure(cadfit::Cpd<Transform, cadfit::ExactGauss>{});
+  if (c.gauss == "fast") return configure(cadfit::Cpd<Transform, cadfit::TruncatedGauss>{});
+  return configure(cadfit::Cpd<Transform, cadfit::AutoGauss>{});
+}
+}  // namespace detail
+
+/// Calls `f(solver)` with the solver `c` describes (every branch must return the same type).
+template <class F>
+decltype(auto) with_solver(const MethodConfig& c, F&& f) {
+  auto icp = [&](auto solver) -> decltype(auto) {
+    solver.rejector.overlap = c.trim;
+    solver.options.max_correspondence_distance = c.max_distance;
+    if (c.max_iterations > 0) solver.options.max_iterations = c.max_iterations;
+    solver.parallel.thread_count = c.threads;
+    return f(solver);
+  };
+  using Rej = cadfit::Trimmed;
+  using M = cadfit::KdTreeMatcher;
+  if (c.method == "icp") return icp(cadfit::Icp<cadfit::PointToPoint, M, Rej, cadfit::OpenMP>{});
+  if (c.method == "icp-plane") return icp(cadfit::Icp<cadfit::PointToPlane, M, Rej, cadfit::OpenMP>{});
+  if (c.method == "sicp") {
+    cadfit::Icp<cadfit::ScaledPointToPoint, M, Rej, cadfit::OpenMP> s;
+    s.estimator.bounds = {c.scale_min, c.scale_max};
+    return icp(s);
+  }
+  if (c.method == "cpd-rigid") {
+    cadfit::RigidTransform t;
+    t.estimate_scale = !c.no_scale;
+    t.scale_min = c.scale_min;
+    t.scale_max = c.scale_max;
+    return detail::with_cpd_gauss(c, t, f);
+  }
+  if (c.method == "cpd-affine") return detail::with_cpd_gauss(c, cadfit::AffineTransform{}, f);
+  return detail::with_cpd_gauss(c, cadfit::NonrigidTransform{}, f);
+}
+
+}  // namespace cadfit_examples
