@@ -1,0 +1,38 @@
+# Command-line tests of the example programs (registered when tests are built).
+if(NOT CADFIT_BUILD_TESTS)
+  return()
+endif()
+set(data ${PROJECT_SOURCE_DIR}/../shared/data)
+set(runner ${CMAKE_CURRENT_SOURCE_DIR}/run_tool.cmake)
+
+# cadfit-align on PCL's bun0 -> bun4 (ORACLES.md A1: PCL's matrix, each element +-1e-3).
+add_test(NAME tool_align_bunny COMMAND ${CMAKE_COMMAND}
+  "-DCOMMAND=$<TARGET_FILE:cadfit-align>;${data}/pcl/bun0.pcd;${data}/pcl/bun4.pcd;--max-distance;0.05"
+  -DEXPECT_RC=0 "-DREQUIRE_FILES=${data}/pcl/bun0.pcd"
+  "-DJSON_CHECKS=method|icp|eq;transform/0/0|0.8806|1e-3;transform/0/2|-0.4724|1e-3;transform/2/0|0.4732|1e-3;transform/0/3|0.03453|1e-3;transform/2/3|0.04116|1e-3;scale|1|1e-12;converged|ON|eq"
+  -P ${runner})
+# Scale-ICP from 24 starts on libpointmatcher's scaled car scan (ORACLES.md H4: scale 1.04).
+add_test(NAME tool_align_scaled COMMAND ${CMAKE_COMMAND}
+  "-DCOMMAND=$<TARGET_FILE:cadfit-align>;${data}/libpointmatcher/car_cloud400.csv;${data}/libpointmatcher/car_cloud400_scaled.csv;--method;sicp;--trim;0.75;--scale-min;0.5;--scale-max;2;--max-iterations;150"
+  -DEXPECT_RC=0 "-DREQUIRE_FILES=${data}/libpointmatcher/car_cloud400.csv"
+  "-DJSON_CHECKS=scale|1.04|1e-3;transform/0/3|2|0.05" -P ${runner})
+# CPD with multi-start on the bunny vertices shifted by (1, 1, 1) (ORACLES.md F4).
+add_test(NAME tool_align_cpd COMMAND ${CMAKE_COMMAND}
+  "-DCOMMAND=$<TARGET_FILE:cadfit-align>;${data}/pycpd/bunny_source.txt;${data}/pycpd/bunny_target.txt;--method;cpd-rigid;--init;cube24"
+  -DEXPECT_RC=0 "-DREQUIRE_FILES=${data}/pycpd/bunny_source.txt"
+  "-DJSON_CHECKS=transform/0/3|-1|1e-3;transform/1/3|-1|1e-3;transform/2/3|-1|1e-3;scale|1|1e-3;starts/0/rotation_index|0|eq" -P ${runner})
+# Bad files and flags: one line on stderr, exit code 2.
+add_test(NAME tool_align_missing_file COMMAND ${CMAKE_COMMAND}
+  "-DCOMMAND=$<TARGET_FILE:cadfit-align>;missing.ply;missing2.ply" -DEXPECT_RC=2 -DEXPECT_STDERR=missing.ply -P ${runner})
+add_test(NAME tool_align_bad_flag COMMAND ${CMAKE_COMMAND}
+  "-DCOMMAND=$<TARGET_FILE:cadfit-align>;a.ply;b.ply;--method;nope" -DEXPECT_RC=2 -DEXPECT_STDERR=--method -P ${runner})
+add_test(NAME tool_align_bad_number COMMAND ${CMAKE_COMMAND}
+  "-DCOMMAND=$<TARGET_FILE:cadfit-align>;a.ply;b.ply;--max-distance;abc" -DEXPECT_RC=2 -DEXPECT_STDERR=--max-distance -P ${runner})
+# cadfit-retrieve: the pycpd bunny (bun_zipper_res4 vertices + (1,1,1)) ranks the res4 mesh first.
+add_test(NAME tool_retrieve_bunny COMMAND ${CMAKE_COMMAND}
+  "-DCOMMAND=$<TARGET_FILE:cadfit-retrieve>;${data}/pycpd/bunny_source.txt;${data}/stanford_bunny/reconstruction"
+  -DEXPECT_RC=0 "-DREQUIRE_FILES=${data}/pycpd/bunny_source.txt"
+  "-DJSON_CHECKS=ranking/0/score|1|0.02;ranking/0/scale|1|0.01" -P ${runner})
+add_test(NAME tool_retrieve_empty_dir COMMAND ${CMAKE_COMMAND}
+  "-DCOMMAND=$<TARGET_FILE:cadfit-retrieve>;${data}/pycpd/bunny_source.txt;${CMAKE_CURRENT_SOURCE_DIR}"
+  -DEXPECT_RC=2 "-DREQUIRE_FILES=${data}/pycpd/bunny_source.txt" -DEXPECT_STDERR=mesh -P ${runner})
