@@ -9,7 +9,7 @@
 /// the `Gauss` back end without an M×N matrix) with the closed-form M-step of the `Transform`
 /// (motion and σ²), until the relative change of the negative log-likelihood
 ///   L = −Σ_n log(Σ_m exp(−‖x_n − T(y_m)‖²/2σ²) + c) + N·D/2·log σ² + penalty(T),
-///   c = w/(1−w)·M/N·(2πσ²)^{D/2},  D = 3,
+///   c = w/(1−w)·M/N·(2πσ²)^{D/2},  D = 3 (or 2, see `CpdOptions::dimension`),
 /// falls below `tolerance`.
 
 #include <cmath>
@@ -51,6 +51,9 @@ struct CpdOptions {
   /// units of the target's size; the reference implementations centre each set on its own
   /// centroid, which CPD's first, wide-σ iterations do anyway); results are mapped back.
   bool normalize = true;
+  /// D of the mixture (3; 2 for planar sets embedded at z = 0, which then reproduces 2-D CPD
+  /// exactly: the normaliser (2πσ²)^{D/2} and the σ² update divide by D).
+  int dimension = 3;
   IterationObserver observer;  ///< optional, called after each iteration (sigma2 in target units²)
 };
 
@@ -153,7 +156,7 @@ struct Cpd {
     if (!(T_initial.scale > 0.0) || !T_initial.rotation.allFinite() || !T_initial.translation.allFinite())
       throw Error(Status::invalid_argument, "Cpd::solve: T_initial is not a finite similarity with s > 0");
 
-    constexpr double D = 3.0;
+    const double D = static_cast<double>(options.dimension);
     const double M = static_cast<double>(m_count);
     const double N = static_cast<double>(n);
     const Eigen::Matrix3Xd& X = target.points;
@@ -206,7 +209,7 @@ struct Cpd {
         out.result.status = Status::numerical_failure;
         break;
       }
-      double new_sigma2 = transform.m_step(state, X, Y, terms, sigma2);
+      double new_sigma2 = transform.m_step(state, X, Y, terms, sigma2, options.dimension);
       out.result.iterations = it;
       if (std::isnan(new_sigma2) || !state.moved.allFinite()) {
         out.result.status = Status::numerical_failure;
@@ -264,6 +267,8 @@ struct Cpd {
     if (!(options.tolerance >= 0.0)) throw Error(Status::invalid_argument, "Cpd: options.tolerance must be >= 0");
     if (!(options.sigma2_initial >= 0.0) || !std::isfinite(options.sigma2_initial))
       throw Error(Status::invalid_argument, "Cpd: options.sigma2_initial must be >= 0 (0 = from the data)");
+    if (options.dimension != 2 && options.dimension != 3)
+      throw Error(Status::invalid_argument, "Cpd: options.dimension must be 2 or 3");
     if (!(options.sigma2_min > 0.0)) throw Error(Status::invalid_argument, "Cpd: options.sigma2_min must be > 0");
   }
 };

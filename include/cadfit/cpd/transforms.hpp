@@ -34,8 +34,8 @@ namespace cadfit {
 ///   (the fewest points of each set the model needs);
 /// * `void init(State&, const Eigen::Matrix3Xd& Y, double initial_scale) const` — identity motion
 ///   (`initial_scale` is the scale the caller already applied, for scale bounds);
-/// * `double m_step(State&, X, Y, const GaussTerms&, double sigma2) const` — the closed-form
-///   M-step; updates the motion and `moved`, returns the new σ² (may be ≤ 0 or NaN when the
+/// * `double m_step(State&, X, Y, const GaussTerms&, double sigma2, int dimension) const` — the
+///   closed-form M-step (D = `dimension`, 3, or 2 for planar data at z = 0); updates the motion and `moved`, returns the new σ² (may be ≤ 0 or NaN when the
 ///   step degenerates; the solver checks);
 /// * `double penalty(const State&) const` — regularisation term of the negative log-likelihood;
 /// * `Eigen::Matrix<double, 3, 4> affine(const State&, Y) const` — [A | t] of the motion's
@@ -46,13 +46,13 @@ namespace cadfit {
 template <class T>
 concept CpdTransform = requires(const T& t, typename T::State& state, const typename T::State& cstate,
                                 const Eigen::Matrix3Xd& X, const Eigen::Matrix3Xd& Y, const GaussTerms& terms,
-                                double sigma2) {
+                                double sigma2, int dimension) {
   typename T::State;
   { T::estimates_scale } -> std::convertible_to<bool>;
   { T::min_points } -> std::convertible_to<std::size_t>;
   { cstate.moved } -> std::convertible_to<const Eigen::Matrix3Xd&>;
   { t.init(state, Y, sigma2) } -> std::same_as<void>;
-  { t.m_step(state, X, Y, terms, sigma2) } -> std::same_as<double>;
+  { t.m_step(state, X, Y, terms, sigma2, dimension) } -> std::same_as<double>;
   { t.penalty(cstate) } -> std::convertible_to<double>;
   { t.affine(cstate, Y) } -> std::convertible_to<Eigen::Matrix<double, 3, 4>>;
   { t.similarity(cstate, Y) } -> std::same_as<Similarity3d>;
@@ -178,9 +178,9 @@ struct RigidTransform {
 
   /// Fig. 2 M-step (see `detail::rigid_m_step`).
   double m_step(State& state, const Eigen::Matrix3Xd& X, const Eigen::Matrix3Xd& Y, const GaussTerms& terms,
-                double /*sigma2*/) const {
+                double /*sigma2*/, int dimension) const {
     const detail::RigidStep step = detail::rigid_m_step(X, Y, terms, estimate_scale, scale_min / state.initial_scale,
-                                                        scale_max / state.initial_scale);
+                                                        scale_max / state.initial_scale, dimension);
     state.R = step.R;
     state.t = step.t;
     state.s = step.s;
@@ -231,7 +231,7 @@ struct AffineTransform {
 
   /// Fig. 3 M-step.
   double m_step(State& state, const Eigen::Matrix3Xd& X, const Eigen::Matrix3Xd& Y, const GaussTerms& terms,
-                double /*sigma2*/) const {
+                double /*sigma2*/, int dimension) const {
     const detail::CpdMoments mo = detail::cpd_moments(X, Y, terms);
     const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(mo.Syy);
     const Eigen::Vector3d ev = eig.eigenvalues();
@@ -249,7 +249,7 @@ struct AffineTransform {
     state.t = mo.mu_x - state.B * mo.mu_y;
     state.moved = state.B * Y;
     state.moved.colwise() += state.t;
-    return (mo.xPx - (mo.A * state.B.transpose()).trace()) / (mo.Np * 3.0);
+    return (mo.xPx - (mo.A * state.B.transpose()).trace()) / (mo.Np * dimension);
   }
 
   /// No regularisation.
@@ -321,7 +321,7 @@ struct NonrigidTransform {
 
   /// Fig. 4 M-step (full or low-rank solve), then σ² from the general formula.
   double m_step(State& state, const Eigen::Matrix3Xd& X, const Eigen::Matrix3Xd& Y, const GaussTerms& terms,
-                double sigma2) const {
+                double sigma2, int dimension) const {
     const Eigen::MatrixX3d F = terms.PX.transpose() - terms.P1.asDiagonal() * Y.transpose();
     const double ls = lambda * sigma2;
     Eigen::MatrixX3d GW;
@@ -339,7 +339,7 @@ struct NonrigidTransform {
       GW = Q * (state.Lambda.asDiagonal() * (Q.transpose() * state.W));
     }
     state.moved = Y + GW.transpose();
-    return detail::general_sigma2(X, state.moved, terms);
+    return detail::general_sigma2(X, state.moved, terms, dimension);
   }
 
   /// λ/2·tr(WᵀGW).

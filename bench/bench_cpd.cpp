@@ -1,0 +1,103 @@
+// Rigid CPD with scale: time per E-step (one Gauss transform) and per full solve for
+// M = N = 1k ... 100k, each back end, 1 and 2 threads; the full-solve counters report the error
+// against the known transform. Reference (gadomski/cpd, 1 thread, w = 0.1, tol 1e-5): 0.31 s at
+// 1k, 1.5 s at 2k, 10 s at 5k, 44 s at 10k.
+#include <benchmark/benchmark.h>
+
+#include <cmath>
+#include <numbers>
+#include <random>
+
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+
+#include "cadfit/cpd/cpd.hpp"
+
+#ifdef _OPENMP
+#include <omp.h>
+#endif
+
+namespace {
+
+Eigen::Matrix3Xd surface(int count, unsigned seed) {
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<double> ux(-1.0, 1.4), uy(-0.8, 1.0);
+  Eigen::Matrix3Xd m(3, count);
+  for (int i = 0; i < count; ++i) {
+    const double x = ux(rng), y = uy(rng);
+    m.col(i) << x, y, 0.35 * x * x + 0.25 * x * y - 0.2 * y * y * y + 0.15 * std::sin(2.5 * x);
+  }
+  return m;
+}
+
+cadfit::Similarity3d truth() {
+  cadfit::Similarity3d T;
+  T.rotation = Eigen::AngleAxisd(0.5, Eigen::Vector3d(1, 2, 3).normalized()).toRotationMatrix();
+  T.translation = Eigen::Vector3d(0.2, -0.1, 0.3);
+  T.scale = 1.3;
+  return T;
+}
+
+void set_threads(int t) {
+#ifdef _OPENMP
+  omp_set_num_threads(t);
+#else
+  (void)t;
+#endif
+}
+
+template <class Gauss>
+void BM_Estep(benchmark::State& st) {
+  const int n = static_cast<int>(st.range(0));
+  set_threads(static_cast<int>(st.range(1)));
+  const double sigma2 = static_cast<double>(st.range(2)) * 1e-4;  // normalised units
+  const Eigen::Matrix3Xd X = surface(n, 1) / 0.9;
+  const Eigen::Matrix3Xd Y = surface(n, 2) / 0.9;
+  cadfit::GaussTerms terms;
+  const Gauss g{};
+  for (auto _ : st) {
+    g.compute(X, Y, sigma2, 1e-3, terms);
+    benchmark::DoNotOptimize(terms.sum_log_s);
+  }
+  st.counters["pairs"] = static_cast<double>(terms.pairs_evaluated);
+  set_threads(2);
+}
+
+template <class Gauss>
+void BM_Solve(benchmark::State& st) {
+  const int n = static_cast<int>(st.range(0));
+  set_threads(static_cast<int>(st.range(1)));
+  const Eigen::Matrix3Xd src = surface(n, 3);
+  const cadfit::Similarity3d T = truth();
+  Eigen::Matrix3Xd tgt = (T.scale * T.rotation) * src;
+  tgt.colwise() += T.translation;
+  cadfit::Cpd<cadfit::RigidTransform, Gauss> cpd;
+  cpd.options.w = 0.1;
+  cpd.options.tolerance = 1e-5;
+  const auto prepared = cpd.prepare(tgt);
+  cadfit::Result r;
+  for (auto _ : st) {
+    r = cpd.solve(src, prepared);
+    benchmark::DoNotOptimize(r.rmse);
+  }
+  st.counters["iterations"] = r.iterations;
+  st.counters["rot_err_deg"] = cadfit::rotation_distance(r.transform.rotation, T.rotation) * 180 / std::numbers::pi;
+  st.counters["t_err"] = (r.transform.translation - T.translation).norm();
+  st.counters["s_err"] = std::abs(r.transform.scale - T.scale);
+  set_threads(2);
+}
+
+// E-step alone: σ² = 1e-2 (early, wide) and 1e-4 (late, narrow) in normalised units.
+BENCHMARK_TEMPLATE(BM_Estep, cadfit::ExactGauss)
+    ->ArgsProduct({{1000, 5000, 20000}, {1, 2}, {100, 1}})->Unit(benchmark::kMillisecond);
+BENCHMARK_TEMPLATE(BM_Estep, cadfit::TruncatedGauss)
+    ->ArgsProduct({{1000, 5000, 20000, 100000}, {1, 2}, {100, 1}})->Unit(benchmark::kMillisecond);
+// Full rigid solves with scale.
+BENCHMARK_TEMPLATE(BM_Solve, cadfit::ExactGauss)
+    ->ArgsProduct({{1000, 5000}, {1, 2}})->Unit(benchmark::kMillisecond)->Iterations(1);
+BENCHMARK_TEMPLATE(BM_Solve, cadfit::AutoGauss)
+    ->ArgsProduct({{1000, 5000, 20000}, {1, 2}})->Unit(benchmark::kMillisecond)->Iterations(1);
+
+}  // namespace
+
+BENCHMARK_MAIN();
