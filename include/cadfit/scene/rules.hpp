@@ -342,7 +342,7 @@ class LineParser {
   bool open = false;
   std::size_t yaw_line = 0, class_line = 0;
   std::size_t line_no = 0;
-  auto finish = [&](const LineParser& p) {
+  auto finish = [&]() {
     const ClassRule& c = rules.classes.back();
     if (!c.yaw_relation.empty()) {
       bool found = false;
@@ -351,7 +351,6 @@ class LineParser {
         LineParser(source, yaw_line, {"yaw"}).fail("yaw normal names '" + c.yaw_relation +
                                                    "', which is no relation of class '" + c.name + "'");
     }
-    (void)p;
   };
   std::size_t pos = 0;
   while (pos <= text.size()) {
@@ -389,7 +388,7 @@ class LineParser {
     ClassRule& c = rules.classes.back();
     if (key == "end") {
       p.expect_count(1);
-      finish(p);
+      finish();
       open = false;
     } else if (key == "orientation") {
       p.expect_count(2);

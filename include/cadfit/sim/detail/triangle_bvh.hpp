@@ -103,8 +103,8 @@ class TriangleBvh {
   /// Number of triangles indexed.
   [[nodiscard]] std::size_t triangle_count() const noexcept { return v0_.size(); }
 
-  /// The nearest hit of the ray `origin + t·direction`, 0 < t ≤ max_distance (two-sided
-  /// triangles), or `std::nullopt`-like empty hit (`triangle == max`) when nothing is hit.
+  /// The nearest hit of the ray `origin + t·direction`, 0 < t ≤ max_distance (triangles are
+  /// two-sided); when nothing is hit, a `RayHit` with `triangle == UINT32_MAX` and infinite distance.
   /// `direction` need not be unit length; `distance` is in units of |direction|.
   [[nodiscard]] RayHit intersect(const Eigen::Vector3d& origin, const Eigen::Vector3d& direction,
                                  double max_distance = std::numeric_limits<double>::infinity()) const {
