@@ -1,0 +1,303 @@
+// ICP iteration and full-solve cost (issue #4), against the floor of N raw nanoflann nearest
+// queries of the same query points.
+//
+// Data: the Stanford bunny's 35,947 vertices (bun_zipper.ply), and 200,000 points drawn
+// uniformly over the bunny's mesh (sample_mesh_random, seed 1). Target = those points (no
+// normals: point-to-plane estimates them in `prepare`, k = 10). Source = the target moved by a
+// known similarity: 10° about a fixed axis and 2 cm, so the solve must return its inverse.
+//
+// BM_IcpSolve/N/iters: `solve` on a prepared target with max_iterations = iters and zero
+//   epsilons (so exactly `iters` iterations run, then the final-statistics pass). One iteration
+//   (match + estimate) = t(iters=2) − t(iters=1); the mean over 30 = (t(30) − t(1)) / 29.
+// BM_IcpAlign/N: `align` = prepare (kd-tree build, normals for point-to-plane) + 30 iterations.
+// BM_IcpPrepare/N: prepare alone.
+// BM_FloorRawSequence<E>/N/threads: the floor of the 30-iteration solve: N raw nanoflann
+//   single-nearest queries (KNNResultSet(1), leaf 10, double, no warm start) of the source under
+//   each of the 31 poses that solve queries at (recorded with its observer).
+// BM_FloorRawPose<E>/N/k/threads: N raw queries at pose T_k alone (0: initial, 2, 30: converged).
+// Times: wall ("Time") and the CPU time of the whole process, all threads ("CPU").
+// Thread counts: Serial policy with OpenMP's default set to 1 (so `prepare`'s normal estimation,
+// which uses OpenMP's default team, is serial too), and OpenMP{thread_count = 2} with the default
+// set to 2.
+#include <array>
+#include <cmath>
+#include <cstddef>
+#include <cstdint>
+#include <map>
+#include <memory>
+#include <numbers>
+#include <string>
+#include <type_traits>
+#include <vector>
+
+#include <benchmark/benchmark.h>
+#include <nanoflann.hpp>
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+
+#include "cadfit/cloud/eigen.hpp"
+#include "cadfit/core/parallel.hpp"
+#include "cadfit/icp/icp.hpp"
+#include "cadfit/io/io.hpp"
+#include "cadfit/mesh/sample.hpp"
+
+namespace {
+
+const std::string bunny_path = std::string(CADFIT_DATA_DIR) + "/stanford_bunny/reconstruction/bun_zipper.ply";
+
+struct RawCloud {
+  std::vector<std::array<double, 3>> pts;
+  [[nodiscard]] std::size_t kdtree_get_point_count() const { return pts.size(); }
+  [[nodiscard]] double kdtree_get_pt(std::size_t idx, std::size_t dim) const { return pts[idx][dim]; }
+  template <class BBox>
+  bool kdtree_get_bbox(BBox&) const { return false; }
+};
+using RawIndex = nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<double, RawCloud>, RawCloud, 3>;
+
+template <class Estimator, class Parallel>
+using IcpOf = cadfit::Icp<Estimator, cadfit::KdTreeMatcher, cadfit::MaxDistance, Parallel>;
+
+/// The known motion: source = T_true · target.
+cadfit::Similarity3d true_motion() {
+  cadfit::Similarity3d T;
+  T.rotation = Eigen::AngleAxisd(10.0 * std::numbers::pi / 180.0, Eigen::Vector3d(0.3, 1.0, 0.2).normalized())
+                   .toRotationMatrix();
+  T.translation = 0.02 * Eigen::Vector3d(1.0, -1.0, 0.5).normalized();
+  return T;
+}
+
+template <class Estimator, class Parallel>
+IcpOf<Estimator, Parallel> make_icp(int iterations) {
+  IcpOf<Estimator, Parallel> icp;
+  icp.options.max_iterations = iterations;
+  icp.options.rotation_epsilon = 0.0;
+  icp.options.translation_epsilon = 0.0;
+  icp.options.scale_epsilon = 0.0;
+  if constexpr (std::is_same_v<Parallel, cadfit::OpenMP>) icp.parallel.thread_count = 2;
+  return icp;
+}
+
+struct Fixture {
+  Eigen::Matrix3Xd target;
+  Eigen::Matrix3Xd source;
+  RawCloud raw_cloud;
+  std::unique_ptr<RawIndex> raw;
+  Eigen::Matrix3Xd queries_initial;    ///< source under the identity (the first iteration's queries)
+  Eigen::Matrix3Xd queries_converged;  ///< source under T_true⁻¹ (the converged iterations' queries)
+  cadfit::IcpTarget prepared_point, prepared_plane;
+  /// The poses a 30-iteration solve queries at: T_0 = identity, then T_k after iteration k
+  /// (T_30 is where the final-statistics pass queries). 31 entries.
+  std::vector<cadfit::Similarity3d> poses_point, poses_plane;
+
+  explicit Fixture(std::size_t n) {
+    if (n == 35'947) {
+      target = cadfit::read_cloud<double>(bunny_path).points;
+    } else {
+      target = cadfit::sample_mesh_random(cadfit::read_mesh<double>(bunny_path), n, 1).points;
+    }
+    const cadfit::Similarity3d T = true_motion();
+    source.resize(3, target.cols());
+    for (Eigen::Index i = 0; i < target.cols(); ++i) source.col(i) = T * Eigen::Vector3d(target.col(i));
+    raw_cloud.pts.resize(static_cast<std::size_t>(target.cols()));
+    for (Eigen::Index i = 0; i < target.cols(); ++i)
+      raw_cloud.pts[static_cast<std::size_t>(i)] = {target(0, i), target(1, i), target(2, i)};
+    raw = std::make_unique<RawIndex>(3, raw_cloud, nanoflann::KDTreeSingleIndexAdaptorParams(10));
+    raw->buildIndex();
+    queries_initial = source;
+    const cadfit::Similarity3d Ti = T.inverse();
+    queries_converged.resize(3, source.cols());
+    for (Eigen::Index i = 0; i < source.cols(); ++i) queries_converged.col(i) = Ti * Eigen::Vector3d(source.col(i));
+    prepared_point = IcpOf<cadfit::PointToPoint, cadfit::Serial>{}.prepare(target);
+    prepared_plane = IcpOf<cadfit::PointToPlane, cadfit::Serial>{}.prepare(target);
+    poses_point = record_poses<cadfit::PointToPoint>(prepared_point);
+    poses_plane = record_poses<cadfit::PointToPlane>(prepared_plane);
+  }
+
+  template <class Estimator>
+  std::vector<cadfit::Similarity3d> record_poses(const cadfit::IcpTarget& t) const;
+};
+
+template <class Estimator>
+std::vector<cadfit::Similarity3d> Fixture::record_poses(const cadfit::IcpTarget& t) const {
+  auto icp = make_icp<Estimator, cadfit::Serial>(30);
+  std::vector<cadfit::Similarity3d> poses{cadfit::Similarity3d{}};
+  icp.options.observer = [&](const cadfit::IterationInfo& info) { poses.push_back(info.transform); };
+  (void)icp.solve(source, t);
+  return poses;
+}
+
+const Fixture& fixture(std::size_t n) {
+  static std::map<std::size_t, std::unique_ptr<Fixture>> cache;
+  auto& slot = cache[n];
+  if (!slot) slot = std::make_unique<Fixture>(n);
+  return *slot;
+}
+
+template <class Parallel>
+int thread_count() {
+  return std::is_same_v<Parallel, cadfit::OpenMP> ? 2 : 1;
+}
+
+/// Error of a result against the known motion: rotation (degrees) and translation (mm).
+void report_error(benchmark::State& state, const cadfit::Result& r) {
+  const cadfit::Similarity3d E = r.transform * true_motion();  // identity when exact
+  state.counters["rot_err_deg"] = E.rotation_angle() * 180.0 / std::numbers::pi;
+  state.counters["trans_err_mm"] = E.translation.norm() * 1000.0;
+  state.counters["iters"] = r.iterations;
+}
+
+template <class Estimator>
+const cadfit::IcpTarget& prepared_of(const Fixture& f) {
+  if constexpr (Estimator::needs_target_normals) return f.prepared_plane;
+  else return f.prepared_point;
+}
+
+// Args: N, iterations.
+template <class Estimator, class Parallel>
+void BM_IcpSolve(benchmark::State& state) {
+  const Fixture& f = fixture(static_cast<std::size_t>(state.range(0)));
+  cadfit::set_threads(thread_count<Parallel>());
+  const auto icp = make_icp<Estimator, Parallel>(static_cast<int>(state.range(1)));
+  const cadfit::IcpTarget& target = prepared_of<Estimator>(f);
+  cadfit::Result r;
+  for (auto _ : state) {
+    r = icp.solve(f.source, target);
+    benchmark::DoNotOptimize(r.rmse);
+  }
+  report_error(state, r);
+}
+
+// Args: N. Thirty iterations, kd-tree build (and normals) included.
+template <class Estimator, class Parallel>
+void BM_IcpAlign(benchmark::State& state) {
+  const Fixture& f = fixture(static_cast<std::size_t>(state.range(0)));
+  cadfit::set_threads(thread_count<Parallel>());
+  const auto icp = make_icp<Estimator, Parallel>(30);
+  cadfit::Result r;
+  for (auto _ : state) {
+    r = icp.align(f.source, f.target);
+    benchmark::DoNotOptimize(r.rmse);
+  }
+  report_error(state, r);
+}
+
+template <class Estimator, class Parallel>
+void BM_IcpPrepare(benchmark::State& state) {
+  const Fixture& f = fixture(static_cast<std::size_t>(state.range(0)));
+  cadfit::set_threads(thread_count<Parallel>());
+  const auto icp = make_icp<Estimator, Parallel>(30);
+  for (auto _ : state) {
+    const cadfit::IcpTarget t = icp.prepare(f.target);
+    benchmark::DoNotOptimize(t.tree.get());
+  }
+}
+
+template <class Estimator>
+const std::vector<cadfit::Similarity3d>& poses_of(const Fixture& f) {
+  if constexpr (Estimator::needs_target_normals) return f.poses_plane;
+  else return f.poses_point;
+}
+
+/// N raw queries of the source under pose T, on `threads` threads, into index/d2.
+void raw_pass(const Fixture& f, const cadfit::Similarity3d& T, int threads, std::vector<std::uint32_t>& index,
+              std::vector<double>& d2) {
+  const nanoflann::SearchParams params(32, 0.0f, false);
+  const Eigen::Matrix3d sR = T.scale * T.rotation;
+  cadfit::detail::parallel_for(threads, f.source.cols(), [&](std::ptrdiff_t i) {
+    const auto k = static_cast<std::size_t>(i);
+    const Eigen::Vector3d p = sR * f.source.col(i) + T.translation;
+    nanoflann::KNNResultSet<double, std::uint32_t, std::size_t> rs(1);
+    rs.init(&index[k], &d2[k]);
+    f.raw->findNeighbors(rs, p.data(), params);
+  });
+}
+
+// Args: N, threads. The floor of a 30-iteration solve: N raw queries at each of the 31 poses
+// that solve queries at (30 iterations + the final-statistics pass).
+template <class Estimator>
+void BM_FloorRawSequence(benchmark::State& state) {
+  const Fixture& f = fixture(static_cast<std::size_t>(state.range(0)));
+  const int threads = static_cast<int>(state.range(1));
+  const auto& poses = poses_of<Estimator>(f);
+  std::vector<std::uint32_t> index(static_cast<std::size_t>(f.source.cols()));
+  std::vector<double> d2(index.size());
+  for (auto _ : state) {
+    for (const auto& T : poses) raw_pass(f, T, threads, index, d2);
+    benchmark::DoNotOptimize(index.data());
+  }
+  state.SetItemsProcessed(static_cast<std::int64_t>(state.iterations()) * f.source.cols() *
+                          static_cast<std::int64_t>(poses.size()));
+}
+
+// Args: N, pose k, threads. N raw queries at T_k: k = 0 is the first iteration's query set,
+// k = 2 the one that t(iters=2) − t(iters=1) adds (see BM_IcpSolve), k = 30 the converged pose.
+template <class Estimator>
+void BM_FloorRawPose(benchmark::State& state) {
+  const Fixture& f = fixture(static_cast<std::size_t>(state.range(0)));
+  const auto& T = poses_of<Estimator>(f)[static_cast<std::size_t>(state.range(1))];
+  const int threads = static_cast<int>(state.range(2));
+  std::vector<std::uint32_t> index(static_cast<std::size_t>(f.source.cols()));
+  std::vector<double> d2(index.size());
+  for (auto _ : state) {
+    raw_pass(f, T, threads, index, d2);
+    benchmark::DoNotOptimize(index.data());
+  }
+  state.SetItemsProcessed(static_cast<std::int64_t>(state.iterations()) * f.source.cols());
+}
+
+/// Raw nanoflann build over the target (the floor of the build part of `align`).
+void BM_FloorRawBuild(benchmark::State& state) {
+  const Fixture& f = fixture(static_cast<std::size_t>(state.range(0)));
+  for (auto _ : state) {
+    RawIndex idx(3, f.raw_cloud, nanoflann::KDTreeSingleIndexAdaptorParams(10));
+    idx.buildIndex();
+    benchmark::DoNotOptimize(idx.root_node);
+  }
+}
+
+void solve_args(benchmark::internal::Benchmark* b) {
+  for (long n : {35'947L, 200'000L})
+    for (long it : {1L, 2L, 30L}) b->Args({n, it});
+  b->ArgNames({"N", "iters"});
+  b->Unit(benchmark::kMillisecond)->MeasureProcessCPUTime()->UseRealTime();
+}
+void sizes(benchmark::internal::Benchmark* b) {
+  b->Arg(35'947)->Arg(200'000)->ArgName("N")->Unit(benchmark::kMillisecond)->MeasureProcessCPUTime()->UseRealTime();
+}
+
+using cadfit::OpenMP;
+using cadfit::PointToPlane;
+using cadfit::PointToPoint;
+using cadfit::Serial;
+
+BENCHMARK(BM_FloorRawBuild)->Apply(sizes);
+void floor_args(benchmark::internal::Benchmark* b) {
+  b->ArgsProduct({{35'947, 200'000}, {1, 2}})->ArgNames({"N", "threads"});
+  b->Unit(benchmark::kMillisecond)->MeasureProcessCPUTime()->UseRealTime();
+}
+void pose_args(benchmark::internal::Benchmark* b) {
+  b->ArgsProduct({{35'947, 200'000}, {0, 2, 30}, {1, 2}})->ArgNames({"N", "pose", "threads"});
+  b->Unit(benchmark::kMillisecond)->MeasureProcessCPUTime()->UseRealTime();
+}
+BENCHMARK_TEMPLATE(BM_FloorRawSequence, PointToPoint)->Apply(floor_args);
+BENCHMARK_TEMPLATE(BM_FloorRawSequence, PointToPlane)->Apply(floor_args);
+BENCHMARK_TEMPLATE(BM_FloorRawPose, PointToPoint)->Apply(pose_args);
+BENCHMARK_TEMPLATE(BM_FloorRawPose, PointToPlane)->Apply(pose_args);
+
+BENCHMARK_TEMPLATE(BM_IcpSolve, PointToPoint, Serial)->Apply(solve_args);
+BENCHMARK_TEMPLATE(BM_IcpSolve, PointToPoint, OpenMP)->Apply(solve_args);
+BENCHMARK_TEMPLATE(BM_IcpSolve, PointToPlane, Serial)->Apply(solve_args);
+BENCHMARK_TEMPLATE(BM_IcpSolve, PointToPlane, OpenMP)->Apply(solve_args);
+
+BENCHMARK_TEMPLATE(BM_IcpPrepare, PointToPoint, Serial)->Apply(sizes);
+BENCHMARK_TEMPLATE(BM_IcpPrepare, PointToPlane, Serial)->Apply(sizes);
+BENCHMARK_TEMPLATE(BM_IcpPrepare, PointToPlane, OpenMP)->Apply(sizes);
+
+BENCHMARK_TEMPLATE(BM_IcpAlign, PointToPoint, Serial)->Apply(sizes);
+BENCHMARK_TEMPLATE(BM_IcpAlign, PointToPoint, OpenMP)->Apply(sizes);
+BENCHMARK_TEMPLATE(BM_IcpAlign, PointToPlane, Serial)->Apply(sizes);
+BENCHMARK_TEMPLATE(BM_IcpAlign, PointToPlane, OpenMP)->Apply(sizes);
+
+}  // namespace
+
+BENCHMARK_MAIN();
