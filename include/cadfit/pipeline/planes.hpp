@@ -1,0 +1,537 @@
+#pragma once
+/// \file
+/// The planes-to-hypotheses pipeline of semantic mapping with CAD models (Günther et al.,
+/// "Matching CAD Object Models in Semantic Mapping"): planar patches (`scene/planes.hpp`) →
+/// rule-based furniture hypotheses (`scene/hypotheses.hpp`) → initial poses → ICP fit of a
+/// sampled CAD model → cube-coverage check (`metrics/cube_coverage.hpp`) → a hybrid map made of
+/// the placed CAD meshes and the scan points no accepted object explains.
+///
+/// The stages are plain functions, so a user composes their own pipeline:
+/// `make_furniture_model` / `load_furniture_models` (sample and index each model once),
+/// `fit_hypothesis` (crop, ICP from each candidate pose, verify), `fit_hypotheses` (every
+/// hypothesis against every model of its class), `make_hybrid_map`, and `run_planes_pipeline`
+/// which chains them all.
+///
+/// Frames: the scan frame ("scene") is the cloud's; model frames are the canonical frames of
+/// `sim/office.hpp` (z up, x along the long side; see `scene/hypotheses.hpp`). Poses are
+/// T_scene_model (x_scene = R·x_model + t, scale 1). Units: metres for the defaults.
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstddef>
+#include <cstdint>
+#include <filesystem>
+#include <limits>
+#include <memory>
+#include <string>
+#include <system_error>
+#include <utility>
+#include <vector>
+
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+
+#include "cadfit/cloud/cloud.hpp"
+#include "cadfit/cloud/similarity.hpp"
+#include "cadfit/cloud/traits.hpp"
+#include "cadfit/core/parallel.hpp"
+#include "cadfit/core/result.hpp"
+#include "cadfit/core/status.hpp"
+#include "cadfit/estimate/umeyama.hpp"
+#include "cadfit/icp/icp.hpp"
+#include "cadfit/icp/policies.hpp"
+#include "cadfit/io/io.hpp"
+#include "cadfit/mesh/sample.hpp"
+#include "cadfit/mesh/triangle_mesh.hpp"
+#include "cadfit/metrics/cube_coverage.hpp"
+#include "cadfit/scene/hypotheses.hpp"
+#include "cadfit/scene/planes.hpp"
+#include "cadfit/scene/rules.hpp"
+#include "cadfit/search/kdtree.hpp"
+
+namespace cadfit {
+
+// ---------------------------------------------------------------------------------------------
+// Models
+
+/// One CAD model of a furniture class, sampled and indexed once and then shared (read-only) by
+/// every fit of every instance of its class, on any thread.
+struct FurnitureModel {
+  std::string name;        ///< e.g. "desk/desk.ply" (the path relative to the library root)
+  std::string class_name;  ///< the hypothesis class it explains ("desk")
+  TriangleMeshD mesh;      ///< in its canonical model frame
+  CloudD samples;          ///< grid samples of the surface (`sample_mesh_grid`), model frame
+  std::shared_ptr<const KdTree<double>> tree;  ///< kd-tree of `samples`
+  double spacing = 0.0;    ///< grid spacing of `samples` (model units)
+  Eigen::Vector3d box_min = Eigen::Vector3d::Zero();  ///< bounding box of `samples`
+  Eigen::Vector3d box_max = Eigen::Vector3d::Zero();
+};
+
+/// Grid-samples `mesh` at `spacing` (Algorithm 1 of the paper, `sample_mesh_grid`) and indexes
+/// the samples. Throws `Error`: invalid_argument for a non-positive spacing or an empty class
+/// name, empty_input / non_finite_input / invalid_argument for a bad mesh (naming `name`).
+/// O(F + N log N) for N samples.
+[[nodiscard]] inline FurnitureModel make_furniture_model(std::string class_name, std::string name, TriangleMeshD mesh,
+                                                        double spacing = 0.02) {
+  if (!(spacing > 0.0) || !std::isfinite(spacing))
+    throw Error(Status::invalid_argument, "make_furniture_model: spacing must be positive and finite");
+  if (class_name.empty()) throw Error(Status::invalid_argument, "make_furniture_model: model " + name + " has no class");
+  mesh.validate("model " + name);
+  if (mesh.empty()) throw Error(Status::empty_input, "model " + name + " has no triangles");
+  FurnitureModel m;
+  m.samples = sample_mesh_grid(mesh, spacing);
+  if (m.samples.size() < 3) m.samples = sample_mesh_random(mesh, 1000, 1);
+  m.tree = std::make_shared<const KdTree<double>>(m.samples.points);
+  m.box_min = m.samples.points.rowwise().minCoeff();
+  m.box_max = m.samples.points.rowwise().maxCoeff();
+  m.spacing = spacing;
+  m.name = std::move(name);
+  m.class_name = std::move(class_name);
+  m.mesh = std::move(mesh);
+  return m;
+}
+
+/// Loads a model library laid out as `root/<class>/<file>` (.off .ply .obj .stl, case-insensitive;
+/// other files are ignored): each sub-folder names a class, each mesh in it (recursively) is one
+/// model of that class. Classes and files are sorted by path, so the order is deterministic.
+/// Throws `Error`: io_error when `root` is not a directory, empty_input when no class folder
+/// holds a mesh, and the reader's / `make_furniture_model`'s error naming the bad file.
+[[nodiscard]] inline std::vector<FurnitureModel> load_furniture_models(const std::filesystem::path& root,
+                                                                      double spacing = 0.02) {
+  namespace fs = std::filesystem;
+  std::error_code ec;
+  if (!fs::is_directory(root, ec))
+    throw Error(Status::io_error, "model directory " + root.string() + " does not exist or is not a directory");
+  auto is_mesh = [](const fs::path& p) {
+    std::string ext = p.extension().string();
+    for (char& c : ext) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+    return ext == ".off" || ext == ".ply" || ext == ".obj" || ext == ".stl";
+  };
+  std::vector<fs::path> classes;
+  for (const auto& e : fs::directory_iterator(root, ec))
+    if (e.is_directory()) classes.push_back(e.path());
+  if (ec) throw Error(Status::io_error, "cannot list model directory " + root.string() + ": " + ec.message());
+  std::sort(classes.begin(), classes.end());
+  std::vector<FurnitureModel> out;
+  for (const auto& dir : classes) {
+    std::vector<fs::path> files;
+    for (const auto& e : fs::recursive_directory_iterator(dir, ec))
+      if (e.is_regular_file() && is_mesh(e.path())) files.push_back(e.path());
+    if (ec) throw Error(Status::io_error, "cannot list " + dir.string() + ": " + ec.message());
+    std::sort(files.begin(), files.end());
+    for (const auto& f : files) {
+      const std::string name = fs::relative(f, root).generic_string();
+      TriangleMeshD mesh = read_mesh<double>(f);
+      if (mesh.empty()) throw Error(Status::empty_input, "model file " + f.string() + " holds no triangles");
+      out.push_back(make_furniture_model(dir.filename().string(), name, std::move(mesh), spacing));
+    }
+  }
+  if (out.empty())
+    throw Error(Status::empty_input, "model directory " + root.string() +
+                                         " holds no <class>/ folder with an .off/.ply/.obj/.stl mesh");
+  return out;
+}
+
+// ---------------------------------------------------------------------------------------------
+// The constrained ICP step
+
+/// ICP estimator policy for furniture: rotation about a fixed `axis` (yaw) plus a free 3-D
+/// translation. Minimises Σ w‖R_axis(θ)·p' + t − q‖² over the currently transformed source points
+/// p' = T·p in closed form: with the centred cross-covariance C = Σ w (q − q̄)(p' − p̄')ᵀ expressed
+/// in a basis (u, v, axis), θ = atan2(C_vu − C_uv, C_uu + C_vv) and t = q̄ − R p̄'; then T ← ΔT·T.
+/// Furniture stands upright on the floor, so the plane stage already fixes roll and pitch (the
+/// hypothesis poses have model z = up); freeing only yaw and translation keeps a table top from
+/// tilting onto a chair's seat and halves the ways ICP can go wrong. In the scan→model direction
+/// the axis is the model's z (the default); model→scan uses the scene's up. Models `IcpEstimator`.
+struct YawPointToPoint {
+  static constexpr bool needs_target_normals = false;
+  static constexpr bool estimates_scale = false;
+  Eigen::Vector3d axis = Eigen::Vector3d::UnitZ();  ///< rotation axis in the target frame (unit)
+  using Sums = CorrespondenceSums;
+  /// Sums pivoted at the transformed source centroid and the target centroid.
+  [[nodiscard]] Sums make_sums(const Eigen::Vector3d& source_centroid, const Eigen::Vector3d& target_centroid,
+                               const Similarity3d& T) const {
+    return Sums(T * source_centroid, target_centroid);
+  }
+  /// Adds the pair (transformed source point → target point).
+  void add(Sums& s, const Eigen::Vector3d&, const Eigen::Vector3d& pt, const Eigen::Vector3d& q,
+           const Eigen::Vector3d&, double w) const {
+    s.add(pt, q, w);
+  }
+  /// The closed-form step (see the struct comment) composed with T. Throws
+  /// `Error(degenerate_input)` for a zero total weight.
+  [[nodiscard]] Similarity3d update(const Sums& s, const Similarity3d& T) const {
+    if (!(s.weight > 0.0)) throw Error(Status::degenerate_input, "YawPointToPoint: zero total weight");
+    const Eigen::Vector3d mx = s.sum_x / s.weight, my = s.sum_y / s.weight;
+    const Eigen::Matrix3d C = s.sum_yx / s.weight - my * mx.transpose();
+    const Eigen::Vector3d a = axis.normalized();
+    const auto [u, v] = detail::scene::plane_basis(a);
+    const double cuu = u.dot(C * u), cvv = v.dot(C * v), cuv = u.dot(C * v), cvu = v.dot(C * u);
+    const double theta = std::atan2(cvu - cuv, cuu + cvv);
+    const Eigen::Matrix3d R = Eigen::AngleAxisd(theta, a).toRotationMatrix();
+    const Eigen::Vector3d x_bar = s.pivot_x + mx, y_bar = s.pivot_y + my;
+    return Similarity3d::rigid(R, y_bar - R * x_bar) * T;
+  }
+};
+static_assert(IcpEstimator<YawPointToPoint>);
+
+// ---------------------------------------------------------------------------------------------
+// Fitting one hypothesis
+
+/// Which cloud ICP moves.
+enum class FitDirection {
+  /// Source = the cropped scan points, target = the model samples (indexed once, shared): every
+  /// scan point of the object has a model counterpart, while the model's unseen sides (the
+  /// underside of a top, legs hidden behind others) attract nothing, so the plain distance gate
+  /// suffices. ICP gives T_model_scan; the pose is its inverse. The default: measured on the
+  /// simulated office it finds every object with sub-degree yaw errors (see
+  /// tests/pipeline_planes), and it needs no kd-tree per hypothesis.
+  scan_to_model,
+  /// Source = the model samples, target = the cropped scan (a kd-tree per crop) with trimming
+  /// (`FurnitureFitOptions::trim_overlap`) so the unseen model sides are dropped.
+  model_to_scan
+};
+
+/// Degrees of freedom of the fit.
+enum class FitDof {
+  yaw_translation,  ///< rotation about up plus translation (`YawPointToPoint`); the default
+  full              ///< full 6-DoF point-to-point ICP (as in the paper)
+};
+
+/// Options of `fit_hypothesis` (lengths in scan units, metres for the defaults).
+struct FurnitureFitOptions {
+  FitDirection direction = FitDirection::scan_to_model;
+  FitDof dof = FitDof::yaw_translation;
+  /// Coarse-to-fine correspondence gates: ICP runs to convergence under each in turn (the first
+  /// absorbs the initial pose's error, the last rejects neighbouring clutter in the crop box).
+  std::vector<double> gates{0.25, 0.1, 0.04};
+  int iterations_per_gate = 40;        ///< ICP iteration budget per gate
+  double trim_overlap = 0.6;           ///< model_to_scan: fraction of model points kept
+  std::size_t min_crop_points = 30;    ///< fewer cropped points: rejected without a fit
+  /// Verification: cubes of 5 cm, a scan point within 3 cm supports a cube (noise plus half the
+  /// sample spacing), accepted at 35 % coverage. The threshold sits between the coverages
+  /// measured for right models (0.59–0.96 on the simulated office, where part of every model is
+  /// unseen) and wrong ones (a desk model on a chair: 0.12–0.24; a conference-table model on a
+  /// desk: about 0.2).
+  CoverageOptions coverage{0.05, 0.03, 1, 0.35};
+};
+
+/// The outcome of fitting one model to one hypothesis.
+struct FurnitureFit {
+  std::size_t hypothesis = 0;  ///< index into the hypotheses
+  std::size_t model = 0;       ///< index into the models
+  std::size_t candidate = 0;   ///< which initial pose gave the best score
+  Similarity3d T_scene_model;  ///< the fitted pose (the initial pose when no fit ran)
+  double rmse = std::numeric_limits<double>::infinity();  ///< of the last gate's inliers (scan units)
+  double fitness = 0.0;        ///< share of ICP source points within the last gate
+  int iterations = 0;          ///< ICP iterations over all gates of the best candidate
+  Status status = Status::ok;  ///< the ICP status of the best candidate (too_few_points: no fit)
+  CoverageResult coverage;     ///< cube coverage of the fitted model by the cropped scan
+  std::size_t crop_points = 0; ///< scan points in the hypothesis's crop box
+  bool accepted = false;       ///< coverage.accepted and the ICP did not fail
+
+  /// The score that ranks candidates and models: the coverage.
+  [[nodiscard]] double score() const { return coverage.coverage; }
+};
+
+namespace detail::planes {
+
+inline void require_fit_options(const FurnitureFitOptions& o) {
+  if (o.gates.empty()) throw Error(Status::invalid_argument, "fit_hypothesis: at least one gate is needed");
+  for (const double g : o.gates)
+    if (!(g > 0.0) || !std::isfinite(g)) throw Error(Status::invalid_argument, "fit_hypothesis: gates must be positive and finite");
+  if (o.iterations_per_gate < 1) throw Error(Status::invalid_argument, "fit_hypothesis: iterations_per_gate must be at least 1");
+  if (!(o.trim_overlap > 0.0 && o.trim_overlap <= 1.0))
+    throw Error(Status::invalid_argument, "fit_hypothesis: trim_overlap must lie in (0, 1]");
+}
+
+/// Runs `icp` through the gates from `T`, returning the last result with summed iterations.
+template <class Solver, class Source>
+Result run_gates(Solver icp, const Source& source, const typename Solver::Target& target, Similarity3d T,
+                 const FurnitureFitOptions& o) {
+  Result r;
+  int iterations = 0;
+  icp.options.max_iterations = o.iterations_per_gate;
+  icp.options.rotation_epsilon = 1e-6;
+  icp.options.translation_epsilon = 1e-6;
+  for (const double g : o.gates) {
+    icp.options.max_correspondence_distance = g;
+    r = icp.solve(source, target, T);
+    iterations += r.iterations;
+    if (r.status == Status::no_correspondences || r.status == Status::numerical_failure) break;
+    T = r.transform;
+  }
+  r.iterations = iterations;
+  return r;
+}
+
+/// One ICP fit of `model` to `crop` from the initial T_scene_model `pose`; returns the ICP
+/// result with its transform expressed as T_scene_model.
+inline Result fit_once(const Eigen::Matrix3Xd& crop, const IcpTarget* crop_target, const FurnitureModel& model,
+                       const IcpTarget& model_target, const Similarity3d& pose, const Eigen::Vector3d& up,
+                       const FurnitureFitOptions& o) {
+  if (o.direction == FitDirection::scan_to_model) {
+    Result r;
+    if (o.dof == FitDof::yaw_translation)
+      r = run_gates(Icp<YawPointToPoint>{}, crop, model_target, pose.inverse(), o);
+    else
+      r = run_gates(Icp<PointToPoint>{}, crop, model_target, pose.inverse(), o);
+    r.transform = r.transform.inverse();
+    return r;
+  }
+  if (o.dof == FitDof::yaw_translation) {
+    Icp<YawPointToPoint, KdTreeMatcher, Trimmed> icp;
+    icp.estimator.axis = up;
+    icp.rejector.overlap = o.trim_overlap;
+    return run_gates(icp, model.samples.points, *crop_target, pose, o);
+  }
+  Icp<PointToPoint, KdTreeMatcher, Trimmed> icp;
+  icp.rejector.overlap = o.trim_overlap;
+  return run_gates(icp, model.samples.points, *crop_target, pose, o);
+}
+
+}  // namespace detail::planes
+
+/// Fits `model` to hypothesis `h` of `scan` and verifies the fit.
+///
+/// Crops the scan to `h.crop_box` (`points_in_box`), runs coarse-to-fine ICP (`options.gates`)
+/// from each of `h.initial_poses` (PCA yaw leaves a 180° ambiguity, so there are two), scores
+/// each result by the cube coverage of the posed model by the cropped points (the paper's
+/// verification) and keeps the best (ties: lower RMSE, then the earlier candidate). The fit is
+/// accepted when its coverage reaches `options.coverage.accept_threshold` and ICP did not lose
+/// its correspondences. A crop with fewer than `min_crop_points` gives an unaccepted fit with
+/// status too_few_points and the first initial pose.
+///
+/// `up` is the scene's up vector (used by model_to_scan yaw fits). Throws `Error` for bad options,
+/// a hypothesis without initial poses or a model without samples. O(crop · iterations · log M).
+/// Thread safety: reads everything; concurrent calls on shared models are safe.
+template <PointCloud C>
+[[nodiscard]] FurnitureFit fit_hypothesis(const C& scan, const Hypothesis& h, const FurnitureModel& model,
+                                          const FurnitureFitOptions& options = {},
+                                          const Eigen::Vector3d& up = Eigen::Vector3d::UnitZ()) {
+  detail::planes::require_fit_options(options);
+  if (h.initial_poses.empty()) throw Error(Status::invalid_argument, "fit_hypothesis: the hypothesis has no initial pose");
+  if (!model.tree) throw Error(Status::invalid_argument, "fit_hypothesis: model " + model.name + " is not indexed");
+  const std::vector<std::uint32_t> inside = points_in_box(scan, h.crop_box);
+  FurnitureFit best;
+  best.T_scene_model = h.initial_poses.front();
+  best.crop_points = inside.size();
+  if (inside.size() < std::max<std::size_t>(options.min_crop_points, 3)) {
+    best.status = Status::too_few_points;
+    return best;
+  }
+  Eigen::Matrix3Xd crop(3, static_cast<Eigen::Index>(inside.size()));
+  for (std::size_t k = 0; k < inside.size(); ++k)
+    crop.col(static_cast<Eigen::Index>(k)) = point_at(scan, inside[k]).template cast<double>();
+  IcpTarget model_target;
+  model_target.tree = model.tree;
+  model_target.centroid = model.tree->points().rowwise().mean();
+  IcpTarget crop_target;
+  if (options.direction == FitDirection::model_to_scan) crop_target = PointToPointIcp{}.prepare(crop);
+  bool have = false;
+  for (std::size_t c = 0; c < h.initial_poses.size(); ++c) {
+    const Result r = detail::planes::fit_once(crop, &crop_target, model, model_target, h.initial_poses[c], up, options);
+    FurnitureFit f;
+    f.candidate = c;
+    f.T_scene_model = r.transform;
+    f.rmse = r.rmse;
+    f.fitness = r.fitness;
+    f.iterations = r.iterations;
+    f.status = r.status;
+    f.crop_points = inside.size();
+    f.coverage = cube_coverage(crop, *model.tree, r.transform, options.coverage);
+    const bool failed = r.status == Status::no_correspondences || r.status == Status::numerical_failure;
+    f.accepted = f.coverage.accepted && !failed;
+    const bool better = !have || f.score() > best.score() || (f.score() == best.score() && f.rmse < best.rmse);
+    if (better) {
+      best = f;
+      have = true;
+    }
+  }
+  return best;
+}
+
+/// Fits every hypothesis whose class has models against each of its class's models
+/// (`fit_hypothesis`) and keeps, per hypothesis, the best model (highest coverage; ties: lower
+/// RMSE, then the earlier model). Hypotheses of classes without a model (floor, walls) are
+/// skipped. Returns the fits in hypothesis order, with `hypothesis` and `model` filled in.
+/// Hypotheses run in parallel under OpenMP, each into its own slot, so the result does not
+/// depend on the thread count. Throws what `fit_hypothesis` throws.
+template <PointCloud C>
+[[nodiscard]] std::vector<FurnitureFit> fit_hypotheses(const C& scan, const std::vector<Hypothesis>& hypotheses,
+                                                       const std::vector<FurnitureModel>& models,
+                                                       const FurnitureFitOptions& options = {},
+                                                       const Eigen::Vector3d& up = Eigen::Vector3d::UnitZ()) {
+  detail::planes::require_fit_options(options);
+  std::vector<std::size_t> todo;
+  for (std::size_t k = 0; k < hypotheses.size(); ++k)
+    for (const auto& m : models)
+      if (m.class_name == hypotheses[k].class_name) {
+        todo.push_back(k);
+        break;
+      }
+  std::vector<FurnitureFit> fits(todo.size());
+  std::vector<std::string> errors(todo.size());
+  const auto n = static_cast<std::ptrdiff_t>(todo.size());
+  CADFIT_OMP(parallel for schedule(dynamic, 1))
+  for (std::ptrdiff_t t = 0; t < n; ++t) {
+    const std::size_t k = todo[static_cast<std::size_t>(t)];
+    try {
+      bool have = false;
+      FurnitureFit best;
+      for (std::size_t m = 0; m < models.size(); ++m) {
+        if (models[m].class_name != hypotheses[k].class_name) continue;
+        FurnitureFit f = fit_hypothesis(scan, hypotheses[k], models[m], options, up);
+        f.model = m;
+        f.hypothesis = k;
+        if (!have || f.score() > best.score() || (f.score() == best.score() && f.rmse < best.rmse)) {
+          best = f;
+          have = true;
+        }
+      }
+      fits[static_cast<std::size_t>(t)] = best;
+    } catch (const std::exception& e) {
+      errors[static_cast<std::size_t>(t)] = e.what();
+    }
+  }
+  for (const auto& e : errors)
+    if (!e.empty()) throw Error(Status::invalid_argument, e);
+  return fits;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Hybrid map
+
+/// A hybrid semantic map: the accepted objects as placed CAD meshes, plus the scan points that
+/// none of them explains (walls, floor, clutter, objects without a model).
+struct HybridMap {
+  CloudD residual;                            ///< unexplained scan points (scan frame)
+  std::vector<std::uint32_t> residual_indices;///< their indices in the scan, ascending
+  TriangleMeshD objects;                      ///< every accepted model, posed, in one mesh
+  std::vector<std::uint32_t> triangle_fit;    ///< per triangle of `objects`: index into the fits
+  std::vector<std::size_t> explained;         ///< per fit: scan points it explains (0 if rejected)
+};
+
+/// Builds the hybrid map: a scan point is explained when it lies within `explain_distance` of
+/// the samples of some accepted fit's posed model (nearest-sample distance; a model-frame box
+/// test first skips the far ones); the rest form `residual`. The accepted models are posed into
+/// the scan frame and concatenated in fit order. Throws `Error(invalid_argument)` for a
+/// non-positive distance or a fit whose model index is out of range. O(N · accepted · log M);
+/// points run in parallel under OpenMP, each into its own slot (deterministic).
+template <PointCloud C>
+[[nodiscard]] HybridMap make_hybrid_map(const C& scan, const std::vector<FurnitureFit>& fits,
+                                        const std::vector<FurnitureModel>& models, double explain_distance = 0.05) {
+  if (!(explain_distance > 0.0) || !std::isfinite(explain_distance))
+    throw Error(Status::invalid_argument, "make_hybrid_map: explain_distance must be positive and finite");
+  std::vector<std::size_t> accepted;
+  for (std::size_t f = 0; f < fits.size(); ++f) {
+    if (fits[f].model >= models.size()) throw Error(Status::invalid_argument, "make_hybrid_map: model index out of range");
+    if (fits[f].accepted) accepted.push_back(f);
+  }
+  const auto n = static_cast<std::ptrdiff_t>(point_count(scan));
+  std::vector<std::int32_t> owner(static_cast<std::size_t>(n), -1);
+  std::vector<Similarity3d> T_model_scene;
+  for (const auto f : accepted) T_model_scene.push_back(fits[f].T_scene_model.inverse());
+  const double d2 = explain_distance * explain_distance;
+  CADFIT_OMP(parallel for schedule(static))
+  for (std::ptrdiff_t i = 0; i < n; ++i) {
+    const Eigen::Vector3d x = point_at(scan, static_cast<std::size_t>(i)).template cast<double>();
+    for (std::size_t a = 0; a < accepted.size(); ++a) {
+      const FurnitureModel& m = models[fits[accepted[a]].model];
+      const Eigen::Vector3d y = T_model_scene[a] * x;
+      if ((y.array() < m.box_min.array() - explain_distance).any() || (y.array() > m.box_max.array() + explain_distance).any())
+        continue;
+      if (m.tree->nearest(y).squared_distance <= d2) {
+        owner[static_cast<std::size_t>(i)] = static_cast<std::int32_t>(accepted[a]);
+        break;
+      }
+    }
+  }
+  HybridMap map;
+  map.explained.assign(fits.size(), 0);
+  for (std::ptrdiff_t i = 0; i < n; ++i) {
+    const std::int32_t o = owner[static_cast<std::size_t>(i)];
+    if (o < 0)
+      map.residual_indices.push_back(static_cast<std::uint32_t>(i));
+    else
+      ++map.explained[static_cast<std::size_t>(o)];
+  }
+  map.residual.points.resize(3, static_cast<Eigen::Index>(map.residual_indices.size()));
+  for (std::size_t k = 0; k < map.residual_indices.size(); ++k)
+    map.residual.points.col(static_cast<Eigen::Index>(k)) =
+        point_at(scan, map.residual_indices[k]).template cast<double>();
+  map.objects.vertices.resize(3, 0);
+  map.objects.triangles.resize(3, 0);
+  for (const auto f : accepted) {
+    const TriangleMeshD placed = models[fits[f].model].mesh.transformed(fits[f].T_scene_model);
+    const Eigen::Index v0 = map.objects.vertices.cols(), t0 = map.objects.triangles.cols();
+    map.objects.vertices.conservativeResize(3, v0 + placed.vertices.cols());
+    map.objects.vertices.rightCols(placed.vertices.cols()) = placed.vertices;
+    map.objects.triangles.conservativeResize(3, t0 + placed.triangles.cols());
+    map.objects.triangles.rightCols(placed.triangles.cols()) = placed.triangles.array() + static_cast<std::uint32_t>(v0);
+    map.triangle_fit.resize(static_cast<std::size_t>(map.objects.triangles.cols()), static_cast<std::uint32_t>(f));
+  }
+  return map;
+}
+
+/// The hybrid map as one mesh for a PLY file: the placed models' vertices and triangles, then
+/// the residual scan points as vertices no triangle uses (viewers show them as points).
+[[nodiscard]] inline TriangleMeshD hybrid_map_mesh(const HybridMap& map) {
+  TriangleMeshD m = map.objects;
+  const Eigen::Index v0 = m.vertices.cols();
+  m.vertices.conservativeResize(3, v0 + map.residual.points.cols());
+  m.vertices.rightCols(map.residual.points.cols()) = map.residual.points;
+  return m;
+}
+
+// ---------------------------------------------------------------------------------------------
+// The whole pipeline
+
+/// Options of `run_planes_pipeline`.
+struct PlanesPipelineOptions {
+  PlaneExtractionOptions planes{};  ///< `planes.up` is the scene's up axis
+  FurnitureFitOptions fit{};
+  double explain_distance = 0.05;   ///< hybrid map: a point within this of an accepted model is explained
+};
+
+/// Everything the pipeline produced, with the wall-clock seconds of each stage.
+struct PlanesPipelineResult {
+  PlaneSegmentation segmentation;
+  std::vector<Hypothesis> hypotheses;
+  std::vector<FurnitureFit> fits;  ///< one per hypothesis of a class with models, hypothesis order
+  HybridMap map;
+  double seconds_planes = 0.0;
+  double seconds_hypotheses = 0.0;
+  double seconds_fits = 0.0;
+  double seconds_map = 0.0;
+};
+
+/// Scan → planes (`extract_planes`) → hypotheses (`make_hypotheses` with `rules`) → fits
+/// (`fit_hypotheses` against `models`) → hybrid map (`make_hybrid_map`). Throws
+/// `Error(empty_input)` for an empty scan or an empty model list, and what the stages throw.
+template <PointCloud C>
+[[nodiscard]] PlanesPipelineResult run_planes_pipeline(const C& scan, const std::vector<FurnitureModel>& models,
+                                                       const RuleSet& rules = default_rules(),
+                                                       const PlanesPipelineOptions& options = {}) {
+  if (point_count(scan) == 0) throw Error(Status::empty_input, "planes pipeline: the scan has no points");
+  if (models.empty()) throw Error(Status::empty_input, "planes pipeline: no model to fit");
+  using clock = std::chrono::steady_clock;
+  auto since = [](clock::time_point t0) { return std::chrono::duration<double>(clock::now() - t0).count(); };
+  PlanesPipelineResult r;
+  auto t0 = clock::now();
+  r.segmentation = extract_planes(scan, options.planes);
+  r.seconds_planes = since(t0);
+  t0 = clock::now();
+  r.hypotheses = make_hypotheses(r.segmentation, rules);
+  r.seconds_hypotheses = since(t0);
+  t0 = clock::now();
+  r.fits = fit_hypotheses(scan, r.hypotheses, models, options.fit, r.segmentation.up);
+  r.seconds_fits = since(t0);
+  t0 = clock::now();
+  r.map = make_hybrid_map(scan, r.fits, models, options.explain_distance);
+  r.seconds_map = since(t0);
+  return r;
+}
+
+}  // namespace cadfit
