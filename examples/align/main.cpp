@@ -12,6 +12,7 @@
 #include "cli.hpp"
 #include "json.hpp"
 #include "methods.hpp"
+#include "solve.hpp"
 
 namespace ex = cadfit_examples;
 
@@ -26,8 +27,7 @@ const char* own_flags =
     "  --output aligned.ply    write the aligned source\n"
     "  --help                  this text\n";
 
-template <class Solver>
-int run(const Solver& solver, const ex::MethodConfig& config, const cadfit::CloudD& source, const cadfit::CloudD& target,
+int run(const ex::MethodConfig& config, const cadfit::CloudD& source, const cadfit::CloudD& target,
         const std::string& output) {
   const auto t0 = std::chrono::steady_clock::now();
   cadfit::MultiStartOptions ms;
@@ -35,30 +35,12 @@ int run(const Solver& solver, const ex::MethodConfig& config, const cadfit::Clou
   ms.threads = config.threads;
   ms.score_epsilon = config.score_epsilon > 0.0 ? config.score_epsilon : 2.0 * cadfit::scan_spacing(source.points);
   const bool multi = config.init != "identity";
-  cadfit::MultiStartResult fits;
-  const auto prepared = solver.prepare(target);
-  if (multi) {
-    const cadfit::KdTree<double> tree(target.points);
-    fits = cadfit::multi_start(solver, source.points, prepared, tree, ms);
-  } else {
-    cadfit::Start s;
-    s.result = solver.solve(source.points, prepared, cadfit::Similarity3d{});
-    const cadfit::KdTree<double> tree(target.points);
-    s.score = cadfit::detail::source_inlier_rate(source.points, tree, s.result.transform, ms.score_epsilon);
-    fits.starts.push_back(s);
-  }
+  Eigen::Matrix3Xd moved;
+  const cadfit::MultiStartResult fits =
+      ex::align_multi_start(config, source.points, target.points, ms, output.empty() ? nullptr : &moved);
   const auto& best = fits.best();
   const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  if (!output.empty()) {
-    cadfit::CloudD aligned;
-    if constexpr (requires { solver.solve_detailed(source.points, prepared, best.initial); }) {
-      aligned.points = solver.solve_detailed(source.points, prepared, best.initial).moved;
-    } else {
-      const auto& T = best.result.transform;
-      aligned.points = ((T.scale * T.rotation) * source.points).colwise() + T.translation;
-    }
-    cadfit::write_cloud(output, aligned);
-  }
+  if (!output.empty()) cadfit::write_cloud(output, cadfit::CloudD(moved));
   ex::Json j;
   j.begin_object();
   j.key("method").value(config.method);
@@ -108,7 +90,7 @@ int main(int argc, char** argv) {
     if (config.threads > 0) cadfit::set_threads(config.threads);
     const auto source = cadfit::read_cloud<double>(args.positional()[0]);
     const auto target = cadfit::read_cloud<double>(args.positional()[1]);
-    return ex::with_solver(config, [&](const auto& solver) { return run(solver, config, source, target, args.text("--output")); });
+    return run(config, source, target, args.text("--output"));
   } catch (const ex::UsageError& e) {
     std::cerr << "cadfit-align: " << e.what() << "\n";
     return 2;

@@ -98,17 +98,21 @@ inline MethodConfig parse_method(const Args& args, const std::string& default_me
 }
 
 namespace detail {
+/// --gauss as settings of one back end type (AutoGauss), so each motion model is instantiated
+/// once: exact = always the direct sum, fast = always the kd-tree truncation, auto = the switch.
 template <class Transform, class F>
 decltype(auto) with_cpd_gauss(const MethodConfig& c, Transform transform, F&& f) {
-  auto configure = [&](auto solver) -> decltype(auto) {
-    solver.transform = transform;
-    solver.options.w = c.w;
-    if (c.max_iterations > 0) solver.options.max_iterations = c.max_iterations;
-    return f(solver);
-  };
-  if (c.gauss == "exact") return configure(cadfit::Cpd<Transform, cadfit::ExactGauss>{});
-  if (c.gauss == "fast") return configure(cadfit::Cpd<Transform, cadfit::TruncatedGauss>{});
-  return configure(cadfit::Cpd<Transform, cadfit::AutoGauss>{});
+  cadfit::Cpd<Transform, cadfit::AutoGauss> solver;
+  solver.transform = transform;
+  solver.options.w = c.w;
+  if (c.max_iterations > 0) solver.options.max_iterations = c.max_iterations;
+  if (c.gauss == "exact") {
+    solver.gauss.exact_max_pairs = std::numeric_limits<double>::infinity();
+  } else if (c.gauss == "fast") {
+    solver.gauss.exact_max_pairs = 0.0;
+    solver.gauss.dense_fraction = std::numeric_limits<double>::infinity();
+  }
+  return f(solver);
 }
 }  // namespace detail
 

@@ -1,2 +1,2 @@
 add_executable(cadfit-retrieve main.cpp)
-target_link_libraries(cadfit-retrieve PRIVATE cadfit_examples_common)
+target_link_libraries(cadfit-retrieve PRIVATE cadfit_examples_solvers)

@@ -14,6 +14,7 @@
 #include "cli.hpp"
 #include "json.hpp"
 #include "methods.hpp"
+#include "solve.hpp"
 
 namespace ex = cadfit_examples;
 namespace fs = std::filesystem;
@@ -75,7 +76,7 @@ int main(int argc, char** argv) {
     ms.rotations = ex::init_rotations(config.init);
     ms.threads = config.threads;
     ms.score_epsilon = config.score_epsilon > 0.0 ? config.score_epsilon : 2.0 * scan_spacing;
-    const auto ranking = ex::with_solver(config, [&](const auto& solver) { return cadfit::retrieve(scan.points, library, solver, ms); });
+    const auto ranking = ex::retrieve_models(config, scan.points, library, ms);
     const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 
     std::fprintf(stderr, "%-4s %-40s %8s %10s %10s\n", "rank", "model", "score", "scale", "rmse");

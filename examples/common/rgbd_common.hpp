@@ -1,0 +1,123 @@
+// Shared by cadfit-rgbd and cadfit-demo: the two solvers of the RGB-D pipeline (one scale-ICP
+// type and one rigid-CPD type, so each program instantiates the heavy solver templates once),
+// their settings, and the JSON of one detection.
+#pragma once
+#include <cstdio>
+#include <string>
+#include <vector>
+
+#include <cadfit/cpd/cpd.hpp>
+#include <cadfit/icp/icp.hpp>
+#include <cadfit/pipeline/rgbd.hpp>
+
+#include "cli.hpp"
+#include "json.hpp"
+
+namespace cadfit_examples {
+
+/// Scale-ICP with trimmed correspondences (scan outliers: mixed pixels, table).
+using RgbdScaleIcp = cadfit::Icp<cadfit::ScaledPointToPoint, cadfit::KdTreeMatcher, cadfit::Trimmed>;
+/// Rigid CPD with scale (the auto Gauss back end).
+using RgbdCpd = cadfit::RigidCpd;
+
+/// Run-time settings of the pipeline's solvers.
+struct RgbdSolverConfig {
+  std::string method = "sicp";  ///< sicp | cpd
+  int max_iterations = 0;       ///< 0: 40 for sicp, 60 for cpd
+  double trim = 0.9;            ///< scale-ICP: kept fraction of correspondences
+  double w = 0.3;               ///< CPD outlier weight (the unseen back of the model is "outliers")
+};
+
+inline RgbdScaleIcp make_scale_icp(const RgbdSolverConfig& c) {
+  RgbdScaleIcp s;
+  s.rejector.overlap = c.trim;
+  s.options.max_iterations = c.max_iterations > 0 ? c.max_iterations : 40;
+  s.options.rotation_epsilon = 1e-5;
+  s.options.translation_epsilon = 1e-5;
+  s.options.scale_epsilon = 1e-5;
+  return s;
+}
+
+inline RgbdCpd make_cpd(const RgbdSolverConfig& c) {
+  RgbdCpd s;
+  s.options.w = c.w;
+  s.options.max_iterations = c.max_iterations > 0 ? c.max_iterations : 60;
+  s.options.tolerance = 1e-4;
+  return s;
+}
+
+/// Stage 2 with the configured solver.
+inline cadfit::DetectionFit fit_with(const RgbdSolverConfig& c, const cadfit::CloudD& cloud,
+                                     const cadfit::ModelLibrary& library, const cadfit::FitOptions& options) {
+  if (c.method == "sicp") return cadfit::fit_detection(cloud, library, make_scale_icp(c), options);
+  if (c.method == "cpd") return cadfit::fit_detection(cloud, library, make_cpd(c), options);
+  throw UsageError("--method must be sicp or cpd, got '" + c.method + "'");
+}
+
+/// The re-scoring of the pipeline: inlier rate × depth consistency of the rendered model with
+/// the depth image under the detection mask (see `cadfit::depth_consistency`).
+template <class T>
+auto depth_rescore(const cadfit::Image<T>& depth, const cadfit::Mask& mask, const cadfit::PinholeIntrinsics& K,
+                   double depth_scale) {
+  cadfit::ConsistencyOptions o;
+  o.depth_scale = depth_scale;
+  return [&depth, &mask, K, o](const cadfit::LibraryModel& m, const cadfit::Similarity3d& T_camera_model, double inlier) {
+    return inlier * cadfit::depth_consistency(depth, mask, K, m.mesh, T_camera_model, o).score;
+  };
+}
+
+/// A model name without its file extension ("cup/mug_03.off" -> "cup/mug_03").
+inline std::string model_stem(const std::string& name) {
+  const auto slash = name.find_last_of('/');
+  const auto dot = name.find_last_of('.');
+  if (dot == std::string::npos || (slash != std::string::npos && dot < slash)) return name;
+  return name.substr(0, dot);
+}
+
+/// The JSON of one fitted detection: "index", "class", "points", "best_model", "transform"
+/// (4x4 rows, model -> camera), "scale" (model -> camera), "score", "ranking".
+inline void write_detection(Json& j, int index, const std::string& cls, std::size_t points,
+                            const cadfit::DetectionFit& fit, const cadfit::ModelLibrary& library) {
+  const auto& best = fit.best();
+  j.begin_object();
+  j.key("index").value(index);
+  j.key("class").value(cls);
+  j.key("points").value(points);
+  j.key("best_model").value(model_stem(library[best.model_index].name));
+  j.key("transform").matrix(best.T_camera_model.matrix());
+  j.key("scale").value(best.scale());
+  j.key("score").value(best.score);
+  j.key("inlier_rate").value(best.inlier_rate);
+  j.key("rmse").value(best.rmse);
+  j.key("ranking").begin_array();
+  for (const auto& f : fit.ranking) {
+    j.begin_object();
+    j.key("model").value(model_stem(library[f.model_index].name));
+    j.key("score").value(f.score);
+    j.key("scale").value(f.scale());
+    j.key("rmse").value(f.rmse);
+    j.end_object();
+  }
+  j.end_array();
+  j.end_object();
+}
+
+/// The JSON of a failed detection: "index", "class", "points", "error".
+inline void write_failed_detection(Json& j, int index, const std::string& cls, std::size_t points,
+                                   const std::string& error) {
+  j.begin_object();
+  j.key("index").value(index);
+  j.key("class").value(cls);
+  j.key("points").value(points);
+  j.key("error").value(error);
+  j.end_object();
+}
+
+/// A distinct colour per detection for pictures.
+inline cadfit::Rgb palette(std::size_t i) {
+  static const cadfit::Rgb colours[] = {{0, 230, 64},  {255, 64, 64},  {64, 128, 255}, {255, 200, 0},
+                                        {230, 0, 230}, {0, 220, 220}, {255, 128, 0},  {160, 255, 96}};
+  return colours[i % (sizeof colours / sizeof colours[0])];
+}
+
+}  // namespace cadfit_examples
