@@ -179,21 +179,28 @@ static_assert(IcpEstimator<YawPointToPoint>);
 // ---------------------------------------------------------------------------------------------
 // Fitting one hypothesis
 
-/// Which cloud ICP moves.
+/// Which cloud ICP moves. Chosen by measurement on the simulated office (3 stations, 0.5°,
+/// σ = 5 mm; 10 objects; yaw-constrained fits; tests/pipeline_planes):
+/// * scan_to_model: worst position error 2.7 cm (one chair behind the conference table, 2.4–2.9 cm
+///   in every variant tried; all others ≤ 3.3 mm), worst yaw error 0.11°, 2.9 s for all fits;
+/// * model_to_scan, trimmed to 60 %: desks 7–13 mm off (the model's underside and hidden legs
+///   pull the trimmed set), worst yaw 0.52°, 7.9 s (a kd-tree per crop, and more source points);
+///   trimmed to 40 %: ≤ 4 mm on tables but 2.6–2.9 cm on two chairs, 6.6 s.
+/// Hence scan_to_model is the default.
 enum class FitDirection {
   /// Source = the cropped scan points, target = the model samples (indexed once, shared): every
   /// scan point of the object has a model counterpart, while the model's unseen sides (the
   /// underside of a top, legs hidden behind others) attract nothing, so the plain distance gate
-  /// suffices. ICP gives T_model_scan; the pose is its inverse. The default: measured on the
-  /// simulated office it finds every object with sub-degree yaw errors (see
-  /// tests/pipeline_planes), and it needs no kd-tree per hypothesis.
+  /// suffices. ICP gives T_model_scan; the pose is its inverse.
   scan_to_model,
   /// Source = the model samples, target = the cropped scan (a kd-tree per crop) with trimming
   /// (`FurnitureFitOptions::trim_overlap`) so the unseen model sides are dropped.
   model_to_scan
 };
 
-/// Degrees of freedom of the fit.
+/// Degrees of freedom of the fit. Measured on the simulated office (scan_to_model): full 6-DoF
+/// ICP finds the same objects with the same coverage but tilts them by up to 0.72° (model_to_scan:
+/// 1.4°), which the upright constraint removes by construction.
 enum class FitDof {
   yaw_translation,  ///< rotation about up plus translation (`YawPointToPoint`); the default
   full              ///< full 6-DoF point-to-point ICP (as in the paper)
