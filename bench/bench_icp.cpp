@@ -19,6 +19,7 @@
 // Thread counts: Serial policy with OpenMP's default set to 1 (so `prepare`'s normal estimation,
 // which uses OpenMP's default team, is serial too), and OpenMP{thread_count = 2} with the default
 // set to 2.
+#include <algorithm>
 #include <array>
 #include <cmath>
 #include <cstddef>
@@ -27,6 +28,7 @@
 #include <memory>
 #include <numbers>
 #include <string>
+#include <utility>
 #include <type_traits>
 #include <vector>
 
@@ -255,6 +257,79 @@ void BM_FloorRawBuild(benchmark::State& state) {
   }
 }
 
+// ---------------------------------------------------------------------------------------------
+// Prototype of a proposed change to icp.hpp (not library code): matching and accumulation fused
+// into one pass per 256-point block, so an iteration has one parallel region instead of two and
+// no serial pass that collects the gated distances (which MaxDistance/NoRejection/Robust never
+// read). Same operations in the same order as Icp::run, so it returns the library's transform
+// bit for bit (counter `same_as_library`). Valid for rejectors whose `prepare` ignores the
+// distances; Trimmed needs them all before weighting and would keep the two-pass loop.
+
+template <class Estimator>
+cadfit::Similarity3d fused_icp(const Estimator& estimator, const Eigen::Matrix3Xd& src, const cadfit::IcpTarget& target,
+                               int iterations, int threads) {
+  constexpr Eigen::Index block_size = 256;
+  const Eigen::Index n = src.cols();
+  const Eigen::Index blocks = (n + block_size - 1) / block_size;
+  const Eigen::Vector3d source_centroid = src.rowwise().mean();
+  std::vector<cadfit::Neighbor<double>> match(static_cast<std::size_t>(n), {cadfit::no_match, 0.0});
+  using Sums = typename Estimator::Sums;
+  std::vector<Sums> block_sums(static_cast<std::size_t>(blocks));
+  std::vector<Eigen::Vector2d> block_stats(static_cast<std::size_t>(blocks));
+  const cadfit::KdTree<double>& tree = *target.tree;
+  auto pass = [&](const cadfit::Similarity3d& T) {
+    const Eigen::Matrix3d sR = T.scale * T.rotation;
+    cadfit::detail::parallel_for(threads, blocks, [&](std::ptrdiff_t b) {
+      Sums sums = estimator.make_sums(source_centroid, target.centroid, T);
+      Eigen::Vector2d stats = Eigen::Vector2d::Zero();
+      const Eigen::Index end = std::min<Eigen::Index>(n, (b + 1) * block_size);
+      for (Eigen::Index i = b * block_size; i < end; ++i) {
+        auto& m = match[static_cast<std::size_t>(i)];
+        const Eigen::Vector3d p = src.col(i);
+        const Eigen::Vector3d pt = sR * p + T.translation;
+        m = cadfit::detail::nearest_from(tree, pt, m.index);
+        const Eigen::Vector3d q = tree.point(m.index);
+        if constexpr (Estimator::needs_target_normals) {
+          estimator.add(sums, p, pt, q, target.normals.col(m.index), 1.0);
+        } else {
+          estimator.add(sums, p, pt, q, Eigen::Vector3d::Zero(), 1.0);
+        }
+        stats(0) += m.squared_distance;
+        stats(1) += 1.0;
+      }
+      block_sums[static_cast<std::size_t>(b)] = sums;
+      block_stats[static_cast<std::size_t>(b)] = stats;
+    });
+    Sums total = estimator.make_sums(source_centroid, target.centroid, T);
+    Eigen::Vector2d stats = Eigen::Vector2d::Zero();
+    for (Eigen::Index b = 0; b < blocks; ++b) {
+      total.merge(block_sums[static_cast<std::size_t>(b)]);
+      stats += block_stats[static_cast<std::size_t>(b)];
+    }
+    return std::pair<Sums, double>(std::move(total), std::sqrt(stats(0) / stats(1)));
+  };
+  cadfit::Similarity3d T;
+  for (int it = 0; it < iterations; ++it) T = estimator.update(pass(T).first, T);
+  benchmark::DoNotOptimize(pass(T).second);  // the final-statistics pass, as the library does
+  return T;
+}
+
+// Args: N. Thirty iterations on the prepared target, like BM_IcpSolve/iters:30.
+template <class Estimator, class Parallel>
+void BM_FusedIcpSolve(benchmark::State& state) {
+  const Fixture& f = fixture(static_cast<std::size_t>(state.range(0)));
+  cadfit::set_threads(thread_count<Parallel>());
+  const cadfit::IcpTarget& target = prepared_of<Estimator>(f);
+  cadfit::Similarity3d T;
+  for (auto _ : state) {
+    T = fused_icp(Estimator{}, f.source, target, 30, thread_count<Parallel>());
+    benchmark::DoNotOptimize(T.translation.data());
+  }
+  const cadfit::Result lib = make_icp<Estimator, cadfit::Serial>(30).solve(f.source, target);
+  state.counters["same_as_library"] =
+      (lib.transform.rotation == T.rotation && lib.transform.translation == T.translation) ? 1.0 : 0.0;
+}
+
 void solve_args(benchmark::internal::Benchmark* b) {
   for (long n : {35'947L, 200'000L})
     for (long it : {1L, 2L, 30L}) b->Args({n, it});
@@ -288,6 +363,11 @@ BENCHMARK_TEMPLATE(BM_IcpSolve, PointToPoint, Serial)->Apply(solve_args);
 BENCHMARK_TEMPLATE(BM_IcpSolve, PointToPoint, OpenMP)->Apply(solve_args);
 BENCHMARK_TEMPLATE(BM_IcpSolve, PointToPlane, Serial)->Apply(solve_args);
 BENCHMARK_TEMPLATE(BM_IcpSolve, PointToPlane, OpenMP)->Apply(solve_args);
+
+BENCHMARK_TEMPLATE(BM_FusedIcpSolve, PointToPoint, Serial)->Apply(sizes);
+BENCHMARK_TEMPLATE(BM_FusedIcpSolve, PointToPoint, OpenMP)->Apply(sizes);
+BENCHMARK_TEMPLATE(BM_FusedIcpSolve, PointToPlane, Serial)->Apply(sizes);
+BENCHMARK_TEMPLATE(BM_FusedIcpSolve, PointToPlane, OpenMP)->Apply(sizes);
 
 BENCHMARK_TEMPLATE(BM_IcpPrepare, PointToPoint, Serial)->Apply(sizes);
 BENCHMARK_TEMPLATE(BM_IcpPrepare, PointToPlane, Serial)->Apply(sizes);

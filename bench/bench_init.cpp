@@ -92,9 +92,10 @@ Eigen::Matrix3Xd partial_scan(const cadfit::TriangleMeshD& mesh, std::size_t cou
   return scan;
 }
 
-cadfit::ScaleIcp make_solver() {
+cadfit::ScaleIcp make_solver(double relative_rmse_epsilon = 0.0) {
   cadfit::ScaleIcp icp;
   icp.options.max_iterations = 30;
+  icp.options.relative_rmse_epsilon = relative_rmse_epsilon;
   return icp;
 }
 
@@ -125,13 +126,15 @@ void report_fit(benchmark::State& state, const cadfit::Start& best) {
   state.counters["scale_err"] = std::abs(E.scale - 1.0);
 }
 
-// Arg: threads over starts.
+// Args: threads over starts; relative-RMSE stop in units of 1e-6 (0: off, the default; the
+// step thresholds stay at 1e-7 either way).
 void BM_MultiStartScaleIcp(benchmark::State& state) {
   const InitFixture& f = init_fixture();
   const auto options = start_options(static_cast<int>(state.range(0)));
+  const cadfit::ScaleIcp solver = make_solver(1e-6 * static_cast<double>(state.range(1)));
   cadfit::MultiStartResult r;
   for (auto _ : state) {
-    r = cadfit::multi_start(f.solver, f.scan, f.target, *f.target.tree, options);
+    r = cadfit::multi_start(solver, f.scan, f.target, *f.target.tree, options);
     benchmark::DoNotOptimize(r.starts.data());
   }
   report_fit(state, r.best());
@@ -142,9 +145,10 @@ void BM_MultiStartScaleIcp(benchmark::State& state) {
   state.counters["scan_points"] = static_cast<double>(f.scan.cols());
 }
 BENCHMARK(BM_MultiStartScaleIcp)
-    ->Arg(1)
-    ->Arg(2)
-    ->ArgName("threads")
+    ->Args({1, 0})
+    ->Args({2, 0})
+    ->Args({1, 100})
+    ->ArgNames({"threads", "rel_rmse_eps_1e-6"})
     ->Unit(benchmark::kMillisecond)
     ->MeasureProcessCPUTime()
     ->UseRealTime();

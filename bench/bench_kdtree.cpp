@@ -230,6 +230,72 @@ void BM_NearestWithinCadfit(benchmark::State& state) {
 }
 
 // ---------------------------------------------------------------------------------------------
+// Prototype of a proposed change to KdTree (not library code): store the point copy in the
+// tree's leaf order (nanoflann's vAcc after a first build), so that a leaf's points are adjacent
+// in memory, and map results back through a permutation. Same points, same splits; the answer
+// is the same nearest point (counter `mismatches` counts queries whose index differs after
+// mapping back, 0 expected barring exact distance ties).
+
+template <class S>
+struct Reordered {
+  RawCloud<S> cloud;
+  std::vector<std::uint32_t> original;  ///< original index of reordered point k
+  std::unique_ptr<RawIndex<S>> index;
+  explicit Reordered(const Fixture<S>& f) {
+    const auto& order = f.raw->vAcc;
+    cloud.pts.resize(order.size());
+    original.resize(order.size());
+    for (std::size_t k = 0; k < order.size(); ++k) {
+      cloud.pts[k] = f.raw_cloud.pts[order[k]];
+      original[k] = order[k];
+    }
+    index = std::make_unique<RawIndex<S>>(3, cloud, nanoflann::KDTreeSingleIndexAdaptorParams(leaf_size));
+    index->buildIndex();
+  }
+};
+
+template <class S>
+const Reordered<S>& reordered(std::size_t n) {
+  static std::map<std::size_t, std::unique_ptr<Reordered<S>>> cache;
+  auto& slot = cache[n];
+  if (!slot) slot = std::make_unique<Reordered<S>>(fixture<S>(n));
+  return *slot;
+}
+
+template <class S>
+void BM_NearestReordered(benchmark::State& state) {
+  const auto n = static_cast<std::size_t>(state.range(0));
+  const auto& f = fixture<S>(n);
+  const auto& r = reordered<S>(n);
+  const Matrix3X<S>& q = queries_of(f, static_cast<int>(state.range(1)));
+  const nanoflann::SearchParams params(32, 0.0f, false);
+  for (auto _ : state) {
+    std::uint64_t sum = 0;
+    for (Eigen::Index i = 0; i < q.cols(); ++i) {
+      std::uint32_t index = 0;
+      S d2 = 0;
+      nanoflann::KNNResultSet<S, std::uint32_t, std::size_t> rs(1);
+      rs.init(&index, &d2);
+      r.index->findNeighbors(rs, q.col(i).data(), params);
+      sum += r.original[index];
+    }
+    benchmark::DoNotOptimize(sum);
+  }
+  std::size_t mismatches = 0;
+  for (Eigen::Index i = 0; i < q.cols(); ++i) {
+    const Eigen::Matrix<S, 3, 1> p = q.col(i);
+    std::uint32_t index = 0;
+    S d2 = 0;
+    nanoflann::KNNResultSet<S, std::uint32_t, std::size_t> rs(1);
+    rs.init(&index, &d2);
+    r.index->findNeighbors(rs, p.data(), params);
+    if (r.original[index] != f.tree->nearest(p).index) ++mismatches;
+  }
+  state.counters["mismatches"] = static_cast<double>(mismatches);
+  per_query(state, static_cast<std::size_t>(q.cols()));
+}
+
+// ---------------------------------------------------------------------------------------------
 // Umeyama on 100k pairs
 
 struct PairFixture {
@@ -293,6 +359,9 @@ BENCHMARK_TEMPLATE(BM_NearestRaw, float)->Apply(sizes_and_sets);
 BENCHMARK_TEMPLATE(BM_NearestCadfit, double)->Apply(sizes_and_sets);
 BENCHMARK_TEMPLATE(BM_NearestRaw, double)->Apply(sizes_and_sets);
 BENCHMARK_TEMPLATE(BM_NearestRawKnnSearch, double)->Apply(sizes_and_sets);
+
+BENCHMARK_TEMPLATE(BM_NearestReordered, float)->Apply(sizes_and_sets);
+BENCHMARK_TEMPLATE(BM_NearestReordered, double)->Apply(sizes_and_sets);
 
 BENCHMARK_TEMPLATE(BM_NearestWithinCadfit, float)->Apply(sizes);
 BENCHMARK_TEMPLATE(BM_NearestWithinCadfit, double)->Apply(sizes);
