@@ -55,7 +55,9 @@ struct ExactGauss {
         const double x0 = X(0, j), x1 = X(1, j), x2 = X(2, j);
         e = (y0 - x0).square() + (y1 - x1).square() + (y2 - x2).square();
         const double d2_min = e.minCoeff();
-        e = ((e - d2_min) * (-inv_two_sigma2)).exp();
+        // Exponents below −600 are clamped: their kernels (< 1e-260 of the largest) change
+        // nothing, and denormal arithmetic would slow the loop several-fold at small σ².
+        e = ((e - d2_min) * (-inv_two_sigma2)).max(-600.0).exp();
         double factor = 0.0;
         double pt1 = 0.0;
         log_s(j) = detail::gauss_normalise(-d2_min * inv_two_sigma2, e.sum(), log_c, factor, pt1);
