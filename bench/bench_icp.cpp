@@ -383,6 +383,24 @@ void BM_IcpSolveMortonSource(benchmark::State& state) {
       cadfit::rotation_distance(plain.transform.rotation, r.transform.rotation) * 180.0 / std::numbers::pi;
 }
 
+// Args: N. As BM_IcpSolveMortonSource, and the target's kd-tree built over the Morton-sorted
+// target (so the tree's point copy is spatially coherent in memory too; prepared once, outside
+// the timed loop, like the other prepared-target solves).
+template <class Estimator>
+void BM_IcpSolveMortonBoth(benchmark::State& state) {
+  const Fixture& f = fixture(static_cast<std::size_t>(state.range(0)));
+  cadfit::set_threads(1);
+  const auto icp = make_icp<Estimator, cadfit::Serial>(30);
+  const cadfit::IcpTarget target = icp.prepare(morton_sorted(f.target));
+  cadfit::Result r;
+  for (auto _ : state) {
+    const Eigen::Matrix3Xd sorted = morton_sorted(f.source);
+    r = icp.solve(sorted, target);
+    benchmark::DoNotOptimize(r.rmse);
+  }
+  report_error(state, r);
+}
+
 void solve_args(benchmark::internal::Benchmark* b) {
   for (long n : {35'947L, 200'000L})
     for (long it : {1L, 2L, 30L}) b->Args({n, it});
@@ -424,6 +442,8 @@ BENCHMARK_TEMPLATE(BM_FusedIcpSolve, PointToPlane, OpenMP)->Apply(sizes);
 
 BENCHMARK_TEMPLATE(BM_IcpSolveMortonSource, PointToPoint)->Apply(sizes);
 BENCHMARK_TEMPLATE(BM_IcpSolveMortonSource, PointToPlane)->Apply(sizes);
+BENCHMARK_TEMPLATE(BM_IcpSolveMortonBoth, PointToPoint)->Apply(sizes);
+BENCHMARK_TEMPLATE(BM_IcpSolveMortonBoth, PointToPlane)->Apply(sizes);
 
 BENCHMARK_TEMPLATE(BM_IcpPrepare, PointToPoint, Serial)->Apply(sizes);
 BENCHMARK_TEMPLATE(BM_IcpPrepare, PointToPlane, Serial)->Apply(sizes);
