@@ -23,15 +23,17 @@ using RgbdCpd = cadfit::RigidCpd;
 /// Run-time settings of the pipeline's solvers.
 struct RgbdSolverConfig {
   std::string method = "sicp";  ///< sicp | cpd
-  int max_iterations = 0;       ///< 0: 40 for sicp, 60 for cpd
-  double trim = 0.9;            ///< scale-ICP: kept fraction of correspondences
-  double w = 0.3;               ///< CPD outlier weight (the unseen back of the model is "outliers")
+  int max_iterations = 0;       ///< 0: 60 for sicp and cpd
+  /// Scale-ICP: kept fraction of correspondences. 1 (no trimming) measured best on the demo's
+  /// frames: trimming drops the points that pin a partial view's pose and scale.
+  double trim = 1.0;
+  double w = 0.9;               ///< CPD outlier weight (the unseen back of the model is "outliers")
 };
 
 inline RgbdScaleIcp make_scale_icp(const RgbdSolverConfig& c) {
   RgbdScaleIcp s;
   s.rejector.overlap = c.trim;
-  s.options.max_iterations = c.max_iterations > 0 ? c.max_iterations : 40;
+  s.options.max_iterations = c.max_iterations > 0 ? c.max_iterations : 60;
   s.options.rotation_epsilon = 1e-5;
   s.options.translation_epsilon = 1e-5;
   s.options.scale_epsilon = 1e-5;
