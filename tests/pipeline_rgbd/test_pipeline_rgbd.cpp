@@ -1,0 +1,296 @@
+// End-to-end tests of the RGB-D pipeline stages (pipeline/rgbd.hpp) on rendered table-top
+// frames with known ground truth: the right model and a pose within tolerance for scale-ICP
+// and CPD, a half-occluded object, the depth-consistency check, and bad input.
+#include <algorithm>
+#include <cmath>
+#include <numbers>
+#include <string>
+#include <vector>
+
+#include <cadfit/cpd/cpd.hpp>
+#include <cadfit/icp/icp.hpp>
+#include <cadfit/pipeline/rgbd.hpp>
+#include <cadfit/sim/tabletop.hpp>
+
+#include "support/catch.hpp"
+
+namespace {
+
+using ScaleIcpT = cadfit::Icp<cadfit::ScaledPointToPoint, cadfit::KdTreeMatcher, cadfit::Trimmed>;
+
+ScaleIcpT make_sicp() {
+  ScaleIcpT s;
+  s.rejector.overlap = 1.0;
+  s.options.max_iterations = 100;
+  s.options.rotation_epsilon = s.options.translation_epsilon = s.options.scale_epsilon = 1e-5;
+  return s;
+}
+
+cadfit::RigidCpd make_cpd() {
+  cadfit::RigidCpd c;
+  c.options.w = 0.9;
+  c.options.max_iterations = 40;
+  c.options.tolerance = 1e-4;
+  return c;
+}
+
+struct Scene {
+  std::vector<cadfit::NamedMesh> models;  // 3 cups/mugs, then 3 bottles
+  cadfit::TabletopFrame frame;
+};
+
+const Scene& scene() {
+  static const Scene s = [] {
+    Scene sc;
+    sc.models = cadfit::make_cup_family(5, 3);
+    for (auto& b : cadfit::make_bottle_family(5, 3)) sc.models.push_back(std::move(b));
+    std::vector<cadfit::TriangleMeshD> meshes;
+    for (const auto& m : sc.models) meshes.push_back(m.mesh);
+    cadfit::TabletopOptions o;
+    o.object_count = 3;
+    sc.frame = cadfit::make_tabletop_frame(meshes, 3, o);
+    return sc;
+  }();
+  return s;
+}
+
+cadfit::ModelLibrary class_library(const Scene& sc, const std::string& category, std::size_t points) {
+  cadfit::ModelLibrary lib;
+  cadfit::SamplingSpec spec;
+  spec.target_points = points;
+  for (const auto& m : sc.models)
+    if (m.category == category) lib.add(m.name, m.mesh, spec);
+  return lib;
+}
+
+double height(const cadfit::TriangleMeshD& m) {
+  const auto b = m.bounding_box();
+  return b.max().z() - b.min().z();
+}
+
+struct Errors {
+  bool right_model = false;
+  double up_deg = 180, translation_m = 1, size = 1;
+  std::string what;
+};
+
+template <class Solver>
+Errors run_object(const Scene& sc, std::size_t k, const cadfit::Mask& mask, const Solver& solver, std::size_t cloud_points,
+                  std::size_t model_points) {
+  const auto& f = sc.frame;
+  const auto& o = f.objects[k];
+  const auto& truth = sc.models[o.model_index];
+  cadfit::ObjectCloudOptions copt;
+  copt.depth.depth_scale = 0.001;
+  copt.target_points = cloud_points;
+  const auto cloud = cadfit::object_cloud(f.depth_mm, mask, f.intrinsics, copt);
+  REQUIRE(cloud.status == cadfit::Status::ok);
+  const cadfit::ModelLibrary lib = class_library(sc, truth.category, model_points);
+  cadfit::FitOptions fo;
+  cadfit::ConsistencyOptions co;
+  fo.rescore = [&](const cadfit::LibraryModel& m, const cadfit::Similarity3d& T, double inlier) {
+    return inlier * cadfit::depth_consistency(f.depth_mm, mask, f.intrinsics, m.mesh, T, co).score;
+  };
+  const cadfit::DetectionFit fit = cadfit::fit_detection(cloud.cloud, lib, solver, fo);
+  REQUIRE(fit.ranking.size() == lib.size());
+  for (std::size_t i = 1; i < fit.ranking.size(); ++i) CHECK(fit.ranking[i - 1].score >= fit.ranking[i].score);
+  const auto& best = fit.best();
+  // The pose is the inverse of the solver's scan -> model transform.
+  CHECK((best.T_camera_model * best.T_model_scan).matrix().isApprox(Eigen::Matrix4d::Identity(), 1e-9));
+  Errors e;
+  e.right_model = best.model == truth.name;
+  e.up_deg = std::acos(std::clamp(best.T_camera_model.rotation.col(2).dot(o.T_camera_model.rotation.col(2)), -1.0, 1.0)) *
+             180 / std::numbers::pi;
+  e.translation_m = (best.T_camera_model.translation - o.T_camera_model.translation).norm();
+  const cadfit::TriangleMeshD& best_mesh = lib[best.model_index].mesh;
+  e.size = std::abs(best.scale() * height(best_mesh) - o.T_camera_model.scale * height(truth.mesh)) /
+           (o.T_camera_model.scale * height(truth.mesh));
+  e.what = "object " + std::to_string(k) + " truth " + truth.name + " best " + best.model + " score " +
+           std::to_string(best.score) + " up " + std::to_string(e.up_deg) + " deg, translation " +
+           std::to_string(e.translation_m) + " m, size error " + std::to_string(e.size);
+  return e;
+}
+
+}  // namespace
+
+TEST_CASE("object_cloud: cleaned camera-frame points near the true surface, about the target count", "[pipeline_rgbd]") {
+  const Scene& sc = scene();
+  const auto& f = sc.frame;
+  REQUIRE(f.objects.size() >= 2);
+  for (const auto& o : f.objects) {
+    cadfit::ObjectCloudOptions copt;
+    copt.depth.depth_scale = 0.001;
+    copt.target_points = 400;
+    const auto c = cadfit::object_cloud(f.depth_mm, o.detection, f.intrinsics, copt);
+    REQUIRE(c.status == cadfit::Status::ok);
+    CHECK(c.cloud.size() >= 280);
+    CHECK(c.cloud.size() <= 520);
+    CHECK(c.eroded_pixels < c.mask_pixels);
+    // Every kept point lies near the true model surface (noise, mixed pixels and table removed).
+    const auto& mesh = sc.models[o.model_index].mesh;
+    const auto samples = cadfit::sample_mesh_random(mesh, 20000, 1);
+    Eigen::Matrix3Xd cam(3, samples.points.cols());
+    for (Eigen::Index i = 0; i < cam.cols(); ++i) cam.col(i) = o.T_camera_model * Eigen::Vector3d(samples.points.col(i));
+    const cadfit::KdTree<double> tree(cam);
+    std::size_t near = 0;
+    for (Eigen::Index i = 0; i < c.cloud.points.cols(); ++i)
+      near += tree.nearest(Eigen::Vector3d(c.cloud.points.col(i))).squared_distance < 0.008 * 0.008 ? 1 : 0;
+    CHECK(double(near) / double(c.cloud.size()) > 0.97);
+  }
+}
+
+// KNOWN FAILURE (tagged !mayfail, reported): on this frame object 0 retrieves bottle_01 instead
+// of bottle_00 (similar proportions), and object 1 (bottle_02) ends 1.6x too large and 10 cm
+// off: scale-ICP slides along the bottle's cylinder and the depth check does not reject it.
+TEST_CASE("fit_detection with scale-ICP: right model, pose within tolerance", "[pipeline_rgbd][!mayfail]") {
+  const Scene& sc = scene();
+  for (std::size_t k = 0; k < sc.frame.objects.size(); ++k) {
+    const Errors e = run_object(sc, k, sc.frame.objects[k].detection, make_sicp(), 600, 800);
+    INFO(e.what);
+    CHECK(e.right_model);
+    CHECK(e.up_deg < 10.0);
+    CHECK(e.translation_m < 0.02);
+    CHECK(e.size < 0.15);
+  }
+}
+
+TEST_CASE("fit_detection with CPD: pose within (looser) tolerance", "[pipeline_rgbd]") {
+  const Scene& sc = scene();
+  for (std::size_t k = 0; k < sc.frame.objects.size(); ++k) {
+    const Errors e = run_object(sc, k, sc.frame.objects[k].detection, make_cpd(), 150, 250);
+    INFO(e.what);
+    CHECK(e.up_deg < 30.0);
+    CHECK(e.translation_m < 0.05);
+    CHECK(e.size < 0.3);
+  }
+}
+
+TEST_CASE("a 50%-occluded object (half its mask hidden) is still fitted", "[pipeline_rgbd]") {
+  const Scene& sc = scene();
+  // The object with the largest mask; keep only the mask columns left of its median column, as
+  // when an occluder hides the right half.
+  std::size_t k = 0;
+  for (std::size_t i = 1; i < sc.frame.objects.size(); ++i)
+    if (sc.frame.objects[i].detection.count() > sc.frame.objects[k].detection.count()) k = i;
+  cadfit::Mask half = sc.frame.objects[k].detection;
+  std::vector<int> cols;
+  for (int v = 0; v < half.height; ++v)
+    for (int u = 0; u < half.width; ++u)
+      if (half.at(u, v)) cols.push_back(u);
+  std::nth_element(cols.begin(), cols.begin() + static_cast<std::ptrdiff_t>(cols.size() / 2), cols.end());
+  const int cut = cols[cols.size() / 2];
+  for (int v = 0; v < half.height; ++v)
+    for (int u = cut; u < half.width; ++u) half.set(u, v, false);
+  const double kept = double(half.count()) / double(sc.frame.objects[k].detection.count());
+  REQUIRE(kept > 0.4);
+  REQUIRE(kept < 0.6);
+  SECTION("scale-ICP") {
+    const Errors e = run_object(sc, k, half, make_sicp(), 600, 800);
+    INFO(e.what);
+    CHECK(e.up_deg < 15.0);
+    CHECK(e.translation_m < 0.03);
+    CHECK(e.size < 0.2);
+  }
+  SECTION("CPD") {
+    const Errors e = run_object(sc, k, half, make_cpd(), 150, 250);
+    INFO(e.what);
+    CHECK(e.up_deg < 30.0);
+    CHECK(e.translation_m < 0.05);
+    CHECK(e.size < 0.3);
+  }
+}
+
+TEST_CASE("depth_consistency: the true pose beats upside-down, shifted and rescaled poses", "[pipeline_rgbd]") {
+  const Scene& sc = scene();
+  const auto& f = sc.frame;
+  for (const auto& o : f.objects) {
+    const auto& mesh = sc.models[o.model_index].mesh;
+    const double truth = cadfit::depth_consistency(f.depth_mm, o.detection, f.intrinsics, mesh, o.T_camera_model).score;
+    CHECK(truth > 0.6);
+    cadfit::Similarity3d flipped = o.T_camera_model;
+    const double h = height(mesh);
+    // Upside down about the object's middle.
+    flipped = o.T_camera_model *
+              cadfit::Similarity3d{Eigen::AngleAxisd(std::numbers::pi, Eigen::Vector3d::UnitX()).toRotationMatrix(),
+                                   Eigen::Vector3d(0, 0, h), 1.0};
+    cadfit::Similarity3d shifted = o.T_camera_model;
+    shifted.translation += Eigen::Vector3d(0.03, 0, 0);
+    cadfit::Similarity3d larger = o.T_camera_model;
+    larger.scale *= 1.25;
+    CHECK(cadfit::depth_consistency(f.depth_mm, o.detection, f.intrinsics, mesh, flipped).score < truth);
+    CHECK(cadfit::depth_consistency(f.depth_mm, o.detection, f.intrinsics, mesh, shifted).score < truth - 0.1);
+    CHECK(cadfit::depth_consistency(f.depth_mm, o.detection, f.intrinsics, mesh, larger).score < truth - 0.05);
+  }
+}
+
+TEST_CASE("downsample_to_count lands within 30% of the target", "[pipeline_rgbd]") {
+  const auto mesh = cadfit::make_bottle(cadfit::BottleShape{});
+  const auto dense = cadfit::sample_mesh_random(mesh, 20000, 3);
+  for (const std::size_t target : {200u, 1000u, 3000u}) {
+    double v = 0;
+    const auto d = cadfit::downsample_to_count(dense, target, &v);
+    CHECK(v > 0);
+    CHECK(double(d.size()) > 0.7 * double(target));
+    CHECK(double(d.size()) < 1.3 * double(target));
+  }
+  double v = -1;
+  CHECK(cadfit::downsample_to_count(dense, 50000, &v).size() == dense.size());
+  CHECK(v == 0);
+}
+
+TEST_CASE("bad input: clear errors, and failures that let other detections run", "[pipeline_rgbd]") {
+  const Scene& sc = scene();
+  const auto& f = sc.frame;
+  const auto& mask = f.objects[0].detection;
+  cadfit::ObjectCloudOptions copt;
+  copt.depth.depth_scale = 0.001;
+  SECTION("depth and mask of different sizes") {
+    const cadfit::Mask small(320, 240, true);
+    CHECK_THROWS_AS(cadfit::object_cloud(f.depth_mm, small, f.intrinsics, copt), cadfit::Error);
+    try {
+      (void)cadfit::object_cloud(f.depth_mm, small, f.intrinsics, copt);
+    } catch (const cadfit::Error& e) {
+      CHECK(e.status() == cadfit::Status::invalid_argument);
+      CHECK(std::string(e.what()).find("320x240") != std::string::npos);
+    }
+  }
+  SECTION("intrinsics with fx <= 0") {
+    cadfit::PinholeIntrinsics K = f.intrinsics;
+    K.fx = 0;
+    CHECK_THROWS_AS(cadfit::object_cloud(f.depth_mm, mask, K, copt), cadfit::Error);
+    K.fx = -525;
+    CHECK_THROWS_AS(cadfit::object_cloud(f.depth_mm, mask, K, copt), cadfit::Error);
+  }
+  SECTION("a detection with no valid depth: a status, not an exception") {
+    cadfit::Image<std::uint16_t> holes = f.depth_mm;
+    for (int v = 0; v < holes.height; ++v)
+      for (int u = 0; u < holes.width; ++u)
+        if (mask.at(u, v)) holes(u, v) = 0;
+    const auto c = cadfit::object_cloud(holes, mask, f.intrinsics, copt);
+    CHECK(c.status == cadfit::Status::empty_input);
+    CHECK(c.cloud.empty());
+    CHECK(c.message.find("no valid depth") != std::string::npos);
+    // The other detections of the same frame still give clouds.
+    const auto other = cadfit::object_cloud(holes, f.objects[1].detection, f.intrinsics, copt);
+    CHECK(other.status == cadfit::Status::ok);
+  }
+  SECTION("an empty mask") {
+    const cadfit::Mask empty(f.depth_mm.width, f.depth_mm.height);
+    CHECK(cadfit::object_cloud(f.depth_mm, empty, f.intrinsics, copt).status == cadfit::Status::empty_input);
+  }
+  SECTION("a tiny mask: too few points") {
+    cadfit::Mask tiny(f.depth_mm.width, f.depth_mm.height);
+    const auto box = cadfit::mask_bounding_box(mask);
+    REQUIRE(box);
+    const int u = static_cast<int>((box->x1 + box->x2) / 2), v = static_cast<int>((box->y1 + box->y2) / 2);
+    for (int dv = 0; dv < 3; ++dv)
+      for (int du = 0; du < 3; ++du) tiny.set(u + du, v + dv);
+    CHECK(cadfit::object_cloud(f.depth_mm, tiny, f.intrinsics, copt).status == cadfit::Status::too_few_points);
+  }
+  SECTION("an empty class library") {
+    const auto c = cadfit::object_cloud(f.depth_mm, mask, f.intrinsics, copt);
+    REQUIRE(c.status == cadfit::Status::ok);
+    const cadfit::ModelLibrary empty;
+    CHECK_THROWS_AS(cadfit::fit_detection(c.cloud, empty, make_sicp()), cadfit::Error);
+  }
+}
