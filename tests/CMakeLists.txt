@@ -40,21 +40,34 @@ foreach(dir ${cadfit_test_dirs})
   set_tests_properties(${module} PROPERTIES TIMEOUT 900)
 endforeach()
 
-# Every public header compiles on its own.
+# Every public header compiles on its own: one syntax-only compile per header (the parse and
+# template checks are the point; object code is not needed), with the project's warnings.
 if(CADFIT_HEADER_TESTS)
   file(GLOB_RECURSE cadfit_headers RELATIVE ${PROJECT_SOURCE_DIR}/include CONFIGURE_DEPENDS
        ${PROJECT_SOURCE_DIR}/include/cadfit/*.hpp)
-  set(header_sources "")
+  get_target_property(nanoflann_includes nanoflann::nanoflann INTERFACE_INCLUDE_DIRECTORIES)
+  get_target_property(eigen_includes Eigen3::Eigen INTERFACE_INCLUDE_DIRECTORIES)
+  set(header_flags -std=c++20 -fsyntax-only -Wall -Wextra -Wpedantic -Werror -I${PROJECT_SOURCE_DIR}/include)
+  foreach(dir ${eigen_includes} ${nanoflann_includes})
+    # The compiler's own /usr/include must stay last in its search order (#include_next).
+    if(NOT dir STREQUAL "/usr/include")
+      list(APPEND header_flags -isystem ${dir})
+    endif()
+  endforeach()
+  set(header_stamps "")
   foreach(h ${cadfit_headers})
     string(MAKE_C_IDENTIFIER ${h} id)
     set(src ${CMAKE_CURRENT_BINARY_DIR}/headers/${id}.cpp)
-    file(CONFIGURE OUTPUT ${src} CONTENT "#include <${h}>\n#include <${h}>\nint ${id}_compiles = 0;\n")
-    list(APPEND header_sources ${src})
+    set(stamp ${CMAKE_CURRENT_BINARY_DIR}/headers/${id}.ok)
+    file(CONFIGURE OUTPUT ${src} CONTENT "#include <${h}>\n#include <${h}>\n")
+    add_custom_command(OUTPUT ${stamp}
+      COMMAND ${CMAKE_CXX_COMPILER} ${header_flags} ${src}
+      COMMAND ${CMAKE_COMMAND} -E touch ${stamp}
+      DEPENDS ${PROJECT_SOURCE_DIR}/include/${h} ${src}
+      COMMENT "header stands alone: ${h}" VERBATIM)
+    list(APPEND header_stamps ${stamp})
   endforeach()
-  file(CONFIGURE OUTPUT ${CMAKE_CURRENT_BINARY_DIR}/headers/main.cpp CONTENT "int main() { return 0; }\n")
-  add_executable(cadfit_header_tests ${header_sources} ${CMAKE_CURRENT_BINARY_DIR}/headers/main.cpp)
-  target_link_libraries(cadfit_header_tests PRIVATE cadfit::cadfit cadfit_project_options)
-  add_test(NAME headers_stand_alone COMMAND cadfit_header_tests)
+  add_custom_target(cadfit_header_tests ALL DEPENDS ${header_stamps})
 endif()
 
 # Build-level tests: a consumer through find_package (after an install into a temporary prefix)

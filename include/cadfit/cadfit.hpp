@@ -47,6 +47,8 @@
 #include "cadfit/init/multistart.hpp"
 #include "cadfit/init/retrieval.hpp"
 #include "cadfit/init/rotations.hpp"
+#include "cadfit/pipeline/planes.hpp"
+#include "cadfit/pipeline/rgbd.hpp"
 #include "cadfit/scene/hypotheses.hpp"
 #include "cadfit/scene/planes.hpp"
 #include "cadfit/scene/rules.hpp"
