@@ -42,6 +42,7 @@
 #include "cadfit/cpd/cpd.hpp"
 #include "cadfit/cpd/exact_gauss.hpp"
 #include "cadfit/cpd/gauss.hpp"
+#include "cadfit/cpd/grid_gauss.hpp"
 #include "cadfit/cpd/transforms.hpp"
 #include "cadfit/cpd/truncated_gauss.hpp"
 #include "cadfit/init/multistart.hpp"

@@ -237,6 +237,13 @@ struct Cpd {
       }
       if (std::isfinite(L_old) && std::abs(L - L_old) <= options.tolerance * std::abs(L)) done = true;
       L_old = L;
+      if (done && terms.approximate && !terms.accurate_only) {
+        // Converged on an approximate (grid) E-step: finish on accurate ones (AutoGauss honours
+        // accurate_only), with the same stopping rule between two accurate likelihoods.
+        terms.accurate_only = true;
+        done = false;
+        L_old = std::numeric_limits<double>::quiet_NaN();
+      }
       if (done) {
         out.result.status = Status::ok;
         out.result.converged = true;

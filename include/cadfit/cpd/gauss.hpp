@@ -44,6 +44,27 @@ struct GaussTerms {
   std::vector<std::vector<Neighbor<double>>> chunk_neighbors;  ///< per chunk: radius results
   Eigen::MatrixX3d y_soa;                                   ///< Y with contiguous coordinates
   std::size_t pairs_evaluated = 0;  ///< kernel evaluations of the last call (diagnostics)
+
+  /// True when the last `compute` approximated the kernel beyond the exact/truncated back ends'
+  /// bounds (the grid transform); `Cpd` then does not accept convergence on that E-step.
+  bool approximate = false;
+  /// Set by `Cpd` once EM has converged on an approximate E-step: `AutoGauss` then keeps to
+  /// its accurate branches (exact or truncated) for the rest of the solve.
+  bool accurate_only = false;
+  /// Scratch of `GridGauss` (grid values, per-point spline footprints); grows geometrically,
+  /// so a solve reallocates it a few times at most.
+  struct GridScratch {
+    std::vector<double> a, b;                 ///< ping-pong grids (cells × channels)
+    std::vector<double> weights_x, weights_y;  ///< per point and axis: the spline weights
+    std::vector<int> base_x, base_y;           ///< per point: first grid index per axis
+    std::vector<int> order_x, order_y;         ///< points sorted by first z plane (stable)
+    std::vector<int> start_x, start_y;         ///< per z plane: first entry in order_*
+    std::vector<double> kernel;                ///< 1-D blur weights
+    std::vector<double> values;                ///< per fixed point: 1/s_n, x_n/s_n (4 each)
+    std::vector<int> isolated;                 ///< fixed points with s_n = 0 (done exactly)
+  } grid;
+  /// `AutoGauss`'s branch of the last call: 0 exact, 1 grid, 2 truncated (diagnostics).
+  int branch = -1;
 };
 
 /// A CPD Gauss-transform back end: fills `terms` from the fixed set X (3×N), the current moving
@@ -79,6 +100,7 @@ inline void prepare_gauss_terms(GaussTerms& terms, Eigen::Index m, Eigen::Index 
   terms.P1.resize(m);
   terms.Pt1.resize(n);
   terms.PX.resize(3, m);
+  terms.approximate = false;
   const auto k = static_cast<std::size_t>(chunks);
   if (terms.chunk_p1.size() != k) {
     terms.chunk_p1.resize(k);

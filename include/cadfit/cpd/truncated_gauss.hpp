@@ -1,7 +1,8 @@
 #pragma once
 /// \file
 /// `TruncatedGauss`: the CPD Gauss transform restricted to pairs closer than k·σ, found with a
-/// kd-tree; cost about linear in N + M once σ is small against the point spacing.
+/// kd-tree; cost about linear in N + M once σ is small against the point spacing. `AutoGauss`:
+/// the per-call choice among exact, grid (`GridGauss`) and truncated by estimated cost.
 
 #include <algorithm>
 #include <cmath>
@@ -16,6 +17,7 @@
 #include "cadfit/core/status.hpp"
 #include "cadfit/cpd/exact_gauss.hpp"
 #include "cadfit/cpd/gauss.hpp"
+#include "cadfit/cpd/grid_gauss.hpp"
 #include "cadfit/search/kdtree.hpp"
 
 namespace cadfit {
@@ -109,32 +111,101 @@ struct TruncatedGauss {
   }
 };
 
-/// Chooses per call between `ExactGauss` and `TruncatedGauss`: exact while M·N is at most
-/// `exact_max_pairs`, or while the cut radius k·σ is at least `dense_fraction` of the fixed
-/// set's bounding-box diagonal (then nearly every pair is inside the cut and the tree only adds
-/// cost); truncated otherwise. The decision depends on the data and σ only, never on threads.
-/// Accuracy: that of the branch taken (see `TruncatedGauss`). Complexity: O(N) for the choice.
+/// Chooses per call among `ExactGauss`, `GridGauss` and `TruncatedGauss` by an estimated cost,
+/// so the E-step stays about linear in M + N over the whole solve: the grid while σ is wide
+/// (few lattice cells, where the kd-tree cut keeps nearly every pair), the truncation once σ is
+/// small (few pairs), the direct sum for tiny problems.
+///
+/// Rules, in order: (1) M·N ≤ `exact_max_pairs`: exact. (2) Otherwise the cheapest candidate by
+/// the cost model below, where the candidates are the truncation always, the grid when
+/// `use_grid`, the lattice fits `grid.max_cells` and `terms.accurate_only` is not set, and the
+/// direct sum when k·σ ≥ `dense_fraction` × the fixed set's bounding-box diagonal (k =
+/// `truncated.cutoff_sigmas`: the kernel is then dense and the cut saves nothing).
+///
+/// Cost model (nanoseconds, measured on one core of the bench machine, default flags; only
+/// ratios matter): exact `cost_exact_pair`·M·N; grid `cost_grid_point`·(M+N)·(p+1)³ +
+/// `cost_grid_cell_tap`·cells·(2R+1); truncated `cost_truncated_query`·N +
+/// `cost_truncated_pair`·(estimated pairs), the pairs estimated from 64 fixed points (evenly
+/// strided) against at most 2048 strided moving points inside radius k·σ.
+///
+/// Accuracy: the final iterations are accurate. `Cpd` does not accept convergence on a grid
+/// E-step (`terms.approximate`): it sets `terms.accurate_only` and goes on, so the solve ends on
+/// exact/truncated E-steps with the same stopping rule as those back ends, and reaches their
+/// fixed point (see `GridGauss` and `TruncatedGauss` for the per-call bounds).
+///
+/// The choice depends on the data, σ and `terms.accurate_only` only, never on threads.
+/// Complexity of the choice: O(M + N + 64·2048). `compute` is const and re-entrant.
 struct AutoGauss {
-  ExactGauss exact;                          ///< used while σ is large or the problem small
-  TruncatedGauss truncated;                  ///< used once σ is small
-  double exact_max_pairs = 4.0e6;            ///< M·N at or below this: always exact
-  double dense_fraction = 0.5;               ///< k·σ ≥ this × diagonal: exact
+  ExactGauss exact;                 ///< tiny problems, or dense kernels once accuracy is required
+  GridGauss grid;                   ///< wide σ
+  TruncatedGauss truncated;         ///< small σ
+  double exact_max_pairs = 1.0e5;   ///< M·N at or below this: always exact
+  double dense_fraction = 0.5;      ///< exact is a candidate when k·σ ≥ this × diagonal
+  bool use_grid = true;             ///< allow the grid branch
+  double cost_exact_pair = 10.0;    ///< ns per kernel pair, exact
+  double cost_grid_point = 2.4;     ///< ns per point and spline tap, grid (both passes)
+  double cost_grid_cell_tap = 5.0;  ///< ns per lattice cell and blur tap, grid (3 axes, 5 channels)
+  double cost_truncated_query = 1500.0;  ///< ns per fixed point, truncated (tree build and queries)
+  double cost_truncated_pair = 15.0;     ///< ns per kept pair, truncated
+
+  /// The branches `compute` can take.
+  enum class Branch { exact, grid, truncated };
+
+  /// The branch `compute` takes for these arguments (with `accurate_only` as in `GaussTerms`).
+  [[nodiscard]] Branch choose(const Eigen::Matrix3Xd& X, const Eigen::Matrix3Xd& Y, double sigma2,
+                              bool accurate_only = false) const {
+    const double M = static_cast<double>(Y.cols()), N = static_cast<double>(X.cols());
+    const double pairs = M * N;
+    if (pairs <= exact_max_pairs) return Branch::exact;
+    const double sigma = std::sqrt(sigma2);
+    const double cut = truncated.cutoff_sigmas * sigma;
+    // Truncated: estimated pairs inside the cut from a strided sample.
+    const Eigen::Index n = X.cols(), m = Y.cols();
+    const Eigen::Index sx = std::max<Eigen::Index>(1, n / 64), sy = std::max<Eigen::Index>(1, m / 2048);
+    double inside = 0.0, tried_x = 0.0, tried_y = 0.0;
+    for (Eigen::Index i = 0; i < m; i += sy) tried_y += 1.0;
+    for (Eigen::Index j = 0; j < n; j += sx) {
+      tried_x += 1.0;
+      for (Eigen::Index i = 0; i < m; i += sy)
+        if ((Y.col(i) - X.col(j)).squaredNorm() <= cut * cut) inside += 1.0;
+    }
+    const double est_pairs = inside / (tried_x * tried_y) * pairs;
+    Branch best = Branch::truncated;
+    double best_cost = cost_truncated_query * N + cost_truncated_pair * std::max(est_pairs, N);
+    const double diagonal = (X.rowwise().maxCoeff() - X.rowwise().minCoeff()).norm();
+    if (cut >= dense_fraction * diagonal && cost_exact_pair * pairs < best_cost) {
+      best = Branch::exact;
+      best_cost = cost_exact_pair * pairs;
+    }
+    if (use_grid && !accurate_only) {
+      const detail::GaussLattice lat = grid.lattice(X, Y, sigma2);
+      if (lat.n[0] > 0) {
+        const double taps = std::pow(grid.degree + 1.0, 3.0);
+        const double cost = cost_grid_point * (M + N) * taps +
+                            cost_grid_cell_tap * static_cast<double>(lat.cells()) * (2.0 * lat.radius + 1.0);
+        if (cost < best_cost) best = Branch::grid;
+      }
+    }
+    return best;
+  }
 
   /// True when `compute` would take the exact branch for these arguments.
   [[nodiscard]] bool uses_exact(const Eigen::Matrix3Xd& X, const Eigen::Matrix3Xd& Y, double sigma2) const {
-    const double pairs = static_cast<double>(X.cols()) * static_cast<double>(Y.cols());
-    if (pairs <= exact_max_pairs) return true;
-    const double diagonal = (X.rowwise().maxCoeff() - X.rowwise().minCoeff()).norm();
-    return truncated.cutoff_sigmas * std::sqrt(sigma2) >= dense_fraction * diagonal;
+    return choose(X, Y, sigma2) == Branch::exact;
   }
 
-  /// Fills `terms` through the branch `uses_exact` picks.
+  /// Fills `terms` through the branch `choose` picks (honouring `terms.accurate_only`), and
+  /// records it in `terms.branch`.
   void compute(const Eigen::Matrix3Xd& X, const Eigen::Matrix3Xd& Y, double sigma2, double c,
                GaussTerms& terms) const {
-    if (uses_exact(X, Y, sigma2))
+    const Branch b = choose(X, Y, sigma2, terms.accurate_only);
+    if (b == Branch::exact)
       exact.compute(X, Y, sigma2, c, terms);
+    else if (b == Branch::grid)
+      grid.compute(X, Y, sigma2, c, terms);
     else
       truncated.compute(X, Y, sigma2, c, terms);
+    terms.branch = static_cast<int>(b);
   }
 };
 
