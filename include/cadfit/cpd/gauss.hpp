@@ -18,7 +18,9 @@
 #include <cmath>
 #include <concepts>
 #include <cstddef>
+#include <cstdint>
 #include <limits>
+#include <utility>
 #include <vector>
 
 #include <Eigen/Core>
@@ -63,6 +65,8 @@ struct GaussTerms {
     std::vector<double> values;                ///< per fixed point: 1/s_n, x_n/s_n (4 each)
     std::vector<int> isolated;                 ///< fixed points with s_n = 0 (done exactly)
   } grid;
+  /// `TruncatedGauss`: the fixed points' Morton (Z-order) keys and query order.
+  std::vector<std::pair<std::uint64_t, Eigen::Index>> query_order;
   /// `AutoGauss`'s branch of the last call: 0 exact, 1 grid, 2 truncated (diagnostics).
   int branch = -1;
 };

@@ -22,6 +22,37 @@
 
 namespace cadfit {
 
+namespace detail {
+
+/// Spreads the low 21 bits of `v` two zero bits apart (Morton interleave).
+inline std::uint64_t cpd_spread_bits(std::uint64_t v) {
+  v &= 0x1fffff;
+  v = (v | v << 32) & 0x1f00000000ffffULL;
+  v = (v | v << 16) & 0x1f0000ff0000ffULL;
+  v = (v | v << 8) & 0x100f00f00f00f00fULL;
+  v = (v | v << 4) & 0x10c30c30c30c30c3ULL;
+  v = (v | v << 2) & 0x1249249249249249ULL;
+  return v;
+}
+
+/// Fills `order` with (Morton key, index) of the columns of `P` along a Z-order curve of their
+/// bounding box, sorted (ties by index: a pure function of the points). O(N log N).
+inline void cpd_morton_order(const Eigen::Matrix3Xd& P, std::vector<std::pair<std::uint64_t, Eigen::Index>>& order) {
+  const Eigen::Index n = P.cols();
+  order.resize(static_cast<std::size_t>(n));
+  const Eigen::Vector3d lo = P.rowwise().minCoeff();
+  const double span = (P.rowwise().maxCoeff() - lo).maxCoeff();
+  const double q = span > 0.0 ? static_cast<double>((1u << 21) - 1) / span : 0.0;
+  for (Eigen::Index i = 0; i < n; ++i) {
+    std::uint64_t key = 0;
+    for (int k = 0; k < 3; ++k) key |= cpd_spread_bits(static_cast<std::uint64_t>((P(k, i) - lo(k)) * q)) << k;
+    order[static_cast<std::size_t>(i)] = {key, i};
+  }
+  std::sort(order.begin(), order.end());
+}
+
+}  // namespace detail
+
 /// Truncated Gauss transform: for each fixed point x_n only the moving points whose kernel is
 /// within a factor ε = exp(−k²/2) of the largest one (k = `cutoff_sigmas`) enter s_n, P1, Pt1 and
 /// PX: a nearest query gives d_min, then a radius query takes every moving point closer than
@@ -40,7 +71,10 @@ namespace cadfit {
 /// and serves affine and non-rigid motions, under which a tree over the original source would
 /// not preserve distances. The fixed set therefore needs no index of its own.
 ///
-/// Complexity: O(M log M + N·(2·log M + neighbours)) per call. Threads: OpenMP over fixed-order
+/// Query order: the fixed points are visited along a Morton curve (sorted once per call,
+/// O(N log N)), which keeps the tree walk and the scattered P1/PX writes in cache.
+///
+/// Complexity: O(M log M + N log N + N·(2·log M + neighbours)) per call. Threads: OpenMP over fixed-order
 /// chunks of fixed points (bit-identical for any thread count). `compute` is const and
 /// re-entrant. Allocates the tree once per call (never per point).
 struct TruncatedGauss {
@@ -58,6 +92,9 @@ struct TruncatedGauss {
     const Eigen::Index chunks = detail::gauss_chunk_count(n);
     detail::prepare_gauss_terms(terms, m, n, chunks, 0);
     const KdTree<double> tree(Y, leaf_size);
+    // Queries in Morton order of the fixed points: consecutive queries visit the same tree
+    // nodes and moving points (cache), and each chunk's writes stay local.
+    detail::cpd_morton_order(X, terms.query_order);
     const double cut2 = cutoff_sigmas * cutoff_sigmas * sigma2;
     const double inv_two_sigma2 = 1.0 / (2.0 * sigma2);
     const double log_c = c > 0.0 ? std::log(c) : -std::numeric_limits<double>::infinity();
@@ -74,7 +111,8 @@ struct TruncatedGauss {
       auto& p1 = terms.chunk_p1[ku];
       auto& px = terms.chunk_px[ku];
       const Eigen::Index end = std::min(n, (k + 1) * per_chunk);
-      for (Eigen::Index j = k * per_chunk; j < end; ++j) {
+      for (Eigen::Index q = k * per_chunk; q < end; ++q) {
+        const Eigen::Index j = terms.query_order[static_cast<std::size_t>(q)].second;
         const Eigen::Vector3d x = X.col(j);
         const Neighbor<double> nearest = tree.nearest(x);
         const double d2_min = nearest.squared_distance;
