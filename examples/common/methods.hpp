@@ -99,7 +99,8 @@ inline MethodConfig parse_method(const Args& args, const std::string& default_me
 
 namespace detail {
 /// --gauss as settings of one back end type (AutoGauss), so each motion model is instantiated
-/// once: exact = always the direct sum, fast = always the kd-tree truncation, auto = the switch.
+/// once: exact = always the direct sum, fast = never the direct sum (grid fast Gauss transform
+/// while σ is wide, kd-tree truncation once it is small, chosen by cost), auto = all three.
 template <class Transform, class F>
 decltype(auto) with_cpd_gauss(const MethodConfig& c, Transform transform, F&& f) {
   cadfit::Cpd<Transform, cadfit::AutoGauss> solver;
