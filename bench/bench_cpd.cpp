@@ -1,7 +1,11 @@
 // Rigid CPD with scale: time per E-step (one Gauss transform) and per full solve for
-// M = N = 1k ... 100k, each back end, 1 and 2 threads; the full-solve counters report the error
-// against the known transform. Reference (gadomski/cpd, 1 thread, w = 0.1, tol 1e-5): 0.31 s at
-// 1k, 1.5 s at 2k, 10 s at 5k, 44 s at 10k.
+// M = N = 1k ... 100k, each back end (exact, truncated, grid, auto), 1 and 2 threads; the
+// full-solve counters report the iterations and the error against the known similarity.
+// Reference (gadomski/cpd, 1 thread, w = 0.1, tol 1e-5): 0.31 s at 1k, 1.5 s at 2k, 10 s at 5k,
+// 44 s at 10k. Run with --benchmark_repetitions=3 --benchmark_report_aggregates_only=true.
+// Skipped because they would take minutes: exact beyond 20k (E-step) / 5k (solve); truncated
+// at wide σ beyond 20k and solves beyond 5k (their first iterations are O(M·N)); grid solves
+// beyond 5k (GridGauss alone falls back on the exact sum once σ is small).
 #include <benchmark/benchmark.h>
 
 #include <cmath>
@@ -12,6 +16,7 @@
 #include <Eigen/Geometry>
 
 #include "cadfit/cpd/cpd.hpp"
+#include "cadfit/cpd/grid_gauss.hpp"
 
 #ifdef _OPENMP
 #include <omp.h>
@@ -60,6 +65,7 @@ void BM_Estep(benchmark::State& st) {
     benchmark::DoNotOptimize(terms.sum_log_s);
   }
   st.counters["pairs"] = static_cast<double>(terms.pairs_evaluated);
+  st.counters["branch"] = terms.branch;  // AutoGauss: 0 exact, 1 grid, 2 truncated
   set_threads(2);
 }
 
@@ -87,16 +93,27 @@ void BM_Solve(benchmark::State& st) {
   set_threads(2);
 }
 
-// E-step alone: σ² = 1e-2 (early, wide) and 1e-4 (late, narrow) in normalised units.
+// E-step alone: σ² = 1e-2 (early, wide: arg 100), 1e-3 (arg 10) and 1e-4 (late, narrow: arg 1)
+// in normalised units (the sets' RMS radius is about 1).
 BENCHMARK_TEMPLATE(BM_Estep, cadfit::ExactGauss)
     ->ArgsProduct({{1000, 5000, 20000}, {1, 2}, {100, 1}})->Unit(benchmark::kMillisecond);
 BENCHMARK_TEMPLATE(BM_Estep, cadfit::TruncatedGauss)
-    ->ArgsProduct({{1000, 5000, 20000, 100000}, {1, 2}, {100, 1}})->Unit(benchmark::kMillisecond);
+    ->ArgsProduct({{1000, 5000, 20000}, {1, 2}, {100}})->Unit(benchmark::kMillisecond);
+BENCHMARK_TEMPLATE(BM_Estep, cadfit::TruncatedGauss)
+    ->ArgsProduct({{1000, 5000, 20000, 100000}, {1, 2}, {1}})->Unit(benchmark::kMillisecond);
+BENCHMARK_TEMPLATE(BM_Estep, cadfit::GridGauss)
+    ->ArgsProduct({{1000, 5000, 20000, 100000}, {1, 2}, {100, 10}})->Unit(benchmark::kMillisecond);
+BENCHMARK_TEMPLATE(BM_Estep, cadfit::AutoGauss)
+    ->ArgsProduct({{1000, 5000, 20000, 100000}, {1, 2}, {100, 10, 1}})->Unit(benchmark::kMillisecond);
 // Full rigid solves with scale.
 BENCHMARK_TEMPLATE(BM_Solve, cadfit::ExactGauss)
     ->ArgsProduct({{1000, 5000}, {1, 2}})->Unit(benchmark::kMillisecond)->Iterations(1);
+BENCHMARK_TEMPLATE(BM_Solve, cadfit::TruncatedGauss)
+    ->ArgsProduct({{1000, 5000}, {1, 2}})->Unit(benchmark::kMillisecond)->Iterations(1);
+BENCHMARK_TEMPLATE(BM_Solve, cadfit::GridGauss)
+    ->ArgsProduct({{1000, 5000}, {1, 2}})->Unit(benchmark::kMillisecond)->Iterations(1);
 BENCHMARK_TEMPLATE(BM_Solve, cadfit::AutoGauss)
-    ->ArgsProduct({{1000, 5000, 20000}, {1, 2}})->Unit(benchmark::kMillisecond)->Iterations(1);
+    ->ArgsProduct({{1000, 5000, 20000, 100000}, {1, 2}})->Unit(benchmark::kMillisecond)->Iterations(1);
 
 }  // namespace
 

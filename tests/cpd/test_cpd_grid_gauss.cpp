@@ -2,6 +2,7 @@
 // function of kappa and spline degree, thread invariance, buffer reuse, isolated points with
 // c = 0, the lattice guard, bad settings; AutoGauss's choice; exact vs grid vs auto solves.
 #include <cmath>
+#include <limits>
 #include <numbers>
 #include <random>
 
@@ -66,7 +67,8 @@ TEST_CASE("GridGauss agrees with ExactGauss within its stated bound", "[cpd][gau
         cadfit::GridGauss grid;
         grid.degree = degree;
         grid.kappa = kappa;
-        if (sigma2 < 0.01 && kappa > 2.0) grid.max_cells = std::size_t{1} << 23;  // keep the grid path
+        grid.max_cells = std::size_t{1} << 23;  // keep the grid path (no fallback on the exact sum)
+        grid.max_taps_per_pair = std::numeric_limits<double>::infinity();
         cadfit::GaussTerms t;
         grid.compute(X, Y, sigma2, c, t);
         REQUIRE(t.approximate);
@@ -129,6 +131,7 @@ TEST_CASE("GridGauss: isolated fixed points with c = 0 are exact, the lattice gu
   cadfit::ExactGauss{}.compute(X, Y, sigma2, 0.0, e);
   cadfit::GridGauss grid;
   grid.max_cells = std::size_t{1} << 23;
+  grid.max_taps_per_pair = std::numeric_limits<double>::infinity();
   grid.compute(X, Y, sigma2, 0.0, t);
   REQUIRE(std::isfinite(t.sum_log_s));
   CHECK(t.Pt1(5) == 1.0);

@@ -243,8 +243,9 @@ void grid_blur(const GaussLattice& lat, const double* k, double* a, double* b) {
 /// states twice these. Per fixed point, |Δ log s_n| averaged about 1e-3 at κ = 1.5. The result is approximate (`terms.approximate` is set), which `Cpd` uses to
 /// finish EM on an accurate back end when `AutoGauss` drives the choice.
 ///
-/// Limits: when the lattice would exceed `max_cells` nodes (σ small against the sets' extent)
-/// the call falls back on `ExactGauss` (exact, O(M·N); `AutoGauss` never lets that happen). Fixed
+/// Limits: when the lattice would exceed `max_cells` nodes (σ small against the sets' extent),
+/// or its blur would cost more than the direct sum (cells·(2R+1) > `max_taps_per_pair`·M·N), the call falls back
+/// on `ExactGauss` (exact, O(M·N); `AutoGauss` takes the truncation there instead). Fixed
 /// points whose s_n is 0 (no kernel mass and c = 0, i.e. w = 0 with a point farther than about
 /// k·σ from every moving point) are evaluated exactly, O(M) each.
 ///
@@ -257,6 +258,7 @@ struct GridGauss {
   int degree = 3;              ///< splat/slice B-spline degree p: 1, 2 or 3
   double cutoff_sigmas = 5.0;  ///< the 1-D blur kernel is cut at this many σ_b (> 0)
   std::size_t max_cells = std::size_t{1} << 21;  ///< larger lattices fall back on `ExactGauss`
+  double max_taps_per_pair = 2.0;  ///< blur taps per M·N pair beyond which `ExactGauss` is cheaper
 
   /// The stated accuracy bound for these settings: the largest relative error (max |Δ| over the
   /// exact maximum) of a_n = Σ_m K_mn, P1 and PX against `ExactGauss`, an empirical envelope of
@@ -309,7 +311,8 @@ struct GridGauss {
   void compute(const Eigen::Matrix3Xd& X, const Eigen::Matrix3Xd& Y, double sigma2, double c,
                GaussTerms& terms) const {
     const detail::GaussLattice lat = lattice(X, Y, sigma2);
-    if (lat.n[0] == 0) {
+    const double blur_taps = static_cast<double>(lat.cells()) * (2.0 * lat.radius + 1.0);
+    if (lat.n[0] == 0 || blur_taps > max_taps_per_pair * static_cast<double>(X.cols()) * static_cast<double>(Y.cols())) {
       ExactGauss{}.compute(X, Y, sigma2, c, terms);
       return;
     }
