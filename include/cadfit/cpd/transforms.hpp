@@ -8,6 +8,11 @@
 /// All of them work in the solver's normalised frame: fixed X (3×N) and moving Y (3×M) centred
 /// and divided by one common scale, D = 3. Each M-step returns the new σ²; the closed forms are
 /// the paper's, with P the posterior matrix never formed (only P1, Pt1, PX from `GaussTerms`).
+///
+/// Compile time: the M-steps are function templates (over the E-step terms' type `Terms`, which
+/// is `GaussTerms` in the solver, and over the point matrices), so that a translation unit
+/// instantiates the SVDs, eigen-solvers and LU factorisations of only the motion models it
+/// uses. As plain inline functions they cost every file that includes cadfit.hpp ~20 s of g++.
 
 #include <algorithm>
 #include <cmath>
@@ -71,7 +76,8 @@ struct CpdMoments {
 };
 
 /// Computes `CpdMoments` from the E-step terms. O(M + N).
-inline CpdMoments cpd_moments(const Eigen::Matrix3Xd& X, const Eigen::Matrix3Xd& Y, const GaussTerms& terms) {
+template <class Terms>
+CpdMoments cpd_moments(const Eigen::Matrix3Xd& X, const Eigen::Matrix3Xd& Y, const Terms& terms) {
   CpdMoments mo;
   mo.Np = terms.Np;
   mo.mu_x = X * terms.Pt1 / mo.Np;
@@ -96,8 +102,9 @@ struct RigidStep {
   double sigma2 = 0.0;
 };
 
-inline RigidStep rigid_m_step(const Eigen::Matrix3Xd& X, const Eigen::Matrix3Xd& Y, const GaussTerms& terms,
-                              bool estimate_scale, double scale_lo, double scale_hi, int dimension = 3) {
+template <class Terms>
+RigidStep rigid_m_step(const Eigen::Matrix3Xd& X, const Eigen::Matrix3Xd& Y, const Terms& terms, bool estimate_scale,
+                       double scale_lo, double scale_hi, int dimension = 3) {
   const CpdMoments mo = cpd_moments(X, Y, terms);
   RigidStep step;
   const Eigen::JacobiSVD<Eigen::Matrix3d> svd(mo.A, Eigen::ComputeFullU | Eigen::ComputeFullV);
@@ -114,7 +121,8 @@ inline RigidStep rigid_m_step(const Eigen::Matrix3Xd& X, const Eigen::Matrix3Xd&
 /// The least-squares similarity b ≈ s·R·a + t over equally weighted column pairs (Umeyama,
 /// "Least-squares estimation of transformation parameters between two point patterns", TPAMI
 /// 1991). Returns the identity when `a` has no spread.
-inline Similarity3d least_squares_similarity(const Eigen::Matrix3Xd& a, const Eigen::Matrix3Xd& b) {
+template <class MatrixA, class MatrixB>
+Similarity3d least_squares_similarity(const MatrixA& a, const MatrixB& b) {
   const double n = static_cast<double>(a.cols());
   const Eigen::Vector3d mu_a = a.rowwise().mean();
   const Eigen::Vector3d mu_b = b.rowwise().mean();
@@ -133,8 +141,8 @@ inline Similarity3d least_squares_similarity(const Eigen::Matrix3Xd& a, const Ei
 
 /// σ² for a general motion: (Σ Pt1_n‖x_n‖² − 2·Σ_m PX_m·ty_m + Σ_m P1_m‖ty_m‖²)/(Np·D)
 /// (Myronenko and Song, Fig. 4).
-inline double general_sigma2(const Eigen::Matrix3Xd& X, const Eigen::Matrix3Xd& moved, const GaussTerms& terms,
-                             int dimension = 3) {
+template <class Terms>
+double general_sigma2(const Eigen::Matrix3Xd& X, const Eigen::Matrix3Xd& moved, const Terms& terms, int dimension = 3) {
   const double xx = X.colwise().squaredNorm().dot(terms.Pt1);
   const double xy = (terms.PX.array() * moved.array()).sum();
   const double yy = moved.colwise().squaredNorm().dot(terms.P1);
@@ -177,7 +185,8 @@ struct RigidTransform {
   }
 
   /// Fig. 2 M-step (see `detail::rigid_m_step`).
-  double m_step(State& state, const Eigen::Matrix3Xd& X, const Eigen::Matrix3Xd& Y, const GaussTerms& terms,
+  template <class Terms>
+  double m_step(State& state, const Eigen::Matrix3Xd& X, const Eigen::Matrix3Xd& Y, const Terms& terms,
                 double /*sigma2*/, int dimension) const {
     const detail::RigidStep step = detail::rigid_m_step(X, Y, terms, estimate_scale, scale_min / state.initial_scale,
                                                         scale_max / state.initial_scale, dimension);
@@ -230,7 +239,8 @@ struct AffineTransform {
   }
 
   /// Fig. 3 M-step.
-  double m_step(State& state, const Eigen::Matrix3Xd& X, const Eigen::Matrix3Xd& Y, const GaussTerms& terms,
+  template <class Terms>
+  double m_step(State& state, const Eigen::Matrix3Xd& X, const Eigen::Matrix3Xd& Y, const Terms& terms,
                 double /*sigma2*/, int dimension) const {
     const detail::CpdMoments mo = detail::cpd_moments(X, Y, terms);
     const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(mo.Syy);
@@ -263,7 +273,8 @@ struct AffineTransform {
   }
 
   /// Least-squares similarity Y → B·Y + t.
-  [[nodiscard]] Similarity3d similarity(const State& state, const Eigen::Matrix3Xd& Y) const {
+  template <class MatrixY>
+  [[nodiscard]] Similarity3d similarity(const State& state, const MatrixY& Y) const {
     return detail::least_squares_similarity(Y, state.moved);
   }
 };
@@ -297,7 +308,8 @@ struct NonrigidTransform {
   };
 
   /// Builds G (or its top-`rank` eigenpairs) and starts from W = 0.
-  void init(State& state, const Eigen::Matrix3Xd& Y, double /*initial_scale*/) const {
+  template <class MatrixY>
+  void init(State& state, const MatrixY& Y, double /*initial_scale*/) const {
     if (!(beta > 0.0) || !(lambda > 0.0))
       throw Error(Status::invalid_argument, "NonrigidTransform: beta and lambda must be positive");
     const Eigen::Index m = Y.cols();
@@ -320,7 +332,8 @@ struct NonrigidTransform {
   }
 
   /// Fig. 4 M-step (full or low-rank solve), then σ² from the general formula.
-  double m_step(State& state, const Eigen::Matrix3Xd& X, const Eigen::Matrix3Xd& Y, const GaussTerms& terms,
+  template <class Terms>
+  double m_step(State& state, const Eigen::Matrix3Xd& X, const Eigen::Matrix3Xd& Y, const Terms& terms,
                 double sigma2, int dimension) const {
     const Eigen::MatrixX3d F = terms.PX.transpose() - terms.P1.asDiagonal() * Y.transpose();
     const double ls = lambda * sigma2;
@@ -343,14 +356,16 @@ struct NonrigidTransform {
   }
 
   /// λ/2·tr(WᵀGW).
-  [[nodiscard]] double penalty(const State& state) const {
+  template <class StateT>
+  [[nodiscard]] double penalty(const StateT& state) const {
     if (rank == 0) return 0.5 * lambda * (state.W.transpose() * state.G * state.W).trace();
     const Eigen::MatrixX3d QtW = state.G.transpose() * state.W;
     return 0.5 * lambda * (QtW.transpose() * state.Lambda.asDiagonal() * QtW).trace();
   }
 
   /// The least-squares affine map Y → moved.
-  [[nodiscard]] Eigen::Matrix<double, 3, 4> affine(const State& state, const Eigen::Matrix3Xd& Y) const {
+  template <class MatrixY>
+  [[nodiscard]] Eigen::Matrix<double, 3, 4> affine(const State& state, const MatrixY& Y) const {
     const Eigen::Vector3d mu_y = Y.rowwise().mean();
     const Eigen::Vector3d mu_m = state.moved.rowwise().mean();
     const Eigen::Matrix3Xd yc = Y.colwise() - mu_y;
@@ -362,7 +377,8 @@ struct NonrigidTransform {
   }
 
   /// Least-squares similarity Y → moved.
-  [[nodiscard]] Similarity3d similarity(const State& state, const Eigen::Matrix3Xd& Y) const {
+  template <class MatrixY>
+  [[nodiscard]] Similarity3d similarity(const State& state, const MatrixY& Y) const {
     return detail::least_squares_similarity(Y, state.moved);
   }
 };

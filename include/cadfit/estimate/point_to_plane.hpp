@@ -17,11 +17,11 @@
 #include <string>
 
 #include <Eigen/Core>
-#include <Eigen/Eigenvalues>
 #include <Eigen/Geometry>
 
 #include "cadfit/cloud/similarity.hpp"
 #include "cadfit/core/status.hpp"
+#include "cadfit/estimate/detail/symmetric_eigen.hpp"
 
 namespace cadfit {
 
@@ -73,14 +73,14 @@ struct PointToPlaneSums {
                                             " correspondences, at least 3 are needed");
   if (!sums.jtj.allFinite() || !sums.jtr.allFinite())
     throw Error(Status::non_finite_input, "point_to_plane_step: non-finite correspondences");
-  Eigen::SelfAdjointEigenSolver<PointToPlaneSums::Matrix6d> eig(sums.jtj);
-  const auto& lambda = eig.eigenvalues();
+  const auto eig = detail::symmetric_eigen(sums.jtj);
+  const auto& lambda = eig.values;
   const double lmax = lambda(5);
   if (!(lmax > 0.0)) throw Error(Status::degenerate_input, "point_to_plane_step: the system is empty");
   PointToPlaneSums::Vector6d x = PointToPlaneSums::Vector6d::Zero();
-  const PointToPlaneSums::Vector6d proj = eig.eigenvectors().transpose() * (-sums.jtr);
+  const PointToPlaneSums::Vector6d proj = eig.vectors.transpose() * (-sums.jtr);
   for (int k = 0; k < 6; ++k)
-    if (lambda(k) > 1e-10 * lmax) x += eig.eigenvectors().col(k) * (proj(k) / lambda(k));
+    if (lambda(k) > 1e-10 * lmax) x += eig.vectors.col(k) * (proj(k) / lambda(k));
   const Eigen::Vector3d omega = x.head<3>();
   const double angle = omega.norm();
   Eigen::Matrix3d R = Eigen::Matrix3d::Identity();
