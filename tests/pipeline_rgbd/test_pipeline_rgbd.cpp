@@ -76,7 +76,7 @@ struct Errors {
 
 template <class Solver>
 Errors run_object(const Scene& sc, std::size_t k, const cadfit::Mask& mask, const Solver& solver, std::size_t cloud_points,
-                  std::size_t model_points) {
+                  std::size_t model_points, int refine_starts = 3) {
   const auto& f = sc.frame;
   const auto& o = f.objects[k];
   const auto& truth = sc.models[o.model_index];
@@ -87,6 +87,7 @@ Errors run_object(const Scene& sc, std::size_t k, const cadfit::Mask& mask, cons
   REQUIRE(cloud.status == cadfit::Status::ok);
   const cadfit::ModelLibrary lib = class_library(sc, truth.category, model_points);
   cadfit::FitOptions fo;
+  fo.refine_starts = refine_starts;
   cadfit::ConsistencyOptions co;
   fo.rescore = [&](const cadfit::LibraryModel& m, const cadfit::Similarity3d& T, double inlier) {
     return inlier * cadfit::depth_consistency(f.depth_mm, mask, f.intrinsics, m.mesh, T, co).score;
@@ -139,19 +140,29 @@ TEST_CASE("object_cloud: cleaned camera-frame points near the true surface, abou
   }
 }
 
-// KNOWN FAILURE (tagged !mayfail, reported): on this frame object 0 retrieves bottle_01 instead
-// of bottle_00 (similar proportions), and object 1 (bottle_02) ends 1.6x too large and 10 cm
-// off: scale-ICP slides along the bottle's cylinder and the depth check does not reject it.
-TEST_CASE("fit_detection with scale-ICP: right model, pose within tolerance", "[pipeline_rgbd][!mayfail]") {
+// On this frame object 0 (bottle_00) and bottle_01 have similar proportions, and object 1
+// (bottle_02) is seen from one side: scan -> model scale-ICP alone ends 1.2-1.6x too large and
+// 4-10 cm off (the scan shrinks onto the neck), so the right model lost. The visible-surface
+// refinement (FitOptions::refine_starts, on by default) pins the scale; this case checks both the
+// retrieval and the pose, and that turning the refinement off is what makes the difference.
+TEST_CASE("fit_detection with scale-ICP: right model, pose within tolerance", "[pipeline_rgbd]") {
   const Scene& sc = scene();
   for (std::size_t k = 0; k < sc.frame.objects.size(); ++k) {
     const Errors e = run_object(sc, k, sc.frame.objects[k].detection, make_sicp(), 600, 800);
     INFO(e.what);
     CHECK(e.right_model);
-    CHECK(e.up_deg < 10.0);
-    CHECK(e.translation_m < 0.02);
-    CHECK(e.size < 0.15);
+    CHECK(e.up_deg < 5.0);
+    CHECK(e.translation_m < 0.01);
+    CHECK(e.size < 0.05);
   }
+  // Without the refinement at least one object ends worse (the regression this guards).
+  double worst_unrefined = 0, worst_refined = 0;
+  for (std::size_t k = 0; k < sc.frame.objects.size(); ++k) {
+    worst_refined = std::max(worst_refined, run_object(sc, k, sc.frame.objects[k].detection, make_sicp(), 600, 800).translation_m);
+    worst_unrefined =
+        std::max(worst_unrefined, run_object(sc, k, sc.frame.objects[k].detection, make_sicp(), 600, 800, 0).translation_m);
+  }
+  CHECK(worst_unrefined > 2 * worst_refined);
 }
 
 TEST_CASE("fit_detection with CPD: pose within (looser) tolerance", "[pipeline_rgbd]") {
@@ -197,6 +208,122 @@ TEST_CASE("a 50%-occluded object (half its mask hidden) is still fitted", "[pipe
     CHECK(e.up_deg < 30.0);
     CHECK(e.translation_m < 0.05);
     CHECK(e.size < 0.3);
+  }
+}
+
+TEST_CASE("refine_visible recovers a pose from a too-large or too-small, shifted, tilted start", "[pipeline_rgbd]") {
+  const Scene& sc = scene();
+  const auto& f = sc.frame;
+  // The least occluded object: its whole visible side is in the cloud.
+  std::size_t k = 0;
+  double best = -1;
+  for (std::size_t i = 0; i < f.objects.size(); ++i) {
+    const auto& o = f.objects[i];
+    const double c = cadfit::depth_consistency(f.depth_mm, o.detection, f.intrinsics, sc.models[o.model_index].mesh,
+                                               o.T_camera_model).score;
+    if (c > best) best = c, k = i;
+  }
+  const auto& o = f.objects[k];
+  const auto& mesh = sc.models[o.model_index].mesh;
+  cadfit::ObjectCloudOptions copt;
+  copt.depth.depth_scale = 0.001;
+  copt.target_points = 600;
+  const auto cloud = cadfit::object_cloud(f.depth_mm, o.detection, f.intrinsics, copt);
+  REQUIRE(cloud.status == cadfit::Status::ok);
+  const cadfit::CloudD samples = cadfit::sample_mesh_grid(mesh, std::sqrt(mesh.surface_area() / 1500));
+  REQUIRE(samples.has_normals());
+  const cadfit::KdTree<double> tree(cloud.cloud.points);
+  const double h = o.T_camera_model.scale * height(mesh);  // metres
+  // From the truth itself (s = 1) it must stay put; from 10% off it must come back. The eroded
+  // mask leaves no scan at the silhouette, so the visible-model pairs there pull slightly inwards.
+  for (const double s : {1.0, 0.9, 1.1}) {
+    cadfit::Similarity3d start = o.T_camera_model;
+    start.scale *= s;
+    if (s != 1.0) {
+      start.rotation = Eigen::AngleAxisd(0.05, Eigen::Vector3d(1, 0, 1).normalized()).toRotationMatrix() * start.rotation;
+      start.translation += Eigen::Vector3d(0.008, -0.006, 0.008);
+    }
+    cadfit::VisibleRefineOptions ro;
+    ro.scale = {0.5 * o.T_camera_model.scale, 2.0 * o.T_camera_model.scale};
+    ro.max_iterations = 300;  // from this far, scale converges linearly (the pipeline refines closer starts)
+    const auto r = cadfit::refine_visible(cloud.cloud, tree, samples, start, ro);
+    INFO("start scale x" << s << ": " << r.iterations << " iterations, visible " << r.visible << ", rmse " << r.rmse);
+    CHECK(r.iterations >= 1);
+    CHECK(r.iterations < ro.max_iterations);  // converged
+    CHECK(r.visible > 100);
+    CHECK(r.visible < samples.size());  // the back is not visible
+    CHECK(std::abs(r.T_camera_model.scale / o.T_camera_model.scale - 1) < 0.025);
+    // Bodies of revolution: the up axis is what is observable.
+    CHECK(std::acos(std::clamp(r.T_camera_model.rotation.col(2).dot(o.T_camera_model.rotation.col(2)), -1.0, 1.0)) < 0.03);
+    // The model's centre (half height up its axis), which is what a partial view pins.
+    const Eigen::Vector3d mid(0, 0, height(mesh) / 2);
+    CHECK((r.T_camera_model * mid - o.T_camera_model * mid).norm() < 0.1 * h);
+    CHECK(r.rmse < 0.005);
+  }
+  SECTION("the scale bounds hold exactly") {
+    cadfit::VisibleRefineOptions ro;
+    ro.scale = {1.1 * o.T_camera_model.scale, 1.2 * o.T_camera_model.scale};
+    const auto r = cadfit::refine_visible(cloud.cloud, tree, samples, o.T_camera_model * cadfit::Similarity3d{
+        Eigen::Matrix3d::Identity(), Eigen::Vector3d::Zero(), 1.15}, ro);
+    CHECK(r.T_camera_model.scale >= ro.scale.lo * (1 - 1e-12));
+    CHECK(r.T_camera_model.scale <= ro.scale.hi * (1 + 1e-12));
+    CHECK(r.T_camera_model.scale == Approx(ro.scale.lo).epsilon(1e-9));  // the nearest bound to the truth
+  }
+  SECTION("occlusion_test: points behind the observed surface outside the mask are hidden, inside it not") {
+    const auto hidden = cadfit::occlusion_test(f.depth_mm, o.detection, f.intrinsics, 0.001);
+    const auto box = cadfit::mask_bounding_box(o.detection);
+    REQUIRE(box);
+    std::size_t outside = 0, inside = 0;
+    for (int v = 0; v < f.depth_mm.height; v += 3)
+      for (int u = 0; u < f.depth_mm.width; u += 3) {
+        const double z = f.depth_mm(u, v) * 0.001;
+        if (!(z > 0)) continue;
+        const Eigen::Vector3d far = f.intrinsics.unproject(u, v, z + 0.05), near = f.intrinsics.unproject(u, v, z - 0.05);
+        CHECK_FALSE(hidden(near));  // nearer than anything observed
+        if (o.detection.at(u, v)) {
+          CHECK_FALSE(hidden(far));  // behind the object's own surface: a misfit, not an occlusion
+          ++inside;
+        } else {
+          CHECK(hidden(far));
+          ++outside;
+        }
+      }
+    CHECK(inside > 50);
+    CHECK(outside > 1000);
+    CHECK_FALSE(hidden(Eigen::Vector3d(0, 0, -1)));   // behind the camera
+    CHECK_FALSE(hidden(Eigen::Vector3d(100, 0, 1)));  // outside the image
+    cadfit::PinholeIntrinsics K = f.intrinsics;
+    K.width /= 2;
+    CHECK_THROWS_AS(cadfit::occlusion_test(f.depth_mm, o.detection, K, 0.001), cadfit::Error);
+    CHECK_THROWS_AS(cadfit::occlusion_test(f.depth_mm, o.detection, f.intrinsics, 0.0), cadfit::Error);
+    // Used by the refinement: a model pose pushed 10 cm back behind a nearer surface keeps only
+    // samples that are not hidden.
+    cadfit::VisibleRefineOptions ro;
+    ro.hidden = hidden;
+    ro.max_iterations = 1;
+    cadfit::Similarity3d back = o.T_camera_model;
+    back.translation.z() += 0.1;
+    const auto with = cadfit::refine_visible(cloud.cloud, tree, samples, back, ro);
+    ro.hidden = {};
+    const auto without = cadfit::refine_visible(cloud.cloud, tree, samples, back, ro);
+    CHECK(with.visible < without.visible);
+  }
+  SECTION("bad input") {
+    cadfit::CloudD bare;
+    bare.points = samples.points;
+    CHECK_THROWS_AS(cadfit::refine_visible(cloud.cloud, tree, bare, o.T_camera_model), cadfit::Error);
+    cadfit::VisibleRefineOptions ro;
+    ro.model_keep = 0;
+    CHECK_THROWS_AS(cadfit::refine_visible(cloud.cloud, tree, samples, o.T_camera_model, ro), cadfit::Error);
+    ro = {};
+    ro.scale = {2.0, 1.0};
+    CHECK_THROWS_AS(cadfit::refine_visible(cloud.cloud, tree, samples, o.T_camera_model, ro), cadfit::Error);
+    // A pose that puts the model behind the camera: nothing faces it... or faces it from behind;
+    // either way no crash and a finite pose.
+    cadfit::Similarity3d behind = o.T_camera_model;
+    behind.translation.z() = -1;
+    const auto r = cadfit::refine_visible(cloud.cloud, tree, samples, behind);
+    CHECK(r.T_camera_model.matrix().allFinite());
   }
 }
 

@@ -27,6 +27,7 @@
 #include <cstdint>
 #include <functional>
 #include <limits>
+#include <optional>
 #include <string>
 #include <utility>
 #include <vector>
@@ -212,6 +213,7 @@ struct ModelFit {
   Similarity3d T_model_scan;      ///< the solver's transform (scan → model)
   Similarity3d T_camera_model;    ///< the pose: model → camera (the inverse), scale included
   Status status = Status::ok;     ///< the best start's solver status
+  bool refined = false;           ///< the pose comes from the visible-surface refinement
   /// Model → camera scale (camera units per model unit, ≈ 0.001 for mm models seen in metres).
   [[nodiscard]] double scale() const noexcept { return T_camera_model.scale; }
 };
@@ -224,6 +226,28 @@ struct DetectionFit {
     if (ranking.empty()) throw Error(Status::empty_input, "DetectionFit: no model was fitted");
     return ranking.front();
   }
+};
+
+/// Settings of `refine_visible`.
+struct VisibleRefineOptions {
+  int max_iterations = 40;       ///< at most this many match-and-solve rounds
+  /// Fraction of the visible-model → scan pairs kept (the nearest ones): the rest are model
+  /// surface the scan does not see (hidden by another object, outside the eroded mask). The
+  /// default keeps all: on a partial view every visible sample must find scan support, which is
+  /// what pins the scale; an occluded object keeps its unrefined fit when that scores higher.
+  double model_keep = 1.0;
+  double scan_keep = 0.95;       ///< fraction of the scan → visible-model pairs kept
+  /// A sample is visible when cos(angle between its normal and the ray to the camera) exceeds
+  /// this: grazing samples at the silhouette are left out, because depth cameras lose those
+  /// pixels (mixed depth, mask erosion) and unsupported rim samples would shrink the model.
+  double min_facing = 0.3;
+  double epsilon = 1e-6;         ///< stop once an update moves no model point by more than ε × extent
+  /// Model → camera scale bounds (camera units per model unit); lo == hi: scale fixed.
+  ScaleBounds scale{};
+  /// Optional occlusion test: true when a camera-frame point is hidden behind a nearer observed
+  /// surface (another object in front). Hidden samples are not visible. `occlusion_test` makes
+  /// one from a depth image; empty: only back-facing samples are culled.
+  std::function<bool(const Eigen::Vector3d&)> hidden{};
 };
 
 /// Settings of `fit_detection`.
@@ -249,6 +273,15 @@ struct FitOptions {
   /// disagrees with the depth image (upside-down cups, wrong proportions) that the scan-only
   /// inlier rate cannot tell apart.
   std::function<double(const LibraryModel&, const Similarity3d&, double)> rescore{};
+  /// Visible-surface refinement (`refine_visible`, symmetric scale-ICP on the model's
+  /// camera-facing samples) of each model's `refine_starts` best starts (by score); a refined
+  /// pose replaces the start's when it scores higher. 0 turns it off. Its scale bounds come from
+  /// the scale window (a rigid solver's scale stays fixed); `refine.scale` is ignored.
+  int refine_starts = 3;
+  /// When in (0, 1] (0: off): each of those starts is refined a second time with this `model_keep`
+  /// (for views where other objects hide part of the model), and the better-scoring one counts.
+  double refine_occluded_keep = 0.7;
+  VisibleRefineOptions refine{};  ///< see `refine_starts`
   /// Called after each model (on the calling thread): (models done, model count, that fit).
   std::function<void(std::size_t, std::size_t, const ModelFit&)> progress{};
 };
@@ -274,6 +307,142 @@ Solver with_scale_bounds(const Solver& solver, double lo, double hi) {
 }
 }  // namespace detail
 
+/// What `refine_visible` returns.
+struct VisibleRefinement {
+  Similarity3d T_camera_model;   ///< the refined pose
+  int iterations = 0;            ///< rounds run
+  std::size_t visible = 0;       ///< model samples facing the camera at the final pose
+  double rmse = 0.0;             ///< RMS distance of the kept pairs at the final round (camera units)
+};
+
+/// Refines a model pose against an object cloud by *symmetric* scale-ICP on the model's visible
+/// surface. A scan → model fit alone (what scale-ICP minimises) cannot see model surface that
+/// has no scan support, so on a partial view it can shrink the scan into a narrower part of the
+/// model (a bottle's neck) or slide it along a cylinder; matching the model's camera-facing
+/// samples back to the scan as well penalises exactly that. Each round: the model samples are
+/// moved to the camera frame, those whose normal faces the camera (−n·p/‖p‖ > `min_facing`,
+/// camera at the origin) are the visible set; every scan point is paired with its nearest visible sample and
+/// every visible sample with its nearest scan point (each set trimmed to its `keep` fraction of
+/// nearest pairs); one similarity (Umeyama, scale clamped to `options.scale`) moves the model.
+///
+/// `scan` is in the camera frame, `scan_tree` its kd-tree (built once by the caller and shared),
+/// `samples` the model's samples with outward normals (model frame). Throws `Error` for samples
+/// without normals, empty inputs or options out of range. Returns the start pose unchanged when
+/// fewer than 3 samples are visible. O(iterations × (N + M) log(N + M)). Pure.
+template <PointCloud Scan>
+[[nodiscard]] VisibleRefinement refine_visible(const Scan& scan, const KdTree<double>& scan_tree, const CloudD& samples,
+                                               const Similarity3d& T_camera_model,
+                                               const VisibleRefineOptions& options = {}) {
+  if (!samples.has_normals()) throw Error(Status::invalid_argument, "refine_visible: the model samples have no normals");
+  if (point_count(scan) < 3 || samples.size() < 3)
+    throw Error(Status::too_few_points, "refine_visible: scan and model need at least 3 points each");
+  if (!(options.min_facing >= 0.0 && options.min_facing < 1.0))
+    throw Error(Status::invalid_argument, "refine_visible: min_facing must be in [0, 1)");
+  if (!(options.model_keep > 0.0 && options.model_keep <= 1.0) || !(options.scan_keep > 0.0 && options.scan_keep <= 1.0))
+    throw Error(Status::invalid_argument, "refine_visible: model_keep and scan_keep must be in (0, 1]");
+  if (!(options.scale.lo > 0.0 && options.scale.lo <= options.scale.hi) && !(options.scale.lo == 0.0 && options.scale.hi > 0.0))
+    throw Error(Status::invalid_argument, "refine_visible: scale bounds need 0 <= lo <= hi, hi > 0");
+  const Eigen::Matrix3Xd q = to_matrix<double>(scan);
+  const Eigen::Index n = q.cols(), m = samples.points.cols();
+  VisibleRefinement out;
+  out.T_camera_model = T_camera_model;
+  Eigen::Matrix3Xd visible(3, m);
+  std::vector<std::pair<double, Eigen::Index>> scan_pairs(static_cast<std::size_t>(n));
+  std::vector<std::pair<double, Eigen::Index>> model_pairs(static_cast<std::size_t>(m));
+  std::vector<std::uint32_t> scan_match(static_cast<std::size_t>(n)), model_match(static_cast<std::size_t>(m));
+  const double extent = detail::diagonal_of(q);
+  const Eigen::Vector3d centre = q.rowwise().mean();
+  Similarity3d T = T_camera_model;
+  for (int it = 0; it < options.max_iterations; ++it) {
+    // Visible samples at the current pose.
+    const Eigen::Matrix3d sR = T.scale * T.rotation;
+    Eigen::Index v = 0;
+    for (Eigen::Index j = 0; j < m; ++j) {
+      const Eigen::Vector3d p = sR * samples.points.col(j) + T.translation;
+      if (-(T.rotation * samples.normals.col(j)).dot(p) > options.min_facing * p.norm() && !(options.hidden && options.hidden(p)))
+        visible.col(v++) = p;
+    }
+    out.visible = static_cast<std::size_t>(v);
+    if (v < 3) break;
+    const Eigen::Matrix3Xd vis = visible.leftCols(v);
+    const KdTree<double> vis_tree(vis);
+    for (Eigen::Index i = 0; i < n; ++i) {
+      const auto nb = vis_tree.nearest(Eigen::Vector3d(q.col(i)));
+      scan_pairs[static_cast<std::size_t>(i)] = {nb.squared_distance, i};
+      scan_match[static_cast<std::size_t>(i)] = nb.index;
+    }
+    model_pairs.resize(static_cast<std::size_t>(v));
+    for (Eigen::Index j = 0; j < v; ++j) {
+      const auto nb = scan_tree.nearest(Eigen::Vector3d(vis.col(j)));
+      model_pairs[static_cast<std::size_t>(j)] = {nb.squared_distance, j};
+      model_match[static_cast<std::size_t>(j)] = nb.index;
+    }
+    const auto keep = [](std::vector<std::pair<double, Eigen::Index>>& pairs, double fraction) {
+      const auto k = std::max<std::size_t>(1, static_cast<std::size_t>(std::ceil(fraction * static_cast<double>(pairs.size()))));
+      if (k < pairs.size()) std::nth_element(pairs.begin(), pairs.begin() + static_cast<std::ptrdiff_t>(k - 1), pairs.end());
+      return std::min(k, pairs.size());
+    };
+    const std::size_t ks = keep(scan_pairs, options.scan_keep), km = keep(model_pairs, options.model_keep);
+    // Pairs model point (camera frame, current pose) → scan point; one similarity for both sets.
+    CorrespondenceSums sums(centre, centre);
+    double sq = 0.0;
+    for (std::size_t a = 0; a < ks; ++a) {
+      const Eigen::Index i = scan_pairs[a].second;
+      sums.add(vis.col(scan_match[static_cast<std::size_t>(i)]), q.col(i));
+      sq += scan_pairs[a].first;
+    }
+    for (std::size_t a = 0; a < km; ++a) {
+      const Eigen::Index j = model_pairs[a].second;
+      sums.add(vis.col(j), q.col(model_match[static_cast<std::size_t>(j)]));
+      sq += model_pairs[a].first;
+    }
+    out.rmse = std::sqrt(sq / static_cast<double>(ks + km));
+    const ScaleBounds b{options.scale.lo / T.scale, options.scale.hi / T.scale};
+    Similarity3d delta;
+    try {
+      delta = umeyama(sums, b);
+    } catch (const Error&) {
+      break;  // degenerate pairs: keep the last good pose
+    }
+    T = delta * T;
+    out.iterations = it + 1;
+    // Bound on how far the update moves a point within the scan's extent of its centre.
+    const double move = (delta.scale * delta.rotation - Eigen::Matrix3d::Identity()).norm() * extent +
+                        (delta * centre - centre).norm();
+    if (move <= options.epsilon * extent) break;
+  }
+  out.T_camera_model = T;
+  return out;
+}
+
+/// An occlusion test for `VisibleRefineOptions::hidden` from a depth image and the detection's
+/// mask: a camera-frame point p is hidden when its pixel lies outside the mask and the observed
+/// depth there is valid and nearer than p.z by more than `tolerance` (camera units): something
+/// else (another object, the table edge) is in front. Inside the mask the observed surface is
+/// the object itself, so a model point behind it is a misfit, not an occlusion. Points outside
+/// the image or without depth are not hidden. The callable keeps references to `depth` and
+/// `mask`, which must outlive it. Throws `Error` for invalid intrinsics, a size mismatch, or
+/// depth_scale ≤ 0 / tolerance < 0.
+template <class T>
+[[nodiscard]] std::function<bool(const Eigen::Vector3d&)> occlusion_test(const Image<T>& depth, const Mask& mask,
+                                                                         const PinholeIntrinsics& K, double depth_scale,
+                                                                         double tolerance = 0.01) {
+  K.validate("occlusion_test: intrinsics");
+  if (depth.width != K.width || depth.height != K.height || mask.width != K.width || mask.height != K.height)
+    throw Error(Status::invalid_argument, "occlusion_test: depth, mask and intrinsics differ in size");
+  if (!(depth_scale > 0.0) || !(tolerance >= 0.0))
+    throw Error(Status::invalid_argument, "occlusion_test: need depth_scale > 0 and tolerance >= 0");
+  return [&depth, &mask, K, depth_scale, tolerance](const Eigen::Vector3d& p) {
+    if (!(p.z() > 0.0)) return false;
+    const Eigen::Vector2d uv = K.project(p);  // pixel centres at integer coordinates
+    if (!(uv.x() > -0.5 && uv.y() > -0.5 && uv.x() < K.width - 0.5 && uv.y() < K.height - 0.5)) return false;
+    const int u = static_cast<int>(std::lround(uv.x())), v = static_cast<int>(std::lround(uv.y()));
+    if (mask.at(u, v)) return false;
+    const double z = static_cast<double>(depth(u, v, 0)) * depth_scale;
+    return std::isfinite(z) && z > 0.0 && z < p.z() - tolerance;
+  };
+}
+
 /// Stage 2: aligns `cloud` (source: the object cloud, camera frame) to every model of `library`
 /// (target: each model's samples) with `solver` from the multi-start driver, and ranks the
 /// models by their best start's score (the inlier rate of the scan; ties by RMSE in scan units,
@@ -295,39 +464,74 @@ template <Registration Solver, PointCloud Scan>
   if (!(ms.score_epsilon > 0.0)) ms.score_epsilon = options.auto_epsilon_factor * scan_spacing(scan);
   if (!(ms.score_epsilon > 0.0)) throw Error(Status::degenerate_input, "fit_detection: the object cloud has zero point spacing");
   const double scan_diag = detail::diagonal_of(scan);
+  if (options.refine_starts < 0) throw Error(Status::invalid_argument, "fit_detection: refine_starts must be >= 0");
   DetectionFit out;
   out.ranking.reserve(library.size());
+  std::optional<KdTree<double>> scan_tree;  // built on first use, shared by every model
   for (std::size_t i = 0; i < library.size(); ++i) {
     const LibraryModel& model = library[i];
     MultiStartOptions msi = ms;
     Solver s = solver;
+    std::optional<ScaleBounds> window;  // scan → model
     if (Solver::estimates_scale && options.use_scale_window && scan_diag > 0.0) {
       const double rho = detail::diagonal_of(model.samples.points) / scan_diag;
       const double lo = options.scale_window_lo * rho, hi = options.scale_window_hi * rho;
       s = detail::with_scale_bounds(solver, lo, hi);
       msi.scale_guess_bounds = {lo, hi};
+      window = ScaleBounds{lo, hi};
     }
     const auto prepared = detail::prepare_library_model(s, model);
     const MultiStartResult fits = multi_start(s, scan, prepared, *model.tree, msi);
-    std::size_t b = 0;
-    double best_score = fits.best().score;
-    if (options.rescore) {
-      best_score = -std::numeric_limits<double>::infinity();
-      for (std::size_t k = 0; k < fits.starts.size(); ++k) {
-        const double sc = options.rescore(model, fits.starts[k].result.transform.inverse(), fits.starts[k].score);
-        if (sc > best_score) best_score = sc, b = k;  // ties: the better inlier rate (earlier)
-      }
-    }
-    const Start& best = fits.starts[b];
+    const auto score_of = [&](const Similarity3d& T_camera_model, double inlier) {
+      return options.rescore ? options.rescore(model, T_camera_model, inlier) : inlier;
+    };
+    std::vector<double> scores(fits.starts.size());
+    for (std::size_t k = 0; k < fits.starts.size(); ++k)
+      scores[k] = options.rescore ? score_of(fits.starts[k].result.transform.inverse(), fits.starts[k].score)
+                                  : fits.starts[k].score;
+    std::vector<std::size_t> order(fits.starts.size());
+    for (std::size_t k = 0; k < order.size(); ++k) order[k] = k;
+    std::stable_sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return scores[a] > scores[b]; });
+    const Start& best = fits.starts[order.front()];
     ModelFit f;
     f.model_index = i;
     f.model = model.name;
-    f.score = best_score;
+    f.score = scores[order.front()];
     f.inlier_rate = best.score;
     f.T_model_scan = best.result.transform;
     f.T_camera_model = f.T_model_scan.inverse();
     f.rmse = best.result.rmse / f.T_model_scan.scale;
     f.status = best.result.status;
+    // Visible-surface refinement of the best few starts; a refined pose replaces the fit when it
+    // scores higher.
+    if (options.refine_starts > 0 && model.samples.has_normals()) {
+      if (!scan_tree) scan_tree.emplace(scan);
+      for (std::size_t r = 0; r < std::min<std::size_t>(static_cast<std::size_t>(options.refine_starts), order.size());
+           ++r) {
+        const Start& st = fits.starts[order[r]];
+        if (st.result.status != Status::ok && st.result.status != Status::not_converged) continue;
+        for (const double keep : {options.refine.model_keep, options.refine_occluded_keep}) {
+        if (!(keep > 0.0)) continue;
+        VisibleRefineOptions ro = options.refine;
+        ro.model_keep = keep;
+        const Similarity3d T0 = st.result.transform.inverse();
+        if (!Solver::estimates_scale) ro.scale = {T0.scale, T0.scale};
+        else if (window) ro.scale = {1.0 / window->hi, 1.0 / window->lo};
+        const VisibleRefinement ref = refine_visible(scan, *scan_tree, model.samples, T0, ro);
+        const Similarity3d T_model_scan = ref.T_camera_model.inverse();
+        const double inlier = detail::source_inlier_rate(scan, *model.tree, T_model_scan, msi.score_epsilon);
+        const double sc = score_of(ref.T_camera_model, inlier);
+        if (sc > f.score) {
+          f.score = sc;
+          f.inlier_rate = inlier;
+          f.T_model_scan = T_model_scan;
+          f.T_camera_model = ref.T_camera_model;
+          f.rmse = ref.rmse;
+          f.refined = true;
+        }
+        }
+      }
+    }
     out.ranking.push_back(f);
     if (options.progress) options.progress(i + 1, library.size(), out.ranking.back());
   }
