@@ -30,8 +30,8 @@ namespace fs = std::filesystem;
 
 namespace {
 
-// Accuracy bars for scale-ICP over the objects of the frame (CPD is reported, not gated: with
-// the partial scan as the GMM centroids it is pulled towards the model's unseen back).
+// Accuracy bars over the objects of the frame, for each method (scale-ICP and CPD; both end
+// with the visible-surface refinement of fit_detection).
 constexpr double bar_top1 = 1.0 / 3.0;       // share of objects whose best model is the true one
 constexpr double bar_rotation_deg = 10.0;    // median rotation error
 constexpr double bar_translation_m = 0.015;  // median translation error
@@ -45,16 +45,15 @@ const char* usage =
     "result against the ground truth. Writes DIR/report.json and DIR/demo.png.\n"
     "\n"
     "Errors per object: retrieval top-1 (best model == true model); rotation error, the angle\n"
-    "between the true and estimated model up-axes for bodies of revolution (bottles, cups without\n"
-    "a handle) and the full rotation angle for mugs with a handle; translation error of the model\n"
+    "between the true and estimated model up-axes when either model is a body of revolution\n"
+    "(bottles, cups without a handle: the turn about the axis is undefined) and the full rotation\n"
+    "angle when both are mugs with a handle; translation error of the model\n"
     "origin (metres); size error |s_est h_est - s_true h_true| / (s_true h_true) with h the model\n"
     "height (the scale error when the right model is found).\n"
     "\n"
-    "Bars (scale-ICP; exit status 1 when one is missed):\n"
+    "Bars, for scale-ICP and for CPD alike (exit status 1 when one is missed):\n"
     "  retrieval top-1 >= 1/3 of objects, median rotation error <= 10 deg,\n"
     "  median translation error <= 1.5 cm, median size error <= 10%.\n"
-    "CPD is run and reported against the same numbers but not gated: rigid CPD with the partial\n"
-    "scan as the mixture centroids is pulled towards the model's unseen back and is much slower.\n"
     "\n"
     "options:\n"
     "  --out DIR             output folder (default demo-out)\n"
@@ -261,6 +260,8 @@ int main(int argc, char** argv) {
           const std::size_t best_all = library_to_all[c][best.model_index];
           r.best = all[best_all].name;
           r.score = best.score;
+          // A cup found for a mug (handle hidden) has no defined turn about its axis either.
+          r.revolution = r.revolution || r.best.rfind("mug_", 0) != 0;
           const Eigen::Matrix3d& Rt = o.T_camera_model.rotation;
           const Eigen::Matrix3d& Re = best.T_camera_model.rotation;
           if (r.revolution) {
@@ -305,11 +306,11 @@ int main(int argc, char** argv) {
       const double top1_rate = rows.empty() ? 0.0 : double(top1) / double(rows.size());
       const double mr = median(rot), mt = median(trans), msz = median(size);
       const bool ok = top1_rate >= bar_top1 - 1e-9 && mr <= bar_rotation_deg && mt <= bar_translation_m && msz <= bar_size;
-      if (!cpd) pass = pass && ok;
+      pass = pass && ok;
       std::printf("summary: top-1 %d/%zu (bar >= %.0f%%), median rotation %.2f deg (bar <= %.0f), median translation "
                   "%.1f mm (bar <= %.0f), median size error %.1f%% (bar <= %.0f%%): %s\n",
                   top1, rows.size(), 100 * bar_top1, mr, bar_rotation_deg, 1000 * mt, 1000 * bar_translation_m, 100 * msz,
-                  100 * bar_size, cpd ? (ok ? "within (not gated)" : "below (not gated)") : (ok ? "PASS" : "FAIL"));
+                  100 * bar_size, ok ? "PASS" : "FAIL");
       std::printf("(a: up-axis angle, body of revolution)\n");
 
       j.key(method).begin_object();
