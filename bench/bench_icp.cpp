@@ -330,76 +330,6 @@ void BM_FusedIcpSolve(benchmark::State& state) {
       (lib.transform.rotation == T.rotation && lib.transform.translation == T.translation) ? 1.0 : 0.0;
 }
 
-// ---------------------------------------------------------------------------------------------
-// Prototype of a proposed change (not library code): solve with the source sorted along a Morton
-// (Z-order) curve, so that consecutive queries are close in space and hit the same kd-tree
-// nodes and leaves in cache. The matches are the same; the block sums are added in another
-// order, so the transform agrees to rounding (counter `rot_diff_deg` against the unsorted solve).
-
-std::uint64_t spread_bits(std::uint64_t v) {  // 21 bits -> every third bit
-  v &= 0x1fffff;
-  v = (v | v << 32) & 0x1f00000000ffffULL;
-  v = (v | v << 16) & 0x1f0000ff0000ffULL;
-  v = (v | v << 8) & 0x100f00f00f00f00fULL;
-  v = (v | v << 4) & 0x10c30c30c30c30c3ULL;
-  v = (v | v << 2) & 0x1249249249249249ULL;
-  return v;
-}
-
-Eigen::Matrix3Xd morton_sorted(const Eigen::Matrix3Xd& pts) {
-  const Eigen::Vector3d lo = pts.rowwise().minCoeff(), hi = pts.rowwise().maxCoeff();
-  const double extent = std::max((hi - lo).maxCoeff(), 1e-300);
-  std::vector<std::pair<std::uint64_t, Eigen::Index>> key(static_cast<std::size_t>(pts.cols()));
-  for (Eigen::Index i = 0; i < pts.cols(); ++i) {
-    const Eigen::Vector3d u = (pts.col(i) - lo) / extent * 2097151.0;
-    key[static_cast<std::size_t>(i)] = {spread_bits(static_cast<std::uint64_t>(u(0))) |
-                                            spread_bits(static_cast<std::uint64_t>(u(1))) << 1 |
-                                            spread_bits(static_cast<std::uint64_t>(u(2))) << 2,
-                                        i};
-  }
-  std::sort(key.begin(), key.end());
-  Eigen::Matrix3Xd out(3, pts.cols());
-  for (Eigen::Index k = 0; k < pts.cols(); ++k) out.col(k) = pts.col(key[static_cast<std::size_t>(k)].second);
-  return out;
-}
-
-// Args: N. Thirty iterations on the prepared target with the Morton-sorted source (the sort is
-// inside the timed loop, as it would be inside `solve`).
-template <class Estimator>
-void BM_IcpSolveMortonSource(benchmark::State& state) {
-  const Fixture& f = fixture(static_cast<std::size_t>(state.range(0)));
-  cadfit::set_threads(1);
-  const auto icp = make_icp<Estimator, cadfit::Serial>(30);
-  const cadfit::IcpTarget& target = prepared_of<Estimator>(f);
-  cadfit::Result r;
-  for (auto _ : state) {
-    const Eigen::Matrix3Xd sorted = morton_sorted(f.source);
-    r = icp.solve(sorted, target);
-    benchmark::DoNotOptimize(r.rmse);
-  }
-  report_error(state, r);
-  const cadfit::Result plain = icp.solve(f.source, target);
-  state.counters["rot_diff_deg"] =
-      cadfit::rotation_distance(plain.transform.rotation, r.transform.rotation) * 180.0 / std::numbers::pi;
-}
-
-// Args: N. As BM_IcpSolveMortonSource, and the target's kd-tree built over the Morton-sorted
-// target (so the tree's point copy is spatially coherent in memory too; prepared once, outside
-// the timed loop, like the other prepared-target solves).
-template <class Estimator>
-void BM_IcpSolveMortonBoth(benchmark::State& state) {
-  const Fixture& f = fixture(static_cast<std::size_t>(state.range(0)));
-  cadfit::set_threads(1);
-  const auto icp = make_icp<Estimator, cadfit::Serial>(30);
-  const cadfit::IcpTarget target = icp.prepare(morton_sorted(f.target));
-  cadfit::Result r;
-  for (auto _ : state) {
-    const Eigen::Matrix3Xd sorted = morton_sorted(f.source);
-    r = icp.solve(sorted, target);
-    benchmark::DoNotOptimize(r.rmse);
-  }
-  report_error(state, r);
-}
 
 void solve_args(benchmark::internal::Benchmark* b) {
   for (long n : {35'947L, 200'000L})
@@ -440,10 +370,6 @@ BENCHMARK_TEMPLATE(BM_FusedIcpSolve, PointToPoint, OpenMP)->Apply(sizes);
 BENCHMARK_TEMPLATE(BM_FusedIcpSolve, PointToPlane, Serial)->Apply(sizes);
 BENCHMARK_TEMPLATE(BM_FusedIcpSolve, PointToPlane, OpenMP)->Apply(sizes);
 
-BENCHMARK_TEMPLATE(BM_IcpSolveMortonSource, PointToPoint)->Apply(sizes);
-BENCHMARK_TEMPLATE(BM_IcpSolveMortonSource, PointToPlane)->Apply(sizes);
-BENCHMARK_TEMPLATE(BM_IcpSolveMortonBoth, PointToPoint)->Apply(sizes);
-BENCHMARK_TEMPLATE(BM_IcpSolveMortonBoth, PointToPlane)->Apply(sizes);
 
 BENCHMARK_TEMPLATE(BM_IcpPrepare, PointToPoint, Serial)->Apply(sizes);
 BENCHMARK_TEMPLATE(BM_IcpPrepare, PointToPlane, Serial)->Apply(sizes);

@@ -19,39 +19,9 @@
 #include "cadfit/cpd/gauss.hpp"
 #include "cadfit/cpd/grid_gauss.hpp"
 #include "cadfit/search/kdtree.hpp"
+#include "cadfit/search/morton.hpp"
 
 namespace cadfit {
-
-namespace detail {
-
-/// Spreads the low 21 bits of `v` two zero bits apart (Morton interleave).
-inline std::uint64_t cpd_spread_bits(std::uint64_t v) {
-  v &= 0x1fffff;
-  v = (v | v << 32) & 0x1f00000000ffffULL;
-  v = (v | v << 16) & 0x1f0000ff0000ffULL;
-  v = (v | v << 8) & 0x100f00f00f00f00fULL;
-  v = (v | v << 4) & 0x10c30c30c30c30c3ULL;
-  v = (v | v << 2) & 0x1249249249249249ULL;
-  return v;
-}
-
-/// Fills `order` with (Morton key, index) of the columns of `P` along a Z-order curve of their
-/// bounding box, sorted (ties by index: a pure function of the points). O(N log N).
-inline void cpd_morton_order(const Eigen::Matrix3Xd& P, std::vector<std::pair<std::uint64_t, Eigen::Index>>& order) {
-  const Eigen::Index n = P.cols();
-  order.resize(static_cast<std::size_t>(n));
-  const Eigen::Vector3d lo = P.rowwise().minCoeff();
-  const double span = (P.rowwise().maxCoeff() - lo).maxCoeff();
-  const double q = span > 0.0 ? static_cast<double>((1u << 21) - 1) / span : 0.0;
-  for (Eigen::Index i = 0; i < n; ++i) {
-    std::uint64_t key = 0;
-    for (int k = 0; k < 3; ++k) key |= cpd_spread_bits(static_cast<std::uint64_t>((P(k, i) - lo(k)) * q)) << k;
-    order[static_cast<std::size_t>(i)] = {key, i};
-  }
-  std::sort(order.begin(), order.end());
-}
-
-}  // namespace detail
 
 /// Truncated Gauss transform: for each fixed point x_n only the moving points whose kernel is
 /// within a factor ε = exp(−k²/2) of the largest one (k = `cutoff_sigmas`) enter s_n, P1, Pt1 and
@@ -94,7 +64,7 @@ struct TruncatedGauss {
     const KdTree<double> tree(Y, leaf_size);
     // Queries in Morton order of the fixed points: consecutive queries visit the same tree
     // nodes and moving points (cache), and each chunk's writes stay local.
-    detail::cpd_morton_order(X, terms.query_order);
+    detail::morton_order(X, terms.query_order);
     const double cut2 = cutoff_sigmas * cutoff_sigmas * sigma2;
     const double inv_two_sigma2 = 1.0 / (2.0 * sigma2);
     const double log_c = c > 0.0 ? std::log(c) : -std::numeric_limits<double>::infinity();

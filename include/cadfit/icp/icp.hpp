@@ -33,43 +33,20 @@
 #include "cadfit/core/result.hpp"
 #include "cadfit/core/status.hpp"
 #include "cadfit/icp/policies.hpp"
+#include "cadfit/search/morton.hpp"
 
 namespace cadfit {
 
 namespace detail {
-/// Spreads the low 21 bits of `v` so that two zero bits separate each (Morton interleave).
-inline std::uint64_t spread_bits_21(std::uint64_t v) {
-  v &= 0x1fffff;
-  v = (v | v << 32) & 0x1f00000000ffffULL;
-  v = (v | v << 16) & 0x1f0000ff0000ffULL;
-  v = (v | v << 8) & 0x100f00f00f00f00fULL;
-  v = (v | v << 4) & 0x10c30c30c30c30c3ULL;
-  v = (v | v << 2) & 0x1249249249249249ULL;
-  return v;
-}
-
 /// The points reordered along a Morton (Z-order) curve of their bounding box. Consecutive
 /// queries then land near each other in the target's kd-tree, which keeps its nodes in cache:
 /// 3.5–4.6× faster 30-iteration solves on 200k points given in random order, same matches. The
 /// order is a pure function of the points (ties by index), so results stay deterministic.
-inline Eigen::Matrix3Xd morton_ordered(Eigen::Matrix3Xd pts) {
-  const Eigen::Index n = pts.cols();
-  if (n < 2) return pts;
-  const Eigen::Vector3d lo = pts.rowwise().minCoeff();
-  const Eigen::Vector3d extent = pts.rowwise().maxCoeff() - lo;
-  const double span = extent.maxCoeff();
-  if (!(span > 0.0)) return pts;
-  const double q = static_cast<double>((1u << 21) - 1) / span;
-  std::vector<std::pair<std::uint64_t, Eigen::Index>> keys(static_cast<std::size_t>(n));
-  for (Eigen::Index i = 0; i < n; ++i) {
-    std::uint64_t key = 0;
-    for (int k = 0; k < 3; ++k)
-      key |= spread_bits_21(static_cast<std::uint64_t>((pts(k, i) - lo(k)) * q)) << k;
-    keys[static_cast<std::size_t>(i)] = {key, i};
-  }
-  std::sort(keys.begin(), keys.end());
-  Eigen::Matrix3Xd out(3, n);
-  for (Eigen::Index i = 0; i < n; ++i) out.col(i) = pts.col(keys[static_cast<std::size_t>(i)].second);
+inline Eigen::Matrix3Xd morton_ordered(const Eigen::Matrix3Xd& pts) {
+  std::vector<std::pair<std::uint64_t, Eigen::Index>> keys;
+  morton_order(pts, keys);
+  Eigen::Matrix3Xd out(3, pts.cols());
+  for (Eigen::Index i = 0; i < pts.cols(); ++i) out.col(i) = pts.col(keys[static_cast<std::size_t>(i)].second);
   return out;
 }
 }  // namespace detail
