@@ -71,11 +71,15 @@ if(CADFIT_HEADER_TESTS)
 endif()
 
 # Build-level tests: a consumer through find_package (after an install into a temporary prefix)
-# and one through add_subdirectory.
-add_test(NAME consumer_find_package
-  COMMAND ${CMAKE_COMMAND} -DSOURCE_DIR=${PROJECT_SOURCE_DIR} -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/consumer_fp
-          -DMODE=find_package -DGENERATOR=${CMAKE_GENERATOR} -P ${CMAKE_CURRENT_SOURCE_DIR}/consumer/run_consumer.cmake)
-add_test(NAME consumer_add_subdirectory
-  COMMAND ${CMAKE_COMMAND} -DSOURCE_DIR=${PROJECT_SOURCE_DIR} -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/consumer_sub
-          -DMODE=add_subdirectory -DGENERATOR=${CMAKE_GENERATOR} -P ${CMAKE_CURRENT_SOURCE_DIR}/consumer/run_consumer.cmake)
-set_tests_properties(consumer_find_package consumer_add_subdirectory PROPERTIES TIMEOUT 600)
+# and one through add_subdirectory. They build without cadfit's flags, so one build type runs
+# them (the sanitizer preset turns them off).
+option(CADFIT_CONSUMER_TESTS "Test building a downstream project (find_package and add_subdirectory)" ON)
+if(CADFIT_CONSUMER_TESTS)
+  add_test(NAME consumer_find_package
+    COMMAND ${CMAKE_COMMAND} -DSOURCE_DIR=${PROJECT_SOURCE_DIR} -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/consumer_fp
+            -DMODE=find_package -DGENERATOR=${CMAKE_GENERATOR} -P ${CMAKE_CURRENT_SOURCE_DIR}/consumer/run_consumer.cmake)
+  add_test(NAME consumer_add_subdirectory
+    COMMAND ${CMAKE_COMMAND} -DSOURCE_DIR=${PROJECT_SOURCE_DIR} -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/consumer_sub
+            -DMODE=add_subdirectory -DGENERATOR=${CMAKE_GENERATOR} -P ${CMAKE_CURRENT_SOURCE_DIR}/consumer/run_consumer.cmake)
+  set_tests_properties(consumer_find_package consumer_add_subdirectory PROPERTIES TIMEOUT 600)
+endif()
