@@ -165,14 +165,15 @@ TEST_CASE("fit_detection with scale-ICP: right model, pose within tolerance", "[
   CHECK(worst_unrefined > 2 * worst_refined);
 }
 
-TEST_CASE("fit_detection with CPD: pose within (looser) tolerance", "[pipeline_rgbd]") {
+TEST_CASE("fit_detection with CPD: right model, pose within tolerance", "[pipeline_rgbd]") {
   const Scene& sc = scene();
   for (std::size_t k = 0; k < sc.frame.objects.size(); ++k) {
     const Errors e = run_object(sc, k, sc.frame.objects[k].detection, make_cpd(), 150, 250);
     INFO(e.what);
-    CHECK(e.up_deg < 30.0);
-    CHECK(e.translation_m < 0.05);
-    CHECK(e.size < 0.3);
+    CHECK(e.right_model);
+    CHECK(e.up_deg < 5.0);
+    CHECK(e.translation_m < 0.015);
+    CHECK(e.size < 0.05);
   }
 }
 
