@@ -487,8 +487,7 @@ template <Registration Solver, PointCloud Scan>
     };
     std::vector<double> scores(fits.starts.size());
     for (std::size_t k = 0; k < fits.starts.size(); ++k)
-      scores[k] = options.rescore ? score_of(fits.starts[k].result.transform.inverse(), fits.starts[k].score)
-                                  : fits.starts[k].score;
+      scores[k] = score_of(fits.starts[k].result.transform.inverse(), fits.starts[k].score);
     std::vector<std::size_t> order(fits.starts.size());
     for (std::size_t k = 0; k < order.size(); ++k) order[k] = k;
     std::stable_sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return scores[a] > scores[b]; });
@@ -510,25 +509,25 @@ template <Registration Solver, PointCloud Scan>
            ++r) {
         const Start& st = fits.starts[order[r]];
         if (st.result.status != Status::ok && st.result.status != Status::not_converged) continue;
-        for (const double keep : {options.refine.model_keep, options.refine_occluded_keep}) {
-        if (!(keep > 0.0)) continue;
-        VisibleRefineOptions ro = options.refine;
-        ro.model_keep = keep;
         const Similarity3d T0 = st.result.transform.inverse();
+        VisibleRefineOptions ro = options.refine;
         if (!Solver::estimates_scale) ro.scale = {T0.scale, T0.scale};
         else if (window) ro.scale = {1.0 / window->hi, 1.0 / window->lo};
-        const VisibleRefinement ref = refine_visible(scan, *scan_tree, model.samples, T0, ro);
-        const Similarity3d T_model_scan = ref.T_camera_model.inverse();
-        const double inlier = detail::source_inlier_rate(scan, *model.tree, T_model_scan, msi.score_epsilon);
-        const double sc = score_of(ref.T_camera_model, inlier);
-        if (sc > f.score) {
-          f.score = sc;
-          f.inlier_rate = inlier;
-          f.T_model_scan = T_model_scan;
-          f.T_camera_model = ref.T_camera_model;
-          f.rmse = ref.rmse;
-          f.refined = true;
-        }
+        for (const double keep : {options.refine.model_keep, options.refine_occluded_keep}) {
+          if (!(keep > 0.0)) continue;
+          ro.model_keep = keep;
+          const VisibleRefinement ref = refine_visible(scan, *scan_tree, model.samples, T0, ro);
+          const Similarity3d T_model_scan = ref.T_camera_model.inverse();
+          const double inlier = detail::source_inlier_rate(scan, *model.tree, T_model_scan, msi.score_epsilon);
+          const double sc = score_of(ref.T_camera_model, inlier);
+          if (sc > f.score) {
+            f.score = sc;
+            f.inlier_rate = inlier;
+            f.T_model_scan = T_model_scan;
+            f.T_camera_model = ref.T_camera_model;
+            f.rmse = ref.rmse;
+            f.refined = true;
+          }
         }
       }
     }
