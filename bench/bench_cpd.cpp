@@ -87,7 +87,8 @@ void BM_Solve(benchmark::State& st) {
     benchmark::DoNotOptimize(r.rmse);
   }
   st.counters["iterations"] = r.iterations;
-  st.counters["rot_err_deg"] = cadfit::rotation_distance(r.transform.rotation, T.rotation) * 180 / std::numbers::pi;
+  st.counters["rot_err_deg"] =
+      cadfit::rotation_distance(r.transform.rotation, T.rotation) * 180 / std::numbers::pi;
   st.counters["t_err"] = (r.transform.translation - T.translation).norm();
   st.counters["s_err"] = std::abs(r.transform.scale - T.scale);
   set_threads(2);
@@ -96,24 +97,37 @@ void BM_Solve(benchmark::State& st) {
 // E-step alone: σ² = 1e-2 (early, wide: arg 100), 1e-3 (arg 10) and 1e-4 (late, narrow: arg 1)
 // in normalised units (the sets' RMS radius is about 1).
 BENCHMARK_TEMPLATE(BM_Estep, cadfit::ExactGauss)
-    ->ArgsProduct({{1000, 5000, 20000}, {1, 2}, {100, 1}})->Unit(benchmark::kMillisecond);
+    ->ArgsProduct({{1000, 5000, 20000}, {1, 2}, {100, 1}})
+    ->Unit(benchmark::kMillisecond);
 BENCHMARK_TEMPLATE(BM_Estep, cadfit::TruncatedGauss)
-    ->ArgsProduct({{1000, 5000, 20000}, {1, 2}, {100}})->Unit(benchmark::kMillisecond);
+    ->ArgsProduct({{1000, 5000, 20000}, {1, 2}, {100}})
+    ->Unit(benchmark::kMillisecond);
 BENCHMARK_TEMPLATE(BM_Estep, cadfit::TruncatedGauss)
-    ->ArgsProduct({{1000, 5000, 20000, 100000}, {1, 2}, {1}})->Unit(benchmark::kMillisecond);
+    ->ArgsProduct({{1000, 5000, 20000, 100000}, {1, 2}, {1}})
+    ->Unit(benchmark::kMillisecond);
 BENCHMARK_TEMPLATE(BM_Estep, cadfit::GridGauss)
-    ->ArgsProduct({{1000, 5000, 20000, 100000}, {1, 2}, {100, 10}})->Unit(benchmark::kMillisecond);
+    ->ArgsProduct({{1000, 5000, 20000, 100000}, {1, 2}, {100, 10}})
+    ->Unit(benchmark::kMillisecond);
 BENCHMARK_TEMPLATE(BM_Estep, cadfit::AutoGauss)
-    ->ArgsProduct({{1000, 5000, 20000, 100000}, {1, 2}, {100, 10, 1}})->Unit(benchmark::kMillisecond);
+    ->ArgsProduct({{1000, 5000, 20000, 100000}, {1, 2}, {100, 10, 1}})
+    ->Unit(benchmark::kMillisecond);
 // Full rigid solves with scale.
 BENCHMARK_TEMPLATE(BM_Solve, cadfit::ExactGauss)
-    ->ArgsProduct({{1000, 5000}, {1, 2}})->Unit(benchmark::kMillisecond)->Iterations(1);
+    ->ArgsProduct({{1000, 5000}, {1, 2}})
+    ->Unit(benchmark::kMillisecond)
+    ->Iterations(1);
 BENCHMARK_TEMPLATE(BM_Solve, cadfit::TruncatedGauss)
-    ->ArgsProduct({{1000, 5000}, {1, 2}})->Unit(benchmark::kMillisecond)->Iterations(1);
+    ->ArgsProduct({{1000, 5000}, {1, 2}})
+    ->Unit(benchmark::kMillisecond)
+    ->Iterations(1);
 BENCHMARK_TEMPLATE(BM_Solve, cadfit::GridGauss)
-    ->ArgsProduct({{1000, 5000}, {1, 2}})->Unit(benchmark::kMillisecond)->Iterations(1);
+    ->ArgsProduct({{1000, 5000}, {1, 2}})
+    ->Unit(benchmark::kMillisecond)
+    ->Iterations(1);
 BENCHMARK_TEMPLATE(BM_Solve, cadfit::AutoGauss)
-    ->ArgsProduct({{1000, 5000, 20000, 100000}, {1, 2}})->Unit(benchmark::kMillisecond)->Iterations(1);
+    ->ArgsProduct({{1000, 5000, 20000, 100000}, {1, 2}})
+    ->Unit(benchmark::kMillisecond)
+    ->Iterations(1);
 
 }  // namespace
 

@@ -28,14 +28,14 @@
 #include <memory>
 #include <numbers>
 #include <string>
-#include <utility>
 #include <type_traits>
+#include <utility>
 #include <vector>
 
 #include <benchmark/benchmark.h>
-#include <nanoflann.hpp>
 #include <Eigen/Core>
 #include <Eigen/Geometry>
+#include <nanoflann.hpp>
 
 #include "cadfit/cloud/eigen.hpp"
 #include "cadfit/core/parallel.hpp"
@@ -45,16 +45,22 @@
 
 namespace {
 
-const std::string bunny_path = std::string(CADFIT_DATA_DIR) + "/stanford_bunny/reconstruction/bun_zipper.ply";
+const std::string bunny_path =
+    std::string(CADFIT_DATA_DIR) + "/stanford_bunny/reconstruction/bun_zipper.ply";
 
 struct RawCloud {
   std::vector<std::array<double, 3>> pts;
   [[nodiscard]] std::size_t kdtree_get_point_count() const { return pts.size(); }
-  [[nodiscard]] double kdtree_get_pt(std::size_t idx, std::size_t dim) const { return pts[idx][dim]; }
+  [[nodiscard]] double kdtree_get_pt(std::size_t idx, std::size_t dim) const {
+    return pts[idx][dim];
+  }
   template <class BBox>
-  bool kdtree_get_bbox(BBox&) const { return false; }
+  bool kdtree_get_bbox(BBox&) const {
+    return false;
+  }
 };
-using RawIndex = nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<double, RawCloud>, RawCloud, 3>;
+using RawIndex = nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<double, RawCloud>,
+                                                     RawCloud, 3>;
 
 template <class Estimator, class Parallel>
 using IcpOf = cadfit::Icp<Estimator, cadfit::KdTreeMatcher, cadfit::MaxDistance, Parallel>;
@@ -62,7 +68,8 @@ using IcpOf = cadfit::Icp<Estimator, cadfit::KdTreeMatcher, cadfit::MaxDistance,
 /// The known motion: source = T_true · target.
 cadfit::Similarity3d true_motion() {
   cadfit::Similarity3d T;
-  T.rotation = Eigen::AngleAxisd(10.0 * std::numbers::pi / 180.0, Eigen::Vector3d(0.3, 1.0, 0.2).normalized())
+  T.rotation = Eigen::AngleAxisd(10.0 * std::numbers::pi / 180.0,
+                                 Eigen::Vector3d(0.3, 1.0, 0.2).normalized())
                    .toRotationMatrix();
   T.translation = 0.02 * Eigen::Vector3d(1.0, -1.0, 0.5).normalized();
   return T;
@@ -84,8 +91,9 @@ struct Fixture {
   Eigen::Matrix3Xd source;
   RawCloud raw_cloud;
   std::unique_ptr<RawIndex> raw;
-  Eigen::Matrix3Xd queries_initial;    ///< source under the identity (the first iteration's queries)
-  Eigen::Matrix3Xd queries_converged;  ///< source under T_true⁻¹ (the converged iterations' queries)
+  Eigen::Matrix3Xd queries_initial;  ///< source under the identity (the first iteration's queries)
+  Eigen::Matrix3Xd
+      queries_converged;  ///< source under T_true⁻¹ (the converged iterations' queries)
   cadfit::IcpTarget prepared_point, prepared_plane;
   /// The poses a 30-iteration solve queries at: T_0 = identity, then T_k after iteration k
   /// (T_30 is where the final-statistics pass queries). 31 entries.
@@ -99,7 +107,8 @@ struct Fixture {
     }
     const cadfit::Similarity3d T = true_motion();
     source.resize(3, target.cols());
-    for (Eigen::Index i = 0; i < target.cols(); ++i) source.col(i) = T * Eigen::Vector3d(target.col(i));
+    for (Eigen::Index i = 0; i < target.cols(); ++i)
+      source.col(i) = T * Eigen::Vector3d(target.col(i));
     raw_cloud.pts.resize(static_cast<std::size_t>(target.cols()));
     for (Eigen::Index i = 0; i < target.cols(); ++i)
       raw_cloud.pts[static_cast<std::size_t>(i)] = {target(0, i), target(1, i), target(2, i)};
@@ -108,7 +117,8 @@ struct Fixture {
     queries_initial = source;
     const cadfit::Similarity3d Ti = T.inverse();
     queries_converged.resize(3, source.cols());
-    for (Eigen::Index i = 0; i < source.cols(); ++i) queries_converged.col(i) = Ti * Eigen::Vector3d(source.col(i));
+    for (Eigen::Index i = 0; i < source.cols(); ++i)
+      queries_converged.col(i) = Ti * Eigen::Vector3d(source.col(i));
     prepared_point = IcpOf<cadfit::PointToPoint, cadfit::Serial>{}.prepare(target);
     prepared_plane = IcpOf<cadfit::PointToPlane, cadfit::Serial>{}.prepare(target);
     poses_point = record_poses<cadfit::PointToPoint>(prepared_point);
@@ -123,7 +133,9 @@ template <class Estimator>
 std::vector<cadfit::Similarity3d> Fixture::record_poses(const cadfit::IcpTarget& t) const {
   auto icp = make_icp<Estimator, cadfit::Serial>(30);
   std::vector<cadfit::Similarity3d> poses{cadfit::Similarity3d{}};
-  icp.options.observer = [&](const cadfit::IterationInfo& info) { poses.push_back(info.transform); };
+  icp.options.observer = [&](const cadfit::IterationInfo& info) {
+    poses.push_back(info.transform);
+  };
   (void)icp.solve(source, t);
   return poses;
 }
@@ -150,8 +162,10 @@ void report_error(benchmark::State& state, const cadfit::Result& r) {
 
 template <class Estimator>
 const cadfit::IcpTarget& prepared_of(const Fixture& f) {
-  if constexpr (Estimator::needs_target_normals) return f.prepared_plane;
-  else return f.prepared_point;
+  if constexpr (Estimator::needs_target_normals)
+    return f.prepared_plane;
+  else
+    return f.prepared_point;
 }
 
 // Args: N, iterations.
@@ -196,13 +210,15 @@ void BM_IcpPrepare(benchmark::State& state) {
 
 template <class Estimator>
 const std::vector<cadfit::Similarity3d>& poses_of(const Fixture& f) {
-  if constexpr (Estimator::needs_target_normals) return f.poses_plane;
-  else return f.poses_point;
+  if constexpr (Estimator::needs_target_normals)
+    return f.poses_plane;
+  else
+    return f.poses_point;
 }
 
 /// N raw queries of the source under pose T, on `threads` threads, into index/d2.
-void raw_pass(const Fixture& f, const cadfit::Similarity3d& T, int threads, std::vector<std::uint32_t>& index,
-              std::vector<double>& d2) {
+void raw_pass(const Fixture& f, const cadfit::Similarity3d& T, int threads,
+              std::vector<std::uint32_t>& index, std::vector<double>& d2) {
   const nanoflann::SearchParams params(32, 0.0f, false);
   const Eigen::Matrix3d sR = T.scale * T.rotation;
   cadfit::detail::parallel_for(threads, f.source.cols(), [&](std::ptrdiff_t i) {
@@ -266,8 +282,8 @@ void BM_FloorRawBuild(benchmark::State& state) {
 // distances; Trimmed needs them all before weighting and would keep the two-pass loop.
 
 template <class Estimator>
-cadfit::Similarity3d fused_icp(const Estimator& estimator, const Eigen::Matrix3Xd& src, const cadfit::IcpTarget& target,
-                               int iterations, int threads) {
+cadfit::Similarity3d fused_icp(const Estimator& estimator, const Eigen::Matrix3Xd& src,
+                               const cadfit::IcpTarget& target, int iterations, int threads) {
   constexpr Eigen::Index block_size = 256;
   const Eigen::Index n = src.cols();
   const Eigen::Index blocks = (n + block_size - 1) / block_size;
@@ -327,9 +343,9 @@ void BM_FusedIcpSolve(benchmark::State& state) {
   }
   const cadfit::Result lib = make_icp<Estimator, cadfit::Serial>(30).solve(f.source, target);
   state.counters["same_as_library"] =
-      (lib.transform.rotation == T.rotation && lib.transform.translation == T.translation) ? 1.0 : 0.0;
+      (lib.transform.rotation == T.rotation && lib.transform.translation == T.translation) ? 1.0
+                                                                                           : 0.0;
 }
-
 
 void solve_args(benchmark::internal::Benchmark* b) {
   for (long n : {35'947L, 200'000L})
@@ -338,7 +354,12 @@ void solve_args(benchmark::internal::Benchmark* b) {
   b->Unit(benchmark::kMillisecond)->MeasureProcessCPUTime()->UseRealTime();
 }
 void sizes(benchmark::internal::Benchmark* b) {
-  b->Arg(35'947)->Arg(200'000)->ArgName("N")->Unit(benchmark::kMillisecond)->MeasureProcessCPUTime()->UseRealTime();
+  b->Arg(35'947)
+      ->Arg(200'000)
+      ->ArgName("N")
+      ->Unit(benchmark::kMillisecond)
+      ->MeasureProcessCPUTime()
+      ->UseRealTime();
 }
 
 using cadfit::OpenMP;
@@ -369,7 +390,6 @@ BENCHMARK_TEMPLATE(BM_FusedIcpSolve, PointToPoint, Serial)->Apply(sizes);
 BENCHMARK_TEMPLATE(BM_FusedIcpSolve, PointToPoint, OpenMP)->Apply(sizes);
 BENCHMARK_TEMPLATE(BM_FusedIcpSolve, PointToPlane, Serial)->Apply(sizes);
 BENCHMARK_TEMPLATE(BM_FusedIcpSolve, PointToPlane, OpenMP)->Apply(sizes);
-
 
 BENCHMARK_TEMPLATE(BM_IcpPrepare, PointToPoint, Serial)->Apply(sizes);
 BENCHMARK_TEMPLATE(BM_IcpPrepare, PointToPlane, Serial)->Apply(sizes);

@@ -3,11 +3,11 @@
 // library of 15 procedural models of different proportions.
 //
 // Models: tapered, lopsided UV ellipsoids (semi-axes a, b, c; the x and y radii shrink linearly
-// along z and the −x half is flatter, so no rotation maps a model onto itself). The scan: points drawn uniformly
-// over one model, the ones facing a viewing direction (a partial view), moved by a known
-// similarity (scale 0.8, 35°, a translation). Solver: ScaleIcp, 30 iterations at most, default
-// epsilons; starts: the cube group's 24 rotations; threads over starts 1 or 2 (each solve is
-// serial). Times: wall ("Time") and whole-process CPU time of all threads ("CPU").
+// along z and the −x half is flatter, so no rotation maps a model onto itself). The scan: points
+// drawn uniformly over one model, the ones facing a viewing direction (a partial view), moved by a
+// known similarity (scale 0.8, 35°, a translation). Solver: ScaleIcp, 30 iterations at most,
+// default epsilons; starts: the cube group's 24 rotations; threads over starts 1 or 2 (each solve
+// is serial). Times: wall ("Time") and whole-process CPU time of all threads ("CPU").
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
@@ -26,11 +26,12 @@
 
 namespace {
 
-/// Tapered, lopsided UV ellipsoid: x = a'·(1 − taper·cosθ)·sinθ cosφ, y = b·(1 − taper·cosθ)·sinθ sinφ,
-/// z = c·cosθ, with a' = a on the +x side and 0.7·a on the −x side (the taper breaks the
+/// Tapered, lopsided UV ellipsoid: x = a'·(1 − taper·cosθ)·sinθ cosφ, y = b·(1 − taper·cosθ)·sinθ
+/// sinφ, z = c·cosθ, with a' = a on the +x side and 0.7·a on the −x side (the taper breaks the
 /// half-turns about x and y, the lopsidedness the half-turn about z, so the pose is unique);
 /// 2·slices·(stacks − 1) triangles, counter-clockwise seen from outside.
-cadfit::TriangleMeshD make_ellipsoid(double a, double b, double c, double taper, int stacks = 24, int slices = 32) {
+cadfit::TriangleMeshD make_ellipsoid(double a, double b, double c, double taper, int stacks = 24,
+                                     int slices = 32) {
   cadfit::TriangleMeshD m;
   const int rings = stacks - 1;
   m.vertices.resize(3, 2 + rings * slices);
@@ -38,13 +39,16 @@ cadfit::TriangleMeshD make_ellipsoid(double a, double b, double c, double taper,
   m.vertices.col(1) << 0, 0, -c;
   for (int k = 0; k < rings; ++k)
     for (int s = 0; s < slices; ++s) {
-      const double th = std::numbers::pi * (k + 1) / stacks, ph = 2.0 * std::numbers::pi * s / slices;
+      const double th = std::numbers::pi * (k + 1) / stacks,
+                   ph = 2.0 * std::numbers::pi * s / slices;
       const double z = c * std::cos(th), shrink = 1.0 - taper * std::cos(th);
       const double ax = std::cos(ph) >= 0.0 ? a : 0.7 * a;
       m.vertices.col(2 + k * slices + s) << ax * shrink * std::sin(th) * std::cos(ph),
           b * shrink * std::sin(th) * std::sin(ph), z;
     }
-  const auto v = [&](int k, int s) { return static_cast<std::uint32_t>(2 + k * slices + (s % slices)); };
+  const auto v = [&](int k, int s) {
+    return static_cast<std::uint32_t>(2 + k * slices + (s % slices));
+  };
   m.triangles.resize(3, 2 * slices * rings);
   int t = 0;
   for (int s = 0; s < slices; ++s) {
@@ -73,7 +77,8 @@ constexpr int scan_model = 7;
 /// The scan's known pose: T_scan_model.
 cadfit::Similarity3d scan_motion() {
   cadfit::Similarity3d T;
-  T.rotation = Eigen::AngleAxisd(35.0 * std::numbers::pi / 180.0, Eigen::Vector3d(0.2, 0.5, 1.0).normalized())
+  T.rotation = Eigen::AngleAxisd(35.0 * std::numbers::pi / 180.0,
+                                 Eigen::Vector3d(0.2, 0.5, 1.0).normalized())
                    .toRotationMatrix();
   T.translation = Eigen::Vector3d(0.5, -0.3, 1.2);
   T.scale = 0.8;
@@ -81,7 +86,8 @@ cadfit::Similarity3d scan_motion() {
 }
 
 /// `count` points of `mesh` facing direction `view` (a partial view), mapped by `T`.
-Eigen::Matrix3Xd partial_scan(const cadfit::TriangleMeshD& mesh, std::size_t count, const cadfit::Similarity3d& T) {
+Eigen::Matrix3Xd partial_scan(const cadfit::TriangleMeshD& mesh, std::size_t count,
+                              const cadfit::Similarity3d& T) {
   const cadfit::CloudD dense = cadfit::sample_mesh_random(mesh, 4 * count, 11);
   const Eigen::Vector3d view = Eigen::Vector3d(1.0, 0.6, 0.4).normalized();
   Eigen::Matrix3Xd scan(3, static_cast<Eigen::Index>(count));
@@ -157,7 +163,8 @@ struct RetrievalFixture {
   cadfit::ModelLibrary library;
   Eigen::Matrix3Xd scan;
   RetrievalFixture() {
-    for (int k = 0; k < model_count; ++k) library.add("model_" + std::to_string(k), library_mesh(k));
+    for (int k = 0; k < model_count; ++k)
+      library.add("model_" + std::to_string(k), library_mesh(k));
     scan = partial_scan(library_mesh(scan_model), 2'000, scan_motion());
   }
 };
@@ -187,7 +194,8 @@ void BM_Retrieve15(benchmark::State& state) {
     benchmark::DoNotOptimize(ranking.data());
   }
   std::size_t rank = 0;
-  while (rank < ranking.size() && ranking[rank].model_index != static_cast<std::size_t>(scan_model)) ++rank;
+  while (rank < ranking.size() && ranking[rank].model_index != static_cast<std::size_t>(scan_model))
+    ++rank;
   state.counters["true_model_rank"] = static_cast<double>(rank + 1);  // 1 = retrieved correctly
   state.counters["best_score"] = ranking.front().score;
   report_fit(state, ranking[std::min(rank, ranking.size() - 1)].fits.best());

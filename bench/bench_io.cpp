@@ -42,10 +42,18 @@ void read_file(benchmark::State& state, cadfit::Encoding e, const char* ext) {
   state.counters["vertices"] = 1e6;
 }
 
-void BM_read_ply_binary_1M(benchmark::State& s) { read_file(s, cadfit::Encoding::binary, ".ply"); }
-void BM_read_ply_ascii_1M(benchmark::State& s) { read_file(s, cadfit::Encoding::ascii, ".ply"); }
-void BM_read_pcd_binary_1M(benchmark::State& s) { read_file(s, cadfit::Encoding::binary, ".pcd"); }
-void BM_read_pcd_compressed_1M(benchmark::State& s) { read_file(s, cadfit::Encoding::binary_compressed, ".pcd"); }
+void BM_read_ply_binary_1M(benchmark::State& s) {
+  read_file(s, cadfit::Encoding::binary, ".ply");
+}
+void BM_read_ply_ascii_1M(benchmark::State& s) {
+  read_file(s, cadfit::Encoding::ascii, ".ply");
+}
+void BM_read_pcd_binary_1M(benchmark::State& s) {
+  read_file(s, cadfit::Encoding::binary, ".pcd");
+}
+void BM_read_pcd_compressed_1M(benchmark::State& s) {
+  read_file(s, cadfit::Encoding::binary_compressed, ".pcd");
+}
 
 }  // namespace
 

@@ -16,9 +16,9 @@
 #include <vector>
 
 #include <benchmark/benchmark.h>
-#include <nanoflann.hpp>
 #include <Eigen/Core>
 #include <Eigen/Geometry>
+#include <nanoflann.hpp>
 
 #include "cadfit/cloud/eigen.hpp"
 #include "cadfit/estimate/umeyama.hpp"
@@ -49,17 +49,21 @@ struct RawCloud {
   [[nodiscard]] std::size_t kdtree_get_point_count() const { return pts.size(); }
   [[nodiscard]] S kdtree_get_pt(std::size_t idx, std::size_t dim) const { return pts[idx][dim]; }
   template <class BBox>
-  bool kdtree_get_bbox(BBox&) const { return false; }
+  bool kdtree_get_bbox(BBox&) const {
+    return false;
+  }
 };
 
 template <class S>
-using RawIndex = nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<S, RawCloud<S>>, RawCloud<S>, 3>;
+using RawIndex = nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<S, RawCloud<S>>,
+                                                     RawCloud<S>, 3>;
 
 template <class S>
 RawCloud<S> to_raw(const Matrix3X<S>& m) {
   RawCloud<S> c;
   c.pts.resize(static_cast<std::size_t>(m.cols()));
-  for (Eigen::Index i = 0; i < m.cols(); ++i) c.pts[static_cast<std::size_t>(i)] = {m(0, i), m(1, i), m(2, i)};
+  for (Eigen::Index i = 0; i < m.cols(); ++i)
+    c.pts[static_cast<std::size_t>(i)] = {m(0, i), m(1, i), m(2, i)};
   return c;
 }
 
@@ -88,7 +92,8 @@ struct Fixture {
     uniform_queries = uniform_points<S>(query_count, 3);
     raw_cloud = to_raw(points);
     tree = std::make_unique<cadfit::KdTree<S>>(points, leaf_size);
-    raw = std::make_unique<RawIndex<S>>(3, raw_cloud, nanoflann::KDTreeSingleIndexAdaptorParams(leaf_size));
+    raw = std::make_unique<RawIndex<S>>(3, raw_cloud,
+                                        nanoflann::KDTreeSingleIndexAdaptorParams(leaf_size));
     raw->buildIndex();
     // ICP warm start: the previous iteration's match is the nearest point of a query moved by
     // about half a spacing (the source moved a little since the last iteration).
@@ -117,7 +122,8 @@ const Matrix3X<S>& queries_of(const Fixture<S>& f, int set) {
 
 /// Items = queries, so items_per_second gives the per-query time (1e9 / items_per_second ns).
 void per_query(benchmark::State& state, std::size_t q) {
-  state.SetItemsProcessed(static_cast<std::int64_t>(state.iterations()) * static_cast<std::int64_t>(q));
+  state.SetItemsProcessed(static_cast<std::int64_t>(state.iterations()) *
+                          static_cast<std::int64_t>(q));
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -249,7 +255,8 @@ struct Reordered {
       cloud.pts[k] = f.raw_cloud.pts[order[k]];
       original[k] = order[k];
     }
-    index = std::make_unique<RawIndex<S>>(3, cloud, nanoflann::KDTreeSingleIndexAdaptorParams(leaf_size));
+    index = std::make_unique<RawIndex<S>>(3, cloud,
+                                          nanoflann::KDTreeSingleIndexAdaptorParams(leaf_size));
     index->buildIndex();
   }
 };
@@ -302,7 +309,8 @@ struct PairFixture {
   Eigen::Matrix3Xd src, dst;
   PairFixture() {
     src = uniform_points<double>(100'000, 5);
-    const Eigen::Matrix3d R = Eigen::AngleAxisd(0.4, Eigen::Vector3d(1, -2, 0.5).normalized()).toRotationMatrix();
+    const Eigen::Matrix3d R =
+        Eigen::AngleAxisd(0.4, Eigen::Vector3d(1, -2, 0.5).normalized()).toRotationMatrix();
     const Eigen::Vector3d t(0.3, -1.0, 2.0);
     std::mt19937_64 rng(6);
     std::normal_distribution<double> g(0.0, 1e-3);

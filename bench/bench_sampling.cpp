@@ -24,10 +24,14 @@ cadfit::TriangleMeshD make_sphere(int stacks, int slices) {
   m.vertices.col(1) << 0, 0, -1;
   for (int k = 0; k < rings; ++k)
     for (int s = 0; s < slices; ++s) {
-      const double th = std::numbers::pi * (k + 1) / stacks, ph = 2.0 * std::numbers::pi * s / slices;
-      m.vertices.col(2 + k * slices + s) << std::sin(th) * std::cos(ph), std::sin(th) * std::sin(ph), std::cos(th);
+      const double th = std::numbers::pi * (k + 1) / stacks,
+                   ph = 2.0 * std::numbers::pi * s / slices;
+      m.vertices.col(2 + k * slices + s) << std::sin(th) * std::cos(ph),
+          std::sin(th) * std::sin(ph), std::cos(th);
     }
-  const auto v = [&](int k, int s) { return static_cast<std::uint32_t>(2 + k * slices + (s % slices)); };
+  const auto v = [&](int k, int s) {
+    return static_cast<std::uint32_t>(2 + k * slices + (s % slices));
+  };
   m.triangles.resize(3, 2 * slices * rings);
   int t = 0;
   for (int s = 0; s < slices; ++s) {
@@ -58,10 +62,14 @@ void BM_SampleMeshGrid(benchmark::State& state) {
     benchmark::DoNotOptimize(c.points.data());
   }
   state.counters["points"] = static_cast<double>(points);
-  state.counters["points_per_s"] =
-      benchmark::Counter(static_cast<double>(points), benchmark::Counter::kIsIterationInvariantRate);
+  state.counters["points_per_s"] = benchmark::Counter(
+      static_cast<double>(points), benchmark::Counter::kIsIterationInvariantRate);
 }
-BENCHMARK(BM_SampleMeshGrid)->Args({100, 1})->Args({300, 1})->Args({300, 0})->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_SampleMeshGrid)
+    ->Args({100, 1})
+    ->Args({300, 1})
+    ->Args({300, 0})
+    ->Unit(benchmark::kMillisecond);
 
 void BM_SampleMeshRandom(benchmark::State& state) {
   const auto n = static_cast<std::size_t>(state.range(0));
@@ -85,7 +93,8 @@ struct MetricFixture {
     T.scale = 1.2;
     const cadfit::CloudD s = cadfit::sample_mesh_random(sphere(), 100'000, 7);
     scan.resize(3, static_cast<Eigen::Index>(s.size()));
-    for (std::size_t i = 0; i < s.size(); ++i) scan.col(static_cast<Eigen::Index>(i)) = T * s.point(i);
+    for (std::size_t i = 0; i < s.size(); ++i)
+      scan.col(static_cast<Eigen::Index>(i)) = T * s.point(i);
   }
 };
 const MetricFixture& metric_fixture() {
@@ -96,8 +105,8 @@ const MetricFixture& metric_fixture() {
 void BM_InlierScore(benchmark::State& state) {
   const MetricFixture& f = metric_fixture();
   for (auto _ : state) benchmark::DoNotOptimize(cadfit::inlier_score(f.scan, f.tree, f.T, 0.01));
-  state.counters["scan_points_per_s"] =
-      benchmark::Counter(static_cast<double>(f.scan.cols()), benchmark::Counter::kIsIterationInvariantRate);
+  state.counters["scan_points_per_s"] = benchmark::Counter(
+      static_cast<double>(f.scan.cols()), benchmark::Counter::kIsIterationInvariantRate);
 }
 BENCHMARK(BM_InlierScore)->Unit(benchmark::kMillisecond);
 
@@ -108,8 +117,8 @@ void BM_CubeCoverage(benchmark::State& state) {
   o.support_distance = 0.01;
   o.min_support = 3;
   for (auto _ : state) benchmark::DoNotOptimize(cadfit::cube_coverage(f.scan, f.tree, f.T, o));
-  state.counters["scan_points_per_s"] =
-      benchmark::Counter(static_cast<double>(f.scan.cols()), benchmark::Counter::kIsIterationInvariantRate);
+  state.counters["scan_points_per_s"] = benchmark::Counter(
+      static_cast<double>(f.scan.cols()), benchmark::Counter::kIsIterationInvariantRate);
 }
 BENCHMARK(BM_CubeCoverage)->Unit(benchmark::kMillisecond);
 

@@ -4,6 +4,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash cmake/install_deps.sh
+bash cmake/check_format.sh
 for preset in ci ci-asan; do
   cmake --preset "$preset" >/dev/null
   cmake --build --preset "$preset"

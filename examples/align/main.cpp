@@ -33,13 +33,15 @@ int run(const ex::MethodConfig& config, const cadfit::CloudD& source, const cadf
   cadfit::MultiStartOptions ms;
   ms.rotations = ex::init_rotations(config.init);
   ms.threads = config.threads;
-  ms.score_epsilon = config.score_epsilon > 0.0 ? config.score_epsilon : 2.0 * cadfit::scan_spacing(source.points);
+  ms.score_epsilon =
+      config.score_epsilon > 0.0 ? config.score_epsilon : 2.0 * cadfit::scan_spacing(source.points);
   const bool multi = config.init != "identity";
   Eigen::Matrix3Xd moved;
-  const cadfit::MultiStartResult fits =
-      ex::align_multi_start(config, source.points, target.points, ms, output.empty() ? nullptr : &moved);
+  const cadfit::MultiStartResult fits = ex::align_multi_start(
+      config, source.points, target.points, ms, output.empty() ? nullptr : &moved);
   const auto& best = fits.best();
-  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  const double seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   if (!output.empty()) cadfit::write_cloud(output, cadfit::CloudD(moved));
   ex::Json j;
   j.begin_object();
@@ -85,7 +87,8 @@ int main(int argc, char** argv) {
       std::cout << usage << ex::method_flags_help() << own_flags;
       return 0;
     }
-    if (args.positional().size() != 2) throw ex::UsageError("expected SOURCE and TARGET (see --help)");
+    if (args.positional().size() != 2)
+      throw ex::UsageError("expected SOURCE and TARGET (see --help)");
     const ex::MethodConfig config = ex::parse_method(args);
     if (config.threads > 0) cadfit::set_threads(config.threads);
     const auto source = cadfit::read_cloud<double>(args.positional()[0]);

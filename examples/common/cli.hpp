@@ -21,7 +21,8 @@ struct UsageError : std::runtime_error {
 class Args {
  public:
   /// `with_value`: the flags that take a value; `switches`: those that do not.
-  Args(int argc, char** argv, const std::set<std::string>& with_value, const std::set<std::string>& switches) {
+  Args(int argc, char** argv, const std::set<std::string>& with_value,
+       const std::set<std::string>& switches) {
     for (int i = 1; i < argc; ++i) {
       const std::string a = argv[i];
       if (a.size() > 2 && a.rfind("--", 0) == 0) {
@@ -65,13 +66,15 @@ class Args {
     int v = 0;
     const auto& s = it->second;
     const auto [p, ec] = std::from_chars(s.data(), s.data() + s.size(), v);
-    if (ec != std::errc() || p != s.data() + s.size()) throw UsageError(flag + ": '" + s + "' is not an integer");
+    if (ec != std::errc() || p != s.data() + s.size())
+      throw UsageError(flag + ": '" + s + "' is not an integer");
     return v;
   }
   static double parse_number(const std::string& what, const std::string& s) {
     char* end = nullptr;
     const double v = std::strtod(s.c_str(), &end);
-    if (s.empty() || end != s.c_str() + s.size()) throw UsageError(what + ": '" + s + "' is not a number");
+    if (s.empty() || end != s.c_str() + s.size())
+      throw UsageError(what + ": '" + s + "' is not a number");
     return v;
   }
 

@@ -42,13 +42,15 @@ inline const char* method_flags_help() {
          "  --no-scale              rigid CPD without scale\n"
          "  --gauss exact|fast|auto CPD Gauss-transform back end (default auto)\n"
          "  --init identity|cube24|so3-N   initial rotations (default identity)\n"
-         "  --score-epsilon E       inlier distance of the multi-start score (default: 2x point spacing)\n"
+         "  --score-epsilon E       inlier distance of the multi-start score (default: 2x point "
+         "spacing)\n"
          "  --threads N             threads (default: the machine's)\n";
 }
 
 inline std::vector<std::string> method_value_flags() {
-  return {"--method", "--max-distance", "--max-iterations", "--scale-min", "--scale-max", "--trim",
-          "--w", "--gauss", "--init", "--score-epsilon", "--threads"};
+  return {
+      "--method", "--max-distance", "--max-iterations", "--scale-min",     "--scale-max", "--trim",
+      "--w",      "--gauss",        "--init",           "--score-epsilon", "--threads"};
 }
 
 /// The rotation set of --init: identity, cube24 (the cube group) or so3-N (N near-uniform).
@@ -70,11 +72,13 @@ inline std::vector<Eigen::Matrix3d> init_rotations(const std::string& init) {
 inline MethodConfig parse_method(const Args& args, const std::string& default_method = "icp") {
   MethodConfig c;
   c.method = args.text("--method", default_method);
-  const std::vector<std::string> methods{"icp", "icp-plane", "sicp", "cpd-rigid", "cpd-affine", "cpd-nonrigid"};
+  const std::vector<std::string> methods{"icp",       "icp-plane",  "sicp",
+                                         "cpd-rigid", "cpd-affine", "cpd-nonrigid"};
   if (std::find(methods.begin(), methods.end(), c.method) == methods.end())
     throw UsageError("--method: unknown method '" + c.method + "'");
   c.max_iterations = args.integer("--max-iterations", 0);
-  if (args.has("--max-iterations") && c.max_iterations < 1) throw UsageError("--max-iterations must be at least 1");
+  if (args.has("--max-iterations") && c.max_iterations < 1)
+    throw UsageError("--max-iterations must be at least 1");
   c.max_distance = args.number("--max-distance", c.max_distance);
   if (!(c.max_distance > 0.0)) throw UsageError("--max-distance must be positive");
   c.scale_min = args.number("--scale-min", c.scale_min);
@@ -87,10 +91,12 @@ inline MethodConfig parse_method(const Args& args, const std::string& default_me
   if (!(c.w >= 0.0 && c.w < 1.0)) throw UsageError("--w must be in [0, 1)");
   c.no_scale = args.has("--no-scale");
   c.gauss = args.text("--gauss", c.gauss);
-  if (c.gauss != "exact" && c.gauss != "fast" && c.gauss != "auto") throw UsageError("--gauss must be exact, fast or auto");
+  if (c.gauss != "exact" && c.gauss != "fast" && c.gauss != "auto")
+    throw UsageError("--gauss must be exact, fast or auto");
   c.init = args.text("--init", c.init);
   c.score_epsilon = args.number("--score-epsilon", 0.0);
-  if (args.has("--score-epsilon") && !(c.score_epsilon > 0.0)) throw UsageError("--score-epsilon must be positive");
+  if (args.has("--score-epsilon") && !(c.score_epsilon > 0.0))
+    throw UsageError("--score-epsilon must be positive");
   c.threads = args.integer("--threads", 0);
   if (c.threads < 0) throw UsageError("--threads must be >= 0");
   (void)init_rotations(c.init);  // validates
@@ -130,7 +136,8 @@ decltype(auto) with_solver(const MethodConfig& c, F&& f) {
   using Rej = cadfit::Trimmed;
   using M = cadfit::KdTreeMatcher;
   if (c.method == "icp") return icp(cadfit::Icp<cadfit::PointToPoint, M, Rej, cadfit::OpenMP>{});
-  if (c.method == "icp-plane") return icp(cadfit::Icp<cadfit::PointToPlane, M, Rej, cadfit::OpenMP>{});
+  if (c.method == "icp-plane")
+    return icp(cadfit::Icp<cadfit::PointToPlane, M, Rej, cadfit::OpenMP>{});
   if (c.method == "sicp") {
     cadfit::Icp<cadfit::ScaledPointToPoint, M, Rej, cadfit::OpenMP> s;
     s.estimator.bounds = {c.scale_min, c.scale_max};

@@ -16,7 +16,8 @@
 namespace cadfit_examples {
 
 /// Scale-ICP with trimmed correspondences (scan outliers: mixed pixels, table).
-using RgbdScaleIcp = cadfit::Icp<cadfit::ScaledPointToPoint, cadfit::KdTreeMatcher, cadfit::Trimmed>;
+using RgbdScaleIcp =
+    cadfit::Icp<cadfit::ScaledPointToPoint, cadfit::KdTreeMatcher, cadfit::Trimmed>;
 /// Rigid CPD with scale (the auto Gauss back end).
 using RgbdCpd = cadfit::RigidCpd;
 
@@ -27,7 +28,7 @@ struct RgbdSolverConfig {
   /// Scale-ICP: kept fraction of correspondences. 1 (no trimming) measured best on the demo's
   /// frames: trimming drops the points that pin a partial view's pose and scale.
   double trim = 1.0;
-  double w = 0.9;               ///< CPD outlier weight (the unseen back of the model is "outliers")
+  double w = 0.9;  ///< CPD outlier weight (the unseen back of the model is "outliers")
 };
 
 inline RgbdScaleIcp make_scale_icp(const RgbdSolverConfig& c) {
@@ -50,7 +51,8 @@ inline RgbdCpd make_cpd(const RgbdSolverConfig& c) {
 
 /// Stage 2 with the configured solver.
 inline cadfit::DetectionFit fit_with(const RgbdSolverConfig& c, const cadfit::CloudD& cloud,
-                                     const cadfit::ModelLibrary& library, const cadfit::FitOptions& options) {
+                                     const cadfit::ModelLibrary& library,
+                                     const cadfit::FitOptions& options) {
   if (c.method == "sicp") return cadfit::fit_detection(cloud, library, make_scale_icp(c), options);
   if (c.method == "cpd") return cadfit::fit_detection(cloud, library, make_cpd(c), options);
   throw UsageError("--method must be sicp or cpd, got '" + c.method + "'");
@@ -59,11 +61,12 @@ inline cadfit::DetectionFit fit_with(const RgbdSolverConfig& c, const cadfit::Cl
 /// The re-scoring of the pipeline: inlier rate × depth consistency of the rendered model with
 /// the depth image under the detection mask (see `cadfit::depth_consistency`).
 template <class T>
-auto depth_rescore(const cadfit::Image<T>& depth, const cadfit::Mask& mask, const cadfit::PinholeIntrinsics& K,
-                   double depth_scale) {
+auto depth_rescore(const cadfit::Image<T>& depth, const cadfit::Mask& mask,
+                   const cadfit::PinholeIntrinsics& K, double depth_scale) {
   cadfit::ConsistencyOptions o;
   o.depth_scale = depth_scale;
-  return [&depth, &mask, K, o](const cadfit::LibraryModel& m, const cadfit::Similarity3d& T_camera_model, double inlier) {
+  return [&depth, &mask, K, o](const cadfit::LibraryModel& m,
+                               const cadfit::Similarity3d& T_camera_model, double inlier) {
     return inlier * cadfit::depth_consistency(depth, mask, K, m.mesh, T_camera_model, o).score;
   };
 }
@@ -117,8 +120,9 @@ inline void write_failed_detection(Json& j, int index, const std::string& cls, s
 
 /// A distinct colour per detection for pictures.
 inline cadfit::Rgb palette(std::size_t i) {
-  static const cadfit::Rgb colours[] = {{0, 230, 64},  {255, 64, 64},  {64, 128, 255}, {255, 200, 0},
-                                        {230, 0, 230}, {0, 220, 220}, {255, 128, 0},  {160, 255, 96}};
+  static const cadfit::Rgb colours[] = {{0, 230, 64},  {255, 64, 64}, {64, 128, 255},
+                                        {255, 200, 0}, {230, 0, 230}, {0, 220, 220},
+                                        {255, 128, 0}, {160, 255, 96}};
   return colours[i % (sizeof colours / sizeof colours[0])];
 }
 

@@ -2,8 +2,10 @@
 
 namespace cadfit_examples {
 
-cadfit::MultiStartResult align_multi_start(const MethodConfig& config, const Eigen::Matrix3Xd& source,
-                                           const Eigen::Matrix3Xd& target, const cadfit::MultiStartOptions& options,
+cadfit::MultiStartResult align_multi_start(const MethodConfig& config,
+                                           const Eigen::Matrix3Xd& source,
+                                           const Eigen::Matrix3Xd& target,
+                                           const cadfit::MultiStartOptions& options,
                                            Eigen::Matrix3Xd* moved) {
   return with_solver(config, [&](const auto& solver) {
     const auto prepared = solver.prepare(target);
@@ -22,10 +24,12 @@ cadfit::MultiStartResult align_multi_start(const MethodConfig& config, const Eig
   });
 }
 
-std::vector<cadfit::RetrievalEntry> retrieve_models(const MethodConfig& config, const Eigen::Matrix3Xd& scan,
+std::vector<cadfit::RetrievalEntry> retrieve_models(const MethodConfig& config,
+                                                    const Eigen::Matrix3Xd& scan,
                                                     const cadfit::ModelLibrary& library,
                                                     const cadfit::MultiStartOptions& options) {
-  return with_solver(config, [&](const auto& solver) { return cadfit::retrieve(scan, library, solver, options); });
+  return with_solver(
+      config, [&](const auto& solver) { return cadfit::retrieve(scan, library, solver, options); });
 }
 
 }  // namespace cadfit_examples

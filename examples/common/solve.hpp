@@ -15,12 +15,15 @@ namespace cadfit_examples {
 /// Aligns `source` onto `target` from every rotation of `options` (one start for a single
 /// rotation) with the solver `config` names. When `moved` is given it receives the best start's
 /// moved source (the deformed points for affine and non-rigid CPD).
-cadfit::MultiStartResult align_multi_start(const MethodConfig& config, const Eigen::Matrix3Xd& source,
-                                           const Eigen::Matrix3Xd& target, const cadfit::MultiStartOptions& options,
+cadfit::MultiStartResult align_multi_start(const MethodConfig& config,
+                                           const Eigen::Matrix3Xd& source,
+                                           const Eigen::Matrix3Xd& target,
+                                           const cadfit::MultiStartOptions& options,
                                            Eigen::Matrix3Xd* moved = nullptr);
 
 /// Ranks the models of `library` for `scan` (the source) with the solver `config` names.
-std::vector<cadfit::RetrievalEntry> retrieve_models(const MethodConfig& config, const Eigen::Matrix3Xd& scan,
+std::vector<cadfit::RetrievalEntry> retrieve_models(const MethodConfig& config,
+                                                    const Eigen::Matrix3Xd& scan,
                                                     const cadfit::ModelLibrary& library,
                                                     const cadfit::MultiStartOptions& options);
 

@@ -102,7 +102,8 @@ std::vector<Eigen::Vector2d> mask_polygon(const cadfit::Mask& m, int rays = 72) 
     const double a = 2 * std::numbers::pi * k / rays;
     double far = 0.5;
     for (double r = 0; r < m.width + m.height; r += 0.5) {
-      const int u = static_cast<int>(std::floor(cu + r * std::cos(a))), v = static_cast<int>(std::floor(cv + r * std::sin(a)));
+      const int u = static_cast<int>(std::floor(cu + r * std::cos(a))),
+                v = static_cast<int>(std::floor(cv + r * std::sin(a)));
       if (u < 0 || v < 0 || u >= m.width || v >= m.height) break;
       if (m.at(u, v)) far = r + 0.7;
     }
@@ -112,7 +113,8 @@ std::vector<Eigen::Vector2d> mask_polygon(const cadfit::Mask& m, int rays = 72) 
   return poly;
 }
 
-void write_inputs(const fs::path& dir, const cadfit::TabletopFrame& frame, const std::vector<cadfit::NamedMesh>& all) {
+void write_inputs(const fs::path& dir, const cadfit::TabletopFrame& frame,
+                  const std::vector<cadfit::NamedMesh>& all) {
   fs::create_directories(dir / "masks");
   cadfit::write_png((dir / "depth.png").string(), frame.depth_mm);
   cadfit::write_png((dir / "color.png").string(), frame.color);
@@ -132,11 +134,14 @@ void write_inputs(const fs::path& dir, const cadfit::TabletopFrame& frame, const
     det << '\n';
     truth << i << ' ' << m.category << ' ' << m.name << '\n';
     cadfit::Image<std::uint8_t> mask(o.detection.width, o.detection.height, 1, 0);
-    for (std::size_t k = 0; k < o.detection.data.size(); ++k) mask.data[k] = o.detection.data[k] ? 255 : 0;
-    cadfit::write_png((dir / "masks" / (std::to_string(i) + "_" + std::to_string(cls) + ".png")).string(), mask);
+    for (std::size_t k = 0; k < o.detection.data.size(); ++k)
+      mask.data[k] = o.detection.data[k] ? 255 : 0;
+    cadfit::write_png(
+        (dir / "masks" / (std::to_string(i) + "_" + std::to_string(cls) + ".png")).string(), mask);
   }
   const auto& K = frame.intrinsics;
-  std::ofstream(dir / "intrinsics.txt") << K.fx << ',' << K.fy << ',' << K.cx << ',' << K.cy << '\n';
+  std::ofstream(dir / "intrinsics.txt")
+      << K.fx << ',' << K.fy << ',' << K.cx << ',' << K.cy << '\n';
 }
 
 }  // namespace
@@ -144,14 +149,15 @@ void write_inputs(const fs::path& dir, const cadfit::TabletopFrame& frame, const
 int main(int argc, char** argv) {
   try {
     const ex::Args args(argc, argv,
-                        {"--out", "--seed", "--objects", "--methods", "--cloud-points", "--model-points", "--threads",
-                         "--write-inputs"},
+                        {"--out", "--seed", "--objects", "--methods", "--cloud-points",
+                         "--model-points", "--threads", "--write-inputs"},
                         {"--help"});
     if (args.has("--help")) {
       std::cout << usage;
       return 0;
     }
-    if (!args.positional().empty()) throw ex::UsageError("unexpected argument '" + args.positional()[0] + "' (see --help)");
+    if (!args.positional().empty())
+      throw ex::UsageError("unexpected argument '" + args.positional()[0] + "' (see --help)");
     const fs::path out = args.text("--out", "demo-out");
     const int seed = args.integer("--seed", 1);
     const int objects = args.integer("--objects", 3);
@@ -162,7 +168,8 @@ int main(int argc, char** argv) {
     const int threads = args.integer("--threads", 0);
     if (seed < 0) throw ex::UsageError("--seed must be >= 0");
     if (objects < 1 || objects > 8) throw ex::UsageError("--objects must be in 1..8");
-    if (cloud_points < 50 || model_points < 50) throw ex::UsageError("--cloud-points/--model-points must be >= 50");
+    if (cloud_points < 50 || model_points < 50)
+      throw ex::UsageError("--cloud-points/--model-points must be >= 50");
     if (threads < 0) throw ex::UsageError("--threads must be >= 0");
     std::vector<std::string> methods;
     {
@@ -170,8 +177,10 @@ int main(int argc, char** argv) {
       std::size_t start = 0;
       while (start <= list.size()) {
         const auto comma = list.find(',', start);
-        const std::string m = list.substr(start, comma == std::string::npos ? std::string::npos : comma - start);
-        if (m != "sicp" && m != "cpd") throw ex::UsageError("--methods: unknown method '" + m + "'");
+        const std::string m =
+            list.substr(start, comma == std::string::npos ? std::string::npos : comma - start);
+        if (m != "sicp" && m != "cpd")
+          throw ex::UsageError("--methods: unknown method '" + m + "'");
         methods.push_back(m);
         if (comma == std::string::npos) break;
         start = comma + 1;
@@ -182,13 +191,16 @@ int main(int argc, char** argv) {
     const std::clock_t cpu0 = std::clock();
 
     // The model library: 15 cups/mugs and 15 bottles, millimetres.
-    std::vector<cadfit::NamedMesh> all = cadfit::make_cup_family(static_cast<std::uint64_t>(seed) * 7919 + 11);
-    for (auto& b : cadfit::make_bottle_family(static_cast<std::uint64_t>(seed) * 7919 + 13)) all.push_back(std::move(b));
+    std::vector<cadfit::NamedMesh> all =
+        cadfit::make_cup_family(static_cast<std::uint64_t>(seed) * 7919 + 11);
+    for (auto& b : cadfit::make_bottle_family(static_cast<std::uint64_t>(seed) * 7919 + 13))
+      all.push_back(std::move(b));
     std::vector<cadfit::TriangleMeshD> meshes;
     for (const auto& m : all) meshes.push_back(m.mesh);
     const std::vector<std::string> classes{"cup", "bottle"};
     std::vector<std::vector<std::size_t>> library_to_all(classes.size());
-    for (std::size_t i = 0; i < all.size(); ++i) library_to_all[all[i].category == "cup" ? 0 : 1].push_back(i);
+    for (std::size_t i = 0; i < all.size(); ++i)
+      library_to_all[all[i].category == "cup" ? 0 : 1].push_back(i);
     auto make_libraries = [&](int points) {
       cadfit::SamplingSpec spec;
       spec.target_points = static_cast<std::size_t>(points);
@@ -201,7 +213,8 @@ int main(int argc, char** argv) {
     // The frame.
     cadfit::TabletopOptions topt;
     topt.object_count = objects;
-    const cadfit::TabletopFrame frame = cadfit::make_tabletop_frame(meshes, static_cast<std::uint64_t>(seed), topt);
+    const cadfit::TabletopFrame frame =
+        cadfit::make_tabletop_frame(meshes, static_cast<std::uint64_t>(seed), topt);
     fs::create_directories(out);
     if (args.has("--write-inputs")) write_inputs(args.text("--write-inputs"), frame, all);
     const auto& K = frame.intrinsics;
@@ -222,14 +235,16 @@ int main(int argc, char** argv) {
       sc.method = method;
       if (method == "cpd") sc.max_iterations = 30;
       const bool cpd = method == "cpd";
-      const int npoints = cpd ? cpd_cloud_points : cloud_points, mpoints = cpd ? cpd_model_points : model_points;
+      const int npoints = cpd ? cpd_cloud_points : cloud_points,
+                mpoints = cpd ? cpd_model_points : model_points;
       const std::vector<cadfit::ModelLibrary> libraries = make_libraries(mpoints);
       // Stage 1 per object.
       cadfit::ObjectCloudOptions copt;
       copt.depth.depth_scale = 0.001;
       copt.target_points = static_cast<std::size_t>(npoints);
       std::vector<cadfit::ObjectCloud<double>> clouds;
-      for (const auto& o : frame.objects) clouds.push_back(cadfit::object_cloud(frame.depth_mm, o.detection, K, copt));
+      for (const auto& o : frame.objects)
+        clouds.push_back(cadfit::object_cloud(frame.depth_mm, o.detection, K, copt));
       cadfit::FitOptions fopt;
       fopt.multi_start.threads = threads;
       std::vector<ObjectReport> rows;
@@ -251,8 +266,9 @@ int main(int argc, char** argv) {
           r.error = clouds[i].message;
         } else {
           fopt.progress = [&](std::size_t done, std::size_t total, const cadfit::ModelFit& f) {
-            std::fprintf(stderr, "\r  %s object %zu (%s): model %zu/%zu %-10s score %.3f   ", method.c_str(), i,
-                         truth.category.c_str(), done, total, f.model.c_str(), f.score);
+            std::fprintf(stderr, "\r  %s object %zu (%s): model %zu/%zu %-10s score %.3f   ",
+                         method.c_str(), i, truth.category.c_str(), done, total, f.model.c_str(),
+                         f.score);
           };
           fopt.rescore = ex::depth_rescore(frame.depth_mm, o.detection, K, 0.001);
           const cadfit::DetectionFit fit = ex::fit_with(sc, clouds[i].cloud, libraries[c], fopt);
@@ -280,37 +296,46 @@ int main(int argc, char** argv) {
         std::fprintf(stderr, "\r%-90s\r", "");
         rows.push_back(r);
       }
-      const double method_wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - m0).count();
+      const double method_wall =
+          std::chrono::duration<double>(std::chrono::steady_clock::now() - m0).count();
       const double method_cpu = double(std::clock() - c0) / CLOCKS_PER_SEC;
 
       // The table.
-      std::printf("\n%s (24 starts x 15 models per object, clouds of ~%d points, models of ~%d; %.1f s wall, %.1f s CPU)\n",
-                  method.c_str(), npoints, mpoints, method_wall, method_cpu);
-      std::printf("%-3s %-7s %-10s %-10s %5s %6s %9s %8s %7s %6s\n", "#", "class", "truth", "best", "top1", "pts",
-                  "rot[deg]", "trans[mm]", "size[%]", "time[s]");
+      std::printf(
+          "\n%s (24 starts x 15 models per object, clouds of ~%d points, models of ~%d; %.1f s "
+          "wall, %.1f s CPU)\n",
+          method.c_str(), npoints, mpoints, method_wall, method_cpu);
+      std::printf("%-3s %-7s %-10s %-10s %5s %6s %9s %8s %7s %6s\n", "#", "class", "truth", "best",
+                  "top1", "pts", "rot[deg]", "trans[mm]", "size[%]", "time[s]");
       std::vector<double> rot, trans, size;
       int top1 = 0;
       for (const auto& r : rows) {
         if (!r.error.empty()) {
-          std::printf("%-3d %-7s %-10s error: %s\n", r.index, r.cls.c_str(), r.truth.c_str(), r.error.c_str());
+          std::printf("%-3d %-7s %-10s error: %s\n", r.index, r.cls.c_str(), r.truth.c_str(),
+                      r.error.c_str());
           rot.push_back(180), trans.push_back(1), size.push_back(1);
           continue;
         }
         const bool ok = r.best == r.truth;
         top1 += ok;
-        rot.push_back(r.rotation_deg), trans.push_back(r.translation_m), size.push_back(r.size_error);
-        std::printf("%-3d %-7s %-10s %-10s %5s %6zu %8.2f%s %9.1f %7.1f %6.2f\n", r.index, r.cls.c_str(), r.truth.c_str(),
-                    r.best.c_str(), ok ? "yes" : "no", r.points, r.rotation_deg, r.revolution ? "a" : " ",
-                    1000 * r.translation_m, 100 * r.size_error, r.seconds);
+        rot.push_back(r.rotation_deg), trans.push_back(r.translation_m),
+            size.push_back(r.size_error);
+        std::printf("%-3d %-7s %-10s %-10s %5s %6zu %8.2f%s %9.1f %7.1f %6.2f\n", r.index,
+                    r.cls.c_str(), r.truth.c_str(), r.best.c_str(), ok ? "yes" : "no", r.points,
+                    r.rotation_deg, r.revolution ? "a" : " ", 1000 * r.translation_m,
+                    100 * r.size_error, r.seconds);
       }
       const double top1_rate = rows.empty() ? 0.0 : double(top1) / double(rows.size());
       const double mr = median(rot), mt = median(trans), msz = median(size);
-      const bool ok = top1_rate >= bar_top1 - 1e-9 && mr <= bar_rotation_deg && mt <= bar_translation_m && msz <= bar_size;
+      const bool ok = top1_rate >= bar_top1 - 1e-9 && mr <= bar_rotation_deg &&
+                      mt <= bar_translation_m && msz <= bar_size;
       pass = pass && ok;
-      std::printf("summary: top-1 %d/%zu (bar >= %.0f%%), median rotation %.2f deg (bar <= %.0f), median translation "
-                  "%.1f mm (bar <= %.0f), median size error %.1f%% (bar <= %.0f%%): %s\n",
-                  top1, rows.size(), 100 * bar_top1, mr, bar_rotation_deg, 1000 * mt, 1000 * bar_translation_m, 100 * msz,
-                  100 * bar_size, ok ? "PASS" : "FAIL");
+      std::printf(
+          "summary: top-1 %d/%zu (bar >= %.0f%%), median rotation %.2f deg (bar <= %.0f), median "
+          "translation "
+          "%.1f mm (bar <= %.0f), median size error %.1f%% (bar <= %.0f%%): %s\n",
+          top1, rows.size(), 100 * bar_top1, mr, bar_rotation_deg, 1000 * mt,
+          1000 * bar_translation_m, 100 * msz, 100 * bar_size, ok ? "PASS" : "FAIL");
       std::printf("(a: up-axis angle, body of revolution)\n");
 
       j.key(method).begin_object();
@@ -322,8 +347,16 @@ int main(int argc, char** argv) {
         if (!r.error.empty()) {
           j.key("error").value(r.error);
         } else {
-          j.key("best_model").value(r.best).key("top1").value(r.best == r.truth).key("score").value(r.score);
-          j.key("rotation_error_deg").value(r.rotation_deg).key("rotation_error_kind").value(r.revolution ? "up_axis" : "full");
+          j.key("best_model")
+              .value(r.best)
+              .key("top1")
+              .value(r.best == r.truth)
+              .key("score")
+              .value(r.score);
+          j.key("rotation_error_deg")
+              .value(r.rotation_deg)
+              .key("rotation_error_kind")
+              .value(r.revolution ? "up_axis" : "full");
           j.key("translation_error_m").value(r.translation_m).key("size_error").value(r.size_error);
         }
         j.key("seconds").value(r.seconds);
@@ -332,7 +365,12 @@ int main(int argc, char** argv) {
       j.end_array();
       j.key("top1_rate").value(top1_rate).key("median_rotation_error_deg").value(mr);
       j.key("median_translation_error_m").value(mt).key("median_size_error").value(msz);
-      j.key("seconds").value(method_wall).key("cpu_seconds").value(method_cpu).key("pass").value(ok);
+      j.key("seconds")
+          .value(method_wall)
+          .key("cpu_seconds")
+          .value(method_cpu)
+          .key("pass")
+          .value(ok);
       j.end_object();
 
       cadfit::Image<std::uint8_t> panel = frame.color;
@@ -345,16 +383,20 @@ int main(int argc, char** argv) {
     std::ofstream(out / "report.json") << j.str() << "\n";
 
     // The picture: one panel per method, side by side.
-    cadfit::Image<std::uint8_t> picture(K.width * static_cast<int>(std::max<std::size_t>(panels.size(), 1)), K.height, 3, 0);
+    cadfit::Image<std::uint8_t> picture(
+        K.width * static_cast<int>(std::max<std::size_t>(panels.size(), 1)), K.height, 3, 0);
     for (std::size_t p = 0; p < panels.size(); ++p)
       for (int y = 0; y < K.height; ++y)
         for (int x = 0; x < K.width; ++x)
-          for (int c = 0; c < 3; ++c) picture(static_cast<int>(p) * K.width + x, y, c) = panels[p](x, y, c);
+          for (int c = 0; c < 3; ++c)
+            picture(static_cast<int>(p) * K.width + x, y, c) = panels[p](x, y, c);
     cadfit::write_png((out / "demo.png").string(), picture);
-    const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
+    const double wall =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
     const double cpu = double(std::clock() - cpu0) / CLOCKS_PER_SEC;
-    std::printf("\nwrote %s and %s (%.1f s wall, %.1f s CPU): %s\n", (out / "report.json").string().c_str(),
-                (out / "demo.png").string().c_str(), wall, cpu, pass ? "PASS" : "FAIL");
+    std::printf("\nwrote %s and %s (%.1f s wall, %.1f s CPU): %s\n",
+                (out / "report.json").string().c_str(), (out / "demo.png").string().c_str(), wall,
+                cpu, pass ? "PASS" : "FAIL");
     return pass ? 0 : 1;
   } catch (const ex::UsageError& e) {
     std::cerr << "cadfit-demo: " << e.what() << "\n";

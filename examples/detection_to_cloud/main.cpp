@@ -39,9 +39,12 @@ const char* usage =
     "                   --intrinsics fx,fy,cx,cy --depth-scale S --models DIR [options]\n"
     "Fits the CAD models of each detection's class to its depth and prints (or writes) JSON.\n"
     "  --depth D.png           16-bit depth image\n"
-    "  --color C.png           8-bit colour image (the picture's background; default: coloured depth)\n"
-    "  --detections DET        YOLOv8 segmentation txt ('class x1 y1 x2 y2 ...', normalised polygon;\n"
-    "                          'class cx cy w h' is a box) or a folder of mask PNGs <index>_<class>.png\n"
+    "  --color C.png           8-bit colour image (the picture's background; default: coloured "
+    "depth)\n"
+    "  --detections DET        YOLOv8 segmentation txt ('class x1 y1 x2 y2 ...', normalised "
+    "polygon;\n"
+    "                          'class cx cy w h' is a box) or a folder of mask PNGs "
+    "<index>_<class>.png\n"
     "  --names NAMES.txt       one class name per line (line i = class id i)\n"
     "  --intrinsics fx,fy,cx,cy   pinhole intrinsics in pixels\n"
     "  --depth-scale S         metres per depth unit (0.001 for millimetre PNGs)\n"
@@ -72,9 +75,11 @@ cadfit::PinholeIntrinsics parse_intrinsics(const std::string& s, int width, int 
   std::stringstream in(s);
   std::string tok;
   while (std::getline(in, tok, ',')) v.push_back(ex::Args::parse_number("--intrinsics", tok));
-  if (v.size() != 4) throw ex::UsageError("--intrinsics needs fx,fy,cx,cy (4 numbers), got '" + s + "'");
+  if (v.size() != 4)
+    throw ex::UsageError("--intrinsics needs fx,fy,cx,cy (4 numbers), got '" + s + "'");
   cadfit::PinholeIntrinsics K{v[0], v[1], v[2], v[3], width, height, {}};
-  if (!(v[0] > 0) || !(v[1] > 0)) throw ex::UsageError("--intrinsics: fx and fy must be positive, got '" + s + "'");
+  if (!(v[0] > 0) || !(v[1] > 0))
+    throw ex::UsageError("--intrinsics: fx and fy must be positive, got '" + s + "'");
   K.validate("--intrinsics");
   return K;
 }
@@ -85,7 +90,8 @@ std::vector<std::string> read_names(const fs::path& path) {
   std::vector<std::string> names;
   std::string line;
   while (std::getline(in, line)) {
-    while (!line.empty() && (line.back() == '\r' || line.back() == ' ' || line.back() == '\t')) line.pop_back();
+    while (!line.empty() && (line.back() == '\r' || line.back() == ' ' || line.back() == '\t'))
+      line.pop_back();
     names.push_back(line);
   }
   while (!names.empty() && names.back().empty()) names.pop_back();
@@ -102,10 +108,13 @@ std::vector<Detection> read_detections(const fs::path& path, int width, int heig
     for (const auto& e : fs::directory_iterator(path)) {
       std::smatch m;
       const std::string f = e.path().filename().string();
-      if (e.is_regular_file() && std::regex_match(f, m, name)) files.emplace_back(std::stoi(m[1]), e.path());
+      if (e.is_regular_file() && std::regex_match(f, m, name))
+        files.emplace_back(std::stoi(m[1]), e.path());
     }
     std::sort(files.begin(), files.end());
-    if (files.empty()) throw ex::UsageError("--detections: folder " + path.string() + " holds no <index>_<class>.png mask");
+    if (files.empty())
+      throw ex::UsageError("--detections: folder " + path.string() +
+                           " holds no <index>_<class>.png mask");
     for (const auto& [index, file] : files) {
       Detection d;
       d.index = index;
@@ -115,7 +124,8 @@ std::vector<Detection> read_detections(const fs::path& path, int width, int heig
       d.class_id = std::stoi(m[2]);
       try {
         const cadfit::DecodedPng png = cadfit::read_png(file.string());
-        d.mask = png.bit_depth == 16 ? cadfit::mask_from_image(png.u16) : cadfit::mask_from_image(png.u8);
+        d.mask = png.bit_depth == 16 ? cadfit::mask_from_image(png.u16)
+                                     : cadfit::mask_from_image(png.u8);
       } catch (const std::exception& e) {
         d.error = std::string("mask ") + e.what();
       }
@@ -142,20 +152,23 @@ std::vector<Detection> read_detections(const fs::path& path, int width, int heig
 int main(int argc, char** argv) {
   try {
     const ex::Args args(argc, argv,
-                        {"--depth", "--color", "--detections", "--names", "--intrinsics", "--depth-scale", "--models",
-                         "--method", "--init", "--json", "--scene", "--picture", "--cloud-points", "--model-points",
-                         "--erode", "--threads"},
+                        {"--depth", "--color", "--detections", "--names", "--intrinsics",
+                         "--depth-scale", "--models", "--method", "--init", "--json", "--scene",
+                         "--picture", "--cloud-points", "--model-points", "--erode", "--threads"},
                         {"--help"});
     if (args.has("--help")) {
       std::cout << usage;
       return 0;
     }
-    if (!args.positional().empty()) throw ex::UsageError("unexpected argument '" + args.positional()[0] + "' (see --help)");
-    for (const char* f : {"--depth", "--detections", "--names", "--intrinsics", "--depth-scale", "--models"})
+    if (!args.positional().empty())
+      throw ex::UsageError("unexpected argument '" + args.positional()[0] + "' (see --help)");
+    for (const char* f :
+         {"--depth", "--detections", "--names", "--intrinsics", "--depth-scale", "--models"})
       if (!args.has(f)) throw ex::UsageError(std::string(f) + " is required (see --help)");
     ex::RgbdSolverConfig solver;
     solver.method = args.text("--method", "sicp");
-    if (solver.method != "sicp" && solver.method != "cpd") throw ex::UsageError("--method must be sicp or cpd, got '" + solver.method + "'");
+    if (solver.method != "sicp" && solver.method != "cpd")
+      throw ex::UsageError("--method must be sicp or cpd, got '" + solver.method + "'");
     const bool cpd = solver.method == "cpd";
     cadfit::FitOptions fit_options;
     fit_options.multi_start.rotations = ex::init_rotations(args.text("--init", "cube24"));
@@ -163,11 +176,13 @@ int main(int argc, char** argv) {
     if (fit_options.multi_start.threads < 0) throw ex::UsageError("--threads must be >= 0");
     if (fit_options.multi_start.threads > 0) cadfit::set_threads(fit_options.multi_start.threads);
     const double depth_scale = args.number("--depth-scale", 0.001);
-    if (!(depth_scale > 0) || !std::isfinite(depth_scale)) throw ex::UsageError("--depth-scale must be positive");
+    if (!(depth_scale > 0) || !std::isfinite(depth_scale))
+      throw ex::UsageError("--depth-scale must be positive");
     const int cloud_points = args.integer("--cloud-points", cpd ? 250 : 600);
     const int model_points = args.integer("--model-points", cpd ? 400 : 800);
     const int erode = args.integer("--erode", 3);
-    if (cloud_points < 10 || model_points < 10) throw ex::UsageError("--cloud-points/--model-points must be >= 10");
+    if (cloud_points < 10 || model_points < 10)
+      throw ex::UsageError("--cloud-points/--model-points must be >= 10");
     if (erode < 0) throw ex::UsageError("--erode must be >= 0");
 
     // Inputs: depth, colour, intrinsics, class names, detections.
@@ -177,7 +192,8 @@ int main(int argc, char** argv) {
     } catch (const std::exception& e) {
       throw ex::UsageError(std::string("--depth: ") + e.what());
     }
-    const cadfit::PinholeIntrinsics K = parse_intrinsics(args.text("--intrinsics"), depth.width, depth.height);
+    const cadfit::PinholeIntrinsics K =
+        parse_intrinsics(args.text("--intrinsics"), depth.width, depth.height);
     cadfit::Image<std::uint8_t> picture;
     if (args.has("--color")) {
       try {
@@ -186,8 +202,9 @@ int main(int argc, char** argv) {
         throw ex::UsageError(std::string("--color: ") + e.what());
       }
       if (picture.width != depth.width || picture.height != depth.height)
-        throw ex::UsageError("--color: image is " + std::to_string(picture.width) + "x" + std::to_string(picture.height) +
-                             " but the depth image is " + std::to_string(depth.width) + "x" + std::to_string(depth.height));
+        throw ex::UsageError("--color: image is " + std::to_string(picture.width) + "x" +
+                             std::to_string(picture.height) + " but the depth image is " +
+                             std::to_string(depth.width) + "x" + std::to_string(depth.height));
     }
     const std::vector<std::string> names = read_names(args.text("--names"));
     std::vector<Detection> detections;
@@ -197,7 +214,8 @@ int main(int argc, char** argv) {
       throw ex::UsageError(std::string("--detections: ") + e.what());
     }
     const fs::path models_dir = args.text("--models");
-    if (!fs::is_directory(models_dir)) throw ex::UsageError("--models: " + models_dir.string() + " is not a directory");
+    if (!fs::is_directory(models_dir))
+      throw ex::UsageError("--models: " + models_dir.string() + " is not a directory");
 
     cadfit::ObjectCloudOptions cloud_options;
     cloud_options.depth.depth_scale = depth_scale;
@@ -224,34 +242,41 @@ int main(int argc, char** argv) {
       try {
         if (!d.error.empty()) throw cadfit::Error(cadfit::Status::parse_error, d.error);
         if (static_cast<std::size_t>(d.class_id) >= names.size())
-          throw cadfit::Error(cadfit::Status::invalid_argument, "class id " + std::to_string(d.class_id) + " has no line in " +
-                                                                     args.text("--names"));
+          throw cadfit::Error(
+              cadfit::Status::invalid_argument,
+              "class id " + std::to_string(d.class_id) + " has no line in " + args.text("--names"));
         // Stage 1: the object cloud.
-        const cadfit::ObjectCloud<double> object = cadfit::object_cloud(depth, d.mask, K, cloud_options);
+        const cadfit::ObjectCloud<double> object =
+            cadfit::object_cloud(depth, d.mask, K, cloud_options);
         points = object.cloud.size();
         if (object.status != cadfit::Status::ok) throw cadfit::Error(object.status, object.message);
         // The class's models.
         if (!libraries.count(cls) && !library_errors.count(cls)) {
           try {
-            libraries.emplace(cls, cadfit::ModelLibrary::load_directory(models_dir / cls, sampling));
+            libraries.emplace(cls,
+                              cadfit::ModelLibrary::load_directory(models_dir / cls, sampling));
           } catch (const std::exception& e) {
             library_errors[cls] = e.what();
           }
         }
-        if (library_errors.count(cls)) throw cadfit::Error(cadfit::Status::empty_input, library_errors[cls]);
+        if (library_errors.count(cls))
+          throw cadfit::Error(cadfit::Status::empty_input, library_errors[cls]);
         const cadfit::ModelLibrary& library = libraries.at(cls);
         // Stage 2: every model of the class from every start, re-scored against the depth image.
         fit_options.rescore = ex::depth_rescore(depth, d.mask, K, depth_scale);
         fit_options.progress = [&](std::size_t done, std::size_t total, const cadfit::ModelFit& f) {
-          std::fprintf(stderr, "detection %d (%s): model %zu/%zu %s score %.3f scale %.4g\n", d.index, cls.c_str(), done,
-                       total, f.model.c_str(), f.score, f.scale());
+          std::fprintf(stderr, "detection %d (%s): model %zu/%zu %s score %.3f scale %.4g\n",
+                       d.index, cls.c_str(), done, total, f.model.c_str(), f.score, f.scale());
         };
         const cadfit::DetectionFit fit = ex::fit_with(solver, object.cloud, library, fit_options);
-        const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-        std::fprintf(stderr, "detection %d (%s): best %s, score %.3f (%zu points, %.2f s)\n", d.index, cls.c_str(),
-                     fit.best().model.c_str(), fit.best().score, points, seconds);
+        const double seconds =
+            std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+        std::fprintf(stderr, "detection %d (%s): best %s, score %.3f (%zu points, %.2f s)\n",
+                     d.index, cls.c_str(), fit.best().model.c_str(), fit.best().score, points,
+                     seconds);
         ex::write_detection(j, d.index, cls, points, fit, library);
-        placed.push_back({&library[fit.best().model_index].mesh, fit.best().T_camera_model, ex::palette(placed.size())});
+        placed.push_back({&library[fit.best().model_index].mesh, fit.best().T_camera_model,
+                          ex::palette(placed.size())});
         scans.push_back(object.cloud);
       } catch (const cadfit::Error& e) {
         ++failed;
@@ -261,20 +286,24 @@ int main(int argc, char** argv) {
     }
     j.end_array();
     j.key("method").value(solver.method);
-    j.key("seconds").value(std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count());
+    j.key("seconds").value(
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count());
     j.key("cpu_seconds").value(double(std::clock() - cpu0) / CLOCKS_PER_SEC);
     j.end_object();
 
     // Outputs.
     if (args.has("--json")) {
       std::ofstream f(args.text("--json"));
-      if (!(f << j.str() << "\n")) throw ex::UsageError("--json: cannot write " + args.text("--json"));
+      if (!(f << j.str() << "\n"))
+        throw ex::UsageError("--json: cannot write " + args.text("--json"));
     } else {
       std::cout << j.str() << "\n";
     }
-    if (args.has("--scene")) cadfit::write_mesh(args.text("--scene"), cadfit::scene_mesh(placed, scans));
+    if (args.has("--scene"))
+      cadfit::write_mesh(args.text("--scene"), cadfit::scene_mesh(placed, scans));
     if (args.has("--picture")) {
-      if (picture.empty()) picture = cadfit::colorize_depth(depth, 0.2 / depth_scale, 2.0 / depth_scale);
+      if (picture.empty())
+        picture = cadfit::colorize_depth(depth, 0.2 / depth_scale, 2.0 / depth_scale);
       if (picture.channels < 3) {
         cadfit::Image<std::uint8_t> rgb(picture.width, picture.height, 3);
         for (int y = 0; y < picture.height; ++y)

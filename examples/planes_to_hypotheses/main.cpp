@@ -49,24 +49,31 @@ const char* usage =
     "       cadfit-planes --demo [options]\n"
     "Finds furniture in a laser scan: planes -> hypotheses -> CAD model fits -> hybrid map.\n"
     "MODEL_DIR/<class>/ holds each class's meshes (.ply .off .obj .stl), canonical frames as in\n"
-    "cadfit/sim/office.hpp. Classes: those of the rules (default: desk, conference_table, chair, shelf).\n"
+    "cadfit/sim/office.hpp. Classes: those of the rules (default: desk, conference_table, chair, "
+    "shelf).\n"
     "options:\n"
-    "  --rules RULES.txt     class rules (text format of cadfit/scene/rules.hpp; default: office rules)\n"
+    "  --rules RULES.txt     class rules (text format of cadfit/scene/rules.hpp; default: office "
+    "rules)\n"
     "  --up x|y|z            the scan's up axis (default z)\n"
-    "  --json OUT.json       write the report there (default: stdout; --demo: no JSON unless asked)\n"
+    "  --json OUT.json       write the report there (default: stdout; --demo: no JSON unless "
+    "asked)\n"
     "  --map OUT.ply         write the hybrid map: placed models + unexplained scan points\n"
     "  --picture OUT.png     write a top view: scan grey, accepted models in colour\n"
     "  --spacing M           model sampling grid spacing in metres (default 0.02)\n"
     "  --accept C            coverage threshold for accepting a fit (default 0.35)\n"
     "  --full-dof            fit full 6-DoF ICP instead of yaw + translation\n"
-    "  --model-to-scan       move the model onto the scan (trimmed) instead of the scan onto the model\n"
+    "  --model-to-scan       move the model onto the scan (trimmed) instead of the scan onto the "
+    "model\n"
     "  --threads N           OpenMP threads (default: all)\n"
     "  --demo                simulated office with ground truth; exits 1 below the bars\n"
     "                        (all furniture found, yaw within 1 deg, position within 3 cm)\n"
-    "  --write-inputs DIR    with --demo: also write DIR/scan.ply and DIR/models/<class>/<class>.ply\n"
+    "  --write-inputs DIR    with --demo: also write DIR/scan.ply and "
+    "DIR/models/<class>/<class>.ply\n"
     "  --help                this text\n";
 
-double yaw_deg(const Eigen::Matrix3d& R) { return std::atan2(R(1, 0), R(0, 0)) * 180.0 / std::numbers::pi; }
+double yaw_deg(const Eigen::Matrix3d& R) {
+  return std::atan2(R(1, 0), R(0, 0)) * 180.0 / std::numbers::pi;
+}
 
 double angle_diff_deg(double a, double b, double period) {
   double d = std::fmod(std::abs(a - b), period);
@@ -91,8 +98,9 @@ std::vector<std::string> plane_labels(const cadfit::PlanesPipelineResult& r) {
   return label;
 }
 
-std::string report_json(const cadfit::PlanesPipelineResult& r, const std::vector<cadfit::FurnitureModel>& models,
-                        std::size_t points, double seconds_models) {
+std::string report_json(const cadfit::PlanesPipelineResult& r,
+                        const std::vector<cadfit::FurnitureModel>& models, std::size_t points,
+                        double seconds_models) {
   ex::Json j;
   j.begin_object();
   j.key("points").value(points);
@@ -166,7 +174,8 @@ void write_text(const std::string& path, const std::string& text) {
 
 #if defined(CADFIT_PLANES_PNG)
 /// Top view: the scan in grey, every accepted model's samples in its class colour.
-void write_picture(const std::string& path, const Eigen::Matrix3Xd& scan, const cadfit::PlanesPipelineResult& r,
+void write_picture(const std::string& path, const Eigen::Matrix3Xd& scan,
+                   const cadfit::PlanesPipelineResult& r,
                    const std::vector<cadfit::FurnitureModel>& models, cadfit::Axis up) {
   const int a = up == cadfit::Axis::z ? 0 : up == cadfit::Axis::x ? 1 : 2;  // picture x
   const int b = up == cadfit::Axis::z ? 1 : up == cadfit::Axis::x ? 2 : 0;  // picture y (upwards)
@@ -175,17 +184,21 @@ void write_picture(const std::string& path, const Eigen::Matrix3Xd& scan, const 
   const double extent = std::max(hi_a - lo_a, hi_b - lo_b);
   const double px = std::max(extent / 1000.0, 1e-9);  // at most ~1000 pixels across
   const int margin = 10;
-  const int w = static_cast<int>((hi_a - lo_a) / px) + 2 * margin, h = static_cast<int>((hi_b - lo_b) / px) + 2 * margin;
+  const int w = static_cast<int>((hi_a - lo_a) / px) + 2 * margin,
+            h = static_cast<int>((hi_b - lo_b) / px) + 2 * margin;
   cadfit::Image<std::uint8_t> im(w, h, 3, 255);
   auto to_px = [&](const Eigen::Vector3d& p) {
-    return std::pair<int, int>{margin + static_cast<int>((p(a) - lo_a) / px), h - 1 - margin - static_cast<int>((p(b) - lo_b) / px)};
+    return std::pair<int, int>{margin + static_cast<int>((p(a) - lo_a) / px),
+                               h - 1 - margin - static_cast<int>((p(b) - lo_b) / px)};
   };
   for (Eigen::Index i = 0; i < scan.cols(); ++i) {
     const auto [x, y] = to_px(scan.col(i));
     cadfit::draw_dot(im, x, y, {150, 150, 150});
   }
-  const std::map<std::string, cadfit::Rgb> palette{
-      {"desk", {30, 110, 220}}, {"conference_table", {20, 160, 60}}, {"chair", {220, 60, 40}}, {"shelf", {170, 60, 200}}};
+  const std::map<std::string, cadfit::Rgb> palette{{"desk", {30, 110, 220}},
+                                                   {"conference_table", {20, 160, 60}},
+                                                   {"chair", {220, 60, 40}},
+                                                   {"shelf", {170, 60, 200}}};
   for (const auto& f : r.fits) {
     if (!f.accepted) continue;
     const auto it = palette.find(models[f.model].class_name);
@@ -204,8 +217,10 @@ struct Outputs {
   std::string json, map, picture;
 };
 
-void write_outputs(const Outputs& out, const Eigen::Matrix3Xd& scan, const cadfit::PlanesPipelineResult& r,
-                   const std::vector<cadfit::FurnitureModel>& models, cadfit::Axis up, const std::string& json) {
+void write_outputs(const Outputs& out, const Eigen::Matrix3Xd& scan,
+                   const cadfit::PlanesPipelineResult& r,
+                   const std::vector<cadfit::FurnitureModel>& models, cadfit::Axis up,
+                   const std::string& json) {
   if (!out.json.empty()) write_text(out.json, json);
   if (!out.map.empty()) cadfit::write_mesh(out.map, cadfit::hybrid_map_mesh(r.map));
 #if defined(CADFIT_PLANES_PNG)
@@ -228,11 +243,15 @@ int run_demo(const cadfit::PlanesPipelineOptions& options, double spacing, const
   const double seconds_scan = std::chrono::duration<double>(clock::now() - t0).count();
   t0 = clock::now();
   std::vector<cadfit::FurnitureModel> models;
-  models.push_back(cadfit::make_furniture_model("desk", "desk/desk.ply", cadfit::sim::make_table(office.desk), spacing));
-  models.push_back(cadfit::make_furniture_model("conference_table", "conference_table/conference_table.ply",
-                                                cadfit::sim::make_table(office.conference_table), spacing));
-  models.push_back(cadfit::make_furniture_model("chair", "chair/chair.ply", cadfit::sim::make_chair(office.chair), spacing));
-  models.push_back(cadfit::make_furniture_model("shelf", "shelf/shelf.ply", cadfit::sim::make_shelf(office.shelf), spacing));
+  models.push_back(cadfit::make_furniture_model("desk", "desk/desk.ply",
+                                                cadfit::sim::make_table(office.desk), spacing));
+  models.push_back(
+      cadfit::make_furniture_model("conference_table", "conference_table/conference_table.ply",
+                                   cadfit::sim::make_table(office.conference_table), spacing));
+  models.push_back(cadfit::make_furniture_model("chair", "chair/chair.ply",
+                                                cadfit::sim::make_chair(office.chair), spacing));
+  models.push_back(cadfit::make_furniture_model("shelf", "shelf/shelf.ply",
+                                                cadfit::sim::make_shelf(office.shelf), spacing));
   const double seconds_models = std::chrono::duration<double>(clock::now() - t0).count();
   if (!write_inputs.empty()) {
     fs::create_directories(fs::path(write_inputs) / "models");
@@ -243,7 +262,8 @@ int run_demo(const cadfit::PlanesPipelineOptions& options, double spacing, const
       cadfit::write_mesh(p, m.mesh);
     }
   }
-  const cadfit::PlanesPipelineResult r = cadfit::run_planes_pipeline(scan.cloud, models, cadfit::default_rules(), options);
+  const cadfit::PlanesPipelineResult r =
+      cadfit::run_planes_pipeline(scan.cloud, models, cadfit::default_rules(), options);
 
   // Ground truth: each accepted fit is matched to the nearest true object of its class.
   struct Row {
@@ -269,32 +289,38 @@ int run_demo(const cadfit::PlanesPipelineOptions& options, double spacing, const
       continue;
     }
     const double period = cls == "desk" || cls == "conference_table" ? 180.0 : 360.0;
-    const double yaw = angle_diff_deg(yaw_deg(f.T_scene_model.rotation), yaw_deg(scene.objects[best].pose.rotation), period);
+    const double yaw = angle_diff_deg(yaw_deg(f.T_scene_model.rotation),
+                                      yaw_deg(scene.objects[best].pose.rotation), period);
     ++row.found;
     row.max_yaw = std::max(row.max_yaw, yaw);
     row.max_pos = std::max(row.max_pos, best_d);
     row.sum_yaw += yaw;
     row.sum_pos += best_d;
   }
-  std::printf("cadfit-planes --demo: simulated office, %zu scan points from 3 stations (scan %.2f s)\n",
-              scan.cloud.size(), seconds_scan);
-  std::printf("stages: models %.2f s (%zu models), planes %.2f s (%zu planes), hypotheses %.4f s (%zu), fits %.2f s (%zu), "
-              "hybrid map %.2f s (%zu residual points)\n",
-              seconds_models, models.size(), r.seconds_planes, r.segmentation.planes.size(), r.seconds_hypotheses,
-              r.hypotheses.size(), r.seconds_fits, r.fits.size(), r.seconds_map, r.map.residual.size());
-  std::printf("%-18s %7s %8s %13s %13s %13s %13s\n", "class", "found", "false+", "mean yaw deg", "max yaw deg",
-              "mean pos m", "max pos m");
+  std::printf(
+      "cadfit-planes --demo: simulated office, %zu scan points from 3 stations (scan %.2f s)\n",
+      scan.cloud.size(), seconds_scan);
+  std::printf(
+      "stages: models %.2f s (%zu models), planes %.2f s (%zu planes), hypotheses %.4f s (%zu), "
+      "fits %.2f s (%zu), "
+      "hybrid map %.2f s (%zu residual points)\n",
+      seconds_models, models.size(), r.seconds_planes, r.segmentation.planes.size(),
+      r.seconds_hypotheses, r.hypotheses.size(), r.seconds_fits, r.fits.size(), r.seconds_map,
+      r.map.residual.size());
+  std::printf("%-18s %7s %8s %13s %13s %13s %13s\n", "class", "found", "false+", "mean yaw deg",
+              "max yaw deg", "mean pos m", "max pos m");
   bool ok = true;
   for (const auto& c : classes) {
     const Row& row = rows[c];
     const double n = std::max(1, row.found);
-    std::printf("%-18s %3d/%-3d %8d %13.3f %13.3f %13.4f %13.4f\n", c.c_str(), row.found, row.total, row.false_accepts,
-                row.sum_yaw / n, row.max_yaw, row.sum_pos / n, row.max_pos);
+    std::printf("%-18s %3d/%-3d %8d %13.3f %13.3f %13.4f %13.4f\n", c.c_str(), row.found, row.total,
+                row.false_accepts, row.sum_yaw / n, row.max_yaw, row.sum_pos / n, row.max_pos);
     ok = ok && row.found == row.total && row.false_accepts == 0 && row.max_yaw <= bar_yaw_deg &&
          row.max_pos <= bar_position_m;
   }
-  std::printf("bars: every object found, no false accept, yaw <= %.1f deg, position <= %.2f m: %s\n", bar_yaw_deg,
-              bar_position_m, ok ? "PASS" : "FAIL");
+  std::printf(
+      "bars: every object found, no false accept, yaw <= %.1f deg, position <= %.2f m: %s\n",
+      bar_yaw_deg, bar_position_m, ok ? "PASS" : "FAIL");
   Outputs o = out;
   if (o.map.empty()) o.map = "cadfit-planes-demo.ply";
 #if defined(CADFIT_PLANES_PNG)
@@ -312,8 +338,8 @@ int run_demo(const cadfit::PlanesPipelineOptions& options, double spacing, const
 int main(int argc, char** argv) {
   try {
     const ex::Args args(argc, argv,
-                        {"--rules", "--up", "--json", "--map", "--picture", "--spacing", "--accept", "--threads",
-                         "--write-inputs"},
+                        {"--rules", "--up", "--json", "--map", "--picture", "--spacing", "--accept",
+                         "--threads", "--write-inputs"},
                         {"--help", "--demo", "--full-dof", "--model-to-scan"});
     if (args.has("--help")) {
       std::cout << usage;
@@ -321,7 +347,8 @@ int main(int argc, char** argv) {
     }
     const bool demo = args.has("--demo");
     if (demo ? !args.positional().empty() : args.positional().size() != 2)
-      throw ex::UsageError(demo ? "--demo takes no SCAN or MODEL_DIR" : "expected SCAN and MODEL_DIR (see --help)");
+      throw ex::UsageError(demo ? "--demo takes no SCAN or MODEL_DIR"
+                                : "expected SCAN and MODEL_DIR (see --help)");
     if (!demo && args.has("--write-inputs")) throw ex::UsageError("--write-inputs needs --demo");
     const int threads = args.integer("--threads", 0);
     if (threads < 0) throw ex::UsageError("--threads: must be positive");
@@ -330,8 +357,10 @@ int main(int argc, char** argv) {
     if (!(spacing > 0.0)) throw ex::UsageError("--spacing: must be positive");
     cadfit::PlanesPipelineOptions options;
     options.planes.up = parse_up(args.text("--up", "z"));
-    options.fit.coverage.accept_threshold = args.number("--accept", options.fit.coverage.accept_threshold);
-    if (!(options.fit.coverage.accept_threshold >= 0.0 && options.fit.coverage.accept_threshold <= 1.0))
+    options.fit.coverage.accept_threshold =
+        args.number("--accept", options.fit.coverage.accept_threshold);
+    if (!(options.fit.coverage.accept_threshold >= 0.0 &&
+          options.fit.coverage.accept_threshold <= 1.0))
       throw ex::UsageError("--accept: must lie in [0, 1]");
     if (args.has("--full-dof")) options.fit.dof = cadfit::FitDof::full;
     if (args.has("--model-to-scan")) options.fit.direction = cadfit::FitDirection::model_to_scan;
@@ -339,17 +368,24 @@ int main(int argc, char** argv) {
 #if !defined(CADFIT_PLANES_PNG)
     if (!out.picture.empty()) throw ex::UsageError("--picture: built without libpng");
 #endif
-    const cadfit::RuleSet rules = args.has("--rules") ? cadfit::load_rules(args.text("--rules")) : cadfit::default_rules();
+    const cadfit::RuleSet rules =
+        args.has("--rules") ? cadfit::load_rules(args.text("--rules")) : cadfit::default_rules();
     if (demo) {
-      if (args.has("--rules")) throw ex::UsageError("--demo uses the default office rules; drop --rules");
+      if (args.has("--rules"))
+        throw ex::UsageError("--demo uses the default office rules; drop --rules");
       return run_demo(options, spacing, out, args.text("--write-inputs"));
     }
     const auto t0 = std::chrono::steady_clock::now();
-    const std::vector<cadfit::FurnitureModel> models = cadfit::load_furniture_models(args.positional()[1], spacing);
-    const double seconds_models = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    const std::vector<cadfit::FurnitureModel> models =
+        cadfit::load_furniture_models(args.positional()[1], spacing);
+    const double seconds_models =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     const cadfit::CloudD scan = cadfit::read_cloud<double>(args.positional()[0]);
-    if (scan.empty()) throw cadfit::Error(cadfit::Status::empty_input, "scan " + args.positional()[0] + " holds no points");
-    const cadfit::PlanesPipelineResult r = cadfit::run_planes_pipeline(scan.points, models, rules, options);
+    if (scan.empty())
+      throw cadfit::Error(cadfit::Status::empty_input,
+                          "scan " + args.positional()[0] + " holds no points");
+    const cadfit::PlanesPipelineResult r =
+        cadfit::run_planes_pipeline(scan.points, models, rules, options);
     const std::string json = report_json(r, models, scan.size(), seconds_models);
     write_outputs(out, scan.points, r, models, options.planes.up, json);
     if (out.json.empty()) std::cout << json;

@@ -23,14 +23,18 @@ namespace {
 
 const char* usage =
     "usage: cadfit-retrieve SCAN MODEL_DIR [options]\n"
-    "Ranks every mesh (.off .ply .obj .stl, recursively) under MODEL_DIR by how well SCAN fits it.\n"
+    "Ranks every mesh (.off .ply .obj .stl, recursively) under MODEL_DIR by how well SCAN fits "
+    "it.\n"
     "options (method flags as cadfit-align; default --method sicp --init cube24):\n";
 const char* own_flags =
     "  --sample-spacing S      grid spacing of the model samples, in model units\n"
-    "                          (default: 0.8 x the scan's point spacing, converted by the size ratio)\n"
+    "                          (default: 0.8 x the scan's point spacing, converted by the size "
+    "ratio)\n"
     "  --help                  this text\n";
 
-double diagonal(const Eigen::Matrix3Xd& pts) { return (pts.rowwise().maxCoeff() - pts.rowwise().minCoeff()).norm(); }
+double diagonal(const Eigen::Matrix3Xd& pts) {
+  return (pts.rowwise().maxCoeff() - pts.rowwise().minCoeff()).norm();
+}
 
 }  // namespace
 
@@ -43,7 +47,8 @@ int main(int argc, char** argv) {
       std::cout << usage << ex::method_flags_help() << own_flags;
       return 0;
     }
-    if (args.positional().size() != 2) throw ex::UsageError("expected SCAN and MODEL_DIR (see --help)");
+    if (args.positional().size() != 2)
+      throw ex::UsageError("expected SCAN and MODEL_DIR (see --help)");
     ex::MethodConfig config = ex::parse_method(args, "sicp");
     if (!args.has("--init")) config.init = "cube24";
     if (!args.has("--scale-min") && !args.has("--scale-max")) {
@@ -52,24 +57,29 @@ int main(int argc, char** argv) {
     }
     if (config.threads > 0) cadfit::set_threads(config.threads);
     const double spacing_flag = args.number("--sample-spacing", 0.0);
-    if (args.has("--sample-spacing") && !(spacing_flag > 0.0)) throw ex::UsageError("--sample-spacing must be positive");
+    if (args.has("--sample-spacing") && !(spacing_flag > 0.0))
+      throw ex::UsageError("--sample-spacing must be positive");
 
     const auto t0 = std::chrono::steady_clock::now();
     const auto scan = cadfit::read_cloud<double>(args.positional()[0]);
     const fs::path root = args.positional()[1];
-    if (!fs::is_directory(root)) throw ex::UsageError("MODEL_DIR " + root.string() + " is not a directory");
+    if (!fs::is_directory(root))
+      throw ex::UsageError("MODEL_DIR " + root.string() + " is not a directory");
     std::vector<fs::path> files;
     for (const auto& e : fs::recursive_directory_iterator(root))
-      if (e.is_regular_file() && cadfit::ModelLibrary::is_mesh_file(e.path())) files.push_back(e.path());
+      if (e.is_regular_file() && cadfit::ModelLibrary::is_mesh_file(e.path()))
+        files.push_back(e.path());
     std::sort(files.begin(), files.end());
-    if (files.empty()) throw ex::UsageError("MODEL_DIR " + root.string() + " holds no .off/.ply/.obj/.stl mesh");
+    if (files.empty())
+      throw ex::UsageError("MODEL_DIR " + root.string() + " holds no .off/.ply/.obj/.stl mesh");
     const double scan_spacing = cadfit::scan_spacing(scan.points);
     const double scan_diag = diagonal(scan.points);
     cadfit::ModelLibrary library;
     for (const auto& f : files) {
       auto mesh = cadfit::read_mesh<double>(f);
       cadfit::SamplingSpec spec;
-      spec.spacing = spacing_flag > 0.0 ? spacing_flag : 0.8 * scan_spacing * diagonal(mesh.vertices) / scan_diag;
+      spec.spacing = spacing_flag > 0.0 ? spacing_flag
+                                        : 0.8 * scan_spacing * diagonal(mesh.vertices) / scan_diag;
       library.add(fs::relative(f, root).generic_string(), std::move(mesh), spec);
     }
     cadfit::MultiStartOptions ms;
@@ -77,7 +87,8 @@ int main(int argc, char** argv) {
     ms.threads = config.threads;
     ms.score_epsilon = config.score_epsilon > 0.0 ? config.score_epsilon : 2.0 * scan_spacing;
     const auto ranking = ex::retrieve_models(config, scan.points, library, ms);
-    const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    const double seconds =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 
     std::fprintf(stderr, "%-4s %-40s %8s %10s %10s\n", "rank", "model", "score", "scale", "rmse");
     ex::Json j;
@@ -86,7 +97,8 @@ int main(int argc, char** argv) {
       const auto& e = ranking[r];
       const auto& best = e.fits.best().result;
       const auto& name = library[e.model_index].name;
-      std::fprintf(stderr, "%-4zu %-40s %8.4f %10.5g %10.4g\n", r + 1, name.c_str(), e.score, best.transform.scale, best.rmse);
+      std::fprintf(stderr, "%-4zu %-40s %8.4f %10.5g %10.4g\n", r + 1, name.c_str(), e.score,
+                   best.transform.scale, best.rmse);
       j.begin_object();
       j.key("model").value(name);
       j.key("score").value(e.score);

@@ -1,8 +1,7 @@
 // Intrinsics and depth back-projection against hand-computed pixels.
 #include <cmath>
-#include <numbers>
-#include <string>
 #include <limits>
+#include <numbers>
 #include <string>
 
 #include <cadfit/camera/backproject.hpp>
@@ -11,7 +10,9 @@
 
 namespace {
 
-bool contains(const std::string& text, const std::string& part) { return text.find(part) != std::string::npos; }
+bool contains(const std::string& text, const std::string& part) {
+  return text.find(part) != std::string::npos;
+}
 cadfit::PinholeIntrinsics small_camera() {
   cadfit::PinholeIntrinsics K;
   K.fx = 2;
@@ -60,12 +61,14 @@ TEST_CASE("project and unproject are inverse, with and without distortion", "[ca
   uv = K.project(p);
   CHECK((uv - Eigen::Vector2d(525 * 0.42 / 0.9 + 319.5, 530 * -0.3 / 0.9 + 239.5)).norm() > 0.1);
   CHECK((K.unproject(uv.x(), uv.y(), 0.9) - p).norm() < 1e-9);
-  const cadfit::PinholeIntrinsics half = cadfit::PinholeIntrinsics{525, 525, 319.5, 239.5, 640, 480, {}}.scaled(0.5);
+  const cadfit::PinholeIntrinsics half =
+      cadfit::PinholeIntrinsics{525, 525, 319.5, 239.5, 640, 480, {}}.scaled(0.5);
   CHECK(half.cx == Approx(159.5));
   CHECK(half.width == 320);
 }
 
-TEMPLATE_TEST_CASE("back-projection of hand-computed pixels", "[camera][backproject]", float, double) {
+TEMPLATE_TEST_CASE("back-projection of hand-computed pixels", "[camera][backproject]", float,
+                   double) {
   using S = TestType;
   const cadfit::PinholeIntrinsics K = small_camera();
   cadfit::Image<std::uint16_t> depth(4, 3, 1, 0);
@@ -118,7 +121,8 @@ TEMPLATE_TEST_CASE("back-projection of hand-computed pixels", "[camera][backproj
   CHECK(tum.cloud.points(2, 0) == Approx(800.0 / 5000));
 }
 
-TEST_CASE("back-projection reports empty detections and rejects mismatched inputs", "[camera][backproject]") {
+TEST_CASE("back-projection reports empty detections and rejects mismatched inputs",
+          "[camera][backproject]") {
   const cadfit::PinholeIntrinsics K = small_camera();
   cadfit::Image<std::uint16_t> depth(4, 3, 1, 0);
   depth(3, 2) = 1000;
@@ -129,7 +133,8 @@ TEST_CASE("back-projection reports empty detections and rejects mismatched input
   CHECK(empty.status == cadfit::Status::empty_input);
   CHECK(empty.selected_pixels == 1);
 
-  CHECK(contains(error_text([&] { (void)cadfit::backproject(depth, K, cadfit::Mask(5, 3)); }), "mask is 5x3"));
+  CHECK(contains(error_text([&] { (void)cadfit::backproject(depth, K, cadfit::Mask(5, 3)); }),
+                 "mask is 5x3"));
   cadfit::PinholeIntrinsics wrong = K;
   wrong.width = 640;
   CHECK(contains(error_text([&] { (void)cadfit::backproject(depth, wrong); }), "intrinsics"));
@@ -137,7 +142,8 @@ TEST_CASE("back-projection reports empty detections and rejects mismatched input
   wrong.fx = -3;
   CHECK(contains(error_text([&] { (void)cadfit::backproject(depth, wrong); }), "fx"));
   CHECK_THROWS_AS(cadfit::backproject(depth, K, cadfit::DepthOptions{0.0, 0, 1}), cadfit::Error);
-  CHECK_THROWS_AS(cadfit::backproject(depth, K, cadfit::DepthOptions{std::nullopt, 2, 1}), cadfit::Error);
+  CHECK_THROWS_AS(cadfit::backproject(depth, K, cadfit::DepthOptions{std::nullopt, 2, 1}),
+                  cadfit::Error);
   CHECK_THROWS_AS(cadfit::backproject(depth, K, cadfit::PixelBox{3, 0, 1, 2}), cadfit::Error);
   cadfit::Image<std::uint16_t> rgb(4, 3, 3);
   CHECK_THROWS_AS(cadfit::backproject(rgb, K), cadfit::Error);

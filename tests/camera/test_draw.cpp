@@ -29,10 +29,11 @@ TEST_CASE("draw_line, blend_mask, draw_points and colorize_depth", "[image][draw
   const cadfit::PinholeIntrinsics K{10, 10, 9.5, 4.5, 20, 10, {}};
   std::vector<Eigen::Vector3d> pts = {{0, 0, 1}, {0.25, 0.15, 1}, {0, 0, -1}};
   cadfit::Image<std::uint8_t> canvas(20, 10, 3, 0);
-  const auto drawn = cadfit::draw_points(canvas, K, pts, cadfit::Similarity3d::identity(), {0, 0, 255});
+  const auto drawn =
+      cadfit::draw_points(canvas, K, pts, cadfit::Similarity3d::identity(), {0, 0, 255});
   CHECK(drawn == 2);
-  CHECK(canvas(10, 5, 2) == 255);   // round(9.5) = 10, round(4.5) = 5
-  CHECK(canvas(12, 6, 2) == 255);   // (12, 6)
+  CHECK(canvas(10, 5, 2) == 255);  // round(9.5) = 10, round(4.5) = 5
+  CHECK(canvas(12, 6, 2) == 255);  // (12, 6)
 
   cadfit::Image<float> depth(3, 1, 1, 0.f);
   depth(1, 0) = 0.5f;

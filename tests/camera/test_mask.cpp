@@ -2,9 +2,9 @@
 // YOLO text parsing and erosion / dilation (against brute force).
 #include <cmath>
 #include <numbers>
-#include <string>
 #include <random>
 #include <sstream>
+#include <string>
 #include <vector>
 
 #include <cadfit/camera/mask.hpp>
@@ -13,7 +13,9 @@
 
 namespace {
 
-bool contains(const std::string& text, const std::string& part) { return text.find(part) != std::string::npos; }
+bool contains(const std::string& text, const std::string& part) {
+  return text.find(part) != std::string::npos;
+}
 
 using Poly = std::vector<Eigen::Vector2d>;
 
@@ -118,7 +120,8 @@ TEST_CASE("masks from binary and instance-id images", "[camera][mask]") {
   CHECK_THROWS_AS(cadfit::mask_from_image(broken), cadfit::Error);
 }
 
-TEST_CASE("polygon fill matches brute-force even-odd and nonzero tests at pixel centres", "[camera][mask]") {
+TEST_CASE("polygon fill matches brute-force even-odd and nonzero tests at pixel centres",
+          "[camera][mask]") {
   std::mt19937 rng(11);
   const int w = 40, h = 30;
   for (int trial = 0; trial < 150; ++trial) {
@@ -151,12 +154,16 @@ TEST_CASE("a pentagram separates the fill rules; a circle's area is pi r^2", "[c
 
   Poly circle;
   const double r = 30;
-  for (int i = 0; i < 720; ++i) circle.emplace_back(50 + r * std::cos(i * std::numbers::pi / 360), 50 + r * std::sin(i * std::numbers::pi / 360));
+  for (int i = 0; i < 720; ++i)
+    circle.emplace_back(50 + r * std::cos(i * std::numbers::pi / 360),
+                        50 + r * std::sin(i * std::numbers::pi / 360));
   const double area = static_cast<double>(cadfit::mask_from_polygon(circle, 100, 100).count());
-  CHECK(std::abs(area - std::numbers::pi * r * r) < 2 * std::numbers::pi * r * 0.5);  // within half a pixel of perimeter
+  CHECK(std::abs(area - std::numbers::pi * r * r) <
+        2 * std::numbers::pi * r * 0.5);  // within half a pixel of perimeter
 }
 
-TEST_CASE("YOLO segmentation text: polygons, boxes, confidences, errors naming the line", "[camera][mask][yolo]") {
+TEST_CASE("YOLO segmentation text: polygons, boxes, confidences, errors naming the line",
+          "[camera][mask][yolo]") {
   std::istringstream in(
       "# comment\n"
       "0 0.1 0.1 0.5 0.1 0.5 0.5 0.1 0.5\n"
@@ -178,9 +185,11 @@ TEST_CASE("YOLO segmentation text: polygons, boxes, confidences, errors naming t
 
   // A 4-point axis-aligned polygon is a box: same mask as mask_from_box on the pixel box.
   const int w = 64, h = 48;
-  CHECK(dets[0].mask(w, h).data == cadfit::mask_from_box({0.1 * w, 0.1 * h, 0.5 * w, 0.5 * h}, w, h).data);
+  CHECK(dets[0].mask(w, h).data ==
+        cadfit::mask_from_box({0.1 * w, 0.1 * h, 0.5 * w, 0.5 * h}, w, h).data);
   // The detection form cx cy w h is the box [cx - w/2, cx + w/2] x [cy - h/2, cy + h/2].
-  CHECK(dets[2].mask(w, h).data == cadfit::mask_from_box({0.4 * w, 0.3 * h, 0.6 * w, 0.7 * h}, w, h).data);
+  CHECK(dets[2].mask(w, h).data ==
+        cadfit::mask_from_box({0.4 * w, 0.3 * h, 0.6 * w, 0.7 * h}, w, h).data);
 
   auto error_of = [](const std::string& text) {
     std::istringstream s(text);

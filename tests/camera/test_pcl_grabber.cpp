@@ -1,7 +1,7 @@
 // ORACLES.md D4: PCL's ImageGrabber turned this depth TIFF (fx = fy = 525, cx = 320, cy = 240,
 // 0.001 m per unit) into the organised PCD next to it. Our float back-projection must give the
-// same points (bit for bit in float) and the same NaN pattern. The TIFF (16-bit grey, PackBits strips) is
-// decoded here, the PCD by cadfit/io/pcd.hpp.
+// same points (bit for bit in float) and the same NaN pattern. The TIFF (16-bit grey, PackBits
+// strips) is decoded here, the PCD by cadfit/io/pcd.hpp.
 #include <cmath>
 #include <cstdint>
 #include <cstring>
@@ -36,7 +36,8 @@ cadfit::Image<std::uint16_t> read_tiff16(const std::vector<unsigned char>& b) {
   REQUIRE(b[0] == 'I');
   const std::uint32_t ifd = le(b, 4, 4);
   const std::uint32_t entries = le(b, ifd, 2);
-  std::uint32_t width = 0, height = 0, bits = 0, compression = 1, strips = 0, strip_offsets = 0, strip_counts = 0;
+  std::uint32_t width = 0, height = 0, bits = 0, compression = 1, strips = 0, strip_offsets = 0,
+                strip_counts = 0;
   for (std::uint32_t i = 0; i < entries; ++i) {
     const std::size_t e = ifd + 2 + 12 * i;
     const std::uint32_t tag = le(b, e, 2), type = le(b, e + 2, 2), count = le(b, e + 4, 4);
@@ -61,7 +62,8 @@ cadfit::Image<std::uint16_t> read_tiff16(const std::vector<unsigned char>& b) {
     for (std::size_t p = off; p < off + len;) {  // PackBits
       const auto n = static_cast<std::int8_t>(b.at(p++));
       if (n >= 0) {
-        raw.insert(raw.end(), b.begin() + static_cast<std::ptrdiff_t>(p), b.begin() + static_cast<std::ptrdiff_t>(p) + n + 1);
+        raw.insert(raw.end(), b.begin() + static_cast<std::ptrdiff_t>(p),
+                   b.begin() + static_cast<std::ptrdiff_t>(p) + n + 1);
         p += static_cast<std::size_t>(n) + 1;
       } else if (n != -128) {
         raw.insert(raw.end(), static_cast<std::size_t>(1 - n), b.at(p++));
@@ -70,13 +72,15 @@ cadfit::Image<std::uint16_t> read_tiff16(const std::vector<unsigned char>& b) {
   }
   REQUIRE(raw.size() == std::size_t(width) * height * 2);
   cadfit::Image<std::uint16_t> im(static_cast<int>(width), static_cast<int>(height));
-  for (std::size_t i = 0; i < im.data.size(); ++i) im.data[i] = static_cast<std::uint16_t>(raw[2 * i] | (raw[2 * i + 1] << 8));
+  for (std::size_t i = 0; i < im.data.size(); ++i)
+    im.data[i] = static_cast<std::uint16_t>(raw[2 * i] | (raw[2 * i + 1] << 8));
   return im;
 }
 
 }  // namespace
 
-TEST_CASE("D4: back-projection reproduces PCL's ImageGrabber cloud", "[camera][backproject][oracle]") {
+TEST_CASE("D4: back-projection reproduces PCL's ImageGrabber cloud",
+          "[camera][backproject][oracle]") {
   CADFIT_REQUIRE_DATA(tiff, "pcl/grabber_frame/frame_20121214T142255.814212_depth.tiff");
   CADFIT_REQUIRE_DATA(pcd, "pcl/grabber_frame/frame_20121214T142255.814212.pcd");
   const cadfit::Image<std::uint16_t> depth = read_tiff16(slurp(tiff));
@@ -86,7 +90,8 @@ TEST_CASE("D4: back-projection reproduces PCL's ImageGrabber cloud", "[camera][b
   cadfit::ReadOptions ro;
   ro.keep_non_finite = true;
   const auto expected = cadfit::parse_pcd<float>(
-      std::string_view(reinterpret_cast<const char*>(bytes.data()), bytes.size()), pcd.string(), ro);
+      std::string_view(reinterpret_cast<const char*>(bytes.data()), bytes.size()), pcd.string(),
+      ro);
   REQUIRE(expected.width == 640);
   REQUIRE(expected.cloud.size() == 640u * 480u);
 
@@ -94,7 +99,8 @@ TEST_CASE("D4: back-projection reproduces PCL's ImageGrabber cloud", "[camera][b
   const auto ours = cadfit::backproject<float>(depth, K, cadfit::DepthOptions{0.001, 0, 1e9});
   // Same NaN pattern: the PCD has a point exactly where the depth is non-zero.
   std::size_t finite = 0;
-  for (std::size_t i = 0; i < expected.cloud.size(); ++i) finite += expected.cloud.points.col(static_cast<Eigen::Index>(i)).allFinite() ? 1 : 0;
+  for (std::size_t i = 0; i < expected.cloud.size(); ++i)
+    finite += expected.cloud.points.col(static_cast<Eigen::Index>(i)).allFinite() ? 1 : 0;
   REQUIRE(ours.cloud.size() == finite);
   REQUIRE(finite > 100000);
   std::size_t exact = 0;
@@ -102,7 +108,8 @@ TEST_CASE("D4: back-projection reproduces PCL's ImageGrabber cloud", "[camera][b
     const Eigen::Vector3f e = expected.cloud.points.col(static_cast<Eigen::Index>(ours.pixels[k]));
     const Eigen::Vector3f o = ours.cloud.points.col(static_cast<Eigen::Index>(k));
     REQUIRE(e.allFinite());
-    for (int a = 0; a < 3; ++a) REQUIRE(std::abs(o[a] - e[a]) <= 1.2e-7f + 1.2e-7f * std::abs(e[a]));
+    for (int a = 0; a < 3; ++a)
+      REQUIRE(std::abs(o[a] - e[a]) <= 1.2e-7f + 1.2e-7f * std::abs(e[a]));
     exact += o == e ? 1 : 0;
   }
   // The float evaluation order ((u - cx) * z) * (1/fx) is PCL's: every point is bit-identical.

@@ -62,7 +62,8 @@ TEST_CASE("real 16-bit depth PNGs decode to their documented depth", "[image][pn
   for (auto d : depth.data)
     if (d != 0) valid.push_back(d);
   REQUIRE(valid.size() > depth.pixel_count() / 2);
-  std::nth_element(valid.begin(), valid.begin() + static_cast<std::ptrdiff_t>(valid.size() / 2), valid.end());
+  std::nth_element(valid.begin(), valid.begin() + static_cast<std::ptrdiff_t>(valid.size() / 2),
+                   valid.end());
   const double median_m = valid[valid.size() / 2] / 10000.0;
   CHECK(median_m > 0.9);
   CHECK(median_m < 1.02);
@@ -86,7 +87,8 @@ TEST_CASE("corrupt PNGs give a clear Error", "[image][png]") {
     return cadfit::Status::ok;
   };
   CHECK(status_of({}) == cadfit::Status::parse_error);
-  std::vector<unsigned char> truncated(bytes.begin(), bytes.begin() + static_cast<std::ptrdiff_t>(bytes.size() / 2));
+  std::vector<unsigned char> truncated(
+      bytes.begin(), bytes.begin() + static_cast<std::ptrdiff_t>(bytes.size() / 2));
   CHECK(status_of(truncated) == cadfit::Status::parse_error);
   std::vector<unsigned char> signature = bytes;
   signature[1] = 'X';

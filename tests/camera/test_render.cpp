@@ -13,7 +13,9 @@
 
 namespace {
 
-cadfit::PinholeIntrinsics camera() { return {525, 520, 319.5, 241.25, 640, 480, {}}; }
+cadfit::PinholeIntrinsics camera() {
+  return {525, 520, 319.5, 241.25, 640, 480, {}};
+}
 
 // A square of half-size h in the model's z = 0 plane, two triangles.
 template <class S>
@@ -36,7 +38,8 @@ cadfit::TriangleMesh<double> uv_sphere(double r, int seg) {
     const double th = std::numbers::pi * i / rings;
     for (int j = 0; j < seg; ++j) {
       const double ph = 2 * std::numbers::pi * j / seg;
-      m.vertices.col(k++) = r * Eigen::Vector3d(std::sin(th) * std::cos(ph), std::sin(th) * std::sin(ph), std::cos(th));
+      m.vertices.col(k++) = r * Eigen::Vector3d(std::sin(th) * std::cos(ph),
+                                                std::sin(th) * std::sin(ph), std::cos(th));
     }
   }
   const int top = k, bottom = k + 1;
@@ -54,7 +57,8 @@ cadfit::TriangleMesh<double> uv_sphere(double r, int seg) {
     }
   }
   m.triangles.resize(3, static_cast<Eigen::Index>(tris.size()));
-  for (std::size_t f = 0; f < tris.size(); ++f) m.triangles.col(static_cast<Eigen::Index>(f)) = tris[f].cast<std::uint32_t>();
+  for (std::size_t f = 0; f < tris.size(); ++f)
+    m.triangles.col(static_cast<Eigen::Index>(f)) = tris[f].cast<std::uint32_t>();
   return m;
 }
 
@@ -64,7 +68,8 @@ Eigen::Vector3d ray(const cadfit::PinholeIntrinsics& K, int u, int v) {
 
 }  // namespace
 
-TEMPLATE_TEST_CASE("rendered depth of a tilted plane equals the analytic ray-plane depth", "[render]", float, double) {
+TEMPLATE_TEST_CASE("rendered depth of a tilted plane equals the analytic ray-plane depth",
+                   "[render]", float, double) {
   using S = TestType;
   const auto K = camera();
   // Model in millimetres, drawn in metres (scale 0.001), tilted 35° about x and 20° about y.
@@ -117,7 +122,8 @@ TEMPLATE_TEST_CASE("rendered depth of a tilted plane equals the analytic ray-pla
   CHECK(outside > 10000);
 }
 
-TEST_CASE("rendered depth of a sphere is within the tessellation error of the analytic sphere", "[render]") {
+TEST_CASE("rendered depth of a sphere is within the tessellation error of the analytic sphere",
+          "[render]") {
   const auto K = camera();
   const double radius = 0.15;
   const int seg = 128;
@@ -132,9 +138,11 @@ TEST_CASE("rendered depth of a sphere is within the tessellation error of the an
     for (int u = 0; u < K.width; ++u) {
       const Eigen::Vector3d d = ray(K, u, v);
       // Ray x = t d, |t d - c|^2 = r^2; depth z = t (d.z = 1).
-      const double a = d.squaredNorm(), b = -2 * d.dot(centre), cc = centre.squaredNorm() - radius * radius;
+      const double a = d.squaredNorm(), b = -2 * d.dot(centre),
+                   cc = centre.squaredNorm() - radius * radius;
       const double disc = b * b - 4 * a * cc;
-      const double dist = std::sqrt(std::max(0.0, (d.cross(centre)).squaredNorm() / a));  // ray-centre distance
+      const double dist =
+          std::sqrt(std::max(0.0, (d.cross(centre)).squaredNorm() / a));  // ray-centre distance
       if (dist < radius * 0.97) {
         ++hits;
         const double t = (-b - std::sqrt(disc)) / (2 * a);
@@ -177,7 +185,8 @@ TEST_CASE("occlusion between objects and near-plane clipping are exact", "[rende
   // A floor plane that passes behind the camera is clipped at the near plane, not wrapped.
   cadfit::DepthRenderer floor(K, 0.05);
   cadfit::Similarity3d Tf;
-  Tf.rotation = Eigen::AngleAxisd(std::numbers::pi / 2, Eigen::Vector3d::UnitX()).toRotationMatrix();
+  Tf.rotation =
+      Eigen::AngleAxisd(std::numbers::pi / 2, Eigen::Vector3d::UnitX()).toRotationMatrix();
   Tf.translation = {0, 0.5, 0};  // the plane y = 0.5 (below the camera), spanning z in [-5, 5]
   floor.draw(square<double>(5.0), Tf, 1);
   for (int v = 0; v < K.height; ++v)
@@ -203,8 +212,8 @@ TEST_CASE("back-projected rendered depth lies on the rendered surface", "[render
   const auto K = camera();
   const double radius = 0.1;
   const Eigen::Vector3d centre(0.03, -0.02, 0.7);
-  const cadfit::Image<float> depth =
-      cadfit::render_depth(uv_sphere(radius, 96), cadfit::Similarity3d::translation_only(centre), K);
+  const cadfit::Image<float> depth = cadfit::render_depth(
+      uv_sphere(radius, 96), cadfit::Similarity3d::translation_only(centre), K);
   const auto cloud = cadfit::backproject(depth, K);
   REQUIRE(cloud.cloud.size() > 5000);
   const double sagitta = 2 * radius * (1 - std::cos(std::numbers::pi / 96));

@@ -30,7 +30,9 @@ template <>
 struct cadfit::cloud_traits<SoaCloud> {
   using scalar_type = double;
   static std::size_t size(const SoaCloud& c) { return c.xs.size(); }
-  static Eigen::Vector3d point(const SoaCloud& c, std::size_t i) { return {c.xs[i], c.ys[i], c.zs[i]}; }
+  static Eigen::Vector3d point(const SoaCloud& c, std::size_t i) {
+    return {c.xs[i], c.ys[i], c.zs[i]};
+  }
 };
 
 static_assert(cadfit::PointCloud<Eigen::Matrix3Xf>);
@@ -38,7 +40,8 @@ static_assert(cadfit::PointCloud<Eigen::Matrix3Xd>);
 static_assert(cadfit::PointCloud<Eigen::MatrixX3d>);
 static_assert(cadfit::PointCloud<const Eigen::MatrixX3f&>);
 static_assert(cadfit::PointCloud<std::vector<Eigen::Vector3d>>);
-static_assert(cadfit::PointCloud<std::vector<Eigen::Vector3f, Eigen::aligned_allocator<Eigen::Vector3f>>>);
+static_assert(
+    cadfit::PointCloud<std::vector<Eigen::Vector3f, Eigen::aligned_allocator<Eigen::Vector3f>>>);
 static_assert(cadfit::PointCloud<std::vector<UserPoint>>);
 static_assert(cadfit::PointCloud<SoaCloud>);
 static_assert(cadfit::NormalCloud<cadfit::CloudF>);
@@ -121,9 +124,11 @@ TEMPLATE_TEST_CASE("Similarity3 algebra", "[cloud][similarity]", float, double) 
   const S tol = std::is_same_v<S, float> ? S(1e-5) : S(1e-12);
   std::mt19937_64 rng(3);
   for (int trial = 0; trial < 20; ++trial) {
-    Sim a{cadfit_test::uniform_rotation(rng).cast<S>(), cadfit_test::random_cloud(rng, 1).col(0).cast<S>(),
+    Sim a{cadfit_test::uniform_rotation(rng).cast<S>(),
+          cadfit_test::random_cloud(rng, 1).col(0).cast<S>(),
           S(cadfit_test::uniform(rng, 0.2, 5.0))};
-    Sim b{cadfit_test::uniform_rotation(rng).cast<S>(), cadfit_test::random_cloud(rng, 1).col(0).cast<S>(),
+    Sim b{cadfit_test::uniform_rotation(rng).cast<S>(),
+          cadfit_test::random_cloud(rng, 1).col(0).cast<S>(),
           S(cadfit_test::uniform(rng, 0.2, 5.0))};
     const Eigen::Matrix<S, 3, 1> x = cadfit_test::random_cloud(rng, 1).col(0).cast<S>();
     // apply matches the closed form and the 4x4 matrix

@@ -25,7 +25,8 @@ TEST_CASE("E4: affine CPD recovers the fish and face affine maps", "[cpd][affine
     fixed.row(0).array() += 1.0;
     fixed.row(1).array() += 2.0;
     cadfit::Cpd<cadfit::AffineTransform, cadfit::ExactGauss> cpd;
-    cpd.options.dimension = 2;  // planar data: the 2-D mixture (with D = 3 it stops in another optimum)
+    cpd.options.dimension =
+        2;  // planar data: the 2-D mixture (with D = 3 it stops in another optimum)
     const auto r = cpd.solve_detailed(fish, cpd.prepare(fixed));
     CHECK(r.result.status == cadfit::Status::ok);
     CHECK(r.moved.isApprox(fixed, 1e-4));
@@ -93,7 +94,8 @@ TEST_CASE("E5: non-rigid CPD on the fish and face", "[cpd][nonrigid][oracle]") {
   }
 }
 
-TEST_CASE("F3: non-rigid CPD on pycpd's fish, full and low-rank kernel", "[cpd][nonrigid][oracle]") {
+TEST_CASE("F3: non-rigid CPD on pycpd's fish, full and low-rank kernel",
+          "[cpd][nonrigid][oracle]") {
   CADFIT_REQUIRE_DATA(tp, "pycpd/fish_target.txt");
   CADFIT_REQUIRE_DATA(sp, "pycpd/fish_source.txt");
   const Eigen::Matrix3Xd X = cpd_test::read_csv(tp.string());
@@ -117,7 +119,8 @@ TEST_CASE("F3: non-rigid CPD on pycpd's fish, full and low-rank kernel", "[cpd][
   }
 }
 
-TEST_CASE("Non-rigid CPD matches a smoothly deformed copy far better than rigid", "[cpd][nonrigid]") {
+TEST_CASE("Non-rigid CPD matches a smoothly deformed copy far better than rigid",
+          "[cpd][nonrigid]") {
   const Eigen::Matrix3Xd src = cpd_test::asymmetric_surface(500, 9);
   Eigen::Matrix3Xd tgt = src;
   for (Eigen::Index i = 0; i < src.cols(); ++i) {

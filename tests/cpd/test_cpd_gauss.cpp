@@ -175,11 +175,13 @@ TEST_CASE("Truncated Gauss agrees with exact within its stated bound", "[cpd][ga
   }
 }
 
-TEST_CASE("Auto Gauss picks exact for small problems and truncated for small sigma", "[cpd][gauss]") {
+TEST_CASE("Auto Gauss picks exact for small problems and truncated for small sigma",
+          "[cpd][gauss]") {
   const Eigen::Matrix3Xd X = cpd_test::asymmetric_surface(3000, 5);
   const Eigen::Matrix3Xd Y = cpd_test::asymmetric_surface(3000, 6);
   cadfit::AutoGauss g;
-  g.use_grid = false;  // the choice between the two accurate branches (the grid: test_cpd_grid_gauss.cpp)
+  g.use_grid =
+      false;  // the choice between the two accurate branches (the grid: test_cpd_grid_gauss.cpp)
   CHECK(g.uses_exact(X, Y, 1.0));
   CHECK_FALSE(g.uses_exact(X, Y, 1e-4));
   g.exact_max_pairs = 1e8;

@@ -73,7 +73,8 @@ TEST_CASE("GridGauss agrees with ExactGauss within its stated bound", "[cpd][gau
         grid.compute(X, Y, sigma2, c, t);
         REQUIRE(t.approximate);
         const double bound = grid.relative_error_bound();
-        INFO("sigma2 " << sigma2 << ", degree " << degree << ", kappa " << kappa << ", bound " << bound);
+        INFO("sigma2 " << sigma2 << ", degree " << degree << ", kappa " << kappa << ", bound "
+                       << bound);
         CHECK(rel_max(kernel_sums(t, c), a_exact) <= bound);
         CHECK(rel_max(t.P1, e.P1) <= bound);
         CHECK(rel_max(t.PX, e.PX) <= bound);
@@ -92,7 +93,8 @@ TEST_CASE("GridGauss agrees with ExactGauss within its stated bound", "[cpd][gau
   CHECK(g.relative_error_bound() < b1 / 10);
 }
 
-TEST_CASE("GridGauss is bit-identical for any thread count and reuses its buffers", "[cpd][gauss][grid]") {
+TEST_CASE("GridGauss is bit-identical for any thread count and reuses its buffers",
+          "[cpd][gauss][grid]") {
   Eigen::Matrix3Xd X, Y;
   normalised_pair(4000, 3000, 12, X, Y);
   const cadfit::GridGauss grid;
@@ -197,7 +199,8 @@ TEST_CASE("AutoGauss picks exact when tiny, the grid for wide sigma, truncation 
   CHECK((t.P1.array() == r.P1.array()).all());
 }
 
-TEST_CASE("Rigid CPD: exact, grid and auto back ends recover the same similarity", "[cpd][rigid][grid]") {
+TEST_CASE("Rigid CPD: exact, grid and auto back ends recover the same similarity",
+          "[cpd][rigid][grid]") {
   // Tolerances: auto ends on accurate E-steps, so it matches exact to the solve's own
   // convergence (1e-3 degrees, 1e-4 translation, 1e-5 relative scale); the grid alone stops on
   // approximate E-steps, so it agrees to its kernel error (1e-2 degrees, 1e-3, 1e-4).
@@ -220,8 +223,8 @@ TEST_CASE("Rigid CPD: exact, grid and auto back ends recover the same similarity
     const auto re = exact.solve(source, exact.prepare(target));
     const auto rg = grid.solve(source, grid.prepare(target));
     const auto ra = automatic.solve(source, automatic.prepare(target));
-    INFO("seed " << seed << ": iterations exact " << re.iterations << ", grid " << rg.iterations << ", auto "
-                 << ra.iterations);
+    INFO("seed " << seed << ": iterations exact " << re.iterations << ", grid " << rg.iterations
+                 << ", auto " << ra.iterations);
     REQUIRE(re.status == cadfit::Status::ok);
     REQUIRE(rg.status == cadfit::Status::ok);
     REQUIRE(ra.status == cadfit::Status::ok);
@@ -235,7 +238,8 @@ TEST_CASE("Rigid CPD: exact, grid and auto back ends recover the same similarity
   }
 }
 
-TEST_CASE("Rigid CPD with scale, AutoGauss, N = 20k noiseless: recovered to 1e-5", "[cpd][rigid][grid]") {
+TEST_CASE("Rigid CPD with scale, AutoGauss, N = 20k noiseless: recovered to 1e-5",
+          "[cpd][rigid][grid]") {
   std::mt19937 rng(31);
   const Eigen::Matrix3Xd source = cpd_test::asymmetric_surface(20000, 31);
   cadfit::Similarity3d truth;

@@ -21,7 +21,8 @@
 namespace {
 
 /// pycpd's test data: rows X = Y·R + t, i.e. columns x = Rᵀ·y + t (row-form R given).
-Eigen::Matrix3Xd rows_times(const Eigen::Matrix3Xd& Y, const Eigen::Matrix3d& R_row, const Eigen::Vector3d& t) {
+Eigen::Matrix3Xd rows_times(const Eigen::Matrix3Xd& Y, const Eigen::Matrix3d& R_row,
+                            const Eigen::Vector3d& t) {
   Eigen::Matrix3Xd X = R_row.transpose() * Y;
   X.colwise() += t;
   return X;
@@ -30,14 +31,16 @@ Eigen::Matrix3Xd rows_times(const Eigen::Matrix3Xd& Y, const Eigen::Matrix3d& R_
 /// The rotation of Euler angles (a, b, c) in transforms3d's static "sxyz" convention:
 /// R = Rz(c)·Ry(b)·Rx(a).
 Eigen::Matrix3d euler_sxyz(double a, double b, double c) {
-  return (Eigen::AngleAxisd(c, Eigen::Vector3d::UnitZ()) * Eigen::AngleAxisd(b, Eigen::Vector3d::UnitY()) *
+  return (Eigen::AngleAxisd(c, Eigen::Vector3d::UnitZ()) *
+          Eigen::AngleAxisd(b, Eigen::Vector3d::UnitY()) *
           Eigen::AngleAxisd(a, Eigen::Vector3d::UnitX()))
       .toRotationMatrix();
 }
 
 /// The inverse of `euler_sxyz` for |b| < π/2.
 Eigen::Vector3d sxyz_angles(const Eigen::Matrix3d& R) {
-  return {std::atan2(R(2, 1), R(2, 2)), std::asin(std::clamp(-R(2, 0), -1.0, 1.0)), std::atan2(R(1, 0), R(0, 0))};
+  return {std::atan2(R(2, 1), R(2, 2)), std::asin(std::clamp(-R(2, 0), -1.0, 1.0)),
+          std::atan2(R(1, 0), R(0, 0))};
 }
 
 /// pycpd's settings: w = 0, at most 100 iterations (σ² from the data).
@@ -49,7 +52,8 @@ void pycpd_settings(Solver& cpd, int dimension) {
 }
 
 template <class Gauss>
-void check_f1(const Eigen::Matrix3Xd& Y, const Eigen::Matrix3d& R_row, const Eigen::Vector3d& t, int dimension) {
+void check_f1(const Eigen::Matrix3Xd& Y, const Eigen::Matrix3d& R_row, const Eigen::Vector3d& t,
+              int dimension) {
   const Eigen::Matrix3Xd X = rows_times(Y, R_row, t);
   cadfit::Cpd<cadfit::RigidTransform, Gauss> cpd;
   pycpd_settings(cpd, dimension);
@@ -63,14 +67,17 @@ void check_f1(const Eigen::Matrix3Xd& Y, const Eigen::Matrix3d& R_row, const Eig
 }
 
 template <class Gauss>
-void check_f2(const Eigen::Matrix3Xd& Y, const Eigen::Matrix3d& B_row, const Eigen::Vector3d& t, int dimension) {
+void check_f2(const Eigen::Matrix3Xd& Y, const Eigen::Matrix3d& B_row, const Eigen::Vector3d& t,
+              int dimension) {
   const Eigen::Matrix3Xd X = rows_times(Y, B_row, t);
   cadfit::Cpd<cadfit::AffineTransform, Gauss> cpd;
   pycpd_settings(cpd, dimension);
   const auto r = cpd.solve_detailed(Y, cpd.prepare(X));
   REQUIRE(r.result.status == cadfit::Status::ok);
   const int d = dimension;
-  CHECK((r.linear.topLeftCorner(d, d) - B_row.transpose().topLeftCorner(d, d)).cwiseAbs().maxCoeff() < 1.5e-6);
+  CHECK(
+      (r.linear.topLeftCorner(d, d) - B_row.transpose().topLeftCorner(d, d)).cwiseAbs().maxCoeff() <
+      1.5e-6);
   CHECK((r.translation.head(d) - t.head(d)).cwiseAbs().maxCoeff() < 1.5e-6);
   CHECK((r.moved - X).cwiseAbs().maxCoeff() < 1.5e-6);
 }
@@ -113,7 +120,8 @@ TEST_CASE("F2: pycpd affine on the fish, 2-D and two-layer 3-D", "[cpd][affine][
   }
 }
 
-TEST_CASE("G: probreg rigid CPD on the horse (voxel 0.01, random Euler rotation)", "[cpd][rigid][oracle]") {
+TEST_CASE("G: probreg rigid CPD on the horse (voxel 0.01, random Euler rotation)",
+          "[cpd][rigid][oracle]") {
   CADFIT_REQUIRE_DATA(hp, "probreg/horse.ply");
   const auto horse = cadfit::voxel_downsample(cadfit::read_cloud<double>(hp.string()), 0.01);
   const Eigen::Index n = horse.points.cols();
@@ -122,16 +130,18 @@ TEST_CASE("G: probreg rigid CPD on the horse (voxel 0.01, random Euler rotation)
   std::uniform_real_distribution<double> angle(0.0, std::numbers::pi / 4.0);
   for (int trial = 0; trial < 2; ++trial) {
     const Eigen::Vector3d truth(angle(rng), angle(rng), angle(rng));
-    const Eigen::Matrix3Xd target = euler_sxyz(truth(0), truth(1), truth(2)) * horse.points;  // no translation
+    const Eigen::Matrix3Xd target =
+        euler_sxyz(truth(0), truth(1), truth(2)) * horse.points;  // no translation
     // probreg's registration_cpd defaults: w = 0, scale updated.
     cadfit::RigidCpd cpd;
     cpd.options.w = 0.0;
     const auto r = cpd.solve(horse.points, cpd.prepare(target));
     const Eigen::Vector3d found = sxyz_angles(r.transform.rotation);
-    INFO("points " << n << ", trial " << trial << ", iterations " << r.iterations << ", angles " << truth.transpose()
-                   << " found " << found.transpose());
+    INFO("points " << n << ", trial " << trial << ", iterations " << r.iterations << ", angles "
+                   << truth.transpose() << " found " << found.transpose());
     REQUIRE(r.status == cadfit::Status::ok);
-    for (int k = 0; k < 3; ++k) CHECK(std::abs(found(k) - truth(k)) <= 1e-2 + 1e-2 * std::abs(truth(k)));
+    for (int k = 0; k < 3; ++k)
+      CHECK(std::abs(found(k) - truth(k)) <= 1e-2 + 1e-2 * std::abs(truth(k)));
     CHECK(r.transform.translation.cwiseAbs().maxCoeff() <= 1e-4);
   }
 }

@@ -56,7 +56,8 @@ static_assert(!cadfit::CpdGauss<cadfit::RigidTransform>);  // and a motion model
 static_assert(!cadfit::CpdTransform<int>);
 static_assert(cadfit::RigidCpd::estimates_scale);
 
-TEST_CASE("E2: one rigid M-step from the fish E-step gives gadomski's sigma^2", "[cpd][rigid][oracle]") {
+TEST_CASE("E2: one rigid M-step from the fish E-step gives gadomski's sigma^2",
+          "[cpd][rigid][oracle]") {
   CADFIT_REQUIRE_DATA(fx, "cpd/fish.csv");
   CADFIT_REQUIRE_DATA(fy, "cpd/fish_distorted.csv");
   const Eigen::Matrix3Xd X = cpd_test::read_csv(fx.string());
@@ -133,7 +134,8 @@ TEST_CASE("Rigid CPD works on float clouds and through T_initial", "[cpd][rigid]
   CHECK(r.transform.scale == Approx(k.truth.scale).margin(1e-5));
   // Starting from a perturbed truth, the composed result is the same transform.
   Similarity3d start = k.truth;
-  start.rotation = Eigen::AngleAxisd(0.2, Eigen::Vector3d::UnitX()).toRotationMatrix() * start.rotation;
+  start.rotation =
+      Eigen::AngleAxisd(0.2, Eigen::Vector3d::UnitX()).toRotationMatrix() * start.rotation;
   start.scale *= 1.1;
   const auto r2 = cpd.solve(source, prepared, start);
   CHECK(rot_err_deg(r2.transform, k.truth) < 1e-3);
@@ -160,7 +162,8 @@ TEST_CASE("Rigid CPD without scale and with scale bounds", "[cpd][rigid]") {
   r = cpd.solve(k.source, cpd.prepare(k.target));
   CHECK(r.transform.scale == Approx(1.2).epsilon(1e-12));
   // The bound applies to the total scale, T_initial's included.
-  r = cpd.solve(k.source, cpd.prepare(k.target), Similarity3d{Eigen::Matrix3d::Identity(), Eigen::Vector3d::Zero(), 2.0});
+  r = cpd.solve(k.source, cpd.prepare(k.target),
+                Similarity3d{Eigen::Matrix3d::Identity(), Eigen::Vector3d::Zero(), 2.0});
   CHECK(r.transform.scale <= 1.2 * (1 + 1e-12));
 }
 
@@ -221,7 +224,8 @@ Eigen::Matrix3Xd keep_below(const Eigen::Matrix3Xd& p, double cut) {  // points 
   for (Eigen::Index i = 0; i < p.cols(); ++i)
     if (p(0, i) + p(1, i) < cut) keep.push_back(i);
   Eigen::Matrix3Xd part(3, static_cast<Eigen::Index>(keep.size()));
-  for (std::size_t i = 0; i < keep.size(); ++i) part.col(static_cast<Eigen::Index>(i)) = p.col(keep[i]);
+  for (std::size_t i = 0; i < keep.size(); ++i)
+    part.col(static_cast<Eigen::Index>(i)) = p.col(keep[i]);
   return part;
 }
 }  // namespace
@@ -300,14 +304,18 @@ TEST_CASE("CPD rejects bad input and never hangs", "[cpd][rigid][errors]") {
     }
     return cadfit::Status::ok;
   };
-  CHECK(status_of([&] { (void)cpd.prepare(Eigen::Matrix3Xd(3, 0)); }) == cadfit::Status::empty_input);
-  CHECK(status_of([&] { (void)cpd.solve(Eigen::Matrix3Xd(3, 0), prepared); }) == cadfit::Status::empty_input);
+  CHECK(status_of([&] { (void)cpd.prepare(Eigen::Matrix3Xd(3, 0)); }) ==
+        cadfit::Status::empty_input);
+  CHECK(status_of([&] { (void)cpd.solve(Eigen::Matrix3Xd(3, 0), prepared); }) ==
+        cadfit::Status::empty_input);
   CHECK(status_of([&] { (void)cpd.solve(Eigen::Matrix3Xd(good.leftCols(2)), prepared); }) ==
         cadfit::Status::too_few_points);
-  CHECK(status_of([&] { (void)cpd.prepare(Eigen::Matrix3Xd(good.leftCols(2))); }) == cadfit::Status::too_few_points);
-  cadfit::AffineCpd affine;
-  CHECK(status_of([&] { (void)affine.solve(Eigen::Matrix3Xd(good.leftCols(3)), affine.prepare(good)); }) ==
+  CHECK(status_of([&] { (void)cpd.prepare(Eigen::Matrix3Xd(good.leftCols(2))); }) ==
         cadfit::Status::too_few_points);
+  cadfit::AffineCpd affine;
+  CHECK(status_of([&] {
+          (void)affine.solve(Eigen::Matrix3Xd(good.leftCols(3)), affine.prepare(good));
+        }) == cadfit::Status::too_few_points);
   Eigen::Matrix3Xd nan = good;
   nan(1, 7) = std::numeric_limits<double>::quiet_NaN();
   CHECK(status_of([&] { (void)cpd.solve(nan, prepared); }) == cadfit::Status::non_finite_input);
@@ -325,7 +333,8 @@ TEST_CASE("CPD rejects bad input and never hangs", "[cpd][rigid][errors]") {
   CHECK(status_of([&] { (void)cpd.prepare(same); }) == cadfit::Status::degenerate_input);
   cadfit::RigidCpd raw = cpd;
   raw.options.normalize = false;
-  CHECK(status_of([&] { (void)raw.solve(same, raw.prepare(same)); }) == cadfit::Status::degenerate_input);
+  CHECK(status_of([&] { (void)raw.solve(same, raw.prepare(same)); }) ==
+        cadfit::Status::degenerate_input);
   // σ² collapsing to 0 (identical sets, w = 0): ends as converged on the guard, finite.
   cadfit::RigidCpd collapse = cpd;
   collapse.options.w = 0.0;

@@ -17,7 +17,8 @@ TEST_CASE("Kabsch and Umeyama recover random known transforms to 1e-9", "[estima
   std::mt19937_64 rng(42);
   for (int trial = 0; trial < 100; ++trial) {
     const Eigen::Matrix3Xd x = cadfit_test::random_cloud(rng, 50, Eigen::Vector3d(2, 1, 0.5));
-    cadfit::Similarity3d T{cadfit_test::uniform_rotation(rng), 10.0 * cadfit_test::random_cloud(rng, 1).col(0),
+    cadfit::Similarity3d T{cadfit_test::uniform_rotation(rng),
+                           10.0 * cadfit_test::random_cloud(rng, 1).col(0),
                            cadfit_test::uniform(rng, 0.1, 10.0)};
     const Eigen::Matrix3Xd y = apply(T, x);
     const auto est = cadfit::umeyama(x, y);
@@ -37,16 +38,19 @@ TEST_CASE("far from the origin (UTM-like coordinates) keeps precision", "[estima
   std::mt19937_64 rng(1);
   Eigen::Matrix3Xd x = cadfit_test::random_cloud(rng, 200, Eigen::Vector3d(50, 50, 5));
   x.colwise() += Eigen::Vector3d(500000.0, 7000000.0, 300.0);
-  const cadfit::Similarity3d T{cadfit_test::random_rotation(rng, 0.1), Eigen::Vector3d(3, -2, 1), 1.0};
+  const cadfit::Similarity3d T{cadfit_test::random_rotation(rng, 0.1), Eigen::Vector3d(3, -2, 1),
+                               1.0};
   const auto est = cadfit::kabsch(x, apply(T, x));
   CHECK((est.rotation - T.rotation).norm() < 1e-9);
   CHECK((apply(est, x) - apply(T, x)).colwise().norm().maxCoeff() < 1e-6);
 }
 
-TEST_CASE("weighted estimation ignores zero-weight outliers; noisy data within tolerance", "[estimate]") {
+TEST_CASE("weighted estimation ignores zero-weight outliers; noisy data within tolerance",
+          "[estimate]") {
   std::mt19937_64 rng(9);
   const Eigen::Matrix3Xd x = cadfit_test::random_cloud(rng, 300);
-  const cadfit::Similarity3d T{cadfit_test::random_rotation(rng, 0.7), Eigen::Vector3d(1, 2, 3), 2.5};
+  const cadfit::Similarity3d T{cadfit_test::random_rotation(rng, 0.7), Eigen::Vector3d(1, 2, 3),
+                               2.5};
   Eigen::Matrix3Xd y = apply(T, x);
   Eigen::VectorXd w = Eigen::VectorXd::Ones(300);
   for (int i = 0; i < 30; ++i) {
@@ -59,7 +63,8 @@ TEST_CASE("weighted estimation ignores zero-weight outliers; noisy data within t
   // Gaussian noise sigma 0.01 on 300 points: rotation error is O(sigma / sqrt(N) / extent).
   Eigen::Matrix3Xd noisy = apply(T, x);
   for (Eigen::Index i = 0; i < noisy.cols(); ++i)
-    noisy.col(i) += 0.01 * Eigen::Vector3d(cadfit_test::gaussian(rng), cadfit_test::gaussian(rng), cadfit_test::gaussian(rng));
+    noisy.col(i) += 0.01 * Eigen::Vector3d(cadfit_test::gaussian(rng), cadfit_test::gaussian(rng),
+                                           cadfit_test::gaussian(rng));
   const auto n = cadfit::umeyama(x, noisy);
   CHECK(cadfit::rotation_distance(n.rotation, T.rotation) < 0.005);
   CHECK(std::abs(n.scale - 2.5) < 0.01);
@@ -69,7 +74,8 @@ TEST_CASE("weighted estimation ignores zero-weight outliers; noisy data within t
 TEST_CASE("scale bounds are honoured exactly", "[estimate]") {
   std::mt19937_64 rng(4);
   const Eigen::Matrix3Xd x = cadfit_test::random_cloud(rng, 100);
-  const cadfit::Similarity3d T{cadfit_test::random_rotation(rng, 0.4), Eigen::Vector3d(0.1, 0.2, 0.3), 3.0};
+  const cadfit::Similarity3d T{cadfit_test::random_rotation(rng, 0.4),
+                               Eigen::Vector3d(0.1, 0.2, 0.3), 3.0};
   const Eigen::Matrix3Xd y = apply(T, x);
   const auto clamped = cadfit::umeyama(x, y, cadfit::ScaleBounds{0.5, 2.0});
   CHECK(clamped.scale == 2.0);
@@ -105,20 +111,24 @@ TEST_CASE("bad input to the estimators is a clear error", "[estimate]") {
   const Eigen::Matrix3Xd same = Eigen::Matrix3Xd::Ones(3, 10);
   CHECK(status_of([&] { (void)cadfit::umeyama(same, same); }) == cadfit::Status::degenerate_input);
   Eigen::Matrix3Xd nan = Eigen::Matrix3Xd::Random(3, 10);
-  const Eigen::Matrix3Xd ten = Eigen::Matrix3Xd::Random(3, 10), nine = Eigen::Matrix3Xd::Random(3, 9);
+  const Eigen::Matrix3Xd ten = Eigen::Matrix3Xd::Random(3, 10),
+                         nine = Eigen::Matrix3Xd::Random(3, 9);
   nan(0, 5) = std::numeric_limits<double>::quiet_NaN();
   CHECK(status_of([&] { (void)cadfit::kabsch(nan, ten); }) == cadfit::Status::non_finite_input);
   CHECK(status_of([&] { (void)cadfit::kabsch(ten, nine); }) == cadfit::Status::invalid_argument);
 }
 
 TEST_CASE("closed-form estimation, PCL oracle B2", "[estimate][oracle]") {
-  // ORACLES.md B2: quaternion (0.9, 0.1, -0.25, 0.15) normalised, t = (0.5, -2, 1); SVD within 1e-6.
+  // ORACLES.md B2: quaternion (0.9, 0.1, -0.25, 0.15) normalised, t = (0.5, -2, 1); SVD within
+  // 1e-6.
   std::mt19937_64 rng(2);
   const Eigen::Matrix3Xd x = cadfit_test::random_cloud(rng, 361, Eigen::Vector3d(0.08, 0.08, 0.06));
   const Eigen::Quaterniond q = Eigen::Quaterniond(0.9, 0.1, -0.25, 0.15).normalized();
-  const cadfit::Similarity3d T = cadfit::Similarity3d::rigid(q.toRotationMatrix(), Eigen::Vector3d(0.5, -2, 1));
+  const cadfit::Similarity3d T =
+      cadfit::Similarity3d::rigid(q.toRotationMatrix(), Eigen::Vector3d(0.5, -2, 1));
   Eigen::Matrix3d expected;
-  expected << 0.812155, -0.353591, -0.464088, 0.243094, 0.928177, -0.281768, 0.530387, 0.116022, 0.839779;
+  expected << 0.812155, -0.353591, -0.464088, 0.243094, 0.928177, -0.281768, 0.530387, 0.116022,
+      0.839779;
   CHECK((T.rotation - expected).cwiseAbs().maxCoeff() < 1e-6);
   const auto est = cadfit::kabsch(x.cast<float>().eval(), apply(T, x).cast<float>().eval());
   const Eigen::Quaterniond qe(est.rotation);
@@ -126,7 +136,8 @@ TEST_CASE("closed-form estimation, PCL oracle B2", "[estimate][oracle]") {
   CHECK((est.translation - T.translation).cwiseAbs().maxCoeff() < 2e-6);
 }
 
-TEST_CASE("point-to-plane step: PCL oracle B3 and the degenerate plane (H3)", "[estimate][oracle]") {
+TEST_CASE("point-to-plane step: PCL oracle B3 and the degenerate plane (H3)",
+          "[estimate][oracle]") {
   // B3: z = 0.1x^2 + 0.2xy - 0.3y + 1 on a 21x21 grid, normals from the test's formula.
   std::vector<Eigen::Vector3d> p, n;
   for (int i = 0; i <= 20; ++i)
@@ -136,7 +147,8 @@ TEST_CASE("point-to-plane step: PCL oracle B3 and the degenerate plane (H3)", "[
       n.push_back(Eigen::Vector3d(-0.2 * x - 0.2, 0.6 * y - 0.2, 1).normalized());
     }
   Eigen::Matrix4d M;
-  M << 0.9938, 0.0988, 0.0517, 0.1, -0.0997, 0.9949, 0.0149, -0.2, -0.0500, -0.0200, 0.9986, 0.3, 0, 0, 0, 1;
+  M << 0.9938, 0.0988, 0.0517, 0.1, -0.0997, 0.9949, 0.0149, -0.2, -0.0500, -0.0200, 0.9986, 0.3, 0,
+      0, 0, 1;
   const Eigen::Matrix3d A = M.topLeftCorner<3, 3>();
   const Eigen::Vector3d t = M.topRightCorner<3, 1>();
   cadfit::PointToPlaneSums sums(Eigen::Vector3d::Zero());
@@ -176,6 +188,7 @@ TEST_CASE("PCA frame and normals", "[estimate]") {
   cadfit::NormalOptions opt;
   opt.viewpoint = R * Eigen::Vector3d(0, 0, 10);
   const auto normals = cadfit::estimate_normals(rotated, opt);
-  for (Eigen::Index i = 0; i < normals.cols(); ++i) CHECK(normals.col(i).dot(R.col(2)) > 1.0 - 1e-9);
+  for (Eigen::Index i = 0; i < normals.cols(); ++i)
+    CHECK(normals.col(i).dot(R.col(2)) > 1.0 - 1e-9);
   CHECK_THROWS_AS(cadfit::estimate_normals(rotated, cadfit::NormalOptions{2, {}}), cadfit::Error);
 }

@@ -19,7 +19,8 @@ void check_decomposition(const Eigen::Matrix<double, N, N>& a) {
   const auto e = cadfit::detail::symmetric_eigen(a);
   const double scale = std::max(a.norm(), std::numeric_limits<double>::min());
   CHECK((e.vectors * e.values.asDiagonal() * e.vectors.transpose() - a).norm() <= 1e-13 * scale);
-  CHECK((e.vectors.transpose() * e.vectors - Eigen::Matrix<double, N, N>::Identity()).norm() <= 1e-13);
+  CHECK((e.vectors.transpose() * e.vectors - Eigen::Matrix<double, N, N>::Identity()).norm() <=
+        1e-13);
   for (int i = 1; i < N; ++i) CHECK(e.values(i - 1) <= e.values(i));
   // Trace and Frobenius norm are invariants: Σλ = tr(a), Σλ² = ‖a‖².
   CHECK(std::abs(e.values.sum() - a.trace()) <= 1e-13 * scale * N);
@@ -51,15 +52,16 @@ TEST_CASE("symmetric_eigen: random symmetric 6x6 and 3x3 matrices", "[estimate][
   for (int t = 0; t < 300; ++t) {
     Eigen::Matrix<double, 6, 6> b;
     for (int i = 0; i < 36; ++i) b(i) = g(rng);
-    check_decomposition<6>(b + b.transpose());        // indefinite
-    check_decomposition<6>(b * b.transpose());        // positive semi-definite
+    check_decomposition<6>(b + b.transpose());  // indefinite
+    check_decomposition<6>(b * b.transpose());  // positive semi-definite
     Eigen::Matrix3d c;
     for (int i = 0; i < 9; ++i) c(i) = g(rng);
     check_decomposition<3>(c * c.transpose());
   }
 }
 
-TEST_CASE("symmetric_eigen: graded, rank-deficient, repeated and trivial spectra", "[estimate][eigen]") {
+TEST_CASE("symmetric_eigen: graded, rank-deficient, repeated and trivial spectra",
+          "[estimate][eigen]") {
   std::mt19937 rng(8);
   const Eigen::Matrix<double, 6, 6> q = random_orthogonal(rng);
   SECTION("graded: eigenvalues 1e-8 .. 1e8 are all recovered to relative precision") {

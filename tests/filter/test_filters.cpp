@@ -16,7 +16,9 @@ namespace {
 
 // A wrong "cloud" is rejected at the call site by the PointCloud concept.
 template <class T>
-concept Filterable = requires(const T& x) { cadfit::statistical_outlier_inliers(x); };
+concept Filterable = requires(const T& x) {
+  cadfit::statistical_outlier_inliers(x);
+};
 
 template <class S>
 cadfit::Cloud<S> noisy_cloud(int n_surface, int n_outliers, unsigned seed) {
@@ -25,8 +27,10 @@ cadfit::Cloud<S> noisy_cloud(int n_surface, int n_outliers, unsigned seed) {
   std::normal_distribution<double> g(0, 0.005);
   cadfit::Cloud<S> c;
   c.points.resize(3, n_surface + n_outliers);
-  for (int i = 0; i < n_surface; ++i) c.points.col(i) = Eigen::Vector3d(u(rng), u(rng), g(rng)).cast<S>();  // a plane
-  for (int i = 0; i < n_outliers; ++i) c.points.col(n_surface + i) = Eigen::Vector3d(u(rng), u(rng), 0.3 * u(rng)).cast<S>();
+  for (int i = 0; i < n_surface; ++i)
+    c.points.col(i) = Eigen::Vector3d(u(rng), u(rng), g(rng)).cast<S>();  // a plane
+  for (int i = 0; i < n_outliers; ++i)
+    c.points.col(n_surface + i) = Eigen::Vector3d(u(rng), u(rng), 0.3 * u(rng)).cast<S>();
   return c;
 }
 
@@ -38,7 +42,8 @@ std::vector<std::uint32_t> brute_sor(const cadfit::Cloud<S>& c, int k, double ra
   for (std::size_t i = 0; i < n; ++i) {
     d.clear();
     for (std::size_t j = 0; j < n; ++j)
-      if (j != i) d.push_back(std::sqrt(static_cast<double>((c.point(i) - c.point(j)).squaredNorm())));
+      if (j != i)
+        d.push_back(std::sqrt(static_cast<double>((c.point(i) - c.point(j)).squaredNorm())));
     std::sort(d.begin(), d.end());
     double s = 0;
     for (int j = 0; j < k; ++j) s += d[static_cast<std::size_t>(j)];
@@ -60,7 +65,8 @@ std::vector<std::uint32_t> brute_sor(const cadfit::Cloud<S>& c, int k, double ra
 TEMPLATE_TEST_CASE("statistical outlier removal matches brute force", "[filter]", float, double) {
   using S = TestType;
   const auto c = noisy_cloud<S>(1500, 60, 3);
-  for (const auto& [k, ratio] : std::vector<std::pair<int, double>>{{8, 1.0}, {20, 0.5}, {4, 2.0}}) {
+  for (const auto& [k, ratio] :
+       std::vector<std::pair<int, double>>{{8, 1.0}, {20, 0.5}, {4, 2.0}}) {
     const auto kept = cadfit::statistical_outlier_inliers(c, {k, ratio});
     const auto ref = brute_sor(c, k, ratio);
     // Float distances may flip a point sitting exactly on the threshold; allow none in double.
@@ -68,14 +74,16 @@ TEMPLATE_TEST_CASE("statistical outlier removal matches brute force", "[filter]"
       CHECK(kept == ref);
     } else {
       std::vector<std::uint32_t> diff;
-      std::set_symmetric_difference(kept.begin(), kept.end(), ref.begin(), ref.end(), std::back_inserter(diff));
+      std::set_symmetric_difference(kept.begin(), kept.end(), ref.begin(), ref.end(),
+                                    std::back_inserter(diff));
       CHECK(diff.size() <= 2);
     }
     CHECK(cadfit::statistical_outlier_inliers(c, {k, ratio}, cadfit::OpenMP{}) == kept);
   }
   // Most off-plane outliers go, most plane points stay.
   const auto kept = cadfit::statistical_outlier_inliers(c, {10, 1.0});
-  const auto outliers_kept = std::count_if(kept.begin(), kept.end(), [](std::uint32_t i) { return i >= 1500; });
+  const auto outliers_kept =
+      std::count_if(kept.begin(), kept.end(), [](std::uint32_t i) { return i >= 1500; });
   CHECK(outliers_kept < 20);
   CHECK(kept.size() > 1300);
   const cadfit::Cloud<S> cleaned = cadfit::remove_statistical_outliers(c, {10, 1.0});
@@ -83,8 +91,10 @@ TEMPLATE_TEST_CASE("statistical outlier removal matches brute force", "[filter]"
   CHECK(cleaned.points.col(5) == c.points.col(kept[5]));
 }
 
-TEST_CASE("statistical outlier removal handles duplicates, tiny clouds and bad options", "[filter]") {
-  std::vector<Eigen::Vector3d> pts(30, Eigen::Vector3d(1, 2, 3));  // all duplicates: every mean is 0
+TEST_CASE("statistical outlier removal handles duplicates, tiny clouds and bad options",
+          "[filter]") {
+  std::vector<Eigen::Vector3d> pts(30,
+                                   Eigen::Vector3d(1, 2, 3));  // all duplicates: every mean is 0
   pts.push_back({5, 5, 5});
   const auto kept = cadfit::statistical_outlier_inliers(pts, {4, 0.5});
   CHECK(kept.size() == 30);
@@ -92,7 +102,8 @@ TEST_CASE("statistical outlier removal handles duplicates, tiny clouds and bad o
   std::vector<Eigen::Vector3d> few(3, Eigen::Vector3d::Zero());
   CHECK(cadfit::statistical_outlier_inliers(few, {5, 1.0}).size() == 3);
   CHECK_THROWS_AS(cadfit::statistical_outlier_inliers(pts, {0, 1.0}), cadfit::Error);
-  CHECK_THROWS_AS(cadfit::statistical_outlier_inliers(std::vector<Eigen::Vector3d>{}), cadfit::Error);
+  CHECK_THROWS_AS(cadfit::statistical_outlier_inliers(std::vector<Eigen::Vector3d>{}),
+                  cadfit::Error);
   static_assert(!Filterable<int>);
   static_assert(Filterable<std::vector<Eigen::Vector3f>>);
 }
@@ -114,8 +125,8 @@ TEMPLATE_TEST_CASE("radius outlier removal matches brute force", "[filter]", flo
   CHECK_THROWS_AS(cadfit::radius_outlier_inliers(c, {0.0, 3}), cadfit::Error);
 }
 
-TEMPLATE_TEST_CASE("voxel down-sampling gives per-voxel centroids in a deterministic order", "[filter]", float,
-                   double) {
+TEMPLATE_TEST_CASE("voxel down-sampling gives per-voxel centroids in a deterministic order",
+                   "[filter]", float, double) {
   using S = TestType;
   std::mt19937 rng(4);
   std::uniform_real_distribution<double> u(-0.37, 0.81);
@@ -133,8 +144,11 @@ TEMPLATE_TEST_CASE("voxel down-sampling gives per-voxel centroids in a determini
   std::map<std::tuple<long, long, long>, std::pair<Eigen::Vector3d, int>> ref;
   const S inv = S(1) / S(leaf);
   for (int i = 0; i < n; ++i) {
-    const auto cell = [&](int a) { return static_cast<long>(std::floor(static_cast<double>(c.points(a, i) * inv))); };
-    auto& e = ref.try_emplace({cell(2), cell(1), cell(0)}, Eigen::Vector3d::Zero(), 0).first->second;
+    const auto cell = [&](int a) {
+      return static_cast<long>(std::floor(static_cast<double>(c.points(a, i) * inv)));
+    };
+    auto& e =
+        ref.try_emplace({cell(2), cell(1), cell(0)}, Eigen::Vector3d::Zero(), 0).first->second;
     e.first += c.points.col(i).template cast<double>();
     ++e.second;
   }
@@ -142,7 +156,9 @@ TEMPLATE_TEST_CASE("voxel down-sampling gives per-voxel centroids in a determini
   REQUIRE(out.has_normals());
   std::size_t k = 0;
   for (const auto& [key, e] : ref) {
-    REQUIRE((out.points.col(static_cast<Eigen::Index>(k)).template cast<double>() - e.first / e.second).norm() < 1e-6);
+    REQUIRE(
+        (out.points.col(static_cast<Eigen::Index>(k)).template cast<double>() - e.first / e.second)
+            .norm() < 1e-6);
     REQUIRE(std::abs(out.normals.col(static_cast<Eigen::Index>(k)).norm() - S(1)) < S(1e-5));
     ++k;
   }
@@ -150,7 +166,8 @@ TEMPLATE_TEST_CASE("voxel down-sampling gives per-voxel centroids in a determini
   std::vector<Eigen::Vector3d> lattice;
   for (int x = 0; x < 8; ++x)
     for (int y = 0; y < 8; ++y)
-      for (int z = 0; z < 4; ++z) lattice.emplace_back(0.125 + 0.25 * x, 0.125 + 0.25 * y, 0.125 + 0.25 * z);
+      for (int z = 0; z < 4; ++z)
+        lattice.emplace_back(0.125 + 0.25 * x, 0.125 + 0.25 * y, 0.125 + 0.25 * z);
   const auto lat = cadfit::voxel_downsample(lattice, 1.0);
   REQUIRE(lat.size() == 4);
   CHECK((lat.points.col(0) - Eigen::Vector3d(0.5, 0.5, 0.5)).norm() < 1e-12);

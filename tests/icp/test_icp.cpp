@@ -16,19 +16,26 @@ Eigen::Matrix3Xd apply(const Similarity3d& T, const Eigen::Matrix3Xd& x) {
 }
 
 /// The first guess a multi-start driver would give: centroids aligned, scale from the spread.
-Similarity3d centroid_guess(const Eigen::Matrix3Xd& src, const Eigen::Matrix3Xd& tgt, bool with_scale) {
+Similarity3d centroid_guess(const Eigen::Matrix3Xd& src, const Eigen::Matrix3Xd& tgt,
+                            bool with_scale) {
   const Eigen::Vector3d cs = src.rowwise().mean(), ct = tgt.rowwise().mean();
   double s = 1.0;
-  if (with_scale) s = std::sqrt((tgt.colwise() - ct).squaredNorm() / tgt.cols() / ((src.colwise() - cs).squaredNorm() / src.cols()));
+  if (with_scale)
+    s = std::sqrt((tgt.colwise() - ct).squaredNorm() / tgt.cols() /
+                  ((src.colwise() - cs).squaredNorm() / src.cols()));
   return {Eigen::Matrix3d::Identity(), ct - s * cs, s};
 }
 
-double translation_error(const Similarity3d& a, const Similarity3d& b) { return (a.translation - b.translation).norm(); }
+double translation_error(const Similarity3d& a, const Similarity3d& b) {
+  return (a.translation - b.translation).norm();
+}
 
 template <class Icp>
-Similarity3d solve_case(const Icp& icp, const Eigen::Matrix3Xd& src, const Eigen::Matrix3Xd& tgt, const Similarity3d& init) {
+Similarity3d solve_case(const Icp& icp, const Eigen::Matrix3Xd& src, const Eigen::Matrix3Xd& tgt,
+                        const Similarity3d& init) {
   const auto r = icp.align(src, tgt, init);
-  INFO("status " << cadfit::to_string(r.status) << " iterations " << r.iterations << " rmse " << r.rmse);
+  INFO("status " << cadfit::to_string(r.status) << " iterations " << r.iterations << " rmse "
+                 << r.rmse);
   CHECK(r.status == cadfit::Status::ok);
   CHECK(r.converged);
   return r.transform;
@@ -40,8 +47,10 @@ TEST_CASE("noiseless: rotations up to 30 degrees are recovered to 1e-6", "[icp]"
   std::mt19937_64 rng(2024);
   for (int trial = 0; trial < 8; ++trial) {
     const Eigen::Matrix3Xd tgt = cadfit_test::asymmetric_surface(rng, 3000);
-    const Similarity3d truth{cadfit_test::random_rotation(rng, cadfit_test::uniform(rng, 0.0, 30.0) * 3.14159265358979 / 180.0),
-                             0.3 * cadfit_test::random_cloud(rng, 1).col(0), 1.0};
+    const Similarity3d truth{
+        cadfit_test::random_rotation(
+            rng, cadfit_test::uniform(rng, 0.0, 30.0) * 3.14159265358979 / 180.0),
+        0.3 * cadfit_test::random_cloud(rng, 1).col(0), 1.0};
     const Eigen::Matrix3Xd src = apply(truth.inverse(), tgt);
     cadfit::PointToPointIcp p2p;
     p2p.options.max_iterations = 200;
@@ -75,10 +84,12 @@ TEST_CASE("noiseless scale-ICP: scales from 0.2 to 5 are recovered to 1e-6", "[i
   }
 }
 
-TEST_CASE("a CAD model in other units (scale 0.1): plain ICP fails, scale-ICP succeeds", "[icp][scale]") {
+TEST_CASE("a CAD model in other units (scale 0.1): plain ICP fails, scale-ICP succeeds",
+          "[icp][scale]") {
   std::mt19937_64 rng(5);
   const Eigen::Matrix3Xd tgt = cadfit_test::asymmetric_surface(rng, 4000);  // the scan, metres
-  const Similarity3d truth{cadfit_test::random_rotation(rng, 0.2), Eigen::Vector3d(0.05, 0.0, -0.05), 0.1};
+  const Similarity3d truth{cadfit_test::random_rotation(rng, 0.2),
+                           Eigen::Vector3d(0.05, 0.0, -0.05), 0.1};
   const Eigen::Matrix3Xd model = apply(truth.inverse(), tgt);  // model in "decimetres": 10x larger
   const Similarity3d guess = centroid_guess(model, tgt, false);
   cadfit::PointToPointIcp plain;
@@ -95,7 +106,8 @@ TEST_CASE("a CAD model in other units (scale 0.1): plain ICP fails, scale-ICP su
   CHECK(cadfit::rotation_distance(b.transform.rotation, truth.rotation) < 1e-5);
 }
 
-TEST_CASE("scale bounds are honoured exactly when the true scale lies outside them", "[icp][scale]") {
+TEST_CASE("scale bounds are honoured exactly when the true scale lies outside them",
+          "[icp][scale]") {
   std::mt19937_64 rng(6);
   const Eigen::Matrix3Xd tgt = cadfit_test::asymmetric_surface(rng, 2000);
   for (double truth_scale : {0.3, 2.2}) {
@@ -110,21 +122,25 @@ TEST_CASE("scale bounds are honoured exactly when the true scale lies outside th
   }
 }
 
-TEST_CASE("noise and 60% partial overlap: trimmed and robust converge, plain ICP does worse", "[icp][robust]") {
+TEST_CASE("noise and 60% partial overlap: trimmed and robust converge, plain ICP does worse",
+          "[icp][robust]") {
   std::mt19937_64 rng(31);
   // The scan (target) sees only 60% of the object: the part with the largest x + 0.3y, with
   // Gaussian noise (sigma 0.005). The model (source) is the whole surface, sampled independently.
   const Eigen::Matrix3Xd full = cadfit_test::asymmetric_surface(rng, 8000);
   std::vector<std::pair<double, Eigen::Index>> order;
-  for (Eigen::Index i = 0; i < full.cols(); ++i) order.emplace_back(full(0, i) + 0.3 * full(1, i), i);
+  for (Eigen::Index i = 0; i < full.cols(); ++i)
+    order.emplace_back(full(0, i) + 0.3 * full(1, i), i);
   std::sort(order.begin(), order.end());
   const auto keep = static_cast<Eigen::Index>(0.6 * static_cast<double>(full.cols()));
   Eigen::Matrix3Xd tgt(3, keep);
   for (Eigen::Index k = 0; k < keep; ++k) {
     tgt.col(k) = full.col(order[static_cast<std::size_t>(full.cols() - 1 - k)].second) +
-                 0.005 * Eigen::Vector3d(cadfit_test::gaussian(rng), cadfit_test::gaussian(rng), cadfit_test::gaussian(rng));
+                 0.005 * Eigen::Vector3d(cadfit_test::gaussian(rng), cadfit_test::gaussian(rng),
+                                         cadfit_test::gaussian(rng));
   }
-  const Similarity3d truth{cadfit_test::random_rotation(rng, 0.2), Eigen::Vector3d(0.05, 0.05, -0.05), 1.0};
+  const Similarity3d truth{cadfit_test::random_rotation(rng, 0.2),
+                           Eigen::Vector3d(0.05, 0.05, -0.05), 1.0};
   const Eigen::Matrix3Xd src = apply(truth.inverse(), cadfit_test::asymmetric_surface(rng, 5000));
   auto error = [&](const Similarity3d& T) {
     return cadfit::rotation_distance(T.rotation, truth.rotation) * 180.0 / 3.14159265358979;
@@ -145,7 +161,8 @@ TEST_CASE("noise and 60% partial overlap: trimmed and robust converge, plain ICP
   const double e_trim = error(trimmed.align(src, tgt).transform);
   const double e_tukey = error(tukey.align(src, tgt).transform);
   const double e_huber = error(huber.align(src, tgt).transform);
-  INFO("rotation errors (deg): plain " << e_plain << " trimmed " << e_trim << " tukey " << e_tukey << " huber " << e_huber);
+  INFO("rotation errors (deg): plain " << e_plain << " trimmed " << e_trim << " tukey " << e_tukey
+                                       << " huber " << e_huber);
   CHECK(e_trim < 1.0);
   CHECK(e_tukey < 1.0);
   CHECK(e_huber < 1.0);
@@ -156,8 +173,10 @@ TEST_CASE("noise and 60% partial overlap: trimmed and robust converge, plain ICP
 TEMPLATE_TEST_CASE("float and double clouds, user struct clouds", "[icp]", float, double) {
   std::mt19937_64 rng(12);
   const Eigen::Matrix3Xd tgt = cadfit_test::asymmetric_surface(rng, 2000);
-  const Similarity3d truth{cadfit_test::random_rotation(rng, 0.3), Eigen::Vector3d(0.1, 0.0, 0.05), 1.0};
-  const Eigen::Matrix<TestType, 3, Eigen::Dynamic> src = apply(truth.inverse(), tgt).cast<TestType>();
+  const Similarity3d truth{cadfit_test::random_rotation(rng, 0.3), Eigen::Vector3d(0.1, 0.0, 0.05),
+                           1.0};
+  const Eigen::Matrix<TestType, 3, Eigen::Dynamic> src =
+      apply(truth.inverse(), tgt).cast<TestType>();
   std::vector<Eigen::Matrix<TestType, 3, 1>> tgt_vec;
   for (Eigen::Index i = 0; i < tgt.cols(); ++i) tgt_vec.push_back(tgt.col(i).cast<TestType>());
   cadfit::PointToPointIcp icp;
@@ -170,16 +189,21 @@ TEMPLATE_TEST_CASE("float and double clouds, user struct clouds", "[icp]", float
 TEST_CASE("results are bit-identical whatever the thread count", "[icp][parallel]") {
   std::mt19937_64 rng(99);
   const Eigen::Matrix3Xd tgt = cadfit_test::asymmetric_surface(rng, 20000);
-  Eigen::Matrix3Xd src = apply(Similarity3d{cadfit_test::random_rotation(rng, 0.3), Eigen::Vector3d(0.1, 0.2, 0), 1.0}, tgt);
-  for (Eigen::Index i = 0; i < src.cols(); ++i) src.col(i) += 0.01 * Eigen::Vector3d(cadfit_test::gaussian(rng), 0, 0);
+  Eigen::Matrix3Xd src = apply(
+      Similarity3d{cadfit_test::random_rotation(rng, 0.3), Eigen::Vector3d(0.1, 0.2, 0), 1.0}, tgt);
+  for (Eigen::Index i = 0; i < src.cols(); ++i)
+    src.col(i) += 0.01 * Eigen::Vector3d(cadfit_test::gaussian(rng), 0, 0);
   auto run = [&](int threads, auto icp) {
     icp.parallel.thread_count = threads;
     icp.options.max_iterations = 15;
     return icp.align(src, tgt);
   };
-  using P2P = cadfit::Icp<cadfit::PointToPoint, cadfit::KdTreeMatcher, cadfit::Trimmed, cadfit::OpenMP>;
-  using P2L = cadfit::Icp<cadfit::PointToPlane, cadfit::KdTreeMatcher, cadfit::MaxDistance, cadfit::OpenMP>;
-  using SIcp = cadfit::Icp<cadfit::ScaledPointToPoint, cadfit::KdTreeMatcher, cadfit::MaxDistance, cadfit::OpenMP>;
+  using P2P =
+      cadfit::Icp<cadfit::PointToPoint, cadfit::KdTreeMatcher, cadfit::Trimmed, cadfit::OpenMP>;
+  using P2L =
+      cadfit::Icp<cadfit::PointToPlane, cadfit::KdTreeMatcher, cadfit::MaxDistance, cadfit::OpenMP>;
+  using SIcp = cadfit::Icp<cadfit::ScaledPointToPoint, cadfit::KdTreeMatcher, cadfit::MaxDistance,
+                           cadfit::OpenMP>;
   const auto check = [&](auto icp) {
     const auto one = run(1, icp), two = run(2, icp), three = run(3, icp);
     CHECK(one.transform.matrix() == two.transform.matrix());
@@ -192,10 +216,12 @@ TEST_CASE("results are bit-identical whatever the thread count", "[icp][parallel
   check(SIcp{});
 }
 
-TEST_CASE("matchers agree: kd-tree, warm start, brute force; reciprocal converges", "[icp][matcher]") {
+TEST_CASE("matchers agree: kd-tree, warm start, brute force; reciprocal converges",
+          "[icp][matcher]") {
   std::mt19937_64 rng(3);
   const Eigen::Matrix3Xd tgt = cadfit_test::asymmetric_surface(rng, 1500);
-  const Eigen::Matrix3Xd src = apply(Similarity3d{cadfit_test::random_rotation(rng, 0.25), Eigen::Vector3d(0.05, 0, 0), 1.0}, tgt);
+  const Eigen::Matrix3Xd src = apply(
+      Similarity3d{cadfit_test::random_rotation(rng, 0.25), Eigen::Vector3d(0.05, 0, 0), 1.0}, tgt);
   cadfit::Icp<cadfit::PointToPoint, cadfit::KdTreeMatcher> kd;
   cadfit::Icp<cadfit::PointToPoint, cadfit::KdTreeMatcher> cold;
   cold.matcher.warm_start = false;
@@ -214,7 +240,8 @@ TEST_CASE("matchers agree: kd-tree, warm start, brute force; reciprocal converge
 TEST_CASE("observer sees every iteration", "[icp]") {
   std::mt19937_64 rng(8);
   const Eigen::Matrix3Xd tgt = cadfit_test::asymmetric_surface(rng, 1000);
-  const Eigen::Matrix3Xd src = apply(Similarity3d{cadfit_test::random_rotation(rng, 0.2), Eigen::Vector3d::Zero(), 1.0}, tgt);
+  const Eigen::Matrix3Xd src = apply(
+      Similarity3d{cadfit_test::random_rotation(rng, 0.2), Eigen::Vector3d::Zero(), 1.0}, tgt);
   std::vector<cadfit::IterationInfo> seen;
   cadfit::PointToPointIcp icp;
   icp.options.observer = [&](const cadfit::IterationInfo& info) { seen.push_back(info); };
@@ -267,9 +294,13 @@ TEST_CASE("bad input: clear errors and statuses, never a crash or a hang", "[icp
 
 // A policy that does not fit its role fails at the call site, naming the role.
 template <class E>
-concept IcpAccepts = requires { typename cadfit::Icp<E>; };
+concept IcpAccepts = requires {
+  typename cadfit::Icp<E>;
+};
 template <class M>
-concept IcpAcceptsMatcher = requires { typename cadfit::Icp<cadfit::PointToPoint, M>; };
+concept IcpAcceptsMatcher = requires {
+  typename cadfit::Icp<cadfit::PointToPoint, M>;
+};
 struct NotAnEstimator {};
 static_assert(!cadfit::IcpEstimator<NotAnEstimator>);
 static_assert(!cadfit::IcpMatcher<cadfit::PointToPoint>);
@@ -278,4 +309,5 @@ static_assert(!cadfit::ParallelPolicy<int>);
 static_assert(!IcpAccepts<NotAnEstimator>);
 static_assert(!IcpAcceptsMatcher<int>);
 static_assert(IcpAccepts<cadfit::ScaledPointToPoint>);
-static_assert(cadfit::Registration<cadfit::Icp<cadfit::PointToPlane, cadfit::ReciprocalMatcher, cadfit::Trimmed, cadfit::OpenMP>>);
+static_assert(cadfit::Registration<cadfit::Icp<cadfit::PointToPlane, cadfit::ReciprocalMatcher,
+                                               cadfit::Trimmed, cadfit::OpenMP>>);

@@ -14,10 +14,12 @@ namespace {
 using cadfit::Similarity3d;
 
 /// PCL's getFitnessScore: mean over source points of the squared NN distance to the target.
-double pcl_fitness(const Eigen::Matrix3Xd& source, const Similarity3d& T, const Eigen::Matrix3Xd& target) {
+double pcl_fitness(const Eigen::Matrix3Xd& source, const Similarity3d& T,
+                   const Eigen::Matrix3Xd& target) {
   const cadfit::KdTree<double> tree(target);
   double sum = 0.0;
-  for (Eigen::Index i = 0; i < source.cols(); ++i) sum += tree.nearest(T * Eigen::Vector3d(source.col(i))).squared_distance;
+  for (Eigen::Index i = 0; i < source.cols(); ++i)
+    sum += tree.nearest(T * Eigen::Vector3d(source.col(i))).squared_distance;
   return sum / static_cast<double>(source.cols());
 }
 
@@ -29,7 +31,8 @@ Similarity3d bun_conf_pose(const std::filesystem::path& conf, const std::string&
     std::istringstream ls(line);
     std::string kind, name;
     double tx, ty, tz, qx, qy, qz, qw;
-    if (ls >> kind >> name >> tx >> ty >> tz >> qx >> qy >> qz >> qw && kind == "bmesh" && name == file) {
+    if (ls >> kind >> name >> tx >> ty >> tz >> qx >> qy >> qz >> qw && kind == "bmesh" &&
+        name == file) {
       const Eigen::Matrix3d R = Eigen::Quaterniond(qw, qx, qy, qz).normalized().toRotationMatrix();
       return Similarity3d::rigid(R.transpose(), Eigen::Vector3d(tx, ty, tz));
     }
@@ -51,12 +54,13 @@ TEST_CASE("PCL A1: point-to-point ICP bun0 -> bun4 reaches PCL's matrix", "[icp]
   icp.options.max_correspondence_distance = 0.05;
   const auto r = icp.align(bun0.points, bun4.points);
   Eigen::Matrix4d expected;
-  expected << 0.8806, 0.036481, -0.4724, 0.03453, -0.02354, 0.9992, 0.03326, -0.001519, 0.4732, -0.01817, 0.8808,
-      0.04116, 0, 0, 0, 1;
+  expected << 0.8806, 0.036481, -0.4724, 0.03453, -0.02354, 0.9992, 0.03326, -0.001519, 0.4732,
+      -0.01817, 0.8808, 0.04116, 0, 0, 0, 1;
   const Eigen::Matrix4d got = r.transform.matrix();
   INFO("got\n" << got << "\niterations " << r.iterations);
   for (int i = 0; i < 3; ++i)
-    for (int j = 0; j < 4; ++j) CHECK(std::abs(got(i, j) - expected(i, j)) <= ((i == 0 && j == 1) ? 1e-2 : 1e-3));
+    for (int j = 0; j < 4; ++j)
+      CHECK(std::abs(got(i, j) - expected(i, j)) <= ((i == 0 && j == 1) ? 1e-2 : 1e-3));
   CHECK(got.row(3) == Eigen::RowVector4d(0, 0, 0, 1));
   CHECK(r.fitness == 1.0);  // every point of bun0 within 0.05 m: PCL keeps all 397
   CHECK(pcl_fitness(bun0.points, r.transform, bun4.points) < 5e-5);  // the CHECK value is 4.0e-5
@@ -76,7 +80,8 @@ TEST_CASE("PCL A2: ICP on bun0 translated by 0.2 m in z", "[icp][oracle]") {
   CHECK((r.transform.translation - Eigen::Vector3d(0, 0, 0.2)).cwiseAbs().maxCoeff() < 2e-3);
 }
 
-TEMPLATE_TEST_CASE("PCL A4: point-to-plane ICP bun0 -> bun4 with k = 10 normals", "[icp][oracle]", float, double) {
+TEMPLATE_TEST_CASE("PCL A4: point-to-plane ICP bun0 -> bun4 with k = 10 normals", "[icp][oracle]",
+                   float, double) {
   CADFIT_REQUIRE_DATA(bun0_path, "pcl/bun0.pcd");
   CADFIT_REQUIRE_DATA(bun4_path, "pcl/bun4.pcd");
   const auto bun0 = cadfit::read_cloud<TestType>(bun0_path);
@@ -86,17 +91,20 @@ TEMPLATE_TEST_CASE("PCL A4: point-to-plane ICP bun0 -> bun4 with k = 10 normals"
   icp.options.max_correspondence_distance = 0.05;
   const auto r = icp.align(bun0.points, bun4.points);
   CHECK(r.status != cadfit::Status::numerical_failure);
-  CHECK(pcl_fitness(bun0.points.template cast<double>(), r.transform, bun4.points.template cast<double>()) < 1e-3);
+  CHECK(pcl_fitness(bun0.points.template cast<double>(), r.transform,
+                    bun4.points.template cast<double>()) < 1e-3);
 }
 
-TEST_CASE("libpointmatcher H4: scale-ICP finds the 1.04 scale of car_cloud400_scaled", "[icp][oracle][scale]") {
+TEST_CASE("libpointmatcher H4: scale-ICP finds the 1.04 scale of car_cloud400_scaled",
+          "[icp][oracle][scale]") {
   CADFIT_REQUIRE_DATA(reading_path, "libpointmatcher/car_cloud400.csv");
   CADFIT_REQUIRE_DATA(reference_path, "libpointmatcher/car_cloud400_scaled.csv");
   const auto reading = cadfit::read_cloud<double>(reading_path);
   const auto reference = cadfit::read_cloud<double>(reference_path);
   REQUIRE(reading.size() == 24989);
   REQUIRE(reference.size() == 24989);
-  cadfit::Icp<cadfit::ScaledPointToPoint, cadfit::KdTreeMatcher, cadfit::Trimmed, cadfit::OpenMP> sicp;
+  cadfit::Icp<cadfit::ScaledPointToPoint, cadfit::KdTreeMatcher, cadfit::Trimmed, cadfit::OpenMP>
+      sicp;
   sicp.estimator.bounds = {0.5, 2.0};
   sicp.rejector.overlap = 0.75;
   sicp.options.max_iterations = 150;
@@ -104,7 +112,9 @@ TEST_CASE("libpointmatcher H4: scale-ICP finds the 1.04 scale of car_cloud400_sc
   INFO("scale " << r.transform.scale << " iterations " << r.iterations);
   CHECK(std::abs(r.transform.scale - 1.04) < 1e-3);
   // The exact ground truth (ORACLES.md H4 CHECK): 1.04·Rz(0.2)·p + (2, 2, 2).
-  CHECK(cadfit::rotation_distance(r.transform.rotation, Eigen::AngleAxisd(0.2, Eigen::Vector3d::UnitZ()).toRotationMatrix()) < 1e-3);
+  CHECK(cadfit::rotation_distance(
+            r.transform.rotation,
+            Eigen::AngleAxisd(0.2, Eigen::Vector3d::UnitZ()).toRotationMatrix()) < 1e-3);
   CHECK((r.transform.translation - Eigen::Vector3d(2, 2, 2)).norm() < 0.05);
 }
 
@@ -115,22 +125,27 @@ TEST_CASE("Stanford J: bun045 -> bun000 converges to the bun.conf ground truth",
   const auto bun000 = cadfit::read_cloud<double>(p000);
   const auto bun045 = cadfit::read_cloud<double>(p045);
   // bun000 has the identity pose, so T_000_045 = pose(bun000)⁻¹ · pose(bun045).
-  const Similarity3d truth = bun_conf_pose(conf, "bun000.ply").inverse() * bun_conf_pose(conf, "bun045.ply");
+  const Similarity3d truth =
+      bun_conf_pose(conf, "bun000.ply").inverse() * bun_conf_pose(conf, "bun045.ply");
   Eigen::Matrix4d oracle;
-  oracle << 0.826351, -0.010600, 0.563056, -0.052021, 0.004137, 0.999910, 0.012754, -0.000384, -0.563141, -0.008210,
-      0.826320, -0.010922, 0, 0, 0, 1;
+  oracle << 0.826351, -0.010600, 0.563056, -0.052021, 0.004137, 0.999910, 0.012754, -0.000384,
+      -0.563141, -0.008210, 0.826320, -0.010922, 0, 0, 0, 1;
   REQUIRE((truth.matrix() - oracle).cwiseAbs().maxCoeff() < 1e-5);
   // Start 6 degrees and 1 cm off the truth; trimmed ICP (the scans overlap partly).
   const Similarity3d start =
-      Similarity3d::rigid(Eigen::AngleAxisd(0.1, Eigen::Vector3d(0.3, 1, 0.2).normalized()).toRotationMatrix(),
-                          Eigen::Vector3d(0.01, 0, 0)) * truth;
+      Similarity3d::rigid(
+          Eigen::AngleAxisd(0.1, Eigen::Vector3d(0.3, 1, 0.2).normalized()).toRotationMatrix(),
+          Eigen::Vector3d(0.01, 0, 0)) *
+      truth;
   cadfit::Icp<cadfit::PointToPlane, cadfit::KdTreeMatcher, cadfit::Trimmed, cadfit::OpenMP> icp;
   icp.rejector.overlap = 0.7;
   icp.options.max_correspondence_distance = 0.01;
   icp.options.max_iterations = 60;
   const auto r = icp.align(bun045.points, bun000.points, start);
-  const double angle_deg = cadfit::rotation_distance(r.transform.rotation, truth.rotation) * 180.0 / 3.14159265358979;
-  INFO("rotation error " << angle_deg << " deg, translation error " << (r.transform.translation - truth.translation).norm());
+  const double angle_deg =
+      cadfit::rotation_distance(r.transform.rotation, truth.rotation) * 180.0 / 3.14159265358979;
+  INFO("rotation error " << angle_deg << " deg, translation error "
+                         << (r.transform.translation - truth.translation).norm());
   CHECK(angle_deg < 0.5);
   CHECK((r.transform.translation - truth.translation).norm() < 2e-3);
 }

@@ -12,12 +12,15 @@ Eigen::Matrix3Xd apply(const Similarity3d& T, const Eigen::Matrix3Xd& x) {
 bool recovered(const Similarity3d& est, const Similarity3d& truth) {
   // Success = the right basin: within 10 degrees (the sparse, independently sampled scan leaves
   // a shallow valley around the optimum) and 2% in scale.
-  return cadfit::rotation_distance(est.rotation, truth.rotation) < 10.0 * 3.14159265358979 / 180.0 &&
+  return cadfit::rotation_distance(est.rotation, truth.rotation) <
+             10.0 * 3.14159265358979 / 180.0 &&
          std::abs(est.scale / truth.scale - 1.0) < 0.02;
 }
 }  // namespace
 
-TEST_CASE("random SO(3) orientations: single-start scale-ICP fails often, the 24-pose driver succeeds", "[init]") {
+TEST_CASE(
+    "random SO(3) orientations: single-start scale-ICP fails often, the 24-pose driver succeeds",
+    "[init]") {
   std::mt19937_64 rng(20240);
   const int cases = 50;
   int single_ok = 0, multi_ok = 0;
@@ -26,9 +29,11 @@ TEST_CASE("random SO(3) orientations: single-start scale-ICP fails often, the 24
   sicp.options.max_iterations = 80;
   for (int c = 0; c < cases; ++c) {
     const Eigen::Matrix3Xd model = cadfit_test::asymmetric_surface(rng, 1500);  // the "CAD model"
-    const Similarity3d truth{cadfit_test::uniform_rotation(rng), cadfit_test::random_cloud(rng, 1).col(0),
+    const Similarity3d truth{cadfit_test::uniform_rotation(rng),
+                             cadfit_test::random_cloud(rng, 1).col(0),
                              cadfit_test::uniform(rng, 0.3, 3.0)};
-    // The scan: an independent sampling of the model surface, posed by truth⁻¹ (scan → model = truth).
+    // The scan: an independent sampling of the model surface, posed by truth⁻¹ (scan → model =
+    // truth).
     const Eigen::Matrix3Xd scan = apply(truth.inverse(), cadfit_test::asymmetric_surface(rng, 400));
     const auto prepared = sicp.prepare(model);
     cadfit::MultiStartOptions single;
@@ -39,7 +44,8 @@ TEST_CASE("random SO(3) orientations: single-start scale-ICP fails often, the 24
     const auto one = cadfit::multi_start(sicp, scan, prepared, *prepared.tree, single);
     const auto all = cadfit::multi_start(sicp, scan, prepared, *prepared.tree, cube);
     REQUIRE(all.starts.size() == 24);
-    for (std::size_t k = 1; k < all.starts.size(); ++k) CHECK(all.starts[k - 1].score >= all.starts[k].score);
+    for (std::size_t k = 1; k < all.starts.size(); ++k)
+      CHECK(all.starts[k - 1].score >= all.starts[k].score);
     single_ok += recovered(one.best().result.transform, truth);
     multi_ok += recovered(all.best().result.transform, truth);
   }

@@ -21,8 +21,11 @@ cadfit::TriangleMeshD blob(const Eigen::Vector3d& a, double bump) {
   for (int j = 1; j < nv; ++j)
     for (int i = 0; i < nu; ++i) {
       const double th = 3.14159265358979 * j / nv, ph = 2 * 3.14159265358979 * i / nu;
-      const Eigen::Vector3d u(std::sin(th) * std::cos(ph), std::sin(th) * std::sin(ph), std::cos(th));
-      const double r = 1.0 + bump * std::exp(-6.0 * (u - Eigen::Vector3d(0.7, 0.7, 0).normalized()).squaredNorm());
+      const Eigen::Vector3d u(std::sin(th) * std::cos(ph), std::sin(th) * std::sin(ph),
+                              std::cos(th));
+      const double r =
+          1.0 +
+          bump * std::exp(-6.0 * (u - Eigen::Vector3d(0.7, 0.7, 0).normalized()).squaredNorm());
       m.vertices.col(2 + (j - 1) * nu + i) = r * a.cwiseProduct(u);
     }
   std::vector<Eigen::Matrix<std::uint32_t, 3, 1>> tris;
@@ -36,16 +39,19 @@ cadfit::TriangleMeshD blob(const Eigen::Vector3d& a, double bump) {
     }
   }
   m.triangles.resize(3, static_cast<Eigen::Index>(tris.size()));
-  for (std::size_t k = 0; k < tris.size(); ++k) m.triangles.col(static_cast<Eigen::Index>(k)) = tris[k];
+  for (std::size_t k = 0; k < tris.size(); ++k)
+    m.triangles.col(static_cast<Eigen::Index>(k)) = tris[k];
   return m;
 }
 }  // namespace
 
-TEST_CASE("retrieval ranks the right model first under noise and partial views", "[init][retrieval]") {
+TEST_CASE("retrieval ranks the right model first under noise and partial views",
+          "[init][retrieval]") {
   // Models that differ in proportions, in "CAD units" (tens of units across).
   const std::vector<Eigen::Vector3d> axes{{10, 10, 10}, {16, 10, 7}, {20, 6, 6}, {12, 12, 4}};
   cadfit::ModelLibrary lib;
-  for (std::size_t k = 0; k < axes.size(); ++k) lib.add("blob" + std::to_string(k), blob(axes[k], 0.3), {0.0, 5000});
+  for (std::size_t k = 0; k < axes.size(); ++k)
+    lib.add("blob" + std::to_string(k), blob(axes[k], 0.3), {0.0, 5000});
   REQUIRE(lib.size() == 4);
   cadfit::ScaleIcp sicp;
   sicp.estimator.bounds = {10.0, 1000.0};  // scan (metres) -> model (CAD units): about x100
@@ -55,7 +61,8 @@ TEST_CASE("retrieval ranks the right model first under noise and partial views",
     // A partial scan in metres: the half facing a random view direction, with noise.
     const auto surface = cadfit::sample_mesh_random(lib[truth_model].mesh, 1200, 100 + truth_model);
     const Eigen::Vector3d view = cadfit_test::random_unit(rng);
-    const Similarity3d scan_from_model{cadfit_test::uniform_rotation(rng), cadfit_test::random_cloud(rng, 1).col(0),
+    const Similarity3d scan_from_model{cadfit_test::uniform_rotation(rng),
+                                       cadfit_test::random_cloud(rng, 1).col(0),
                                        cadfit_test::uniform(rng, 0.008, 0.012)};
     std::vector<Eigen::Vector3d> pts;
     for (std::size_t i = 0; i < surface.size(); ++i)
@@ -68,8 +75,9 @@ TEST_CASE("retrieval ranks the right model first under noise and partial views",
     opt.score_epsilon = 0.005;  // about the model sample spacing in metres
     const auto ranking = cadfit::retrieve(pts, lib, sicp, opt);
     REQUIRE(ranking.size() == 4);
-    INFO("truth " << truth_model << ": top " << ranking[0].model_index << " score " << ranking[0].score << ", second "
-                  << ranking[1].model_index << " score " << ranking[1].score);
+    INFO("truth " << truth_model << ": top " << ranking[0].model_index << " score "
+                  << ranking[0].score << ", second " << ranking[1].model_index << " score "
+                  << ranking[1].score);
     CHECK(ranking[0].model_index == truth_model);
     // Scale from a half view is looser than from a full one (scale-ICP can slide a partial scan
     // along a smooth surface); the ranking is what retrieval is for.
@@ -83,9 +91,7 @@ TEST_CASE("model libraries load directories and report bad input", "[init][retri
   std::filesystem::create_directories(dir / "mugs");
   cadfit::write_mesh(dir / "mugs" / "a.ply", blob({1, 1, 1}, 0.2));
   cadfit::write_mesh(dir / "b.off", blob({2, 1, 1}, 0.2));
-  {
-    std::ofstream(dir / "notes.txt") << "not a mesh\n";
-  }
+  { std::ofstream(dir / "notes.txt") << "not a mesh\n"; }
   const auto lib = cadfit::ModelLibrary::load_directory(dir);
   REQUIRE(lib.size() == 2);
   CHECK(lib[0].name == "b.off");
@@ -95,9 +101,7 @@ TEST_CASE("model libraries load directories and report bad input", "[init][retri
   CHECK_THROWS_AS(cadfit::ModelLibrary::load_directory(dir / "missing"), cadfit::Error);
   std::filesystem::create_directories(dir / "empty");
   CHECK_THROWS_AS(cadfit::ModelLibrary::load_directory(dir / "empty"), cadfit::Error);
-  {
-    std::ofstream(dir / "mugs" / "broken.off") << "OFF\n3 1 0\n0 0 0\n1 0\n";
-  }
+  { std::ofstream(dir / "mugs" / "broken.off") << "OFF\n3 1 0\n0 0 0\n1 0\n"; }
   CHECK_THROWS_AS(cadfit::ModelLibrary::load_directory(dir), cadfit::Error);
   cadfit::ModelLibrary empty;
   cadfit::ScaleIcp sicp;

@@ -25,7 +25,8 @@ std::vector<Eigen::Quaterniond> to_quaternions(const std::vector<Eigen::Matrix3d
 }
 
 /// Largest angle from a probe rotation to its nearest member of the set (brute force).
-double measured_covering(const std::vector<Eigen::Quaterniond>& set, const std::vector<Eigen::Quaterniond>& probes) {
+double measured_covering(const std::vector<Eigen::Quaterniond>& set,
+                         const std::vector<Eigen::Quaterniond>& probes) {
   double worst = 0.0;
   for (const auto& p : probes) {
     double best = 0.0;  // max |<q, p>|
@@ -39,7 +40,8 @@ std::vector<Eigen::Quaterniond> random_rotations(std::size_t n, std::uint64_t se
   std::mt19937_64 rng(seed);
   std::normal_distribution<double> g;
   std::vector<Eigen::Quaterniond> out;
-  for (std::size_t i = 0; i < n; ++i) out.push_back(Eigen::Quaterniond(g(rng), g(rng), g(rng), g(rng)).normalized());
+  for (std::size_t i = 0; i < n; ++i)
+    out.push_back(Eigen::Quaterniond(g(rng), g(rng), g(rng), g(rng)).normalized());
   return out;
 }
 
@@ -55,7 +57,8 @@ TEST_CASE("cube_rotations: the 24 proper rotations of the cube, a group", "[init
     for (std::size_t j = i + 1; j < set.size(); ++j) CHECK((set[i] - set[j]).norm() > 1.0);
   }
   const auto contains = [&](const Eigen::Matrix3d& R) {
-    return std::any_of(set.begin(), set.end(), [&](const Eigen::Matrix3d& S) { return (S - R).norm() < 1e-12; });
+    return std::any_of(set.begin(), set.end(),
+                       [&](const Eigen::Matrix3d& S) { return (S - R).norm() < 1e-12; });
   };
   for (const auto& a : set) {
     CHECK(contains(a.transpose()));
@@ -75,7 +78,8 @@ TEST_CASE("cube_rotations: the 24 proper rotations of the cube, a group", "[init
   CHECK(third == 8);
 }
 
-TEST_CASE("near_uniform_rotations: distinct rotations that cover SO(3) ever more finely", "[init][rotations]") {
+TEST_CASE("near_uniform_rotations: distinct rotations that cover SO(3) ever more finely",
+          "[init][rotations]") {
   const auto probes = random_rotations(20000, 17);
   double previous = 10.0;
   for (const std::size_t n : {64u, 512u, 4096u}) {
@@ -90,14 +94,15 @@ TEST_CASE("near_uniform_rotations: distinct rotations that cover SO(3) ever more
     double min_sep = 10.0;
     for (std::size_t i = 0; i < q.size(); ++i)
       for (std::size_t j = i + 1; j < q.size(); ++j)
-        min_sep = std::min(min_sep, 2.0 * std::acos(std::min(1.0, std::abs(q[i].coeffs().dot(q[j].coeffs())))));
+        min_sep = std::min(
+            min_sep, 2.0 * std::acos(std::min(1.0, std::abs(q[i].coeffs().dot(q[j].coeffs())))));
     const double volume_radius = std::cbrt(6.0 * std::numbers::pi / static_cast<double>(n));
     const double cover = measured_covering(q, probes);
     INFO("n = " << n << ": covering " << cover * 180 / std::numbers::pi << " deg, min separation "
-                << min_sep * 180 / std::numbers::pi << " deg, volume radius " << volume_radius * 180 / std::numbers::pi
-                << " deg");
+                << min_sep * 180 / std::numbers::pi << " deg, volume radius "
+                << volume_radius * 180 / std::numbers::pi << " deg");
     CHECK(min_sep > 0.9 * volume_radius);  // measured 0.98, 1.10, 0.98
-    CHECK(cover < 1.6 * volume_radius);  // measured 1.51, 1.46, 1.40
+    CHECK(cover < 1.6 * volume_radius);    // measured 1.51, 1.46, 1.40
     CHECK(cover < previous);
     previous = cover;
   }

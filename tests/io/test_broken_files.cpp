@@ -94,14 +94,17 @@ TEST_CASE("every truncation of a binary PLY, PCD or STL is an error", "[io][brok
   for (const auto& c : cases) {
     REQUIRE_FALSE(throws_error(c.parse, c.bytes));
     std::size_t end = c.bytes.size();
-    while (end > 0 && cadfit::detail::io::is_space(c.bytes[end - 1])) --end;  // trailing white space may go
+    while (end > 0 && cadfit::detail::io::is_space(c.bytes[end - 1]))
+      --end;  // trailing white space may go
     for (std::size_t n = 0; n + 1 < end; ++n) {
       // A text number cut short still reads as a number ("0.12" from "0.123"): only whole
       // missing tokens are sure to be detected, so text prefixes must end at white space.
-      if (c.bytes.compare(0, 3, "ply") == 0 && c.bytes.find("binary") == std::string::npos && !cadfit::detail::io::is_space(c.bytes[n]))
+      if (c.bytes.compare(0, 3, "ply") == 0 && c.bytes.find("binary") == std::string::npos &&
+          !cadfit::detail::io::is_space(c.bytes[n]))
         continue;
-      const bool text = c.bytes.find("ascii") != std::string::npos || c.bytes.compare(0, 5, "solid") == 0 ||
-                        c.bytes.compare(0, 3, "OFF") == 0 || c.bytes.compare(0, 5, "# vtk") == 0;
+      const bool text = c.bytes.find("ascii") != std::string::npos ||
+                        c.bytes.compare(0, 5, "solid") == 0 || c.bytes.compare(0, 3, "OFF") == 0 ||
+                        c.bytes.compare(0, 5, "# vtk") == 0;
       if (text && !cadfit::detail::io::is_space(c.bytes[n])) continue;
       INFO("prefix of " << n << " bytes of " << c.bytes.substr(0, 40));
       CHECK(throws_error(c.parse, std::string_view(c.bytes).substr(0, n)));
@@ -130,8 +133,12 @@ TEST_CASE("random byte damage gives a result or a cadfit::Error, nothing else", 
       for (int e = 0; e < edits; ++e) {
         const std::size_t at = rng() % b.size();
         switch (rng() % 3) {
-          case 0: b[at] = specials[rng() % sizeof(specials)]; break;
-          case 1: b[at] = static_cast<char>(rng()); break;
+          case 0:
+            b[at] = specials[rng() % sizeof(specials)];
+            break;
+          case 1:
+            b[at] = static_cast<char>(rng());
+            break;
           default: {
             const std::size_t len = std::min<std::size_t>(1 + rng() % 8, b.size() - at);
             b = b.substr(0, at) + b.substr(at + len);
@@ -146,36 +153,86 @@ TEST_CASE("random byte damage gives a result or a cadfit::Error, nothing else", 
 }
 
 TEST_CASE("absurd counts are rejected before anything is allocated", "[io][broken]") {
-  expect_parse_error(ply, "ply\nformat binary_little_endian 1.0\nelement vertex 999999999999\nproperty float x\nproperty float y\nproperty float z\nend_header\n", ":3:");
-  expect_parse_error(ply, "ply\nformat ascii 1.0\nelement vertex 99999999999999999\nproperty float x\nproperty float y\nproperty float z\nend_header\n0 0 0\n", ":3:");
-  expect_parse_error(ply, "ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\nproperty float z\nelement face 1\nproperty list uint int vertex_indices\nend_header\n0 0 0\n4000000000 0 0 0\n", ":11:");
-  expect_parse_error(ply, cat({"ply\nformat binary_little_endian 1.0\nelement vertex 1\nproperty float x\nproperty float y\nproperty float z\nelement face 1\nproperty list uint int vertex_indices\nend_header\n", std::string(12, '\0'), std::string("\xff\xff\xff\x7f", 4)}), "byte offset");
-  expect_parse_error(pcd, "FIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nWIDTH 999999999\nHEIGHT 999999\nPOINTS 999999998000001\nDATA binary\n", ":7:");
-  expect_parse_error(pcd, cat({"FIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nWIDTH 100000000\nHEIGHT 1\nDATA binary_compressed\n", std::string("\x04\x00\x00\x00\x00\x84\xd7\x17\x00\x00\x00\x00", 12)}), "byte offset");
+  expect_parse_error(ply,
+                     "ply\nformat binary_little_endian 1.0\nelement vertex 999999999999\nproperty "
+                     "float x\nproperty float y\nproperty float z\nend_header\n",
+                     ":3:");
+  expect_parse_error(ply,
+                     "ply\nformat ascii 1.0\nelement vertex 99999999999999999\nproperty float "
+                     "x\nproperty float y\nproperty float z\nend_header\n0 0 0\n",
+                     ":3:");
+  expect_parse_error(ply,
+                     "ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float "
+                     "y\nproperty float z\nelement face 1\nproperty list uint int "
+                     "vertex_indices\nend_header\n0 0 0\n4000000000 0 0 0\n",
+                     ":11:");
+  expect_parse_error(ply,
+                     cat({"ply\nformat binary_little_endian 1.0\nelement vertex 1\nproperty float "
+                          "x\nproperty float y\nproperty float z\nelement face 1\nproperty list "
+                          "uint int vertex_indices\nend_header\n",
+                          std::string(12, '\0'), std::string("\xff\xff\xff\x7f", 4)}),
+                     "byte offset");
+  expect_parse_error(pcd,
+                     "FIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nWIDTH 999999999\nHEIGHT 999999\nPOINTS "
+                     "999999998000001\nDATA binary\n",
+                     ":7:");
+  expect_parse_error(pcd,
+                     cat({"FIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nWIDTH 100000000\nHEIGHT 1\nDATA "
+                          "binary_compressed\n",
+                          std::string("\x04\x00\x00\x00\x00\x84\xd7\x17\x00\x00\x00\x00", 12)}),
+                     "byte offset");
   expect_parse_error(off, "OFF\n999999999999 1 0\n0 0 0\n", ":2:");
   expect_parse_error(off, "OFF 3 99999999999 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n", ":1:");
-  expect_parse_error(stl, cat({std::string(80, 'x'), std::string("\xff\xff\xff\x0f", 4), std::string(50, '\0')}), "byte offset 80");
-  expect_parse_error(vtk, "# vtk DataFile Version 3.0\nt\nASCII\nDATASET POLYDATA\nPOINTS 99999999999 float\n", ":5:");
+  expect_parse_error(
+      stl, cat({std::string(80, 'x'), std::string("\xff\xff\xff\x0f", 4), std::string(50, '\0')}),
+      "byte offset 80");
+  expect_parse_error(
+      vtk, "# vtk DataFile Version 3.0\nt\nASCII\nDATASET POLYDATA\nPOINTS 99999999999 float\n",
+      ":5:");
 }
 
 TEST_CASE("malformed text is a parse_error naming the file and line", "[io][broken]") {
-  const std::string ply_head = "ply\nformat ascii 1.0\nelement vertex 2\nproperty float x\nproperty float y\nproperty float z\n";
+  const std::string ply_head =
+      "ply\nformat ascii 1.0\nelement vertex 2\nproperty float x\nproperty float y\nproperty float "
+      "z\n";
   expect_parse_error(ply, "plx\n", ":1:");
   expect_parse_error(ply, ply_head + "0 0 0\n1 0 0\n", ":7: unknown PLY header keyword");
   expect_parse_error(ply, ply_head + "end_header\n0 0 0\n1 0x 0\n", ":9:");
   expect_parse_error(ply, ply_head + "end_header\n0 0 0\n1 0\n", ":3:");
-  expect_parse_error(ply, "ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\nend_header\n0 0\n", ":3:");
-  expect_parse_error(ply, "ply\nformat ascii 2.0\nelement vertex 1\nproperty flot x\nend_header\n", ":4:");
-  expect_parse_error(ply, "ply\nelement vertex 0\nproperty float x\nproperty float y\nproperty float z\nend_header\n", "format");
-  expect_parse_error(ply, ply_head + "element face 1\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n1 0 0\n3 0 1 2\n", ":12:");
-  expect_parse_error(pcd, "FIELDS x y z\nSIZE 4 4\nTYPE F F F\nWIDTH 1\nDATA ascii\n1 2 3\n", ":2:");
-  expect_parse_error(pcd, "FIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nWIDTH 1\nHEIGHT 1\n1 2 3\n", ":6:");
-  expect_parse_error(pcd, "FIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nWIDTH 2\nDATA ascii\n1 2 3\n4 5 six\n", ":7:");
-  expect_parse_error(pcd, "FIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nWIDTH 2\nDATA ascii\n1 2 3\n", ":5:");
-  expect_parse_error(pcd, "FIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nWIDTH 2\nDATA ascii\n1 2 3\n\n\n\n\n", "expected point 1 of 2");
-  expect_parse_error(pcd, "FIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nWIDTH 2\nPOINTS 3\nDATA ascii\n1 2 3\n", ":6:");
-  expect_parse_error(pcd, "FIELDS a b c\nSIZE 4 4 4\nTYPE F F F\nWIDTH 1\nDATA ascii\n1 2 3\n", ":1:");
-  expect_parse_error(pcd, cat({"FIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nWIDTH 1\nDATA binary_compressed\n", std::string("\x05\x00\x00\x00\x0c\x00\x00\x00\x1f\x00\x00\x00\x00", 13)}), "byte offset");
+  expect_parse_error(ply,
+                     "ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float "
+                     "y\nend_header\n0 0\n",
+                     ":3:");
+  expect_parse_error(ply, "ply\nformat ascii 2.0\nelement vertex 1\nproperty flot x\nend_header\n",
+                     ":4:");
+  expect_parse_error(
+      ply,
+      "ply\nelement vertex 0\nproperty float x\nproperty float y\nproperty float z\nend_header\n",
+      "format");
+  expect_parse_error(ply,
+                     ply_head +
+                         "element face 1\nproperty list uchar int vertex_indices\nend_header\n0 0 "
+                         "0\n1 0 0\n3 0 1 2\n",
+                     ":12:");
+  expect_parse_error(pcd, "FIELDS x y z\nSIZE 4 4\nTYPE F F F\nWIDTH 1\nDATA ascii\n1 2 3\n",
+                     ":2:");
+  expect_parse_error(pcd, "FIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nWIDTH 1\nHEIGHT 1\n1 2 3\n",
+                     ":6:");
+  expect_parse_error(
+      pcd, "FIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nWIDTH 2\nDATA ascii\n1 2 3\n4 5 six\n", ":7:");
+  expect_parse_error(pcd, "FIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nWIDTH 2\nDATA ascii\n1 2 3\n",
+                     ":5:");
+  expect_parse_error(pcd,
+                     "FIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nWIDTH 2\nDATA ascii\n1 2 3\n\n\n\n\n",
+                     "expected point 1 of 2");
+  expect_parse_error(
+      pcd, "FIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nWIDTH 2\nPOINTS 3\nDATA ascii\n1 2 3\n", ":6:");
+  expect_parse_error(pcd, "FIELDS a b c\nSIZE 4 4 4\nTYPE F F F\nWIDTH 1\nDATA ascii\n1 2 3\n",
+                     ":1:");
+  expect_parse_error(pcd,
+                     cat({"FIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nWIDTH 1\nDATA binary_compressed\n",
+                          std::string("\x05\x00\x00\x00\x0c\x00\x00\x00\x1f\x00\x00\x00\x00", 13)}),
+                     "byte offset");
   expect_parse_error(off, "OF\n", ":1:");
   expect_parse_error(off, "OFF\n3 1 0\n0 0 0\n1 0 0\n", ":5:");
   expect_parse_error(off, "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 3\n", ":6:");
@@ -184,20 +241,36 @@ TEST_CASE("malformed text is a parse_error naming the file and line", "[io][brok
   expect_parse_error(obj, "v 0 0 0\nv 1 0 0\nf 1 2 3\n", ":3:");
   expect_parse_error(obj, "v 0 0 0\nv 1 0 0\nf -1 -2 -3\n", ":3:");
   expect_parse_error(obj, "v 0 0 0\nv 1 zero 0\n", ":2:");
-  expect_parse_error(stl, "solid s\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 1 0 0\nendloop\nendfacet\nendsolid\n", ":7:");
-  expect_parse_error(stl, "solid s\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 1 0 0\nvertex 1 1\nendloop\nendfacet\n", ":6:");
-  expect_parse_error(stl, "solid s\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\n", ":5: file ends inside a facet");
+  expect_parse_error(stl,
+                     "solid s\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 1 0 "
+                     "0\nendloop\nendfacet\nendsolid\n",
+                     ":7:");
+  expect_parse_error(stl,
+                     "solid s\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 1 0 0\nvertex "
+                     "1 1\nendloop\nendfacet\n",
+                     ":6:");
+  expect_parse_error(stl, "solid s\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\n",
+                     ":5: file ends inside a facet");
   expect_parse_error(xyz, "1 2 3\n4 5\n", ":2:");
   expect_parse_error(xyz, "1 2\n4 5\n", ":1:");
   expect_parse_error(xyz, "a,b,c\n1,2,3\n", ":1:");
   expect_parse_error(xyz, "x,y,z\n1,2,3\n4,5,x\n", ":3:");
-  expect_parse_error(vtk, "# vtk DataFile Version 3.0\nt\nASCII\nDATASET POLYDATA\nPOINTS 2 float\n0 0 0 1 1\n", ":7:");
-  expect_parse_error(vtk, "# vtk DataFile Version 3.0\nt\nASCII\nDATASET POLYDATA\nPOINTS 2 float\n0 0 0 1 1 1\nPOLYGONS 1 4\n3 0 1 2\n", ":8:");
+  expect_parse_error(
+      vtk, "# vtk DataFile Version 3.0\nt\nASCII\nDATASET POLYDATA\nPOINTS 2 float\n0 0 0 1 1\n",
+      ":7:");
+  expect_parse_error(vtk,
+                     "# vtk DataFile Version 3.0\nt\nASCII\nDATASET POLYDATA\nPOINTS 2 float\n0 0 "
+                     "0 1 1 1\nPOLYGONS 1 4\n3 0 1 2\n",
+                     ":8:");
 }
 
 TEST_CASE("unsupported variants say so", "[io][broken]") {
   CHECK_THROWS_MATCHES(cadfit::parse_off<float>("OFF BINARY\n", "b.off"), cadfit::Error,
-                       Catch::Matchers::Predicate<cadfit::Error>([](const cadfit::Error& e) { return e.status() == cadfit::Status::unsupported; }));
-  CHECK_THROWS_AS(cadfit::parse_vtk<float>("# vtk DataFile Version 3.0\nt\nBINARY\n", "b.vtk"), cadfit::Error);
-  CHECK_THROWS_AS(cadfit::format_ply(small_cloud(false), cadfit::Encoding::binary_compressed), cadfit::Error);
+                       Catch::Matchers::Predicate<cadfit::Error>([](const cadfit::Error& e) {
+                         return e.status() == cadfit::Status::unsupported;
+                       }));
+  CHECK_THROWS_AS(cadfit::parse_vtk<float>("# vtk DataFile Version 3.0\nt\nBINARY\n", "b.vtk"),
+                  cadfit::Error);
+  CHECK_THROWS_AS(cadfit::format_ply(small_cloud(false), cadfit::Encoding::binary_compressed),
+                  cadfit::Error);
 }

@@ -52,14 +52,16 @@ TEST_CASE("PLY files of shared/data have the stated counts", "[io][ply][data]") 
 }
 
 TEST_CASE("PLY point sets with normals (CGAL hippo, binary doubles)", "[io][ply][data]") {
-  for (auto [rel, n] : {std::pair{"meshes/cgal/hippo1.ply", std::size_t{6104}}, std::pair{"meshes/cgal/hippo2.ply", std::size_t{4387}}}) {
+  for (auto [rel, n] : {std::pair{"meshes/cgal/hippo1.ply", std::size_t{6104}},
+                        std::pair{"meshes/cgal/hippo2.ply", std::size_t{4387}}}) {
     CADFIT_REQUIRE_DATA(path, rel);
     const auto c = cadfit::read_cloud<double>(path);
     CHECK(c.size() == n);
     REQUIRE(c.has_normals());
     // Normals stored by CGAL are unit vectors (a few are zero): a check that the columns line up.
     std::size_t unit = 0;
-    for (Eigen::Index i = 0; i < c.normals.cols(); ++i) unit += std::abs(c.normals.col(i).norm() - 1.0) < 1e-6 ? 1 : 0;
+    for (Eigen::Index i = 0; i < c.normals.cols(); ++i)
+      unit += std::abs(c.normals.col(i).norm() - 1.0) < 1e-6 ? 1 : 0;
     CHECK(unit >= n * 99 / 100);
   }
 }
@@ -167,7 +169,8 @@ TEST_CASE("OBJ files of shared/data have the stated counts", "[io][obj][data]") 
       {"meshes/sweethome3d/furniture/white_kitchen_table/white_kitchen_table.obj", 110, 216, 216},
       {"meshes/sweethome3d/furniture/chair4/chair4.obj", 219, 196, 392},
       {"meshes/sweethome3d/furniture/dining-chair/dining-chair.obj", 814, 750, 1404},
-      {"meshes/sweethome3d/furniture/cafe_set_mota_chair/cafe_set_mota_chair.obj", 3090, 3038, 6076},
+      {"meshes/sweethome3d/furniture/cafe_set_mota_chair/cafe_set_mota_chair.obj", 3090, 3038,
+       6076},
       {"meshes/ycb/robosandbox_google16k/025_mug_visual.obj", 8185, 16384, 16384},
       {"meshes/ycb/robosandbox_google16k/006_mustard_bottle_visual.obj", 8193, 16384, 16384},
       {"meshes/ycb/robosandbox_google16k/024_bowl_visual.obj", 8191, 16384, 16384},
@@ -214,7 +217,8 @@ TEST_CASE("XYZ, CSV and TXT point lists of shared/data", "[io][xyz][data]") {
   }
 }
 
-TEST_CASE("pycpd bunny_target.txt equals the vertices of bun_zipper_res4.ply", "[io][xyz][ply][data]") {
+TEST_CASE("pycpd bunny_target.txt equals the vertices of bun_zipper_res4.ply",
+          "[io][xyz][ply][data]") {
   CADFIT_REQUIRE_DATA(a, "pycpd/bunny_target.txt");
   CADFIT_REQUIRE_DATA(b, "stanford_bunny/reconstruction/bun_zipper_res4.ply");
   const auto ta = cadfit::read_cloud<double>(a);
@@ -224,8 +228,9 @@ TEST_CASE("pycpd bunny_target.txt equals the vertices of bun_zipper_res4.ply", "
 }
 
 TEST_CASE("libpointmatcher VTK scans have the stated counts", "[io][vtk][data]") {
-  const std::pair<const char*, std::size_t> cases[] = {
-      {"libpointmatcher/cloud.00000.vtk", 24989}, {"libpointmatcher/cloud.00001.vtk", 25193}, {"libpointmatcher/cloud.00002.vtk", 24154}};
+  const std::pair<const char*, std::size_t> cases[] = {{"libpointmatcher/cloud.00000.vtk", 24989},
+                                                       {"libpointmatcher/cloud.00001.vtk", 25193},
+                                                       {"libpointmatcher/cloud.00002.vtk", 24154}};
   for (auto [rel, n] : cases) {
     CADFIT_REQUIRE_DATA(path, rel);
     const auto c = cadfit::read_cloud<float>(path);

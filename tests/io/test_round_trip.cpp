@@ -20,11 +20,13 @@ cadfit::Cloud<S> random_cloud(Eigen::Index n, bool normals, unsigned seed) {
   cadfit::Cloud<S> c;
   c.points.resize(3, n);
   for (Eigen::Index i = 0; i < n; ++i)
-    for (int k = 0; k < 3; ++k) c.points(k, i) = static_cast<S>(u(rng)) / S(3);  // non-terminating decimals
+    for (int k = 0; k < 3; ++k)
+      c.points(k, i) = static_cast<S>(u(rng)) / S(3);  // non-terminating decimals
   if (normals) {
     c.normals.resize(3, n);
     for (Eigen::Index i = 0; i < n; ++i) {
-      Eigen::Matrix<S, 3, 1> v(static_cast<S>(u(rng)), static_cast<S>(u(rng)), static_cast<S>(u(rng)));
+      Eigen::Matrix<S, 3, 1> v(static_cast<S>(u(rng)), static_cast<S>(u(rng)),
+                               static_cast<S>(u(rng)));
       c.normals.col(i) = v.normalized();
     }
   }
@@ -37,7 +39,7 @@ cadfit::TriangleMesh<S> test_mesh() {
   cadfit::TriangleMesh<S> m;
   m.vertices.resize(3, 6);
   m.vertices << S(1.1), S(-1), S(0), S(0), S(0), S(0),  //
-      S(0), S(0), S(1.3), S(-1), S(0), S(0),             //
+      S(0), S(0), S(1.3), S(-1), S(0), S(0),            //
       S(0), S(0), S(0), S(0), S(0.7), S(-1) / S(3);
   m.triangles.resize(3, 8);
   m.triangles << 0, 2, 1, 3, 2, 1, 3, 0,  //
@@ -57,7 +59,8 @@ const std::filesystem::path& temp_dir() {
 
 }  // namespace
 
-TEMPLATE_TEST_CASE("cloud round trips are exact in every format and encoding", "[io][round_trip]", float, double) {
+TEMPLATE_TEST_CASE("cloud round trips are exact in every format and encoding", "[io][round_trip]",
+                   float, double) {
   using S = TestType;
   for (bool normals : {false, true}) {
     const auto c = random_cloud<S>(257, normals, normals ? 7u : 3u);
@@ -69,9 +72,11 @@ TEMPLATE_TEST_CASE("cloud round trips are exact in every format and encoding", "
       CHECK(r.cloud.has_normals() == expect_normals);
       if (expect_normals) CHECK(r.cloud.normals == c.normals);
     };
-    for (auto e : {cadfit::Encoding::ascii, cadfit::Encoding::binary, cadfit::Encoding::binary_big_endian})
+    for (auto e :
+         {cadfit::Encoding::ascii, cadfit::Encoding::binary, cadfit::Encoding::binary_big_endian})
       check(cadfit::parse_ply<S>(cadfit::format_ply(c, e), "rt.ply"), normals, "ply");
-    for (auto e : {cadfit::Encoding::ascii, cadfit::Encoding::binary, cadfit::Encoding::binary_compressed})
+    for (auto e :
+         {cadfit::Encoding::ascii, cadfit::Encoding::binary, cadfit::Encoding::binary_compressed})
       check(cadfit::parse_pcd<S>(cadfit::format_pcd(c, e), "rt.pcd"), normals, "pcd");
     check(cadfit::parse_xyz<S>(cadfit::format_xyz(c, false), "rt.xyz"), normals, "xyz");
     check(cadfit::parse_xyz<S>(cadfit::format_xyz(c, true), "rt.csv"), normals, "csv");
@@ -81,7 +86,8 @@ TEMPLATE_TEST_CASE("cloud round trips are exact in every format and encoding", "
   }
 }
 
-TEMPLATE_TEST_CASE("mesh round trips keep vertices and triangles", "[io][round_trip]", float, double) {
+TEMPLATE_TEST_CASE("mesh round trips keep vertices and triangles", "[io][round_trip]", float,
+                   double) {
   using S = TestType;
   const auto m = test_mesh<S>();
   auto same = [&](const cadfit::TriangleMesh<S>& r, const char* what) {
@@ -89,7 +95,8 @@ TEMPLATE_TEST_CASE("mesh round trips keep vertices and triangles", "[io][round_t
     CHECK(r.vertices == m.vertices);
     CHECK(r.triangles == m.triangles);
   };
-  for (auto e : {cadfit::Encoding::ascii, cadfit::Encoding::binary, cadfit::Encoding::binary_big_endian})
+  for (auto e :
+       {cadfit::Encoding::ascii, cadfit::Encoding::binary, cadfit::Encoding::binary_big_endian})
     same(cadfit::parse_ply<S>(cadfit::format_ply(m, e), "m.ply").mesh(), "ply");
   same(cadfit::parse_off<S>(cadfit::format_off(m), "m.off").mesh(), "off");
   same(cadfit::parse_obj<S>(cadfit::format_obj(m), "m.obj").mesh(), "obj");
@@ -100,11 +107,13 @@ TEMPLATE_TEST_CASE("mesh round trips keep vertices and triangles", "[io][round_t
     REQUIRE(r.triangle_count() == m.triangle_count());
     CHECK(r.vertex_count() == m.vertex_count());
     for (std::size_t f = 0; f < m.triangle_count(); ++f)
-      for (int k = 0; k < 3; ++k) CHECK(r.corner(f, k) == m.corner(f, k).template cast<float>().template cast<S>());
+      for (int k = 0; k < 3; ++k)
+        CHECK(r.corner(f, k) == m.corner(f, k).template cast<float>().template cast<S>());
   }
 }
 
-TEMPLATE_TEST_CASE("write_cloud / read_cloud and write_mesh / read_mesh through files", "[io][files]", float, double) {
+TEMPLATE_TEST_CASE("write_cloud / read_cloud and write_mesh / read_mesh through files",
+                   "[io][files]", float, double) {
   using S = TestType;
   const auto c = random_cloud<S>(100, true, 11);
   const char* names[] = {"c.ply", "c.pcd", "c.xyz", "c.csv", "c.off", "c.vtk", "c.txt"};
@@ -125,7 +134,8 @@ TEMPLATE_TEST_CASE("write_cloud / read_cloud and write_mesh / read_mesh through 
     const auto r = cadfit::read_mesh<S>(path);
     CHECK(r.vertices == m.vertices);
     CHECK(r.triangles == m.triangles);
-    CHECK(cadfit::read_cloud<S>(path).points == m.vertices);  // a mesh read as a cloud: its vertices
+    CHECK(cadfit::read_cloud<S>(path).points ==
+          m.vertices);  // a mesh read as a cloud: its vertices
   }
   cadfit::write_mesh(temp_dir() / "m.stl", m);
   CHECK(cadfit::read_mesh<S>(temp_dir() / "m.stl").triangle_count() == m.triangle_count());
@@ -155,7 +165,8 @@ TEST_CASE("the dispatcher trusts content over a lying extension", "[io][dispatch
     CHECK(cadfit::detect_format(k.file, k.bytes) == k.format);
     const auto path = temp_dir() / k.file;
     cadfit::detail::io::write_file_bytes(path, k.bytes);
-    CHECK(cadfit::read_cloud<double>(path).size() == (k.format == cadfit::FileFormat::pcd || k.format == cadfit::FileFormat::vtk ? 20u : 6u));
+    CHECK(cadfit::read_cloud<double>(path).size() ==
+          (k.format == cadfit::FileFormat::pcd || k.format == cadfit::FileFormat::vtk ? 20u : 6u));
   }
 }
 
@@ -168,11 +179,14 @@ TEST_CASE("binary STL whose header starts with 'solid' is read as binary", "[io]
   CHECK(r.cloud.size() == 6);  // 24 corners welded into 6 vertices
 }
 
-TEST_CASE("OFF: ModelNet counts on the keyword line, comments, polygons, NOFF and COFF", "[io][off]") {
-  const std::string modelnet = "OFF490 2 0\n0 0 0\n1 0 0\n1 1 0\n0 1 0\n# quad and triangle\n4 0 1 2 3\n3 0 2 3\n";
+TEST_CASE("OFF: ModelNet counts on the keyword line, comments, polygons, NOFF and COFF",
+          "[io][off]") {
+  const std::string modelnet =
+      "OFF490 2 0\n0 0 0\n1 0 0\n1 1 0\n0 1 0\n# quad and triangle\n4 0 1 2 3\n3 0 2 3\n";
   // "OFF490" claims 490 vertices: the file is too short for them.
   CHECK_THROWS_AS(cadfit::parse_off<double>(modelnet, "m.off"), cadfit::Error);
-  const std::string ok = "OFF4 2 0\n0 0 0\n1 0 0\n1 1 0 # comment\n0 1 0\n\n4 0 1 2 3\n3 0 2 3 255 0 0\n";
+  const std::string ok =
+      "OFF4 2 0\n0 0 0\n1 0 0\n1 1 0 # comment\n0 1 0\n\n4 0 1 2 3\n3 0 2 3 255 0 0\n";
   const auto r = cadfit::parse_off<double>(ok, "m.off");
   CHECK(r.cloud.size() == 4);
   CHECK(r.polygon_count == 2);
@@ -181,7 +195,8 @@ TEST_CASE("OFF: ModelNet counts on the keyword line, comments, polygons, NOFF an
   const auto n = cadfit::parse_off<float>("NOFF\n1 0 0\n1 2 3 0 0 1\n", "n.off");
   REQUIRE(n.cloud.has_normals());
   CHECK(n.cloud.normals(2, 0) == 1.0f);
-  const auto colored = cadfit::parse_off<float>("COFF\n3 1 0\n0 0 0 255 0 0 255\n1 0 0 255 0 0 255\n0 1 0 1 1 1 1\n3 0 1 2\n", "c.off");
+  const auto colored = cadfit::parse_off<float>(
+      "COFF\n3 1 0\n0 0 0 255 0 0 255\n1 0 0 255 0 0 255\n0 1 0 1 1 1 1\n3 0 1 2\n", "c.off");
   CHECK(colored.triangles.cols() == 1);
 }
 
@@ -201,7 +216,8 @@ TEST_CASE("PCD: NaN points kept or dropped, organisation reported", "[io][pcd]")
   const float nan = std::numeric_limits<float>::quiet_NaN();
   c.points.col(3).setConstant(nan);
   c.points(1, 7) = nan;
-  for (auto e : {cadfit::Encoding::ascii, cadfit::Encoding::binary, cadfit::Encoding::binary_compressed}) {
+  for (auto e :
+       {cadfit::Encoding::ascii, cadfit::Encoding::binary, cadfit::Encoding::binary_compressed}) {
     const std::string bytes = cadfit::format_pcd(c, 4, 3, e);
     cadfit::ReadOptions keep;
     keep.keep_non_finite = true;
@@ -221,8 +237,10 @@ TEST_CASE("PCD: NaN points kept or dropped, organisation reported", "[io][pcd]")
 
 TEST_CASE("PCD: skipped fields of every type and COUNT > 1", "[io][pcd]") {
   const std::string text =
-      "# .PCD v0.7\nVERSION 0.7\nFIELDS label x y z rgb sig normal_x normal_y normal_z\nSIZE 2 8 8 8 4 1 4 4 4\n"
-      "TYPE U F F F F I F F F\nCOUNT 1 1 1 1 1 3 1 1 1\nWIDTH 2\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS 2\nDATA ascii\n"
+      "# .PCD v0.7\nVERSION 0.7\nFIELDS label x y z rgb sig normal_x normal_y normal_z\nSIZE 2 8 8 "
+      "8 4 1 4 4 4\n"
+      "TYPE U F F F F I F F F\nCOUNT 1 1 1 1 1 3 1 1 1\nWIDTH 2\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 "
+      "0\nPOINTS 2\nDATA ascii\n"
       "7 1.5 2.5 3.5 4.2e-38 -1 2 3 0 0 1\n8 -1 -2 -3 0 1 1 1 0 1 0\n";
   const auto r = cadfit::parse_pcd<double>(text, "f.pcd");
   REQUIRE(r.cloud.size() == 2);
@@ -231,7 +249,8 @@ TEST_CASE("PCD: skipped fields of every type and COUNT > 1", "[io][pcd]") {
 }
 
 TEST_CASE("XYZ/CSV: header in any column order, comma and space separators", "[io][xyz]") {
-  const auto r = cadfit::parse_xyz<double>("nz, ny ,nx,z,y,x,intensity\n0,0,1,3,2,1,7\n1 , 0 , 0 , 6 , 5 , 4 , 8\n", "h.csv");
+  const auto r = cadfit::parse_xyz<double>(
+      "nz, ny ,nx,z,y,x,intensity\n0,0,1,3,2,1,7\n1 , 0 , 0 , 6 , 5 , 4 , 8\n", "h.csv");
   REQUIRE(r.cloud.size() == 2);
   CHECK(r.cloud.points.col(0) == Eigen::Vector3d(1, 2, 3));
   CHECK(r.cloud.normals.col(0) == Eigen::Vector3d(1, 0, 0));
@@ -241,12 +260,15 @@ TEST_CASE("XYZ/CSV: header in any column order, comma and space separators", "[i
   CHECK_FALSE(plain.cloud.has_normals());
 }
 
-TEST_CASE("PLY: big endian, skipped properties of every type, vertex_index, polygons", "[io][ply]") {
+TEST_CASE("PLY: big endian, skipped properties of every type, vertex_index, polygons",
+          "[io][ply]") {
   // Built by hand: vertex (uchar flag, double x, float y, short s, int z, float nx ny nz, list
   // ushort char junk), a 'camera' element to skip, face (list int uint vertex_index, uchar k).
   std::string b =
-      "ply\nformat binary_big_endian 1.0\ncomment hand made\nelement vertex 4\nproperty uchar flag\nproperty double x\n"
-      "property float y\nproperty int16 s\nproperty int z\nproperty float nx\nproperty float ny\nproperty float nz\n"
+      "ply\nformat binary_big_endian 1.0\ncomment hand made\nelement vertex 4\nproperty uchar "
+      "flag\nproperty double x\n"
+      "property float y\nproperty int16 s\nproperty int z\nproperty float nx\nproperty float "
+      "ny\nproperty float nz\n"
       "property list ushort char junk\nelement camera 1\nproperty float32 f\nelement face 1\n"
       "property list int uint vertex_index\nproperty uchar k\nend_header\n";
   const bool swap = cadfit::detail::io::host_is_little_endian();
@@ -281,11 +303,14 @@ TEST_CASE("LZF compressor output decompresses to the input", "[io][lzf]") {
   std::mt19937 rng(1);
   for (std::size_t n : {0u, 1u, 2u, 3u, 31u, 32u, 33u, 1000u, 70000u}) {
     std::string in(n, '\0');
-    for (std::size_t i = 0; i < n; ++i) in[i] = static_cast<char>((i % 7 == 0) ? rng() % 256 : (i / 100) % 5);
-    const std::string packed = cadfit::detail::io::lzf_compress(reinterpret_cast<const unsigned char*>(in.data()), n);
+    for (std::size_t i = 0; i < n; ++i)
+      in[i] = static_cast<char>((i % 7 == 0) ? rng() % 256 : (i / 100) % 5);
+    const std::string packed =
+        cadfit::detail::io::lzf_compress(reinterpret_cast<const unsigned char*>(in.data()), n);
     std::string out(n, '\0');
-    REQUIRE(cadfit::detail::io::lzf_decompress(reinterpret_cast<const unsigned char*>(packed.data()), packed.size(),
-                                               reinterpret_cast<unsigned char*>(out.data()), n));
+    REQUIRE(cadfit::detail::io::lzf_decompress(
+        reinterpret_cast<const unsigned char*>(packed.data()), packed.size(),
+        reinterpret_cast<unsigned char*>(out.data()), n));
     CHECK(out == in);
     if (n >= 1000) CHECK(packed.size() < n);
   }

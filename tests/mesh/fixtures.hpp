@@ -41,7 +41,9 @@ cadfit::TriangleMesh<S> make_uv_sphere(int stacks, int slices, S r) {
           S(r * std::sin(th) * std::sin(ph)), S(r * std::cos(th));
     }
   }
-  const auto v = [&](int k, int s) { return static_cast<std::uint32_t>(2 + k * slices + (s % slices)); };
+  const auto v = [&](int k, int s) {
+    return static_cast<std::uint32_t>(2 + k * slices + (s % slices));
+  };
   m.triangles.resize(3, 2 * slices * rings);
   int t = 0;
   for (int s = 0; s < slices; ++s) {

@@ -1,5 +1,6 @@
-// Grid triangle sampler ("Matching CAD Object Models in Semantic Mapping", Algorithm 1), whole-mesh grid sampler, random sampler
-// and scan spacing, checked against closed-form counts and brute force.
+// Grid triangle sampler ("Matching CAD Object Models in Semantic Mapping", Algorithm 1), whole-mesh
+// grid sampler, random sampler and scan spacing, checked against closed-form counts and brute
+// force.
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
@@ -25,7 +26,8 @@ using Points = std::vector<V3>;
 std::size_t closed_form_count(long double l1, long double l2, long double d) {
   std::size_t n = 0;
   const long double tol = 1e-12L;
-  for (long double i = 0; i * d / l1 <= 1 + tol; i += 1) n += static_cast<std::size_t>(std::floor(l2 / d * (1 - i * d / l1) + tol)) + 1;
+  for (long double i = 0; i * d / l1 <= 1 + tol; i += 1)
+    n += static_cast<std::size_t>(std::floor(l2 / d * (1 - i * d / l1) + tol)) + 1;
   return n;
 }
 
@@ -54,12 +56,14 @@ Eigen::Matrix3d random_rotation(std::mt19937_64& rng) {
 
 }  // namespace
 
-TEST_CASE("grid sampler: 3-4-5 right triangle matches the integer closed form at d = 1/k", "[mesh][grid]") {
+TEST_CASE("grid sampler: 3-4-5 right triangle matches the integer closed form at d = 1/k",
+          "[mesh][grid]") {
   std::mt19937_64 rng(7);
   for (int k = 1; k <= 6; ++k) {
     // Integer form with L1 = 5k, L2 = 3k grid steps: Σ_{i=0}^{5k} (⌊3(5k − i)/5⌋ + 1).
     std::size_t expected = 0;
-    for (int i = 0; i <= 5 * k; ++i) expected += static_cast<std::size_t>((3 * (5 * k - i)) / 5 + 1);
+    for (int i = 0; i <= 5 * k; ++i)
+      expected += static_cast<std::size_t>((3 * (5 * k - i)) / 5 + 1);
     const Eigen::Matrix3d R = random_rotation(rng);
     const V3 t(0.3, -1.2, 2.5);
     // Right angle at q; sides 3 (q–r), 4 (q–s), 5 (r–s).
@@ -109,10 +113,10 @@ TEST_CASE("grid sampler: obtuse and needle triangles match the closed form and l
     double d;
   };
   const Case cases[] = {
-      {V3(0, 0, 0), V3(10, 0, 0), V3(1.3, 1.1, 0), 0.37},            // obtuse at c
-      {V3(0, 0, 0), V3(10, 0, 0), V3(-2.1, 0.7, 0.2), 0.29},         // obtuse at a of the input
-      {V3(0, 0, 0), V3(100, 0, 0), V3(50.3, 0.01, 0), 1.01},         // needle (flat)
-      {V3(0, 0, 0), V3(100, 0, 0), V3(100.3, 0.002, 0.001), 0.77},   // needle (sliver past b)
+      {V3(0, 0, 0), V3(10, 0, 0), V3(1.3, 1.1, 0), 0.37},           // obtuse at c
+      {V3(0, 0, 0), V3(10, 0, 0), V3(-2.1, 0.7, 0.2), 0.29},        // obtuse at a of the input
+      {V3(0, 0, 0), V3(100, 0, 0), V3(50.3, 0.01, 0), 1.01},        // needle (flat)
+      {V3(0, 0, 0), V3(100, 0, 0), V3(100.3, 0.002, 0.001), 0.77},  // needle (sliver past b)
       {V3(1, 1, 1), V3(1.5, 1.2, 0.9), V3(1.1, 1.45, 1.3), 0.011},  // small, general
   };
   for (const Case& cs : cases) {
@@ -138,19 +142,26 @@ TEST_CASE("grid sampler: float input gives the same points as double", "[mesh][g
   std::vector<Eigen::Vector3f> out_f;
   Points out_d;
   cadfit::sample_triangle_grid(a, b, c, 0.125f, out_f);
-  cadfit::sample_triangle_grid(V3(a.cast<double>()), V3(b.cast<double>()), V3(c.cast<double>()), 0.125, out_d);
+  cadfit::sample_triangle_grid(V3(a.cast<double>()), V3(b.cast<double>()), V3(c.cast<double>()),
+                               0.125, out_d);
   REQUIRE(out_f.size() == out_d.size());
-  for (std::size_t i = 0; i < out_f.size(); ++i) CHECK((out_f[i].cast<double>() - out_d[i]).norm() < 1e-6);
+  for (std::size_t i = 0; i < out_f.size(); ++i)
+    CHECK((out_f[i].cast<double>() - out_d[i]).norm() < 1e-6);
 }
 
 TEST_CASE("grid sampler: degenerate triangles emit nothing, bad spacing throws", "[mesh][grid]") {
   Points out;
-  CHECK(cadfit::sample_triangle_grid(V3(0, 0, 0), V3(1, 1, 1), V3(2, 2, 2), 0.1, out) == 0);  // collinear
-  CHECK(cadfit::sample_triangle_grid(V3(1, 2, 3), V3(1, 2, 3), V3(1, 2, 3), 0.1, out) == 0);  // a point
-  CHECK(cadfit::sample_triangle_grid(V3(0, 0, 0), V3(0, 0, 0), V3(0, 1, 0), 0.1, out) == 0);  // a segment
+  CHECK(cadfit::sample_triangle_grid(V3(0, 0, 0), V3(1, 1, 1), V3(2, 2, 2), 0.1, out) ==
+        0);  // collinear
+  CHECK(cadfit::sample_triangle_grid(V3(1, 2, 3), V3(1, 2, 3), V3(1, 2, 3), 0.1, out) ==
+        0);  // a point
+  CHECK(cadfit::sample_triangle_grid(V3(0, 0, 0), V3(0, 0, 0), V3(0, 1, 0), 0.1, out) ==
+        0);  // a segment
   CHECK(out.empty());
-  CHECK_THROWS_AS(cadfit::sample_triangle_grid(V3(0, 0, 0), V3(1, 0, 0), V3(0, 1, 0), 0.0, out), cadfit::Error);
-  CHECK_THROWS_AS(cadfit::sample_triangle_grid(V3(0, 0, 0), V3(1, 0, 0), V3(0, 1, 0), -1.0, out), cadfit::Error);
+  CHECK_THROWS_AS(cadfit::sample_triangle_grid(V3(0, 0, 0), V3(1, 0, 0), V3(0, 1, 0), 0.0, out),
+                  cadfit::Error);
+  CHECK_THROWS_AS(cadfit::sample_triangle_grid(V3(0, 0, 0), V3(1, 0, 0), V3(0, 1, 0), -1.0, out),
+                  cadfit::Error);
   CHECK_THROWS_AS(cadfit::sample_triangle_grid(V3(0, 0, 0), V3(1, 0, 0), V3(0, 1, 0),
                                                std::numeric_limits<double>::quiet_NaN(), out),
                   cadfit::Error);
@@ -175,7 +186,8 @@ TEST_CASE("grid sampler: the samples at d are a subset of the samples at d/2", "
   }
 }
 
-TEST_CASE("mesh grid sampler: a square of two triangles emits its shared diagonal once", "[mesh][grid]") {
+TEST_CASE("mesh grid sampler: a square of two triangles emits its shared diagonal once",
+          "[mesh][grid]") {
   cadfit::TriangleMeshD m;
   m.vertices.resize(3, 4);
   m.vertices << 0, 1, 1, 0, 0, 0, 1, 1, 0, 0, 0, 0;
@@ -188,7 +200,8 @@ TEST_CASE("mesh grid sampler: a square of two triangles emits its shared diagona
     // Brute-force union: points within 1e-9 of an earlier one are the same point.
     Points unique;
     for (const V3& p : all)
-      if (std::none_of(unique.begin(), unique.end(), [&](const V3& q) { return (p - q).norm() < 1e-9; }))
+      if (std::none_of(unique.begin(), unique.end(),
+                       [&](const V3& q) { return (p - q).norm() < 1e-9; }))
         unique.push_back(p);
     REQUIRE(unique.size() < all.size());  // the diagonal is shared
     const cadfit::CloudD cloud = cadfit::sample_mesh_grid(m, d);
@@ -205,7 +218,8 @@ TEST_CASE("mesh grid sampler: a square of two triangles emits its shared diagona
   }
 }
 
-TEST_CASE("mesh grid sampler: box and sphere have no duplicates, normals face out", "[mesh][grid]") {
+TEST_CASE("mesh grid sampler: box and sphere have no duplicates, normals face out",
+          "[mesh][grid]") {
   const auto box = cadfit_test::make_box(1.0, 0.6, 0.4);
   const cadfit::CloudD c = cadfit::sample_mesh_grid(box, 0.05);
   Points p;
@@ -244,7 +258,8 @@ TEST_CASE("mesh grid sampler: box and sphere have no duplicates, normals face ou
   CHECK(min_pair_distance(r) >= 0.5 * 0.1 * 0.999);
 }
 
-TEST_CASE("mesh grid sampler: samples at d are (numerically) in the samples at d/2", "[mesh][grid]") {
+TEST_CASE("mesh grid sampler: samples at d are (numerically) in the samples at d/2",
+          "[mesh][grid]") {
   const auto sphere = cadfit_test::make_uv_sphere(10, 14, 2.0);
   const cadfit::CloudD coarse = cadfit::sample_mesh_grid(sphere, 0.2);
   const cadfit::CloudD fine = cadfit::sample_mesh_grid(sphere, 0.1);

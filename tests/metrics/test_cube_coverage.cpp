@@ -1,4 +1,5 @@
-// Cube coverage ("Matching CAD Object Models in Semantic Mapping") against brute force, partial scans and the d vs d/2 property.
+// Cube coverage ("Matching CAD Object Models in Semantic Mapping") against brute force, partial
+// scans and the d vs d/2 property.
 #include <algorithm>
 #include <array>
 #include <cmath>
@@ -19,7 +20,8 @@
 
 namespace {
 
-cadfit::Similarity3d pose(double angle, const Eigen::Vector3d& axis, const Eigen::Vector3d& t, double s) {
+cadfit::Similarity3d pose(double angle, const Eigen::Vector3d& axis, const Eigen::Vector3d& t,
+                          double s) {
   cadfit::Similarity3d T;
   T.rotation = Eigen::AngleAxisd(angle, axis.normalized()).toRotationMatrix();
   T.translation = t;
@@ -28,7 +30,8 @@ cadfit::Similarity3d pose(double angle, const Eigen::Vector3d& axis, const Eigen
 }
 
 /// The cloud's points mapped by T, with a little noise.
-Eigen::Matrix3Xd posed(const Eigen::Matrix3Xd& p, const cadfit::Similarity3d& T, double noise, std::uint64_t seed) {
+Eigen::Matrix3Xd posed(const Eigen::Matrix3Xd& p, const cadfit::Similarity3d& T, double noise,
+                       std::uint64_t seed) {
   std::mt19937_64 rng(seed);
   std::normal_distribution<double> g(0.0, noise);
   Eigen::Matrix3Xd out(3, p.cols());
@@ -40,7 +43,8 @@ Eigen::Matrix3Xd posed(const Eigen::Matrix3Xd& p, const cadfit::Similarity3d& T,
 /// Brute force: bins the model points (model frame, edge c/s, from the bounding-box minimum),
 /// counts per cube the scan points within δ (scan frame) of one of its points.
 cadfit::CoverageResult brute_coverage(const Eigen::Matrix3Xd& scan, const Eigen::Matrix3Xd& model,
-                                      const cadfit::Similarity3d& T, const cadfit::CoverageOptions& o) {
+                                      const cadfit::Similarity3d& T,
+                                      const cadfit::CoverageOptions& o) {
   const Eigen::Vector3d lo = model.rowwise().minCoeff();
   std::map<std::array<long long, 3>, std::vector<Eigen::Vector3d>> cubes;
   for (Eigen::Index i = 0; i < model.cols(); ++i) {
@@ -66,7 +70,8 @@ cadfit::CoverageResult brute_coverage(const Eigen::Matrix3Xd& scan, const Eigen:
 
 }  // namespace
 
-TEST_CASE("cube_coverage matches brute force on a partial, noisy, scaled scan", "[metrics][coverage]") {
+TEST_CASE("cube_coverage matches brute force on a partial, noisy, scaled scan",
+          "[metrics][coverage]") {
   const auto box = cadfit_test::make_box(1.0, 0.6, 0.4);
   const cadfit::CloudD model = cadfit::sample_mesh_random(box, 1500, 1);
   const cadfit::CloudD surface = cadfit::sample_mesh_random(box, 3000, 2);
@@ -118,8 +123,10 @@ TEST_CASE("cube_coverage: a top-half scan covers the top-half cubes", "[metrics]
   std::map<std::array<long long, 3>, double> max_z;
   for (std::size_t i = 0; i < model.size(); ++i) {
     const Eigen::Vector3d q = (model.point(i) - lo) / o.cube_edge;
-    auto& z = max_z.try_emplace({(long long)std::floor(q.x()), (long long)std::floor(q.y()), (long long)std::floor(q.z())},
-                                -1e9)
+    auto& z = max_z
+                  .try_emplace({(long long)std::floor(q.x()), (long long)std::floor(q.y()),
+                                (long long)std::floor(q.z())},
+                               -1e9)
                   .first->second;
     z = std::max(z, model.point(i).z());
   }
@@ -142,7 +149,8 @@ TEST_CASE("cube_coverage: a top-half scan covers the top-half cubes", "[metrics]
   for (std::size_t i = 0; i < surface.size(); ++i) all.push_back(T * surface.point(i));
   CHECK(cadfit::cube_coverage(all, tree, T, o).coverage == 1.0);
   CHECK(cadfit::cube_coverage(all, tree, T, o).accepted);
-  const cadfit::CoverageResult none = cadfit::cube_coverage(std::vector<Eigen::Vector3d>{}, tree, T, o);
+  const cadfit::CoverageResult none =
+      cadfit::cube_coverage(std::vector<Eigen::Vector3d>{}, tree, T, o);
   CHECK(none.present == 0);
   CHECK_FALSE(none.accepted);
 
@@ -155,8 +163,9 @@ TEST_CASE("cube_coverage: a top-half scan covers the top-half cubes", "[metrics]
   CHECK(rm.total == r.total);
 }
 
-TEST_CASE("cube_coverage barely changes between a model sampled at d and d/2; the mean distance does",
-          "[metrics][coverage]") {
+TEST_CASE(
+    "cube_coverage barely changes between a model sampled at d and d/2; the mean distance does",
+    "[metrics][coverage]") {
   const auto box = cadfit_test::make_box(1.0, 0.6, 0.4);
   const double d = 0.02;
   const cadfit::CloudD coarse = cadfit::sample_mesh_grid(box, d);
@@ -173,8 +182,8 @@ TEST_CASE("cube_coverage barely changes between a model sampled at d and d/2; th
   o.min_support = 3;
   const cadfit::CoverageResult a = cadfit::cube_coverage(scan, tree_coarse, T, o);
   const cadfit::CoverageResult b = cadfit::cube_coverage(scan, tree_fine, T, o);
-  INFO("coverage at d " << a.coverage << " (" << a.present << "/" << a.total << "), at d/2 " << b.coverage << " ("
-                        << b.present << "/" << b.total << ")");
+  INFO("coverage at d " << a.coverage << " (" << a.present << "/" << a.total << "), at d/2 "
+                        << b.coverage << " (" << b.present << "/" << b.total << ")");
   CHECK(std::abs(a.coverage - b.coverage) <= 0.02);
   CHECK(a.coverage > 0.3);
   CHECK(a.coverage < 0.95);

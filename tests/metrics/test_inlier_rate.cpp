@@ -32,7 +32,8 @@ Eigen::Matrix3Xd plane_grid(int nx, int ny, double h) {
 
 }  // namespace
 
-TEMPLATE_TEST_CASE("inlier_score matches brute force on random data with scale", "[metrics]", float, double) {
+TEMPLATE_TEST_CASE("inlier_score matches brute force on random data with scale", "[metrics]", float,
+                   double) {
   using S = TestType;
   std::mt19937_64 rng(5);
   std::uniform_real_distribution<double> u(-1, 1);
@@ -42,8 +43,9 @@ TEMPLATE_TEST_CASE("inlier_score matches brute force on random data with scale",
   // Scan: half near the posed model, half random, in the scan frame.
   Eigen::Matrix<S, 3, Eigen::Dynamic> scan(3, 400);
   for (int i = 0; i < 400; ++i) {
-    const Eigen::Vector3d base = i % 2 ? (T * model.col(i).template cast<double>()).eval()
-                                       : (T.translation + 2.5 * Eigen::Vector3d(u(rng), u(rng), u(rng))).eval();
+    const Eigen::Vector3d base =
+        i % 2 ? (T * model.col(i).template cast<double>()).eval()
+              : (T.translation + 2.5 * Eigen::Vector3d(u(rng), u(rng), u(rng))).eval();
     scan.col(i) = (base + 0.05 * Eigen::Vector3d(u(rng), u(rng), u(rng))).cast<S>();
   }
   const cadfit::KdTree<S> tree(model);
@@ -53,7 +55,9 @@ TEMPLATE_TEST_CASE("inlier_score matches brute force on random data with scale",
     for (int i = 0; i < 400; ++i) {
       double best = 1e18;
       for (int j = 0; j < 500; ++j)
-        best = std::min(best, (scan.col(i).template cast<double>() - T * model.col(j).template cast<double>()).norm());
+        best = std::min(
+            best, (scan.col(i).template cast<double>() - T * model.col(j).template cast<double>())
+                      .norm());
       if (best <= eps) {
         ++inliers;
         sum_sq += best * best;
@@ -88,7 +92,8 @@ TEST_CASE("inlier_score measures distances in the scan frame (scale)", "[metrics
   // Scan = the posed grid points pushed off the plane by `offset` along its scan-frame normal.
   const Eigen::Vector3d normal = T.rotation.col(2);
   Eigen::Matrix3Xd scan(3, model.cols());
-  for (Eigen::Index i = 0; i < model.cols(); ++i) scan.col(i) = T * Eigen::Vector3d(model.col(i)) + offset * normal;
+  for (Eigen::Index i = 0; i < model.cols(); ++i)
+    scan.col(i) = T * Eigen::Vector3d(model.col(i)) + offset * normal;
   // In the model frame the offset is offset/s = 0.0167; a scale-blind test would count every
   // point at eps = 0.03. In the scan frame all points are 0.05 away.
   const cadfit::InlierScore none = cadfit::inlier_score(scan, tree, T, 0.03);

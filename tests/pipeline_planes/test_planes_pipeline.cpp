@@ -22,7 +22,9 @@ namespace {
 
 constexpr double deg = std::numbers::pi / 180.0;
 
-double yaw_deg(const Eigen::Matrix3d& R) { return std::atan2(R(1, 0), R(0, 0)) / deg; }
+double yaw_deg(const Eigen::Matrix3d& R) {
+  return std::atan2(R(1, 0), R(0, 0)) / deg;
+}
 
 /// |a − b| wrapped to [0, period/2].
 double angle_diff_deg(double a, double b, double period = 360.0) {
@@ -55,19 +57,25 @@ const Office& office() {
   return o;
 }
 
-bool is_furniture(const std::string& c) { return c == "desk" || c == "conference_table" || c == "chair" || c == "shelf"; }
+bool is_furniture(const std::string& c) {
+  return c == "desk" || c == "conference_table" || c == "chair" || c == "shelf";
+}
 
 /// Yaw period of a class's model symmetry: tables look the same turned by 180°.
-double yaw_period(const std::string& c) { return c == "desk" || c == "conference_table" ? 180.0 : 360.0; }
+double yaw_period(const std::string& c) {
+  return c == "desk" || c == "conference_table" ? 180.0 : 360.0;
+}
 
 }  // namespace
 
-TEST_CASE("YawPointToPoint recovers a yaw + translation in one step and keeps roll/pitch", "[pipeline][planes]") {
+TEST_CASE("YawPointToPoint recovers a yaw + translation in one step and keeps roll/pitch",
+          "[pipeline][planes]") {
   std::mt19937_64 rng(7);
   std::uniform_real_distribution<double> u(-1.0, 1.0);
   Eigen::Matrix3Xd p(3, 200);
   for (Eigen::Index i = 0; i < p.cols(); ++i) p.col(i) = Vector3d(u(rng), 2 * u(rng), 0.5 * u(rng));
-  for (const Vector3d& axis : std::vector<Vector3d>{Vector3d::UnitZ(), Vector3d::UnitX(), Vector3d(1, 1, 1).normalized()}) {
+  for (const Vector3d& axis : std::vector<Vector3d>{Vector3d::UnitZ(), Vector3d::UnitX(),
+                                                    Vector3d(1, 1, 1).normalized()}) {
     const Eigen::Matrix3d R = Eigen::AngleAxisd(0.7, axis).toRotationMatrix();
     const Vector3d t(0.3, -0.2, 0.1);
     cadfit::CorrespondenceSums sums(p.rowwise().mean(), Vector3d::Zero());
@@ -82,7 +90,8 @@ TEST_CASE("YawPointToPoint recovers a yaw + translation in one step and keeps ro
   const Eigen::Matrix3d tilt = Eigen::AngleAxisd(0.2, Vector3d::UnitX()).toRotationMatrix();
   cadfit::CorrespondenceSums sums(Vector3d::Zero(), Vector3d::Zero());
   for (Eigen::Index i = 0; i < p.cols(); ++i) sums.add(p.col(i), tilt * p.col(i));
-  const cadfit::Similarity3d T = cadfit::YawPointToPoint{}.update(sums, cadfit::Similarity3d::identity());
+  const cadfit::Similarity3d T =
+      cadfit::YawPointToPoint{}.update(sums, cadfit::Similarity3d::identity());
   CHECK((T.rotation.col(2) - Vector3d::UnitZ()).norm() < 1e-12);
   CHECK(std::abs(T.rotation.determinant() - 1.0) < 1e-12);
 }
@@ -92,15 +101,16 @@ TEST_CASE("YawPointToPoint recovers a yaw + translation in one step and keeps ro
 // Asserted here: the PCA yaw within 9° (modulo 180°, the PCA ambiguity), the fitted yaw within
 // 0.5° (modulo 180°: the table is symmetric under a half turn) and the position within 2 cm.
 TEST_CASE("Table I: PCA yaw, then ICP yaw within half a degree", "[pipeline][planes][table1]") {
-  const cadfit::FurnitureModel desk = cadfit::make_furniture_model("desk", "desk", cadfit::sim::make_table());
+  const cadfit::FurnitureModel desk =
+      cadfit::make_furniture_model("desk", "desk", cadfit::sim::make_table());
   for (const double yaw : {12.0, 25.0, 55.0, 90.0, 125.0, 160.0}) {
     INFO("yaw " << yaw);
     cadfit::sim::Room room;
     room.length = 5.0;
     room.width = 5.0;
     const auto pose = cadfit::sim::pose_xyz_yaw(2.5, 2.5, 0.72, yaw * deg);
-    const cadfit::sim::OfficeScene scene =
-        cadfit::sim::make_scene(room, {{"desk", pose, cadfit::sim::make_table(cadfit::sim::desk_size())}});
+    const cadfit::sim::OfficeScene scene = cadfit::sim::make_scene(
+        room, {{"desk", pose, cadfit::sim::make_table(cadfit::sim::desk_size())}});
     cadfit::sim::ScannerOptions opt;
     opt.stations = {{0.9, 1.2, 1.2}};
     opt.azimuth_step_deg = 0.25;
@@ -111,11 +121,13 @@ TEST_CASE("Table I: PCA yaw, then ICP yaw within half a degree", "[pipeline][pla
     std::vector<Eigen::Index> keep;
     for (std::size_t i = 0; i < scan.cloud.size(); ++i) {
       const Vector3d p = scan.cloud.point(i);
-      if (scan.object_ids[i] == 5 || (scan.object_ids[i] == 0 && std::hypot(p.x() - 2.5, p.y() - 2.5) < 1.5))
+      if (scan.object_ids[i] == 5 ||
+          (scan.object_ids[i] == 0 && std::hypot(p.x() - 2.5, p.y() - 2.5) < 1.5))
         keep.push_back(static_cast<Eigen::Index>(i));
     }
     Eigen::Matrix3Xd pts(3, static_cast<Eigen::Index>(keep.size()));
-    for (std::size_t i = 0; i < keep.size(); ++i) pts.col(static_cast<Eigen::Index>(i)) = scan.cloud.points.col(keep[i]);
+    for (std::size_t i = 0; i < keep.size(); ++i)
+      pts.col(static_cast<Eigen::Index>(i)) = scan.cloud.points.col(keep[i]);
     const cadfit::PlaneSegmentation seg = cadfit::extract_planes(pts);
     const auto hyps = cadfit::make_hypotheses(seg);
     const cadfit::Hypothesis* h = nullptr;
@@ -126,8 +138,10 @@ TEST_CASE("Table I: PCA yaw, then ICP yaw within half a degree", "[pipeline][pla
     const cadfit::FurnitureFit fit = cadfit::fit_hypothesis(pts, *h, desk);
     const double icp_error = angle_diff_deg(yaw_deg(fit.T_scene_model.rotation), yaw, 180.0);
     const double pos_error = (fit.T_scene_model.translation - pose.translation).norm();
-    std::printf("table1 yaw %5.1f: PCA error %.3f deg, ICP error %.3f deg, position %.4f m, coverage %.3f\n", yaw,
-                pca_error, icp_error, pos_error, fit.coverage.coverage);
+    std::printf(
+        "table1 yaw %5.1f: PCA error %.3f deg, ICP error %.3f deg, position %.4f m, coverage "
+        "%.3f\n",
+        yaw, pca_error, icp_error, pos_error, fit.coverage.coverage);
     CHECK(pca_error < 9.0);
     CHECK(icp_error < 0.5);
     CHECK(pos_error < 0.02);
@@ -142,16 +156,20 @@ TEST_CASE("Table I: PCA yaw, then ICP yaw within half a degree", "[pipeline][pla
 TEST_CASE("office: every piece of furniture found at its pose", "[pipeline][planes][office]") {
   const Office& o = office();
   const auto& r = o.result;
-  std::printf("office: %zu points, %zu planes, %zu hypotheses, %zu fits; seconds planes %.2f hyp %.3f fits %.2f map %.2f\n",
-              o.scan.cloud.size(), r.segmentation.planes.size(), r.hypotheses.size(), r.fits.size(), r.seconds_planes,
-              r.seconds_hypotheses, r.seconds_fits, r.seconds_map);
+  std::printf(
+      "office: %zu points, %zu planes, %zu hypotheses, %zu fits; seconds planes %.2f hyp %.3f fits "
+      "%.2f map %.2f\n",
+      o.scan.cloud.size(), r.segmentation.planes.size(), r.hypotheses.size(), r.fits.size(),
+      r.seconds_planes, r.seconds_hypotheses, r.seconds_fits, r.seconds_map);
   std::map<std::size_t, int> matched;  // ground-truth object -> accepted fits near it
   for (const auto& f : r.fits) {
     const std::string& cls = r.hypotheses[f.hypothesis].class_name;
-    std::printf("  fit %-16s coverage %.3f rmse %.4f iters %3d crop %6zu accepted %d at (%.3f %.3f %.3f) yaw %.2f\n",
-                cls.c_str(), f.coverage.coverage, f.rmse, f.iterations, f.crop_points, f.accepted ? 1 : 0,
-                f.T_scene_model.translation.x(), f.T_scene_model.translation.y(), f.T_scene_model.translation.z(),
-                yaw_deg(f.T_scene_model.rotation));
+    std::printf(
+        "  fit %-16s coverage %.3f rmse %.4f iters %3d crop %6zu accepted %d at (%.3f %.3f %.3f) "
+        "yaw %.2f\n",
+        cls.c_str(), f.coverage.coverage, f.rmse, f.iterations, f.crop_points, f.accepted ? 1 : 0,
+        f.T_scene_model.translation.x(), f.T_scene_model.translation.y(),
+        f.T_scene_model.translation.z(), yaw_deg(f.T_scene_model.rotation));
     if (!f.accepted) continue;
     CHECK(o.models[f.model].class_name == cls);
     // The nearest ground-truth object of the same class.
@@ -167,8 +185,9 @@ TEST_CASE("office: every piece of furniture found at its pose", "[pipeline][plan
     }
     INFO("fit of class " << cls << " at " << f.T_scene_model.translation.transpose());
     CHECK(best_d < 0.03);
-    const double yaw_error = angle_diff_deg(yaw_deg(f.T_scene_model.rotation),
-                                            yaw_deg(o.scene.objects[best].pose.rotation), yaw_period(cls));
+    const double yaw_error =
+        angle_diff_deg(yaw_deg(f.T_scene_model.rotation),
+                       yaw_deg(o.scene.objects[best].pose.rotation), yaw_period(cls));
     CHECK(yaw_error < 1.0);
     CHECK((f.T_scene_model.rotation.col(2) - Vector3d::UnitZ()).norm() < 1e-9);
     if (best_d < 0.03) ++matched[best];
@@ -180,24 +199,28 @@ TEST_CASE("office: every piece of furniture found at its pose", "[pipeline][plan
   }
 }
 
-TEST_CASE("office: a wrong model is rejected by coverage, the right one accepted", "[pipeline][planes][office]") {
+TEST_CASE("office: a wrong model is rejected by coverage, the right one accepted",
+          "[pipeline][planes][office]") {
   const Office& o = office();
   const auto& hyps = o.result.hypotheses;
   int chairs = 0, tables = 0;
   for (const auto& h : hyps) {
     if (h.class_name == "chair") {
       ++chairs;
-      const cadfit::FurnitureFit wrong = cadfit::fit_hypothesis(o.scan.cloud, h, o.models[0]);  // desk on a chair
+      const cadfit::FurnitureFit wrong =
+          cadfit::fit_hypothesis(o.scan.cloud, h, o.models[0]);  // desk on a chair
       const cadfit::FurnitureFit right = cadfit::fit_hypothesis(o.scan.cloud, h, o.models[2]);
-      std::printf("chair hypothesis: desk model coverage %.3f, chair model coverage %.3f\n", wrong.coverage.coverage,
-                  right.coverage.coverage);
+      std::printf("chair hypothesis: desk model coverage %.3f, chair model coverage %.3f\n",
+                  wrong.coverage.coverage, right.coverage.coverage);
       CHECK_FALSE(wrong.accepted);
       CHECK(right.accepted);
       CHECK(right.coverage.coverage > wrong.coverage.coverage);
     } else if (h.class_name == "desk") {
       ++tables;
-      const cadfit::FurnitureFit wrong = cadfit::fit_hypothesis(o.scan.cloud, h, o.models[1]);  // conference table
-      std::printf("desk hypothesis: conference-table model coverage %.3f\n", wrong.coverage.coverage);
+      const cadfit::FurnitureFit wrong =
+          cadfit::fit_hypothesis(o.scan.cloud, h, o.models[1]);  // conference table
+      std::printf("desk hypothesis: conference-table model coverage %.3f\n",
+                  wrong.coverage.coverage);
       CHECK_FALSE(wrong.accepted);
     }
   }
@@ -205,15 +228,20 @@ TEST_CASE("office: a wrong model is rejected by coverage, the right one accepted
   CHECK(tables == 3);
 }
 
-TEST_CASE("office: the hybrid map keeps walls and floor, drops the fitted furniture", "[pipeline][planes][office]") {
+TEST_CASE("office: the hybrid map keeps walls and floor, drops the fitted furniture",
+          "[pipeline][planes][office]") {
   const Office& o = office();
   const cadfit::HybridMap& map = o.result.map;
-  std::map<std::string, std::pair<std::size_t, std::size_t>> per_class;  // class -> (points, residual)
-  for (std::size_t i = 0; i < o.scan.cloud.size(); ++i) ++per_class[o.scene.objects[o.scan.object_ids[i]].class_name].first;
-  for (const auto i : map.residual_indices) ++per_class[o.scene.objects[o.scan.object_ids[i]].class_name].second;
+  std::map<std::string, std::pair<std::size_t, std::size_t>>
+      per_class;  // class -> (points, residual)
+  for (std::size_t i = 0; i < o.scan.cloud.size(); ++i)
+    ++per_class[o.scene.objects[o.scan.object_ids[i]].class_name].first;
+  for (const auto i : map.residual_indices)
+    ++per_class[o.scene.objects[o.scan.object_ids[i]].class_name].second;
   for (const auto& [cls, c] : per_class) {
     const double share = static_cast<double>(c.second) / static_cast<double>(c.first);
-    std::printf("hybrid map: %-16s %7zu points, %.4f left in the residual\n", cls.c_str(), c.first, share);
+    std::printf("hybrid map: %-16s %7zu points, %.4f left in the residual\n", cls.c_str(), c.first,
+                share);
     INFO(cls);
     if (is_furniture(cls))
       CHECK(share < 0.03);
@@ -233,7 +261,8 @@ TEST_CASE("office: the hybrid map keeps walls and floor, drops the fitted furnit
   CHECK(merged.vertex_count() == map.objects.vertex_count() + map.residual.size());
 }
 
-TEST_CASE("model library from folders; bad model file, bad folder and empty scan give clear errors", "[pipeline][planes]") {
+TEST_CASE("model library from folders; bad model file, bad folder and empty scan give clear errors",
+          "[pipeline][planes]") {
   namespace fs = std::filesystem;
   const fs::path root = fs::temp_directory_path() / "cadfit_test_pipeline_planes_models";
   fs::remove_all(root);
@@ -251,7 +280,10 @@ TEST_CASE("model library from folders; bad model file, bad folder and empty scan
   CHECK(models[1].mesh.triangle_count() == cadfit::sim::make_table().triangle_count());
   CHECK(models[1].samples.size() > 1000);
 
-  { std::ofstream(root / "desk" / "broken.ply") << "ply\nformat ascii 1.0\nelement vertex 3\nend_header\n1 2\n"; }
+  {
+    std::ofstream(root / "desk" / "broken.ply")
+        << "ply\nformat ascii 1.0\nelement vertex 3\nend_header\n1 2\n";
+  }
   try {
     (void)cadfit::load_furniture_models(root);
     FAIL("a broken model file was accepted");
@@ -270,8 +302,10 @@ TEST_CASE("model library from folders; bad model file, bad folder and empty scan
     CHECK(e.status() == cadfit::Status::empty_input);
     CHECK(std::string(e.what()).find("scan") != std::string::npos);
   }
-  CHECK_THROWS_AS(cadfit::make_furniture_model("desk", "x", cadfit::TriangleMeshD{}), cadfit::Error);
-  CHECK_THROWS_AS(cadfit::make_furniture_model("desk", "x", cadfit::sim::make_table(), -1.0), cadfit::Error);
+  CHECK_THROWS_AS(cadfit::make_furniture_model("desk", "x", cadfit::TriangleMeshD{}),
+                  cadfit::Error);
+  CHECK_THROWS_AS(cadfit::make_furniture_model("desk", "x", cadfit::sim::make_table(), -1.0),
+                  cadfit::Error);
   cadfit::FurnitureFitOptions bad;
   bad.gates.clear();
   CHECK_THROWS_AS(cadfit::fit_hypotheses(empty, {}, models, bad), cadfit::Error);

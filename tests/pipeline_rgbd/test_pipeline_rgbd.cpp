@@ -54,7 +54,8 @@ const Scene& scene() {
   return s;
 }
 
-cadfit::ModelLibrary class_library(const Scene& sc, const std::string& category, std::size_t points) {
+cadfit::ModelLibrary class_library(const Scene& sc, const std::string& category,
+                                   std::size_t points) {
   cadfit::ModelLibrary lib;
   cadfit::SamplingSpec spec;
   spec.target_points = points;
@@ -75,8 +76,8 @@ struct Errors {
 };
 
 template <class Solver>
-Errors run_object(const Scene& sc, std::size_t k, const cadfit::Mask& mask, const Solver& solver, std::size_t cloud_points,
-                  std::size_t model_points, int refine_starts = 3) {
+Errors run_object(const Scene& sc, std::size_t k, const cadfit::Mask& mask, const Solver& solver,
+                  std::size_t cloud_points, std::size_t model_points, int refine_starts = 3) {
   const auto& f = sc.frame;
   const auto& o = f.objects[k];
   const auto& truth = sc.models[o.model_index];
@@ -94,27 +95,35 @@ Errors run_object(const Scene& sc, std::size_t k, const cadfit::Mask& mask, cons
   };
   const cadfit::DetectionFit fit = cadfit::fit_detection(cloud.cloud, lib, solver, fo);
   REQUIRE(fit.ranking.size() == lib.size());
-  for (std::size_t i = 1; i < fit.ranking.size(); ++i) CHECK(fit.ranking[i - 1].score >= fit.ranking[i].score);
+  for (std::size_t i = 1; i < fit.ranking.size(); ++i)
+    CHECK(fit.ranking[i - 1].score >= fit.ranking[i].score);
   const auto& best = fit.best();
   // The pose is the inverse of the solver's scan -> model transform.
-  CHECK((best.T_camera_model * best.T_model_scan).matrix().isApprox(Eigen::Matrix4d::Identity(), 1e-9));
+  CHECK((best.T_camera_model * best.T_model_scan)
+            .matrix()
+            .isApprox(Eigen::Matrix4d::Identity(), 1e-9));
   Errors e;
   e.right_model = best.model == truth.name;
-  e.up_deg = std::acos(std::clamp(best.T_camera_model.rotation.col(2).dot(o.T_camera_model.rotation.col(2)), -1.0, 1.0)) *
-             180 / std::numbers::pi;
+  e.up_deg =
+      std::acos(std::clamp(
+          best.T_camera_model.rotation.col(2).dot(o.T_camera_model.rotation.col(2)), -1.0, 1.0)) *
+      180 / std::numbers::pi;
   e.translation_m = (best.T_camera_model.translation - o.T_camera_model.translation).norm();
   const cadfit::TriangleMeshD& best_mesh = lib[best.model_index].mesh;
-  e.size = std::abs(best.scale() * height(best_mesh) - o.T_camera_model.scale * height(truth.mesh)) /
-           (o.T_camera_model.scale * height(truth.mesh));
-  e.what = "object " + std::to_string(k) + " truth " + truth.name + " best " + best.model + " score " +
-           std::to_string(best.score) + " up " + std::to_string(e.up_deg) + " deg, translation " +
-           std::to_string(e.translation_m) + " m, size error " + std::to_string(e.size);
+  e.size =
+      std::abs(best.scale() * height(best_mesh) - o.T_camera_model.scale * height(truth.mesh)) /
+      (o.T_camera_model.scale * height(truth.mesh));
+  e.what = "object " + std::to_string(k) + " truth " + truth.name + " best " + best.model +
+           " score " + std::to_string(best.score) + " up " + std::to_string(e.up_deg) +
+           " deg, translation " + std::to_string(e.translation_m) + " m, size error " +
+           std::to_string(e.size);
   return e;
 }
 
 }  // namespace
 
-TEST_CASE("object_cloud: cleaned camera-frame points near the true surface, about the target count", "[pipeline_rgbd]") {
+TEST_CASE("object_cloud: cleaned camera-frame points near the true surface, about the target count",
+          "[pipeline_rgbd]") {
   const Scene& sc = scene();
   const auto& f = sc.frame;
   REQUIRE(f.objects.size() >= 2);
@@ -131,11 +140,14 @@ TEST_CASE("object_cloud: cleaned camera-frame points near the true surface, abou
     const auto& mesh = sc.models[o.model_index].mesh;
     const auto samples = cadfit::sample_mesh_random(mesh, 20000, 1);
     Eigen::Matrix3Xd cam(3, samples.points.cols());
-    for (Eigen::Index i = 0; i < cam.cols(); ++i) cam.col(i) = o.T_camera_model * Eigen::Vector3d(samples.points.col(i));
+    for (Eigen::Index i = 0; i < cam.cols(); ++i)
+      cam.col(i) = o.T_camera_model * Eigen::Vector3d(samples.points.col(i));
     const cadfit::KdTree<double> tree(cam);
     std::size_t near = 0;
     for (Eigen::Index i = 0; i < c.cloud.points.cols(); ++i)
-      near += tree.nearest(Eigen::Vector3d(c.cloud.points.col(i))).squared_distance < 0.008 * 0.008 ? 1 : 0;
+      near += tree.nearest(Eigen::Vector3d(c.cloud.points.col(i))).squared_distance < 0.008 * 0.008
+                  ? 1
+                  : 0;
     CHECK(double(near) / double(c.cloud.size()) > 0.97);
   }
 }
@@ -158,9 +170,12 @@ TEST_CASE("fit_detection with scale-ICP: right model, pose within tolerance", "[
   // Without the refinement at least one object ends worse (the regression this guards).
   double worst_unrefined = 0, worst_refined = 0;
   for (std::size_t k = 0; k < sc.frame.objects.size(); ++k) {
-    worst_refined = std::max(worst_refined, run_object(sc, k, sc.frame.objects[k].detection, make_sicp(), 600, 800).translation_m);
-    worst_unrefined =
-        std::max(worst_unrefined, run_object(sc, k, sc.frame.objects[k].detection, make_sicp(), 600, 800, 0).translation_m);
+    worst_refined = std::max(
+        worst_refined,
+        run_object(sc, k, sc.frame.objects[k].detection, make_sicp(), 600, 800).translation_m);
+    worst_unrefined = std::max(
+        worst_unrefined,
+        run_object(sc, k, sc.frame.objects[k].detection, make_sicp(), 600, 800, 0).translation_m);
   }
   CHECK(worst_unrefined > 2 * worst_refined);
 }
@@ -189,7 +204,8 @@ TEST_CASE("a 50%-occluded object (half its mask hidden) is still fitted", "[pipe
   for (int v = 0; v < half.height; ++v)
     for (int u = 0; u < half.width; ++u)
       if (half.at(u, v)) cols.push_back(u);
-  std::nth_element(cols.begin(), cols.begin() + static_cast<std::ptrdiff_t>(cols.size() / 2), cols.end());
+  std::nth_element(cols.begin(), cols.begin() + static_cast<std::ptrdiff_t>(cols.size() / 2),
+                   cols.end());
   const int cut = cols[cols.size() / 2];
   for (int v = 0; v < half.height; ++v)
     for (int u = cut; u < half.width; ++u) half.set(u, v, false);
@@ -212,7 +228,8 @@ TEST_CASE("a 50%-occluded object (half its mask hidden) is still fitted", "[pipe
   }
 }
 
-TEST_CASE("refine_visible recovers a pose from a too-large or too-small, shifted, tilted start", "[pipeline_rgbd]") {
+TEST_CASE("refine_visible recovers a pose from a too-large or too-small, shifted, tilted start",
+          "[pipeline_rgbd]") {
   const Scene& sc = scene();
   const auto& f = sc.frame;
   // The least occluded object: its whole visible side is in the cloud.
@@ -220,8 +237,9 @@ TEST_CASE("refine_visible recovers a pose from a too-large or too-small, shifted
   double best = -1;
   for (std::size_t i = 0; i < f.objects.size(); ++i) {
     const auto& o = f.objects[i];
-    const double c = cadfit::depth_consistency(f.depth_mm, o.detection, f.intrinsics, sc.models[o.model_index].mesh,
-                                               o.T_camera_model).score;
+    const double c = cadfit::depth_consistency(f.depth_mm, o.detection, f.intrinsics,
+                                               sc.models[o.model_index].mesh, o.T_camera_model)
+                         .score;
     if (c > best) best = c, k = i;
   }
   const auto& o = f.objects[k];
@@ -231,7 +249,8 @@ TEST_CASE("refine_visible recovers a pose from a too-large or too-small, shifted
   copt.target_points = 600;
   const auto cloud = cadfit::object_cloud(f.depth_mm, o.detection, f.intrinsics, copt);
   REQUIRE(cloud.status == cadfit::Status::ok);
-  const cadfit::CloudD samples = cadfit::sample_mesh_grid(mesh, std::sqrt(mesh.surface_area() / 1500));
+  const cadfit::CloudD samples =
+      cadfit::sample_mesh_grid(mesh, std::sqrt(mesh.surface_area() / 1500));
   REQUIRE(samples.has_normals());
   const cadfit::KdTree<double> tree(cloud.cloud.points);
   const double h = o.T_camera_model.scale * height(mesh);  // metres
@@ -241,21 +260,27 @@ TEST_CASE("refine_visible recovers a pose from a too-large or too-small, shifted
     cadfit::Similarity3d start = o.T_camera_model;
     start.scale *= s;
     if (s != 1.0) {
-      start.rotation = Eigen::AngleAxisd(0.05, Eigen::Vector3d(1, 0, 1).normalized()).toRotationMatrix() * start.rotation;
+      start.rotation =
+          Eigen::AngleAxisd(0.05, Eigen::Vector3d(1, 0, 1).normalized()).toRotationMatrix() *
+          start.rotation;
       start.translation += Eigen::Vector3d(0.008, -0.006, 0.008);
     }
     cadfit::VisibleRefineOptions ro;
     ro.scale = {0.5 * o.T_camera_model.scale, 2.0 * o.T_camera_model.scale};
-    ro.max_iterations = 300;  // from this far, scale converges linearly (the pipeline refines closer starts)
+    ro.max_iterations =
+        300;  // from this far, scale converges linearly (the pipeline refines closer starts)
     const auto r = cadfit::refine_visible(cloud.cloud, tree, samples, start, ro);
-    INFO("start scale x" << s << ": " << r.iterations << " iterations, visible " << r.visible << ", rmse " << r.rmse);
+    INFO("start scale x" << s << ": " << r.iterations << " iterations, visible " << r.visible
+                         << ", rmse " << r.rmse);
     CHECK(r.iterations >= 1);
     CHECK(r.iterations < ro.max_iterations);  // converged
     CHECK(r.visible > 100);
     CHECK(r.visible < samples.size());  // the back is not visible
     CHECK(std::abs(r.T_camera_model.scale / o.T_camera_model.scale - 1) < 0.025);
     // Bodies of revolution: the up axis is what is observable.
-    CHECK(std::acos(std::clamp(r.T_camera_model.rotation.col(2).dot(o.T_camera_model.rotation.col(2)), -1.0, 1.0)) < 0.03);
+    CHECK(std::acos(std::clamp(
+              r.T_camera_model.rotation.col(2).dot(o.T_camera_model.rotation.col(2)), -1.0, 1.0)) <
+          0.03);
     // The model's centre (half height up its axis), which is what a partial view pins.
     const Eigen::Vector3d mid(0, 0, height(mesh) / 2);
     CHECK((r.T_camera_model * mid - o.T_camera_model * mid).norm() < 0.1 * h);
@@ -264,13 +289,19 @@ TEST_CASE("refine_visible recovers a pose from a too-large or too-small, shifted
   SECTION("the scale bounds hold exactly") {
     cadfit::VisibleRefineOptions ro;
     ro.scale = {1.1 * o.T_camera_model.scale, 1.2 * o.T_camera_model.scale};
-    const auto r = cadfit::refine_visible(cloud.cloud, tree, samples, o.T_camera_model * cadfit::Similarity3d{
-        Eigen::Matrix3d::Identity(), Eigen::Vector3d::Zero(), 1.15}, ro);
+    const auto r = cadfit::refine_visible(
+        cloud.cloud, tree, samples,
+        o.T_camera_model *
+            cadfit::Similarity3d{Eigen::Matrix3d::Identity(), Eigen::Vector3d::Zero(), 1.15},
+        ro);
     CHECK(r.T_camera_model.scale >= ro.scale.lo * (1 - 1e-12));
     CHECK(r.T_camera_model.scale <= ro.scale.hi * (1 + 1e-12));
-    CHECK(r.T_camera_model.scale == Approx(ro.scale.lo).epsilon(1e-9));  // the nearest bound to the truth
+    CHECK(r.T_camera_model.scale ==
+          Approx(ro.scale.lo).epsilon(1e-9));  // the nearest bound to the truth
   }
-  SECTION("occlusion_test: points behind the observed surface outside the mask are hidden, inside it not") {
+  SECTION(
+      "occlusion_test: points behind the observed surface outside the mask are hidden, inside it "
+      "not") {
     const auto hidden = cadfit::occlusion_test(f.depth_mm, o.detection, f.intrinsics, 0.001);
     const auto box = cadfit::mask_bounding_box(o.detection);
     REQUIRE(box);
@@ -279,7 +310,8 @@ TEST_CASE("refine_visible recovers a pose from a too-large or too-small, shifted
       for (int u = 0; u < f.depth_mm.width; u += 3) {
         const double z = f.depth_mm(u, v) * 0.001;
         if (!(z > 0)) continue;
-        const Eigen::Vector3d far = f.intrinsics.unproject(u, v, z + 0.05), near = f.intrinsics.unproject(u, v, z - 0.05);
+        const Eigen::Vector3d far = f.intrinsics.unproject(u, v, z + 0.05),
+                              near = f.intrinsics.unproject(u, v, z - 0.05);
         CHECK_FALSE(hidden(near));  // nearer than anything observed
         if (o.detection.at(u, v)) {
           CHECK_FALSE(hidden(far));  // behind the object's own surface: a misfit, not an occlusion
@@ -296,7 +328,8 @@ TEST_CASE("refine_visible recovers a pose from a too-large or too-small, shifted
     cadfit::PinholeIntrinsics K = f.intrinsics;
     K.width /= 2;
     CHECK_THROWS_AS(cadfit::occlusion_test(f.depth_mm, o.detection, K, 0.001), cadfit::Error);
-    CHECK_THROWS_AS(cadfit::occlusion_test(f.depth_mm, o.detection, f.intrinsics, 0.0), cadfit::Error);
+    CHECK_THROWS_AS(cadfit::occlusion_test(f.depth_mm, o.detection, f.intrinsics, 0.0),
+                    cadfit::Error);
     // Used by the refinement: a model pose pushed 10 cm back behind a nearer surface keeps only
     // samples that are not hidden.
     cadfit::VisibleRefineOptions ro;
@@ -312,13 +345,16 @@ TEST_CASE("refine_visible recovers a pose from a too-large or too-small, shifted
   SECTION("bad input") {
     cadfit::CloudD bare;
     bare.points = samples.points;
-    CHECK_THROWS_AS(cadfit::refine_visible(cloud.cloud, tree, bare, o.T_camera_model), cadfit::Error);
+    CHECK_THROWS_AS(cadfit::refine_visible(cloud.cloud, tree, bare, o.T_camera_model),
+                    cadfit::Error);
     cadfit::VisibleRefineOptions ro;
     ro.model_keep = 0;
-    CHECK_THROWS_AS(cadfit::refine_visible(cloud.cloud, tree, samples, o.T_camera_model, ro), cadfit::Error);
+    CHECK_THROWS_AS(cadfit::refine_visible(cloud.cloud, tree, samples, o.T_camera_model, ro),
+                    cadfit::Error);
     ro = {};
     ro.scale = {2.0, 1.0};
-    CHECK_THROWS_AS(cadfit::refine_visible(cloud.cloud, tree, samples, o.T_camera_model, ro), cadfit::Error);
+    CHECK_THROWS_AS(cadfit::refine_visible(cloud.cloud, tree, samples, o.T_camera_model, ro),
+                    cadfit::Error);
     // A pose that puts the model behind the camera: nothing faces it... or faces it from behind;
     // either way no crash and a finite pose.
     cadfit::Similarity3d behind = o.T_camera_model;
@@ -328,26 +364,33 @@ TEST_CASE("refine_visible recovers a pose from a too-large or too-small, shifted
   }
 }
 
-TEST_CASE("depth_consistency: the true pose beats upside-down, shifted and rescaled poses", "[pipeline_rgbd]") {
+TEST_CASE("depth_consistency: the true pose beats upside-down, shifted and rescaled poses",
+          "[pipeline_rgbd]") {
   const Scene& sc = scene();
   const auto& f = sc.frame;
   for (const auto& o : f.objects) {
     const auto& mesh = sc.models[o.model_index].mesh;
-    const double truth = cadfit::depth_consistency(f.depth_mm, o.detection, f.intrinsics, mesh, o.T_camera_model).score;
+    const double truth =
+        cadfit::depth_consistency(f.depth_mm, o.detection, f.intrinsics, mesh, o.T_camera_model)
+            .score;
     CHECK(truth > 0.6);
     cadfit::Similarity3d flipped = o.T_camera_model;
     const double h = height(mesh);
     // Upside down about the object's middle.
     flipped = o.T_camera_model *
-              cadfit::Similarity3d{Eigen::AngleAxisd(std::numbers::pi, Eigen::Vector3d::UnitX()).toRotationMatrix(),
-                                   Eigen::Vector3d(0, 0, h), 1.0};
+              cadfit::Similarity3d{
+                  Eigen::AngleAxisd(std::numbers::pi, Eigen::Vector3d::UnitX()).toRotationMatrix(),
+                  Eigen::Vector3d(0, 0, h), 1.0};
     cadfit::Similarity3d shifted = o.T_camera_model;
     shifted.translation += Eigen::Vector3d(0.03, 0, 0);
     cadfit::Similarity3d larger = o.T_camera_model;
     larger.scale *= 1.25;
-    CHECK(cadfit::depth_consistency(f.depth_mm, o.detection, f.intrinsics, mesh, flipped).score < truth);
-    CHECK(cadfit::depth_consistency(f.depth_mm, o.detection, f.intrinsics, mesh, shifted).score < truth - 0.1);
-    CHECK(cadfit::depth_consistency(f.depth_mm, o.detection, f.intrinsics, mesh, larger).score < truth - 0.05);
+    CHECK(cadfit::depth_consistency(f.depth_mm, o.detection, f.intrinsics, mesh, flipped).score <
+          truth);
+    CHECK(cadfit::depth_consistency(f.depth_mm, o.detection, f.intrinsics, mesh, shifted).score <
+          truth - 0.1);
+    CHECK(cadfit::depth_consistency(f.depth_mm, o.detection, f.intrinsics, mesh, larger).score <
+          truth - 0.05);
   }
 }
 
@@ -366,7 +409,8 @@ TEST_CASE("downsample_to_count lands within 30% of the target", "[pipeline_rgbd]
   CHECK(v == 0);
 }
 
-TEST_CASE("bad input: clear errors, and failures that let other detections run", "[pipeline_rgbd]") {
+TEST_CASE("bad input: clear errors, and failures that let other detections run",
+          "[pipeline_rgbd]") {
   const Scene& sc = scene();
   const auto& f = sc.frame;
   const auto& mask = f.objects[0].detection;
@@ -404,16 +448,19 @@ TEST_CASE("bad input: clear errors, and failures that let other detections run",
   }
   SECTION("an empty mask") {
     const cadfit::Mask empty(f.depth_mm.width, f.depth_mm.height);
-    CHECK(cadfit::object_cloud(f.depth_mm, empty, f.intrinsics, copt).status == cadfit::Status::empty_input);
+    CHECK(cadfit::object_cloud(f.depth_mm, empty, f.intrinsics, copt).status ==
+          cadfit::Status::empty_input);
   }
   SECTION("a tiny mask: too few points") {
     cadfit::Mask tiny(f.depth_mm.width, f.depth_mm.height);
     const auto box = cadfit::mask_bounding_box(mask);
     REQUIRE(box);
-    const int u = static_cast<int>((box->x1 + box->x2) / 2), v = static_cast<int>((box->y1 + box->y2) / 2);
+    const int u = static_cast<int>((box->x1 + box->x2) / 2),
+              v = static_cast<int>((box->y1 + box->y2) / 2);
     for (int dv = 0; dv < 3; ++dv)
       for (int du = 0; du < 3; ++du) tiny.set(u + du, v + dv);
-    CHECK(cadfit::object_cloud(f.depth_mm, tiny, f.intrinsics, copt).status == cadfit::Status::too_few_points);
+    CHECK(cadfit::object_cloud(f.depth_mm, tiny, f.intrinsics, copt).status ==
+          cadfit::Status::too_few_points);
   }
   SECTION("an empty class library") {
     const auto c = cadfit::object_cloud(f.depth_mm, mask, f.intrinsics, copt);

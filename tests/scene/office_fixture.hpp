@@ -40,11 +40,14 @@ inline std::pair<std::uint32_t, double> majority_object(const cadfit::Plane& pla
 
 /// Angle in degrees between two directions, ignoring sign.
 inline double axis_angle_deg(const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
-  return std::acos(std::min(1.0, std::abs(a.normalized().dot(b.normalized())))) * 180.0 / std::numbers::pi;
+  return std::acos(std::min(1.0, std::abs(a.normalized().dot(b.normalized())))) * 180.0 /
+         std::numbers::pi;
 }
 
 /// Yaw (rotation about z) of a rotation matrix, degrees in (−180, 180].
-inline double yaw_deg(const Eigen::Matrix3d& R) { return std::atan2(R(1, 0), R(0, 0)) * 180.0 / std::numbers::pi; }
+inline double yaw_deg(const Eigen::Matrix3d& R) {
+  return std::atan2(R(1, 0), R(0, 0)) * 180.0 / std::numbers::pi;
+}
 
 /// |a − b| wrapped to [0, period/2].
 inline double angle_diff_deg(double a, double b, double period = 360.0) {

@@ -26,13 +26,15 @@ Matched office_hypotheses(const cadfit::RuleSet& rules = cadfit::default_rules()
   const auto& f = scene_test::office();
   Matched m;
   m.hyps = cadfit::make_hypotheses(f.seg, rules);
-  for (const auto& h : m.hyps) m.object.push_back(majority_object(f.seg.planes[h.anchor_plane], f.scan.object_ids).first);
+  for (const auto& h : m.hyps)
+    m.object.push_back(majority_object(f.seg.planes[h.anchor_plane], f.scan.object_ids).first);
   return m;
 }
 
 }  // namespace
 
-TEST_CASE("office: one hypothesis of the right class per piece of furniture", "[scene][hypotheses]") {
+TEST_CASE("office: one hypothesis of the right class per piece of furniture",
+          "[scene][hypotheses]") {
   const auto& f = scene_test::office();
   const Matched m = office_hypotheses();
   std::map<std::uint32_t, std::vector<std::size_t>> per_object;
@@ -87,7 +89,8 @@ TEST_CASE("office: initial poses and crop boxes match the ground truth", "[scene
       CHECK(angle_diff_deg(yaw_deg(h.initial_poses[0].rotation), true_yaw) < 5.0);
     } else {
       REQUIRE(h.initial_poses.size() == 2);
-      const double y0 = yaw_deg(h.initial_poses[0].rotation), y1 = yaw_deg(h.initial_poses[1].rotation);
+      const double y0 = yaw_deg(h.initial_poses[0].rotation),
+                   y1 = yaw_deg(h.initial_poses[1].rotation);
       CHECK(angle_diff_deg(y0, y1) == Approx(180.0).margin(1e-9));
       CHECK(std::min(angle_diff_deg(y0, true_yaw), angle_diff_deg(y1, true_yaw)) < 5.0);
     }
@@ -105,9 +108,11 @@ TEST_CASE("office: initial poses and crop boxes match the ground truth", "[scene
   }
 }
 
-TEST_CASE("rules from text give the same hypotheses; a user class replaces a built-in one", "[scene][hypotheses]") {
+TEST_CASE("rules from text give the same hypotheses; a user class replaces a built-in one",
+          "[scene][hypotheses]") {
   const Matched builtin = office_hypotheses();
-  const Matched from_text = office_hypotheses(cadfit::parse_rules(cadfit::to_text(cadfit::default_rules())));
+  const Matched from_text =
+      office_hypotheses(cadfit::parse_rules(cadfit::to_text(cadfit::default_rules())));
   REQUIRE(from_text.hyps.size() == builtin.hyps.size());
   for (std::size_t k = 0; k < builtin.hyps.size(); ++k) {
     CHECK(from_text.hyps[k].class_name == builtin.hyps[k].class_name);
@@ -130,15 +135,16 @@ TEST_CASE("rules from text give the same hypotheses; a user class replaces a bui
 // The paper's Table I experiment: a table top rotated to 12, 25, 55, 90, 125 and 160 degrees,
 // its yaw estimated by PCA of the scanned top. Günther et al. report PCA errors of 3–9°; the
 // density-independent PCA over occupied cells keeps the error modulo 180° under 3° here.
-TEST_CASE("PCA yaw of a scanned table top at the paper's Table I angles", "[scene][hypotheses][table1]") {
+TEST_CASE("PCA yaw of a scanned table top at the paper's Table I angles",
+          "[scene][hypotheses][table1]") {
   for (const double yaw : {12.0, 25.0, 55.0, 90.0, 125.0, 160.0}) {
     INFO("yaw " << yaw);
     cadfit::sim::Room room;
     room.length = 5.0;
     room.width = 5.0;
     const auto pose = cadfit::sim::pose_xyz_yaw(2.5, 2.5, 0.72, yaw * std::numbers::pi / 180.0);
-    const cadfit::sim::OfficeScene scene =
-        cadfit::sim::make_scene(room, {{"desk", pose, cadfit::sim::make_table(cadfit::sim::desk_size())}});
+    const cadfit::sim::OfficeScene scene = cadfit::sim::make_scene(
+        room, {{"desk", pose, cadfit::sim::make_table(cadfit::sim::desk_size())}});
     cadfit::sim::ScannerOptions opt;
     opt.stations = {{0.9, 1.2, 1.2}};  // one station, off-axis: a partial, density-varying view
     opt.azimuth_step_deg = 0.25;
@@ -150,11 +156,13 @@ TEST_CASE("PCA yaw of a scanned table top at the paper's Table I angles", "[scen
     std::vector<Eigen::Index> keep;
     for (std::size_t i = 0; i < scan.cloud.size(); ++i) {
       const Vector3d p = scan.cloud.point(i);
-      if (scan.object_ids[i] == 5 || (scan.object_ids[i] == 0 && std::hypot(p.x() - 2.5, p.y() - 2.5) < 1.5))
+      if (scan.object_ids[i] == 5 ||
+          (scan.object_ids[i] == 0 && std::hypot(p.x() - 2.5, p.y() - 2.5) < 1.5))
         keep.push_back(static_cast<Eigen::Index>(i));
     }
     Eigen::Matrix3Xd pts(3, static_cast<Eigen::Index>(keep.size()));
-    for (std::size_t i = 0; i < keep.size(); ++i) pts.col(static_cast<Eigen::Index>(i)) = scan.cloud.points.col(keep[i]);
+    for (std::size_t i = 0; i < keep.size(); ++i)
+      pts.col(static_cast<Eigen::Index>(i)) = scan.cloud.points.col(keep[i]);
     const cadfit::PlaneSegmentation seg = cadfit::extract_planes(pts);
     const auto hyps = cadfit::make_hypotheses(seg);
     const cadfit::Hypothesis* desk = nullptr;

@@ -17,8 +17,8 @@ using scene_test::majority_object;
 namespace {
 
 /// The largest plane whose inliers mostly (≥ 95%) belong to object `id`, or -1.
-long plane_of_object(const cadfit::PlaneSegmentation& seg, const std::vector<std::uint32_t>& ids, std::size_t id,
-                     cadfit::PlaneOrientation o) {
+long plane_of_object(const cadfit::PlaneSegmentation& seg, const std::vector<std::uint32_t>& ids,
+                     std::size_t id, cadfit::PlaneOrientation o) {
   for (std::size_t i = 0; i < seg.planes.size(); ++i) {  // planes are sorted by size
     const auto [obj, share] = majority_object(seg.planes[i], ids);
     if (obj == id && share >= 0.95 && seg.planes[i].orientation == o) return static_cast<long>(i);
@@ -28,14 +28,15 @@ long plane_of_object(const cadfit::PlaneSegmentation& seg, const std::vector<std
 
 /// Points on a w × h rectangle (spacing `step`) centred at c with in-plane axes a, b, plus
 /// Gaussian noise σ along the normal.
-Eigen::Matrix3Xd rectangle_points(const Vector3d& c, const Vector3d& a, const Vector3d& b, double w, double h,
-                                  double step, double sigma, std::uint64_t seed) {
+Eigen::Matrix3Xd rectangle_points(const Vector3d& c, const Vector3d& a, const Vector3d& b, double w,
+                                  double h, double step, double sigma, std::uint64_t seed) {
   std::mt19937_64 rng(seed);
   std::normal_distribution<double> noise(0.0, sigma);
   const Vector3d n = a.cross(b).normalized();
   std::vector<Vector3d> pts;
   for (double x = -w / 2 + step / 2; x < w / 2; x += step)
-    for (double y = -h / 2 + step / 2; y < h / 2; y += step) pts.push_back(c + x * a + y * b + noise(rng) * n);
+    for (double y = -h / 2 + step / 2; y < h / 2; y += step)
+      pts.push_back(c + x * a + y * b + noise(rng) * n);
   Eigen::Matrix3Xd m(3, static_cast<Eigen::Index>(pts.size()));
   for (std::size_t i = 0; i < pts.size(); ++i) m.col(static_cast<Eigen::Index>(i)) = pts[i];
   return m;
@@ -44,7 +45,8 @@ Eigen::Matrix3Xd rectangle_points(const Vector3d& c, const Vector3d& a, const Ve
 }  // namespace
 
 // Tolerances (issue #8): normals within 2°, heights within 2 cm, areas within 15% of the truth.
-TEST_CASE("office: floor, walls and every table top are found with the right geometry", "[scene][planes]") {
+TEST_CASE("office: floor, walls and every table top are found with the right geometry",
+          "[scene][planes]") {
   const auto& f = scene_test::office();
   const auto& seg = f.seg;
   const auto& ids = f.scan.object_ids;
@@ -63,7 +65,8 @@ TEST_CASE("office: floor, walls and every table top are found with the right geo
   CHECK(fp.area == Approx(8.0 * 6.0).epsilon(0.15));
 
   // Walls: y = 0, x = 8, y = 6, x = 0 (objects 1..4); normals face the room.
-  const Vector3d inward[4] = {Vector3d::UnitY(), -Vector3d::UnitX(), -Vector3d::UnitY(), Vector3d::UnitX()};
+  const Vector3d inward[4] = {Vector3d::UnitY(), -Vector3d::UnitX(), -Vector3d::UnitY(),
+                              Vector3d::UnitX()};
   const Vector3d on_wall[4] = {{4, 0, 1}, {8, 3, 1}, {4, 6, 1}, {0, 3, 1}};
   const double length[4] = {8, 6, 8, 6};
   for (std::size_t w = 0; w < 4; ++w) {
@@ -84,7 +87,8 @@ TEST_CASE("office: floor, walls and every table top are found with the right geo
       const long i = plane_of_object(seg, ids, obj, cadfit::PlaneOrientation::horizontal);
       REQUIRE(i >= 0);
       const cadfit::Plane& p = seg.planes[static_cast<std::size_t>(i)];
-      const cadfit::sim::TableSize size = cls == "desk" ? cadfit::sim::desk_size() : cadfit::sim::conference_table_size();
+      const cadfit::sim::TableSize size =
+          cls == "desk" ? cadfit::sim::desk_size() : cadfit::sim::conference_table_size();
       CHECK(axis_angle_deg(p.normal, up) < 2.0);
       CHECK(p.height == Approx(size.height).margin(0.02));
       CHECK(p.area == Approx(size.length * size.width).epsilon(0.15));
@@ -107,22 +111,26 @@ TEST_CASE("office: floor, walls and every table top are found with the right geo
   // Labels agree with the inlier lists.
   REQUIRE(seg.labels.size() == f.scan.cloud.size());
   for (std::size_t i = 0; i < seg.planes.size(); ++i)
-    for (const auto j : seg.planes[i].inliers) REQUIRE(seg.labels[j] == static_cast<std::int32_t>(i));
+    for (const auto j : seg.planes[i].inliers)
+      REQUIRE(seg.labels[j] == static_cast<std::int32_t>(i));
 }
 
-TEST_CASE("describe_plane: closed-form area, rectangle and orientation of a sampled rectangle", "[scene][planes]") {
+TEST_CASE("describe_plane: closed-form area, rectangle and orientation of a sampled rectangle",
+          "[scene][planes]") {
   // A 2 × 1 m rectangle tilted by various angles about the x axis, yawed by 30°.
   const double yaw = 30.0 * std::numbers::pi / 180.0;
   for (const double tilt_deg : {0.0, 5.0, 30.0, 60.0, 85.0, 90.0}) {
     INFO("tilt " << tilt_deg);
     const double tilt = tilt_deg * std::numbers::pi / 180.0;
-    const Eigen::Matrix3d R = (Eigen::AngleAxisd(yaw, Vector3d::UnitZ()) * Eigen::AngleAxisd(tilt, Vector3d::UnitX())).toRotationMatrix();
+    const Eigen::Matrix3d R =
+        (Eigen::AngleAxisd(yaw, Vector3d::UnitZ()) * Eigen::AngleAxisd(tilt, Vector3d::UnitX()))
+            .toRotationMatrix();
     const Vector3d c(1.0, -2.0, 0.5);
     const Eigen::Matrix3Xd pts = rectangle_points(c, R.col(0), R.col(1), 2.0, 1.0, 0.01, 0.0, 1);
     std::vector<std::uint32_t> idx(static_cast<std::size_t>(pts.cols()));
     for (std::size_t i = 0; i < idx.size(); ++i) idx[i] = static_cast<std::uint32_t>(i);
-    const cadfit::Plane p = cadfit::describe_plane(pts, std::span<const std::uint32_t>(idx), Vector3d::UnitZ(), 0.05, 2,
-                                                   10.0, c + R.col(2));
+    const cadfit::Plane p = cadfit::describe_plane(pts, std::span<const std::uint32_t>(idx),
+                                                   Vector3d::UnitZ(), 0.05, 2, 10.0, c + R.col(2));
     CHECK(axis_angle_deg(p.normal, R.col(2)) < 1e-6);
     CHECK(std::abs(p.distance(c)) < 1e-9);
     CHECK(p.rms < 1e-6);
@@ -131,7 +139,7 @@ TEST_CASE("describe_plane: closed-form area, rectangle and orientation of a samp
     CHECK(p.rectangle.extents(0) == Approx(1.99).margin(0.005));
     CHECK(p.rectangle.extents(1) == Approx(0.99).margin(0.005));
     CHECK((p.rectangle.centre - c).norm() < 1e-9);
-    const auto expected = tilt_deg <= 10.0  ? cadfit::PlaneOrientation::horizontal
+    const auto expected = tilt_deg <= 10.0   ? cadfit::PlaneOrientation::horizontal
                           : tilt_deg >= 80.0 ? cadfit::PlaneOrientation::vertical
                                              : cadfit::PlaneOrientation::other;
     CHECK(p.orientation == expected);
@@ -139,7 +147,8 @@ TEST_CASE("describe_plane: closed-form area, rectangle and orientation of a samp
   }
 }
 
-TEST_CASE("region growing separates coplanar disconnected and parallel stacked patches", "[scene][planes]") {
+TEST_CASE("region growing separates coplanar disconnected and parallel stacked patches",
+          "[scene][planes]") {
   // Two coplanar 1 × 1 squares 0.5 m apart at z = 0.7, a third below at z = 0.3 overlapping the
   // first, and a 4 × 4 floor at z = 0.
   const Vector3d ex = Vector3d::UnitX(), ey = Vector3d::UnitY();
@@ -166,7 +175,8 @@ TEST_CASE("region growing separates coplanar disconnected and parallel stacked p
   for (const auto& p : seg.planes) {
     const int part = truth[p.inliers.front()];
     for (const auto i : p.inliers) REQUIRE(truth[i] == part);
-    CHECK(static_cast<double>(p.inliers.size()) > 0.97 * static_cast<double>(parts[static_cast<std::size_t>(part)].cols()));
+    CHECK(static_cast<double>(p.inliers.size()) >
+          0.97 * static_cast<double>(parts[static_cast<std::size_t>(part)].cols()));
     ++seen[static_cast<std::size_t>(part)];
     const double expected_height = part == 0 ? 0.0 : part == 3 ? 0.3 : 0.7;
     CHECK(p.height == Approx(expected_height).margin(0.005));
@@ -205,13 +215,15 @@ TEST_CASE("the up option: a cloud with y up gives the same planes and heights", 
     for (const auto& p : seg.planes) {
       if (p.orientation != ref.orientation) continue;
       const double n = static_cast<double>(ref.inliers.size());
-      if (std::abs(static_cast<double>(p.inliers.size()) - n) <= 0.02 * n && std::abs(p.height - ref.height) < 0.01 &&
-          std::abs(p.area - ref.area) <= 0.02 * ref.area)
+      if (std::abs(static_cast<double>(p.inliers.size()) - n) <= 0.02 * n &&
+          std::abs(p.height - ref.height) < 0.01 && std::abs(p.area - ref.area) <= 0.02 * ref.area)
         found = true;
     }
-    INFO("plane " << i << " height " << ref.height << " n " << ref.inliers.size() << " area " << ref.area);
+    INFO("plane " << i << " height " << ref.height << " n " << ref.inliers.size() << " area "
+                  << ref.area);
     for (const auto& p : seg.planes)
-      if (std::abs(p.height - ref.height) < 0.02) UNSCOPED_INFO("candidate n " << p.inliers.size() << " area " << p.area);
+      if (std::abs(p.height - ref.height) < 0.02)
+        UNSCOPED_INFO("candidate n " << p.inliers.size() << " area " << p.area);
     CHECK(found);
   }
 }
@@ -228,5 +240,7 @@ TEST_CASE("extract_planes rejects bad input", "[scene][planes]") {
   pts(1, 7) = std::numeric_limits<double>::quiet_NaN();
   CHECK_THROWS_AS(cadfit::extract_planes(pts), cadfit::Error);
   const std::vector<std::uint32_t> two = {0, 1};
-  CHECK_THROWS_AS(cadfit::describe_plane(pts, std::span<const std::uint32_t>(two), Vector3d::UnitZ()), cadfit::Error);
+  CHECK_THROWS_AS(
+      cadfit::describe_plane(pts, std::span<const std::uint32_t>(two), Vector3d::UnitZ()),
+      cadfit::Error);
 }

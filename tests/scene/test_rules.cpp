@@ -10,7 +10,8 @@
 TEST_CASE("default rules round-trip through the text format", "[scene][rules]") {
   const cadfit::RuleSet defaults = cadfit::default_rules();
   REQUIRE(defaults.classes.size() == 7);
-  for (const char* name : {"floor", "ceiling", "wall", "shelf", "desk", "conference_table", "chair"})
+  for (const char* name :
+       {"floor", "ceiling", "wall", "shelf", "desk", "conference_table", "chair"})
     CHECK(defaults.find(name) != nullptr);
   const std::string text = cadfit::to_text(defaults);
   const cadfit::RuleSet parsed = cadfit::parse_rules(text);
@@ -116,7 +117,8 @@ TEST_CASE("bad rule lines throw a parse error naming the line", "[scene][rules]"
 }
 
 TEST_CASE("load_rules reads a file and reports a missing one", "[scene][rules]") {
-  const std::filesystem::path path = std::filesystem::path(CADFIT_TEST_BINARY_DIR) / "scene_default.rules";
+  const std::filesystem::path path =
+      std::filesystem::path(CADFIT_TEST_BINARY_DIR) / "scene_default.rules";
   {
     std::ofstream out(path, std::ios::binary);
     out << cadfit::to_text(cadfit::default_rules());

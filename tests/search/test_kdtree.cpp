@@ -10,16 +10,16 @@
 namespace {
 template <class S>
 std::vector<cadfit::Neighbor<S>> brute_force(const Eigen::Matrix<S, 3, Eigen::Dynamic>& pts,
-                                            const Eigen::Matrix<S, 3, 1>& q) {
+                                             const Eigen::Matrix<S, 3, 1>& q) {
   std::vector<cadfit::Neighbor<S>> all;
-  for (Eigen::Index i = 0; i < pts.cols(); ++i)
-  {
+  for (Eigen::Index i = 0; i < pts.cols(); ++i) {
     // Same summation order as nanoflann's L2 metric, so float results compare exactly.
     const S dx = pts(0, i) - q(0), dy = pts(1, i) - q(1), dz = pts(2, i) - q(2);
     all.push_back({static_cast<std::uint32_t>(i), dx * dx + dy * dy + dz * dz});
   }
   std::sort(all.begin(), all.end(), [](const auto& a, const auto& b) {
-    return a.squared_distance < b.squared_distance || (a.squared_distance == b.squared_distance && a.index < b.index);
+    return a.squared_distance < b.squared_distance ||
+           (a.squared_distance == b.squared_distance && a.index < b.index);
   });
   return all;
 }
@@ -35,14 +35,17 @@ TEMPLATE_TEST_CASE("kd-tree agrees with brute force", "[search]", float, double)
   const cadfit::KdTree<S> tree(dup);
   REQUIRE(tree.size() == 2050);
   for (int qi = 0; qi < 200; ++qi) {
-    const Eigen::Matrix<S, 3, 1> q = cadfit_test::random_cloud(rng, 1, Eigen::Vector3d::Constant(1.2)).col(0).cast<S>();
+    const Eigen::Matrix<S, 3, 1> q =
+        cadfit_test::random_cloud(rng, 1, Eigen::Vector3d::Constant(1.2)).col(0).cast<S>();
     const auto truth = brute_force(dup, q);
     const auto nn = tree.nearest(q);
     CHECK(nn.squared_distance == truth[0].squared_distance);
     CHECK((dup.col(nn.index) - q).squaredNorm() == Approx(truth[0].squared_distance).epsilon(1e-5));
     const auto k = tree.knn(q, 8);
     REQUIRE(k.size() == 8);
-    for (int j = 0; j < 8; ++j) CHECK(k[static_cast<std::size_t>(j)].squared_distance == truth[static_cast<std::size_t>(j)].squared_distance);
+    for (int j = 0; j < 8; ++j)
+      CHECK(k[static_cast<std::size_t>(j)].squared_distance ==
+            truth[static_cast<std::size_t>(j)].squared_distance);
     const S r = S(0.15);
     const auto within = tree.radius(q, r);
     std::size_t expected = 0;

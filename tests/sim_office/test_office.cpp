@@ -19,7 +19,8 @@ namespace {
 /// Signed volume by the divergence theorem: positive for a closed mesh with outward normals.
 double signed_volume(const TriangleMeshD& m) {
   double v = 0;
-  for (std::size_t f = 0; f < m.triangle_count(); ++f) v += m.corner(f, 0).dot(m.corner(f, 1).cross(m.corner(f, 2))) / 6.0;
+  for (std::size_t f = 0; f < m.triangle_count(); ++f)
+    v += m.corner(f, 0).dot(m.corner(f, 1).cross(m.corner(f, 2))) / 6.0;
   return v;
 }
 
@@ -36,7 +37,8 @@ double brute_force_distance(const TriangleMeshD& m, const Vector3d& o, const Vec
     if (!(t > 1e-9)) continue;
     const Vector3d p = o + t * d;
     const double area = n.norm();
-    const double s = (b - p).cross(c - p).norm() + (c - p).cross(a - p).norm() + (a - p).cross(b - p).norm();
+    const double s =
+        (b - p).cross(c - p).norm() + (c - p).cross(a - p).norm() + (a - p).cross(b - p).norm();
     if (s <= area * (1 + 1e-9)) best = std::min(best, t);
   }
   return best;
@@ -69,7 +71,8 @@ TEST_CASE("furniture meshes lie in their documented canonical frames", "[sim]") 
   CHECK(bb.min().z() == Approx(-ds.height));
   // Top and four legs, all closed and outward: volume = top + 4 legs.
   const double legs = 4 * ds.leg_width * ds.leg_width * (ds.height - ds.top_thickness);
-  CHECK(signed_volume(desk) == Approx(ds.length * ds.width * ds.top_thickness + legs).epsilon(1e-9));
+  CHECK(signed_volume(desk) ==
+        Approx(ds.length * ds.width * ds.top_thickness + legs).epsilon(1e-9));
 
   const sim::TableSize cs = sim::conference_table_size();
   CHECK(cs.height == Approx(0.74));
@@ -82,7 +85,8 @@ TEST_CASE("furniture meshes lie in their documented canonical frames", "[sim]") 
   CHECK(bb.max().z() == Approx(ch.back_height));
   // The backrest stands at +y: every vertex above the seat has y near +seat_depth/2.
   for (Eigen::Index i = 0; i < chair.vertices.cols(); ++i)
-    if (chair.vertices(2, i) > 1e-9) CHECK(chair.vertices(1, i) >= ch.seat_depth / 2 - ch.back_thickness - 1e-12);
+    if (chair.vertices(2, i) > 1e-9)
+      CHECK(chair.vertices(1, i) >= ch.seat_depth / 2 - ch.back_thickness - 1e-12);
 
   const sim::ShelfSize ss;
   const TriangleMeshD shelf = sim::make_shelf(ss);
@@ -116,8 +120,10 @@ TEST_CASE("ray caster matches analytic distances to a plane and a box", "[sim][r
     CHECK(hit.distance == Approx(o.z() / -d.z()).epsilon(1e-12));
   }
   // Upward rays miss; a max distance shorter than the hit misses.
-  CHECK(floor.intersect({0, 0, 1}, {0, 0, 1}).triangle == std::numeric_limits<std::uint32_t>::max());
-  CHECK(floor.intersect({0, 0, 1}, {0, 0, -1}, 0.5).triangle == std::numeric_limits<std::uint32_t>::max());
+  CHECK(floor.intersect({0, 0, 1}, {0, 0, 1}).triangle ==
+        std::numeric_limits<std::uint32_t>::max());
+  CHECK(floor.intersect({0, 0, 1}, {0, 0, -1}, 0.5).triangle ==
+        std::numeric_limits<std::uint32_t>::max());
   CHECK(floor.intersect({0, 0, 1}, {0, 0, -1}, 1.5).distance == Approx(1.0));
 
   const sim::RayCaster box(sim::make_box({1, -0.5, -0.25}, {2, 0.5, 0.25}));
@@ -126,9 +132,11 @@ TEST_CASE("ray caster matches analytic distances to a plane and a box", "[sim][r
   CHECK(box.intersect({1.5, 0, 0}, {1, 0, 0}).distance == Approx(0.5));
   // Oblique: towards (1, 0.3, 0.1) the ray enters the x = 1 face at |(1, 0.3, 0.1)|.
   const Vector3d target(1, 0.3, 0.1);
-  CHECK(box.intersect({0, 0, 0}, target.normalized()).distance == Approx(target.norm()).epsilon(1e-12));
+  CHECK(box.intersect({0, 0, 0}, target.normalized()).distance ==
+        Approx(target.norm()).epsilon(1e-12));
   // A ray passing beside the box misses.
-  CHECK(box.intersect({0, 0.6, 0}, {1, 0, 0}).triangle == std::numeric_limits<std::uint32_t>::max());
+  CHECK(box.intersect({0, 0.6, 0}, {1, 0, 0}).triangle ==
+        std::numeric_limits<std::uint32_t>::max());
 }
 
 TEST_CASE("BVH nearest hit equals brute force on the office mesh", "[sim][ray]") {
@@ -168,9 +176,12 @@ TEST_CASE("office ground truth holds every class at its documented height", "[si
   CHECK(count["chair"] == 5);
   CHECK(count["shelf"] == 1);
   CHECK(count.count("ceiling") == 0);
-  for (const auto i : scene.objects_of("desk")) CHECK(scene.objects[i].pose.translation.z() == Approx(0.72));
-  for (const auto i : scene.objects_of("chair")) CHECK(scene.objects[i].pose.translation.z() == Approx(0.45));
-  CHECK(scene.objects[scene.objects_of("conference_table")[0]].pose.translation.z() == Approx(0.74));
+  for (const auto i : scene.objects_of("desk"))
+    CHECK(scene.objects[i].pose.translation.z() == Approx(0.72));
+  for (const auto i : scene.objects_of("chair"))
+    CHECK(scene.objects[i].pose.translation.z() == Approx(0.45));
+  CHECK(scene.objects[scene.objects_of("conference_table")[0]].pose.translation.z() ==
+        Approx(0.74));
   REQUIRE(scene.triangle_object.size() == scene.mesh.triangle_count());
   // Every object is inside the room.
   for (std::size_t i = 5; i < scene.objects.size(); ++i) {
@@ -188,8 +199,10 @@ TEST_CASE("office ground truth holds every class at its documented height", "[si
 TEST_CASE("scanner: nearest hits only, Gaussian range noise, deterministic", "[sim][scan]") {
   // A box in front of a wall, seen from the origin.
   std::vector<sim::SceneObject> objs;
-  objs.push_back({"box", cadfit::Similarity3d::identity(), sim::make_box({2, -0.5, -0.5}, {3, 0.5, 0.5})});
-  objs.push_back({"wall", cadfit::Similarity3d::identity(), sim::make_box({5, -20, -20}, {5.1, 20, 20})});
+  objs.push_back(
+      {"box", cadfit::Similarity3d::identity(), sim::make_box({2, -0.5, -0.5}, {3, 0.5, 0.5})});
+  objs.push_back(
+      {"wall", cadfit::Similarity3d::identity(), sim::make_box({5, -20, -20}, {5.1, 20, 20})});
   sim::OfficeScene scene;
   scene.objects = objs;
   scene.mesh.vertices.resize(3, 0);
@@ -237,7 +250,8 @@ TEST_CASE("scanner: nearest hits only, Gaussian range noise, deterministic", "[s
     sum += e;
     sum2 += e * e;
     // The noise is along the ray: directions agree.
-    CHECK(noisy.cloud.point(i).normalized().dot(exact.cloud.point(i).normalized()) == Approx(1.0).epsilon(1e-12));
+    CHECK(noisy.cloud.point(i).normalized().dot(exact.cloud.point(i).normalized()) ==
+          Approx(1.0).epsilon(1e-12));
   }
   const double n = static_cast<double>(noisy.cloud.size());
   const double mean = sum / n, sd = std::sqrt(sum2 / n - mean * mean);
@@ -270,6 +284,7 @@ TEST_CASE("default office scan sees every object", "[sim][scan]") {
   // Every point lies in the room (up to the noise).
   for (std::size_t i = 0; i < scan.cloud.size(); ++i) {
     const Vector3d p = scan.cloud.point(i);
-    CHECK((p.x() > -0.05 && p.x() < 8.05 && p.y() > -0.05 && p.y() < 6.05 && p.z() > -0.05 && p.z() < 2.75));
+    CHECK((p.x() > -0.05 && p.x() < 8.05 && p.y() > -0.05 && p.y() < 6.05 && p.z() > -0.05 &&
+           p.z() < 2.75));
   }
 }

@@ -17,7 +17,8 @@ namespace {
 // Signed volume by the divergence theorem: positive for a closed, outward-facing mesh.
 double signed_volume(const cadfit::TriangleMesh<double>& m) {
   double v = 0;
-  for (std::size_t f = 0; f < m.triangle_count(); ++f) v += m.corner(f, 0).dot(m.corner(f, 1).cross(m.corner(f, 2))) / 6;
+  for (std::size_t f = 0; f < m.triangle_count(); ++f)
+    v += m.corner(f, 0).dot(m.corner(f, 1).cross(m.corner(f, 2))) / 6;
   return v;
 }
 
@@ -55,7 +56,8 @@ double point_triangle(const Eigen::Vector3d& p, const Eigen::Vector3d& a, const 
   const double nn = n.squaredNorm();
   if (nn > 0) {
     const Eigen::Vector3d q = p - n * (p - a).dot(n) / nn;
-    const double w0 = (b - q).cross(c - q).dot(n), w1 = (c - q).cross(a - q).dot(n), w2 = (a - q).cross(b - q).dot(n);
+    const double w0 = (b - q).cross(c - q).dot(n), w1 = (c - q).cross(a - q).dot(n),
+                 w2 = (a - q).cross(b - q).dot(n);
     if (w0 >= 0 && w1 >= 0 && w2 >= 0) return (p - q).norm();
   }
   return std::min({point_segment(p, a, b), point_segment(p, b, c), point_segment(p, c, a)});
@@ -63,7 +65,8 @@ double point_triangle(const Eigen::Vector3d& p, const Eigen::Vector3d& a, const 
 
 double mesh_distance(const cadfit::TriangleMesh<double>& m, const Eigen::Vector3d& p) {
   double d = 1e300;
-  for (std::size_t f = 0; f < m.triangle_count(); ++f) d = std::min(d, point_triangle(p, m.corner(f, 0), m.corner(f, 1), m.corner(f, 2)));
+  for (std::size_t f = 0; f < m.triangle_count(); ++f)
+    d = std::min(d, point_triangle(p, m.corner(f, 0), m.corner(f, 1), m.corner(f, 2)));
   return d;
 }
 
@@ -92,8 +95,12 @@ TEST_CASE("cups, mugs and bottles are closed solids of the right size", "[sim]")
   CHECK(closed_and_oriented(cup));
   const double t = s.wall;
   const std::vector<Eigen::Vector2d> profile = {
-      {0, 0}, {s.bottom_radius, 0}, {s.top_radius, s.height}, {s.top_radius - t, s.height},
-      {s.bottom_radius - t + (s.top_radius - s.bottom_radius) * t / s.height, t}, {0, t}};
+      {0, 0},
+      {s.bottom_radius, 0},
+      {s.top_radius, s.height},
+      {s.top_radius - t, s.height},
+      {s.bottom_radius - t + (s.top_radius - s.bottom_radius) * t / s.height, t},
+      {0, t}};
   CHECK(signed_volume(cup) == Approx(lathe_volume(profile, s.segments)).epsilon(1e-9));
   const auto box = cup.bounding_box();
   CHECK(box.max().z() == Approx(s.height));
@@ -102,7 +109,8 @@ TEST_CASE("cups, mugs and bottles are closed solids of the right size", "[sim]")
 
   s.handle = true;
   const auto mug = cadfit::make_cup(s);
-  CHECK(mug.bounding_box().max().x() > s.top_radius + s.handle_tube);  // the handle sticks out in +x
+  CHECK(mug.bounding_box().max().x() >
+        s.top_radius + s.handle_tube);  // the handle sticks out in +x
   CHECK(std::abs(mug.bounding_box().max().y()) < s.top_radius + 1e-9);
   CHECK(signed_volume(mug) > signed_volume(cup));  // the handle tube is outward-facing too
 
@@ -113,7 +121,8 @@ TEST_CASE("cups, mugs and bottles are closed solids of the right size", "[sim]")
   CHECK_THROWS_AS(cadfit::make_bottle({100, 10, 80, 30, 12, 32}), cadfit::Error);
 }
 
-TEST_CASE("model families: 15 varied cups/mugs and 15 bottles, deterministic in the seed", "[sim]") {
+TEST_CASE("model families: 15 varied cups/mugs and 15 bottles, deterministic in the seed",
+          "[sim]") {
   const auto cups = cadfit::make_cup_family(42);
   const auto bottles = cadfit::make_bottle_family(42);
   REQUIRE(cups.size() == 15);
@@ -168,14 +177,17 @@ TEST_CASE("table-top frame: ground truth agrees with the rendered and the noisy 
     // Clean depth: back-projected visible pixels lie on the model surface (float rounding).
     const auto clean = cadfit::backproject(frame.depth_clean_m, K, obj.visible);
     REQUIRE(clean.cloud.size() == obj.visible_pixels);
-    for (std::size_t i = 0; i < clean.cloud.size(); i += std::max<std::size_t>(1, clean.cloud.size() / 60))
-      REQUIRE(mesh_distance(mesh, T_model_camera * clean.cloud.point(i)) < 0.02);  // model units (mm)
+    for (std::size_t i = 0; i < clean.cloud.size();
+         i += std::max<std::size_t>(1, clean.cloud.size() / 60))
+      REQUIRE(mesh_distance(mesh, T_model_camera * clean.cloud.point(i)) <
+              0.02);  // model units (mm)
     // Sensor depth under the eroded detection mask: noise about 1.5e-3 z^2 m.
     const cadfit::Mask inner = cadfit::erode_mask(obj.detection, opt.mask_dilation_px + 2);
     const auto noisy = cadfit::backproject(frame.depth_mm, K, inner);
     REQUIRE(noisy.cloud.size() > 50);
     std::vector<double> d;
-    for (std::size_t i = 0; i < noisy.cloud.size(); i += std::max<std::size_t>(1, noisy.cloud.size() / 80))
+    for (std::size_t i = 0; i < noisy.cloud.size();
+         i += std::max<std::size_t>(1, noisy.cloud.size() / 80))
       d.push_back(mesh_distance(mesh, T_model_camera * noisy.cloud.point(i)));
     std::sort(d.begin(), d.end());
     const double z = noisy.cloud.points.row(2).mean();
@@ -187,10 +199,12 @@ TEST_CASE("table-top frame: ground truth agrees with the rendered and the noisy 
   CHECK(checked >= 2);
 
   // Table pixels back-project onto the world plane z = 0; some pixels are holes.
-  const auto table = cadfit::backproject(frame.depth_clean_m, K, cadfit::mask_from_label(frame.labels, frame.table_label));
+  const auto table = cadfit::backproject(frame.depth_clean_m, K,
+                                         cadfit::mask_from_label(frame.labels, frame.table_label));
   REQUIRE(table.cloud.size() > 10000);
   const cadfit::Similarity3d T_world_camera = frame.T_camera_world.inverse();
-  for (std::size_t i = 0; i < table.cloud.size(); i += 97) REQUIRE(std::abs((T_world_camera * table.cloud.point(i)).z()) < 1e-5);
+  for (std::size_t i = 0; i < table.cloud.size(); i += 97)
+    REQUIRE(std::abs((T_world_camera * table.cloud.point(i)).z()) < 1e-5);
   const auto holes = std::count(frame.depth_mm.data.begin(), frame.depth_mm.data.end(), 0);
   const auto background = std::count(frame.labels.data.begin(), frame.labels.data.end(), 0);
   CHECK(holes > background);

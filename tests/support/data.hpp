@@ -15,9 +15,9 @@ inline std::filesystem::path data_path(const std::string& relative) {
 
 }  // namespace cadfit_test
 
-#define CADFIT_REQUIRE_DATA(var, relative)                                                \
-  const std::filesystem::path var = ::cadfit_test::data_path(relative);                  \
-  if (!std::filesystem::exists(var)) {                                                    \
-    WARN("shared data absent, test skipped: " << var.string());                          \
-    return;                                                                               \
+#define CADFIT_REQUIRE_DATA(var, relative)                              \
+  const std::filesystem::path var = ::cadfit_test::data_path(relative); \
+  if (!std::filesystem::exists(var)) {                                  \
+    WARN("shared data absent, test skipped: " << var.string());         \
+    return;                                                             \
   }

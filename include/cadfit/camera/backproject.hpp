@@ -45,11 +45,11 @@ struct DepthOptions {
 /// caller report why a detection gave few or no points.
 template <std::floating_point S>
 struct DepthCloud {
-  Cloud<S> cloud;                    ///< camera-frame points, in row-major pixel order
-  std::vector<std::uint32_t> pixels; ///< pixel index `v·width + u` of each point
-  std::size_t selected_pixels = 0;   ///< pixels under the mask / in the box
-  std::size_t invalid_depth = 0;     ///< of those: zero or non-finite depth
-  std::size_t out_of_range = 0;      ///< of those: depth outside [near, far]
+  Cloud<S> cloud;                     ///< camera-frame points, in row-major pixel order
+  std::vector<std::uint32_t> pixels;  ///< pixel index `v·width + u` of each point
+  std::size_t selected_pixels = 0;    ///< pixels under the mask / in the box
+  std::size_t invalid_depth = 0;      ///< of those: zero or non-finite depth
+  std::size_t out_of_range = 0;       ///< of those: depth outside [near, far]
   /// `ok`, or `empty_input` when no selected pixel had valid depth (the cloud is then empty).
   Status status = Status::ok;
 };
@@ -117,12 +117,14 @@ void check_depth(const Image<T>& depth, const PinholeIntrinsics& K, const DepthO
   K.validate("backproject: intrinsics");
   depth.validate("backproject: depth image");
   if (depth.channels != 1)
-    throw Error(Status::invalid_argument, "backproject: depth image has " + std::to_string(depth.channels) +
-                                              " channels, expected 1");
+    throw Error(
+        Status::invalid_argument,
+        "backproject: depth image has " + std::to_string(depth.channels) + " channels, expected 1");
   if (depth.width != K.width || depth.height != K.height)
-    throw Error(Status::invalid_argument, "backproject: depth image is " + std::to_string(depth.width) + "x" +
-                                              std::to_string(depth.height) + " but the intrinsics are for " +
-                                              std::to_string(K.width) + "x" + std::to_string(K.height));
+    throw Error(Status::invalid_argument,
+                "backproject: depth image is " + std::to_string(depth.width) + "x" +
+                    std::to_string(depth.height) + " but the intrinsics are for " +
+                    std::to_string(K.width) + "x" + std::to_string(K.height));
   const double s = opt.depth_scale.value_or(1.0);
   if (!(std::isfinite(s) && s > 0))
     throw Error(Status::invalid_argument, "backproject: depth_scale must be finite and positive");
@@ -137,28 +139,32 @@ void check_depth(const Image<T>& depth, const PinholeIntrinsics& K, const DepthO
 /// valid depth gives an empty cloud with `status == empty_input` (not an exception), so a
 /// pipeline can report that detection and go on. O(width·height). Thread safety: pure.
 template <std::floating_point S = double, class T>
-[[nodiscard]] DepthCloud<S> backproject(const Image<T>& depth, const PinholeIntrinsics& K, const Mask& mask,
-                                        const DepthOptions& opt = {}) {
+[[nodiscard]] DepthCloud<S> backproject(const Image<T>& depth, const PinholeIntrinsics& K,
+                                        const Mask& mask, const DepthOptions& opt = {}) {
   detail::check_depth(depth, K, opt);
   mask.validate("backproject: mask");
   if (mask.width != depth.width || mask.height != depth.height)
-    throw Error(Status::invalid_argument, "backproject: mask is " + std::to_string(mask.width) + "x" +
-                                              std::to_string(mask.height) + " but the depth image is " +
-                                              std::to_string(depth.width) + "x" + std::to_string(depth.height));
+    throw Error(Status::invalid_argument,
+                "backproject: mask is " + std::to_string(mask.width) + "x" +
+                    std::to_string(mask.height) + " but the depth image is " +
+                    std::to_string(depth.width) + "x" + std::to_string(depth.height));
   return detail::backproject_impl<S>(depth, K, &mask, 0, 0, depth.width, depth.height, opt);
 }
 
 /// Back-projects the pixels of `depth` whose centres lie in `box` (clipped to the image; see
 /// `PixelBox`). Throws as the mask overload, and for a box with swapped corners.
 template <std::floating_point S = double, class T>
-[[nodiscard]] DepthCloud<S> backproject(const Image<T>& depth, const PinholeIntrinsics& K, const PixelBox& box,
-                                        const DepthOptions& opt = {}) {
+[[nodiscard]] DepthCloud<S> backproject(const Image<T>& depth, const PinholeIntrinsics& K,
+                                        const PixelBox& box, const DepthOptions& opt = {}) {
   detail::check_depth(depth, K, opt);
   if (!(box.x2 >= box.x1 && box.y2 >= box.y1))
     throw Error(Status::invalid_argument, "backproject: box corners are swapped or not finite");
-  const auto lo = [](double a, int n) { return static_cast<int>(std::clamp(std::ceil(a - 0.5), 0.0, double(n))); };
-  return detail::backproject_impl<S>(depth, K, nullptr, lo(box.x1, depth.width), lo(box.y1, depth.height),
-                                     lo(box.x2, depth.width), lo(box.y2, depth.height), opt);
+  const auto lo = [](double a, int n) {
+    return static_cast<int>(std::clamp(std::ceil(a - 0.5), 0.0, double(n)));
+  };
+  return detail::backproject_impl<S>(depth, K, nullptr, lo(box.x1, depth.width),
+                                     lo(box.y1, depth.height), lo(box.x2, depth.width),
+                                     lo(box.y2, depth.height), opt);
 }
 
 /// Back-projects every pixel of `depth` with valid depth.

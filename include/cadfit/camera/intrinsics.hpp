@@ -25,20 +25,24 @@ struct BrownConrady {
   double k1 = 0, k2 = 0, p1 = 0, p2 = 0, k3 = 0;
 
   /// True when every coefficient is zero (an ideal pinhole).
-  [[nodiscard]] bool is_zero() const noexcept { return k1 == 0 && k2 == 0 && p1 == 0 && p2 == 0 && k3 == 0; }
+  [[nodiscard]] bool is_zero() const noexcept {
+    return k1 == 0 && k2 == 0 && p1 == 0 && p2 == 0 && k3 == 0;
+  }
 
   /// Distorts normalised coordinates.
   [[nodiscard]] Eigen::Vector2d distort(const Eigen::Vector2d& xy) const noexcept {
     const double x = xy.x(), y = xy.y();
     const double r2 = x * x + y * y;
     const double radial = 1 + r2 * (k1 + r2 * (k2 + r2 * k3));
-    return {x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x), y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y};
+    return {x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x),
+            y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y};
   }
 
   /// Inverts `distort` by fixed-point iteration (the scheme of OpenCV's `undistortPoints`),
   /// `iterations` steps; exact for zero distortion. Converges for the moderate distortion of
   /// depth cameras (|k1| < ~0.5 within the image).
-  [[nodiscard]] Eigen::Vector2d undistort(const Eigen::Vector2d& xy_d, int iterations = 20) const noexcept {
+  [[nodiscard]] Eigen::Vector2d undistort(const Eigen::Vector2d& xy_d,
+                                          int iterations = 20) const noexcept {
     if (is_zero()) return xy_d;
     Eigen::Vector2d xy = xy_d;
     for (int i = 0; i < iterations; ++i) {
@@ -59,28 +63,33 @@ struct BrownConrady {
 /// Common values: PrimeSense / Kinect v1 "ROS default" 525, 525, 319.5, 239.5 at 640×480.
 /// Thread safety: a plain value.
 struct PinholeIntrinsics {
-  double fx = 0;   ///< focal length along x, pixels (> 0)
-  double fy = 0;   ///< focal length along y, pixels (> 0)
-  double cx = 0;   ///< principal point column, pixels
-  double cy = 0;   ///< principal point row, pixels
-  int width = 0;   ///< image columns (> 0)
-  int height = 0;  ///< image rows (> 0)
+  double fx = 0;            ///< focal length along x, pixels (> 0)
+  double fy = 0;            ///< focal length along y, pixels (> 0)
+  double cx = 0;            ///< principal point column, pixels
+  double cy = 0;            ///< principal point row, pixels
+  int width = 0;            ///< image columns (> 0)
+  int height = 0;           ///< image rows (> 0)
   BrownConrady distortion;  ///< zero by default
 
   /// Throws `Error(invalid_argument)` naming `what` and the bad field when fx or fy is not a
   /// finite positive number, cx or cy is not finite, width or height is not positive, or a
   /// distortion coefficient is not finite.
   void validate(const std::string& what = "intrinsics") const {
-    auto bad = [&](const std::string& m) { throw Error(Status::invalid_argument, what + ": " + m); };
-    if (!(std::isfinite(fx) && fx > 0)) bad("fx = " + std::to_string(fx) + " must be a finite positive focal length");
-    if (!(std::isfinite(fy) && fy > 0)) bad("fy = " + std::to_string(fy) + " must be a finite positive focal length");
+    auto bad = [&](const std::string& m) {
+      throw Error(Status::invalid_argument, what + ": " + m);
+    };
+    if (!(std::isfinite(fx) && fx > 0))
+      bad("fx = " + std::to_string(fx) + " must be a finite positive focal length");
+    if (!(std::isfinite(fy) && fy > 0))
+      bad("fy = " + std::to_string(fy) + " must be a finite positive focal length");
     if (!std::isfinite(cx)) bad("cx is not finite");
     if (!std::isfinite(cy)) bad("cy is not finite");
     if (width <= 0 || height <= 0)
-      bad("image size " + std::to_string(width) + "x" + std::to_string(height) + " must be positive");
+      bad("image size " + std::to_string(width) + "x" + std::to_string(height) +
+          " must be positive");
     const BrownConrady& d = distortion;
-    if (!(std::isfinite(d.k1) && std::isfinite(d.k2) && std::isfinite(d.k3) && std::isfinite(d.p1) &&
-          std::isfinite(d.p2)))
+    if (!(std::isfinite(d.k1) && std::isfinite(d.k2) && std::isfinite(d.k3) &&
+          std::isfinite(d.p1) && std::isfinite(d.p2)))
       bad("a distortion coefficient is not finite");
   }
 
@@ -101,7 +110,8 @@ struct PinholeIntrinsics {
   /// half-resolution depth stream): focal lengths and principal point scale about the corner
   /// `(−0.5, −0.5)` so that pixel centres stay consistent. Throws for factor ≤ 0.
   [[nodiscard]] PinholeIntrinsics scaled(double factor) const {
-    if (!(factor > 0)) throw Error(Status::invalid_argument, "PinholeIntrinsics::scaled: factor must be positive");
+    if (!(factor > 0))
+      throw Error(Status::invalid_argument, "PinholeIntrinsics::scaled: factor must be positive");
     PinholeIntrinsics k = *this;
     k.fx *= factor;
     k.fy *= factor;

@@ -39,28 +39,32 @@ struct Mask {
   /// A `w × h` mask, every pixel set to `value`. Throws for a negative size.
   Mask(int w, int h, bool value = false) : width(w), height(h) {
     if (w < 0 || h < 0)
-      throw Error(Status::invalid_argument, "Mask: invalid size " + std::to_string(w) + "x" + std::to_string(h));
+      throw Error(Status::invalid_argument,
+                  "Mask: invalid size " + std::to_string(w) + "x" + std::to_string(h));
     data.assign(static_cast<std::size_t>(w) * static_cast<std::size_t>(h), value ? 1 : 0);
   }
   /// Whether pixel `(u, v)` is inside (precondition: in range).
   [[nodiscard]] bool at(int u, int v) const noexcept {
-    return data[static_cast<std::size_t>(v) * static_cast<std::size_t>(width) + static_cast<std::size_t>(u)] != 0;
+    return data[static_cast<std::size_t>(v) * static_cast<std::size_t>(width) +
+                static_cast<std::size_t>(u)] != 0;
   }
   /// Sets pixel `(u, v)` (precondition: in range).
   void set(int u, int v, bool inside = true) noexcept {
-    data[static_cast<std::size_t>(v) * static_cast<std::size_t>(width) + static_cast<std::size_t>(u)] = inside ? 1 : 0;
+    data[static_cast<std::size_t>(v) * static_cast<std::size_t>(width) +
+         static_cast<std::size_t>(u)] = inside ? 1 : 0;
   }
   /// Number of pixels inside. O(width·height).
   [[nodiscard]] std::size_t count() const noexcept {
-    return static_cast<std::size_t>(std::count_if(data.begin(), data.end(), [](std::uint8_t x) { return x != 0; }));
+    return static_cast<std::size_t>(
+        std::count_if(data.begin(), data.end(), [](std::uint8_t x) { return x != 0; }));
   }
   /// Throws `Error(invalid_argument)` naming `what` when the buffer does not match the size.
   void validate(const std::string& what = "mask") const {
     if (width < 0 || height < 0 ||
         data.size() != static_cast<std::size_t>(width) * static_cast<std::size_t>(height))
       throw Error(Status::invalid_argument, what + ": buffer of " + std::to_string(data.size()) +
-                                                " entries does not match " + std::to_string(width) + "x" +
-                                                std::to_string(height));
+                                                " entries does not match " + std::to_string(width) +
+                                                "x" + std::to_string(height));
   }
 };
 
@@ -74,13 +78,17 @@ struct PixelBox {
 /// `Error(invalid_argument)` for a non-finite box, `x2 < x1` / `y2 < y1`, or a negative size.
 /// O(width·height).
 [[nodiscard]] inline Mask mask_from_box(const PixelBox& box, int width, int height) {
-  if (!(std::isfinite(box.x1) && std::isfinite(box.y1) && std::isfinite(box.x2) && std::isfinite(box.y2)))
+  if (!(std::isfinite(box.x1) && std::isfinite(box.y1) && std::isfinite(box.x2) &&
+        std::isfinite(box.y2)))
     throw Error(Status::invalid_argument, "mask_from_box: box has a non-finite coordinate");
   if (box.x2 < box.x1 || box.y2 < box.y1)
-    throw Error(Status::invalid_argument, "mask_from_box: box corners are swapped (need x1 <= x2, y1 <= y2)");
+    throw Error(Status::invalid_argument,
+                "mask_from_box: box corners are swapped (need x1 <= x2, y1 <= y2)");
   Mask m(width, height);
   // u + 0.5 >= x1  <=>  u >= ceil(x1 - 0.5);  u + 0.5 < x2  <=>  u < ceil(x2 - 0.5).
-  const auto lo = [](double a, int n) { return static_cast<int>(std::clamp(std::ceil(a - 0.5), 0.0, double(n))); };
+  const auto lo = [](double a, int n) {
+    return static_cast<int>(std::clamp(std::ceil(a - 0.5), 0.0, double(n)));
+  };
   const int u0 = lo(box.x1, width), u1 = lo(box.x2, width);
   const int v0 = lo(box.y1, height), v1 = lo(box.y2, height);
   for (int v = v0; v < v1; ++v)
@@ -114,7 +122,8 @@ template <class T>
 /// One mask per distinct id of an instance-id image other than `background`, in increasing id
 /// order. O(width·height·log(ids)) plus one mask per id.
 template <class T>
-[[nodiscard]] std::vector<std::pair<T, Mask>> instance_masks(const Image<T>& labels, T background = T{}) {
+[[nodiscard]] std::vector<std::pair<T, Mask>> instance_masks(const Image<T>& labels,
+                                                             T background = T{}) {
   labels.validate("instance_masks: labels");
   std::map<T, Mask> by_id;
   for (int v = 0; v < labels.height; ++v)
@@ -139,7 +148,8 @@ enum class FillRule {
 /// sampled at pixel centres; a centre exactly on a left edge is inside, on a right edge
 /// outside). Fewer than 3 vertices fill nothing. Throws for a non-finite vertex.
 /// O(rows·edges + filled pixels).
-inline void fill_polygon(Mask& mask, const std::vector<Eigen::Vector2d>& vertices, FillRule rule = FillRule::even_odd) {
+inline void fill_polygon(Mask& mask, const std::vector<Eigen::Vector2d>& vertices,
+                         FillRule rule = FillRule::even_odd) {
   const std::size_t n = vertices.size();
   for (const auto& p : vertices)
     if (!p.allFinite()) throw Error(Status::invalid_argument, "fill_polygon: non-finite vertex");
@@ -178,8 +188,8 @@ inline void fill_polygon(Mask& mask, const std::vector<Eigen::Vector2d>& vertice
 }
 
 /// A new `width × height` mask holding the filled polygon (see `fill_polygon`).
-[[nodiscard]] inline Mask mask_from_polygon(const std::vector<Eigen::Vector2d>& vertices, int width, int height,
-                                            FillRule rule = FillRule::even_odd) {
+[[nodiscard]] inline Mask mask_from_polygon(const std::vector<Eigen::Vector2d>& vertices, int width,
+                                            int height, FillRule rule = FillRule::even_odd) {
   Mask m(width, height);
   fill_polygon(m, vertices, rule);
   return m;
@@ -195,7 +205,8 @@ struct YoloDetection {
   /// The polygon in pixel coordinates of a `width × height` image.
   [[nodiscard]] std::vector<Eigen::Vector2d> pixel_polygon(int width, int height) const {
     std::vector<Eigen::Vector2d> p(polygon.size());
-    for (std::size_t i = 0; i < p.size(); ++i) p[i] = polygon[i].cwiseProduct(Eigen::Vector2d(width, height));
+    for (std::size_t i = 0; i < p.size(); ++i)
+      p[i] = polygon[i].cwiseProduct(Eigen::Vector2d(width, height));
     return p;
   }
   /// The rasterised mask in a `width × height` image.
@@ -211,7 +222,8 @@ struct YoloDetection {
 /// are skipped. Throws `Error(parse_error)` naming `source` and the line for a non-integer
 /// class, a token that is not a number, a non-finite value, a coordinate outside [0, 1] (by more
 /// than 1e-3: probably pixel coordinates), or too few coordinates. O(size of the text).
-[[nodiscard]] inline std::vector<YoloDetection> parse_yolo(std::istream& in, const std::string& source = "yolo text") {
+[[nodiscard]] inline std::vector<YoloDetection> parse_yolo(
+    std::istream& in, const std::string& source = "yolo text") {
   std::vector<YoloDetection> out;
   std::string text;
   std::vector<double> numbers;
@@ -235,7 +247,8 @@ struct YoloDetection {
         used = 0;
       }
       if (used != tok.size() || cls < 0)
-        throw Error(Status::parse_error, where + "class '" + tok + "' is not a non-negative integer");
+        throw Error(Status::parse_error,
+                    where + "class '" + tok + "' is not a non-negative integer");
       det.class_id = static_cast<int>(cls);
     }
     numbers.clear();
@@ -247,8 +260,10 @@ struct YoloDetection {
       } catch (const std::exception&) {
         used = 0;
       }
-      if (used != tok.size()) throw Error(Status::parse_error, where + "'" + tok + "' is not a number");
-      if (!std::isfinite(x)) throw Error(Status::parse_error, where + "non-finite value '" + tok + "'");
+      if (used != tok.size())
+        throw Error(Status::parse_error, where + "'" + tok + "' is not a number");
+      if (!std::isfinite(x))
+        throw Error(Status::parse_error, where + "non-finite value '" + tok + "'");
       numbers.push_back(x);
     }
     std::size_t m = numbers.size();
@@ -257,15 +272,18 @@ struct YoloDetection {
       --m;
     }
     if (m != 4 && (m < 6 || m % 2 != 0))
-      throw Error(Status::parse_error, where + "expected 'class cx cy w h' or 'class x1 y1 x2 y2 x3 y3 ...' (got " +
-                                           std::to_string(numbers.size()) + " numbers after the class)");
+      throw Error(Status::parse_error,
+                  where + "expected 'class cx cy w h' or 'class x1 y1 x2 y2 x3 y3 ...' (got " +
+                      std::to_string(numbers.size()) + " numbers after the class)");
     for (std::size_t i = 0; i < m; ++i)
       if (numbers[i] < -1e-3 || numbers[i] > 1 + 1e-3)
-        throw Error(Status::parse_error, where + "coordinate " + std::to_string(numbers[i]) +
-                                             " is outside [0, 1] (YOLO coordinates are normalised)");
+        throw Error(Status::parse_error,
+                    where + "coordinate " + std::to_string(numbers[i]) +
+                        " is outside [0, 1] (YOLO coordinates are normalised)");
     if (m == 4) {
       const double cx = numbers[0], cy = numbers[1], hw = numbers[2] / 2, hh = numbers[3] / 2;
-      det.polygon = {{cx - hw, cy - hh}, {cx + hw, cy - hh}, {cx + hw, cy + hh}, {cx - hw, cy + hh}};
+      det.polygon = {
+          {cx - hw, cy - hh}, {cx + hw, cy - hh}, {cx + hw, cy + hh}, {cx - hw, cy + hh}};
     } else {
       for (std::size_t i = 0; i < m; i += 2) det.polygon.emplace_back(numbers[i], numbers[i + 1]);
     }
@@ -296,7 +314,9 @@ inline Mask erode_disc(const Mask& mask, int r, bool outside_value) {
     for (int u = 0; u < w; ++u) row[u + 1] = row[u] + (mask.at(u, v) ? 0 : 1);
   }
   std::vector<int> half(static_cast<std::size_t>(r + 1));
-  for (int dy = 0; dy <= r; ++dy) half[static_cast<std::size_t>(dy)] = static_cast<int>(std::floor(std::sqrt(double(r * r - dy * dy))));
+  for (int dy = 0; dy <= r; ++dy)
+    half[static_cast<std::size_t>(dy)] =
+        static_cast<int>(std::floor(std::sqrt(double(r * r - dy * dy))));
   for (int v = 0; v < h; ++v)
     for (int u = 0; u < w; ++u) {
       if (!mask.at(u, v)) continue;
@@ -313,7 +333,8 @@ inline Mask erode_disc(const Mask& mask, int r, bool outside_value) {
           continue;
         }
         const int a = std::max(0, u - hw), b = std::min(w, u + hw + 1);
-        const int* row = prefix.data() + static_cast<std::size_t>(y) * static_cast<std::size_t>(w + 1);
+        const int* row =
+            prefix.data() + static_cast<std::size_t>(y) * static_cast<std::size_t>(w + 1);
         keep = row[b] - row[a] == 0;
       }
       out.set(u, v, keep);
@@ -353,7 +374,8 @@ inline Mask erode_disc(const Mask& mask, int r, bool outside_value) {
   int u0 = mask.width, v0 = mask.height, u1 = -1, v1 = -1;
   for (int v = 0; v < mask.height; ++v)
     for (int u = 0; u < mask.width; ++u)
-      if (mask.at(u, v)) u0 = std::min(u0, u), u1 = std::max(u1, u), v0 = std::min(v0, v), v1 = std::max(v1, v);
+      if (mask.at(u, v))
+        u0 = std::min(u0, u), u1 = std::max(u1, u), v0 = std::min(v0, v), v1 = std::max(v1, v);
   if (u1 < 0) return std::nullopt;
   return PixelBox{double(u0), double(v0), double(u1 + 1), double(v1 + 1)};
 }

@@ -30,13 +30,19 @@ struct Cloud {
   explicit Cloud(Matrix3X p) : points(std::move(p)) {}
   Cloud(Matrix3X p, Matrix3X n) : points(std::move(p)), normals(std::move(n)) {}
 
-  [[nodiscard]] std::size_t size() const noexcept { return static_cast<std::size_t>(points.cols()); }
+  [[nodiscard]] std::size_t size() const noexcept {
+    return static_cast<std::size_t>(points.cols());
+  }
   [[nodiscard]] bool empty() const noexcept { return points.cols() == 0; }
   [[nodiscard]] bool has_normals() const noexcept {
     return normals.cols() == points.cols() && points.cols() > 0;
   }
-  [[nodiscard]] Vector3 point(std::size_t i) const { return points.col(static_cast<Eigen::Index>(i)); }
-  [[nodiscard]] Vector3 normal(std::size_t i) const { return normals.col(static_cast<Eigen::Index>(i)); }
+  [[nodiscard]] Vector3 point(std::size_t i) const {
+    return points.col(static_cast<Eigen::Index>(i));
+  }
+  [[nodiscard]] Vector3 normal(std::size_t i) const {
+    return normals.col(static_cast<Eigen::Index>(i));
+  }
 };
 
 using CloudF = Cloud<float>;
@@ -46,8 +52,12 @@ template <class S>
 struct cloud_traits<Cloud<S>> {
   using scalar_type = S;
   static std::size_t size(const Cloud<S>& c) { return c.size(); }
-  static auto point(const Cloud<S>& c, std::size_t i) { return c.points.col(static_cast<Eigen::Index>(i)); }
-  static auto normal(const Cloud<S>& c, std::size_t i) { return c.normals.col(static_cast<Eigen::Index>(i)); }
+  static auto point(const Cloud<S>& c, std::size_t i) {
+    return c.points.col(static_cast<Eigen::Index>(i));
+  }
+  static auto normal(const Cloud<S>& c, std::size_t i) {
+    return c.normals.col(static_cast<Eigen::Index>(i));
+  }
   static bool has_normals(const Cloud<S>& c) { return c.has_normals(); }
 };
 
@@ -75,7 +85,8 @@ template <std::floating_point S, PointCloud C>
 [[nodiscard]] Eigen::Matrix<S, 3, Eigen::Dynamic> to_matrix(const C& c) {
   const auto n = static_cast<Eigen::Index>(point_count(c));
   Eigen::Matrix<S, 3, Eigen::Dynamic> m(3, n);
-  for (Eigen::Index i = 0; i < n; ++i) m.col(i) = point_at(c, static_cast<std::size_t>(i)).template cast<S>();
+  for (Eigen::Index i = 0; i < n; ++i)
+    m.col(i) = point_at(c, static_cast<std::size_t>(i)).template cast<S>();
   return m;
 }
 

@@ -2,8 +2,8 @@
 /// \file
 /// `Similarity3<S>`: x ↦ s·R·x + t, the transform every cadfit solver returns.
 
-#include <cmath>
 #include <algorithm>
+#include <cmath>
 #include <concepts>
 
 #include <Eigen/Core>
@@ -31,7 +31,9 @@ struct Similarity3 {
   /// The identity.
   [[nodiscard]] static Similarity3 identity() { return {}; }
   /// A rigid transform (s = 1).
-  [[nodiscard]] static Similarity3 rigid(const Matrix3& R, const Vector3& t) { return {R, t, S(1)}; }
+  [[nodiscard]] static Similarity3 rigid(const Matrix3& R, const Vector3& t) {
+    return {R, t, S(1)};
+  }
   /// A pure translation.
   [[nodiscard]] static Similarity3 translation_only(const Vector3& t) {
     return {Matrix3::Identity(), t, S(1)};
@@ -41,13 +43,17 @@ struct Similarity3 {
   /// `Error(invalid_argument)` when the matrix is not a similarity (non-finite, bottom row not
   /// [0 0 0 1], det ≤ 0, or sR/s not orthonormal within `tolerance`).
   [[nodiscard]] static Similarity3 from_matrix(const Matrix4& m, S tolerance = S(1e-4)) {
-    if (!m.allFinite()) throw Error(Status::invalid_argument, "Similarity3::from_matrix: non-finite entry");
-    if (std::abs(m(3, 0)) + std::abs(m(3, 1)) + std::abs(m(3, 2)) + std::abs(m(3, 3) - S(1)) > tolerance)
-      throw Error(Status::invalid_argument, "Similarity3::from_matrix: bottom row is not [0 0 0 1]");
+    if (!m.allFinite())
+      throw Error(Status::invalid_argument, "Similarity3::from_matrix: non-finite entry");
+    if (std::abs(m(3, 0)) + std::abs(m(3, 1)) + std::abs(m(3, 2)) + std::abs(m(3, 3) - S(1)) >
+        tolerance)
+      throw Error(Status::invalid_argument,
+                  "Similarity3::from_matrix: bottom row is not [0 0 0 1]");
     const Matrix3 sR = m.template topLeftCorner<3, 3>();
     const S det = sR.determinant();
     if (!(det > S(0)))
-      throw Error(Status::invalid_argument, "Similarity3::from_matrix: determinant is not positive");
+      throw Error(Status::invalid_argument,
+                  "Similarity3::from_matrix: determinant is not positive");
     const S s = std::cbrt(det);
     const Matrix3 R = sR / s;
     if ((R.transpose() * R - Matrix3::Identity()).norm() > tolerance)
@@ -56,13 +62,16 @@ struct Similarity3 {
   }
 
   /// s·R·x + t.
-  [[nodiscard]] Vector3 operator*(const Vector3& x) const { return scale * (rotation * x) + translation; }
+  [[nodiscard]] Vector3 operator*(const Vector3& x) const {
+    return scale * (rotation * x) + translation;
+  }
   /// Same as `operator*`.
   [[nodiscard]] Vector3 apply(const Vector3& x) const { return *this * x; }
 
   /// Composition: `(a * b)(x) = a(b(x))`.
   [[nodiscard]] Similarity3 operator*(const Similarity3& b) const {
-    return {rotation * b.rotation, scale * (rotation * b.translation) + translation, scale * b.scale};
+    return {rotation * b.rotation, scale * (rotation * b.translation) + translation,
+            scale * b.scale};
   }
 
   /// The inverse: x ↦ (1/s)·Rᵀ·(x − t).
@@ -97,8 +106,10 @@ using Similarity3f = Similarity3<float>;
 
 /// Angle in radians of the relative rotation between two rotation matrices.
 template <class Derived1, class Derived2>
-[[nodiscard]] double rotation_distance(const Eigen::MatrixBase<Derived1>& a, const Eigen::MatrixBase<Derived2>& b) {
-  const double c = ((a.template cast<double>().transpose() * b.template cast<double>()).trace() - 1.0) / 2.0;
+[[nodiscard]] double rotation_distance(const Eigen::MatrixBase<Derived1>& a,
+                                       const Eigen::MatrixBase<Derived2>& b) {
+  const double c =
+      ((a.template cast<double>().transpose() * b.template cast<double>()).trace() - 1.0) / 2.0;
   return std::acos(std::clamp(c, -1.0, 1.0));
 }
 

@@ -9,8 +9,9 @@
 ///   using scalar_type = float;                                      // required: float or double
 ///   static std::size_t size(const MyCloud& c);                      // required
 ///   static Eigen::Vector3f point(const MyCloud& c, std::size_t i);  // required
-///   static Eigen::Vector3f normal(const MyCloud& c, std::size_t i); // optional: makes a NormalCloud
-///   static bool has_normals(const MyCloud& c);                      // optional: run-time presence
+///   static Eigen::Vector3f normal(const MyCloud& c, std::size_t i); // optional: makes a
+///   NormalCloud static bool has_normals(const MyCloud& c);                      // optional:
+///   run-time presence
 /// };
 /// \endcode
 ///
@@ -47,7 +48,7 @@ concept PointCloud = requires(const std::remove_cvref_t<C>& c, std::size_t i) {
   { cloud_traits<std::remove_cvref_t<C>>::size(c) } -> std::convertible_to<std::size_t>;
   {
     cloud_traits<std::remove_cvref_t<C>>::point(c, i)
-  } -> std::convertible_to<Eigen::Matrix<cloud_scalar_t<C>, 3, 1>>;
+    } -> std::convertible_to<Eigen::Matrix<cloud_scalar_t<C>, 3, 1>>;
 };
 
 /// A `PointCloud` whose traits also give a normal per point. Whether a particular value holds
@@ -56,7 +57,7 @@ template <class C>
 concept NormalCloud = PointCloud<C> && requires(const std::remove_cvref_t<C>& c, std::size_t i) {
   {
     cloud_traits<std::remove_cvref_t<C>>::normal(c, i)
-  } -> std::convertible_to<Eigen::Matrix<cloud_scalar_t<C>, 3, 1>>;
+    } -> std::convertible_to<Eigen::Matrix<cloud_scalar_t<C>, 3, 1>>;
 };
 
 /// Number of points of a cloud.
@@ -85,7 +86,9 @@ template <PointCloud C>
   if constexpr (!NormalCloud<C>) {
     (void)c;
     return false;
-  } else if constexpr (requires { { T::has_normals(c) } -> std::convertible_to<bool>; }) {
+  } else if constexpr (requires {
+                         { T::has_normals(c) } -> std::convertible_to<bool>;
+                       }) {
     return T::has_normals(c);
   } else {
     (void)c;

@@ -58,7 +58,9 @@ struct Serial {
 /// -fopenmp it runs serially. Results are identical to `Serial` (fixed-order reductions).
 struct OpenMP {
   int thread_count = 0;  ///< 0 = omp_get_max_threads()
-  [[nodiscard]] int threads() const noexcept { return thread_count > 0 ? thread_count : max_threads(); }
+  [[nodiscard]] int threads() const noexcept {
+    return thread_count > 0 ? thread_count : max_threads();
+  }
 };
 
 /// What a parallel policy must offer: `threads()`, the number of threads to use (≥ 1).

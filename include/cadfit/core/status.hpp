@@ -34,18 +34,30 @@ enum class Status {
 /// Stable lower-case name of a status (`"no_correspondences"`), for logs and JSON.
 constexpr std::string_view to_string(Status s) noexcept {
   switch (s) {
-    case Status::ok: return "ok";
-    case Status::not_converged: return "not_converged";
-    case Status::empty_input: return "empty_input";
-    case Status::non_finite_input: return "non_finite_input";
-    case Status::too_few_points: return "too_few_points";
-    case Status::degenerate_input: return "degenerate_input";
-    case Status::invalid_argument: return "invalid_argument";
-    case Status::no_correspondences: return "no_correspondences";
-    case Status::numerical_failure: return "numerical_failure";
-    case Status::parse_error: return "parse_error";
-    case Status::io_error: return "io_error";
-    case Status::unsupported: return "unsupported";
+    case Status::ok:
+      return "ok";
+    case Status::not_converged:
+      return "not_converged";
+    case Status::empty_input:
+      return "empty_input";
+    case Status::non_finite_input:
+      return "non_finite_input";
+    case Status::too_few_points:
+      return "too_few_points";
+    case Status::degenerate_input:
+      return "degenerate_input";
+    case Status::invalid_argument:
+      return "invalid_argument";
+    case Status::no_correspondences:
+      return "no_correspondences";
+    case Status::numerical_failure:
+      return "numerical_failure";
+    case Status::parse_error:
+      return "parse_error";
+    case Status::io_error:
+      return "io_error";
+    case Status::unsupported:
+      return "unsupported";
   }
   return "unknown";
 }
@@ -54,8 +66,7 @@ constexpr std::string_view to_string(Status s) noexcept {
 /// e.g. `"kabsch: source has 2 points, at least 3 are needed"`.
 class Error : public std::runtime_error {
  public:
-  Error(Status status, const std::string& message)
-      : std::runtime_error(message), status_(status) {}
+  Error(Status status, const std::string& message) : std::runtime_error(message), status_(status) {}
   /// The kind of problem.
   [[nodiscard]] Status status() const noexcept { return status_; }
 

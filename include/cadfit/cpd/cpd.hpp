@@ -37,9 +37,9 @@ namespace cadfit {
 
 /// Run-time settings of a CPD solve.
 struct CpdOptions {
-  double w = 0.1;              ///< outlier weight, in [0, 1)
-  int max_iterations = 150;    ///< EM iterations at most (≥ 1)
-  double tolerance = 1e-5;     ///< stop when |ΔL| ≤ tolerance·|L| (relative change of the NLL), ≥ 0
+  double w = 0.1;            ///< outlier weight, in [0, 1)
+  int max_iterations = 150;  ///< EM iterations at most (≥ 1)
+  double tolerance = 1e-5;  ///< stop when |ΔL| ≤ tolerance·|L| (relative change of the NLL), ≥ 0
   /// Initial σ² in target units² (> 0), or 0: computed from the data,
   /// (M·tr(XᵀX) + N·tr(YᵀY) − 2·(ΣX)ᵀ(ΣY)) / (D·M·N) in the normalised frame.
   double sigma2_initial = 0.0;
@@ -64,20 +64,23 @@ struct CpdResult {
   /// `rmse` = √(D·σ²) (the posterior-weighted RMS residual), `fitness` = Np/N (the share of
   /// target points the mixture explains, 1 − the outlier share).
   Result result;
-  Eigen::Matrix3Xd moved;    ///< the source under the found motion, target frame (3×M)
-  Eigen::Matrix3d linear = Eigen::Matrix3d::Identity();  ///< x ≈ linear·y + translation: s·R (rigid), B (affine), least-squares fit (non-rigid)
+  Eigen::Matrix3Xd moved;  ///< the source under the found motion, target frame (3×M)
+  Eigen::Matrix3d linear =
+      Eigen::Matrix3d::Identity();  ///< x ≈ linear·y + translation: s·R (rigid), B (affine),
+                                    ///< least-squares fit (non-rigid)
   Eigen::Vector3d translation = Eigen::Vector3d::Zero();  ///< see `linear`
-  Eigen::MatrixX3d coefficients;  ///< non-rigid: W (M×3, normalised frame; moved = Y + G·W); else empty
-  double sigma2 = 0.0;            ///< final σ² in target units²
+  Eigen::MatrixX3d
+      coefficients;     ///< non-rigid: W (M×3, normalised frame; moved = Y + G·W); else empty
+  double sigma2 = 0.0;  ///< final σ² in target units²
 };
 
 /// The prepared fixed set of a CPD solve: a normalised copy of the points (double), its centroid
 /// and scale. Immutable; share it among concurrent solves. (The truncated back end indexes the
 /// *moving* points, so the fixed set needs no kd-tree; see `TruncatedGauss`.)
 struct CpdTarget {
-  Eigen::Matrix3Xd points;                          ///< (x − centroid)/scale, 3×N
+  Eigen::Matrix3Xd points;                             ///< (x − centroid)/scale, 3×N
   Eigen::Vector3d centroid = Eigen::Vector3d::Zero();  ///< subtracted before scaling
-  double scale = 1.0;                               ///< RMS radius about the centroid (1 without normalisation)
+  double scale = 1.0;  ///< RMS radius about the centroid (1 without normalisation)
 };
 
 /// Coherent Point Drift with motion model `Transform` (`RigidTransform`, `AffineTransform`,
@@ -116,8 +119,9 @@ struct Cpd {
     require_valid_cloud(target, "Cpd::prepare: target");
     const std::size_t n = point_count(target);
     if (n < Transform::min_points)
-      throw Error(Status::too_few_points, "Cpd::prepare: target has " + std::to_string(n) + " points, at least " +
-                                              std::to_string(Transform::min_points) + " are needed");
+      throw Error(Status::too_few_points,
+                  "Cpd::prepare: target has " + std::to_string(n) + " points, at least " +
+                      std::to_string(Transform::min_points) + " are needed");
     Target out;
     out.points = to_matrix<double>(target);
     if (options.normalize) {
@@ -134,7 +138,8 @@ struct Cpd {
   /// Moves `source` onto the prepared `target` from `T_initial` (T_target_source); returns the
   /// shared `Result` (see `solve_detailed` for the motion itself).
   template <PointCloud C>
-  [[nodiscard]] Result solve(const C& source, const Target& target, const Similarity3d& T_initial = {}) const {
+  [[nodiscard]] Result solve(const C& source, const Target& target,
+                             const Similarity3d& T_initial = {}) const {
     return solve_detailed(source, target, T_initial).result;
   }
 
@@ -147,14 +152,16 @@ struct Cpd {
     require_valid_cloud(source, "Cpd::solve: source");
     const std::size_t m_count = point_count(source);
     if (m_count < Transform::min_points)
-      throw Error(Status::too_few_points, "Cpd::solve: source has " + std::to_string(m_count) +
-                                              " points, at least " + std::to_string(Transform::min_points) +
-                                              " are needed");
+      throw Error(Status::too_few_points,
+                  "Cpd::solve: source has " + std::to_string(m_count) + " points, at least " +
+                      std::to_string(Transform::min_points) + " are needed");
     const Eigen::Index n = target.points.cols();
     if (static_cast<std::size_t>(n) < Transform::min_points)
       throw Error(Status::too_few_points, "Cpd::solve: the prepared target has too few points");
-    if (!(T_initial.scale > 0.0) || !T_initial.rotation.allFinite() || !T_initial.translation.allFinite())
-      throw Error(Status::invalid_argument, "Cpd::solve: T_initial is not a finite similarity with s > 0");
+    if (!(T_initial.scale > 0.0) || !T_initial.rotation.allFinite() ||
+        !T_initial.translation.allFinite())
+      throw Error(Status::invalid_argument,
+                  "Cpd::solve: T_initial is not a finite similarity with s > 0");
 
     const double D = static_cast<double>(options.dimension);
     const double M = static_cast<double>(m_count);
@@ -177,12 +184,14 @@ struct Cpd {
                            2.0 * X.rowwise().sum().dot(Y.rowwise().sum())) /
                               (D * M * N);
     if (!(sigma2 > 0.0) || !std::isfinite(sigma2))
-      throw Error(Status::degenerate_input, "Cpd::solve: initial sigma^2 is 0 (all points coincide)");
+      throw Error(Status::degenerate_input,
+                  "Cpd::solve: initial sigma^2 is 0 (all points coincide)");
 
     // Maps a normalised-frame similarity to T_target_source (composed with T_initial).
     const auto to_target = [&](const Similarity3d& T) {
       Similarity3d out = T;
-      out.translation = target.scale * T.translation + target.centroid - T.scale * T.rotation * mu_y;
+      out.translation =
+          target.scale * T.translation + target.centroid - T.scale * T.rotation * mu_y;
       return out * T_initial;
     };
 
@@ -235,7 +244,8 @@ struct Cpd {
         info.correspondences = m_count;
         options.observer(info);
       }
-      if (std::isfinite(L_old) && std::abs(L - L_old) <= options.tolerance * std::abs(L)) done = true;
+      if (std::isfinite(L_old) && std::abs(L - L_old) <= options.tolerance * std::abs(L))
+        done = true;
       L_old = L;
       if (done && terms.approximate && !terms.accurate_only) {
         // Converged on an approximate (grid) E-step: finish on accurate ones (AutoGauss honours
@@ -254,14 +264,16 @@ struct Cpd {
     out.result.transform = to_target(good_similarity);
     out.sigma2 = good_sigma2 * target.scale * target.scale;
     out.result.rmse = std::sqrt(D * out.sigma2);
-    out.result.fitness = terms.Np > 0.0 && std::isfinite(terms.Np) ? std::min(1.0, terms.Np / N) : 0.0;
+    out.result.fitness =
+        terms.Np > 0.0 && std::isfinite(terms.Np) ? std::min(1.0, terms.Np / N) : 0.0;
     out.moved = good_moved * target.scale;
     out.moved.colwise() += target.centroid;
     // Affine part in target units: x = scale·(A·y_n + t_n) + μx with y_n = (T_init·y − μy)/scale.
     const Eigen::Matrix3d A = good_affine.template leftCols<3>();
     const Eigen::Matrix3d Ri = T_initial.scale * T_initial.rotation;
     out.linear = A * Ri;
-    out.translation = A * (T_initial.translation - mu_y) + target.scale * good_affine.col(3) + target.centroid;
+    out.translation =
+        A * (T_initial.translation - mu_y) + target.scale * good_affine.col(3) + target.centroid;
     out.coefficients = std::move(good_coefficients);
     return out;
   }
@@ -270,13 +282,17 @@ struct Cpd {
   void validate_options() const {
     if (!(options.w >= 0.0 && options.w < 1.0))
       throw Error(Status::invalid_argument, "Cpd: options.w must be in [0, 1)");
-    if (options.max_iterations < 1) throw Error(Status::invalid_argument, "Cpd: options.max_iterations must be >= 1");
-    if (!(options.tolerance >= 0.0)) throw Error(Status::invalid_argument, "Cpd: options.tolerance must be >= 0");
+    if (options.max_iterations < 1)
+      throw Error(Status::invalid_argument, "Cpd: options.max_iterations must be >= 1");
+    if (!(options.tolerance >= 0.0))
+      throw Error(Status::invalid_argument, "Cpd: options.tolerance must be >= 0");
     if (!(options.sigma2_initial >= 0.0) || !std::isfinite(options.sigma2_initial))
-      throw Error(Status::invalid_argument, "Cpd: options.sigma2_initial must be >= 0 (0 = from the data)");
+      throw Error(Status::invalid_argument,
+                  "Cpd: options.sigma2_initial must be >= 0 (0 = from the data)");
     if (options.dimension != 2 && options.dimension != 3)
       throw Error(Status::invalid_argument, "Cpd: options.dimension must be 2 or 3");
-    if (!(options.sigma2_min > 0.0)) throw Error(Status::invalid_argument, "Cpd: options.sigma2_min must be > 0");
+    if (!(options.sigma2_min > 0.0))
+      throw Error(Status::invalid_argument, "Cpd: options.sigma2_min must be > 0");
   }
 };
 

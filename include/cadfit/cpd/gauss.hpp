@@ -40,11 +40,11 @@ struct GaussTerms {
   double Np = 0.0;         ///< Σ_m P1_m = Σ_n Pt1_n (filled by the back end)
 
   /// Back-end scratch (per-chunk partial sums and per-chunk buffers); not part of the result.
-  std::vector<Eigen::VectorXd> chunk_p1;                    ///< per chunk: partial P1 (M)
-  std::vector<Eigen::MatrixX3d> chunk_px;                   ///< per chunk: partial PXᵀ (M×3)
-  std::vector<Eigen::ArrayXd> chunk_buffer;                 ///< per chunk: kernel values
+  std::vector<Eigen::VectorXd> chunk_p1;                       ///< per chunk: partial P1 (M)
+  std::vector<Eigen::MatrixX3d> chunk_px;                      ///< per chunk: partial PXᵀ (M×3)
+  std::vector<Eigen::ArrayXd> chunk_buffer;                    ///< per chunk: kernel values
   std::vector<std::vector<Neighbor<double>>> chunk_neighbors;  ///< per chunk: radius results
-  Eigen::MatrixX3d y_soa;                                   ///< Y with contiguous coordinates
+  Eigen::MatrixX3d y_soa;                                      ///< Y with contiguous coordinates
   std::size_t pairs_evaluated = 0;  ///< kernel evaluations of the last call (diagnostics)
 
   /// True when the last `compute` approximated the kernel beyond the exact/truncated back ends'
@@ -56,7 +56,7 @@ struct GaussTerms {
   /// Scratch of `GridGauss` (grid values, per-point spline footprints); grows geometrically,
   /// so a solve reallocates it a few times at most.
   struct GridScratch {
-    std::vector<double> a, b;                 ///< ping-pong grids (cells × channels)
+    std::vector<double> a, b;                  ///< ping-pong grids (cells × channels)
     std::vector<double> weights_x, weights_y;  ///< per point and axis: the spline weights
     std::vector<int> base_x, base_y;           ///< per point: first grid index per axis
     std::vector<int> order_x, order_y;         ///< points sorted by first z plane (stable)
@@ -77,8 +77,8 @@ struct GaussTerms {
 /// on the thread count (bit-identical); `compute` is safe to call concurrently with distinct
 /// `terms`. Models: `ExactGauss`, `TruncatedGauss`, `AutoGauss`.
 template <class G>
-concept CpdGauss = requires(const G& g, const Eigen::Matrix3Xd& X, const Eigen::Matrix3Xd& Y, double sigma2,
-                            double c, GaussTerms& terms) {
+concept CpdGauss = requires(const G& g, const Eigen::Matrix3Xd& X, const Eigen::Matrix3Xd& Y,
+                            double sigma2, double c, GaussTerms& terms) {
   { g.compute(X, Y, sigma2, c, terms) } -> std::same_as<void>;
 };
 
@@ -99,8 +99,8 @@ inline Eigen::Index gauss_chunk_count(Eigen::Index n) {
 
 /// Sizes the per-chunk buffers of `terms` for M moving points, N fixed points and `chunks`
 /// chunks (allocates only when a size grows or changes).
-inline void prepare_gauss_terms(GaussTerms& terms, Eigen::Index m, Eigen::Index n, Eigen::Index chunks,
-                                Eigen::Index buffer_size) {
+inline void prepare_gauss_terms(GaussTerms& terms, Eigen::Index m, Eigen::Index n,
+                                Eigen::Index chunks, Eigen::Index buffer_size) {
   terms.P1.resize(m);
   terms.Pt1.resize(n);
   terms.PX.resize(3, m);
@@ -134,7 +134,8 @@ inline void reduce_gauss_chunks(GaussTerms& terms, Eigen::Index chunks) {
 /// maximum a = −d²_min/2σ² and the shifted kernel sum S' = Σ_m exp(−d²_m/2σ² − a) ≥ 1,
 /// returns log s_n = log(exp(a)·S' + c) and writes the factor f = exp(a − log s_n) by which the
 /// shifted kernels are multiplied to give the posteriors, and Pt1_n = S'·f.
-inline double gauss_normalise(double a, double shifted_sum, double log_c, double& factor, double& pt1) {
+inline double gauss_normalise(double a, double shifted_sum, double log_c, double& factor,
+                              double& pt1) {
   const double log_s = log_add_exp(a + std::log(shifted_sum), log_c);
   factor = std::exp(a - log_s);
   pt1 = shifted_sum * factor;

@@ -36,7 +36,8 @@ struct GaussLattice {
   int n[3] = {1, 1, 1};
   int radius = 0;
   [[nodiscard]] std::size_t cells() const {
-    return static_cast<std::size_t>(n[0]) * static_cast<std::size_t>(n[1]) * static_cast<std::size_t>(n[2]);
+    return static_cast<std::size_t>(n[0]) * static_cast<std::size_t>(n[1]) *
+           static_cast<std::size_t>(n[2]);
   }
 };
 
@@ -73,7 +74,8 @@ inline void bspline_weights(double f, double* w) {
 /// run over z planes in parallel without two threads writing one node).
 template <int P>
 void grid_footprints(const Eigen::Matrix3Xd& P3, const GaussLattice& lat, std::vector<int>& base,
-                     std::vector<double>& weights, std::vector<int>& order, std::vector<int>& start) {
+                     std::vector<double>& weights, std::vector<int>& order,
+                     std::vector<int>& start) {
   const Eigen::Index count = P3.cols();
   const auto cu = static_cast<std::size_t>(count);
   grow_to(base, 3 * cu);
@@ -99,7 +101,9 @@ void grid_footprints(const Eigen::Matrix3Xd& P3, const GaussLattice& lat, std::v
   for (std::size_t j = 0; j < cu; ++j) ++start[static_cast<std::size_t>(base[3 * j + 2]) + 1];
   for (std::size_t z = 0; z < nz; ++z) start[z + 1] += start[z];
   // Scatter in index order (stable); `start` is restored afterwards.
-  for (std::size_t j = 0; j < cu; ++j) order[static_cast<std::size_t>(start[static_cast<std::size_t>(base[3 * j + 2])]++)] = static_cast<int>(j);
+  for (std::size_t j = 0; j < cu; ++j)
+    order[static_cast<std::size_t>(start[static_cast<std::size_t>(base[3 * j + 2])]++)] =
+        static_cast<int>(j);
   for (std::size_t z = nz; z > 0; --z) start[z] = start[z - 1];
   start[0] = 0;
 }
@@ -108,8 +112,9 @@ void grid_footprints(const Eigen::Matrix3Xd& P3, const GaussLattice& lat, std::v
 /// interleaved), zeroing it first. Parallel over z planes: each plane gathers the points whose
 /// footprint covers it, in a fixed order, so the sums do not depend on the thread count.
 template <int P, int C, class Value>
-void grid_splat(const GaussLattice& lat, const std::vector<int>& base, const std::vector<double>& weights,
-                const std::vector<int>& order, const std::vector<int>& start, Value&& value, double* grid) {
+void grid_splat(const GaussLattice& lat, const std::vector<int>& base,
+                const std::vector<double>& weights, const std::vector<int>& order,
+                const std::vector<int>& start, Value&& value, double* grid) {
   const int nx = lat.n[0], ny = lat.n[1], nz = lat.n[2];
   const std::size_t plane = static_cast<std::size_t>(nx) * static_cast<std::size_t>(ny) * C;
   CADFIT_OMP(parallel for schedule(static))
@@ -119,14 +124,17 @@ void grid_splat(const GaussLattice& lat, const std::vector<int>& base, const std
     for (int dz = 0; dz <= P; ++dz) {
       const int bz = iz - dz;
       if (bz < 0) break;
-      for (int e = start[static_cast<std::size_t>(bz)]; e < start[static_cast<std::size_t>(bz) + 1]; ++e) {
+      for (int e = start[static_cast<std::size_t>(bz)]; e < start[static_cast<std::size_t>(bz) + 1];
+           ++e) {
         const auto j = static_cast<std::size_t>(order[static_cast<std::size_t>(e)]);
         const double* w = &weights[3 * j * (P + 1)];
         const int bx = base[3 * j], by = base[3 * j + 1];
         double v[C];
         for (int ch = 0; ch < C; ++ch) v[ch] = value(j, ch) * w[2 * (P + 1) + dz];
         for (int dy = 0; dy <= P; ++dy) {
-          double* row = out + (static_cast<std::size_t>(by + dy) * static_cast<std::size_t>(nx) + static_cast<std::size_t>(bx)) * C;
+          double* row = out + (static_cast<std::size_t>(by + dy) * static_cast<std::size_t>(nx) +
+                               static_cast<std::size_t>(bx)) *
+                                  C;
           const double wy = w[(P + 1) + dy];
           for (int dx = 0; dx <= P; ++dx) {
             const double wxy = wy * w[dx];
@@ -147,13 +155,18 @@ void grid_slice(const GaussLattice& lat, Eigen::Index count, const std::vector<i
   for (Eigen::Index jj = 0; jj < count; ++jj) {
     const auto j = static_cast<std::size_t>(jj);
     const double* w = &weights[3 * j * (P + 1)];
-    const auto bx = static_cast<std::size_t>(base[3 * j]), by = static_cast<std::size_t>(base[3 * j + 1]),
+    const auto bx = static_cast<std::size_t>(base[3 * j]),
+               by = static_cast<std::size_t>(base[3 * j + 1]),
                bz = static_cast<std::size_t>(base[3 * j + 2]);
     double acc[C] = {};
     for (int dz = 0; dz <= P; ++dz) {
       for (int dy = 0; dy <= P; ++dy) {
         const double wyz = w[2 * (P + 1) + dz] * w[(P + 1) + dy];
-        const double* row = grid + (((bz + static_cast<std::size_t>(dz)) * ny + by + static_cast<std::size_t>(dy)) * nx + bx) * C;
+        const double* row =
+            grid +
+            (((bz + static_cast<std::size_t>(dz)) * ny + by + static_cast<std::size_t>(dy)) * nx +
+             bx) *
+                C;
         for (int dx = 0; dx <= P; ++dx) {
           const double wt = wyz * w[dx];
           for (int ch = 0; ch < C; ++ch) acc[ch] += wt * row[dx * C + ch];
@@ -185,7 +198,8 @@ void grid_blur(const GaussLattice& lat, const double* k, double* a, double* b) {
         const double* src = in + static_cast<std::size_t>(ix + t) * C;
         for (int ch = 0; ch < C; ++ch) acc[ch] += wt * src[ch];
       }
-      for (int ch = 0; ch < C; ++ch) out[static_cast<std::size_t>(ix) * C + static_cast<std::size_t>(ch)] = acc[ch];
+      for (int ch = 0; ch < C; ++ch)
+        out[static_cast<std::size_t>(ix) * C + static_cast<std::size_t>(ch)] = acc[ch];
     }
   }
   // y: b → a (whole rows at a time: contiguous, vectorisable)
@@ -240,14 +254,15 @@ void grid_blur(const GaussLattice& lat, const double* k, double* a, double* b) {
 /// 1.9e-3 at κ = 2; linear (trilinear) 2.8e-2 at κ = 2 and 7e-3 at κ = 4 (≈ 0.14·κ^−2: its
 /// spline's spectrum has only a double zero at the lattice frequency, so the sub-cell position
 /// aliases; the cubic's quadruple zero makes it the best buy per tap). `relative_error_bound()`
-/// states twice these. Per fixed point, |Δ log s_n| averaged about 1e-3 at κ = 1.5. The result is approximate (`terms.approximate` is set), which `Cpd` uses to
-/// finish EM on an accurate back end when `AutoGauss` drives the choice.
+/// states twice these. Per fixed point, |Δ log s_n| averaged about 1e-3 at κ = 1.5. The result is
+/// approximate (`terms.approximate` is set), which `Cpd` uses to finish EM on an accurate back end
+/// when `AutoGauss` drives the choice.
 ///
 /// Limits: when the lattice would exceed `max_cells` nodes (σ small against the sets' extent),
-/// or its blur would cost more than the direct sum (cells·(2R+1) > `max_taps_per_pair`·M·N), the call falls back
-/// on `ExactGauss` (exact, O(M·N); `AutoGauss` takes the truncation there instead). Fixed
-/// points whose s_n is 0 (no kernel mass and c = 0, i.e. w = 0 with a point farther than about
-/// k·σ from every moving point) are evaluated exactly, O(M) each.
+/// or its blur would cost more than the direct sum (cells·(2R+1) > `max_taps_per_pair`·M·N), the
+/// call falls back on `ExactGauss` (exact, O(M·N); `AutoGauss` takes the truncation there instead).
+/// Fixed points whose s_n is 0 (no kernel mass and c = 0, i.e. w = 0 with a point farther than
+/// about k·σ from every moving point) are evaluated exactly, O(M) each.
 ///
 /// Complexity: O((M + N)·(p+1)³·5 + cells·3·(2R+1)·5), R = ⌈k·σ_b/h⌉ ≈ k·κ, memory 8·cells·8 bytes
 /// in `terms`. Threads: OpenMP over z planes, grid lines and fixed point ranges, every value
@@ -283,8 +298,8 @@ struct GridGauss {
 
   /// The lattice for the bounding box [lo, hi] and σ²; n = 0 on every axis when it would exceed
   /// `max_cells` (or σ² is not positive and finite).
-  [[nodiscard]] detail::GaussLattice lattice_of(const Eigen::Vector3d& lo, const Eigen::Vector3d& hi,
-                                                double sigma2) const {
+  [[nodiscard]] detail::GaussLattice lattice_of(const Eigen::Vector3d& lo,
+                                                const Eigen::Vector3d& hi, double sigma2) const {
     detail::GaussLattice lat;
     const double sigma = std::sqrt(sigma2);
     lat.h = sigma / kappa;
@@ -312,28 +327,37 @@ struct GridGauss {
                GaussTerms& terms) const {
     const detail::GaussLattice lat = lattice(X, Y, sigma2);
     const double blur_taps = static_cast<double>(lat.cells()) * (2.0 * lat.radius + 1.0);
-    if (lat.n[0] == 0 || blur_taps > max_taps_per_pair * static_cast<double>(X.cols()) * static_cast<double>(Y.cols())) {
+    if (lat.n[0] == 0 || blur_taps > max_taps_per_pair * static_cast<double>(X.cols()) *
+                                         static_cast<double>(Y.cols())) {
       ExactGauss{}.compute(X, Y, sigma2, c, terms);
       return;
     }
     switch (degree) {
-      case 1: run<1>(lat, X, Y, sigma2, c, terms); break;
-      case 2: run<2>(lat, X, Y, sigma2, c, terms); break;
-      default: run<3>(lat, X, Y, sigma2, c, terms); break;
+      case 1:
+        run<1>(lat, X, Y, sigma2, c, terms);
+        break;
+      case 2:
+        run<2>(lat, X, Y, sigma2, c, terms);
+        break;
+      default:
+        run<3>(lat, X, Y, sigma2, c, terms);
+        break;
     }
   }
 
  private:
   void validate() const {
-    if (degree < 1 || degree > 3) throw Error(Status::invalid_argument, "GridGauss: degree must be 1, 2 or 3");
+    if (degree < 1 || degree > 3)
+      throw Error(Status::invalid_argument, "GridGauss: degree must be 1, 2 or 3");
     if (!(kappa * kappa * 6.0 > degree + 1.0) || !std::isfinite(kappa))
       throw Error(Status::invalid_argument, "GridGauss: kappa must satisfy kappa^2 > (degree+1)/6");
-    if (!(cutoff_sigmas > 0.0)) throw Error(Status::invalid_argument, "GridGauss: cutoff_sigmas must be positive");
+    if (!(cutoff_sigmas > 0.0))
+      throw Error(Status::invalid_argument, "GridGauss: cutoff_sigmas must be positive");
   }
 
   template <int P>
-  void run(const detail::GaussLattice& lat, const Eigen::Matrix3Xd& X, const Eigen::Matrix3Xd& Y, double sigma2,
-           double c, GaussTerms& terms) const {
+  void run(const detail::GaussLattice& lat, const Eigen::Matrix3Xd& X, const Eigen::Matrix3Xd& Y,
+           double sigma2, double c, GaussTerms& terms) const {
     const Eigen::Index n = X.cols();
     const Eigen::Index m = Y.cols();
     auto& g = terms.grid;
@@ -362,12 +386,14 @@ struct GridGauss {
     detail::grid_footprints<P>(Y, lat, g.base_y, g.weights_y, g.order_y, g.start_y);
 
     // Pass 1 (Y → X, one channel): a_n = Σ_m K(x_n, y_m).
-    detail::grid_splat<P, 1>(lat, g.base_y, g.weights_y, g.order_y, g.start_y,
-                             [](std::size_t, int) { return 1.0; }, g.a.data());
+    detail::grid_splat<P, 1>(
+        lat, g.base_y, g.weights_y, g.order_y, g.start_y, [](std::size_t, int) { return 1.0; },
+        g.a.data());
     detail::grid_blur<1>(lat, g.kernel.data(), g.a.data(), g.b.data());
     Eigen::VectorXd& a = terms.Pt1;  // a_n, then Pt1_n in place
-    detail::grid_slice<P, 1>(lat, n, g.base_x, g.weights_x, g.b.data(),
-                             [&](std::size_t j, const double* v) { a(static_cast<Eigen::Index>(j)) = v[0]; });
+    detail::grid_slice<P, 1>(
+        lat, n, g.base_x, g.weights_x, g.b.data(),
+        [&](std::size_t j, const double* v) { a(static_cast<Eigen::Index>(j)) = v[0]; });
 
     // s_n, Pt1, Σ log s (fixed order), and the values splatted in pass 2.
     g.isolated.clear();
@@ -391,17 +417,19 @@ struct GridGauss {
 
     // Pass 2 (X → Y, four channels): P1_m = Σ_n K/s_n, PX_m = Σ_n K·x_n/s_n.
     const double* vals = g.values.data();
-    detail::grid_splat<P, 4>(lat, g.base_x, g.weights_x, g.order_x, g.start_x,
-                             [vals](std::size_t j, int ch) { return vals[4 * j + static_cast<std::size_t>(ch)]; },
-                             g.a.data());
+    detail::grid_splat<P, 4>(
+        lat, g.base_x, g.weights_x, g.order_x, g.start_x,
+        [vals](std::size_t j, int ch) { return vals[4 * j + static_cast<std::size_t>(ch)]; },
+        g.a.data());
     detail::grid_blur<4>(lat, g.kernel.data(), g.a.data(), g.b.data());
-    detail::grid_slice<P, 4>(lat, m, g.base_y, g.weights_y, g.b.data(), [&](std::size_t j, const double* v) {
-      const auto jj = static_cast<Eigen::Index>(j);
-      terms.P1(jj) = v[0];
-      terms.PX(0, jj) = v[1];
-      terms.PX(1, jj) = v[2];
-      terms.PX(2, jj) = v[3];
-    });
+    detail::grid_slice<P, 4>(lat, m, g.base_y, g.weights_y, g.b.data(),
+                             [&](std::size_t j, const double* v) {
+                               const auto jj = static_cast<Eigen::Index>(j);
+                               terms.P1(jj) = v[0];
+                               terms.PX(0, jj) = v[1];
+                               terms.PX(1, jj) = v[2];
+                               terms.PX(2, jj) = v[3];
+                             });
 
     // Isolated fixed points (s_n = 0 on the lattice, c = 0): exact posteriors, O(M) each.
     const double inv_two_sigma2 = 1.0 / (2.0 * sigma2);
@@ -414,7 +442,8 @@ struct GridGauss {
       sum_log_s += -d2_min * inv_two_sigma2 + std::log(shifted);
       terms.Pt1(j) = 1.0;
       for (Eigen::Index i = 0; i < m; ++i) {
-        const double p = std::exp(((Y.col(i) - X.col(j)).squaredNorm() - d2_min) * -inv_two_sigma2) / shifted;
+        const double p =
+            std::exp(((Y.col(i) - X.col(j)).squaredNorm() - d2_min) * -inv_two_sigma2) / shifted;
         terms.P1(i) += p;
         terms.PX.col(i) += p * X.col(j);
       }
@@ -423,7 +452,8 @@ struct GridGauss {
     terms.sum_log_s = sum_log_s;
     terms.Np = terms.Pt1.sum();
     const auto taps = static_cast<std::size_t>((P + 1) * (P + 1) * (P + 1));
-    terms.pairs_evaluated = 2 * static_cast<std::size_t>(n + m) * taps + 2 * 3 * cells * static_cast<std::size_t>(2 * R + 1);
+    terms.pairs_evaluated = 2 * static_cast<std::size_t>(n + m) * taps +
+                            2 * 3 * cells * static_cast<std::size_t>(2 * R + 1);
     terms.approximate = true;
   }
 };

@@ -40,8 +40,8 @@ namespace cadfit {
 /// * `void init(State&, const Eigen::Matrix3Xd& Y, double initial_scale) const` — identity motion
 ///   (`initial_scale` is the scale the caller already applied, for scale bounds);
 /// * `double m_step(State&, X, Y, const GaussTerms&, double sigma2, int dimension) const` — the
-///   closed-form M-step (D = `dimension`, 3, or 2 for planar data at z = 0); updates the motion and `moved`, returns the new σ² (may be ≤ 0 or NaN when the
-///   step degenerates; the solver checks);
+///   closed-form M-step (D = `dimension`, 3, or 2 for planar data at z = 0); updates the motion and
+///   `moved`, returns the new σ² (may be ≤ 0 or NaN when the step degenerates; the solver checks);
 /// * `double penalty(const State&) const` — regularisation term of the negative log-likelihood;
 /// * `Eigen::Matrix<double, 3, 4> affine(const State&, Y) const` — [A | t] of the motion's
 ///   affine part (the least-squares one for non-rigid);
@@ -49,9 +49,10 @@ namespace cadfit {
 ///   least-squares similarity from Y to `moved` (affine, non-rigid).
 /// Models: `RigidTransform`, `AffineTransform`, `NonrigidTransform`.
 template <class T>
-concept CpdTransform = requires(const T& t, typename T::State& state, const typename T::State& cstate,
-                                const Eigen::Matrix3Xd& X, const Eigen::Matrix3Xd& Y, const GaussTerms& terms,
-                                double sigma2, int dimension) {
+concept CpdTransform = requires(const T& t, typename T::State& state,
+                                const typename T::State& cstate, const Eigen::Matrix3Xd& X,
+                                const Eigen::Matrix3Xd& Y, const GaussTerms& terms, double sigma2,
+                                int dimension) {
   typename T::State;
   { T::estimates_scale } -> std::convertible_to<bool>;
   { T::min_points } -> std::convertible_to<std::size_t>;
@@ -93,8 +94,8 @@ CpdMoments cpd_moments(const Eigen::Matrix3Xd& X, const Eigen::Matrix3Xd& Y, con
 /// of A; with `estimate_scale`, s = clamp(tr(AᵀR)/yPy, lo, hi) (the objective is quadratic in s
 /// for fixed R, so the clamp is the exact constrained minimiser), else s = 1; t = μx − s·R·μy;
 /// σ² = (xPx − 2·s·tr(AᵀR) + s²·yPy)/(Np·D), which is the paper's (xPx − s·tr(AᵀR))/(Np·D) when s
-/// is not clamped and (xPx − 2·tr(AᵀR) + yPy)/(Np·D) without scale. `dimension` is D (3 for cadfit's
-/// clouds; 2 reproduces a planar set's 2-D CPD for the same data embedded at z = 0).
+/// is not clamped and (xPx − 2·tr(AᵀR) + yPy)/(Np·D) without scale. `dimension` is D (3 for
+/// cadfit's clouds; 2 reproduces a planar set's 2-D CPD for the same data embedded at z = 0).
 struct RigidStep {
   Eigen::Matrix3d R = Eigen::Matrix3d::Identity();
   Eigen::Vector3d t = Eigen::Vector3d::Zero();
@@ -103,12 +104,13 @@ struct RigidStep {
 };
 
 template <class Terms>
-RigidStep rigid_m_step(const Eigen::Matrix3Xd& X, const Eigen::Matrix3Xd& Y, const Terms& terms, bool estimate_scale,
-                       double scale_lo, double scale_hi, int dimension = 3) {
+RigidStep rigid_m_step(const Eigen::Matrix3Xd& X, const Eigen::Matrix3Xd& Y, const Terms& terms,
+                       bool estimate_scale, double scale_lo, double scale_hi, int dimension = 3) {
   const CpdMoments mo = cpd_moments(X, Y, terms);
   RigidStep step;
   const Eigen::JacobiSVD<Eigen::Matrix3d> svd(mo.A, Eigen::ComputeFullU | Eigen::ComputeFullV);
-  Eigen::Vector3d c(1.0, 1.0, (svd.matrixU() * svd.matrixV().transpose()).determinant() < 0.0 ? -1.0 : 1.0);
+  Eigen::Vector3d c(1.0, 1.0,
+                    (svd.matrixU() * svd.matrixV().transpose()).determinant() < 0.0 ? -1.0 : 1.0);
   step.R = svd.matrixU() * c.asDiagonal() * svd.matrixV().transpose();
   const double tr_AR = (mo.A.transpose() * step.R).trace();
   step.s = 1.0;
@@ -131,7 +133,8 @@ Similarity3d least_squares_similarity(const MatrixA& a, const MatrixB& b) {
   Similarity3d out;
   if (!(var_a > 0.0)) return out;
   const Eigen::JacobiSVD<Eigen::Matrix3d> svd(cov, Eigen::ComputeFullU | Eigen::ComputeFullV);
-  Eigen::Vector3d c(1.0, 1.0, (svd.matrixU() * svd.matrixV().transpose()).determinant() < 0.0 ? -1.0 : 1.0);
+  Eigen::Vector3d c(1.0, 1.0,
+                    (svd.matrixU() * svd.matrixV().transpose()).determinant() < 0.0 ? -1.0 : 1.0);
   out.rotation = svd.matrixU() * c.asDiagonal() * svd.matrixV().transpose();
   out.scale = svd.singularValues().dot(c) / var_a;
   if (!(out.scale > 0.0)) out.scale = 1.0;
@@ -142,7 +145,8 @@ Similarity3d least_squares_similarity(const MatrixA& a, const MatrixB& b) {
 /// σ² for a general motion: (Σ Pt1_n‖x_n‖² − 2·Σ_m PX_m·ty_m + Σ_m P1_m‖ty_m‖²)/(Np·D)
 /// (Myronenko and Song, Fig. 4).
 template <class Terms>
-double general_sigma2(const Eigen::Matrix3Xd& X, const Eigen::Matrix3Xd& moved, const Terms& terms, int dimension = 3) {
+double general_sigma2(const Eigen::Matrix3Xd& X, const Eigen::Matrix3Xd& moved, const Terms& terms,
+                      int dimension = 3) {
   const double xx = X.colwise().squaredNorm().dot(terms.Pt1);
   const double xy = (terms.PX.array() * moved.array()).sum();
   const double yy = moved.colwise().squaredNorm().dot(terms.P1);
@@ -157,9 +161,9 @@ double general_sigma2(const Eigen::Matrix3Xd& X, const Eigen::Matrix3Xd& moved, 
 /// [`scale_min`, `scale_max`], exactly as scale-ICP clamps: for a fixed R the objective is a
 /// quadratic in s, so the clamp is the constrained optimum. Needs at least 3 points per set.
 struct RigidTransform {
-  bool estimate_scale = true;                                       ///< estimate s (else s = 1)
-  double scale_min = 0.0;                                           ///< lower bound of the total scale
-  double scale_max = std::numeric_limits<double>::infinity();       ///< upper bound of the total scale
+  bool estimate_scale = true;                                  ///< estimate s (else s = 1)
+  double scale_min = 0.0;                                      ///< lower bound of the total scale
+  double scale_max = std::numeric_limits<double>::infinity();  ///< upper bound of the total scale
 
   /// True: a rigid CPD may change the scale (when `estimate_scale`, the default).
   static constexpr bool estimates_scale = true;
@@ -186,10 +190,11 @@ struct RigidTransform {
 
   /// Fig. 2 M-step (see `detail::rigid_m_step`).
   template <class Terms>
-  double m_step(State& state, const Eigen::Matrix3Xd& X, const Eigen::Matrix3Xd& Y, const Terms& terms,
-                double /*sigma2*/, int dimension) const {
-    const detail::RigidStep step = detail::rigid_m_step(X, Y, terms, estimate_scale, scale_min / state.initial_scale,
-                                                        scale_max / state.initial_scale, dimension);
+  double m_step(State& state, const Eigen::Matrix3Xd& X, const Eigen::Matrix3Xd& Y,
+                const Terms& terms, double /*sigma2*/, int dimension) const {
+    const detail::RigidStep step =
+        detail::rigid_m_step(X, Y, terms, estimate_scale, scale_min / state.initial_scale,
+                             scale_max / state.initial_scale, dimension);
     state.R = step.R;
     state.t = step.t;
     state.s = step.s;
@@ -202,7 +207,8 @@ struct RigidTransform {
   [[nodiscard]] double penalty(const State& /*state*/) const { return 0.0; }
 
   /// [s·R | t].
-  [[nodiscard]] Eigen::Matrix<double, 3, 4> affine(const State& state, const Eigen::Matrix3Xd& /*Y*/) const {
+  [[nodiscard]] Eigen::Matrix<double, 3, 4> affine(const State& state,
+                                                   const Eigen::Matrix3Xd& /*Y*/) const {
     Eigen::Matrix<double, 3, 4> m;
     m << state.s * state.R, state.t;
     return m;
@@ -240,12 +246,13 @@ struct AffineTransform {
 
   /// Fig. 3 M-step.
   template <class Terms>
-  double m_step(State& state, const Eigen::Matrix3Xd& X, const Eigen::Matrix3Xd& Y, const Terms& terms,
-                double /*sigma2*/, int dimension) const {
+  double m_step(State& state, const Eigen::Matrix3Xd& X, const Eigen::Matrix3Xd& Y,
+                const Terms& terms, double /*sigma2*/, int dimension) const {
     const detail::CpdMoments mo = detail::cpd_moments(X, Y, terms);
     const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(mo.Syy);
     const Eigen::Vector3d ev = eig.eigenvalues();
-    const double cut = 1e-12 * std::max(ev.cwiseAbs().maxCoeff(), std::numeric_limits<double>::min());
+    const double cut =
+        1e-12 * std::max(ev.cwiseAbs().maxCoeff(), std::numeric_limits<double>::min());
     Eigen::Vector3d inv = Eigen::Vector3d::Zero();
     Eigen::Vector3d null = Eigen::Vector3d::Zero();
     for (int i = 0; i < 3; ++i) {
@@ -266,7 +273,8 @@ struct AffineTransform {
   [[nodiscard]] double penalty(const State& /*state*/) const { return 0.0; }
 
   /// [B | t].
-  [[nodiscard]] Eigen::Matrix<double, 3, 4> affine(const State& state, const Eigen::Matrix3Xd& /*Y*/) const {
+  [[nodiscard]] Eigen::Matrix<double, 3, 4> affine(const State& state,
+                                                   const Eigen::Matrix3Xd& /*Y*/) const {
     Eigen::Matrix<double, 3, 4> m;
     m << state.B, state.t;
     return m;
@@ -279,8 +287,8 @@ struct AffineTransform {
   }
 };
 
-/// Non-rigid CPD motion y_m ↦ y_m + Σ_j G_mj·w_j with the Gaussian kernel G_ij = exp(−‖y_i − y_j‖²/2β²)
-/// over the (normalised) moving points (Myronenko and Song, Fig. 4): each M-step solves
+/// Non-rigid CPD motion y_m ↦ y_m + Σ_j G_mj·w_j with the Gaussian kernel G_ij = exp(−‖y_i −
+/// y_j‖²/2β²) over the (normalised) moving points (Myronenko and Song, Fig. 4): each M-step solves
 /// (d(P1)·G + λσ²·I)·W = PX − d(P1)·Y for W (M×3), which minimises the negative log-likelihood plus
 /// λ/2·tr(WᵀGW). `beta` and `lambda` are in the solver's normalised units.
 ///
@@ -314,14 +322,16 @@ struct NonrigidTransform {
       throw Error(Status::invalid_argument, "NonrigidTransform: beta and lambda must be positive");
     const Eigen::Index m = Y.cols();
     if (rank < 0 || rank >= m)
-      throw Error(Status::invalid_argument, "NonrigidTransform: rank must be in [0, M) (0 = full kernel)");
+      throw Error(Status::invalid_argument,
+                  "NonrigidTransform: rank must be in [0, M) (0 = full kernel)");
     state = State{};
     state.moved = Y;
     state.W.setZero(m, 3);
     Eigen::MatrixXd G(m, m);
     const double inv = -1.0 / (2.0 * beta * beta);
     for (Eigen::Index j = 0; j < m; ++j)
-      for (Eigen::Index i = 0; i < m; ++i) G(i, j) = std::exp((Y.col(i) - Y.col(j)).squaredNorm() * inv);
+      for (Eigen::Index i = 0; i < m; ++i)
+        G(i, j) = std::exp((Y.col(i) - Y.col(j)).squaredNorm() * inv);
     if (rank == 0) {
       state.G = std::move(G);
       return;
@@ -333,8 +343,8 @@ struct NonrigidTransform {
 
   /// Fig. 4 M-step (full or low-rank solve), then σ² from the general formula.
   template <class Terms>
-  double m_step(State& state, const Eigen::Matrix3Xd& X, const Eigen::Matrix3Xd& Y, const Terms& terms,
-                double sigma2, int dimension) const {
+  double m_step(State& state, const Eigen::Matrix3Xd& X, const Eigen::Matrix3Xd& Y,
+                const Terms& terms, double sigma2, int dimension) const {
     const Eigen::MatrixX3d F = terms.PX.transpose() - terms.P1.asDiagonal() * Y.transpose();
     const double ls = lambda * sigma2;
     Eigen::MatrixX3d GW;
@@ -370,7 +380,8 @@ struct NonrigidTransform {
     const Eigen::Vector3d mu_m = state.moved.rowwise().mean();
     const Eigen::Matrix3Xd yc = Y.colwise() - mu_y;
     const Eigen::Matrix3d B =
-        ((state.moved.colwise() - mu_m) * yc.transpose()) * (yc * yc.transpose()).completeOrthogonalDecomposition().pseudoInverse();
+        ((state.moved.colwise() - mu_m) * yc.transpose()) *
+        (yc * yc.transpose()).completeOrthogonalDecomposition().pseudoInverse();
     Eigen::Matrix<double, 3, 4> m;
     m << B, mu_m - B * mu_y;
     return m;

@@ -44,8 +44,8 @@ namespace cadfit {
 /// Query order: the fixed points are visited along a Morton curve (sorted once per call,
 /// O(N log N)), which keeps the tree walk and the scattered P1/PX writes in cache.
 ///
-/// Complexity: O(M log M + N log N + N·(2·log M + neighbours)) per call. Threads: OpenMP over fixed-order
-/// chunks of fixed points (bit-identical for any thread count). `compute` is const and
+/// Complexity: O(M log M + N log N + N·(2·log M + neighbours)) per call. Threads: OpenMP over
+/// fixed-order chunks of fixed points (bit-identical for any thread count). `compute` is const and
 /// re-entrant. Allocates the tree once per call (never per point).
 struct TruncatedGauss {
   double cutoff_sigmas = 5.0;  ///< k: pairs farther than k·σ are dropped (k > 0)
@@ -93,12 +93,14 @@ struct TruncatedGauss {
         if (e.size() < count) e.resize(std::max<Eigen::Index>(count, 2 * e.size()));
         double shifted_sum = 0.0;
         for (Eigen::Index i = 0; i < count; ++i) {
-          e(i) = std::exp((nb[static_cast<std::size_t>(i)].squared_distance - d2_min) * (-inv_two_sigma2));
+          e(i) = std::exp((nb[static_cast<std::size_t>(i)].squared_distance - d2_min) *
+                          (-inv_two_sigma2));
           shifted_sum += e(i);
         }
         double factor = 0.0;
         double pt1 = 0.0;
-        log_s(j) = detail::gauss_normalise(-d2_min * inv_two_sigma2, shifted_sum, log_c, factor, pt1);
+        log_s(j) =
+            detail::gauss_normalise(-d2_min * inv_two_sigma2, shifted_sum, log_c, factor, pt1);
         terms.Pt1(j) = pt1;
         pairs[ku] += nb.size();
         if (factor == 0.0) continue;
@@ -169,7 +171,8 @@ struct AutoGauss {
     const double cut = truncated.cutoff_sigmas * sigma;
     // Truncated: estimated pairs inside the cut from a strided sample.
     const Eigen::Index n = X.cols(), m = Y.cols();
-    const Eigen::Index sx = std::max<Eigen::Index>(1, n / 64), sy = std::max<Eigen::Index>(1, m / 2048);
+    const Eigen::Index sx = std::max<Eigen::Index>(1, n / 64),
+                       sy = std::max<Eigen::Index>(1, m / 2048);
     double inside = 0.0, tried_x = 0.0, tried_y = 0.0;
     for (Eigen::Index i = 0; i < m; i += sy) tried_y += 1.0;
     for (Eigen::Index j = 0; j < n; j += sx) {
@@ -189,8 +192,9 @@ struct AutoGauss {
       const detail::GaussLattice lat = grid.lattice(X, Y, sigma2);
       if (lat.n[0] > 0) {
         const double taps = std::pow(grid.degree + 1.0, 3.0);
-        const double cost = cost_grid_point * (M + N) * taps +
-                            cost_grid_cell_tap * static_cast<double>(lat.cells()) * (2.0 * lat.radius + 1.0);
+        const double cost =
+            cost_grid_point * (M + N) * taps +
+            cost_grid_cell_tap * static_cast<double>(lat.cells()) * (2.0 * lat.radius + 1.0);
         if (cost < best_cost) best = Branch::grid;
       }
     }
@@ -198,7 +202,8 @@ struct AutoGauss {
   }
 
   /// True when `compute` would take the exact branch for these arguments.
-  [[nodiscard]] bool uses_exact(const Eigen::Matrix3Xd& X, const Eigen::Matrix3Xd& Y, double sigma2) const {
+  [[nodiscard]] bool uses_exact(const Eigen::Matrix3Xd& X, const Eigen::Matrix3Xd& Y,
+                                double sigma2) const {
     return choose(X, Y, sigma2) == Branch::exact;
   }
 

@@ -61,11 +61,13 @@ template <PointCloud C, class Index>
 [[nodiscard]] PcaFrame pca_frame(const C& cloud, std::span<const Index> indices) {
   if (indices.empty()) throw Error(Status::empty_input, "pca_frame: no indices");
   Eigen::Vector3d mean = Eigen::Vector3d::Zero();
-  for (const Index i : indices) mean += point_at(cloud, static_cast<std::size_t>(i)).template cast<double>();
+  for (const Index i : indices)
+    mean += point_at(cloud, static_cast<std::size_t>(i)).template cast<double>();
   mean /= static_cast<double>(indices.size());
   Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
   for (const Index i : indices) {
-    const Eigen::Vector3d d = point_at(cloud, static_cast<std::size_t>(i)).template cast<double>() - mean;
+    const Eigen::Vector3d d =
+        point_at(cloud, static_cast<std::size_t>(i)).template cast<double>() - mean;
     cov.noalias() += d * d.transpose();
   }
   return detail::pca_from_moments(mean, cov / static_cast<double>(indices.size()));

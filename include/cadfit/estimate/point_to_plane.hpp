@@ -40,7 +40,8 @@ struct PointToPlaneSums {
   explicit PointToPlaneSums(const Eigen::Vector3d& c) : pivot(c) {}
 
   /// Adds pair p → q with target unit normal n and weight w.
-  void add(const Eigen::Vector3d& p, const Eigen::Vector3d& q, const Eigen::Vector3d& n, double w = 1.0) {
+  void add(const Eigen::Vector3d& p, const Eigen::Vector3d& q, const Eigen::Vector3d& n,
+           double w = 1.0) {
     const Eigen::Vector3d a = p - pivot;
     const double r = (p - q).dot(n);
     Vector6d J;
@@ -76,7 +77,8 @@ struct PointToPlaneSums {
   const auto eig = detail::symmetric_eigen(sums.jtj);
   const auto& lambda = eig.values;
   const double lmax = lambda(5);
-  if (!(lmax > 0.0)) throw Error(Status::degenerate_input, "point_to_plane_step: the system is empty");
+  if (!(lmax > 0.0))
+    throw Error(Status::degenerate_input, "point_to_plane_step: the system is empty");
   PointToPlaneSums::Vector6d x = PointToPlaneSums::Vector6d::Zero();
   const PointToPlaneSums::Vector6d proj = eig.vectors.transpose() * (-sums.jtr);
   for (int k = 0; k < 6; ++k)

@@ -45,7 +45,8 @@ struct CorrespondenceSums {
   std::size_t count = 0;                              ///< pairs added (with any weight)
 
   CorrespondenceSums() = default;
-  CorrespondenceSums(const Eigen::Vector3d& px, const Eigen::Vector3d& py) : pivot_x(px), pivot_y(py) {}
+  CorrespondenceSums(const Eigen::Vector3d& px, const Eigen::Vector3d& py)
+      : pivot_x(px), pivot_y(py) {}
 
   /// Adds the pair (x → y) with weight w.
   void add(const Eigen::Vector3d& x, const Eigen::Vector3d& y, double w = 1.0) {
@@ -86,7 +87,8 @@ inline Similarity3d solve_sums(const CorrespondenceSums& c, bool with_scale, Sca
     throw Error(Status::too_few_points, std::string(who) + ": " + std::to_string(c.count) +
                                             " correspondences, at least 3 are needed");
   if (!(c.weight > 0.0) || !std::isfinite(c.weight))
-    throw Error(Status::invalid_argument, std::string(who) + ": total weight is not positive and finite");
+    throw Error(Status::invalid_argument,
+                std::string(who) + ": total weight is not positive and finite");
   if (with_scale && !(bounds.lo >= 0.0 && bounds.lo <= bounds.hi))
     throw Error(Status::invalid_argument, std::string(who) + ": scale bounds need 0 <= lo <= hi");
   const Eigen::Vector3d mx = c.sum_x / c.weight;
@@ -102,8 +104,9 @@ inline Similarity3d solve_sums(const CorrespondenceSums& c, bool with_scale, Sca
   // sets leave d(1) at round-off level relative to d(0); coincident sets leave d(0) there
   // relative to the spread of the points.
   if (!(extent > 0.0) || !(d(0) > 1e-12 * extent) || !(d(1) > 1e-9 * d(0)))
-    throw Error(Status::degenerate_input,
-                std::string(who) + ": points are coincident or collinear, the rotation is undetermined");
+    throw Error(
+        Status::degenerate_input,
+        std::string(who) + ": points are coincident or collinear, the rotation is undetermined");
   const Eigen::Matrix3d& U = svd.matrixU();
   const Eigen::Matrix3d& V = svd.matrixV();
   Eigen::Vector3d sign(1.0, 1.0, (U.determinant() * V.determinant() < 0.0) ? -1.0 : 1.0);
@@ -124,26 +127,33 @@ inline Similarity3d solve_sums(const CorrespondenceSums& c, bool with_scale, Sca
 }
 
 template <PointCloud A, PointCloud B, class Weights>
-CorrespondenceSums gather(const A& source, const B& target, const Weights* weights, const char* who) {
+CorrespondenceSums gather(const A& source, const B& target, const Weights* weights,
+                          const char* who) {
   const std::size_t n = point_count(source);
   if (point_count(target) != n)
     throw Error(Status::invalid_argument, std::string(who) + ": source has " + std::to_string(n) +
-                                              " points but target has " + std::to_string(point_count(target)));
+                                              " points but target has " +
+                                              std::to_string(point_count(target)));
   if (weights && static_cast<std::size_t>(weights->size()) != n)
-    throw Error(Status::invalid_argument, std::string(who) + ": weight count differs from point count");
+    throw Error(Status::invalid_argument,
+                std::string(who) + ": weight count differs from point count");
   if (n < 3)
-    throw Error(Status::too_few_points,
-                std::string(who) + ": " + std::to_string(n) + " correspondences, at least 3 are needed");
+    throw Error(Status::too_few_points, std::string(who) + ": " + std::to_string(n) +
+                                            " correspondences, at least 3 are needed");
   const Eigen::Vector3d px = point_at(source, 0).template cast<double>();
   const Eigen::Vector3d py = point_at(target, 0).template cast<double>();
-  CorrespondenceSums sums(px.allFinite() ? px : Eigen::Vector3d::Zero(), py.allFinite() ? py : Eigen::Vector3d::Zero());
+  CorrespondenceSums sums(px.allFinite() ? px : Eigen::Vector3d::Zero(),
+                          py.allFinite() ? py : Eigen::Vector3d::Zero());
   for (std::size_t i = 0; i < n; ++i) {
     const Eigen::Vector3d x = point_at(source, i).template cast<double>();
     const Eigen::Vector3d y = point_at(target, i).template cast<double>();
     const double w = weights ? static_cast<double>((*weights)[static_cast<Eigen::Index>(i)]) : 1.0;
     if (!x.allFinite() || !y.allFinite() || !std::isfinite(w))
-      throw Error(Status::non_finite_input, std::string(who) + ": pair " + std::to_string(i) + " is not finite");
-    if (w < 0.0) throw Error(Status::invalid_argument, std::string(who) + ": negative weight at pair " + std::to_string(i));
+      throw Error(Status::non_finite_input,
+                  std::string(who) + ": pair " + std::to_string(i) + " is not finite");
+    if (w < 0.0)
+      throw Error(Status::invalid_argument,
+                  std::string(who) + ": negative weight at pair " + std::to_string(i));
     sums.add(x, y, w);
   }
   return sums;
@@ -169,13 +179,16 @@ template <PointCloud A, PointCloud B>
   return kabsch(detail::gather<A, B, Eigen::VectorXd>(source, target, nullptr, "kabsch"));
 }
 
-/// Weighted Kabsch from index-aligned clouds; `weights` is any Eigen vector of N non-negative values.
+/// Weighted Kabsch from index-aligned clouds; `weights` is any Eigen vector of N non-negative
+/// values.
 template <PointCloud A, PointCloud B, class Derived>
-[[nodiscard]] Similarity3d kabsch(const A& source, const B& target, const Eigen::MatrixBase<Derived>& weights) {
+[[nodiscard]] Similarity3d kabsch(const A& source, const B& target,
+                                  const Eigen::MatrixBase<Derived>& weights) {
   return kabsch(detail::gather(source, target, &weights.derived(), "kabsch"));
 }
 
-/// Umeyama from index-aligned clouds `source[i] → target[i]`, unit weights, scale in `bounds`. O(N).
+/// Umeyama from index-aligned clouds `source[i] → target[i]`, unit weights, scale in `bounds`.
+/// O(N).
 template <PointCloud A, PointCloud B>
 [[nodiscard]] Similarity3d umeyama(const A& source, const B& target, ScaleBounds bounds = {}) {
   return umeyama(detail::gather<A, B, Eigen::VectorXd>(source, target, nullptr, "umeyama"), bounds);
@@ -183,7 +196,8 @@ template <PointCloud A, PointCloud B>
 
 /// Weighted Umeyama from index-aligned clouds.
 template <PointCloud A, PointCloud B, class Derived>
-[[nodiscard]] Similarity3d umeyama(const A& source, const B& target, const Eigen::MatrixBase<Derived>& weights,
+[[nodiscard]] Similarity3d umeyama(const A& source, const B& target,
+                                   const Eigen::MatrixBase<Derived>& weights,
                                    ScaleBounds bounds = {}) {
   return umeyama(detail::gather(source, target, &weights.derived(), "umeyama"), bounds);
 }

@@ -36,7 +36,8 @@ struct StatisticalOutlierOptions {
 /// Settings of the radius outlier filter.
 struct RadiusOutlierOptions {
   double radius = 0.01;  ///< search radius (Euclidean, cloud units)
-  int min_neighbors = 5; ///< keep points with at least this many *other* points strictly within `radius`
+  int min_neighbors =
+      5;  ///< keep points with at least this many *other* points strictly within `radius`
 };
 
 /// Indices (ascending) kept by the statistical outlier filter: for every point p_i, d_i is the
@@ -47,9 +48,8 @@ struct RadiusOutlierOptions {
 /// whole. Throws `Error` for an empty / non-finite cloud, k < 1 or a non-finite std_ratio.
 /// O(N log N + N·k log N).
 template <PointCloud C, ParallelPolicy P = Serial>
-[[nodiscard]] std::vector<std::uint32_t> statistical_outlier_inliers(const C& cloud,
-                                                                     const StatisticalOutlierOptions& opt = {},
-                                                                     const P& parallel = {}) {
+[[nodiscard]] std::vector<std::uint32_t> statistical_outlier_inliers(
+    const C& cloud, const StatisticalOutlierOptions& opt = {}, const P& parallel = {}) {
   using S = cloud_scalar_t<C>;
   require_valid_cloud(cloud, "statistical_outlier_inliers: cloud");
   if (opt.neighbors < 1)
@@ -66,7 +66,8 @@ template <PointCloud C, ParallelPolicy P = Serial>
   }
   const KdTree<S> tree(cloud);
   const int threads = parallel.threads();
-  std::vector<Neighbor<S>> scratch(static_cast<std::size_t>(std::max(threads, max_threads())) * (k + 1));
+  std::vector<Neighbor<S>> scratch(static_cast<std::size_t>(std::max(threads, max_threads())) *
+                                   (k + 1));
   std::vector<double> mean_distance(n);
   detail::parallel_for(threads, static_cast<std::ptrdiff_t>(n), [&](std::ptrdiff_t ii) {
     const auto i = static_cast<std::size_t>(ii);
@@ -98,9 +99,8 @@ template <PointCloud C, ParallelPolicy P = Serial>
 
 /// The points kept by `statistical_outlier_inliers`, as a `Cloud<S>` (normals kept when present).
 template <PointCloud C, ParallelPolicy P = Serial>
-[[nodiscard]] Cloud<cloud_scalar_t<C>> remove_statistical_outliers(const C& cloud,
-                                                                    const StatisticalOutlierOptions& opt = {},
-                                                                    const P& parallel = {}) {
+[[nodiscard]] Cloud<cloud_scalar_t<C>> remove_statistical_outliers(
+    const C& cloud, const StatisticalOutlierOptions& opt = {}, const P& parallel = {}) {
   return select_points(cloud, statistical_outlier_inliers(cloud, opt, parallel));
 }
 
@@ -108,18 +108,21 @@ template <PointCloud C, ParallelPolicy P = Serial>
 /// `radius`. Throws `Error` for an empty / non-finite cloud, radius ≤ 0 or min_neighbors < 0.
 /// O(N log N + N·(log N + neighbours)).
 template <PointCloud C, ParallelPolicy P = Serial>
-[[nodiscard]] std::vector<std::uint32_t> radius_outlier_inliers(const C& cloud, const RadiusOutlierOptions& opt,
+[[nodiscard]] std::vector<std::uint32_t> radius_outlier_inliers(const C& cloud,
+                                                                const RadiusOutlierOptions& opt,
                                                                 const P& parallel = {}) {
   using S = cloud_scalar_t<C>;
   require_valid_cloud(cloud, "radius_outlier_inliers: cloud");
   if (!(opt.radius > 0) || !std::isfinite(opt.radius))
-    throw Error(Status::invalid_argument, "radius_outlier_inliers: radius must be finite and positive");
+    throw Error(Status::invalid_argument,
+                "radius_outlier_inliers: radius must be finite and positive");
   if (opt.min_neighbors < 0)
     throw Error(Status::invalid_argument, "radius_outlier_inliers: min_neighbors must be >= 0");
   const std::size_t n = point_count(cloud);
   const KdTree<S> tree(cloud);
   const int threads = parallel.threads();
-  std::vector<std::vector<Neighbor<S>>> scratch(static_cast<std::size_t>(std::max(threads, max_threads())));
+  std::vector<std::vector<Neighbor<S>>> scratch(
+      static_cast<std::size_t>(std::max(threads, max_threads())));
   std::vector<std::uint8_t> keep(n, 0);
   const auto r = static_cast<S>(opt.radius);
   detail::parallel_for(threads, static_cast<std::ptrdiff_t>(n), [&](std::ptrdiff_t ii) {
@@ -138,8 +141,9 @@ template <PointCloud C, ParallelPolicy P = Serial>
 
 /// The points kept by `radius_outlier_inliers`, as a `Cloud<S>` (normals kept when present).
 template <PointCloud C, ParallelPolicy P = Serial>
-[[nodiscard]] Cloud<cloud_scalar_t<C>> remove_radius_outliers(const C& cloud, const RadiusOutlierOptions& opt,
-                                                               const P& parallel = {}) {
+[[nodiscard]] Cloud<cloud_scalar_t<C>> remove_radius_outliers(const C& cloud,
+                                                              const RadiusOutlierOptions& opt,
+                                                              const P& parallel = {}) {
   return select_points(cloud, radius_outlier_inliers(cloud, opt, parallel));
 }
 

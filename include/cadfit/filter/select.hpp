@@ -25,15 +25,16 @@ template <PointCloud C, std::floating_point S = cloud_scalar_t<C>>
   out.points.resize(3, static_cast<Eigen::Index>(indices.size()));
   for (std::size_t k = 0; k < indices.size(); ++k) {
     if (indices[k] >= n)
-      throw Error(Status::invalid_argument, "select_points: index " + std::to_string(indices[k]) + " >= cloud size " +
-                                                std::to_string(n));
+      throw Error(Status::invalid_argument, "select_points: index " + std::to_string(indices[k]) +
+                                                " >= cloud size " + std::to_string(n));
     out.points.col(static_cast<Eigen::Index>(k)) = point_at(cloud, indices[k]).template cast<S>();
   }
   if constexpr (NormalCloud<C>) {
     if (has_normals(cloud)) {
       out.normals.resize(3, static_cast<Eigen::Index>(indices.size()));
       for (std::size_t k = 0; k < indices.size(); ++k)
-        out.normals.col(static_cast<Eigen::Index>(k)) = normal_at(cloud, indices[k]).template cast<S>();
+        out.normals.col(static_cast<Eigen::Index>(k)) =
+            normal_at(cloud, indices[k]).template cast<S>();
     }
   }
   return out;

@@ -46,7 +46,8 @@ inline Eigen::Matrix3Xd morton_ordered(const Eigen::Matrix3Xd& pts) {
   std::vector<std::pair<std::uint64_t, Eigen::Index>> keys;
   morton_order(pts, keys);
   Eigen::Matrix3Xd out(3, pts.cols());
-  for (Eigen::Index i = 0; i < pts.cols(); ++i) out.col(i) = pts.col(keys[static_cast<std::size_t>(i)].second);
+  for (Eigen::Index i = 0; i < pts.cols(); ++i)
+    out.col(i) = pts.col(keys[static_cast<std::size_t>(i)].second);
   return out;
 }
 }  // namespace detail
@@ -57,11 +58,11 @@ struct IcpOptions {
   /// Correspondences farther than this (target units) are rejected (for rejectors that use the
   /// gate); it is also the inlier distance of `Result::fitness`. Infinity: no gate.
   double max_correspondence_distance = std::numeric_limits<double>::infinity();
-  double rotation_epsilon = 1e-7;     ///< radians: converged when the step rotates less …
-  double translation_epsilon = 1e-7;  ///< … and moves less than this (target units) …
-  double scale_epsilon = 1e-7;        ///< … and changes the scale by less than this (relative)
-  double relative_rmse_epsilon = 0.0; ///< or when |ΔRMSE| ≤ this × RMSE (0 = off)
-  IterationObserver observer{};       ///< called after each iteration when set
+  double rotation_epsilon = 1e-7;      ///< radians: converged when the step rotates less …
+  double translation_epsilon = 1e-7;   ///< … and moves less than this (target units) …
+  double scale_epsilon = 1e-7;         ///< … and changes the scale by less than this (relative)
+  double relative_rmse_epsilon = 0.0;  ///< or when |ΔRMSE| ≤ this × RMSE (0 = off)
+  IterationObserver observer{};        ///< called after each iteration when set
 };
 
 /// Iterative closest point: moves `source` onto `target`; `Result::transform` is T_target_source.
@@ -103,7 +104,8 @@ struct Icp {
         if (has_normals(target)) {
           t.normals.resize(3, static_cast<Eigen::Index>(point_count(target)));
           for (std::size_t i = 0; i < point_count(target); ++i)
-            t.normals.col(static_cast<Eigen::Index>(i)) = normal_at(target, i).template cast<double>().normalized();
+            t.normals.col(static_cast<Eigen::Index>(i)) =
+                normal_at(target, i).template cast<double>().normalized();
           have = t.normals.allFinite();
         }
       }
@@ -119,13 +121,15 @@ struct Icp {
     Target t;
     t.tree = std::move(tree);
     t.centroid = t.tree->points().rowwise().mean();
-    if constexpr (Estimator::needs_target_normals) t.normals = estimate_normals(*t.tree, estimator.normals);
+    if constexpr (Estimator::needs_target_normals)
+      t.normals = estimate_normals(*t.tree, estimator.normals);
     return t;
   }
 
   /// Moves `source` onto the prepared `target` from `T_initial` (T_target_source).
   template <PointCloud C>
-  [[nodiscard]] Result solve(const C& source, const Target& target, const Similarity3d& T_initial = {}) const {
+  [[nodiscard]] Result solve(const C& source, const Target& target,
+                             const Similarity3d& T_initial = {}) const {
     validate(target);
     require_valid_cloud(source, "ICP source");
     return run(detail::morton_ordered(to_matrix<double>(source)), target, T_initial);
@@ -133,7 +137,8 @@ struct Icp {
 
   /// Prepares `target` and solves (one-off use).
   template <PointCloud A, PointCloud B>
-  [[nodiscard]] Result align(const A& source, const B& target, const Similarity3d& T_initial = {}) const {
+  [[nodiscard]] Result align(const A& source, const B& target,
+                             const Similarity3d& T_initial = {}) const {
     return solve(source, prepare(target), T_initial);
   }
 
@@ -142,7 +147,8 @@ struct Icp {
 
   void validate(const Target& target) const {
     if (!target.tree) throw Error(Status::invalid_argument, "ICP: target was not prepared");
-    if (options.max_iterations < 1) throw Error(Status::invalid_argument, "ICP: max_iterations must be at least 1");
+    if (options.max_iterations < 1)
+      throw Error(Status::invalid_argument, "ICP: max_iterations must be at least 1");
     if (!(options.max_correspondence_distance > 0.0))
       throw Error(Status::invalid_argument, "ICP: max_correspondence_distance must be positive");
     if constexpr (Estimator::needs_target_normals) {
@@ -163,27 +169,31 @@ struct Icp {
     std::size_t accepted = 0;
   };
 
-  Result run(const Eigen::Matrix3Xd& src, const Target& target, const Similarity3d& T_initial) const {
+  Result run(const Eigen::Matrix3Xd& src, const Target& target,
+             const Similarity3d& T_initial) const {
     const Eigen::Index n = src.cols();
     const int threads = parallel.threads();
-    const double gate2 = Rejector::uses_max_distance
-                             ? options.max_correspondence_distance * options.max_correspondence_distance
-                             : std::numeric_limits<double>::infinity();
-    const double inlier2 = options.max_correspondence_distance * options.max_correspondence_distance;
+    const double gate2 = Rejector::uses_max_distance ? options.max_correspondence_distance *
+                                                           options.max_correspondence_distance
+                                                     : std::numeric_limits<double>::infinity();
+    const double inlier2 =
+        options.max_correspondence_distance * options.max_correspondence_distance;
     const Eigen::Vector3d source_centroid = src.rowwise().mean();
 
     std::optional<KdTree<double>> source_tree;
     if constexpr (Matcher::needs_source_index) source_tree.emplace(src);
 
     // Buffers for the whole solve.
-    std::vector<Neighbor<double>> match(static_cast<std::size_t>(n), Neighbor<double>{no_match, 0.0});
+    std::vector<Neighbor<double>> match(static_cast<std::size_t>(n),
+                                        Neighbor<double>{no_match, 0.0});
     std::vector<double> gated;  // squared distances of gated matches, for the rejector
     gated.reserve(static_cast<std::size_t>(n));
     std::vector<double> scratch;
     const Eigen::Index blocks = (n + block_size - 1) / block_size;
     using Sums = typename Estimator::Sums;
     std::vector<Sums> block_sums(static_cast<std::size_t>(blocks));
-    std::vector<Eigen::Vector4d> block_stats(static_cast<std::size_t>(blocks));  // Σd², accepted, inliers, -
+    std::vector<Eigen::Vector4d> block_stats(
+        static_cast<std::size_t>(blocks));  // Σd², accepted, inliers, -
 
     Rejector rejector_state = rejector;
     Similarity3d T = T_initial;
@@ -267,8 +277,8 @@ struct Icp {
         result.transform = T;
         return result;
       }
-      if (!next.rotation.allFinite() || !next.translation.allFinite() || !std::isfinite(next.scale) ||
-          !(next.scale > 0.0)) {
+      if (!next.rotation.allFinite() || !next.translation.allFinite() ||
+          !std::isfinite(next.scale) || !(next.scale > 0.0)) {
         result.status = Status::numerical_failure;
         result.transform = T;
         return result;
@@ -280,9 +290,11 @@ struct Icp {
       T = next;
       if (options.observer) options.observer(IterationInfo{it, pass.rmse, T, pass.accepted, 0.0});
       const bool small_step = step_angle < options.rotation_epsilon &&
-                              step_translation < options.translation_epsilon && step_scale < options.scale_epsilon;
-      const bool flat_rmse = options.relative_rmse_epsilon > 0.0 && std::isfinite(previous_rmse) &&
-                             std::abs(previous_rmse - pass.rmse) <= options.relative_rmse_epsilon * previous_rmse;
+                              step_translation < options.translation_epsilon &&
+                              step_scale < options.scale_epsilon;
+      const bool flat_rmse =
+          options.relative_rmse_epsilon > 0.0 && std::isfinite(previous_rmse) &&
+          std::abs(previous_rmse - pass.rmse) <= options.relative_rmse_epsilon * previous_rmse;
       previous_rmse = pass.rmse;
       if (small_step || flat_rmse) {
         result.converged = true;

@@ -70,7 +70,8 @@ struct PointToPoint {
   static constexpr bool needs_target_normals = false;
   static constexpr bool estimates_scale = false;
   using Sums = CorrespondenceSums;
-  [[nodiscard]] Sums make_sums(const Eigen::Vector3d& source_centroid, const Eigen::Vector3d& target_centroid,
+  [[nodiscard]] Sums make_sums(const Eigen::Vector3d& source_centroid,
+                               const Eigen::Vector3d& target_centroid,
                                const Similarity3d& T) const {
     return Sums(T * source_centroid, target_centroid);
   }
@@ -78,7 +79,9 @@ struct PointToPoint {
            const Eigen::Vector3d&, double w) const {
     s.add(pt, q, w);
   }
-  [[nodiscard]] Similarity3d update(const Sums& s, const Similarity3d& T) const { return kabsch(s) * T; }
+  [[nodiscard]] Similarity3d update(const Sums& s, const Similarity3d& T) const {
+    return kabsch(s) * T;
+  }
 };
 
 /// Scale-ICP step: min Σ w‖s R p + t − q‖² with s ∈ [bounds.lo, bounds.hi] (Umeyama with the exact
@@ -89,15 +92,17 @@ struct ScaledPointToPoint {
   static constexpr bool estimates_scale = true;
   ScaleBounds bounds{0.1, 10.0};
   using Sums = CorrespondenceSums;
-  [[nodiscard]] Sums make_sums(const Eigen::Vector3d& source_centroid, const Eigen::Vector3d& target_centroid,
-                               const Similarity3d&) const {
+  [[nodiscard]] Sums make_sums(const Eigen::Vector3d& source_centroid,
+                               const Eigen::Vector3d& target_centroid, const Similarity3d&) const {
     return Sums(source_centroid, target_centroid);
   }
   void add(Sums& s, const Eigen::Vector3d& p, const Eigen::Vector3d&, const Eigen::Vector3d& q,
            const Eigen::Vector3d&, double w) const {
     s.add(p, q, w);
   }
-  [[nodiscard]] Similarity3d update(const Sums& s, const Similarity3d&) const { return umeyama(s, bounds); }
+  [[nodiscard]] Similarity3d update(const Sums& s, const Similarity3d&) const {
+    return umeyama(s, bounds);
+  }
 };
 
 /// Point-to-plane: min Σ w((R p + t − q)·n)², linearised per iteration (Chen & Medioni 1992).
@@ -116,7 +121,9 @@ struct PointToPlane {
            const Eigen::Vector3d& n, double w) const {
     s.add(pt, q, n, w);
   }
-  [[nodiscard]] Similarity3d update(const Sums& s, const Similarity3d& T) const { return point_to_plane_step(s) * T; }
+  [[nodiscard]] Similarity3d update(const Sums& s, const Similarity3d& T) const {
+    return point_to_plane_step(s) * T;
+  }
 };
 
 // ---------------------------------------------------------------------------------------------
@@ -136,7 +143,8 @@ concept IcpMatcher = requires(const M& m, const MatchContext& ctx, const Eigen::
 namespace detail {
 /// Exact nearest neighbour, starting from the bound given by a previous match: a correct upper
 /// bound on the nearest distance prunes most of the tree without changing the answer.
-inline Neighbor<double> nearest_from(const KdTree<double>& tree, const Eigen::Vector3d& p, std::uint32_t previous) {
+inline Neighbor<double> nearest_from(const KdTree<double>& tree, const Eigen::Vector3d& p,
+                                     std::uint32_t previous) {
   if (previous == no_match) return tree.nearest(p);
   const double bound = (tree.point(previous) - p).squaredNorm();
   return tree.nearest_within(p, previous, bound);
@@ -148,8 +156,8 @@ inline Neighbor<double> nearest_from(const KdTree<double>& tree, const Eigen::Ve
 struct KdTreeMatcher {
   static constexpr bool needs_source_index = false;
   bool warm_start = true;
-  [[nodiscard]] Neighbor<double> match(const MatchContext& ctx, std::size_t, const Eigen::Vector3d& p,
-                                       std::uint32_t previous) const {
+  [[nodiscard]] Neighbor<double> match(const MatchContext& ctx, std::size_t,
+                                       const Eigen::Vector3d& p, std::uint32_t previous) const {
     return detail::nearest_from(*ctx.target.tree, p, warm_start ? previous : no_match);
   }
 };
@@ -157,8 +165,8 @@ struct KdTreeMatcher {
 /// Nearest target point by exhaustive search (for tests: the truth the kd-tree must match). O(N).
 struct BruteForceMatcher {
   static constexpr bool needs_source_index = false;
-  [[nodiscard]] Neighbor<double> match(const MatchContext& ctx, std::size_t, const Eigen::Vector3d& p,
-                                       std::uint32_t) const {
+  [[nodiscard]] Neighbor<double> match(const MatchContext& ctx, std::size_t,
+                                       const Eigen::Vector3d& p, std::uint32_t) const {
     const auto& pts = ctx.target.tree->points();
     Neighbor<double> best;
     for (Eigen::Index j = 0; j < pts.cols(); ++j) {
@@ -175,8 +183,8 @@ struct BruteForceMatcher {
 /// under a similarity).
 struct ReciprocalMatcher {
   static constexpr bool needs_source_index = true;
-  [[nodiscard]] Neighbor<double> match(const MatchContext& ctx, std::size_t i, const Eigen::Vector3d& p,
-                                       std::uint32_t) const {
+  [[nodiscard]] Neighbor<double> match(const MatchContext& ctx, std::size_t i,
+                                       const Eigen::Vector3d& p, std::uint32_t) const {
     const Neighbor<double> forward = ctx.target.tree->nearest(p);
     const Eigen::Vector3d back = ctx.T_source_target * ctx.target.tree->point(forward.index);
     const Neighbor<double> reverse = ctx.source_tree->nearest(back);
@@ -194,7 +202,8 @@ struct ReciprocalMatcher {
 /// `weight(squared_distance) -> double` in [0, 1]. Models: `NoRejection`, `MaxDistance`,
 /// `Trimmed`, `Robust<Kernel>`.
 template <class R>
-concept IcpRejector = requires(R& r, const R& cr, std::span<const double> d2, std::vector<double>& scratch) {
+concept IcpRejector = requires(R& r, const R& cr, std::span<const double> d2,
+                               std::vector<double>& scratch) {
   { R::uses_max_distance } -> std::convertible_to<bool>;
   r.prepare(d2, scratch);
   { cr.weight(1.0) } -> std::convertible_to<double>;
@@ -223,9 +232,11 @@ struct Trimmed {
     threshold_ = std::numeric_limits<double>::infinity();
     if (d2.empty() || overlap >= 1.0) return;
     scratch.assign(d2.begin(), d2.end());
-    const auto keep = static_cast<std::size_t>(std::ceil(std::clamp(overlap, 0.0, 1.0) * static_cast<double>(d2.size())));
+    const auto keep = static_cast<std::size_t>(
+        std::ceil(std::clamp(overlap, 0.0, 1.0) * static_cast<double>(d2.size())));
     const std::size_t k = std::max<std::size_t>(keep, 1) - 1;
-    std::nth_element(scratch.begin(), scratch.begin() + static_cast<std::ptrdiff_t>(k), scratch.end());
+    std::nth_element(scratch.begin(), scratch.begin() + static_cast<std::ptrdiff_t>(k),
+                     scratch.end());
     threshold_ = scratch[k];
   }
   [[nodiscard]] double weight(double d2) const { return d2 <= threshold_ ? 1.0 : 0.0; }
@@ -246,7 +257,8 @@ struct Tukey {
     return u * u;
   }
 };
-/// Robust kernel: Geman–McClure, ρ(r) = r²/(σ² + r²), IRLS weight w(r) = σ⁴/(σ² + r²)² (`scale` = σ).
+/// Robust kernel: Geman–McClure, ρ(r) = r²/(σ² + r²), IRLS weight w(r) = σ⁴/(σ² + r²)² (`scale` =
+/// σ).
 struct GemanMcClure {
   double scale = 0.01;
   [[nodiscard]] double weight(double r) const {

@@ -27,7 +27,8 @@ using Rgb = std::array<std::uint8_t, 3>;
 namespace detail {
 inline void require_rgb(const Image<std::uint8_t>& im, const char* what) {
   im.validate(what);
-  if (im.channels < 3) throw Error(Status::invalid_argument, std::string(what) + ": needs an RGB or RGBA image");
+  if (im.channels < 3)
+    throw Error(Status::invalid_argument, std::string(what) + ": needs an RGB or RGBA image");
 }
 inline void put(Image<std::uint8_t>& im, int x, int y, const Rgb& c) {
   if (!im.contains(x, y)) return;
@@ -45,7 +46,8 @@ inline void draw_dot(Image<std::uint8_t>& image, int x, int y, const Rgb& colour
 
 /// Draws the segment from `(x0, y0)` to `(x1, y1)` (pixel coordinates, Bresenham), clipped to
 /// the image. O(length).
-inline void draw_line(Image<std::uint8_t>& image, int x0, int y0, int x1, int y1, const Rgb& colour) {
+inline void draw_line(Image<std::uint8_t>& image, int x0, int y0, int x1, int y1,
+                      const Rgb& colour) {
   detail::require_rgb(image, "draw_line: image");
   const int dx = std::abs(x1 - x0), sx = x0 < x1 ? 1 : -1;
   const int dy = -std::abs(y1 - y0), sy = y0 < y1 ? 1 : -1;
@@ -61,17 +63,19 @@ inline void draw_line(Image<std::uint8_t>& image, int x0, int y0, int x1, int y1
 
 /// Blends `colour` into the pixels set in `mask`: `out = (1 − alpha)·in + alpha·colour`.
 /// Throws when the mask and the image differ in size or alpha is outside [0, 1].
-inline void blend_mask(Image<std::uint8_t>& image, const Mask& mask, const Rgb& colour, double alpha = 0.5) {
+inline void blend_mask(Image<std::uint8_t>& image, const Mask& mask, const Rgb& colour,
+                       double alpha = 0.5) {
   detail::require_rgb(image, "blend_mask: image");
   if (mask.width != image.width || mask.height != image.height)
     throw Error(Status::invalid_argument, "blend_mask: mask and image differ in size");
-  if (!(alpha >= 0 && alpha <= 1)) throw Error(Status::invalid_argument, "blend_mask: alpha must be in [0, 1]");
+  if (!(alpha >= 0 && alpha <= 1))
+    throw Error(Status::invalid_argument, "blend_mask: alpha must be in [0, 1]");
   for (int y = 0; y < image.height; ++y)
     for (int x = 0; x < image.width; ++x)
       if (mask.at(x, y))
         for (int k = 0; k < 3; ++k)
-          image(x, y, k) = static_cast<std::uint8_t>(
-              std::lround((1 - alpha) * image(x, y, k) + alpha * colour[static_cast<std::size_t>(k)]));
+          image(x, y, k) = static_cast<std::uint8_t>(std::lround(
+              (1 - alpha) * image(x, y, k) + alpha * colour[static_cast<std::size_t>(k)]));
 }
 
 /// Projects every point of `cloud`, mapped into the camera frame by `T_camera_cloud`, with `K`
@@ -84,7 +88,8 @@ std::size_t draw_points(Image<std::uint8_t>& image, const PinholeIntrinsics& K, 
   K.validate("draw_points: intrinsics");
   std::size_t drawn = 0;
   for (std::size_t i = 0; i < point_count(cloud); ++i) {
-    const Eigen::Vector3d p = T_camera_cloud * Eigen::Vector3d(point_at(cloud, i).template cast<double>());
+    const Eigen::Vector3d p =
+        T_camera_cloud * Eigen::Vector3d(point_at(cloud, i).template cast<double>());
     if (!(p.z() > 0)) continue;
     const Eigen::Vector2d uv = K.project(p);
     const int x = static_cast<int>(std::lround(uv.x())), y = static_cast<int>(std::lround(uv.y()));
@@ -108,7 +113,8 @@ template <class T>
       if (!(std::isfinite(d) && d > 0)) continue;
       const double t = std::clamp((d - near) / (far - near), 0.0, 1.0);
       // A simple blue-cyan-yellow-red ramp.
-      const double r = std::clamp(2 * t - 0.5, 0.0, 1.0), g = 1 - std::abs(2 * t - 1), b = std::clamp(1.5 - 2 * t, 0.0, 1.0);
+      const double r = std::clamp(2 * t - 0.5, 0.0, 1.0), g = 1 - std::abs(2 * t - 1),
+                   b = std::clamp(1.5 - 2 * t, 0.0, 1.0);
       out(x, y, 0) = static_cast<std::uint8_t>(255 * r);
       out(x, y, 1) = static_cast<std::uint8_t>(255 * g);
       out(x, y, 2) = static_cast<std::uint8_t>(255 * b);

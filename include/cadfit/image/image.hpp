@@ -22,19 +22,21 @@ template <class T>
 struct Image {
   using value_type = T;
 
-  int width = 0;         ///< columns
-  int height = 0;        ///< rows
-  int channels = 1;      ///< interleaved samples per pixel
-  std::vector<T> data;   ///< width·height·channels samples
+  int width = 0;        ///< columns
+  int height = 0;       ///< rows
+  int channels = 1;     ///< interleaved samples per pixel
+  std::vector<T> data;  ///< width·height·channels samples
 
   Image() = default;
   /// A `w × h × c` image filled with `fill`. Throws `Error(invalid_argument)` for a negative
   /// size or `c < 1`.
   Image(int w, int h, int c = 1, T fill = T{}) : width(w), height(h), channels(c) {
     if (w < 0 || h < 0 || c < 1)
-      throw Error(Status::invalid_argument, "Image: invalid size " + std::to_string(w) + "x" + std::to_string(h) +
-                                                "x" + std::to_string(c));
-    data.assign(static_cast<std::size_t>(w) * static_cast<std::size_t>(h) * static_cast<std::size_t>(c), fill);
+      throw Error(Status::invalid_argument, "Image: invalid size " + std::to_string(w) + "x" +
+                                                std::to_string(h) + "x" + std::to_string(c));
+    data.assign(
+        static_cast<std::size_t>(w) * static_cast<std::size_t>(h) * static_cast<std::size_t>(c),
+        fill);
   }
 
   /// Number of pixels, width·height.
@@ -44,25 +46,31 @@ struct Image {
   /// True when the image has no pixels.
   [[nodiscard]] bool empty() const noexcept { return width <= 0 || height <= 0; }
   /// True when `(x, y)` is inside the image.
-  [[nodiscard]] bool contains(int x, int y) const noexcept { return x >= 0 && y >= 0 && x < width && y < height; }
+  [[nodiscard]] bool contains(int x, int y) const noexcept {
+    return x >= 0 && y >= 0 && x < width && y < height;
+  }
   /// Index into `data` of sample `(x, y, c)` (no bounds check).
   [[nodiscard]] std::size_t index(int x, int y, int c = 0) const noexcept {
-    return (static_cast<std::size_t>(y) * static_cast<std::size_t>(width) + static_cast<std::size_t>(x)) *
+    return (static_cast<std::size_t>(y) * static_cast<std::size_t>(width) +
+            static_cast<std::size_t>(x)) *
                static_cast<std::size_t>(channels) +
            static_cast<std::size_t>(c);
   }
   /// Sample `(x, y, c)` (precondition: `contains(x, y)` and `0 ≤ c < channels`).
   [[nodiscard]] T& operator()(int x, int y, int c = 0) noexcept { return data[index(x, y, c)]; }
   /// Sample `(x, y, c)` (precondition: `contains(x, y)` and `0 ≤ c < channels`).
-  [[nodiscard]] const T& operator()(int x, int y, int c = 0) const noexcept { return data[index(x, y, c)]; }
+  [[nodiscard]] const T& operator()(int x, int y, int c = 0) const noexcept {
+    return data[index(x, y, c)];
+  }
 
   /// Throws `Error(invalid_argument)` naming `what` when the sizes and the buffer disagree.
   void validate(const std::string& what = "image") const {
     if (width < 0 || height < 0 || channels < 1 ||
         data.size() != pixel_count() * static_cast<std::size_t>(channels))
       throw Error(Status::invalid_argument, what + ": buffer of " + std::to_string(data.size()) +
-                                                " samples does not match " + std::to_string(width) + "x" +
-                                                std::to_string(height) + "x" + std::to_string(channels));
+                                                " samples does not match " + std::to_string(width) +
+                                                "x" + std::to_string(height) + "x" +
+                                                std::to_string(channels));
   }
 };
 

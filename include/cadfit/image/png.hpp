@@ -34,9 +34,9 @@ namespace cadfit {
 
 /// A decoded PNG: exactly one of `u8` / `u16` holds the pixels, chosen by `bit_depth`.
 struct DecodedPng {
-  int bit_depth = 8;       ///< 8 or 16 (after expansion of palette / low-bit grey)
-  Image<std::uint8_t> u8;  ///< filled when bit_depth == 8
-  Image<std::uint16_t> u16;///< filled when bit_depth == 16 (host byte order)
+  int bit_depth = 8;         ///< 8 or 16 (after expansion of palette / low-bit grey)
+  Image<std::uint8_t> u8;    ///< filled when bit_depth == 8
+  Image<std::uint16_t> u16;  ///< filled when bit_depth == 16 (host byte order)
 };
 
 namespace detail {
@@ -98,7 +98,8 @@ inline bool png_decode_into(PngReadHandle& h, DecodedPng& out, std::vector<png_b
   if (setjmp(png_jmpbuf(h.png))) return false;
   png_set_read_fn(h.png, png_get_io_ptr(h.png), cadfit_png_read);
   png_read_info(h.png, h.info);
-  const png_uint_32 w = png_get_image_width(h.png, h.info), ht = png_get_image_height(h.png, h.info);
+  const png_uint_32 w = png_get_image_width(h.png, h.info),
+                    ht = png_get_image_height(h.png, h.info);
   const int color = png_get_color_type(h.png, h.info);
   const int depth = png_get_bit_depth(h.png, h.info);
   if (color == PNG_COLOR_TYPE_PALETTE) png_set_palette_to_rgb(h.png);
@@ -114,17 +115,20 @@ inline bool png_decode_into(PngReadHandle& h, DecodedPng& out, std::vector<png_b
   std::size_t row_bytes = 0;
   const std::size_t samples = std::size_t(w) * std::size_t(ht) * std::size_t(channels);
   if (out_depth == 16) {
-    out.u16.width = static_cast<int>(w), out.u16.height = static_cast<int>(ht), out.u16.channels = channels;
+    out.u16.width = static_cast<int>(w), out.u16.height = static_cast<int>(ht),
+    out.u16.channels = channels;
     out.u16.data.resize(samples);
     base = reinterpret_cast<unsigned char*>(out.u16.data.data());
     row_bytes = std::size_t(w) * std::size_t(channels) * 2;
   } else {
-    out.u8.width = static_cast<int>(w), out.u8.height = static_cast<int>(ht), out.u8.channels = channels;
+    out.u8.width = static_cast<int>(w), out.u8.height = static_cast<int>(ht),
+    out.u8.channels = channels;
     out.u8.data.resize(samples);
     base = out.u8.data.data();
     row_bytes = std::size_t(w) * std::size_t(channels);
   }
-  if (png_get_rowbytes(h.png, h.info) != row_bytes) png_error(h.png, "unexpected row size after transforms");
+  if (png_get_rowbytes(h.png, h.info) != row_bytes)
+    png_error(h.png, "unexpected row size after transforms");
   rows.resize(ht);
   for (png_uint_32 y = 0; y < ht; ++y) rows[y] = base + std::size_t(y) * row_bytes;
   png_read_image(h.png, rows.data());
@@ -133,21 +137,25 @@ inline bool png_decode_into(PngReadHandle& h, DecodedPng& out, std::vector<png_b
 }
 
 /// The `setjmp` region of encoding (see `png_decode_into`).
-inline bool png_encode_from(PngWriteHandle& h, const unsigned char* base, int width, int height, int channels,
-                            int bit_depth, std::vector<png_bytep>& rows) {
+inline bool png_encode_from(PngWriteHandle& h, const unsigned char* base, int width, int height,
+                            int channels, int bit_depth, std::vector<png_bytep>& rows) {
   if (setjmp(png_jmpbuf(h.png))) return false;
   png_set_write_fn(h.png, png_get_io_ptr(h.png), cadfit_png_write, cadfit_png_flush);
   const int color = channels == 1   ? PNG_COLOR_TYPE_GRAY
                     : channels == 2 ? PNG_COLOR_TYPE_GRAY_ALPHA
                     : channels == 3 ? PNG_COLOR_TYPE_RGB
                                     : PNG_COLOR_TYPE_RGB_ALPHA;
-  png_set_IHDR(h.png, h.info, static_cast<png_uint_32>(width), static_cast<png_uint_32>(height), bit_depth, color,
-               PNG_INTERLACE_NONE, PNG_COMPRESSION_TYPE_DEFAULT, PNG_FILTER_TYPE_DEFAULT);
+  png_set_IHDR(h.png, h.info, static_cast<png_uint_32>(width), static_cast<png_uint_32>(height),
+               bit_depth, color, PNG_INTERLACE_NONE, PNG_COMPRESSION_TYPE_DEFAULT,
+               PNG_FILTER_TYPE_DEFAULT);
   png_write_info(h.png, h.info);
   if (bit_depth == 16 && std::endian::native == std::endian::little) png_set_swap(h.png);
-  const std::size_t row_bytes = std::size_t(width) * std::size_t(channels) * std::size_t(bit_depth / 8);
+  const std::size_t row_bytes =
+      std::size_t(width) * std::size_t(channels) * std::size_t(bit_depth / 8);
   rows.resize(static_cast<std::size_t>(height));
-  for (int y = 0; y < height; ++y) rows[static_cast<std::size_t>(y)] = const_cast<unsigned char*>(base) + std::size_t(y) * row_bytes;
+  for (int y = 0; y < height; ++y)
+    rows[static_cast<std::size_t>(y)] =
+        const_cast<unsigned char*>(base) + std::size_t(y) * row_bytes;
   png_write_image(h.png, rows.data());
   png_write_end(h.png, nullptr);
   return true;
@@ -157,8 +165,10 @@ template <class T>
 std::vector<unsigned char> encode_png_impl(const Image<T>& image, const std::string& name) {
   image.validate(name);
   if (image.channels < 1 || image.channels > 4)
-    throw Error(Status::unsupported, name + ": PNG holds 1 to 4 channels, image has " + std::to_string(image.channels));
-  if (image.width <= 0 || image.height <= 0) throw Error(Status::empty_input, name + ": image is empty");
+    throw Error(Status::unsupported,
+                name + ": PNG holds 1 to 4 channels, image has " + std::to_string(image.channels));
+  if (image.width <= 0 || image.height <= 0)
+    throw Error(Status::empty_input, name + ": image is empty");
   std::vector<unsigned char> bytes;
   std::vector<png_bytep> rows;
   PngIo io;
@@ -169,8 +179,8 @@ std::vector<unsigned char> encode_png_impl(const Image<T>& image, const std::str
   h.info = png_create_info_struct(h.png);
   if (!h.info) throw Error(Status::io_error, name + ": cannot create libpng info");
   png_set_write_fn(h.png, &io, cadfit_png_write, cadfit_png_flush);
-  if (!png_encode_from(h, reinterpret_cast<const unsigned char*>(image.data.data()), image.width, image.height,
-                       image.channels, int(sizeof(T) * 8), rows))
+  if (!png_encode_from(h, reinterpret_cast<const unsigned char*>(image.data.data()), image.width,
+                       image.height, image.channels, int(sizeof(T) * 8), rows))
     throw Error(Status::io_error, name + ": " + io.message);
   return bytes;
 }
@@ -196,12 +206,14 @@ inline void write_bytes(const std::string& path, const std::vector<unsigned char
   io.data = data;
   io.size = size;
   detail::PngReadHandle h;
-  h.png = png_create_read_struct(PNG_LIBPNG_VER_STRING, &io, detail::cadfit_png_error, detail::cadfit_png_warning);
+  h.png = png_create_read_struct(PNG_LIBPNG_VER_STRING, &io, detail::cadfit_png_error,
+                                 detail::cadfit_png_warning);
   if (!h.png) throw Error(Status::io_error, name + ": cannot create libpng reader");
   h.info = png_create_info_struct(h.png);
   if (!h.info) throw Error(Status::io_error, name + ": cannot create libpng info");
   png_set_read_fn(h.png, &io, detail::cadfit_png_read);
-  if (!detail::png_decode_into(h, out, rows)) throw Error(Status::parse_error, name + ": " + io.message);
+  if (!detail::png_decode_into(h, out, rows))
+    throw Error(Status::parse_error, name + ": " + io.message);
   return out;
 }
 
@@ -209,7 +221,8 @@ inline void write_bytes(const std::string& path, const std::vector<unsigned char
 [[nodiscard]] inline DecodedPng read_png(const std::string& path) {
   std::ifstream f(path, std::ios::binary);
   if (!f) throw Error(Status::io_error, "read_png: cannot open '" + path + "'");
-  const std::vector<unsigned char> bytes((std::istreambuf_iterator<char>(f)), std::istreambuf_iterator<char>());
+  const std::vector<unsigned char> bytes((std::istreambuf_iterator<char>(f)),
+                                         std::istreambuf_iterator<char>());
   return decode_png(bytes.data(), bytes.size(), path);
 }
 
@@ -217,7 +230,8 @@ inline void write_bytes(const std::string& path, const std::vector<unsigned char
 /// `Error(unsupported)` for a 16-bit file.
 [[nodiscard]] inline Image<std::uint8_t> read_png_u8(const std::string& path) {
   DecodedPng d = read_png(path);
-  if (d.bit_depth != 8) throw Error(Status::unsupported, path + ": is a 16-bit PNG, expected 8-bit");
+  if (d.bit_depth != 8)
+    throw Error(Status::unsupported, path + ": is a 16-bit PNG, expected 8-bit");
   return std::move(d.u8);
 }
 
@@ -226,7 +240,8 @@ inline void write_bytes(const std::string& path, const std::vector<unsigned char
 /// as 8 bits has lost its range.
 [[nodiscard]] inline Image<std::uint16_t> read_png_u16(const std::string& path) {
   DecodedPng d = read_png(path);
-  if (d.bit_depth != 16) throw Error(Status::unsupported, path + ": is an 8-bit PNG, expected 16-bit");
+  if (d.bit_depth != 16)
+    throw Error(Status::unsupported, path + ": is an 8-bit PNG, expected 16-bit");
   return std::move(d.u16);
 }
 

@@ -74,8 +74,8 @@ double rms_spread(const Tree& pts, const Eigen::Vector3d& c) {
 
 /// Share of source points whose nearest target point lies within epsilon, measured in source
 /// units (target-frame distance divided by the transform's scale).
-inline double source_inlier_rate(const Eigen::Matrix3Xd& src, const KdTree<double>& target, const Similarity3d& T,
-                                 double epsilon) {
+inline double source_inlier_rate(const Eigen::Matrix3Xd& src, const KdTree<double>& target,
+                                 const Similarity3d& T, double epsilon) {
   const double eps_target = epsilon * T.scale;
   const double eps2 = eps_target * eps_target;
   std::size_t inliers = 0;
@@ -90,13 +90,15 @@ inline double source_inlier_rate(const Eigen::Matrix3Xd& src, const KdTree<doubl
 
 /// The initial guesses `multi_start` uses (see the file comment), one per rotation.
 template <bool EstimatesScale>
-[[nodiscard]] std::vector<Similarity3d> centred_starts(const Eigen::Matrix3Xd& source, const Eigen::Matrix3Xd& target,
+[[nodiscard]] std::vector<Similarity3d> centred_starts(const Eigen::Matrix3Xd& source,
+                                                       const Eigen::Matrix3Xd& target,
                                                        const MultiStartOptions& options) {
   const Eigen::Vector3d cs = source.rowwise().mean(), ct = target.rowwise().mean();
   double s0 = 1.0;
   if constexpr (EstimatesScale) {
     const double ss = detail::rms_spread(source, cs), st = detail::rms_spread(target, ct);
-    if (ss > 0.0 && st > 0.0) s0 = std::clamp(st / ss, options.scale_guess_bounds.lo, options.scale_guess_bounds.hi);
+    if (ss > 0.0 && st > 0.0)
+      s0 = std::clamp(st / ss, options.scale_guess_bounds.lo, options.scale_guess_bounds.hi);
   }
   std::vector<Similarity3d> out;
   out.reserve(options.rotations.size());
@@ -113,18 +115,24 @@ template <bool EstimatesScale>
 /// everything; solves run concurrently (Registration solvers are const-callable). Results are
 /// identical for any thread count (unless `stop_at_score` is set).
 template <Registration Solver, PointCloud Source>
-[[nodiscard]] MultiStartResult multi_start(const Solver& solver, const Source& source, const typename Solver::Target& target,
-                                           const KdTree<double>& target_points, const MultiStartOptions& options = {}) {
+[[nodiscard]] MultiStartResult multi_start(const Solver& solver, const Source& source,
+                                           const typename Solver::Target& target,
+                                           const KdTree<double>& target_points,
+                                           const MultiStartOptions& options = {}) {
   require_valid_cloud(source, "multi_start source");
-  if (options.rotations.empty()) throw Error(Status::invalid_argument, "multi_start: no initial rotations");
-  if (!(options.score_epsilon > 0.0)) throw Error(Status::invalid_argument, "multi_start: score_epsilon must be positive");
+  if (options.rotations.empty())
+    throw Error(Status::invalid_argument, "multi_start: no initial rotations");
+  if (!(options.score_epsilon > 0.0))
+    throw Error(Status::invalid_argument, "multi_start: score_epsilon must be positive");
   const Eigen::Matrix3Xd src = to_matrix<double>(source);
-  const auto initials = centred_starts<Solver::estimates_scale>(src, target_points.points(), options);
+  const auto initials =
+      centred_starts<Solver::estimates_scale>(src, target_points.points(), options);
   const std::size_t count = initials.size();
   std::vector<Start> starts(count);
   std::vector<char> ran(count, 0);
   const int threads = options.threads > 0 ? options.threads : max_threads();
-  const std::size_t batch = options.stop_at_score ? static_cast<std::size_t>(std::max(threads, 1)) : count;
+  const std::size_t batch =
+      options.stop_at_score ? static_cast<std::size_t>(std::max(threads, 1)) : count;
   for (std::size_t first = 0; first < count; first += batch) {
     const std::size_t last = std::min(count, first + batch);
     detail::parallel_for(threads, static_cast<std::ptrdiff_t>(last - first), [&](std::ptrdiff_t k) {
@@ -134,7 +142,8 @@ template <Registration Solver, PointCloud Source>
       s.initial = initials[i];
       try {
         s.result = solver.solve(src, target, initials[i]);
-        s.score = detail::source_inlier_rate(src, target_points, s.result.transform, options.score_epsilon);
+        s.score = detail::source_inlier_rate(src, target_points, s.result.transform,
+                                             options.score_epsilon);
       } catch (const Error& e) {
         s.result = Result{};
         s.result.transform = initials[i];
@@ -145,7 +154,8 @@ template <Registration Solver, PointCloud Source>
     });
     if (options.stop_at_score) {
       bool reached = false;
-      for (std::size_t i = first; i < last; ++i) reached = reached || starts[i].score >= *options.stop_at_score;
+      for (std::size_t i = first; i < last; ++i)
+        reached = reached || starts[i].score >= *options.stop_at_score;
       if (reached) break;
     }
   }
@@ -160,7 +170,8 @@ template <Registration Solver, PointCloud Source>
 
 /// Prepares `target` for `solver`, indexes it for scoring, and runs `multi_start`.
 template <Registration Solver, PointCloud Source, PointCloud TargetCloud>
-[[nodiscard]] MultiStartResult multi_start_align(const Solver& solver, const Source& source, const TargetCloud& target,
+[[nodiscard]] MultiStartResult multi_start_align(const Solver& solver, const Source& source,
+                                                 const TargetCloud& target,
                                                  const MultiStartOptions& options = {}) {
   const auto prepared = solver.prepare(target);
   if constexpr (requires { prepared.tree->nearest(Eigen::Vector3d::Zero()); }) {

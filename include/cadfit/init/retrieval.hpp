@@ -36,11 +36,11 @@ struct SamplingSpec {
 
 /// One model of a library.
 struct LibraryModel {
-  std::string name;                              ///< e.g. the file path relative to the library root
-  TriangleMeshD mesh;                            ///< in the model's own frame and units
-  CloudD samples;                                ///< grid samples of the surface, with face normals
-  std::shared_ptr<const KdTree<double>> tree;    ///< kd-tree of `samples`
-  double spacing = 0.0;                          ///< the grid spacing used (model units)
+  std::string name;                            ///< e.g. the file path relative to the library root
+  TriangleMeshD mesh;                          ///< in the model's own frame and units
+  CloudD samples;                              ///< grid samples of the surface, with face normals
+  std::shared_ptr<const KdTree<double>> tree;  ///< kd-tree of `samples`
+  double spacing = 0.0;                        ///< the grid spacing used (model units)
 };
 
 /// A set of CAD models, each sampled and indexed once. Not thread-safe to modify; once built,
@@ -52,14 +52,18 @@ class ModelLibrary {
     mesh.validate(name);
     if (mesh.empty()) throw Error(Status::empty_input, "model " + name + " has no triangles");
     const double area = mesh.surface_area();
-    if (!(area > 0.0)) throw Error(Status::degenerate_input, "model " + name + " has zero surface area");
+    if (!(area > 0.0))
+      throw Error(Status::degenerate_input, "model " + name + " has zero surface area");
     if (!(spec.spacing >= 0.0) || (spec.spacing == 0.0 && spec.target_points == 0))
-      throw Error(Status::invalid_argument, "ModelLibrary: sampling needs a positive spacing or target_points");
+      throw Error(Status::invalid_argument,
+                  "ModelLibrary: sampling needs a positive spacing or target_points");
     LibraryModel m;
     m.name = std::move(name);
-    m.spacing = spec.spacing > 0.0 ? spec.spacing : std::sqrt(area / static_cast<double>(spec.target_points));
+    m.spacing = spec.spacing > 0.0 ? spec.spacing
+                                   : std::sqrt(area / static_cast<double>(spec.target_points));
     m.samples = sample_mesh_grid(mesh, m.spacing);
-    if (m.samples.size() < 3) {  // a very coarse spacing on a tiny model: fall back to random samples
+    if (m.samples.size() <
+        3) {  // a very coarse spacing on a tiny model: fall back to random samples
       m.samples = sample_mesh_random(mesh, std::max<std::size_t>(spec.target_points, 100), 1);
     }
     m.tree = std::make_shared<const KdTree<double>>(m.samples.points);
@@ -71,10 +75,12 @@ class ModelLibrary {
   /// sorted by relative path, which is also each model's name. Throws `Error(io_error)` when
   /// `root` is not a directory, `Error(empty_input)` when it holds no mesh, and the reader's
   /// error (naming the file) for a bad file.
-  [[nodiscard]] static ModelLibrary load_directory(const std::filesystem::path& root, const SamplingSpec& spec = {}) {
+  [[nodiscard]] static ModelLibrary load_directory(const std::filesystem::path& root,
+                                                   const SamplingSpec& spec = {}) {
     std::error_code ec;
     if (!std::filesystem::is_directory(root, ec))
-      throw Error(Status::io_error, "model directory " + root.string() + " does not exist or is not a directory");
+      throw Error(Status::io_error,
+                  "model directory " + root.string() + " does not exist or is not a directory");
     std::vector<std::filesystem::path> files;
     for (const auto& entry : std::filesystem::recursive_directory_iterator(root, ec)) {
       if (!entry.is_regular_file()) continue;
@@ -82,16 +88,20 @@ class ModelLibrary {
     }
     if (ec) throw Error(Status::io_error, "cannot list " + root.string() + ": " + ec.message());
     std::sort(files.begin(), files.end());
-    if (files.empty()) throw Error(Status::empty_input, "model directory " + root.string() + " holds no .off/.ply/.obj/.stl mesh");
+    if (files.empty())
+      throw Error(Status::empty_input,
+                  "model directory " + root.string() + " holds no .off/.ply/.obj/.stl mesh");
     ModelLibrary lib;
-    for (const auto& f : files) lib.add(std::filesystem::relative(f, root).generic_string(), read_mesh<double>(f), spec);
+    for (const auto& f : files)
+      lib.add(std::filesystem::relative(f, root).generic_string(), read_mesh<double>(f), spec);
     return lib;
   }
 
   /// Whether a path has a mesh extension the library loads.
   [[nodiscard]] static bool is_mesh_file(const std::filesystem::path& p) {
     std::string ext = p.extension().string();
-    std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
+    std::transform(ext.begin(), ext.end(), ext.begin(),
+                   [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
     return ext == ".off" || ext == ".ply" || ext == ".obj" || ext == ".stl";
   }
 
@@ -128,7 +138,8 @@ typename Solver::Target prepare_library_model(const Solver& solver, const Librar
 /// models by best score (descending; ties by the best start's RMSE in scan units, then index).
 /// Throws `Error` for an empty library or an invalid scan. Thread safety as `multi_start`.
 template <Registration Solver, PointCloud Scan>
-[[nodiscard]] std::vector<RetrievalEntry> retrieve(const Scan& scan, const ModelLibrary& library, const Solver& solver,
+[[nodiscard]] std::vector<RetrievalEntry> retrieve(const Scan& scan, const ModelLibrary& library,
+                                                   const Solver& solver,
                                                    const MultiStartOptions& options = {}) {
   if (library.empty()) throw Error(Status::empty_input, "retrieve: the model library is empty");
   require_valid_cloud(scan, "retrieve scan");

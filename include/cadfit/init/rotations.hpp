@@ -62,7 +62,8 @@ namespace cadfit {
     const double r = std::sqrt(t), R = std::sqrt(1.0 - t);
     const double alpha = 2.0 * std::numbers::pi * s / phi;
     const double beta = 2.0 * std::numbers::pi * s / psi;
-    const Eigen::Quaterniond q(R * std::cos(beta), r * std::sin(alpha), r * std::cos(alpha), R * std::sin(beta));
+    const Eigen::Quaterniond q(R * std::cos(beta), r * std::sin(alpha), r * std::cos(alpha),
+                               R * std::sin(beta));
     out.push_back(q.normalized().toRotationMatrix());
   }
   return out;

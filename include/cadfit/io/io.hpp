@@ -33,14 +33,22 @@ enum class FileFormat { unknown, ply, pcd, off, obj, stl, xyz, vtk };
 /// Stable lower-case name of a format ("ply").
 constexpr std::string_view to_string(FileFormat f) noexcept {
   switch (f) {
-    case FileFormat::ply: return "ply";
-    case FileFormat::pcd: return "pcd";
-    case FileFormat::off: return "off";
-    case FileFormat::obj: return "obj";
-    case FileFormat::stl: return "stl";
-    case FileFormat::xyz: return "xyz";
-    case FileFormat::vtk: return "vtk";
-    case FileFormat::unknown: return "unknown";
+    case FileFormat::ply:
+      return "ply";
+    case FileFormat::pcd:
+      return "pcd";
+    case FileFormat::off:
+      return "off";
+    case FileFormat::obj:
+      return "obj";
+    case FileFormat::stl:
+      return "stl";
+    case FileFormat::xyz:
+      return "xyz";
+    case FileFormat::vtk:
+      return "vtk";
+    case FileFormat::unknown:
+      return "unknown";
   }
   return "unknown";
 }
@@ -55,7 +63,8 @@ inline FileFormat format_from_extension(const std::filesystem::path& path) {
   if (e == ".obj") return FileFormat::obj;
   if (e == ".stl") return FileFormat::stl;
   if (e == ".vtk") return FileFormat::vtk;
-  if (e == ".xyz" || e == ".csv" || e == ".txt" || e == ".pts" || e == ".asc") return FileFormat::xyz;
+  if (e == ".xyz" || e == ".csv" || e == ".txt" || e == ".pts" || e == ".asc")
+    return FileFormat::xyz;
   return FileFormat::unknown;
 }
 
@@ -64,7 +73,8 @@ inline FileFormat format_from_extension(const std::filesystem::path& path) {
 /// "facet"; `unknown` when the content has no signature (OBJ, XYZ). O(size of the first lines).
 inline FileFormat format_from_content(std::string_view bytes) {
   using namespace detail::io;
-  if (bytes.size() >= 4 && bytes.substr(0, 3) == "ply" && (bytes[3] == '\n' || bytes[3] == '\r')) return FileFormat::ply;
+  if (bytes.size() >= 4 && bytes.substr(0, 3) == "ply" && (bytes[3] == '\n' || bytes[3] == '\r'))
+    return FileFormat::ply;
   if (bytes.substr(0, 14) == "# vtk DataFile") return FileFormat::vtk;
   if (bytes.substr(0, 6) == "# .PCD") return FileFormat::pcd;
   if (stl_is_binary(bytes)) return FileFormat::stl;
@@ -80,16 +90,22 @@ inline FileFormat format_from_content(std::string_view bytes) {
   }
   const std::string_view first = bytes.substr(i, 64);
   auto starts = [&](std::string_view w) {
-    return first.substr(0, w.size()) == w && (first.size() == w.size() || is_space(first[w.size()]));
+    return first.substr(0, w.size()) == w &&
+           (first.size() == w.size() || is_space(first[w.size()]));
   };
   if (starts("VERSION") || starts("FIELDS")) return FileFormat::pcd;
   {
     std::size_t k = 0;
-    while (k < first.size() && k < 4 && (first[k] == 'C' || first[k] == 'N' || first[k] == 'S' || first[k] == 'T' || first[k] == '4' || first[k] == 'n')) ++k;
-    if (first.substr(k, 3) == "OFF" && (first.size() == k + 3 || is_space(first[k + 3]) || (first[k + 3] >= '0' && first[k + 3] <= '9')))
+    while (k < first.size() && k < 4 &&
+           (first[k] == 'C' || first[k] == 'N' || first[k] == 'S' || first[k] == 'T' ||
+            first[k] == '4' || first[k] == 'n'))
+      ++k;
+    if (first.substr(k, 3) == "OFF" && (first.size() == k + 3 || is_space(first[k + 3]) ||
+                                        (first[k + 3] >= '0' && first[k + 3] <= '9')))
       return FileFormat::off;
   }
-  if (starts("solid") && bytes.substr(0, 4096).find("facet") != std::string_view::npos) return FileFormat::stl;
+  if (starts("solid") && bytes.substr(0, 4096).find("facet") != std::string_view::npos)
+    return FileFormat::stl;
   return FileFormat::unknown;
 }
 
@@ -121,16 +137,25 @@ inline FileFormat detect_format(const std::filesystem::path& path, std::string_v
 /// here (non-finite points); see `read_cloud` for all formats. Throws Error(invalid_argument)
 /// for `unknown`, else what the format's parser throws.
 template <std::floating_point S = double>
-[[nodiscard]] FileContents<S> parse_file(std::string_view bytes, FileFormat format, std::string_view name, const ReadOptions& options = {}) {
+[[nodiscard]] FileContents<S> parse_file(std::string_view bytes, FileFormat format,
+                                         std::string_view name, const ReadOptions& options = {}) {
   switch (format) {
-    case FileFormat::ply: return parse_ply<S>(bytes, name);
-    case FileFormat::pcd: return parse_pcd<S>(bytes, name, options);
-    case FileFormat::off: return parse_off<S>(bytes, name);
-    case FileFormat::obj: return parse_obj<S>(bytes, name);
-    case FileFormat::stl: return parse_stl<S>(bytes, name);
-    case FileFormat::xyz: return parse_xyz<S>(bytes, name);
-    case FileFormat::vtk: return parse_vtk<S>(bytes, name);
-    case FileFormat::unknown: break;
+    case FileFormat::ply:
+      return parse_ply<S>(bytes, name);
+    case FileFormat::pcd:
+      return parse_pcd<S>(bytes, name, options);
+    case FileFormat::off:
+      return parse_off<S>(bytes, name);
+    case FileFormat::obj:
+      return parse_obj<S>(bytes, name);
+    case FileFormat::stl:
+      return parse_stl<S>(bytes, name);
+    case FileFormat::xyz:
+      return parse_xyz<S>(bytes, name);
+    case FileFormat::vtk:
+      return parse_vtk<S>(bytes, name);
+    case FileFormat::unknown:
+      break;
   }
   throw Error(Status::invalid_argument, std::string(name) + ": unknown file format");
 }
@@ -138,7 +163,8 @@ template <std::floating_point S = double>
 /// Reads any supported file whole (format from `detect_format`) and returns everything it
 /// holds. Error(io_error) when the file cannot be read; otherwise the parser's errors.
 template <std::floating_point S = double>
-[[nodiscard]] FileContents<S> read_file(const std::filesystem::path& path, const ReadOptions& options = {}) {
+[[nodiscard]] FileContents<S> read_file(const std::filesystem::path& path,
+                                        const ReadOptions& options = {}) {
   const std::string bytes = detail::io::read_file_bytes(path);
   const std::string name = path.string();
   return parse_file<S>(bytes, detect_format(path, bytes), name, options);
@@ -148,7 +174,8 @@ template <std::floating_point S = double>
 /// normals when the file has vertex normals). Points with a non-finite coordinate are dropped
 /// unless `options.keep_non_finite`. Errors as `read_file`. O(file size).
 template <std::floating_point S = double>
-[[nodiscard]] Cloud<S> read_cloud(const std::filesystem::path& path, const ReadOptions& options = {}) {
+[[nodiscard]] Cloud<S> read_cloud(const std::filesystem::path& path,
+                                  const ReadOptions& options = {}) {
   FileContents<S> c = read_file<S>(path, options);
   if (!options.keep_non_finite) detail::io::drop_non_finite(c.cloud);
   return std::move(c.cloud);
@@ -158,7 +185,8 @@ template <std::floating_point S = double>
 /// header; the cloud holds all width × height points when `options.keep_non_finite`, else the
 /// finite ones only.
 template <std::floating_point S = double>
-[[nodiscard]] FileContents<S> read_pcd(const std::filesystem::path& path, const ReadOptions& options = {}) {
+[[nodiscard]] FileContents<S> read_pcd(const std::filesystem::path& path,
+                                       const ReadOptions& options = {}) {
   const std::string bytes = detail::io::read_file_bytes(path);
   return parse_pcd<S>(bytes, path.string(), options);
 }
@@ -171,7 +199,8 @@ template <std::floating_point S = double>
   const std::string bytes = detail::io::read_file_bytes(path);
   const FileFormat f = detect_format(path, bytes);
   if (f == FileFormat::pcd || f == FileFormat::xyz)
-    throw Error(Status::unsupported, path.string() + ": a " + std::string(to_string(f)) + " file holds no faces, read it with read_cloud");
+    throw Error(Status::unsupported, path.string() + ": a " + std::string(to_string(f)) +
+                                         " file holds no faces, read it with read_cloud");
   return parse_file<S>(bytes, f, path.string()).mesh();
 }
 
@@ -180,19 +209,34 @@ template <std::floating_point S = double>
 /// Throws Error(unsupported) for .stl (no faces) or an unknown extension, Error(io_error) when
 /// the file cannot be written. O(N).
 template <std::floating_point S>
-void write_cloud(const std::filesystem::path& path, const Cloud<S>& cloud, const WriteOptions& options = {}) {
+void write_cloud(const std::filesystem::path& path, const Cloud<S>& cloud,
+                 const WriteOptions& options = {}) {
   const FileFormat f = format_from_extension(path);
   std::string bytes;
   switch (f) {
-    case FileFormat::ply: bytes = format_ply(cloud, options.encoding); break;
-    case FileFormat::pcd: bytes = format_pcd(cloud, options.encoding); break;
-    case FileFormat::xyz: bytes = format_xyz(cloud, detail::io::lower(path.extension().string()) == ".csv"); break;
-    case FileFormat::off: bytes = format_off(cloud); break;
-    case FileFormat::obj: bytes = format_obj(cloud); break;
-    case FileFormat::vtk: bytes = format_vtk(cloud); break;
+    case FileFormat::ply:
+      bytes = format_ply(cloud, options.encoding);
+      break;
+    case FileFormat::pcd:
+      bytes = format_pcd(cloud, options.encoding);
+      break;
+    case FileFormat::xyz:
+      bytes = format_xyz(cloud, detail::io::lower(path.extension().string()) == ".csv");
+      break;
+    case FileFormat::off:
+      bytes = format_off(cloud);
+      break;
+    case FileFormat::obj:
+      bytes = format_obj(cloud);
+      break;
+    case FileFormat::vtk:
+      bytes = format_vtk(cloud);
+      break;
     case FileFormat::stl:
     case FileFormat::unknown:
-      throw Error(Status::unsupported, path.string() + ": cannot write a cloud in this format (use .ply, .pcd, .xyz, .csv, .off, .obj or .vtk)");
+      throw Error(Status::unsupported, path.string() +
+                                           ": cannot write a cloud in this format (use .ply, .pcd, "
+                                           ".xyz, .csv, .off, .obj or .vtk)");
   }
   detail::io::write_file_bytes(path, bytes);
 }
@@ -201,19 +245,32 @@ void write_cloud(const std::filesystem::path& path, const Cloud<S>& cloud, const
 /// with `options.encoding` where the format has one (PLY, STL). Throws Error(unsupported) for
 /// point formats and unknown extensions, Error(io_error) when the file cannot be written.
 template <std::floating_point S>
-void write_mesh(const std::filesystem::path& path, const TriangleMesh<S>& mesh, const WriteOptions& options = {}) {
+void write_mesh(const std::filesystem::path& path, const TriangleMesh<S>& mesh,
+                const WriteOptions& options = {}) {
   const FileFormat f = format_from_extension(path);
   std::string bytes;
   switch (f) {
-    case FileFormat::ply: bytes = format_ply(mesh, options.encoding); break;
-    case FileFormat::off: bytes = format_off(mesh); break;
-    case FileFormat::obj: bytes = format_obj(mesh); break;
-    case FileFormat::stl: bytes = format_stl(mesh, options.encoding); break;
-    case FileFormat::vtk: bytes = format_vtk(mesh); break;
+    case FileFormat::ply:
+      bytes = format_ply(mesh, options.encoding);
+      break;
+    case FileFormat::off:
+      bytes = format_off(mesh);
+      break;
+    case FileFormat::obj:
+      bytes = format_obj(mesh);
+      break;
+    case FileFormat::stl:
+      bytes = format_stl(mesh, options.encoding);
+      break;
+    case FileFormat::vtk:
+      bytes = format_vtk(mesh);
+      break;
     case FileFormat::pcd:
     case FileFormat::xyz:
     case FileFormat::unknown:
-      throw Error(Status::unsupported, path.string() + ": cannot write a mesh in this format (use .ply, .off, .obj, .stl or .vtk)");
+      throw Error(Status::unsupported,
+                  path.string() +
+                      ": cannot write a mesh in this format (use .ply, .off, .obj, .stl or .vtk)");
   }
   detail::io::write_file_bytes(path, bytes);
 }

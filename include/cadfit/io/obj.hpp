@@ -65,12 +65,16 @@ template <std::floating_point S = double>
         if (idx == 0) cur.fail("vertex index 0 (OBJ indices start at 1)");
         const auto nvert = static_cast<std::int64_t>(verts.cols());
         std::int64_t zero_based = idx > 0 ? idx - 1 : nvert + idx;
-        if (zero_based < 0) cur.fail("relative vertex index " + std::to_string(idx) + " before the first vertex");
-        if (zero_based > 0xfffffffeLL) cur.fail("vertex index " + std::to_string(idx) + " too large");
+        if (zero_based < 0)
+          cur.fail("relative vertex index " + std::to_string(idx) + " before the first vertex");
+        if (zero_based > 0xfffffffeLL)
+          cur.fail("vertex index " + std::to_string(idx) + " too large");
         cur.p = e;
-        while (cur.p < cur.end && !is_space(*cur.p)) {  // skip /t/n, checking it is numbers and slashes
+        while (cur.p < cur.end &&
+               !is_space(*cur.p)) {  // skip /t/n, checking it is numbers and slashes
           const char ch = *cur.p;
-          if (ch != '/' && ch != '-' && ch != '+' && (ch < '0' || ch > '9')) cur.fail("bad face corner " + quote(cur.peek_token()));
+          if (ch != '/' && ch != '-' && ch != '+' && (ch < '0' || ch > '9'))
+            cur.fail("bad face corner " + quote(cur.peek_token()));
           ++cur.p;
         }
         if (zero_based >= nvert && forward_line == 0) forward_line = line_no;
@@ -88,7 +92,8 @@ template <std::floating_point S = double>
   for (std::size_t i = 0; i < flat.size(); ++i)
     if (flat[i] >= verts.cols())
       fail_line(name, forward_line,
-                "face vertex " + std::to_string(flat[i] + 1) + " is beyond the " + std::to_string(verts.cols()) + " vertices of the file");
+                "face vertex " + std::to_string(flat[i] + 1) + " is beyond the " +
+                    std::to_string(verts.cols()) + " vertices of the file");
   out.triangles = to_triangles(flat);
   out.polygon_count = polygons;
   out.width = verts.cols();
@@ -97,9 +102,11 @@ template <std::floating_point S = double>
 
 namespace detail::io {
 template <class S>
-std::string format_obj(const Eigen::Matrix<S, 3, Eigen::Dynamic>& v, const Eigen::Matrix<std::uint32_t, 3, Eigen::Dynamic>* tri) {
+std::string format_obj(const Eigen::Matrix<S, 3, Eigen::Dynamic>& v,
+                       const Eigen::Matrix<std::uint32_t, 3, Eigen::Dynamic>* tri) {
   std::string out = "# written by cadfit\n";
-  out.reserve(static_cast<std::size_t>(v.cols()) * 60 + (tri ? static_cast<std::size_t>(tri->cols()) * 30 : 0));
+  out.reserve(static_cast<std::size_t>(v.cols()) * 60 +
+              (tri ? static_cast<std::size_t>(tri->cols()) * 30 : 0));
   for (Eigen::Index i = 0; i < v.cols(); ++i) {
     out += 'v';
     for (int k = 0; k < 3; ++k) {

@@ -60,23 +60,29 @@ template <std::floating_point S = double>
   bool ok = kw != std::string_view::npos && kw <= 4;
   bool normals = false;
   for (char c : prefix) {
-    if (c == 'N') normals = true;
-    else if (c == '4' || c == 'n') throw Error(Status::unsupported, std::string(name) + ":" + std::to_string(line_no) + ": 4OFF / nOFF is not supported");
-    else if (c != 'C' && c != 'S' && c != 'T') ok = false;
+    if (c == 'N')
+      normals = true;
+    else if (c == '4' || c == 'n')
+      throw Error(Status::unsupported, std::string(name) + ":" + std::to_string(line_no) +
+                                           ": 4OFF / nOFF is not supported");
+    else if (c != 'C' && c != 'S' && c != 'T')
+      ok = false;
   }
   if (!ok) fail_line(name, line_no, "expected the keyword 'OFF', found " + quote(line));
   std::string_view counts = line.substr(kw + 3);
   {
     TextCursor t(counts, name);
     const std::string_view first = t.token();
-    if (first == "BINARY") throw Error(Status::unsupported, std::string(name) + ": binary OFF is not supported");
+    if (first == "BINARY")
+      throw Error(Status::unsupported, std::string(name) + ": binary OFF is not supported");
   }
   std::size_t counts_line = line_no;
   {
     std::size_t b = 0;
     while (b < counts.size() && is_blank(counts[b])) ++b;
     if (b == counts.size()) {
-      if (!next_data_line(cur, counts, counts_line)) fail_line(name, cur.line, "expected the vertex, face and edge counts");
+      if (!next_data_line(cur, counts, counts_line))
+        fail_line(name, cur.line, "expected the vertex, face and edge counts");
     }
   }
   TextCursor cl(counts, name);
@@ -86,9 +92,13 @@ template <std::floating_point S = double>
   const std::size_t remaining = cur.remaining();
   // A vertex line takes at least 6 bytes ("0 0 0\n"), a face line at least 2 ("0\n").
   if (nv > remaining / 6 + 1 || nv > std::numeric_limits<std::uint32_t>::max())
-    fail_line(name, counts_line, "vertex count " + std::to_string(nv) + " does not fit in the " + std::to_string(remaining) + " bytes left");
+    fail_line(name, counts_line,
+              "vertex count " + std::to_string(nv) + " does not fit in the " +
+                  std::to_string(remaining) + " bytes left");
   if (nf > remaining / 2 + 1)
-    fail_line(name, counts_line, "face count " + std::to_string(nf) + " does not fit in the " + std::to_string(remaining) + " bytes left");
+    fail_line(name, counts_line,
+              "face count " + std::to_string(nf) + " does not fit in the " +
+                  std::to_string(remaining) + " bytes left");
 
   FileContents<S> out;
   const auto V = static_cast<Eigen::Index>(nv);
@@ -96,18 +106,21 @@ template <std::floating_point S = double>
   if (normals) out.cloud.normals.resize(3, V);
   for (Eigen::Index i = 0; i < V; ++i) {
     if (!next_data_line(cur, line, line_no))
-      fail_line(name, cur.line, "file ends after " + std::to_string(i) + " of " + std::to_string(nv) + " vertices");
+      fail_line(name, cur.line,
+                "file ends after " + std::to_string(i) + " of " + std::to_string(nv) + " vertices");
     TextCursor lc(line, name);
     lc.line = line_no;
     for (int k = 0; k < 3; ++k) out.cloud.points(k, i) = lc.number<S>("a vertex coordinate", false);
     if (normals)
-      for (int k = 0; k < 3; ++k) out.cloud.normals(k, i) = lc.number<S>("a normal component", false);
+      for (int k = 0; k < 3; ++k)
+        out.cloud.normals(k, i) = lc.number<S>("a normal component", false);
   }
   std::vector<std::uint32_t> flat, corners;
   flat.reserve(static_cast<std::size_t>(std::min<std::uint64_t>(nf, remaining / 8)) * 3);
   for (std::uint64_t f = 0; f < nf; ++f) {
     if (!next_data_line(cur, line, line_no))
-      fail_line(name, cur.line, "file ends after " + std::to_string(f) + " of " + std::to_string(nf) + " faces");
+      fail_line(name, cur.line,
+                "file ends after " + std::to_string(f) + " of " + std::to_string(nf) + " faces");
     TextCursor lc(line, name);
     lc.line = line_no;
     const auto k = lc.number<std::uint64_t>("a face corner count", false);
@@ -116,7 +129,8 @@ template <std::floating_point S = double>
     for (std::uint64_t c = 0; c < k; ++c) {
       const auto idx = lc.number<std::int64_t>("a vertex index", false);
       if (idx < 0 || static_cast<std::uint64_t>(idx) >= nv)
-        lc.fail("face " + std::to_string(f) + " refers to vertex " + std::to_string(idx) + " of " + std::to_string(nv));
+        lc.fail("face " + std::to_string(f) + " refers to vertex " + std::to_string(idx) + " of " +
+                std::to_string(nv));
       corners.push_back(static_cast<std::uint32_t>(idx));
     }
     fan_triangulate(corners, flat);
@@ -129,13 +143,15 @@ template <std::floating_point S = double>
 
 namespace detail::io {
 template <class S>
-std::string format_off(const Eigen::Matrix<S, 3, Eigen::Dynamic>& v, const Eigen::Matrix<S, 3, Eigen::Dynamic>* normals,
+std::string format_off(const Eigen::Matrix<S, 3, Eigen::Dynamic>& v,
+                       const Eigen::Matrix<S, 3, Eigen::Dynamic>* normals,
                        const Eigen::Matrix<std::uint32_t, 3, Eigen::Dynamic>* tri) {
   const bool nrm = normals && normals->cols() == v.cols() && v.cols() > 0;
   const Eigen::Index f = tri ? tri->cols() : 0;
   std::string out = nrm ? "NOFF\n" : "OFF\n";
   out += std::to_string(v.cols()) + " " + std::to_string(f) + " 0\n";
-  out.reserve(out.size() + static_cast<std::size_t>(v.cols()) * (nrm ? 120 : 60) + static_cast<std::size_t>(f) * 30);
+  out.reserve(out.size() + static_cast<std::size_t>(v.cols()) * (nrm ? 120 : 60) +
+              static_cast<std::size_t>(f) * 30);
   for (Eigen::Index i = 0; i < v.cols(); ++i) {
     for (int k = 0; k < 3; ++k) {
       if (k) out += ' ';

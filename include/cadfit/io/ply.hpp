@@ -41,15 +41,24 @@ struct PlyElement {
 };
 
 inline bool ply_type(std::string_view s, ScalarType& t) {
-  if (s == "char" || s == "int8") t = ScalarType::i8;
-  else if (s == "uchar" || s == "uint8") t = ScalarType::u8;
-  else if (s == "short" || s == "int16") t = ScalarType::i16;
-  else if (s == "ushort" || s == "uint16") t = ScalarType::u16;
-  else if (s == "int" || s == "int32") t = ScalarType::i32;
-  else if (s == "uint" || s == "uint32") t = ScalarType::u32;
-  else if (s == "float" || s == "float32") t = ScalarType::f32;
-  else if (s == "double" || s == "float64") t = ScalarType::f64;
-  else return false;
+  if (s == "char" || s == "int8")
+    t = ScalarType::i8;
+  else if (s == "uchar" || s == "uint8")
+    t = ScalarType::u8;
+  else if (s == "short" || s == "int16")
+    t = ScalarType::i16;
+  else if (s == "ushort" || s == "uint16")
+    t = ScalarType::u16;
+  else if (s == "int" || s == "int32")
+    t = ScalarType::i32;
+  else if (s == "uint" || s == "uint32")
+    t = ScalarType::u32;
+  else if (s == "float" || s == "float32")
+    t = ScalarType::f32;
+  else if (s == "double" || s == "float64")
+    t = ScalarType::f64;
+  else
+    return false;
   return true;
 }
 
@@ -81,7 +90,8 @@ template <std::floating_point S = double>
   // --- header ---
   {
     const std::string_view magic = cur.take_line();
-    if (magic != "ply") fail_line(name, 1, "expected 'ply' as the first line, found " + quote(magic));
+    if (magic != "ply")
+      fail_line(name, 1, "expected 'ply' as the first line, found " + quote(magic));
   }
   PlyFormat format = PlyFormat::ascii;
   bool have_format = false;
@@ -99,10 +109,15 @@ template <std::floating_point S = double>
     }
     if (key == "format") {
       const std::string_view f = lc.token();
-      if (f == "ascii") format = PlyFormat::ascii;
-      else if (f == "binary_little_endian") format = PlyFormat::binary_le;
-      else if (f == "binary_big_endian") format = PlyFormat::binary_be;
-      else lc.fail("unknown PLY format " + quote(f) + " (expected ascii, binary_little_endian or binary_big_endian)");
+      if (f == "ascii")
+        format = PlyFormat::ascii;
+      else if (f == "binary_little_endian")
+        format = PlyFormat::binary_le;
+      else if (f == "binary_big_endian")
+        format = PlyFormat::binary_be;
+      else
+        lc.fail("unknown PLY format " + quote(f) +
+                " (expected ascii, binary_little_endian or binary_big_endian)");
       have_format = true;
     } else if (key == "element") {
       PlyElement e;
@@ -151,7 +166,8 @@ template <std::floating_point S = double>
     } else if (e.name == "face" && face_element < 0) {
       face_element = static_cast<int>(ei);
       for (std::size_t pi = 0; pi < e.properties.size(); ++pi)
-        if (e.properties[pi].is_list && (e.properties[pi].name == "vertex_indices" || e.properties[pi].name == "vertex_index")) {
+        if (e.properties[pi].is_list && (e.properties[pi].name == "vertex_indices" ||
+                                         e.properties[pi].name == "vertex_index")) {
           face_list = static_cast<int>(pi);
           break;
         }
@@ -161,7 +177,8 @@ template <std::floating_point S = double>
   const bool has_normals = slot_prop[3] >= 0 && slot_prop[4] >= 0 && slot_prop[5] >= 0;
   const std::uint64_t vertex_count = elements[static_cast<std::size_t>(vertex_element)].count;
   if (vertex_count > std::numeric_limits<std::uint32_t>::max())
-    fail_line(name, elements[static_cast<std::size_t>(vertex_element)].line, "vertex count " + std::to_string(vertex_count) + " exceeds 2^32 - 1");
+    fail_line(name, elements[static_cast<std::size_t>(vertex_element)].line,
+              "vertex count " + std::to_string(vertex_count) + " exceeds 2^32 - 1");
 
   FileContents<S> out;
   std::vector<std::uint32_t> flat;
@@ -175,11 +192,14 @@ template <std::floating_point S = double>
     if (e.properties.empty() || e.count == 0) continue;
     std::uint64_t min_bytes = 0;
     for (const PlyProperty& pr : e.properties)
-      min_bytes += format == PlyFormat::ascii ? 2 : (pr.is_list ? type_size(pr.count_type) : type_size(pr.type));
+      min_bytes += format == PlyFormat::ascii
+                       ? 2
+                       : (pr.is_list ? type_size(pr.count_type) : type_size(pr.type));
     if (e.count > (static_cast<std::uint64_t>(body_size) + 1) / min_bytes)
       fail_line(name, e.line,
-                "element '" + e.name + "' declares " + std::to_string(e.count) + " entries but the file has only " +
-                    std::to_string(body_size) + " bytes of data");
+                "element '" + e.name + "' declares " + std::to_string(e.count) +
+                    " entries but the file has only " + std::to_string(body_size) +
+                    " bytes of data");
   }
 
   const auto V = static_cast<Eigen::Index>(vertex_count);
@@ -194,26 +214,30 @@ template <std::floating_point S = double>
       if (e.properties.empty()) continue;
       const bool is_vertex = static_cast<int>(ei) == vertex_element;
       const bool is_face = static_cast<int>(ei) == face_element && face_list >= 0;
-      if (is_face) flat.reserve(static_cast<std::size_t>(std::min<std::uint64_t>(e.count, body_size / 4)) * 3);
+      if (is_face)
+        flat.reserve(static_cast<std::size_t>(std::min<std::uint64_t>(e.count, body_size / 4)) * 3);
       const std::size_t np = e.properties.size();
       std::vector<int> slot_of(np, -1);
       if (is_vertex)
         for (int s = 0; s < 6; ++s)
-          if (slot_prop[s] >= 0 && (s < 3 || has_normals)) slot_of[static_cast<std::size_t>(slot_prop[s])] = s;
+          if (slot_prop[s] >= 0 && (s < 3 || has_normals))
+            slot_of[static_cast<std::size_t>(slot_prop[s])] = s;
       for (std::uint64_t i = 0; i < e.count; ++i) {
         for (std::size_t pi = 0; pi < np; ++pi) {
           const PlyProperty& pr = e.properties[pi];
           if (pr.is_list) {
             const auto n = cur.number<std::int64_t>("a list count", true);
             if (n < 0 || static_cast<std::uint64_t>(n) > cur.remaining())
-              cur.fail("list count " + std::to_string(n) + " of element '" + e.name + "' is negative or exceeds the file");
+              cur.fail("list count " + std::to_string(n) + " of element '" + e.name +
+                       "' is negative or exceeds the file");
             const bool take = is_face && static_cast<int>(pi) == face_list;
             if (take) corners.clear();
             for (std::int64_t k = 0; k < n; ++k) {
               if (take) {
                 const auto idx = cur.number<std::int64_t>("a vertex index", true);
                 if (idx < 0 || static_cast<std::uint64_t>(idx) >= vertex_count)
-                  cur.fail("face " + std::to_string(i) + " refers to vertex " + std::to_string(idx) + " of " + std::to_string(vertex_count));
+                  cur.fail("face " + std::to_string(i) + " refers to vertex " +
+                           std::to_string(idx) + " of " + std::to_string(vertex_count));
                 corners.push_back(static_cast<std::uint32_t>(idx));
               } else {
                 (void)cur.number<double>("a list item", true);
@@ -227,8 +251,10 @@ template <std::floating_point S = double>
             const int s = slot_of[pi];
             if (s >= 0) {
               const S v = cur.number<S>("a vertex coordinate", true);
-              if (s < 3) pts[3 * i + static_cast<std::uint64_t>(s)] = v;
-              else nrm[3 * i + static_cast<std::uint64_t>(s - 3)] = v;
+              if (s < 3)
+                pts[3 * i + static_cast<std::uint64_t>(s)] = v;
+              else
+                nrm[3 * i + static_cast<std::uint64_t>(s - 3)] = v;
             } else {
               (void)cur.number<double>("a property value", true);
             }
@@ -253,14 +279,17 @@ template <std::floating_point S = double>
       bool fixed = true;
       std::size_t stride = 0;
       for (const PlyProperty& pr : e.properties) {
-        if (pr.is_list) fixed = false;
-        else stride += type_size(pr.type);
+        if (pr.is_list)
+          fixed = false;
+        else
+          stride += type_size(pr.type);
       }
       if (fixed) {
         if (static_cast<std::uint64_t>(end - p) / stride < e.count)
           fail_offset(name, static_cast<std::size_t>(p - base),
-                      "file truncated: element '" + e.name + "' needs " + std::to_string(e.count) + " x " +
-                          std::to_string(stride) + " bytes, " + std::to_string(end - p) + " remain");
+                      "file truncated: element '" + e.name + "' needs " + std::to_string(e.count) +
+                          " x " + std::to_string(stride) + " bytes, " + std::to_string(end - p) +
+                          " remain");
         if (is_vertex) {
           std::size_t off[6] = {0, 0, 0, 0, 0, 0};
           ScalarType typ[6] = {};
@@ -273,18 +302,24 @@ template <std::floating_point S = double>
               }
             acc += type_size(e.properties[pi].type);
           }
-          const bool all_float = typ[0] == ScalarType::f32 && typ[1] == ScalarType::f32 && typ[2] == ScalarType::f32;
+          const bool all_float =
+              typ[0] == ScalarType::f32 && typ[1] == ScalarType::f32 && typ[2] == ScalarType::f32;
           for (std::uint64_t i = 0; i < e.count; ++i, p += stride) {
             if (all_float) {
-              for (int s = 0; s < 3; ++s) pts[3 * i + static_cast<std::uint64_t>(s)] = static_cast<S>(load<float>(p + off[s], swap));
+              for (int s = 0; s < 3; ++s)
+                pts[3 * i + static_cast<std::uint64_t>(s)] =
+                    static_cast<S>(load<float>(p + off[s], swap));
             } else {
-              for (int s = 0; s < 3; ++s) pts[3 * i + static_cast<std::uint64_t>(s)] = static_cast<S>(load_as_double(p + off[s], typ[s], swap));
+              for (int s = 0; s < 3; ++s)
+                pts[3 * i + static_cast<std::uint64_t>(s)] =
+                    static_cast<S>(load_as_double(p + off[s], typ[s], swap));
             }
             if (has_normals) {
               for (int s = 3; s < 6; ++s)
                 nrm[3 * i + static_cast<std::uint64_t>(s - 3)] =
-                    typ[s] == ScalarType::f32 ? static_cast<S>(load<float>(p + off[s], swap))
-                                              : static_cast<S>(load_as_double(p + off[s], typ[s], swap));
+                    typ[s] == ScalarType::f32
+                        ? static_cast<S>(load<float>(p + off[s], swap))
+                        : static_cast<S>(load_as_double(p + off[s], typ[s], swap));
             }
           }
         } else {
@@ -292,18 +327,24 @@ template <std::floating_point S = double>
         }
         continue;
       }
-      if (is_face) flat.reserve(static_cast<std::size_t>(std::min<std::uint64_t>(e.count, static_cast<std::uint64_t>(end - p) / 4)) * 3);
+      if (is_face)
+        flat.reserve(static_cast<std::size_t>(std::min<std::uint64_t>(
+                         e.count, static_cast<std::uint64_t>(end - p) / 4)) *
+                     3);
       for (std::uint64_t i = 0; i < e.count; ++i) {
         for (std::size_t pi = 0; pi < e.properties.size(); ++pi) {
           const PlyProperty& pr = e.properties[pi];
           if (!pr.is_list) {
-            need(type_size(pr.type), "property '" + pr.name + "' of element '" + e.name + "' " + std::to_string(i));
+            need(type_size(pr.type),
+                 "property '" + pr.name + "' of element '" + e.name + "' " + std::to_string(i));
             if (is_vertex) {
               for (int s = 0; s < (has_normals ? 6 : 3); ++s)
                 if (slot_prop[s] == static_cast<int>(pi)) {
                   const auto v = static_cast<S>(load_as_double(p, pr.type, swap));
-                  if (s < 3) pts[3 * i + static_cast<std::uint64_t>(s)] = v;
-                  else nrm[3 * i + static_cast<std::uint64_t>(s - 3)] = v;
+                  if (s < 3)
+                    pts[3 * i + static_cast<std::uint64_t>(s)] = v;
+                  else
+                    nrm[3 * i + static_cast<std::uint64_t>(s - 3)] = v;
                 }
             }
             p += type_size(pr.type);
@@ -312,19 +353,23 @@ template <std::floating_point S = double>
           const std::size_t cs = type_size(pr.count_type);
           need(cs, "the list count of element '" + e.name + "' " + std::to_string(i));
           const std::int64_t n = load_as_int(p, pr.count_type, swap);
-          if (n < 0) fail_offset(name, static_cast<std::size_t>(p - base), "negative list count " + std::to_string(n));
+          if (n < 0)
+            fail_offset(name, static_cast<std::size_t>(p - base),
+                        "negative list count " + std::to_string(n));
           p += cs;
           const std::size_t is = type_size(pr.type);
           if (static_cast<std::uint64_t>(n) > static_cast<std::uint64_t>(end - p) / is)
             fail_offset(name, static_cast<std::size_t>(p - base),
-                        "file truncated: list of " + std::to_string(n) + " items of element '" + e.name + "' " + std::to_string(i));
+                        "file truncated: list of " + std::to_string(n) + " items of element '" +
+                            e.name + "' " + std::to_string(i));
           if (is_face && static_cast<int>(pi) == face_list) {
             corners.clear();
             for (std::int64_t k = 0; k < n; ++k, p += is) {
               const std::int64_t idx = load_as_int(p, pr.type, swap);
               if (idx < 0 || static_cast<std::uint64_t>(idx) >= vertex_count)
                 fail_offset(name, static_cast<std::size_t>(p - base),
-                            "face " + std::to_string(i) + " refers to vertex " + std::to_string(idx) + " of " + std::to_string(vertex_count));
+                            "face " + std::to_string(i) + " refers to vertex " +
+                                std::to_string(idx) + " of " + std::to_string(vertex_count));
               corners.push_back(static_cast<std::uint32_t>(idx));
             }
             fan_triangulate(corners, flat);
@@ -345,8 +390,10 @@ template <std::floating_point S = double>
 namespace detail::io {
 
 template <class S>
-std::string format_ply(const Eigen::Matrix<S, 3, Eigen::Dynamic>& points, const Eigen::Matrix<S, 3, Eigen::Dynamic>* normals,
-                       const Eigen::Matrix<std::uint32_t, 3, Eigen::Dynamic>* triangles, Encoding encoding) {
+std::string format_ply(const Eigen::Matrix<S, 3, Eigen::Dynamic>& points,
+                       const Eigen::Matrix<S, 3, Eigen::Dynamic>* normals,
+                       const Eigen::Matrix<std::uint32_t, 3, Eigen::Dynamic>* triangles,
+                       Encoding encoding) {
   const char* type = sizeof(S) == 4 ? "float" : "double";
   const Eigen::Index n = points.cols();
   const bool with_normals = normals != nullptr && normals->cols() == n && n > 0;
@@ -367,11 +414,14 @@ std::string format_ply(const Eigen::Matrix<S, 3, Eigen::Dynamic>& points, const 
   out += " 1.0\ncomment written by cadfit\nelement vertex " + std::to_string(n) + "\n";
   for (const char* a : {"x", "y", "z"}) out += std::string("property ") + type + " " + a + "\n";
   if (with_normals)
-    for (const char* a : {"nx", "ny", "nz"}) out += std::string("property ") + type + " " + a + "\n";
+    for (const char* a : {"nx", "ny", "nz"})
+      out += std::string("property ") + type + " " + a + "\n";
   const Eigen::Index f = triangles ? triangles->cols() : 0;
-  if (triangles) out += "element face " + std::to_string(f) + "\nproperty list uchar uint vertex_indices\n";
+  if (triangles)
+    out += "element face " + std::to_string(f) + "\nproperty list uchar uint vertex_indices\n";
   out += "end_header\n";
-  out.reserve(out.size() + static_cast<std::size_t>(n) * (with_normals ? 6 : 3) * (binary ? sizeof(S) : 26) +
+  out.reserve(out.size() +
+              static_cast<std::size_t>(n) * (with_normals ? 6 : 3) * (binary ? sizeof(S) : 26) +
               static_cast<std::size_t>(f) * (binary ? 13 : 36));
   for (Eigen::Index i = 0; i < n; ++i) {
     for (int k = 0; k < (with_normals ? 6 : 3); ++k) {
@@ -413,7 +463,8 @@ template <std::floating_point S>
 }
 /// The bytes of a PLY file holding `mesh` (vertex x y z and a face element of triangles). O(V + F).
 template <std::floating_point S>
-[[nodiscard]] std::string format_ply(const TriangleMesh<S>& mesh, Encoding encoding = Encoding::binary) {
+[[nodiscard]] std::string format_ply(const TriangleMesh<S>& mesh,
+                                     Encoding encoding = Encoding::binary) {
   return detail::io::format_ply<S>(mesh.vertices, nullptr, &mesh.triangles, encoding);
 }
 

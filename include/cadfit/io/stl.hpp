@@ -86,20 +86,23 @@ template <std::floating_point S = double>
   FileContents<S> out;
   std::vector<std::uint32_t> flat;
   if (stl_is_binary(bytes) || !stl_starts_with_solid(bytes)) {
-    if (bytes.size() < 84) fail_offset(name, bytes.size(), "file truncated: a binary STL has an 84-byte header");
+    if (bytes.size() < 84)
+      fail_offset(name, bytes.size(), "file truncated: a binary STL has an 84-byte header");
     const bool swap = !host_is_little_endian();
     const std::uint32_t n = load<std::uint32_t>(bytes.data() + 80, swap);
     if (!stl_is_binary(bytes))
       fail_offset(name, 80,
-                  "binary STL declares " + std::to_string(n) + " triangles, which need " + std::to_string(84 + 50 * std::uint64_t{n}) +
-                      " bytes, but the file has " + std::to_string(bytes.size()));
+                  "binary STL declares " + std::to_string(n) + " triangles, which need " +
+                      std::to_string(84 + 50 * std::uint64_t{n}) + " bytes, but the file has " +
+                      std::to_string(bytes.size()));
     Welder<S> weld(n);
     flat.reserve(std::size_t{n} * 3);
     const char* p = bytes.data() + 84;
     for (std::uint32_t f = 0; f < n; ++f, p += 50)
       for (int c = 0; c < 3; ++c) {
         const char* q = p + 12 + 12 * c;
-        flat.push_back(weld.add(static_cast<S>(load<float>(q, swap)), static_cast<S>(load<float>(q + 4, swap)),
+        flat.push_back(weld.add(static_cast<S>(load<float>(q, swap)),
+                                static_cast<S>(load<float>(q + 4, swap)),
                                 static_cast<S>(load<float>(q + 8, swap))));
       }
     out.cloud.points = weld.matrix();
@@ -128,7 +131,8 @@ template <std::floating_point S = double>
         cur.next_line();  // normal nx ny nz: ignored
       } else if (t == "endfacet") {
         if (!in_facet) cur.fail("'endfacet' without 'facet'");
-        if (corners.size() < 3) cur.fail("facet with " + std::to_string(corners.size()) + " vertices, expected 3");
+        if (corners.size() < 3)
+          cur.fail("facet with " + std::to_string(corners.size()) + " vertices, expected 3");
         fan_triangulate(corners, flat);
         in_facet = false;
         ++facets;
@@ -153,12 +157,14 @@ template <std::floating_point S = double>
 /// ascii (shortest round-trip text of float values). Facet normals are the unit face normals.
 /// Throws Error(unsupported) for the other encodings. O(V + F).
 template <std::floating_point S>
-[[nodiscard]] std::string format_stl(const TriangleMesh<S>& mesh, Encoding encoding = Encoding::binary) {
+[[nodiscard]] std::string format_stl(const TriangleMesh<S>& mesh,
+                                     Encoding encoding = Encoding::binary) {
   using namespace detail::io;
   const Eigen::Index f = mesh.triangles.cols();
   std::string out;
   if (encoding == Encoding::binary) {
-    if (static_cast<std::uint64_t>(f) > 0xffffffffu) throw Error(Status::unsupported, "write STL: more than 2^32 - 1 triangles");
+    if (static_cast<std::uint64_t>(f) > 0xffffffffu)
+      throw Error(Status::unsupported, "write STL: more than 2^32 - 1 triangles");
     out.assign(80, '\0');
     const char title[] = "binary STL written by cadfit";
     std::memcpy(out.data(), title, sizeof(title) - 1);
@@ -169,7 +175,9 @@ template <std::floating_point S>
       const auto n = mesh.face_normal(static_cast<std::size_t>(j));
       for (int k = 0; k < 3; ++k) store<float>(out, static_cast<float>(n(k)), swap);
       for (int c = 0; c < 3; ++c)
-        for (int k = 0; k < 3; ++k) store<float>(out, static_cast<float>(mesh.corner(static_cast<std::size_t>(j), c)(k)), swap);
+        for (int k = 0; k < 3; ++k)
+          store<float>(out, static_cast<float>(mesh.corner(static_cast<std::size_t>(j), c)(k)),
+                       swap);
       store<std::uint16_t>(out, 0, swap);
     }
   } else if (encoding == Encoding::ascii) {
@@ -181,7 +189,10 @@ template <std::floating_point S>
       out += "\n outer loop\n";
       for (int c = 0; c < 3; ++c) {
         out += "  vertex";
-        for (int k = 0; k < 3; ++k) (out += ' '), append_number(out, static_cast<float>(mesh.corner(static_cast<std::size_t>(j), c)(k)));
+        for (int k = 0; k < 3; ++k)
+          (out += ' '),
+              append_number(out,
+                            static_cast<float>(mesh.corner(static_cast<std::size_t>(j), c)(k)));
         out += '\n';
       }
       out += " endloop\nendfacet\n";

@@ -30,13 +30,16 @@ template <std::floating_point S = double>
   using namespace detail::io;
   TextCursor cur(bytes, name);
   const std::string_view magic = cur.take_line();
-  if (magic.substr(0, 14) != "# vtk DataFile") fail_line(name, 1, "expected '# vtk DataFile Version ...', found " + quote(magic));
+  if (magic.substr(0, 14) != "# vtk DataFile")
+    fail_line(name, 1, "expected '# vtk DataFile Version ...', found " + quote(magic));
   (void)cur.take_line();  // title
   {
     const std::size_t line_no = cur.line;
     const std::string_view enc = cur.take_line();
-    if (iequals(enc, "BINARY")) throw Error(Status::unsupported, std::string(name) + ": binary legacy VTK is not supported");
-    if (!iequals(enc, "ASCII")) fail_line(name, line_no, "expected ASCII or BINARY, found " + quote(enc));
+    if (iequals(enc, "BINARY"))
+      throw Error(Status::unsupported, std::string(name) + ": binary legacy VTK is not supported");
+    if (!iequals(enc, "ASCII"))
+      fail_line(name, line_no, "expected ASCII or BINARY, found " + quote(enc));
   }
   FileContents<S> out;
   std::vector<std::uint32_t> flat, corners;
@@ -45,11 +48,13 @@ template <std::floating_point S = double>
   std::uint64_t attribute_count = 0;  // tuples of the current POINT_DATA / CELL_DATA block
   auto count = [&](const char* what) {
     const auto n = cur.number<std::uint64_t>(what, false);
-    if (n > cur.remaining()) cur.fail(std::string(what) + " " + std::to_string(n) + " exceeds the bytes left in the file");
+    if (n > cur.remaining())
+      cur.fail(std::string(what) + " " + std::to_string(n) + " exceeds the bytes left in the file");
     return n;
   };
   auto skip_numbers = [&](std::uint64_t n, const char* what) {
-    if (n > cur.remaining()) cur.fail(std::string("expected ") + std::to_string(n) + " values, more than the bytes left");
+    if (n > cur.remaining())
+      cur.fail(std::string("expected ") + std::to_string(n) + " values, more than the bytes left");
     for (std::uint64_t i = 0; i < n; ++i) {
       cur.skip_space();
       if (cur.token().empty()) cur.fail(std::string("file ends inside ") + what);
@@ -61,7 +66,9 @@ template <std::floating_point S = double>
     const std::string_view key = cur.token();
     if (key == "DATASET") {
       const std::string_view type = cur.token();
-      if (type != "POLYDATA") throw Error(Status::unsupported, std::string(name) + ": VTK dataset " + quote(type) + " is not supported (POLYDATA only)");
+      if (type != "POLYDATA")
+        throw Error(Status::unsupported, std::string(name) + ": VTK dataset " + quote(type) +
+                                             " is not supported (POLYDATA only)");
       dataset = true;
     } else if (key == "POINTS") {
       if (!dataset) cur.fail("POINTS before DATASET POLYDATA");
@@ -70,7 +77,8 @@ template <std::floating_point S = double>
       (void)cur.token();  // type
       out.cloud.points.resize(3, static_cast<Eigen::Index>(npoints));
       S* d = out.cloud.points.data();
-      for (std::uint64_t i = 0; i < 3 * npoints; ++i) d[i] = cur.number<S>("a point coordinate", true);
+      for (std::uint64_t i = 0; i < 3 * npoints; ++i)
+        d[i] = cur.number<S>("a point coordinate", true);
       have_points = true;
     } else if (key == "VERTICES" || key == "LINES" || key == "TRIANGLE_STRIPS") {
       (void)count("the cell count");
@@ -89,7 +97,8 @@ template <std::floating_point S = double>
         for (std::uint64_t c = 0; c < k; ++c) {
           const auto idx = cur.number<std::int64_t>("a point index", true);
           if (idx < 0 || static_cast<std::uint64_t>(idx) >= npoints)
-            cur.fail("polygon " + std::to_string(i) + " refers to point " + std::to_string(idx) + " of " + std::to_string(npoints));
+            cur.fail("polygon " + std::to_string(i) + " refers to point " + std::to_string(idx) +
+                     " of " + std::to_string(npoints));
           corners.push_back(static_cast<std::uint32_t>(idx));
         }
         fan_triangulate(corners, flat);
@@ -99,14 +108,16 @@ template <std::floating_point S = double>
       attribute_count = count("the attribute tuple count");
       in_point_data = key == "POINT_DATA";
       if (in_point_data && attribute_count != npoints)
-        cur.fail("POINT_DATA " + std::to_string(attribute_count) + " differs from the " + std::to_string(npoints) + " points");
+        cur.fail("POINT_DATA " + std::to_string(attribute_count) + " differs from the " +
+                 std::to_string(npoints) + " points");
     } else if (key == "NORMALS") {
       (void)cur.token();
       (void)cur.token();
       if (in_point_data) {
         out.cloud.normals.resize(3, static_cast<Eigen::Index>(npoints));
         S* d = out.cloud.normals.data();
-        for (std::uint64_t i = 0; i < 3 * npoints; ++i) d[i] = cur.number<S>("a normal component", true);
+        for (std::uint64_t i = 0; i < 3 * npoints; ++i)
+          d[i] = cur.number<S>("a normal component", true);
       } else {
         skip_numbers(3 * attribute_count, "NORMALS");
       }
@@ -148,7 +159,8 @@ template <std::floating_point S = double>
         const auto comps = count("the component count");
         const auto tuples = count("the tuple count");
         (void)cur.token();
-        if (comps != 0 && tuples > cur.remaining() / comps) cur.fail("FIELD array larger than the file");
+        if (comps != 0 && tuples > cur.remaining() / comps)
+          cur.fail("FIELD array larger than the file");
         skip_numbers(comps * tuples, "a FIELD array");
       }
     } else {
@@ -163,11 +175,14 @@ template <std::floating_point S = double>
 
 namespace detail::io {
 template <class S>
-std::string format_vtk(const Eigen::Matrix<S, 3, Eigen::Dynamic>& v, const Eigen::Matrix<S, 3, Eigen::Dynamic>* normals,
+std::string format_vtk(const Eigen::Matrix<S, 3, Eigen::Dynamic>& v,
+                       const Eigen::Matrix<S, 3, Eigen::Dynamic>* normals,
                        const Eigen::Matrix<std::uint32_t, 3, Eigen::Dynamic>* tri) {
   const Eigen::Index n = v.cols();
   const char* type = sizeof(S) == 4 ? "float" : "double";
-  std::string out = "# vtk DataFile Version 3.0\nwritten by cadfit\nASCII\nDATASET POLYDATA\nPOINTS " + std::to_string(n) + " " + type + "\n";
+  std::string out =
+      "# vtk DataFile Version 3.0\nwritten by cadfit\nASCII\nDATASET POLYDATA\nPOINTS " +
+      std::to_string(n) + " " + type + "\n";
   for (Eigen::Index i = 0; i < n; ++i) {
     for (int k = 0; k < 3; ++k) {
       if (k) out += ' ';
@@ -184,7 +199,8 @@ std::string format_vtk(const Eigen::Matrix<S, 3, Eigen::Dynamic>& v, const Eigen
     }
   } else if (n > 0) {
     out += "VERTICES " + std::to_string(n) + " " + std::to_string(2 * n) + "\n";
-    for (Eigen::Index i = 0; i < n; ++i) (out += "1 "), append_number(out, static_cast<std::uint64_t>(i)), out += '\n';
+    for (Eigen::Index i = 0; i < n; ++i)
+      (out += "1 "), append_number(out, static_cast<std::uint64_t>(i)), out += '\n';
   }
   if (normals && normals->cols() == n && n > 0) {
     out += "POINT_DATA " + std::to_string(n) + "\nNORMALS normals " + type + "\n";

@@ -25,7 +25,9 @@ namespace cadfit {
 
 namespace detail::io {
 
-inline bool is_separator(char c) noexcept { return is_blank(c) || c == ',' || c == ';'; }
+inline bool is_separator(char c) noexcept {
+  return is_blank(c) || c == ',' || c == ';';
+}
 
 /// Splits one line into fields at runs of separators.
 inline void split_fields(std::string_view line, std::vector<std::string_view>& out) {
@@ -68,7 +70,8 @@ template <std::floating_point S = double>
   std::vector<S> pts, nrm;
   {
     // Upper bound of the rows: reserve once.
-    const std::size_t lines = static_cast<std::size_t>(std::count(bytes.begin(), bytes.end(), '\n')) + 1;
+    const std::size_t lines =
+        static_cast<std::size_t>(std::count(bytes.begin(), bytes.end(), '\n')) + 1;
     pts.reserve(3 * lines);
   }
   while (!cur.at_end()) {
@@ -94,7 +97,9 @@ template <std::floating_point S = double>
         layout_known = true;
         continue;
       }
-      if (columns < 3) fail_line(name, line_no, "expected at least 3 columns (x y z), found " + std::to_string(columns));
+      if (columns < 3)
+        fail_line(name, line_no,
+                  "expected at least 3 columns (x y z), found " + std::to_string(columns));
       for (int s = 0; s < 3; ++s) column_of[s] = s;
       if (columns == 6) {
         for (int s = 3; s < 6; ++s) column_of[s] = s;
@@ -103,19 +108,23 @@ template <std::floating_point S = double>
       layout_known = true;
     }
     if (f.size() != columns)
-      fail_line(name, line_no, "expected " + std::to_string(columns) + " columns, found " + std::to_string(f.size()));
+      fail_line(
+          name, line_no,
+          "expected " + std::to_string(columns) + " columns, found " + std::to_string(f.size()));
     for (int s = 0; s < (has_normals ? 6 : 3); ++s) {
       const std::string_view t = f[static_cast<std::size_t>(column_of[s])];
       S v{};
       const char* e = parse_number(t.data(), t.data() + t.size(), v);
-      if (e != t.data() + t.size()) fail_line(name, line_no, "expected a number, found " + quote(t));
+      if (e != t.data() + t.size())
+        fail_line(name, line_no, "expected a number, found " + quote(t));
       (s < 3 ? pts : nrm).push_back(v);
     }
   }
   FileContents<S> out;
   const auto n = static_cast<Eigen::Index>(pts.size() / 3);
   out.cloud.points = Eigen::Map<const Eigen::Matrix<S, 3, Eigen::Dynamic>>(pts.data(), 3, n);
-  if (has_normals && n > 0) out.cloud.normals = Eigen::Map<const Eigen::Matrix<S, 3, Eigen::Dynamic>>(nrm.data(), 3, n);
+  if (has_normals && n > 0)
+    out.cloud.normals = Eigen::Map<const Eigen::Matrix<S, 3, Eigen::Dynamic>>(nrm.data(), 3, n);
   out.width = static_cast<std::size_t>(n);
   return out;
 }

@@ -46,7 +46,8 @@ class DepthRenderer {
   explicit DepthRenderer(const PinholeIntrinsics& K, double near_m = 1e-3) : K_(K), near_(near_m) {
     K.validate("DepthRenderer: intrinsics");
     if (!K.distortion.is_zero())
-      throw Error(Status::unsupported, "DepthRenderer: lens distortion is not rendered; pass undistorted intrinsics");
+      throw Error(Status::unsupported,
+                  "DepthRenderer: lens distortion is not rendered; pass undistorted intrinsics");
     if (!(near_m > 0) || !std::isfinite(near_m))
       throw Error(Status::invalid_argument, "DepthRenderer: near_m must be positive");
     depth_ = Image<float>(K.width, K.height, 1, 0.f);
@@ -67,17 +68,24 @@ class DepthRenderer {
   /// a CAD model in millimetres is drawn in metres with s = 0.001), with instance `label`
   /// (non-zero). Throws for an invalid mesh or label 0.
   template <std::floating_point S>
-  void draw(const TriangleMesh<S>& mesh, const Similarity3<S>& T_camera_model, std::int32_t label = 1) {
+  void draw(const TriangleMesh<S>& mesh, const Similarity3<S>& T_camera_model,
+            std::int32_t label = 1) {
     mesh.validate("DepthRenderer::draw: mesh");
-    if (label == 0) throw Error(Status::invalid_argument, "DepthRenderer::draw: label 0 is the background");
+    if (label == 0)
+      throw Error(Status::invalid_argument, "DepthRenderer::draw: label 0 is the background");
     const Similarity3<double> T = T_camera_model.template cast<double>();
     cam_.resize(3, mesh.vertices.cols());
-    for (Eigen::Index i = 0; i < mesh.vertices.cols(); ++i) cam_.col(i) = T * Eigen::Vector3d(mesh.vertices.col(i).template cast<double>());
+    for (Eigen::Index i = 0; i < mesh.vertices.cols(); ++i)
+      cam_.col(i) = T * Eigen::Vector3d(mesh.vertices.col(i).template cast<double>());
     for (Eigen::Index f = 0; f < mesh.triangles.cols(); ++f) {
       std::array<Eigen::Vector3d, 4> poly;
       int n = 0;
-      clip_near({cam_.col(mesh.triangles(0, f)), cam_.col(mesh.triangles(1, f)), cam_.col(mesh.triangles(2, f))}, poly, n);
-      for (int k = 1; k + 1 < n; ++k) raster(poly[0], poly[static_cast<std::size_t>(k)], poly[static_cast<std::size_t>(k + 1)], label, static_cast<std::int32_t>(f));
+      clip_near({cam_.col(mesh.triangles(0, f)), cam_.col(mesh.triangles(1, f)),
+                 cam_.col(mesh.triangles(2, f))},
+                poly, n);
+      for (int k = 1; k + 1 < n; ++k)
+        raster(poly[0], poly[static_cast<std::size_t>(k)], poly[static_cast<std::size_t>(k + 1)],
+               label, static_cast<std::int32_t>(f));
     }
   }
 
@@ -92,7 +100,8 @@ class DepthRenderer {
 
  private:
   // Sutherland–Hodgman against z >= near: a triangle becomes 0, 3 or 4 vertices.
-  void clip_near(const std::array<Eigen::Vector3d, 3>& tri, std::array<Eigen::Vector3d, 4>& out, int& n) const {
+  void clip_near(const std::array<Eigen::Vector3d, 3>& tri, std::array<Eigen::Vector3d, 4>& out,
+                 int& n) const {
     n = 0;
     for (int i = 0; i < 3; ++i) {
       const Eigen::Vector3d& a = tri[static_cast<std::size_t>(i)];
@@ -108,16 +117,19 @@ class DepthRenderer {
     }
   }
 
-  void raster(const Eigen::Vector3d& a, const Eigen::Vector3d& b, const Eigen::Vector3d& c, std::int32_t label,
-              std::int32_t tri) {
+  void raster(const Eigen::Vector3d& a, const Eigen::Vector3d& b, const Eigen::Vector3d& c,
+              std::int32_t label, std::int32_t tri) {
     const auto px = [&](const Eigen::Vector3d& p) {
       return Eigen::Vector2d(K_.fx * p.x() / p.z() + K_.cx, K_.fy * p.y() / p.z() + K_.cy);
     };
     const Eigen::Vector2d pa = px(a), pb = px(b), pc = px(c);
-    const double area = (pb.x() - pa.x()) * (pc.y() - pa.y()) - (pb.y() - pa.y()) * (pc.x() - pa.x());
+    const double area =
+        (pb.x() - pa.x()) * (pc.y() - pa.y()) - (pb.y() - pa.y()) * (pc.x() - pa.x());
     if (!(std::abs(area) > 1e-12) || !std::isfinite(area)) return;
-    const double minx = std::min({pa.x(), pb.x(), pc.x()}), maxx = std::max({pa.x(), pb.x(), pc.x()});
-    const double miny = std::min({pa.y(), pb.y(), pc.y()}), maxy = std::max({pa.y(), pb.y(), pc.y()});
+    const double minx = std::min({pa.x(), pb.x(), pc.x()}),
+                 maxx = std::max({pa.x(), pb.x(), pc.x()});
+    const double miny = std::min({pa.y(), pb.y(), pc.y()}),
+                 maxy = std::max({pa.y(), pb.y(), pc.y()});
     const int u0 = static_cast<int>(std::max(0.0, std::ceil(minx)));
     const int u1 = static_cast<int>(std::min(double(K_.width - 1), std::floor(maxx)));
     const int v0 = static_cast<int>(std::max(0.0, std::ceil(miny)));
@@ -156,7 +168,8 @@ class DepthRenderer {
 
 /// Renders one mesh at a pose and returns its depth image (0 = background). See `DepthRenderer`.
 template <std::floating_point S>
-[[nodiscard]] Image<float> render_depth(const TriangleMesh<S>& mesh, const Similarity3<S>& T_camera_model,
+[[nodiscard]] Image<float> render_depth(const TriangleMesh<S>& mesh,
+                                        const Similarity3<S>& T_camera_model,
                                         const PinholeIntrinsics& K, double near_m = 1e-3) {
   DepthRenderer r(K, near_m);
   r.draw(mesh, T_camera_model);

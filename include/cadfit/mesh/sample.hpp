@@ -52,13 +52,14 @@ struct GridFrame {
 /// Labels the vertices as the paper does. Sides are ranked by (length, index of the opposite
 /// vertex), so ties (isosceles, equilateral) resolve deterministically. Returns false for a
 /// degenerate triangle.
-inline bool make_grid_frame(const Eigen::Vector3d& v0, const Eigen::Vector3d& v1, const Eigen::Vector3d& v2,
-                            GridFrame& f) {
+inline bool make_grid_frame(const Eigen::Vector3d& v0, const Eigen::Vector3d& v1,
+                            const Eigen::Vector3d& v2, GridFrame& f) {
   const Eigen::Vector3d* v[3] = {&v0, &v1, &v2};
   // side k is opposite vertex k
   const double len[3] = {(v2 - v1).norm(), (v0 - v2).norm(), (v1 - v0).norm()};
   int order[3] = {0, 1, 2};
-  std::sort(order, order + 3, [&](int x, int y) { return len[x] < len[y] || (len[x] == len[y] && x < y); });
+  std::sort(order, order + 3,
+            [&](int x, int y) { return len[x] < len[y] || (len[x] == len[y] && x < y); });
   const int shortest = order[0], medium = order[1], longest = order[2];
   // a joins the shortest and longest sides: it is the vertex opposite the medium side;
   // b joins the longest and medium sides (opposite the shortest); c is opposite the longest.
@@ -106,13 +107,16 @@ inline double grid_point_estimate(const GridFrame& f, double d) {
 
 inline void require_spacing(double d, const char* what) {
   if (!(d > 0.0) || !std::isfinite(d))
-    throw Error(Status::invalid_argument, std::string(what) + ": the spacing d must be positive and finite, got " +
+    throw Error(Status::invalid_argument, std::string(what) +
+                                              ": the spacing d must be positive and finite, got " +
                                               std::to_string(d));
 }
 
 /// Uniform double in [0, 1) from the top 53 bits of a 64-bit draw: independent of the standard
 /// library's distributions, so sequences are the same on every platform.
-inline double uniform01(std::mt19937_64& rng) { return static_cast<double>(rng() >> 11) * 0x1.0p-53; }
+inline double uniform01(std::mt19937_64& rng) {
+  return static_cast<double>(rng() >> 11) * 0x1.0p-53;
+}
 
 }  // namespace detail
 
@@ -142,11 +146,13 @@ std::size_t sample_triangle_grid(const Eigen::Matrix<S, 3, 1>& a, const Eigen::M
                                  std::vector<Eigen::Matrix<S, 3, 1>, Alloc>& out) {
   detail::require_spacing(static_cast<double>(d), "sample_triangle_grid");
   detail::GridFrame f;
-  if (!detail::make_grid_frame(a.template cast<double>(), b.template cast<double>(), c.template cast<double>(), f))
+  if (!detail::make_grid_frame(a.template cast<double>(), b.template cast<double>(),
+                               c.template cast<double>(), f))
     return 0;
   const std::size_t before = out.size();
-  detail::for_each_grid_point(f, static_cast<double>(d),
-                              [&](const Eigen::Vector3d& p) { out.push_back(p.template cast<S>()); });
+  detail::for_each_grid_point(f, static_cast<double>(d), [&](const Eigen::Vector3d& p) {
+    out.push_back(p.template cast<S>());
+  });
   return out.size() - before;
 }
 
@@ -175,7 +181,8 @@ struct GridSampleOptions {
 /// non-finite vertex, empty_input for a mesh with no faces. Complexity O(F + N) expected for N
 /// samples. Thread safety: pure function.
 template <std::floating_point S>
-[[nodiscard]] Cloud<S> sample_mesh_grid(const TriangleMesh<S>& mesh, S d, const GridSampleOptions& options = {}) {
+[[nodiscard]] Cloud<S> sample_mesh_grid(const TriangleMesh<S>& mesh, S d,
+                                        const GridSampleOptions& options = {}) {
   detail::require_spacing(static_cast<double>(d), "sample_mesh_grid");
   if (!(options.merge_fraction >= 0.0) || !(options.merge_fraction <= 1.0))
     throw Error(Status::invalid_argument, "sample_mesh_grid: merge_fraction must lie in [0, 1]");
@@ -213,8 +220,10 @@ template <std::floating_point S>
   }
 
   std::vector<char> keep;
-  if (options.merge_fraction > 0.0) keep = detail::merge_close_points(points, options.merge_fraction * dd);
-  else keep.assign(points.size(), 1);
+  if (options.merge_fraction > 0.0)
+    keep = detail::merge_close_points(points, options.merge_fraction * dd);
+  else
+    keep.assign(points.size(), 1);
   const auto kept = static_cast<Eigen::Index>(std::count(keep.begin(), keep.end(), char(1)));
 
   // Unit normals in the mesh's winding (the frame's relabelling may flip orientation).
@@ -224,7 +233,8 @@ template <std::floating_point S>
     const Eigen::Vector3d n = (mesh.corner(f, 1).template cast<double>() - a)
                                   .cross(mesh.corner(f, 2).template cast<double>() - a);
     const double len = n.norm();
-    face_normal.col(static_cast<Eigen::Index>(f)) = (len > 0.0 ? Eigen::Vector3d(n / len) : Eigen::Vector3d::Zero()).template cast<S>();
+    face_normal.col(static_cast<Eigen::Index>(f)) =
+        (len > 0.0 ? Eigen::Vector3d(n / len) : Eigen::Vector3d::Zero()).template cast<S>();
   }
   Cloud<S> out;
   out.points.resize(3, kept);
@@ -250,7 +260,8 @@ template <std::floating_point S>
 /// mesh without faces, degenerate_input when the total area is zero. Complexity
 /// O(F + count·log F). Thread safety: pure function.
 template <std::floating_point S>
-[[nodiscard]] Cloud<S> sample_mesh_random(const TriangleMesh<S>& mesh, std::size_t count, std::uint64_t seed) {
+[[nodiscard]] Cloud<S> sample_mesh_random(const TriangleMesh<S>& mesh, std::size_t count,
+                                          std::uint64_t seed) {
   mesh.validate("sample_mesh_random: mesh");
   if (mesh.empty()) throw Error(Status::empty_input, "sample_mesh_random: mesh has no triangles");
   const std::size_t faces = mesh.triangle_count();
@@ -259,13 +270,15 @@ template <std::floating_point S>
   std::size_t last_positive = 0;
   for (std::size_t f = 0; f < faces; ++f) {
     const Eigen::Vector3d a = mesh.corner(f, 0).template cast<double>();
-    const double area =
-        0.5 * (mesh.corner(f, 1).template cast<double>() - a).cross(mesh.corner(f, 2).template cast<double>() - a).norm();
+    const double area = 0.5 * (mesh.corner(f, 1).template cast<double>() - a)
+                                  .cross(mesh.corner(f, 2).template cast<double>() - a)
+                                  .norm();
     total += area;
     cdf[f] = total;
     if (area > 0.0) last_positive = f;
   }
-  if (!(total > 0.0)) throw Error(Status::degenerate_input, "sample_mesh_random: mesh has zero surface area");
+  if (!(total > 0.0))
+    throw Error(Status::degenerate_input, "sample_mesh_random: mesh has zero surface area");
 
   std::mt19937_64 rng(seed);
   Cloud<S> out;
@@ -274,7 +287,8 @@ template <std::floating_point S>
   out.normals.resize(3, n);
   for (Eigen::Index i = 0; i < n; ++i) {
     const double target = detail::uniform01(rng) * total;
-    auto f = static_cast<std::size_t>(std::upper_bound(cdf.begin(), cdf.end(), target) - cdf.begin());
+    auto f =
+        static_cast<std::size_t>(std::upper_bound(cdf.begin(), cdf.end(), target) - cdf.begin());
     if (f >= faces) f = last_positive;  // rounding at the top of the cdf
     const Eigen::Vector3d a = mesh.corner(f, 0).template cast<double>();
     const Eigen::Vector3d b = mesh.corner(f, 1).template cast<double>();
@@ -300,7 +314,8 @@ template <PointCloud C>
   using S = cloud_scalar_t<C>;
   const std::size_t n = point_count(cloud);
   if (n < 2) throw Error(Status::too_few_points, "scan_spacing: the cloud needs at least 2 points");
-  if (max_samples == 0) throw Error(Status::invalid_argument, "scan_spacing: max_samples must be positive");
+  if (max_samples == 0)
+    throw Error(Status::invalid_argument, "scan_spacing: max_samples must be positive");
   const KdTree<S> tree(cloud);
   const std::size_t m = std::min(n, max_samples);
   std::vector<double> nn(m);
@@ -309,7 +324,9 @@ template <PointCloud C>
     const std::size_t i = static_cast<std::size_t>((static_cast<unsigned long long>(k) * n) / m);
     const std::size_t got = tree.knn(tree.point(i), 2, found);
     // The query point itself is one of the two (distance 0); the other is its neighbour.
-    const S d2 = got < 2 ? S(0) : (found[0].index == i ? found[1].squared_distance : found[0].squared_distance);
+    const S d2 =
+        got < 2 ? S(0)
+                : (found[0].index == i ? found[1].squared_distance : found[0].squared_distance);
     nn[k] = std::sqrt(static_cast<double>(d2));
   }
   std::sort(nn.begin(), nn.end());

@@ -32,8 +32,12 @@ struct TriangleMesh {
   Matrix3X vertices;  ///< 3×V
   Indices triangles;  ///< 3×F
 
-  [[nodiscard]] std::size_t vertex_count() const noexcept { return static_cast<std::size_t>(vertices.cols()); }
-  [[nodiscard]] std::size_t triangle_count() const noexcept { return static_cast<std::size_t>(triangles.cols()); }
+  [[nodiscard]] std::size_t vertex_count() const noexcept {
+    return static_cast<std::size_t>(vertices.cols());
+  }
+  [[nodiscard]] std::size_t triangle_count() const noexcept {
+    return static_cast<std::size_t>(triangles.cols());
+  }
   [[nodiscard]] bool empty() const noexcept { return triangles.cols() == 0; }
 
   /// Vertex `k` (0, 1 or 2) of triangle `f`.
@@ -58,19 +62,22 @@ struct TriangleMesh {
   /// Unit normals of all faces (3×F).
   [[nodiscard]] Matrix3X face_normals() const {
     Matrix3X n(3, triangles.cols());
-    for (Eigen::Index f = 0; f < triangles.cols(); ++f) n.col(f) = face_normal(static_cast<std::size_t>(f));
+    for (Eigen::Index f = 0; f < triangles.cols(); ++f)
+      n.col(f) = face_normal(static_cast<std::size_t>(f));
     return n;
   }
   /// Areas of all faces.
   [[nodiscard]] Eigen::Matrix<S, Eigen::Dynamic, 1> face_areas() const {
     Eigen::Matrix<S, Eigen::Dynamic, 1> a(triangles.cols());
-    for (Eigen::Index f = 0; f < triangles.cols(); ++f) a(f) = face_area(static_cast<std::size_t>(f));
+    for (Eigen::Index f = 0; f < triangles.cols(); ++f)
+      a(f) = face_area(static_cast<std::size_t>(f));
     return a;
   }
   /// Total surface area (accumulated in double).
   [[nodiscard]] double surface_area() const {
     double total = 0.0;
-    for (Eigen::Index f = 0; f < triangles.cols(); ++f) total += static_cast<double>(face_area(static_cast<std::size_t>(f)));
+    for (Eigen::Index f = 0; f < triangles.cols(); ++f)
+      total += static_cast<double>(face_area(static_cast<std::size_t>(f)));
     return total;
   }
   /// Axis-aligned bounding box of the vertices (empty box for an empty mesh).
@@ -85,19 +92,22 @@ struct TriangleMesh {
   void validate(const std::string& what = "mesh") const {
     for (Eigen::Index i = 0; i < vertices.cols(); ++i)
       if (!vertices.col(i).allFinite())
-        throw Error(Status::non_finite_input, what + ": vertex " + std::to_string(i) + " is not finite");
+        throw Error(Status::non_finite_input,
+                    what + ": vertex " + std::to_string(i) + " is not finite");
     const auto v = static_cast<std::uint32_t>(vertices.cols());
     for (Eigen::Index f = 0; f < triangles.cols(); ++f)
       for (int k = 0; k < 3; ++k)
         if (triangles(k, f) >= v)
-          throw Error(Status::invalid_argument, what + ": triangle " + std::to_string(f) + " refers to vertex " +
-                                                    std::to_string(triangles(k, f)) + " of " + std::to_string(v));
+          throw Error(Status::invalid_argument,
+                      what + ": triangle " + std::to_string(f) + " refers to vertex " +
+                          std::to_string(triangles(k, f)) + " of " + std::to_string(v));
   }
 
   /// The mesh with every vertex mapped by `T` (s·R·x + t). Orientation is preserved (s > 0).
   [[nodiscard]] TriangleMesh transformed(const Similarity3<S>& T) const {
     TriangleMesh out = *this;
-    for (Eigen::Index i = 0; i < vertices.cols(); ++i) out.vertices.col(i) = T * Vector3(vertices.col(i));
+    for (Eigen::Index i = 0; i < vertices.cols(); ++i)
+      out.vertices.col(i) = T * Vector3(vertices.col(i));
     return out;
   }
 };
@@ -110,7 +120,9 @@ template <class S>
 struct cloud_traits<TriangleMesh<S>> {
   using scalar_type = S;
   static std::size_t size(const TriangleMesh<S>& m) { return m.vertex_count(); }
-  static auto point(const TriangleMesh<S>& m, std::size_t i) { return m.vertices.col(static_cast<Eigen::Index>(i)); }
+  static auto point(const TriangleMesh<S>& m, std::size_t i) {
+    return m.vertices.col(static_cast<Eigen::Index>(i));
+  }
 };
 
 }  // namespace cadfit

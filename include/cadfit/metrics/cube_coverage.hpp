@@ -28,10 +28,11 @@ namespace cadfit {
 
 /// Settings of `cube_coverage`. Distances are in scan-frame units (metres for a metric scan).
 struct CoverageOptions {
-  double cube_edge = 0.05;         ///< c: edge of the cubes the posed model is binned into
-  double support_distance = 0.01;  ///< δ: a scan point supports a cube when it is within δ of one of its model points
-  std::size_t min_support = 1;     ///< k: scan points a cube needs to be present (≥ 1)
-  double accept_threshold = 0.5;   ///< a fit is accepted when coverage ≥ this, in [0, 1]
+  double cube_edge = 0.05;  ///< c: edge of the cubes the posed model is binned into
+  double support_distance =
+      0.01;  ///< δ: a scan point supports a cube when it is within δ of one of its model points
+  std::size_t min_support = 1;    ///< k: scan points a cube needs to be present (≥ 1)
+  double accept_threshold = 0.5;  ///< a fit is accepted when coverage ≥ this, in [0, 1]
 };
 
 /// Outcome of `cube_coverage`: coverage = present / total (0 when total = 0).
@@ -57,18 +58,23 @@ struct CoverageResult {
 /// point. Thread safety: pure; the tree is only read. OpenMP (if enabled) splits the scan;
 /// supports are integer counts, so results do not depend on the thread count.
 template <PointCloud Scan, std::floating_point M>
-[[nodiscard]] CoverageResult cube_coverage(const Scan& scan, const KdTree<M>& model, const Similarity3d& T_scan_model,
+[[nodiscard]] CoverageResult cube_coverage(const Scan& scan, const KdTree<M>& model,
+                                           const Similarity3d& T_scan_model,
                                            const CoverageOptions& options = {}) {
   if (!(options.cube_edge > 0.0) || !std::isfinite(options.cube_edge))
     throw Error(Status::invalid_argument, "cube_coverage: cube_edge must be positive and finite");
   if (!(options.support_distance > 0.0) || !std::isfinite(options.support_distance))
-    throw Error(Status::invalid_argument, "cube_coverage: support_distance must be positive and finite");
-  if (options.min_support < 1) throw Error(Status::invalid_argument, "cube_coverage: min_support must be at least 1");
+    throw Error(Status::invalid_argument,
+                "cube_coverage: support_distance must be positive and finite");
+  if (options.min_support < 1)
+    throw Error(Status::invalid_argument, "cube_coverage: min_support must be at least 1");
   if (!(options.accept_threshold >= 0.0) || !(options.accept_threshold <= 1.0))
     throw Error(Status::invalid_argument, "cube_coverage: accept_threshold must lie in [0, 1]");
   const Similarity3d& T = T_scan_model;
-  if (!T.rotation.allFinite() || !T.translation.allFinite() || !std::isfinite(T.scale) || !(T.scale > 0.0))
-    throw Error(Status::invalid_argument, "cube_coverage: T_scan_model must be finite with scale > 0");
+  if (!T.rotation.allFinite() || !T.translation.allFinite() || !std::isfinite(T.scale) ||
+      !(T.scale > 0.0))
+    throw Error(Status::invalid_argument,
+                "cube_coverage: T_scan_model must be finite with scale > 0");
 
   // Bin the model points (model frame, edge c/s) and number the non-empty cubes.
   const auto& P = model.points();
@@ -78,8 +84,10 @@ template <PointCloud Scan, std::floating_point M>
   using Key = std::array<std::int64_t, 3>;
   std::vector<Key> keys(m);
   for (std::size_t i = 0; i < m; ++i) {
-    const Eigen::Vector3d q = (P.col(static_cast<Eigen::Index>(i)).template cast<double>() - origin) / edge;
-    keys[i] = {static_cast<std::int64_t>(std::floor(q.x())), static_cast<std::int64_t>(std::floor(q.y())),
+    const Eigen::Vector3d q =
+        (P.col(static_cast<Eigen::Index>(i)).template cast<double>() - origin) / edge;
+    keys[i] = {static_cast<std::int64_t>(std::floor(q.x())),
+               static_cast<std::int64_t>(std::floor(q.y())),
                static_cast<std::int64_t>(std::floor(q.z()))};
   }
   std::vector<std::uint32_t> order(m);
@@ -132,8 +140,8 @@ template <PointCloud Scan, std::floating_point M>
 
   CoverageResult r;
   r.total = cubes;
-  r.present = static_cast<std::size_t>(
-      std::count_if(support.begin(), support.end(), [&](std::uint32_t c) { return c >= options.min_support; }));
+  r.present = static_cast<std::size_t>(std::count_if(
+      support.begin(), support.end(), [&](std::uint32_t c) { return c >= options.min_support; }));
   r.coverage = static_cast<double>(r.present) / static_cast<double>(r.total);
   r.accepted = r.coverage >= options.accept_threshold;
   return r;

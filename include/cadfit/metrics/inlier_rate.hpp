@@ -52,14 +52,17 @@ struct DistanceStats {
 namespace detail {
 
 inline void require_pose(const Similarity3d& T, const char* what) {
-  if (!T.rotation.allFinite() || !T.translation.allFinite() || !std::isfinite(T.scale) || !(T.scale > 0.0))
-    throw Error(Status::invalid_argument, std::string(what) + ": T_scan_model must be finite with scale > 0");
+  if (!T.rotation.allFinite() || !T.translation.allFinite() || !std::isfinite(T.scale) ||
+      !(T.scale > 0.0))
+    throw Error(Status::invalid_argument,
+                std::string(what) + ": T_scan_model must be finite with scale > 0");
 }
 
 /// Scan-frame distance from every scan point to the nearest model point, into `out` (resized).
 template <PointCloud Scan, std::floating_point M>
-void scan_to_model_distances(const Scan& scan, const KdTree<M>& model, const Similarity3d& T_scan_model,
-                             std::vector<double>& out, const char* what) {
+void scan_to_model_distances(const Scan& scan, const KdTree<M>& model,
+                             const Similarity3d& T_scan_model, std::vector<double>& out,
+                             const char* what) {
   require_pose(T_scan_model, what);
   const std::size_t n = point_count(scan);
   if (n == 0) throw Error(Status::empty_input, std::string(what) + ": scan is empty");
@@ -79,15 +82,17 @@ void scan_to_model_distances(const Scan& scan, const KdTree<M>& model, const Sim
       continue;
     }
     const Eigen::Matrix<M, 3, 1> y = (T_model_scan * x).template cast<M>();
-    out[static_cast<std::size_t>(i)] = s * std::sqrt(static_cast<double>(model.nearest(y).squared_distance));
+    out[static_cast<std::size_t>(i)] =
+        s * std::sqrt(static_cast<double>(model.nearest(y).squared_distance));
   }
-  if (!finite) throw Error(Status::non_finite_input, std::string(what) + ": scan has a non-finite point");
+  if (!finite)
+    throw Error(Status::non_finite_input, std::string(what) + ": scan has a non-finite point");
 }
 
 /// Scan-frame distance from every model point, posed by T_scan_model, to the nearest scan point.
 template <std::floating_point A, std::floating_point M>
-void model_to_scan_distances(const KdTree<A>& scan, const KdTree<M>& model, const Similarity3d& T_scan_model,
-                             std::vector<double>& out) {
+void model_to_scan_distances(const KdTree<A>& scan, const KdTree<M>& model,
+                             const Similarity3d& T_scan_model, std::vector<double>& out) {
   const std::size_t n = model.size();
   out.resize(n);
   const auto count = static_cast<std::int64_t>(n);
@@ -97,7 +102,8 @@ void model_to_scan_distances(const KdTree<A>& scan, const KdTree<M>& model, cons
   for (std::int64_t i = 0; i < count; ++i) {
     const Eigen::Vector3d y = model.point(static_cast<std::size_t>(i)).template cast<double>();
     const Eigen::Matrix<A, 3, 1> x = (T_scan_model * y).template cast<A>();
-    out[static_cast<std::size_t>(i)] = std::sqrt(static_cast<double>(scan.nearest(x).squared_distance));
+    out[static_cast<std::size_t>(i)] =
+        std::sqrt(static_cast<double>(scan.nearest(x).squared_distance));
   }
 }
 
@@ -118,7 +124,8 @@ inline InlierSums sum_inliers(const std::vector<double>& d, double epsilon) {
 
 inline void require_epsilon(double epsilon, const char* what) {
   if (!(epsilon > 0.0) || !std::isfinite(epsilon))
-    throw Error(Status::invalid_argument, std::string(what) + ": epsilon must be positive and finite");
+    throw Error(Status::invalid_argument,
+                std::string(what) + ": epsilon must be positive and finite");
 }
 
 }  // namespace detail
@@ -131,8 +138,8 @@ inline void require_epsilon(double epsilon, const char* what) {
 /// for a NaN/Inf scan point, invalid_argument for epsilon ≤ 0 or a non-finite / non-positive-scale
 /// pose. Complexity O(N log M). Thread safety: pure; the tree is only read.
 template <PointCloud Scan, std::floating_point M>
-[[nodiscard]] InlierScore inlier_score(const Scan& scan, const KdTree<M>& model, const Similarity3d& T_scan_model,
-                                       double epsilon) {
+[[nodiscard]] InlierScore inlier_score(const Scan& scan, const KdTree<M>& model,
+                                       const Similarity3d& T_scan_model, double epsilon) {
   detail::require_epsilon(epsilon, "inlier_score");
   std::vector<double> d;
   detail::scan_to_model_distances(scan, model, T_scan_model, d, "inlier_score");
@@ -141,14 +148,15 @@ template <PointCloud Scan, std::floating_point M>
   r.inliers = sums.inliers;
   r.total = d.size();
   r.inlier_rate = static_cast<double>(sums.inliers) / static_cast<double>(d.size());
-  r.inlier_rmse = sums.inliers > 0 ? std::sqrt(sums.sum_sq / static_cast<double>(sums.inliers)) : 0.0;
+  r.inlier_rmse =
+      sums.inliers > 0 ? std::sqrt(sums.sum_sq / static_cast<double>(sums.inliers)) : 0.0;
   return r;
 }
 
 /// The inlier rate alone: `inlier_score(scan, model, T_scan_model, epsilon).inlier_rate`.
 template <PointCloud Scan, std::floating_point M>
-[[nodiscard]] double inlier_rate(const Scan& scan, const KdTree<M>& model, const Similarity3d& T_scan_model,
-                                 double epsilon) {
+[[nodiscard]] double inlier_rate(const Scan& scan, const KdTree<M>& model,
+                                 const Similarity3d& T_scan_model, double epsilon) {
   return inlier_score(scan, model, T_scan_model, epsilon).inlier_rate;
 }
 
@@ -176,7 +184,9 @@ template <std::floating_point A, std::floating_point M>
   r.total = n_scan + n_model;
   r.inlier_rate = 0.5 * (static_cast<double>(forward.inliers) / static_cast<double>(n_scan) +
                          static_cast<double>(backward.inliers) / static_cast<double>(n_model));
-  r.inlier_rmse = r.inliers > 0 ? std::sqrt((forward.sum_sq + backward.sum_sq) / static_cast<double>(r.inliers)) : 0.0;
+  r.inlier_rmse =
+      r.inliers > 0 ? std::sqrt((forward.sum_sq + backward.sum_sq) / static_cast<double>(r.inliers))
+                    : 0.0;
   return r;
 }
 
@@ -202,14 +212,16 @@ template <PointCloud Scan, std::floating_point M>
 
 /// Mean scan-frame distance from the scan's points to the posed model (`nn_distance_stats().mean`).
 template <PointCloud Scan, std::floating_point M>
-[[nodiscard]] double mean_nn_distance(const Scan& scan, const KdTree<M>& model, const Similarity3d& T_scan_model) {
+[[nodiscard]] double mean_nn_distance(const Scan& scan, const KdTree<M>& model,
+                                      const Similarity3d& T_scan_model) {
   return nn_distance_stats(scan, model, T_scan_model).mean;
 }
 
 /// Root-mean-square scan-frame distance from the scan's points to the posed model, over all
 /// points (`nn_distance_stats().rmse`).
 template <PointCloud Scan, std::floating_point M>
-[[nodiscard]] double nn_rmse(const Scan& scan, const KdTree<M>& model, const Similarity3d& T_scan_model) {
+[[nodiscard]] double nn_rmse(const Scan& scan, const KdTree<M>& model,
+                             const Similarity3d& T_scan_model) {
   return nn_distance_stats(scan, model, T_scan_model).rmse;
 }
 

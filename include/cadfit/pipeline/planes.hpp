@@ -62,8 +62,8 @@ struct FurnitureModel {
   std::string class_name;  ///< the hypothesis class it explains ("desk")
   TriangleMeshD mesh;      ///< in its canonical model frame
   CloudD samples;          ///< grid samples of the surface (`sample_mesh_grid`), model frame
-  std::shared_ptr<const KdTree<double>> tree;  ///< kd-tree of `samples`
-  double spacing = 0.0;    ///< grid spacing of `samples` (model units)
+  std::shared_ptr<const KdTree<double>> tree;         ///< kd-tree of `samples`
+  double spacing = 0.0;                               ///< grid spacing of `samples` (model units)
   Eigen::Vector3d box_min = Eigen::Vector3d::Zero();  ///< bounding box of `samples`
   Eigen::Vector3d box_max = Eigen::Vector3d::Zero();
 };
@@ -72,11 +72,14 @@ struct FurnitureModel {
 /// the samples. Throws `Error`: invalid_argument for a non-positive spacing or an empty class
 /// name, empty_input / non_finite_input / invalid_argument for a bad mesh (naming `name`).
 /// O(F + N log N) for N samples.
-[[nodiscard]] inline FurnitureModel make_furniture_model(std::string class_name, std::string name, TriangleMeshD mesh,
-                                                        double spacing = 0.02) {
+[[nodiscard]] inline FurnitureModel make_furniture_model(std::string class_name, std::string name,
+                                                         TriangleMeshD mesh,
+                                                         double spacing = 0.02) {
   if (!(spacing > 0.0) || !std::isfinite(spacing))
-    throw Error(Status::invalid_argument, "make_furniture_model: spacing must be positive and finite");
-  if (class_name.empty()) throw Error(Status::invalid_argument, "make_furniture_model: model " + name + " has no class");
+    throw Error(Status::invalid_argument,
+                "make_furniture_model: spacing must be positive and finite");
+  if (class_name.empty())
+    throw Error(Status::invalid_argument, "make_furniture_model: model " + name + " has no class");
   mesh.validate("model " + name);
   if (mesh.empty()) throw Error(Status::empty_input, "model " + name + " has no triangles");
   FurnitureModel m;
@@ -97,12 +100,13 @@ struct FurnitureModel {
 /// model of that class. Classes and files are sorted by path, so the order is deterministic.
 /// Throws `Error`: io_error when `root` is not a directory, empty_input when no class folder
 /// holds a mesh, and the reader's / `make_furniture_model`'s error naming the bad file.
-[[nodiscard]] inline std::vector<FurnitureModel> load_furniture_models(const std::filesystem::path& root,
-                                                                      double spacing = 0.02) {
+[[nodiscard]] inline std::vector<FurnitureModel> load_furniture_models(
+    const std::filesystem::path& root, double spacing = 0.02) {
   namespace fs = std::filesystem;
   std::error_code ec;
   if (!fs::is_directory(root, ec))
-    throw Error(Status::io_error, "model directory " + root.string() + " does not exist or is not a directory");
+    throw Error(Status::io_error,
+                "model directory " + root.string() + " does not exist or is not a directory");
   auto is_mesh = [](const fs::path& p) {
     std::string ext = p.extension().string();
     for (char& c : ext) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
@@ -111,7 +115,9 @@ struct FurnitureModel {
   std::vector<fs::path> classes;
   for (const auto& e : fs::directory_iterator(root, ec))
     if (e.is_directory()) classes.push_back(e.path());
-  if (ec) throw Error(Status::io_error, "cannot list model directory " + root.string() + ": " + ec.message());
+  if (ec)
+    throw Error(Status::io_error,
+                "cannot list model directory " + root.string() + ": " + ec.message());
   std::sort(classes.begin(), classes.end());
   std::vector<FurnitureModel> out;
   for (const auto& dir : classes) {
@@ -123,13 +129,15 @@ struct FurnitureModel {
     for (const auto& f : files) {
       const std::string name = fs::relative(f, root).generic_string();
       TriangleMeshD mesh = read_mesh<double>(f);
-      if (mesh.empty()) throw Error(Status::empty_input, "model file " + f.string() + " holds no triangles");
+      if (mesh.empty())
+        throw Error(Status::empty_input, "model file " + f.string() + " holds no triangles");
       out.push_back(make_furniture_model(dir.filename().string(), name, std::move(mesh), spacing));
     }
   }
   if (out.empty())
-    throw Error(Status::empty_input, "model directory " + root.string() +
-                                         " holds no <class>/ folder with an .off/.ply/.obj/.stl mesh");
+    throw Error(Status::empty_input,
+                "model directory " + root.string() +
+                    " holds no <class>/ folder with an .off/.ply/.obj/.stl mesh");
   return out;
 }
 
@@ -150,7 +158,8 @@ struct YawPointToPoint {
   Eigen::Vector3d axis = Eigen::Vector3d::UnitZ();  ///< rotation axis in the target frame (unit)
   using Sums = CorrespondenceSums;
   /// Sums pivoted at the transformed source centroid and the target centroid.
-  [[nodiscard]] Sums make_sums(const Eigen::Vector3d& source_centroid, const Eigen::Vector3d& target_centroid,
+  [[nodiscard]] Sums make_sums(const Eigen::Vector3d& source_centroid,
+                               const Eigen::Vector3d& target_centroid,
                                const Similarity3d& T) const {
     return Sums(T * source_centroid, target_centroid);
   }
@@ -162,7 +171,8 @@ struct YawPointToPoint {
   /// The closed-form step (see the struct comment) composed with T. Throws
   /// `Error(degenerate_input)` for a zero total weight.
   [[nodiscard]] Similarity3d update(const Sums& s, const Similarity3d& T) const {
-    if (!(s.weight > 0.0)) throw Error(Status::degenerate_input, "YawPointToPoint: zero total weight");
+    if (!(s.weight > 0.0))
+      throw Error(Status::degenerate_input, "YawPointToPoint: zero total weight");
     const Eigen::Vector3d mx = s.sum_x / s.weight, my = s.sum_y / s.weight;
     const Eigen::Matrix3d C = s.sum_yx / s.weight - my * mx.transpose();
     const Eigen::Vector3d a = axis.normalized();
@@ -213,9 +223,9 @@ struct FurnitureFitOptions {
   /// Coarse-to-fine correspondence gates: ICP runs to convergence under each in turn (the first
   /// absorbs the initial pose's error, the last rejects neighbouring clutter in the crop box).
   std::vector<double> gates{0.25, 0.1, 0.04};
-  int iterations_per_gate = 40;        ///< ICP iteration budget per gate
-  double trim_overlap = 0.6;           ///< model_to_scan: fraction of model points kept
-  std::size_t min_crop_points = 30;    ///< fewer cropped points: rejected without a fit
+  int iterations_per_gate = 40;      ///< ICP iteration budget per gate
+  double trim_overlap = 0.6;         ///< model_to_scan: fraction of model points kept
+  std::size_t min_crop_points = 30;  ///< fewer cropped points: rejected without a fit
   /// Verification: cubes of 5 cm, a scan point within 3 cm supports a cube (noise plus half the
   /// sample spacing), accepted at 35 % coverage. The threshold sits between the coverages
   /// measured for right models (0.59–0.96 on the simulated office, where part of every model is
@@ -230,13 +240,14 @@ struct FurnitureFit {
   std::size_t model = 0;       ///< index into the models
   std::size_t candidate = 0;   ///< which initial pose gave the best score
   Similarity3d T_scene_model;  ///< the fitted pose (the initial pose when no fit ran)
-  double rmse = std::numeric_limits<double>::infinity();  ///< of the last gate's inliers (scan units)
-  double fitness = 0.0;        ///< share of ICP source points within the last gate
-  int iterations = 0;          ///< ICP iterations over all gates of the best candidate
-  Status status = Status::ok;  ///< the ICP status of the best candidate (too_few_points: no fit)
-  CoverageResult coverage;     ///< cube coverage of the fitted model by the cropped scan
-  std::size_t crop_points = 0; ///< scan points in the hypothesis's crop box
-  bool accepted = false;       ///< coverage.accepted and the ICP did not fail
+  double rmse =
+      std::numeric_limits<double>::infinity();  ///< of the last gate's inliers (scan units)
+  double fitness = 0.0;                         ///< share of ICP source points within the last gate
+  int iterations = 0;           ///< ICP iterations over all gates of the best candidate
+  Status status = Status::ok;   ///< the ICP status of the best candidate (too_few_points: no fit)
+  CoverageResult coverage;      ///< cube coverage of the fitted model by the cropped scan
+  std::size_t crop_points = 0;  ///< scan points in the hypothesis's crop box
+  bool accepted = false;        ///< coverage.accepted and the ICP did not fail
 
   /// The score that ranks candidates and models: the coverage.
   [[nodiscard]] double score() const { return coverage.coverage; }
@@ -245,18 +256,21 @@ struct FurnitureFit {
 namespace detail::planes {
 
 inline void require_fit_options(const FurnitureFitOptions& o) {
-  if (o.gates.empty()) throw Error(Status::invalid_argument, "fit_hypothesis: at least one gate is needed");
+  if (o.gates.empty())
+    throw Error(Status::invalid_argument, "fit_hypothesis: at least one gate is needed");
   for (const double g : o.gates)
-    if (!(g > 0.0) || !std::isfinite(g)) throw Error(Status::invalid_argument, "fit_hypothesis: gates must be positive and finite");
-  if (o.iterations_per_gate < 1) throw Error(Status::invalid_argument, "fit_hypothesis: iterations_per_gate must be at least 1");
+    if (!(g > 0.0) || !std::isfinite(g))
+      throw Error(Status::invalid_argument, "fit_hypothesis: gates must be positive and finite");
+  if (o.iterations_per_gate < 1)
+    throw Error(Status::invalid_argument, "fit_hypothesis: iterations_per_gate must be at least 1");
   if (!(o.trim_overlap > 0.0 && o.trim_overlap <= 1.0))
     throw Error(Status::invalid_argument, "fit_hypothesis: trim_overlap must lie in (0, 1]");
 }
 
 /// Runs `icp` through the gates from `T`, returning the last result with summed iterations.
 template <class Solver, class Source>
-Result run_gates(Solver icp, const Source& source, const typename Solver::Target& target, Similarity3d T,
-                 const FurnitureFitOptions& o) {
+Result run_gates(Solver icp, const Source& source, const typename Solver::Target& target,
+                 Similarity3d T, const FurnitureFitOptions& o) {
   Result r;
   int iterations = 0;
   icp.options.max_iterations = o.iterations_per_gate;
@@ -275,8 +289,9 @@ Result run_gates(Solver icp, const Source& source, const typename Solver::Target
 
 /// One ICP fit of `model` to `crop` from the initial T_scene_model `pose`; returns the ICP
 /// result with its transform expressed as T_scene_model.
-inline Result fit_once(const Eigen::Matrix3Xd& crop, const IcpTarget* crop_target, const FurnitureModel& model,
-                       const IcpTarget& model_target, const Similarity3d& pose, const Eigen::Vector3d& up,
+inline Result fit_once(const Eigen::Matrix3Xd& crop, const IcpTarget* crop_target,
+                       const FurnitureModel& model, const IcpTarget& model_target,
+                       const Similarity3d& pose, const Eigen::Vector3d& up,
                        const FurnitureFitOptions& o) {
   if (o.direction == FitDirection::scan_to_model) {
     Result r;
@@ -314,12 +329,16 @@ inline Result fit_once(const Eigen::Matrix3Xd& crop, const IcpTarget* crop_targe
 /// a hypothesis without initial poses or a model without samples. O(crop · iterations · log M).
 /// Thread safety: reads everything; concurrent calls on shared models are safe.
 template <PointCloud C>
-[[nodiscard]] FurnitureFit fit_hypothesis(const C& scan, const Hypothesis& h, const FurnitureModel& model,
+[[nodiscard]] FurnitureFit fit_hypothesis(const C& scan, const Hypothesis& h,
+                                          const FurnitureModel& model,
                                           const FurnitureFitOptions& options = {},
                                           const Eigen::Vector3d& up = Eigen::Vector3d::UnitZ()) {
   detail::planes::require_fit_options(options);
-  if (h.initial_poses.empty()) throw Error(Status::invalid_argument, "fit_hypothesis: the hypothesis has no initial pose");
-  if (!model.tree) throw Error(Status::invalid_argument, "fit_hypothesis: model " + model.name + " is not indexed");
+  if (h.initial_poses.empty())
+    throw Error(Status::invalid_argument, "fit_hypothesis: the hypothesis has no initial pose");
+  if (!model.tree)
+    throw Error(Status::invalid_argument,
+                "fit_hypothesis: model " + model.name + " is not indexed");
   const std::vector<std::uint32_t> inside = points_in_box(scan, h.crop_box);
   FurnitureFit best;
   best.T_scene_model = h.initial_poses.front();
@@ -335,10 +354,12 @@ template <PointCloud C>
   model_target.tree = model.tree;
   model_target.centroid = model.tree->points().rowwise().mean();
   IcpTarget crop_target;
-  if (options.direction == FitDirection::model_to_scan) crop_target = PointToPointIcp{}.prepare(crop);
+  if (options.direction == FitDirection::model_to_scan)
+    crop_target = PointToPointIcp{}.prepare(crop);
   bool have = false;
   for (std::size_t c = 0; c < h.initial_poses.size(); ++c) {
-    const Result r = detail::planes::fit_once(crop, &crop_target, model, model_target, h.initial_poses[c], up, options);
+    const Result r = detail::planes::fit_once(crop, &crop_target, model, model_target,
+                                              h.initial_poses[c], up, options);
     FurnitureFit f;
     f.candidate = c;
     f.T_scene_model = r.transform;
@@ -348,9 +369,11 @@ template <PointCloud C>
     f.status = r.status;
     f.crop_points = inside.size();
     f.coverage = cube_coverage(crop, *model.tree, r.transform, options.coverage);
-    const bool failed = r.status == Status::no_correspondences || r.status == Status::numerical_failure;
+    const bool failed =
+        r.status == Status::no_correspondences || r.status == Status::numerical_failure;
     f.accepted = f.coverage.accepted && !failed;
-    const bool better = !have || f.score() > best.score() || (f.score() == best.score() && f.rmse < best.rmse);
+    const bool better =
+        !have || f.score() > best.score() || (f.score() == best.score() && f.rmse < best.rmse);
     if (better) {
       best = f;
       have = true;
@@ -366,10 +389,10 @@ template <PointCloud C>
 /// Hypotheses run in parallel under OpenMP, each into its own slot, so the result does not
 /// depend on the thread count. Throws what `fit_hypothesis` throws.
 template <PointCloud C>
-[[nodiscard]] std::vector<FurnitureFit> fit_hypotheses(const C& scan, const std::vector<Hypothesis>& hypotheses,
-                                                       const std::vector<FurnitureModel>& models,
-                                                       const FurnitureFitOptions& options = {},
-                                                       const Eigen::Vector3d& up = Eigen::Vector3d::UnitZ()) {
+[[nodiscard]] std::vector<FurnitureFit> fit_hypotheses(
+    const C& scan, const std::vector<Hypothesis>& hypotheses,
+    const std::vector<FurnitureModel>& models, const FurnitureFitOptions& options = {},
+    const Eigen::Vector3d& up = Eigen::Vector3d::UnitZ()) {
   detail::planes::require_fit_options(options);
   std::vector<std::size_t> todo;
   for (std::size_t k = 0; k < hypotheses.size(); ++k)
@@ -392,7 +415,8 @@ template <PointCloud C>
         FurnitureFit f = fit_hypothesis(scan, hypotheses[k], models[m], options, up);
         f.model = m;
         f.hypothesis = k;
-        if (!have || f.score() > best.score() || (f.score() == best.score() && f.rmse < best.rmse)) {
+        if (!have || f.score() > best.score() ||
+            (f.score() == best.score() && f.rmse < best.rmse)) {
           best = f;
           have = true;
         }
@@ -413,11 +437,11 @@ template <PointCloud C>
 /// A hybrid semantic map: the accepted objects as placed CAD meshes, plus the scan points that
 /// none of them explains (walls, floor, clutter, objects without a model).
 struct HybridMap {
-  CloudD residual;                            ///< unexplained scan points (scan frame)
-  std::vector<std::uint32_t> residual_indices;///< their indices in the scan, ascending
-  TriangleMeshD objects;                      ///< every accepted model, posed, in one mesh
-  std::vector<std::uint32_t> triangle_fit;    ///< per triangle of `objects`: index into the fits
-  std::vector<std::size_t> explained;         ///< per fit: scan points it explains (0 if rejected)
+  CloudD residual;                              ///< unexplained scan points (scan frame)
+  std::vector<std::uint32_t> residual_indices;  ///< their indices in the scan, ascending
+  TriangleMeshD objects;                        ///< every accepted model, posed, in one mesh
+  std::vector<std::uint32_t> triangle_fit;      ///< per triangle of `objects`: index into the fits
+  std::vector<std::size_t> explained;  ///< per fit: scan points it explains (0 if rejected)
 };
 
 /// Builds the hybrid map: a scan point is explained when it lies within `explain_distance` of
@@ -428,12 +452,15 @@ struct HybridMap {
 /// points run in parallel under OpenMP, each into its own slot (deterministic).
 template <PointCloud C>
 [[nodiscard]] HybridMap make_hybrid_map(const C& scan, const std::vector<FurnitureFit>& fits,
-                                        const std::vector<FurnitureModel>& models, double explain_distance = 0.05) {
+                                        const std::vector<FurnitureModel>& models,
+                                        double explain_distance = 0.05) {
   if (!(explain_distance > 0.0) || !std::isfinite(explain_distance))
-    throw Error(Status::invalid_argument, "make_hybrid_map: explain_distance must be positive and finite");
+    throw Error(Status::invalid_argument,
+                "make_hybrid_map: explain_distance must be positive and finite");
   std::vector<std::size_t> accepted;
   for (std::size_t f = 0; f < fits.size(); ++f) {
-    if (fits[f].model >= models.size()) throw Error(Status::invalid_argument, "make_hybrid_map: model index out of range");
+    if (fits[f].model >= models.size())
+      throw Error(Status::invalid_argument, "make_hybrid_map: model index out of range");
     if (fits[f].accepted) accepted.push_back(f);
   }
   const auto n = static_cast<std::ptrdiff_t>(point_count(scan));
@@ -447,7 +474,8 @@ template <PointCloud C>
     for (std::size_t a = 0; a < accepted.size(); ++a) {
       const FurnitureModel& m = models[fits[accepted[a]].model];
       const Eigen::Vector3d y = T_model_scene[a] * x;
-      if ((y.array() < m.box_min.array() - explain_distance).any() || (y.array() > m.box_max.array() + explain_distance).any())
+      if ((y.array() < m.box_min.array() - explain_distance).any() ||
+          (y.array() > m.box_max.array() + explain_distance).any())
         continue;
       if (m.tree->nearest(y).squared_distance <= d2) {
         owner[static_cast<std::size_t>(i)] = static_cast<std::int32_t>(accepted[a]);
@@ -476,8 +504,10 @@ template <PointCloud C>
     map.objects.vertices.conservativeResize(3, v0 + placed.vertices.cols());
     map.objects.vertices.rightCols(placed.vertices.cols()) = placed.vertices;
     map.objects.triangles.conservativeResize(3, t0 + placed.triangles.cols());
-    map.objects.triangles.rightCols(placed.triangles.cols()) = placed.triangles.array() + static_cast<std::uint32_t>(v0);
-    map.triangle_fit.resize(static_cast<std::size_t>(map.objects.triangles.cols()), static_cast<std::uint32_t>(f));
+    map.objects.triangles.rightCols(placed.triangles.cols()) =
+        placed.triangles.array() + static_cast<std::uint32_t>(v0);
+    map.triangle_fit.resize(static_cast<std::size_t>(map.objects.triangles.cols()),
+                            static_cast<std::uint32_t>(f));
   }
   return map;
 }
@@ -499,7 +529,8 @@ template <PointCloud C>
 struct PlanesPipelineOptions {
   PlaneExtractionOptions planes{};  ///< `planes.up` is the scene's up axis
   FurnitureFitOptions fit{};
-  double explain_distance = 0.05;   ///< hybrid map: a point within this of an accepted model is explained
+  double explain_distance =
+      0.05;  ///< hybrid map: a point within this of an accepted model is explained
 };
 
 /// Everything the pipeline produced, with the wall-clock seconds of each stage.
@@ -518,13 +549,17 @@ struct PlanesPipelineResult {
 /// (`fit_hypotheses` against `models`) → hybrid map (`make_hybrid_map`). Throws
 /// `Error(empty_input)` for an empty scan or an empty model list, and what the stages throw.
 template <PointCloud C>
-[[nodiscard]] PlanesPipelineResult run_planes_pipeline(const C& scan, const std::vector<FurnitureModel>& models,
+[[nodiscard]] PlanesPipelineResult run_planes_pipeline(const C& scan,
+                                                       const std::vector<FurnitureModel>& models,
                                                        const RuleSet& rules = default_rules(),
                                                        const PlanesPipelineOptions& options = {}) {
-  if (point_count(scan) == 0) throw Error(Status::empty_input, "planes pipeline: the scan has no points");
+  if (point_count(scan) == 0)
+    throw Error(Status::empty_input, "planes pipeline: the scan has no points");
   if (models.empty()) throw Error(Status::empty_input, "planes pipeline: no model to fit");
   using clock = std::chrono::steady_clock;
-  auto since = [](clock::time_point t0) { return std::chrono::duration<double>(clock::now() - t0).count(); };
+  auto since = [](clock::time_point t0) {
+    return std::chrono::duration<double>(clock::now() - t0).count();
+  };
   PlanesPipelineResult r;
   auto t0 = clock::now();
   r.segmentation = extract_planes(scan, options.planes);

@@ -83,17 +83,17 @@ struct ObjectCloudOptions {
 /// a caller can say why a detection gave few or no points.
 template <std::floating_point S>
 struct ObjectCloud {
-  Cloud<S> cloud;                    ///< cleaned points, camera frame
-  std::size_t mask_pixels = 0;       ///< pixels of the mask
-  std::size_t eroded_pixels = 0;     ///< pixels left after erosion
-  int erode_px = 0;                  ///< erosion radius actually used
-  std::size_t depth_points = 0;      ///< back-projected points (valid depth under the eroded mask)
-  std::size_t inlier_points = 0;     ///< after the depth band and the outlier filter
-  double voxel_size = 0.0;           ///< voxel edge used (0: no down-sampling)
+  Cloud<S> cloud;                 ///< cleaned points, camera frame
+  std::size_t mask_pixels = 0;    ///< pixels of the mask
+  std::size_t eroded_pixels = 0;  ///< pixels left after erosion
+  int erode_px = 0;               ///< erosion radius actually used
+  std::size_t depth_points = 0;   ///< back-projected points (valid depth under the eroded mask)
+  std::size_t inlier_points = 0;  ///< after the depth band and the outlier filter
+  double voxel_size = 0.0;        ///< voxel edge used (0: no down-sampling)
   /// `ok`; `empty_input` when the mask is empty or no pixel under it has valid depth;
   /// `too_few_points` when fewer than `min_points` remain. `cloud` may be empty unless `ok`.
   Status status = Status::ok;
-  std::string message;               ///< why, when not ok
+  std::string message;  ///< why, when not ok
 };
 
 /// Down-samples `cloud` on a voxel grid whose edge is searched so that about `target_points`
@@ -102,15 +102,18 @@ struct ObjectCloud {
 /// already has at most `target_points` points or `target_points` is 0, and writes the edge used
 /// (0 for none) to `voxel_size`. Deterministic. O(tries · N log N). Thread safety: pure.
 template <std::floating_point S>
-[[nodiscard]] Cloud<S> downsample_to_count(const Cloud<S>& cloud, std::size_t target_points, double* voxel_size = nullptr) {
+[[nodiscard]] Cloud<S> downsample_to_count(const Cloud<S>& cloud, std::size_t target_points,
+                                           double* voxel_size = nullptr) {
   if (voxel_size) *voxel_size = 0.0;
   const std::size_t n = cloud.size();
   if (target_points == 0 || n <= target_points) return cloud;
-  const Eigen::Matrix<S, 3, 1> extent = cloud.points.rowwise().maxCoeff() - cloud.points.rowwise().minCoeff();
+  const Eigen::Matrix<S, 3, 1> extent =
+      cloud.points.rowwise().maxCoeff() - cloud.points.rowwise().minCoeff();
   // A surface patch of the bounding box's two largest sides holding target_points samples.
   Eigen::Vector3d e = extent.template cast<double>();
   std::sort(e.data(), e.data() + 3);
-  double v = std::sqrt(std::max(e[2] * e[1], e[2] * e[2] * 1e-4) / static_cast<double>(target_points));
+  double v =
+      std::sqrt(std::max(e[2] * e[1], e[2] * e[2] * 1e-4) / static_cast<double>(target_points));
   Cloud<S> best = cloud;
   double best_v = 0.0, best_err = std::numeric_limits<double>::infinity();
   for (int attempt = 0; attempt < 6 && v > 0.0; ++attempt) {
@@ -135,16 +138,19 @@ template <std::floating_point S>
 /// and a message, so a pipeline can report the detection and go on.
 /// Complexity O(pixels·erode_px + N log N). Thread safety: pure.
 template <std::floating_point S = double, class T>
-[[nodiscard]] ObjectCloud<S> object_cloud(const Image<T>& depth, const Mask& mask, const PinholeIntrinsics& K,
+[[nodiscard]] ObjectCloud<S> object_cloud(const Image<T>& depth, const Mask& mask,
+                                          const PinholeIntrinsics& K,
                                           const ObjectCloudOptions& options = {}) {
   K.validate("object_cloud: intrinsics");
   depth.validate("object_cloud: depth image");
   mask.validate("object_cloud: mask");
   if (mask.width != depth.width || mask.height != depth.height)
-    throw Error(Status::invalid_argument, "object_cloud: mask is " + std::to_string(mask.width) + "x" +
-                                              std::to_string(mask.height) + " but the depth image is " +
-                                              std::to_string(depth.width) + "x" + std::to_string(depth.height));
-  if (options.erode_px < 0) throw Error(Status::invalid_argument, "object_cloud: erode_px must be >= 0");
+    throw Error(Status::invalid_argument,
+                "object_cloud: mask is " + std::to_string(mask.width) + "x" +
+                    std::to_string(mask.height) + " but the depth image is " +
+                    std::to_string(depth.width) + "x" + std::to_string(depth.height));
+  if (options.erode_px < 0)
+    throw Error(Status::invalid_argument, "object_cloud: erode_px must be >= 0");
   if (!(options.max_depth_from_median > 0))
     throw Error(Status::invalid_argument, "object_cloud: max_depth_from_median must be positive");
   ObjectCloud<S> out;
@@ -166,9 +172,10 @@ template <std::floating_point S = double, class T>
   out.depth_points = raw.cloud.size();
   if (raw.status != Status::ok) {
     out.status = Status::empty_input;
-    out.message = "no valid depth under the mask (" + std::to_string(raw.selected_pixels) + " pixels, " +
-                  std::to_string(raw.invalid_depth) + " with zero or invalid depth, " +
-                  std::to_string(raw.out_of_range) + " out of range)";
+    out.message = "no valid depth under the mask (" + std::to_string(raw.selected_pixels) +
+                  " pixels, " + std::to_string(raw.invalid_depth) +
+                  " with zero or invalid depth, " + std::to_string(raw.out_of_range) +
+                  " out of range)";
     return out;
   }
   Cloud<S> pts = std::move(raw.cloud);
@@ -185,13 +192,15 @@ template <std::floating_point S = double, class T>
         keep.push_back(static_cast<std::uint32_t>(i));
     pts = select_points(pts, keep);
   }
-  if (options.outliers.neighbors > 0 && pts.size() > static_cast<std::size_t>(options.outliers.neighbors))
+  if (options.outliers.neighbors > 0 &&
+      pts.size() > static_cast<std::size_t>(options.outliers.neighbors))
     pts = remove_statistical_outliers(pts, options.outliers);
   out.inlier_points = pts.size();
   out.cloud = downsample_to_count(pts, options.target_points, &out.voxel_size);
   if (out.cloud.size() < std::max<std::size_t>(options.min_points, 3)) {
     out.status = Status::too_few_points;
-    out.message = "only " + std::to_string(out.cloud.size()) + " points left after cleaning (need " +
+    out.message = "only " + std::to_string(out.cloud.size()) +
+                  " points left after cleaning (need " +
                   std::to_string(std::max<std::size_t>(options.min_points, 3)) + ")";
   }
   return out;
@@ -203,17 +212,17 @@ template <std::floating_point S = double, class T>
 
 /// One model's fit to a detection.
 struct ModelFit {
-  std::size_t model_index = 0;    ///< index into the library
-  std::string model;              ///< the model's name in the library
+  std::size_t model_index = 0;  ///< index into the library
+  std::string model;            ///< the model's name in the library
   /// Best start's score: the inlier rate of the scan at `score_epsilon`, or, with
   /// `FitOptions::rescore`, what that returns (e.g. inlier rate × `depth_consistency`).
   double score = 0.0;
-  double inlier_rate = 0.0;       ///< the best start's inlier rate of the scan
-  double rmse = 0.0;              ///< best start's RMSE, scan units
-  Similarity3d T_model_scan;      ///< the solver's transform (scan → model)
-  Similarity3d T_camera_model;    ///< the pose: model → camera (the inverse), scale included
-  Status status = Status::ok;     ///< the best start's solver status
-  bool refined = false;           ///< the pose comes from the visible-surface refinement
+  double inlier_rate = 0.0;     ///< the best start's inlier rate of the scan
+  double rmse = 0.0;            ///< best start's RMSE, scan units
+  Similarity3d T_model_scan;    ///< the solver's transform (scan → model)
+  Similarity3d T_camera_model;  ///< the pose: model → camera (the inverse), scale included
+  Status status = Status::ok;   ///< the best start's solver status
+  bool refined = false;         ///< the pose comes from the visible-surface refinement
   /// Model → camera scale (camera units per model unit, ≈ 0.001 for mm models seen in metres).
   [[nodiscard]] double scale() const noexcept { return T_camera_model.scale; }
 };
@@ -230,18 +239,18 @@ struct DetectionFit {
 
 /// Settings of `refine_visible`.
 struct VisibleRefineOptions {
-  int max_iterations = 40;       ///< at most this many match-and-solve rounds
+  int max_iterations = 40;  ///< at most this many match-and-solve rounds
   /// Fraction of the visible-model → scan pairs kept (the nearest ones): the rest are model
   /// surface the scan does not see (hidden by another object, outside the eroded mask). The
   /// default keeps all: on a partial view every visible sample must find scan support, which is
   /// what pins the scale; an occluded object keeps its unrefined fit when that scores higher.
   double model_keep = 1.0;
-  double scan_keep = 0.95;       ///< fraction of the scan → visible-model pairs kept
+  double scan_keep = 0.95;  ///< fraction of the scan → visible-model pairs kept
   /// A sample is visible when cos(angle between its normal and the ray to the camera) exceeds
   /// this: grazing samples at the silhouette are left out, because depth cameras lose those
   /// pixels (mixed depth, mask erosion) and unsupported rim samples would shrink the model.
   double min_facing = 0.3;
-  double epsilon = 1e-6;         ///< stop once an update moves no model point by more than ε × extent
+  double epsilon = 1e-6;  ///< stop once an update moves no model point by more than ε × extent
   /// Model → camera scale bounds (camera units per model unit); lo == hi: scale fixed.
   ScaleBounds scale{};
   /// Optional occlusion test: true when a camera-frame point is hidden behind a nearer observed
@@ -295,11 +304,17 @@ inline double diagonal_of(const Eigen::Matrix3Xd& p) {
 template <class Solver>
 Solver with_scale_bounds(const Solver& solver, double lo, double hi) {
   Solver s = solver;
-  if constexpr (requires { s.estimator.bounds.lo; s.estimator.bounds.hi; }) {
+  if constexpr (requires {
+                  s.estimator.bounds.lo;
+                  s.estimator.bounds.hi;
+                }) {
     s.estimator.bounds.lo = lo;
     s.estimator.bounds.hi = hi;
   }
-  if constexpr (requires { s.transform.scale_min; s.transform.scale_max; }) {
+  if constexpr (requires {
+                  s.transform.scale_min;
+                  s.transform.scale_max;
+                }) {
     s.transform.scale_min = lo;
     s.transform.scale_max = hi;
   }
@@ -309,10 +324,10 @@ Solver with_scale_bounds(const Solver& solver, double lo, double hi) {
 
 /// What `refine_visible` returns.
 struct VisibleRefinement {
-  Similarity3d T_camera_model;   ///< the refined pose
-  int iterations = 0;            ///< rounds run
-  std::size_t visible = 0;       ///< model samples facing the camera at the final pose
-  double rmse = 0.0;             ///< RMS distance of the kept pairs at the final round (camera units)
+  Similarity3d T_camera_model;  ///< the refined pose
+  int iterations = 0;           ///< rounds run
+  std::size_t visible = 0;      ///< model samples facing the camera at the final pose
+  double rmse = 0.0;  ///< RMS distance of the kept pairs at the final round (camera units)
 };
 
 /// Refines a model pose against an object cloud by *symmetric* scale-ICP on the model's visible
@@ -321,27 +336,35 @@ struct VisibleRefinement {
 /// model (a bottle's neck) or slide it along a cylinder; matching the model's camera-facing
 /// samples back to the scan as well penalises exactly that. Each round: the model samples are
 /// moved to the camera frame, those whose normal faces the camera (−n·p/‖p‖ > `min_facing`,
-/// camera at the origin) are the visible set; every scan point is paired with its nearest visible sample and
-/// every visible sample with its nearest scan point (each set trimmed to its `keep` fraction of
-/// nearest pairs); one similarity (Umeyama, scale clamped to `options.scale`) moves the model.
+/// camera at the origin) are the visible set; every scan point is paired with its nearest visible
+/// sample and every visible sample with its nearest scan point (each set trimmed to its `keep`
+/// fraction of nearest pairs); one similarity (Umeyama, scale clamped to `options.scale`) moves the
+/// model.
 ///
 /// `scan` is in the camera frame, `scan_tree` its kd-tree (built once by the caller and shared),
 /// `samples` the model's samples with outward normals (model frame). Throws `Error` for samples
 /// without normals, empty inputs or options out of range. Returns the start pose unchanged when
 /// fewer than 3 samples are visible. O(iterations × (N + M) log(N + M)). Pure.
 template <PointCloud Scan>
-[[nodiscard]] VisibleRefinement refine_visible(const Scan& scan, const KdTree<double>& scan_tree, const CloudD& samples,
+[[nodiscard]] VisibleRefinement refine_visible(const Scan& scan, const KdTree<double>& scan_tree,
+                                               const CloudD& samples,
                                                const Similarity3d& T_camera_model,
                                                const VisibleRefineOptions& options = {}) {
-  if (!samples.has_normals()) throw Error(Status::invalid_argument, "refine_visible: the model samples have no normals");
+  if (!samples.has_normals())
+    throw Error(Status::invalid_argument, "refine_visible: the model samples have no normals");
   if (point_count(scan) < 3 || samples.size() < 3)
-    throw Error(Status::too_few_points, "refine_visible: scan and model need at least 3 points each");
+    throw Error(Status::too_few_points,
+                "refine_visible: scan and model need at least 3 points each");
   if (!(options.min_facing >= 0.0 && options.min_facing < 1.0))
     throw Error(Status::invalid_argument, "refine_visible: min_facing must be in [0, 1)");
-  if (!(options.model_keep > 0.0 && options.model_keep <= 1.0) || !(options.scan_keep > 0.0 && options.scan_keep <= 1.0))
-    throw Error(Status::invalid_argument, "refine_visible: model_keep and scan_keep must be in (0, 1]");
-  if (!(options.scale.lo > 0.0 && options.scale.lo <= options.scale.hi) && !(options.scale.lo == 0.0 && options.scale.hi > 0.0))
-    throw Error(Status::invalid_argument, "refine_visible: scale bounds need 0 <= lo <= hi, hi > 0");
+  if (!(options.model_keep > 0.0 && options.model_keep <= 1.0) ||
+      !(options.scan_keep > 0.0 && options.scan_keep <= 1.0))
+    throw Error(Status::invalid_argument,
+                "refine_visible: model_keep and scan_keep must be in (0, 1]");
+  if (!(options.scale.lo > 0.0 && options.scale.lo <= options.scale.hi) &&
+      !(options.scale.lo == 0.0 && options.scale.hi > 0.0))
+    throw Error(Status::invalid_argument,
+                "refine_visible: scale bounds need 0 <= lo <= hi, hi > 0");
   const Eigen::Matrix3Xd q = to_matrix<double>(scan);
   const Eigen::Index n = q.cols(), m = samples.points.cols();
   VisibleRefinement out;
@@ -349,7 +372,8 @@ template <PointCloud Scan>
   Eigen::Matrix3Xd visible(3, m);
   std::vector<std::pair<double, Eigen::Index>> scan_pairs(static_cast<std::size_t>(n));
   std::vector<std::pair<double, Eigen::Index>> model_pairs(static_cast<std::size_t>(m));
-  std::vector<std::uint32_t> scan_match(static_cast<std::size_t>(n)), model_match(static_cast<std::size_t>(m));
+  std::vector<std::uint32_t> scan_match(static_cast<std::size_t>(n)),
+      model_match(static_cast<std::size_t>(m));
   const double extent = detail::diagonal_of(q);
   const Eigen::Vector3d centre = q.rowwise().mean();
   Similarity3d T = T_camera_model;
@@ -359,7 +383,8 @@ template <PointCloud Scan>
     Eigen::Index v = 0;
     for (Eigen::Index j = 0; j < m; ++j) {
       const Eigen::Vector3d p = sR * samples.points.col(j) + T.translation;
-      if (-(T.rotation * samples.normals.col(j)).dot(p) > options.min_facing * p.norm() && !(options.hidden && options.hidden(p)))
+      if (-(T.rotation * samples.normals.col(j)).dot(p) > options.min_facing * p.norm() &&
+          !(options.hidden && options.hidden(p)))
         visible.col(v++) = p;
     }
     out.visible = static_cast<std::size_t>(v);
@@ -378,11 +403,15 @@ template <PointCloud Scan>
       model_match[static_cast<std::size_t>(j)] = nb.index;
     }
     const auto keep = [](std::vector<std::pair<double, Eigen::Index>>& pairs, double fraction) {
-      const auto k = std::max<std::size_t>(1, static_cast<std::size_t>(std::ceil(fraction * static_cast<double>(pairs.size()))));
-      if (k < pairs.size()) std::nth_element(pairs.begin(), pairs.begin() + static_cast<std::ptrdiff_t>(k - 1), pairs.end());
+      const auto k = std::max<std::size_t>(
+          1, static_cast<std::size_t>(std::ceil(fraction * static_cast<double>(pairs.size()))));
+      if (k < pairs.size())
+        std::nth_element(pairs.begin(), pairs.begin() + static_cast<std::ptrdiff_t>(k - 1),
+                         pairs.end());
       return std::min(k, pairs.size());
     };
-    const std::size_t ks = keep(scan_pairs, options.scan_keep), km = keep(model_pairs, options.model_keep);
+    const std::size_t ks = keep(scan_pairs, options.scan_keep),
+                      km = keep(model_pairs, options.model_keep);
     // Pairs model point (camera frame, current pose) → scan point; one similarity for both sets.
     CorrespondenceSums sums(centre, centre);
     double sq = 0.0;
@@ -407,8 +436,9 @@ template <PointCloud Scan>
     T = delta * T;
     out.iterations = it + 1;
     // Bound on how far the update moves a point within the scan's extent of its centre.
-    const double move = (delta.scale * delta.rotation - Eigen::Matrix3d::Identity()).norm() * extent +
-                        (delta * centre - centre).norm();
+    const double move =
+        (delta.scale * delta.rotation - Eigen::Matrix3d::Identity()).norm() * extent +
+        (delta * centre - centre).norm();
     if (move <= options.epsilon * extent) break;
   }
   out.T_camera_model = T;
@@ -424,18 +454,24 @@ template <PointCloud Scan>
 /// `mask`, which must outlive it. Throws `Error` for invalid intrinsics, a size mismatch, or
 /// depth_scale ≤ 0 / tolerance < 0.
 template <class T>
-[[nodiscard]] std::function<bool(const Eigen::Vector3d&)> occlusion_test(const Image<T>& depth, const Mask& mask,
-                                                                         const PinholeIntrinsics& K, double depth_scale,
+[[nodiscard]] std::function<bool(const Eigen::Vector3d&)> occlusion_test(const Image<T>& depth,
+                                                                         const Mask& mask,
+                                                                         const PinholeIntrinsics& K,
+                                                                         double depth_scale,
                                                                          double tolerance = 0.01) {
   K.validate("occlusion_test: intrinsics");
-  if (depth.width != K.width || depth.height != K.height || mask.width != K.width || mask.height != K.height)
-    throw Error(Status::invalid_argument, "occlusion_test: depth, mask and intrinsics differ in size");
+  if (depth.width != K.width || depth.height != K.height || mask.width != K.width ||
+      mask.height != K.height)
+    throw Error(Status::invalid_argument,
+                "occlusion_test: depth, mask and intrinsics differ in size");
   if (!(depth_scale > 0.0) || !(tolerance >= 0.0))
-    throw Error(Status::invalid_argument, "occlusion_test: need depth_scale > 0 and tolerance >= 0");
+    throw Error(Status::invalid_argument,
+                "occlusion_test: need depth_scale > 0 and tolerance >= 0");
   return [&depth, &mask, K, depth_scale, tolerance](const Eigen::Vector3d& p) {
     if (!(p.z() > 0.0)) return false;
     const Eigen::Vector2d uv = K.project(p);  // pixel centres at integer coordinates
-    if (!(uv.x() > -0.5 && uv.y() > -0.5 && uv.x() < K.width - 0.5 && uv.y() < K.height - 0.5)) return false;
+    if (!(uv.x() > -0.5 && uv.y() > -0.5 && uv.x() < K.width - 0.5 && uv.y() < K.height - 0.5))
+      return false;
     const int u = static_cast<int>(std::lround(uv.x())), v = static_cast<int>(std::lround(uv.y()));
     if (mask.at(u, v)) return false;
     const double z = static_cast<double>(depth(u, v, 0)) * depth_scale;
@@ -454,17 +490,22 @@ template <class T>
 /// Complexity: |library| × |rotations| solves. Thread safety: pure; starts run on
 /// `multi_start.threads` threads, and the result does not depend on their number.
 template <Registration Solver, PointCloud Scan>
-[[nodiscard]] DetectionFit fit_detection(const Scan& cloud, const ModelLibrary& library, const Solver& solver,
-                                         const FitOptions& options = {}) {
-  if (library.empty()) throw Error(Status::empty_input, "fit_detection: the model library is empty");
+[[nodiscard]] DetectionFit fit_detection(const Scan& cloud, const ModelLibrary& library,
+                                         const Solver& solver, const FitOptions& options = {}) {
+  if (library.empty())
+    throw Error(Status::empty_input, "fit_detection: the model library is empty");
   require_valid_cloud(cloud, "fit_detection: object cloud");
-  if (point_count(cloud) < 3) throw Error(Status::too_few_points, "fit_detection: the object cloud has fewer than 3 points");
+  if (point_count(cloud) < 3)
+    throw Error(Status::too_few_points, "fit_detection: the object cloud has fewer than 3 points");
   const Eigen::Matrix3Xd scan = to_matrix<double>(cloud);
   MultiStartOptions ms = options.multi_start;
-  if (!(ms.score_epsilon > 0.0)) ms.score_epsilon = options.auto_epsilon_factor * scan_spacing(scan);
-  if (!(ms.score_epsilon > 0.0)) throw Error(Status::degenerate_input, "fit_detection: the object cloud has zero point spacing");
+  if (!(ms.score_epsilon > 0.0))
+    ms.score_epsilon = options.auto_epsilon_factor * scan_spacing(scan);
+  if (!(ms.score_epsilon > 0.0))
+    throw Error(Status::degenerate_input, "fit_detection: the object cloud has zero point spacing");
   const double scan_diag = detail::diagonal_of(scan);
-  if (options.refine_starts < 0) throw Error(Status::invalid_argument, "fit_detection: refine_starts must be >= 0");
+  if (options.refine_starts < 0)
+    throw Error(Status::invalid_argument, "fit_detection: refine_starts must be >= 0");
   DetectionFit out;
   out.ranking.reserve(library.size());
   std::optional<KdTree<double>> scan_tree;  // built on first use, shared by every model
@@ -490,7 +531,8 @@ template <Registration Solver, PointCloud Scan>
       scores[k] = score_of(fits.starts[k].result.transform.inverse(), fits.starts[k].score);
     std::vector<std::size_t> order(fits.starts.size());
     for (std::size_t k = 0; k < order.size(); ++k) order[k] = k;
-    std::stable_sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return scores[a] > scores[b]; });
+    std::stable_sort(order.begin(), order.end(),
+                     [&](std::size_t a, std::size_t b) { return scores[a] > scores[b]; });
     const Start& best = fits.starts[order.front()];
     ModelFit f;
     f.model_index = i;
@@ -505,20 +547,24 @@ template <Registration Solver, PointCloud Scan>
     // scores higher.
     if (options.refine_starts > 0 && model.samples.has_normals()) {
       if (!scan_tree) scan_tree.emplace(scan);
-      for (std::size_t r = 0; r < std::min<std::size_t>(static_cast<std::size_t>(options.refine_starts), order.size());
+      for (std::size_t r = 0;
+           r < std::min<std::size_t>(static_cast<std::size_t>(options.refine_starts), order.size());
            ++r) {
         const Start& st = fits.starts[order[r]];
         if (st.result.status != Status::ok && st.result.status != Status::not_converged) continue;
         const Similarity3d T0 = st.result.transform.inverse();
         VisibleRefineOptions ro = options.refine;
-        if (!Solver::estimates_scale) ro.scale = {T0.scale, T0.scale};
-        else if (window) ro.scale = {1.0 / window->hi, 1.0 / window->lo};
+        if (!Solver::estimates_scale)
+          ro.scale = {T0.scale, T0.scale};
+        else if (window)
+          ro.scale = {1.0 / window->hi, 1.0 / window->lo};
         for (const double keep : {options.refine.model_keep, options.refine_occluded_keep}) {
           if (!(keep > 0.0)) continue;
           ro.model_keep = keep;
           const VisibleRefinement ref = refine_visible(scan, *scan_tree, model.samples, T0, ro);
           const Similarity3d T_model_scan = ref.T_camera_model.inverse();
-          const double inlier = detail::source_inlier_rate(scan, *model.tree, T_model_scan, msi.score_epsilon);
+          const double inlier =
+              detail::source_inlier_rate(scan, *model.tree, T_model_scan, msi.score_epsilon);
           const double sc = score_of(ref.T_camera_model, inlier);
           if (sc > f.score) {
             f.score = sc;
@@ -534,10 +580,11 @@ template <Registration Solver, PointCloud Scan>
     out.ranking.push_back(f);
     if (options.progress) options.progress(i + 1, library.size(), out.ranking.back());
   }
-  std::stable_sort(out.ranking.begin(), out.ranking.end(), [](const ModelFit& a, const ModelFit& b) {
-    if (a.score != b.score) return a.score > b.score;
-    return a.rmse < b.rmse;
-  });
+  std::stable_sort(out.ranking.begin(), out.ranking.end(),
+                   [](const ModelFit& a, const ModelFit& b) {
+                     if (a.score != b.score) return a.score > b.score;
+                     return a.rmse < b.rmse;
+                   });
   return out;
 }
 
@@ -561,10 +608,12 @@ struct ConsistencyOptions {
 
 /// Pixel counts of `depth_consistency` and the score they give.
 struct Consistency {
-  std::size_t agree = 0;     ///< model pixel in the mask, depth within tolerance
-  std::size_t disagree = 0;  ///< model pixel in the mask with other depth, or outside the mask over visible background
-  std::size_t occluded = 0;  ///< model pixel outside the mask behind a nearer observed surface (not counted)
-  std::size_t missed = 0;    ///< mask pixel with valid depth that the model does not cover
+  std::size_t agree = 0;  ///< model pixel in the mask, depth within tolerance
+  std::size_t disagree =
+      0;  ///< model pixel in the mask with other depth, or outside the mask over visible background
+  std::size_t occluded =
+      0;  ///< model pixel outside the mask behind a nearer observed surface (not counted)
+  std::size_t missed = 0;  ///< mask pixel with valid depth that the model does not cover
   /// agree / (agree + disagree + missed + occluded_weight·occluded), in [0, 1]; 0 when nothing
   /// is counted.
   double score = 0.0;
@@ -580,19 +629,25 @@ struct Consistency {
 /// occlusion does not. Throws `Error` for invalid intrinsics or a mask/depth/intrinsics size
 /// mismatch. O(region pixels + triangles). Thread safety: pure.
 template <class T>
-[[nodiscard]] Consistency depth_consistency(const Image<T>& depth, const Mask& mask, const PinholeIntrinsics& K,
-                                            const TriangleMeshD& mesh, const Similarity3d& T_camera_model,
+[[nodiscard]] Consistency depth_consistency(const Image<T>& depth, const Mask& mask,
+                                            const PinholeIntrinsics& K, const TriangleMeshD& mesh,
+                                            const Similarity3d& T_camera_model,
                                             const ConsistencyOptions& options = {}) {
   K.validate("depth_consistency: intrinsics");
-  if (depth.width != K.width || depth.height != K.height || mask.width != K.width || mask.height != K.height)
-    throw Error(Status::invalid_argument, "depth_consistency: depth, mask and intrinsics differ in size");
+  if (depth.width != K.width || depth.height != K.height || mask.width != K.width ||
+      mask.height != K.height)
+    throw Error(Status::invalid_argument,
+                "depth_consistency: depth, mask and intrinsics differ in size");
   Consistency c;
   const auto box = mask_bounding_box(mask);
   if (!box) return c;
   const double side = std::max(box->x2 - box->x1, box->y2 - box->y1);
-  const double margin = std::max(static_cast<double>(options.margin_px), options.margin_fraction * side);
-  const int u0 = std::max(0, static_cast<int>(box->x1 - margin)), v0 = std::max(0, static_cast<int>(box->y1 - margin));
-  const int u1 = std::min(K.width, static_cast<int>(box->x2 + margin)), v1 = std::min(K.height, static_cast<int>(box->y2 + margin));
+  const double margin =
+      std::max(static_cast<double>(options.margin_px), options.margin_fraction * side);
+  const int u0 = std::max(0, static_cast<int>(box->x1 - margin)),
+            v0 = std::max(0, static_cast<int>(box->y1 - margin));
+  const int u1 = std::min(K.width, static_cast<int>(box->x2 + margin)),
+            v1 = std::min(K.height, static_cast<int>(box->y2 + margin));
   PinholeIntrinsics roi = K;
   roi.distortion = {};
   roi.cx -= u0;
@@ -612,8 +667,10 @@ template <class T>
       if (zr > 0) {
         if (in_mask) {
           if (!observed) continue;
-          if (std::abs(zr - zo) <= tol) ++c.agree;
-          else ++c.disagree;
+          if (std::abs(zr - zo) <= tol)
+            ++c.agree;
+          else
+            ++c.disagree;
         } else if (observed && zo < zr - tol) {
           ++c.occluded;
         } else {
@@ -646,13 +703,16 @@ struct PlacedModel {
 /// its colour at `alpha` and its outline (silhouette border pixels) drawn solid. Returns the
 /// number of pixels covered per model. Throws `Error` for a picture/intrinsics size mismatch,
 /// invalid intrinsics or a null mesh. O(pixels + triangles).
-inline std::vector<std::size_t> draw_models(Image<std::uint8_t>& picture, const PinholeIntrinsics& K,
-                                            const std::vector<PlacedModel>& models, double alpha = 0.35) {
+inline std::vector<std::size_t> draw_models(Image<std::uint8_t>& picture,
+                                            const PinholeIntrinsics& K,
+                                            const std::vector<PlacedModel>& models,
+                                            double alpha = 0.35) {
   detail::require_rgb(picture, "draw_models: picture");
   K.validate("draw_models: intrinsics");
   if (picture.width != K.width || picture.height != K.height)
     throw Error(Status::invalid_argument, "draw_models: picture and intrinsics differ in size");
-  if (!(alpha >= 0 && alpha <= 1)) throw Error(Status::invalid_argument, "draw_models: alpha must be in [0, 1]");
+  if (!(alpha >= 0 && alpha <= 1))
+    throw Error(Status::invalid_argument, "draw_models: alpha must be in [0, 1]");
   PinholeIntrinsics Kr = K;
   Kr.distortion = {};
   DepthRenderer renderer(Kr, 1e-3);
@@ -674,7 +734,8 @@ inline std::vector<std::size_t> draw_models(Image<std::uint8_t>& picture, const 
           border = !labels.contains(x + dx, y + dy) || labels(x + dx, y + dy) != l;
       for (int k = 0; k < 3; ++k) {
         const double in = picture(x, y, k), col = c[static_cast<std::size_t>(k)];
-        picture(x, y, k) = static_cast<std::uint8_t>(std::lround(border ? col : (1 - alpha) * in + alpha * col));
+        picture(x, y, k) =
+            static_cast<std::uint8_t>(std::lround(border ? col : (1 - alpha) * in + alpha * col));
       }
     }
   return covered;
@@ -685,7 +746,8 @@ inline std::vector<std::size_t> draw_models(Image<std::uint8_t>& picture, const 
 /// uses (so a PLY viewer shows the scan beside the models). Throws for a null mesh.
 /// O(total vertices + faces).
 template <std::floating_point S>
-[[nodiscard]] TriangleMeshD scene_mesh(const std::vector<PlacedModel>& models, const std::vector<Cloud<S>>& scans = {}) {
+[[nodiscard]] TriangleMeshD scene_mesh(const std::vector<PlacedModel>& models,
+                                       const std::vector<Cloud<S>>& scans = {}) {
   Eigen::Index nv = 0, nf = 0;
   for (const auto& m : models) {
     if (!m.mesh) throw Error(Status::invalid_argument, "scene_mesh: null mesh");
@@ -701,10 +763,12 @@ template <std::floating_point S>
     const auto offset = static_cast<std::uint32_t>(v);
     for (Eigen::Index i = 0; i < m.mesh->vertices.cols(); ++i)
       out.vertices.col(v++) = m.T_camera_model * Eigen::Vector3d(m.mesh->vertices.col(i));
-    for (Eigen::Index j = 0; j < m.mesh->triangles.cols(); ++j) out.triangles.col(f++) = m.mesh->triangles.col(j).array() + offset;
+    for (Eigen::Index j = 0; j < m.mesh->triangles.cols(); ++j)
+      out.triangles.col(f++) = m.mesh->triangles.col(j).array() + offset;
   }
   for (const auto& s : scans)
-    for (Eigen::Index i = 0; i < s.points.cols(); ++i) out.vertices.col(v++) = s.points.col(i).template cast<double>();
+    for (Eigen::Index i = 0; i < s.points.cols(); ++i)
+      out.vertices.col(v++) = s.points.col(i).template cast<double>();
   return out;
 }
 

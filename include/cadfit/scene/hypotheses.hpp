@@ -59,10 +59,14 @@ namespace detail::scene {
 
 inline bool orientation_ok(OrientationRequirement r, PlaneOrientation o) {
   switch (r) {
-    case OrientationRequirement::horizontal: return o == PlaneOrientation::horizontal;
-    case OrientationRequirement::vertical: return o == PlaneOrientation::vertical;
-    case OrientationRequirement::other: return o == PlaneOrientation::other;
-    case OrientationRequirement::any: break;
+    case OrientationRequirement::horizontal:
+      return o == PlaneOrientation::horizontal;
+    case OrientationRequirement::vertical:
+      return o == PlaneOrientation::vertical;
+    case OrientationRequirement::other:
+      return o == PlaneOrientation::other;
+    case OrientationRequirement::any:
+      break;
   }
   return true;
 }
@@ -72,7 +76,9 @@ inline bool orientation_ok(OrientationRequirement r, PlaneOrientation o) {
 inline Eigen::Vector3d horizontal_axis(const Plane& p, const Eigen::Vector3d& up) {
   Eigen::Vector3d h = p.rectangle.major_axis - p.rectangle.major_axis.dot(up) * up;
   if (p.orientation != PlaneOrientation::horizontal || h.norm() < 0.5) h = up.cross(p.normal);
-  if (h.norm() < 1e-9) h = up.cross(Eigen::Vector3d::UnitX()).norm() > 1e-6 ? up.cross(Eigen::Vector3d::UnitX()) : up.cross(Eigen::Vector3d::UnitY());
+  if (h.norm() < 1e-9)
+    h = up.cross(Eigen::Vector3d::UnitX()).norm() > 1e-6 ? up.cross(Eigen::Vector3d::UnitX())
+                                                         : up.cross(Eigen::Vector3d::UnitY());
   return h.normalized();
 }
 
@@ -100,14 +106,15 @@ inline double footprint_gap(const Plane& p, const Eigen::Vector3d& q, const Eige
 [[nodiscard]] inline bool meets_conditions(const Plane& p, const ClassRule& rule) {
   const double lo = std::min(p.rectangle.extents(0), p.rectangle.extents(1));
   const double hi = std::max(p.rectangle.extents(0), p.rectangle.extents(1));
-  return detail::scene::orientation_ok(rule.orientation, p.orientation) && rule.height.contains(p.height) &&
-         rule.top.contains(p.height_max) && rule.area.contains(p.area) && rule.long_side.contains(hi) &&
-         rule.short_side.contains(lo);
+  return detail::scene::orientation_ok(rule.orientation, p.orientation) &&
+         rule.height.contains(p.height) && rule.top.contains(p.height_max) &&
+         rule.area.contains(p.area) && rule.long_side.contains(hi) && rule.short_side.contains(lo);
 }
 
 /// The planes other than `self` that satisfy `relation` with respect to plane `self`, in index
 /// order. O(planes).
-[[nodiscard]] inline std::vector<std::size_t> relation_matches(const PlaneSegmentation& seg, std::size_t self,
+[[nodiscard]] inline std::vector<std::size_t> relation_matches(const PlaneSegmentation& seg,
+                                                               std::size_t self,
                                                                const PlaneRelation& relation) {
   std::vector<std::size_t> out;
   const Plane& a = seg.planes.at(self);
@@ -115,10 +122,13 @@ inline double footprint_gap(const Plane& p, const Eigen::Vector3d& q, const Eige
     if (j == self) continue;
     const Plane& b = seg.planes[j];
     if (!detail::scene::orientation_ok(relation.orientation, b.orientation)) continue;
-    if (!relation.top_above.contains(b.height_max - a.height) || !relation.above.contains(b.height - a.height) ||
-        !relation.vertical_distance.contains(std::abs(b.height - a.height)) || !relation.area.contains(b.area))
+    if (!relation.top_above.contains(b.height_max - a.height) ||
+        !relation.above.contains(b.height - a.height) ||
+        !relation.vertical_distance.contains(std::abs(b.height - a.height)) ||
+        !relation.area.contains(b.area))
       continue;
-    if (!(detail::scene::footprint_gap(a, b.rectangle.centre, seg.up) <= relation.max_gap)) continue;
+    if (!(detail::scene::footprint_gap(a, b.rectangle.centre, seg.up) <= relation.max_gap))
+      continue;
     out.push_back(j);
   }
   return out;
@@ -129,9 +139,9 @@ inline double footprint_gap(const Plane& p, const Eigen::Vector3d& q, const Eige
 /// axis, for h and −h; or, when `yaw_plane` is given, y = the horizontal normal of that plane
 /// pointing away from the anchor, x = y × up (one pose). The origin is the anchor's rectangle
 /// centre, or its foot on the ground plane for `PoseOrigin::ground`.
-[[nodiscard]] inline std::vector<Similarity3d> initial_poses(const PlaneSegmentation& seg, std::size_t anchor,
-                                                             PoseOrigin origin,
-                                                             std::optional<std::size_t> yaw_plane = std::nullopt) {
+[[nodiscard]] inline std::vector<Similarity3d> initial_poses(
+    const PlaneSegmentation& seg, std::size_t anchor, PoseOrigin origin,
+    std::optional<std::size_t> yaw_plane = std::nullopt) {
   const Plane& a = seg.planes.at(anchor);
   const Eigen::Vector3d up = seg.up;
   Eigen::Vector3d t = a.rectangle.centre;
@@ -170,8 +180,8 @@ inline double footprint_gap(const Plane& p, const Eigen::Vector3d& q, const Eige
 /// anchor and every matched plane become claimed, so each plane anchors at most one object and a
 /// shelf's boards give one shelf, not one per board. The yaw plane of a `yaw normal` class is the
 /// largest plane its relation matched (ties: lower index). O(classes · planes²).
-[[nodiscard]] inline std::vector<Hypothesis> make_hypotheses(const PlaneSegmentation& seg,
-                                                             const RuleSet& rules = default_rules()) {
+[[nodiscard]] inline std::vector<Hypothesis> make_hypotheses(
+    const PlaneSegmentation& seg, const RuleSet& rules = default_rules()) {
   std::vector<Hypothesis> out;
   std::vector<bool> claimed(seg.planes.size(), false);
   const Eigen::Vector3d up = seg.up;
@@ -202,10 +212,10 @@ inline double footprint_gap(const Plane& p, const Eigen::Vector3d& q, const Eige
       std::size_t anchor = i;
       for (const auto j : support) {
         const Plane &pj = seg.planes[j], &pa = seg.planes[anchor];
-        const bool better = rule.anchor == AnchorChoice::largest ? pj.area > pa.area
-                            : rule.anchor == AnchorChoice::lowest ? pj.height < pa.height
+        const bool better = rule.anchor == AnchorChoice::largest   ? pj.area > pa.area
+                            : rule.anchor == AnchorChoice::lowest  ? pj.height < pa.height
                             : rule.anchor == AnchorChoice::highest ? pj.height > pa.height
-                                                                    : false;
+                                                                   : false;
         if (better) anchor = j;
       }
       Hypothesis h;
@@ -220,7 +230,8 @@ inline double footprint_gap(const Plane& p, const Eigen::Vector3d& q, const Eige
 
       // Crop box in the frame of the first pose.
       const Similarity3d& T = h.initial_poses.front();
-      Eigen::Vector3d lo = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity()), hi = -lo;
+      Eigen::Vector3d lo = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity()),
+                      hi = -lo;
       auto extend = [&](const Plane& p) {
         for (const Eigen::Vector3d& c : p.rectangle.corners()) {
           const Eigen::Vector3d q = T.rotation.transpose() * (c - T.translation);
@@ -254,7 +265,8 @@ template <PointCloud C>
   std::vector<std::uint32_t> out;
   const std::size_t n = point_count(cloud);
   for (std::size_t i = 0; i < n; ++i)
-    if (box.contains(point_at(cloud, i).template cast<double>())) out.push_back(static_cast<std::uint32_t>(i));
+    if (box.contains(point_at(cloud, i).template cast<double>()))
+      out.push_back(static_cast<std::uint32_t>(i));
   return out;
 }
 

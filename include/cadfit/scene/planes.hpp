@@ -47,7 +47,9 @@ enum class Axis { x, y, z };
 
 /// The unit vector of an axis.
 [[nodiscard]] inline Eigen::Vector3d axis_vector(Axis a) {
-  return a == Axis::x ? Eigen::Vector3d::UnitX() : a == Axis::y ? Eigen::Vector3d::UnitY() : Eigen::Vector3d::UnitZ();
+  return a == Axis::x   ? Eigen::Vector3d::UnitX()
+         : a == Axis::y ? Eigen::Vector3d::UnitY()
+                        : Eigen::Vector3d::UnitZ();
 }
 
 /// How a plane lies relative to the up axis.
@@ -59,15 +61,19 @@ enum class PlaneOrientation {
 
 /// "horizontal", "vertical" or "other".
 [[nodiscard]] inline std::string_view to_string(PlaneOrientation o) {
-  return o == PlaneOrientation::horizontal ? "horizontal" : o == PlaneOrientation::vertical ? "vertical" : "other";
+  return o == PlaneOrientation::horizontal ? "horizontal"
+         : o == PlaneOrientation::vertical ? "vertical"
+                                           : "other";
 }
 
-/// An oriented rectangle lying in a plane: `centre ± extents(0)/2·major_axis ± extents(1)/2·minor_axis`.
-/// `major_axis` and `minor_axis` are orthonormal and span the plane; `extents(0) ≥ extents(1)` is
-/// not guaranteed (the axes come from PCA of the occupied area, the extents from the points).
+/// An oriented rectangle lying in a plane: `centre ± extents(0)/2·major_axis ±
+/// extents(1)/2·minor_axis`. `major_axis` and `minor_axis` are orthonormal and span the plane;
+/// `extents(0) ≥ extents(1)` is not guaranteed (the axes come from PCA of the occupied area, the
+/// extents from the points).
 struct PlaneRectangle {
   Eigen::Vector3d centre = Eigen::Vector3d::Zero();
-  Eigen::Vector3d major_axis = Eigen::Vector3d::UnitX();  ///< largest-variance direction of the patch
+  Eigen::Vector3d major_axis =
+      Eigen::Vector3d::UnitX();  ///< largest-variance direction of the patch
   Eigen::Vector3d minor_axis = Eigen::Vector3d::UnitY();  ///< normal × major_axis
   Eigen::Vector2d extents = Eigen::Vector2d::Zero();      ///< full side lengths along major, minor
 
@@ -83,14 +89,14 @@ struct Plane {
   Eigen::Vector3d normal = Eigen::Vector3d::UnitZ();  ///< unit; points satisfy normal·x ≈ offset
   double offset = 0.0;                                ///< normal·x on the plane
   std::vector<std::uint32_t> inliers;                 ///< indices into the cloud, ascending
-  Eigen::Vector3d centroid = Eigen::Vector3d::Zero(); ///< mean of the inliers
-  PlaneRectangle rectangle;                           ///< PCA-oriented bounding rectangle
-  double area = 0.0;            ///< occupied area: cells of the in-plane grid holding a point × cell²
-  double rms = 0.0;             ///< RMS distance of the inliers to the plane
+  Eigen::Vector3d centroid = Eigen::Vector3d::Zero();  ///< mean of the inliers
+  PlaneRectangle rectangle;                            ///< PCA-oriented bounding rectangle
+  double area = 0.0;  ///< occupied area: cells of the in-plane grid holding a point × cell²
+  double rms = 0.0;   ///< RMS distance of the inliers to the plane
   PlaneOrientation orientation = PlaneOrientation::other;
-  double height = 0.0;          ///< of the rectangle centre above the ground plane
-  double height_min = 0.0;      ///< lowest inlier above the ground plane
-  double height_max = 0.0;      ///< highest inlier above the ground plane
+  double height = 0.0;      ///< of the rectangle centre above the ground plane
+  double height_min = 0.0;  ///< lowest inlier above the ground plane
+  double height_max = 0.0;  ///< highest inlier above the ground plane
 
   /// Signed distance of `p` to the plane (positive on the side the normal points to).
   [[nodiscard]] double distance(const Eigen::Vector3d& p) const { return normal.dot(p) - offset; }
@@ -98,20 +104,24 @@ struct Plane {
 
 /// Options of `extract_planes` (lengths in cloud units, metres for the defaults).
 struct PlaneExtractionOptions {
-  Axis up = Axis::z;                    ///< the cloud's up axis
-  int normal_neighbors = 20;            ///< k of the PCA normals and of region growing's neighbourhood (≥ 3)
-  double max_normal_angle_deg = 25.0;   ///< a point joins when its normal is within this of the region's
-  double max_plane_distance = 0.02;     ///< ... and it lies within this of the region's current plane
-  double max_neighbor_distance = 0.2;   ///< ... and it is a k-neighbour within this distance of a member
-  double max_seed_curvature = 0.1;      ///< seeds only where λ₀/(λ₀+λ₁+λ₂) is below this
-  std::size_t min_points = 40;          ///< smaller regions are dropped (their points stay unlabelled)
-  double min_area = 0.0;                ///< planes with a smaller occupied area are dropped
-  double area_cell = 0.05;              ///< cell side of the in-plane occupancy grid (area, axes)
+  Axis up = Axis::z;          ///< the cloud's up axis
+  int normal_neighbors = 20;  ///< k of the PCA normals and of region growing's neighbourhood (≥ 3)
+  double max_normal_angle_deg =
+      25.0;  ///< a point joins when its normal is within this of the region's
+  double max_plane_distance = 0.02;  ///< ... and it lies within this of the region's current plane
+  double max_neighbor_distance =
+      0.2;  ///< ... and it is a k-neighbour within this distance of a member
+  double max_seed_curvature = 0.1;  ///< seeds only where λ₀/(λ₀+λ₁+λ₂) is below this
+  std::size_t min_points = 40;      ///< smaller regions are dropped (their points stay unlabelled)
+  double min_area = 0.0;            ///< planes with a smaller occupied area are dropped
+  double area_cell = 0.05;          ///< cell side of the in-plane occupancy grid (area, axes)
   /// Morphological closing radius of the occupancy grid, in cells: bridges gaps up to
-  /// 2·area_closing_cells cells wide (the spacing of scan lines on surfaces seen at grazing angles).
+  /// 2·area_closing_cells cells wide (the spacing of scan lines on surfaces seen at grazing
+  /// angles).
   int area_closing_cells = 2;
   double orientation_tolerance_deg = 10.0;  ///< horizontal / vertical classification tolerance
-  double ground_max_height = 0.3;       ///< ground candidates: horizontal planes at most this above the lowest one
+  double ground_max_height =
+      0.3;  ///< ground candidates: horizontal planes at most this above the lowest one
   /// Vertical planes get normals pointing towards this point; by default towards the centroid of
   /// the cloud (inside a room, so that wall normals face the room). Non-vertical planes always
   /// get normals with a non-negative up component.
@@ -145,8 +155,9 @@ inline std::pair<Eigen::Vector3d, Eigen::Vector3d> plane_basis(const Eigen::Vect
 /// Binary dilation (`dilate`) or erosion of an na × nb row-major bitmap by a (2r+1)² square,
 /// separably (rows, then columns) with running counts: O(na·nb). Outside the bitmap counts as
 /// empty for both.
-inline std::vector<std::uint8_t> square_filter(const std::vector<std::uint8_t>& in, std::ptrdiff_t na,
-                                               std::ptrdiff_t nb, int r, bool dilate) {
+inline std::vector<std::uint8_t> square_filter(const std::vector<std::uint8_t>& in,
+                                               std::ptrdiff_t na, std::ptrdiff_t nb, int r,
+                                               bool dilate) {
   const std::ptrdiff_t full = 2 * r + 1;
   auto pass = [&](const std::vector<std::uint8_t>& src, bool along_b) {
     std::vector<std::uint8_t> dst(src.size(), 0);
@@ -193,13 +204,18 @@ inline Eigen::Vector3d canonical_sign(const Eigen::Vector3d& v) {
 /// fewer than 3 indices and `Error(invalid_argument)` for cell ≤ 0, closing_cells < 0 or a
 /// patch spanning more than 6.7e7 cells. O(n log n + cells) in the indices.
 template <PointCloud C>
-[[nodiscard]] Plane describe_plane(const C& cloud, std::span<const std::uint32_t> indices, const Eigen::Vector3d& up,
-                                   double cell = 0.05, int closing_cells = 2, double tolerance_deg = 10.0,
+[[nodiscard]] Plane describe_plane(const C& cloud, std::span<const std::uint32_t> indices,
+                                   const Eigen::Vector3d& up, double cell = 0.05,
+                                   int closing_cells = 2, double tolerance_deg = 10.0,
                                    const Eigen::Vector3d& towards = Eigen::Vector3d::Zero()) {
-  if (indices.size() < 3) throw Error(Status::too_few_points, "describe_plane: fewer than 3 points");
+  if (indices.size() < 3)
+    throw Error(Status::too_few_points, "describe_plane: fewer than 3 points");
   if (!(cell > 0.0) || closing_cells < 0)
-    throw Error(Status::invalid_argument, "describe_plane: cell must be positive and closing_cells non-negative");
-  auto pt = [&](std::uint32_t i) -> Eigen::Vector3d { return point_at(cloud, i).template cast<double>(); };
+    throw Error(Status::invalid_argument,
+                "describe_plane: cell must be positive and closing_cells non-negative");
+  auto pt = [&](std::uint32_t i) -> Eigen::Vector3d {
+    return point_at(cloud, i).template cast<double>();
+  };
   Plane plane;
   plane.inliers.assign(indices.begin(), indices.end());
   std::sort(plane.inliers.begin(), plane.inliers.end());
@@ -227,7 +243,8 @@ template <PointCloud C>
     plane.orientation = PlaneOrientation::other;
   if (plane.orientation == PlaneOrientation::vertical) {
     const double side = normal.dot(towards - plane.centroid);
-    if (side < 0.0 || (side == 0.0 && detail::scene::canonical_sign(normal) != normal)) normal = -normal;
+    if (side < 0.0 || (side == 0.0 && detail::scene::canonical_sign(normal) != normal))
+      normal = -normal;
   } else if (up_dot < 0.0) {
     normal = -normal;
   }
@@ -260,18 +277,26 @@ template <PointCloud C>
     bmax = std::max(bmax, d.dot(v));
   }
   const int r = closing_cells;
-  const double span_a = std::max(1.0, std::ceil((amax - amin) / cell)), span_b = std::max(1.0, std::ceil((bmax - bmin) / cell));
+  const double span_a = std::max(1.0, std::ceil((amax - amin) / cell)),
+               span_b = std::max(1.0, std::ceil((bmax - bmin) / cell));
   if (!(span_a * span_b <= 6.7e7))
-    throw Error(Status::invalid_argument, "describe_plane: the patch spans more than 6.7e7 grid cells; use a larger cell");
-  const double a0 = 0.5 * (amin + amax) - 0.5 * span_a * cell, b0 = 0.5 * (bmin + bmax) - 0.5 * span_b * cell;
-  const auto na = static_cast<std::ptrdiff_t>(span_a) + 2 * r, nb = static_cast<std::ptrdiff_t>(span_b) + 2 * r;
+    throw Error(Status::invalid_argument,
+                "describe_plane: the patch spans more than 6.7e7 grid cells; use a larger cell");
+  const double a0 = 0.5 * (amin + amax) - 0.5 * span_a * cell,
+               b0 = 0.5 * (bmin + bmax) - 0.5 * span_b * cell;
+  const auto na = static_cast<std::ptrdiff_t>(span_a) + 2 * r,
+             nb = static_cast<std::ptrdiff_t>(span_b) + 2 * r;
   std::vector<std::uint8_t> grid(static_cast<std::size_t>(na * nb), 0);
   for (const auto i : plane.inliers) {
     const Eigen::Vector3d d = pt(i) - plane.centroid;
-    const auto a = std::clamp<std::ptrdiff_t>(static_cast<std::ptrdiff_t>(std::floor((d.dot(u) - a0) / cell)), 0,
-                                              na - 2 * r - 1) + r;
-    const auto b = std::clamp<std::ptrdiff_t>(static_cast<std::ptrdiff_t>(std::floor((d.dot(v) - b0) / cell)), 0,
-                                              nb - 2 * r - 1) + r;
+    const auto a =
+        std::clamp<std::ptrdiff_t>(static_cast<std::ptrdiff_t>(std::floor((d.dot(u) - a0) / cell)),
+                                   0, na - 2 * r - 1) +
+        r;
+    const auto b =
+        std::clamp<std::ptrdiff_t>(static_cast<std::ptrdiff_t>(std::floor((d.dot(v) - b0) / cell)),
+                                   0, nb - 2 * r - 1) +
+        r;
     grid[static_cast<std::size_t>(a * nb + b)] = 1;
   }
   if (r > 0) {
@@ -299,7 +324,8 @@ template <PointCloud C>
         sab += x * y;
       }
   const double theta = 0.5 * std::atan2(2.0 * sab, saa - sbb);
-  const Eigen::Vector3d major = detail::scene::canonical_sign(std::cos(theta) * u + std::sin(theta) * v);
+  const Eigen::Vector3d major =
+      detail::scene::canonical_sign(std::cos(theta) * u + std::sin(theta) * v);
   const Eigen::Vector3d minor = normal.cross(major);
   double lo0 = std::numeric_limits<double>::infinity(), hi0 = -lo0, lo1 = lo0, hi1 = -lo0;
   for (const auto i : plane.inliers) {
@@ -324,10 +350,13 @@ void assign_heights(const C& cloud, PlaneSegmentation& seg, double ground_max_he
   seg.ground.reset();
   double lowest = std::numeric_limits<double>::infinity();
   for (const Plane& p : seg.planes)
-    if (p.orientation == PlaneOrientation::horizontal) lowest = std::min(lowest, seg.up.dot(p.centroid));
+    if (p.orientation == PlaneOrientation::horizontal)
+      lowest = std::min(lowest, seg.up.dot(p.centroid));
   for (std::size_t i = 0; i < seg.planes.size(); ++i) {
     const Plane& p = seg.planes[i];
-    if (p.orientation != PlaneOrientation::horizontal || seg.up.dot(p.centroid) > lowest + ground_max_height) continue;
+    if (p.orientation != PlaneOrientation::horizontal ||
+        seg.up.dot(p.centroid) > lowest + ground_max_height)
+      continue;
     if (!seg.ground || p.area > seg.planes[*seg.ground].area) seg.ground = i;
   }
   Eigen::Vector3d n = seg.up;
@@ -362,21 +391,27 @@ void assign_heights(const C& cloud, PlaneSegmentation& seg, double ground_max_he
 /// for normal_neighbors < 3 or non-positive thresholds. Cost O(N k log N) for the normals plus
 /// O(N k) growing. Thread safety: reads `cloud` only.
 template <PointCloud C>
-[[nodiscard]] PlaneSegmentation extract_planes(const C& cloud, const PlaneExtractionOptions& options = {}) {
+[[nodiscard]] PlaneSegmentation extract_planes(const C& cloud,
+                                               const PlaneExtractionOptions& options = {}) {
   const PlaneExtractionOptions& o = options;
-  if (o.normal_neighbors < 3) throw Error(Status::invalid_argument, "extract_planes: normal_neighbors must be at least 3");
-  if (!(o.max_normal_angle_deg > 0 && o.max_plane_distance > 0 && o.max_neighbor_distance > 0 && o.area_cell > 0 && o.area_closing_cells >= 0 &&
-        o.orientation_tolerance_deg > 0 && o.orientation_tolerance_deg < 45 && o.ground_max_height >= 0))
+  if (o.normal_neighbors < 3)
+    throw Error(Status::invalid_argument, "extract_planes: normal_neighbors must be at least 3");
+  if (!(o.max_normal_angle_deg > 0 && o.max_plane_distance > 0 && o.max_neighbor_distance > 0 &&
+        o.area_cell > 0 && o.area_closing_cells >= 0 && o.orientation_tolerance_deg > 0 &&
+        o.orientation_tolerance_deg < 45 && o.ground_max_height >= 0))
     throw Error(Status::invalid_argument,
-                "extract_planes: angles, distances and the area cell must be positive (orientation tolerance < 45°)");
+                "extract_planes: angles, distances and the area cell must be positive (orientation "
+                "tolerance < 45°)");
   const KdTree<double> tree(cloud);
   const std::size_t n = tree.size();
-  const detail::scene::LocalGeometry g = detail::scene::local_geometry(tree, static_cast<std::size_t>(o.normal_neighbors));
+  const detail::scene::LocalGeometry g =
+      detail::scene::local_geometry(tree, static_cast<std::size_t>(o.normal_neighbors));
 
   std::vector<std::uint32_t> order(n);
   for (std::size_t i = 0; i < n; ++i) order[i] = static_cast<std::uint32_t>(i);
-  std::stable_sort(order.begin(), order.end(),
-                   [&](std::uint32_t a, std::uint32_t b) { return g.curvature[a] < g.curvature[b]; });
+  std::stable_sort(order.begin(), order.end(), [&](std::uint32_t a, std::uint32_t b) {
+    return g.curvature[a] < g.curvature[b];
+  });
 
   constexpr std::int32_t free_point = -1, dropped = -2;
   std::vector<std::int32_t> label(n, free_point);

@@ -56,7 +56,9 @@ struct Range {
   /// min ≤ x ≤ max.
   [[nodiscard]] bool contains(double x) const { return x >= min && x <= max; }
   /// Both ends infinite.
-  [[nodiscard]] bool unbounded() const { return std::isinf(min) && min < 0 && std::isinf(max) && max > 0; }
+  [[nodiscard]] bool unbounded() const {
+    return std::isinf(min) && min < 0 && std::isinf(max) && max > 0;
+  }
   friend bool operator==(const Range&, const Range&) = default;
 };
 
@@ -219,20 +221,28 @@ inline std::string format_number(double x) {
 
 inline std::string_view orientation_name(OrientationRequirement o) {
   switch (o) {
-    case OrientationRequirement::horizontal: return "horizontal";
-    case OrientationRequirement::vertical: return "vertical";
-    case OrientationRequirement::other: return "other";
-    case OrientationRequirement::any: break;
+    case OrientationRequirement::horizontal:
+      return "horizontal";
+    case OrientationRequirement::vertical:
+      return "vertical";
+    case OrientationRequirement::other:
+      return "other";
+    case OrientationRequirement::any:
+      break;
   }
   return "any";
 }
 
 inline std::string_view anchor_name(AnchorChoice a) {
   switch (a) {
-    case AnchorChoice::largest: return "largest";
-    case AnchorChoice::lowest: return "lowest";
-    case AnchorChoice::highest: return "highest";
-    case AnchorChoice::self: break;
+    case AnchorChoice::largest:
+      return "largest";
+    case AnchorChoice::lowest:
+      return "lowest";
+    case AnchorChoice::highest:
+      return "highest";
+    case AnchorChoice::self:
+      break;
   }
   return "self";
 }
@@ -244,7 +254,8 @@ class LineParser {
       : source_(source), line_(line), tokens_(std::move(tokens)) {}
 
   [[noreturn]] void fail(const std::string& problem) const {
-    throw Error(Status::parse_error, std::string(source_) + ":" + std::to_string(line_) + ": " + problem);
+    throw Error(Status::parse_error,
+                std::string(source_) + ":" + std::to_string(line_) + ": " + problem);
   }
   [[nodiscard]] std::size_t size() const { return tokens_.size(); }
   [[nodiscard]] std::string_view token(std::size_t i) const {
@@ -261,7 +272,9 @@ class LineParser {
   }
   [[nodiscard]] Range range(std::size_t i) const {
     const Range r{number(i), number(i + 1)};
-    if (r.min > r.max) fail("range " + std::string(tokens_[i]) + " " + std::string(tokens_[i + 1]) + " has min > max");
+    if (r.min > r.max)
+      fail("range " + std::string(tokens_[i]) + " " + std::string(tokens_[i + 1]) +
+           " has min > max");
     return r;
   }
   void expect_count(std::size_t n) const {
@@ -302,8 +315,11 @@ class LineParser {
     out += "class " + c.name + "\n";
     if (c.orientation != OrientationRequirement::any)
       out += "  orientation " + std::string(detail::rules::orientation_name(c.orientation)) + "\n";
-    const std::pair<std::string_view, const Range*> unary[] = {
-        {"height", &c.height}, {"top", &c.top}, {"area", &c.area}, {"long_side", &c.long_side}, {"short_side", &c.short_side}};
+    const std::pair<std::string_view, const Range*> unary[] = {{"height", &c.height},
+                                                               {"top", &c.top},
+                                                               {"area", &c.area},
+                                                               {"long_side", &c.long_side},
+                                                               {"short_side", &c.short_side}};
     for (const auto& [key, r] : unary) {
       std::string line;
       range(key, *r, line);
@@ -322,7 +338,8 @@ class LineParser {
     }
     out += "  anchor " + std::string(detail::rules::anchor_name(c.anchor)) + "\n";
     out += std::string("  origin ") + (c.origin == PoseOrigin::ground ? "ground" : "plane") + "\n";
-    out += c.yaw_relation.empty() ? std::string("  yaw pca\n") : "  yaw normal " + c.yaw_relation + "\n";
+    out += c.yaw_relation.empty() ? std::string("  yaw pca\n")
+                                  : "  yaw normal " + c.yaw_relation + "\n";
     out += "  crop_margin " + format_number(c.crop_margin) + "\n";
     out += std::string("  crop_to_ground ") + (c.crop_to_ground ? "yes" : "no") + "\n";
     out += "end\n";
@@ -348,8 +365,9 @@ class LineParser {
       bool found = false;
       for (const auto& r : c.relations) found = found || r.name == c.yaw_relation;
       if (!found)
-        LineParser(source, yaw_line, {"yaw"}).fail("yaw normal names '" + c.yaw_relation +
-                                                   "', which is no relation of class '" + c.name + "'");
+        LineParser(source, yaw_line, {"yaw"})
+            .fail("yaw normal names '" + c.yaw_relation + "', which is no relation of class '" +
+                  c.name + "'");
     }
   };
   std::size_t pos = 0;
@@ -359,7 +377,8 @@ class LineParser {
     std::string_view line = text.substr(pos, eol - pos);
     pos = eol + 1;
     ++line_no;
-    if (const auto hash = line.find('#'); hash != std::string_view::npos) line = line.substr(0, hash);
+    if (const auto hash = line.find('#'); hash != std::string_view::npos)
+      line = line.substr(0, hash);
     std::vector<std::string_view> tokens;
     for (std::size_t i = 0; i < line.size();) {
       while (i < line.size() && (line[i] == ' ' || line[i] == '\t' || line[i] == '\r')) ++i;
@@ -393,10 +412,15 @@ class LineParser {
     } else if (key == "orientation") {
       p.expect_count(2);
       c.orientation = p.orientation(1);
-    } else if (key == "height" || key == "top" || key == "area" || key == "long_side" || key == "short_side") {
+    } else if (key == "height" || key == "top" || key == "area" || key == "long_side" ||
+               key == "short_side") {
       p.expect_count(3);
       const Range r = p.range(1);
-      (key == "height" ? c.height : key == "top" ? c.top : key == "area" ? c.area : key == "long_side" ? c.long_side : c.short_side) = r;
+      (key == "height"      ? c.height
+       : key == "top"       ? c.top
+       : key == "area"      ? c.area
+       : key == "long_side" ? c.long_side
+                            : c.short_side) = r;
     } else if (key == "relation") {
       PlaneRelation rel;
       rel.name = std::string(p.token(1));
@@ -413,12 +437,16 @@ class LineParser {
           i += 2;
         } else if (k == "count") {
           const double n = p.number(i + 1);
-          if (!(n >= 1 && n == std::floor(n) && n < 1e6)) p.fail("count must be a whole number ≥ 1");
+          if (!(n >= 1 && n == std::floor(n) && n < 1e6))
+            p.fail("count must be a whole number ≥ 1");
           rel.min_count = static_cast<int>(n);
           i += 2;
         } else if (k == "top_above" || k == "above" || k == "vertical_distance" || k == "area") {
           const Range r = p.range(i + 1);
-          (k == "top_above" ? rel.top_above : k == "above" ? rel.above : k == "vertical_distance" ? rel.vertical_distance : rel.area) = r;
+          (k == "top_above"           ? rel.top_above
+           : k == "above"             ? rel.above
+           : k == "vertical_distance" ? rel.vertical_distance
+                                      : rel.area) = r;
           i += 3;
         } else {
           p.fail("unknown relation key '" + std::string(k) +
@@ -429,16 +457,24 @@ class LineParser {
     } else if (key == "anchor") {
       p.expect_count(2);
       const std::string_view v = tokens[1];
-      if (v == "self") c.anchor = AnchorChoice::self;
-      else if (v == "largest") c.anchor = AnchorChoice::largest;
-      else if (v == "lowest") c.anchor = AnchorChoice::lowest;
-      else if (v == "highest") c.anchor = AnchorChoice::highest;
-      else p.fail("unknown anchor '" + std::string(v) + "' (self, largest, lowest, highest)");
+      if (v == "self")
+        c.anchor = AnchorChoice::self;
+      else if (v == "largest")
+        c.anchor = AnchorChoice::largest;
+      else if (v == "lowest")
+        c.anchor = AnchorChoice::lowest;
+      else if (v == "highest")
+        c.anchor = AnchorChoice::highest;
+      else
+        p.fail("unknown anchor '" + std::string(v) + "' (self, largest, lowest, highest)");
     } else if (key == "origin") {
       p.expect_count(2);
-      if (tokens[1] == "plane") c.origin = PoseOrigin::plane;
-      else if (tokens[1] == "ground") c.origin = PoseOrigin::ground;
-      else p.fail("unknown origin '" + std::string(tokens[1]) + "' (plane, ground)");
+      if (tokens[1] == "plane")
+        c.origin = PoseOrigin::plane;
+      else if (tokens[1] == "ground")
+        c.origin = PoseOrigin::ground;
+      else
+        p.fail("unknown origin '" + std::string(tokens[1]) + "' (plane, ground)");
     } else if (key == "yaw") {
       if (p.size() == 2 && tokens[1] == "pca") {
         c.yaw_relation.clear();
@@ -451,19 +487,24 @@ class LineParser {
     } else if (key == "crop_margin") {
       p.expect_count(2);
       c.crop_margin = p.number(1);
-      if (!(c.crop_margin >= 0 && std::isfinite(c.crop_margin))) p.fail("crop_margin must be finite and non-negative");
+      if (!(c.crop_margin >= 0 && std::isfinite(c.crop_margin)))
+        p.fail("crop_margin must be finite and non-negative");
     } else if (key == "crop_to_ground") {
       p.expect_count(2);
-      if (tokens[1] == "yes") c.crop_to_ground = true;
-      else if (tokens[1] == "no") c.crop_to_ground = false;
-      else p.fail("crop_to_ground takes yes or no");
+      if (tokens[1] == "yes")
+        c.crop_to_ground = true;
+      else if (tokens[1] == "no")
+        c.crop_to_ground = false;
+      else
+        p.fail("crop_to_ground takes yes or no");
     } else {
       p.fail("unknown statement '" + std::string(key) + "'");
     }
     if (eol == text.size()) break;
   }
   if (open)
-    LineParser(source, class_line, {"class"}).fail("class '" + rules.classes.back().name + "' has no 'end'");
+    LineParser(source, class_line, {"class"})
+        .fail("class '" + rules.classes.back().name + "' has no 'end'");
   return rules;
 }
 

@@ -41,7 +41,9 @@ namespace detail {
 
 #if NANOFLANN_VERSION >= 0x150
 using NanoflannParams = nanoflann::SearchParameters;
-inline NanoflannParams make_search_params(float eps, bool sorted) { return NanoflannParams(eps, sorted); }
+inline NanoflannParams make_search_params(float eps, bool sorted) {
+  return NanoflannParams(eps, sorted);
+}
 #else
 using NanoflannParams = nanoflann::SearchParams;
 inline NanoflannParams make_search_params(float eps, bool sorted) {
@@ -53,12 +55,16 @@ inline NanoflannParams make_search_params(float eps, bool sorted) {
 template <class S>
 struct KdDataset {
   Eigen::Matrix<S, 3, Eigen::Dynamic> points;
-  [[nodiscard]] std::size_t kdtree_get_point_count() const { return static_cast<std::size_t>(points.cols()); }
+  [[nodiscard]] std::size_t kdtree_get_point_count() const {
+    return static_cast<std::size_t>(points.cols());
+  }
   [[nodiscard]] S kdtree_get_pt(std::size_t idx, std::size_t dim) const {
     return points.data()[3 * idx + dim];
   }
   template <class BBox>
-  bool kdtree_get_bbox(BBox&) const { return false; }
+  bool kdtree_get_bbox(BBox&) const {
+    return false;
+  }
 };
 
 /// nanoflann result set keeping the single nearest point.
@@ -69,7 +75,9 @@ class NearestResultSet {
   explicit NearestResultSet(Neighbor<S> start) : start_(start), best_(start) {}
   void init() { best_ = start_; }
   void clear() { init(); }
-  [[nodiscard]] std::size_t size() const { return best_.squared_distance < std::numeric_limits<S>::infinity() ? 1 : 0; }
+  [[nodiscard]] std::size_t size() const {
+    return best_.squared_distance < std::numeric_limits<S>::infinity() ? 1 : 0;
+  }
   [[nodiscard]] bool empty() const { return size() == 0; }
   [[nodiscard]] bool full() const { return true; }
   bool addPoint(S dist, std::uint32_t index) {
@@ -160,12 +168,14 @@ class KdTree {
   /// `empty_input` for an empty cloud, `non_finite_input` for a NaN/Inf coordinate, and
   /// `invalid_argument` for more than 2³²−1 points or `leaf_size` < 1.
   template <PointCloud C>
-  explicit KdTree(const C& cloud, int leaf_size = 10) : dataset_(std::make_unique<detail::KdDataset<S>>()) {
+  explicit KdTree(const C& cloud, int leaf_size = 10)
+      : dataset_(std::make_unique<detail::KdDataset<S>>()) {
     const std::size_t n = point_count(cloud);
     if (n == 0) throw Error(Status::empty_input, "KdTree: the cloud to index is empty");
     if (n >= std::numeric_limits<std::uint32_t>::max())
       throw Error(Status::invalid_argument, "KdTree: more than 2^32-1 points");
-    if (leaf_size < 1) throw Error(Status::invalid_argument, "KdTree: leaf_size must be at least 1");
+    if (leaf_size < 1)
+      throw Error(Status::invalid_argument, "KdTree: leaf_size must be at least 1");
     dataset_->points.resize(3, static_cast<Eigen::Index>(n));
     for (std::size_t i = 0; i < n; ++i) {
       const Vector3 p = point_at(cloud, i).template cast<S>();
@@ -174,8 +184,9 @@ class KdTree {
                     "KdTree: point " + std::to_string(i) + " has a non-finite coordinate");
       dataset_->points.col(static_cast<Eigen::Index>(i)) = p;
     }
-    index_ = std::make_unique<Index>(3, *dataset_, nanoflann::KDTreeSingleIndexAdaptorParams(
-                                                         static_cast<std::size_t>(leaf_size)));
+    index_ = std::make_unique<Index>(
+        3, *dataset_,
+        nanoflann::KDTreeSingleIndexAdaptorParams(static_cast<std::size_t>(leaf_size)));
     index_->buildIndex();
   }
 
@@ -185,11 +196,15 @@ class KdTree {
   KdTree& operator=(const KdTree&) = delete;
 
   /// Number of indexed points.
-  [[nodiscard]] std::size_t size() const noexcept { return static_cast<std::size_t>(dataset_->points.cols()); }
+  [[nodiscard]] std::size_t size() const noexcept {
+    return static_cast<std::size_t>(dataset_->points.cols());
+  }
   /// The indexed points (3×N), in the order of the cloud the tree was built from.
   [[nodiscard]] const Matrix3X& points() const noexcept { return dataset_->points; }
   /// Indexed point `i`.
-  [[nodiscard]] Vector3 point(std::size_t i) const { return dataset_->points.col(static_cast<Eigen::Index>(i)); }
+  [[nodiscard]] Vector3 point(std::size_t i) const {
+    return dataset_->points.col(static_cast<Eigen::Index>(i));
+  }
 
   /// The nearest indexed point to `query`. With `eps` > 0 the search is approximate: the
   /// returned distance is at most (1+eps) times the true one.
@@ -204,7 +219,8 @@ class KdTree {
   /// `{fallback_index, bound_squared}`. With `bound_squared` the squared distance to a known
   /// point `fallback_index`, this is an exact nearest query that prunes far more of the tree
   /// (ICP warm start: the previous iteration's match).
-  [[nodiscard]] Neighbor<S> nearest_within(const Vector3& query, std::uint32_t fallback_index, S bound_squared) const {
+  [[nodiscard]] Neighbor<S> nearest_within(const Vector3& query, std::uint32_t fallback_index,
+                                           S bound_squared) const {
     detail::NearestResultSet<S> result(Neighbor<S>{fallback_index, bound_squared});
     result.init();
     index_->findNeighbors(result, query.data(), detail::make_search_params(0.0f, false));
@@ -230,7 +246,8 @@ class KdTree {
 
   /// Every point strictly within Euclidean distance `radius` (not squared) of `query`, sorted
   /// ascending by distance (ties by index), into `out` (cleared first; its capacity is reused).
-  void radius(const Vector3& query, S radius, std::vector<Neighbor<S>>& out, bool sorted = true) const {
+  void radius(const Vector3& query, S radius, std::vector<Neighbor<S>>& out,
+              bool sorted = true) const {
     out.clear();
     if (!(radius > S(0))) return;
     detail::RadiusResultSet<S> result(out, radius * radius);
@@ -251,8 +268,8 @@ class KdTree {
 
  private:
   using Index = nanoflann::KDTreeSingleIndexAdaptor<
-      nanoflann::L2_Simple_Adaptor<S, detail::KdDataset<S>, S, std::uint32_t>, detail::KdDataset<S>, 3,
-      std::uint32_t>;
+      nanoflann::L2_Simple_Adaptor<S, detail::KdDataset<S>, S, std::uint32_t>, detail::KdDataset<S>,
+      3, std::uint32_t>;
   std::unique_ptr<detail::KdDataset<S>> dataset_;
   std::unique_ptr<Index> index_;
 };

@@ -28,7 +28,8 @@ inline std::uint64_t morton_spread_bits(std::uint64_t v) {
 /// Fills `order` with (Morton key, column index) of the columns of `P`, keys on a 2^21 grid over
 /// their bounding box, sorted (ties by index, so the order is a pure function of the points; a
 /// set with no extent keeps its order). Reuses `order`'s storage. O(N log N).
-inline void morton_order(const Eigen::Matrix3Xd& P, std::vector<std::pair<std::uint64_t, Eigen::Index>>& order) {
+inline void morton_order(const Eigen::Matrix3Xd& P,
+                         std::vector<std::pair<std::uint64_t, Eigen::Index>>& order) {
   const Eigen::Index n = P.cols();
   order.resize(static_cast<std::size_t>(n));
   if (n == 0) return;
@@ -37,7 +38,8 @@ inline void morton_order(const Eigen::Matrix3Xd& P, std::vector<std::pair<std::u
   const double q = span > 0.0 ? static_cast<double>((1u << 21) - 1) / span : 0.0;
   for (Eigen::Index i = 0; i < n; ++i) {
     std::uint64_t key = 0;
-    for (int k = 0; k < 3; ++k) key |= morton_spread_bits(static_cast<std::uint64_t>((P(k, i) - lo(k)) * q)) << k;
+    for (int k = 0; k < 3; ++k)
+      key |= morton_spread_bits(static_cast<std::uint64_t>((P(k, i) - lo(k)) * q)) << k;
     order[static_cast<std::size_t>(i)] = {key, i};
   }
   std::sort(order.begin(), order.end());

@@ -38,12 +38,13 @@ namespace cadfit::sim {
 namespace detail {
 
 /// Appends the axis-aligned box [lo, hi] (8 vertices, 12 triangles, outward counter-clockwise).
-inline void append_box(TriangleMesh<double>& mesh, const Eigen::Vector3d& lo, const Eigen::Vector3d& hi) {
+inline void append_box(TriangleMesh<double>& mesh, const Eigen::Vector3d& lo,
+                       const Eigen::Vector3d& hi) {
   const auto base = static_cast<std::uint32_t>(mesh.vertices.cols());
   mesh.vertices.conservativeResize(3, mesh.vertices.cols() + 8);
   for (std::uint32_t i = 0; i < 8; ++i)
-    mesh.vertices.col(base + i) = Eigen::Vector3d((i & 1u) ? hi.x() : lo.x(), (i & 2u) ? hi.y() : lo.y(),
-                                                  (i & 4u) ? hi.z() : lo.z());
+    mesh.vertices.col(base + i) = Eigen::Vector3d(
+        (i & 1u) ? hi.x() : lo.x(), (i & 2u) ? hi.y() : lo.y(), (i & 4u) ? hi.z() : lo.z());
   // Quads counter-clockwise seen from outside: −z, +z, −y, +y, −x, +x.
   static constexpr std::uint32_t quads[6][4] = {{0, 2, 3, 1}, {4, 5, 7, 6}, {0, 1, 5, 4},
                                                 {2, 6, 7, 3}, {0, 4, 6, 2}, {1, 3, 7, 5}};
@@ -51,12 +52,14 @@ inline void append_box(TriangleMesh<double>& mesh, const Eigen::Vector3d& lo, co
   mesh.triangles.conservativeResize(3, f0 + 12);
   for (int q = 0; q < 6; ++q) {
     mesh.triangles.col(f0 + 2 * q) << base + quads[q][0], base + quads[q][1], base + quads[q][2];
-    mesh.triangles.col(f0 + 2 * q + 1) << base + quads[q][0], base + quads[q][2], base + quads[q][3];
+    mesh.triangles.col(f0 + 2 * q + 1) << base + quads[q][0], base + quads[q][2],
+        base + quads[q][3];
   }
 }
 
 /// Appends `part` mapped by `T` to `mesh`.
-inline void append_mesh(TriangleMesh<double>& mesh, const TriangleMesh<double>& part, const Similarity3d& T) {
+inline void append_mesh(TriangleMesh<double>& mesh, const TriangleMesh<double>& part,
+                        const Similarity3d& T) {
   const Eigen::Index v0 = mesh.vertices.cols(), f0 = mesh.triangles.cols();
   mesh.vertices.conservativeResize(3, v0 + part.vertices.cols());
   for (Eigen::Index i = 0; i < part.vertices.cols(); ++i)
@@ -85,7 +88,8 @@ inline double gaussian_from_key(std::uint64_t key) {
 }  // namespace detail
 
 /// The axis-aligned box [lo, hi] as a closed mesh (12 triangles, outward normals).
-[[nodiscard]] inline TriangleMesh<double> make_box(const Eigen::Vector3d& lo, const Eigen::Vector3d& hi) {
+[[nodiscard]] inline TriangleMesh<double> make_box(const Eigen::Vector3d& lo,
+                                                   const Eigen::Vector3d& hi) {
   TriangleMesh<double> m;
   m.vertices.resize(3, 0);
   m.triangles.resize(3, 0);
@@ -104,20 +108,28 @@ struct TableSize {
 };
 
 /// An office desk: 1.4 × 0.7 m top at 0.72 m.
-[[nodiscard]] inline TableSize desk_size() { return {}; }
+[[nodiscard]] inline TableSize desk_size() {
+  return {};
+}
 /// A conference table: 2.4 × 1.2 m top at 0.74 m.
-[[nodiscard]] inline TableSize conference_table_size() { return {2.4, 1.2, 0.74, 0.04, 0.08, 0.12}; }
+[[nodiscard]] inline TableSize conference_table_size() {
+  return {2.4, 1.2, 0.74, 0.04, 0.08, 0.12};
+}
 
 /// A table (top and four legs) in the canonical table frame (see the file comment). Throws
 /// `Error(invalid_argument)` for non-positive dimensions or legs that do not fit under the top.
 [[nodiscard]] inline TriangleMesh<double> make_table(const TableSize& s = {}) {
-  if (!(s.length > 0 && s.width > 0 && s.height > s.top_thickness && s.top_thickness > 0 && s.leg_width > 0 &&
-        s.leg_inset >= 0 && 2 * (s.leg_inset + s.leg_width) <= std::min(s.length, s.width)))
-    throw Error(Status::invalid_argument, "make_table: dimensions must be positive and the legs fit under the top");
-  TriangleMesh<double> m = make_box({-s.length / 2, -s.width / 2, -s.top_thickness}, {s.length / 2, s.width / 2, 0.0});
+  if (!(s.length > 0 && s.width > 0 && s.height > s.top_thickness && s.top_thickness > 0 &&
+        s.leg_width > 0 && s.leg_inset >= 0 &&
+        2 * (s.leg_inset + s.leg_width) <= std::min(s.length, s.width)))
+    throw Error(Status::invalid_argument,
+                "make_table: dimensions must be positive and the legs fit under the top");
+  TriangleMesh<double> m =
+      make_box({-s.length / 2, -s.width / 2, -s.top_thickness}, {s.length / 2, s.width / 2, 0.0});
   for (int sx = -1; sx <= 1; sx += 2)
     for (int sy = -1; sy <= 1; sy += 2) {
-      const double x_out = sx * (s.length / 2 - s.leg_inset), y_out = sy * (s.width / 2 - s.leg_inset);
+      const double x_out = sx * (s.length / 2 - s.leg_inset),
+                   y_out = sy * (s.width / 2 - s.leg_inset);
       const double x_in = x_out - sx * s.leg_width, y_in = y_out - sy * s.leg_width;
       detail::append_box(m, {std::min(x_in, x_out), std::min(y_in, y_out), -s.height},
                          {std::max(x_in, x_out), std::max(y_in, y_out), -s.top_thickness});
@@ -148,7 +160,8 @@ struct ChairSize {
   detail::append_box(m, {-hw, hd - s.back_thickness, 0.0}, {hw, hd, s.back_height});
   for (int sx = -1; sx <= 1; sx += 2)
     for (int sy = -1; sy <= 1; sy += 2) {
-      const double x0 = sx * hw, y0 = sy * hd, x1 = x0 - sx * s.leg_width, y1 = y0 - sy * s.leg_width;
+      const double x0 = sx * hw, y0 = sy * hd, x1 = x0 - sx * s.leg_width,
+                   y1 = y0 - sy * s.leg_width;
       detail::append_box(m, {std::min(x0, x1), std::min(y0, y1), -s.seat_height},
                          {std::max(x0, x1), std::max(y0, y1), -s.seat_thickness});
     }
@@ -157,10 +170,11 @@ struct ChairSize {
 
 /// Dimensions of a book shelf (metres).
 struct ShelfSize {
-  double width = 0.9;             ///< along x, outer
-  double depth = 0.4;             ///< along y, outer
-  double height = 1.8;            ///< along z, outer
-  int boards = 5;                 ///< horizontal boards, the lowest at `base_height`, the highest flush with the top
+  double width = 0.9;   ///< along x, outer
+  double depth = 0.4;   ///< along y, outer
+  double height = 1.8;  ///< along z, outer
+  int boards =
+      5;  ///< horizontal boards, the lowest at `base_height`, the highest flush with the top
   double base_height = 0.05;      ///< lower surface of the lowest board
   double board_thickness = 0.02;  ///< boards
   double panel_thickness = 0.02;  ///< the two side panels
@@ -170,10 +184,11 @@ struct ShelfSize {
 /// A shelf (two side panels, a back panel at +y, stacked boards) in the canonical shelf frame
 /// (file comment). Throws `Error(invalid_argument)` for fewer than 2 boards or inconsistent sizes.
 [[nodiscard]] inline TriangleMesh<double> make_shelf(const ShelfSize& s = {}) {
-  if (!(s.boards >= 2 && s.width > 2 * s.panel_thickness && s.depth > s.back_thickness && s.panel_thickness > 0 &&
-        s.back_thickness > 0 && s.board_thickness > 0 && s.base_height >= 0 &&
-        s.height > s.base_height + s.boards * s.board_thickness))
-    throw Error(Status::invalid_argument, "make_shelf: at least 2 boards and consistent dimensions are needed");
+  if (!(s.boards >= 2 && s.width > 2 * s.panel_thickness && s.depth > s.back_thickness &&
+        s.panel_thickness > 0 && s.back_thickness > 0 && s.board_thickness > 0 &&
+        s.base_height >= 0 && s.height > s.base_height + s.boards * s.board_thickness))
+    throw Error(Status::invalid_argument,
+                "make_shelf: at least 2 boards and consistent dimensions are needed");
   const double hw = s.width / 2, hd = s.depth / 2;
   TriangleMesh<double> m = make_box({-hw, -hd, 0.0}, {-hw + s.panel_thickness, hd, s.height});
   detail::append_box(m, {hw - s.panel_thickness, -hd, 0.0}, {hw, hd, s.height});
@@ -198,25 +213,27 @@ struct ShelfSize {
 
 /// A rigid pose: rotation by `yaw` (radians) about +z, then translation.
 [[nodiscard]] inline Similarity3d pose_xyz_yaw(double x, double y, double z, double yaw) {
-  return Similarity3d::rigid(Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitZ()).toRotationMatrix(), {x, y, z});
+  return Similarity3d::rigid(Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitZ()).toRotationMatrix(),
+                             {x, y, z});
 }
 
 /// One object of a simulated scene: its class, its mesh in its canonical model frame and its
 /// ground-truth pose T_scene_model. Floor, walls and ceiling are objects too, with the identity
 /// pose and their mesh in scene coordinates.
 struct SceneObject {
-  std::string class_name;  ///< "floor", "wall", "ceiling", "desk", "conference_table", "chair", "shelf", ...
+  std::string class_name;  ///< "floor", "wall", "ceiling", "desk", "conference_table", "chair",
+                           ///< "shelf", ...
   Similarity3d pose;       ///< T_scene_model
   TriangleMesh<double> mesh;
 };
 
 /// The room: a floor at z = 0 over [0, length] × [0, width], four walls, optionally a ceiling.
 struct Room {
-  double length = 8.0;    ///< along x (m)
-  double width = 6.0;     ///< along y (m)
-  double height = 2.7;    ///< wall height (m)
-  bool ceiling = false;   ///< add a ceiling at z = height
-  double thickness = 0.1; ///< of floor, walls and ceiling (they lie outside the room's volume)
+  double length = 8.0;     ///< along x (m)
+  double width = 6.0;      ///< along y (m)
+  double height = 2.7;     ///< wall height (m)
+  bool ceiling = false;    ///< add a ceiling at z = height
+  double thickness = 0.1;  ///< of floor, walls and ceiling (they lie outside the room's volume)
 };
 
 /// A simulated scene: its objects (the ground truth) and all of them in one mesh, with the
@@ -265,7 +282,7 @@ struct OfficeScene {
 
 /// Options of `make_office`.
 struct OfficeOptions {
-  Room room{};            ///< 8 × 6 × 2.7 m by default
+  Room room{};  ///< 8 × 6 × 2.7 m by default
   TableSize desk = desk_size();
   TableSize conference_table = conference_table_size();
   ChairSize chair{};
@@ -316,15 +333,15 @@ struct ScannerOptions {
   double max_range_m = 30.0;         ///< hits farther than this are dropped
   double range_noise_m = 0.005;      ///< σ of the Gaussian noise added along the ray
   std::uint64_t seed = 1;            ///< noise seed; equal seeds give identical scans
-  bool normals = true;               ///< fill `Cloud::normals` with the true face normals (towards the station)
+  bool normals = true;  ///< fill `Cloud::normals` with the true face normals (towards the station)
 };
 
 /// A simulated scan: the points of all stations (station order, then elevation, then azimuth),
 /// and per point the index of the object it hit and of the station that saw it.
 struct Scan {
   Cloud<double> cloud;
-  std::vector<std::uint32_t> object_ids;  ///< index into `OfficeScene::objects`
-  std::vector<std::uint32_t> station_ids; ///< index into `ScannerOptions::stations`
+  std::vector<std::uint32_t> object_ids;   ///< index into `OfficeScene::objects`
+  std::vector<std::uint32_t> station_ids;  ///< index into `ScannerOptions::stations`
 };
 
 /// Scans `scene` from each station with a spherical ray pattern: azimuth φ = k·Δφ over
@@ -335,11 +352,12 @@ struct Scan {
 /// non-positive steps, an empty elevation interval, no station or a negative noise.
 /// Cost: O(rays · log F), rays run in parallel under OpenMP.
 [[nodiscard]] inline Scan scan_scene(const OfficeScene& scene, const ScannerOptions& o = {}) {
-  if (!(o.azimuth_step_deg > 0 && o.elevation_step_deg > 0 && o.max_elevation_deg >= o.min_elevation_deg &&
-        o.min_elevation_deg >= -90 && o.max_elevation_deg <= 90 && o.range_noise_m >= 0 &&
-        o.max_range_m > o.min_range_m))
-    throw Error(Status::invalid_argument, "scan_scene: angular steps must be positive, the elevation interval "
-                                          "within [-90, 90] and the noise non-negative");
+  if (!(o.azimuth_step_deg > 0 && o.elevation_step_deg > 0 &&
+        o.max_elevation_deg >= o.min_elevation_deg && o.min_elevation_deg >= -90 &&
+        o.max_elevation_deg <= 90 && o.range_noise_m >= 0 && o.max_range_m > o.min_range_m))
+    throw Error(Status::invalid_argument,
+                "scan_scene: angular steps must be positive, the elevation interval "
+                "within [-90, 90] and the noise non-negative");
   if (o.stations.empty()) throw Error(Status::invalid_argument, "scan_scene: no station");
   if (scene.triangle_object.size() != scene.mesh.triangle_count())
     throw Error(Status::invalid_argument, "scan_scene: triangle_object does not match the mesh");
@@ -347,7 +365,9 @@ struct Scan {
   const double deg = std::numbers::pi / 180.0;
   const auto n_az = static_cast<std::int64_t>(std::floor(360.0 / o.azimuth_step_deg + 1e-9));
   const auto n_el =
-      static_cast<std::int64_t>(std::floor((o.max_elevation_deg - o.min_elevation_deg) / o.elevation_step_deg + 1e-9)) + 1;
+      static_cast<std::int64_t>(
+          std::floor((o.max_elevation_deg - o.min_elevation_deg) / o.elevation_step_deg + 1e-9)) +
+      1;
   const std::int64_t per_station = n_az * n_el;
   const auto n_rays = per_station * static_cast<std::int64_t>(o.stations.size());
   std::vector<double> range(static_cast<std::size_t>(n_rays), -1.0);
@@ -357,14 +377,17 @@ struct Scan {
 #endif
   for (std::int64_t r = 0; r < n_rays; ++r) {
     const std::int64_t s = r / per_station, k = r % per_station;
-    const double el = (o.min_elevation_deg + static_cast<double>(k / n_az) * o.elevation_step_deg) * deg;
+    const double el =
+        (o.min_elevation_deg + static_cast<double>(k / n_az) * o.elevation_step_deg) * deg;
     const double az = static_cast<double>(k % n_az) * o.azimuth_step_deg * deg;
-    const Eigen::Vector3d dir(std::cos(el) * std::cos(az), std::cos(el) * std::sin(az), std::sin(el));
-    const RayHit hit = caster.intersect(o.stations[static_cast<std::size_t>(s)], dir, o.max_range_m);
+    const Eigen::Vector3d dir(std::cos(el) * std::cos(az), std::cos(el) * std::sin(az),
+                              std::sin(el));
+    const RayHit hit =
+        caster.intersect(o.stations[static_cast<std::size_t>(s)], dir, o.max_range_m);
     if (hit.triangle == std::numeric_limits<std::uint32_t>::max()) continue;
     const double noisy =
         hit.distance + o.range_noise_m * detail::gaussian_from_key(o.seed * 0x9E3779B97F4A7C15ull ^
-                                                                    static_cast<std::uint64_t>(r));
+                                                                   static_cast<std::uint64_t>(r));
     if (noisy < o.min_range_m || noisy > o.max_range_m) continue;
     range[static_cast<std::size_t>(r)] = noisy;
     tri[static_cast<std::size_t>(r)] = hit.triangle;
@@ -381,9 +404,11 @@ struct Scan {
     const double d = range[static_cast<std::size_t>(r)];
     if (d < 0.0) continue;
     const std::int64_t s = r / per_station, k = r % per_station;
-    const double el = (o.min_elevation_deg + static_cast<double>(k / n_az) * o.elevation_step_deg) * deg;
+    const double el =
+        (o.min_elevation_deg + static_cast<double>(k / n_az) * o.elevation_step_deg) * deg;
     const double az = static_cast<double>(k % n_az) * o.azimuth_step_deg * deg;
-    const Eigen::Vector3d dir(std::cos(el) * std::cos(az), std::cos(el) * std::sin(az), std::sin(el));
+    const Eigen::Vector3d dir(std::cos(el) * std::cos(az), std::cos(el) * std::sin(az),
+                              std::sin(el));
     const Eigen::Vector3d& origin = o.stations[static_cast<std::size_t>(s)];
     scan.cloud.points.col(j) = origin + d * dir;
     const std::uint32_t t = tri[static_cast<std::size_t>(r)];

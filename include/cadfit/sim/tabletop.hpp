@@ -35,17 +35,20 @@ namespace cadfit {
 
 /// Revolves a 2-D profile about the z axis into a triangle mesh. `profile` holds `(r, z)` pairs
 /// (r ≥ 0) traced so that the solid lies to the left when walking along it in the (r, z)
-/// half-plane (r to the right, z up) — e.g. up the outside, then down the inside for a cup; a point with r = 0 is a
-/// pole (one vertex). `segments` ≥ 3 vertices per ring. `close_start` / `close_end` add a flat
-/// cap (a fan to the axis) at the first / last profile point when it is off the axis. Faces are
-/// counter-clockwise seen from outside. Throws `Error(invalid_argument)` for fewer than 2
+/// half-plane (r to the right, z up) — e.g. up the outside, then down the inside for a cup; a point
+/// with r = 0 is a pole (one vertex). `segments` ≥ 3 vertices per ring. `close_start` / `close_end`
+/// add a flat cap (a fan to the axis) at the first / last profile point when it is off the axis.
+/// Faces are counter-clockwise seen from outside. Throws `Error(invalid_argument)` for fewer than 2
 /// profile points, a negative or non-finite entry, or segments < 3. O(profile · segments).
-[[nodiscard]] inline TriangleMesh<double> lathe(const std::vector<Eigen::Vector2d>& profile, int segments,
-                                                bool close_start = false, bool close_end = false) {
-  if (profile.size() < 2) throw Error(Status::invalid_argument, "lathe: profile needs at least 2 points");
+[[nodiscard]] inline TriangleMesh<double> lathe(const std::vector<Eigen::Vector2d>& profile,
+                                                int segments, bool close_start = false,
+                                                bool close_end = false) {
+  if (profile.size() < 2)
+    throw Error(Status::invalid_argument, "lathe: profile needs at least 2 points");
   if (segments < 3) throw Error(Status::invalid_argument, "lathe: segments must be >= 3");
   for (const auto& p : profile)
-    if (!p.allFinite() || p.x() < 0) throw Error(Status::invalid_argument, "lathe: profile radius must be finite and >= 0");
+    if (!p.allFinite() || p.x() < 0)
+      throw Error(Status::invalid_argument, "lathe: profile radius must be finite and >= 0");
   std::vector<Eigen::Vector3d> verts;
   std::vector<Eigen::Matrix<std::uint32_t, 3, 1>> tris;
   std::vector<int> ring_start(profile.size());
@@ -58,7 +61,8 @@ namespace cadfit {
     }
     for (int j = 0; j < segments; ++j) {
       const double a = 2 * std::numbers::pi * j / segments;
-      verts.emplace_back(profile[i].x() * std::cos(a), profile[i].x() * std::sin(a), profile[i].y());
+      verts.emplace_back(profile[i].x() * std::cos(a), profile[i].x() * std::sin(a),
+                         profile[i].y());
     }
   }
   const auto at = [&](std::size_t i, int j) {
@@ -78,19 +82,24 @@ namespace cadfit {
     const auto centre = static_cast<std::uint32_t>(verts.size());
     verts.emplace_back(0, 0, profile[i].y());
     for (int j = 0; j < segments; ++j) {
-      if (facing_down) tris.push_back({centre, at(i, j + 1), at(i, j)});
-      else tris.push_back({centre, at(i, j), at(i, j + 1)});
+      if (facing_down)
+        tris.push_back({centre, at(i, j + 1), at(i, j)});
+      else
+        tris.push_back({centre, at(i, j), at(i, j + 1)});
     }
   };
   // A profile that starts by going up has the solid above its start (the cap faces down) and,
   // ending by going up, the solid below its end (the cap faces up).
   if (close_start) cap(0, profile[1].y() >= profile[0].y());
-  if (close_end) cap(profile.size() - 1, profile[profile.size() - 1].y() < profile[profile.size() - 2].y());
+  if (close_end)
+    cap(profile.size() - 1, profile[profile.size() - 1].y() < profile[profile.size() - 2].y());
   TriangleMesh<double> m;
   m.vertices.resize(3, static_cast<Eigen::Index>(verts.size()));
-  for (std::size_t i = 0; i < verts.size(); ++i) m.vertices.col(static_cast<Eigen::Index>(i)) = verts[i];
+  for (std::size_t i = 0; i < verts.size(); ++i)
+    m.vertices.col(static_cast<Eigen::Index>(i)) = verts[i];
   m.triangles.resize(3, static_cast<Eigen::Index>(tris.size()));
-  for (std::size_t f = 0; f < tris.size(); ++f) m.triangles.col(static_cast<Eigen::Index>(f)) = tris[f];
+  for (std::size_t f = 0; f < tris.size(); ++f)
+    m.triangles.col(static_cast<Eigen::Index>(f)) = tris[f];
   return m;
 }
 
@@ -133,20 +142,22 @@ struct BottleShape {
 /// A closed cup or mug mesh from `shape` (base at z = 0, axis z). Throws for proportions that
 /// do not make a cup (non-positive sizes, wall thicker than the radius or the height).
 [[nodiscard]] inline TriangleMesh<double> make_cup(const CupShape& s) {
-  if (!(s.height > 0 && s.bottom_radius > 0 && s.top_radius > 0 && s.wall > 0 && s.wall < s.bottom_radius &&
-        s.wall < s.top_radius && s.wall < s.height))
+  if (!(s.height > 0 && s.bottom_radius > 0 && s.top_radius > 0 && s.wall > 0 &&
+        s.wall < s.bottom_radius && s.wall < s.top_radius && s.wall < s.height))
     throw Error(Status::invalid_argument, "make_cup: inconsistent cup proportions");
   const double t = s.wall;
   // Solid on the left: out along the base, up the outside, over the rim, down the inside.
-  std::vector<Eigen::Vector2d> profile = {{0, 0},
-                                          {s.bottom_radius, 0},
-                                          {s.top_radius, s.height},
-                                          {s.top_radius - t, s.height},
-                                          {s.bottom_radius - t + (s.top_radius - s.bottom_radius) * t / s.height, t},
-                                          {0, t}};
+  std::vector<Eigen::Vector2d> profile = {
+      {0, 0},
+      {s.bottom_radius, 0},
+      {s.top_radius, s.height},
+      {s.top_radius - t, s.height},
+      {s.bottom_radius - t + (s.top_radius - s.bottom_radius) * t / s.height, t},
+      {0, t}};
   TriangleMesh<double> m = lathe(profile, s.segments);
   if (s.handle) {
-    if (!(s.handle_radius > 2 * s.handle_tube && s.handle_tube > 0 && 2 * s.handle_radius < s.height))
+    if (!(s.handle_radius > 2 * s.handle_tube && s.handle_tube > 0 &&
+          2 * s.handle_radius < s.height))
       throw Error(Status::invalid_argument, "make_cup: inconsistent handle proportions");
     const double zc = 0.55 * s.height;
     const double r_wall = s.bottom_radius + (s.top_radius - s.bottom_radius) * zc / s.height;
@@ -161,14 +172,16 @@ struct BottleShape {
       const Eigen::Vector3d c = Eigen::Vector3d(cxh, 0, zc) + s.handle_radius * n;
       for (int j = 0; j < nt; ++j) {
         const double psi = 2 * std::numbers::pi * j / nt;
-        h.vertices.col(i * nt + j) = c + s.handle_tube * (std::cos(psi) * n + std::sin(psi) * Eigen::Vector3d::UnitY());
+        h.vertices.col(i * nt + j) =
+            c + s.handle_tube * (std::cos(psi) * n + std::sin(psi) * Eigen::Vector3d::UnitY());
       }
     }
     h.triangles.resize(3, na * nt * 2);
     Eigen::Index f = 0;
     for (int i = 0; i < na; ++i)
       for (int j = 0; j < nt; ++j) {
-        const auto a = static_cast<std::uint32_t>(i * nt + j), b = static_cast<std::uint32_t>((i + 1) * nt + j),
+        const auto a = static_cast<std::uint32_t>(i * nt + j),
+                   b = static_cast<std::uint32_t>((i + 1) * nt + j),
                    d = static_cast<std::uint32_t>(i * nt + (j + 1) % nt),
                    e = static_cast<std::uint32_t>((i + 1) * nt + (j + 1) % nt);
         h.triangles.col(f++) = Eigen::Matrix<std::uint32_t, 3, 1>(a, d, e);
@@ -185,11 +198,13 @@ struct BottleShape {
   if (!(s.height > 0 && s.body_radius > s.neck_radius && s.neck_radius > 0 && s.body_height > 0 &&
         s.shoulder_height > 0 && s.body_height + s.shoulder_height < s.height))
     throw Error(Status::invalid_argument, "make_bottle: inconsistent bottle proportions");
-  std::vector<Eigen::Vector2d> profile = {{0, 0}, {s.body_radius, 0}, {s.body_radius, s.body_height}};
+  std::vector<Eigen::Vector2d> profile = {
+      {0, 0}, {s.body_radius, 0}, {s.body_radius, s.body_height}};
   const int steps = 8;
   for (int k = 1; k <= steps; ++k) {
     const double t = double(k) / steps;
-    const double r = s.neck_radius + (s.body_radius - s.neck_radius) * 0.5 * (1 + std::cos(std::numbers::pi * t));
+    const double r = s.neck_radius +
+                     (s.body_radius - s.neck_radius) * 0.5 * (1 + std::cos(std::numbers::pi * t));
     profile.emplace_back(r, s.body_height + t * s.shoulder_height);
   }
   profile.emplace_back(s.neck_radius, s.height);
@@ -254,39 +269,40 @@ struct NamedMesh {
 /// Settings of `make_tabletop_frame`.
 struct TabletopOptions {
   PinholeIntrinsics intrinsics{525, 525, 319.5, 239.5, 640, 480, {}};  ///< PrimeSense-like
-  int object_count = 4;              ///< objects placed on the table (fewer if they do not fit)
-  double camera_height_m = 0.55;     ///< camera above the table top
-  double camera_distance_m = 0.75;   ///< horizontal distance to the looked-at table point
-  double model_unit_m = 0.001;       ///< metres per model unit (millimetre models)
-  double scale_jitter = 0.1;         ///< object scale = model_unit_m · U(1 − j, 1 + j)
-  double placement_radius_m = 0.22;  ///< objects are placed within this radius of the table point
-  double noise_coefficient = 1.5e-3; ///< depth noise σ = c · z² (metres, z in metres)
-  double dropout = 0.02;             ///< probability that a pixel has no depth (a hole)
-  double mixed_pixel_rate = 0.5;     ///< probability that a depth-edge pixel mixes fg and bg
-  double edge_jump_m = 0.03;         ///< depth jump between neighbours that counts as an edge
-  int mask_dilation_px = 3;          ///< detector masks: visible region dilated by this much
+  int object_count = 4;               ///< objects placed on the table (fewer if they do not fit)
+  double camera_height_m = 0.55;      ///< camera above the table top
+  double camera_distance_m = 0.75;    ///< horizontal distance to the looked-at table point
+  double model_unit_m = 0.001;        ///< metres per model unit (millimetre models)
+  double scale_jitter = 0.1;          ///< object scale = model_unit_m · U(1 − j, 1 + j)
+  double placement_radius_m = 0.22;   ///< objects are placed within this radius of the table point
+  double noise_coefficient = 1.5e-3;  ///< depth noise σ = c · z² (metres, z in metres)
+  double dropout = 0.02;              ///< probability that a pixel has no depth (a hole)
+  double mixed_pixel_rate = 0.5;      ///< probability that a depth-edge pixel mixes fg and bg
+  double edge_jump_m = 0.03;          ///< depth jump between neighbours that counts as an edge
+  int mask_dilation_px = 3;           ///< detector masks: visible region dilated by this much
 };
 
 /// Ground truth of one placed object.
 struct TabletopObject {
-  std::size_t model_index = 0;    ///< index into the library given to `make_tabletop_frame`
-  std::int32_t label = 0;         ///< its id in `TabletopFrame::labels` (1, 2, ...)
-  Similarity3d T_camera_model;    ///< model → camera, scale included
-  Similarity3d T_world_model;     ///< model → world (table top z = 0)
-  Mask visible;                   ///< exact visible pixels (from the label buffer)
-  Mask detection;                 ///< what a detector would give: `visible` dilated (some background)
-  std::size_t visible_pixels = 0; ///< `visible.count()`
+  std::size_t model_index = 0;  ///< index into the library given to `make_tabletop_frame`
+  std::int32_t label = 0;       ///< its id in `TabletopFrame::labels` (1, 2, ...)
+  Similarity3d T_camera_model;  ///< model → camera, scale included
+  Similarity3d T_world_model;   ///< model → world (table top z = 0)
+  Mask visible;                 ///< exact visible pixels (from the label buffer)
+  Mask detection;               ///< what a detector would give: `visible` dilated (some background)
+  std::size_t visible_pixels = 0;  ///< `visible.count()`
 };
 
 /// A generated RGB-D frame.
 struct TabletopFrame {
-  PinholeIntrinsics intrinsics;    ///< of every image below
-  Image<std::uint16_t> depth_mm;   ///< sensor-like depth, millimetres (0 = no depth)
-  Image<float> depth_clean_m;      ///< the noise-free rendered depth, metres (0 = background)
-  Image<std::uint8_t> color;       ///< shaded RGB (3 channels)
-  Image<std::int32_t> labels;      ///< visible instance per pixel: 0 background, `table_label`, objects 1..n
-  std::int32_t table_label = 0;    ///< label of the table surface
-  Similarity3d T_camera_world;     ///< world → camera
+  PinholeIntrinsics intrinsics;   ///< of every image below
+  Image<std::uint16_t> depth_mm;  ///< sensor-like depth, millimetres (0 = no depth)
+  Image<float> depth_clean_m;     ///< the noise-free rendered depth, metres (0 = background)
+  Image<std::uint8_t> color;      ///< shaded RGB (3 channels)
+  Image<std::int32_t>
+      labels;  ///< visible instance per pixel: 0 background, `table_label`, objects 1..n
+  std::int32_t table_label = 0;         ///< label of the table surface
+  Similarity3d T_camera_world;          ///< world → camera
   std::vector<TabletopObject> objects;  ///< ground truth per placed object
 };
 
@@ -297,13 +313,14 @@ struct TabletopFrame {
 /// at depth edges, random dropout holes, quantised to millimetres. Colour: Lambert shading of a
 /// per-object base colour. Deterministic in `seed`. Throws for an empty library or invalid
 /// options. O(pixels + triangles).
-[[nodiscard]] inline TabletopFrame make_tabletop_frame(const std::vector<TriangleMesh<double>>& library,
-                                                       std::uint64_t seed, const TabletopOptions& opt = {}) {
+[[nodiscard]] inline TabletopFrame make_tabletop_frame(
+    const std::vector<TriangleMesh<double>>& library, std::uint64_t seed,
+    const TabletopOptions& opt = {}) {
   if (library.empty()) throw Error(Status::empty_input, "make_tabletop_frame: empty model library");
   opt.intrinsics.validate("make_tabletop_frame: intrinsics");
-  if (opt.object_count < 0 || !(opt.model_unit_m > 0) || !(opt.camera_height_m > 0) || opt.dropout < 0 ||
-      opt.dropout > 1 || opt.noise_coefficient < 0 || opt.mask_dilation_px < 0 || opt.scale_jitter < 0 ||
-      opt.scale_jitter >= 1)
+  if (opt.object_count < 0 || !(opt.model_unit_m > 0) || !(opt.camera_height_m > 0) ||
+      opt.dropout < 0 || opt.dropout > 1 || opt.noise_coefficient < 0 || opt.mask_dilation_px < 0 ||
+      opt.scale_jitter < 0 || opt.scale_jitter >= 1)
     throw Error(Status::invalid_argument, "make_tabletop_frame: invalid options");
   std::mt19937_64 rng(seed);
   std::uniform_real_distribution<double> u01(0, 1);
@@ -324,17 +341,28 @@ struct TabletopFrame {
   frame.T_camera_world = T_world_camera.inverse();
 
   // Place objects: rejection sampling of non-overlapping footprints.
-  struct Placed { std::size_t model; Similarity3d T_world_model; Eigen::Vector2d xy; double radius; };
+  struct Placed {
+    std::size_t model;
+    Similarity3d T_world_model;
+    Eigen::Vector2d xy;
+    double radius;
+  };
   std::vector<Placed> placed;
-  for (int attempt = 0; attempt < 200 && static_cast<int>(placed.size()) < opt.object_count; ++attempt) {
-    const std::size_t model = static_cast<std::size_t>(u01(rng) * double(library.size())) % library.size();
-    const double scale = opt.model_unit_m * (1 - opt.scale_jitter + 2 * opt.scale_jitter * u01(rng));
+  for (int attempt = 0; attempt < 200 && static_cast<int>(placed.size()) < opt.object_count;
+       ++attempt) {
+    const std::size_t model =
+        static_cast<std::size_t>(u01(rng) * double(library.size())) % library.size();
+    const double scale =
+        opt.model_unit_m * (1 - opt.scale_jitter + 2 * opt.scale_jitter * u01(rng));
     const auto box = library[model].bounding_box();
-    const double footprint = scale * std::max({box.max().x(), -box.min().x(), box.max().y(), -box.min().y()});
-    const double ang = 2 * std::numbers::pi * u01(rng), rad = opt.placement_radius_m * std::sqrt(u01(rng));
+    const double footprint =
+        scale * std::max({box.max().x(), -box.min().x(), box.max().y(), -box.min().y()});
+    const double ang = 2 * std::numbers::pi * u01(rng),
+                 rad = opt.placement_radius_m * std::sqrt(u01(rng));
     const Eigen::Vector2d xy(rad * std::cos(ang), 0.6 * rad * std::sin(ang));
     bool overlaps = false;
-    for (const auto& p : placed) overlaps = overlaps || (p.xy - xy).norm() < p.radius + footprint + 0.01;
+    for (const auto& p : placed)
+      overlaps = overlaps || (p.xy - xy).norm() < p.radius + footprint + 0.01;
     if (overlaps) continue;
     const double yaw = 2 * std::numbers::pi * u01(rng);
     Similarity3d T;
@@ -368,24 +396,30 @@ struct TabletopFrame {
   // Colour: Lambert with a light near the camera; a base colour per object.
   const int w = K.width, h = K.height;
   frame.color = Image<std::uint8_t>(w, h, 3, 0);
-  std::vector<Eigen::Vector3d> base(placed.size() + 2, Eigen::Vector3d(0.55, 0.42, 0.3));  // table: wood
-  for (std::size_t i = 1; i <= placed.size(); ++i) base[i] = Eigen::Vector3d(0.2 + 0.7 * u01(rng), 0.2 + 0.7 * u01(rng), 0.2 + 0.7 * u01(rng));
-  const Eigen::Vector3d light = Eigen::Vector3d(0.3, -0.6, -1).normalized();  // towards the light, camera frame
+  std::vector<Eigen::Vector3d> base(placed.size() + 2,
+                                    Eigen::Vector3d(0.55, 0.42, 0.3));  // table: wood
+  for (std::size_t i = 1; i <= placed.size(); ++i)
+    base[i] = Eigen::Vector3d(0.2 + 0.7 * u01(rng), 0.2 + 0.7 * u01(rng), 0.2 + 0.7 * u01(rng));
+  const Eigen::Vector3d light =
+      Eigen::Vector3d(0.3, -0.6, -1).normalized();  // towards the light, camera frame
   for (int v = 0; v < h; ++v)
     for (int x = 0; x < w; ++x) {
       const std::int32_t l = frame.labels(x, v);
       const std::int32_t f = renderer.triangles()(x, v);
       if (l == 0 || f < 0) continue;
       Eigen::Vector3d n;
-      if (l == frame.table_label) n = frame.T_camera_world.rotation * table.face_normal(static_cast<std::size_t>(f));
+      if (l == frame.table_label)
+        n = frame.T_camera_world.rotation * table.face_normal(static_cast<std::size_t>(f));
       else {
         const TabletopObject& o = frame.objects[static_cast<std::size_t>(l - 1)];
-        n = o.T_camera_model.rotation * library[o.model_index].face_normal(static_cast<std::size_t>(f));
+        n = o.T_camera_model.rotation *
+            library[o.model_index].face_normal(static_cast<std::size_t>(f));
       }
       const double shade = 0.25 + 0.75 * std::abs(n.dot(light));
       const Eigen::Vector3d& c = base[l == frame.table_label ? 0 : static_cast<std::size_t>(l)];
       for (int ch = 0; ch < 3; ++ch)
-        frame.color(x, v, ch) = static_cast<std::uint8_t>(std::clamp(255.0 * shade * c[ch], 0.0, 255.0));
+        frame.color(x, v, ch) =
+            static_cast<std::uint8_t>(std::clamp(255.0 * shade * c[ch], 0.0, 255.0));
     }
 
   // Sensor depth: mixed pixels at edges, Gaussian noise growing with z², dropout, millimetres.
@@ -408,7 +442,8 @@ struct TabletopFrame {
       if (other > 0 && mix < opt.mixed_pixel_rate) d = lambda * d + (1 - lambda) * other;
       if (drop < opt.dropout) continue;
       d += opt.noise_coefficient * d * d * noise;
-      frame.depth_mm(x, v) = static_cast<std::uint16_t>(std::clamp(std::lround(d * 1000.0), 0l, 65535l));
+      frame.depth_mm(x, v) =
+          static_cast<std::uint16_t>(std::clamp(std::lround(d * 1000.0), 0l, 65535l));
     }
 
   for (auto& obj : frame.objects) {

@@ -50,7 +50,8 @@ template <typename Scalar, int N>
         if (apq == Scalar(0)) continue;
         // Rotation angle that zeroes m(p, q): t = tan θ, the smaller root of t² + 2τt − 1 = 0.
         const Scalar tau = (m(q, q) - m(p, p)) / (Scalar(2) * apq);
-        const Scalar t = (tau >= 0 ? Scalar(1) : Scalar(-1)) / (std::abs(tau) + std::sqrt(Scalar(1) + tau * tau));
+        const Scalar t = (tau >= 0 ? Scalar(1) : Scalar(-1)) /
+                         (std::abs(tau) + std::sqrt(Scalar(1) + tau * tau));
         const Scalar c = Scalar(1) / std::sqrt(Scalar(1) + t * t);
         const Scalar s = t * c;
         for (int k = 0; k < N; ++k) {  // m ← m·J (columns p, q)

@@ -46,12 +46,15 @@ inline std::string quote(std::string_view token) {
   throw Error(Status::parse_error, std::string(name) + ": " + what);
 }
 /// Throws parse_error "name:line: what" (text formats).
-[[noreturn]] inline void fail_line(std::string_view name, std::size_t line, const std::string& what) {
+[[noreturn]] inline void fail_line(std::string_view name, std::size_t line,
+                                   const std::string& what) {
   throw Error(Status::parse_error, std::string(name) + ":" + std::to_string(line) + ": " + what);
 }
 /// Throws parse_error "name: byte offset N: what" (binary formats).
-[[noreturn]] inline void fail_offset(std::string_view name, std::size_t offset, const std::string& what) {
-  throw Error(Status::parse_error, std::string(name) + ": byte offset " + std::to_string(offset) + ": " + what);
+[[noreturn]] inline void fail_offset(std::string_view name, std::size_t offset,
+                                     const std::string& what) {
+  throw Error(Status::parse_error,
+              std::string(name) + ": byte offset " + std::to_string(offset) + ": " + what);
 }
 
 /// The whole file as bytes. Throws io_error when it cannot be opened or read.
@@ -77,8 +80,12 @@ inline void write_file_bytes(const std::filesystem::path& path, std::string_view
   if (!out) throw Error(Status::io_error, path.string() + ": write failed");
 }
 
-inline bool is_blank(char c) noexcept { return c == ' ' || c == '\t' || c == '\r' || c == '\v' || c == '\f'; }
-inline bool is_space(char c) noexcept { return is_blank(c) || c == '\n'; }
+inline bool is_blank(char c) noexcept {
+  return c == ' ' || c == '\t' || c == '\r' || c == '\v' || c == '\f';
+}
+inline bool is_space(char c) noexcept {
+  return is_blank(c) || c == '\n';
+}
 
 /// Lower-case ASCII copy.
 inline std::string lower(std::string_view s) {
@@ -205,7 +212,9 @@ struct TextCursor {
       skip_space();
     else
       skip_blanks();
-    if (at_end() || *p == '\n') fail(std::string("expected ") + what + ", found the end of the " + (at_end() ? "file" : "line"));
+    if (at_end() || *p == '\n')
+      fail(std::string("expected ") + what + ", found the end of the " +
+           (at_end() ? "file" : "line"));
     T v{};
     const char* q = parse_number(p, end, v);
     if (q == nullptr || (q < end && !is_space(*q)))
@@ -254,34 +263,50 @@ enum class ScalarType : std::uint8_t { i8, u8, i16, u16, i32, u32, i64, u64, f32
 inline std::size_t type_size(ScalarType t) noexcept {
   switch (t) {
     case ScalarType::i8:
-    case ScalarType::u8: return 1;
+    case ScalarType::u8:
+      return 1;
     case ScalarType::i16:
-    case ScalarType::u16: return 2;
+    case ScalarType::u16:
+      return 2;
     case ScalarType::i32:
     case ScalarType::u32:
-    case ScalarType::f32: return 4;
+    case ScalarType::f32:
+      return 4;
     case ScalarType::i64:
     case ScalarType::u64:
-    case ScalarType::f64: return 8;
+    case ScalarType::f64:
+      return 8;
   }
   return 1;
 }
 
-inline bool is_integer_type(ScalarType t) noexcept { return t != ScalarType::f32 && t != ScalarType::f64; }
+inline bool is_integer_type(ScalarType t) noexcept {
+  return t != ScalarType::f32 && t != ScalarType::f64;
+}
 
 /// Reads one binary value of type t as double.
 inline double load_as_double(const char* p, ScalarType t, bool swap) noexcept {
   switch (t) {
-    case ScalarType::i8: return static_cast<double>(load<std::int8_t>(p, false));
-    case ScalarType::u8: return static_cast<double>(load<std::uint8_t>(p, false));
-    case ScalarType::i16: return static_cast<double>(load<std::int16_t>(p, swap));
-    case ScalarType::u16: return static_cast<double>(load<std::uint16_t>(p, swap));
-    case ScalarType::i32: return static_cast<double>(load<std::int32_t>(p, swap));
-    case ScalarType::u32: return static_cast<double>(load<std::uint32_t>(p, swap));
-    case ScalarType::i64: return static_cast<double>(load<std::int64_t>(p, swap));
-    case ScalarType::u64: return static_cast<double>(load<std::uint64_t>(p, swap));
-    case ScalarType::f32: return static_cast<double>(load<float>(p, swap));
-    case ScalarType::f64: return load<double>(p, swap);
+    case ScalarType::i8:
+      return static_cast<double>(load<std::int8_t>(p, false));
+    case ScalarType::u8:
+      return static_cast<double>(load<std::uint8_t>(p, false));
+    case ScalarType::i16:
+      return static_cast<double>(load<std::int16_t>(p, swap));
+    case ScalarType::u16:
+      return static_cast<double>(load<std::uint16_t>(p, swap));
+    case ScalarType::i32:
+      return static_cast<double>(load<std::int32_t>(p, swap));
+    case ScalarType::u32:
+      return static_cast<double>(load<std::uint32_t>(p, swap));
+    case ScalarType::i64:
+      return static_cast<double>(load<std::int64_t>(p, swap));
+    case ScalarType::u64:
+      return static_cast<double>(load<std::uint64_t>(p, swap));
+    case ScalarType::f32:
+      return static_cast<double>(load<float>(p, swap));
+    case ScalarType::f64:
+      return load<double>(p, swap);
   }
   return 0.0;
 }
@@ -290,16 +315,25 @@ inline double load_as_double(const char* p, ScalarType t, bool swap) noexcept {
 /// int64, for list counts and indices.
 inline std::int64_t load_as_int(const char* p, ScalarType t, bool swap) noexcept {
   switch (t) {
-    case ScalarType::i8: return load<std::int8_t>(p, false);
-    case ScalarType::u8: return load<std::uint8_t>(p, false);
-    case ScalarType::i16: return load<std::int16_t>(p, swap);
-    case ScalarType::u16: return load<std::uint16_t>(p, swap);
-    case ScalarType::i32: return load<std::int32_t>(p, swap);
-    case ScalarType::u32: return load<std::uint32_t>(p, swap);
-    case ScalarType::i64: return load<std::int64_t>(p, swap);
+    case ScalarType::i8:
+      return load<std::int8_t>(p, false);
+    case ScalarType::u8:
+      return load<std::uint8_t>(p, false);
+    case ScalarType::i16:
+      return load<std::int16_t>(p, swap);
+    case ScalarType::u16:
+      return load<std::uint16_t>(p, swap);
+    case ScalarType::i32:
+      return load<std::int32_t>(p, swap);
+    case ScalarType::u32:
+      return load<std::uint32_t>(p, swap);
+    case ScalarType::i64:
+      return load<std::int64_t>(p, swap);
     case ScalarType::u64: {
       const std::uint64_t v = load<std::uint64_t>(p, swap);
-      return v > static_cast<std::uint64_t>(std::numeric_limits<std::int64_t>::max()) ? -1 : static_cast<std::int64_t>(v);
+      return v > static_cast<std::uint64_t>(std::numeric_limits<std::int64_t>::max())
+                 ? -1
+                 : static_cast<std::int64_t>(v);
     }
     case ScalarType::f32:
     case ScalarType::f64: {
@@ -337,14 +371,17 @@ struct ColumnBuffer {
 };
 
 /// Copies a flat index list (3 per triangle) into a 3×F matrix.
-inline Eigen::Matrix<std::uint32_t, 3, Eigen::Dynamic> to_triangles(const std::vector<std::uint32_t>& flat) {
+inline Eigen::Matrix<std::uint32_t, 3, Eigen::Dynamic> to_triangles(
+    const std::vector<std::uint32_t>& flat) {
   Eigen::Matrix<std::uint32_t, 3, Eigen::Dynamic> t(3, static_cast<Eigen::Index>(flat.size() / 3));
-  if (!flat.empty()) std::memcpy(t.data(), flat.data(), (flat.size() / 3) * 3 * sizeof(std::uint32_t));
+  if (!flat.empty())
+    std::memcpy(t.data(), flat.data(), (flat.size() / 3) * 3 * sizeof(std::uint32_t));
   return t;
 }
 
 /// Appends the fan triangulation (c0, ci, ci+1) of a polygon's corners to `flat`.
-inline void fan_triangulate(const std::vector<std::uint32_t>& corners, std::vector<std::uint32_t>& flat) {
+inline void fan_triangulate(const std::vector<std::uint32_t>& corners,
+                            std::vector<std::uint32_t>& flat) {
   for (std::size_t i = 1; i + 1 < corners.size(); ++i) {
     flat.push_back(corners[0]);
     flat.push_back(corners[i]);
@@ -353,11 +390,13 @@ inline void fan_triangulate(const std::vector<std::uint32_t>& corners, std::vect
 }
 
 /// Throws parse_error naming `name` when a triangle index is not below `vertex_count`.
-inline void check_indices(const std::vector<std::uint32_t>& flat, std::size_t vertex_count, std::string_view name) {
+inline void check_indices(const std::vector<std::uint32_t>& flat, std::size_t vertex_count,
+                          std::string_view name) {
   for (std::size_t i = 0; i < flat.size(); ++i)
     if (flat[i] >= vertex_count)
-      fail(name, "face " + std::to_string(i / 3) + " (after triangulation) refers to vertex " + std::to_string(flat[i]) +
-                     " but the file has " + std::to_string(vertex_count) + " vertices");
+      fail(name, "face " + std::to_string(i / 3) + " (after triangulation) refers to vertex " +
+                     std::to_string(flat[i]) + " but the file has " + std::to_string(vertex_count) +
+                     " vertices");
 }
 
 /// Removes the points with a non-finite coordinate (and their normals). O(N).

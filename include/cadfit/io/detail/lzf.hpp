@@ -18,7 +18,8 @@ namespace cadfit::detail::io {
 /// Decompresses `in[0, in_size)` into exactly `out_size` bytes at `out`. Returns false when the
 /// stream is malformed (a reference before the start, a run past either end, or a stream that
 /// ends before `out_size` bytes). Never reads or writes outside the two buffers. O(out_size).
-inline bool lzf_decompress(const unsigned char* in, std::size_t in_size, unsigned char* out, std::size_t out_size) noexcept {
+inline bool lzf_decompress(const unsigned char* in, std::size_t in_size, unsigned char* out,
+                           std::size_t out_size) noexcept {
   std::size_t ip = 0, op = 0;
   while (ip < in_size) {
     const unsigned c = in[ip++];
@@ -64,12 +65,14 @@ inline std::string lzf_compress(const unsigned char* in, std::size_t n) {
   };
   std::size_t ip = 0;
   while (ip + 2 < n) {
-    const std::uint32_t v = (std::uint32_t{in[ip]} << 16) | (std::uint32_t{in[ip + 1]} << 8) | in[ip + 2];
-    const std::size_t h = ((v * 2654435761u) >> (32 - hash_bits)) & ((std::size_t{1} << hash_bits) - 1);
+    const std::uint32_t v =
+        (std::uint32_t{in[ip]} << 16) | (std::uint32_t{in[ip + 1]} << 8) | in[ip + 2];
+    const std::size_t h =
+        ((v * 2654435761u) >> (32 - hash_bits)) & ((std::size_t{1} << hash_bits) - 1);
     const std::size_t ref = table[h];
     table[h] = ip;
-    if (ref != static_cast<std::size_t>(-1) && ip - ref - 1 < 8192 && in[ref] == in[ip] && in[ref + 1] == in[ip + 1] &&
-        in[ref + 2] == in[ip + 2]) {
+    if (ref != static_cast<std::size_t>(-1) && ip - ref - 1 < 8192 && in[ref] == in[ip] &&
+        in[ref + 1] == in[ip + 1] && in[ref + 2] == in[ip + 2]) {
       std::size_t len = 3;
       const std::size_t max_len = std::min<std::size_t>(264, n - ip);
       while (len < max_len && in[ref + len] == in[ip + len]) ++len;

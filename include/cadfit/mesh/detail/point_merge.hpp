@@ -17,7 +17,8 @@ namespace cadfit::detail {
 /// Marks `keep[i]` for the points that survive a greedy pass in index order: point i is kept
 /// when no earlier kept point lies within distance `radius` (strictly less). The result does not
 /// depend on anything but the input order. `radius` must be positive. O(N) expected.
-inline std::vector<char> merge_close_points(const std::vector<Eigen::Vector3d>& points, double radius) {
+inline std::vector<char> merge_close_points(const std::vector<Eigen::Vector3d>& points,
+                                            double radius) {
   const std::size_t n = points.size();
   std::vector<char> keep(n, 1);
   if (n < 2) return keep;
@@ -31,7 +32,8 @@ inline std::vector<char> merge_close_points(const std::vector<Eigen::Vector3d>& 
   using Cell = Eigen::Matrix<std::int64_t, 3, 1>;
   const auto cell_of = [&](const Eigen::Vector3d& p) {
     const Eigen::Vector3d q = (p - origin) / h;
-    return Cell(static_cast<std::int64_t>(std::floor(q.x())), static_cast<std::int64_t>(std::floor(q.y())),
+    return Cell(static_cast<std::int64_t>(std::floor(q.x())),
+                static_cast<std::int64_t>(std::floor(q.y())),
                 static_cast<std::int64_t>(std::floor(q.z())));
   };
   const auto hash_of = [](const Cell& c) {

@@ -52,7 +52,8 @@ template <class S>
       const Eigen::Matrix<S, 3, 1> p = tree.point(i);
       const std::size_t found = tree.knn(p, g.k, nb.data());
       Eigen::Vector3d mean = Eigen::Vector3d::Zero();
-      for (std::size_t j = 0; j < found; ++j) mean += tree.point(nb[j].index).template cast<double>();
+      for (std::size_t j = 0; j < found; ++j)
+        mean += tree.point(nb[j].index).template cast<double>();
       mean /= static_cast<double>(found);
       Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
       for (std::size_t j = 0; j < found; ++j) {

@@ -22,8 +22,10 @@ namespace cadfit::sim::detail {
 
 /// The nearest intersection of a ray with a mesh.
 struct RayHit {
-  double distance = std::numeric_limits<double>::infinity();  ///< ray parameter t (|direction| = 1: metres)
-  std::uint32_t triangle = std::numeric_limits<std::uint32_t>::max();  ///< index of the hit triangle
+  double distance =
+      std::numeric_limits<double>::infinity();  ///< ray parameter t (|direction| = 1: metres)
+  std::uint32_t triangle =
+      std::numeric_limits<std::uint32_t>::max();  ///< index of the hit triangle
 };
 
 /// Median-split BVH over a triangle mesh (double precision). Build O(F log² F); a query visits
@@ -104,10 +106,11 @@ class TriangleBvh {
   [[nodiscard]] std::size_t triangle_count() const noexcept { return v0_.size(); }
 
   /// The nearest hit of the ray `origin + t·direction`, 0 < t ≤ max_distance (triangles are
-  /// two-sided); when nothing is hit, a `RayHit` with `triangle == UINT32_MAX` and infinite distance.
-  /// `direction` need not be unit length; `distance` is in units of |direction|.
-  [[nodiscard]] RayHit intersect(const Eigen::Vector3d& origin, const Eigen::Vector3d& direction,
-                                 double max_distance = std::numeric_limits<double>::infinity()) const {
+  /// two-sided); when nothing is hit, a `RayHit` with `triangle == UINT32_MAX` and infinite
+  /// distance. `direction` need not be unit length; `distance` is in units of |direction|.
+  [[nodiscard]] RayHit intersect(
+      const Eigen::Vector3d& origin, const Eigen::Vector3d& direction,
+      double max_distance = std::numeric_limits<double>::infinity()) const {
     RayHit best;
     best.distance = max_distance;
     const Eigen::Vector3d inv(1.0 / direction.x(), 1.0 / direction.y(), 1.0 / direction.z());
@@ -148,7 +151,8 @@ class TriangleBvh {
   };
 
   /// Slab test; true when the ray meets the box at some t in [0, t_max].
-  static bool box_hit(const Node& n, const Eigen::Vector3d& o, const Eigen::Vector3d& inv, double t_max) {
+  static bool box_hit(const Node& n, const Eigen::Vector3d& o, const Eigen::Vector3d& inv,
+                      double t_max) {
     double t0 = 0.0, t1 = t_max;
     for (int a = 0; a < 3; ++a) {
       double ta = (n.lo(a) - o(a)) * inv(a);
@@ -166,7 +170,8 @@ class TriangleBvh {
   }
 
   /// Möller–Trumbore, two-sided. Writes t and returns true on a hit with t > 0.
-  bool triangle_hit(std::uint32_t t, const Eigen::Vector3d& o, const Eigen::Vector3d& d, double& dist) const {
+  bool triangle_hit(std::uint32_t t, const Eigen::Vector3d& o, const Eigen::Vector3d& d,
+                    double& dist) const {
     const Eigen::Vector3d p = d.cross(e2_[t]);
     const double det = e1_[t].dot(p);
     const double scale = e1_[t].norm() * e2_[t].norm() * d.norm();
