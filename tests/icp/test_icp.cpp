@@ -285,11 +285,33 @@ TEST_CASE("bad input: clear errors and statuses, never a crash or a hang", "[icp
   CHECK(r.status == cadfit::Status::no_correspondences);
   CHECK(r.transform.matrix() == Eigen::Matrix4d::Identity());
   CHECK_FALSE(r.converged);
-  // Collinear data: a degenerate step is reported, not a crash.
+  CHECK(r.message.find("at least 3") != std::string::npos);
+  // Collinear data: the estimator's own status and message come back (this was reported as
+  // numerical_failure with no message before Result carried one).
   Eigen::Matrix3Xd line(3, 50);
   for (int i = 0; i < 50; ++i) line.col(i) = Eigen::Vector3d(0.01 * i, 0, 0);
   const auto d = icp.align(line, line);
-  CHECK(d.status == cadfit::Status::numerical_failure);
+  INFO(d.message);
+  CHECK(d.status == cadfit::Status::degenerate_input);
+  CHECK(d.message.find("kabsch") != std::string::npos);
+  CHECK(d.message.find("collinear") != std::string::npos);
+  CHECK(d.transform.matrix() == Eigen::Matrix4d::Identity());
+}
+
+TEST_CASE("Result::message: empty when ok, names the budget when not converged", "[icp]") {
+  std::mt19937_64 rng(4);
+  const Eigen::Matrix3Xd tgt = cadfit_test::asymmetric_surface(rng, 1000);
+  const Eigen::Matrix3Xd src = apply(
+      Similarity3d{cadfit_test::random_rotation(rng, 0.3), Eigen::Vector3d::Zero(), 1.0}, tgt);
+  cadfit::PointToPointIcp icp;
+  icp.options.max_iterations = 200;
+  const auto ok = icp.align(src, tgt);
+  CHECK(ok.status == cadfit::Status::ok);
+  CHECK(ok.message.empty());
+  icp.options.max_iterations = 2;
+  const auto short_run = icp.align(src, tgt);
+  CHECK(short_run.status == cadfit::Status::not_converged);
+  CHECK(short_run.message.find("2 iterations") != std::string::npos);
 }
 
 // A policy that does not fit its role fails at the call site, naming the role.

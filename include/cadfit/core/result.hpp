@@ -5,8 +5,9 @@
 
 #include <cstddef>
 #include <functional>
+#include <string>
 
-#include "cadfit/cloud/similarity.hpp"
+#include "cadfit/core/similarity.hpp"
 #include "cadfit/core/status.hpp"
 
 namespace cadfit {
@@ -21,6 +22,10 @@ struct Result {
   double rmse = 0.0;     ///< RMS distance of the accepted correspondences at the end (target units)
   double fitness = 0.0;  ///< share of source points within the solver's inlier distance at the end
   Status status = Status::ok;  ///< ok, not_converged, or what went wrong
+  /// What stopped the solve, in words, when `status` is not `ok` (empty when it is): the message
+  /// of the step's `Error` (e.g. `"kabsch: points are coincident or collinear, ..."`), or the
+  /// solver's own account (`"ICP: not converged after 50 iterations ..."`). For logs and JSON.
+  std::string message;
 };
 
 /// What an observer sees after each iteration.

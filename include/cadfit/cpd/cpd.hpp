@@ -216,12 +216,18 @@ struct Cpd {
       const double L = -terms.sum_log_s + N * D / 2.0 * std::log(sigma2) + transform.penalty(state);
       if (!std::isfinite(L) || !(terms.Np > 0.0) || !std::isfinite(terms.Np)) {
         out.result.status = Status::numerical_failure;
+        out.result.message = "Cpd: at iteration " + std::to_string(it) +
+                             (std::isfinite(L) ? " every posterior vanished (sum of P is " +
+                                                     std::to_string(terms.Np) + ")"
+                                               : " the likelihood is not finite");
         break;
       }
       double new_sigma2 = transform.m_step(state, X, Y, terms, sigma2, options.dimension);
       out.result.iterations = it;
       if (std::isnan(new_sigma2) || !state.moved.allFinite()) {
         out.result.status = Status::numerical_failure;
+        out.result.message = "Cpd: the M-step at iteration " + std::to_string(it) +
+                             " gave a non-finite sigma^2 or moved set";
         break;
       }
       bool done = false;
@@ -260,6 +266,10 @@ struct Cpd {
         break;
       }
     }
+    if (out.result.status == Status::not_converged)
+      out.result.message = "Cpd: not converged after " + std::to_string(options.max_iterations) +
+                           " iterations (relative likelihood change above " +
+                           std::to_string(options.tolerance) + ")";
     // Report the last good state.
     out.result.transform = to_target(good_similarity);
     out.sigma2 = good_sigma2 * target.scale * target.scale;

@@ -156,8 +156,8 @@ struct Icp {
         throw Error(Status::invalid_argument, "ICP: the point-to-plane target has no normals");
     }
     if constexpr (requires { estimator.bounds; }) {
-      if (!(estimator.bounds.lo > 0.0 && estimator.bounds.lo <= estimator.bounds.hi))
-        throw Error(Status::invalid_argument, "scale-ICP: scale bounds need 0 < lo <= hi, got [" +
+      if (!(estimator.bounds.lo >= 0.0 && estimator.bounds.lo <= estimator.bounds.hi))
+        throw Error(Status::invalid_argument, "scale-ICP: scale bounds need 0 <= lo <= hi, got [" +
                                                   std::to_string(estimator.bounds.lo) + ", " +
                                                   std::to_string(estimator.bounds.hi) + "]");
     }
@@ -266,20 +266,28 @@ struct Icp {
       result.fitness = pass.fitness;
       if (pass.accepted < 3) {
         result.status = Status::no_correspondences;
+        result.message =
+            "ICP: " + std::to_string(pass.accepted) + " correspondences accepted at iteration " +
+            std::to_string(it) + " (max_correspondence_distance " +
+            std::to_string(options.max_correspondence_distance) + "), at least 3 are needed";
         result.transform = T;
         return result;
       }
       Similarity3d next;
       try {
         next = estimator.update(sums, T);
-      } catch (const Error&) {
-        result.status = Status::numerical_failure;
+      } catch (const Error& e) {
+        // The estimator names what went wrong (degenerate_input, too_few_points, ...): keep it.
+        result.status = e.status();
+        result.message = "ICP iteration " + std::to_string(it) + ": " + e.what();
         result.transform = T;
         return result;
       }
       if (!next.rotation.allFinite() || !next.translation.allFinite() ||
           !std::isfinite(next.scale) || !(next.scale > 0.0)) {
         result.status = Status::numerical_failure;
+        result.message = "ICP iteration " + std::to_string(it) +
+                         ": the estimator's step is not a finite similarity with s > 0";
         result.transform = T;
         return result;
       }
@@ -308,7 +316,13 @@ struct Icp {
     result.transform = T;
     result.rmse = final_pass.rmse;
     result.fitness = final_pass.fitness;
-    if (final_pass.accepted == 0) result.status = Status::no_correspondences;
+    if (final_pass.accepted == 0) {
+      result.status = Status::no_correspondences;
+      result.message = "ICP: no correspondence within max_correspondence_distance at the end";
+    } else if (result.status == Status::not_converged) {
+      result.message = "ICP: not converged after " + std::to_string(options.max_iterations) +
+                       " iterations (max_iterations)";
+    }
     return result;
   }
 };
