@@ -7,6 +7,7 @@
 
 #include <concepts>
 #include <cstddef>
+#include <vector>
 
 #if defined(_OPENMP)
 #include <omp.h>
@@ -84,6 +85,25 @@ void parallel_for(int threads, std::ptrdiff_t n, F&& f) {
   (void)threads;
 #endif
   for (std::ptrdiff_t i = 0; i < n; ++i) f(i);
+}
+
+/// Fixed-order blocked reduction: splits [0, n) into blocks of `block_size` indices, computes
+/// `partials[b] = partial(begin, end)` for every block on `threads` threads, then folds them into
+/// `total` in block order with `merge(total, partials[b])`. The block layout and the fold order do
+/// not depend on the thread count, so neither do the bits of `total`. `partials` is storage the
+/// caller keeps across calls (resized to the block count; nothing is allocated once it has
+/// grown). `T` must be default-constructible and assignable.
+template <class T, class Partial, class Merge>
+void blocked_reduce(int threads, std::ptrdiff_t n, std::ptrdiff_t block_size,
+                    std::vector<T>& partials, T& total, Partial&& partial, Merge&& merge) {
+  const std::ptrdiff_t blocks = n > 0 ? (n + block_size - 1) / block_size : 0;
+  partials.resize(static_cast<std::size_t>(blocks));
+  parallel_for(threads, blocks, [&](std::ptrdiff_t b) {
+    const std::ptrdiff_t begin = b * block_size;
+    const std::ptrdiff_t end = begin + block_size < n ? begin + block_size : n;
+    partials[static_cast<std::size_t>(b)] = partial(begin, end);
+  });
+  for (std::ptrdiff_t b = 0; b < blocks; ++b) merge(total, partials[static_cast<std::size_t>(b)]);
 }
 }  // namespace detail
 

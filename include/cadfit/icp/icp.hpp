@@ -26,6 +26,7 @@
 #include <Eigen/Core>
 
 #include "cadfit/cloud/cloud.hpp"
+#include "cadfit/cloud/eigen.hpp"
 #include "cadfit/cloud/similarity.hpp"
 #include "cadfit/cloud/traits.hpp"
 #include "cadfit/core/parallel.hpp"
@@ -144,6 +145,7 @@ struct Icp {
 
  private:
   static constexpr Eigen::Index block_size = 256;
+  using Sums = typename Estimator::Sums;
 
   void validate(const Target& target) const {
     if (!target.tree) throw Error(Status::invalid_argument, "ICP: target was not prepared");
@@ -163,156 +165,171 @@ struct Icp {
     }
   }
 
+  /// The statistics of one pass over the correspondences at a transform.
   struct Pass {
-    double rmse = 0.0;
-    double fitness = 0.0;
-    std::size_t accepted = 0;
+    double rmse = 0.0;         ///< RMS distance of the accepted correspondences
+    double fitness = 0.0;      ///< share of source points within the inlier distance
+    std::size_t accepted = 0;  ///< correspondences with a positive weight
   };
 
-  Result run(const Eigen::Matrix3Xd& src, const Target& target,
-             const Similarity3d& T_initial) const {
-    const Eigen::Index n = src.cols();
-    const int threads = parallel.threads();
-    const double gate2 = Rejector::uses_max_distance ? options.max_correspondence_distance *
-                                                           options.max_correspondence_distance
-                                                     : std::numeric_limits<double>::infinity();
-    const double inlier2 =
-        options.max_correspondence_distance * options.max_correspondence_distance;
-    const Eigen::Vector3d source_centroid = src.rowwise().mean();
+  /// One block's share of a pass: the estimator's sums and (Σd², accepted, inliers, -).
+  struct BlockSums {
+    Sums sums{};
+    Eigen::Vector4d stats = Eigen::Vector4d::Zero();
+  };
 
+  /// Everything a solve needs besides the target, allocated once per solve: the source, its
+  /// optional index, the matches, the rejector's state and the per-block partial sums.
+  struct Workspace {
+    const Eigen::Matrix3Xd& src;
+    Eigen::Vector3d source_centroid;
     std::optional<KdTree<double>> source_tree;
-    if constexpr (Matcher::needs_source_index) source_tree.emplace(src);
+    std::vector<Neighbor<double>> match;
+    std::vector<double> gated;    // squared distances of gated matches, for the rejector
+    std::vector<double> scratch;  // the rejector's scratch
+    std::vector<BlockSums> blocks;
+    Rejector rejector;
+    double gate2;    // squared gate applied before the rejector (∞ when it does not gate)
+    double inlier2;  // squared inlier distance of `fitness`
+    int threads;
+  };
 
-    // Buffers for the whole solve.
-    std::vector<Neighbor<double>> match(static_cast<std::size_t>(n),
-                                        Neighbor<double>{no_match, 0.0});
-    std::vector<double> gated;  // squared distances of gated matches, for the rejector
-    gated.reserve(static_cast<std::size_t>(n));
-    std::vector<double> scratch;
-    const Eigen::Index blocks = (n + block_size - 1) / block_size;
-    using Sums = typename Estimator::Sums;
-    std::vector<Sums> block_sums(static_cast<std::size_t>(blocks));
-    std::vector<Eigen::Vector4d> block_stats(
-        static_cast<std::size_t>(blocks));  // Σd², accepted, inliers, -
+  [[nodiscard]] Workspace make_workspace(const Eigen::Matrix3Xd& src) const {
+    // Evaluated into a local first: Eigen's reduction order depends on the destination's
+    // alignment, and this keeps the bits of the centroid (hence of every result) as they were.
+    const Eigen::Vector3d source_centroid = src.rowwise().mean();
+    const double d2 = options.max_correspondence_distance * options.max_correspondence_distance;
+    Workspace w{src,
+                source_centroid,
+                std::nullopt,
+                std::vector<Neighbor<double>>(static_cast<std::size_t>(src.cols()),
+                                              Neighbor<double>{no_match, 0.0}),
+                {},
+                {},
+                {},
+                rejector,
+                Rejector::uses_max_distance ? d2 : std::numeric_limits<double>::infinity(),
+                d2,
+                parallel.threads()};
+    if constexpr (Matcher::needs_source_index) w.source_tree.emplace(src);
+    w.gated.reserve(static_cast<std::size_t>(src.cols()));
+    return w;
+  }
 
-    Rejector rejector_state = rejector;
-    Similarity3d T = T_initial;
+  /// Matching: the target point of every source point under T (warm-started from the last
+  /// match), in parallel; each index writes only its own slot.
+  void match_all(Workspace& w, const Target& target, const Similarity3d& T) const {
+    const Similarity3d T_inv = T.inverse();
+    const MatchContext ctx{target, w.source_tree ? &*w.source_tree : nullptr, T, T_inv};
+    const Eigen::Matrix3d sR = T.scale * T.rotation;
+    detail::parallel_for(w.threads, w.src.cols(), [&](std::ptrdiff_t i) {
+      const Eigen::Vector3d p = sR * w.src.col(i) + T.translation;
+      const auto idx = static_cast<std::size_t>(i);
+      w.match[idx] = matcher.match(ctx, idx, p, w.match[idx].index);
+    });
+  }
 
-    // Matches every source point under T, then gates and weights; returns the statistics.
-    auto correspond = [&](const Similarity3d& T_cur) {
-      const Similarity3d T_inv = T_cur.inverse();
-      const MatchContext ctx{target, source_tree ? &*source_tree : nullptr, T_cur, T_inv};
-      const Eigen::Matrix3d sR = T_cur.scale * T_cur.rotation;
-      detail::parallel_for(threads, n, [&](std::ptrdiff_t i) {
-        const Eigen::Vector3d p = sR * src.col(i) + T_cur.translation;
-        const auto idx = static_cast<std::size_t>(i);
-        match[idx] = matcher.match(ctx, idx, p, match[idx].index);
-      });
-      gated.clear();
-      for (const auto& m : match)
-        if (m.index != no_match && m.squared_distance <= gate2) gated.push_back(m.squared_distance);
-      rejector_state.prepare(gated, scratch);
-    };
+  /// Rejection and gating: the rejector sees the squared distances of the matches within the
+  /// gate (in source order) once per iteration, e.g. to find the trimming threshold.
+  void prepare_rejector(Workspace& w) const {
+    w.gated.clear();
+    for (const auto& m : w.match)
+      if (m.index != no_match && m.squared_distance <= w.gate2)
+        w.gated.push_back(m.squared_distance);
+    w.rejector.prepare(w.gated, w.scratch);
+  }
 
-    auto accumulate = [&](const Similarity3d& T_cur) {
-      const Eigen::Matrix3d sR = T_cur.scale * T_cur.rotation;
-      detail::parallel_for(threads, blocks, [&](std::ptrdiff_t b) {
-        Sums sums = estimator.make_sums(source_centroid, target.centroid, T_cur);
-        Eigen::Vector4d stats = Eigen::Vector4d::Zero();
-        const Eigen::Index end = std::min<Eigen::Index>(n, (b + 1) * block_size);
-        for (Eigen::Index i = b * block_size; i < end; ++i) {
-          const auto& m = match[static_cast<std::size_t>(i)];
-          if (m.index == no_match) continue;
-          if (m.squared_distance <= inlier2) stats(2) += 1.0;
-          if (m.squared_distance > gate2) continue;
-          const double w = rejector_state.weight(m.squared_distance);
-          if (!(w > 0.0)) continue;
-          const Eigen::Vector3d p = src.col(i);
-          const Eigen::Vector3d pt = sR * p + T_cur.translation;
-          const Eigen::Vector3d q = target.tree->point(m.index);
-          if constexpr (Estimator::needs_target_normals) {
-            estimator.add(sums, p, pt, q, target.normals.col(m.index), w);
-          } else {
-            estimator.add(sums, p, pt, q, Eigen::Vector3d::Zero(), w);
-          }
-          stats(0) += m.squared_distance;
-          stats(1) += 1.0;
-        }
-        block_sums[static_cast<std::size_t>(b)] = sums;
-        block_stats[static_cast<std::size_t>(b)] = stats;
-      });
-      Sums total = estimator.make_sums(source_centroid, target.centroid, T_cur);
-      Eigen::Vector4d stats = Eigen::Vector4d::Zero();
-      for (Eigen::Index b = 0; b < blocks; ++b) {
-        total.merge(block_sums[static_cast<std::size_t>(b)]);
-        stats += block_stats[static_cast<std::size_t>(b)];
-      }
-      Pass pass;
-      pass.accepted = static_cast<std::size_t>(stats(1));
-      pass.rmse = pass.accepted ? std::sqrt(stats(0) / stats(1)) : 0.0;
-      pass.fitness = stats(2) / static_cast<double>(n);
-      return std::pair<Sums, Pass>(std::move(total), pass);
-    };
+  /// Blocked accumulation with ordered reduction: the estimator's sums and the pass statistics
+  /// over blocks of `block_size` points, reduced in block order (same bits for any thread count).
+  [[nodiscard]] std::pair<Sums, Pass> accumulate(Workspace& w, const Target& target,
+                                                 const Similarity3d& T) const {
+    const Eigen::Matrix3d sR = T.scale * T.rotation;
+    const Eigen::Index n = w.src.cols();
+    BlockSums total{estimator.make_sums(w.source_centroid, target.centroid, T),
+                    Eigen::Vector4d::Zero()};
+    detail::blocked_reduce(
+        w.threads, n, block_size, w.blocks, total,
+        [&](std::ptrdiff_t begin, std::ptrdiff_t end) {
+          BlockSums part{estimator.make_sums(w.source_centroid, target.centroid, T),
+                         Eigen::Vector4d::Zero()};
+          for (Eigen::Index i = begin; i < end; ++i) add_point(w, target, sR, T, i, part);
+          return part;
+        },
+        [](BlockSums& into, const BlockSums& from) {
+          into.sums.merge(from.sums);
+          into.stats += from.stats;
+        });
+    Pass pass;
+    pass.accepted = static_cast<std::size_t>(total.stats(1));
+    pass.rmse = pass.accepted ? std::sqrt(total.stats(0) / total.stats(1)) : 0.0;
+    pass.fitness = total.stats(2) / static_cast<double>(n);
+    return {std::move(total.sums), pass};
+  }
 
-    Result result;
-    result.transform = T;
-    result.status = Status::not_converged;
-    double previous_rmse = std::numeric_limits<double>::infinity();
-    for (int it = 1; it <= options.max_iterations; ++it) {
-      correspond(T);
-      auto [sums, pass] = accumulate(T);
-      result.iterations = it;
-      result.rmse = pass.rmse;
-      result.fitness = pass.fitness;
-      if (pass.accepted < 3) {
-        result.status = Status::no_correspondences;
-        result.message =
-            "ICP: " + std::to_string(pass.accepted) + " correspondences accepted at iteration " +
-            std::to_string(it) + " (max_correspondence_distance " +
-            std::to_string(options.max_correspondence_distance) + "), at least 3 are needed";
-        result.transform = T;
-        return result;
-      }
-      Similarity3d next;
-      try {
-        next = estimator.update(sums, T);
-      } catch (const Error& e) {
-        // The estimator names what went wrong (degenerate_input, too_few_points, ...): keep it.
-        result.status = e.status();
-        result.message = "ICP iteration " + std::to_string(it) + ": " + e.what();
-        result.transform = T;
-        return result;
-      }
-      if (!next.rotation.allFinite() || !next.translation.allFinite() ||
-          !std::isfinite(next.scale) || !(next.scale > 0.0)) {
-        result.status = Status::numerical_failure;
-        result.message = "ICP iteration " + std::to_string(it) +
-                         ": the estimator's step is not a finite similarity with s > 0";
-        result.transform = T;
-        return result;
-      }
-      const Similarity3d delta = next * T.inverse();
-      const double step_angle = delta.rotation_angle();
-      const double step_translation = (next.translation - T.translation).norm();
-      const double step_scale = std::abs(next.scale - T.scale) / T.scale;
-      T = next;
-      if (options.observer) options.observer(IterationInfo{it, pass.rmse, T, pass.accepted, 0.0});
-      const bool small_step = step_angle < options.rotation_epsilon &&
-                              step_translation < options.translation_epsilon &&
-                              step_scale < options.scale_epsilon;
-      const bool flat_rmse =
-          options.relative_rmse_epsilon > 0.0 && std::isfinite(previous_rmse) &&
-          std::abs(previous_rmse - pass.rmse) <= options.relative_rmse_epsilon * previous_rmse;
-      previous_rmse = pass.rmse;
-      if (small_step || flat_rmse) {
-        result.converged = true;
-        result.status = Status::ok;
-        break;
-      }
+  /// One source point's contribution: counted as an inlier within the inlier distance, added to
+  /// the estimator's sums with the rejector's weight when within the gate and weighted > 0.
+  void add_point(const Workspace& w, const Target& target, const Eigen::Matrix3d& sR,
+                 const Similarity3d& T, Eigen::Index i, BlockSums& part) const {
+    const auto& m = w.match[static_cast<std::size_t>(i)];
+    if (m.index == no_match) return;
+    if (m.squared_distance <= w.inlier2) part.stats(2) += 1.0;
+    if (m.squared_distance > w.gate2) return;
+    const double weight = w.rejector.weight(m.squared_distance);
+    if (!(weight > 0.0)) return;
+    const Eigen::Vector3d p = w.src.col(i);
+    const Eigen::Vector3d pt = sR * p + T.translation;
+    const Eigen::Vector3d q = target.tree->point(m.index);
+    if constexpr (Estimator::needs_target_normals) {
+      estimator.add(part.sums, p, pt, q, target.normals.col(m.index), weight);
+    } else {
+      estimator.add(part.sums, p, pt, q, Eigen::Vector3d::Zero(), weight);
     }
-    // Final statistics at the returned transform.
-    correspond(T);
-    const auto final_pass = accumulate(T).second;
+    part.stats(0) += m.squared_distance;
+    part.stats(1) += 1.0;
+  }
+
+  /// One full pass at T: matching, rejection, accumulation.
+  [[nodiscard]] std::pair<Sums, Pass> correspond(Workspace& w, const Target& target,
+                                                 const Similarity3d& T) const {
+    match_all(w, target, T);
+    prepare_rejector(w);
+    return accumulate(w, target, T);
+  }
+
+  /// NaN guard: a usable step is a finite similarity with a positive scale.
+  [[nodiscard]] static bool finite_similarity(const Similarity3d& T) {
+    return T.rotation.allFinite() && T.translation.allFinite() && std::isfinite(T.scale) &&
+           T.scale > 0.0;
+  }
+
+  /// Ends `result` with `status` and `message` at the last good transform T.
+  static Result& fail(Result& result, Status status, std::string message, const Similarity3d& T) {
+    result.status = status;
+    result.message = std::move(message);
+    result.transform = T;
+    return result;
+  }
+
+  /// The convergence test of earlier releases: a step that rotates, moves and rescales less than
+  /// the epsilons, or (when relative_rmse_epsilon > 0) a relative RMSE change below it.
+  [[nodiscard]] bool converged(const Similarity3d& T, const Similarity3d& next, double rmse,
+                               double previous_rmse) const {
+    const Similarity3d delta = next * T.inverse();
+    const double step_angle = delta.rotation_angle();
+    const double step_translation = (next.translation - T.translation).norm();
+    const double step_scale = std::abs(next.scale - T.scale) / T.scale;
+    const bool small_step = step_angle < options.rotation_epsilon &&
+                            step_translation < options.translation_epsilon &&
+                            step_scale < options.scale_epsilon;
+    const bool flat_rmse =
+        options.relative_rmse_epsilon > 0.0 && std::isfinite(previous_rmse) &&
+        std::abs(previous_rmse - rmse) <= options.relative_rmse_epsilon * previous_rmse;
+    return small_step || flat_rmse;
+  }
+
+  /// Final statistics: RMSE and fitness at the returned transform (one more pass).
+  void finish(Result& result, Workspace& w, const Target& target, const Similarity3d& T) const {
+    const Pass final_pass = correspond(w, target, T).second;
     result.transform = T;
     result.rmse = final_pass.rmse;
     result.fitness = final_pass.fitness;
@@ -323,6 +340,51 @@ struct Icp {
       result.message = "ICP: not converged after " + std::to_string(options.max_iterations) +
                        " iterations (max_iterations)";
     }
+  }
+
+  Result run(const Eigen::Matrix3Xd& src, const Target& target,
+             const Similarity3d& T_initial) const {
+    Workspace w = make_workspace(src);
+    Similarity3d T = T_initial;
+    Result result;
+    result.transform = T;
+    result.status = Status::not_converged;
+    double previous_rmse = std::numeric_limits<double>::infinity();
+    for (int it = 1; it <= options.max_iterations; ++it) {
+      auto [sums, pass] = correspond(w, target, T);
+      result.iterations = it;
+      result.rmse = pass.rmse;
+      result.fitness = pass.fitness;
+      if (pass.accepted < 3)
+        return fail(
+            result, Status::no_correspondences,
+            "ICP: " + std::to_string(pass.accepted) + " correspondences accepted at iteration " +
+                std::to_string(it) + " (max_correspondence_distance " +
+                std::to_string(options.max_correspondence_distance) + "), at least 3 are needed",
+            T);
+      Similarity3d next;
+      try {
+        next = estimator.update(sums, T);
+      } catch (const Error& e) {
+        // The estimator names what went wrong (degenerate_input, too_few_points, ...): keep it.
+        return fail(result, e.status(), "ICP iteration " + std::to_string(it) + ": " + e.what(), T);
+      }
+      if (!finite_similarity(next))
+        return fail(result, Status::numerical_failure,
+                    "ICP iteration " + std::to_string(it) +
+                        ": the estimator's step is not a finite similarity with s > 0",
+                    T);
+      const bool done = converged(T, next, pass.rmse, previous_rmse);
+      previous_rmse = pass.rmse;
+      T = next;
+      if (options.observer) options.observer(IterationInfo{it, pass.rmse, T, pass.accepted, 0.0});
+      if (done) {
+        result.converged = true;
+        result.status = Status::ok;
+        break;
+      }
+    }
+    finish(result, w, target, T);
     return result;
   }
 };
