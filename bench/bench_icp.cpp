@@ -7,7 +7,7 @@
 // known similarity: 10° about a fixed axis and 2 cm, so the solve must return its inverse.
 //
 // BM_IcpSolve/N/iters: `solve` on a prepared target with max_iterations = iters and zero
-//   epsilons (so exactly `iters` iterations run, then the final-statistics pass). One iteration
+//   convergence tolerances (so exactly `iters` iterations run, then the final-statistics pass). One iteration
 //   (match + estimate) = t(iters=2) − t(iters=1); the mean over 30 = (t(30) − t(1)) / 29.
 // BM_IcpAlign/N: `align` = prepare (kd-tree build, normals for point-to-plane) + 30 iterations.
 // BM_IcpPrepare/N: prepare alone.
@@ -79,9 +79,7 @@ template <class Estimator, class Parallel>
 IcpOf<Estimator, Parallel> make_icp(int iterations) {
   IcpOf<Estimator, Parallel> icp;
   icp.options.max_iterations = iterations;
-  icp.options.rotation_epsilon = 0.0;
-  icp.options.translation_epsilon = 0.0;
-  icp.options.scale_epsilon = 0.0;
+  icp.options.convergence = {0.0, 0.0, 0.0, 0.0, 1};  // zero tolerances: never converged
   if constexpr (std::is_same_v<Parallel, cadfit::OpenMP>) icp.parallel.thread_count = 2;
   return icp;
 }

@@ -333,3 +333,45 @@ static_assert(!IcpAcceptsMatcher<int>);
 static_assert(IcpAccepts<cadfit::ScaledPointToPoint>);
 static_assert(cadfit::Registration<cadfit::Icp<cadfit::PointToPlane, cadfit::ReciprocalMatcher,
                                                cadfit::Trimmed, cadfit::OpenMP>>);
+
+TEST_CASE("Convergence: settled = small step and flat error, stop after patience in a row",
+          "[icp][convergence]") {
+  cadfit::Convergence c;  // 1e-6 everywhere, patience 3
+  cadfit::Convergence::State state;
+  cadfit::IcpStep small{1e-7, 1e-7, 0.0, 1.0, 0.1};
+  cadfit::IcpStep big = small;
+  big.rotation = 1e-5;
+  CHECK_FALSE(c.update(state, small));  // no previous error: not settled
+  CHECK(state.settled == 0);
+  CHECK_FALSE(c.update(state, small));  // settled 1
+  CHECK_FALSE(c.update(state, small));  // settled 2
+  CHECK(c.update(state, small));        // settled 3: converged
+  CHECK_FALSE(c.update(state, big));    // a large step resets the count
+  CHECK(state.settled == 0);
+  // The error test: a relative change above the tolerance and above the floor
+  // (translation_tolerance × extent = 1e-7) is not flat.
+  cadfit::IcpStep jump = small;
+  jump.error = 1.0 + 1e-3;
+  CHECK_FALSE(c.flat_error(jump, 1.0));
+  jump.error = 1.0 + 5e-7;
+  CHECK(c.flat_error(jump, 1.0));
+  // Exact data: the error goes to 0 but its change is below the absolute floor.
+  cadfit::IcpStep exact{1e-8, 1e-8, 0.0, 1e-9, 0.1};
+  CHECK(c.flat_error(exact, 2e-9));
+  // Zero tolerances switch the test off; bad settings are rejected by name.
+  cadfit::Convergence off{0.0, 0.0, 0.0, 0.0, 1};
+  cadfit::Convergence::State s2;
+  (void)off.update(s2, small);
+  CHECK_FALSE(off.update(s2, small));
+  cadfit::PointToPointIcp icp;
+  icp.options.convergence.patience = 0;
+  std::mt19937_64 rng(2);
+  const Eigen::Matrix3Xd cloud = cadfit_test::random_cloud(rng, 50);
+  try {
+    (void)icp.align(cloud, cloud);
+    FAIL("no error for patience 0");
+  } catch (const cadfit::Error& e) {
+    CHECK(e.status() == cadfit::Status::invalid_argument);
+    CHECK(std::string(e.what()).find("patience") != std::string::npos);
+  }
+}

@@ -4,6 +4,7 @@
 #include <cadfit/io/io.hpp>
 
 #include <fstream>
+#include <random>
 #include <sstream>
 
 #include "support/catch.hpp"
@@ -148,4 +149,70 @@ TEST_CASE("Stanford J: bun045 -> bun000 converges to the bun.conf ground truth",
                          << (r.transform.translation - truth.translation).norm());
   CHECK(angle_deg < 0.5);
   CHECK((r.transform.translation - truth.translation).norm() < 2e-3);
+}
+
+namespace {
+
+struct BunnyPair {
+  Eigen::Matrix3Xd bun000, bun045;
+  Similarity3d truth;  // T_000_045
+};
+
+const BunnyPair* bunny_pair() {
+  static const BunnyPair pair = [] {
+    const auto dir = cadfit_test::data_path("stanford_bunny/scans");
+    BunnyPair p;
+    p.bun000 = cadfit::read_cloud<double>(dir / "bun000.ply").points;
+    p.bun045 = cadfit::read_cloud<double>(dir / "bun045.ply").points;
+    p.truth = bun_conf_pose(dir / "bun.conf", "bun000.ply").inverse() *
+              bun_conf_pose(dir / "bun.conf", "bun045.ply");
+    return p;
+  }();
+  return &pair;
+}
+
+/// Starts 10 degrees (random axis) and 1 cm (random direction) off the truth, seeded.
+std::vector<Similarity3d> bunny_starts(const Similarity3d& truth, int count) {
+  std::mt19937_64 rng(42);
+  std::normal_distribution<double> g;
+  std::vector<Similarity3d> starts;
+  for (int k = 0; k < count; ++k) {
+    const Eigen::Vector3d axis = Eigen::Vector3d(g(rng), g(rng), g(rng)).normalized();
+    const Eigen::Vector3d dir = Eigen::Vector3d(g(rng), g(rng), g(rng)).normalized();
+    starts.push_back(
+        Similarity3d::rigid(
+            Eigen::AngleAxisd(10.0 * 3.14159265358979 / 180.0, axis).toRotationMatrix(),
+            0.01 * dir) *
+        truth);
+  }
+  return starts;
+}
+
+double degrees_between(const Eigen::Matrix3d& a, const Eigen::Matrix3d& b) {
+  return cadfit::rotation_distance(a, b) * 180.0 / 3.14159265358979;
+}
+
+}  // namespace
+
+TEST_CASE("Stanford J: point-to-plane, 10 deg / 1 cm off, gate 5 mm: every start ok, 0.2 deg",
+          "[icp][oracle][convergence]") {
+  CADFIT_REQUIRE_DATA(conf, "stanford_bunny/scans/bun.conf");
+  const BunnyPair& bunny = *bunny_pair();
+  cadfit::PointToPlaneIcp icp;  // default iteration budget and stopping test
+  icp.options.max_correspondence_distance = 0.005;
+  const auto target = icp.prepare(bunny.bun000);
+  std::vector<Similarity3d> answers;
+  for (const auto& start : bunny_starts(bunny.truth, 8)) {
+    const auto r = icp.solve(bunny.bun045, target, start);
+    const double deg = degrees_between(r.transform.rotation, bunny.truth.rotation);
+    INFO("status " << cadfit::to_string(r.status) << " iterations " << r.iterations << " error "
+                   << deg << " deg " << r.message);
+    CHECK(r.status == cadfit::Status::ok);
+    CHECK(r.message.empty());
+    CHECK(deg < 0.2);
+    answers.push_back(r.transform);
+  }
+  // Every start ends on the same answer, to 1e-4 degrees (measured: 1.8e-5, the amplitude of
+  // the alternation between two correspondence sets that the old absolute test could not stop).
+  for (const auto& a : answers) CHECK(degrees_between(a.rotation, answers[0].rotation) < 1e-4);
 }

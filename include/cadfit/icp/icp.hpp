@@ -33,6 +33,7 @@
 #include "cadfit/core/registration.hpp"
 #include "cadfit/core/result.hpp"
 #include "cadfit/core/status.hpp"
+#include "cadfit/icp/convergence.hpp"
 #include "cadfit/icp/policies.hpp"
 #include "cadfit/search/morton.hpp"
 
@@ -59,10 +60,17 @@ struct IcpOptions {
   /// Correspondences farther than this (target units) are rejected (for rejectors that use the
   /// gate); it is also the inlier distance of `Result::fitness`. Infinity: no gate.
   double max_correspondence_distance = std::numeric_limits<double>::infinity();
-  double rotation_epsilon = 1e-7;      ///< radians: converged when the step rotates less …
-  double translation_epsilon = 1e-7;   ///< … and moves less than this (target units) …
-  double scale_epsilon = 1e-7;         ///< … and changes the scale by less than this (relative)
-  double relative_rmse_epsilon = 0.0;  ///< or when |ΔRMSE| ≤ this × RMSE (0 = off)
+  /// The stopping test (icp/convergence.hpp): relative change of the transform and of the error,
+  /// with patience.
+  Convergence convergence{};
+  /// Earlier releases' step test, kept for code that sets it: when any of the three is > 0, a
+  /// single step that rotates less than `rotation_epsilon` (radians), moves the translation less
+  /// than `translation_epsilon` (target units) and changes the scale by less than `scale_epsilon`
+  /// (relative) also stops the solve; an epsilon left at 0 is not tested. Off by default.
+  double rotation_epsilon = 0.0;
+  double translation_epsilon = 0.0;    ///< see `rotation_epsilon`
+  double scale_epsilon = 0.0;          ///< see `rotation_epsilon`
+  double relative_rmse_epsilon = 0.0;  ///< also stop when |ΔRMSE| ≤ this × RMSE (0 = off)
   IterationObserver observer{};        ///< called after each iteration when set
 };
 
@@ -153,6 +161,7 @@ struct Icp {
       throw Error(Status::invalid_argument, "ICP: max_iterations must be at least 1");
     if (!(options.max_correspondence_distance > 0.0))
       throw Error(Status::invalid_argument, "ICP: max_correspondence_distance must be positive");
+    options.convergence.validate();
     if constexpr (Estimator::needs_target_normals) {
       if (target.normals.cols() != static_cast<Eigen::Index>(target.tree->size()))
         throw Error(Status::invalid_argument, "ICP: the point-to-plane target has no normals");
@@ -170,12 +179,19 @@ struct Icp {
     double rmse = 0.0;         ///< RMS distance of the accepted correspondences
     double fitness = 0.0;      ///< share of source points within the inlier distance
     std::size_t accepted = 0;  ///< correspondences with a positive weight
+    /// The error of the convergence test: sqrt(Σ min(r², gate²) / matched) over every matched
+    /// point, r the estimator's residual (`residual2` when it has one, else the distance). A point
+    /// crossing the gate changes it continuously, unlike `rmse`.
+    double error = 0.0;
   };
 
-  /// One block's share of a pass: the estimator's sums and (Σd², accepted, inliers, -).
+  /// Per-block statistics: Σd², accepted, inliers, Σ min(r², gate²), matched.
+  using Stats = Eigen::Matrix<double, 5, 1>;
+
+  /// One block's share of a pass: the estimator's sums and its `Stats`.
   struct BlockSums {
     Sums sums{};
-    Eigen::Vector4d stats = Eigen::Vector4d::Zero();
+    Stats stats = Stats::Zero();
   };
 
   /// Everything a solve needs besides the target, allocated once per solve: the source, its
@@ -183,6 +199,7 @@ struct Icp {
   struct Workspace {
     const Eigen::Matrix3Xd& src;
     Eigen::Vector3d source_centroid;
+    double source_radius;  // RMS distance of the source points from their centroid
     std::optional<KdTree<double>> source_tree;
     std::vector<Neighbor<double>> match;
     std::vector<double> gated;    // squared distances of gated matches, for the rejector
@@ -199,8 +216,11 @@ struct Icp {
     // alignment, and this keeps the bits of the centroid (hence of every result) as they were.
     const Eigen::Vector3d source_centroid = src.rowwise().mean();
     const double d2 = options.max_correspondence_distance * options.max_correspondence_distance;
+    const double radius = std::sqrt((src.colwise() - source_centroid).squaredNorm() /
+                                    static_cast<double>(src.cols()));
     Workspace w{src,
                 source_centroid,
+                radius,
                 std::nullopt,
                 std::vector<Neighbor<double>>(static_cast<std::size_t>(src.cols()),
                                               Neighbor<double>{no_match, 0.0}),
@@ -245,13 +265,11 @@ struct Icp {
                                                  const Similarity3d& T) const {
     const Eigen::Matrix3d sR = T.scale * T.rotation;
     const Eigen::Index n = w.src.cols();
-    BlockSums total{estimator.make_sums(w.source_centroid, target.centroid, T),
-                    Eigen::Vector4d::Zero()};
+    BlockSums total{estimator.make_sums(w.source_centroid, target.centroid, T), Stats::Zero()};
     detail::blocked_reduce(
         w.threads, n, block_size, w.blocks, total,
         [&](std::ptrdiff_t begin, std::ptrdiff_t end) {
-          BlockSums part{estimator.make_sums(w.source_centroid, target.centroid, T),
-                         Eigen::Vector4d::Zero()};
+          BlockSums part{estimator.make_sums(w.source_centroid, target.centroid, T), Stats::Zero()};
           for (Eigen::Index i = begin; i < end; ++i) add_point(w, target, sR, T, i, part);
           return part;
         },
@@ -263,6 +281,7 @@ struct Icp {
     pass.accepted = static_cast<std::size_t>(total.stats(1));
     pass.rmse = pass.accepted ? std::sqrt(total.stats(0) / total.stats(1)) : 0.0;
     pass.fitness = total.stats(2) / static_cast<double>(n);
+    pass.error = total.stats(4) > 0.0 ? std::sqrt(total.stats(3) / total.stats(4)) : 0.0;
     return {std::move(total.sums), pass};
   }
 
@@ -272,18 +291,25 @@ struct Icp {
                  const Similarity3d& T, Eigen::Index i, BlockSums& part) const {
     const auto& m = w.match[static_cast<std::size_t>(i)];
     if (m.index == no_match) return;
+    part.stats(4) += 1.0;
     if (m.squared_distance <= w.inlier2) part.stats(2) += 1.0;
-    if (m.squared_distance > w.gate2) return;
-    const double weight = w.rejector.weight(m.squared_distance);
-    if (!(weight > 0.0)) return;
+    if (m.squared_distance > w.gate2) {
+      part.stats(3) += w.gate2;
+      return;
+    }
     const Eigen::Vector3d p = w.src.col(i);
     const Eigen::Vector3d pt = sR * p + T.translation;
     const Eigen::Vector3d q = target.tree->point(m.index);
-    if constexpr (Estimator::needs_target_normals) {
-      estimator.add(part.sums, p, pt, q, target.normals.col(m.index), weight);
+    Eigen::Vector3d normal = Eigen::Vector3d::Zero();
+    if constexpr (Estimator::needs_target_normals) normal = target.normals.col(m.index);
+    if constexpr (requires { estimator.residual2(pt, q, normal); }) {
+      part.stats(3) += estimator.residual2(pt, q, normal);
     } else {
-      estimator.add(part.sums, p, pt, q, Eigen::Vector3d::Zero(), weight);
+      part.stats(3) += m.squared_distance;
     }
+    const double weight = w.rejector.weight(m.squared_distance);
+    if (!(weight > 0.0)) return;
+    estimator.add(part.sums, p, pt, q, normal, weight);
     part.stats(0) += m.squared_distance;
     part.stats(1) += 1.0;
   }
@@ -310,17 +336,37 @@ struct Icp {
     return result;
   }
 
-  /// The convergence test of earlier releases: a step that rotates, moves and rescales less than
-  /// the epsilons, or (when relative_rmse_epsilon > 0) a relative RMSE change below it.
-  [[nodiscard]] bool converged(const Similarity3d& T, const Similarity3d& next, double rmse,
-                               double previous_rmse) const {
+  /// What the step T → next changed (the input of the convergence test); `error` is the error
+  /// at T.
+  [[nodiscard]] static IcpStep measure(const Workspace& w, const Similarity3d& T,
+                                       const Similarity3d& next, double error) {
+    IcpStep step;
+    step.rotation = (next * T.inverse()).rotation_angle();
+    step.extent = w.source_radius * T.scale;
+    const double moved = (next * w.source_centroid - T * w.source_centroid).norm();
+    step.translation = step.extent > 0.0 ? moved / step.extent : moved;
+    step.scale = std::abs(next.scale - T.scale) / T.scale;
+    step.error = error;
+    return step;
+  }
+
+  /// The step test of earlier releases (`IcpOptions::rotation_epsilon`, ...), when enabled: a
+  /// step that rotates, moves and rescales less than the epsilons that are set, or (when
+  /// relative_rmse_epsilon > 0) a relative RMSE change below it.
+  [[nodiscard]] bool legacy_converged(const Similarity3d& T, const Similarity3d& next, double rmse,
+                                      double previous_rmse) const {
     const Similarity3d delta = next * T.inverse();
     const double step_angle = delta.rotation_angle();
     const double step_translation = (next.translation - T.translation).norm();
     const double step_scale = std::abs(next.scale - T.scale) / T.scale;
-    const bool small_step = step_angle < options.rotation_epsilon &&
-                            step_translation < options.translation_epsilon &&
-                            step_scale < options.scale_epsilon;
+    const auto below = [](double value, double epsilon) {
+      return epsilon <= 0.0 || value < epsilon;
+    };
+    const bool enabled = options.rotation_epsilon > 0.0 || options.translation_epsilon > 0.0 ||
+                         options.scale_epsilon > 0.0;
+    const bool small_step = enabled && below(step_angle, options.rotation_epsilon) &&
+                            below(step_translation, options.translation_epsilon) &&
+                            below(step_scale, options.scale_epsilon);
     const bool flat_rmse =
         options.relative_rmse_epsilon > 0.0 && std::isfinite(previous_rmse) &&
         std::abs(previous_rmse - rmse) <= options.relative_rmse_epsilon * previous_rmse;
@@ -350,6 +396,7 @@ struct Icp {
     result.transform = T;
     result.status = Status::not_converged;
     double previous_rmse = std::numeric_limits<double>::infinity();
+    Convergence::State convergence;
     for (int it = 1; it <= options.max_iterations; ++it) {
       auto [sums, pass] = correspond(w, target, T);
       result.iterations = it;
@@ -374,7 +421,8 @@ struct Icp {
                     "ICP iteration " + std::to_string(it) +
                         ": the estimator's step is not a finite similarity with s > 0",
                     T);
-      const bool done = converged(T, next, pass.rmse, previous_rmse);
+      const bool done = options.convergence.update(convergence, measure(w, T, next, pass.error)) ||
+                        legacy_converged(T, next, pass.rmse, previous_rmse);
       previous_rmse = pass.rmse;
       T = next;
       if (options.observer) options.observer(IterationInfo{it, pass.rmse, T, pass.accepted, 0.0});

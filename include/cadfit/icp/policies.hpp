@@ -121,6 +121,14 @@ struct PointToPlane {
            const Eigen::Vector3d& n, double w) const {
     s.add(pt, q, n, w);
   }
+  /// Squared point-to-plane residual ((p' − q)·n)², the error `Icp` tests for convergence and
+  /// that Anderson acceleration's safeguard compares (optional member of the Estimator role; the
+  /// squared distance is used when an estimator has none).
+  [[nodiscard]] double residual2(const Eigen::Vector3d& pt, const Eigen::Vector3d& q,
+                                 const Eigen::Vector3d& n) const {
+    const double r = (pt - q).dot(n);
+    return r * r;
+  }
   [[nodiscard]] Similarity3d update(const Sums& s, const Similarity3d& T) const {
     return point_to_plane_step(s) * T;
   }
