@@ -23,7 +23,9 @@
 #include <cstdint>
 #include <filesystem>
 #include <limits>
+#include <map>
 #include <memory>
+#include <optional>
 #include <string>
 #include <system_error>
 #include <utility>
@@ -42,6 +44,7 @@
 #include "cadfit/icp/icp.hpp"
 #include "cadfit/icp/policies.hpp"
 #include "cadfit/io/io.hpp"
+#include "cadfit/mesh/prepare.hpp"
 #include "cadfit/mesh/sample.hpp"
 #include "cadfit/mesh/triangle_mesh.hpp"
 #include "cadfit/metrics/cube_coverage.hpp"
@@ -95,13 +98,26 @@ struct FurnitureModel {
   return m;
 }
 
+/// The manifest file name `load_furniture_models` looks for in every folder of a library.
+inline constexpr const char* model_manifest_name = "cadfit-models.txt";
+
 /// Loads a model library laid out as `root/<class>/<file>` (.off .ply .obj .stl, case-insensitive;
 /// other files are ignored): each sub-folder names a class, each mesh in it (recursively) is one
 /// model of that class. Classes and files are sorted by path, so the order is deterministic.
+///
+/// Each model is brought into the canonical frame by `prepare_model` (mesh/prepare.hpp) with the
+/// convention `defaults`, overridden by the manifests (`cadfit-models.txt`, format in
+/// mesh/prepare.hpp) on the way from `root` down to the file's folder: first `extra_manifest`
+/// (whose paths are relative to `root`; for libraries one cannot write into), then each folder's
+/// own, outer before inner, folder keys before the file's `[section]`. A manifest's `class` key
+/// replaces the class folder name. The defaults (canonical, metres, origin kept) load
+/// canonical libraries unchanged.
 /// Throws `Error`: io_error when `root` is not a directory, empty_input when no class folder
-/// holds a mesh, and the reader's / `make_furniture_model`'s error naming the bad file.
+/// holds a mesh, what the manifest parser throws, and the reader's / `prepare_model`'s /
+/// `make_furniture_model`'s error naming the bad file.
 [[nodiscard]] inline std::vector<FurnitureModel> load_furniture_models(
-    const std::filesystem::path& root, double spacing = 0.02) {
+    const std::filesystem::path& root, double spacing = 0.02, const ModelConvention& defaults = {},
+    const std::filesystem::path& extra_manifest = {}) {
   namespace fs = std::filesystem;
   std::error_code ec;
   if (!fs::is_directory(root, ec))
@@ -111,6 +127,29 @@ struct FurnitureModel {
     std::string ext = p.extension().string();
     for (char& c : ext) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
     return ext == ".off" || ext == ".ply" || ext == ".obj" || ext == ".stl";
+  };
+  std::map<fs::path, ModelManifest> manifests;  // folder -> its manifest (loaded once)
+  auto manifest_of = [&](const fs::path& dir) -> const ModelManifest* {
+    auto it = manifests.find(dir);
+    if (it == manifests.end()) {
+      const fs::path p = dir / model_manifest_name;
+      std::error_code e;
+      it = manifests
+               .emplace(dir, fs::is_regular_file(p, e) ? load_model_manifest(p) : ModelManifest{})
+               .first;
+    }
+    return &it->second;
+  };
+  std::optional<ModelManifest> extra;
+  if (!extra_manifest.empty()) extra = load_model_manifest(extra_manifest);
+  auto apply = [](const ModelManifest& m, const std::string& rel, ModelConvention& c,
+                  std::optional<std::string>& cls) {
+    c = m.folder.apply(c);
+    if (m.folder.class_name) cls = m.folder.class_name;
+    if (const auto it = m.files.find(rel); it != m.files.end()) {
+      c = it->second.apply(c);
+      if (it->second.class_name) cls = it->second.class_name;
+    }
   };
   std::vector<fs::path> classes;
   for (const auto& e : fs::directory_iterator(root, ec))
@@ -128,10 +167,21 @@ struct FurnitureModel {
     std::sort(files.begin(), files.end());
     for (const auto& f : files) {
       const std::string name = fs::relative(f, root).generic_string();
+      ModelConvention convention = defaults;
+      std::optional<std::string> cls;
+      if (extra) apply(*extra, name, convention, cls);
+      // Folders from the root down to the file's own.
+      std::vector<fs::path> chain{root};
+      for (const auto& part : fs::relative(f.parent_path(), root))
+        chain.push_back(chain.back() / part);
+      for (const auto& d : chain)
+        apply(*manifest_of(d), fs::relative(f, d).generic_string(), convention, cls);
       TriangleMeshD mesh = read_mesh<double>(f);
       if (mesh.empty())
         throw Error(Status::empty_input, "model file " + f.string() + " holds no triangles");
-      out.push_back(make_furniture_model(dir.filename().string(), name, std::move(mesh), spacing));
+      PreparedModel prepared = prepare_model(mesh, convention, f.string());
+      out.push_back(make_furniture_model(cls ? *cls : dir.filename().string(), name,
+                                         std::move(prepared.mesh), spacing));
     }
   }
   if (out.empty())

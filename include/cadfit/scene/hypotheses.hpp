@@ -65,6 +65,8 @@ inline bool orientation_ok(OrientationRequirement r, PlaneOrientation o) {
       return o == PlaneOrientation::vertical;
     case OrientationRequirement::other:
       return o == PlaneOrientation::other;
+    case OrientationRequirement::upright:
+      return o != PlaneOrientation::horizontal;
     case OrientationRequirement::any:
       break;
   }
@@ -171,26 +173,63 @@ inline double footprint_gap(const Plane& p, const Eigen::Vector3d& q, const Eige
   return {frame(h), frame(-h)};
 }
 
+/// How central `x` lies in `r`: 1 − |2(x − min)/(max − min) − 1| for a bounded range (1 at the
+/// middle, 0 at either end), 1 for a range with an infinite end (no preference), 0 outside.
+[[nodiscard]] inline double range_centrality(const Range& r, double x) {
+  if (!r.contains(x)) return 0.0;
+  if (!std::isfinite(r.min) || !std::isfinite(r.max) || !(r.max > r.min)) return 1.0;
+  return 1.0 - std::abs(2.0 * (x - r.min) / (r.max - r.min) - 1.0);
+}
+
+/// The evidence that plane `p` is the defining plane of `rule`, given that it meets the
+/// conditions and the relations matched `matched` planes in all (see `make_hypotheses`): the
+/// mean centrality (`range_centrality`) of its height, top, area and sides in the rule's bounded
+/// ranges (0.5 when the rule bounds none), plus 0.5 per relation (a seat with a backrest is more
+/// specific evidence than a bare horizontal patch). In [0, 1 + 0.5·relations].
+[[nodiscard]] inline double rule_score(const Plane& p, const ClassRule& rule) {
+  const double lo = std::min(p.rectangle.extents(0), p.rectangle.extents(1));
+  const double hi = std::max(p.rectangle.extents(0), p.rectangle.extents(1));
+  const std::pair<const Range*, double> terms[] = {{&rule.height, p.height},
+                                                   {&rule.top, p.height_max},
+                                                   {&rule.area, p.area},
+                                                   {&rule.long_side, hi},
+                                                   {&rule.short_side, lo}};
+  double sum = 0.0;
+  int n = 0;
+  for (const auto& [r, x] : terms)
+    if (std::isfinite(r->min) && std::isfinite(r->max)) {
+      sum += range_centrality(*r, x);
+      ++n;
+    }
+  return (n > 0 ? sum / n : 0.5) + 0.5 * static_cast<double>(rule.relations.size());
+}
+
 /// Applies `rules` to the planes of `seg` and returns the hypotheses, class by class in rule
 /// order, planes in segmentation order within a class.
 ///
-/// A plane seeds a hypothesis of a class when it is not yet claimed, meets the class's
-/// conditions and every relation matches at least its count of planes (claimed or not). The
-/// anchor is then chosen among the seed and the matched planes (`AnchorChoice`); the seed, the
-/// anchor and every matched plane become claimed, so each plane anchors at most one object and a
-/// shelf's boards give one shelf, not one per board. The yaw plane of a `yaw normal` class is the
+/// A plane is a candidate of a class when it meets the class's conditions and every relation
+/// matches at least its count of planes. Every (plane, class) candidate is weighed
+/// (`rule_score`) and the explanations are kept best first (ties: earlier class, then earlier
+/// plane): a candidate is kept when neither its plane nor its anchor is already claimed; the
+/// anchor is chosen among the seed and the matched planes (`AnchorChoice`), and the seed, the
+/// anchor and every matched plane become claimed, so each plane anchors at most one object and
+/// a shelf's boards give one shelf, not one per board. So a desk top is not taken for a shelf
+/// board only because the rules list shelves first. The yaw plane of a `yaw normal` class is the
 /// largest plane its relation matched (ties: lower index). O(classes · planes²).
 [[nodiscard]] inline std::vector<Hypothesis> make_hypotheses(
     const PlaneSegmentation& seg, const RuleSet& rules = default_rules()) {
-  std::vector<Hypothesis> out;
-  std::vector<bool> claimed(seg.planes.size(), false);
-  const Eigen::Vector3d up = seg.up;
+  struct Candidate {
+    double score;
+    std::size_t rule, plane;
+    std::vector<std::size_t> support;
+    std::optional<std::size_t> yaw_plane;
+  };
+  std::vector<Candidate> candidates;
   for (std::size_t r = 0; r < rules.classes.size(); ++r) {
     const ClassRule& rule = rules.classes[r];
     for (std::size_t i = 0; i < seg.planes.size(); ++i) {
-      if (claimed[i] || !meets_conditions(seg.planes[i], rule)) continue;
-      std::vector<std::size_t> support;
-      std::optional<std::size_t> yaw_plane;
+      if (!meets_conditions(seg.planes[i], rule)) continue;
+      Candidate c{rule_score(seg.planes[i], rule), r, i, {}, std::nullopt};
       bool ok = true;
       for (const PlaneRelation& rel : rule.relations) {
         const std::vector<std::size_t> m = relation_matches(seg, i, rel);
@@ -198,64 +237,81 @@ inline double footprint_gap(const Plane& p, const Eigen::Vector3d& q, const Eige
           ok = false;
           break;
         }
-        support.insert(support.end(), m.begin(), m.end());
+        c.support.insert(c.support.end(), m.begin(), m.end());
         if (rel.name == rule.yaw_relation && !rule.yaw_relation.empty()) {
           std::size_t best = m.front();
           for (const auto j : m)
             if (seg.planes[j].area > seg.planes[best].area) best = j;
-          yaw_plane = best;
+          c.yaw_plane = best;
         }
       }
       if (!ok) continue;
-      std::sort(support.begin(), support.end());
-      support.erase(std::unique(support.begin(), support.end()), support.end());
-      std::size_t anchor = i;
-      for (const auto j : support) {
-        const Plane &pj = seg.planes[j], &pa = seg.planes[anchor];
-        const bool better = rule.anchor == AnchorChoice::largest   ? pj.area > pa.area
-                            : rule.anchor == AnchorChoice::lowest  ? pj.height < pa.height
-                            : rule.anchor == AnchorChoice::highest ? pj.height > pa.height
-                                                                   : false;
-        if (better) anchor = j;
-      }
-      Hypothesis h;
-      h.class_name = rule.name;
-      h.rule_index = r;
-      h.anchor_plane = anchor;
-      h.seed_plane = i;
-      h.support_planes = support;
-      h.initial_poses = initial_poses(seg, anchor, rule.origin, yaw_plane);
-      claimed[i] = claimed[anchor] = true;
-      for (const auto j : support) claimed[j] = true;
-
-      // Crop box in the frame of the first pose.
-      const Similarity3d& T = h.initial_poses.front();
-      Eigen::Vector3d lo = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity()),
-                      hi = -lo;
-      auto extend = [&](const Plane& p) {
-        for (const Eigen::Vector3d& c : p.rectangle.corners()) {
-          const Eigen::Vector3d q = T.rotation.transpose() * (c - T.translation);
-          lo = lo.cwiseMin(q);
-          hi = hi.cwiseMax(q);
-        }
-      };
-      extend(seg.planes[i]);
-      extend(seg.planes[anchor]);
-      for (const auto j : support) extend(seg.planes[j]);
-      lo.array() -= rule.crop_margin;
-      hi.array() += rule.crop_margin;
-      if (rule.crop_to_ground) {
-        const Eigen::Vector3d n = seg.ground ? seg.planes[*seg.ground].normal : up;
-        const double d = seg.ground ? seg.planes[*seg.ground].offset : 0.0;
-        lo.z() = -(n.dot(T.translation) - d) + 0.02;  // T's z axis is up
-        hi.z() = std::max(hi.z(), lo.z());
-      }
-      h.crop_box.axes = T.rotation;
-      h.crop_box.centre = T * Eigen::Vector3d(0.5 * (lo + hi));
-      h.crop_box.half_extents = 0.5 * (hi - lo);
-      out.push_back(std::move(h));
+      std::sort(c.support.begin(), c.support.end());
+      c.support.erase(std::unique(c.support.begin(), c.support.end()), c.support.end());
+      candidates.push_back(std::move(c));
     }
   }
+  std::stable_sort(candidates.begin(), candidates.end(),
+                   [](const Candidate& a, const Candidate& b) { return a.score > b.score; });
+  std::vector<Hypothesis> out;
+  std::vector<bool> claimed(seg.planes.size(), false);
+  const Eigen::Vector3d up = seg.up;
+  for (const Candidate& cand : candidates) {
+    const ClassRule& rule = rules.classes[cand.rule];
+    const std::size_t i = cand.plane;
+    const std::vector<std::size_t>& support = cand.support;
+    if (claimed[i]) continue;
+    std::size_t anchor = i;
+    for (const auto j : support) {
+      const Plane &pj = seg.planes[j], &pa = seg.planes[anchor];
+      const bool better = rule.anchor == AnchorChoice::largest   ? pj.area > pa.area
+                          : rule.anchor == AnchorChoice::lowest  ? pj.height < pa.height
+                          : rule.anchor == AnchorChoice::highest ? pj.height > pa.height
+                                                                 : false;
+      if (better) anchor = j;
+    }
+    if (claimed[anchor]) continue;
+    Hypothesis h;
+    h.class_name = rule.name;
+    h.rule_index = cand.rule;
+    h.anchor_plane = anchor;
+    h.seed_plane = i;
+    h.support_planes = support;
+    h.initial_poses = initial_poses(seg, anchor, rule.origin, cand.yaw_plane);
+    claimed[i] = claimed[anchor] = true;
+    for (const auto j : support) claimed[j] = true;
+
+    // Crop box in the frame of the first pose.
+    const Similarity3d& T = h.initial_poses.front();
+    Eigen::Vector3d lo = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity()),
+                    hi = -lo;
+    auto extend = [&](const Plane& p) {
+      for (const Eigen::Vector3d& c : p.rectangle.corners()) {
+        const Eigen::Vector3d q = T.rotation.transpose() * (c - T.translation);
+        lo = lo.cwiseMin(q);
+        hi = hi.cwiseMax(q);
+      }
+    };
+    extend(seg.planes[i]);
+    extend(seg.planes[anchor]);
+    for (const auto j : support) extend(seg.planes[j]);
+    lo.array() -= rule.crop_margin;
+    hi.array() += rule.crop_margin;
+    if (rule.crop_to_ground) {
+      const Eigen::Vector3d n = seg.ground ? seg.planes[*seg.ground].normal : up;
+      const double d = seg.ground ? seg.planes[*seg.ground].offset : 0.0;
+      lo.z() = -(n.dot(T.translation) - d) + 0.02;  // T's z axis is up
+      hi.z() = std::max(hi.z(), lo.z());
+    }
+    h.crop_box.axes = T.rotation;
+    h.crop_box.centre = T * Eigen::Vector3d(0.5 * (lo + hi));
+    h.crop_box.half_extents = 0.5 * (hi - lo);
+    out.push_back(std::move(h));
+  }
+  std::stable_sort(out.begin(), out.end(), [](const Hypothesis& a, const Hypothesis& b) {
+    return a.rule_index < b.rule_index ||
+           (a.rule_index == b.rule_index && a.seed_plane < b.seed_plane);
+  });
   return out;
 }
 

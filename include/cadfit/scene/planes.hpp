@@ -122,6 +122,29 @@ struct PlaneExtractionOptions {
   double orientation_tolerance_deg = 10.0;  ///< horizontal / vertical classification tolerance
   double ground_max_height =
       0.3;  ///< ground candidates: horizontal planes at most this above the lowest one
+  /// Sensor noise model: the range error of a point at distance r from `sensor` has standard
+  /// deviation σ(r) = range_noise_per_m2·r² (structured-light and time-of-flight RGB-D cameras:
+  /// the depth step and noise grow with the square of the depth; Khoshelham & Elberink,
+  /// "Accuracy and resolution of Kinect depth data", Sensors 2012, measure σ ≈ 1.4e-3·z² m for
+  /// the Kinect v1 and a quantisation step of ≈ 2.9e-3·z²). 0 (the default) is a laser
+  /// scanner's fixed error: every threshold stays as set. When positive, region growing accepts
+  /// a point within max(max_plane_distance, noise_sigmas·σ(r)) of the plane.
+  double range_noise_per_m2 = 0.0;
+  double noise_sigmas = 3.0;  ///< thresholds are this many σ(r)
+  /// The sensor's position in the cloud frame (range origin of the noise model); the origin
+  /// when unset (the camera frame of a back-projected depth image).
+  std::optional<Eigen::Vector3d> sensor;
+  /// Merge coplanar fragments: two touching regions (a k-neighbour pair within
+  /// max_neighbor_distance) become one when the plane fitted to their union has an RMS distance
+  /// of at most max(merge_rms, noise_sigmas/2·σ(r̄)) (r̄: range of the union's centroid) and,
+  /// without a noise model, its normal is within max_normal_angle_deg of both fragments'
+  /// (with one, a quantisation slab's own normal is the viewing ray, not the surface's, so only
+  /// the union's RMS decides). This joins the slabs that
+  /// depth quantisation cuts out of one surface (each slab alone looks like a plane facing the
+  /// camera) and the pieces region growing leaves at creases and gaps. Fragments are merged
+  /// before `min_points` is applied, so small slabs count.
+  bool merge_coplanar = true;
+  double merge_rms = 0.006;  ///< RMS floor of the merge test (cloud units)
   /// Vertical planes get normals pointing towards this point; by default towards the centroid of
   /// the cloud (inside a room, so that wall normals face the room). Non-vertical planes always
   /// get normals with a non-negative up component.
@@ -186,6 +209,115 @@ inline Eigen::Vector3d canonical_sign(const Eigen::Vector3d& v) {
   Eigen::Index largest = 0;
   v.cwiseAbs().maxCoeff(&largest);
   return v(largest) < 0.0 ? Eigen::Vector3d(-v) : v;
+}
+
+/// Moments of a point set about a fixed reference: n, Σ(p − ref), Σ(p − ref)(p − ref)ᵀ.
+struct Moments {
+  double n = 0.0;
+  Eigen::Vector3d s1 = Eigen::Vector3d::Zero();
+  Eigen::Matrix3d s2 = Eigen::Matrix3d::Zero();
+  void add(const Moments& o) {
+    n += o.n;
+    s1 += o.s1;
+    s2 += o.s2;
+  }
+  /// Least-squares plane: (unit normal, RMS distance, centroid offset from ref).
+  [[nodiscard]] std::pair<Eigen::Vector3d, double> plane() const {
+    const Eigen::Vector3d mean = s1 / n;
+    const Eigen::Matrix3d cov = s2 / n - mean * mean.transpose();
+    const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(cov);
+    return {eig.eigenvectors().col(0).normalized(), std::sqrt(std::max(0.0, eig.eigenvalues()(0)))};
+  }
+};
+
+/// Greedy merge of touching coplanar regions (see `PlaneExtractionOptions::merge_coplanar`):
+/// region pairs joined by a k-neighbour pair closer than √nb_sq are tried in order of the RMS
+/// of their union plane, smallest first, and merged while that RMS is at most `rms_limit(union
+/// centroid)` and the union's normal is within acos(cos_angle) of both regions' planes;
+/// passes repeat until nothing merges (union-find over region ids). `label` maps points to
+/// region ids (other values: no region). Deterministic. O(passes · pairs + N k).
+template <class Matrix, class RmsLimit>
+std::vector<std::vector<std::uint32_t>> merge_coplanar_regions(
+    const Matrix& P, const LocalGeometry& g, const std::vector<std::int32_t>& label,
+    std::vector<std::vector<std::uint32_t>> regions, double nb_sq, double cos_angle,
+    RmsLimit rms_limit) {
+  const std::size_t R = regions.size();
+  if (R < 2) return regions;
+  const Eigen::Vector3d ref = P.col(regions.front().front());
+  std::vector<Moments> mom(R);
+  for (std::size_t r = 0; r < R; ++r)
+    for (const auto i : regions[r]) {
+      const Eigen::Vector3d d = Eigen::Vector3d(P.col(i)) - ref;
+      mom[r].n += 1.0;
+      mom[r].s1 += d;
+      mom[r].s2.noalias() += d * d.transpose();
+    }
+  std::vector<std::uint64_t> edges;
+  for (std::size_t r = 0; r < R; ++r)
+    for (const auto i : regions[r])
+      for (std::size_t q = 0; q < g.k; ++q) {
+        const std::uint32_t j = g.neighbors[i * g.k + q];
+        const std::int32_t lj = label[j];
+        if (lj < 0 || static_cast<std::size_t>(lj) <= r) continue;
+        if ((Eigen::Vector3d(P.col(j)) - Eigen::Vector3d(P.col(i))).squaredNorm() > nb_sq) continue;
+        edges.push_back((static_cast<std::uint64_t>(r) << 32) | static_cast<std::uint32_t>(lj));
+      }
+  std::sort(edges.begin(), edges.end());
+  edges.erase(std::unique(edges.begin(), edges.end()), edges.end());
+  std::vector<std::size_t> parent(R);
+  for (std::size_t r = 0; r < R; ++r) parent[r] = r;
+  auto find = [&](std::size_t x) {
+    while (parent[x] != x) x = parent[x] = parent[parent[x]];
+    return x;
+  };
+  // Plane normal of each root, for the angle test.
+  std::vector<Eigen::Vector3d> normal(R);
+  for (std::size_t r = 0; r < R; ++r) normal[r] = mom[r].plane().first;
+  for (bool merged = true; merged;) {
+    merged = false;
+    std::vector<std::pair<double, std::uint64_t>> cand;
+    for (const auto e : edges) {
+      const std::size_t a = find(e >> 32), b = find(e & 0xffffffffu);
+      if (a == b) continue;
+      Moments u = mom[a];
+      u.add(mom[b]);
+      const auto [n, rms] = u.plane();
+      const Eigen::Vector3d c = ref + u.s1 / u.n;
+      if (rms <= rms_limit(c) && std::abs(n.dot(normal[a])) >= cos_angle &&
+          std::abs(n.dot(normal[b])) >= cos_angle)
+        cand.emplace_back(rms, e);
+    }
+    std::sort(cand.begin(), cand.end());
+    for (const auto& [rms0, e] : cand) {
+      const std::size_t a = find(e >> 32), b = find(e & 0xffffffffu);
+      if (a == b) continue;
+      Moments u = mom[a];
+      u.add(mom[b]);
+      const auto [n, rms] = u.plane();
+      const Eigen::Vector3d c = ref + u.s1 / u.n;
+      if (!(rms <= rms_limit(c) && std::abs(n.dot(normal[a])) >= cos_angle &&
+            std::abs(n.dot(normal[b])) >= cos_angle))
+        continue;
+      const std::size_t keep = std::min(a, b), gone = std::max(a, b);
+      parent[gone] = keep;
+      mom[keep] = u;
+      normal[keep] = n;
+      merged = true;
+    }
+  }
+  std::vector<std::vector<std::uint32_t>> out;
+  std::vector<std::int64_t> slot(R, -1);
+  for (std::size_t r = 0; r < R; ++r) {
+    const std::size_t root = find(r);
+    if (slot[root] < 0) {
+      slot[root] = static_cast<std::int64_t>(out.size());
+      out.emplace_back();
+    }
+    auto& dst = out[static_cast<std::size_t>(slot[root])];
+    dst.insert(dst.end(), regions[r].begin(), regions[r].end());
+  }
+  for (auto& r : out) std::sort(r.begin(), r.end());
+  return out;
 }
 
 }  // namespace detail::scene
@@ -398,7 +530,8 @@ template <PointCloud C>
     throw Error(Status::invalid_argument, "extract_planes: normal_neighbors must be at least 3");
   if (!(o.max_normal_angle_deg > 0 && o.max_plane_distance > 0 && o.max_neighbor_distance > 0 &&
         o.area_cell > 0 && o.area_closing_cells >= 0 && o.orientation_tolerance_deg > 0 &&
-        o.orientation_tolerance_deg < 45 && o.ground_max_height >= 0))
+        o.range_noise_per_m2 >= 0 && std::isfinite(o.range_noise_per_m2) && o.noise_sigmas > 0 &&
+        o.merge_rms >= 0 && o.orientation_tolerance_deg < 45 && o.ground_max_height >= 0))
     throw Error(Status::invalid_argument,
                 "extract_planes: angles, distances and the area cell must be positive (orientation "
                 "tolerance < 45°)");
@@ -420,6 +553,16 @@ template <PointCloud C>
   const double cos_angle = std::cos(o.max_normal_angle_deg * std::numbers::pi / 180.0);
   const double nb_sq = o.max_neighbor_distance * o.max_neighbor_distance;
   const auto& P = tree.points();
+  const Eigen::Vector3d sensor = o.sensor ? *o.sensor : Eigen::Vector3d::Zero();
+  // σ(r) of the noise model (0 without one).
+  auto sigma_at = [&](const Eigen::Vector3d& x) {
+    return o.range_noise_per_m2 * (x - sensor).squaredNorm();
+  };
+  auto distance_limit = [&](std::uint32_t j) {
+    return o.range_noise_per_m2 > 0.0
+               ? std::max(o.max_plane_distance, o.noise_sigmas * sigma_at(P.col(j)))
+               : o.max_plane_distance;
+  };
   for (const std::uint32_t seed : order) {
     if (label[seed] != free_point || !(g.curvature[seed] <= o.max_seed_curvature)) continue;
     const auto id = static_cast<std::int32_t>(regions.size());
@@ -446,7 +589,7 @@ template <PointCloud C>
         const Eigen::Vector3d pj = P.col(j);
         if ((pj - pi).squaredNorm() > nb_sq) continue;
         if (std::abs(g.normals[j].dot(normal)) < cos_angle) continue;
-        if (std::abs((pj - centre).dot(normal)) > o.max_plane_distance) continue;
+        if (std::abs((pj - centre).dot(normal)) > distance_limit(j)) continue;
         add(j);
       }
       if (members.size() >= next_refit) {
@@ -462,11 +605,20 @@ template <PointCloud C>
         next_refit = members.size() + members.size() / 2 + 1;
       }
     }
-    if (members.size() < o.min_points) {
+    if (members.size() < o.min_points && !o.merge_coplanar) {
       for (const auto j : members) label[j] = dropped;
       continue;
     }
     regions.push_back(members);
+  }
+  (void)dropped;
+  if (o.merge_coplanar) {
+    regions = detail::scene::merge_coplanar_regions(
+        P, g, label, std::move(regions), nb_sq, o.range_noise_per_m2 > 0.0 ? -1.0 : cos_angle,
+        [&](const Eigen::Vector3d& x) {
+          return std::max(o.merge_rms, 0.5 * o.noise_sigmas * sigma_at(x));
+        });
+    std::erase_if(regions, [&](const auto& r) { return r.size() < o.min_points; });
   }
 
   PlaneSegmentation seg;

@@ -8,14 +8,15 @@
 /// A `ClassRule` states conditions on one plane (orientation, height above the ground, occupied
 /// area, bounding-rectangle sides) and relations to other planes ("has a vertical plane within
 /// 0.3 m whose top is 0.3–0.6 m above this one"), which plane anchors the pose, where the model's
-/// origin is and where its yaw comes from. `make_hypotheses` (scene/hypotheses.hpp) evaluates a
-/// `RuleSet` class by class, in order: the order is the priority.
+/// origin is and where its yaw comes from. `make_hypotheses` (scene/hypotheses.hpp) weighs every
+/// class that a plane satisfies and keeps the best explanation (`rule_score`); the order breaks
+/// ties.
 ///
 /// Text format (one statement per line; `#` starts a comment; blank lines are ignored; numbers
 /// are decimal, `inf` and `-inf` allowed; a range is `<min> <max>`):
 /// \code
 /// class <name>                      # starts a class; names are unique
-///   orientation horizontal|vertical|other|any
+///   orientation horizontal|vertical|other|upright|any   # upright: vertical or other
 ///   height <min> <max>              # rectangle centre above the ground (m)
 ///   top <min> <max>                 # highest inlier above the ground (m)
 ///   area <min> <max>                # occupied area (m²)
@@ -63,7 +64,13 @@ struct Range {
 };
 
 /// Which plane orientations a condition accepts.
-enum class OrientationRequirement { any, horizontal, vertical, other };
+enum class OrientationRequirement {
+  any,
+  horizontal,
+  vertical,
+  other,
+  upright  ///< vertical or other: anything but horizontal (a reclined backrest)
+};
 
 /// "There are at least `min_count` other planes such that ...". Distances in metres, heights
 /// measured above the ground plane (see `Plane::height`).
@@ -110,7 +117,7 @@ struct ClassRule {
   friend bool operator==(const ClassRule&, const ClassRule&) = default;
 };
 
-/// An ordered list of class rules (earlier classes claim planes first).
+/// An ordered list of class rules (the order breaks ties between equally good explanations).
 struct RuleSet {
   std::vector<ClassRule> classes;
   /// The rule of a class, or nullptr.
@@ -124,10 +131,10 @@ struct RuleSet {
 
 /// The default office rules, in this order: floor, ceiling, wall, shelf, desk,
 /// conference_table, chair. Desks and conference tables are horizontal planes at 0.6–0.85 m told
-/// apart by area (0.5–1.8 m² vs 1.8–6 m²); a chair is a seat at 0.3–0.6 m with a vertical
-/// backrest within 0.3 m whose top is 0.3–0.6 m above it; a shelf is a board with at least two
-/// more boards stacked 0.15–2.5 m above or below within its footprint. The same rules as text:
-/// `to_text(default_rules())`.
+/// apart by area (0.5–1.8 m² vs 1.8–6 m²); a chair is a seat at 0.3–0.6 m with an upright
+/// (vertical or reclined) backrest within 0.3 m whose top is 0.3–0.6 m above it; a shelf is a board
+/// with at least two more boards stacked 0.15–2.5 m above or below within its footprint. The same
+/// rules as text: `to_text(default_rules())`.
 [[nodiscard]] inline RuleSet default_rules() {
   const double inf = std::numeric_limits<double>::infinity();
   using O = OrientationRequirement;
@@ -198,7 +205,7 @@ struct RuleSet {
   chair.long_side = {0.2, 0.8};
   PlaneRelation back;
   back.name = "backrest";
-  back.orientation = O::vertical;
+  back.orientation = O::upright;  // reclined backs are "other", not vertical
   back.max_gap = 0.3;
   back.top_above = {0.3, 0.6};
   back.area = {0.03, 0.8};
@@ -227,6 +234,8 @@ inline std::string_view orientation_name(OrientationRequirement o) {
       return "vertical";
     case OrientationRequirement::other:
       return "other";
+    case OrientationRequirement::upright:
+      return "upright";
     case OrientationRequirement::any:
       break;
   }
@@ -288,7 +297,9 @@ class LineParser {
     if (t == "vertical") return OrientationRequirement::vertical;
     if (t == "other") return OrientationRequirement::other;
     if (t == "any") return OrientationRequirement::any;
-    fail("unknown orientation '" + std::string(t) + "' (horizontal, vertical, other, any)");
+    if (t == "upright") return OrientationRequirement::upright;
+    fail("unknown orientation '" + std::string(t) +
+         "' (horizontal, vertical, other, upright, any)");
   }
 
  private:
