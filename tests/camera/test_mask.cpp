@@ -1,6 +1,7 @@
 // Masks: boxes, binary and label images, polygon fill (against brute-force point-in-polygon),
 // YOLO text parsing and erosion / dilation (against brute force).
 #include <cmath>
+#include <limits>
 #include <numbers>
 #include <random>
 #include <sstream>
@@ -231,4 +232,44 @@ TEST_CASE("erosion and dilation by a disc match brute force", "[camera][mask]") 
   CHECK(cadfit::erode_mask(m, 0).data == m.data);
   CHECK(cadfit::erode_mask(m, 2).count() == 25);  // the image border does not erode
   CHECK_THROWS_AS(cadfit::erode_mask(m, -1), cadfit::Error);
+}
+
+TEST_CASE("erosion by a radius past the image size: no overflow, the same as brute force",
+          "[camera][mask]") {
+  // r * r overflowed an int from r = 46341 (UBSan), and r = 100000 crashed erode_mask.
+  std::mt19937 rng(9);
+  const int w = 23, h = 17;
+  cadfit::Mask m(w, h);
+  cadfit::fill_polygon(m, random_polygon(rng, 6, w, h));
+  REQUIRE(m.count() > 0);
+  REQUIRE(m.count() < static_cast<std::size_t>(w * h));
+  for (int r : {30, 45}) {  // past w + h = 40 and below it: brute force is exact
+    const cadfit::Mask e = cadfit::erode_mask(m, r);
+    const cadfit::Mask d = cadfit::dilate_mask(m, r);
+    for (int v = 0; v < h; ++v)
+      for (int u = 0; u < w; ++u) {
+        REQUIRE(e.at(u, v) == brute_eroded(m, u, v, r));
+        REQUIRE(d.at(u, v) == brute_dilated(m, u, v, r));
+      }
+  }
+  // A disc this wide reaches the whole image from every pixel: a mask with a hole erodes to
+  // nothing and dilates to everything; a full mask stays full (the border does not erode).
+  for (int r : {46341, 100000, std::numeric_limits<int>::max()}) {
+    CHECK(cadfit::erode_mask(m, r).count() == 0);
+    CHECK(cadfit::dilate_mask(m, r).count() == static_cast<std::size_t>(w * h));
+    CHECK(cadfit::erode_mask(cadfit::Mask(w, h, true), r).count() ==
+          static_cast<std::size_t>(w * h));
+  }
+}
+
+TEST_CASE("YOLO: a directory is not a detections file; class ids are bounded", "[camera][mask]") {
+  try {
+    (void)cadfit::read_yolo(CADFIT_TEST_BINARY_DIR);
+    FAIL("no error for a directory");
+  } catch (const cadfit::Error& e) {
+    CHECK(e.status() == cadfit::Status::io_error);
+    CHECK(std::string(e.what()).find("directory") != std::string::npos);
+  }
+  std::istringstream in("99999999999 0.1 0.1 0.2 0.2\n");
+  CHECK_THROWS_AS(cadfit::parse_yolo(in, "det.txt"), cadfit::Error);
 }

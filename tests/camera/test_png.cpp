@@ -103,3 +103,49 @@ TEST_CASE("corrupt PNGs give a clear Error", "[image][png]") {
   cadfit::Image<std::uint8_t> five(2, 2, 5);
   CHECK_THROWS_AS(cadfit::encode_png(five), cadfit::Error);
 }
+
+TEST_CASE("a PNG header declaring a huge image is rejected before allocating", "[image][png]") {
+  // A 57-byte file declaring 100000 x 100000 pixels made the reader try a ~20 GB allocation.
+  auto with_size = [](std::uint32_t w, std::uint32_t h) {
+    // 1x1 8-bit grey image, then IHDR patched and its CRC recomputed.
+    cadfit::Image<std::uint8_t> one(1, 1, 1, 7);
+    std::vector<unsigned char> b = cadfit::encode_png(one);
+    for (int i = 0; i < 4; ++i) {
+      b[16 + static_cast<std::size_t>(i)] = static_cast<unsigned char>(w >> (24 - 8 * i));
+      b[20 + static_cast<std::size_t>(i)] = static_cast<unsigned char>(h >> (24 - 8 * i));
+    }
+    std::uint32_t crc = 0xffffffffu;  // CRC-32 of the chunk type and data (bytes 12..28)
+    for (std::size_t k = 12; k < 29; ++k) {
+      crc ^= b[k];
+      for (int bit = 0; bit < 8; ++bit) crc = (crc >> 1) ^ (0xedb88320u & (0u - (crc & 1u)));
+    }
+    crc ^= 0xffffffffu;
+    for (int i = 0; i < 4; ++i)
+      b[29 + static_cast<std::size_t>(i)] = static_cast<unsigned char>(crc >> (24 - 8 * i));
+    return b;
+  };
+  auto message_of = [](const std::vector<unsigned char>& b) {
+    try {
+      (void)cadfit::decode_png(b.data(), b.size(), "huge.png");
+    } catch (const cadfit::Error& e) {
+      CHECK(e.status() == cadfit::Status::parse_error);
+      return std::string(e.what());
+    }
+    return std::string("no error");
+  };
+  const auto same = with_size(1, 1);
+  CHECK(cadfit::decode_png(same.data(), same.size()).u8.data.size() == 1);  // the CRC is right
+  const std::string huge = message_of(with_size(100000, 100000));
+  CHECK(huge.find("huge.png") != std::string::npos);
+  CHECK(huge.find("100000 x 100000") != std::string::npos);
+  // Under the pixel cap but more pixels than a file this small can hold (deflate <= 1032:1).
+  const std::string big = message_of(with_size(8000, 8000));
+  CHECK(big.find("8000 x 8000") != std::string::npos);
+  CHECK(big.find("bytes can hold") != std::string::npos);
+  try {
+    (void)cadfit::read_png(CADFIT_TEST_BINARY_DIR);
+    FAIL("no error for a directory");
+  } catch (const cadfit::Error& e) {
+    CHECK(std::string(e.what()).find("directory") != std::string::npos);
+  }
+}

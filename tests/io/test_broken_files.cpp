@@ -4,6 +4,7 @@
 // the file and the line or byte offset.
 #include <algorithm>
 #include <cstdint>
+#include <filesystem>
 #include <functional>
 #include <initializer_list>
 #include <random>
@@ -273,4 +274,36 @@ TEST_CASE("unsupported variants say so", "[io][broken]") {
                   cadfit::Error);
   CHECK_THROWS_AS(cadfit::format_ply(small_cloud(false), cadfit::Encoding::binary_compressed),
                   cadfit::Error);
+}
+
+TEST_CASE("a directory or an unknown extension is named, not misread", "[io][broken]") {
+  namespace fs = std::filesystem;
+  const fs::path dir = fs::path(CADFIT_TEST_BINARY_DIR) / "io_dir_as_file.ply";
+  fs::create_directories(dir);
+  try {  // its "size" was read as a byte count: std::bad_alloc
+    (void)cadfit::read_cloud<double>(dir);
+    FAIL("no error for a directory");
+  } catch (const cadfit::Error& e) {
+    CHECK(e.status() == cadfit::Status::io_error);
+    CHECK(std::string(e.what()).find("io_dir_as_file.ply: is a directory") != std::string::npos);
+  }
+  CHECK_THROWS_AS(cadfit::read_mesh<double>(dir), cadfit::Error);
+
+  const fs::path odd = fs::path(CADFIT_TEST_BINARY_DIR) / "points.weird";
+  cadfit::detail::io::write_file_bytes(odd, "0 0 0\n1 0 0\n0 1 0\n");
+  CHECK(cadfit::read_cloud<double>(odd).size() == 3);  // the default still guesses a point list
+  cadfit::ReadOptions strict;
+  strict.known_format_only = true;
+  try {
+    (void)cadfit::read_cloud<double>(odd, strict);
+    FAIL("no error for an unknown extension");
+  } catch (const cadfit::Error& e) {
+    CHECK(e.status() == cadfit::Status::unsupported);
+    CHECK(std::string(e.what()).find("points.weird: unknown file extension '.weird'") !=
+          std::string::npos);
+  }
+  // A signature still wins over the extension under known_format_only.
+  const fs::path off = fs::path(CADFIT_TEST_BINARY_DIR) / "tri.weird";
+  cadfit::detail::io::write_file_bytes(off, "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n");
+  CHECK(cadfit::read_cloud<double>(off, strict).size() == 3);
 }

@@ -12,12 +12,14 @@
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
+#include <filesystem>
 #include <fstream>
 #include <istream>
 #include <map>
 #include <optional>
 #include <sstream>
 #include <string>
+#include <system_error>
 #include <utility>
 #include <vector>
 
@@ -246,9 +248,9 @@ struct YoloDetection {
       } catch (const std::exception&) {
         used = 0;
       }
-      if (used != tok.size() || cls < 0)
+      if (used != tok.size() || cls < 0 || cls > 1000000)
         throw Error(Status::parse_error,
-                    where + "class '" + tok + "' is not a non-negative integer");
+                    where + "class '" + tok + "' is not an integer in [0, 1000000]");
       det.class_id = static_cast<int>(cls);
     }
     numbers.clear();
@@ -295,6 +297,9 @@ struct YoloDetection {
 /// Parses a YOLO text file (see `parse_yolo(std::istream&, ...)`); throws `Error(io_error)`
 /// when the file cannot be opened.
 [[nodiscard]] inline std::vector<YoloDetection> read_yolo(const std::string& path) {
+  std::error_code ec;
+  if (std::filesystem::is_directory(path, ec))
+    throw Error(Status::io_error, "read_yolo: '" + path + "' is a directory, not a file");
   std::ifstream in(path);
   if (!in) throw Error(Status::io_error, "read_yolo: cannot open '" + path + "'");
   return parse_yolo(in, path);
@@ -302,9 +307,12 @@ struct YoloDetection {
 
 namespace detail {
 /// Erodes `inside` (1 = set) by a Euclidean disc of radius r; pixels beyond the image border
-/// count as `outside_value`. Uses per-row prefix counts: O(width·height·r).
+/// count as `outside_value`. Uses per-row prefix counts: O(width·height·min(r, w + h)).
 inline Mask erode_disc(const Mask& mask, int r, bool outside_value) {
   const int w = mask.width, h = mask.height;
+  // A disc wider than the image reaches every pixel of it from any pixel, so every radius past
+  // w + h erodes alike: clamp (this also bounds the work and the disc table).
+  r = static_cast<int>(std::min<long long>(r, static_cast<long long>(w) + h));
   Mask out(w, h);
   // prefix[v][u] = number of unset pixels in row v before column u.
   std::vector<int> prefix(static_cast<std::size_t>(w + 1) * static_cast<std::size_t>(h));
@@ -315,8 +323,8 @@ inline Mask erode_disc(const Mask& mask, int r, bool outside_value) {
   }
   std::vector<int> half(static_cast<std::size_t>(r + 1));
   for (int dy = 0; dy <= r; ++dy)
-    half[static_cast<std::size_t>(dy)] =
-        static_cast<int>(std::floor(std::sqrt(double(r * r - dy * dy))));
+    half[static_cast<std::size_t>(dy)] = static_cast<int>(std::floor(std::sqrt(
+        static_cast<double>(static_cast<long long>(r) * r - static_cast<long long>(dy) * dy))));
   for (int v = 0; v < h; ++v)
     for (int u = 0; u < w; ++u) {
       if (!mask.at(u, v)) continue;

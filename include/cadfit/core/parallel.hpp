@@ -5,8 +5,10 @@
 /// OpenMP. Every parallel loop in cadfit writes per-index results or per-block partial sums
 /// that are reduced in a fixed order afterwards, so results are identical for any thread count.
 
+#include <algorithm>
 #include <concepts>
 #include <cstddef>
+#include <thread>
 #include <vector>
 
 #if defined(_OPENMP)
@@ -37,10 +39,19 @@ namespace cadfit {
 #endif
 }
 
-/// Sets the thread count of later parallel regions (no-op without OpenMP).
+/// The most threads cadfit asks OpenMP for: 4 × the machine's hardware threads (at least 4).
+/// More only oversubscribes the cores, and an unbounded count reaches OpenMP's thread creation
+/// (100000 made libgomp crash). `set_threads` and `OpenMP::threads()` clamp to it.
+[[nodiscard]] inline int thread_cap() noexcept {
+  const unsigned hw = std::thread::hardware_concurrency();
+  return 4 * (hw > 0 ? static_cast<int>(std::min(hw, 1u << 20)) : 1);
+}
+
+/// Sets the thread count of later parallel regions, clamped to `thread_cap()` (no-op without
+/// OpenMP).
 inline void set_threads(int n) noexcept {
 #if defined(_OPENMP)
-  if (n > 0) omp_set_num_threads(n);
+  if (n > 0) omp_set_num_threads(std::min(n, thread_cap()));
 #else
   (void)n;
 #endif
@@ -55,12 +66,13 @@ struct Serial {
   [[nodiscard]] static constexpr int threads() noexcept { return 1; }
 };
 
-/// Parallel policy: OpenMP threads (`threads == 0`: the machine's count, never more). Without
-/// -fopenmp it runs serially. Results are identical to `Serial` (fixed-order reductions).
+/// Parallel policy: OpenMP threads (`threads == 0`: the machine's count, never more; any count
+/// is clamped to `thread_cap()`). Without -fopenmp it runs serially. Results are identical to
+/// `Serial` (fixed-order reductions).
 struct OpenMP {
   int thread_count = 0;  ///< 0 = omp_get_max_threads()
   [[nodiscard]] int threads() const noexcept {
-    return thread_count > 0 ? thread_count : max_threads();
+    return thread_count > 0 ? std::min(thread_count, thread_cap()) : max_threads();
   }
 };
 
@@ -71,11 +83,12 @@ concept ParallelPolicy = requires(const P& p) {
 };
 
 namespace detail {
-/// Calls `f(i)` for i in [0, n) on `threads` threads (static schedule). `f` must only write
-/// state owned by index i.
+/// Calls `f(i)` for i in [0, n) on `threads` threads (static schedule; clamped to
+/// `thread_cap()`). `f` must only write state owned by index i.
 template <class F>
 void parallel_for(int threads, std::ptrdiff_t n, F&& f) {
 #if defined(_OPENMP)
+  threads = std::min(threads, thread_cap());
   if (threads > 1 && n > 1) {
     CADFIT_OMP(parallel for num_threads(threads) schedule(static))
     for (std::ptrdiff_t i = 0; i < n; ++i) f(i);

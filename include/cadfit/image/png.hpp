@@ -20,11 +20,14 @@
 #include <csetjmp>
 #include <cstddef>
 #include <cstdint>
+#include <cstdio>
 #include <cstring>
+#include <filesystem>
 #include <fstream>
 #include <iterator>
 #include <new>
 #include <string>
+#include <system_error>
 #include <vector>
 
 #include "cadfit/core/status.hpp"
@@ -38,6 +41,10 @@ struct DecodedPng {
   Image<std::uint8_t> u8;    ///< filled when bit_depth == 8
   Image<std::uint16_t> u16;  ///< filled when bit_depth == 16 (host byte order)
 };
+
+/// The most pixels (width × height) `decode_png` accepts: 2^28 (e.g. 16384 × 16384), 2 GiB for
+/// 16-bit RGBA. A header that declares more is rejected before anything is allocated.
+inline constexpr std::uint64_t png_max_pixels = std::uint64_t{1} << 28;
 
 namespace detail {
 
@@ -100,6 +107,27 @@ inline bool png_decode_into(PngReadHandle& h, DecodedPng& out, std::vector<png_b
   png_read_info(h.png, h.info);
   const png_uint_32 w = png_get_image_width(h.png, h.info),
                     ht = png_get_image_height(h.png, h.info);
+  {
+    // Deflate expands at most 1032:1, so a file cannot hold more pixel bytes than ~1032 × its
+    // size: a small file declaring a huge image is corrupt (reject it before allocating).
+    const std::uint64_t pixels = std::uint64_t{w} * std::uint64_t{ht};
+    const auto* io = static_cast<const PngIo*>(png_get_io_ptr(h.png));
+    const std::uint64_t min_raw_bytes = std::uint64_t{ht} * (1 + (std::uint64_t{w} + 7) / 8);
+    char why[160];
+    if (pixels > png_max_pixels) {
+      std::snprintf(why, sizeof why,
+                    "the header declares %u x %u pixels, more than the %llu cadfit reads",
+                    static_cast<unsigned>(w), static_cast<unsigned>(ht),
+                    static_cast<unsigned long long>(png_max_pixels));
+      png_error(h.png, why);
+    }
+    if (min_raw_bytes > 1032 * std::uint64_t{io->size} + 4096) {
+      std::snprintf(why, sizeof why,
+                    "the header declares %u x %u pixels, more than %zu bytes can hold",
+                    static_cast<unsigned>(w), static_cast<unsigned>(ht), io->size);
+      png_error(h.png, why);
+    }
+  }
   const int color = png_get_color_type(h.png, h.info);
   const int depth = png_get_bit_depth(h.png, h.info);
   if (color == PNG_COLOR_TYPE_PALETTE) png_set_palette_to_rgb(h.png);
@@ -219,6 +247,9 @@ inline void write_bytes(const std::string& path, const std::vector<unsigned char
 
 /// Reads a PNG file (see `decode_png`); throws `Error(io_error)` when it cannot be opened.
 [[nodiscard]] inline DecodedPng read_png(const std::string& path) {
+  std::error_code ec;
+  if (std::filesystem::is_directory(path, ec))
+    throw Error(Status::io_error, "read_png: '" + path + "' is a directory, not a file");
   std::ifstream f(path, std::ios::binary);
   if (!f) throw Error(Status::io_error, "read_png: cannot open '" + path + "'");
   const std::vector<unsigned char> bytes((std::istreambuf_iterator<char>(f)),

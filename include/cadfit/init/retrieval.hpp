@@ -74,9 +74,11 @@ class ModelLibrary {
   /// Loads every .off .ply .obj .stl under `root` (recursively; case-insensitive extensions),
   /// sorted by relative path, which is also each model's name. Throws `Error(io_error)` when
   /// `root` is not a directory, `Error(empty_input)` when it holds no mesh, and the reader's
-  /// error (naming the file) for a bad file.
+  /// error (naming the file) for a bad file. With `skipped` given, a bad file is skipped
+  /// instead and its error message appended there; it throws only when every file is bad.
   [[nodiscard]] static ModelLibrary load_directory(const std::filesystem::path& root,
-                                                   const SamplingSpec& spec = {}) {
+                                                   const SamplingSpec& spec = {},
+                                                   std::vector<std::string>* skipped = nullptr) {
     std::error_code ec;
     if (!std::filesystem::is_directory(root, ec))
       throw Error(Status::io_error,
@@ -92,8 +94,18 @@ class ModelLibrary {
       throw Error(Status::empty_input,
                   "model directory " + root.string() + " holds no .off/.ply/.obj/.stl mesh");
     ModelLibrary lib;
-    for (const auto& f : files)
-      lib.add(std::filesystem::relative(f, root).generic_string(), read_mesh<double>(f), spec);
+    for (const auto& f : files) {
+      try {
+        lib.add(std::filesystem::relative(f, root).generic_string(), read_mesh<double>(f), spec);
+      } catch (const Error& e) {
+        if (!skipped) throw;
+        skipped->push_back(e.what());
+      }
+    }
+    if (lib.empty())
+      throw Error(Status::parse_error, "model directory " + root.string() + ": none of its " +
+                                           std::to_string(files.size()) +
+                                           " meshes could be read (" + skipped->front() + ")");
     return lib;
   }
 

@@ -161,12 +161,20 @@ template <std::floating_point S = double>
 }
 
 /// Reads any supported file whole (format from `detect_format`) and returns everything it
-/// holds. Error(io_error) when the file cannot be read; otherwise the parser's errors.
+/// holds. Error(io_error) when the file cannot be read or is a directory; Error(unsupported)
+/// for an unknown extension without a content signature under `options.known_format_only`;
+/// otherwise the parser's errors.
 template <std::floating_point S = double>
 [[nodiscard]] FileContents<S> read_file(const std::filesystem::path& path,
                                         const ReadOptions& options = {}) {
   const std::string bytes = detail::io::read_file_bytes(path);
   const std::string name = path.string();
+  if (options.known_format_only && format_from_content(bytes) == FileFormat::unknown &&
+      format_from_extension(path) == FileFormat::unknown)
+    throw Error(Status::unsupported,
+                name + ": unknown file extension " + detail::io::quote(path.extension().string()) +
+                    " and no format signature in the file (use .ply .pcd .off .obj .stl .vtk, "
+                    "or .xyz .csv .txt .pts .asc for point lists)");
   return parse_file<S>(bytes, detect_format(path, bytes), name, options);
 }
 

@@ -30,6 +30,10 @@ struct ReadOptions {
   /// (the default) they are dropped, so the cloud is no longer organised (its size is then the
   /// finite count, not width × height).
   bool keep_non_finite = false;
+  /// Reject a file whose content has no signature (OBJ and point lists have none) and whose
+  /// extension is not one `format_from_extension` knows, with `Error(unsupported)` naming it,
+  /// instead of guessing OBJ or a point list from its first statement (the default, false).
+  bool known_format_only = false;
 };
 
 /// Options of the writers.

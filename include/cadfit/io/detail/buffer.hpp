@@ -57,8 +57,12 @@ inline std::string quote(std::string_view token) {
               std::string(name) + ": byte offset " + std::to_string(offset) + ": " + what);
 }
 
-/// The whole file as bytes. Throws io_error when it cannot be opened or read.
+/// The whole file as bytes. Throws io_error when it cannot be opened or read, or names a
+/// directory (whose "size" is not a byte count: reading one threw std::bad_alloc).
 inline std::string read_file_bytes(const std::filesystem::path& path) {
+  std::error_code ec;
+  if (std::filesystem::is_directory(path, ec))
+    throw Error(Status::io_error, path.string() + ": is a directory, not a file");
   std::ifstream in(path, std::ios::binary);
   if (!in) throw Error(Status::io_error, path.string() + ": cannot open for reading");
   in.seekg(0, std::ios::end);
