@@ -10,6 +10,7 @@
 #include <cadfit/mesh/sample.hpp>
 
 #include "cli.hpp"
+#include "inputs.hpp"
 #include "json.hpp"
 #include "methods.hpp"
 #include "solve.hpp"
@@ -53,6 +54,12 @@ int run(const ex::MethodConfig& config, const cadfit::CloudD& source, const cadf
   j.key("iterations").value(best.result.iterations);
   j.key("converged").value(best.result.converged);
   j.key("status").value(cadfit::to_string(best.result.status));
+  const bool scaled = config.method == "sicp" || (config.method == "cpd-rigid" && !config.no_scale);
+  const auto [scale_lo, scale_hi] =
+      scaled ? ex::scale_window_of(fits, config.scale_min, config.scale_max) : std::pair{0.0, 0.0};
+  const ex::FitVerdict verdict =
+      ex::judge_result("best fit", best.result, best.score, scale_lo, scale_hi);
+  j.key("message").value(verdict.message);
   j.key("score").value(best.score);
   j.key("score_epsilon").value(ms.score_epsilon);
   j.key("source_points").value(source.size());
@@ -73,7 +80,7 @@ int run(const ex::MethodConfig& config, const cadfit::CloudD& source, const cadf
   }
   j.end_object();
   std::cout << j.str() << "\n";
-  return 0;
+  return ex::report_verdict("cadfit-align", verdict);
 }
 
 }  // namespace
@@ -91,8 +98,8 @@ int main(int argc, char** argv) {
       throw ex::UsageError("expected SOURCE and TARGET (see --help)");
     const ex::MethodConfig config = ex::parse_method(args);
     if (config.threads > 0) cadfit::set_threads(config.threads);
-    const auto source = cadfit::read_cloud<double>(args.positional()[0]);
-    const auto target = cadfit::read_cloud<double>(args.positional()[1]);
+    const auto source = ex::read_input_cloud("cadfit-align", args.positional()[0], "source");
+    const auto target = ex::read_input_cloud("cadfit-align", args.positional()[1], "target");
     return run(config, source, target, args.text("--output"));
   } catch (const ex::UsageError& e) {
     std::cerr << "cadfit-align: " << e.what() << "\n";

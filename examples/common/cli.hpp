@@ -1,6 +1,12 @@
 // Command-line parsing for the example programs: positional arguments, `--flag value` options,
 // and one-line errors (exit code 2) for bad flags and values.
+//
+// Rules every tool gets from `Args`: `-h` means `--help`; a flag that takes a value never takes
+// the next flag as its value (`--max-distance --threads 1` is an error, a negative number is a
+// value); any other word starting with '-' is an unknown option; `--threads N` is checked
+// against `thread_cap()` (exit 2 beyond it) in every tool that has the flag.
 #pragma once
+#include <algorithm>
 #include <charconv>
 #include <cstdlib>
 #include <map>
@@ -10,12 +16,37 @@
 #include <string>
 #include <vector>
 
+#include <cadfit/core/parallel.hpp>
+
 namespace cadfit_examples {
 
 /// A bad command line: the message is printed as one line on stderr and the program exits 2.
 struct UsageError : std::runtime_error {
   using std::runtime_error::runtime_error;
 };
+
+/// The most threads `--threads` accepts: `cadfit::thread_cap()`, 4 × the machine's hardware
+/// threads (at least 4).
+inline int thread_cap() {
+  return cadfit::thread_cap();
+}
+
+/// The `--threads` line of a tool's --help, with the cap of this machine.
+inline std::string threads_help(int width = 24) {
+  std::string flag = "  --threads N";
+  flag.resize(static_cast<std::size_t>(std::max<int>(width, static_cast<int>(flag.size()) + 1)),
+              ' ');
+  return flag + "threads (default: the machine's; at most " + std::to_string(thread_cap()) +
+         ", 4x its hardware threads)\n";
+}
+
+/// Whether a word is a (possibly signed) number such as "-1", "-0.5" or "-1e-3".
+inline bool looks_like_number(const std::string& s) {
+  if (s.empty()) return false;
+  char* end = nullptr;
+  (void)std::strtod(s.c_str(), &end);
+  return end == s.c_str() + s.size();
+}
 
 /// Parsed arguments. `options` maps a flag ("--max-distance") to its value ("" for switches).
 class Args {
@@ -25,7 +56,9 @@ class Args {
        const std::set<std::string>& switches) {
     for (int i = 1; i < argc; ++i) {
       const std::string a = argv[i];
-      if (a.size() > 2 && a.rfind("--", 0) == 0) {
+      if (a == "-h" && switches.count("--help")) {
+        options_["--help"] = "";
+      } else if (a.size() > 2 && a.rfind("--", 0) == 0) {
         std::string flag = a, value;
         const auto eq = a.find('=');
         if (eq != std::string::npos) {
@@ -39,14 +72,25 @@ class Args {
           if (eq == std::string::npos) {
             if (i + 1 >= argc) throw UsageError(flag + " needs a value");
             value = argv[++i];
+            if (value.size() > 1 && value[0] == '-' && !looks_like_number(value))
+              throw UsageError(flag + " needs a value, got the option '" + value + "'");
           }
           options_[flag] = value;
         } else {
           throw UsageError("unknown option " + flag + " (see --help)");
         }
+      } else if (a.size() > 1 && a[0] == '-' && !looks_like_number(a)) {
+        throw UsageError("unknown option " + a + " (see --help)");
       } else {
         positional_.push_back(a);
       }
+    }
+    if (has("--threads")) {
+      const int n = integer("--threads", 0);
+      if (n < 0) throw UsageError("--threads must be >= 0, got " + std::to_string(n));
+      if (n > thread_cap())
+        throw UsageError("--threads " + std::to_string(n) + " is more than the cap of " +
+                         std::to_string(thread_cap()) + " (4x this machine's hardware threads)");
     }
   }
   [[nodiscard]] bool has(const std::string& flag) const { return options_.count(flag) != 0; }

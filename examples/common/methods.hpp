@@ -32,7 +32,7 @@ struct MethodConfig {
   int threads = 0;
 };
 
-inline const char* method_flags_help() {
+inline std::string method_flags_help() {
   return "  --method icp|icp-plane|sicp|cpd-rigid|cpd-affine|cpd-nonrigid   solver (default icp)\n"
          "  --max-distance D        reject correspondences farther than D (ICP; default: none)\n"
          "  --max-iterations N      iteration budget (default 50 for ICP, 150 for CPD)\n"
@@ -43,8 +43,8 @@ inline const char* method_flags_help() {
          "  --gauss exact|fast|auto CPD Gauss-transform back end (default auto)\n"
          "  --init identity|cube24|so3-N   initial rotations (default identity)\n"
          "  --score-epsilon E       inlier distance of the multi-start score (default: 2x point "
-         "spacing)\n"
-         "  --threads N             threads (default: the machine's)\n";
+         "spacing)\n" +
+         threads_help();
 }
 
 inline std::vector<std::string> method_value_flags() {

@@ -80,9 +80,11 @@ inline std::string model_stem(const std::string& name) {
 }
 
 /// The JSON of one fitted detection: "index", "class", "points", "best_model", "transform"
-/// (4x4 rows, model -> camera), "scale" (model -> camera), "score", "ranking".
+/// (4x4 rows, model -> camera), "scale" (model -> camera), "score", "status" (the best fit's
+/// solver status), "message" (what is wrong with the best fit, empty when nothing), "ranking".
 inline void write_detection(Json& j, int index, const std::string& cls, std::size_t points,
-                            const cadfit::DetectionFit& fit, const cadfit::ModelLibrary& library) {
+                            const cadfit::DetectionFit& fit, const cadfit::ModelLibrary& library,
+                            const std::string& message = "") {
   const auto& best = fit.best();
   j.begin_object();
   j.key("index").value(index);
@@ -94,6 +96,8 @@ inline void write_detection(Json& j, int index, const std::string& cls, std::siz
   j.key("score").value(best.score);
   j.key("inlier_rate").value(best.inlier_rate);
   j.key("rmse").value(best.rmse);
+  j.key("status").value(cadfit::to_string(best.status));
+  j.key("message").value(message);
   j.key("ranking").begin_array();
   for (const auto& f : fit.ranking) {
     j.begin_object();

@@ -25,6 +25,7 @@
 #include <cadfit/pipeline/rgbd.hpp>
 
 #include "cli.hpp"
+#include "inputs.hpp"
 #include "json.hpp"
 #include "methods.hpp"
 #include "rgbd_common.hpp"
@@ -56,12 +57,17 @@ const char* usage =
     "  --picture OUT.png       the best models drawn over the colour (or coloured depth) image\n"
     "  --cloud-points N        object cloud size (default 600 for sicp, 250 for cpd)\n"
     "  --model-points N        model samples (default 800 for sicp, 400 for cpd)\n"
-    "  --erode N               mask border erosion in pixels (default 3)\n"
-    "  --threads N             threads over starts (default: the machine's)\n"
-    "  --help                  this text\n"
+    "  --erode N               mask border erosion in pixels, 0..1000 (default 3)\n"
+    "  --threads N             threads over starts (default: the machine's; at most 4x its\n"
+    "                          hardware threads)\n"
+    "  --help, -h              this text\n"
     "Progress goes to stderr. A detection that fails (no valid depth, empty class folder, ...)\n"
-    "appears in the JSON with an \"error\" field; the others still run. Exit status: 0 when\n"
-    "every detection was fitted, 1 when some failed, 2 for bad flags or files.\n";
+    "appears in the JSON with an \"error\" field; the others still run. A corrupt mesh in a\n"
+    "class folder is skipped with a warning. A principal point outside the depth image is an\n"
+    "error, one far from its centre a warning. Exit status: 0 when every detection was fitted\n"
+    "well, 1 when some failed or their best fit is suspect (a failed solver status, a score\n"
+    "near 0; not_converged is only reported: the solver's iterations are budgeted),\n"
+    "2 for bad flags or files.\n";
 
 struct Detection {
   int index = 0;
@@ -81,10 +87,44 @@ cadfit::PinholeIntrinsics parse_intrinsics(const std::string& s, int width, int 
   if (!(v[0] > 0) || !(v[1] > 0))
     throw ex::UsageError("--intrinsics: fx and fy must be positive, got '" + s + "'");
   K.validate("--intrinsics");
+  const std::string size = std::to_string(width) + "x" + std::to_string(height);
+  char pp[64];
+  std::snprintf(pp, sizeof pp, "(%g, %g)", K.cx, K.cy);
+  if (!(K.cx >= 0 && K.cx <= width && K.cy >= 0 && K.cy <= height))
+    throw ex::UsageError("--intrinsics: the principal point " + std::string(pp) +
+                         " lies outside the " + size +
+                         " depth image (intrinsics for another image size?)");
+  if (std::abs(K.cx - 0.5 * width) > 0.25 * width || std::abs(K.cy - 0.5 * height) > 0.25 * height)
+    std::fprintf(stderr,
+                 "cadfit-rgbd: warning: --intrinsics: the principal point %s is far from the "
+                 "centre of the %s depth image (intrinsics for another image size?)\n",
+                 pp, size.c_str());
   return K;
 }
 
+// A warning when the median valid depth, in metres, is outside what RGB-D cameras see
+// (5 cm .. 50 m): a wrong --depth-scale makes every fit score 0.
+void warn_depth_range(const cadfit::Image<std::uint16_t>& depth, double depth_scale) {
+  std::vector<std::uint16_t> valid;
+  for (const std::uint16_t v : depth.data)
+    if (v > 0) valid.push_back(v);
+  if (valid.empty()) {
+    std::fprintf(stderr, "cadfit-rgbd: warning: --depth: every pixel is 0 (no valid depth)\n");
+    return;
+  }
+  const auto mid = valid.begin() + static_cast<std::ptrdiff_t>(valid.size() / 2);
+  std::nth_element(valid.begin(), mid, valid.end());
+  const double median_m = *mid * depth_scale;
+  if (median_m < 0.05 || median_m > 50.0)
+    std::fprintf(stderr,
+                 "cadfit-rgbd: warning: --depth-scale %g makes the median depth %g m, outside "
+                 "0.05..50 m (0.001 is millimetres)\n",
+                 depth_scale, median_m);
+}
+
 std::vector<std::string> read_names(const fs::path& path) {
+  if (fs::is_directory(path))
+    throw ex::UsageError("--names: " + path.string() + " is a directory, not a file");
   std::ifstream in(path);
   if (!in) throw ex::UsageError("--names: cannot open " + path.string());
   std::vector<std::string> names;
@@ -183,7 +223,8 @@ int main(int argc, char** argv) {
     const int erode = args.integer("--erode", 3);
     if (cloud_points < 10 || model_points < 10)
       throw ex::UsageError("--cloud-points/--model-points must be >= 10");
-    if (erode < 0) throw ex::UsageError("--erode must be >= 0");
+    if (erode < 0 || erode > 1000)
+      throw ex::UsageError("--erode must be in [0, 1000], got " + std::to_string(erode));
 
     // Inputs: depth, colour, intrinsics, class names, detections.
     cadfit::Image<std::uint16_t> depth;
@@ -194,6 +235,7 @@ int main(int argc, char** argv) {
     }
     const cadfit::PinholeIntrinsics K =
         parse_intrinsics(args.text("--intrinsics"), depth.width, depth.height);
+    warn_depth_range(depth, depth_scale);
     cadfit::Image<std::uint8_t> picture;
     if (args.has("--color")) {
       try {
@@ -231,6 +273,7 @@ int main(int argc, char** argv) {
     std::vector<cadfit::PlacedModel> placed;
     std::vector<cadfit::CloudD> scans;
     int failed = 0;
+    int suspect = 0;  // fitted, but the best fit failed or explains nothing
     const auto wall0 = std::chrono::steady_clock::now();
     const std::clock_t cpu0 = std::clock();
     for (const Detection& d : detections) {
@@ -253,8 +296,12 @@ int main(int argc, char** argv) {
         // The class's models.
         if (!libraries.count(cls) && !library_errors.count(cls)) {
           try {
-            libraries.emplace(cls,
-                              cadfit::ModelLibrary::load_directory(models_dir / cls, sampling));
+            std::vector<std::string> skipped;
+            libraries.emplace(
+                cls, cadfit::ModelLibrary::load_directory(models_dir / cls, sampling, &skipped));
+            for (const auto& why : skipped)
+              std::fprintf(stderr, "cadfit-rgbd: warning: class %s: skipped a model: %s\n",
+                           cls.c_str(), why.c_str());
           } catch (const std::exception& e) {
             library_errors[cls] = e.what();
           }
@@ -274,7 +321,13 @@ int main(int argc, char** argv) {
         std::fprintf(stderr, "detection %d (%s): best %s, score %.3f (%zu points, %.2f s)\n",
                      d.index, cls.c_str(), fit.best().model.c_str(), fit.best().score, points,
                      seconds);
-        ex::write_detection(j, d.index, cls, points, fit, library);
+        const ex::FitVerdict verdict =
+            ex::judge_fit("detection " + std::to_string(d.index) + " (" + cls + "): best model " +
+                              fit.best().model,
+                          fit.best().status, "", fit.best().score, 1.0, 0.0, 0.0,
+                          /*not_converged_fails=*/false);
+        if (ex::report_verdict("cadfit-rgbd", verdict) != 0) ++suspect;
+        ex::write_detection(j, d.index, cls, points, fit, library, verdict.message);
         placed.push_back({&library[fit.best().model_index].mesh, fit.best().T_camera_model,
                           ex::palette(placed.size())});
         scans.push_back(object.cloud);
@@ -314,7 +367,7 @@ int main(int argc, char** argv) {
       cadfit::draw_models(picture, K, placed);
       cadfit::write_png(args.text("--picture"), picture);
     }
-    return failed ? 1 : 0;
+    return failed || suspect ? 1 : 0;
   } catch (const ex::UsageError& e) {
     std::cerr << "cadfit-rgbd: " << e.what() << "\n";
     return 2;

@@ -33,6 +33,7 @@
 #endif
 
 #include "cli.hpp"
+#include "inputs.hpp"
 #include "json.hpp"
 
 namespace ex = cadfit_examples;
@@ -64,12 +65,12 @@ const char* usage =
     "  --full-dof            fit full 6-DoF ICP instead of yaw + translation\n"
     "  --model-to-scan       move the model onto the scan (trimmed) instead of the scan onto the "
     "model\n"
-    "  --threads N           OpenMP threads (default: all)\n"
+    "  --threads N           OpenMP threads (default: all; at most 4x the hardware threads)\n"
     "  --demo                simulated office with ground truth; exits 1 below the bars\n"
     "                        (all furniture found, yaw within 1 deg, position within 3 cm)\n"
     "  --write-inputs DIR    with --demo: also write DIR/scan.ply and "
     "DIR/models/<class>/<class>.ply\n"
-    "  --help                this text\n";
+    "  --help, -h            this text\n";
 
 double yaw_deg(const Eigen::Matrix3d& R) {
   return std::atan2(R(1, 0), R(0, 0)) * 180.0 / std::numbers::pi;
@@ -370,6 +371,8 @@ int main(int argc, char** argv) {
 #endif
     const cadfit::RuleSet rules =
         args.has("--rules") ? cadfit::load_rules(args.text("--rules")) : cadfit::default_rules();
+    if (rules.classes.empty())
+      throw ex::UsageError("--rules: " + args.text("--rules") + " holds no class rule");
     if (demo) {
       if (args.has("--rules"))
         throw ex::UsageError("--demo uses the default office rules; drop --rules");
@@ -380,7 +383,7 @@ int main(int argc, char** argv) {
         cadfit::load_furniture_models(args.positional()[1], spacing);
     const double seconds_models =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    const cadfit::CloudD scan = cadfit::read_cloud<double>(args.positional()[0]);
+    const cadfit::CloudD scan = ex::read_input_cloud("cadfit-planes", args.positional()[0], "scan");
     if (scan.empty())
       throw cadfit::Error(cadfit::Status::empty_input,
                           "scan " + args.positional()[0] + " holds no points");
@@ -389,7 +392,22 @@ int main(int argc, char** argv) {
     const std::string json = report_json(r, models, scan.size(), seconds_models);
     write_outputs(out, scan.points, r, models, options.planes.up, json);
     if (out.json.empty()) std::cout << json;
-    return 0;
+    // No silent failure: an accepted object whose fit did not end `ok` is reported (exit 1).
+    int suspect = 0, accepted = 0;
+    for (std::size_t k = 0; k < r.fits.size(); ++k) {
+      const cadfit::FurnitureFit& f = r.fits[k];
+      if (!f.accepted) continue;
+      ++accepted;
+      if (f.status == cadfit::Status::ok) continue;
+      ++suspect;
+      std::fprintf(stderr, "cadfit-planes: object %zu (%s, %s): accepted, but its fit ended %s\n",
+                   k, r.hypotheses[f.hypothesis].class_name.c_str(), models[f.model].name.c_str(),
+                   std::string(cadfit::to_string(f.status)).c_str());
+    }
+    if (accepted == 0)
+      std::fprintf(stderr, "cadfit-planes: note: no object accepted (%zu planes, %zu hypotheses)\n",
+                   r.segmentation.planes.size(), r.hypotheses.size());
+    return suspect ? 1 : 0;
   } catch (const ex::UsageError& e) {
     std::cerr << "cadfit-planes: " << e.what() << "\n";
     return 2;

@@ -12,6 +12,7 @@
 #include <cadfit/mesh/sample.hpp>
 
 #include "cli.hpp"
+#include "inputs.hpp"
 #include "json.hpp"
 #include "methods.hpp"
 #include "solve.hpp"
@@ -61,7 +62,7 @@ int main(int argc, char** argv) {
       throw ex::UsageError("--sample-spacing must be positive");
 
     const auto t0 = std::chrono::steady_clock::now();
-    const auto scan = cadfit::read_cloud<double>(args.positional()[0]);
+    const auto scan = ex::read_input_cloud("cadfit-retrieve", args.positional()[0], "scan");
     const fs::path root = args.positional()[1];
     if (!fs::is_directory(root))
       throw ex::UsageError("MODEL_DIR " + root.string() + " is not a directory");
@@ -75,13 +76,25 @@ int main(int argc, char** argv) {
     const double scan_spacing = cadfit::scan_spacing(scan.points);
     const double scan_diag = diagonal(scan.points);
     cadfit::ModelLibrary library;
+    std::vector<std::string> skipped;  // a corrupt mesh is skipped; the others are ranked
     for (const auto& f : files) {
-      auto mesh = cadfit::read_mesh<double>(f);
-      cadfit::SamplingSpec spec;
-      spec.spacing = spacing_flag > 0.0 ? spacing_flag
-                                        : 0.8 * scan_spacing * diagonal(mesh.vertices) / scan_diag;
-      library.add(fs::relative(f, root).generic_string(), std::move(mesh), spec);
+      try {
+        auto mesh = cadfit::read_mesh<double>(f);
+        cadfit::SamplingSpec spec;
+        spec.spacing = spacing_flag > 0.0
+                           ? spacing_flag
+                           : 0.8 * scan_spacing * diagonal(mesh.vertices) / scan_diag;
+        library.add(fs::relative(f, root).generic_string(), std::move(mesh), spec);
+      } catch (const cadfit::Error& e) {
+        skipped.push_back(e.what());
+      }
     }
+    if (library.empty())
+      throw ex::UsageError("MODEL_DIR " + root.string() + ": none of its " +
+                           std::to_string(files.size()) + " meshes could be read (" +
+                           skipped.front() + ")");
+    for (const auto& why : skipped)
+      std::fprintf(stderr, "cadfit-retrieve: warning: skipped a model: %s\n", why.c_str());
     cadfit::MultiStartOptions ms;
     ms.rotations = ex::init_rotations(config.init);
     ms.threads = config.threads;
@@ -109,13 +122,27 @@ int main(int argc, char** argv) {
       j.end_object();
     }
     j.end_array();
+    const auto scale_window =
+        ranking.empty() || config.method != "sicp"
+            ? std::pair{0.0, 0.0}
+            : ex::scale_window_of(ranking.front().fits, config.scale_min, config.scale_max);
+    const ex::FitVerdict verdict =
+        ranking.empty()
+            ? ex::FitVerdict{1, "no model was ranked"}
+            : ex::judge_result("best model " + library[ranking.front().model_index].name,
+                               ranking.front().fits.best().result, ranking.front().score,
+                               scale_window.first, scale_window.second);
+    j.key("status").value(ranking.empty() ? std::string("empty_input")
+                                          : std::string(cadfit::to_string(
+                                                ranking.front().fits.best().result.status)));
+    j.key("message").value(verdict.message);
     j.key("method").value(config.method);
     j.key("init").value(config.init);
     j.key("score_epsilon").value(ms.score_epsilon);
     j.key("seconds").value(seconds);
     j.end_object();
     std::cout << j.str() << "\n";
-    return 0;
+    return ex::report_verdict("cadfit-retrieve", verdict);
   } catch (const std::exception& e) {
     std::cerr << "cadfit-retrieve: " << e.what() << "\n";
     return 2;

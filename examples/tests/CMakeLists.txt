@@ -34,5 +34,54 @@ add_test(NAME tool_retrieve_bunny COMMAND ${CMAKE_COMMAND}
   -DEXPECT_RC=0 "-DREQUIRE_FILES=${data}/pycpd/bunny_source.txt"
   "-DJSON_CHECKS=ranking/0/score|1|0.02;ranking/0/scale|1|0.01" -P ${runner})
 add_test(NAME tool_retrieve_empty_dir COMMAND ${CMAKE_COMMAND}
-  "-DCOMMAND=$<TARGET_FILE:cadfit-retrieve>;${data}/pycpd/bunny_source.txt;${CMAKE_CURRENT_SOURCE_DIR}"
+  "-DCOMMAND=$<TARGET_FILE:cadfit-retrieve>;${data}/pycpd/bunny_source.txt;${CMAKE_CURRENT_SOURCE_DIR}/inputs/no_meshes"
   -DEXPECT_RC=2 "-DREQUIRE_FILES=${data}/pycpd/bunny_source.txt" -DEXPECT_STDERR=mesh -P ${runner})
+
+# The catalogue of bad and unusual inputs (issue 14) as a test suite: every line of
+# cli_cases.txt is one test cli_<case> that runs a tool and checks its exit code and a regular
+# expression over its stderr (exit 2 must print exactly one line). The small inputs are in
+# inputs/ (made by inputs/make_inputs.py); a case naming @DATA@ is skipped without the shared data.
+set(cli_inputs ${CMAKE_CURRENT_SOURCE_DIR}/inputs)
+set(cli_out ${CMAKE_CURRENT_BINARY_DIR}/cli-out)
+file(MAKE_DIRECTORY ${cli_out})
+file(STRINGS ${CMAKE_CURRENT_SOURCE_DIR}/cli_cases.txt cli_lines)
+set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cli_cases.txt)
+set(cli_tools align retrieve rgbd planes demo)
+foreach(line IN LISTS cli_lines)
+  if(line MATCHES "^[ \t]*(#|$)")
+    continue()
+  endif()
+  string(REPLACE "|" ";" fields "${line}")
+  list(LENGTH fields n)
+  if(NOT n EQUAL 5)
+    message(FATAL_ERROR "cli_cases.txt: expected 'case | tool | args | exit code | regex': ${line}")
+  endif()
+  list(GET fields 0 case)
+  list(GET fields 1 tool)
+  list(GET fields 2 case_args)
+  list(GET fields 3 rc)
+  list(GET fields 4 regex)
+  foreach(v case tool case_args rc regex)
+    string(STRIP "${${v}}" ${v})
+  endforeach()
+  if(NOT tool IN_LIST cli_tools)
+    message(FATAL_ERROR "cli_cases.txt: unknown tool '${tool}' in case ${case}")
+  endif()
+  if(NOT TARGET cadfit-${tool})
+    continue()  # e.g. cadfit-rgbd without libpng
+  endif()
+  string(REPLACE "@IN@" "${cli_inputs}" case_args "${case_args}")
+  string(REPLACE "@OUT@" "${cli_out}" case_args "${case_args}")
+  string(REPLACE "@DATA@" "${data}" case_args "${case_args}")
+  separate_arguments(case_args UNIX_COMMAND "${case_args}")
+  set(required "")
+  foreach(a IN LISTS case_args)
+    if(a MATCHES "^${data}/")
+      list(APPEND required ${a})
+    endif()
+  endforeach()
+  add_test(NAME cli_${case} COMMAND ${CMAKE_COMMAND}
+    "-DCOMMAND=$<TARGET_FILE:cadfit-${tool}>;${case_args}" -DEXPECT_RC=${rc}
+    "-DEXPECT_STDERR=${regex}" "-DREQUIRE_FILES=${required}" -P ${runner})
+  set_tests_properties(cli_${case} PROPERTIES TIMEOUT 60 LABELS cli)
+endforeach()
