@@ -2,6 +2,9 @@
 #include <cadfit/cloud/eigen.hpp>
 #include <cadfit/icp/icp.hpp>
 
+#include <Eigen/LU>
+#include <Eigen/QR>
+
 #include <vector>
 
 #include "support/catch.hpp"
@@ -374,4 +377,64 @@ TEST_CASE("Convergence: settled = small step and flat error, stop after patience
     CHECK(e.status() == cadfit::Status::invalid_argument);
     CHECK(std::string(e.what()).find("patience") != std::string::npos);
   }
+}
+
+TEST_CASE("Anderson mixing solves a linear fixed-point problem that plain iteration crawls on",
+          "[icp][anderson]") {
+  // G(x) = A x + b with a contraction A (spectral radius 0.95): plain iteration gains a factor
+  // 0.95 per step; Anderson with m = 7 = dim is exact after dim + 1 mixes (Walker & Ni 2011),
+  // up to round-off. Truth: x* = (I − A)⁻¹ b.
+  using V = cadfit::detail::AndersonMixer::Vector;
+  std::mt19937_64 rng(17);
+  Eigen::Matrix<double, 7, 7> Q = Eigen::Matrix<double, 7, 7>::Zero();
+  for (int i = 0; i < 7; ++i)
+    for (int j = 0; j < 7; ++j) Q(i, j) = cadfit_test::gaussian(rng);
+  const Eigen::HouseholderQR<Eigen::Matrix<double, 7, 7>> qr(Q);
+  const Eigen::Matrix<double, 7, 7> U = qr.householderQ();
+  V eig;
+  eig << 0.95, 0.9, 0.8, 0.5, -0.3, 0.1, 0.7;
+  const Eigen::Matrix<double, 7, 7> A = U * eig.asDiagonal() * U.transpose();
+  V b;
+  for (int i = 0; i < 7; ++i) b(i) = cadfit_test::gaussian(rng);
+  const V truth = (Eigen::Matrix<double, 7, 7>::Identity() - A).lu().solve(b);
+  cadfit::detail::AndersonMixer mixer;
+  mixer.reset(7);
+  V x = V::Zero(), plain = V::Zero();
+  for (int k = 0; k < 12; ++k) {
+    x = mixer.mix(x, A * x + b);
+    plain = A * plain + b;
+  }
+  CHECK((x - truth).norm() < 1e-9 * truth.norm());
+  CHECK((plain - truth).norm() > 0.1 * truth.norm());
+  cadfit::PointToPointIcp icp;
+  icp.options.anderson.history = 0;
+  std::mt19937_64 rng2(3);
+  const Eigen::Matrix3Xd cloud = cadfit_test::random_cloud(rng2, 50);
+  CHECK_THROWS_AS(icp.align(cloud, cloud), cadfit::Error);
+}
+
+TEST_CASE("Anderson-accelerated ICP: noiseless recovery, bit-identical for any thread count",
+          "[icp][anderson]") {
+  std::mt19937_64 rng(2024);
+  const Eigen::Matrix3Xd tgt = cadfit_test::asymmetric_surface(rng, 3000);
+  const Similarity3d truth{cadfit_test::random_rotation(rng, 25.0 * 3.14159265358979 / 180.0),
+                           Eigen::Vector3d(0.1, -0.2, 0.05), 1.0};
+  const Eigen::Matrix3Xd src = apply(truth.inverse(), tgt);
+  cadfit::Icp<cadfit::PointToPoint, cadfit::KdTreeMatcher, cadfit::MaxDistance, cadfit::OpenMP>
+      plain;
+  plain.options.max_iterations = 200;
+  auto fast = plain;
+  fast.options.anderson.enabled = true;
+  const auto a = plain.align(src, tgt), b = fast.align(src, tgt);
+  INFO("iterations plain " << a.iterations << " anderson " << b.iterations);
+  CHECK(b.status == cadfit::Status::ok);
+  CHECK(cadfit::rotation_distance(b.transform.rotation, truth.rotation) < 1e-6);
+  CHECK(translation_error(b.transform, truth) < 1e-6);
+  CHECK(b.iterations <= a.iterations);
+  fast.parallel.thread_count = 1;
+  const auto one = fast.align(src, tgt);
+  fast.parallel.thread_count = 3;
+  const auto three = fast.align(src, tgt);
+  CHECK(one.transform.matrix() == three.transform.matrix());
+  CHECK(one.iterations == three.iterations);
 }

@@ -216,3 +216,48 @@ TEST_CASE("Stanford J: point-to-plane, 10 deg / 1 cm off, gate 5 mm: every start
   // the alternation between two correspondence sets that the old absolute test could not stop).
   for (const auto& a : answers) CHECK(degrees_between(a.rotation, answers[0].rotation) < 1e-4);
 }
+
+TEST_CASE("Stanford J: Anderson acceleration, point-to-point and point-to-plane, 10 deg / 1 cm off",
+          "[icp][oracle][anderson]") {
+  CADFIT_REQUIRE_DATA(conf, "stanford_bunny/scans/bun.conf");
+  const BunnyPair& bunny = *bunny_pair();
+  // The first 3 of the starts above (each plain point-to-point solve to convergence takes about
+  // 80 iterations; the 4th start, which first slides 3 degrees further away, still moves at 50
+  // accelerated iterations: 0.32 degrees, not_converged; measured, see bench_icp).
+  const auto starts = bunny_starts(bunny.truth, 3);
+  cadfit::PointToPointIcp p2p;  // default budget (50) and stopping test
+  p2p.options.max_correspondence_distance = 0.005;
+  auto p2p_fast = p2p;
+  p2p_fast.options.anderson.enabled = true;
+  auto p2p_long = p2p;  // plain ICP needs more than its default budget here
+  p2p_long.options.max_iterations = 300;
+  const auto target = p2p.prepare(bunny.bun000);
+  for (const auto& start : starts) {
+    const auto plain = p2p_long.solve(bunny.bun045, target, start);
+    const auto fast = p2p_fast.solve(bunny.bun045, target, start);
+    const double deg_plain = degrees_between(plain.transform.rotation, bunny.truth.rotation);
+    const double deg_fast = degrees_between(fast.transform.rotation, bunny.truth.rotation);
+    INFO("plain: " << plain.iterations << " iterations, " << deg_plain << " deg; anderson: "
+                   << fast.iterations << " iterations, " << deg_fast << " deg " << fast.message);
+    CHECK(plain.status == cadfit::Status::ok);
+    CHECK(plain.iterations > 50);  // what made plain point-to-point report not_converged
+    CHECK(fast.status == cadfit::Status::ok);
+    CHECK(fast.iterations <= p2p.options.max_iterations);
+    CHECK(fast.iterations < plain.iterations);
+    CHECK(deg_fast < 0.6);
+    CHECK(degrees_between(fast.transform.rotation, plain.transform.rotation) < 0.01);
+  }
+  // Point-to-plane converges in about 10 plain iterations; acceleration keeps the accuracy (it
+  // costs 1 to 5 more iterations here: some accelerated iterates are rejected by the safeguard,
+  // which is why it is off by default).
+  cadfit::PointToPlaneIcp p2l;
+  p2l.options.max_correspondence_distance = 0.005;
+  p2l.options.anderson.enabled = true;
+  const auto plane_target = p2l.prepare(bunny.bun000);
+  for (const auto& start : starts) {
+    const auto r = p2l.solve(bunny.bun045, plane_target, start);
+    INFO(r.iterations << " iterations " << r.message);
+    CHECK(r.status == cadfit::Status::ok);
+    CHECK(degrees_between(r.transform.rotation, bunny.truth.rotation) < 0.2);
+  }
+}

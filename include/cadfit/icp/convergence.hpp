@@ -41,18 +41,25 @@ struct IcpStep {
   double extent = 0.0;  ///< RMS radius of the source times its scale (target units)
 };
 
-/// The stopping test of `Icp` (see the file comment). The defaults (1e-6, patience 3) end every
-/// start of point-to-plane ICP on the Stanford bunny pair (10°, 1 cm off) `ok` on the same
-/// answer to 2e-5 degrees, and keep noiseless fits accurate to 1e-6 (tests/icp, icp_oracles).
+/// The stopping test of `Icp` (see the file comment). Defaults: 1e-5 for the step (rotation in
+/// radians, 5.7e-4 degrees; translation and scale relative), 1e-6 for the relative error change,
+/// patience 3. Measured on the Stanford bunny pair (10°, 1 cm off, 5 mm gate): point-to-plane
+/// ends every start `ok` in 8 to 14 iterations on the same answer to 1e-4 degrees;
+/// point-to-point with Anderson acceleration ends `ok` in 24 to 49 iterations (9 starts of 10)
+/// within 0.01 degrees of plain ICP's answer; noiseless fits stay accurate to 1e-6.
 struct Convergence {
-  /// Radians: a settled step rotates less than this. 1e-6 rad is 6e-5 degrees.
-  double rotation_tolerance = 1e-6;
+  /// Radians: a settled step rotates less than this (1e-5 rad = 5.7e-4 degrees, far below what
+  /// scan noise lets ICP resolve; a tighter value makes the slow point-to-point tail run on).
+  double rotation_tolerance = 1e-5;
   /// Relative to the source's extent (RMS radius × scale): a settled step moves the source's
-  /// centroid less than this × extent; also the absolute floor of the error test.
-  double translation_tolerance = 1e-6;
+  /// centroid less than this × extent (1e-5 × 5 cm = 0.5 µm on the bunny); also the absolute
+  /// floor of the error test.
+  double translation_tolerance = 1e-5;
   /// Relative: a settled step changes the scale by less than this × s.
-  double scale_tolerance = 1e-6;
-  /// Relative: the error of a settled iteration changed by at most this × the previous error.
+  double scale_tolerance = 1e-5;
+  /// Relative: the error of a settled iteration changed by at most this × the previous error
+  /// (1e-6: a point entering or leaving the gate changes the error by more, so the test waits
+  /// for the correspondence set to settle too).
   double error_tolerance = 1e-6;
   /// Settled iterations in a row needed to stop (≥ 1). 3 rides over a single small step in a
   /// slow tail and over a correspondence set that changes once more.

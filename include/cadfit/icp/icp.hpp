@@ -24,6 +24,7 @@
 #include <vector>
 
 #include <Eigen/Core>
+#include <Eigen/Geometry>
 
 #include "cadfit/cloud/cloud.hpp"
 #include "cadfit/cloud/eigen.hpp"
@@ -33,6 +34,7 @@
 #include "cadfit/core/registration.hpp"
 #include "cadfit/core/result.hpp"
 #include "cadfit/core/status.hpp"
+#include "cadfit/icp/anderson.hpp"
 #include "cadfit/icp/convergence.hpp"
 #include "cadfit/icp/policies.hpp"
 #include "cadfit/search/morton.hpp"
@@ -63,6 +65,8 @@ struct IcpOptions {
   /// The stopping test (icp/convergence.hpp): relative change of the transform and of the error,
   /// with patience.
   Convergence convergence{};
+  /// Anderson acceleration of the iteration (icp/anderson.hpp); off by default.
+  Anderson anderson{};
   /// Earlier releases' step test, kept for code that sets it: when any of the three is > 0, a
   /// single step that rotates less than `rotation_epsilon` (radians), moves the translation less
   /// than `translation_epsilon` (target units) and changes the scale by less than `scale_epsilon`
@@ -162,6 +166,7 @@ struct Icp {
     if (!(options.max_correspondence_distance > 0.0))
       throw Error(Status::invalid_argument, "ICP: max_correspondence_distance must be positive");
     options.convergence.validate();
+    options.anderson.validate();
     if constexpr (Estimator::needs_target_normals) {
       if (target.normals.cols() != static_cast<Eigen::Index>(target.tree->size()))
         throw Error(Status::invalid_argument, "ICP: the point-to-plane target has no normals");
@@ -388,6 +393,41 @@ struct Icp {
     }
   }
 
+  /// The chart Anderson acceleration mixes in (icp/anderson.hpp): a similarity as 7 numbers
+  /// relative to the anchor T_a where the history started.
+  struct AndersonChart {
+    Similarity3d anchor;
+    Eigen::Vector3d centroid;  // source centroid, source frame
+    double extent = 1.0;       // source RMS radius × anchor scale (target units), > 0
+
+    [[nodiscard]] detail::AndersonMixer::Vector to_params(const Similarity3d& T) const {
+      detail::AndersonMixer::Vector x;
+      const Eigen::AngleAxisd aa(Eigen::Matrix3d(T.rotation * anchor.rotation.transpose()));
+      x.head<3>() = aa.angle() * aa.axis();
+      x.segment<3>(3) = (T * centroid - anchor * centroid) / extent;
+      x(6) = std::log(T.scale / anchor.scale);
+      return x;
+    }
+    [[nodiscard]] Similarity3d from_params(const detail::AndersonMixer::Vector& x) const {
+      Similarity3d T;
+      const Eigen::Vector3d omega = x.head<3>();
+      const double angle = omega.norm();
+      const Eigen::Matrix3d dR = angle > 0.0
+                                     ? Eigen::AngleAxisd(angle, omega / angle).toRotationMatrix()
+                                     : Eigen::Matrix3d::Identity();
+      T.rotation = dR * anchor.rotation;
+      T.scale = anchor.scale * std::exp(x(6));
+      const Eigen::Vector3d moved_centroid = anchor * centroid + extent * x.segment<3>(3);
+      T.translation = moved_centroid - T.scale * (T.rotation * centroid);
+      return T;
+    }
+  };
+
+  [[nodiscard]] static AndersonChart chart_at(const Workspace& w, const Similarity3d& T) {
+    const double extent = w.source_radius * T.scale;
+    return AndersonChart{T, w.source_centroid, extent > 0.0 ? extent : 1.0};
+  }
+
   Result run(const Eigen::Matrix3Xd& src, const Target& target,
              const Similarity3d& T_initial) const {
     Workspace w = make_workspace(src);
@@ -397,11 +437,33 @@ struct Icp {
     result.status = Status::not_converged;
     double previous_rmse = std::numeric_limits<double>::infinity();
     Convergence::State convergence;
+    // Anderson acceleration: the mixer, its chart, and what to fall back to when an accelerated
+    // iterate is worse than the last accepted one (the plain step from that one).
+    const bool accelerate = options.anderson.enabled;
+    detail::AndersonMixer mixer;
+    mixer.reset(options.anderson.history);
+    AndersonChart chart = chart_at(w, T);
+    bool accelerated = false;
+    Similarity3d fallback = T;
+    double accepted_error = std::numeric_limits<double>::infinity();
+    const auto reject = [&](int it, double rmse, std::size_t accepted) {
+      T = fallback;
+      accelerated = false;
+      mixer.reset(options.anderson.history);
+      chart = chart_at(w, T);
+      if (options.observer) options.observer(IterationInfo{it, rmse, T, accepted, 0.0});
+    };
     for (int it = 1; it <= options.max_iterations; ++it) {
       auto [sums, pass] = correspond(w, target, T);
       result.iterations = it;
       result.rmse = pass.rmse;
       result.fitness = pass.fitness;
+      // Safeguard: an accelerated iterate that raised the error (or lost the correspondences)
+      // is dropped for the plain step it was mixed from.
+      if (accelerated && (pass.accepted < 3 || !(pass.error <= accepted_error))) {
+        reject(it, pass.rmse, pass.accepted);
+        continue;
+      }
       if (pass.accepted < 3)
         return fail(
             result, Status::no_correspondences,
@@ -413,18 +475,41 @@ struct Icp {
       try {
         next = estimator.update(sums, T);
       } catch (const Error& e) {
+        if (accelerated) {
+          reject(it, pass.rmse, pass.accepted);
+          continue;
+        }
         // The estimator names what went wrong (degenerate_input, too_few_points, ...): keep it.
         return fail(result, e.status(), "ICP iteration " + std::to_string(it) + ": " + e.what(), T);
       }
-      if (!finite_similarity(next))
+      if (!finite_similarity(next)) {
+        if (accelerated) {
+          reject(it, pass.rmse, pass.accepted);
+          continue;
+        }
         return fail(result, Status::numerical_failure,
                     "ICP iteration " + std::to_string(it) +
                         ": the estimator's step is not a finite similarity with s > 0",
                     T);
+      }
       const bool done = options.convergence.update(convergence, measure(w, T, next, pass.error)) ||
                         legacy_converged(T, next, pass.rmse, previous_rmse);
       previous_rmse = pass.rmse;
-      T = next;
+      accepted_error = pass.error;
+      accelerated = false;
+      if (accelerate && !done) {
+        const Similarity3d mixed =
+            chart.from_params(mixer.mix(chart.to_params(T), chart.to_params(next)));
+        fallback = next;
+        if (mixer.mixed() && finite_similarity(mixed)) {
+          T = mixed;
+          accelerated = true;
+        } else {
+          T = next;
+        }
+      } else {
+        T = next;
+      }
       if (options.observer) options.observer(IterationInfo{it, pass.rmse, T, pass.accepted, 0.0});
       if (done) {
         result.converged = true;
@@ -432,6 +517,9 @@ struct Icp {
         break;
       }
     }
+    // A budget that ran out on an accelerated iterate returns the plain step it came from, whose
+    // error is known not to exceed the last accepted one's (point-to-point).
+    if (accelerated) T = fallback;
     finish(result, w, target, T);
     return result;
   }
