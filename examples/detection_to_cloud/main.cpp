@@ -55,8 +55,8 @@ const char* usage =
     "  --json OUT.json         write the JSON there (default: stdout)\n"
     "  --scene OUT.ply         the scan points and the placed best models, camera frame\n"
     "  --picture OUT.png       the best models drawn over the colour (or coloured depth) image\n"
-    "  --cloud-points N        object cloud size (default 600 for sicp, 250 for cpd)\n"
-    "  --model-points N        model samples (default 800 for sicp, 400 for cpd)\n"
+    "  --cloud-points N        object cloud size, 10..1e6 (default 600 for sicp, 250 for cpd)\n"
+    "  --model-points N        model samples, 10..1e6 (default 800 for sicp, 400 for cpd)\n"
     "  --erode N               mask border erosion in pixels, 0..1000 (default 3)\n"
     "  --threads N             threads over starts (default: the machine's; at most 4x its\n"
     "                          hardware threads)\n"
@@ -221,8 +221,8 @@ int main(int argc, char** argv) {
     const int cloud_points = args.integer("--cloud-points", cpd ? 250 : 600);
     const int model_points = args.integer("--model-points", cpd ? 400 : 800);
     const int erode = args.integer("--erode", 3);
-    if (cloud_points < 10 || model_points < 10)
-      throw ex::UsageError("--cloud-points/--model-points must be >= 10");
+    if (cloud_points < 10 || model_points < 10 || cloud_points > 1000000 || model_points > 1000000)
+      throw ex::UsageError("--cloud-points/--model-points must be in [10, 1000000]");
     if (erode < 0 || erode > 1000)
       throw ex::UsageError("--erode must be in [0, 1000], got " + std::to_string(erode));
 

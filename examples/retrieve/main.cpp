@@ -30,8 +30,12 @@ const char* usage =
 const char* own_flags =
     "  --sample-spacing S      grid spacing of the model samples, in model units\n"
     "                          (default: 0.8 x the scan's point spacing, converted by the size "
-    "ratio)\n"
+    "ratio;\n"
+    "                          at most 5e6 samples a model)\n"
     "  --help                  this text\n";
+
+/// The most grid samples a model may get (a tiny --sample-spacing could exhaust the memory).
+constexpr double max_model_samples = 5e6;
 
 double diagonal(const Eigen::Matrix3Xd& pts) {
   return (pts.rowwise().maxCoeff() - pts.rowwise().minCoeff()).norm();
@@ -84,6 +88,12 @@ int main(int argc, char** argv) {
         spec.spacing = spacing_flag > 0.0
                            ? spacing_flag
                            : 0.8 * scan_spacing * diagonal(mesh.vertices) / scan_diag;
+        const double samples = mesh.surface_area() / (spec.spacing * spec.spacing);
+        if (samples > max_model_samples)
+          throw ex::UsageError("--sample-spacing " + std::to_string(spec.spacing) + " gives " +
+                               std::to_string(static_cast<long long>(samples)) + " samples on " +
+                               f.string() + ", more than the cap of " +
+                               std::to_string(static_cast<long long>(max_model_samples)));
         library.add(fs::relative(f, root).generic_string(), std::move(mesh), spec);
       } catch (const cadfit::Error& e) {
         skipped.push_back(e.what());
