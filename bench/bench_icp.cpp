@@ -7,14 +7,19 @@
 // known similarity: 10° about a fixed axis and 2 cm, so the solve must return its inverse.
 //
 // BM_IcpSolve/N/iters: `solve` on a prepared target with max_iterations = iters and zero
-//   convergence tolerances (so exactly `iters` iterations run, then the final-statistics pass). One iteration
-//   (match + estimate) = t(iters=2) − t(iters=1); the mean over 30 = (t(30) − t(1)) / 29.
+//   convergence tolerances (so exactly `iters` iterations run, then the final-statistics pass). One
+//   iteration (match + estimate) = t(iters=2) − t(iters=1); the mean over 30 = (t(30) − t(1)) / 29.
 // BM_IcpAlign/N: `align` = prepare (kd-tree build, normals for point-to-plane) + 30 iterations.
 // BM_IcpPrepare/N: prepare alone.
 // BM_FloorRawSequence<E>/N/threads: the floor of the 30-iteration solve: N raw nanoflann
 //   single-nearest queries (KNNResultSet(1), leaf 10, double, no warm start) of the source under
 //   each of the 31 poses that solve queries at (recorded with its observer).
 // BM_FloorRawPose<E>/N/k/threads: N raw queries at pose T_k alone (0: initial, 2, 30: converged).
+// BM_IcpScanPair<E, anderson>/start/budget: the real scan pair bun045 -> bun000 (Stanford
+//   scans, 40,097 -> 40,256 points), started 10° (random axis) and 1 cm (random direction) off
+//   the bun.conf truth (start k of a seeded sequence), gate 5 mm, the default stopping test, a
+//   budget of 50 (the default) or 300 iterations; anderson = 0 plain, 1 Anderson-accelerated
+//   (m = 5). Counters: icp_iterations, converged (1/0), deg (rotation error to bun.conf).
 // Times: wall ("Time") and the CPU time of the whole process, all threads ("CPU").
 // Thread counts: Serial policy with OpenMP's default set to 1 (so `prepare`'s normal estimation,
 // which uses OpenMP's default team, is serial too), and OpenMP{thread_count = 2} with the default
@@ -24,9 +29,12 @@
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
+#include <fstream>
 #include <map>
 #include <memory>
 #include <numbers>
+#include <random>
+#include <sstream>
 #include <string>
 #include <type_traits>
 #include <utility>
@@ -344,6 +352,86 @@ void BM_FusedIcpSolve(benchmark::State& state) {
       (lib.transform.rotation == T.rotation && lib.transform.translation == T.translation) ? 1.0
                                                                                            : 0.0;
 }
+
+/// The Stanford scan pair and its bun.conf truth T_000_045 (ORACLES.md J).
+struct ScanPair {
+  Eigen::Matrix3Xd bun000, bun045;
+  cadfit::Similarity3d truth;
+  std::vector<cadfit::Similarity3d> starts;
+  cadfit::IcpTarget point_target, plane_target;
+
+  ScanPair() {
+    const std::string dir = std::string(CADFIT_DATA_DIR) + "/stanford_bunny/scans/";
+    bun000 = cadfit::read_cloud<double>(dir + "bun000.ply").points;
+    bun045 = cadfit::read_cloud<double>(dir + "bun045.ply").points;
+    truth = pose(dir + "bun.conf", "bun000.ply").inverse() * pose(dir + "bun.conf", "bun045.ply");
+    std::mt19937_64 rng(42);  // the same starts as tests/icp_oracles
+    std::normal_distribution<double> g;
+    for (int k = 0; k < 10; ++k) {
+      const Eigen::Vector3d axis = Eigen::Vector3d(g(rng), g(rng), g(rng)).normalized();
+      const Eigen::Vector3d dir3 = Eigen::Vector3d(g(rng), g(rng), g(rng)).normalized();
+      starts.push_back(
+          cadfit::Similarity3d::rigid(
+              Eigen::AngleAxisd(10.0 * std::numbers::pi / 180.0, axis).toRotationMatrix(),
+              0.01 * dir3) *
+          truth);
+    }
+    point_target = cadfit::PointToPointIcp{}.prepare(bun000);
+    plane_target = cadfit::PointToPlaneIcp{}.prepare(bun000);
+  }
+
+  /// bun.conf pose of one scan as scan → world (world = Rᵀ·p + t, R = R(q)).
+  static cadfit::Similarity3d pose(const std::string& conf, const std::string& file) {
+    std::ifstream in(conf);
+    std::string line;
+    while (std::getline(in, line)) {
+      std::istringstream ls(line);
+      std::string kind, name;
+      double tx, ty, tz, qx, qy, qz, qw;
+      if (ls >> kind >> name >> tx >> ty >> tz >> qx >> qy >> qz >> qw && kind == "bmesh" &&
+          name == file) {
+        const Eigen::Matrix3d R =
+            Eigen::Quaterniond(qw, qx, qy, qz).normalized().toRotationMatrix();
+        return cadfit::Similarity3d::rigid(R.transpose(), Eigen::Vector3d(tx, ty, tz));
+      }
+    }
+    return {};
+  }
+};
+
+const ScanPair& scan_pair() {
+  static const ScanPair pair;
+  return pair;
+}
+
+template <class Estimator, bool Accelerate>
+void BM_IcpScanPair(benchmark::State& state) {
+  const ScanPair& pair = scan_pair();
+  cadfit::Icp<Estimator> icp;
+  icp.options.max_correspondence_distance = 0.005;
+  icp.options.max_iterations = static_cast<int>(state.range(1));
+  icp.options.anderson.enabled = Accelerate;
+  const auto& start = pair.starts[static_cast<std::size_t>(state.range(0))];
+  const auto& target = Estimator::needs_target_normals ? pair.plane_target : pair.point_target;
+  cadfit::Result r;
+  for (auto _ : state) {
+    r = icp.solve(pair.bun045, target, start);
+    benchmark::DoNotOptimize(r);
+  }
+  state.counters["icp_iterations"] = r.iterations;
+  state.counters["converged"] = r.converged ? 1.0 : 0.0;
+  state.counters["deg"] = cadfit::rotation_distance(r.transform.rotation, pair.truth.rotation) *
+                          180.0 / std::numbers::pi;
+}
+
+void scan_pair_args(benchmark::internal::Benchmark* b) {
+  b->ArgsProduct({{0, 1, 2, 3, 4}, {50, 300}})->ArgNames({"start", "budget"});
+  b->Unit(benchmark::kMillisecond)->MeasureProcessCPUTime()->UseRealTime()->Iterations(1);
+}
+BENCHMARK_TEMPLATE(BM_IcpScanPair, cadfit::PointToPoint, false)->Apply(scan_pair_args);
+BENCHMARK_TEMPLATE(BM_IcpScanPair, cadfit::PointToPoint, true)->Apply(scan_pair_args);
+BENCHMARK_TEMPLATE(BM_IcpScanPair, cadfit::PointToPlane, false)->Apply(scan_pair_args);
+BENCHMARK_TEMPLATE(BM_IcpScanPair, cadfit::PointToPlane, true)->Apply(scan_pair_args);
 
 void solve_args(benchmark::internal::Benchmark* b) {
   for (long n : {35'947L, 200'000L})
