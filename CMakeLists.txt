@@ -20,7 +20,25 @@ include(GNUInstallDirs)
 
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 # Debian's nanoflann 1.4.3 calls itself 1.4.2: never ask for a version here.
-find_package(nanoflann REQUIRED)
+# CADFIT_NANOFLANN_INCLUDE_DIR: a folder holding nanoflann.hpp (a vendored copy, another version)
+# used instead of find_package; it goes before the system include directory. CI builds the
+# search, ICP and consumer tests this way against nanoflann 1.5.5, 1.6.3 and 1.12.1.
+set(CADFIT_NANOFLANN_INCLUDE_DIR "" CACHE PATH "Folder with nanoflann.hpp to use instead of find_package(nanoflann)")
+if(CADFIT_NANOFLANN_INCLUDE_DIR)
+  if(NOT EXISTS "${CADFIT_NANOFLANN_INCLUDE_DIR}/nanoflann.hpp")
+    message(FATAL_ERROR "CADFIT_NANOFLANN_INCLUDE_DIR=${CADFIT_NANOFLANN_INCLUDE_DIR} has no nanoflann.hpp")
+  endif()
+  if(NOT TARGET nanoflann::nanoflann)
+    add_library(nanoflann::nanoflann INTERFACE IMPORTED)
+    set_target_properties(nanoflann::nanoflann PROPERTIES
+      INTERFACE_INCLUDE_DIRECTORIES "${CADFIT_NANOFLANN_INCLUDE_DIR}")
+  endif()
+  file(STRINGS "${CADFIT_NANOFLANN_INCLUDE_DIR}/nanoflann.hpp" _cadfit_nf_version
+       REGEX "^#define NANOFLANN_VERSION")
+  message(STATUS "cadfit: nanoflann from ${CADFIT_NANOFLANN_INCLUDE_DIR} (${_cadfit_nf_version})")
+else()
+  find_package(nanoflann REQUIRED)
+endif()
 
 add_library(cadfit INTERFACE)
 add_library(cadfit::cadfit ALIAS cadfit)

@@ -10,6 +10,18 @@ target_include_directories(cadfit_test_support PUBLIC ${CMAKE_CURRENT_SOURCE_DIR
 target_link_libraries(cadfit_test_support PUBLIC cadfit::cadfit cadfit_project_options)
 target_compile_definitions(cadfit_test_support PUBLIC CADFIT_DATA_DIR="${CADFIT_DATA_DIR}"
   CADFIT_TEST_BINARY_DIR="${CMAKE_CURRENT_BINARY_DIR}")
+# Compatibility builds say which versions they mean to test; a test then checks that the headers
+# compiled are those (cmake/run_compat.sh sets them).
+set(CADFIT_EXPECT_NANOFLANN_VERSION "" CACHE STRING "NANOFLANN_VERSION the tests must see (e.g. 0x163)")
+set(CADFIT_EXPECT_CATCH2_MAJOR "" CACHE STRING "Catch2 major version the tests must see (2 or 3)")
+if(CADFIT_EXPECT_NANOFLANN_VERSION)
+  target_compile_definitions(cadfit_test_support PUBLIC
+    CADFIT_EXPECT_NANOFLANN_VERSION=${CADFIT_EXPECT_NANOFLANN_VERSION})
+endif()
+if(CADFIT_EXPECT_CATCH2_MAJOR)
+  target_compile_definitions(cadfit_test_support PUBLIC CADFIT_EXPECT_CATCH2_MAJOR=${CADFIT_EXPECT_CATCH2_MAJOR})
+endif()
+message(STATUS "cadfit tests: Catch2 ${Catch2_VERSION}")
 if(Catch2_VERSION VERSION_GREATER_EQUAL 3)
   target_link_libraries(cadfit_test_support PUBLIC Catch2::Catch2)
   target_compile_definitions(cadfit_test_support PUBLIC CADFIT_CATCH3=1)
@@ -77,9 +89,9 @@ option(CADFIT_CONSUMER_TESTS "Test building a downstream project (find_package a
 if(CADFIT_CONSUMER_TESTS)
   add_test(NAME consumer_find_package
     COMMAND ${CMAKE_COMMAND} -DSOURCE_DIR=${PROJECT_SOURCE_DIR} -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/consumer_fp
-            -DMODE=find_package -DGENERATOR=${CMAKE_GENERATOR} -P ${CMAKE_CURRENT_SOURCE_DIR}/consumer/run_consumer.cmake)
+            -DMODE=find_package -DGENERATOR=${CMAKE_GENERATOR} -DNANOFLANN_DIR=${CADFIT_NANOFLANN_INCLUDE_DIR} -P ${CMAKE_CURRENT_SOURCE_DIR}/consumer/run_consumer.cmake)
   add_test(NAME consumer_add_subdirectory
     COMMAND ${CMAKE_COMMAND} -DSOURCE_DIR=${PROJECT_SOURCE_DIR} -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/consumer_sub
-            -DMODE=add_subdirectory -DGENERATOR=${CMAKE_GENERATOR} -P ${CMAKE_CURRENT_SOURCE_DIR}/consumer/run_consumer.cmake)
+            -DMODE=add_subdirectory -DGENERATOR=${CMAKE_GENERATOR} -DNANOFLANN_DIR=${CADFIT_NANOFLANN_INCLUDE_DIR} -P ${CMAKE_CURRENT_SOURCE_DIR}/consumer/run_consumer.cmake)
   set_tests_properties(consumer_find_package consumer_add_subdirectory PROPERTIES TIMEOUT 600)
 endif()

@@ -31,9 +31,7 @@ const char* own_flags =
 int run(const ex::MethodConfig& config, const cadfit::CloudD& source, const cadfit::CloudD& target,
         const std::string& output) {
   const auto t0 = std::chrono::steady_clock::now();
-  cadfit::MultiStartOptions ms;
-  ms.rotations = ex::init_rotations(config.init);
-  ms.threads = config.threads;
+  cadfit::MultiStartOptions ms = ex::multi_start_options(config);
   ms.score_epsilon =
       config.score_epsilon > 0.0 ? config.score_epsilon : 2.0 * cadfit::scan_spacing(source.points);
   const bool multi = config.init != "identity";
@@ -62,6 +60,11 @@ int run(const ex::MethodConfig& config, const cadfit::CloudD& source, const cadf
   j.key("message").value(verdict.message);
   j.key("score").value(best.score);
   j.key("score_epsilon").value(ms.score_epsilon);
+  j.key("scale_window")
+      .begin_array()
+      .value(fits.scale_bounds.lo)
+      .value(fits.scale_bounds.hi)
+      .end_array();
   j.key("source_points").value(source.size());
   j.key("target_points").value(target.size());
   j.key("seconds").value(seconds);

@@ -22,8 +22,12 @@ struct MethodConfig {
   std::string method = "icp";  ///< icp | icp-plane | sicp | cpd-rigid | cpd-affine | cpd-nonrigid
   int max_iterations = 0;      ///< 0: the method's default
   double max_distance = std::numeric_limits<double>::infinity();
-  double scale_min = 0.1, scale_max = 10.0;
-  double trim = 1.0;  ///< kept fraction of correspondences (1: no trimming)
+  /// --scale-min/--scale-max: absolute scale bounds (source → target). Unset by default: the
+  /// scale is then bounded by the relative window around the size-ratio guess
+  /// (MultiStartOptions::relative_scale_window), so clouds in different units fit with no flags.
+  double scale_min = 0.0, scale_max = std::numeric_limits<double>::infinity();
+  bool scale_given = false;  ///< either of --scale-min/--scale-max was given
+  double trim = 1.0;         ///< kept fraction of correspondences (1: no trimming)
   double w = 0.1;
   bool no_scale = false;
   std::string gauss = "auto";  ///< exact | fast | auto
@@ -36,7 +40,8 @@ inline std::string method_flags_help() {
   return "  --method icp|icp-plane|sicp|cpd-rigid|cpd-affine|cpd-nonrigid   solver (default icp)\n"
          "  --max-distance D        reject correspondences farther than D (ICP; default: none)\n"
          "  --max-iterations N      iteration budget (default 50 for ICP, 150 for CPD)\n"
-         "  --scale-min A --scale-max B   scale bounds for sicp and cpd-rigid (default 0.1, 10)\n"
+         "  --scale-min A --scale-max B   absolute scale bounds for sicp and cpd-rigid (default:\n"
+         "                          a window of x/÷ 4 around the ratio of the clouds' sizes)\n"
          "  --trim F                keep the best fraction F of correspondences (ICP; default 1)\n"
          "  --w W                   CPD outlier weight in [0, 1) (default 0.1)\n"
          "  --no-scale              rigid CPD without scale\n"
@@ -68,6 +73,17 @@ inline std::vector<Eigen::Matrix3d> init_rotations(const std::string& init) {
   throw UsageError("--init must be identity, cube24 or so3-N, got '" + init + "'");
 }
 
+/// The multi-start settings the method flags imply: rotations of --init, threads, and the
+/// scale window (relative by default; the solver's absolute bounds alone when --scale-min or
+/// --scale-max was given). `score_epsilon` is left for the caller (it depends on the data).
+inline cadfit::MultiStartOptions multi_start_options(const MethodConfig& c) {
+  cadfit::MultiStartOptions ms;
+  ms.rotations = init_rotations(c.init);
+  ms.threads = c.threads;
+  if (c.scale_given) ms.relative_scale_window.reset();
+  return ms;
+}
+
 /// Reads and checks the method flags; throws `UsageError` naming a bad one.
 inline MethodConfig parse_method(const Args& args, const std::string& default_method = "icp") {
   MethodConfig c;
@@ -81,10 +97,14 @@ inline MethodConfig parse_method(const Args& args, const std::string& default_me
     throw UsageError("--max-iterations must be at least 1");
   c.max_distance = args.number("--max-distance", c.max_distance);
   if (!(c.max_distance > 0.0)) throw UsageError("--max-distance must be positive");
+  c.scale_given = args.has("--scale-min") || args.has("--scale-max");
   c.scale_min = args.number("--scale-min", c.scale_min);
   c.scale_max = args.number("--scale-max", c.scale_max);
-  if (!(c.scale_min > 0.0) || !(c.scale_min <= c.scale_max) || !std::isfinite(c.scale_max))
-    throw UsageError("--scale-min/--scale-max need 0 < min <= max");
+  if (args.has("--scale-min") && !(c.scale_min > 0.0 && std::isfinite(c.scale_min)))
+    throw UsageError("--scale-min must be positive and finite");
+  if (args.has("--scale-max") && !(c.scale_max > 0.0 && std::isfinite(c.scale_max)))
+    throw UsageError("--scale-max must be positive and finite");
+  if (!(c.scale_min <= c.scale_max)) throw UsageError("--scale-min/--scale-max need min <= max");
   c.trim = args.number("--trim", c.trim);
   if (!(c.trim > 0.0 && c.trim <= 1.0)) throw UsageError("--trim must be in (0, 1]");
   c.w = args.number("--w", c.w);
@@ -140,14 +160,16 @@ decltype(auto) with_solver(const MethodConfig& c, F&& f) {
     return icp(cadfit::Icp<cadfit::PointToPlane, M, Rej, cadfit::OpenMP>{});
   if (c.method == "sicp") {
     cadfit::Icp<cadfit::ScaledPointToPoint, M, Rej, cadfit::OpenMP> s;
-    s.estimator.bounds = {c.scale_min, c.scale_max};
+    if (c.scale_given) s.estimator.bounds = {c.scale_min, c.scale_max};
     return icp(s);
   }
   if (c.method == "cpd-rigid") {
     cadfit::RigidTransform t;
     t.estimate_scale = !c.no_scale;
-    t.scale_min = c.scale_min;
-    t.scale_max = c.scale_max;
+    if (c.scale_given) {
+      t.scale_min = c.scale_min;
+      t.scale_max = c.scale_max;
+    }
     return detail::with_cpd_gauss(c, t, f);
   }
   if (c.method == "cpd-affine") return detail::with_cpd_gauss(c, cadfit::AffineTransform{}, f);

@@ -56,10 +56,8 @@ int main(int argc, char** argv) {
       throw ex::UsageError("expected SCAN and MODEL_DIR (see --help)");
     ex::MethodConfig config = ex::parse_method(args, "sicp");
     if (!args.has("--init")) config.init = "cube24";
-    if (!args.has("--scale-min") && !args.has("--scale-max")) {
-      config.scale_min = 1e-4;  // CAD units are unknown: let the bounds be wide
-      config.scale_max = 1e4;
-    }
+    // CAD units are unknown: without --scale-min/--scale-max the scale is bounded by the relative
+    // window around each model's size ratio (multi_start_options).
     if (config.threads > 0) cadfit::set_threads(config.threads);
     const double spacing_flag = args.number("--sample-spacing", 0.0);
     if (args.has("--sample-spacing") && !(spacing_flag > 0.0))
@@ -105,9 +103,7 @@ int main(int argc, char** argv) {
                            skipped.front() + ")");
     for (const auto& why : skipped)
       std::fprintf(stderr, "cadfit-retrieve: warning: skipped a model: %s\n", why.c_str());
-    cadfit::MultiStartOptions ms;
-    ms.rotations = ex::init_rotations(config.init);
-    ms.threads = config.threads;
+    cadfit::MultiStartOptions ms = ex::multi_start_options(config);
     ms.score_epsilon = config.score_epsilon > 0.0 ? config.score_epsilon : 2.0 * scan_spacing;
     const auto ranking = ex::retrieve_models(config, scan.points, library, ms);
     const double seconds =

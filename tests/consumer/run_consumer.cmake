@@ -20,10 +20,15 @@ function(run)
   endif()
 endfunction()
 
+# NANOFLANN_DIR (optional): cadfit's CADFIT_NANOFLANN_INCLUDE_DIR, passed on to both modes.
+set(nanoflann_arg "")
+if(NANOFLANN_DIR)
+  set(nanoflann_arg "-DCADFIT_NANOFLANN_INCLUDE_DIR=${NANOFLANN_DIR}")
+endif()
 if(MODE STREQUAL "find_package")
   run(${CMAKE_COMMAND} -S ${SOURCE_DIR} -B ${WORK_DIR}/cadfit-build -G ${GENERATOR}
       -DCADFIT_BUILD_TESTS=OFF -DCADFIT_BUILD_EXAMPLES=OFF -DCADFIT_BUILD_BENCH=OFF
-      -DCMAKE_INSTALL_PREFIX=${WORK_DIR}/prefix)
+      -DCMAKE_INSTALL_PREFIX=${WORK_DIR}/prefix ${nanoflann_arg})
   run(${CMAKE_COMMAND} --install ${WORK_DIR}/cadfit-build)
   if(NOT EXISTS ${WORK_DIR}/prefix/share/cmake/cadfit/cadfitConfigVersion.cmake)
     message(FATAL_ERROR "install did not write cadfitConfigVersion.cmake")
@@ -32,7 +37,7 @@ if(MODE STREQUAL "find_package")
       -DCMAKE_PREFIX_PATH=${WORK_DIR}/prefix -DCADFIT_CONSUMER_MODE=find_package)
 else()
   run(${CMAKE_COMMAND} -S ${WORK_DIR}/project -B ${WORK_DIR}/build -G ${GENERATOR}
-      -DCADFIT_SOURCE_DIR=${SOURCE_DIR} -DCADFIT_CONSUMER_MODE=add_subdirectory)
+      -DCADFIT_SOURCE_DIR=${SOURCE_DIR} -DCADFIT_CONSUMER_MODE=add_subdirectory ${nanoflann_arg})
 endif()
 run(${CMAKE_COMMAND} --build ${WORK_DIR}/build)
 run(${WORK_DIR}/build/consumer)

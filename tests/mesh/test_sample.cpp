@@ -355,3 +355,25 @@ TEST_CASE("scan spacing: median nearest-neighbour distance of a regular grid", "
   CHECK_THROWS_AS(cadfit::scan_spacing(std::vector<Eigen::Vector3f>(1)), cadfit::Error);
   CHECK_THROWS_AS(cadfit::spacing_for_scan(grid, 0.0), cadfit::Error);
 }
+
+TEST_CASE("scan spacing looks past exact duplicates; all-coincident clouds are named",
+          "[mesh][spacing]") {
+  const double h = 0.02;
+  std::vector<Eigen::Vector3d> grid;
+  for (int i = 0; i < 30; ++i)
+    for (int j = 0; j < 20; ++j) grid.emplace_back(i * h, j * h, 1.0);
+  const std::size_t distinct = grid.size();
+  // Real scans repeat points (PCL's room_scan1: half of them): every point twice, some 5 times.
+  for (std::size_t i = 0; i < distinct; ++i) grid.push_back(grid[i]);
+  for (std::size_t i = 0; i < distinct; i += 7)
+    for (int c = 0; c < 3; ++c) grid.push_back(grid[i]);
+  CHECK(cadfit::scan_spacing(grid) == Approx(h).epsilon(1e-9));
+  const std::vector<Eigen::Vector3d> same(10, Eigen::Vector3d(1, 2, 3));
+  try {
+    (void)cadfit::scan_spacing(same);
+    FAIL("no error for coincident points");
+  } catch (const cadfit::Error& e) {
+    CHECK(e.status() == cadfit::Status::degenerate_input);
+    CHECK(std::string(e.what()).find("coincide") != std::string::npos);
+  }
+}

@@ -16,9 +16,9 @@
 
 #include <Eigen/Core>
 
-#include "cadfit/cloud/eigen.hpp"
-#include "cadfit/cloud/similarity.hpp"
+#include "cadfit/cloud/eigen.hpp"  // the Eigen adaptors a solve's callers rely on
 #include "cadfit/core/result.hpp"
+#include "cadfit/core/similarity.hpp"
 
 namespace cadfit {
 

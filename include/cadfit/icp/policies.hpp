@@ -30,17 +30,23 @@ inline constexpr std::uint32_t no_match = std::numeric_limits<std::uint32_t>::ma
 /// A prepared ICP target: its kd-tree (shared, immutable; may be reused by many solves and
 /// threads), its normals when the estimator needs them (3×N, else empty), and its centroid.
 struct IcpTarget {
+  /// The target's points and their kd-tree (target frame, target units); shared so one index
+  /// serves many solves and threads (it is immutable after `prepare`).
   std::shared_ptr<const KdTree<double>> tree;
+  /// Unit normal per target point, column i for point i (target frame); empty (0 columns) when
+  /// the estimator needs none.
   Eigen::Matrix3Xd normals;
+  /// Mean of the target points (target frame): the pivot of the estimators' sums, which keeps
+  /// their accumulation well conditioned far from the origin.
   Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
 };
 
 /// What a matcher sees of the current solve.
 struct MatchContext {
-  const IcpTarget& target;
+  const IcpTarget& target;            ///< the prepared target
   const KdTree<double>* source_tree;  ///< the source in its own frame, when the matcher asks for it
-  const Similarity3d& T_target_source;
-  const Similarity3d& T_source_target;
+  const Similarity3d& T_target_source;  ///< the current transform (source → target)
+  const Similarity3d& T_source_target;  ///< its inverse (target → source), computed once per pass
 };
 
 // ---------------------------------------------------------------------------------------------
@@ -67,18 +73,22 @@ concept IcpEstimator = requires(const E& e, typename E::Sums& sums, const typena
 /// points p' = T·p, then T ← ΔT·T, so the initial guess's scale is kept (Besl & McKay, "A method
 /// for registration of 3-D shapes", 1992).
 struct PointToPoint {
-  static constexpr bool needs_target_normals = false;
-  static constexpr bool estimates_scale = false;
-  using Sums = CorrespondenceSums;
+  static constexpr bool needs_target_normals = false;  ///< point distances need no normals
+  static constexpr bool estimates_scale = false;       ///< keeps the initial guess's scale
+  using Sums = CorrespondenceSums;                     ///< Kabsch's weighted sums
+  /// Empty sums pivoted at the transformed source centroid and the target centroid.
   [[nodiscard]] Sums make_sums(const Eigen::Vector3d& source_centroid,
                                const Eigen::Vector3d& target_centroid,
                                const Similarity3d& T) const {
     return Sums(T * source_centroid, target_centroid);
   }
+  /// Adds the pair (transformed source point pt → target point q) with weight w.
   void add(Sums& s, const Eigen::Vector3d&, const Eigen::Vector3d& pt, const Eigen::Vector3d& q,
            const Eigen::Vector3d&, double w) const {
     s.add(pt, q, w);
   }
+  /// The next transform ΔT·T, ΔT the Kabsch fit of the pairs. Throws `Error` for fewer than 3
+  /// pairs or collinear ones.
   [[nodiscard]] Similarity3d update(const Sums& s, const Similarity3d& T) const {
     return kabsch(s) * T;
   }
@@ -88,18 +98,25 @@ struct PointToPoint {
 /// scale clamp; Du et al., "Scaling iterative closest point algorithm for registration of m-D
 /// point sets", 2010). The bounds keep the scale from collapsing onto a part of the target.
 struct ScaledPointToPoint {
-  static constexpr bool needs_target_normals = false;
-  static constexpr bool estimates_scale = true;
-  ScaleBounds bounds{0.1, 10.0};
-  using Sums = CorrespondenceSums;
+  static constexpr bool needs_target_normals = false;  ///< point distances need no normals
+  static constexpr bool estimates_scale = true;        ///< solves for s too
+  /// Bounds of the total scale (source → target). Unbounded by default: the multi-start
+  /// driver, retrieval and the tools bound it by a window around the size-ratio guess
+  /// (init/scale_window.hpp), which works whatever the units; set them when you know the range.
+  ScaleBounds bounds{};
+  using Sums = CorrespondenceSums;  ///< Umeyama's weighted sums
+  /// Empty sums pivoted at the source centroid (source frame) and the target centroid.
   [[nodiscard]] Sums make_sums(const Eigen::Vector3d& source_centroid,
                                const Eigen::Vector3d& target_centroid, const Similarity3d&) const {
     return Sums(source_centroid, target_centroid);
   }
+  /// Adds the pair (source point p, source frame → target point q) with weight w.
   void add(Sums& s, const Eigen::Vector3d& p, const Eigen::Vector3d&, const Eigen::Vector3d& q,
            const Eigen::Vector3d&, double w) const {
     s.add(p, q, w);
   }
+  /// The next transform: the bounded Umeyama fit of the pairs (a full similarity, not an
+  /// increment). Throws `Error` for fewer than 3 pairs or degenerate ones.
   [[nodiscard]] Similarity3d update(const Sums& s, const Similarity3d&) const {
     return umeyama(s, bounds);
   }
@@ -109,14 +126,18 @@ struct ScaledPointToPoint {
 /// Needs target normals; when the target has none, `prepare` estimates them with `normals`.
 /// The scale of the initial guess is kept.
 struct PointToPlane {
-  static constexpr bool needs_target_normals = true;
-  static constexpr bool estimates_scale = false;
+  static constexpr bool needs_target_normals = true;  ///< residuals along the target normals
+  static constexpr bool estimates_scale = false;      ///< keeps the initial guess's scale
+  /// How `prepare` estimates target normals when the cloud has none (k = 10 neighbours, as
+  /// PCL's tests do).
   NormalOptions normals{};
-  using Sums = PointToPlaneSums;
+  using Sums = PointToPlaneSums;  ///< the 6×6 normal equations
+  /// Empty sums linearised about the target centroid.
   [[nodiscard]] Sums make_sums(const Eigen::Vector3d&, const Eigen::Vector3d& target_centroid,
                                const Similarity3d&) const {
     return Sums(target_centroid);
   }
+  /// Adds the pair (transformed source point pt → q with target normal n) with weight w.
   void add(Sums& s, const Eigen::Vector3d&, const Eigen::Vector3d& pt, const Eigen::Vector3d& q,
            const Eigen::Vector3d& n, double w) const {
     s.add(pt, q, n, w);
@@ -129,6 +150,8 @@ struct PointToPlane {
     const double r = (pt - q).dot(n);
     return r * r;
   }
+  /// The next transform ΔT·T, ΔT the linearised point-to-plane step. Throws `Error` for
+  /// fewer than 3 pairs or an empty system.
   [[nodiscard]] Similarity3d update(const Sums& s, const Similarity3d& T) const {
     return point_to_plane_step(s) * T;
   }
@@ -162,8 +185,12 @@ inline Neighbor<double> nearest_from(const KdTree<double>& tree, const Eigen::Ve
 /// Nearest target point through the target's kd-tree, warm-started from the previous match
 /// (exact either way). O(log N) per point.
 struct KdTreeMatcher {
-  static constexpr bool needs_source_index = false;
+  static constexpr bool needs_source_index = false;  ///< queries the target's tree only
+  /// Start each query from the previous iteration's match as an upper bound (exact either way:
+  /// the answer is the same nearest neighbour). On by default: most matches barely move between
+  /// iterations, so the bound prunes most of the tree; off only to measure or test that.
   bool warm_start = true;
+  /// The nearest target point of p (target frame), index and squared distance.
   [[nodiscard]] Neighbor<double> match(const MatchContext& ctx, std::size_t,
                                        const Eigen::Vector3d& p, std::uint32_t previous) const {
     return detail::nearest_from(*ctx.target.tree, p, warm_start ? previous : no_match);
@@ -172,7 +199,8 @@ struct KdTreeMatcher {
 
 /// Nearest target point by exhaustive search (for tests: the truth the kd-tree must match). O(N).
 struct BruteForceMatcher {
-  static constexpr bool needs_source_index = false;
+  static constexpr bool needs_source_index = false;  ///< scans the target's points only
+  /// The nearest target point of p by scanning every target point.
   [[nodiscard]] Neighbor<double> match(const MatchContext& ctx, std::size_t,
                                        const Eigen::Vector3d& p, std::uint32_t) const {
     const auto& pts = ctx.target.tree->points();
@@ -190,7 +218,8 @@ struct BruteForceMatcher {
 /// per solve in the source frame; the back query maps j into it (nearest neighbours are invariant
 /// under a similarity).
 struct ReciprocalMatcher {
-  static constexpr bool needs_source_index = true;
+  static constexpr bool needs_source_index = true;  ///< needs the source's own kd-tree
+  /// Source point i's nearest target point when the match is mutual, else `no_match`.
   [[nodiscard]] Neighbor<double> match(const MatchContext& ctx, std::size_t i,
                                        const Eigen::Vector3d& p, std::uint32_t) const {
     const Neighbor<double> forward = ctx.target.tree->nearest(p);
@@ -219,23 +248,26 @@ concept IcpRejector = requires(R& r, const R& cr, std::span<const double> d2,
 
 /// Keeps every correspondence (ignores the distance gate too).
 struct NoRejection {
-  static constexpr bool uses_max_distance = false;
-  void prepare(std::span<const double>, std::vector<double>&) {}
-  [[nodiscard]] double weight(double) const { return 1.0; }
+  static constexpr bool uses_max_distance = false;                ///< not even the gate
+  void prepare(std::span<const double>, std::vector<double>&) {}  ///< nothing to prepare
+  [[nodiscard]] double weight(double) const { return 1.0; }       ///< every match, weight 1
 };
 
 /// Keeps the correspondences within the solver's `max_correspondence_distance`.
 struct MaxDistance {
-  static constexpr bool uses_max_distance = true;
-  void prepare(std::span<const double>, std::vector<double>&) {}
-  [[nodiscard]] double weight(double) const { return 1.0; }
+  static constexpr bool uses_max_distance = true;                 ///< the gate is the rejection
+  void prepare(std::span<const double>, std::vector<double>&) {}  ///< nothing to prepare
+  [[nodiscard]] double weight(double) const { return 1.0; }       ///< every gated match, weight 1
 };
 
 /// Trimmed ICP (Chetverikov et al., "The Trimmed Iterative Closest Point algorithm", 2002):
 /// keeps the `overlap` fraction of gated correspondences with the smallest distances.
 struct Trimmed {
-  static constexpr bool uses_max_distance = true;
-  double overlap = 0.8;  ///< fraction kept, in (0, 1]
+  static constexpr bool uses_max_distance = true;  ///< trims among the gated matches
+  /// Fraction kept, in (0, 1]. 0.8: a typical partial overlap of two scans; set it to the
+  /// expected overlap when known (tests use 0.55 to 0.75).
+  double overlap = 0.8;
+  /// Finds the distance threshold that keeps `overlap` of `d2` (O(n), nth_element in scratch).
   void prepare(std::span<const double> d2, std::vector<double>& scratch) {
     threshold_ = std::numeric_limits<double>::infinity();
     if (d2.empty() || overlap >= 1.0) return;
@@ -247,18 +279,21 @@ struct Trimmed {
                      scratch.end());
     threshold_ = scratch[k];
   }
+  /// 1 for a squared distance within the threshold, 0 beyond.
   [[nodiscard]] double weight(double d2) const { return d2 <= threshold_ ? 1.0 : 0.0; }
   double threshold_ = std::numeric_limits<double>::infinity();  ///< set by prepare
 };
 
 /// Robust kernel: Huber, w(r) = 1 for r ≤ k, k/r beyond (`scale` = k).
 struct Huber {
-  double scale = 0.01;
+  double scale = 0.01;  ///< k, target units (1 cm: a few times the noise of a depth scan)
+  /// IRLS weight of residual r (target units).
   [[nodiscard]] double weight(double r) const { return r <= scale ? 1.0 : scale / r; }
 };
 /// Robust kernel: Tukey's biweight, w(r) = (1 − (r/c)²)² for r < c, 0 beyond (`scale` = c).
 struct Tukey {
-  double scale = 0.03;
+  double scale = 0.03;  ///< c, target units (3 cm: residuals beyond are outliers, weight 0)
+  /// IRLS weight of residual r (target units).
   [[nodiscard]] double weight(double r) const {
     if (r >= scale) return 0.0;
     const double u = 1.0 - (r / scale) * (r / scale);
@@ -268,7 +303,8 @@ struct Tukey {
 /// Robust kernel: Geman–McClure, ρ(r) = r²/(σ² + r²), IRLS weight w(r) = σ⁴/(σ² + r²)² (`scale` =
 /// σ).
 struct GemanMcClure {
-  double scale = 0.01;
+  double scale = 0.01;  ///< σ, target units (1 cm, like Huber's k)
+  /// IRLS weight of residual r (target units).
   [[nodiscard]] double weight(double r) const {
     const double s2 = scale * scale;
     const double d = s2 + r * r;
@@ -286,9 +322,10 @@ concept RobustKernel = requires(const K& k) {
 /// `kernel.weight(distance)`, after the distance gate.
 template <RobustKernel K>
 struct Robust {
-  static constexpr bool uses_max_distance = true;
-  K kernel{};
-  void prepare(std::span<const double>, std::vector<double>&) {}
+  static constexpr bool uses_max_distance = true;                 ///< weights the gated matches
+  K kernel{};                                                     ///< the kernel and its scale
+  void prepare(std::span<const double>, std::vector<double>&) {}  ///< nothing to prepare
+  /// The kernel's weight of the distance sqrt(d2).
   [[nodiscard]] double weight(double d2) const { return kernel.weight(std::sqrt(d2)); }
 };
 

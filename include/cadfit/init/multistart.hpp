@@ -8,9 +8,11 @@
 /// Start k: both clouds are centred and the source rotated by R_k about its centroid:
 ///   T_k(x) = s0 · R_k · (x − c_source) + c_target,
 /// with s0 = 1 for solvers that keep the scale, and for scale-estimating solvers the ratio of
-/// the clouds' RMS spreads about their centroids (clamped to `scale_guess_bounds`). Every result
-/// is scored by the inlier rate of the source: the share of source points within `score_epsilon`
-/// (source units) of the target under the result's transform.
+/// the clouds' RMS spreads about their centroids (`size_ratio_guess`). Scale-estimating solves
+/// are bounded to the window [s0 / f, s0 · f] (f = `relative_scale_window`, intersected with the
+/// solver's own bounds; see init/scale_window.hpp), so the units of the two clouds need not
+/// match. Every result is scored by the inlier rate of the source: the share of source points
+/// within `score_epsilon` (source units) of the target under the result's transform.
 
 #include <algorithm>
 #include <cmath>
@@ -29,6 +31,7 @@
 #include "cadfit/core/result.hpp"
 #include "cadfit/estimate/umeyama.hpp"
 #include "cadfit/init/rotations.hpp"
+#include "cadfit/init/scale_window.hpp"
 #include "cadfit/search/kdtree.hpp"
 
 namespace cadfit {
@@ -37,14 +40,22 @@ namespace cadfit {
 struct MultiStartOptions {
   /// Initial rotations (applied to the centred source). Default: the 24 of the cube group.
   std::vector<Eigen::Matrix3d> rotations = cube_rotations();
-  /// Inlier distance of the score, in source units (metres for a scan). Must be > 0.
+  /// Inlier distance of the score, in SOURCE units (metres for a scan), whatever the target's
+  /// units: a target-frame distance is divided by the result's scale before the comparison.
+  /// Must be > 0. The tools default it to twice the source's point spacing (`scan_spacing`).
   double score_epsilon = 0.01;
   /// When set, stop launching starts once one scores at least this (never the default). With
   /// several threads, starts are launched in batches of the thread count, so which starts ran
   /// depends on the thread count; the ranking of those that ran does not.
   std::optional<double> stop_at_score{};
-  /// Bounds of the first scale guess for scale-estimating solvers.
+  /// Bounds of the first scale guess for scale-estimating solvers (a guard against absurd
+  /// clouds; the relative window below is what bounds the solve).
   ScaleBounds scale_guess_bounds{1e-6, 1e6};
+  /// Scale-estimating solvers: the factor f of the window [s0 / f, s0 · f] around the size-ratio
+  /// guess s0 that bounds every start's scale (intersected with the solver's own bounds).
+  /// 4 by default (see init/scale_window.hpp for why). `std::nullopt`: the solver's own bounds
+  /// only (what a caller who knows the units wants, e.g. `--scale-min/--scale-max`).
+  std::optional<double> relative_scale_window = 4.0;
   /// Threads over starts (0: the machine's count). Each solve itself runs on one thread.
   int threads = 0;
 };
@@ -59,7 +70,13 @@ struct Start {
 
 /// All starts, ranked by score (descending; ties by rotation index).
 struct MultiStartResult {
-  std::vector<Start> starts;
+  std::vector<Start> starts;  ///< the starts that ran, best first
+  /// Scale-estimating solvers: the bounds every start's solve was given (the relative window
+  /// intersected with the solver's own); {1, 1} for solvers that keep the scale.
+  ScaleBounds scale_bounds{1.0, 1.0};
+  double scale_guess = 1.0;  ///< s0 of the file comment (1 for solvers that keep the scale)
+  /// The best start (the first of `starts`). Throws `Error` (empty_input) when no start ran,
+  /// which `multi_start` never returns (it throws first).
   [[nodiscard]] const Start& best() const {
     if (starts.empty()) throw Error(Status::empty_input, "MultiStartResult: no start ran");
     return starts.front();
@@ -67,11 +84,6 @@ struct MultiStartResult {
 };
 
 namespace detail {
-template <class Tree>
-double rms_spread(const Tree& pts, const Eigen::Vector3d& c) {
-  return std::sqrt((pts.colwise() - c).colwise().squaredNorm().mean());
-}
-
 /// Share of source points whose nearest target point lies within epsilon, measured in source
 /// units (target-frame distance divided by the transform's scale).
 inline double source_inlier_rate(const Eigen::Matrix3Xd& src, const KdTree<double>& target,
@@ -96,7 +108,7 @@ template <bool EstimatesScale>
   const Eigen::Vector3d cs = source.rowwise().mean(), ct = target.rowwise().mean();
   double s0 = 1.0;
   if constexpr (EstimatesScale) {
-    const double ss = detail::rms_spread(source, cs), st = detail::rms_spread(target, ct);
+    const double ss = rms_spread(source, cs), st = rms_spread(target, ct);
     if (ss > 0.0 && st > 0.0)
       s0 = std::clamp(st / ss, options.scale_guess_bounds.lo, options.scale_guess_bounds.hi);
   }
@@ -125,8 +137,27 @@ template <Registration Solver, PointCloud Source>
   if (!(options.score_epsilon > 0.0))
     throw Error(Status::invalid_argument, "multi_start: score_epsilon must be positive");
   const Eigen::Matrix3Xd src = to_matrix<double>(source);
-  const auto initials =
-      centred_starts<Solver::estimates_scale>(src, target_points.points(), options);
+  MultiStartOptions opts = options;
+  MultiStartResult out;
+  std::optional<Solver> windowed;  // the solver with the relative window as its scale bounds
+  if constexpr (Solver::estimates_scale) {
+    const double guess = std::clamp(size_ratio_guess(src, target_points.points()),
+                                    options.scale_guess_bounds.lo, options.scale_guess_bounds.hi);
+    const auto own = solver_scale_bounds(solver);
+    ScaleBounds bounds = own.value_or(ScaleBounds{});
+    if (options.relative_scale_window)
+      bounds =
+          intersect_scale_bounds(relative_scale_window(guess, *options.relative_scale_window), own);
+    if (own) windowed = with_scale_bounds(solver, bounds);
+    opts.scale_guess_bounds = {std::max(bounds.lo, options.scale_guess_bounds.lo),
+                               std::min(bounds.hi, options.scale_guess_bounds.hi)};
+    if (!(opts.scale_guess_bounds.lo <= opts.scale_guess_bounds.hi))
+      opts.scale_guess_bounds = bounds;
+    out.scale_bounds = bounds;
+    out.scale_guess = std::clamp(guess, opts.scale_guess_bounds.lo, opts.scale_guess_bounds.hi);
+  }
+  const Solver& use = windowed ? *windowed : solver;
+  const auto initials = centred_starts<Solver::estimates_scale>(src, target_points.points(), opts);
   const std::size_t count = initials.size();
   std::vector<Start> starts(count);
   std::vector<char> ran(count, 0);
@@ -141,13 +172,14 @@ template <Registration Solver, PointCloud Source>
       s.rotation_index = i;
       s.initial = initials[i];
       try {
-        s.result = solver.solve(src, target, initials[i]);
+        s.result = use.solve(src, target, initials[i]);
         s.score = detail::source_inlier_rate(src, target_points, s.result.transform,
                                              options.score_epsilon);
       } catch (const Error& e) {
         s.result = Result{};
         s.result.transform = initials[i];
         s.result.status = e.status();
+        s.result.message = e.what();
         s.score = 0.0;
       }
       ran[i] = 1;
@@ -159,7 +191,6 @@ template <Registration Solver, PointCloud Source>
       if (reached) break;
     }
   }
-  MultiStartResult out;
   for (std::size_t i = 0; i < count; ++i)
     if (ran[i]) out.starts.push_back(std::move(starts[i]));
   std::stable_sort(out.starts.begin(), out.starts.end(), [](const Start& a, const Start& b) {

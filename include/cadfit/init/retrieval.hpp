@@ -17,6 +17,7 @@
 #include <vector>
 
 #include "cadfit/cloud/cloud.hpp"
+#include "cadfit/cloud/eigen.hpp"
 #include "cadfit/core/registration.hpp"
 #include "cadfit/core/status.hpp"
 #include "cadfit/init/multistart.hpp"

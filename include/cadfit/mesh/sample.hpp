@@ -303,11 +303,14 @@ template <std::floating_point S>
 }
 
 /// The typical point spacing of a scan: the median over points of the distance to the nearest
-/// other point (a kd-tree over all points; the median over at most `max_samples` query points
-/// taken at a fixed stride, so the result is deterministic). Exact duplicate points contribute a
-/// distance of 0. For an even number of queries the mean of the two middle values is returned.
+/// *distinct* other point (a kd-tree over all points; the median over at most `max_samples`
+/// query points taken at a fixed stride, so the result is deterministic). Exact duplicates are
+/// looked past (real scans repeat points: PCL's room_scan1 has 112,586 points, 56,159
+/// distinct); a query point with more than 15 copies of itself is left out of the median. For
+/// an even number of queries the mean of the two middle values is returned.
 ///
-/// Throws `Error`: too_few_points for fewer than 2 points, non_finite_input for NaN/Inf,
+/// Throws `Error`: too_few_points for fewer than 2 points, degenerate_input when no sampled
+/// point has a distinct neighbour (all points coincide), non_finite_input for NaN/Inf,
 /// invalid_argument for max_samples = 0. Complexity O(N log N). Thread safety: pure function.
 template <PointCloud C>
 [[nodiscard]] double scan_spacing(const C& cloud, std::size_t max_samples = 20000) {
@@ -318,19 +321,27 @@ template <PointCloud C>
     throw Error(Status::invalid_argument, "scan_spacing: max_samples must be positive");
   const KdTree<S> tree(cloud);
   const std::size_t m = std::min(n, max_samples);
-  std::vector<double> nn(m);
-  Neighbor<S> found[2];
-  for (std::size_t k = 0; k < m; ++k) {
-    const std::size_t i = static_cast<std::size_t>((static_cast<unsigned long long>(k) * n) / m);
-    const std::size_t got = tree.knn(tree.point(i), 2, found);
-    // The query point itself is one of the two (distance 0); the other is its neighbour.
-    const S d2 =
-        got < 2 ? S(0)
-                : (found[0].index == i ? found[1].squared_distance : found[0].squared_distance);
-    nn[k] = std::sqrt(static_cast<double>(d2));
+  std::vector<double> nn;
+  nn.reserve(m);
+  constexpr std::size_t k = 16;
+  Neighbor<S> found[k];
+  for (std::size_t q = 0; q < m; ++q) {
+    const std::size_t i = static_cast<std::size_t>((static_cast<unsigned long long>(q) * n) / m);
+    const std::size_t got = tree.knn(tree.point(i), k, found);
+    // Ascending: the query point itself and its exact copies come first (distance 0).
+    for (std::size_t j = 0; j < got; ++j) {
+      if (found[j].squared_distance > S(0)) {
+        nn.push_back(std::sqrt(static_cast<double>(found[j].squared_distance)));
+        break;
+      }
+    }
   }
+  if (nn.empty())
+    throw Error(Status::degenerate_input,
+                "scan_spacing: the cloud's points all coincide (fewer than 2 distinct points)");
   std::sort(nn.begin(), nn.end());
-  return (m % 2 == 1) ? nn[m / 2] : 0.5 * (nn[m / 2 - 1] + nn[m / 2]);
+  const std::size_t c = nn.size();
+  return (c % 2 == 1) ? nn[c / 2] : 0.5 * (nn[c / 2 - 1] + nn[c / 2]);
 }
 
 /// A grid spacing for sampling a model to compare with `cloud`: `factor`·`scan_spacing(cloud)`,

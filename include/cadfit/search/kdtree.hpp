@@ -8,7 +8,9 @@
 /// `const` and safe to call from many threads at once.
 ///
 /// Works with nanoflann 1.4.x (Debian 12: `SearchParams`, `std::pair` results; 1.4.3 reports
-/// itself as 0x142) and 1.5+ (`SearchParameters`, `ResultItem`). cadfit never passes nanoflann
+/// itself as 0x142), 1.5 (`SearchParameters`, `ResultItem`), 1.6 (result sets need `sort()`) and
+/// 1.7 to 1.12 (result sets name their `DistanceType` and `IndexType`); CI builds against 1.4.3,
+/// 1.5.5, 1.6.3 and 1.12.1. cadfit never passes nanoflann
 /// a parameter whose meaning differs between them (1.4's `SearchParams(x)` sets the ignored
 /// `checks`, not eps) and never uses nanoflann's result containers, only its callback interface.
 
@@ -71,6 +73,8 @@ struct KdDataset {
 template <class S>
 class NearestResultSet {
  public:
+  using DistanceType = S;           // nanoflann 1.7+ reads the result set's distance type
+  using IndexType = std::uint32_t;  // and index type from it
   NearestResultSet() = default;
   explicit NearestResultSet(Neighbor<S> start) : start_(start), best_(start) {}
   void init() { best_ = start_; }
@@ -85,6 +89,7 @@ class NearestResultSet {
     return true;
   }
   [[nodiscard]] S worstDist() const { return best_.squared_distance; }
+  void sort() {}  // one element: always sorted (nanoflann 1.6+ calls it for sorted searches)
   [[nodiscard]] const Neighbor<S>& best() const { return best_; }
 
  private:
@@ -96,6 +101,8 @@ class NearestResultSet {
 template <class S>
 class KnnResultSet {
  public:
+  using DistanceType = S;           // nanoflann 1.7+ reads the result set's distance type
+  using IndexType = std::uint32_t;  // and index type from it
   KnnResultSet(Neighbor<S>* out, std::size_t k) : out_(out), k_(k) {}
   void init() { count_ = 0; }
   void clear() { init(); }
@@ -123,6 +130,7 @@ class KnnResultSet {
   [[nodiscard]] S worstDist() const {
     return full() ? out_[k_ - 1].squared_distance : std::numeric_limits<S>::max();
   }
+  void sort() {}  // kept sorted by insertion (nanoflann 1.6+ calls it for sorted searches)
 
  private:
   Neighbor<S>* out_;
@@ -134,6 +142,8 @@ class KnnResultSet {
 template <class S>
 class RadiusResultSet {
  public:
+  using DistanceType = S;           // nanoflann 1.7+ reads the result set's distance type
+  using IndexType = std::uint32_t;  // and index type from it
   RadiusResultSet(std::vector<Neighbor<S>>& out, S radius_sq) : out_(out), radius_sq_(radius_sq) {}
   void init() { out_.clear(); }
   void clear() { init(); }
@@ -145,6 +155,7 @@ class RadiusResultSet {
     return true;
   }
   [[nodiscard]] S worstDist() const { return radius_sq_; }
+  void sort() {}  // KdTree::radius sorts with index tie-breaks itself (nanoflann 1.6+ calls it)
 
  private:
   std::vector<Neighbor<S>>& out_;
