@@ -60,20 +60,26 @@ inline cadfit::CloudD read_input_cloud(const std::string& tool, const std::files
     }
     ++kept;
   }
+  const std::string dropped = kept == n ? std::string()
+                                        : ", after dropping " + std::to_string(n - kept) +
+                                              " non-finite of " + std::to_string(n);
+  if (kept == 0)
+    throw cadfit::Error(cadfit::Status::empty_input,
+                        "the " + role + " " + path.string() + " holds no finite point" +
+                            (n > 0 ? " (" + std::to_string(n) + " points read)" : ""));
   if (kept != n) {
-    std::fprintf(stderr, "%s: %s: dropped %lld of %lld points with a NaN or infinite coordinate\n",
-                 tool.c_str(), path.string().c_str(), static_cast<long long>(n - kept),
-                 static_cast<long long>(n));
     cloud.points.conservativeResize(3, kept);
     if (normals) cloud.normals.conservativeResize(3, kept);
   }
-  if (kept == 0)
-    throw cadfit::Error(cadfit::Status::empty_input,
-                        "the " + role + " " + path.string() + " holds no finite point");
   if (!has_three_distinct(cloud.points))
     throw cadfit::Error(cadfit::Status::too_few_points, "the " + role + " " + path.string() +
                                                             " has fewer than 3 distinct points (" +
-                                                            std::to_string(kept) + " points)");
+                                                            std::to_string(kept) + " points" +
+                                                            dropped + ")");
+  if (kept != n)  // a note only once the cloud is usable: an error stays one line
+    std::fprintf(stderr, "%s: %s: dropped %lld of %lld points with a NaN or infinite coordinate\n",
+                 tool.c_str(), path.string().c_str(), static_cast<long long>(n - kept),
+                 static_cast<long long>(n));
   return cloud;
 }
 

@@ -72,6 +72,9 @@ write("surface_far.xyz", "\n".join(" ".join(fmt(v + 100) for v in p) for p in pt
 write("surface_nan.xyz", "\n".join(rows) + "\nnan 0 0\n0 inf 0\n0 0 -inf\n")
 # Fewer than 3 distinct points.
 write("two_points.xyz", "1 2 3\n1 2 3\n1 2 3\n4 5 6\n")
+# Two identical points; and points that are all non-finite.
+write("identical_points.xyz", "0.5 0.5 0.5\n0.5 0.5 0.5\n")
+write("all_nan.xyz", "nan nan nan\nnan 0 0\n")
 # A point list with an extension no reader knows.
 write("surface.points", "\n".join(rows) + "\n")
 # Model folders: a good mesh and a corrupt one (declares 8 vertices, holds 2).
