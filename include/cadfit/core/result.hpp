@@ -17,7 +17,9 @@ struct Result {
   /// T_target_source: maps source points into the target frame, x_t ≈ s·R·x_s + t. On a failed
   /// status it is the last good transform (the initial guess when no step succeeded).
   Similarity3d transform;
-  int iterations = 0;      ///< iterations run
+  /// Iterations run (ICP: matching passes, an accelerated iterate the safeguard rejected
+  /// included; CPD: EM steps).
+  int iterations = 0;
   bool converged = false;  ///< the convergence tests passed before the iteration budget ran out
   double rmse = 0.0;     ///< RMS distance of the accepted correspondences at the end (target units)
   double fitness = 0.0;  ///< share of source points within the solver's inlier distance at the end

@@ -58,9 +58,15 @@ inline Eigen::Matrix3Xd morton_ordered(const Eigen::Matrix3Xd& pts) {
 
 /// Run-time settings of `Icp`.
 struct IcpOptions {
+  /// Iteration budget: matching passes (each a full nearest-neighbour search over the source).
+  /// 50: point-to-plane converges in about 10 from a 10-degree start and point-to-point with
+  /// Anderson acceleration in 25 to 50; plain point-to-point on real scans may need 80 to 120
+  /// (raise it, or enable `anderson`). Running out is reported as `not_converged`, not an error.
   int max_iterations = 50;
   /// Correspondences farther than this (target units) are rejected (for rejectors that use the
-  /// gate); it is also the inlier distance of `Result::fitness`. Infinity: no gate.
+  /// gate); it is also the inlier distance of `Result::fitness`. Infinity (the default): no gate,
+  /// which suits clouds of one object that overlap fully; set it to a few times the point
+  /// spacing for partial scans (e.g. 5 mm on the Stanford scans).
   double max_correspondence_distance = std::numeric_limits<double>::infinity();
   /// The stopping test (icp/convergence.hpp): relative change of the transform and of the error,
   /// with patience.
@@ -94,13 +100,24 @@ struct IcpOptions {
 template <IcpEstimator Estimator = PointToPoint, IcpMatcher Matcher = KdTreeMatcher,
           IcpRejector Rejector = MaxDistance, ParallelPolicy Parallel = Serial>
 struct Icp {
+  /// What `prepare` returns: the target's kd-tree, normals (when needed) and centroid.
   using Target = IcpTarget;
+  /// Whether a solve changes the scale (scale-ICP), so a driver should give it a scale guess.
   static constexpr bool estimates_scale = Estimator::estimates_scale;
 
+  /// The step solver and its settings (default PointToPoint: the classic Besl–McKay ICP, needs
+  /// no normals).
   Estimator estimator{};
+  /// How correspondences are found (default KdTreeMatcher: exact nearest neighbours, warm
+  /// started; the others are for tests and mutual matching).
   Matcher matcher{};
+  /// How correspondences are weighted after the gate (default MaxDistance: keep everything
+  /// within `options.max_correspondence_distance`, weight 1).
   Rejector rejector{};
+  /// Threads for matching and accumulation (default Serial; OpenMP gives the same bits, see
+  /// core/parallel.hpp).
   Parallel parallel{};
+  /// Iteration budget, gate, stopping test, acceleration and observer.
   IcpOptions options{};
 
   /// Prepares a target: kd-tree, centroid, and normals when the estimator needs them (taken from
