@@ -100,9 +100,10 @@ struct PointToPoint {
 struct ScaledPointToPoint {
   static constexpr bool needs_target_normals = false;  ///< point distances need no normals
   static constexpr bool estimates_scale = true;        ///< solves for s too
-  /// Bounds of the estimated scale s (source → target), 0 ≤ lo ≤ hi. {0.1, 10}: a model up to
-  /// 10× too small or too large; set them from the size ratio when the units may differ.
-  ScaleBounds bounds{0.1, 10.0};
+  /// Bounds of the total scale (source → target). Unbounded by default: the multi-start
+  /// driver, retrieval and the tools bound it by a window around the size-ratio guess
+  /// (init/scale_window.hpp), which works whatever the units; set them when you know the range.
+  ScaleBounds bounds{};
   using Sums = CorrespondenceSums;  ///< Umeyama's weighted sums
   /// Empty sums pivoted at the source centroid (source frame) and the target centroid.
   [[nodiscard]] Sums make_sums(const Eigen::Vector3d& source_centroid,
