@@ -50,6 +50,11 @@ target_link_libraries(cadfit INTERFACE Eigen3::Eigen nanoflann::nanoflann)
 
 if(CADFIT_BUILD_TESTS OR CADFIT_BUILD_EXAMPLES OR CADFIT_BUILD_BENCH)
   include(cadfit_project_options)
+  # Procedural scenes (offices, table tops; `#include <cadfit/sim/...>`): test, demo and bench
+  # data, not part of the installed library.
+  add_library(cadfit_sim INTERFACE)
+  target_include_directories(cadfit_sim INTERFACE ${PROJECT_SOURCE_DIR}/examples/sim)
+  target_link_libraries(cadfit_sim INTERFACE cadfit::cadfit)
 endif()
 
 if(CADFIT_BUILD_TESTS)

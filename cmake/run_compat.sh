@@ -30,7 +30,7 @@ run_one() {  # name, expected-tests-regex, extra cmake args...
 for v in 1.5.5 1.6.3 1.12.1; do
   hex=$(sed -n 's/^#define NANOFLANN_VERSION \(0x[0-9A-Fa-f]*\).*/\1/p' \
     "$vendor/nanoflann-$v/include/nanoflann.hpp")
-  run_one "nanoflann-$v" '^(search|icp|consumer_find_package|consumer_add_subdirectory)$' \
+  run_one "nanoflann-$v" '^(search|icp|consumer_find_package)$' \
     "-DCADFIT_NANOFLANN_INCLUDE_DIR=$vendor/nanoflann-$v/include" \
     "-DCADFIT_EXPECT_NANOFLANN_VERSION=$hex"
 done

@@ -7,7 +7,7 @@ set(CADFIT_DATA_DIR "${PROJECT_SOURCE_DIR}/../shared/data" CACHE PATH "Folder of
 
 add_library(cadfit_test_support STATIC support/main.cpp)
 target_include_directories(cadfit_test_support PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(cadfit_test_support PUBLIC cadfit::cadfit cadfit_project_options)
+target_link_libraries(cadfit_test_support PUBLIC cadfit::cadfit cadfit_sim cadfit_project_options)
 target_compile_definitions(cadfit_test_support PUBLIC CADFIT_DATA_DIR="${CADFIT_DATA_DIR}"
   CADFIT_TEST_BINARY_DIR="${CMAKE_CURRENT_BINARY_DIR}")
 # Compatibility builds say which versions they mean to test; a test then checks that the headers
@@ -89,9 +89,9 @@ option(CADFIT_CONSUMER_TESTS "Test building a downstream project (find_package a
 if(CADFIT_CONSUMER_TESTS)
   add_test(NAME consumer_find_package
     COMMAND ${CMAKE_COMMAND} -DSOURCE_DIR=${PROJECT_SOURCE_DIR} -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/consumer_fp
-            -DMODE=find_package -DGENERATOR=${CMAKE_GENERATOR} -DNANOFLANN_DIR=${CADFIT_NANOFLANN_INCLUDE_DIR} -P ${CMAKE_CURRENT_SOURCE_DIR}/consumer/run_consumer.cmake)
+            -DMODE=find_package -DGENERATOR=${CMAKE_GENERATOR} "-DARGS=${CADFIT_DATA_DIR}/stanford_bunny/reconstruction/bun_zipper_res2.ply;${CADFIT_DATA_DIR}/pcl/bun4.pcd" -DNANOFLANN_DIR=${CADFIT_NANOFLANN_INCLUDE_DIR} -P ${CMAKE_CURRENT_SOURCE_DIR}/consumer/run_consumer.cmake)
   add_test(NAME consumer_add_subdirectory
     COMMAND ${CMAKE_COMMAND} -DSOURCE_DIR=${PROJECT_SOURCE_DIR} -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/consumer_sub
-            -DMODE=add_subdirectory -DGENERATOR=${CMAKE_GENERATOR} -DNANOFLANN_DIR=${CADFIT_NANOFLANN_INCLUDE_DIR} -P ${CMAKE_CURRENT_SOURCE_DIR}/consumer/run_consumer.cmake)
+            -DMODE=add_subdirectory -DGENERATOR=${CMAKE_GENERATOR} "-DARGS=${CADFIT_DATA_DIR}/stanford_bunny/reconstruction/bun_zipper_res2.ply;${CADFIT_DATA_DIR}/pcl/bun4.pcd" -DNANOFLANN_DIR=${CADFIT_NANOFLANN_INCLUDE_DIR} -P ${CMAKE_CURRENT_SOURCE_DIR}/consumer/run_consumer.cmake)
   set_tests_properties(consumer_find_package consumer_add_subdirectory PROPERTIES TIMEOUT 600)
 endif()

@@ -2,7 +2,7 @@
 # entry points compiled once (solve.cpp instantiates every --method solver).
 add_library(cadfit_examples_common INTERFACE)
 target_include_directories(cadfit_examples_common INTERFACE ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(cadfit_examples_common INTERFACE cadfit::cadfit cadfit_project_options)
+target_link_libraries(cadfit_examples_common INTERFACE cadfit::cadfit cadfit_sim cadfit_project_options)
 
 add_library(cadfit_examples_solvers STATIC solve.cpp)
 target_link_libraries(cadfit_examples_solvers PUBLIC cadfit_examples_common)

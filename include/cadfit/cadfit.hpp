@@ -53,5 +53,3 @@
 #include "cadfit/scene/planes.hpp"
 #include "cadfit/scene/rules.hpp"
 #include "cadfit/search/kdtree.hpp"
-#include "cadfit/sim/office.hpp"
-#include "cadfit/sim/tabletop.hpp"
