@@ -25,6 +25,7 @@
 
 #include <cadfit/io/io.hpp>
 #include <cadfit/pipeline/planes.hpp>
+#include <cadfit/scene/level.hpp>
 #include <cadfit/scene/rules.hpp>
 #include <cadfit/sim/office.hpp>
 #if defined(CADFIT_PLANES_PNG)
@@ -65,6 +66,20 @@ const char* usage =
     "  --full-dof            fit full 6-DoF ICP instead of yaw + translation\n"
     "  --model-to-scan       move the model onto the scan (trimmed) instead of the scan onto the "
     "model\n"
+    "models as users have them (defaults: canonical z-up, front -y, metres, origin kept; a\n"
+    "cadfit-models.txt in any folder of MODEL_DIR overrides per folder or file, see\n"
+    "cadfit/mesh/prepare.hpp; Sweet Home 3D: --model-up y --model-front z --model-unit cm\n"
+    "--model-origin surface):\n"
+    "  --model-up AXIS       the files' up axis: x, y, z, -x, -y, -z\n"
+    "  --model-front AXIS    the axis the models' fronts face (chairs: away from the back)\n"
+    "  --model-unit U        m, cm, mm, in, ft or metres per unit\n"
+    "  --model-origin O      keep | surface (top / seat centre, found) | floor\n"
+    "  --model-manifest F    a manifest outside MODEL_DIR (paths relative to MODEL_DIR)\n"
+    "sensor (RGB-D frames):\n"
+    "  --range-noise K       depth noise sigma = K*r^2 (Kinect v1: 0.0015); default 0 (laser)\n"
+    "  --sensor X,Y,Z        sensor position in the scan frame (default 0,0,0)\n"
+    "  --level               turn the scan z-up with the floor at z=0 first (camera frame: y\n"
+    "                        down); outputs are in the levelled frame\n"
     "  --threads N           OpenMP threads (default: all; at most 4x the hardware threads)\n"
     "  --demo                simulated office with ground truth; exits 1 below the bars\n"
     "                        (all furniture found, yaw within 1 deg, position within 3 cm)\n"
@@ -338,10 +353,12 @@ int run_demo(const cadfit::PlanesPipelineOptions& options, double spacing, const
 
 int main(int argc, char** argv) {
   try {
-    const ex::Args args(argc, argv,
-                        {"--rules", "--up", "--json", "--map", "--picture", "--spacing", "--accept",
-                         "--threads", "--write-inputs"},
-                        {"--help", "--demo", "--full-dof", "--model-to-scan"});
+    const ex::Args args(
+        argc, argv,
+        {"--rules", "--up", "--json", "--map", "--picture", "--spacing", "--accept", "--threads",
+         "--write-inputs", "--model-up", "--model-front", "--model-unit", "--model-origin",
+         "--model-manifest", "--range-noise", "--sensor"},
+        {"--help", "--demo", "--full-dof", "--model-to-scan", "--level"});
     if (args.has("--help")) {
       std::cout << usage;
       return 0;
@@ -365,6 +382,30 @@ int main(int argc, char** argv) {
       throw ex::UsageError("--accept: must lie in [0, 1]");
     if (args.has("--full-dof")) options.fit.dof = cadfit::FitDof::full;
     if (args.has("--model-to-scan")) options.fit.direction = cadfit::FitDirection::model_to_scan;
+    cadfit::ModelConvention convention;
+    try {
+      if (args.has("--model-up"))
+        convention.up = cadfit::parse_signed_axis(args.text("--model-up"), "--model-up");
+      if (args.has("--model-front"))
+        convention.front = cadfit::parse_signed_axis(args.text("--model-front"), "--model-front");
+      if (args.has("--model-unit"))
+        convention.metres_per_unit = cadfit::parse_unit(args.text("--model-unit"), "--model-unit");
+      if (args.has("--model-origin"))
+        convention.origin =
+            cadfit::parse_model_origin(args.text("--model-origin"), "--model-origin");
+    } catch (const cadfit::Error& e) {
+      throw ex::UsageError(e.what());
+    }
+    options.planes.range_noise_per_m2 = args.number("--range-noise", 0.0);
+    if (!(options.planes.range_noise_per_m2 >= 0.0))
+      throw ex::UsageError("--range-noise: must be non-negative");
+    if (args.has("--sensor")) {
+      Eigen::Vector3d c;
+      const std::string t = args.text("--sensor");
+      if (std::sscanf(t.c_str(), "%lf,%lf,%lf", &c.x(), &c.y(), &c.z()) != 3 || !c.allFinite())
+        throw ex::UsageError("--sensor: '" + t + "' is not X,Y,Z");
+      options.planes.sensor = c;
+    }
     Outputs out{args.text("--json"), args.text("--map"), args.text("--picture")};
 #if !defined(CADFIT_PLANES_PNG)
     if (!out.picture.empty()) throw ex::UsageError("--picture: built without libpng");
@@ -379,14 +420,26 @@ int main(int argc, char** argv) {
       return run_demo(options, spacing, out, args.text("--write-inputs"));
     }
     const auto t0 = std::chrono::steady_clock::now();
-    const std::vector<cadfit::FurnitureModel> models =
-        cadfit::load_furniture_models(args.positional()[1], spacing);
+    const std::vector<cadfit::FurnitureModel> models = cadfit::load_furniture_models(
+        args.positional()[1], spacing, convention, args.text("--model-manifest"));
     const double seconds_models =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    const cadfit::CloudD scan = ex::read_input_cloud("cadfit-planes", args.positional()[0], "scan");
+    cadfit::CloudD scan = ex::read_input_cloud("cadfit-planes", args.positional()[0], "scan");
     if (scan.empty())
       throw cadfit::Error(cadfit::Status::empty_input,
                           "scan " + args.positional()[0] + " holds no points");
+    if (args.has("--level")) {
+      if (options.planes.up != cadfit::Axis::z)
+        throw ex::UsageError("--level makes z up; drop --up");
+      cadfit::LevelOptions lo;
+      lo.planes.range_noise_per_m2 = options.planes.range_noise_per_m2;
+      lo.planes.sensor = options.planes.sensor;
+      const cadfit::LevelResult level = cadfit::level_scan(scan.points, lo);
+      scan.points =
+          (level.T_level_scan.rotation * scan.points).colwise() + level.T_level_scan.translation;
+      options.planes.sensor =
+          level.T_level_scan * options.planes.sensor.value_or(Eigen::Vector3d::Zero());
+    }
     const cadfit::PlanesPipelineResult r =
         cadfit::run_planes_pipeline(scan.points, models, rules, options);
     const std::string json = report_json(r, models, scan.size(), seconds_models);

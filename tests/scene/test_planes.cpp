@@ -244,3 +244,43 @@ TEST_CASE("extract_planes rejects bad input", "[scene][planes]") {
       cadfit::describe_plane(pts, std::span<const std::uint32_t>(two), Vector3d::UnitZ()),
       cadfit::Error);
 }
+
+// A depth camera at the origin looking along +z sees a plane tilted 60° from the image plane,
+// 4 m away, sampled every 5 mm; its depth is quantised in steps q(z) = 2.85e-3·z² (the Kinect's
+// disparity step: 4.6 cm here). With the fixed 2 cm threshold the plane falls apart into slabs,
+// each looking like a plane facing the camera; with the range noise model and merging most of it
+// is one plane with the true normal (measured: 11 planes → 4, the largest with 62% of the points,
+// normal within 0.3°).
+TEST_CASE("depth-quantisation slabs merge into one plane under the noise model",
+          "[scene][planes][noise]") {
+  const Vector3d n = Vector3d(0.0, -std::cos(30.0 * std::numbers::pi / 180.0),
+                              -std::sin(30.0 * std::numbers::pi / 180.0))
+                         .normalized();
+  const Vector3d c(0.0, 0.8, 4.0);
+  const Vector3d a = Vector3d::UnitX(), b = n.cross(a).normalized();
+  std::vector<Vector3d> pts;
+  for (double u = -0.6; u <= 0.6; u += 0.005)
+    for (double v = -0.5; v <= 0.5; v += 0.005) {
+      const Vector3d p = c + u * a + v * b;
+      const double q = 2.85e-3 * p.z() * p.z();
+      const double z = q * std::round(p.z() / q);
+      pts.push_back(p * (z / p.z()));  // moved along its ray to the quantised depth
+    }
+  Eigen::Matrix3Xd P(3, static_cast<Eigen::Index>(pts.size()));
+  for (std::size_t i = 0; i < pts.size(); ++i) P.col(static_cast<Eigen::Index>(i)) = pts[i];
+  cadfit::PlaneExtractionOptions fixed;
+  fixed.merge_coplanar = false;
+  const auto slabs = cadfit::extract_planes(P, fixed);
+  CHECK(slabs.planes.size() >= 8);
+  cadfit::PlaneExtractionOptions noisy;
+  noisy.range_noise_per_m2 = 0.0015;
+  noisy.sensor = Vector3d::Zero();
+  const auto merged = cadfit::extract_planes(P, noisy);
+  REQUIRE(!merged.planes.empty());
+  CHECK(2 * merged.planes.size() <= slabs.planes.size());
+  CHECK(merged.planes[0].inliers.size() > 0.5 * static_cast<double>(pts.size()));
+  CHECK(axis_angle_deg(merged.planes[0].normal, n) < 1.0);
+  // Bad noise options are named.
+  noisy.range_noise_per_m2 = -1.0;
+  CHECK_THROWS_AS(cadfit::extract_planes(P, noisy), cadfit::Error);
+}

@@ -90,7 +90,7 @@ TEST_CASE("bad rule lines throw a parse error naming the line", "[scene][rules]"
       {"class a\n  anchor middle\nend\n", 2, "unknown anchor 'middle'"},
       {"class a\n  orientation sideways\nend\n", 2, "unknown orientation 'sideways'"},
       {"class a\n  relation r gap -1\nend\n", 2, "gap must be non-negative"},
-      {"class a\n  relation r count 0\nend\n", 2, "count must be"},
+      {"class a\n  relation r count -1\nend\n", 2, "count must be"},
       {"class a\n  relation r colour 1\nend\n", 2, "unknown relation key 'colour'"},
       {"class a\n  relation r\n  relation r\nend\n", 3, "duplicate relation 'r'"},
       {"class a\nend\nclass a\nend\n", 3, "duplicate class 'a'"},
@@ -141,4 +141,23 @@ TEST_CASE("load_rules reads a file and reports a missing one", "[scene][rules]")
   } catch (const cadfit::Error& e) {
     CHECK(e.status() == cadfit::Status::io_error);
   }
+}
+
+TEST_CASE("upright orientation and negative relations parse and round-trip", "[scene][rules]") {
+  const cadfit::RuleSet r = cadfit::parse_rules(
+      "class stool\n  orientation horizontal\n  relation back orientation upright count 1\n"
+      "  relation skirt orientation vertical gap 0.1 count 0 max 0\nend\n");
+  REQUIRE(r.classes.size() == 1);
+  const auto& rel = r.classes[0].relations;
+  REQUIRE(rel.size() == 2);
+  CHECK(rel[0].orientation == cadfit::OrientationRequirement::upright);
+  CHECK(rel[1].min_count == 0);
+  CHECK(rel[1].max_count == 0);
+  CHECK(cadfit::parse_rules(cadfit::to_text(r)) == r);
+  CHECK_THROWS_AS(cadfit::parse_rules("class a\n relation b max -1\nend\n"), cadfit::Error);
+  // The default chair: upright backrest, no skirt.
+  const cadfit::ClassRule* chair = cadfit::default_rules().find("chair");
+  REQUIRE(chair != nullptr);
+  CHECK(chair->relations[0].orientation == cadfit::OrientationRequirement::upright);
+  CHECK(chair->relations.back().max_count == 0);
 }

@@ -25,6 +25,7 @@
 #include <limits>
 #include <map>
 #include <memory>
+#include <numbers>
 #include <optional>
 #include <string>
 #include <system_error>
@@ -273,7 +274,20 @@ struct FurnitureFitOptions {
   /// Coarse-to-fine correspondence gates: ICP runs to convergence under each in turn (the first
   /// absorbs the initial pose's error, the last rejects neighbouring clutter in the crop box).
   std::vector<double> gates{0.25, 0.1, 0.04};
-  int iterations_per_gate = 40;      ///< ICP iteration budget per gate
+  int iterations_per_gate = 40;  ///< ICP iteration budget per gate
+  /// Yaw candidates: each initial pose is also tried turned about up by each of these (degrees,
+  /// about the pose's origin). A PCA axis of a partly seen or cluttered top can be the short
+  /// side; {0, 90} with PCA's θ and θ + π tries all four sides, and coverage picks.
+  std::vector<double> yaw_offsets_deg{0.0, 90.0};
+  /// ICP runs on at most this many crop points (an even stride through the crop; 0: all);
+  /// coverage is scored on the whole crop. A 250k-point RGB-D frame crops 20–40k points per
+  /// hypothesis, more than a 2 cm model grid needs.
+  std::size_t max_fit_points = 4000;
+  /// A fit whose origin moved more than this along up from its initial pose is not accepted:
+  /// the plane stage measured the top's / seat's height, so a model that had to climb or sink
+  /// to match explains some other object (a chair model on a soft bag rose 0.29 m on
+  /// pcl/office1.pcd). Infinite: no check.
+  double max_height_change = 0.1;
   double trim_overlap = 0.6;         ///< model_to_scan: fraction of model points kept
   std::size_t min_crop_points = 30;  ///< fewer cropped points: rejected without a fit
   /// Verification: cubes of 5 cm, a scan point within 3 cm supports a cube (noise plus half the
@@ -288,7 +302,11 @@ struct FurnitureFitOptions {
 struct FurnitureFit {
   std::size_t hypothesis = 0;  ///< index into the hypotheses
   std::size_t model = 0;       ///< index into the models
-  std::size_t candidate = 0;   ///< which initial pose gave the best score
+  /// Which candidate gave the best score: initial pose k turned by yaw offset j is candidate
+  /// k·yaw_offsets_deg.size() + j.
+  std::size_t candidate = 0;
+  /// When `resolve_overlaps` rejected the fit: the index of the fit that took its floor space.
+  std::optional<std::size_t> suppressed_by;
   Similarity3d T_scene_model;  ///< the fitted pose (the initial pose when no fit ran)
   double rmse =
       std::numeric_limits<double>::infinity();  ///< of the last gate's inliers (scan units)
@@ -315,6 +333,13 @@ inline void require_fit_options(const FurnitureFitOptions& o) {
     throw Error(Status::invalid_argument, "fit_hypothesis: iterations_per_gate must be at least 1");
   if (!(o.trim_overlap > 0.0 && o.trim_overlap <= 1.0))
     throw Error(Status::invalid_argument, "fit_hypothesis: trim_overlap must lie in (0, 1]");
+  if (!(o.max_height_change >= 0.0))
+    throw Error(Status::invalid_argument, "fit_hypothesis: max_height_change must be >= 0");
+  if (o.yaw_offsets_deg.empty())
+    throw Error(Status::invalid_argument, "fit_hypothesis: at least one yaw offset (0) is needed");
+  for (const double y : o.yaw_offsets_deg)
+    if (!std::isfinite(y))
+      throw Error(Status::invalid_argument, "fit_hypothesis: yaw offsets must be finite");
 }
 
 /// Runs `icp` through the gates from `T`, returning the last result with summed iterations.
@@ -368,7 +393,9 @@ inline Result fit_once(const Eigen::Matrix3Xd& crop, const IcpTarget* crop_targe
 /// Fits `model` to hypothesis `h` of `scan` and verifies the fit.
 ///
 /// Crops the scan to `h.crop_box` (`points_in_box`), runs coarse-to-fine ICP (`options.gates`)
-/// from each of `h.initial_poses` (PCA yaw leaves a 180° ambiguity, so there are two), scores
+/// from each of `h.initial_poses` (PCA yaw leaves a 180° ambiguity, so there are two), each
+/// also turned by `options.yaw_offsets_deg` (a partly seen top's PCA axis may be its short side),
+/// on at most `max_fit_points` of the crop, scores
 /// each result by the cube coverage of the posed model by the cropped points (the paper's
 /// verification) and keeps the best (ties: lower RMSE, then the earlier candidate). The fit is
 /// accepted when its coverage reaches `options.coverage.accept_threshold` and ICP did not lose
@@ -400,16 +427,32 @@ template <PointCloud C>
   Eigen::Matrix3Xd crop(3, static_cast<Eigen::Index>(inside.size()));
   for (std::size_t k = 0; k < inside.size(); ++k)
     crop.col(static_cast<Eigen::Index>(k)) = point_at(scan, inside[k]).template cast<double>();
+  // The ICP's share of the crop: an even stride (deterministic, keeps the spatial spread).
+  Eigen::Matrix3Xd thin;
+  const bool thinned = options.max_fit_points > 0 && inside.size() > options.max_fit_points;
+  if (thinned) {
+    const std::size_t m = std::max<std::size_t>(options.max_fit_points, 3);
+    thin.resize(3, static_cast<Eigen::Index>(m));
+    for (std::size_t k = 0; k < m; ++k)
+      thin.col(static_cast<Eigen::Index>(k)) =
+          crop.col(static_cast<Eigen::Index>(k * inside.size() / m));
+  }
+  const Eigen::Matrix3Xd& fit_points = thinned ? thin : crop;
   IcpTarget model_target;
   model_target.tree = model.tree;
   model_target.centroid = model.tree->points().rowwise().mean();
   IcpTarget crop_target;
   if (options.direction == FitDirection::model_to_scan)
-    crop_target = PointToPointIcp{}.prepare(crop);
+    crop_target = PointToPointIcp{}.prepare(fit_points);
   bool have = false;
-  for (std::size_t c = 0; c < h.initial_poses.size(); ++c) {
-    const Result r = detail::planes::fit_once(crop, &crop_target, model, model_target,
-                                              h.initial_poses[c], up, options);
+  const std::size_t offsets = options.yaw_offsets_deg.size();
+  for (std::size_t c = 0; c < h.initial_poses.size() * offsets; ++c) {
+    Similarity3d start = h.initial_poses[c / offsets];
+    const double turn = options.yaw_offsets_deg[c % offsets] * std::numbers::pi / 180.0;
+    if (turn != 0.0)
+      start.rotation = Eigen::AngleAxisd(turn, up.normalized()).toRotationMatrix() * start.rotation;
+    const Result r =
+        detail::planes::fit_once(fit_points, &crop_target, model, model_target, start, up, options);
     FurnitureFit f;
     f.candidate = c;
     f.T_scene_model = r.transform;
@@ -421,7 +464,8 @@ template <PointCloud C>
     f.coverage = cube_coverage(crop, *model.tree, r.transform, options.coverage);
     const bool failed =
         r.status == Status::no_correspondences || r.status == Status::numerical_failure;
-    f.accepted = f.coverage.accepted && !failed;
+    const double climb = std::abs(up.normalized().dot(r.transform.translation - start.translation));
+    f.accepted = f.coverage.accepted && !failed && !(climb > options.max_height_change);
     const bool better =
         !have || f.score() > best.score() || (f.score() == best.score() && f.rmse < best.rmse);
     if (better) {
@@ -479,6 +523,60 @@ template <PointCloud C>
   for (const auto& e : errors)
     if (!e.empty()) throw Error(Status::invalid_argument, e);
   return fits;
+}
+
+/// Share of the footprint of fit `a` (its model's bounding box in x, y, posed) that lies inside
+/// the footprint of fit `b`, estimated on a 16 × 16 grid of cell centres over `a`'s footprint.
+[[nodiscard]] inline double footprint_overlap(const FurnitureFit& a, const FurnitureModel& ma,
+                                              const FurnitureFit& b, const FurnitureModel& mb) {
+  const Similarity3d T_b_a = b.T_scene_model.inverse() * a.T_scene_model;
+  constexpr int n = 16;
+  int inside = 0;
+  for (int i = 0; i < n; ++i)
+    for (int j = 0; j < n; ++j) {
+      const double u = (i + 0.5) / n, v = (j + 0.5) / n;
+      const Eigen::Vector3d p(ma.box_min.x() + u * (ma.box_max.x() - ma.box_min.x()),
+                              ma.box_min.y() + v * (ma.box_max.y() - ma.box_min.y()), 0.0);
+      const Eigen::Vector3d q = T_b_a * p;
+      if (q.x() >= mb.box_min.x() && q.x() <= mb.box_max.x() && q.y() >= mb.box_min.y() &&
+          q.y() <= mb.box_max.y())
+        ++inside;
+    }
+  return static_cast<double>(inside) / (n * n);
+}
+
+/// Two accepted objects cannot occupy the same floor: when the footprints of two accepted fits
+/// overlap by more than `max_overlap` (of either one's footprint, `footprint_overlap`) and their
+/// origins (table tops, seats) lie within `max_height_difference` of each other along z, the
+/// one with the lower coverage is rejected (`accepted = false`, `suppressed_by` = the other).
+/// Objects at different heights may overlap (a chair pushed under a desk). Fits are visited
+/// best coverage first (ties: lower index), so the result does not depend on their order.
+/// O(accepted²).
+inline void resolve_overlaps(std::vector<FurnitureFit>& fits,
+                             const std::vector<FurnitureModel>& models, double max_overlap = 0.3,
+                             double max_height_difference = 0.15) {
+  std::vector<std::size_t> order;
+  for (std::size_t f = 0; f < fits.size(); ++f)
+    if (fits[f].accepted) order.push_back(f);
+  std::stable_sort(order.begin(), order.end(),
+                   [&](std::size_t a, std::size_t b) { return fits[a].score() > fits[b].score(); });
+  std::vector<std::size_t> kept;
+  for (const std::size_t f : order) {
+    const FurnitureModel& mf = models.at(fits[f].model);
+    for (const std::size_t k : kept) {
+      const FurnitureModel& mk = models.at(fits[k].model);
+      if (std::abs(fits[f].T_scene_model.translation.z() - fits[k].T_scene_model.translation.z()) >
+          max_height_difference)
+        continue;
+      if (footprint_overlap(fits[f], mf, fits[k], mk) > max_overlap ||
+          footprint_overlap(fits[k], mk, fits[f], mf) > max_overlap) {
+        fits[f].accepted = false;
+        fits[f].suppressed_by = k;
+        break;
+      }
+    }
+    if (fits[f].accepted) kept.push_back(f);
+  }
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -581,6 +679,8 @@ struct PlanesPipelineOptions {
   FurnitureFitOptions fit{};
   double explain_distance =
       0.05;  ///< hybrid map: a point within this of an accepted model is explained
+  bool resolve_overlaps = true;        ///< run `resolve_overlaps` on the fits
+  double max_footprint_overlap = 0.3;  ///< its `max_overlap`
 };
 
 /// Everything the pipeline produced, with the wall-clock seconds of each stage.
@@ -596,7 +696,8 @@ struct PlanesPipelineResult {
 };
 
 /// Scan → planes (`extract_planes`) → hypotheses (`make_hypotheses` with `rules`) → fits
-/// (`fit_hypotheses` against `models`) → hybrid map (`make_hybrid_map`). Throws
+/// (`fit_hypotheses` against `models`, then `resolve_overlaps`) → hybrid map
+/// (`make_hybrid_map`). Throws
 /// `Error(empty_input)` for an empty scan or an empty model list, and what the stages throw.
 template <PointCloud C>
 [[nodiscard]] PlanesPipelineResult run_planes_pipeline(const C& scan,
@@ -619,6 +720,7 @@ template <PointCloud C>
   r.seconds_hypotheses = since(t0);
   t0 = clock::now();
   r.fits = fit_hypotheses(scan, r.hypotheses, models, options.fit, r.segmentation.up);
+  if (options.resolve_overlaps) resolve_overlaps(r.fits, models, options.max_footprint_overlap);
   r.seconds_fits = since(t0);
   t0 = clock::now();
   r.map = make_hybrid_map(scan, r.fits, models, options.explain_distance);

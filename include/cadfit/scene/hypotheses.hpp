@@ -208,7 +208,8 @@ inline double footprint_gap(const Plane& p, const Eigen::Vector3d& q, const Eige
 /// order, planes in segmentation order within a class.
 ///
 /// A plane is a candidate of a class when it meets the class's conditions and every relation
-/// matches at least its count of planes. Every (plane, class) candidate is weighed
+/// matches at least its count (and at most its max) of planes. Every (plane, class) candidate is
+/// weighed
 /// (`rule_score`) and the explanations are kept best first (ties: earlier class, then earlier
 /// plane): a candidate is kept when neither its plane nor its anchor is already claimed; the
 /// anchor is chosen among the seed and the matched planes (`AnchorChoice`), and the seed, the
@@ -233,12 +234,13 @@ inline double footprint_gap(const Plane& p, const Eigen::Vector3d& q, const Eige
       bool ok = true;
       for (const PlaneRelation& rel : rule.relations) {
         const std::vector<std::size_t> m = relation_matches(seg, i, rel);
-        if (m.size() < static_cast<std::size_t>(rel.min_count)) {
+        if (m.size() < static_cast<std::size_t>(rel.min_count) ||
+            (rel.max_count >= 0 && m.size() > static_cast<std::size_t>(rel.max_count))) {
           ok = false;
           break;
         }
         c.support.insert(c.support.end(), m.begin(), m.end());
-        if (rel.name == rule.yaw_relation && !rule.yaw_relation.empty()) {
+        if (rel.name == rule.yaw_relation && !rule.yaw_relation.empty() && !m.empty()) {
           std::size_t best = m.front();
           for (const auto j : m)
             if (seg.planes[j].area > seg.planes[best].area) best = j;

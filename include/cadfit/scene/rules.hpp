@@ -23,7 +23,8 @@
 ///   long_side <min> <max>           # longer side of the bounding rectangle (m)
 ///   short_side <min> <max>          # shorter side (m)
 ///   relation <name> [orientation O] [gap <m>] [top_above <min> <max>] [above <min> <max>]
-///            [vertical_distance <min> <max>] [area <min> <max>] [count <n>]   # one line
+///            [vertical_distance <min> <max>] [area <min> <max>] [count <n>] [max <n>]
+///                                   # one line; count 0 max 0: no such plane
 ///   anchor self|largest|lowest|highest
 ///   origin plane|ground
 ///   yaw pca | yaw normal <relation name>
@@ -72,7 +73,9 @@ enum class OrientationRequirement {
   upright  ///< vertical or other: anything but horizontal (a reclined backrest)
 };
 
-/// "There are at least `min_count` other planes such that ...". Distances in metres, heights
+/// "There are at least `min_count` (and, when `max_count` ≥ 0, at most `max_count`) other planes
+/// such that ...": `count 0 max 0` states negative evidence ("no panel reaches down from the
+/// seat to the floor": a chair has legs, a storage box has sides). Distances in metres, heights
 /// measured above the ground plane (see `Plane::height`).
 struct PlaneRelation {
   std::string name;  ///< referenced by `ClassRule::yaw_relation`; unique within its class
@@ -84,7 +87,8 @@ struct PlaneRelation {
   Range above;              ///< other.height − this.height
   Range vertical_distance;  ///< |other.height − this.height|
   Range area;               ///< other.area
-  int min_count = 1;        ///< at least this many planes match (≥ 1)
+  int min_count = 1;        ///< at least this many planes match (≥ 0)
+  int max_count = -1;       ///< at most this many (−1: no limit)
   friend bool operator==(const PlaneRelation&, const PlaneRelation&) = default;
 };
 
@@ -132,7 +136,8 @@ struct RuleSet {
 /// The default office rules, in this order: floor, ceiling, wall, shelf, desk,
 /// conference_table, chair. Desks and conference tables are horizontal planes at 0.6–0.85 m told
 /// apart by area (0.5–1.8 m² vs 1.8–6 m²); a chair is a seat at 0.3–0.6 m with an upright
-/// (vertical or reclined) backrest within 0.3 m whose top is 0.3–0.6 m above it; a shelf is a board
+/// (vertical or reclined) backrest within 0.3 m whose top is 0.3–0.6 m above it and no vertical
+/// panel hanging from its edge towards the floor; a shelf is a board
 /// with at least two more boards stacked 0.15–2.5 m above or below within its footprint. The same
 /// rules as text: `to_text(default_rules())`.
 [[nodiscard]] inline RuleSet default_rules() {
@@ -210,6 +215,22 @@ struct RuleSet {
   back.top_above = {0.3, 0.6};
   back.area = {0.03, 0.8};
   chair.relations.push_back(back);
+  // Negative evidence: no panel hangs from the seat's edge towards the floor (a chair stands on
+  // legs; a storage box or cabinet of seat height has sides). Seat edges themselves (a few cm
+  // tall) are too small to count.
+  PlaneRelation skirt;
+  skirt.name = "no_skirt";
+  skirt.orientation = O::vertical;
+  skirt.max_gap = 0.15;
+  skirt.top_above = {-0.05, 0.05};
+  skirt.above = {-0.5, -0.08};
+  // Above the legs of the simulated office's chairs (a pair of legs seen as one plane: 0.04–
+  // 0.045 m² after the area closing), below the storage box of pcl/office1.pcd (its front,
+  // partly hidden: 0.07 m²; its side 0.26 m²).
+  skirt.area = {0.055, inf};
+  skirt.min_count = 0;
+  skirt.max_count = 0;
+  chair.relations.push_back(skirt);
   chair.yaw_relation = "backrest";
   chair.crop_margin = 0.2;
   chair.crop_to_ground = true;
@@ -345,7 +366,9 @@ class LineParser {
       range("above", rel.above, out);
       range("vertical_distance", rel.vertical_distance, out);
       range("area", rel.area, out);
-      out += " count " + std::to_string(rel.min_count) + "\n";
+      out += " count " + std::to_string(rel.min_count);
+      if (rel.max_count >= 0) out += " max " + std::to_string(rel.max_count);
+      out += "\n";
     }
     out += "  anchor " + std::string(detail::rules::anchor_name(c.anchor)) + "\n";
     out += std::string("  origin ") + (c.origin == PoseOrigin::ground ? "ground" : "plane") + "\n";
@@ -448,9 +471,14 @@ class LineParser {
           i += 2;
         } else if (k == "count") {
           const double n = p.number(i + 1);
-          if (!(n >= 1 && n == std::floor(n) && n < 1e6))
-            p.fail("count must be a whole number ≥ 1");
+          if (!(n >= 0 && n == std::floor(n) && n < 1e6))
+            p.fail("count must be a whole number ≥ 0");
           rel.min_count = static_cast<int>(n);
+          i += 2;
+        } else if (k == "max") {
+          const double n = p.number(i + 1);
+          if (!(n >= 0 && n == std::floor(n) && n < 1e6)) p.fail("max must be a whole number ≥ 0");
+          rel.max_count = static_cast<int>(n);
           i += 2;
         } else if (k == "top_above" || k == "above" || k == "vertical_distance" || k == "area") {
           const Range r = p.range(i + 1);
@@ -461,7 +489,7 @@ class LineParser {
           i += 3;
         } else {
           p.fail("unknown relation key '" + std::string(k) +
-                 "' (orientation, gap, top_above, above, vertical_distance, area, count)");
+                 "' (orientation, gap, top_above, above, vertical_distance, area, count, max)");
         }
       }
       c.relations.push_back(std::move(rel));
