@@ -310,3 +310,34 @@ TEST_CASE("model library from folders; bad model file, bad folder and empty scan
   bad.gates.clear();
   CHECK_THROWS_AS(cadfit::fit_hypotheses(empty, {}, models, bad), cadfit::Error);
 }
+
+// resolve_overlaps: two desks on one floor patch keep the better one; a chair under a desk and a
+// desk elsewhere stay.
+TEST_CASE("resolve_overlaps keeps one of two desks on the same floor", "[pipeline][planes]") {
+  std::vector<cadfit::FurnitureModel> models;
+  models.push_back(cadfit::make_furniture_model("desk", "desk", cadfit::sim::make_table()));
+  models.push_back(cadfit::make_furniture_model("chair", "chair", cadfit::sim::make_chair()));
+  auto fit = [](std::size_t model, double x, double y, double z, double yaw, double coverage) {
+    cadfit::FurnitureFit f;
+    f.model = model;
+    f.T_scene_model = cadfit::sim::pose_xyz_yaw(x, y, z, yaw * deg);
+    f.coverage.coverage = coverage;
+    f.accepted = true;
+    return f;
+  };
+  std::vector<cadfit::FurnitureFit> fits{
+      fit(0, 1.0, 1.0, 0.72, 0.0, 0.5),    // desk
+      fit(0, 1.2, 1.1, 0.72, 20.0, 0.6),   // the same floor, better coverage: wins
+      fit(1, 1.0, 1.0, 0.45, 0.0, 0.9),    // chair under the desk: another class, kept
+      fit(0, 4.0, 1.0, 0.72, 90.0, 0.4)};  // a desk elsewhere: kept
+  cadfit::resolve_overlaps(fits, models);
+  CHECK(!fits[0].accepted);
+  REQUIRE(fits[0].suppressed_by);
+  CHECK(*fits[0].suppressed_by == 1);
+  CHECK(fits[1].accepted);
+  CHECK(fits[2].accepted);
+  CHECK(fits[3].accepted);
+  // Footprint overlap is a share of the first footprint: a desk inside itself is 1, disjoint 0.
+  CHECK(cadfit::footprint_overlap(fits[1], models[0], fits[1], models[0]) == 1.0);
+  CHECK(cadfit::footprint_overlap(fits[1], models[0], fits[3], models[0]) == 0.0);
+}

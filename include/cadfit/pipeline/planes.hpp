@@ -545,13 +545,14 @@ template <PointCloud C>
   return static_cast<double>(inside) / (n * n);
 }
 
-/// Two accepted objects cannot occupy the same floor: when the footprints of two accepted fits
-/// overlap by more than `max_overlap` (of either one's footprint, `footprint_overlap`) and their
-/// origins (table tops, seats) lie within `max_height_difference` of each other along z, the
-/// one with the lower coverage is rejected (`accepted = false`, `suppressed_by` = the other).
-/// Objects at different heights may overlap (a chair pushed under a desk). Fits are visited
-/// best coverage first (ties: lower index), so the result does not depend on their order.
-/// O(accepted²).
+/// Two accepted objects of one class cannot occupy the same floor: when the footprints of two
+/// accepted fits of the same class overlap by more than `max_overlap` (of either one's
+/// footprint, `footprint_overlap`) and their origins (table tops, seats) lie within
+/// `max_height_difference` of each other along z, the one with the lower coverage is rejected
+/// (`accepted = false`, `suppressed_by` = the other). Objects of different classes may overlap
+/// (a chair pushed under a desk: on room_scan1.pcd the seat fits 0.14 m below the desk top). Fits
+/// are visited best coverage first (ties: lower index), so the result does not depend on their
+/// order. O(accepted²).
 inline void resolve_overlaps(std::vector<FurnitureFit>& fits,
                              const std::vector<FurnitureModel>& models, double max_overlap = 0.3,
                              double max_height_difference = 0.15) {
@@ -565,6 +566,7 @@ inline void resolve_overlaps(std::vector<FurnitureFit>& fits,
     const FurnitureModel& mf = models.at(fits[f].model);
     for (const std::size_t k : kept) {
       const FurnitureModel& mk = models.at(fits[k].model);
+      if (mk.class_name != mf.class_name) continue;
       if (std::abs(fits[f].T_scene_model.translation.z() - fits[k].T_scene_model.translation.z()) >
           max_height_difference)
         continue;
