@@ -71,6 +71,17 @@ auto depth_rescore(const cadfit::Image<T>& depth, const cadfit::Mask& mask,
   };
 }
 
+/// The view evidence of the pipeline (silhouette, free space, visible-surface support against
+/// the depth image under the detection mask; see `cadfit::view_evidence`), for
+/// `FitOptions::evidence`.
+template <class T>
+auto view_evidence_of(const cadfit::Image<T>& depth, const cadfit::Mask& mask,
+                      const cadfit::PinholeIntrinsics& K, double depth_scale) {
+  cadfit::ViewEvidenceOptions o;
+  o.depth_scale = depth_scale;
+  return cadfit::view_evidence_scorer(depth, mask, K, o);
+}
+
 /// A model name without its file extension ("cup/mug_03.off" -> "cup/mug_03").
 inline std::string model_stem(const std::string& name) {
   const auto slash = name.find_last_of('/');
@@ -94,6 +105,11 @@ inline void write_detection(Json& j, int index, const std::string& cls, std::siz
   j.key("transform").matrix(best.T_camera_model.matrix());
   j.key("scale").value(best.scale());
   j.key("score").value(best.score);
+  j.key("silhouette").value(best.silhouette);
+  j.key("free_space").value(best.free_space);
+  j.key("visibility").value(best.visibility);
+  j.key("margin").value(fit.margin);
+  j.key("ambiguous").value(fit.ambiguous);
   j.key("inlier_rate").value(best.inlier_rate);
   j.key("rmse").value(best.rmse);
   j.key("status").value(cadfit::to_string(best.status));
@@ -103,6 +119,9 @@ inline void write_detection(Json& j, int index, const std::string& cls, std::siz
     j.begin_object();
     j.key("model").value(model_stem(library[f.model_index].name));
     j.key("score").value(f.score);
+    j.key("silhouette").value(f.silhouette);
+    j.key("free_space").value(f.free_space);
+    j.key("visibility").value(f.visibility);
     j.key("scale").value(f.scale());
     j.key("rmse").value(f.rmse);
     j.end_object();

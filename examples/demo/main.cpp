@@ -63,6 +63,15 @@ const char* usage =
     "  --cloud-points N      object cloud size for scale-ICP (default 600; CPD: 100)\n"
     "  --model-points N      model samples for scale-ICP (default 800; CPD: 150)\n"
     "  --threads N           threads over starts (default: the machine's)\n"
+    "  --score auto|evidence|consistency  how starts and models are scored: inlier rate x depth\n"
+    "                        consistency, times the view evidence (silhouette x free space x\n"
+    "                        visibility) with 'evidence'; auto (default): evidence for scale-ICP,\n"
+    "                        consistency alone for CPD (its 100-point clouds give poses too\n"
+    "                        coarse for the pixel-level evidence: measured worse on seeds 1-3)\n"
+    "  --refine N            visible-surface refinement of each model's N best starts (default 3)\n"
+    "  --scale-search N      view-evidence scale search from each model's N best poses (default "
+    "2;\n"
+    "                        not with consistency scoring)\n"
     "  --write-inputs DIR    also write the frame as cadfit-rgbd inputs: depth.png (16-bit mm),\n"
     "                        color.png, detections.txt (YOLO polygons), masks/<i>_<class>.png,\n"
     "                        names.txt, models/<class>/<name>.off, intrinsics.txt, truth.txt\n"
@@ -74,6 +83,8 @@ struct ObjectReport {
   bool revolution = true;
   std::size_t points = 0;
   double score = 0, rotation_deg = 0, translation_m = 0, size_error = 0, seconds = 0;
+  double silhouette = 0, free_space = 0, visibility = 0, margin = 0;
+  bool ambiguous = false;
   std::string error;
 };
 
@@ -148,10 +159,11 @@ void write_inputs(const fs::path& dir, const cadfit::TabletopFrame& frame,
 
 int main(int argc, char** argv) {
   try {
-    const ex::Args args(argc, argv,
-                        {"--out", "--seed", "--objects", "--methods", "--cloud-points",
-                         "--model-points", "--threads", "--write-inputs"},
-                        {"--help"});
+    const ex::Args args(
+        argc, argv,
+        {"--out", "--seed", "--objects", "--methods", "--cloud-points", "--model-points",
+         "--threads", "--write-inputs", "--score", "--refine", "--scale-search"},
+        {"--help"});
     if (args.has("--help")) {
       std::cout << usage;
       return 0;
@@ -171,6 +183,14 @@ int main(int argc, char** argv) {
     if (cloud_points < 50 || model_points < 50)
       throw ex::UsageError("--cloud-points/--model-points must be >= 50");
     if (threads < 0) throw ex::UsageError("--threads must be >= 0");
+    const std::string score_kind = args.text("--score", "auto");
+    if (score_kind != "auto" && score_kind != "evidence" && score_kind != "consistency")
+      throw ex::UsageError("--score must be auto, evidence or consistency, got '" + score_kind +
+                           "'");
+    const int refine_starts = args.integer("--refine", 3);
+    const int search_starts = args.integer("--scale-search", 2);
+    if (refine_starts < 0 || search_starts < 0)
+      throw ex::UsageError("--refine and --scale-search must be >= 0");
     std::vector<std::string> methods;
     {
       std::string list = args.text("--methods", "sicp,cpd");
@@ -247,6 +267,8 @@ int main(int argc, char** argv) {
         clouds.push_back(cadfit::object_cloud(frame.depth_mm, o.detection, K, copt));
       cadfit::FitOptions fopt;
       fopt.multi_start.threads = threads;
+      fopt.refine_starts = refine_starts;
+      fopt.scale_search_starts = search_starts;
       std::vector<ObjectReport> rows;
       std::vector<cadfit::PlacedModel> placed;
       const auto m0 = std::chrono::steady_clock::now();
@@ -271,11 +293,18 @@ int main(int argc, char** argv) {
                          f.score);
           };
           fopt.rescore = ex::depth_rescore(frame.depth_mm, o.detection, K, 0.001);
+          if (score_kind == "evidence" || (score_kind == "auto" && !cpd))
+            fopt.evidence = ex::view_evidence_of(frame.depth_mm, o.detection, K, 0.001);
           const cadfit::DetectionFit fit = ex::fit_with(sc, clouds[i].cloud, libraries[c], fopt);
           const auto& best = fit.best();
           const std::size_t best_all = library_to_all[c][best.model_index];
           r.best = all[best_all].name;
           r.score = best.score;
+          r.silhouette = best.silhouette;
+          r.free_space = best.free_space;
+          r.visibility = best.visibility;
+          r.margin = fit.margin;
+          r.ambiguous = fit.ambiguous;
           // A cup found for a mug (handle hidden) has no defined turn about its axis either.
           r.revolution = r.revolution || r.best.rfind("mug_", 0) != 0;
           const Eigen::Matrix3d& Rt = o.T_camera_model.rotation;
@@ -305,8 +334,8 @@ int main(int argc, char** argv) {
           "\n%s (24 starts x 15 models per object, clouds of ~%d points, models of ~%d; %.1f s "
           "wall, %.1f s CPU)\n",
           method.c_str(), npoints, mpoints, method_wall, method_cpu);
-      std::printf("%-3s %-7s %-10s %-10s %5s %6s %9s %8s %7s %6s\n", "#", "class", "truth", "best",
-                  "top1", "pts", "rot[deg]", "trans[mm]", "size[%]", "time[s]");
+      std::printf("%-3s %-7s %-10s %-10s %5s %6s %9s %8s %7s %6s %7s\n", "#", "class", "truth",
+                  "best", "top1", "pts", "rot[deg]", "trans[mm]", "size[%]", "time[s]", "margin");
       std::vector<double> rot, trans, size;
       int top1 = 0;
       for (const auto& r : rows) {
@@ -320,10 +349,10 @@ int main(int argc, char** argv) {
         top1 += ok;
         rot.push_back(r.rotation_deg), trans.push_back(r.translation_m),
             size.push_back(r.size_error);
-        std::printf("%-3d %-7s %-10s %-10s %5s %6zu %8.2f%s %9.1f %7.1f %6.2f\n", r.index,
+        std::printf("%-3d %-7s %-10s %-10s %5s %6zu %8.2f%s %9.1f %7.1f %6.2f %6.3f%s\n", r.index,
                     r.cls.c_str(), r.truth.c_str(), r.best.c_str(), ok ? "yes" : "no", r.points,
                     r.rotation_deg, r.revolution ? "a" : " ", 1000 * r.translation_m,
-                    100 * r.size_error, r.seconds);
+                    100 * r.size_error, r.seconds, r.margin, r.ambiguous ? "?" : " ");
       }
       const double top1_rate = rows.empty() ? 0.0 : double(top1) / double(rows.size());
       const double mr = median(rot), mt = median(trans), msz = median(size);
@@ -336,7 +365,9 @@ int main(int argc, char** argv) {
           "%.1f mm (bar <= %.0f), median size error %.1f%% (bar <= %.0f%%): %s\n",
           top1, rows.size(), 100 * bar_top1, mr, bar_rotation_deg, 1000 * mt,
           1000 * bar_translation_m, 100 * msz, 100 * bar_size, ok ? "PASS" : "FAIL");
-      std::printf("(a: up-axis angle, body of revolution)\n");
+      std::printf(
+          "(a: up-axis angle, body of revolution; ?: ambiguous, the best two models within "
+          "the margin)\n");
 
       j.key(method).begin_object();
       j.key("objects").begin_array();
@@ -353,6 +384,9 @@ int main(int argc, char** argv) {
               .value(r.best == r.truth)
               .key("score")
               .value(r.score);
+          j.key("silhouette").value(r.silhouette).key("free_space").value(r.free_space);
+          j.key("visibility").value(r.visibility).key("margin").value(r.margin);
+          j.key("ambiguous").value(r.ambiguous);
           j.key("rotation_error_deg")
               .value(r.rotation_deg)
               .key("rotation_error_kind")

@@ -311,6 +311,7 @@ int main(int argc, char** argv) {
         const cadfit::ModelLibrary& library = libraries.at(cls);
         // Stage 2: every model of the class from every start, re-scored against the depth image.
         fit_options.rescore = ex::depth_rescore(depth, d.mask, K, depth_scale);
+        fit_options.evidence = ex::view_evidence_of(depth, d.mask, K, depth_scale);
         fit_options.progress = [&](std::size_t done, std::size_t total, const cadfit::ModelFit& f) {
           std::fprintf(stderr, "detection %d (%s): model %zu/%zu %s score %.3f scale %.4g\n",
                        d.index, cls.c_str(), done, total, f.model.c_str(), f.score, f.scale());

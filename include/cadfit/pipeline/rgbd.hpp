@@ -27,6 +27,7 @@
 #include <cstdint>
 #include <functional>
 #include <limits>
+#include <memory>
 #include <optional>
 #include <string>
 #include <utility>
@@ -38,6 +39,7 @@
 #include "cadfit/camera/intrinsics.hpp"
 #include "cadfit/camera/mask.hpp"
 #include "cadfit/cloud/cloud.hpp"
+#include "cadfit/cloud/eigen.hpp"
 #include "cadfit/cloud/similarity.hpp"
 #include "cadfit/core/registration.hpp"
 #include "cadfit/core/result.hpp"
@@ -45,6 +47,8 @@
 #include "cadfit/estimate/umeyama.hpp"
 #include "cadfit/filter/outliers.hpp"
 #include "cadfit/filter/voxel_grid.hpp"
+#include "cadfit/icp/icp.hpp"
+#include "cadfit/icp/policies.hpp"
 #include "cadfit/image/draw.hpp"
 #include "cadfit/image/image.hpp"
 #include "cadfit/init/multistart.hpp"
@@ -52,6 +56,7 @@
 #include "cadfit/mesh/render.hpp"
 #include "cadfit/mesh/sample.hpp"
 #include "cadfit/mesh/triangle_mesh.hpp"
+#include "cadfit/metrics/view_evidence.hpp"
 
 namespace cadfit {
 
@@ -223,6 +228,13 @@ struct ModelFit {
   Similarity3d T_camera_model;  ///< the pose: model → camera (the inverse), scale included
   Status status = Status::ok;   ///< the best start's solver status
   bool refined = false;         ///< the pose comes from the visible-surface refinement
+  bool scale_searched = false;  ///< the pose comes from the view-evidence scale search
+  /// The parts of the view evidence at the pose (`FitOptions::evidence`; all 0 without it):
+  /// silhouette IoU with the mask, free-space agreement, depth support of the visible surface
+  /// (see `ViewEvidence`); `score` = inlier_rate × silhouette × free_space × visibility then.
+  double silhouette = 0.0;
+  double free_space = 0.0;
+  double visibility = 0.0;  ///< see `silhouette`
   /// Model → camera scale (camera units per model unit, ≈ 0.001 for mm models seen in metres).
   [[nodiscard]] double scale() const noexcept { return T_camera_model.scale; }
 };
@@ -230,6 +242,13 @@ struct ModelFit {
 /// The ranked fits of one detection (best first).
 struct DetectionFit {
   std::vector<ModelFit> ranking;  ///< one per model, by score (desc), ties by RMSE then index
+  /// (best score − second score) / best score, in [0, 1]; 1 with a single model (or a best
+  /// score of 0 with a single model), 0 for a tie.
+  double margin = 1.0;
+  /// margin < `FitOptions::ambiguity_margin`: the two best models explain the view about equally
+  /// well (e.g. a can and a glass of the same size seen from the side), so the choice between
+  /// them is not evidence.
+  bool ambiguous = false;
   /// The best fit; throws `Error(empty_input)` when nothing was fitted.
   [[nodiscard]] const ModelFit& best() const {
     if (ranking.empty()) throw Error(Status::empty_input, "DetectionFit: no model was fitted");
@@ -291,6 +310,24 @@ struct FitOptions {
   /// (for views where other objects hide part of the model), and the better-scoring one counts.
   double refine_occluded_keep = 0.7;
   VisibleRefineOptions refine{};  ///< see `refine_starts`
+  /// Optional view evidence of a pose (`view_evidence_scorer` makes one from the depth image
+  /// and the detection mask). When set, every start's score (the inlier rate, or what `rescore`
+  /// returns) is multiplied by its `ViewEvidence::score`, the parts are reported in each
+  /// `ModelFit`, and the scale search below runs.
+  std::function<ViewEvidence(const LibraryModel&, const Similarity3d&)> evidence{};
+  /// View-evidence scale search (with `evidence` and a scale-estimating solver): each model's
+  /// `scale_search_starts` best poses are re-fitted by fixed-scale ICP (scan → model, the scale
+  /// held at s·(1 + k·`scale_search_step`), k = −`scale_search_steps`..`scale_search_steps`,
+  /// inside the scale window) and scored; then around the best, at a quarter of the step. The
+  /// best-scoring pose counts. A partial view leaves the scale weakly pinned by scan → model
+  /// distances; the silhouette and free space pin it. 0 turns it off.
+  int scale_search_starts = 2;
+  double scale_search_step = 0.03;   ///< see `scale_search_starts` (relative)
+  int scale_search_steps = 3;        ///< see `scale_search_starts`
+  int scale_search_iterations = 15;  ///< ICP iterations per scale
+  /// `DetectionFit::ambiguous` when the relative margin of the best over the second model is
+  /// below this.
+  double ambiguity_margin = 0.03;
   /// Called after each model (on the calling thread): (models done, model count, that fit).
   std::function<void(std::size_t, std::size_t, const ModelFit&)> progress{};
 };
@@ -506,6 +543,16 @@ template <Registration Solver, PointCloud Scan>
   const double scan_diag = detail::diagonal_of(scan);
   if (options.refine_starts < 0)
     throw Error(Status::invalid_argument, "fit_detection: refine_starts must be >= 0");
+  if (options.scale_search_starts < 0 || options.scale_search_steps < 0 ||
+      options.scale_search_iterations < 1 ||
+      !(options.scale_search_step > 0.0 &&
+        options.scale_search_step < 0.5 / std::max(1, options.scale_search_steps)))
+    throw Error(Status::invalid_argument,
+                "fit_detection: scale search needs starts >= 0, steps >= 0, iterations >= 1 and "
+                "0 < step < 0.5 / steps");
+  if (!(options.ambiguity_margin >= 0.0))
+    throw Error(Status::invalid_argument, "fit_detection: ambiguity_margin must be >= 0");
+  const Eigen::Vector3d scan_centroid = scan.rowwise().mean();
   DetectionFit out;
   out.ranking.reserve(library.size());
   std::optional<KdTree<double>> scan_tree;  // built on first use, shared by every model
@@ -524,7 +571,8 @@ template <Registration Solver, PointCloud Scan>
     const auto prepared = detail::prepare_library_model(s, model);
     const MultiStartResult fits = multi_start(s, scan, prepared, *model.tree, msi);
     const auto score_of = [&](const Similarity3d& T_camera_model, double inlier) {
-      return options.rescore ? options.rescore(model, T_camera_model, inlier) : inlier;
+      const double base = options.rescore ? options.rescore(model, T_camera_model, inlier) : inlier;
+      return options.evidence ? base * options.evidence(model, T_camera_model).score : base;
     };
     std::vector<double> scores(fits.starts.size());
     for (std::size_t k = 0; k < fits.starts.size(); ++k)
@@ -577,6 +625,61 @@ template <Registration Solver, PointCloud Scan>
         }
       }
     }
+    // View-evidence scale search: fixed-scale ICP at a ladder of scales around the best poses.
+    if (options.evidence && Solver::estimates_scale && options.scale_search_starts > 0 &&
+        options.scale_search_steps > 0) {
+      using FixedScaleIcp = Icp<ScaledPointToPoint, KdTreeMatcher, Trimmed>;
+      FixedScaleIcp icp;
+      icp.rejector.overlap = 0.9;  // mixed pixels and background at the mask border
+      icp.options.max_iterations = options.scale_search_iterations;
+      const FixedScaleIcp::Target target = icp.prepare(model.tree);
+      const double s_lo = window ? 1.0 / window->hi : 0.0,
+                   s_hi = window ? 1.0 / window->lo : std::numeric_limits<double>::infinity();
+      std::vector<Similarity3d> seeds{f.T_camera_model};
+      for (std::size_t r = 0;
+           r < order.size() && static_cast<int>(seeds.size()) < options.scale_search_starts; ++r)
+        if (f.refined || r > 0) seeds.push_back(fits.starts[order[r]].result.transform.inverse());
+      Similarity3d best_seed = f.T_camera_model;
+      // One ICP at a fixed model → camera scale from `seed` (rescaled about the scan centroid).
+      const auto try_scale = [&](const Similarity3d& seed, double scale) {
+        if (!(scale >= s_lo && scale <= s_hi)) return false;
+        Similarity3d init = seed;
+        init.scale = scale;
+        init.translation =
+            scan_centroid - scale * (seed.rotation * (seed.inverse() * scan_centroid));
+        FixedScaleIcp solver = icp;
+        solver.estimator.bounds = {1.0 / scale, 1.0 / scale};
+        const Result res = solver.solve(scan, target, init.inverse());
+        if (res.status != Status::ok && res.status != Status::not_converged) return false;
+        const double inlier =
+            detail::source_inlier_rate(scan, *model.tree, res.transform, msi.score_epsilon);
+        const Similarity3d T_camera_model = res.transform.inverse();
+        const double sc = score_of(T_camera_model, inlier);
+        if (!(sc > f.score)) return false;
+        f.score = sc;
+        f.inlier_rate = inlier;
+        f.T_model_scan = res.transform;
+        f.T_camera_model = T_camera_model;
+        f.rmse = res.rmse / res.transform.scale;
+        f.status = res.status;
+        f.scale_searched = true;
+        best_seed = T_camera_model;
+        return true;
+      };
+      const int n = options.scale_search_steps;
+      const double step = options.scale_search_step;
+      for (const Similarity3d& seed : seeds)
+        for (int k = -n; k <= n; ++k) try_scale(seed, seed.scale * (1.0 + k * step));
+      const Similarity3d centre = best_seed;
+      for (int k = -3; k <= 3; ++k)
+        if (k != 0) try_scale(centre, centre.scale * (1.0 + k * step / 4.0));
+    }
+    if (options.evidence) {
+      const ViewEvidence ev = options.evidence(model, f.T_camera_model);
+      f.silhouette = ev.silhouette;
+      f.free_space = ev.free_space;
+      f.visibility = ev.visibility;
+    }
     out.ranking.push_back(f);
     if (options.progress) options.progress(i + 1, library.size(), out.ranking.back());
   }
@@ -585,6 +688,11 @@ template <Registration Solver, PointCloud Scan>
                      if (a.score != b.score) return a.score > b.score;
                      return a.rmse < b.rmse;
                    });
+  if (out.ranking.size() > 1) {
+    const double s1 = out.ranking[0].score, s2 = out.ranking[1].score;
+    out.margin = s1 > 0.0 ? std::clamp((s1 - s2) / s1, 0.0, 1.0) : 0.0;
+  }
+  out.ambiguous = out.margin < options.ambiguity_margin;
   return out;
 }
 
@@ -684,6 +792,27 @@ template <class T>
                        options.occluded_weight * static_cast<double>(c.occluded);
   c.score = total > 0 ? static_cast<double>(c.agree) / total : 0.0;
   return c;
+}
+
+/// A `FitOptions::evidence` callable: `view_evidence` of a model at a pose against `depth`
+/// under `mask` with `K`. The mask border is uncertain by `border_px` pixels either way
+/// (detector masks overlap the background by a few pixels, hand-drawn ones miss by one or two):
+/// the mask eroded by `border_px` is the object for sure and outside the mask dilated by it is
+/// not (see the two-mask `view_evidence`); both are made once here. The callable keeps a
+/// reference to `depth`, which must outlive it. Throws `Error` for a negative `border_px` or,
+/// at the call, as `view_evidence` does.
+template <class T>
+[[nodiscard]] std::function<ViewEvidence(const LibraryModel&, const Similarity3d&)>
+view_evidence_scorer(const Image<T>& depth, const Mask& mask, const PinholeIntrinsics& K,
+                     const ViewEvidenceOptions& options = {}, int border_px = 2) {
+  if (border_px < 0) throw Error(Status::invalid_argument, "view_evidence_scorer: border_px < 0");
+  mask.validate("view_evidence_scorer: mask");
+  auto inner = std::make_shared<const Mask>(border_px ? erode_mask(mask, border_px) : mask);
+  auto outer = std::make_shared<const Mask>(border_px ? dilate_mask(mask, border_px) : mask);
+  return [&depth, inner, outer, K, options](const LibraryModel& model,
+                                            const Similarity3d& T_camera_model) {
+    return view_evidence(depth, *inner, *outer, K, model.mesh, T_camera_model, options);
+  };
 }
 
 // ---------------------------------------------------------------------------------------------

@@ -1,0 +1,213 @@
+#pragma once
+/// \file
+/// What one depth frame says about a posed model beyond the scan → model distance: the
+/// detection's silhouette, free space and visible-surface support (render and compare).
+///
+/// A partial view constrains only scan → model distances, so a model placed too small, or with a
+/// handle where the image shows none, can still have every scan point on its surface. The frame
+/// knows more: (1) the projected model should fill the detection mask and not spill past it
+/// (silhouette); (2) model surface in front of the observed depth is impossible, the camera would
+/// see it (free space); (3) model surface that faces the camera inside the mask must have depth
+/// support: observed depth at the model's depth (visibility). `view_evidence` renders the model
+/// once with a z-buffer in a region around the mask and counts each of these per pixel.
+///
+/// Frames and units: the pose is T_camera_model (model → camera, scale included); depths are in
+/// camera units (metres), the raw depth image times `depth_scale`.
+
+#include <algorithm>
+#include <cmath>
+#include <cstddef>
+#include <cstdint>
+#include <limits>
+#include <vector>
+
+#include "cadfit/camera/intrinsics.hpp"
+#include "cadfit/camera/mask.hpp"
+#include "cadfit/cloud/similarity.hpp"
+#include "cadfit/core/status.hpp"
+#include "cadfit/image/image.hpp"
+#include "cadfit/mesh/render.hpp"
+#include "cadfit/mesh/triangle_mesh.hpp"
+
+namespace cadfit {
+
+/// Settings of `view_evidence`.
+struct ViewEvidenceOptions {
+  double depth_scale = 0.001;  ///< camera units (metres) per raw depth unit, as `DepthOptions`
+  /// Depth agreement tolerance τ(z) = `tolerance` + `tolerance_z2` · z² (camera units): sensor
+  /// noise of structured-light and ToF cameras grows with z². A rendered depth within τ of the
+  /// observed one is support; one nearer than the observed by more than τ violates free space.
+  double tolerance = 0.003;
+  double tolerance_z2 = 0.003;  ///< see `tolerance` (per camera unit of depth, squared)
+  /// The region checked: the mask's bounding box grown by max(margin_px, margin_fraction × its
+  /// larger side) on every side (a model that spills further is clipped there).
+  int margin_px = 16;
+  double margin_fraction = 0.5;
+  /// Mask pixels count toward the silhouette only when their observed depth lies within this
+  /// far behind the nearest rendered or observed object depth (camera units, plus τ): a loose
+  /// detection mask that also covers the far background is not the object.
+  double mask_depth_band = 0.25;
+  /// Weight of a model pixel outside the mask behind a nearer observed surface in the
+  /// silhouette's union: 0 trusts every occluder; the default 0.5 keeps a supporting table from
+  /// hiding a model pushed through it (a cup upside down, a bottle too large and too low) for
+  /// free, at half the cost of a pixel that spills over visible background.
+  double occluded_weight = 0.5;
+};
+
+/// Pixel counts of `view_evidence` and the three scores they give (each in [0, 1], 1 = no
+/// contradiction).
+struct ViewEvidence {
+  std::size_t rendered = 0;     ///< model pixels in the region
+  std::size_t mask_pixels = 0;  ///< mask pixels that belong to the object (see `mask_depth_band`)
+  std::size_t overlap = 0;      ///< model pixels inside the mask (of those `mask_pixels`)
+  /// Model pixels outside the mask over observed surface that is not nearer (the model spills
+  /// past the silhouette where the camera sees something else at or behind its depth). Pixels
+  /// without depth outside the mask (the shadow beside a near object) are unknown, not spill.
+  std::size_t spill = 0;
+  std::size_t occluded = 0;  ///< model pixels outside the mask behind a nearer observed surface
+  std::size_t free_space_violations = 0;  ///< model pixels nearer than the observed depth by > τ
+  std::size_t observed = 0;               ///< model pixels with valid observed depth
+  /// Model pixels inside the mask with valid depth: `supported` within τ (weighted by
+  /// 1 − (Δ/τ)², so a tighter fit scores higher), `unsupported` behind the observed surface by
+  /// more than τ (the camera sees the object's own surface in front of where the model puts it).
+  double supported = 0.0;
+  std::size_t in_mask_observed = 0;
+  std::size_t unsupported = 0;
+  /// |model ∩ mask| / (|mask| + spill + occluded_weight · occluded): the intersection over union
+  /// of the silhouettes, model pixels hidden by a nearer surface counted at `occluded_weight`.
+  double silhouette = 0.0;
+  double free_space = 0.0;  ///< 1 − free_space_violations / observed
+  double visibility = 0.0;  ///< supported / in_mask_observed
+  /// silhouette · free_space · visibility: the product, so that any one contradiction is enough
+  /// to lose.
+  double score = 0.0;
+};
+
+/// Renders `mesh` at `T_camera_model` with `K` (distortion ignored) in a region around the
+/// detection and compares it with the observed `depth` (raw units × `depth_scale`; 0 or
+/// non-finite = no depth) pixel by pixel; see `ViewEvidence` for what is counted. The detection
+/// is given by two nested masks: `inner` is the object for sure (the silhouette counts it and
+/// the visible surface must be supported there), outside `outer` is not the object (model
+/// pixels there spill); the ring between them (a loose or slightly misplaced mask border) is
+/// neither. Pixels without observed depth count only toward the silhouette. Throws
+/// `Error(invalid_argument)` for invalid intrinsics, a depth/mask/intrinsics size mismatch or
+/// options out of range. Complexity O(region pixels + triangles). Thread safety: pure.
+template <class T>
+[[nodiscard]] ViewEvidence view_evidence(const Image<T>& depth, const Mask& inner,
+                                         const Mask& outer, const PinholeIntrinsics& K,
+                                         const TriangleMeshD& mesh,
+                                         const Similarity3d& T_camera_model,
+                                         const ViewEvidenceOptions& options = {}) {
+  K.validate("view_evidence: intrinsics");
+  const Mask& mask = outer;
+  if (depth.width != K.width || depth.height != K.height || mask.width != K.width ||
+      mask.height != K.height || inner.width != K.width || inner.height != K.height)
+    throw Error(Status::invalid_argument,
+                "view_evidence: depth, mask and intrinsics differ in size");
+  if (!(options.depth_scale > 0) || !(options.tolerance >= 0) || !(options.tolerance_z2 >= 0) ||
+      !(options.tolerance + options.tolerance_z2 > 0) || options.margin_px < 0 ||
+      !(options.margin_fraction >= 0) || !(options.mask_depth_band > 0) ||
+      !(options.occluded_weight >= 0 && options.occluded_weight <= 1))
+    throw Error(Status::invalid_argument,
+                "view_evidence: need depth_scale > 0, tolerances >= 0 (not both 0), margins >= 0, "
+                "mask_depth_band > 0 and occluded_weight in [0, 1]");
+  ViewEvidence e;
+  const auto box = mask_bounding_box(mask);
+  if (!box) return e;
+  const double side = std::max(box->x2 - box->x1, box->y2 - box->y1);
+  const double margin =
+      std::max(static_cast<double>(options.margin_px), options.margin_fraction * side);
+  const int u0 = std::max(0, static_cast<int>(box->x1 - margin)),
+            v0 = std::max(0, static_cast<int>(box->y1 - margin));
+  const int u1 = std::min(K.width, static_cast<int>(box->x2 + margin)),
+            v1 = std::min(K.height, static_cast<int>(box->y2 + margin));
+  if (u1 <= u0 || v1 <= v0) return e;
+  PinholeIntrinsics roi = K;
+  roi.distortion = {};
+  roi.cx -= u0;
+  roi.cy -= v0;
+  roi.width = u1 - u0;
+  roi.height = v1 - v0;
+  DepthRenderer renderer(roi, 1e-3);
+  renderer.draw(mesh, T_camera_model, 1);
+  const Image<float>& rendered = renderer.depth();
+  const double scale = options.depth_scale;
+  const auto tol = [&](double z) { return options.tolerance + options.tolerance_z2 * z * z; };
+  const auto observed_at = [&](int u, int v) {
+    const double z = static_cast<double>(depth(u, v, 0)) * scale;
+    return std::isfinite(z) && z > 0 ? z : 0.0;
+  };
+  // The object's depth: the nearest of the rendered model and of the observed depth in the mask
+  // (a model placed too far back must not move the band behind the object).
+  double z_near = std::numeric_limits<double>::infinity();
+  for (int v = v0; v < v1; ++v)
+    for (int u = u0; u < u1; ++u) {
+      const double zr = rendered(u - u0, v - v0);
+      if (zr > 0) z_near = std::min(z_near, zr);
+    }
+  {
+    std::vector<double> zs;
+    for (int v = v0; v < v1; ++v)
+      for (int u = u0; u < u1; ++u)
+        if (inner.at(u, v))
+          if (const double zo = observed_at(u, v); zo > 0) zs.push_back(zo);
+    if (!zs.empty()) {
+      // The 5th percentile, not the minimum: a few flying pixels at the border are not the object.
+      const auto k = static_cast<std::ptrdiff_t>(zs.size() / 20);
+      std::nth_element(zs.begin(), zs.begin() + k, zs.end());
+      z_near = std::min(z_near, zs[static_cast<std::size_t>(k)]);
+    }
+  }
+  const double z_far = z_near + options.mask_depth_band;
+  for (int v = v0; v < v1; ++v)
+    for (int u = u0; u < u1; ++u) {
+      const double zr = rendered(u - u0, v - v0);
+      const double zo = observed_at(u, v);
+      const bool in_mask = mask.at(u, v);
+      const bool object_pixel = inner.at(u, v) && (zo == 0.0 || zo <= z_far + tol(zo));
+      if (object_pixel) ++e.mask_pixels;
+      if (!(zr > 0)) continue;
+      ++e.rendered;
+      const double t = tol(zr);
+      if (zo > 0) {
+        ++e.observed;
+        if (zr < zo - t) ++e.free_space_violations;
+      }
+      if (object_pixel) {
+        ++e.overlap;
+        if (zo > 0) {
+          ++e.in_mask_observed;
+          const double d = (zr - zo) / t;
+          if (std::abs(d) <= 1.0)
+            e.supported += 1.0 - d * d;
+          else if (d > 1.0)
+            ++e.unsupported;
+        }
+      } else if (!in_mask && zo > 0) {
+        if (zo < zr - t)
+          ++e.occluded;
+        else
+          ++e.spill;
+      }
+    }
+  const double uni = static_cast<double>(e.mask_pixels + e.spill) +
+                     options.occluded_weight * static_cast<double>(e.occluded);
+  e.silhouette = uni > 0 ? static_cast<double>(e.overlap) / uni : 0.0;
+  e.free_space = e.observed ? 1.0 - static_cast<double>(e.free_space_violations) /
+                                        static_cast<double>(e.observed)
+                            : 0.0;
+  e.visibility = e.in_mask_observed ? e.supported / static_cast<double>(e.in_mask_observed) : 0.0;
+  e.score = e.silhouette * e.free_space * e.visibility;
+  return e;
+}
+
+/// `view_evidence` with one mask for both: the mask is the object, outside it is not.
+template <class T>
+[[nodiscard]] ViewEvidence view_evidence(const Image<T>& depth, const Mask& mask,
+                                         const PinholeIntrinsics& K, const TriangleMeshD& mesh,
+                                         const Similarity3d& T_camera_model,
+                                         const ViewEvidenceOptions& options = {}) {
+  return view_evidence(depth, mask, mask, K, mesh, T_camera_model, options);
+}
+
+}  // namespace cadfit

@@ -1,0 +1,131 @@
+// view_evidence (metrics/view_evidence.hpp) against closed forms: a box seen face-on in front of
+// a background wall, its observed depth rendered exactly. At the true pose every part is 1; a
+// model pushed toward the camera violates free space; a model shrunk (or grown) about its front
+// face keeps its depth support but loses silhouette by the area ratio; an occluder in front of
+// half the box costs nothing.
+#include <cmath>
+
+#include <cadfit/metrics/view_evidence.hpp>
+#include <cadfit/sim/office.hpp>
+
+#include "support/catch.hpp"
+
+namespace {
+
+const cadfit::PinholeIntrinsics K{400.0, 400.0, 99.5, 99.5, 200, 200, {}};
+
+// A 0.1 m cube whose front face (z = 0 in the model frame) is the plane z = 1 m, centred on the
+// optical axis; the model frame's +z points away from the camera.
+const cadfit::TriangleMeshD cube = cadfit::sim::make_box({-0.05, -0.05, 0.0}, {0.05, 0.05, 0.1});
+
+cadfit::Similarity3d at(double scale, double z_front) {
+  cadfit::Similarity3d T;
+  T.scale = scale;
+  T.translation = {0.0, 0.0, z_front};
+  return T;
+}
+
+struct Frame {
+  cadfit::Image<float> depth;  // metres, 0 = none
+  cadfit::Mask mask;           // the cube's visible pixels
+};
+
+// Observed depth: the cube at `at(1, 1)`, a wall at z = 1.5 m behind it, and optionally an
+// occluding plate covering the left half of the image at z = 0.8 m.
+Frame make_frame(bool occluder) {
+  cadfit::DepthRenderer r(K, 1e-3);
+  r.draw(cube, at(1.0, 1.0), 1);
+  r.draw(cadfit::sim::make_box({-2.0, -2.0, 1.5}, {2.0, 2.0, 1.6}), cadfit::Similarity3d{}, 2);
+  if (occluder)
+    r.draw(cadfit::sim::make_box({-1.0, -1.0, 0.8}, {0.0, 1.0, 0.81}), cadfit::Similarity3d{}, 3);
+  Frame f{r.depth(), cadfit::Mask(K.width, K.height)};
+  for (int v = 0; v < K.height; ++v)
+    for (int u = 0; u < K.width; ++u) f.mask.set(u, v, r.labels()(u, v) == 1);
+  return f;
+}
+
+cadfit::ViewEvidenceOptions options() {
+  cadfit::ViewEvidenceOptions o;
+  o.depth_scale = 1.0;  // the depth image is in metres
+  return o;
+}
+
+}  // namespace
+
+TEST_CASE("view_evidence: the true pose explains the view", "[view_evidence]") {
+  const Frame f = make_frame(false);
+  const auto e = cadfit::view_evidence(f.depth, f.mask, K, cube, at(1.0, 1.0), options());
+  CHECK(e.rendered == f.mask.count());
+  CHECK(e.spill == 0);
+  CHECK(e.free_space_violations == 0);
+  CHECK(e.silhouette == Approx(1.0));
+  CHECK(e.free_space == Approx(1.0));
+  CHECK(e.visibility == Approx(1.0));
+  CHECK(e.score == Approx(1.0));
+}
+
+TEST_CASE("view_evidence: a model in front of the observed surface violates free space",
+          "[view_evidence]") {
+  const Frame f = make_frame(false);
+  // 3 cm nearer than the observed face (tolerance at 1 m: 3 mm + 3 mm): every pixel violates.
+  const auto e = cadfit::view_evidence(f.depth, f.mask, K, cube, at(1.0, 0.97), options());
+  CHECK(e.free_space_violations == e.observed);
+  CHECK(e.free_space == Approx(0.0).margin(1e-12));
+  CHECK(e.score == Approx(0.0).margin(1e-12));
+  // 3 cm behind it: the camera sees the object's surface in front of the model (unsupported).
+  const auto b = cadfit::view_evidence(f.depth, f.mask, K, cube, at(1.0, 1.03), options());
+  CHECK(b.free_space == Approx(1.0));
+  CHECK(b.unsupported == b.in_mask_observed);
+  CHECK(b.visibility == Approx(0.0).margin(1e-12));
+}
+
+TEST_CASE("view_evidence: the silhouette sees the size a partial view hides", "[view_evidence]") {
+  const Frame f = make_frame(false);
+  // Scaled about the front face centre: the front face stays in the observed plane, so depth
+  // support stays perfect, and only the silhouette (and free space, for the larger one) tell.
+  for (const double s : {0.8, 0.9}) {
+    const auto e = cadfit::view_evidence(f.depth, f.mask, K, cube, at(s, 1.0), options());
+    CHECK(e.visibility == Approx(1.0));
+    CHECK(e.free_space == Approx(1.0));
+    CHECK(e.silhouette == Approx(s * s).epsilon(0.05));  // area ratio (pixel rounding)
+  }
+  const auto g = cadfit::view_evidence(f.depth, f.mask, K, cube, at(1.2, 1.0), options());
+  CHECK(g.visibility == Approx(1.0));  // the front face, inside the mask, is on the observed one
+  // Outside the mask the grown face is 0.5 m in front of the wall: spill and free space.
+  CHECK(g.silhouette == Approx(1.0 / 1.44).epsilon(0.05));
+  CHECK(g.free_space == Approx(1.0 / 1.44).epsilon(0.05));
+  CHECK(g.spill == g.free_space_violations);
+}
+
+TEST_CASE("view_evidence: model surface behind a nearer occluder costs occluded_weight",
+          "[view_evidence]") {
+  const Frame f = make_frame(true);
+  // The left half of the cube is hidden: the mask holds only its right half.
+  REQUIRE(f.mask.count() > 0);
+  cadfit::ViewEvidenceOptions o = options();
+  o.occluded_weight = 0.0;
+  const auto e = cadfit::view_evidence(f.depth, f.mask, K, cube, at(1.0, 1.0), o);
+  CHECK(e.occluded > 0);
+  CHECK(e.occluded + e.overlap == e.rendered);
+  CHECK(e.spill == 0);
+  CHECK(e.silhouette == Approx(1.0));
+  CHECK(e.free_space == Approx(1.0));
+  CHECK(e.visibility == Approx(1.0));
+  // The default half weight: IoU = overlap / (mask + occluded / 2).
+  const auto h = cadfit::view_evidence(f.depth, f.mask, K, cube, at(1.0, 1.0), options());
+  CHECK(h.silhouette == Approx(static_cast<double>(h.overlap) /
+                               (static_cast<double>(h.mask_pixels) + 0.5 * h.occluded)));
+}
+
+TEST_CASE("view_evidence: bad input is an error naming the problem", "[view_evidence]") {
+  const Frame f = make_frame(false);
+  cadfit::ViewEvidenceOptions o = options();
+  o.depth_scale = 0.0;
+  CHECK_THROWS_AS(cadfit::view_evidence(f.depth, f.mask, K, cube, at(1.0, 1.0), o), cadfit::Error);
+  const cadfit::Mask small(10, 10);
+  CHECK_THROWS_AS(cadfit::view_evidence(f.depth, small, K, cube, at(1.0, 1.0), options()),
+                  cadfit::Error);
+  // An empty mask gives no evidence (all zero), not an exception.
+  const cadfit::Mask empty(K.width, K.height);
+  CHECK(cadfit::view_evidence(f.depth, empty, K, cube, at(1.0, 1.0), options()).score == 0.0);
+}
