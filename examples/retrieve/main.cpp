@@ -88,7 +88,8 @@ int main(int argc, char** argv) {
                            : 0.8 * scan_spacing * diagonal(mesh.vertices) / scan_diag;
         const double samples = mesh.surface_area() / (spec.spacing * spec.spacing);
         if (samples > max_model_samples)
-          throw ex::UsageError("--sample-spacing " + std::to_string(spec.spacing) + " gives " +
+          throw ex::UsageError("a sampling spacing of " + std::to_string(spec.spacing) +
+                               " (--sample-spacing or 0.8 x the scan's) gives " +
                                std::to_string(static_cast<long long>(samples)) + " samples on " +
                                f.string() + ", more than the cap of " +
                                std::to_string(static_cast<long long>(max_model_samples)));
