@@ -2,9 +2,13 @@
 // prints one JSON object: {"method", "transform" (4x4 rows, source -> target), "scale",
 // "fitness", "rmse", "iterations", "converged", "seconds", ...}; with a multi-start --init, also
 // "starts" ranked best first (the top-level fields are the best start's).
+#include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <iostream>
+#include <string>
+#include <vector>
 
 #include <cadfit/io/io.hpp>
 #include <cadfit/mesh/sample.hpp>
@@ -36,8 +40,29 @@ int run(const ex::MethodConfig& config, const cadfit::CloudD& source, const cadf
       config.score_epsilon > 0.0 ? config.score_epsilon : 2.0 * cadfit::scan_spacing(source.points);
   const bool multi = config.init != "identity";
   Eigen::Matrix3Xd moved;
-  const cadfit::MultiStartResult fits = ex::align_multi_start(
-      config, source.points, target.points, ms, output.empty() ? nullptr : &moved);
+  Eigen::Matrix3Xd* want_moved = output.empty() ? nullptr : &moved;
+  // The correspondence gate (ICP methods): --max-distance when given; otherwise derived from
+  // the data in two phases: every start ungated (the wide basin), then the best 3 fits again
+  // with the gate at 10 x the target's point spacing (target units), so that a partial overlap
+  // no longer pulls the fit and `fitness` means the share within the gate.
+  const bool icp =
+      config.method == "icp" || config.method == "icp-plane" || config.method == "sicp";
+  const bool derive_gate = icp && !std::isfinite(config.max_distance);
+  double gate = config.max_distance;
+  std::string gate_rule = icp ? "--max-distance" : "none (CPD has no gate)";
+  cadfit::MultiStartResult fits = ex::align_multi_start(config, source.points, target.points, ms,
+                                                        derive_gate ? nullptr : want_moved);
+  const std::vector<cadfit::Start> ungated_starts = fits.starts;
+  if (derive_gate) {
+    gate = 10.0 * cadfit::scan_spacing(target.points);
+    gate_rule = "10 x target point spacing, refining the best 3 ungated starts";
+    ex::MethodConfig gated = config;
+    gated.max_distance = gate;
+    cadfit::MultiStartOptions refine = ms;
+    for (std::size_t k = 0; k < std::min<std::size_t>(3, fits.starts.size()); ++k)
+      refine.initial_guesses.push_back(fits.starts[k].result.transform);
+    fits = ex::align_multi_start(gated, source.points, target.points, refine, want_moved);
+  }
   const auto& best = fits.best();
   const double seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
@@ -60,6 +85,8 @@ int run(const ex::MethodConfig& config, const cadfit::CloudD& source, const cadf
   j.key("message").value(verdict.message);
   j.key("score").value(best.score);
   j.key("score_epsilon").value(ms.score_epsilon);
+  j.key("max_distance").value(gate);
+  j.key("max_distance_rule").value(gate_rule);
   j.key("scale_window")
       .begin_array()
       .value(fits.scale_bounds.lo)
@@ -70,7 +97,7 @@ int run(const ex::MethodConfig& config, const cadfit::CloudD& source, const cadf
   j.key("seconds").value(seconds);
   if (multi) {
     j.key("starts").begin_array();
-    for (const auto& s : fits.starts) {
+    for (const auto& s : ungated_starts) {
       j.begin_object();
       j.key("rotation_index").value(s.rotation_index);
       j.key("score").value(s.score);

@@ -21,6 +21,20 @@ add_test(NAME tool_align_cpd COMMAND ${CMAKE_COMMAND}
   "-DCOMMAND=$<TARGET_FILE:cadfit-align>;${data}/pycpd/bunny_source.txt;${data}/pycpd/bunny_target.txt;--method;cpd-rigid;--init;cube24"
   -DEXPECT_RC=0 "-DREQUIRE_FILES=${data}/pycpd/bunny_source.txt"
   "-DJSON_CHECKS=transform/0/3|-1|1e-3;transform/1/3|-1|1e-3;transform/2/3|-1|1e-3;scale|1|1e-3;starts/0/rotation_index|0|eq" -P ${runner})
+# Units without flags (issue 13): the same surface in mm and in m, scale-ICP from 24 starts, no
+# --scale-min/--scale-max: the relative scale window finds 1/1000 and 1000 exactly.
+add_test(NAME tool_align_units_mm_to_m COMMAND ${CMAKE_COMMAND}
+  "-DCOMMAND=$<TARGET_FILE:cadfit-align>;${CMAKE_CURRENT_SOURCE_DIR}/inputs/surface_mm.xyz;${CMAKE_CURRENT_SOURCE_DIR}/inputs/surface.xyz;--method;sicp;--init;cube24"
+  -DEXPECT_RC=0 "-DJSON_CHECKS=scale|0.001|1e-7;status|ok|eq;scale_window/0|0.00025|2e-5" -P ${runner})
+add_test(NAME tool_align_units_m_to_mm COMMAND ${CMAKE_COMMAND}
+  "-DCOMMAND=$<TARGET_FILE:cadfit-align>;${CMAKE_CURRENT_SOURCE_DIR}/inputs/surface.xyz;${CMAKE_CURRENT_SOURCE_DIR}/inputs/surface_mm.xyz;--method;sicp;--init;cube24"
+  -DEXPECT_RC=0 "-DJSON_CHECKS=scale|1000|1e-3;status|ok|eq" -P ${runner})
+# The default gate (issue 13): without --max-distance, 10 x the target's point spacing refines
+# the best ungated starts; reported in the JSON. PCL's bun4 -> bun0 converges with it.
+add_test(NAME tool_align_default_gate COMMAND ${CMAKE_COMMAND}
+  "-DCOMMAND=$<TARGET_FILE:cadfit-align>;${data}/pcl/bun4.pcd;${data}/pcl/bun0.pcd"
+  -DEXPECT_RC=0 "-DREQUIRE_FILES=${data}/pcl/bun4.pcd"
+  "-DJSON_CHECKS=status|ok|eq;converged|ON|eq;max_distance|0.0601|1e-3" -P ${runner})
 # Bad files and flags: one line on stderr, exit code 2.
 add_test(NAME tool_align_missing_file COMMAND ${CMAKE_COMMAND}
   "-DCOMMAND=$<TARGET_FILE:cadfit-align>;missing.ply;missing2.ply" -DEXPECT_RC=2 -DEXPECT_STDERR=missing.ply -P ${runner})

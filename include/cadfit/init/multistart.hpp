@@ -40,6 +40,10 @@ namespace cadfit {
 struct MultiStartOptions {
   /// Initial rotations (applied to the centred source). Default: the 24 of the cube group.
   std::vector<Eigen::Matrix3d> rotations = cube_rotations();
+  /// When not empty: the initial guesses themselves (T_target_source), used instead of the
+  /// centred `rotations` (a refinement of earlier fits, say with a tighter gate);
+  /// `Start::rotation_index` then indexes this list. The scale window is computed as usual.
+  std::vector<Similarity3d> initial_guesses{};
   /// Inlier distance of the score, in SOURCE units (metres for a scan), whatever the target's
   /// units: a target-frame distance is divided by the result's scale before the comparison.
   /// Must be > 0. The tools default it to twice the source's point spacing (`scan_spacing`).
@@ -132,7 +136,7 @@ template <Registration Solver, PointCloud Source>
                                            const KdTree<double>& target_points,
                                            const MultiStartOptions& options = {}) {
   require_valid_cloud(source, "multi_start source");
-  if (options.rotations.empty())
+  if (options.rotations.empty() && options.initial_guesses.empty())
     throw Error(Status::invalid_argument, "multi_start: no initial rotations");
   if (!(options.score_epsilon > 0.0))
     throw Error(Status::invalid_argument, "multi_start: score_epsilon must be positive");
@@ -157,7 +161,9 @@ template <Registration Solver, PointCloud Source>
     out.scale_guess = std::clamp(guess, opts.scale_guess_bounds.lo, opts.scale_guess_bounds.hi);
   }
   const Solver& use = windowed ? *windowed : solver;
-  const auto initials = centred_starts<Solver::estimates_scale>(src, target_points.points(), opts);
+  const auto initials = options.initial_guesses.empty() ? centred_starts<Solver::estimates_scale>(
+                                                              src, target_points.points(), opts)
+                                                        : options.initial_guesses;
   const std::size_t count = initials.size();
   std::vector<Start> starts(count);
   std::vector<char> ran(count, 0);
