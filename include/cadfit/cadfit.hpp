@@ -28,7 +28,7 @@
 #include "cadfit/filter/voxel_grid.hpp"
 #include "cadfit/icp/icp.hpp"
 #include "cadfit/icp/policies.hpp"
-#include "cadfit/image/draw.hpp"
+#include "cadfit/viz/draw.hpp"
 #include "cadfit/image/image.hpp"
 #include "cadfit/init/multistart.hpp"
 #include "cadfit/init/retrieval.hpp"

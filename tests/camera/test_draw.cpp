@@ -2,7 +2,7 @@
 #include <vector>
 
 #include <cadfit/cloud/eigen.hpp>
-#include <cadfit/image/draw.hpp>
+#include <cadfit/viz/draw.hpp>
 
 #include "support/catch.hpp"
 
