@@ -29,11 +29,22 @@ const char* usage =
     "options:\n";
 
 const char* own_flags =
+    "  --coarse-points N       multi-start ICP: every start on N source points (a stride\n"
+    "                          subsample), the best 3 again on all (default 2000; 0: all)\n"
     "  --output aligned.ply    write the aligned source\n"
     "  --help                  this text\n";
 
+/// Every k-th column, k chosen so that at most `n` remain (all of them when n is 0 or enough).
+Eigen::Matrix3Xd stride_subsample(const Eigen::Matrix3Xd& points, long n) {
+  if (n <= 0 || points.cols() <= n) return points;
+  const Eigen::Index step = (points.cols() + n - 1) / n;
+  Eigen::Matrix3Xd out(3, (points.cols() + step - 1) / step);
+  for (Eigen::Index i = 0; i < out.cols(); ++i) out.col(i) = points.col(i * step);
+  return out;
+}
+
 int run(const ex::MethodConfig& config, const cadfit::CloudD& source, const cadfit::CloudD& target,
-        const std::string& output) {
+        const std::string& output, long coarse_points) {
   const auto t0 = std::chrono::steady_clock::now();
   cadfit::MultiStartOptions ms = ex::multi_start_options(config);
   ms.score_epsilon =
@@ -41,21 +52,27 @@ int run(const ex::MethodConfig& config, const cadfit::CloudD& source, const cadf
   const bool multi = config.init != "identity";
   Eigen::Matrix3Xd moved;
   Eigen::Matrix3Xd* want_moved = output.empty() ? nullptr : &moved;
-  // The correspondence gate (ICP methods): --max-distance when given; otherwise derived from
-  // the data in two phases: every start ungated (the wide basin), then the best 3 fits again
-  // with the gate at 10 x the target's point spacing (target units), so that a partial overlap
-  // no longer pulls the fit and `fitness` means the share within the gate.
+  // ICP methods in two phases. The correspondence gate is --max-distance when given; otherwise
+  // it is derived from the data: every start ungated (the wide basin), then the best 3 fits
+  // again with the gate at 10 x the target's point spacing (target units), so that a partial
+  // overlap no longer pulls the fit and `fitness` means the share within the gate. With several
+  // starts, the first phase runs on at most --coarse-points source points and the second on all.
   const bool icp =
       config.method == "icp" || config.method == "icp-plane" || config.method == "sicp";
   const bool derive_gate = icp && !std::isfinite(config.max_distance);
+  const bool coarse = icp && multi && coarse_points > 0 && source.points.cols() > coarse_points;
   double gate = config.max_distance;
   std::string gate_rule = icp ? "--max-distance" : "none (CPD has no gate)";
-  cadfit::MultiStartResult fits = ex::align_multi_start(config, source.points, target.points, ms,
-                                                        derive_gate ? nullptr : want_moved);
-  const std::vector<cadfit::Start> ungated_starts = fits.starts;
-  if (derive_gate) {
-    gate = 10.0 * cadfit::scan_spacing(target.points);
-    gate_rule = "10 x target point spacing, refining the best 3 ungated starts";
+  const bool refine_phase = derive_gate || coarse;
+  cadfit::MultiStartResult fits = ex::align_multi_start(
+      config, coarse ? stride_subsample(source.points, coarse_points) : source.points,
+      target.points, ms, refine_phase ? nullptr : want_moved);
+  const std::vector<cadfit::Start> first_phase = fits.starts;
+  if (refine_phase) {
+    if (derive_gate) {
+      gate = 10.0 * cadfit::scan_spacing(target.points);
+      gate_rule = "10 x target point spacing, refining the best 3 ungated starts";
+    }
     ex::MethodConfig gated = config;
     gated.max_distance = gate;
     cadfit::MultiStartOptions refine = ms;
@@ -87,6 +104,7 @@ int run(const ex::MethodConfig& config, const cadfit::CloudD& source, const cadf
   j.key("score_epsilon").value(ms.score_epsilon);
   j.key("max_distance").value(gate);
   j.key("max_distance_rule").value(gate_rule);
+  j.key("coarse_points").value(coarse ? stride_subsample(source.points, coarse_points).cols() : 0);
   j.key("scale_window")
       .begin_array()
       .value(fits.scale_bounds.lo)
@@ -97,7 +115,7 @@ int run(const ex::MethodConfig& config, const cadfit::CloudD& source, const cadf
   j.key("seconds").value(seconds);
   if (multi) {
     j.key("starts").begin_array();
-    for (const auto& s : ungated_starts) {
+    for (const auto& s : first_phase) {
       j.begin_object();
       j.key("rotation_index").value(s.rotation_index);
       j.key("score").value(s.score);
@@ -117,7 +135,7 @@ int run(const ex::MethodConfig& config, const cadfit::CloudD& source, const cadf
 
 int main(int argc, char** argv) {
   try {
-    std::set<std::string> value_flags{"--output"};
+    std::set<std::string> value_flags{"--output", "--coarse-points"};
     for (const auto& f : ex::method_value_flags()) value_flags.insert(f);
     const ex::Args args(argc, argv, value_flags, {"--help", "--no-scale"});
     if (args.has("--help")) {
@@ -127,10 +145,13 @@ int main(int argc, char** argv) {
     if (args.positional().size() != 2)
       throw ex::UsageError("expected SOURCE and TARGET (see --help)");
     const ex::MethodConfig config = ex::parse_method(args);
+    const int coarse_points = args.integer("--coarse-points", 2000);
+    if (coarse_points < 0 || (coarse_points > 0 && coarse_points < 100))
+      throw ex::UsageError("--coarse-points must be 0 (off) or at least 100");
     if (config.threads > 0) cadfit::set_threads(config.threads);
     const auto source = ex::read_input_cloud("cadfit-align", args.positional()[0], "source");
     const auto target = ex::read_input_cloud("cadfit-align", args.positional()[1], "target");
-    return run(config, source, target, args.text("--output"));
+    return run(config, source, target, args.text("--output"), coarse_points);
   } catch (const ex::UsageError& e) {
     std::cerr << "cadfit-align: " << e.what() << "\n";
     return 2;
