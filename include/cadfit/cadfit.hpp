@@ -28,7 +28,6 @@
 #include "cadfit/filter/voxel_grid.hpp"
 #include "cadfit/icp/icp.hpp"
 #include "cadfit/icp/policies.hpp"
-#include "cadfit/viz/draw.hpp"
 #include "cadfit/image/image.hpp"
 #include "cadfit/init/multistart.hpp"
 #include "cadfit/init/retrieval.hpp"
@@ -53,3 +52,4 @@
 #include "cadfit/scene/planes.hpp"
 #include "cadfit/scene/rules.hpp"
 #include "cadfit/search/kdtree.hpp"
+#include "cadfit/viz/draw.hpp"
