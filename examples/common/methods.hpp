@@ -30,6 +30,7 @@ struct MethodConfig {
   double trim = 1.0;         ///< kept fraction of correspondences (1: no trimming)
   double w = 0.1;
   bool no_scale = false;
+  bool anderson = false;       ///< --anderson: Anderson-accelerated ICP (icp/anderson.hpp)
   std::string gauss = "auto";  ///< exact | fast | auto
   std::string init = "identity";
   double score_epsilon = 0.0;  ///< 0: automatic (2 × the source's point spacing)
@@ -45,6 +46,8 @@ inline std::string method_flags_help() {
          "  --trim F                keep the best fraction F of correspondences (ICP; default 1)\n"
          "  --w W                   CPD outlier weight in [0, 1) (default 0.1)\n"
          "  --no-scale              rigid CPD without scale\n"
+         "  --anderson              Anderson-accelerated ICP (fewer iterations for "
+         "point-to-point)\n"
          "  --gauss exact|fast|auto CPD Gauss-transform back end (default auto)\n"
          "  --init identity|cube24|so3-N   initial rotations (default identity)\n"
          "  --score-epsilon E       inlier distance of the multi-start score (default: 2x point "
@@ -110,6 +113,7 @@ inline MethodConfig parse_method(const Args& args, const std::string& default_me
   c.w = args.number("--w", c.w);
   if (!(c.w >= 0.0 && c.w < 1.0)) throw UsageError("--w must be in [0, 1)");
   c.no_scale = args.has("--no-scale");
+  c.anderson = args.has("--anderson");
   c.gauss = args.text("--gauss", c.gauss);
   if (c.gauss != "exact" && c.gauss != "fast" && c.gauss != "auto")
     throw UsageError("--gauss must be exact, fast or auto");
@@ -151,6 +155,7 @@ decltype(auto) with_solver(const MethodConfig& c, F&& f) {
     solver.options.max_correspondence_distance = c.max_distance;
     if (c.max_iterations > 0) solver.options.max_iterations = c.max_iterations;
     solver.parallel.thread_count = c.threads;
+    solver.options.anderson.enabled = c.anderson;
     return f(solver);
   };
   using Rej = cadfit::Trimmed;

@@ -47,7 +47,7 @@ int main(int argc, char** argv) {
   try {
     std::set<std::string> value_flags{"--sample-spacing"};
     for (const auto& f : ex::method_value_flags()) value_flags.insert(f);
-    const ex::Args args(argc, argv, value_flags, {"--help", "--no-scale"});
+    const ex::Args args(argc, argv, value_flags, {"--help", "--no-scale", "--anderson"});
     if (args.has("--help")) {
       std::cout << usage << ex::method_flags_help() << own_flags;
       return 0;

@@ -35,6 +35,19 @@ add_test(NAME tool_align_default_gate COMMAND ${CMAKE_COMMAND}
   "-DCOMMAND=$<TARGET_FILE:cadfit-align>;${data}/pcl/bun4.pcd;${data}/pcl/bun0.pcd"
   -DEXPECT_RC=0 "-DREQUIRE_FILES=${data}/pcl/bun4.pcd"
   "-DJSON_CHECKS=status|ok|eq;converged|ON|eq;max_distance|0.0601|1e-3" -P ${runner})
+# The Stanford scans bun045 -> bun000 from 24 starts with no gate given (coarse-to-fine, derived
+# gate): bun.conf's pose (ORACLES.md J: R = R(q)^T, t = t_045; R(0,0) 0.82635, R(0,2) 0.56306,
+# t (-0.0520, -0.0004, -0.0109)). Point-to-plane lands within 0.1 deg; point-to-point with
+# Anderson acceleration converges within its 50 iterations, 0.4 deg off (its known bias).
+set(bun ${data}/stanford_bunny/scans)
+add_test(NAME tool_align_bunny_scans_plane COMMAND ${CMAKE_COMMAND}
+  "-DCOMMAND=$<TARGET_FILE:cadfit-align>;${bun}/bun045.ply;${bun}/bun000.ply;--method;icp-plane;--init;cube24"
+  -DEXPECT_RC=0 "-DREQUIRE_FILES=${bun}/bun045.ply"
+  "-DJSON_CHECKS=status|ok|eq;transform/0/0|0.82635|2e-3;transform/0/2|0.56306|2e-3;transform/2/0|-0.56314|2e-3;transform/0/3|-0.0520|1.5e-3;transform/2/3|-0.0109|1.5e-3" -P ${runner})
+add_test(NAME tool_align_bunny_scans_anderson COMMAND ${CMAKE_COMMAND}
+  "-DCOMMAND=$<TARGET_FILE:cadfit-align>;${bun}/bun045.ply;${bun}/bun000.ply;--method;icp;--anderson;--init;cube24"
+  -DEXPECT_RC=0 "-DREQUIRE_FILES=${bun}/bun045.ply"
+  "-DJSON_CHECKS=status|ok|eq;transform/0/0|0.82635|8e-3;transform/0/2|0.56306|8e-3;transform/0/3|-0.0520|2e-3" -P ${runner})
 # Bad files and flags: one line on stderr, exit code 2.
 add_test(NAME tool_align_missing_file COMMAND ${CMAKE_COMMAND}
   "-DCOMMAND=$<TARGET_FILE:cadfit-align>;missing.ply;missing2.ply" -DEXPECT_RC=2 -DEXPECT_STDERR=missing.ply -P ${runner})
