@@ -341,3 +341,27 @@ TEST_CASE("resolve_overlaps keeps one of two desks on the same floor", "[pipelin
   CHECK(cadfit::footprint_overlap(fits[1], models[0], fits[1], models[0]) == 1.0);
   CHECK(cadfit::footprint_overlap(fits[1], models[0], fits[3], models[0]) == 0.0);
 }
+
+// Free space: a sensor at the origin sees a wall at y = 3. A desk model placed at y = 2 stands
+// in space the sensor saw through (every sample nearer than the wall along its ray); behind the
+// wall, at y = 4, it is hidden, not contradicted.
+TEST_CASE("free_space_violation: in front of a seen wall vs behind it", "[pipeline][planes]") {
+  std::vector<Vector3d> wall;
+  for (double x = -3.0; x <= 3.0; x += 0.01)
+    for (double z = -2.0; z <= 2.0; z += 0.01) wall.emplace_back(x, 3.0, z);
+  Eigen::Matrix3Xd W(3, static_cast<Eigen::Index>(wall.size()));
+  for (std::size_t i = 0; i < wall.size(); ++i) W.col(static_cast<Eigen::Index>(i)) = wall[i];
+  const cadfit::FreeSpace free = cadfit::make_free_space(W, Vector3d::Zero(), 0.3);
+  const cadfit::FurnitureModel desk =
+      cadfit::make_furniture_model("desk", "desk", cadfit::sim::make_table());
+  const double in_front =
+      cadfit::free_space_violation(free, desk, cadfit::sim::pose_xyz_yaw(0.0, 2.0, 0.0, 0.0));
+  const double behind =
+      cadfit::free_space_violation(free, desk, cadfit::sim::pose_xyz_yaw(0.0, 4.0, 0.0, 0.0));
+  CHECK(in_front > 0.99);
+  CHECK(behind == 0.0);
+  // Outside the wall's field of view nothing was seen: no evidence either way.
+  CHECK(cadfit::free_space_violation(free, desk, cadfit::sim::pose_xyz_yaw(0.0, -2.0, 0.0, 0.0)) ==
+        0.0);
+  CHECK_THROWS_AS(cadfit::make_free_space(W, Vector3d::Zero(), 0.0), cadfit::Error);
+}

@@ -238,6 +238,76 @@ struct YawPointToPoint {
 static_assert(IcpEstimator<YawPointToPoint>);
 
 // ---------------------------------------------------------------------------------------------
+// Free space seen by a single sensor
+
+/// What one sensor saw: per direction bin (azimuth, elevation about `sensor`, `bin_deg` square),
+/// the nearest observed range. Space nearer than that along the bin's rays is free: a model
+/// surface placed there contradicts the scan (the sensor looked through it). Valid for one
+/// viewpoint (an RGB-D frame, one laser station), not for merged multi-station scans.
+/// Immutable after `make_free_space`; safe to share across threads.
+struct FreeSpace {
+  Eigen::Vector3d sensor = Eigen::Vector3d::Zero();
+  double bin_rad = 0.0;
+  std::ptrdiff_t na = 0, ne = 0;  ///< azimuth × elevation bins
+  std::vector<float> nearest;     ///< per bin; +inf where nothing was seen
+  /// The nearest observed range in the direction of `p`, +inf when none.
+  [[nodiscard]] double observed_range(const Eigen::Vector3d& p) const {
+    const Eigen::Vector3d d = p - sensor;
+    const double az = std::atan2(d.y(), d.x()) + std::numbers::pi;
+    const double el = std::atan2(d.z(), std::hypot(d.x(), d.y())) + 0.5 * std::numbers::pi;
+    const auto a = std::min(na - 1, static_cast<std::ptrdiff_t>(az / bin_rad));
+    const auto e = std::min(ne - 1, static_cast<std::ptrdiff_t>(el / bin_rad));
+    return nearest[static_cast<std::size_t>(a * ne + e)];
+  }
+};
+
+/// Bins `scan` by direction from `sensor` (see `FreeSpace`). Throws `Error(invalid_argument)`
+/// for bin_deg outside (0, 10]. O(N + bins).
+template <PointCloud C>
+[[nodiscard]] FreeSpace make_free_space(const C& scan, const Eigen::Vector3d& sensor,
+                                        double bin_deg = 0.3) {
+  if (!(bin_deg > 0.0 && bin_deg <= 10.0))
+    throw Error(Status::invalid_argument, "make_free_space: bin_deg must lie in (0, 10]");
+  FreeSpace f;
+  f.sensor = sensor;
+  f.bin_rad = bin_deg * std::numbers::pi / 180.0;
+  f.na = static_cast<std::ptrdiff_t>(std::ceil(2.0 * std::numbers::pi / f.bin_rad));
+  f.ne = static_cast<std::ptrdiff_t>(std::ceil(std::numbers::pi / f.bin_rad)) + 1;
+  f.nearest.assign(static_cast<std::size_t>(f.na * f.ne), std::numeric_limits<float>::infinity());
+  const std::size_t n = point_count(scan);
+  for (std::size_t i = 0; i < n; ++i) {
+    const Eigen::Vector3d p = point_at(scan, i).template cast<double>();
+    const Eigen::Vector3d d = p - sensor;
+    const double az = std::atan2(d.y(), d.x()) + std::numbers::pi;
+    const double el = std::atan2(d.z(), std::hypot(d.x(), d.y())) + 0.5 * std::numbers::pi;
+    const auto a = std::min(f.na - 1, static_cast<std::ptrdiff_t>(az / f.bin_rad));
+    const auto e = std::min(f.ne - 1, static_cast<std::ptrdiff_t>(el / f.bin_rad));
+    float& r = f.nearest[static_cast<std::size_t>(a * f.ne + e)];
+    r = std::min(r, static_cast<float>(d.norm()));
+  }
+  return f;
+}
+
+/// Share of `model`'s samples, posed by `T_scene_model`, that lie in space the sensor saw as
+/// free: nearer than the observed range of their direction by more than `margin` (+ the range
+/// noise `noise_per_m2`·r²·3); directions the sensor saw nothing in are no evidence. A model
+/// overhanging a visible table edge into the room, where the sensor sees the floor behind,
+/// scores high. O(samples).
+[[nodiscard]] inline double free_space_violation(const FreeSpace& free, const FurnitureModel& model,
+                                                 const Similarity3d& T_scene_model,
+                                                 double margin = 0.03, double noise_per_m2 = 0.0) {
+  const auto& S = model.samples.points;
+  if (S.cols() == 0) return 0.0;
+  std::size_t bad = 0;
+  for (Eigen::Index i = 0; i < S.cols(); ++i) {
+    const Eigen::Vector3d p = T_scene_model * Eigen::Vector3d(S.col(i));
+    const double r = (p - free.sensor).norm(), seen = free.observed_range(p);
+    if (std::isfinite(seen) && r + margin + 3.0 * noise_per_m2 * r * r < seen) ++bad;
+  }
+  return static_cast<double>(bad) / static_cast<double>(S.cols());
+}
+
+// ---------------------------------------------------------------------------------------------
 // Fitting one hypothesis
 
 /// Which cloud ICP moves. Chosen by measurement on the simulated office (3 stations, 0.5°,
@@ -296,6 +366,13 @@ struct FurnitureFitOptions {
   /// unseen) and wrong ones (a desk model on a chair: 0.12–0.24; a conference-table model on a
   /// desk: about 0.2).
   CoverageOptions coverage{0.05, 0.03, 1, 0.35};
+  /// When set (one sensor's scan, `make_free_space`): each candidate's score is its coverage
+  /// minus `free_space_weight` × its `free_space_violation`, and a fit violating more than
+  /// `max_free_space_violation` is not accepted.
+  std::shared_ptr<const FreeSpace> free_space;
+  double free_space_weight = 1.0;
+  double max_free_space_violation = 0.25;
+  double free_space_noise_per_m2 = 0.0;  ///< range noise of the sensor (see free_space_violation)
 };
 
 /// The outcome of fitting one model to one hypothesis.
@@ -318,7 +395,11 @@ struct FurnitureFit {
   bool accepted = false;        ///< coverage.accepted and the ICP did not fail
 
   /// The score that ranks candidates and models: the coverage.
-  [[nodiscard]] double score() const { return coverage.coverage; }
+  /// Share of the posed model's samples in space the sensor saw as free (0 without a
+  /// `FurnitureFitOptions::free_space`).
+  double free_space_violation = 0.0;
+  double penalty = 0.0;  ///< free_space_weight × free_space_violation
+  [[nodiscard]] double score() const { return coverage.coverage - penalty; }
 };
 
 namespace detail::planes {
@@ -462,10 +543,16 @@ template <PointCloud C>
     f.status = r.status;
     f.crop_points = inside.size();
     f.coverage = cube_coverage(crop, *model.tree, r.transform, options.coverage);
+    if (options.free_space) {
+      f.free_space_violation = free_space_violation(*options.free_space, model, r.transform, 0.03,
+                                                    options.free_space_noise_per_m2);
+      f.penalty = options.free_space_weight * f.free_space_violation;
+    }
     const bool failed =
         r.status == Status::no_correspondences || r.status == Status::numerical_failure;
     const double climb = std::abs(up.normalized().dot(r.transform.translation - start.translation));
-    f.accepted = f.coverage.accepted && !failed && !(climb > options.max_height_change);
+    f.accepted = f.coverage.accepted && !failed && !(climb > options.max_height_change) &&
+                 !(f.free_space_violation > options.max_free_space_violation);
     const bool better =
         !have || f.score() > best.score() || (f.score() == best.score() && f.rmse < best.rmse);
     if (better) {
@@ -681,7 +768,14 @@ struct PlanesPipelineOptions {
   FurnitureFitOptions fit{};
   double explain_distance =
       0.05;  ///< hybrid map: a point within this of an accepted model is explained
-  bool resolve_overlaps = true;        ///< run `resolve_overlaps` on the fits
+  bool resolve_overlaps = true;  ///< run `resolve_overlaps` on the fits
+  /// With `planes.sensor` set (a single-viewpoint scan): score fits against the free space the
+  /// sensor saw (`make_free_space`, `FurnitureFitOptions::free_space`). Off by default: on
+  /// pcl/office1.pcd the desk's best fit (yaw 114.6°, 7.5° and up to 18 cm off) has 24% of
+  /// its model in seen-free space, and the penalty prefers the 90°-turned candidate (yaw 12°,
+  /// 7%, coverage 0.36) whose overhang lies outside the camera's view, where nothing is
+  /// evidence: the term needs a visibility-aware coverage beside it before it helps.
+  bool free_space = false;
   double max_footprint_overlap = 0.3;  ///< its `max_overlap`
 };
 
@@ -721,7 +815,13 @@ template <PointCloud C>
   r.hypotheses = make_hypotheses(r.segmentation, rules);
   r.seconds_hypotheses = since(t0);
   t0 = clock::now();
-  r.fits = fit_hypotheses(scan, r.hypotheses, models, options.fit, r.segmentation.up);
+  FurnitureFitOptions fit = options.fit;
+  if (options.free_space && options.planes.sensor && !fit.free_space) {
+    fit.free_space =
+        std::make_shared<const FreeSpace>(make_free_space(scan, *options.planes.sensor));
+    fit.free_space_noise_per_m2 = options.planes.range_noise_per_m2;
+  }
+  r.fits = fit_hypotheses(scan, r.hypotheses, models, fit, r.segmentation.up);
   if (options.resolve_overlaps) resolve_overlaps(r.fits, models, options.max_footprint_overlap);
   r.seconds_fits = since(t0);
   t0 = clock::now();
