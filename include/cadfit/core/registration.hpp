@@ -16,7 +16,6 @@
 
 #include <Eigen/Core>
 
-#include "cadfit/cloud/eigen.hpp"  // the Eigen adaptors a solve's callers rely on
 #include "cadfit/core/result.hpp"
 #include "cadfit/core/similarity.hpp"
 
