@@ -100,6 +100,24 @@ void parallel_for(int threads, std::ptrdiff_t n, F&& f) {
   for (std::ptrdiff_t i = 0; i < n; ++i) f(i);
 }
 
+/// `parallel_for` with a dynamic schedule (one index at a time): for a few coarse work items of
+/// uneven cost (e.g. ≤ 16 chunks). The same contract as `parallel_for`: `f(i)` must only write
+/// state owned by index i, so which thread runs an index never changes a result.
+template <class F>
+void parallel_for_dynamic(int threads, std::ptrdiff_t n, F&& f) {
+#if defined(_OPENMP)
+  threads = std::min(threads, thread_cap());
+  if (threads > 1 && n > 1) {
+    CADFIT_OMP(parallel for num_threads(threads) schedule(dynamic, 1))
+    for (std::ptrdiff_t i = 0; i < n; ++i) f(i);
+    return;
+  }
+#else
+  (void)threads;
+#endif
+  for (std::ptrdiff_t i = 0; i < n; ++i) f(i);
+}
+
 /// Fixed-order blocked reduction: splits [0, n) into blocks of `block_size` indices, computes
 /// `partials[b] = partial(begin, end)` for every block on `threads` threads, then folds them into
 /// `total` in block order with `merge(total, partials[b])`. The block layout and the fold order do
