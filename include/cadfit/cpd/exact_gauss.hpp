@@ -11,6 +11,7 @@
 
 #include <Eigen/Core>
 
+#include "cadfit/core/parallel.hpp"
 #include "cadfit/cpd/gauss.hpp"
 
 namespace cadfit {
@@ -39,10 +40,8 @@ struct ExactGauss {
     const double log_c = c > 0.0 ? std::log(c) : -std::numeric_limits<double>::infinity();
     Eigen::VectorXd log_s(n);
     const Eigen::Index per_chunk = (n + chunks - 1) / chunks;
-#ifdef _OPENMP
-#pragma omp parallel for schedule(dynamic, 1)
-#endif
-    for (Eigen::Index k = 0; k < chunks; ++k) {
+    // One chunk at a time per thread; each chunk writes only its own buffers and Pt1/log_s slots.
+    detail::parallel_for_dynamic(max_threads(), chunks, [&](std::ptrdiff_t k) {
       const auto ku = static_cast<std::size_t>(k);
       auto e = terms.chunk_buffer[ku].head(m);
       auto& p1 = terms.chunk_p1[ku];
@@ -69,7 +68,7 @@ struct ExactGauss {
         px.col(1).array() += x1 * e;
         px.col(2).array() += x2 * e;
       }
-    }
+    });
     detail::reduce_gauss_chunks(terms, chunks);
     terms.sum_log_s = log_s.sum();
     terms.pairs_evaluated = static_cast<std::size_t>(m) * static_cast<std::size_t>(n);
