@@ -14,6 +14,7 @@
 #include <Eigen/Core>
 
 #include "cadfit/cloud/eigen.hpp"
+#include "cadfit/core/parallel.hpp"
 #include "cadfit/core/status.hpp"
 #include "cadfit/cpd/exact_gauss.hpp"
 #include "cadfit/cpd/gauss.hpp"
@@ -71,10 +72,8 @@ struct TruncatedGauss {
     Eigen::VectorXd log_s(n);
     std::vector<std::size_t> pairs(static_cast<std::size_t>(chunks), 0);
     const Eigen::Index per_chunk = (n + chunks - 1) / chunks;
-#ifdef _OPENMP
-#pragma omp parallel for schedule(dynamic, 1)
-#endif
-    for (Eigen::Index k = 0; k < chunks; ++k) {
+    // Chunks of uneven cost, one at a time per thread; each writes only its own buffers.
+    detail::parallel_for_dynamic(max_threads(), chunks, [&](std::ptrdiff_t k) {
       const auto ku = static_cast<std::size_t>(k);
       auto& nb = terms.chunk_neighbors[ku];
       auto& e = terms.chunk_buffer[ku];
@@ -113,7 +112,7 @@ struct TruncatedGauss {
           px(row, 2) += p * x(2);
         }
       }
-    }
+    });
     detail::reduce_gauss_chunks(terms, chunks);
     terms.sum_log_s = log_s.sum();
     terms.pairs_evaluated = 0;
