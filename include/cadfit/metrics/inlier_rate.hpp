@@ -9,9 +9,10 @@
 /// inverse instead of re-indexing the model, and every distance is reported in the scan frame:
 /// d_scan = s · d_model. Thresholds (epsilon) are scan-frame distances.
 ///
-/// Determinism: the per-point work may run on OpenMP threads (when compiled with -fopenmp), but
-/// every sum is accumulated afterwards in index order, so results are bit-identical for any
-/// thread count.
+/// Threads: every function takes a `Parallel` policy (`Serial` or `OpenMP`, the types `Icp` uses;
+/// default `OpenMP{}`, the OpenMP thread count, serial without -fopenmp). The per-point work runs
+/// on its threads, but every sum is accumulated afterwards in index order, so results are
+/// bit-identical for any thread count and either policy.
 
 #include <algorithm>
 #include <cmath>
@@ -26,6 +27,7 @@
 #include "cadfit/cloud/eigen.hpp"
 #include "cadfit/cloud/similarity.hpp"
 #include "cadfit/cloud/traits.hpp"
+#include "cadfit/core/parallel.hpp"
 #include "cadfit/core/status.hpp"
 #include "cadfit/search/kdtree.hpp"
 
@@ -58,11 +60,12 @@ inline void require_pose(const Similarity3d& T, const char* what) {
                 std::string(what) + ": T_scan_model must be finite with scale > 0");
 }
 
-/// Scan-frame distance from every scan point to the nearest model point, into `out` (resized).
+/// Scan-frame distance from every scan point to the nearest model point, into `out` (resized),
+/// on `threads` threads.
 template <PointCloud Scan, std::floating_point M>
 void scan_to_model_distances(const Scan& scan, const KdTree<M>& model,
                              const Similarity3d& T_scan_model, std::vector<double>& out,
-                             const char* what) {
+                             const char* what, int threads) {
   require_pose(T_scan_model, what);
   const std::size_t n = point_count(scan);
   if (n == 0) throw Error(Status::empty_input, std::string(what) + ": scan is empty");
@@ -70,41 +73,47 @@ void scan_to_model_distances(const Scan& scan, const KdTree<M>& model,
   const double s = T_scan_model.scale;
   out.resize(n);
   const auto count = static_cast<std::int64_t>(n);
-  bool finite = true;
-#if defined(_OPENMP)
-#pragma omp parallel for schedule(static) reduction(&& : finite)
-#endif
-  for (std::int64_t i = 0; i < count; ++i) {
-    const Eigen::Vector3d x = point_at(scan, static_cast<std::size_t>(i)).template cast<double>();
-    if (!x.allFinite()) {
-      finite = false;
-      out[static_cast<std::size_t>(i)] = 0.0;
-      continue;
-    }
-    const Eigen::Matrix<M, 3, 1> y = (T_model_scan * x).template cast<M>();
-    out[static_cast<std::size_t>(i)] =
-        s * std::sqrt(static_cast<double>(model.nearest(y).squared_distance));
-  }
+  // Per-block "all finite" flags (unsigned char, not vector<bool>: blocks write concurrently),
+  // and-ed in block order; each index writes only its own distance.
+  std::vector<unsigned char> block_finite;
+  unsigned char finite = 1;
+  blocked_reduce(
+      threads, count, 1024, block_finite, finite,
+      [&](std::ptrdiff_t begin, std::ptrdiff_t end) {
+        unsigned char ok = 1;
+        for (std::ptrdiff_t i = begin; i < end; ++i) {
+          const Eigen::Vector3d x =
+              point_at(scan, static_cast<std::size_t>(i)).template cast<double>();
+          if (!x.allFinite()) {
+            ok = 0;
+            out[static_cast<std::size_t>(i)] = 0.0;
+            continue;
+          }
+          const Eigen::Matrix<M, 3, 1> y = (T_model_scan * x).template cast<M>();
+          out[static_cast<std::size_t>(i)] =
+              s * std::sqrt(static_cast<double>(model.nearest(y).squared_distance));
+        }
+        return ok;
+      },
+      [](unsigned char& into, unsigned char from) { into = into && from ? 1 : 0; });
   if (!finite)
     throw Error(Status::non_finite_input, std::string(what) + ": scan has a non-finite point");
 }
 
-/// Scan-frame distance from every model point, posed by T_scan_model, to the nearest scan point.
+/// Scan-frame distance from every model point, posed by T_scan_model, to the nearest scan point,
+/// on `threads` threads.
 template <std::floating_point A, std::floating_point M>
 void model_to_scan_distances(const KdTree<A>& scan, const KdTree<M>& model,
-                             const Similarity3d& T_scan_model, std::vector<double>& out) {
+                             const Similarity3d& T_scan_model, std::vector<double>& out,
+                             int threads) {
   const std::size_t n = model.size();
   out.resize(n);
-  const auto count = static_cast<std::int64_t>(n);
-#if defined(_OPENMP)
-#pragma omp parallel for schedule(static)
-#endif
-  for (std::int64_t i = 0; i < count; ++i) {
+  parallel_for(threads, static_cast<std::ptrdiff_t>(n), [&](std::ptrdiff_t i) {
     const Eigen::Vector3d y = model.point(static_cast<std::size_t>(i)).template cast<double>();
     const Eigen::Matrix<A, 3, 1> x = (T_scan_model * y).template cast<A>();
     out[static_cast<std::size_t>(i)] =
         std::sqrt(static_cast<double>(scan.nearest(x).squared_distance));
-  }
+  });
 }
 
 struct InlierSums {
@@ -136,13 +145,15 @@ inline void require_epsilon(double epsilon, const char* what) {
 /// `model` indexes the model in the model frame; `T_scan_model` poses it in the scan (see the
 /// file comment for the scale). Throws `Error`: empty_input for an empty scan, non_finite_input
 /// for a NaN/Inf scan point, invalid_argument for epsilon ≤ 0 or a non-finite / non-positive-scale
-/// pose. Complexity O(N log M). Thread safety: pure; the tree is only read.
-template <PointCloud Scan, std::floating_point M>
+/// pose. Complexity O(N log M). Thread safety: pure; the tree is only read. Threads: `parallel`.
+template <PointCloud Scan, std::floating_point M, ParallelPolicy Parallel = OpenMP>
 [[nodiscard]] InlierScore inlier_score(const Scan& scan, const KdTree<M>& model,
-                                       const Similarity3d& T_scan_model, double epsilon) {
+                                       const Similarity3d& T_scan_model, double epsilon,
+                                       const Parallel& parallel = {}) {
   detail::require_epsilon(epsilon, "inlier_score");
   std::vector<double> d;
-  detail::scan_to_model_distances(scan, model, T_scan_model, d, "inlier_score");
+  detail::scan_to_model_distances(scan, model, T_scan_model, d, "inlier_score",
+                                  static_cast<int>(parallel.threads()));
   const detail::InlierSums sums = detail::sum_inliers(d, epsilon);
   InlierScore r;
   r.inliers = sums.inliers;
@@ -154,10 +165,11 @@ template <PointCloud Scan, std::floating_point M>
 }
 
 /// The inlier rate alone: `inlier_score(scan, model, T_scan_model, epsilon).inlier_rate`.
-template <PointCloud Scan, std::floating_point M>
+template <PointCloud Scan, std::floating_point M, ParallelPolicy Parallel = OpenMP>
 [[nodiscard]] double inlier_rate(const Scan& scan, const KdTree<M>& model,
-                                 const Similarity3d& T_scan_model, double epsilon) {
-  return inlier_score(scan, model, T_scan_model, epsilon).inlier_rate;
+                                 const Similarity3d& T_scan_model, double epsilon,
+                                 const Parallel& parallel = {}) {
+  return inlier_score(scan, model, T_scan_model, epsilon, parallel).inlier_rate;
 }
 
 /// The symmetric inlier test: scan → model (scan points within epsilon of the posed model) and
@@ -167,16 +179,19 @@ template <PointCloud Scan, std::floating_point M>
 /// `total` add up both directions; `inlier_rmse` is over the inliers of both.
 ///
 /// `scan` indexes the scan in the scan frame, `model` the model in the model frame. Throws as
-/// `inlier_score`. Complexity O(N log M + M log N). Thread safety: pure.
-template <std::floating_point A, std::floating_point M>
+/// `inlier_score`. Complexity O(N log M + M log N). Thread safety: pure. Threads: `parallel`.
+template <std::floating_point A, std::floating_point M, ParallelPolicy Parallel = OpenMP>
 [[nodiscard]] InlierScore symmetric_inlier_score(const KdTree<A>& scan, const KdTree<M>& model,
-                                                 const Similarity3d& T_scan_model, double epsilon) {
+                                                 const Similarity3d& T_scan_model, double epsilon,
+                                                 const Parallel& parallel = {}) {
   detail::require_epsilon(epsilon, "symmetric_inlier_score");
+  const int threads = static_cast<int>(parallel.threads());
   std::vector<double> d;
-  detail::scan_to_model_distances(scan.points(), model, T_scan_model, d, "symmetric_inlier_score");
+  detail::scan_to_model_distances(scan.points(), model, T_scan_model, d, "symmetric_inlier_score",
+                                  threads);
   const detail::InlierSums forward = detail::sum_inliers(d, epsilon);
   const std::size_t n_scan = d.size();
-  detail::model_to_scan_distances(scan, model, T_scan_model, d);
+  detail::model_to_scan_distances(scan, model, T_scan_model, d, threads);
   const detail::InlierSums backward = detail::sum_inliers(d, epsilon);
   const std::size_t n_model = d.size();
   InlierScore r;
@@ -192,11 +207,14 @@ template <std::floating_point A, std::floating_point M>
 
 /// Statistics of the scan-frame distance from every scan point to the nearest point of the
 /// posed model (no threshold). Throws as `inlier_score` (without epsilon). O(N log M). Pure.
-template <PointCloud Scan, std::floating_point M>
+/// Threads: `parallel`.
+template <PointCloud Scan, std::floating_point M, ParallelPolicy Parallel = OpenMP>
 [[nodiscard]] DistanceStats nn_distance_stats(const Scan& scan, const KdTree<M>& model,
-                                              const Similarity3d& T_scan_model) {
+                                              const Similarity3d& T_scan_model,
+                                              const Parallel& parallel = {}) {
   std::vector<double> d;
-  detail::scan_to_model_distances(scan, model, T_scan_model, d, "nn_distance_stats");
+  detail::scan_to_model_distances(scan, model, T_scan_model, d, "nn_distance_stats",
+                                  static_cast<int>(parallel.threads()));
   DistanceStats r;
   double sum = 0.0, sum_sq = 0.0;
   for (const double v : d) {
@@ -211,18 +229,19 @@ template <PointCloud Scan, std::floating_point M>
 }
 
 /// Mean scan-frame distance from the scan's points to the posed model (`nn_distance_stats().mean`).
-template <PointCloud Scan, std::floating_point M>
+template <PointCloud Scan, std::floating_point M, ParallelPolicy Parallel = OpenMP>
 [[nodiscard]] double mean_nn_distance(const Scan& scan, const KdTree<M>& model,
-                                      const Similarity3d& T_scan_model) {
-  return nn_distance_stats(scan, model, T_scan_model).mean;
+                                      const Similarity3d& T_scan_model,
+                                      const Parallel& parallel = {}) {
+  return nn_distance_stats(scan, model, T_scan_model, parallel).mean;
 }
 
 /// Root-mean-square scan-frame distance from the scan's points to the posed model, over all
 /// points (`nn_distance_stats().rmse`).
-template <PointCloud Scan, std::floating_point M>
+template <PointCloud Scan, std::floating_point M, ParallelPolicy Parallel = OpenMP>
 [[nodiscard]] double nn_rmse(const Scan& scan, const KdTree<M>& model,
-                             const Similarity3d& T_scan_model) {
-  return nn_distance_stats(scan, model, T_scan_model).rmse;
+                             const Similarity3d& T_scan_model, const Parallel& parallel = {}) {
+  return nn_distance_stats(scan, model, T_scan_model, parallel).rmse;
 }
 
 }  // namespace cadfit
