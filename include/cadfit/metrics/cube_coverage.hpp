@@ -21,6 +21,7 @@
 
 #include "cadfit/cloud/similarity.hpp"
 #include "cadfit/cloud/traits.hpp"
+#include "cadfit/core/parallel.hpp"
 #include "cadfit/core/status.hpp"
 #include "cadfit/search/kdtree.hpp"
 
@@ -55,12 +56,15 @@ struct CoverageResult {
 /// Throws `Error`: invalid_argument for options out of range or a non-finite /
 /// non-positive-scale pose, non_finite_input for a NaN/Inf scan point. An empty scan gives
 /// coverage 0. Complexity O(M log M + N·(log M + r)) for r model points within δ of a scan
-/// point. Thread safety: pure; the tree is only read. OpenMP (if enabled) splits the scan;
-/// supports are integer counts, so results do not depend on the thread count.
-template <PointCloud Scan, std::floating_point M>
+/// point. Thread safety: pure; the tree is only read. Threads: `parallel` (`Serial` or `OpenMP`,
+/// default `OpenMP{}`) runs the radius queries over fixed blocks of scan points; each block lists
+/// the cubes its points support, and the lists are counted in block order, so results do not
+/// depend on the thread count or the policy.
+template <PointCloud Scan, std::floating_point M, ParallelPolicy Parallel = OpenMP>
 [[nodiscard]] CoverageResult cube_coverage(const Scan& scan, const KdTree<M>& model,
                                            const Similarity3d& T_scan_model,
-                                           const CoverageOptions& options = {}) {
+                                           const CoverageOptions& options = {},
+                                           const Parallel& parallel = {}) {
   if (!(options.cube_edge > 0.0) || !std::isfinite(options.cube_edge))
     throw Error(Status::invalid_argument, "cube_coverage: cube_edge must be positive and finite");
   if (!(options.support_distance > 0.0) || !std::isfinite(options.support_distance))
@@ -106,36 +110,40 @@ template <PointCloud Scan, std::floating_point M>
 
   const Similarity3d T_model_scan = T.inverse();
   const M radius = static_cast<M>(options.support_distance / T.scale);
-  const auto n = static_cast<std::int64_t>(point_count(scan));
-  bool finite = true;
-#if defined(_OPENMP)
-#pragma omp parallel reduction(&& : finite)
-#endif
-  {
-    std::vector<Neighbor<M>> found;
+  const auto n = static_cast<std::ptrdiff_t>(point_count(scan));
+  // Each block of scan points lists, point by point, the distinct cubes the point supports; the
+  // lists are counted into `support` in block order afterwards (no shared writes while threaded).
+  struct BlockSupport {
     std::vector<std::uint32_t> ids;
-#if defined(_OPENMP)
-#pragma omp for schedule(dynamic, 256)
-#endif
-    for (std::int64_t i = 0; i < n; ++i) {
-      const Eigen::Vector3d x = point_at(scan, static_cast<std::size_t>(i)).template cast<double>();
-      if (!x.allFinite()) {
-        finite = false;
-        continue;
-      }
-      model.radius((T_model_scan * x).template cast<M>(), radius, found, false);
-      ids.clear();
-      for (const auto& nb : found) ids.push_back(cube_of[nb.index]);
-      std::sort(ids.begin(), ids.end());
-      ids.erase(std::unique(ids.begin(), ids.end()), ids.end());
-      for (const std::uint32_t id : ids) {
-#if defined(_OPENMP)
-#pragma omp atomic
-#endif
-        ++support[id];
-      }
-    }
-  }
+    bool finite = true;
+  };
+  std::vector<BlockSupport> blocks;
+  BlockSupport all;
+  detail::blocked_reduce(
+      static_cast<int>(parallel.threads()), n, 256, blocks, all,
+      [&](std::ptrdiff_t begin, std::ptrdiff_t end) {
+        BlockSupport part;
+        std::vector<Neighbor<M>> found;
+        for (std::ptrdiff_t i = begin; i < end; ++i) {
+          const Eigen::Vector3d x =
+              point_at(scan, static_cast<std::size_t>(i)).template cast<double>();
+          if (!x.allFinite()) {
+            part.finite = false;
+            continue;
+          }
+          model.radius((T_model_scan * x).template cast<M>(), radius, found, false);
+          const auto first = static_cast<std::ptrdiff_t>(part.ids.size());
+          for (const auto& nb : found) part.ids.push_back(cube_of[nb.index]);
+          std::sort(part.ids.begin() + first, part.ids.end());
+          part.ids.erase(std::unique(part.ids.begin() + first, part.ids.end()), part.ids.end());
+        }
+        return part;
+      },
+      [&](BlockSupport& into, const BlockSupport& from) {
+        into.finite = into.finite && from.finite;
+        for (const std::uint32_t id : from.ids) ++support[id];
+      });
+  const bool finite = all.finite;
   if (!finite) throw Error(Status::non_finite_input, "cube_coverage: scan has a non-finite point");
 
   CoverageResult r;
