@@ -207,6 +207,11 @@ TEST_CASE("Gauss back ends are bit-identical for any thread count", "[cpd][gauss
   CHECK((c.P1.array() == d.P1.array()).all());
   CHECK((c.PX.array() == d.PX.array()).all());
   CHECK(c.sum_log_s == d.sum_log_s);
+  CHECK((a.Pt1.array() == b.Pt1.array()).all());
+  CHECK((c.Pt1.array() == d.Pt1.array()).all());
+  CHECK(a.pairs_evaluated == b.pairs_evaluated);
+  CHECK(c.pairs_evaluated == d.pairs_evaluated);
+  CHECK(c.pairs_evaluated > 0);
 #else
   WARN("built without OpenMP: thread invariance is trivially true");
 #endif

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <limits>
 #include <map>
 #include <random>
 #include <vector>
@@ -244,4 +245,49 @@ TEST_CASE("metrics are bit-identical for any thread count", "[metrics][threads]"
   CHECK(ca.present == cb.present);
   CHECK(a.inliers > 0);
   CHECK(a.inliers < a.total);
+}
+
+TEST_CASE("metrics give the same bits under the Serial and OpenMP policies", "[metrics][threads]") {
+  const auto box = cadfit_test::make_box(1.0, 0.6, 0.4);
+  const cadfit::CloudD model = cadfit::sample_mesh_grid(box, 0.02);
+  const cadfit::CloudD surface = cadfit::sample_mesh_random(box, 5000, 9);
+  const cadfit::Similarity3d T = pose(0.4, {1, 0, 1}, {-1, 2, 0.5}, 0.8);
+  Eigen::Matrix3Xd scan = posed(surface.points, T, 0.01, 10);
+  const cadfit::KdTree<double> tree(model.points), scan_tree(scan);
+  const cadfit::Serial serial;
+  const cadfit::OpenMP three{3};
+  const cadfit::CoverageOptions o{0.1, 0.02, 3, 0.5};
+  const auto a = cadfit::inlier_score(scan, tree, T, 0.01, serial);
+  const auto b = cadfit::inlier_score(scan, tree, T, 0.01, three);
+  const auto sa = cadfit::symmetric_inlier_score(scan_tree, tree, T, 0.01, serial);
+  const auto sb = cadfit::symmetric_inlier_score(scan_tree, tree, T, 0.01, three);
+  const auto da = cadfit::nn_distance_stats(scan, tree, T, serial);
+  const auto db = cadfit::nn_distance_stats(scan, tree, T, three);
+  const auto ca = cadfit::cube_coverage(scan, tree, T, o, serial);
+  const auto cb = cadfit::cube_coverage(scan, tree, T, o, three);
+  CHECK(a.inliers == b.inliers);
+  CHECK(a.inlier_rmse == b.inlier_rmse);
+  CHECK(sa.inliers == sb.inliers);
+  CHECK(sa.inlier_rate == sb.inlier_rate);
+  CHECK(sa.inlier_rmse == sb.inlier_rmse);
+  CHECK(da.mean == db.mean);
+  CHECK(da.rmse == db.rmse);
+  CHECK(da.max == db.max);
+  CHECK(ca.present == cb.present);
+  CHECK(ca.total == cb.total);
+  CHECK(cadfit::nn_rmse(scan, tree, T, three) == da.rmse);
+  CHECK(cadfit::inlier_rate(scan, tree, T, 0.01, three) == a.inlier_rate);
+  // The threaded coverage is also the brute-force one (5000 scan points: 20 blocks of 256).
+  const cadfit::CoverageResult brute = brute_coverage(scan, model.points, T, o);
+  CHECK(cb.present == brute.present);
+  CHECK(cb.total == brute.total);
+  CHECK(a.inliers > 0);
+  CHECK(a.inliers < a.total);
+  CHECK(cb.present > 0);
+  // A non-finite point in a late block is reported under either policy.
+  scan(1, 4321) = std::numeric_limits<double>::quiet_NaN();
+  CHECK_THROWS_AS(cadfit::cube_coverage(scan, tree, T, o, three), cadfit::Error);
+  CHECK_THROWS_AS(cadfit::cube_coverage(scan, tree, T, o, serial), cadfit::Error);
+  CHECK_THROWS_AS(cadfit::inlier_score(scan, tree, T, 0.01, three), cadfit::Error);
+  CHECK_THROWS_AS(cadfit::nn_distance_stats(scan, tree, T, serial), cadfit::Error);
 }
