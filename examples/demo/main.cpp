@@ -63,11 +63,13 @@ const char* usage =
     "  --cloud-points N      object cloud size for scale-ICP (default 600; CPD: 100)\n"
     "  --model-points N      model samples for scale-ICP (default 800; CPD: 150)\n"
     "  --threads N           threads over starts (default: the machine's)\n"
-    "  --score auto|evidence|consistency  how starts and models are scored: inlier rate x depth\n"
-    "                        consistency, times the view evidence (silhouette x free space x\n"
-    "                        visibility) with 'evidence'; auto (default): evidence for scale-ICP,\n"
-    "                        consistency alone for CPD (its 100-point clouds give poses too\n"
-    "                        coarse for the pixel-level evidence: measured worse on seeds 1-3)\n"
+    "  --score consistency|evidence|auto  how starts and models are scored: inlier rate x depth\n"
+    "                        consistency (default), times the view evidence (silhouette x free\n"
+    "                        space x visibility) with 'evidence' (as cadfit-rgbd), auto: evidence\n"
+    "                        for scale-ICP only. Seeds 1-6 with evidence, scale-ICP: top-1 12/18,\n"
+    "                        median size error 1.2% (consistency: 12/18, 2.1%) but seed 1 misses\n"
+    "                        the size bar (10.1%); CPD with evidence: worse (its 100-point "
+    "clouds)\n"
     "  --refine N            visible-surface refinement of each model's N best starts (default 3)\n"
     "  --scale-search N      view-evidence scale search from each model's N best poses (default "
     "2;\n"
@@ -183,7 +185,7 @@ int main(int argc, char** argv) {
     if (cloud_points < 50 || model_points < 50)
       throw ex::UsageError("--cloud-points/--model-points must be >= 50");
     if (threads < 0) throw ex::UsageError("--threads must be >= 0");
-    const std::string score_kind = args.text("--score", "auto");
+    const std::string score_kind = args.text("--score", "consistency");
     if (score_kind != "auto" && score_kind != "evidence" && score_kind != "consistency")
       throw ex::UsageError("--score must be auto, evidence or consistency, got '" + score_kind +
                            "'");
