@@ -64,22 +64,20 @@ int run(const ex::MethodConfig& config, const cadfit::CloudD& source, const cadf
   double gate = config.max_distance;
   std::string gate_rule = icp ? "--max-distance" : "none (CPD has no gate)";
   const bool refine_phase = derive_gate || coarse;
-  cadfit::MultiStartResult fits = ex::align_multi_start(
-      config, coarse ? stride_subsample(source.points, coarse_points) : source.points,
-      target.points, ms, refine_phase ? nullptr : want_moved);
-  const std::vector<cadfit::Start> first_phase = fits.starts;
-  if (refine_phase) {
-    if (derive_gate) {
-      gate = 10.0 * cadfit::scan_spacing(target.points);
-      gate_rule = "10 x target point spacing, refining the best 3 ungated starts";
-    }
-    ex::MethodConfig gated = config;
-    gated.max_distance = gate;
-    cadfit::MultiStartOptions refine = ms;
-    for (std::size_t k = 0; k < std::min<std::size_t>(3, fits.starts.size()); ++k)
-      refine.initial_guesses.push_back(fits.starts[k].result.transform);
-    fits = ex::align_multi_start(gated, source.points, target.points, refine, want_moved);
+  if (derive_gate) {
+    gate = 10.0 * cadfit::scan_spacing(target.points);
+    gate_rule = "10 x target point spacing, refining the best 3 ungated starts";
   }
+  std::vector<cadfit::Start> first_phase;
+  const Eigen::Matrix3Xd coarse_source =
+      coarse ? stride_subsample(source.points, coarse_points) : Eigen::Matrix3Xd();
+  ex::Refinement refine;
+  refine.coarse_source = coarse ? &coarse_source : nullptr;
+  refine.gate = gate;
+  refine.first_phase = &first_phase;
+  cadfit::MultiStartResult fits = ex::align_multi_start(
+      config, source.points, target.points, ms, want_moved, refine_phase ? &refine : nullptr);
+  if (!refine_phase) first_phase = fits.starts;
   const auto& best = fits.best();
   const double seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
@@ -104,7 +102,7 @@ int run(const ex::MethodConfig& config, const cadfit::CloudD& source, const cadf
   j.key("score_epsilon").value(ms.score_epsilon);
   j.key("max_distance").value(gate);
   j.key("max_distance_rule").value(gate_rule);
-  j.key("coarse_points").value(coarse ? stride_subsample(source.points, coarse_points).cols() : 0);
+  j.key("coarse_points").value(static_cast<long>(coarse_source.cols()));
   j.key("scale_window")
       .begin_array()
       .value(fits.scale_bounds.lo)

@@ -1,16 +1,40 @@
 #include "solve.hpp"
 
+#include <algorithm>
+#include <optional>
+
 namespace cadfit_examples {
 
 cadfit::MultiStartResult align_multi_start(const MethodConfig& config,
                                            const Eigen::Matrix3Xd& source,
                                            const Eigen::Matrix3Xd& target,
                                            const cadfit::MultiStartOptions& options,
-                                           Eigen::Matrix3Xd* moved) {
+                                           Eigen::Matrix3Xd* moved, const Refinement* refine) {
   return with_solver(config, [&](const auto& solver) {
     const auto prepared = solver.prepare(target);
-    const cadfit::KdTree<double> tree(target);
-    cadfit::MultiStartResult fits = cadfit::multi_start(solver, source, prepared, tree, options);
+    // ICP's prepared target holds a kd-tree of the target already: score with it (one index).
+    std::optional<cadfit::KdTree<double>> own_tree;
+    const cadfit::KdTree<double>* tree = nullptr;
+    if constexpr (requires { prepared.tree->nearest(Eigen::Vector3d::Zero()); }) {
+      tree = prepared.tree.get();
+    } else {
+      tree = &own_tree.emplace(target);
+    }
+    const bool coarse = refine != nullptr && refine->coarse_source != nullptr;
+    cadfit::MultiStartResult fits = cadfit::multi_start(
+        solver, coarse ? *refine->coarse_source : source, prepared, *tree, options);
+    if (refine != nullptr) {
+      if (refine->first_phase != nullptr) *refine->first_phase = fits.starts;
+      if constexpr (requires { solver.options.max_correspondence_distance; }) {
+        auto gated = solver;
+        gated.options.max_correspondence_distance = refine->gate;
+        cadfit::MultiStartOptions again = options;
+        again.initial_guesses.clear();
+        for (std::size_t k = 0; k < std::min(refine->count, fits.starts.size()); ++k)
+          again.initial_guesses.push_back(fits.starts[k].result.transform);
+        fits = cadfit::multi_start(gated, source, prepared, *tree, again);
+      }
+    }
     if (moved) {
       const auto& best = fits.best();
       if constexpr (requires { solver.solve_detailed(source, prepared, best.initial); }) {

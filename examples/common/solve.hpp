@@ -12,14 +12,27 @@
 
 namespace cadfit_examples {
 
+/// A second phase of `align_multi_start` (ICP methods only; CPD ignores it): the first phase
+/// runs every start on `coarse_source` (when set; else on the source), then the best `count`
+/// results are solved again on the whole source with the correspondence gate `gate`.
+struct Refinement {
+  const Eigen::Matrix3Xd* coarse_source = nullptr;
+  double gate = 0.0;                                  ///< target units
+  std::size_t count = 3;                              ///< how many first-phase results are refined
+  std::vector<cadfit::Start>* first_phase = nullptr;  ///< receives the first phase's starts
+};
+
 /// Aligns `source` onto `target` from every rotation of `options` (one start for a single
-/// rotation) with the solver `config` names. When `moved` is given it receives the best start's
-/// moved source (the deformed points for affine and non-rigid CPD).
+/// rotation) with the solver `config` names, optionally with a `refine` phase. The target is
+/// prepared and indexed once (the solver's own kd-tree scores the starts). When `moved` is
+/// given it receives the best start's moved source (the deformed points for affine and
+/// non-rigid CPD).
 cadfit::MultiStartResult align_multi_start(const MethodConfig& config,
                                            const Eigen::Matrix3Xd& source,
                                            const Eigen::Matrix3Xd& target,
                                            const cadfit::MultiStartOptions& options,
-                                           Eigen::Matrix3Xd* moved = nullptr);
+                                           Eigen::Matrix3Xd* moved = nullptr,
+                                           const Refinement* refine = nullptr);
 
 /// Ranks the models of `library` for `scan` (the source) with the solver `config` names.
 std::vector<cadfit::RetrievalEntry> retrieve_models(const MethodConfig& config,

@@ -20,6 +20,7 @@
 #include <limits>
 #include <memory>
 #include <optional>
+#include <type_traits>
 #include <vector>
 
 #include <Eigen/Core>
@@ -140,7 +141,17 @@ template <Registration Solver, PointCloud Source>
     throw Error(Status::invalid_argument, "multi_start: no initial rotations");
   if (!(options.score_epsilon > 0.0))
     throw Error(Status::invalid_argument, "multi_start: score_epsilon must be positive");
-  const Eigen::Matrix3Xd src = to_matrix<double>(source);
+  // A 3xN double matrix is used in place; any other cloud is copied once (memory: the driver
+  // holds at most this one copy of the source; the solver's own working set comes on top).
+  std::optional<Eigen::Matrix3Xd> source_copy;
+  if constexpr (!std::is_same_v<std::remove_cvref_t<Source>, Eigen::Matrix3Xd>)
+    source_copy.emplace(to_matrix<double>(source));
+  const Eigen::Matrix3Xd& src = [&]() -> const Eigen::Matrix3Xd& {
+    if constexpr (std::is_same_v<std::remove_cvref_t<Source>, Eigen::Matrix3Xd>)
+      return source;
+    else
+      return *source_copy;
+  }();
   MultiStartOptions opts = options;
   MultiStartResult out;
   std::optional<Solver> windowed;  // the solver with the relative window as its scale bounds
