@@ -377,3 +377,111 @@ TEST_CASE("scan spacing looks past exact duplicates; all-coincident clouds are n
     CHECK(std::string(e.what()).find("coincide") != std::string::npos);
   }
 }
+
+namespace {
+
+/// Reference for `sample_mesh_grid`: every face's lattice (sample_triangle_grid in double, faces
+/// in index order), then the greedy merge by brute force over the kept points.
+template <class S>
+void reference_grid(const cadfit::TriangleMesh<S>& m, double d, double merge_fraction,
+                    Points& points, Points& normals) {
+  const double r = merge_fraction * d;
+  for (std::size_t f = 0; f < m.triangle_count(); ++f) {
+    const V3 a = m.corner(f, 0).template cast<double>(), b = m.corner(f, 1).template cast<double>(),
+             c = m.corner(f, 2).template cast<double>();
+    Points face;
+    cadfit::sample_triangle_grid(a, b, c, d, face);
+    const V3 n = (b - a).cross(c - a).normalized();
+    for (const V3& p : face) {
+      if (r > 0 && std::any_of(points.begin(), points.end(),
+                               [&](const V3& q) { return (p - q).squaredNorm() < r * r; }))
+        continue;
+      points.push_back(p);
+      normals.push_back(n);
+    }
+  }
+}
+
+template <class S>
+void check_grid_matches_reference(const cadfit::TriangleMesh<S>& m, double d,
+                                  double merge_fraction) {
+  Points ref_p, ref_n;
+  reference_grid(m, static_cast<double>(static_cast<S>(d)), merge_fraction, ref_p, ref_n);
+  cadfit::GridSampleOptions o;
+  o.merge_fraction = merge_fraction;
+  const cadfit::Cloud<S> got = cadfit::sample_mesh_grid(m, static_cast<S>(d), o);
+  INFO("d = " << d << ", merge_fraction = " << merge_fraction << ", faces " << m.triangle_count());
+  REQUIRE(got.size() == ref_p.size());
+  for (std::size_t i = 0; i < got.size(); ++i) {
+    INFO("point " << i);
+    CHECK(got.point(i) == ref_p[i].cast<S>());
+    CHECK(got.normal(i) == ref_n[i].cast<S>());
+  }
+}
+
+/// Index of the face of `m` that holds p (barycentric coordinates ≥ −1e-9, within 1e-9 of the
+/// plane), or −1.
+int face_holding(const cadfit::TriangleMeshD& m, const V3& p) {
+  for (std::size_t f = 0; f < m.triangle_count(); ++f) {
+    if (!(m.face_area(f) > 0)) continue;
+    const Eigen::Vector4d w = barycentric(p, m.corner(f, 0), m.corner(f, 1), m.corner(f, 2));
+    if (w.head<3>().minCoeff() > -1e-9 && w(3) < 1e-9) return static_cast<int>(f);
+  }
+  return -1;
+}
+
+}  // namespace
+
+TEST_CASE("mesh grid sampler: identical to per-face lattices plus a brute-force greedy merge",
+          "[mesh][grid]") {
+  const auto box = cadfit_test::make_box(1.0, 0.6, 0.4);
+  check_grid_matches_reference(box, 0.05, 1e-3);
+  check_grid_matches_reference(box, 0.07, 0.0);
+  check_grid_matches_reference(box, 0.05, 0.7);
+  const auto sphere = cadfit_test::make_uv_sphere(10, 14, 2.0);
+  check_grid_matches_reference(sphere, 0.2, 1e-3);
+  check_grid_matches_reference(sphere, 0.2, 0.5);
+  check_grid_matches_reference(cadfit_test::make_uv_sphere(16, 24, 1.0f), 0.1, 1e-3);
+  // Duplicated and reversed faces: their copies go, the first emission (and its normal) stays.
+  cadfit::TriangleMeshD twice = cadfit_test::make_box(1.0, 1.0, 1.0);
+  const Eigen::Index t = twice.triangles.cols();
+  twice.triangles.conservativeResize(3, 2 * t);
+  twice.triangles.rightCols(t) = twice.triangles.leftCols(t).colwise().reverse();
+  check_grid_matches_reference(twice, 0.1, 1e-3);
+  // Faces far smaller than d: each emits its vertex a, most of which are shared.
+  check_grid_matches_reference(cadfit_test::make_uv_sphere(30, 40, 1.0), 0.3, 1e-3);
+}
+
+TEST_CASE("random sampler: per-face counts follow the area shares (chi-square)", "[mesh][random]") {
+  // UV sphere: the pole triangles are far smaller than the equator's, so a sampler that ignored
+  // area (or mixed up faces) fails by far; plus a zero-area face that must get nothing.
+  cadfit::TriangleMeshD m = cadfit_test::make_uv_sphere(8, 12, 1.0);
+  const Eigen::Index t = m.triangles.cols();
+  m.triangles.conservativeResize(3, t + 1);
+  m.triangles.col(t) << 2, 2, 3;
+  const std::size_t faces = m.triangle_count(), n = 200'000;
+  const cadfit::CloudD c = cadfit::sample_mesh_random(m, n, 2024);
+  REQUIRE(c.size() == n);
+  std::vector<double> count(faces, 0.0);
+  for (std::size_t i = 0; i < n; ++i) {
+    const int f = face_holding(m, c.point(i));
+    REQUIRE(f >= 0);
+    REQUIRE(std::isfinite(c.normal(i).norm()));
+    count[static_cast<std::size_t>(f)] += 1;
+  }
+  CHECK(count[faces - 1] == 0.0);
+  const double total = m.surface_area();
+  // faces − 2 = 167 degrees of freedom: mean 167, σ = √334 ≈ 18.3; the bound is mean + 8σ.
+  const double bound = 167.0 + 8 * 18.3;
+  double chi2 = 0.0, chi2_face_uniform = 0.0;
+  for (std::size_t f = 0; f + 1 < faces; ++f) {
+    const double expected = m.face_area(f) / total * static_cast<double>(n);
+    chi2 += (count[f] - expected) * (count[f] - expected) / expected;
+    // What a sampler that picked faces uniformly (ignoring area) would score, in expectation.
+    const double uniform = static_cast<double>(n) / static_cast<double>(faces - 1);
+    chi2_face_uniform += (uniform - expected) * (uniform - expected) / expected;
+  }
+  REQUIRE(chi2_face_uniform > 20 * bound);  // the test tells area weighting from face count
+  INFO("chi2 = " << chi2);
+  CHECK(chi2 < bound);
+}

@@ -191,14 +191,19 @@ template <std::floating_point S>
   const double dd = static_cast<double>(d);
   const std::size_t faces = mesh.triangle_count();
 
-  std::vector<detail::GridFrame> frames(faces);
-  std::vector<char> valid(faces, 0);
-  double estimate = 0.0;
+  // The frames are cheap to rebuild, so the two passes (estimate, sample) each make their own
+  // rather than keep an F-sized array.
+  const auto frame_of = [&](std::size_t f, detail::GridFrame& frame) {
+    return detail::make_grid_frame(mesh.corner(f, 0).template cast<double>(),
+                                   mesh.corner(f, 1).template cast<double>(),
+                                   mesh.corner(f, 2).template cast<double>(), frame);
+  };
+  double estimate = 0.0, area = 0.0;
   for (std::size_t f = 0; f < faces; ++f) {
-    valid[f] = detail::make_grid_frame(mesh.corner(f, 0).template cast<double>(),
-                                       mesh.corner(f, 1).template cast<double>(),
-                                       mesh.corner(f, 2).template cast<double>(), frames[f]);
-    if (valid[f]) estimate += detail::grid_point_estimate(frames[f], dd);
+    detail::GridFrame frame;
+    if (!frame_of(f, frame)) continue;
+    estimate += detail::grid_point_estimate(frame, dd);
+    area += 0.5 * frame.l1 * frame.l2 * frame.e1.cross(frame.e2).norm();
     if (estimate > static_cast<double>(options.max_points))
       throw Error(Status::invalid_argument, "sample_mesh_grid: spacing " + std::to_string(dd) +
                                                 " would emit more than max_points = " +
@@ -207,45 +212,63 @@ template <std::floating_point S>
   if (estimate >= static_cast<double>(std::numeric_limits<std::uint32_t>::max()))
     throw Error(Status::invalid_argument, "sample_mesh_grid: more than 2^32-1 points");
 
-  std::vector<Eigen::Vector3d> points;
-  std::vector<std::uint32_t> owner;
-  points.reserve(static_cast<std::size_t>(estimate) + faces);
-  owner.reserve(points.capacity());
-  for (std::size_t f = 0; f < faces; ++f) {
-    if (!valid[f]) continue;
-    detail::for_each_grid_point(frames[f], dd, [&](const Eigen::Vector3d& p) {
-      points.push_back(p);
-      owner.push_back(static_cast<std::uint32_t>(f));
-    });
-  }
-
-  std::vector<char> keep;
-  if (options.merge_fraction > 0.0)
-    keep = detail::merge_close_points(points, options.merge_fraction * dd);
-  else
-    keep.assign(points.size(), 1);
-  const auto kept = static_cast<Eigen::Index>(std::count(keep.begin(), keep.end(), char(1)));
-
   // Unit normals in the mesh's winding (the frame's relabelling may flip orientation).
-  Eigen::Matrix<S, 3, Eigen::Dynamic> face_normal(3, static_cast<Eigen::Index>(faces));
-  for (std::size_t f = 0; f < faces; ++f) {
+  const auto face_normal = [&](std::size_t f) -> Eigen::Matrix<S, 3, 1> {
     const Eigen::Vector3d a = mesh.corner(f, 0).template cast<double>();
     const Eigen::Vector3d n = (mesh.corner(f, 1).template cast<double>() - a)
                                   .cross(mesh.corner(f, 2).template cast<double>() - a);
     const double len = n.norm();
-    face_normal.col(static_cast<Eigen::Index>(f)) =
-        (len > 0.0 ? Eigen::Vector3d(n / len) : Eigen::Vector3d::Zero()).template cast<S>();
-  }
+    return (len > 0.0 ? Eigen::Vector3d(n / len) : Eigen::Vector3d::Zero()).template cast<S>();
+  };
+
+  // The survivors go straight into the output (sized from the estimate, grown if the estimate
+  // falls short, trimmed at the end): no per-point temporaries beyond the merger's.
   Cloud<S> out;
-  out.points.resize(3, kept);
-  out.normals.resize(3, kept);
+  Eigen::Index capacity = static_cast<Eigen::Index>(estimate) + 16;
+  out.points.resize(3, capacity);
+  out.normals.resize(3, capacity);
   Eigen::Index k = 0;
-  for (std::size_t i = 0; i < points.size(); ++i) {
-    if (!keep[i]) continue;
-    out.points.col(k) = points[i].template cast<S>();
-    out.normals.col(k) = face_normal.col(static_cast<Eigen::Index>(owner[i]));
+  const auto append = [&](const Eigen::Vector3d& p, const Eigen::Matrix<S, 3, 1>& n) {
+    if (k == capacity) {
+      capacity += capacity / 2 + 16;
+      out.points.conservativeResize(3, capacity);
+      out.normals.conservativeResize(3, capacity);
+    }
+    out.points.col(k) = p.template cast<S>();
+    out.normals.col(k) = n;
     ++k;
+  };
+  if (options.merge_fraction > 0.0) {
+    Eigen::Vector3d lo = mesh.vertices.col(0).template cast<double>(), hi = lo;
+    for (Eigen::Index v = 1; v < mesh.vertices.cols(); ++v) {
+      lo = lo.cwiseMin(mesh.vertices.col(v).template cast<double>());
+      hi = hi.cwiseMax(mesh.vertices.col(v).template cast<double>());
+    }
+    // Cells of edge 2d hold a few lattice points each and neighbouring points share cells, so
+    // the table stays small and hot in cache (cells of edge 2·radius would each hold a single
+    // point and every query would miss). A surface meets about 1.5·area/h² cells of edge h.
+    const double h = 2.0 * dd;
+    detail::PointMerger merger(lo, hi, options.merge_fraction * dd, h,
+                               static_cast<std::size_t>(estimate) + 16,
+                               static_cast<std::size_t>(2.0 * area / (h * h)) + 16);
+    for (std::size_t f = 0; f < faces; ++f) {
+      detail::GridFrame frame;
+      if (!frame_of(f, frame)) continue;
+      const Eigen::Matrix<S, 3, 1> n = face_normal(f);
+      detail::for_each_grid_point(frame, dd, [&](const Eigen::Vector3d& p) {
+        if (merger.insert(p)) append(p, n);
+      });
+    }
+  } else {
+    for (std::size_t f = 0; f < faces; ++f) {
+      detail::GridFrame frame;
+      if (!frame_of(f, frame)) continue;
+      const Eigen::Matrix<S, 3, 1> n = face_normal(f);
+      detail::for_each_grid_point(frame, dd, [&](const Eigen::Vector3d& p) { append(p, n); });
+    }
   }
+  out.points.conservativeResize(3, k);
+  out.normals.conservativeResize(3, k);
   return out;
 }
 
@@ -257,28 +280,59 @@ template <std::floating_point S>
 /// distributions).
 ///
 /// Throws `Error`: invalid_argument / non_finite_input for a malformed mesh, empty_input for a
-/// mesh without faces, degenerate_input when the total area is zero. Complexity
-/// O(F + count·log F). Thread safety: pure function.
+/// mesh without faces, degenerate_input when the total area is zero, invalid_argument for
+/// 2^32−1 or more faces. Complexity O(F + count): the face is drawn from a Walker/Vose alias
+/// table (one draw per point: its integer part picks a face, its fraction face or alias).
+/// Thread safety: pure function.
 template <std::floating_point S>
 [[nodiscard]] Cloud<S> sample_mesh_random(const TriangleMesh<S>& mesh, std::size_t count,
                                           std::uint64_t seed) {
   mesh.validate("sample_mesh_random: mesh");
   if (mesh.empty()) throw Error(Status::empty_input, "sample_mesh_random: mesh has no triangles");
   const std::size_t faces = mesh.triangle_count();
-  std::vector<double> cdf(faces);
+  if (faces >= std::numeric_limits<std::uint32_t>::max())
+    throw Error(Status::invalid_argument, "sample_mesh_random: more than 2^32-2 triangles");
+  // Walker/Vose alias table: face f is drawn with probability (prob[f] + Σ_{g: alias[g]=f}
+  // (1 − prob[g])) / F = area_f / total, in O(1) per draw.
+  std::vector<double> prob(faces);
+  std::vector<std::uint32_t> alias(faces, std::numeric_limits<std::uint32_t>::max());
   double total = 0.0;
   std::size_t last_positive = 0;
   for (std::size_t f = 0; f < faces; ++f) {
     const Eigen::Vector3d a = mesh.corner(f, 0).template cast<double>();
-    const double area = 0.5 * (mesh.corner(f, 1).template cast<double>() - a)
-                                  .cross(mesh.corner(f, 2).template cast<double>() - a)
-                                  .norm();
-    total += area;
-    cdf[f] = total;
-    if (area > 0.0) last_positive = f;
+    prob[f] = 0.5 * (mesh.corner(f, 1).template cast<double>() - a)
+                        .cross(mesh.corner(f, 2).template cast<double>() - a)
+                        .norm();
+    total += prob[f];
+    if (prob[f] > 0.0) last_positive = f;
   }
   if (!(total > 0.0))
     throw Error(Status::degenerate_input, "sample_mesh_random: mesh has zero surface area");
+  {
+    const double scale = static_cast<double>(faces) / total;
+    std::vector<std::uint32_t> small, large;
+    for (std::size_t f = 0; f < faces; ++f) {
+      prob[f] *= scale;
+      (prob[f] < 1.0 ? small : large).push_back(static_cast<std::uint32_t>(f));
+    }
+    while (!small.empty() && !large.empty()) {
+      const std::uint32_t s = small.back(), l = large.back();
+      small.pop_back();
+      alias[s] = l;
+      prob[l] -= 1.0 - prob[s];
+      if (prob[l] < 1.0) {
+        large.pop_back();
+        small.push_back(l);
+      }
+    }
+    // What is left holds probability 1 up to rounding; a zero-area face (prob 0 throughout)
+    // always defers to a face with area.
+    for (std::size_t f = 0; f < faces; ++f) {
+      if (alias[f] != std::numeric_limits<std::uint32_t>::max()) continue;
+      alias[f] = static_cast<std::uint32_t>(last_positive);
+      if (prob[f] > 0.0) prob[f] = 1.0;
+    }
+  }
 
   std::mt19937_64 rng(seed);
   Cloud<S> out;
@@ -286,10 +340,9 @@ template <std::floating_point S>
   out.points.resize(3, n);
   out.normals.resize(3, n);
   for (Eigen::Index i = 0; i < n; ++i) {
-    const double target = detail::uniform01(rng) * total;
-    auto f =
-        static_cast<std::size_t>(std::upper_bound(cdf.begin(), cdf.end(), target) - cdf.begin());
-    if (f >= faces) f = last_positive;  // rounding at the top of the cdf
+    const double u = detail::uniform01(rng) * static_cast<double>(faces);
+    std::size_t f = std::min(static_cast<std::size_t>(u), faces - 1);
+    if (!(u - static_cast<double>(f) < prob[f])) f = alias[f];
     const Eigen::Vector3d a = mesh.corner(f, 0).template cast<double>();
     const Eigen::Vector3d b = mesh.corner(f, 1).template cast<double>();
     const Eigen::Vector3d c = mesh.corner(f, 2).template cast<double>();

@@ -1,9 +1,12 @@
 #pragma once
 /// \file
-/// Internal: greedy, order-preserving merging of points closer than a radius, through a spatial
-/// hash whose table holds only point indices (the cell of a slot is recomputed from its first
-/// point), so it allocates a fixed number of buffers and nothing per point.
+/// Internal: greedy, order-preserving merging of points closer than a radius. `PointMerger`
+/// takes the points one at a time (so a caller can write the survivors straight into its
+/// output), keeps the survivors in a flat open-addressing hash grid whose slots hold the packed
+/// cell key and the head of the cell's chain, and allocates only buffers that grow with the
+/// number of kept points.
 
+#include <algorithm>
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
@@ -14,78 +17,125 @@
 
 namespace cadfit::detail {
 
+/// Greedy merge in insertion order: `insert(p)` returns true (and keeps p) when no kept point
+/// lies within distance `radius` (strictly less) of p. The outcome depends only on the points
+/// and their order, never on the cell size or the box (those only affect speed), provided every
+/// point lies in the box [lo, hi] given at construction (up to a few cells of slack).
+class PointMerger {
+ public:
+  /// `radius` > 0; `cell_hint` a cell edge the caller expects to be efficient (the cell edge is
+  /// max(2·radius, cell_hint, extent/2^20)); `expected` the expected number of kept points and
+  /// `expected_cells` that of occupied cells (the table grows past it when needed).
+  PointMerger(const Eigen::Vector3d& lo, const Eigen::Vector3d& hi, double radius, double cell_hint,
+              std::size_t expected, std::size_t expected_cells)
+      : r2_(radius * radius) {
+    const double extent = (hi - lo).maxCoeff();
+    h_ = std::max({2.0 * radius, cell_hint, extent / static_cast<double>(1 << 20)});
+    origin_ = lo - Eigen::Vector3d::Constant(4.0 * h_);  // keeps every cell index ≥ 1
+    std::size_t size = 64;
+    while (size < 2 * expected_cells) size *= 2;
+    table_.assign(size, Slot{});
+    points_.reserve(expected);
+    next_.reserve(expected);
+  }
+
+  /// Keeps p unless a kept point lies within `radius`; returns whether p was kept.
+  bool insert(const Eigen::Vector3d& p) {
+    const Eigen::Vector3d q = (p - origin_) / h_;
+    std::int64_t c[3], step[3];
+    for (int k = 0; k < 3; ++k) {
+      const double fl = std::floor(q(k));
+      c[k] = std::clamp<std::int64_t>(static_cast<std::int64_t>(fl), 1, axis_max - 1);
+      // Cell edge ≥ 2r: the points within r of p lie, per axis, in p's cell and in the one on
+      // the side of the cell's centre that p is on, so 8 cells are enough.
+      step[k] = (q(k) - fl < 0.5) ? -1 : 1;
+    }
+    for (int corner = 0; corner < 8; ++corner) {
+      const std::uint64_t key =
+          pack(c[0] + ((corner & 1) ? step[0] : 0), c[1] + ((corner & 2) ? step[1] : 0),
+               c[2] + ((corner & 4) ? step[2] : 0));
+      const Slot& s = table_[find(key)];
+      for (std::uint32_t j = s.head; j != empty_index; j = next_[j])
+        if ((points_[j] - p).squaredNorm() < r2_) return false;
+    }
+    if (2 * (cells_ + 1) > table_.size()) grow();
+    const auto i = static_cast<std::uint32_t>(points_.size());
+    points_.push_back(p);
+    Slot& s = table_[find(pack(c[0], c[1], c[2]))];
+    if (s.key == empty_key) {
+      s.key = pack(c[0], c[1], c[2]);
+      ++cells_;
+    }
+    next_.push_back(s.head);
+    s.head = i;
+    return true;
+  }
+
+  /// Number of points kept so far.
+  std::size_t size() const { return points_.size(); }
+
+ private:
+  static constexpr std::int64_t axis_max = std::int64_t(1) << 21;
+  static constexpr std::uint64_t empty_key = std::numeric_limits<std::uint64_t>::max();
+  static constexpr std::uint32_t empty_index = std::numeric_limits<std::uint32_t>::max();
+  struct Slot {
+    std::uint64_t key = empty_key;
+    std::uint32_t head = empty_index;
+  };
+
+  static std::uint64_t pack(std::int64_t x, std::int64_t y, std::int64_t z) {
+    return static_cast<std::uint64_t>(x) | (static_cast<std::uint64_t>(y) << 21) |
+           (static_cast<std::uint64_t>(z) << 42);
+  }
+  static std::uint64_t hash(std::uint64_t x) {
+    x ^= x >> 31;
+    x *= 0xBF58476D1CE4E5B9ull;
+    x ^= x >> 29;
+    x *= 0x94D049BB133111EBull;
+    x ^= x >> 32;
+    return x;
+  }
+  /// Slot holding `key`, or the empty slot where it would go. The probe starts in a group of 8
+  /// slots shared by a 2×2×2 block of cells, so that neighbouring cells (the 8 of a query, and
+  /// those of the next point) sit in the same cache lines.
+  std::size_t find(std::uint64_t key) const {
+    const std::size_t mask = table_.size() - 1;
+    constexpr std::uint64_t low = 1 | (std::uint64_t(1) << 21) | (std::uint64_t(1) << 42);
+    const std::uint64_t local = (key & 1) | ((key >> 20) & 2) | ((key >> 40) & 4);
+    std::size_t s = ((hash(key & ~low) << 3) | local) & mask;
+    while (table_[s].key != key && table_[s].key != empty_key) s = (s + 1) & mask;
+    return s;
+  }
+  void grow() {
+    std::vector<Slot> old(table_.size() * 2);
+    old.swap(table_);
+    for (const Slot& s : old)
+      if (s.key != empty_key) table_[find(s.key)] = s;
+  }
+
+  double r2_;
+  double h_ = 0.0;
+  Eigen::Vector3d origin_;
+  std::vector<Slot> table_;
+  std::vector<Eigen::Vector3d> points_;
+  std::vector<std::uint32_t> next_;
+  std::size_t cells_ = 0;
+};
+
 /// Marks `keep[i]` for the points that survive a greedy pass in index order: point i is kept
 /// when no earlier kept point lies within distance `radius` (strictly less). The result does not
 /// depend on anything but the input order. `radius` must be positive. O(N) expected.
 inline std::vector<char> merge_close_points(const std::vector<Eigen::Vector3d>& points,
                                             double radius) {
-  const std::size_t n = points.size();
-  std::vector<char> keep(n, 1);
-  if (n < 2) return keep;
-  constexpr std::uint32_t empty = std::numeric_limits<std::uint32_t>::max();
-
-  // Cell edge 2r: the points within r of x lie, per axis, in x's cell and in the one on the
-  // side of the cell's centre that x is on, so 8 cells are enough.
-  const double h = 2.0 * radius;
-  Eigen::Vector3d origin = points[0];
-  for (const auto& p : points) origin = origin.cwiseMin(p);
-  using Cell = Eigen::Matrix<std::int64_t, 3, 1>;
-  const auto cell_of = [&](const Eigen::Vector3d& p) {
-    const Eigen::Vector3d q = (p - origin) / h;
-    return Cell(static_cast<std::int64_t>(std::floor(q.x())),
-                static_cast<std::int64_t>(std::floor(q.y())),
-                static_cast<std::int64_t>(std::floor(q.z())));
-  };
-  const auto hash_of = [](const Cell& c) {
-    std::uint64_t x = static_cast<std::uint64_t>(c.x()) * 0x9E3779B97F4A7C15ull;
-    x ^= static_cast<std::uint64_t>(c.y()) * 0xC2B2AE3D27D4EB4Full + (x << 6) + (x >> 2);
-    x ^= static_cast<std::uint64_t>(c.z()) * 0x165667B19E3779F9ull + (x << 6) + (x >> 2);
-    x ^= x >> 31;
-    x *= 0xBF58476D1CE4E5B9ull;
-    x ^= x >> 29;
-    return x;
-  };
-
-  std::size_t table_size = 16;
-  while (table_size < 2 * n) table_size *= 2;
-  const std::uint64_t mask = table_size - 1;
-  std::vector<std::uint32_t> table(table_size, empty);  // head point of a cell's chain
-  std::vector<std::uint32_t> next(n, empty);            // chain of kept points per cell
-  const double r2 = radius * radius;
-
-  // Slot holding `c`, or the empty slot where it would go.
-  const auto find_slot = [&](const Cell& c) {
-    std::uint64_t s = hash_of(c) & mask;
-    while (table[s] != empty && cell_of(points[table[s]]) != c) s = (s + 1) & mask;
-    return s;
-  };
-
-  for (std::size_t i = 0; i < n; ++i) {
-    const Eigen::Vector3d& p = points[i];
-    const Eigen::Vector3d q = (p - origin) / h;
-    const Cell c = cell_of(p);
-    Cell step;
-    for (int k = 0; k < 3; ++k) step(k) = (q(k) - std::floor(q(k)) < 0.5) ? -1 : 1;
-    bool close = false;
-    for (int corner = 0; corner < 8 && !close; ++corner) {
-      const Cell nc(c.x() + ((corner & 1) ? step.x() : 0), c.y() + ((corner & 2) ? step.y() : 0),
-                    c.z() + ((corner & 4) ? step.z() : 0));
-      const std::uint64_t s = find_slot(nc);
-      for (std::uint32_t j = table[s]; j != empty; j = next[j]) {
-        if ((points[j] - p).squaredNorm() < r2) {
-          close = true;
-          break;
-        }
-      }
-    }
-    if (close) {
-      keep[i] = 0;
-      continue;
-    }
-    const std::uint64_t s = find_slot(c);
-    next[i] = table[s];
-    table[s] = static_cast<std::uint32_t>(i);
+  std::vector<char> keep(points.size(), 1);
+  if (points.size() < 2) return keep;
+  Eigen::Vector3d lo = points[0], hi = points[0];
+  for (const auto& p : points) {
+    lo = lo.cwiseMin(p);
+    hi = hi.cwiseMax(p);
   }
+  PointMerger merger(lo, hi, radius, 0.0, points.size(), points.size());
+  for (std::size_t i = 0; i < points.size(); ++i) keep[i] = merger.insert(points[i]) ? 1 : 0;
   return keep;
 }
 
