@@ -7,6 +7,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 bash cmake/install_deps.sh
 bash cmake/check_format.sh
+bash cmake/check_layers.sh
 for preset in ci ci-asan; do
   cmake --preset "$preset" >/dev/null
   cmake --build --preset "$preset"

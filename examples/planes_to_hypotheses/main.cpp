@@ -29,8 +29,8 @@
 #include <cadfit/scene/rules.hpp>
 #include <cadfit/sim/office.hpp>
 #if defined(CADFIT_PLANES_PNG)
-#include <cadfit/image/draw.hpp>
 #include <cadfit/image/png.hpp>
+#include <cadfit/viz/draw.hpp>
 #endif
 
 #include "cli.hpp"

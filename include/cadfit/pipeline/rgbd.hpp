@@ -49,7 +49,6 @@
 #include "cadfit/filter/voxel_grid.hpp"
 #include "cadfit/icp/icp.hpp"
 #include "cadfit/icp/policies.hpp"
-#include "cadfit/image/draw.hpp"
 #include "cadfit/image/image.hpp"
 #include "cadfit/init/multistart.hpp"
 #include "cadfit/init/retrieval.hpp"
@@ -57,6 +56,7 @@
 #include "cadfit/mesh/sample.hpp"
 #include "cadfit/mesh/triangle_mesh.hpp"
 #include "cadfit/metrics/view_evidence.hpp"
+#include "cadfit/viz/draw.hpp"
 
 namespace cadfit {
 
