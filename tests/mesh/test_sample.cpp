@@ -485,3 +485,31 @@ TEST_CASE("random sampler: per-face counts follow the area shares (chi-square)",
   INFO("chi2 = " << chi2);
   CHECK(chi2 < bound);
 }
+
+TEST_CASE("point merge: greedy merge matches brute force, any radius", "[mesh][grid]") {
+  std::mt19937_64 rng(5);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  for (const double radius : {0.002, 0.05, 0.3}) {
+    Points p;
+    for (int i = 0; i < 2000; ++i) p.emplace_back(u(rng), u(rng), 0.1 * u(rng));
+    for (int i = 0; i < 200; ++i) p.push_back(p[static_cast<std::size_t>(i) * 7]);  // copies
+    // Pairs just outside the radius (kept) and just inside it (dropped).
+    p.push_back(V3(2, 2, 2));
+    p.push_back(V3(2 + 1.001 * radius, 2, 2));
+    p.push_back(V3(3, 3, 3));
+    p.push_back(V3(3, 3, 3 + 0.999 * radius));
+    const std::vector<char> keep = cadfit::detail::merge_close_points(p, radius);
+    Points kept;
+    std::size_t mismatches = 0;
+    for (std::size_t i = 0; i < p.size(); ++i) {
+      const bool expect = std::none_of(kept.begin(), kept.end(), [&](const V3& q) {
+        return (p[i] - q).squaredNorm() < radius * radius;
+      });
+      if (expect) kept.push_back(p[i]);
+      if (static_cast<bool>(keep[i]) != expect) ++mismatches;
+    }
+    CHECK(mismatches == 0);
+    CHECK(keep[p.size() - 3] == 1);
+    CHECK(keep[p.size() - 1] == 0);
+  }
+}

@@ -31,6 +31,7 @@ class PointMerger {
       : r2_(radius * radius) {
     const double extent = (hi - lo).maxCoeff();
     h_ = std::max({2.0 * radius, cell_hint, extent / static_cast<double>(1 << 20)});
+    rh_ = radius / h_ + 1e-6;
     origin_ = lo - Eigen::Vector3d::Constant(4.0 * h_);  // keeps every cell index ≥ 1
     std::size_t size = 64;
     while (size < 2 * expected_cells) size *= 2;
@@ -42,22 +43,22 @@ class PointMerger {
   /// Keeps p unless a kept point lies within `radius`; returns whether p was kept.
   bool insert(const Eigen::Vector3d& p) {
     const Eigen::Vector3d q = (p - origin_) / h_;
-    std::int64_t c[3], step[3];
+    // The kept points within r of p lie, per axis, in the cells that [q − r/h, q + r/h] meets
+    // (widened by 1e-6 cell for the rounding of q): one cell per axis unless p is within r of a
+    // cell face, so most queries probe a single cell.
+    std::int64_t c[3], lo[3], hi[3];
     for (int k = 0; k < 3; ++k) {
-      const double fl = std::floor(q(k));
-      c[k] = std::clamp<std::int64_t>(static_cast<std::int64_t>(fl), 1, axis_max - 1);
-      // Cell edge ≥ 2r: the points within r of p lie, per axis, in p's cell and in the one on
-      // the side of the cell's centre that p is on, so 8 cells are enough.
-      step[k] = (q(k) - fl < 0.5) ? -1 : 1;
+      c[k] = cell(q(k));
+      lo[k] = cell(q(k) - rh_);
+      hi[k] = cell(q(k) + rh_);
     }
-    for (int corner = 0; corner < 8; ++corner) {
-      const std::uint64_t key =
-          pack(c[0] + ((corner & 1) ? step[0] : 0), c[1] + ((corner & 2) ? step[1] : 0),
-               c[2] + ((corner & 4) ? step[2] : 0));
-      const Slot& s = table_[find(key)];
-      for (std::uint32_t j = s.head; j != empty_index; j = next_[j])
-        if ((points_[j] - p).squaredNorm() < r2_) return false;
-    }
+    for (std::int64_t z = lo[2]; z <= hi[2]; ++z)
+      for (std::int64_t y = lo[1]; y <= hi[1]; ++y)
+        for (std::int64_t x = lo[0]; x <= hi[0]; ++x) {
+          const Slot& s = table_[find(pack(x, y, z))];
+          for (std::uint32_t j = s.head; j != empty_index; j = next_[j])
+            if ((points_[j] - p).squaredNorm() < r2_) return false;
+        }
     if (2 * (cells_ + 1) > table_.size()) grow();
     const auto i = static_cast<std::uint32_t>(points_.size());
     points_.push_back(p);
@@ -83,6 +84,9 @@ class PointMerger {
     std::uint32_t head = empty_index;
   };
 
+  static std::int64_t cell(double t) {
+    return std::clamp<std::int64_t>(static_cast<std::int64_t>(std::floor(t)), 0, axis_max - 1);
+  }
   static std::uint64_t pack(std::int64_t x, std::int64_t y, std::int64_t z) {
     return static_cast<std::uint64_t>(x) | (static_cast<std::uint64_t>(y) << 21) |
            (static_cast<std::uint64_t>(z) << 42);
@@ -115,6 +119,7 @@ class PointMerger {
 
   double r2_;
   double h_ = 0.0;
+  double rh_ = 0.0;  ///< radius in cell units, plus slack for rounding
   Eigen::Vector3d origin_;
   std::vector<Slot> table_;
   std::vector<Eigen::Vector3d> points_;
