@@ -23,6 +23,7 @@
 
 #include "cadfit/camera/intrinsics.hpp"
 #include "cadfit/camera/mask.hpp"
+#include "cadfit/camera/window.hpp"
 #include "cadfit/cloud/similarity.hpp"
 #include "cadfit/core/status.hpp"
 #include "cadfit/image/image.hpp"
@@ -112,22 +113,10 @@ template <class T>
                 "view_evidence: need depth_scale > 0, tolerances >= 0 (not both 0), margins >= 0, "
                 "mask_depth_band > 0 and occluded_weight in [0, 1]");
   ViewEvidence e;
-  const auto box = mask_bounding_box(mask);
-  if (!box) return e;
-  const double side = std::max(box->x2 - box->x1, box->y2 - box->y1);
-  const double margin =
-      std::max(static_cast<double>(options.margin_px), options.margin_fraction * side);
-  const int u0 = std::max(0, static_cast<int>(box->x1 - margin)),
-            v0 = std::max(0, static_cast<int>(box->y1 - margin));
-  const int u1 = std::min(K.width, static_cast<int>(box->x2 + margin)),
-            v1 = std::min(K.height, static_cast<int>(box->y2 + margin));
-  if (u1 <= u0 || v1 <= v0) return e;
-  PinholeIntrinsics roi = K;
-  roi.distortion = {};
-  roi.cx -= u0;
-  roi.cy -= v0;
-  roi.width = u1 - u0;
-  roi.height = v1 - v0;
+  const auto window = mask_window(mask, K, options.margin_px, options.margin_fraction);
+  if (!window) return e;
+  const int u0 = window->u0, v0 = window->v0, u1 = window->u1, v1 = window->v1;
+  const PinholeIntrinsics& roi = window->K;
   DepthRenderer renderer(roi, 1e-3);
   renderer.draw(mesh, T_camera_model, 1);
   const Image<float>& rendered = renderer.depth();

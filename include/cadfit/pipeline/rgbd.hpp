@@ -38,6 +38,7 @@
 #include "cadfit/camera/backproject.hpp"
 #include "cadfit/camera/intrinsics.hpp"
 #include "cadfit/camera/mask.hpp"
+#include "cadfit/camera/window.hpp"
 #include "cadfit/cloud/cloud.hpp"
 #include "cadfit/cloud/eigen.hpp"
 #include "cadfit/cloud/similarity.hpp"
@@ -747,21 +748,10 @@ template <class T>
     throw Error(Status::invalid_argument,
                 "depth_consistency: depth, mask and intrinsics differ in size");
   Consistency c;
-  const auto box = mask_bounding_box(mask);
-  if (!box) return c;
-  const double side = std::max(box->x2 - box->x1, box->y2 - box->y1);
-  const double margin =
-      std::max(static_cast<double>(options.margin_px), options.margin_fraction * side);
-  const int u0 = std::max(0, static_cast<int>(box->x1 - margin)),
-            v0 = std::max(0, static_cast<int>(box->y1 - margin));
-  const int u1 = std::min(K.width, static_cast<int>(box->x2 + margin)),
-            v1 = std::min(K.height, static_cast<int>(box->y2 + margin));
-  PinholeIntrinsics roi = K;
-  roi.distortion = {};
-  roi.cx -= u0;
-  roi.cy -= v0;
-  roi.width = u1 - u0;
-  roi.height = v1 - v0;
+  const auto window = mask_window(mask, K, options.margin_px, options.margin_fraction);
+  if (!window) return c;
+  const int u0 = window->u0, v0 = window->v0, u1 = window->u1, v1 = window->v1;
+  const PinholeIntrinsics& roi = window->K;
   DepthRenderer renderer(roi, 1e-3);
   renderer.draw(mesh, T_camera_model, 1);
   const Image<float>& rendered = renderer.depth();
