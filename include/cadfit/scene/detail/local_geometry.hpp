@@ -14,6 +14,7 @@
 #include <Eigen/Core>
 #include <Eigen/Eigenvalues>
 
+#include "cadfit/core/parallel.hpp"
 #include "cadfit/search/kdtree.hpp"
 
 namespace cadfit::detail::scene {
@@ -38,16 +39,15 @@ template <class S>
   g.normals.assign(n, Eigen::Vector3d::UnitZ());
   g.curvature.assign(n, 1.0);
   g.neighbors.assign(n * g.k, 0);
-  const auto count = static_cast<std::ptrdiff_t>(n);
-#if defined(_OPENMP)
-#pragma omp parallel
-#endif
-  {
+  // Blocks of points over the threads (one neighbour buffer a block, no allocation per point).
+  constexpr std::size_t block = 1024;
+  const auto blocks = static_cast<std::ptrdiff_t>((n + block - 1) / block);
+  detail::parallel_for(max_threads(), blocks, [&](std::ptrdiff_t bi) {
     std::vector<Neighbor<S>> nb(g.k);
-#if defined(_OPENMP)
-#pragma omp for schedule(static)
-#endif
-    for (std::ptrdiff_t ii = 0; ii < count; ++ii) {
+    const auto first = static_cast<std::ptrdiff_t>(static_cast<std::size_t>(bi) * block);
+    const auto count =
+        static_cast<std::ptrdiff_t>(std::min(n, (static_cast<std::size_t>(bi) + 1) * block));
+    for (std::ptrdiff_t ii = first; ii < count; ++ii) {
       const auto i = static_cast<std::size_t>(ii);
       const Eigen::Matrix<S, 3, 1> p = tree.point(i);
       const std::size_t found = tree.knn(p, g.k, nb.data());
@@ -73,7 +73,7 @@ template <class S>
         g.curvature[i] = std::max(0.0, eig.eigenvalues()(0)) / trace;
       }
     }
-  }
+  });
   return g;
 }
 
