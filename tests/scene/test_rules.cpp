@@ -156,7 +156,8 @@ TEST_CASE("upright orientation and negative relations parse and round-trip", "[s
   CHECK(cadfit::parse_rules(cadfit::to_text(r)) == r);
   CHECK_THROWS_AS(cadfit::parse_rules("class a\n relation b max -1\nend\n"), cadfit::Error);
   // The default chair: upright backrest, no skirt.
-  const cadfit::ClassRule* chair = cadfit::default_rules().find("chair");
+  const cadfit::RuleSet defaults = cadfit::default_rules();  // find() points into it
+  const cadfit::ClassRule* chair = defaults.find("chair");
   REQUIRE(chair != nullptr);
   CHECK(chair->relations[0].orientation == cadfit::OrientationRequirement::upright);
   CHECK(chair->relations.back().max_count == 0);
