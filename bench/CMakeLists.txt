@@ -4,7 +4,7 @@ file(GLOB cadfit_bench_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/ben
 foreach(src ${cadfit_bench_sources})
   get_filename_component(name ${src} NAME_WE)
   add_executable(${name} ${src})
-  target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+  target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR}/tests)
   target_link_libraries(${name} PRIVATE cadfit::cadfit cadfit_sim cadfit_project_options benchmark::benchmark)
   target_compile_definitions(${name} PRIVATE CADFIT_DATA_DIR="${PROJECT_SOURCE_DIR}/../shared/data")
 endforeach()

@@ -35,6 +35,7 @@
 #include <numbers>
 #include <random>
 #include <sstream>
+#include <stdexcept>
 #include <string>
 #include <type_traits>
 #include <utility>
@@ -50,6 +51,7 @@
 #include "cadfit/icp/icp.hpp"
 #include "cadfit/io/io.hpp"
 #include "cadfit/mesh/sample.hpp"
+#include "support/bun_conf.hpp"
 
 namespace {
 
@@ -380,22 +382,11 @@ struct ScanPair {
     plane_target = cadfit::PointToPlaneIcp{}.prepare(bun000);
   }
 
-  /// bun.conf pose of one scan as scan → world (world = Rᵀ·p + t, R = R(q)).
+  /// bun.conf pose of one scan as scan → world (tests/support/bun_conf.hpp).
   static cadfit::Similarity3d pose(const std::string& conf, const std::string& file) {
-    std::ifstream in(conf);
-    std::string line;
-    while (std::getline(in, line)) {
-      std::istringstream ls(line);
-      std::string kind, name;
-      double tx, ty, tz, qx, qy, qz, qw;
-      if (ls >> kind >> name >> tx >> ty >> tz >> qx >> qy >> qz >> qw && kind == "bmesh" &&
-          name == file) {
-        const Eigen::Matrix3d R =
-            Eigen::Quaterniond(qw, qx, qy, qz).normalized().toRotationMatrix();
-        return cadfit::Similarity3d::rigid(R.transpose(), Eigen::Vector3d(tx, ty, tz));
-      }
-    }
-    return {};
+    const auto p = cadfit_test::bun_conf_pose(conf, file);
+    if (!p) throw std::runtime_error("bench_icp: no pose for " + file + " in " + conf);
+    return *p;
   }
 };
 

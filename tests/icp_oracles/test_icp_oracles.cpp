@@ -7,6 +7,7 @@
 #include <random>
 #include <sstream>
 
+#include "support/bun_conf.hpp"
 #include "support/catch.hpp"
 #include "support/data.hpp"
 
@@ -24,22 +25,12 @@ double pcl_fitness(const Eigen::Matrix3Xd& source, const Similarity3d& T,
   return sum / static_cast<double>(source.cols());
 }
 
-/// bun.conf pose of one scan as scan → world (ORACLES.md J: world = Rᵀ·p + t with R = R(q)).
+/// bun.conf pose of one scan as scan → world (tests/support/bun_conf.hpp); fails the test when
+/// the file has none.
 Similarity3d bun_conf_pose(const std::filesystem::path& conf, const std::string& file) {
-  std::ifstream in(conf);
-  std::string line;
-  while (std::getline(in, line)) {
-    std::istringstream ls(line);
-    std::string kind, name;
-    double tx, ty, tz, qx, qy, qz, qw;
-    if (ls >> kind >> name >> tx >> ty >> tz >> qx >> qy >> qz >> qw && kind == "bmesh" &&
-        name == file) {
-      const Eigen::Matrix3d R = Eigen::Quaterniond(qw, qx, qy, qz).normalized().toRotationMatrix();
-      return Similarity3d::rigid(R.transpose(), Eigen::Vector3d(tx, ty, tz));
-    }
-  }
-  FAIL("no pose for " << file);
-  return {};
+  const auto pose = cadfit_test::bun_conf_pose(conf, file);
+  if (!pose) FAIL("no pose for " << file);
+  return *pose;
 }
 
 }  // namespace
