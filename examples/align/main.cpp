@@ -64,20 +64,21 @@ int run(const ex::MethodConfig& config, const cadfit::CloudD& source, const cadf
   double gate = config.max_distance;
   std::string gate_rule = icp ? "--max-distance" : "none (CPD has no gate)";
   const bool refine_phase = derive_gate || coarse;
-  if (derive_gate) {
-    gate = 10.0 * cadfit::scan_spacing(target.points);
-    gate_rule = "10 x target point spacing, refining the best 3 ungated starts";
-  }
+  if (derive_gate) gate_rule = "10 x target point spacing, refining the best 3 ungated starts";
   std::vector<cadfit::Start> first_phase;
   const Eigen::Matrix3Xd coarse_source =
       coarse ? stride_subsample(source.points, coarse_points) : Eigen::Matrix3Xd();
   ex::Refinement refine;
   refine.coarse_source = coarse ? &coarse_source : nullptr;
   refine.gate = gate;
+  refine.gate_per_spacing = derive_gate ? 10.0 : 0.0;  // from the target's kd-tree, built once
   refine.first_phase = &first_phase;
   cadfit::MultiStartResult fits = ex::align_multi_start(
       config, source.points, target.points, ms, want_moved, refine_phase ? &refine : nullptr);
-  if (!refine_phase) first_phase = fits.starts;
+  if (refine_phase)
+    gate = refine.gate;
+  else
+    first_phase = fits.starts;
   const auto& best = fits.best();
   const double seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();

@@ -3,13 +3,15 @@
 #include <algorithm>
 #include <optional>
 
+#include <cadfit/mesh/sample.hpp>
+
 namespace cadfit_examples {
 
 cadfit::MultiStartResult align_multi_start(const MethodConfig& config,
                                            const Eigen::Matrix3Xd& source,
                                            const Eigen::Matrix3Xd& target,
                                            const cadfit::MultiStartOptions& options,
-                                           Eigen::Matrix3Xd* moved, const Refinement* refine) {
+                                           Eigen::Matrix3Xd* moved, Refinement* refine) {
   return with_solver(config, [&](const auto& solver) {
     const auto prepared = solver.prepare(target);
     // ICP's prepared target holds a kd-tree of the target already: score with it (one index).
@@ -26,6 +28,8 @@ cadfit::MultiStartResult align_multi_start(const MethodConfig& config,
     if (refine != nullptr) {
       if (refine->first_phase != nullptr) *refine->first_phase = fits.starts;
       if constexpr (requires { solver.options.max_correspondence_distance; }) {
+        if (refine->gate_per_spacing > 0.0)
+          refine->gate = refine->gate_per_spacing * cadfit::scan_spacing(*tree);
         auto gated = solver;
         gated.options.max_correspondence_distance = refine->gate;
         cadfit::MultiStartOptions again = options;

@@ -17,7 +17,10 @@ namespace cadfit_examples {
 /// results are solved again on the whole source with the correspondence gate `gate`.
 struct Refinement {
   const Eigen::Matrix3Xd* coarse_source = nullptr;
-  double gate = 0.0;                                  ///< target units
+  /// Target units. When `gate_per_spacing` > 0 it is derived instead (and written here):
+  /// `gate_per_spacing` × `scan_spacing` of the target, from the index already built for it.
+  double gate = 0.0;
+  double gate_per_spacing = 0.0;
   std::size_t count = 3;                              ///< how many first-phase results are refined
   std::vector<cadfit::Start>* first_phase = nullptr;  ///< receives the first phase's starts
 };
@@ -32,7 +35,7 @@ cadfit::MultiStartResult align_multi_start(const MethodConfig& config,
                                            const Eigen::Matrix3Xd& target,
                                            const cadfit::MultiStartOptions& options,
                                            Eigen::Matrix3Xd* moved = nullptr,
-                                           const Refinement* refine = nullptr);
+                                           Refinement* refine = nullptr);
 
 /// Ranks the models of `library` for `scan` (the source) with the solver `config` names.
 std::vector<cadfit::RetrievalEntry> retrieve_models(const MethodConfig& config,

@@ -365,14 +365,13 @@ template <std::floating_point S>
 /// Throws `Error`: too_few_points for fewer than 2 points, degenerate_input when no sampled
 /// point has a distinct neighbour (all points coincide), non_finite_input for NaN/Inf,
 /// invalid_argument for max_samples = 0. Complexity O(N log N). Thread safety: pure function.
-template <PointCloud C>
-[[nodiscard]] double scan_spacing(const C& cloud, std::size_t max_samples = 20000) {
-  using S = cloud_scalar_t<C>;
-  const std::size_t n = point_count(cloud);
+/// The overload on a `KdTree` reuses an index the caller already has (same result).
+template <std::floating_point S>
+[[nodiscard]] double scan_spacing(const KdTree<S>& tree, std::size_t max_samples = 20000) {
+  const std::size_t n = tree.size();
   if (n < 2) throw Error(Status::too_few_points, "scan_spacing: the cloud needs at least 2 points");
   if (max_samples == 0)
     throw Error(Status::invalid_argument, "scan_spacing: max_samples must be positive");
-  const KdTree<S> tree(cloud);
   const std::size_t m = std::min(n, max_samples);
   std::vector<double> nn;
   nn.reserve(m);
@@ -395,6 +394,14 @@ template <PointCloud C>
   std::sort(nn.begin(), nn.end());
   const std::size_t c = nn.size();
   return (c % 2 == 1) ? nn[c / 2] : 0.5 * (nn[c / 2 - 1] + nn[c / 2]);
+}
+
+/// `scan_spacing` of a cloud (builds the kd-tree; see the overload above for the contract).
+template <PointCloud C>
+[[nodiscard]] double scan_spacing(const C& cloud, std::size_t max_samples = 20000) {
+  if (point_count(cloud) < 2)
+    throw Error(Status::too_few_points, "scan_spacing: the cloud needs at least 2 points");
+  return scan_spacing(KdTree<cloud_scalar_t<C>>(cloud), max_samples);
 }
 
 /// A grid spacing for sampling a model to compare with `cloud`: `factor`·`scan_spacing(cloud)`,
