@@ -53,6 +53,7 @@
 #include "cadfit/image/image.hpp"
 #include "cadfit/init/multistart.hpp"
 #include "cadfit/init/retrieval.hpp"
+#include "cadfit/init/scale_window.hpp"
 #include "cadfit/mesh/render.hpp"
 #include "cadfit/mesh/sample.hpp"
 #include "cadfit/mesh/triangle_mesh.hpp"
@@ -337,27 +338,6 @@ namespace detail {
 inline double diagonal_of(const Eigen::Matrix3Xd& p) {
   return p.cols() ? (p.rowwise().maxCoeff() - p.rowwise().minCoeff()).norm() : 0.0;
 }
-
-/// A copy of `solver` whose scale bounds (when it has any) are [lo, hi] (source → target).
-template <class Solver>
-Solver with_scale_bounds(const Solver& solver, double lo, double hi) {
-  Solver s = solver;
-  if constexpr (requires {
-                  s.estimator.bounds.lo;
-                  s.estimator.bounds.hi;
-                }) {
-    s.estimator.bounds.lo = lo;
-    s.estimator.bounds.hi = hi;
-  }
-  if constexpr (requires {
-                  s.transform.scale_min;
-                  s.transform.scale_max;
-                }) {
-    s.transform.scale_min = lo;
-    s.transform.scale_max = hi;
-  }
-  return s;
-}
 }  // namespace detail
 
 /// What `refine_visible` returns.
@@ -565,7 +545,7 @@ template <Registration Solver, PointCloud Scan>
     if (Solver::estimates_scale && options.use_scale_window && scan_diag > 0.0) {
       const double rho = detail::diagonal_of(model.samples.points) / scan_diag;
       const double lo = options.scale_window_lo * rho, hi = options.scale_window_hi * rho;
-      s = detail::with_scale_bounds(solver, lo, hi);
+      s = with_scale_bounds(solver, ScaleBounds{lo, hi});
       msi.scale_guess_bounds = {lo, hi};
       window = ScaleBounds{lo, hi};
     }
