@@ -5,6 +5,9 @@
 // the next flag as its value (`--max-distance --threads 1` is an error, a negative number is a
 // value); any other word starting with '-' is an unknown option; `--threads N` is checked
 // against `thread_cap()` (exit 2 beyond it) in every tool that has the flag.
+//
+// Being replaced by app.hpp (CLI11): new code uses `CommandLine` there; this header stays until
+// every tool's main is converted.
 #pragma once
 #include <algorithm>
 #include <charconv>
@@ -12,24 +15,12 @@
 #include <map>
 #include <optional>
 #include <set>
-#include <stdexcept>
 #include <string>
 #include <vector>
 
-#include <cadfit/core/parallel.hpp>
+#include "usage_error.hpp"
 
 namespace cadfit_examples {
-
-/// A bad command line: the message is printed as one line on stderr and the program exits 2.
-struct UsageError : std::runtime_error {
-  using std::runtime_error::runtime_error;
-};
-
-/// The most threads `--threads` accepts: `cadfit::thread_cap()`, 4 × the machine's hardware
-/// threads (at least 4).
-inline int thread_cap() {
-  return cadfit::thread_cap();
-}
 
 /// The `--threads` line of a tool's --help, with the cap of this machine.
 inline std::string threads_help(int width = 24) {
@@ -38,14 +29,6 @@ inline std::string threads_help(int width = 24) {
               ' ');
   return flag + "threads (default: the machine's; at most " + std::to_string(thread_cap()) +
          ", 4x its hardware threads)\n";
-}
-
-/// Whether a word is a (possibly signed) number such as "-1", "-0.5" or "-1e-3".
-inline bool looks_like_number(const std::string& s) {
-  if (s.empty()) return false;
-  char* end = nullptr;
-  (void)std::strtod(s.c_str(), &end);
-  return end == s.c_str() + s.size();
 }
 
 /// Parsed arguments. `options` maps a flag ("--max-distance") to its value ("" for switches).

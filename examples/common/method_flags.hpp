@@ -1,0 +1,64 @@
+// The solver flags (--method, --max-distance, ..., --threads) declared on a `CommandLine`, bound
+// to a `MethodConfig` (methods.hpp) with the checks and messages `parse_method` has. Tools
+// converted to app.hpp call `add_method_flags`; `parse_method(Args)` stays for the others until
+// every main is converted.
+#pragma once
+#include <algorithm>
+#include <cmath>
+#include <string>
+#include <vector>
+
+#include "app.hpp"
+#include "methods.hpp"
+
+namespace cadfit_examples {
+
+/// Declares the method flags on `cl`, writing into `c` (whose values are the defaults: set
+/// `c.method` or `c.init` first for a tool whose defaults differ). After `cl.parse`, `c` holds
+/// checked values and `c.scale_given` says whether --scale-min or --scale-max was given.
+inline void add_method_flags(CommandLine& cl, MethodConfig& c) {
+  static const std::vector<std::string> methods{"icp",       "icp-plane",  "sicp",
+                                                "cpd-rigid", "cpd-affine", "cpd-nonrigid"};
+  cl.option("--method", c.method, "icp|icp-plane|sicp|cpd-rigid|cpd-affine|cpd-nonrigid",
+            "solver (default " + c.method + ")")
+      .require([](const std::string& m) { return std::ranges::count(methods, m) > 0; },
+               [](const std::string& m) { return "--method: unknown method '" + m + "'"; });
+  cl.option("--max-distance", c.max_distance, "D",
+            "reject correspondences farther than D, target units (ICP; default: none)")
+      .require([](double d) { return d > 0.0; }, "--max-distance must be positive");
+  cl.option("--max-iterations", c.max_iterations, "N",
+            "iteration budget (default 50 for ICP, 150 for CPD)")
+      .require([](int n) { return n >= 1; }, "--max-iterations must be at least 1");
+  auto positive_finite = [](double s) { return s > 0.0 && std::isfinite(s); };
+  cl.option("--scale-min", c.scale_min, "A",
+            "absolute lower scale bound for sicp and cpd-rigid (default: a window of x/÷ 4 "
+            "around the ratio of the clouds' sizes)")
+      .require(positive_finite, "--scale-min must be positive and finite");
+  cl.option("--scale-max", c.scale_max, "B", "absolute upper scale bound (see --scale-min)")
+      .require(positive_finite, "--scale-max must be positive and finite");
+  cl.option("--trim", c.trim, "F", "keep the best fraction F of correspondences (ICP; default 1)")
+      .require([](double t) { return t > 0.0 && t <= 1.0; }, "--trim must be in (0, 1]");
+  cl.option("--w", c.w, "W", "CPD outlier weight in [0, 1) (default 0.1)")
+      .require([](double w) { return w >= 0.0 && w < 1.0; }, "--w must be in [0, 1)");
+  cl.flag("--no-scale", c.no_scale, "rigid CPD without scale");
+  cl.flag("--anderson", c.anderson,
+          "Anderson-accelerated ICP (fewer iterations for point-to-point)");
+  cl.option("--gauss", c.gauss, "exact|fast|auto", "CPD Gauss-transform back end (default auto)")
+      .require([](const std::string& g) { return g == "exact" || g == "fast" || g == "auto"; },
+               "--gauss must be exact, fast or auto");
+  cl.option("--init", c.init, "identity|cube24|so3-N", "initial rotations (default " + c.init + ")")
+      .require([](const std::string& i) { return !init_rotations(i).empty(); },  // throws
+               "--init: no rotation");
+  cl.option("--score-epsilon", c.score_epsilon, "E",
+            "inlier distance of the multi-start score (default: 2x point spacing)")
+      .require([](double e) { return e > 0.0; }, "--score-epsilon must be positive");
+  cl.threads(c.threads);
+  cl.check(
+      [&cl, &c] {
+        c.scale_given = cl.given("--scale-min") || cl.given("--scale-max");
+        return c.scale_min <= c.scale_max;
+      },
+      "--scale-min/--scale-max need min <= max");
+}
+
+}  // namespace cadfit_examples
