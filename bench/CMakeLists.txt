@@ -8,3 +8,10 @@ foreach(src ${cadfit_bench_sources})
   target_link_libraries(${name} PRIVATE cadfit::cadfit cadfit_sim cadfit_project_options benchmark::benchmark)
   target_compile_definitions(${name} PRIVATE CADFIT_DATA_DIR="${PROJECT_SOURCE_DIR}/../shared/data")
 endforeach()
+# bench_pipelines runs the demo's solvers and scoring (examples/common/rgbd_common.hpp, header-only).
+target_include_directories(bench_pipelines PRIVATE ${PROJECT_SOURCE_DIR}/examples/common)
+# cadfit beside PCL and Open3D (bench/peers; off by default, not in CI; cmake/bench_peers.sh).
+option(CADFIT_BENCH_PEERS "Build bench_peers: cadfit, PCL and Open3D on the same problems" OFF)
+if(CADFIT_BENCH_PEERS)
+  add_subdirectory(peers)
+endif()

@@ -1,0 +1,411 @@
+// The pipelines' stages at 1 and 2 threads (issue 17): what a user waits for, beside the kernel
+// benchmarks of bench_icp / bench_cpd / bench_kdtree.
+//
+// RGB-D (pipeline/rgbd.hpp), on cadfit-demo's frame (examples/sim tabletop, seed 1, 3 objects;
+// 15 cups/mugs + 15 bottles in millimetres, so 15 models of the detected class):
+//   BM_RgbdObjectCloud/threads        stage 1: back-projection, outlier removal, voxel grid
+//   BM_RgbdLibrary<method>/threads    sampling the 30 models (800 points for scale-ICP, 150 CPD)
+//   BM_RgbdDetection<method>/threads  stage 2: fit_detection, 15 models x 24 starts, with the
+//                                     demo's solvers and its default scoring (inlier rate x depth
+//                                     consistency, 3 refined starts); one iteration = one
+//                                     detection, the 3 objects in turn (Iterations(3): the mean
+//                                     per detection); counter top1 = share of right models
+// Planes (pipeline/planes.hpp), on the real Kinect frame pcl/office1.pcd (254,456 points, 640 x
+// 480) with the Sweet Home 3D models and manifest of tests/pipeline_planes/test_office1.cpp:
+//   BM_PlanesLevel, BM_PlanesExtract, BM_PlanesHypotheses, BM_PlanesFit (fit_hypotheses +
+//   resolve_overlaps), BM_PlanesMap (make_hybrid_map), BM_PlanesModels (load_furniture_models:
+//   reading, preparing and grid-sampling the 6 meshes).
+// Mesh sampling and PLY reading, the problems bench/peers times against Open3D and PCL:
+//   BM_SampleUniform/N/threads   sample_mesh_random of the Stanford bunny (bun_zipper.ply)
+//   BM_SampleGrid/threads        sample_mesh_grid of the bunny at 1 mm
+//   BM_ReadPly<file>/threads     read_cloud<float> of bun000.ply (ascii, 40,256 vertices) and a
+//                                generated 200k-point binary PLY with normals (in /tmp)
+//   (the samplers and readers are serial: their 2-thread rows show that nothing else runs.)
+// Threads: cadfit::set_threads(t) (OpenMP's default team, which the stages without a policy
+// argument use) and, for the RGB-D fits, MultiStartOptions::threads = t. Times: wall ("Time") and
+// the CPU time of the whole process, all threads ("CPU"). Run with OMP_WAIT_POLICY=passive so an
+// idle OpenMP thread does not spin into the CPU column.
+#include <algorithm>
+#include <cstddef>
+#include <cstdint>
+#include <filesystem>
+#include <fstream>
+#include <memory>
+#include <random>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include <benchmark/benchmark.h>
+#include <Eigen/Core>
+
+#include "cadfit/core/parallel.hpp"
+#include "cadfit/io/io.hpp"
+#include "cadfit/mesh/sample.hpp"
+#include "cadfit/pipeline/planes.hpp"
+#include "cadfit/pipeline/rgbd.hpp"
+#include "cadfit/scene/level.hpp"
+#include "cadfit/sim/tabletop.hpp"
+#include "rgbd_common.hpp"
+
+namespace {
+
+namespace fs = std::filesystem;
+namespace ex = cadfit_examples;
+
+const std::string data_dir = CADFIT_DATA_DIR;
+
+/// Skips the case (visibly) when a data file is missing; true when it may run.
+bool have(benchmark::State& state, const fs::path& p) {
+  if (fs::exists(p)) return true;
+  state.SkipWithError(("missing data file " + p.string()).c_str());
+  return false;
+}
+
+void thread_args(benchmark::internal::Benchmark* b) {
+  b->Arg(1)->Arg(2)->ArgName("threads");
+  b->Unit(benchmark::kMillisecond)->MeasureProcessCPUTime()->UseRealTime();
+}
+
+// ---------------------------------------------------------------------------------------------
+// RGB-D
+
+/// cadfit-demo's seed-1 frame and model families (examples/demo/main.cpp).
+struct Tabletop {
+  std::vector<cadfit::NamedMesh> all;
+  cadfit::TabletopFrame frame;
+  Tabletop() {
+    const std::uint64_t seed = 1;
+    all = cadfit::make_cup_family(seed * 7919 + 11);
+    for (auto& b : cadfit::make_bottle_family(seed * 7919 + 13)) all.push_back(std::move(b));
+    std::vector<cadfit::TriangleMeshD> meshes;
+    for (const auto& m : all) meshes.push_back(m.mesh);
+    cadfit::TabletopOptions topt;
+    topt.object_count = 3;
+    frame = cadfit::make_tabletop_frame(meshes, seed, topt);
+    if (frame.objects.empty()) throw std::runtime_error("bench_pipelines: the frame has no object");
+  }
+  /// 0 for cups, 1 for bottles.
+  [[nodiscard]] std::size_t class_of(std::size_t object) const {
+    return all[frame.objects[object].model_index].category == "cup" ? 0 : 1;
+  }
+  /// The two class libraries, each model sampled to `points` (as the demo does).
+  [[nodiscard]] std::vector<cadfit::ModelLibrary> libraries(std::size_t points) const {
+    cadfit::SamplingSpec spec;
+    spec.target_points = points;
+    std::vector<cadfit::ModelLibrary> libs(2);
+    for (const auto& m : all) libs[m.category == "cup" ? 0 : 1].add(m.name, m.mesh, spec);
+    return libs;
+  }
+  [[nodiscard]] cadfit::ObjectCloud<double> cloud(std::size_t object, std::size_t points) const {
+    cadfit::ObjectCloudOptions copt;
+    copt.depth.depth_scale = 0.001;
+    copt.target_points = points;
+    return cadfit::object_cloud(frame.depth_mm, frame.objects[object].detection, frame.intrinsics,
+                                copt);
+  }
+};
+
+const Tabletop& tabletop() {
+  static const Tabletop t;
+  return t;
+}
+
+/// The demo's sizes: scale-ICP clouds of 600 points against 800-point models, CPD 100 / 150.
+struct MethodSizes {
+  std::size_t cloud, model;
+};
+MethodSizes sizes_of(const std::string& method) {
+  return method == "cpd" ? MethodSizes{100, 150} : MethodSizes{600, 800};
+}
+
+/// Per method: the libraries and the object clouds, made once.
+struct RgbdInputs {
+  std::vector<cadfit::ModelLibrary> libraries;
+  std::vector<cadfit::ObjectCloud<double>> clouds;
+};
+const RgbdInputs& rgbd_inputs(const std::string& method) {
+  static std::unique_ptr<RgbdInputs> sicp, cpd;
+  auto& slot = method == "cpd" ? cpd : sicp;
+  if (!slot) {
+    const Tabletop& t = tabletop();
+    const MethodSizes s = sizes_of(method);
+    slot = std::make_unique<RgbdInputs>();
+    slot->libraries = t.libraries(s.model);
+    for (std::size_t i = 0; i < t.frame.objects.size(); ++i)
+      slot->clouds.push_back(t.cloud(i, s.cloud));
+  }
+  return *slot;
+}
+
+void BM_RgbdObjectCloud(benchmark::State& state) {
+  const Tabletop& t = tabletop();
+  cadfit::set_threads(static_cast<int>(state.range(0)));
+  std::size_t k = 0, points = 0;
+  for (auto _ : state) {
+    const auto c = t.cloud(k++ % t.frame.objects.size(), 600);
+    points = c.cloud.size();
+    benchmark::DoNotOptimize(c.cloud.points.data());
+  }
+  state.counters["points"] = static_cast<double>(points);
+}
+BENCHMARK(BM_RgbdObjectCloud)->Apply(thread_args);
+
+void BM_RgbdLibrary(benchmark::State& state, const std::string& method) {
+  const Tabletop& t = tabletop();
+  cadfit::set_threads(static_cast<int>(state.range(0)));
+  for (auto _ : state) {
+    const auto libs = t.libraries(sizes_of(method).model);
+    benchmark::DoNotOptimize(libs.data());
+  }
+  state.counters["models"] = static_cast<double>(t.all.size());
+}
+BENCHMARK_CAPTURE(BM_RgbdLibrary, sicp, std::string("sicp"))->Apply(thread_args);
+BENCHMARK_CAPTURE(BM_RgbdLibrary, cpd, std::string("cpd"))->Apply(thread_args);
+
+void BM_RgbdDetection(benchmark::State& state, const std::string& method) {
+  const Tabletop& t = tabletop();
+  const RgbdInputs& in = rgbd_inputs(method);
+  const int threads = static_cast<int>(state.range(0));
+  cadfit::set_threads(threads);
+  ex::RgbdSolverConfig sc;  // the demo's solver settings
+  sc.method = method;
+  if (method == "cpd") sc.max_iterations = 30;
+  cadfit::FitOptions fopt;
+  fopt.multi_start.threads = threads;
+  std::size_t k = 0, right = 0, runs = 0;
+  for (auto _ : state) {
+    const std::size_t i = k++ % t.frame.objects.size();
+    if (in.clouds[i].status != cadfit::Status::ok) {
+      state.SkipWithError(("object cloud failed: " + in.clouds[i].message).c_str());
+      break;
+    }
+    const auto& o = t.frame.objects[i];
+    fopt.rescore = ex::depth_rescore(t.frame.depth_mm, o.detection, t.frame.intrinsics, 0.001);
+    const std::size_t c = t.class_of(i);
+    const cadfit::DetectionFit fit = ex::fit_with(sc, in.clouds[i].cloud, in.libraries[c], fopt);
+    right += fit.best().model == t.all[o.model_index].name;
+    ++runs;
+    benchmark::DoNotOptimize(fit.ranking.data());
+  }
+  state.counters["top1"] = runs ? static_cast<double>(right) / static_cast<double>(runs) : 0.0;
+  state.counters["models"] = static_cast<double>(in.libraries[0].size());
+  state.counters["starts"] = static_cast<double>(fopt.multi_start.rotations.size());
+}
+void detection_args(benchmark::internal::Benchmark* b) {
+  thread_args(b);
+  b->Iterations(3);  // the frame's 3 objects, once each
+}
+BENCHMARK_CAPTURE(BM_RgbdDetection, sicp, std::string("sicp"))->Apply(detection_args);
+BENCHMARK_CAPTURE(BM_RgbdDetection, cpd, std::string("cpd"))->Apply(detection_args);
+
+// ---------------------------------------------------------------------------------------------
+// Planes
+
+const fs::path office1_pcd = fs::path(data_dir) / "pcl/office1.pcd";
+const fs::path sh3d_root = fs::path(data_dir) / "meshes/sweethome3d/furniture";
+
+/// tests/pipeline_planes/test_office1.cpp's manifest of the Sweet Home 3D models.
+fs::path sh3d_manifest() {
+  const fs::path p = fs::temp_directory_path() / "cadfit_bench_office1-sh3d-models.txt";
+  std::ofstream(p) << "# Sweet Home 3D: y up, front +z, centimetres\n"
+                      "up = y\nfront = z\nunit = cm\norigin = surface\n"
+                      "[desk/desk.obj]\nclass = desk\n"
+                      "[white_kitchen_table/white_kitchen_table.obj]\nclass = desk\n"
+                      "[oakTable/oakTable.obj]\nclass = desk\n"
+                      "[chair4/chair4.obj]\nclass = chair\n"
+                      "[cafe_set_mota_chair/cafe_set_mota_chair.obj]\nclass = chair\n"
+                      "[dining-chair/dining-chair.obj]\nclass = chair\nheight = 1.0\n";
+  return p;
+}
+
+/// office1 read, levelled, and each stage's input computed once (on the default team).
+struct Office1 {
+  Eigen::Matrix3Xd raw, scan;
+  cadfit::LevelOptions level_options;
+  cadfit::PlanesPipelineOptions options;
+  std::vector<cadfit::FurnitureModel> models;
+  cadfit::PlaneSegmentation segmentation;
+  std::vector<cadfit::Hypothesis> hypotheses;
+  std::vector<cadfit::FurnitureFit> fits;
+  Office1() {
+    raw = cadfit::read_cloud<double>(office1_pcd).points;
+    level_options.planes.range_noise_per_m2 = 0.0015;  // Kinect v1 (as the test)
+    const cadfit::LevelResult level = cadfit::level_scan(raw, level_options);
+    scan = (level.T_level_scan.rotation * raw).colwise() + level.T_level_scan.translation;
+    options.planes.range_noise_per_m2 = 0.0015;
+    options.planes.sensor = level.T_level_scan.translation;
+    models = cadfit::load_furniture_models(sh3d_root, 0.02, {}, sh3d_manifest());
+    segmentation = cadfit::extract_planes(scan, options.planes);
+    hypotheses = cadfit::make_hypotheses(segmentation, cadfit::default_rules());
+    fits = cadfit::fit_hypotheses(scan, hypotheses, models, options.fit, segmentation.up);
+    cadfit::resolve_overlaps(fits, models, options.max_footprint_overlap);
+  }
+};
+
+const Office1* office1(benchmark::State& state) {
+  if (!have(state, office1_pcd) || !have(state, sh3d_root / "desk/desk.obj")) return nullptr;
+  static const Office1 o;
+  return &o;
+}
+
+void BM_PlanesLevel(benchmark::State& state) {
+  const Office1* o = office1(state);
+  if (!o) return;
+  cadfit::set_threads(static_cast<int>(state.range(0)));
+  for (auto _ : state) benchmark::DoNotOptimize(cadfit::level_scan(o->raw, o->level_options));
+  state.counters["points"] = static_cast<double>(o->raw.cols());
+}
+BENCHMARK(BM_PlanesLevel)->Apply(thread_args);
+
+void BM_PlanesExtract(benchmark::State& state) {
+  const Office1* o = office1(state);
+  if (!o) return;
+  cadfit::set_threads(static_cast<int>(state.range(0)));
+  std::size_t planes = 0;
+  for (auto _ : state) {
+    const auto seg = cadfit::extract_planes(o->scan, o->options.planes);
+    planes = seg.planes.size();
+    benchmark::DoNotOptimize(seg.planes.data());
+  }
+  state.counters["planes"] = static_cast<double>(planes);
+}
+BENCHMARK(BM_PlanesExtract)->Apply(thread_args);
+
+void BM_PlanesHypotheses(benchmark::State& state) {
+  const Office1* o = office1(state);
+  if (!o) return;
+  cadfit::set_threads(static_cast<int>(state.range(0)));
+  for (auto _ : state)
+    benchmark::DoNotOptimize(cadfit::make_hypotheses(o->segmentation, cadfit::default_rules()));
+  state.counters["hypotheses"] = static_cast<double>(o->hypotheses.size());
+}
+BENCHMARK(BM_PlanesHypotheses)->Apply(thread_args);
+
+void BM_PlanesFit(benchmark::State& state) {
+  const Office1* o = office1(state);
+  if (!o) return;
+  cadfit::set_threads(static_cast<int>(state.range(0)));
+  std::size_t accepted = 0;
+  for (auto _ : state) {
+    auto fits = cadfit::fit_hypotheses(o->scan, o->hypotheses, o->models, o->options.fit,
+                                       o->segmentation.up);
+    cadfit::resolve_overlaps(fits, o->models, o->options.max_footprint_overlap);
+    accepted = static_cast<std::size_t>(
+        std::count_if(fits.begin(), fits.end(), [](const auto& f) { return f.accepted; }));
+    benchmark::DoNotOptimize(fits.data());
+  }
+  state.counters["fits"] = static_cast<double>(o->fits.size());
+  state.counters["accepted"] = static_cast<double>(accepted);
+}
+BENCHMARK(BM_PlanesFit)->Apply(thread_args);
+
+void BM_PlanesMap(benchmark::State& state) {
+  const Office1* o = office1(state);
+  if (!o) return;
+  cadfit::set_threads(static_cast<int>(state.range(0)));
+  for (auto _ : state) {
+    const auto map =
+        cadfit::make_hybrid_map(o->scan, o->fits, o->models, o->options.explain_distance);
+    benchmark::DoNotOptimize(map.residual.points.data());
+  }
+}
+BENCHMARK(BM_PlanesMap)->Apply(thread_args);
+
+void BM_PlanesModels(benchmark::State& state) {
+  if (!have(state, sh3d_root / "desk/desk.obj")) return;
+  cadfit::set_threads(static_cast<int>(state.range(0)));
+  const fs::path manifest = sh3d_manifest();
+  std::size_t models = 0;
+  for (auto _ : state) {
+    const auto m = cadfit::load_furniture_models(sh3d_root, 0.02, {}, manifest);
+    models = m.size();
+    benchmark::DoNotOptimize(m.data());
+  }
+  state.counters["models"] = static_cast<double>(models);
+}
+BENCHMARK(BM_PlanesModels)->Apply(thread_args);
+
+// ---------------------------------------------------------------------------------------------
+// Mesh sampling and PLY reading (the peers' problems)
+
+const fs::path bunny_mesh = fs::path(data_dir) / "stanford_bunny/reconstruction/bun_zipper.ply";
+const fs::path bun000 = fs::path(data_dir) / "stanford_bunny/scans/bun000.ply";
+
+const cadfit::TriangleMeshD& bunny() {
+  static const cadfit::TriangleMeshD m = cadfit::read_mesh<double>(bunny_mesh);
+  return m;
+}
+
+// Args: N, threads.
+void BM_SampleUniform(benchmark::State& state) {
+  if (!have(state, bunny_mesh)) return;
+  const cadfit::TriangleMeshD& m = bunny();
+  cadfit::set_threads(static_cast<int>(state.range(1)));
+  const auto n = static_cast<std::size_t>(state.range(0));
+  for (auto _ : state) {
+    const cadfit::CloudD c = cadfit::sample_mesh_random(m, n, 42);
+    benchmark::DoNotOptimize(c.points.data());
+  }
+  state.counters["triangles"] = static_cast<double>(m.triangles.cols());
+}
+BENCHMARK(BM_SampleUniform)
+    ->ArgsProduct({{200'000}, {1, 2}})
+    ->ArgNames({"N", "threads"})
+    ->Unit(benchmark::kMillisecond)
+    ->MeasureProcessCPUTime()
+    ->UseRealTime();
+
+void BM_SampleGrid(benchmark::State& state) {
+  if (!have(state, bunny_mesh)) return;
+  const cadfit::TriangleMeshD& m = bunny();
+  cadfit::set_threads(static_cast<int>(state.range(0)));
+  std::size_t points = 0;
+  for (auto _ : state) {
+    const cadfit::CloudD c = cadfit::sample_mesh_grid(m, 0.001);
+    points = c.size();
+    benchmark::DoNotOptimize(c.points.data());
+  }
+  state.counters["points"] = static_cast<double>(points);
+}
+BENCHMARK(BM_SampleGrid)->Apply(thread_args);
+
+/// A 200,000-point binary PLY with normals (float), uniform in a 1 m cube, written once.
+const fs::path& generated_ply() {
+  static const fs::path p = [] {
+    cadfit::CloudF c;
+    const Eigen::Index n = 200'000;
+    std::mt19937 rng(5);
+    std::uniform_real_distribution<float> u(-0.5f, 0.5f);
+    c.points.resize(3, n);
+    c.normals.resize(3, n);
+    for (Eigen::Index i = 0; i < n; ++i) {
+      c.points.col(i) = Eigen::Vector3f(u(rng), u(rng), u(rng));
+      c.normals.col(i) = Eigen::Vector3f(u(rng), u(rng), u(rng)).normalized();
+    }
+    const fs::path path = fs::temp_directory_path() / "cadfit_bench_200k_binary.ply";
+    cadfit::write_cloud(path, c, cadfit::WriteOptions{cadfit::Encoding::binary});
+    return path;
+  }();
+  return p;
+}
+
+void BM_ReadPly(benchmark::State& state, int which) {
+  const fs::path path = which == 0 ? bun000 : generated_ply();
+  if (!have(state, path)) return;
+  cadfit::set_threads(static_cast<int>(state.range(0)));
+  std::size_t points = 0;
+  for (auto _ : state) {
+    const auto c = cadfit::read_cloud<float>(path);
+    points = c.size();
+    benchmark::DoNotOptimize(c.points.data());
+  }
+  state.counters["points"] = static_cast<double>(points);
+  state.counters["bytes"] = static_cast<double>(fs::file_size(path));
+}
+BENCHMARK_CAPTURE(BM_ReadPly, bun000_ascii, 0)->Apply(thread_args);
+BENCHMARK_CAPTURE(BM_ReadPly, generated_200k_binary, 1)->Apply(thread_args);
+
+}  // namespace
+
+BENCHMARK_MAIN();
