@@ -48,6 +48,19 @@ add_test(NAME tool_align_bunny_scans_anderson COMMAND ${CMAKE_COMMAND}
   "-DCOMMAND=$<TARGET_FILE:cadfit-align>;${bun}/bun045.ply;${bun}/bun000.ply;--method;icp;--anderson;--init;cube24"
   -DEXPECT_RC=0 "-DREQUIRE_FILES=${bun}/bun045.ply"
   "-DJSON_CHECKS=status|ok|eq;transform/0/0|0.82635|8e-3;transform/0/2|0.56306|8e-3;transform/0/3|-0.0520|2e-3" -P ${runner})
+# Every format and encoding read right (issue 14): the 99-point surface of inputs/ in each,
+# aligned onto its XYZ copy from the identity, must give all 99 points and the identity back
+# (an encoding read wrong moves or drops points, and the rmse or the count shows it).
+foreach(f surface.xyz surface.csv surface.ply surface_le.ply surface_be.ply surface_normals.ply
+          surface_normals.xyz surface.pcd surface_bin.pcd surface_lzf.pcd surface.off surface.obj
+          surface.stl surface_bin.stl surface.vtk)
+  string(REPLACE "." "_" t ${f})
+  add_test(NAME tool_align_format_${t} COMMAND ${CMAKE_COMMAND}
+    "-DCOMMAND=$<TARGET_FILE:cadfit-align>;${CMAKE_CURRENT_SOURCE_DIR}/inputs/${f};${CMAKE_CURRENT_SOURCE_DIR}/inputs/surface.xyz"
+    -DEXPECT_RC=0
+    "-DJSON_CHECKS=source_points|99|eq;target_points|99|eq;rmse|0|1e-6;transform/0/0|1|1e-6;transform/0/3|0|1e-6;transform/2/3|0|1e-6"
+    -P ${runner})
+endforeach()
 # Bad files and flags: one line on stderr, exit code 2.
 add_test(NAME tool_align_missing_file COMMAND ${CMAKE_COMMAND}
   "-DCOMMAND=$<TARGET_FILE:cadfit-align>;missing.ply;missing2.ply" -DEXPECT_RC=2 -DEXPECT_STDERR=missing.ply -P ${runner})

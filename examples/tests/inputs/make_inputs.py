@@ -108,3 +108,39 @@ ihdr = struct.pack(">IIBBBBB", 100000, 100000, 8, 0, 0, 0, 0)
 huge = (huge[:8] + struct.pack(">I", 13) + b"IHDR" + ihdr
         + struct.pack(">I", zlib.crc32(b"IHDR" + ihdr) & 0xffffffff) + huge[33:])
 write("huge.png", huge, "wb")
+
+
+# --- the binary encodings (issue 14: one case per format) ---
+def floats(fmt_char, values):
+    return struct.pack(fmt_char + "%df" % len(values), *values)
+
+
+flat = [v for p in pts for v in p]
+ply_header = ("ply\nformat %s 1.0\nelement vertex %d\nproperty float x\nproperty float y\n"
+              "property float z\nend_header\n")
+write("surface_le.ply", (ply_header % ("binary_little_endian", n)).encode() + floats("<", flat),
+      "wb")
+write("surface_be.ply", (ply_header % ("binary_big_endian", n)).encode() + floats(">", flat), "wb")
+# Cut inside the vertex data: 99 vertices declared, 50 present.
+write("truncated_le.ply", (ply_header % ("binary_little_endian", n)).encode()
+      + floats("<", flat[:150]), "wb")
+# Normals in the PLY and as six columns of a point list (all (0, 0, 1)).
+rows_n = [r + " 0 0 1" for r in rows]
+write("surface_normals.ply", "ply\nformat ascii 1.0\nelement vertex %d\nproperty float x\n"
+      "property float y\nproperty float z\nproperty float nx\nproperty float ny\n"
+      "property float nz\nend_header\n" % n + "\n".join(rows_n) + "\n")
+write("surface_normals.xyz", "\n".join(rows_n) + "\n")
+# Binary STL: 80-byte header, triangle count, 50 bytes a triangle.
+stl_bin = b"binary surface".ljust(80, b"\0") + struct.pack("<I", len(tris))
+for a, b, c in tris:
+    stl_bin += floats("<", [0, 0, 1] + list(pts[a]) + list(pts[b]) + list(pts[c])) + b"\0\0"
+write("surface_bin.stl", stl_bin, "wb")
+pcd_header = ("# .PCD v0.7\nVERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\n"
+              "WIDTH %d\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS %d\nDATA %s\n")
+write("surface_bin.pcd", (pcd_header % (n, n, "binary")).encode() + floats("<", flat), "wb")
+# binary_compressed: the fields one after another (all x, all y, all z), LZF-coded with literal
+# runs only (a control byte L < 32 followed by L + 1 bytes is a valid LZF block).
+soa = floats("<", [p[k] for k in range(3) for p in pts])
+lzf = b"".join(bytes([len(soa[i:i + 32]) - 1]) + soa[i:i + 32] for i in range(0, len(soa), 32))
+write("surface_lzf.pcd", (pcd_header % (n, n, "binary_compressed")).encode()
+      + struct.pack("<II", len(lzf), len(soa)) + lzf, "wb")
