@@ -72,6 +72,27 @@ class ModelLibrary {
     models_.push_back(std::move(m));
   }
 
+  /// Adds a model from samples already made (e.g. read from a `LibraryIndex`) with the grid
+  /// `spacing` they were made at; its `mesh` stays empty. Throws `Error` for fewer than 3
+  /// samples, non-finite samples, normals of another count, or a spacing that is not positive.
+  void add_samples(std::string name, CloudD samples, double spacing) {
+    if (samples.size() < 3)
+      throw Error(Status::empty_input, "model " + name + " has fewer than 3 samples");
+    if (!samples.points.allFinite())
+      throw Error(Status::degenerate_input, "model " + name + " has a non-finite sample");
+    if (samples.normals.cols() != 0 && samples.normals.cols() != samples.points.cols())
+      throw Error(Status::invalid_argument,
+                  "model " + name + ": normals and samples differ in count");
+    if (!(spacing > 0.0) || !std::isfinite(spacing))
+      throw Error(Status::invalid_argument, "model " + name + ": spacing must be positive");
+    LibraryModel m;
+    m.name = std::move(name);
+    m.spacing = spacing;
+    m.samples = std::move(samples);
+    m.tree = std::make_shared<const KdTree<double>>(m.samples.points);
+    models_.push_back(std::move(m));
+  }
+
   /// Loads every .off .ply .obj .stl under `root` (recursively; case-insensitive extensions),
   /// sorted by relative path, which is also each model's name. Throws `Error(io_error)` when
   /// `root` is not a directory, `Error(empty_input)` when it holds no mesh, and the reader's
