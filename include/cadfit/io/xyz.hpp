@@ -67,13 +67,12 @@ template <std::floating_point S = double>
   int column_of[6] = {-1, -1, -1, -1, -1, -1};
   std::size_t columns = 0;
   bool has_normals = false, layout_known = false;
-  std::vector<S> pts, nrm;
-  {
-    // Upper bound of the rows: reserve once.
-    const std::size_t lines =
-        static_cast<std::size_t>(std::count(bytes.begin(), bytes.end(), '\n')) + 1;
-    pts.reserve(3 * lines);
-  }
+  // The values go straight into the cloud, sized once for the most rows the text can hold (its
+  // line count) and shrunk in place at the end: no second copy of the points while parsing.
+  FileContents<S> out;
+  const auto lines = static_cast<Eigen::Index>(std::count(bytes.begin(), bytes.end(), '\n')) + 1;
+  out.cloud.points.resize(3, lines);
+  Eigen::Index n = 0;  // rows stored
   while (!cur.at_end()) {
     const std::size_t line_no = cur.line;
     const std::string_view line = cur.take_line();
@@ -107,6 +106,7 @@ template <std::floating_point S = double>
       }
       layout_known = true;
     }
+    if (has_normals && out.cloud.normals.cols() != lines) out.cloud.normals.resize(3, lines);
     if (f.size() != columns)
       fail_line(
           name, line_no,
@@ -117,14 +117,15 @@ template <std::floating_point S = double>
       const char* e = parse_number(t.data(), t.data() + t.size(), v);
       if (e != t.data() + t.size())
         fail_line(name, line_no, "expected a number, found " + quote(t));
-      (s < 3 ? pts : nrm).push_back(v);
+      (s < 3 ? out.cloud.points : out.cloud.normals)(s % 3, n) = v;
     }
+    ++n;
   }
-  FileContents<S> out;
-  const auto n = static_cast<Eigen::Index>(pts.size() / 3);
-  out.cloud.points = Eigen::Map<const Eigen::Matrix<S, 3, Eigen::Dynamic>>(pts.data(), 3, n);
+  out.cloud.points.conservativeResize(3, n);  // realloc to fewer columns: in place
   if (has_normals && n > 0)
-    out.cloud.normals = Eigen::Map<const Eigen::Matrix<S, 3, Eigen::Dynamic>>(nrm.data(), 3, n);
+    out.cloud.normals.conservativeResize(3, n);
+  else
+    out.cloud.normals.resize(3, 0);
   out.width = static_cast<std::size_t>(n);
   return out;
 }
