@@ -144,3 +144,6 @@ soa = floats("<", [p[k] for k in range(3) for p in pts])
 lzf = b"".join(bytes([len(soa[i:i + 32]) - 1]) + soa[i:i + 32] for i in range(0, len(soa), 32))
 write("surface_lzf.pcd", (pcd_header % (n, n, "binary_compressed")).encode()
       + struct.pack("<II", len(lzf), len(soa)) + lzf, "wb")
+# The patch scaled by 1e12 and by 1e-12 (issue 14: a scale stuck at a bound must not pass).
+write("surface_1e12.xyz", "\n".join(" ".join(fmt(1e12 * v) for v in p) for p in pts) + "\n")
+write("surface_1e-12.xyz", "\n".join(" ".join(fmt(1e-12 * v) for v in p) for p in pts) + "\n")
