@@ -182,8 +182,9 @@ struct LibraryIndex {
       f.write(b.data(), static_cast<std::streamsize>(b.size()));
       if (!f) throw Error(Status::io_error, "cannot write the index " + tmp.string());
     }
-    std::error_code ec;
+    std::error_code ec, ec2;
     std::filesystem::rename(tmp, path, ec);
+    if (ec) std::filesystem::remove(tmp, ec2);
     if (ec)
       throw Error(Status::io_error,
                   "cannot move the index into place at " + path.string() + ": " + ec.message());
