@@ -2,16 +2,22 @@
 // 24-start driver) on random poses, sizes and degenerate inputs. What must hold for every one:
 // no exception but cadfit::Error, a finite transform unless the status says why not (the
 // degenerate rounds, collinear or four points, may end ok: exact copies fit them exactly), and
-// (exact copies, small motions) the known pose recovered; and memory stays flat over the run.
-// 2500 rounds x 4 solvers = 10,000 solves in the release build; under the sanitizers (which
-// run each solve ~10x slower) 500 rounds.
+// (exact copies, small motions) the known pose recovered; and memory stays flat over the run:
+// the live heap (malloc's in-use bytes; under ASan the sanitizer allocator's) is sampled every
+// 250 rounds after warm-up and may not drift by more than 1 MB, so any per-solve leak or
+// cache growth of 100 bytes or more fails it. 2500 rounds x 4 solvers = 10,000 solves in every
+// build; under the sanitizers (each solve ~10x slower) the clouds are smaller (10-24 points
+// instead of 20-59) to keep the run near a minute.
+#include <malloc.h>
 #include <unistd.h>
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <fstream>
 #include <optional>
 #include <random>
 #include <string>
+#include <vector>
 
 #include <cadfit/core/parallel.hpp>
 #include <cadfit/cpd/cpd.hpp>
@@ -21,19 +27,34 @@
 #include "support/catch.hpp"
 #include "support/random.hpp"
 
-namespace {
-
 #if defined(__SANITIZE_ADDRESS__)
-constexpr bool sanitized = true;
+#define CADFIT_SOAK_SANITIZED 1
 #elif defined(__has_feature)
 #if __has_feature(address_sanitizer)
-constexpr bool sanitized = true;
-#else
-constexpr bool sanitized = false;
+#define CADFIT_SOAK_SANITIZED 1
 #endif
-#else
-constexpr bool sanitized = false;
 #endif
+#ifndef CADFIT_SOAK_SANITIZED
+#define CADFIT_SOAK_SANITIZED 0
+#endif
+
+#if CADFIT_SOAK_SANITIZED
+extern "C" std::size_t __sanitizer_get_current_allocated_bytes();  // the ASan runtime's
+#endif
+
+namespace {
+
+constexpr bool sanitized = CADFIT_SOAK_SANITIZED != 0;
+
+/// Bytes allocated and not yet freed: what a leak or an ever-growing cache makes grow.
+double live_heap_bytes() {
+#if CADFIT_SOAK_SANITIZED
+  return static_cast<double>(__sanitizer_get_current_allocated_bytes());
+#else
+  const struct mallinfo2 m = mallinfo2();
+  return static_cast<double>(m.uordblks + m.hblkhd);
+#endif
+}
 
 /// Resident set size in bytes (Linux /proc; 0 elsewhere).
 double resident_bytes() {
@@ -54,7 +75,7 @@ bool finite(const cadfit::Similarity3d& T) {
 /// A random input: mostly an asymmetric surface, sometimes a degenerate one (all points on a
 /// line, or a handful of points), at a random size.
 Eigen::Matrix3Xd random_input(std::mt19937_64& rng, int kind) {
-  const int n = 20 + static_cast<int>(rng() % 40);
+  const int n = sanitized ? 10 + static_cast<int>(rng() % 15) : 20 + static_cast<int>(rng() % 40);
   const double size = std::pow(10.0, cadfit_test::uniform(rng, -2.0, 2.0));
   Eigen::Matrix3Xd p = cadfit_test::asymmetric_surface(rng, n);
   if (kind == 1) {  // collinear
@@ -68,7 +89,7 @@ Eigen::Matrix3Xd random_input(std::mt19937_64& rng, int kind) {
 }  // namespace
 
 TEST_CASE("10,000 random small solves: no crash, finite answers, known poses recovered", "[soak]") {
-  const int rounds = sanitized ? 500 : 2500;
+  const int rounds = 2500;
   cadfit::set_threads(1);  // tiny solves: threads only add wake-ups (and spin on a busy machine)
   std::mt19937_64 rng(14);
   cadfit::Icp<cadfit::PointToPoint> icp;
@@ -78,8 +99,10 @@ TEST_CASE("10,000 random small solves: no crash, finite answers, known poses rec
   cpd.options.max_iterations = 60;
   int solves = 0, errors = 0, rigid = 0, rigid_ok = 0, scaled = 0, scaled_ok = 0;
   double rss_after_warmup = 0.0;
+  std::vector<double> heap;  // live heap every 250 rounds from the end of warm-up
   for (int round = 0; round < rounds; ++round) {
     if (round == rounds / 10) rss_after_warmup = resident_bytes();
+    if (round >= rounds / 10 && round % 250 == 0) heap.push_back(live_heap_bytes());
     const int kind = round % 10 == 9 ? 1 + static_cast<int>(rng() % 2) : 0;
     const Eigen::Matrix3Xd source = random_input(rng, kind);
     const double small = cadfit_test::uniform(rng, 0.0, 5.0) * 3.14159265358979 / 180.0;
@@ -127,8 +150,13 @@ TEST_CASE("10,000 random small solves: no crash, finite answers, known poses rec
   CHECK(rigid > rounds / 5);
   CHECK(rigid_ok >= rigid * 9 / 10);
   CHECK(scaled_ok >= scaled * 9 / 10);
+  heap.push_back(live_heap_bytes());
   const double growth = resident_bytes() - rss_after_warmup;
-  std::printf("soak: %d solves, resident memory grew %.1f MB after warm-up\n", solves,
-              growth / 1e6);
+  const auto [lo, hi] = std::minmax_element(heap.begin(), heap.end());
+  std::printf(
+      "soak: %d solves, live heap %.3f-%.3f MB over %zu samples, resident memory grew "
+      "%.1f MB after warm-up\n",
+      solves, *lo / 1e6, *hi / 1e6, heap.size(), growth / 1e6);
+  CHECK(*hi - *lo < 1e6);
   if (!sanitized && rss_after_warmup > 0.0) CHECK(growth < 16e6);
 }
