@@ -164,6 +164,13 @@ template <std::floating_point S = double>
 /// holds. Error(io_error) when the file cannot be read or is a directory; Error(unsupported)
 /// for an unknown extension without a content signature under `options.known_format_only`;
 /// otherwise the parser's errors.
+///
+/// Memory: while parsing, the file's bytes and the parsed contents are held at once, nothing
+/// else: every parser writes its points straight into the cloud (3 × sizeof(S) bytes a point,
+/// as much again for normals) with no intermediate copy, except binary_compressed PCD (its
+/// decompressed block too) and the mesh formats OBJ/STL (vertices gathered, then copied once).
+/// The bytes are freed on return. A 2M-point binary PLY (24 MB) read as double peaks at 73 MB;
+/// a 2M-point ASCII XYZ (54.5 MB) at 103 MB.
 template <std::floating_point S = double>
 [[nodiscard]] FileContents<S> read_file(const std::filesystem::path& path,
                                         const ReadOptions& options = {}) {
