@@ -9,6 +9,7 @@
 
 #include "support/catch.hpp"
 #include "support/random.hpp"
+#include "support/status.hpp"
 
 namespace {
 
@@ -260,14 +261,7 @@ TEST_CASE("bad input: clear errors and statuses, never a crash or a hang", "[icp
   const Eigen::Matrix3Xd cloud = cadfit_test::random_cloud(rng, 100);
   const Eigen::Matrix3Xd empty(3, 0);
   cadfit::PointToPointIcp icp;
-  auto status_of = [](auto&& f) {
-    try {
-      f();
-    } catch (const cadfit::Error& e) {
-      return e.status();
-    }
-    return cadfit::Status::ok;
-  };
+  using cadfit_test::status_of;
   CHECK(status_of([&] { (void)icp.align(empty, cloud); }) == cadfit::Status::empty_input);
   CHECK(status_of([&] { (void)icp.align(cloud, empty); }) == cadfit::Status::empty_input);
   Eigen::Matrix3Xd nan = cloud;

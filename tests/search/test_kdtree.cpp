@@ -2,6 +2,8 @@
 #include <cadfit/search/kdtree.hpp>
 
 #include <algorithm>
+#include <cmath>
+#include <limits>
 #include <vector>
 
 #include "support/catch.hpp"
@@ -85,4 +87,45 @@ TEST_CASE("kd-tree is movable and independent of its source cloud", "[search]") 
   pts.setZero();  // the tree owns its copy
   cadfit::KdTree<double> b = std::move(a);
   CHECK(b.nearest(Eigen::Vector3d(0.1, 0.1, 0.1)) == before);
+}
+
+TEMPLATE_TEST_CASE(
+    "KdTree as a SearchIndex: the traits' queries are the tree's; a moved-in "
+    "matrix is indexed in place",
+    "[search]", float, double) {
+  using S = TestType;
+  using Matrix = Eigen::Matrix<S, 3, Eigen::Dynamic>;
+  static_assert(cadfit::SearchIndex<cadfit::KdTree<S>>);
+  static_assert(!cadfit::SearchIndex<Matrix>);  // a cloud is not an index
+  static_assert(!cadfit::SearchIndex<cadfit::Neighbor<S>>);
+  std::mt19937_64 rng(6);
+  const Matrix pts = cadfit_test::random_cloud(rng, 300).cast<S>();
+  const cadfit::KdTree<S> copied(pts);
+  Matrix given = pts;
+  const S* storage = given.data();
+  const cadfit::KdTree<S> in_place(std::move(given));
+  CHECK(in_place.points().data() == storage);
+  CHECK(cadfit::index_size(in_place) == 300);
+  for (int j = 0; j < 20; ++j) {
+    const Eigen::Matrix<S, 3, 1> q = cadfit_test::random_cloud(rng, 1).cast<S>().col(0);
+    const auto truth = brute_force<S>(pts, q);
+    CHECK(cadfit::index_nearest(in_place, q) == copied.nearest(q));
+    CHECK(cadfit::index_nearest(in_place, q).index == truth[0].index);
+    // nearest_within from a known point's bound is still the exact nearest.
+    const std::uint32_t start = truth[5].index;
+    CHECK(cadfit::index_nearest_within(in_place, q, start, truth[5].squared_distance).index ==
+          truth[0].index);
+    cadfit::Neighbor<S> out[4];
+    REQUIRE(cadfit::index_knn(in_place, q, 4, out) == 4);
+    for (int k = 0; k < 4; ++k) CHECK(out[k].index == truth[static_cast<std::size_t>(k)].index);
+    std::vector<cadfit::Neighbor<S>> within;
+    const S r = std::sqrt(truth[9].squared_distance) * S(1.0001);
+    cadfit::index_radius(in_place, q, r, within);
+    CHECK(within.size() >= 10);
+    CHECK(cadfit::index_point(in_place, truth[0].index) == pts.col(truth[0].index));
+  }
+  Matrix bad = pts;
+  bad(1, 7) = std::numeric_limits<S>::quiet_NaN();
+  CHECK_THROWS_AS(cadfit::KdTree<S>(std::move(bad)), cadfit::Error);
+  CHECK_THROWS_AS(cadfit::KdTree<S>(Matrix(3, 0)), cadfit::Error);
 }

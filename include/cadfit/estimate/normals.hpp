@@ -16,6 +16,7 @@
 #include "cadfit/cloud/traits.hpp"
 #include "cadfit/core/parallel.hpp"
 #include "cadfit/core/status.hpp"
+#include "cadfit/search/index.hpp"
 #include "cadfit/search/kdtree.hpp"
 
 namespace cadfit {
@@ -28,31 +29,33 @@ struct NormalOptions {
   std::optional<Eigen::Vector3d> viewpoint;
 };
 
-/// Unit normal per point of `tree`'s points: the eigenvector of the smallest eigenvalue of the
-/// covariance of the k nearest neighbours. Points whose neighbourhood is degenerate (all
-/// coincident) get the normal (0, 0, 1) before orientation. Throws `Error(invalid_argument)` for
-/// k < 3. O(N k log N); each point is independent, so OpenMP threads give identical results.
-/// Thread safety: reads `tree` only.
-template <std::floating_point S>
+/// Unit normal per point of the points of `tree` (any `SearchIndex`, e.g. a `KdTree`): the
+/// eigenvector of the smallest eigenvalue of the covariance of the k nearest neighbours. Points
+/// whose neighbourhood is degenerate (all coincident) get the normal (0, 0, 1) before orientation.
+/// Throws `Error(invalid_argument)` for k < 3. O(N k log N); each point is independent, so OpenMP
+/// threads give identical results. Thread safety: reads `tree` only.
+template <SearchIndex I, std::floating_point S = index_scalar_t<I>>
 [[nodiscard]] Eigen::Matrix<S, 3, Eigen::Dynamic> estimate_normals(
-    const KdTree<S>& tree, const NormalOptions& options = {}) {
+    const I& tree, const NormalOptions& options = {}) {
   if (options.k < 3)
     throw Error(Status::invalid_argument, "estimate_normals: k must be at least 3");
-  const auto n = static_cast<std::ptrdiff_t>(tree.size());
-  const std::size_t k = std::min<std::size_t>(static_cast<std::size_t>(options.k), tree.size());
+  const auto n = static_cast<std::ptrdiff_t>(index_size(tree));
+  const std::size_t k =
+      std::min<std::size_t>(static_cast<std::size_t>(options.k), index_size(tree));
   Eigen::Matrix<S, 3, Eigen::Dynamic> normals(3, n);
   CADFIT_OMP(parallel) {
     std::vector<Neighbor<S>> nb(k);
 CADFIT_OMP(for schedule(static))
 for (std::ptrdiff_t i = 0; i < n; ++i) {
-  const Eigen::Matrix<S, 3, 1> p = tree.point(static_cast<std::size_t>(i));
-  const std::size_t found = tree.knn(p, k, nb.data());
+  const Eigen::Matrix<S, 3, 1> p = index_point(tree, static_cast<std::size_t>(i));
+  const std::size_t found = index_knn(tree, p, k, nb.data());
   Eigen::Vector3d mean = Eigen::Vector3d::Zero();
-  for (std::size_t j = 0; j < found; ++j) mean += tree.point(nb[j].index).template cast<double>();
+  for (std::size_t j = 0; j < found; ++j)
+    mean += index_point(tree, nb[j].index).template cast<double>();
   mean /= static_cast<double>(found);
   Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
   for (std::size_t j = 0; j < found; ++j) {
-    const Eigen::Vector3d d = tree.point(nb[j].index).template cast<double>() - mean;
+    const Eigen::Vector3d d = index_point(tree, nb[j].index).template cast<double>() - mean;
     cov.noalias() += d * d.transpose();
   }
   Eigen::Vector3d normal(0.0, 0.0, 1.0);

@@ -12,6 +12,19 @@
 ///
 /// Cost per iteration: N nearest-neighbour queries (warm-started from the previous match) plus
 /// O(N) arithmetic; every buffer is allocated once per solve, none per iteration or per point.
+///
+/// Memory, N source and M target points (bytes; the caller's clouds not counted):
+/// - `prepare` holds the target's index: for `KdTree<double>`, its 3×M copy of the points
+///   (24 M; none when `prepare(Eigen::Matrix3Xd&&)` hands the matrix over to be indexed in
+///   place), nanoflann's permutation (4 M) and nodes (about 2 M / leaf_size × 50); plus the
+///   normals (24 M) for point-to-plane.
+/// - each `solve` holds ONE working copy of the source: its points as doubles in Morton order
+///   (24 N; while ordering, 16 N of sort keys besides, freed before the first iteration; a float
+///   cloud is converted in that same pass, never copied twice), and the matches (12 N: index and
+///   squared distance). A rejector that reads the gated distances (`Trimmed`) adds 16 N (the
+///   distances and its selection scratch); `ReciprocalMatcher` adds the source's kd-tree (~30 N).
+/// - `multi_start` runs `threads` solves at once, so their working sets add up; it keeps one
+///   double copy of the source itself (none for a 3×N double matrix, used in place).
 
 #include <algorithm>
 #include <cmath>
@@ -42,16 +55,25 @@
 namespace cadfit {
 
 namespace detail {
-/// The points reordered along a Morton (Z-order) curve of their bounding box. Consecutive
-/// queries then land near each other in the target's kd-tree, which keeps its nodes in cache:
-/// 3.5–4.6× faster 30-iteration solves on 200k points given in random order, same matches. The
-/// order is a pure function of the points (ties by index), so results stay deterministic.
-inline Eigen::Matrix3Xd morton_ordered(const Eigen::Matrix3Xd& pts) {
-  std::vector<std::pair<std::uint64_t, Eigen::Index>> keys;
-  morton_order(pts, keys);
-  Eigen::Matrix3Xd out(3, pts.cols());
-  for (Eigen::Index i = 0; i < pts.cols(); ++i)
-    out.col(i) = pts.col(keys[static_cast<std::size_t>(i)].second);
+/// The points of `cloud` as doubles, reordered along a Morton (Z-order) curve of their bounding
+/// box: ICP's one working copy of the source. Consecutive queries then land near each other in
+/// the target's kd-tree, which keeps its nodes in cache: 3.5–4.6× faster 30-iteration solves on
+/// 200k points given in random order, same matches. The order is a pure function of the points
+/// (ties by index), so results stay deterministic. The keys are computed from the cloud itself,
+/// so no unordered copy is made first (memory while ordering: 16 bytes a point of keys beside
+/// the 24 of the result; afterwards the 24 only).
+template <PointCloud C>
+[[nodiscard]] Eigen::Matrix3Xd morton_ordered(const C& cloud) {
+  const auto n = static_cast<Eigen::Index>(point_count(cloud));
+  const auto at = [&cloud](Eigen::Index i) -> Eigen::Vector3d {
+    return point_at(cloud, static_cast<std::size_t>(i)).template cast<double>();
+  };
+  Eigen::Matrix3Xd out(3, n);
+  {
+    std::vector<std::pair<std::uint64_t, Eigen::Index>> keys;
+    morton_order(n, at, keys);
+    for (Eigen::Index i = 0; i < n; ++i) out.col(i) = at(keys[static_cast<std::size_t>(i)].second);
+  }
   return out;
 }
 }  // namespace detail
@@ -90,7 +112,9 @@ struct IcpOptions {
 /// fails at the call site naming the role): `Estimator` (PointToPoint | PointToPlane |
 /// ScaledPointToPoint), `Matcher` (KdTreeMatcher | BruteForceMatcher | ReciprocalMatcher),
 /// `Rejector` (NoRejection | MaxDistance | Trimmed | Robust<Huber|Tukey|GemanMcClure>),
-/// `Parallel` (Serial | OpenMP). Policy settings are the members of the same name.
+/// `Parallel` (Serial | OpenMP), and `Index`, the target's `SearchIndex` (default `KdTree<double>`;
+/// any index over double points that can be built from a cloud, or handed to `prepare` built).
+/// Policy settings are the members of the same name.
 ///
 /// Models `Registration`: `prepare(target)` builds the target's kd-tree (and normals) once;
 /// `solve` is const and safe to call concurrently. Bad input (empty or non-finite clouds,
@@ -98,10 +122,12 @@ struct IcpOptions {
 /// loses every correspondence or meets a degenerate step returns that status with the last good
 /// transform.
 template <IcpEstimator Estimator = PointToPoint, IcpMatcher Matcher = KdTreeMatcher,
-          IcpRejector Rejector = MaxDistance, ParallelPolicy Parallel = Serial>
+          IcpRejector Rejector = MaxDistance, ParallelPolicy Parallel = Serial,
+          SearchIndex Index = KdTree<double>>
+requires IcpMatcher<Matcher, Index>
 struct Icp {
-  /// What `prepare` returns: the target's kd-tree, normals (when needed) and centroid.
-  using Target = IcpTarget;
+  /// What `prepare` returns: the target's search index, normals (when needed) and centroid.
+  using Target = BasicIcpTarget<Index>;
   /// Whether a solve changes the scale (scale-ICP), so a driver should give it a scale guess.
   static constexpr bool estimates_scale = Estimator::estimates_scale;
 
@@ -126,8 +152,8 @@ struct Icp {
   [[nodiscard]] Target prepare(const C& target) const {
     require_valid_cloud(target, "ICP target");
     Target t;
-    t.tree = std::make_shared<const KdTree<double>>(target);
-    t.centroid = t.tree->points().rowwise().mean();
+    t.tree = std::make_shared<const Index>(target);
+    t.centroid = index_centroid(*t.tree);
     if constexpr (Estimator::needs_target_normals) {
       bool have = false;
       if constexpr (NormalCloud<C>) {
@@ -144,13 +170,22 @@ struct Icp {
     return t;
   }
 
-  /// Prepares a target from an existing shared kd-tree (e.g. a model indexed once for many
-  /// scans). Normals, when needed, are estimated from the tree's points.
-  [[nodiscard]] Target prepare(std::shared_ptr<const KdTree<double>> tree) const {
+  /// Prepares a target from its points given as a 3×N matrix the caller gives up: the index is
+  /// built over the matrix in place (no copy of the target; memory: 24 bytes a point less than
+  /// `prepare(const C&)`, which copies it). Same result and errors as that overload.
+  [[nodiscard]] Target prepare(
+      Eigen::Matrix3Xd&& target) const requires std::constructible_from<Index, Eigen::Matrix3Xd&&> {
+    require_valid_cloud(target, "ICP target");
+    return prepare(std::make_shared<const Index>(std::move(target)));
+  }
+
+  /// Prepares a target from an existing shared index (e.g. a model indexed once for many
+  /// scans). Normals, when needed, are estimated from the index's points.
+  [[nodiscard]] Target prepare(std::shared_ptr<const Index> tree) const {
     if (!tree) throw Error(Status::invalid_argument, "ICP target: null kd-tree");
     Target t;
     t.tree = std::move(tree);
-    t.centroid = t.tree->points().rowwise().mean();
+    t.centroid = index_centroid(*t.tree);
     if constexpr (Estimator::needs_target_normals)
       t.normals = estimate_normals(*t.tree, estimator.normals);
     return t;
@@ -162,7 +197,7 @@ struct Icp {
                              const Similarity3d& T_initial = {}) const {
     validate(target);
     require_valid_cloud(source, "ICP source");
-    return run(detail::morton_ordered(to_matrix<double>(source)), target, T_initial);
+    return run(detail::morton_ordered(source), target, T_initial);
   }
 
   /// Prepares `target` and solves (one-off use).
@@ -174,6 +209,18 @@ struct Icp {
 
  private:
   static constexpr Eigen::Index block_size = 256;
+
+  /// Mean of the indexed points. A kd-tree's 3×N matrix is reduced by Eigen (the bits every
+  /// earlier result was computed with); another index is summed point by point.
+  [[nodiscard]] static Eigen::Vector3d index_centroid(const Index& index) {
+    if constexpr (requires { index.points().rowwise().mean(); }) {
+      return index.points().rowwise().mean();
+    } else {
+      Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+      for (std::size_t i = 0; i < index_size(index); ++i) sum += index_point(index, i);
+      return sum / static_cast<double>(index_size(index));
+    }
+  }
   using Sums = typename Estimator::Sums;
 
   void validate(const Target& target) const {
@@ -185,7 +232,7 @@ struct Icp {
     options.convergence.validate();
     options.anderson.validate();
     if constexpr (Estimator::needs_target_normals) {
-      if (target.normals.cols() != static_cast<Eigen::Index>(target.tree->size()))
+      if (target.normals.cols() != static_cast<Eigen::Index>(index_size(target.index())))
         throw Error(Status::invalid_argument, "ICP: the point-to-plane target has no normals");
     }
     if constexpr (requires { estimator.bounds; }) {
@@ -223,9 +270,11 @@ struct Icp {
     Eigen::Vector3d source_centroid;
     double source_radius;  // RMS distance of the source points from their centroid
     std::optional<KdTree<double>> source_tree;
-    std::vector<Neighbor<double>> match;
-    std::vector<double> gated;    // squared distances of gated matches, for the rejector
-    std::vector<double> scratch;  // the rejector's scratch
+    // The matches as two arrays (12 bytes a point; a Neighbor<double> is 16 with its padding).
+    std::vector<std::uint32_t> match_index;  // target index, no_match for none
+    std::vector<double> match_d2;            // its squared distance, target units
+    std::vector<double> gated;               // squared distances of gated matches, for the rejector
+    std::vector<double> scratch;             // the rejector's scratch
     std::vector<BlockSums> blocks;
     Rejector rejector;
     double gate2;    // squared gate applied before the rejector (∞ when it does not gate)
@@ -244,8 +293,8 @@ struct Icp {
                 source_centroid,
                 radius,
                 std::nullopt,
-                std::vector<Neighbor<double>>(static_cast<std::size_t>(src.cols()),
-                                              Neighbor<double>{no_match, 0.0}),
+                std::vector<std::uint32_t>(static_cast<std::size_t>(src.cols()), no_match),
+                std::vector<double>(static_cast<std::size_t>(src.cols()), 0.0),
                 {},
                 {},
                 {},
@@ -254,7 +303,8 @@ struct Icp {
                 d2,
                 parallel.threads()};
     if constexpr (Matcher::needs_source_index) w.source_tree.emplace(src);
-    w.gated.reserve(static_cast<std::size_t>(src.cols()));
+    if constexpr (rejector_reads_distances<Rejector>)
+      w.gated.reserve(static_cast<std::size_t>(src.cols()));
     return w;
   }
 
@@ -262,12 +312,14 @@ struct Icp {
   /// match), in parallel; each index writes only its own slot.
   void match_all(Workspace& w, const Target& target, const Similarity3d& T) const {
     const Similarity3d T_inv = T.inverse();
-    const MatchContext ctx{target, w.source_tree ? &*w.source_tree : nullptr, T, T_inv};
+    const BasicMatchContext<Index> ctx{target, w.source_tree ? &*w.source_tree : nullptr, T, T_inv};
     const Eigen::Matrix3d sR = T.scale * T.rotation;
     detail::parallel_for(w.threads, w.src.cols(), [&](std::ptrdiff_t i) {
       const Eigen::Vector3d p = sR * w.src.col(i) + T.translation;
       const auto idx = static_cast<std::size_t>(i);
-      w.match[idx] = matcher.match(ctx, idx, p, w.match[idx].index);
+      const Neighbor<double> m = matcher.match(ctx, idx, p, w.match_index[idx]);
+      w.match_index[idx] = m.index;
+      w.match_d2[idx] = m.squared_distance;
     });
   }
 
@@ -275,9 +327,13 @@ struct Icp {
   /// gate (in source order) once per iteration, e.g. to find the trimming threshold.
   void prepare_rejector(Workspace& w) const {
     w.gated.clear();
-    for (const auto& m : w.match)
-      if (m.index != no_match && m.squared_distance <= w.gate2)
-        w.gated.push_back(m.squared_distance);
+    if constexpr (!rejector_reads_distances<Rejector>) {
+      w.rejector.prepare(w.gated, w.scratch);  // it ignores them: none gathered
+      return;
+    }
+    for (std::size_t i = 0; i < w.match_index.size(); ++i)
+      if (w.match_index[i] != no_match && w.match_d2[i] <= w.gate2)
+        w.gated.push_back(w.match_d2[i]);
     w.rejector.prepare(w.gated, w.scratch);
   }
 
@@ -311,7 +367,8 @@ struct Icp {
   /// the estimator's sums with the rejector's weight when within the gate and weighted > 0.
   void add_point(const Workspace& w, const Target& target, const Eigen::Matrix3d& sR,
                  const Similarity3d& T, Eigen::Index i, BlockSums& part) const {
-    const auto& m = w.match[static_cast<std::size_t>(i)];
+    const Neighbor<double> m{w.match_index[static_cast<std::size_t>(i)],
+                             w.match_d2[static_cast<std::size_t>(i)]};
     if (m.index == no_match) return;
     part.stats(4) += 1.0;
     if (m.squared_distance <= w.inlier2) part.stats(2) += 1.0;
@@ -321,7 +378,7 @@ struct Icp {
     }
     const Eigen::Vector3d p = w.src.col(i);
     const Eigen::Vector3d pt = sR * p + T.translation;
-    const Eigen::Vector3d q = target.tree->point(m.index);
+    const Eigen::Vector3d q = index_point(target.index(), m.index);
     Eigen::Vector3d normal = Eigen::Vector3d::Zero();
     if constexpr (Estimator::needs_target_normals) normal = target.normals.col(m.index);
     if constexpr (requires { estimator.residual2(pt, q, normal); }) {

@@ -20,6 +20,7 @@
 #include "cadfit/estimate/normals.hpp"
 #include "cadfit/estimate/point_to_plane.hpp"
 #include "cadfit/estimate/umeyama.hpp"
+#include "cadfit/search/index.hpp"
 #include "cadfit/search/kdtree.hpp"
 
 namespace cadfit {
@@ -27,27 +28,46 @@ namespace cadfit {
 /// Index value meaning "no correspondence".
 inline constexpr std::uint32_t no_match = std::numeric_limits<std::uint32_t>::max();
 
-/// A prepared ICP target: its kd-tree (shared, immutable; may be reused by many solves and
+/// A prepared ICP target: its search index (shared, immutable; may be reused by many solves and
 /// threads), its normals when the estimator needs them (3×N, else empty), and its centroid.
-struct IcpTarget {
-  /// The target's points and their kd-tree (target frame, target units); shared so one index
-  /// serves many solves and threads (it is immutable after `prepare`).
-  std::shared_ptr<const KdTree<double>> tree;
+/// `Index` is any `SearchIndex` over double points (the default: cadfit's `KdTree<double>`).
+template <SearchIndex Index = KdTree<double>>
+struct BasicIcpTarget {
+  static_assert(std::same_as<index_scalar_t<Index>, double>,
+                "ICP target: the search index must hold double points (ICP solves in double)");
+  /// The search index type (`SearchIndex` of double points).
+  using IndexType = Index;
+  /// The target's points and their index (target frame, target units); shared so one index
+  /// serves many solves and threads (it is immutable after `prepare`). The name `tree` is kept
+  /// from when it could only be a kd-tree.
+  std::shared_ptr<const Index> tree;
   /// Unit normal per target point, column i for point i (target frame); empty (0 columns) when
   /// the estimator needs none.
   Eigen::Matrix3Xd normals;
   /// Mean of the target points (target frame): the pivot of the estimators' sums, which keeps
   /// their accumulation well conditioned far from the origin.
   Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
+  /// The target's search index (precondition: prepared, `tree` set). Matchers and the
+  /// multi-start driver take the index from here instead of being handed a second one.
+  [[nodiscard]] const Index& index() const { return *tree; }
 };
 
-/// What a matcher sees of the current solve.
-struct MatchContext {
-  const IcpTarget& target;            ///< the prepared target
-  const KdTree<double>* source_tree;  ///< the source in its own frame, when the matcher asks for it
+/// The prepared target of the ICP solvers over cadfit's own kd-tree.
+using IcpTarget = BasicIcpTarget<>;
+
+/// What a matcher sees of the current solve, over the target's index type `Index`.
+template <SearchIndex Index = KdTree<double>>
+struct BasicMatchContext {
+  const BasicIcpTarget<Index>& target;  ///< the prepared target (its index: `target.index()`)
+  /// The source in its own frame (source units), when the matcher asks for it
+  /// (`needs_source_index`); else null. Always cadfit's kd-tree: ICP builds it per solve.
+  const KdTree<double>* source_tree;
   const Similarity3d& T_target_source;  ///< the current transform (source → target)
   const Similarity3d& T_source_target;  ///< its inverse (target → source), computed once per pass
 };
+
+/// The match context of the ICP solvers over cadfit's own kd-tree.
+using MatchContext = BasicMatchContext<>;
 
 // ---------------------------------------------------------------------------------------------
 // Estimator role
@@ -162,11 +182,15 @@ struct PointToPlane {
 
 /// Matcher role: finds the target point matched to one transformed source point.
 /// Required: `needs_source_index` and `match(ctx, i, p_transformed, previous) -> Neighbor<double>`
+/// for a `BasicMatchContext<Index>` ctx
 /// (index `no_match` for none; squared distance in target units). `previous` is the match of
 /// the previous iteration (or `no_match`). Models: `KdTreeMatcher`, `BruteForceMatcher`,
 /// `ReciprocalMatcher`.
-template <class M>
-concept IcpMatcher = requires(const M& m, const MatchContext& ctx, const Eigen::Vector3d& p) {
+/// `Index` is the target's search index type (a matcher may work with any `SearchIndex`; the
+/// shipped ones do).
+template <class M, class Index = KdTree<double>>
+concept IcpMatcher = SearchIndex<Index> &&
+    requires(const M& m, const BasicMatchContext<Index>& ctx, const Eigen::Vector3d& p) {
   { M::needs_source_index } -> std::convertible_to<bool>;
   { m.match(ctx, std::size_t{0}, p, std::uint32_t{0}) } -> std::same_as<Neighbor<double>>;
 };
@@ -174,11 +198,12 @@ concept IcpMatcher = requires(const M& m, const MatchContext& ctx, const Eigen::
 namespace detail {
 /// Exact nearest neighbour, starting from the bound given by a previous match: a correct upper
 /// bound on the nearest distance prunes most of the tree without changing the answer.
-inline Neighbor<double> nearest_from(const KdTree<double>& tree, const Eigen::Vector3d& p,
+template <SearchIndex Index>
+inline Neighbor<double> nearest_from(const Index& index, const Eigen::Vector3d& p,
                                      std::uint32_t previous) {
-  if (previous == no_match) return tree.nearest(p);
-  const double bound = (tree.point(previous) - p).squaredNorm();
-  return tree.nearest_within(p, previous, bound);
+  if (previous == no_match) return index_nearest(index, p);
+  const double bound = (index_point(index, previous) - p).squaredNorm();
+  return index_nearest_within(index, p, previous, bound);
 }
 }  // namespace detail
 
@@ -191,9 +216,10 @@ struct KdTreeMatcher {
   /// iterations, so the bound prunes most of the tree; off only to measure or test that.
   bool warm_start = true;
   /// The nearest target point of p (target frame), index and squared distance.
-  [[nodiscard]] Neighbor<double> match(const MatchContext& ctx, std::size_t,
+  template <SearchIndex Index>
+  [[nodiscard]] Neighbor<double> match(const BasicMatchContext<Index>& ctx, std::size_t,
                                        const Eigen::Vector3d& p, std::uint32_t previous) const {
-    return detail::nearest_from(*ctx.target.tree, p, warm_start ? previous : no_match);
+    return detail::nearest_from(ctx.target.index(), p, warm_start ? previous : no_match);
   }
 };
 
@@ -201,12 +227,13 @@ struct KdTreeMatcher {
 struct BruteForceMatcher {
   static constexpr bool needs_source_index = false;  ///< scans the target's points only
   /// The nearest target point of p by scanning every target point.
-  [[nodiscard]] Neighbor<double> match(const MatchContext& ctx, std::size_t,
+  template <SearchIndex Index>
+  [[nodiscard]] Neighbor<double> match(const BasicMatchContext<Index>& ctx, std::size_t,
                                        const Eigen::Vector3d& p, std::uint32_t) const {
-    const auto& pts = ctx.target.tree->points();
+    const Index& index = ctx.target.index();
     Neighbor<double> best;
-    for (Eigen::Index j = 0; j < pts.cols(); ++j) {
-      const double d = (pts.col(j) - p).squaredNorm();
+    for (std::size_t j = 0; j < index_size(index); ++j) {
+      const double d = (index_point(index, j) - p).squaredNorm();
       if (d < best.squared_distance) best = {static_cast<std::uint32_t>(j), d};
     }
     return best;
@@ -220,10 +247,12 @@ struct BruteForceMatcher {
 struct ReciprocalMatcher {
   static constexpr bool needs_source_index = true;  ///< needs the source's own kd-tree
   /// Source point i's nearest target point when the match is mutual, else `no_match`.
-  [[nodiscard]] Neighbor<double> match(const MatchContext& ctx, std::size_t i,
+  template <SearchIndex Index>
+  [[nodiscard]] Neighbor<double> match(const BasicMatchContext<Index>& ctx, std::size_t i,
                                        const Eigen::Vector3d& p, std::uint32_t) const {
-    const Neighbor<double> forward = ctx.target.tree->nearest(p);
-    const Eigen::Vector3d back = ctx.T_source_target * ctx.target.tree->point(forward.index);
+    const Index& index = ctx.target.index();
+    const Neighbor<double> forward = index_nearest(index, p);
+    const Eigen::Vector3d back = ctx.T_source_target * index_point(index, forward.index);
     const Neighbor<double> reverse = ctx.source_tree->nearest(back);
     if (reverse.index != i) return {no_match, std::numeric_limits<double>::infinity()};
     return forward;
@@ -236,8 +265,10 @@ struct ReciprocalMatcher {
 /// Rejector role: weights the correspondences of one iteration (0 rejects).
 /// Required: `uses_max_distance` (whether the solver's `max_correspondence_distance` gate applies
 /// first), `prepare(squared_distances_of_gated_matches, scratch)` called once per iteration, and
-/// `weight(squared_distance) -> double` in [0, 1]. Models: `NoRejection`, `MaxDistance`,
-/// `Trimmed`, `Robust<Kernel>`.
+/// `weight(squared_distance) -> double` in [0, 1]. Optional: `static constexpr bool
+/// reads_distances = false` for a rejector whose `prepare` ignores the distances (ICP then does
+/// not gather them: 8 bytes a source point less per solve). Models: `NoRejection`,
+/// `MaxDistance`, `Trimmed`, `Robust<Kernel>`.
 template <class R>
 concept IcpRejector = requires(R& r, const R& cr, std::span<const double> d2,
                                std::vector<double>& scratch) {
@@ -246,9 +277,20 @@ concept IcpRejector = requires(R& r, const R& cr, std::span<const double> d2,
   { cr.weight(1.0) } -> std::convertible_to<double>;
 };
 
+/// Whether ICP must hand rejector `R`'s `prepare` the gated distances (true unless `R` says
+/// `reads_distances = false`).
+template <class R>
+inline constexpr bool rejector_reads_distances = [] {
+  if constexpr (requires { R::reads_distances; })
+    return static_cast<bool>(R::reads_distances);
+  else
+    return true;
+}();
+
 /// Keeps every correspondence (ignores the distance gate too).
 struct NoRejection {
   static constexpr bool uses_max_distance = false;                ///< not even the gate
+  static constexpr bool reads_distances = false;                  ///< prepare does nothing
   void prepare(std::span<const double>, std::vector<double>&) {}  ///< nothing to prepare
   [[nodiscard]] double weight(double) const { return 1.0; }       ///< every match, weight 1
 };
@@ -256,6 +298,7 @@ struct NoRejection {
 /// Keeps the correspondences within the solver's `max_correspondence_distance`.
 struct MaxDistance {
   static constexpr bool uses_max_distance = true;                 ///< the gate is the rejection
+  static constexpr bool reads_distances = false;                  ///< prepare does nothing
   void prepare(std::span<const double>, std::vector<double>&) {}  ///< nothing to prepare
   [[nodiscard]] double weight(double) const { return 1.0; }       ///< every gated match, weight 1
 };
@@ -323,6 +366,7 @@ concept RobustKernel = requires(const K& k) {
 template <RobustKernel K>
 struct Robust {
   static constexpr bool uses_max_distance = true;                 ///< weights the gated matches
+  static constexpr bool reads_distances = false;                  ///< prepare does nothing
   K kernel{};                                                     ///< the kernel and its scale
   void prepare(std::span<const double>, std::vector<double>&) {}  ///< nothing to prepare
   /// The kernel's weight of the distance sqrt(d2).

@@ -16,6 +16,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <concepts>
 #include <cstddef>
 #include <limits>
 #include <memory>
@@ -33,6 +34,7 @@
 #include "cadfit/estimate/umeyama.hpp"
 #include "cadfit/init/rotations.hpp"
 #include "cadfit/init/scale_window.hpp"
+#include "cadfit/search/index.hpp"
 #include "cadfit/search/kdtree.hpp"
 
 namespace cadfit {
@@ -91,19 +93,43 @@ struct MultiStartResult {
 namespace detail {
 /// Share of source points whose nearest target point lies within epsilon, measured in source
 /// units (target-frame distance divided by the transform's scale).
-inline double source_inlier_rate(const Eigen::Matrix3Xd& src, const KdTree<double>& target,
-                                 const Similarity3d& T, double epsilon) {
+template <SearchIndex TargetIndex>
+double source_inlier_rate(const Eigen::Matrix3Xd& src, const TargetIndex& target,
+                          const Similarity3d& T, double epsilon) {
   const double eps_target = epsilon * T.scale;
   const double eps2 = eps_target * eps_target;
   std::size_t inliers = 0;
   const Eigen::Matrix3d sR = T.scale * T.rotation;
   for (Eigen::Index i = 0; i < src.cols(); ++i) {
     const Eigen::Vector3d p = sR * src.col(i) + T.translation;
-    if (target.nearest(p).squared_distance <= eps2) ++inliers;
+    if (index_nearest(target, p).squared_distance <= eps2) ++inliers;
   }
   return static_cast<double>(inliers) / static_cast<double>(src.cols());
 }
+
+/// The indexed points of `index` as a 3×N matrix: a kd-tree's own (no copy), else gathered.
+template <SearchIndex TargetIndex>
+const Eigen::Matrix3Xd& indexed_points(const TargetIndex& index,
+                                       std::optional<Eigen::Matrix3Xd>& storage) {
+  if constexpr (requires {
+                  { index.points() } -> std::convertible_to<const Eigen::Matrix3Xd&>;
+                }) {
+    return index.points();
+  } else {
+    storage.emplace(3, static_cast<Eigen::Index>(index_size(index)));
+    for (std::size_t i = 0; i < index_size(index); ++i)
+      storage->col(static_cast<Eigen::Index>(i)) = index_point(index, i);
+    return *storage;
+  }
+}
 }  // namespace detail
+
+/// A prepared target that carries a search index of its cloud (`target.index()`, e.g. ICP's
+/// `BasicIcpTarget`): `multi_start` then scores with that index instead of a second one.
+template <class T>
+concept IndexedTarget = requires(const T& t) {
+  { t.index() } -> SearchIndex;
+};
 
 /// The initial guesses `multi_start` uses (see the file comment), one per rotation.
 template <bool EstimatesScale>
@@ -125,17 +151,20 @@ template <bool EstimatesScale>
 
 /// Runs `solver` from every start and ranks the results.
 ///
-/// `target` is the solver's prepared target; `target_points` indexes the same target cloud for
-/// scoring (for ICP pass the prepared target's own tree). Throws `Error` for an empty or
-/// non-finite source, no rotations, or score_epsilon ≤ 0; a start whose solve throws gets score
-/// 0 and that error's status. Complexity: one solve per rotation. Thread safety: reads
+/// `target` is the solver's prepared target; `target_points` (any `SearchIndex` over double points)
+/// indexes the same target cloud for scoring. When the prepared target carries its own index
+/// (`IndexedTarget`: ICP's), call the overload without `target_points` instead. Throws `Error` for
+/// an empty or non-finite source, no rotations, or score_epsilon ≤ 0; a start whose solve throws
+/// gets score 0 and that error's status. Complexity: one solve per rotation. Thread safety: reads
 /// everything; solves run concurrently (Registration solvers are const-callable). Results are
 /// identical for any thread count (unless `stop_at_score` is set).
-template <Registration Solver, PointCloud Source>
+template <Registration Solver, PointCloud Source, SearchIndex TargetIndex>
 [[nodiscard]] MultiStartResult multi_start(const Solver& solver, const Source& source,
                                            const typename Solver::Target& target,
-                                           const KdTree<double>& target_points,
+                                           const TargetIndex& target_points,
                                            const MultiStartOptions& options = {}) {
+  static_assert(std::same_as<index_scalar_t<TargetIndex>, double>,
+                "multi_start: the target's search index must hold double points");
   require_valid_cloud(source, "multi_start source");
   if (options.rotations.empty() && options.initial_guesses.empty())
     throw Error(Status::invalid_argument, "multi_start: no initial rotations");
@@ -152,11 +181,13 @@ template <Registration Solver, PointCloud Source>
     else
       return *source_copy;
   }();
+  std::optional<Eigen::Matrix3Xd> target_copy;  // only for an index that keeps no 3xN matrix
+  const Eigen::Matrix3Xd& target_matrix = detail::indexed_points(target_points, target_copy);
   MultiStartOptions opts = options;
   MultiStartResult out;
   std::optional<Solver> windowed;  // the solver with the relative window as its scale bounds
   if constexpr (Solver::estimates_scale) {
-    const double guess = std::clamp(size_ratio_guess(src, target_points.points()),
+    const double guess = std::clamp(size_ratio_guess(src, target_matrix),
                                     options.scale_guess_bounds.lo, options.scale_guess_bounds.hi);
     const auto own = solver_scale_bounds(solver);
     ScaleBounds bounds = own.value_or(ScaleBounds{});
@@ -172,9 +203,9 @@ template <Registration Solver, PointCloud Source>
     out.scale_guess = std::clamp(guess, opts.scale_guess_bounds.lo, opts.scale_guess_bounds.hi);
   }
   const Solver& use = windowed ? *windowed : solver;
-  const auto initials = options.initial_guesses.empty() ? centred_starts<Solver::estimates_scale>(
-                                                              src, target_points.points(), opts)
-                                                        : options.initial_guesses;
+  const auto initials = options.initial_guesses.empty()
+                            ? centred_starts<Solver::estimates_scale>(src, target_matrix, opts)
+                            : options.initial_guesses;
   const std::size_t count = initials.size();
   std::vector<Start> starts(count);
   std::vector<char> ran(count, 0);
@@ -216,14 +247,26 @@ template <Registration Solver, PointCloud Source>
   return out;
 }
 
-/// Prepares `target` for `solver`, indexes it for scoring, and runs `multi_start`.
+/// `multi_start` for a solver whose prepared target carries its own search index (ICP, scale-ICP):
+/// every result is scored with `target.index()`, the index the solver matches against (one index
+/// of the target, not two). Same contract as the overload above.
+template <Registration Solver, PointCloud Source>
+requires IndexedTarget<typename Solver::Target>
+[[nodiscard]] MultiStartResult multi_start(const Solver& solver, const Source& source,
+                                           const typename Solver::Target& target,
+                                           const MultiStartOptions& options = {}) {
+  return multi_start(solver, source, target, target.index(), options);
+}
+
+/// Prepares `target` for `solver`, indexes it for scoring (the prepared target's own index when
+/// it has one), and runs `multi_start`.
 template <Registration Solver, PointCloud Source, PointCloud TargetCloud>
 [[nodiscard]] MultiStartResult multi_start_align(const Solver& solver, const Source& source,
                                                  const TargetCloud& target,
                                                  const MultiStartOptions& options = {}) {
   const auto prepared = solver.prepare(target);
-  if constexpr (requires { prepared.tree->nearest(Eigen::Vector3d::Zero()); }) {
-    return multi_start(solver, source, prepared, *prepared.tree, options);
+  if constexpr (IndexedTarget<typename Solver::Target>) {
+    return multi_start(solver, source, prepared, options);
   } else {
     const KdTree<double> tree(target);
     return multi_start(solver, source, prepared, tree, options);

@@ -28,16 +28,9 @@
 
 #include "cadfit/cloud/traits.hpp"
 #include "cadfit/core/status.hpp"
+#include "cadfit/search/index.hpp"
 
 namespace cadfit {
-
-/// One search result: index into the indexed cloud and the squared Euclidean distance.
-template <std::floating_point S>
-struct Neighbor {
-  std::uint32_t index = 0;
-  S squared_distance = std::numeric_limits<S>::infinity();
-  friend bool operator==(const Neighbor&, const Neighbor&) = default;
-};
 
 namespace detail {
 
@@ -164,16 +157,19 @@ class RadiusResultSet {
 
 }  // namespace detail
 
-/// A kd-tree over a copy of a cloud's points, scalar `S`.
+/// A kd-tree over a copy of a cloud's points, scalar `S`; models `SearchIndex`.
 ///
-/// Build: O(N log N). Queries: O(log N) expected. Thread safety: all queries are const and may
-/// run concurrently; the tree is immutable after construction. Movable, not copyable.
+/// Memory: 3·N scalars for the points (none extra when built from a moved-in 3×N matrix, which
+/// the tree then indexes in place) plus nanoflann's permutation (4 bytes a point) and about
+/// N / leaf_size · 2 nodes. Build: O(N log N). Queries: O(log N) expected. Thread safety: all
+/// queries are const and may run concurrently; the tree is immutable after construction. Movable,
+/// not copyable.
 template <std::floating_point S = double>
 class KdTree {
  public:
-  using Scalar = S;
-  using Vector3 = Eigen::Matrix<S, 3, 1>;
-  using Matrix3X = Eigen::Matrix<S, 3, Eigen::Dynamic>;
+  using Scalar = S;                                      ///< float or double
+  using Vector3 = Eigen::Matrix<S, 3, 1>;                ///< a query or indexed point
+  using Matrix3X = Eigen::Matrix<S, 3, Eigen::Dynamic>;  ///< the indexed points, one a column
 
   /// Builds the tree over the points of `cloud` (converted to `S`). Throws `Error` with
   /// `empty_input` for an empty cloud, `non_finite_input` for a NaN/Inf coordinate, and
@@ -188,23 +184,24 @@ class KdTree {
     if (leaf_size < 1)
       throw Error(Status::invalid_argument, "KdTree: leaf_size must be at least 1");
     dataset_->points.resize(3, static_cast<Eigen::Index>(n));
-    for (std::size_t i = 0; i < n; ++i) {
-      const Vector3 p = point_at(cloud, i).template cast<S>();
-      if (!p.allFinite())
-        throw Error(Status::non_finite_input,
-                    "KdTree: point " + std::to_string(i) + " has a non-finite coordinate");
-      dataset_->points.col(static_cast<Eigen::Index>(i)) = p;
-    }
-    index_ = std::make_unique<Index>(
-        3, *dataset_,
-        nanoflann::KDTreeSingleIndexAdaptorParams(static_cast<std::size_t>(leaf_size)));
-    index_->buildIndex();
+    for (std::size_t i = 0; i < n; ++i)
+      dataset_->points.col(static_cast<Eigen::Index>(i)) = point_at(cloud, i).template cast<S>();
+    build(leaf_size);
   }
 
-  KdTree(KdTree&&) noexcept = default;
-  KdTree& operator=(KdTree&&) noexcept = default;
-  KdTree(const KdTree&) = delete;
-  KdTree& operator=(const KdTree&) = delete;
+  /// Builds the tree over `points` (3×N), taking the matrix over instead of copying it: the
+  /// caller's cloud is indexed in place (the memory of one copy of the cloud saved; read it back
+  /// through `points()`). Same errors as the cloud constructor.
+  explicit KdTree(Matrix3X&& points, int leaf_size = 10)
+      : dataset_(std::make_unique<detail::KdDataset<S>>()) {
+    dataset_->points = std::move(points);
+    build(leaf_size);
+  }
+
+  KdTree(KdTree&&) noexcept = default;             ///< moves the index (no rebuild)
+  KdTree& operator=(KdTree&&) noexcept = default;  ///< moves the index (no rebuild)
+  KdTree(const KdTree&) = delete;                  ///< share it (shared_ptr) instead of copying
+  KdTree& operator=(const KdTree&) = delete;       ///< share it instead of copying
 
   /// Number of indexed points.
   [[nodiscard]] std::size_t size() const noexcept {
@@ -278,6 +275,25 @@ class KdTree {
   }
 
  private:
+  /// Checks the points (count, finiteness) and builds nanoflann's index over them.
+  void build(int leaf_size) {
+    const auto n = static_cast<std::size_t>(dataset_->points.cols());
+    if (n == 0) throw Error(Status::empty_input, "KdTree: the cloud to index is empty");
+    if (n >= std::numeric_limits<std::uint32_t>::max())
+      throw Error(Status::invalid_argument, "KdTree: more than 2^32-1 points");
+    if (leaf_size < 1)
+      throw Error(Status::invalid_argument, "KdTree: leaf_size must be at least 1");
+    for (std::size_t i = 0; i < n; ++i) {
+      if (!dataset_->points.col(static_cast<Eigen::Index>(i)).allFinite())
+        throw Error(Status::non_finite_input,
+                    "KdTree: point " + std::to_string(i) + " has a non-finite coordinate");
+    }
+    index_ = std::make_unique<Index>(
+        3, *dataset_,
+        nanoflann::KDTreeSingleIndexAdaptorParams(static_cast<std::size_t>(leaf_size)));
+    index_->buildIndex();
+  }
+
   using Index = nanoflann::KDTreeSingleIndexAdaptor<
       nanoflann::L2_Simple_Adaptor<S, detail::KdDataset<S>, S, std::uint32_t>, detail::KdDataset<S>,
       3, std::uint32_t>;
@@ -287,5 +303,34 @@ class KdTree {
 
 template <PointCloud C>
 KdTree(const C&, int = 10) -> KdTree<cloud_scalar_t<C>>;
+
+/// `KdTree<S>` as a `SearchIndex`: every query forwards to the tree's member of the same name.
+template <std::floating_point S>
+struct search_index_traits<KdTree<S>> {
+  using scalar_type = S;                   ///< the tree's scalar
+  using Vector3 = Eigen::Matrix<S, 3, 1>;  ///< a query point, index units
+  /// Number of indexed points.
+  static std::size_t size(const KdTree<S>& t) noexcept { return t.size(); }
+  /// Indexed point i.
+  static Vector3 point(const KdTree<S>& t, std::size_t i) { return t.point(i); }
+  /// Exact nearest point of q.
+  static Neighbor<S> nearest(const KdTree<S>& t, const Vector3& q) { return t.nearest(q); }
+  /// Exact nearest point of q, pruned by a known bound (see `KdTree::nearest_within`).
+  static Neighbor<S> nearest_within(const KdTree<S>& t, const Vector3& q, std::uint32_t fallback,
+                                    S bound2) {
+    return t.nearest_within(q, fallback, bound2);
+  }
+  /// The k nearest points of q into out (see `KdTree::knn`).
+  static std::size_t knn(const KdTree<S>& t, const Vector3& q, std::size_t k, Neighbor<S>* out) {
+    return t.knn(q, k, out);
+  }
+  /// Every point strictly within r of q, sorted (see `KdTree::radius`).
+  static void radius(const KdTree<S>& t, const Vector3& q, S r, std::vector<Neighbor<S>>& out) {
+    t.radius(q, r, out);
+  }
+};
+
+static_assert(SearchIndex<KdTree<double>>);
+static_assert(SearchIndex<KdTree<float>>);
 
 }  // namespace cadfit

@@ -25,24 +25,40 @@ inline std::uint64_t morton_spread_bits(std::uint64_t v) {
   return v;
 }
 
-/// Fills `order` with (Morton key, column index) of the columns of `P`, keys on a 2^21 grid over
-/// their bounding box, sorted (ties by index, so the order is a pure function of the points; a
-/// set with no extent keeps its order). Reuses `order`'s storage. O(N log N).
-inline void morton_order(const Eigen::Matrix3Xd& P,
-                         std::vector<std::pair<std::uint64_t, Eigen::Index>>& order) {
-  const Eigen::Index n = P.cols();
+/// Fills `order` with (Morton key, index) of the `n` points `point(i)` (each convertible to
+/// `Eigen::Vector3d`), keys on a 2^21 grid over their bounding box, sorted (ties by index, so the
+/// order is a pure function of the points; a set with no extent keeps its order). Reads the
+/// points twice and stores nothing of them (ICP orders a cloud this way without copying it
+/// first). Reuses `order`'s storage. O(N log N).
+template <class PointAt>
+void morton_order(Eigen::Index n, const PointAt& point,
+                  std::vector<std::pair<std::uint64_t, Eigen::Index>>& order) {
   order.resize(static_cast<std::size_t>(n));
   if (n == 0) return;
-  const Eigen::Vector3d lo = P.rowwise().minCoeff();
-  const double span = (P.rowwise().maxCoeff() - lo).maxCoeff();
+  Eigen::Vector3d lo = point(Eigen::Index{0});
+  Eigen::Vector3d hi = lo;
+  for (Eigen::Index i = 1; i < n; ++i) {
+    const Eigen::Vector3d p = point(i);
+    lo = lo.cwiseMin(p);
+    hi = hi.cwiseMax(p);
+  }
+  const double span = (hi - lo).maxCoeff();
   const double q = span > 0.0 ? static_cast<double>((1u << 21) - 1) / span : 0.0;
   for (Eigen::Index i = 0; i < n; ++i) {
+    const Eigen::Vector3d p = point(i);
     std::uint64_t key = 0;
     for (int k = 0; k < 3; ++k)
-      key |= morton_spread_bits(static_cast<std::uint64_t>((P(k, i) - lo(k)) * q)) << k;
+      key |= morton_spread_bits(static_cast<std::uint64_t>((p(k) - lo(k)) * q)) << k;
     order[static_cast<std::size_t>(i)] = {key, i};
   }
   std::sort(order.begin(), order.end());
+}
+
+/// The same order of the columns of `P`. O(N log N).
+inline void morton_order(const Eigen::Matrix3Xd& P,
+                         std::vector<std::pair<std::uint64_t, Eigen::Index>>& order) {
+  morton_order(
+      P.cols(), [&P](Eigen::Index i) -> Eigen::Vector3d { return P.col(i); }, order);
 }
 
 }  // namespace cadfit::detail
