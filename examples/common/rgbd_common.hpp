@@ -3,12 +3,14 @@
 // their settings, and the JSON of one detection.
 #pragma once
 #include <cstdio>
+#include <memory>
 #include <string>
 #include <vector>
 
 #include <cadfit/cpd/cpd.hpp>
 #include <cadfit/icp/icp.hpp>
 #include <cadfit/pipeline/rgbd.hpp>
+#include <cadfit/viz/text.hpp>
 
 #include "cli.hpp"
 #include "json.hpp"
@@ -60,26 +62,36 @@ inline cadfit::DetectionFit fit_with(const RgbdSolverConfig& c, const cadfit::Cl
 
 /// The re-scoring of the pipeline: inlier rate × depth consistency of the rendered model with
 /// the depth image under the detection mask (see `cadfit::depth_consistency`).
+/// `occluders`: the other detections' masks (`cadfit::other_detections`; empty: none), where a
+/// model pixel behind the observed surface weighs `occluder_weight` (0: hidden by that object;
+/// 0.5: as any nearer surface, the behaviour before occluders were known).
 template <class T>
 auto depth_rescore(const cadfit::Image<T>& depth, const cadfit::Mask& mask,
-                   const cadfit::PinholeIntrinsics& K, double depth_scale) {
+                   const cadfit::PinholeIntrinsics& K, double depth_scale,
+                   const cadfit::Mask& occluders = {}, double occluder_weight = 0.0) {
   cadfit::ConsistencyOptions o;
   o.depth_scale = depth_scale;
-  return [&depth, &mask, K, o](const cadfit::LibraryModel& m,
-                               const cadfit::Similarity3d& T_camera_model, double inlier) {
-    return inlier * cadfit::depth_consistency(depth, mask, K, m.mesh, T_camera_model, o).score;
+  o.known_occluder_weight = occluder_weight;
+  auto occ = std::make_shared<const cadfit::Mask>(occluders);
+  return [&depth, &mask, K, o, occ](const cadfit::LibraryModel& m,
+                                    const cadfit::Similarity3d& T_camera_model, double inlier) {
+    return inlier *
+           cadfit::depth_consistency(depth, mask, K, m.mesh, T_camera_model, o, occ.get()).score;
   };
 }
 
 /// The view evidence of the pipeline (silhouette, free space, visible-surface support against
 /// the depth image under the detection mask; see `cadfit::view_evidence`), for
 /// `FitOptions::evidence`.
+/// `occluders` and `occluder_weight` as for `depth_rescore`.
 template <class T>
 auto view_evidence_of(const cadfit::Image<T>& depth, const cadfit::Mask& mask,
-                      const cadfit::PinholeIntrinsics& K, double depth_scale) {
+                      const cadfit::PinholeIntrinsics& K, double depth_scale,
+                      const cadfit::Mask& occluders = {}, double occluder_weight = 0.0) {
   cadfit::ViewEvidenceOptions o;
   o.depth_scale = depth_scale;
-  return cadfit::view_evidence_scorer(depth, mask, K, o);
+  o.known_occluder_weight = occluder_weight;
+  return cadfit::view_evidence_scorer(depth, mask, K, o, 2, occluders);
 }
 
 /// A model name without its file extension ("cup/mug_03.off" -> "cup/mug_03").
@@ -88,6 +100,19 @@ inline std::string model_stem(const std::string& name) {
   const auto dot = name.find_last_of('.');
   if (dot == std::string::npos || (slash != std::string::npos && dot < slash)) return name;
   return name.substr(0, dot);
+}
+
+/// The picture label of a detection's best fit: "#index name s=score x=scale", and
+/// " AMBIGUOUS" when the two best models score within the ambiguity margin.
+inline std::string fit_label(int index, const cadfit::DetectionFit& fit,
+                             const cadfit::ModelLibrary& library) {
+  const auto& best = fit.best();
+  std::string name = model_stem(library[best.model_index].name);
+  if (const auto slash = name.find_last_of('/'); slash != std::string::npos)
+    name = name.substr(slash + 1);
+  char nums[64];
+  std::snprintf(nums, sizeof nums, " s=%.2f x=%.3g", best.score, best.scale());
+  return "#" + std::to_string(index) + " " + name + nums + (fit.ambiguous ? " AMBIGUOUS" : "");
 }
 
 /// The JSON of one fitted detection: "index", "class", "points", "best_model", "transform"

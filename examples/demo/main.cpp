@@ -252,6 +252,7 @@ int main(int argc, char** argv) {
     j.key("methods").begin_object();
     bool pass = true;
     std::vector<cadfit::Image<std::uint8_t>> panels;
+    const cadfit::Rgb white{255, 255, 255}, black{0, 0, 0};
     for (const auto& method : methods) {
       ex::RgbdSolverConfig sc;
       sc.method = method;
@@ -265,8 +266,11 @@ int main(int argc, char** argv) {
       copt.depth.depth_scale = 0.001;
       copt.target_points = static_cast<std::size_t>(npoints);
       std::vector<cadfit::ObjectCloud<double>> clouds;
-      for (const auto& o : frame.objects)
+      std::vector<cadfit::Mask> masks;
+      for (const auto& o : frame.objects) {
         clouds.push_back(cadfit::object_cloud(frame.depth_mm, o.detection, K, copt));
+        masks.push_back(o.detection);
+      }
       cadfit::FitOptions fopt;
       fopt.multi_start.threads = threads;
       fopt.refine_starts = refine_starts;
@@ -294,9 +298,11 @@ int main(int argc, char** argv) {
                          method.c_str(), i, truth.category.c_str(), done, total, f.model.c_str(),
                          f.score);
           };
-          fopt.rescore = ex::depth_rescore(frame.depth_mm, o.detection, K, 0.001);
+          // The other objects' detections are known occluders of this one.
+          const cadfit::Mask occluders = cadfit::other_detections(masks, i);
+          fopt.rescore = ex::depth_rescore(frame.depth_mm, o.detection, K, 0.001, occluders);
           if (score_kind == "evidence" || (score_kind == "auto" && !cpd))
-            fopt.evidence = ex::view_evidence_of(frame.depth_mm, o.detection, K, 0.001);
+            fopt.evidence = ex::view_evidence_of(frame.depth_mm, o.detection, K, 0.001, occluders);
           const cadfit::DetectionFit fit = ex::fit_with(sc, clouds[i].cloud, libraries[c], fopt);
           const auto& best = fit.best();
           const std::size_t best_all = library_to_all[c][best.model_index];
@@ -321,7 +327,10 @@ int main(int argc, char** argv) {
           const double h_true = o.T_camera_model.scale * model_height(truth.mesh);
           const double h_est = best.T_camera_model.scale * model_height(all[best_all].mesh);
           r.size_error = std::abs(h_est - h_true) / h_true;
-          placed.push_back({&all[best_all].mesh, best.T_camera_model, ex::palette(i)});
+          char label[96];
+          std::snprintf(label, sizeof label, "%s s=%.2f x=%.3g%s", r.best.c_str(), best.score,
+                        best.scale(), fit.ambiguous ? " AMBIGUOUS" : "");
+          placed.push_back({&all[best_all].mesh, best.T_camera_model, ex::palette(i), label});
         }
         r.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
         std::fprintf(stderr, "\r%-90s\r", "");
@@ -411,6 +420,21 @@ int main(int argc, char** argv) {
 
       cadfit::Image<std::uint8_t> panel = frame.color;
       cadfit::draw_models(panel, K, placed);
+      cadfit::draw_text(panel, 4, 4, method + ": result (model score scale)", white, 1, &black);
+      panels.push_back(std::move(panel));
+    }
+    {  // The truth beside the results, as the last panel.
+      std::vector<cadfit::PlacedModel> truth;
+      for (std::size_t i = 0; i < frame.objects.size(); ++i) {
+        const auto& o = frame.objects[i];
+        char label[96];
+        std::snprintf(label, sizeof label, "%s x=%.3g", all[o.model_index].name.c_str(),
+                      o.T_camera_model.scale);
+        truth.push_back({&all[o.model_index].mesh, o.T_camera_model, ex::palette(i), label});
+      }
+      cadfit::Image<std::uint8_t> panel = frame.color;
+      cadfit::draw_models(panel, K, truth);
+      cadfit::draw_text(panel, 4, 4, "truth (model scale)", white, 1, &black);
       panels.push_back(std::move(panel));
     }
     j.end_object();
@@ -418,7 +442,7 @@ int main(int argc, char** argv) {
     j.end_object();
     std::ofstream(out / "report.json") << j.str() << "\n";
 
-    // The picture: one panel per method, side by side.
+    // The picture: one panel per method, then the truth, side by side, each titled.
     cadfit::Image<std::uint8_t> picture(
         K.width * static_cast<int>(std::max<std::size_t>(panels.size(), 1)), K.height, 3, 0);
     for (std::size_t p = 0; p < panels.size(); ++p)

@@ -2,6 +2,8 @@
 //   cadfit-rgbd --depth D.png [--color C.png] --detections DET --names NAMES.txt
 //               --intrinsics fx,fy,cx,cy --depth-scale S --models DIR [--method sicp|cpd]
 //               [--init cube24|so3-N] [--json OUT.json] [--scene OUT.ply] [--picture OUT.png]
+// The picture labels each placed model "#index name s=score x=scale", "AMBIGUOUS" when the two
+// best models score within the ambiguity margin.
 // Per detection: object cloud (eroded mask, outlier removal, voxel down-sampling), 24-start
 // alignment against every model of the detection's class (DIR/<class>/), re-scored against the
 // depth image, ranked. JSON: {"detections": [{"index", "class", "points", "best_model",
@@ -58,6 +60,10 @@ const char* usage =
     "  --cloud-points N        object cloud size, 10..1e6 (default 600 for sicp, 250 for cpd)\n"
     "  --model-points N        model samples, 10..1e6 (default 800 for sicp, 400 for cpd)\n"
     "  --erode N               mask border erosion in pixels, 0..1000 (default 3)\n"
+    "  --occluder-weight W     weight in [0, 1] of model pixels hidden behind another detection\n"
+    "                          (default 0: that object hides them; 0.5: as any nearer surface)\n"
+    "  --polish-starts N       scale-ICP polish of each model's N best starts, 0..1000\n"
+    "                          (default 3; 0: off)\n"
     "  --threads N             threads over starts (default: the machine's; at most 4x its\n"
     "                          hardware threads)\n"
     "  --help, -h              this text\n"
@@ -191,11 +197,12 @@ std::vector<Detection> read_detections(const fs::path& path, int width, int heig
 
 int main(int argc, char** argv) {
   try {
-    const ex::Args args(argc, argv,
-                        {"--depth", "--color", "--detections", "--names", "--intrinsics",
-                         "--depth-scale", "--models", "--method", "--init", "--json", "--scene",
-                         "--picture", "--cloud-points", "--model-points", "--erode", "--threads"},
-                        {"--help"});
+    const ex::Args args(
+        argc, argv,
+        {"--depth", "--color", "--detections", "--names", "--intrinsics", "--depth-scale",
+         "--models", "--method", "--init", "--json", "--scene", "--picture", "--cloud-points",
+         "--model-points", "--erode", "--threads", "--occluder-weight", "--polish-starts"},
+        {"--help"});
     if (args.has("--help")) {
       std::cout << usage;
       return 0;
@@ -225,6 +232,12 @@ int main(int argc, char** argv) {
       throw ex::UsageError("--cloud-points/--model-points must be in [10, 1000000]");
     if (erode < 0 || erode > 1000)
       throw ex::UsageError("--erode must be in [0, 1000], got " + std::to_string(erode));
+    const double occluder_weight = args.number("--occluder-weight", 0.0);
+    if (!(occluder_weight >= 0.0 && occluder_weight <= 1.0))
+      throw ex::UsageError("--occluder-weight must be in [0, 1]");
+    fit_options.polish_starts = args.integer("--polish-starts", fit_options.polish_starts);
+    if (fit_options.polish_starts < 0 || fit_options.polish_starts > 1000)
+      throw ex::UsageError("--polish-starts must be in [0, 1000]");
 
     // Inputs: depth, colour, intrinsics, class names, detections.
     cadfit::Image<std::uint16_t> depth;
@@ -273,7 +286,14 @@ int main(int argc, char** argv) {
     std::vector<cadfit::PlacedModel> placed;
     std::vector<cadfit::CloudD> scans;
     int failed = 0;
-    int suspect = 0;  // fitted, but the best fit failed or explains nothing
+    int suspect = 0;                  // fitted, but the best fit failed or explains nothing
+    std::vector<cadfit::Mask> masks;  // every detection's, for the known occluders of each
+    for (const Detection& d : detections)
+      masks.push_back(d.mask.width == depth.width && d.mask.height == depth.height &&
+                              d.mask.data.size() == static_cast<std::size_t>(depth.width) *
+                                                        static_cast<std::size_t>(depth.height)
+                          ? d.mask
+                          : cadfit::Mask(depth.width, depth.height));
     const auto wall0 = std::chrono::steady_clock::now();
     const std::clock_t cpu0 = std::clock();
     for (const Detection& d : detections) {
@@ -310,8 +330,12 @@ int main(int argc, char** argv) {
           throw cadfit::Error(cadfit::Status::empty_input, library_errors[cls]);
         const cadfit::ModelLibrary& library = libraries.at(cls);
         // Stage 2: every model of the class from every start, re-scored against the depth image.
-        fit_options.rescore = ex::depth_rescore(depth, d.mask, K, depth_scale);
-        fit_options.evidence = ex::view_evidence_of(depth, d.mask, K, depth_scale);
+        const cadfit::Mask occluders =
+            cadfit::other_detections(masks, static_cast<std::size_t>(&d - detections.data()));
+        fit_options.rescore =
+            ex::depth_rescore(depth, d.mask, K, depth_scale, occluders, occluder_weight);
+        fit_options.evidence =
+            ex::view_evidence_of(depth, d.mask, K, depth_scale, occluders, occluder_weight);
         fit_options.progress = [&](std::size_t done, std::size_t total, const cadfit::ModelFit& f) {
           std::fprintf(stderr, "detection %d (%s): model %zu/%zu %s score %.3f scale %.4g\n",
                        d.index, cls.c_str(), done, total, f.model.c_str(), f.score, f.scale());
@@ -330,7 +354,7 @@ int main(int argc, char** argv) {
         if (ex::report_verdict("cadfit-rgbd", verdict) != 0) ++suspect;
         ex::write_detection(j, d.index, cls, points, fit, library, verdict.message);
         placed.push_back({&library[fit.best().model_index].mesh, fit.best().T_camera_model,
-                          ex::palette(placed.size())});
+                          ex::palette(placed.size()), ex::fit_label(d.index, fit, library)});
         scans.push_back(object.cloud);
       } catch (const cadfit::Error& e) {
         ++failed;
@@ -366,6 +390,11 @@ int main(int argc, char** argv) {
         picture = std::move(rgb);
       }
       cadfit::draw_models(picture, K, placed);
+      const cadfit::Rgb white{255, 255, 255}, black{0, 0, 0};
+      cadfit::draw_text(
+          picture, 4, 4,
+          "cadfit-rgbd " + solver.method + ": best model per detection (index name score scale)",
+          white, 1, &black);
       cadfit::write_png(args.text("--picture"), picture);
     }
     return failed || suspect ? 1 : 0;

@@ -5,6 +5,7 @@
 // half the box costs nothing.
 #include <cmath>
 
+#include <cadfit/metrics/depth_consistency.hpp>
 #include <cadfit/metrics/view_evidence.hpp>
 #include <cadfit/sim/office.hpp>
 
@@ -28,6 +29,7 @@ cadfit::Similarity3d at(double scale, double z_front) {
 struct Frame {
   cadfit::Image<float> depth;  // metres, 0 = none
   cadfit::Mask mask;           // the cube's visible pixels
+  cadfit::Mask plate;          // the occluding plate's pixels (another detection)
 };
 
 // Observed depth: the cube at `at(1, 1)`, a wall at z = 1.5 m behind it, and optionally an
@@ -38,9 +40,12 @@ Frame make_frame(bool occluder) {
   r.draw(cadfit::sim::make_box({-2.0, -2.0, 1.5}, {2.0, 2.0, 1.6}), cadfit::Similarity3d{}, 2);
   if (occluder)
     r.draw(cadfit::sim::make_box({-1.0, -1.0, 0.8}, {0.0, 1.0, 0.81}), cadfit::Similarity3d{}, 3);
-  Frame f{r.depth(), cadfit::Mask(K.width, K.height)};
+  Frame f{r.depth(), cadfit::Mask(K.width, K.height), cadfit::Mask(K.width, K.height)};
   for (int v = 0; v < K.height; ++v)
-    for (int u = 0; u < K.width; ++u) f.mask.set(u, v, r.labels()(u, v) == 1);
+    for (int u = 0; u < K.width; ++u) {
+      f.mask.set(u, v, r.labels()(u, v) == 1);
+      f.plate.set(u, v, r.labels()(u, v) == 3);
+    }
   return f;
 }
 
@@ -115,6 +120,59 @@ TEST_CASE("view_evidence: model surface behind a nearer occluder costs occluded_
   const auto h = cadfit::view_evidence(f.depth, f.mask, K, cube, at(1.0, 1.0), options());
   CHECK(h.silhouette == Approx(static_cast<double>(h.overlap) /
                                (static_cast<double>(h.mask_pixels) + 0.5 * h.occluded)));
+}
+
+TEST_CASE("view_evidence: model surface behind a known occluder costs known_occluder_weight",
+          "[view_evidence]") {
+  const Frame f = make_frame(true);
+  REQUIRE(f.plate.count() > 0);
+  // The plate is another detection: the hidden half of the cube is not contradicted (default 0).
+  const auto e =
+      cadfit::view_evidence(f.depth, f.mask, f.mask, K, cube, at(1.0, 1.0), options(), &f.plate);
+  CHECK(e.occluded > 0);
+  CHECK(e.occluded_known == e.occluded);
+  CHECK(e.silhouette == Approx(1.0));
+  CHECK(e.score == Approx(1.0));
+  // The half-hidden cube at 0.9 scale (about its front face) is seen too small: it loses.
+  const auto s =
+      cadfit::view_evidence(f.depth, f.mask, f.mask, K, cube, at(0.9, 1.0), options(), &f.plate);
+  CHECK(s.silhouette < e.silhouette - 0.05);
+  // known_occluder_weight = occluded_weight gives the result without occluders.
+  cadfit::ViewEvidenceOptions o = options();
+  o.known_occluder_weight = o.occluded_weight;
+  const auto w = cadfit::view_evidence(f.depth, f.mask, f.mask, K, cube, at(1.0, 1.0), o, &f.plate);
+  const auto n = cadfit::view_evidence(f.depth, f.mask, K, cube, at(1.0, 1.0), options());
+  CHECK(w.silhouette == Approx(n.silhouette));
+  CHECK(n.occluded_known == 0);
+  // An occluder mask of another size is an error.
+  const cadfit::Mask small(10, 10);
+  CHECK_THROWS_AS(
+      cadfit::view_evidence(f.depth, f.mask, f.mask, K, cube, at(1.0, 1.0), options(), &small),
+      cadfit::Error);
+}
+
+TEST_CASE("depth_consistency: a known occluder hides the model, an unknown one costs half",
+          "[view_evidence]") {
+  const Frame f = make_frame(true);
+  cadfit::ConsistencyOptions o;
+  o.depth_scale = 1.0;
+  const auto n = cadfit::depth_consistency(f.depth, f.mask, K, cube, at(1.0, 1.0), o);
+  REQUIRE(n.occluded > 0);
+  CHECK(n.occluded_known == 0);
+  CHECK(n.missed == 0);
+  // agree / (agree + disagree + occluded / 2), the hidden half at the default weight 0.5.
+  CHECK(n.score == Approx(static_cast<double>(n.agree) /
+                          (static_cast<double>(n.agree + n.disagree) + 0.5 * n.occluded)));
+  const auto k = cadfit::depth_consistency(f.depth, f.mask, K, cube, at(1.0, 1.0), o, &f.plate);
+  CHECK(k.occluded_known + k.occluded == n.occluded);
+  CHECK(k.occluded_known > 0);
+  CHECK(k.score > n.score);
+  CHECK(k.score ==
+        Approx(static_cast<double>(k.agree) / (static_cast<double>(k.agree + k.disagree) +
+                                               0.5 * static_cast<double>(k.occluded))));
+  const cadfit::Mask small(10, 10);
+  CHECK_THROWS_AS(cadfit::depth_consistency(f.depth, f.mask, K, cube, at(1.0, 1.0), o, &small),
+                  cadfit::Error);
 }
 
 TEST_CASE("view_evidence: bad input is an error naming the problem", "[view_evidence]") {

@@ -469,3 +469,51 @@ TEST_CASE("bad input: clear errors, and failures that let other detections run",
     CHECK_THROWS_AS(cadfit::fit_detection(c.cloud, empty, make_sicp()), cadfit::Error);
   }
 }
+
+TEST_CASE("draw_text and draw_models' labels: the glyph bits, above the silhouette",
+          "[pipeline_rgbd]") {
+  // "1" at scale 2 on black: ink exactly where the glyph's rows have '#', as 2x2 blocks.
+  cadfit::Image<std::uint8_t> im(20, 20, 3, 0);
+  const cadfit::Rgb red{255, 0, 0};
+  cadfit::draw_text(im, 2, 3, "1", red, 2);
+  const char* one[7] = {"..#..", ".##..", "..#..", "..#..", "..#..", "..#..", ".###."};
+  std::size_t ink = 0, expected = 0;
+  for (int r = 0; r < 7; ++r)
+    for (int c = 0; c < 5; ++c) {
+      const bool on = one[r][c] == '#';
+      expected += on ? 4 : 0;
+      for (int d = 0; d < 4; ++d) CHECK((im(2 + 2 * c + d % 2, 3 + 2 * r + d / 2, 0) == 255) == on);
+    }
+  for (int y = 0; y < 20; ++y)
+    for (int x = 0; x < 20; ++x) ink += im(x, y, 0) == 255;
+  CHECK(ink == expected);
+  CHECK(cadfit::text_width("ab", 1) == 11);
+  CHECK_THROWS_AS(cadfit::draw_text(im, 0, 0, "x", red, 0), cadfit::Error);
+  // A labelled model: its label's colour appears in the rows above its silhouette, not below.
+  const Scene& sc = scene();
+  const auto& f = sc.frame;
+  const auto& o = f.objects.front();
+  cadfit::Image<std::uint8_t> pic(f.intrinsics.width, f.intrinsics.height, 3, 0);
+  const cadfit::Rgb green{0, 255, 0};
+  std::vector<cadfit::PlacedModel> placed{
+      {&sc.models.at(o.model_index).mesh, o.T_camera_model, green, "MUG 0.9"}};
+  cadfit::Image<std::uint8_t> plain = pic;
+  std::vector<cadfit::PlacedModel> unlabelled = placed;
+  unlabelled.front().label.clear();
+  const auto covered = cadfit::draw_models(pic, f.intrinsics, placed);
+  cadfit::draw_models(plain, f.intrinsics, unlabelled);
+  REQUIRE(covered.front() > 0);
+  int top = pic.height, bottom = -1;  // the silhouette's rows
+  for (int y = 0; y < pic.height; ++y)
+    for (int x = 0; x < pic.width; ++x)
+      if (plain(x, y, 1) > 0) top = std::min(top, y), bottom = std::max(bottom, y);
+  std::size_t changed = 0, inside = 0;
+  for (int y = 0; y < pic.height; ++y)
+    for (int x = 0; x < pic.width; ++x)
+      if (pic(x, y, 0) != plain(x, y, 0) || pic(x, y, 1) != plain(x, y, 1)) {
+        ++changed;
+        if (y >= top && y <= bottom) ++inside;
+      }
+  CHECK(changed > 0);
+  CHECK(inside == 0);  // the label sits above (or below) the model, never over it
+}

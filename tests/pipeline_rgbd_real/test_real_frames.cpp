@@ -90,7 +90,13 @@ Outcome run_case(const Case& c, const Solver& solver, std::size_t cloud_points,
   const fs::path depth_path =
       cadfit_test::data_path("rgbd/ycb_video_posecnn_demo/" + c.frame + "-depth.png");
   const auto depth = cadfit::read_png_u16(depth_path.string());
-  const cadfit::Mask mask = mask_of(masks_of(c.frame).at(c.detection));
+  const auto dets = masks_of(c.frame);
+  std::vector<cadfit::Mask> masks;
+  for (const auto& d : dets) masks.push_back(mask_of(d));
+  const cadfit::Mask& mask = masks.at(c.detection);
+  // The frame's other detections are known occluders (the mustard bottle hides half of the can
+  // of 000001): model pixels behind them are not contradicted.
+  const cadfit::Mask occluders = cadfit::other_detections(masks, c.detection);
   cadfit::ObjectCloudOptions co;
   co.depth.depth_scale = ycb_depth_scale;
   co.target_points = cloud_points;
@@ -109,11 +115,12 @@ Outcome run_case(const Case& c, const Solver& solver, std::size_t cloud_points,
   cadfit::ConsistencyOptions cons;
   cons.depth_scale = ycb_depth_scale;
   fo.rescore = [&](const cadfit::LibraryModel& m, const cadfit::Similarity3d& T, double inlier) {
-    return inlier * cadfit::depth_consistency(depth, mask, ycb_K, m.mesh, T, cons).score;
+    return inlier *
+           cadfit::depth_consistency(depth, mask, ycb_K, m.mesh, T, cons, &occluders).score;
   };
   cadfit::ViewEvidenceOptions vo;
   vo.depth_scale = ycb_depth_scale;
-  if (evidence) fo.evidence = cadfit::view_evidence_scorer(depth, mask, ycb_K, vo);
+  if (evidence) fo.evidence = cadfit::view_evidence_scorer(depth, mask, ycb_K, vo, 2, occluders);
   const cadfit::DetectionFit fit = cadfit::fit_detection(object.cloud, lib, solver, fo);
   const auto& b = fit.best();
   UNSCOPED_INFO(c.frame << " " << c.ycb << ": best " << b.model << " scale " << b.scale()
@@ -173,7 +180,9 @@ TEST_CASE("real frames, scale-ICP with view evidence: the YCB mesh first, scale 
 }
 
 // Known shortfall (see the rgbd note): the can of frame 000001 is half hidden by the mustard
-// bottle and its lid has no depth, so silhouette and free space leave its scale 7-10% small.
+// bottle and its lid has no depth. With the bottle's mask as a known occluder, the mask border
+// ring and unobserved pixels no longer contradicting, cadfit-rgbd's 9-model run gives 0.941
+// (was 0.902): the silhouette of the hand-drawn mask at the fitted depth peaks at 0.94-0.96.
 TEST_CASE("real frames, scale-ICP: the occluded can of frame 000001 within 3%",
           "[pipeline_rgbd_real][!mayfail]") {
   CADFIT_REQUIRE_DATA(d1, "rgbd/ycb_video_posecnn_demo/000001-depth.png");
@@ -193,8 +202,9 @@ TEST_CASE("real frames, CPD then the refinement and scale search: the lying can 
 }
 
 // Known shortfall: CPD's 24 starts do not reach the mustard bottle's orientation (its section
-// is not round; the YCB mesh ranks 6th-8th at scale 0.66). The can of 000001 stays 11% small
-// with CPD too (cadfit-rgbd: 0.892); not run here, to keep this executable near 20 s.
+// is not round; the YCB mesh ranks 8th at scale 0.66), and the scale-ICP polish of every one of
+// the 24 CPD poses stays there. The can of 000001 with CPD: 0.938 in cadfit-rgbd (was 0.892);
+// not run here, to keep this executable near 20 s.
 TEST_CASE("real frames, CPD: the mustard bottle of 000001", "[pipeline_rgbd_real][!mayfail]") {
   CADFIT_REQUIRE_DATA(d1, "rgbd/ycb_video_posecnn_demo/000001-depth.png");
   CADFIT_REQUIRE_DATA(m1, "meshes/ycb/robosandbox_google16k/006_mustard_bottle_visual.obj");

@@ -53,6 +53,17 @@ struct ViewEvidenceOptions {
   /// hiding a model pushed through it (a cup upside down, a bottle too large and too low) for
   /// free, at half the cost of a pixel that spills over visible background.
   double occluded_weight = 0.5;
+  /// Weight, in the silhouette's union, of a model pixel behind a nearer observed surface that
+  /// lies inside a *known occluder* (another detection's mask, the `occluders` argument of
+  /// `view_evidence`): another object in front hides that part of the model, so it is not
+  /// contradicted. The default 0 lets a half-hidden can keep its full size; a detection's own
+  /// mask cut by the occluder then no longer pulls the model inside the cut.
+  double known_occluder_weight = 0.0;
+  /// Whether a model pixel in the uncertain ring between the two masks (inside `outer`, outside
+  /// `inner`) can violate free space. Off by default: at the object's border the observed depth
+  /// mixes object and background, and a model of the right size whose rim covers those pixels
+  /// is not contradicted there (a tight hand-drawn mask otherwise shrinks it by the ring).
+  bool free_space_in_ring = false;
 };
 
 /// Pixel counts of `view_evidence` and the three scores they give (each in [0, 1], 1 = no
@@ -66,6 +77,8 @@ struct ViewEvidence {
   /// without depth outside the mask (the shadow beside a near object) are unknown, not spill.
   std::size_t spill = 0;
   std::size_t occluded = 0;  ///< model pixels outside the mask behind a nearer observed surface
+  /// Of `occluded`, those inside a known occluder's mask (weighted by `known_occluder_weight`).
+  std::size_t occluded_known = 0;
   std::size_t free_space_violations = 0;  ///< model pixels nearer than the observed depth by > τ
   std::size_t observed = 0;               ///< model pixels with valid observed depth
   /// Model pixels inside the mask with valid depth: `supported` within τ (weighted by
@@ -74,8 +87,10 @@ struct ViewEvidence {
   double supported = 0.0;
   std::size_t in_mask_observed = 0;
   std::size_t unsupported = 0;
-  /// |model ∩ mask| / (|mask| + spill + occluded_weight · occluded): the intersection over union
-  /// of the silhouettes, model pixels hidden by a nearer surface counted at `occluded_weight`.
+  /// |model ∩ mask| / (|mask| + spill + occluded_weight · (occluded − occluded_known) +
+  /// known_occluder_weight · occluded_known): the intersection over union of the silhouettes,
+  /// model pixels hidden by a nearer surface counted at `occluded_weight` (at
+  /// `known_occluder_weight` behind another detection).
   double silhouette = 0.0;
   double free_space = 0.0;  ///< 1 − free_space_violations / observed
   double visibility = 0.0;  ///< supported / in_mask_observed
@@ -90,28 +105,34 @@ struct ViewEvidence {
 /// is given by two nested masks: `inner` is the object for sure (the silhouette counts it and
 /// the visible surface must be supported there), outside `outer` is not the object (model
 /// pixels there spill); the ring between them (a loose or slightly misplaced mask border) is
-/// neither. Pixels without observed depth count only toward the silhouette. Throws
-/// `Error(invalid_argument)` for invalid intrinsics, a depth/mask/intrinsics size mismatch or
-/// options out of range. Complexity O(region pixels + triangles). Thread safety: pure.
+/// neither. Pixels without observed depth count only toward the silhouette. `occluders`
+/// (optional; null or empty: none) marks pixels of other detected objects: a model pixel there
+/// behind the observed surface is hidden by that object (see `known_occluder_weight`). Throws
+/// `Error(invalid_argument)` for invalid intrinsics, a depth/mask/occluder/intrinsics size
+/// mismatch or options out of range. Complexity O(region pixels + triangles). Thread safety: pure.
 template <class T>
 [[nodiscard]] ViewEvidence view_evidence(const Image<T>& depth, const Mask& inner,
                                          const Mask& outer, const PinholeIntrinsics& K,
                                          const TriangleMeshD& mesh,
                                          const Similarity3d& T_camera_model,
-                                         const ViewEvidenceOptions& options = {}) {
+                                         const ViewEvidenceOptions& options = {},
+                                         const Mask* occluders = nullptr) {
   K.validate("view_evidence: intrinsics");
   const Mask& mask = outer;
+  if (occluders && occluders->data.empty()) occluders = nullptr;
   if (depth.width != K.width || depth.height != K.height || mask.width != K.width ||
-      mask.height != K.height || inner.width != K.width || inner.height != K.height)
+      mask.height != K.height || inner.width != K.width || inner.height != K.height ||
+      (occluders && (occluders->width != K.width || occluders->height != K.height)))
     throw Error(Status::invalid_argument,
-                "view_evidence: depth, mask and intrinsics differ in size");
+                "view_evidence: depth, mask, occluders and intrinsics differ in size");
   if (!(options.depth_scale > 0) || !(options.tolerance >= 0) || !(options.tolerance_z2 >= 0) ||
       !(options.tolerance + options.tolerance_z2 > 0) || options.margin_px < 0 ||
       !(options.margin_fraction >= 0) || !(options.mask_depth_band > 0) ||
-      !(options.occluded_weight >= 0 && options.occluded_weight <= 1))
+      !(options.occluded_weight >= 0 && options.occluded_weight <= 1) ||
+      !(options.known_occluder_weight >= 0 && options.known_occluder_weight <= 1))
     throw Error(Status::invalid_argument,
                 "view_evidence: need depth_scale > 0, tolerances >= 0 (not both 0), margins >= 0, "
-                "mask_depth_band > 0 and occluded_weight in [0, 1]");
+                "mask_depth_band > 0 and occluded weights in [0, 1]");
   ViewEvidence e;
   const auto window = mask_window(mask, K, options.margin_px, options.margin_fraction);
   if (!window) return e;
@@ -159,8 +180,9 @@ template <class T>
       ++e.rendered;
       const double t = tol(zr);
       if (zo > 0) {
+        const bool ring = in_mask && !inner.at(u, v);
         ++e.observed;
-        if (zr < zo - t) ++e.free_space_violations;
+        if (zr < zo - t && (options.free_space_in_ring || !ring)) ++e.free_space_violations;
       }
       if (object_pixel) {
         ++e.overlap;
@@ -173,14 +195,16 @@ template <class T>
             ++e.unsupported;
         }
       } else if (!in_mask && zo > 0) {
-        if (zo < zr - t)
+        if (zo < zr - t) {
           ++e.occluded;
-        else
+          if (occluders && occluders->at(u, v)) ++e.occluded_known;
+        } else
           ++e.spill;
       }
     }
   const double uni = static_cast<double>(e.mask_pixels + e.spill) +
-                     options.occluded_weight * static_cast<double>(e.occluded);
+                     options.occluded_weight * static_cast<double>(e.occluded - e.occluded_known) +
+                     options.known_occluder_weight * static_cast<double>(e.occluded_known);
   e.silhouette = uni > 0 ? static_cast<double>(e.overlap) / uni : 0.0;
   e.free_space = e.observed ? 1.0 - static_cast<double>(e.free_space_violations) /
                                         static_cast<double>(e.observed)

@@ -3,17 +3,22 @@
 /// The detection-to-cloud RGB-D pipeline as library stages (the figure of the RGB-D CAD paper:
 /// depth + detection mask → object cloud → multi-start alignment against every model of the
 /// detected class → ranked fits → placed CAD models), so that a user composes their own pipeline
-/// from the same parts:
+/// from the same parts. The algorithms live in their layers; this header names the stages and
+/// includes them:
 ///
-///   1. `object_cloud(depth, mask, K, ObjectCloudOptions)`: back-projection under the eroded
-///      mask, statistical outlier removal, voxel down-sampling to about `target_points` points.
-///   2. `fit_detection(cloud, library, solver, FitOptions)`: any `Registration` solver from the
-///      multi-start driver against every model of a `ModelLibrary`, ranked; each fit carries the
-///      model's pose in the camera frame.
-///   2b. `depth_consistency(depth, mask, K, mesh, T_camera_model)`: render-and-compare check of a
-///      pose against the depth image, used through `FitOptions::rescore` to re-rank the starts.
-///   3. `draw_models(picture, K, placed)` and `scene_mesh(placed, scans)`: a picture of the
-///      best models projected onto the image and a merged virtual reconstruction.
+///   1. `object_cloud(depth, mask, K, ObjectCloudOptions)` (camera/object_cloud.hpp):
+///      back-projection under the eroded mask, statistical outlier removal, voxel down-sampling
+///      to about `target_points` points.
+///   2. `fit_detection(cloud, library, solver, FitOptions)` (here): any `Registration` solver
+///      from the multi-start driver against every model of a `ModelLibrary`, ranked; each fit
+///      carries the model's pose in the camera frame.
+///   2b. `depth_consistency` (metrics/depth_consistency.hpp) and `view_evidence`
+///      (metrics/view_evidence.hpp, through `view_evidence_scorer` here): render-and-compare
+///      checks of a pose against the depth image, used through `FitOptions::rescore` and
+///      `FitOptions::evidence` to re-rank the starts; `other_detections` (camera/object_cloud.hpp)
+///      gives them the frame's known occluders.
+///   3. `draw_models(picture, K, placed)` and `scene_mesh(placed, scans)` (viz/models.hpp): a
+///      picture of the best models projected onto the image and a merged virtual reconstruction.
 ///
 /// Frames: the object cloud is in the camera frame (x right, y down, z forward, metres or
 /// whatever unit `DepthOptions::depth_scale` gives). In the alignment the scan is the *source*
@@ -35,9 +40,10 @@
 
 #include <Eigen/Core>
 
-#include "cadfit/camera/backproject.hpp"
 #include "cadfit/camera/intrinsics.hpp"
 #include "cadfit/camera/mask.hpp"
+#include "cadfit/camera/object_cloud.hpp"
+#include "cadfit/camera/occlusion.hpp"
 #include "cadfit/camera/window.hpp"
 #include "cadfit/cloud/cloud.hpp"
 #include "cadfit/cloud/eigen.hpp"
@@ -46,8 +52,6 @@
 #include "cadfit/core/result.hpp"
 #include "cadfit/core/status.hpp"
 #include "cadfit/estimate/umeyama.hpp"
-#include "cadfit/filter/outliers.hpp"
-#include "cadfit/filter/voxel_grid.hpp"
 #include "cadfit/icp/icp.hpp"
 #include "cadfit/icp/policies.hpp"
 #include "cadfit/image/image.hpp"
@@ -57,161 +61,11 @@
 #include "cadfit/mesh/render.hpp"
 #include "cadfit/mesh/sample.hpp"
 #include "cadfit/mesh/triangle_mesh.hpp"
+#include "cadfit/metrics/depth_consistency.hpp"
 #include "cadfit/metrics/view_evidence.hpp"
-#include "cadfit/viz/draw.hpp"
+#include "cadfit/viz/models.hpp"
 
 namespace cadfit {
-
-// ---------------------------------------------------------------------------------------------
-// Stage 1: the object cloud
-// ---------------------------------------------------------------------------------------------
-
-/// Settings of `object_cloud`.
-struct ObjectCloudOptions {
-  DepthOptions depth{};  ///< depth scale (metres per raw unit) and the kept depth range
-  /// Mask border erosion (pixels) before back-projection: detector masks overlap the background
-  /// by a few pixels and depth at object borders mixes both sides. Masks too small to survive
-  /// the erosion are eroded less (halving the radius until at least `min_points` pixels stay).
-  int erode_px = 3;
-  /// Statistical outlier removal (mean distance to the k nearest neighbours); off when
-  /// `outliers.neighbors` is 0.
-  StatisticalOutlierOptions outliers{16, 1.5};
-  /// Points to keep after voxel down-sampling (about; the voxel edge is searched so that the
-  /// count lands within ±30%). 0 keeps every point.
-  std::size_t target_points = 1500;
-  /// Keep only points within this distance (depth units after scaling) of the median depth of
-  /// the detection (removes background seen through a loose mask); infinity = off.
-  double max_depth_from_median = std::numeric_limits<double>::infinity();
-  /// Fewer valid points than this after cleaning: status `too_few_points`.
-  std::size_t min_points = 30;
-};
-
-/// What `object_cloud` returns: the cleaned camera-frame cloud and the counts of each step, so
-/// a caller can say why a detection gave few or no points.
-template <std::floating_point S>
-struct ObjectCloud {
-  Cloud<S> cloud;                 ///< cleaned points, camera frame
-  std::size_t mask_pixels = 0;    ///< pixels of the mask
-  std::size_t eroded_pixels = 0;  ///< pixels left after erosion
-  int erode_px = 0;               ///< erosion radius actually used
-  std::size_t depth_points = 0;   ///< back-projected points (valid depth under the eroded mask)
-  std::size_t inlier_points = 0;  ///< after the depth band and the outlier filter
-  double voxel_size = 0.0;        ///< voxel edge used (0: no down-sampling)
-  /// `ok`; `empty_input` when the mask is empty or no pixel under it has valid depth;
-  /// `too_few_points` when fewer than `min_points` remain. `cloud` may be empty unless `ok`.
-  Status status = Status::ok;
-  std::string message;  ///< why, when not ok
-};
-
-/// Down-samples `cloud` on a voxel grid whose edge is searched so that about `target_points`
-/// centroids remain (within ±30%, at most 6 tries; the edge starts from the bounding box and is
-/// rescaled by √(count / target) — points on a surface). Returns the cloud unchanged when it
-/// already has at most `target_points` points or `target_points` is 0, and writes the edge used
-/// (0 for none) to `voxel_size`. Deterministic. O(tries · N log N). Thread safety: pure.
-template <std::floating_point S>
-[[nodiscard]] Cloud<S> downsample_to_count(const Cloud<S>& cloud, std::size_t target_points,
-                                           double* voxel_size = nullptr) {
-  if (voxel_size) *voxel_size = 0.0;
-  const std::size_t n = cloud.size();
-  if (target_points == 0 || n <= target_points) return cloud;
-  const Eigen::Matrix<S, 3, 1> extent =
-      cloud.points.rowwise().maxCoeff() - cloud.points.rowwise().minCoeff();
-  // A surface patch of the bounding box's two largest sides holding target_points samples.
-  Eigen::Vector3d e = extent.template cast<double>();
-  std::sort(e.data(), e.data() + 3);
-  double v =
-      std::sqrt(std::max(e[2] * e[1], e[2] * e[2] * 1e-4) / static_cast<double>(target_points));
-  Cloud<S> best = cloud;
-  double best_v = 0.0, best_err = std::numeric_limits<double>::infinity();
-  for (int attempt = 0; attempt < 6 && v > 0.0; ++attempt) {
-    Cloud<S> d = voxel_downsample(cloud, v);
-    const double ratio = static_cast<double>(d.size()) / static_cast<double>(target_points);
-    const double err = std::abs(std::log(ratio));
-    if (err < best_err) best = std::move(d), best_v = v, best_err = err;
-    if (ratio > 0.7 && ratio < 1.3) break;
-    v *= std::sqrt(ratio);
-  }
-  if (voxel_size) *voxel_size = best_v;
-  return best;
-}
-
-/// Stage 1: the cleaned cloud of one detection. Erodes `mask` by `erode_px`, back-projects the
-/// depth under it with `K` (see `backproject`), keeps points within `max_depth_from_median` of
-/// the median depth, removes statistical outliers and down-samples to about `target_points`.
-///
-/// Throws `Error(invalid_argument)` for invalid intrinsics (fx ≤ 0, ...), a multi-channel depth
-/// image, or a depth image, intrinsics and mask of different sizes (bad input). A mask with no
-/// valid depth, or too few points left, is *not* an exception: the result carries that status
-/// and a message, so a pipeline can report the detection and go on.
-/// Complexity O(pixels·erode_px + N log N). Thread safety: pure.
-template <std::floating_point S = double, class T>
-[[nodiscard]] ObjectCloud<S> object_cloud(const Image<T>& depth, const Mask& mask,
-                                          const PinholeIntrinsics& K,
-                                          const ObjectCloudOptions& options = {}) {
-  K.validate("object_cloud: intrinsics");
-  depth.validate("object_cloud: depth image");
-  mask.validate("object_cloud: mask");
-  if (mask.width != depth.width || mask.height != depth.height)
-    throw Error(Status::invalid_argument,
-                "object_cloud: mask is " + std::to_string(mask.width) + "x" +
-                    std::to_string(mask.height) + " but the depth image is " +
-                    std::to_string(depth.width) + "x" + std::to_string(depth.height));
-  if (options.erode_px < 0)
-    throw Error(Status::invalid_argument, "object_cloud: erode_px must be >= 0");
-  if (!(options.max_depth_from_median > 0))
-    throw Error(Status::invalid_argument, "object_cloud: max_depth_from_median must be positive");
-  ObjectCloud<S> out;
-  out.mask_pixels = mask.count();
-  if (out.mask_pixels == 0) {
-    out.status = Status::empty_input;
-    out.message = "the detection mask is empty";
-    return out;
-  }
-  int r = options.erode_px;
-  Mask eroded = erode_mask(mask, r);
-  while (r > 0 && eroded.count() < options.min_points) {
-    r /= 2;
-    eroded = erode_mask(mask, r);
-  }
-  out.erode_px = r;
-  out.eroded_pixels = eroded.count();
-  DepthCloud<S> raw = backproject<S>(depth, K, eroded, options.depth);
-  out.depth_points = raw.cloud.size();
-  if (raw.status != Status::ok) {
-    out.status = Status::empty_input;
-    out.message = "no valid depth under the mask (" + std::to_string(raw.selected_pixels) +
-                  " pixels, " + std::to_string(raw.invalid_depth) +
-                  " with zero or invalid depth, " + std::to_string(raw.out_of_range) +
-                  " out of range)";
-    return out;
-  }
-  Cloud<S> pts = std::move(raw.cloud);
-  if (std::isfinite(options.max_depth_from_median)) {
-    std::vector<S> z(pts.size());
-    for (std::size_t i = 0; i < z.size(); ++i) z[i] = pts.points(2, static_cast<Eigen::Index>(i));
-    std::nth_element(z.begin(), z.begin() + static_cast<std::ptrdiff_t>(z.size() / 2), z.end());
-    const double median = static_cast<double>(z[z.size() / 2]);
-    std::vector<std::uint32_t> keep;
-    keep.reserve(pts.size());
-    for (std::size_t i = 0; i < pts.size(); ++i)
-      if (std::abs(static_cast<double>(pts.points(2, static_cast<Eigen::Index>(i))) - median) <=
-          options.max_depth_from_median)
-        keep.push_back(static_cast<std::uint32_t>(i));
-    pts = select_points(pts, keep);
-  }
-  if (options.outliers.neighbors > 0 &&
-      pts.size() > static_cast<std::size_t>(options.outliers.neighbors))
-    pts = remove_statistical_outliers(pts, options.outliers);
-  out.inlier_points = pts.size();
-  out.cloud = downsample_to_count(pts, options.target_points, &out.voxel_size);
-  if (out.cloud.size() < std::max<std::size_t>(options.min_points, 3)) {
-    out.status = Status::too_few_points;
-    out.message = "only " + std::to_string(out.cloud.size()) +
-                  " points left after cleaning (need " +
-                  std::to_string(std::max<std::size_t>(options.min_points, 3)) + ")";
-  }
-  return out;
-}
 
 // ---------------------------------------------------------------------------------------------
 // Stage 2: fitting every model of the class
@@ -231,6 +85,7 @@ struct ModelFit {
   Status status = Status::ok;   ///< the best start's solver status
   bool refined = false;         ///< the pose comes from the visible-surface refinement
   bool scale_searched = false;  ///< the pose comes from the view-evidence scale search
+  bool polished = false;        ///< the pose comes from the scale-ICP polish (`polish_starts`)
   /// The parts of the view evidence at the pose (`FitOptions::evidence`; all 0 without it):
   /// silhouette IoU with the mask, free-space agreement, depth support of the visible surface
   /// (see `ViewEvidence`); `score` = inlier_rate × silhouette × free_space × visibility then.
@@ -323,6 +178,15 @@ struct FitOptions {
   /// inside the scale window) and scored; then around the best, at a quarter of the step. The
   /// best-scoring pose counts. A partial view leaves the scale weakly pinned by scan → model
   /// distances; the silhouette and free space pin it. 0 turns it off.
+  /// Scale-ICP polish (scale-estimating solvers only; 0 turns it off): the fit so far and each
+  /// model's `polish_starts` best starts (by score) are re-fitted by scan → model scale-ICP
+  /// (`Icp<ScaledPointToPoint>`, scale inside the scale window, `polish_iterations` rounds) and
+  /// re-scored; a polished pose replaces the fit when it scores higher. CPD's wide basin finds
+  /// the orientation, but on a partial view its mixture pulls the scan toward the model's unseen
+  /// back and the scale comes out small (0.66 on the YCB mustard bottle); scale-ICP from its pose
+  /// removes that bias. For scale-ICP itself it re-runs converged starts (a few rounds each).
+  int polish_starts = 3;
+  int polish_iterations = 40;  ///< see `polish_starts`
   int scale_search_starts = 2;
   double scale_search_step = 0.03;   ///< see `scale_search_starts` (relative)
   int scale_search_steps = 3;        ///< see `scale_search_starts`
@@ -463,40 +327,6 @@ template <PointCloud Scan>
   return out;
 }
 
-/// An occlusion test for `VisibleRefineOptions::hidden` from a depth image and the detection's
-/// mask: a camera-frame point p is hidden when its pixel lies outside the mask and the observed
-/// depth there is valid and nearer than p.z by more than `tolerance` (camera units): something
-/// else (another object, the table edge) is in front. Inside the mask the observed surface is
-/// the object itself, so a model point behind it is a misfit, not an occlusion. Points outside
-/// the image or without depth are not hidden. The callable keeps references to `depth` and
-/// `mask`, which must outlive it. Throws `Error` for invalid intrinsics, a size mismatch, or
-/// depth_scale ≤ 0 / tolerance < 0.
-template <class T>
-[[nodiscard]] std::function<bool(const Eigen::Vector3d&)> occlusion_test(const Image<T>& depth,
-                                                                         const Mask& mask,
-                                                                         const PinholeIntrinsics& K,
-                                                                         double depth_scale,
-                                                                         double tolerance = 0.01) {
-  K.validate("occlusion_test: intrinsics");
-  if (depth.width != K.width || depth.height != K.height || mask.width != K.width ||
-      mask.height != K.height)
-    throw Error(Status::invalid_argument,
-                "occlusion_test: depth, mask and intrinsics differ in size");
-  if (!(depth_scale > 0.0) || !(tolerance >= 0.0))
-    throw Error(Status::invalid_argument,
-                "occlusion_test: need depth_scale > 0 and tolerance >= 0");
-  return [&depth, &mask, K, depth_scale, tolerance](const Eigen::Vector3d& p) {
-    if (!(p.z() > 0.0)) return false;
-    const Eigen::Vector2d uv = K.project(p);  // pixel centres at integer coordinates
-    if (!(uv.x() > -0.5 && uv.y() > -0.5 && uv.x() < K.width - 0.5 && uv.y() < K.height - 0.5))
-      return false;
-    const int u = static_cast<int>(std::lround(uv.x())), v = static_cast<int>(std::lround(uv.y()));
-    if (mask.at(u, v)) return false;
-    const double z = static_cast<double>(depth(u, v, 0)) * depth_scale;
-    return std::isfinite(z) && z > 0.0 && z < p.z() - tolerance;
-  };
-}
-
 /// Stage 2: aligns `cloud` (source: the object cloud, camera frame) to every model of `library`
 /// (target: each model's samples) with `solver` from the multi-start driver, and ranks the
 /// models by their best start's score (the inlier rate of the scan; ties by RMSE in scan units,
@@ -524,6 +354,9 @@ template <Registration Solver, PointCloud Scan>
   const double scan_diag = detail::diagonal_of(scan);
   if (options.refine_starts < 0)
     throw Error(Status::invalid_argument, "fit_detection: refine_starts must be >= 0");
+  if (options.polish_starts < 0 || options.polish_iterations < 1)
+    throw Error(Status::invalid_argument,
+                "fit_detection: polish_starts must be >= 0 and polish_iterations >= 1");
   if (options.scale_search_starts < 0 || options.scale_search_steps < 0 ||
       options.scale_search_iterations < 1 ||
       !(options.scale_search_step > 0.0 &&
@@ -606,6 +439,41 @@ template <Registration Solver, PointCloud Scan>
         }
       }
     }
+    // Scale-ICP polish of the fit and of the best starts.
+    if (Solver::estimates_scale && options.polish_starts > 0) {
+      using PolishIcp = Icp<ScaledPointToPoint, KdTreeMatcher, Trimmed>;
+      PolishIcp icp;
+      icp.rejector.overlap = 1.0;
+      icp.options.max_iterations = options.polish_iterations;
+      icp.options.rotation_epsilon = icp.options.translation_epsilon = 1e-5;
+      icp.options.scale_epsilon = 1e-5;
+      if (window) icp.estimator.bounds = *window;
+      const PolishIcp::Target target = icp.prepare(model.tree);
+      std::vector<Similarity3d> seeds{f.T_model_scan};
+      for (std::size_t r = 0;
+           r < std::min<std::size_t>(static_cast<std::size_t>(options.polish_starts), order.size());
+           ++r) {
+        const Start& st = fits.starts[order[r]];
+        if (st.result.status == Status::ok || st.result.status == Status::not_converged)
+          seeds.push_back(st.result.transform);
+      }
+      for (const Similarity3d& seed : seeds) {
+        const Result res = icp.solve(scan, target, seed);
+        if (res.status != Status::ok && res.status != Status::not_converged) continue;
+        const double inlier =
+            detail::source_inlier_rate(scan, *model.tree, res.transform, msi.score_epsilon);
+        const Similarity3d T_camera_model = res.transform.inverse();
+        const double sc = score_of(T_camera_model, inlier);
+        if (!(sc > f.score)) continue;
+        f.score = sc;
+        f.inlier_rate = inlier;
+        f.T_model_scan = res.transform;
+        f.T_camera_model = T_camera_model;
+        f.rmse = res.rmse / res.transform.scale;
+        f.status = res.status;
+        f.polished = true;
+      }
+    }
     // View-evidence scale search: fixed-scale ICP at a ladder of scales around the best poses.
     if (options.evidence && Solver::estimates_scale && options.scale_search_starts > 0 &&
         options.scale_search_steps > 0) {
@@ -619,7 +487,8 @@ template <Registration Solver, PointCloud Scan>
       std::vector<Similarity3d> seeds{f.T_camera_model};
       for (std::size_t r = 0;
            r < order.size() && static_cast<int>(seeds.size()) < options.scale_search_starts; ++r)
-        if (f.refined || r > 0) seeds.push_back(fits.starts[order[r]].result.transform.inverse());
+        if (f.refined || f.polished || r > 0)
+          seeds.push_back(fits.starts[order[r]].result.transform.inverse());
       Similarity3d best_seed = f.T_camera_model;
       // One ICP at a fixed model → camera scale from `seed` (rescaled about the scan centroid).
       const auto try_scale = [&](const Similarity3d& seed, double scale) {
@@ -677,93 +546,6 @@ template <Registration Solver, PointCloud Scan>
   return out;
 }
 
-// ---------------------------------------------------------------------------------------------
-// Stage 2b: checking a pose against the depth image
-// ---------------------------------------------------------------------------------------------
-
-/// Settings of `depth_consistency`.
-struct ConsistencyOptions {
-  double depth_scale = 0.001;     ///< metres (camera units) per raw depth unit, as `DepthOptions`
-  double depth_tolerance = 0.01;  ///< |rendered − observed| within this agrees (camera units)
-  /// The region checked: the mask's bounding box grown by max(margin_px, margin_fraction × its
-  /// larger side) on every side.
-  int margin_px = 16;
-  double margin_fraction = 0.5;
-  /// Weight of a model pixel hidden behind a nearer observed surface, as a fraction of a
-  /// disagreement: 0 trusts every occluder; the default 0.5 keeps the table from hiding a model
-  /// pushed through it (a bottle too large and too low) at half the cost of a visible error.
-  double occluded_weight = 0.5;
-};
-
-/// Pixel counts of `depth_consistency` and the score they give.
-struct Consistency {
-  std::size_t agree = 0;  ///< model pixel in the mask, depth within tolerance
-  std::size_t disagree =
-      0;  ///< model pixel in the mask with other depth, or outside the mask over visible background
-  std::size_t occluded =
-      0;  ///< model pixel outside the mask behind a nearer observed surface (not counted)
-  std::size_t missed = 0;  ///< mask pixel with valid depth that the model does not cover
-  /// agree / (agree + disagree + missed + occluded_weight·occluded), in [0, 1]; 0 when nothing
-  /// is counted.
-  double score = 0.0;
-};
-
-/// How well a model at a pose explains a detection in the depth image (a render-and-compare
-/// check, as the verification step of model-based detection): the model is rendered with `K`
-/// at `T_camera_model` in a region around the mask; each model pixel inside the mask agrees
-/// when its depth matches the observed depth within `depth_tolerance` (pixels without depth are
-/// skipped), a model pixel outside the mask is free-space violation unless the observed surface
-/// there is nearer (an occluder); each mask pixel with valid depth that the model leaves
-/// uncovered is a miss. Upside-down poses, wrong proportions and wrong scales score low; partial
-/// occlusion does not. Throws `Error` for invalid intrinsics or a mask/depth/intrinsics size
-/// mismatch. O(region pixels + triangles). Thread safety: pure.
-template <class T>
-[[nodiscard]] Consistency depth_consistency(const Image<T>& depth, const Mask& mask,
-                                            const PinholeIntrinsics& K, const TriangleMeshD& mesh,
-                                            const Similarity3d& T_camera_model,
-                                            const ConsistencyOptions& options = {}) {
-  K.validate("depth_consistency: intrinsics");
-  if (depth.width != K.width || depth.height != K.height || mask.width != K.width ||
-      mask.height != K.height)
-    throw Error(Status::invalid_argument,
-                "depth_consistency: depth, mask and intrinsics differ in size");
-  Consistency c;
-  const auto window = mask_window(mask, K, options.margin_px, options.margin_fraction);
-  if (!window) return c;
-  const int u0 = window->u0, v0 = window->v0, u1 = window->u1, v1 = window->v1;
-  const PinholeIntrinsics& roi = window->K;
-  DepthRenderer renderer(roi, 1e-3);
-  renderer.draw(mesh, T_camera_model, 1);
-  const Image<float>& rendered = renderer.depth();
-  const double tol = options.depth_tolerance, scale = options.depth_scale;
-  for (int v = v0; v < v1; ++v)
-    for (int u = u0; u < u1; ++u) {
-      const double zr = rendered(u - u0, v - v0);
-      const double zo = static_cast<double>(depth(u, v, 0)) * scale;
-      const bool observed = std::isfinite(zo) && zo > 0;
-      const bool in_mask = mask.at(u, v);
-      if (zr > 0) {
-        if (in_mask) {
-          if (!observed) continue;
-          if (std::abs(zr - zo) <= tol)
-            ++c.agree;
-          else
-            ++c.disagree;
-        } else if (observed && zo < zr - tol) {
-          ++c.occluded;
-        } else {
-          ++c.disagree;
-        }
-      } else if (in_mask && observed) {
-        ++c.missed;
-      }
-    }
-  const double total = static_cast<double>(c.agree + c.disagree + c.missed) +
-                       options.occluded_weight * static_cast<double>(c.occluded);
-  c.score = total > 0 ? static_cast<double>(c.agree) / total : 0.0;
-  return c;
-}
-
 /// A `FitOptions::evidence` callable: `view_evidence` of a model at a pose against `depth`
 /// under `mask` with `K`. The mask border is uncertain by `border_px` pixels either way
 /// (detector masks overlap the background by a few pixels, hand-drawn ones miss by one or two):
@@ -771,104 +553,28 @@ template <class T>
 /// not (see the two-mask `view_evidence`); both are made once here. The callable keeps a
 /// reference to `depth`, which must outlive it. Throws `Error` for a negative `border_px` or,
 /// at the call, as `view_evidence` does.
+///
+/// `occluders` (empty: none) is the union of the *other* detections' masks of the frame: model
+/// pixels there, behind the observed surface, are hidden by another object and weigh
+/// `ViewEvidenceOptions::known_occluder_weight` (see `view_evidence`). It is dilated by
+/// `border_px` as the mask is.
 template <class T>
 [[nodiscard]] std::function<ViewEvidence(const LibraryModel&, const Similarity3d&)>
 view_evidence_scorer(const Image<T>& depth, const Mask& mask, const PinholeIntrinsics& K,
-                     const ViewEvidenceOptions& options = {}, int border_px = 2) {
+                     const ViewEvidenceOptions& options = {}, int border_px = 2,
+                     const Mask& occluders = {}) {
   if (border_px < 0) throw Error(Status::invalid_argument, "view_evidence_scorer: border_px < 0");
   mask.validate("view_evidence_scorer: mask");
+  if (!occluders.data.empty()) occluders.validate("view_evidence_scorer: occluders");
   auto inner = std::make_shared<const Mask>(border_px ? erode_mask(mask, border_px) : mask);
   auto outer = std::make_shared<const Mask>(border_px ? dilate_mask(mask, border_px) : mask);
-  return [&depth, inner, outer, K, options](const LibraryModel& model,
-                                            const Similarity3d& T_camera_model) {
-    return view_evidence(depth, *inner, *outer, K, model.mesh, T_camera_model, options);
+  auto occ = std::make_shared<const Mask>(
+      border_px && !occluders.data.empty() ? dilate_mask(occluders, border_px) : occluders);
+  return [&depth, inner, outer, occ, K, options](const LibraryModel& model,
+                                                 const Similarity3d& T_camera_model) {
+    return view_evidence(depth, *inner, *outer, K, model.mesh, T_camera_model, options,
+                         occ->data.empty() ? nullptr : occ.get());
   };
-}
-
-// ---------------------------------------------------------------------------------------------
-// Stage 3: outputs
-// ---------------------------------------------------------------------------------------------
-
-/// A CAD model placed in the camera frame, for the picture and the scene.
-struct PlacedModel {
-  const TriangleMeshD* mesh = nullptr;  ///< the model (not owned; must outlive the call)
-  Similarity3d T_camera_model;          ///< model → camera
-  Rgb colour{0, 255, 0};                ///< fill and outline colour
-};
-
-/// Draws `models` onto `picture` (8-bit RGB/RGBA of the intrinsics' size, e.g. the colour image
-/// or `colorize_depth`): each model is rendered with the z-buffer renderer (so models occlude
-/// each other correctly; the real scene does not occlude them), its silhouette blended with
-/// its colour at `alpha` and its outline (silhouette border pixels) drawn solid. Returns the
-/// number of pixels covered per model. Throws `Error` for a picture/intrinsics size mismatch,
-/// invalid intrinsics or a null mesh. O(pixels + triangles).
-inline std::vector<std::size_t> draw_models(Image<std::uint8_t>& picture,
-                                            const PinholeIntrinsics& K,
-                                            const std::vector<PlacedModel>& models,
-                                            double alpha = 0.35) {
-  detail::require_rgb(picture, "draw_models: picture");
-  K.validate("draw_models: intrinsics");
-  if (picture.width != K.width || picture.height != K.height)
-    throw Error(Status::invalid_argument, "draw_models: picture and intrinsics differ in size");
-  if (!(alpha >= 0 && alpha <= 1))
-    throw Error(Status::invalid_argument, "draw_models: alpha must be in [0, 1]");
-  PinholeIntrinsics Kr = K;
-  Kr.distortion = {};
-  DepthRenderer renderer(Kr, 1e-3);
-  for (std::size_t i = 0; i < models.size(); ++i) {
-    if (!models[i].mesh) throw Error(Status::invalid_argument, "draw_models: null mesh");
-    renderer.draw(*models[i].mesh, models[i].T_camera_model, static_cast<std::int32_t>(i + 1));
-  }
-  const Image<std::int32_t>& labels = renderer.labels();
-  std::vector<std::size_t> covered(models.size(), 0);
-  for (int y = 0; y < picture.height; ++y)
-    for (int x = 0; x < picture.width; ++x) {
-      const std::int32_t l = labels(x, y);
-      if (l <= 0) continue;
-      const Rgb& c = models[static_cast<std::size_t>(l - 1)].colour;
-      ++covered[static_cast<std::size_t>(l - 1)];
-      bool border = false;
-      for (int dy = -1; dy <= 1 && !border; ++dy)
-        for (int dx = -1; dx <= 1 && !border; ++dx)
-          border = !labels.contains(x + dx, y + dy) || labels(x + dx, y + dy) != l;
-      for (int k = 0; k < 3; ++k) {
-        const double in = picture(x, y, k), col = c[static_cast<std::size_t>(k)];
-        picture(x, y, k) =
-            static_cast<std::uint8_t>(std::lround(border ? col : (1 - alpha) * in + alpha * col));
-      }
-    }
-  return covered;
-}
-
-/// A virtual reconstruction in the camera frame: every placed model's mesh transformed by its
-/// pose, merged into one mesh, followed by the points of `scans` as extra vertices that no face
-/// uses (so a PLY viewer shows the scan beside the models). Throws for a null mesh.
-/// O(total vertices + faces).
-template <std::floating_point S>
-[[nodiscard]] TriangleMeshD scene_mesh(const std::vector<PlacedModel>& models,
-                                       const std::vector<Cloud<S>>& scans = {}) {
-  Eigen::Index nv = 0, nf = 0;
-  for (const auto& m : models) {
-    if (!m.mesh) throw Error(Status::invalid_argument, "scene_mesh: null mesh");
-    nv += m.mesh->vertices.cols();
-    nf += m.mesh->triangles.cols();
-  }
-  for (const auto& s : scans) nv += s.points.cols();
-  TriangleMeshD out;
-  out.vertices.resize(3, nv);
-  out.triangles.resize(3, nf);
-  Eigen::Index v = 0, f = 0;
-  for (const auto& m : models) {
-    const auto offset = static_cast<std::uint32_t>(v);
-    for (Eigen::Index i = 0; i < m.mesh->vertices.cols(); ++i)
-      out.vertices.col(v++) = m.T_camera_model * Eigen::Vector3d(m.mesh->vertices.col(i));
-    for (Eigen::Index j = 0; j < m.mesh->triangles.cols(); ++j)
-      out.triangles.col(f++) = m.mesh->triangles.col(j).array() + offset;
-  }
-  for (const auto& s : scans)
-    for (Eigen::Index i = 0; i < s.points.cols(); ++i)
-      out.vertices.col(v++) = s.points.col(i).template cast<double>();
-  return out;
 }
 
 }  // namespace cadfit
