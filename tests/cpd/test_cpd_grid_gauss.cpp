@@ -14,6 +14,7 @@
 #include "cadfit/cpd/truncated_gauss.hpp"
 #include "cpd_test_util.hpp"
 #include "support/catch.hpp"
+#include "support/status.hpp"
 
 #ifdef _OPENMP
 #include <omp.h>
@@ -157,12 +158,7 @@ TEST_CASE("GridGauss rejects settings out of range", "[cpd][gauss][grid][errors]
   normalised_pair(50, 40, 14, X, Y);
   cadfit::GaussTerms t;
   const auto status_of = [&](cadfit::GridGauss g) {
-    try {
-      g.compute(X, Y, 0.1, 1e-3, t);
-    } catch (const cadfit::Error& e) {
-      return e.status();
-    }
-    return cadfit::Status::ok;
+    return cadfit_test::status_of([&] { g.compute(X, Y, 0.1, 1e-3, t); });
   };
   cadfit::GridGauss g;
   g.degree = 4;

@@ -14,6 +14,7 @@
 #include "cpd_test_util.hpp"
 #include "support/catch.hpp"
 #include "support/data.hpp"
+#include "support/status.hpp"
 
 namespace {
 
@@ -296,14 +297,7 @@ TEST_CASE("CPD rejects bad input and never hangs", "[cpd][rigid][errors]") {
   const Eigen::Matrix3Xd good = cpd_test::asymmetric_surface(50, 1);
   cadfit::RigidCpd cpd;
   const auto prepared = cpd.prepare(good);
-  const auto status_of = [](auto&& f) {
-    try {
-      f();
-    } catch (const cadfit::Error& e) {
-      return e.status();
-    }
-    return cadfit::Status::ok;
-  };
+  using cadfit_test::status_of;
   CHECK(status_of([&] { (void)cpd.prepare(Eigen::Matrix3Xd(3, 0)); }) ==
         cadfit::Status::empty_input);
   CHECK(status_of([&] { (void)cpd.solve(Eigen::Matrix3Xd(3, 0), prepared); }) ==
@@ -353,4 +347,34 @@ TEST_CASE("CPD rejects bad input and never hangs", "[cpd][rigid][errors]") {
   const auto r2 = short_budget.solve(k.source, short_budget.prepare(k.target));
   CHECK(r2.status == cadfit::Status::not_converged);
   CHECK(r2.iterations == 2);
+}
+
+TEST_CASE("Cpd's Parallel policy: Serial, OpenMP{1} and OpenMP{2} give the same bits",
+          "[cpd][rigid][parallel]") {
+  // 3000 x 2500 points: past AutoGauss's tiny-problem bound, so the grid (wide sigma) and the
+  // truncated or exact back ends (small sigma) all run during the solve, each on the policy's
+  // threads.
+  const Eigen::Matrix3Xd target = cpd_test::asymmetric_surface(3000, 31);
+  std::mt19937 rng(32);
+  const Similarity3d truth{cpd_test::random_rotation(rng, 0.4), Eigen::Vector3d(0.05, -0.1, 0.02),
+                           1.1};
+  const Eigen::Matrix3Xd source =
+      cpd_test::apply(truth.inverse(), cpd_test::asymmetric_surface(2500, 33));
+  const auto solve = [&](auto cpd) {
+    cpd.options.max_iterations = 40;
+    return cpd.solve_detailed(source, cpd.prepare(target));
+  };
+  using Omp = cadfit::Cpd<cadfit::RigidTransform, cadfit::AutoGauss, cadfit::OpenMP>;
+  Omp one, two;
+  one.parallel.thread_count = 1;
+  two.parallel.thread_count = 2;
+  const auto a = solve(cadfit::Cpd<cadfit::RigidTransform, cadfit::AutoGauss, cadfit::Serial>{});
+  const auto b = solve(one);
+  const auto c = solve(two);
+  CHECK(a.result.iterations > 1);
+  CHECK(a.result.transform.matrix() == b.result.transform.matrix());
+  CHECK(a.result.transform.matrix() == c.result.transform.matrix());
+  CHECK(a.sigma2 == c.sigma2);
+  CHECK(a.result.iterations == c.result.iterations);
+  CHECK((a.moved.array() == c.moved.array()).all());
 }

@@ -21,8 +21,10 @@ bool recovered(const Similarity3d& est, const Similarity3d& truth) {
 TEST_CASE(
     "random SO(3) orientations: single-start scale-ICP fails often, the 24-pose driver succeeds",
     "[init]") {
+  // 20 random cases (the first 20 of the 50 this test once ran; the full sweep's rates are a
+  // benchmark's business, not a unit test's: it took 22 s).
   std::mt19937_64 rng(20240);
-  const int cases = 50;
+  const int cases = 20;
   int single_ok = 0, multi_ok = 0;
   cadfit::ScaleIcp sicp;
   sicp.estimator.bounds = {0.05, 20.0};
@@ -41,8 +43,9 @@ TEST_CASE(
     single.score_epsilon = 0.06 / truth.scale;  // about the model's point spacing
     cadfit::MultiStartOptions cube;
     cube.score_epsilon = single.score_epsilon;
-    const auto one = cadfit::multi_start(sicp, scan, prepared, *prepared.tree, single);
-    const auto all = cadfit::multi_start(sicp, scan, prepared, *prepared.tree, cube);
+    // Scored with the prepared target's own index (the overload without a second one).
+    const auto one = cadfit::multi_start(sicp, scan, prepared, single);
+    const auto all = cadfit::multi_start(sicp, scan, prepared, cube);
     REQUIRE(all.starts.size() == 24);
     for (std::size_t k = 1; k < all.starts.size(); ++k)
       CHECK(all.starts[k - 1].score >= all.starts[k].score);

@@ -25,6 +25,7 @@
 #include "cadfit/cloud/eigen.hpp"
 #include "cadfit/cloud/similarity.hpp"
 #include "cadfit/cloud/traits.hpp"
+#include "cadfit/core/parallel.hpp"
 #include "cadfit/core/registration.hpp"
 #include "cadfit/core/result.hpp"
 #include "cadfit/core/status.hpp"
@@ -84,8 +85,9 @@ struct CpdTarget {
 };
 
 /// Coherent Point Drift with motion model `Transform` (`RigidTransform`, `AffineTransform`,
-/// `NonrigidTransform`) and Gauss-transform back end `Gauss` (`ExactGauss`, `TruncatedGauss`,
-/// `AutoGauss`). Models `cadfit::Registration`.
+/// `NonrigidTransform`), Gauss-transform back end `Gauss` (`ExactGauss`, `TruncatedGauss`,
+/// `AutoGauss`) and `Parallel` policy (`Serial`, `OpenMP`: the same policies as `Icp`, see
+/// core/parallel.hpp). Models `cadfit::Registration`.
 ///
 /// Frames: `source` (moving) moves onto `target` (fixed); results are T_target_source,
 /// x_target ≈ s·R·y_source + t. `T_initial` is applied to the source first; the returned transform
@@ -100,12 +102,18 @@ struct CpdTarget {
 ///
 /// Complexity: per iteration, the back end's cost (O(M·N) exact) plus the M-step (O(M + N) rigid
 /// and affine, O(M³) non-rigid, O(M·k²) low-rank). Thread safety: `solve` is const and may run
-/// concurrently on one solver and one prepared target.
-template <CpdTransform Transform = RigidTransform, CpdGauss Gauss = AutoGauss>
+/// concurrently on one solver and one prepared target. Threads: the E-step runs on
+/// `parallel.threads()` threads; results are bit-identical for any count.
+template <CpdTransform Transform = RigidTransform, CpdGauss Gauss = AutoGauss,
+          ParallelPolicy Parallel = OpenMP>
 struct Cpd {
   Transform transform;  ///< motion model and its settings
   Gauss gauss;          ///< E-step back end and its settings
   CpdOptions options;   ///< run-time settings
+  /// Threads of the E-step. Default `OpenMP` with thread_count 0 (OpenMP's current count): the
+  /// E-step is CPD's whole cost and ran on every thread before the policy existed; `Serial` for
+  /// one thread (e.g. under a multi-start driver that runs starts in parallel).
+  Parallel parallel{};
 
   /// The prepared fixed set.
   using Target = CpdTarget;
@@ -198,6 +206,7 @@ struct Cpd {
     typename Transform::State state;
     transform.init(state, Y, T_initial.scale);
     GaussTerms terms;
+    terms.threads = parallel.threads();
     CpdResult out;
     out.result.transform = T_initial;
     out.result.status = Status::not_converged;

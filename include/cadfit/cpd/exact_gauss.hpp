@@ -41,7 +41,7 @@ struct ExactGauss {
     Eigen::VectorXd log_s(n);
     const Eigen::Index per_chunk = (n + chunks - 1) / chunks;
     // One chunk at a time per thread; each chunk writes only its own buffers and Pt1/log_s slots.
-    detail::parallel_for_dynamic(max_threads(), chunks, [&](std::ptrdiff_t k) {
+    detail::parallel_for_dynamic(detail::gauss_threads(terms), chunks, [&](std::ptrdiff_t k) {
       const auto ku = static_cast<std::size_t>(k);
       auto e = terms.chunk_buffer[ku].head(m);
       auto& p1 = terms.chunk_p1[ku];

@@ -25,6 +25,7 @@
 
 #include <Eigen/Core>
 
+#include "cadfit/core/parallel.hpp"
 #include "cadfit/search/kdtree.hpp"
 
 namespace cadfit {
@@ -69,6 +70,10 @@ struct GaussTerms {
   std::vector<std::pair<std::uint64_t, Eigen::Index>> query_order;
   /// `AutoGauss`'s branch of the last call: 0 exact, 1 grid, 2 truncated (diagnostics).
   int branch = -1;
+  /// Threads the back end may use: `Cpd` sets it from its `Parallel` policy before every call;
+  /// 0 (the default, for a back end called directly): OpenMP's current count. The count never
+  /// changes a result (fixed-order chunks).
+  int threads = 0;
 };
 
 /// A CPD Gauss-transform back end: fills `terms` from the fixed set X (3×N), the current moving
@@ -83,6 +88,11 @@ concept CpdGauss = requires(const G& g, const Eigen::Matrix3Xd& X, const Eigen::
 };
 
 namespace detail {
+
+/// The threads a back end runs on for `terms` (≥ 1, at most `thread_cap()`).
+inline int gauss_threads(const GaussTerms& terms) {
+  return std::max(1, terms.threads > 0 ? std::min(terms.threads, thread_cap()) : max_threads());
+}
 
 /// log(exp(a) + exp(b)) without overflow; handles −∞ arguments.
 inline double log_add_exp(double a, double b) {

@@ -28,13 +28,15 @@ namespace cadfit {
 
 namespace detail {
 
-/// The lattice of one grid transform: origin, spacing h, node counts per axis, and the 1-D blur
-/// radius in nodes.
+/// The lattice of one grid transform: origin, spacing h, node counts per axis, the 1-D blur
+/// radius in nodes, and the threads its loops run on (set from `GaussTerms::threads`; every
+/// output is written by one thread in a fixed order, so the count never changes a bit).
 struct GaussLattice {
   Eigen::Vector3d origin = Eigen::Vector3d::Zero();
   double h = 1.0;
   int n[3] = {1, 1, 1};
   int radius = 0;
+  int threads = 1;
   [[nodiscard]] std::size_t cells() const {
     return static_cast<std::size_t>(n[0]) * static_cast<std::size_t>(n[1]) *
            static_cast<std::size_t>(n[2]);
@@ -83,7 +85,7 @@ void grid_footprints(const Eigen::Matrix3Xd& P3, const GaussLattice& lat, std::v
   grow_to(order, cu);
   grow_to(start, static_cast<std::size_t>(lat.n[2]) + 2);
   const double inv_h = 1.0 / lat.h;
-  CADFIT_OMP(parallel for schedule(static))
+  CADFIT_OMP(parallel for num_threads(lat.threads) schedule(static))
   for (Eigen::Index j = 0; j < count; ++j) {
     const auto ju = static_cast<std::size_t>(j);
     for (int d = 0; d < 3; ++d) {
@@ -117,7 +119,7 @@ void grid_splat(const GaussLattice& lat, const std::vector<int>& base,
                 const std::vector<int>& start, Value&& value, double* grid) {
   const int nx = lat.n[0], ny = lat.n[1], nz = lat.n[2];
   const std::size_t plane = static_cast<std::size_t>(nx) * static_cast<std::size_t>(ny) * C;
-  CADFIT_OMP(parallel for schedule(static))
+  CADFIT_OMP(parallel for num_threads(lat.threads) schedule(static))
   for (int iz = 0; iz < nz; ++iz) {
     double* out = grid + static_cast<std::size_t>(iz) * plane;
     std::fill(out, out + plane, 0.0);
@@ -151,7 +153,7 @@ template <int P, int C, class Sink>
 void grid_slice(const GaussLattice& lat, Eigen::Index count, const std::vector<int>& base,
                 const std::vector<double>& weights, const double* grid, Sink&& sink) {
   const auto nx = static_cast<std::size_t>(lat.n[0]), ny = static_cast<std::size_t>(lat.n[1]);
-  CADFIT_OMP(parallel for schedule(static))
+  CADFIT_OMP(parallel for num_threads(lat.threads) schedule(static))
   for (Eigen::Index jj = 0; jj < count; ++jj) {
     const auto j = static_cast<std::size_t>(jj);
     const double* w = &weights[3 * j * (P + 1)];
@@ -186,7 +188,7 @@ void grid_blur(const GaussLattice& lat, const double* k, double* a, double* b) {
   const std::size_t row = static_cast<std::size_t>(nx) * C;
   const std::size_t plane = row * static_cast<std::size_t>(ny);
   // x: a → b
-  CADFIT_OMP(parallel for schedule(static))
+  CADFIT_OMP(parallel for num_threads(lat.threads) schedule(static))
   for (int line = 0; line < ny * nz; ++line) {
     const double* in = a + static_cast<std::size_t>(line) * row;
     double* out = b + static_cast<std::size_t>(line) * row;
@@ -203,7 +205,7 @@ void grid_blur(const GaussLattice& lat, const double* k, double* a, double* b) {
     }
   }
   // y: b → a (whole rows at a time: contiguous, vectorisable)
-  CADFIT_OMP(parallel for schedule(static))
+  CADFIT_OMP(parallel for num_threads(lat.threads) schedule(static))
   for (int iz = 0; iz < nz; ++iz) {
     const double* in = b + static_cast<std::size_t>(iz) * plane;
     double* out = a + static_cast<std::size_t>(iz) * plane;
@@ -219,7 +221,7 @@ void grid_blur(const GaussLattice& lat, const double* k, double* a, double* b) {
     }
   }
   // z: a → b (whole planes)
-  CADFIT_OMP(parallel for schedule(static))
+  CADFIT_OMP(parallel for num_threads(lat.threads) schedule(static))
   for (int iz = 0; iz < nz; ++iz) {
     double* o = b + static_cast<std::size_t>(iz) * plane;
     std::fill(o, o + plane, 0.0);
@@ -356,8 +358,10 @@ struct GridGauss {
   }
 
   template <int P>
-  void run(const detail::GaussLattice& lat, const Eigen::Matrix3Xd& X, const Eigen::Matrix3Xd& Y,
-           double sigma2, double c, GaussTerms& terms) const {
+  void run(const detail::GaussLattice& lattice_of_call, const Eigen::Matrix3Xd& X,
+           const Eigen::Matrix3Xd& Y, double sigma2, double c, GaussTerms& terms) const {
+    detail::GaussLattice lat = lattice_of_call;
+    lat.threads = detail::gauss_threads(terms);
     const Eigen::Index n = X.cols();
     const Eigen::Index m = Y.cols();
     auto& g = terms.grid;

@@ -172,11 +172,11 @@ struct RigidTransform {
 
   /// Per-solve state.
   struct State {
-    Eigen::Matrix3Xd moved;  ///< s·R·Y + t
-    Eigen::Matrix3d R = Eigen::Matrix3d::Identity();
-    Eigen::Vector3d t = Eigen::Vector3d::Zero();
-    double s = 1.0;
-    double initial_scale = 1.0;
+    Eigen::Matrix3Xd moved;                           ///< s·R·Y + t
+    Eigen::Matrix3d R = Eigen::Matrix3d::Identity();  ///< rotation (starts at none)
+    Eigen::Vector3d t = Eigen::Vector3d::Zero();      ///< translation, normalised frame
+    double s = 1.0;                                   ///< scale of this solve's step
+    double initial_scale = 1.0;                       ///< T_initial's scale (bounds are total)
   };
 
   /// Starts from the identity.
@@ -233,9 +233,9 @@ struct AffineTransform {
 
   /// Per-solve state.
   struct State {
-    Eigen::Matrix3Xd moved;  ///< B·Y + t
-    Eigen::Matrix3d B = Eigen::Matrix3d::Identity();
-    Eigen::Vector3d t = Eigen::Vector3d::Zero();
+    Eigen::Matrix3Xd moved;                           ///< B·Y + t
+    Eigen::Matrix3d B = Eigen::Matrix3d::Identity();  ///< linear part (starts at identity)
+    Eigen::Vector3d t = Eigen::Vector3d::Zero();      ///< translation, normalised frame
   };
 
   /// Starts from the identity.

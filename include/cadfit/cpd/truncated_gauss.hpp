@@ -73,7 +73,7 @@ struct TruncatedGauss {
     std::vector<std::size_t> pairs(static_cast<std::size_t>(chunks), 0);
     const Eigen::Index per_chunk = (n + chunks - 1) / chunks;
     // Chunks of uneven cost, one at a time per thread; each writes only its own buffers.
-    detail::parallel_for_dynamic(max_threads(), chunks, [&](std::ptrdiff_t k) {
+    detail::parallel_for_dynamic(detail::gauss_threads(terms), chunks, [&](std::ptrdiff_t k) {
       const auto ku = static_cast<std::size_t>(k);
       auto& nb = terms.chunk_neighbors[ku];
       auto& e = terms.chunk_buffer[ku];
