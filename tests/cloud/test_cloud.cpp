@@ -4,8 +4,10 @@
 #include <cadfit/cloud/traits.hpp>
 
 #include <array>
+#include <limits>
 #include <vector>
 
+#include "support/adaptors.hpp"
 #include "support/catch.hpp"
 #include "support/random.hpp"
 
@@ -149,4 +151,31 @@ TEMPLATE_TEST_CASE("Similarity3 algebra", "[cloud][similarity]", float, double) 
   bad = Eigen::Matrix<S, 4, 4>::Identity();
   bad(3, 0) = 1;
   CHECK_THROWS_AS(Sim::from_matrix(bad), cadfit::Error);
+}
+
+TEMPLATE_TEST_CASE("cloud helpers agree on every adaptor", "[cloud][adaptors]",
+                   CADFIT_TEST_ADAPTORS) {
+  using C = TestType;
+  using S = cadfit::cloud_scalar_t<C>;
+  static_assert(cadfit::PointCloud<C>);
+  static_assert(cadfit::PointCloud<const C&>);
+  std::mt19937_64 rng(8);
+  // Coordinates exact in float, so every adaptor holds the very same points.
+  const Eigen::Matrix3Xd m = cadfit_test::random_cloud(rng, 64).cast<float>().cast<double>();
+  const C c = cadfit_test::make_cloud<C>(m);
+  REQUIRE(cadfit::point_count(c) == 64);
+  for (std::size_t i = 0; i < 64; ++i)
+    CHECK(cadfit::point_at(c, i).template cast<double>() == m.col(static_cast<Eigen::Index>(i)));
+  CHECK(cadfit::to_matrix<double>(c) == m);
+  CHECK(cadfit::to_cloud<S>(c).points == m.cast<S>());
+  CHECK_FALSE(cadfit::has_normals(c));
+  // The centroid is accumulated in double whatever the storage: the same bits everywhere.
+  CHECK(cadfit::centroid(c) == cadfit::centroid(m));
+  CHECK_NOTHROW(cadfit::require_valid_cloud(c, "cloud"));
+  Eigen::Matrix3Xd bad = m;
+  bad(2, 10) = std::numeric_limits<double>::infinity();
+  CHECK_THROWS_AS(cadfit::require_valid_cloud(cadfit_test::make_cloud<C>(bad), "cloud"),
+                  cadfit::Error);
+  CHECK_THROWS_AS(cadfit::centroid(cadfit_test::make_cloud<C>(Eigen::Matrix3Xd(3, 0))),
+                  cadfit::Error);
 }

@@ -19,45 +19,58 @@ namespace cadfit {
 /// or holds one unit normal per point. Models `NormalCloud`; `has_normals()` tells at run time.
 template <std::floating_point S>
 struct Cloud {
-  using Scalar = S;
-  using Vector3 = Eigen::Matrix<S, 3, 1>;
-  using Matrix3X = Eigen::Matrix<S, 3, Eigen::Dynamic>;
+  using Scalar = S;                                      ///< float or double
+  using Vector3 = Eigen::Matrix<S, 3, 1>;                ///< one point or normal
+  using Matrix3X = Eigen::Matrix<S, 3, Eigen::Dynamic>;  ///< one point per column
 
-  Matrix3X points;   ///< 3×N
-  Matrix3X normals;  ///< 3×N or 3×0
+  Matrix3X points;   ///< 3×N, the cloud's own frame and units
+  Matrix3X normals;  ///< 3×N unit normals, or 3×0 when the cloud has none
 
+  /// An empty cloud.
   Cloud() = default;
+  /// A cloud of `p` (3×N, taken over) without normals.
   explicit Cloud(Matrix3X p) : points(std::move(p)) {}
+  /// A cloud of `p` with normals `n` (3×N or 3×0; both taken over).
   Cloud(Matrix3X p, Matrix3X n) : points(std::move(p)), normals(std::move(n)) {}
 
+  /// Number of points N.
   [[nodiscard]] std::size_t size() const noexcept {
     return static_cast<std::size_t>(points.cols());
   }
+  /// Whether N = 0.
   [[nodiscard]] bool empty() const noexcept { return points.cols() == 0; }
+  /// Whether there is one normal per point (and at least one point).
   [[nodiscard]] bool has_normals() const noexcept {
     return normals.cols() == points.cols() && points.cols() > 0;
   }
+  /// Point i (precondition: i < N).
   [[nodiscard]] Vector3 point(std::size_t i) const {
     return points.col(static_cast<Eigen::Index>(i));
   }
+  /// Normal i (precondition: `has_normals()` and i < N).
   [[nodiscard]] Vector3 normal(std::size_t i) const {
     return normals.col(static_cast<Eigen::Index>(i));
   }
 };
 
-using CloudF = Cloud<float>;
-using CloudD = Cloud<double>;
+using CloudF = Cloud<float>;   ///< float cloud (half the memory; readers of float files)
+using CloudD = Cloud<double>;  ///< double cloud (what the solvers compute in)
 
+/// `Cloud<S>` as a `NormalCloud`: points and normals are views of its columns (no copy).
 template <class S>
 struct cloud_traits<Cloud<S>> {
-  using scalar_type = S;
+  using scalar_type = S;  ///< the cloud's scalar
+  /// Number of points.
   static std::size_t size(const Cloud<S>& c) { return c.size(); }
+  /// Point i, a column view.
   static auto point(const Cloud<S>& c, std::size_t i) {
     return c.points.col(static_cast<Eigen::Index>(i));
   }
+  /// Normal i, a column view.
   static auto normal(const Cloud<S>& c, std::size_t i) {
     return c.normals.col(static_cast<Eigen::Index>(i));
   }
+  /// Whether this cloud holds normals (run-time).
   static bool has_normals(const Cloud<S>& c) { return c.has_normals(); }
 };
 

@@ -63,6 +63,7 @@ namespace cadfit {
 
 /// Parallel policy: run on the calling thread only.
 struct Serial {
+  /// Always 1.
   [[nodiscard]] static constexpr int threads() noexcept { return 1; }
 };
 
@@ -71,6 +72,7 @@ struct Serial {
 /// `Serial` (fixed-order reductions).
 struct OpenMP {
   int thread_count = 0;  ///< 0 = omp_get_max_threads()
+  /// The count to use: `thread_count` clamped to `thread_cap()`, or OpenMP's current count.
   [[nodiscard]] int threads() const noexcept {
     return thread_count > 0 ? std::min(thread_count, thread_cap()) : max_threads();
   }

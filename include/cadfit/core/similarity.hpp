@@ -19,14 +19,14 @@ namespace cadfit {
 /// rotation and s > 0.
 template <std::floating_point S>
 struct Similarity3 {
-  using Scalar = S;
-  using Matrix3 = Eigen::Matrix<S, 3, 3>;
-  using Matrix4 = Eigen::Matrix<S, 4, 4>;
-  using Vector3 = Eigen::Matrix<S, 3, 1>;
+  using Scalar = S;                        ///< float or double
+  using Matrix3 = Eigen::Matrix<S, 3, 3>;  ///< the rotation's type
+  using Matrix4 = Eigen::Matrix<S, 4, 4>;  ///< the homogeneous form's type
+  using Vector3 = Eigen::Matrix<S, 3, 1>;  ///< a point or translation
 
-  Matrix3 rotation = Matrix3::Identity();
-  Vector3 translation = Vector3::Zero();
-  S scale = S(1);
+  Matrix3 rotation = Matrix3::Identity();  ///< R ∈ SO(3); identity by default (no motion)
+  Vector3 translation = Vector3::Zero();   ///< t, in the destination frame's units; zero default
+  S scale = S(1);                          ///< s > 0, destination per source unit; 1 (rigid)
 
   /// The identity.
   [[nodiscard]] static Similarity3 identity() { return {}; }
@@ -101,8 +101,8 @@ struct Similarity3 {
   }
 };
 
-using Similarity3d = Similarity3<double>;
-using Similarity3f = Similarity3<float>;
+using Similarity3d = Similarity3<double>;  ///< what every solver returns
+using Similarity3f = Similarity3<float>;   ///< for float pipelines
 
 /// Angle in radians of the relative rotation between two rotation matrices.
 template <class Derived1, class Derived2>
