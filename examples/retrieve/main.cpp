@@ -108,6 +108,8 @@ int main(int argc, char** argv) {
     std::string index_note = "read";
     if (args.has("--index")) {
       const fs::path index_path = args.text("--index");
+      if (fs::is_directory(index_path))
+        throw ex::UsageError("--index: " + index_path.string() + " is a directory, not a file");
       cadfit::SamplingSpec spec;
       spec.spacing = spacing_flag;
       spec.target_points = static_cast<std::size_t>(model_points);

@@ -287,6 +287,7 @@ TEST_CASE("a library index round-trips, notices changes and rejects corrupt file
     CHECK((has(msg_, "end marker")));
   }
   CHECK_THROWS_AS(cadfit::LibraryIndex::load(dir / "absent.cfidx"), cadfit::Error);
+  CHECK_THROWS_AS(cadfit::LibraryIndex::load(dir), cadfit::Error);  // a directory
   CHECK_THROWS_AS(cadfit::LibraryIndex::build(dir / "absent"), cadfit::Error);
   // ModelLibrary::add_samples checks its input.
   cadfit::ModelLibrary ml;

@@ -194,9 +194,18 @@ struct LibraryIndex {
   /// `Error(parse_error)` naming the file when it is not an index, has another format version,
   /// or is cut short or corrupt.
   [[nodiscard]] static LibraryIndex load(const std::filesystem::path& path) {
+    std::error_code ec;
+    if (std::filesystem::is_directory(path, ec))
+      throw Error(Status::io_error, "the index " + path.string() + " is a directory");
     std::ifstream f(path, std::ios::binary);
     if (!f) throw Error(Status::io_error, "cannot open the index " + path.string());
-    const std::string b((std::istreambuf_iterator<char>(f)), std::istreambuf_iterator<char>());
+    std::string b;
+    try {
+      b.assign(std::istreambuf_iterator<char>(f), std::istreambuf_iterator<char>());
+    } catch (const std::exception& e) {
+      throw Error(Status::io_error, "cannot read the index " + path.string() + ": " + e.what());
+    }
+    if (f.bad()) throw Error(Status::io_error, "cannot read the index " + path.string());
     Reader r{b, 0, path.string()};
     char magic[8];
     r.bytes(magic, 8);
