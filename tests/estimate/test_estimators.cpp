@@ -6,6 +6,7 @@
 
 #include "support/catch.hpp"
 #include "support/random.hpp"
+#include "support/status.hpp"
 
 namespace {
 Eigen::Matrix3Xd apply(const cadfit::Similarity3d& T, const Eigen::Matrix3Xd& x) {
@@ -96,14 +97,7 @@ TEST_CASE("scale bounds are honoured exactly", "[estimate]") {
 
 TEST_CASE("bad input to the estimators is a clear error", "[estimate]") {
   const Eigen::Matrix3Xd two = Eigen::Matrix3Xd::Random(3, 2);
-  auto status_of = [](auto&& f) {
-    try {
-      f();
-    } catch (const cadfit::Error& e) {
-      return e.status();
-    }
-    return cadfit::Status::ok;
-  };
+  using cadfit_test::status_of;
   CHECK(status_of([&] { (void)cadfit::kabsch(two, two); }) == cadfit::Status::too_few_points);
   Eigen::Matrix3Xd line(3, 10);
   for (int i = 0; i < 10; ++i) line.col(i) = Eigen::Vector3d(i, 2.0 * i, -1.0 * i);
