@@ -20,9 +20,9 @@ namespace cadfit {
 /// the cloud's frame. `variances` are the covariance eigenvalues, descending. The sign of each
 /// axis is arbitrary (PCA's 180° ambiguity): callers that need a side must fix it themselves.
 struct PcaFrame {
-  Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
-  Eigen::Matrix3d axes = Eigen::Matrix3d::Identity();
-  Eigen::Vector3d variances = Eigen::Vector3d::Zero();
+  Eigen::Vector3d centroid = Eigen::Vector3d::Zero();   ///< mean of the points (cloud frame)
+  Eigen::Matrix3d axes = Eigen::Matrix3d::Identity();   ///< PCA frame → cloud frame, columns
+  Eigen::Vector3d variances = Eigen::Vector3d::Zero();  ///< eigenvalues, descending (units²)
 };
 
 namespace detail {

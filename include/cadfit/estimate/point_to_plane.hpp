@@ -27,8 +27,8 @@ namespace cadfit {
 
 /// Sufficient statistics of the linearised point-to-plane problem (sums merge in fixed order).
 struct PointToPlaneSums {
-  using Matrix6d = Eigen::Matrix<double, 6, 6>;
-  using Vector6d = Eigen::Matrix<double, 6, 1>;
+  using Matrix6d = Eigen::Matrix<double, 6, 6>;     ///< JᵀJ's type (rotation, translation)
+  using Vector6d = Eigen::Matrix<double, 6, 1>;     ///< Jᵀr's type
   Eigen::Vector3d pivot = Eigen::Vector3d::Zero();  ///< linearisation point c
   Matrix6d jtj = Matrix6d::Zero();                  ///< Σ w J Jᵀ
   Vector6d jtr = Vector6d::Zero();                  ///< Σ w J r
@@ -36,7 +36,9 @@ struct PointToPlaneSums {
   double sum_r2 = 0.0;                              ///< Σ w r²
   std::size_t count = 0;                            ///< pairs added
 
+  /// Empty sums linearised about the origin.
   PointToPlaneSums() = default;
+  /// Empty sums linearised about `c` (the target centroid keeps JᵀJ well conditioned).
   explicit PointToPlaneSums(const Eigen::Vector3d& c) : pivot(c) {}
 
   /// Adds pair p → q with target unit normal n and weight w.

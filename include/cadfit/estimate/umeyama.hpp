@@ -44,7 +44,10 @@ struct CorrespondenceSums {
   double sum_yy = 0.0;                                ///< Σ w ‖y'‖²
   std::size_t count = 0;                              ///< pairs added (with any weight)
 
+  /// Empty sums pivoted at the origin.
   CorrespondenceSums() = default;
+  /// Empty sums pivoted at px (source side) and py (target side): the centroids keep the sums
+  /// well conditioned far from the origin.
   CorrespondenceSums(const Eigen::Vector3d& px, const Eigen::Vector3d& py)
       : pivot_x(px), pivot_y(py) {}
 
@@ -75,8 +78,8 @@ struct CorrespondenceSums {
 
 /// Bounds for the similarity's scale; `lo == hi == 1` is rigid.
 struct ScaleBounds {
-  double lo = 0.0;
-  double hi = std::numeric_limits<double>::infinity();
+  double lo = 0.0;  ///< smallest scale allowed (≥ 0); 0 by default: unbounded below
+  double hi = std::numeric_limits<double>::infinity();  ///< largest; ∞ by default: unbounded
 };
 
 namespace detail {
