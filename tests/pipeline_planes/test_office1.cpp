@@ -8,9 +8,14 @@
 // * desk: top at z = 0.678 (median of the top's points); front edge (the room side; max x of the
 //   top's points in 5 cm bins of y over 2.45–3.45, line fit, residual ≤ 6 cm from clutter)
 //   x = −0.2319 − 0.3081·y, i.e. the desk's long axis at yaw 107.1°, x = −1.141 at y = 2.95.
-//   Its near end is outside the image: about 1.1 m of its length is in view.
-// * chair: only the backrest is in view (at x ≈ −0.5, y ≈ 2.33, 0.38–0.91 m), its seat hidden
-//   behind it: less than half visible, so not required.
+//   Its near end is outside the image: about 1.1 m of its length is in view. Re-measured
+//   (tests/pipeline_planes/README.md): the same fit gives 107.4° and x = −1.142; the edge is
+//   not straight in the scan (its near half 105.7°, its far half 114.3°), and the desk's front
+//   apron (a vertical patch 6 cm behind the edge) runs at 104.6°.
+// * chair, seen from behind: its backrest (plane fit of the upright patch at 0.34–0.86 m:
+//   centroid (−0.494, 2.336), horizontal direction of its width (xy PCA) 22.0°) and, beside
+//   it, 0.045 m² of its seat at 0.43 m (x −0.88…−0.70, y 2.44…2.72); its legs are hidden by the
+//   desk's side. The seat lies behind the backrest as seen from the camera.
 // * storage box (top at 0.55 m, xy ≈ (0.9, 2.6), closed sides down to 0.13 m) and a soft bag
 //   (xy ≈ (0.8, 3.2), top ≈ 0.33 m): no desk, table or chair, so nothing may be accepted there.
 #include <cadfit/io/io.hpp>
@@ -134,6 +139,8 @@ TEST_CASE("office1.pcd: levelled, planes merged, the desk found, nothing else",
     // Nothing where the storage box and the bag stand.
     CHECK(std::hypot(t.x() - 0.9, t.y() - 2.6) > 0.4);
     CHECK(std::hypot(t.x() - 0.8, t.y() - 3.2) > 0.4);
+    // A good fit converges (the tool exits 1 on an accepted fit that did not).
+    CHECK(f.status == cadfit::Status::ok);
     if (cls == "chair") {  // allowed only where the chair is
       CHECK(std::hypot(t.x() + 0.5, t.y() - 2.5) < 0.4);
       continue;
@@ -141,30 +148,31 @@ TEST_CASE("office1.pcd: levelled, planes merged, the desk found, nothing else",
     REQUIRE(cls == "desk");
     ++desks;
     CHECK(std::abs(t.z() - 0.678) < 0.05);  // the top's height
-    // Measured now: 7.5° (114.6° against 107.1°), the front edge 18 cm into the room; the
-    // 5° / 5 cm goals are the [!mayfail] case below.
-    CHECK(yaw_error_deg(yaw_deg(f.T_scene_model.rotation), 107.1) < 10.0);
-    CHECK(std::abs(front_edge_x(f, o.models[f.model]) + 1.141) < 0.25);
+    CHECK(yaw_error_deg(yaw_deg(f.T_scene_model.rotation), 107.1) < 5.0);
+    CHECK(std::abs(front_edge_x(f, o.models[f.model]) + 1.141) < 0.05);
   }
   CHECK(desks == 1);
 }
 
-// Known failure (issue 16's goal, not reached): the desk within 5° and 5 cm. The keyboard,
-// monitors and binder on the top pull the yaw, and coverage does not penalise the model
-// overhanging into the room where the scan sees free space (a free-space / depth-consistency
-// term would).
-TEST_CASE("office1.pcd: the desk within 5 degrees and 5 cm",
-          "[pipeline][planes][office1][data][!mayfail]") {
+// The chair seen from behind: found from its backrest and the strip of seat beside it.
+TEST_CASE("office1.pcd: the chair found from its backrest", "[pipeline][planes][office1][data]") {
   CADFIT_REQUIRE_DATA(pcd, "pcl/office1.pcd");
-  CADFIT_REQUIRE_DATA(library, "meshes/sweethome3d/furniture/desk/desk.obj");
+  CADFIT_REQUIRE_DATA(library, "meshes/sweethome3d/furniture/chair4/chair4.obj");
   const Office1& o = office1();
   REQUIRE(!o.models.empty());
-  bool found = false;
+  int chairs = 0;
   for (const auto& f : o.r.fits) {
-    if (!f.accepted || o.r.hypotheses[f.hypothesis].class_name != "desk") continue;
-    found = true;
-    CHECK(yaw_error_deg(yaw_deg(f.T_scene_model.rotation), 107.1) < 5.0);
-    CHECK(std::abs(front_edge_x(f, o.models[f.model]) + 1.141) < 0.05);
+    if (!f.accepted || o.r.hypotheses[f.hypothesis].class_name != "chair") continue;
+    ++chairs;
+    const Eigen::Vector3d t = f.T_scene_model.translation;
+    // The seat centre: within 0.4 m of the backrest, behind it as the camera sees it.
+    CHECK(std::hypot(t.x() + 0.494, t.y() - 2.336) < 0.4);
+    const Eigen::Vector3d sensor = o.level.T_level_scan.translation;
+    CHECK((t - sensor).head<2>().norm() >
+          (Eigen::Vector3d(-0.494, 2.336, 0) - sensor).head<2>().norm());
+    CHECK(std::abs(t.z() - 0.43) < 0.1);  // the seat's height
+    // Its width along the backrest's (model x; period 180°: the seat-side test fixes the sign).
+    CHECK(yaw_error_deg(yaw_deg(f.T_scene_model.rotation), 22.0) < 10.0);
   }
-  CHECK(found);
+  CHECK(chairs == 1);
 }

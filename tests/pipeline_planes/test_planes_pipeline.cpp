@@ -14,6 +14,7 @@
 #include <string>
 #include <vector>
 
+#include "scene/office_fixture.hpp"
 #include "support/catch.hpp"
 
 using Eigen::Vector3d;
@@ -22,15 +23,8 @@ namespace {
 
 constexpr double deg = std::numbers::pi / 180.0;
 
-double yaw_deg(const Eigen::Matrix3d& R) {
-  return std::atan2(R(1, 0), R(0, 0)) / deg;
-}
-
-/// |a − b| wrapped to [0, period/2].
-double angle_diff_deg(double a, double b, double period = 360.0) {
-  double d = std::fmod(std::abs(a - b), period);
-  return std::min(d, period - d);
-}
+using scene_test::angle_diff_deg;
+using scene_test::yaw_deg;
 
 /// The procedural office models, one per class, in their canonical frames.
 std::vector<cadfit::FurnitureModel> office_models(const cadfit::sim::OfficeOptions& o = {}) {
@@ -43,11 +37,12 @@ std::vector<cadfit::FurnitureModel> office_models(const cadfit::sim::OfficeOptio
   return m;
 }
 
-/// The default office, scanned from its three default stations at 0.5° (σ = 5 mm), and the
-/// pipeline run on it once per test executable.
+/// The default office, scanned from its three default stations at 0.5° (σ = 5 mm; the scan of
+/// the scene tests' fixture, tests/scene/office_fixture.hpp), and the pipeline run on it once
+/// per test executable.
 struct Office {
-  cadfit::sim::OfficeScene scene = cadfit::sim::make_office();
-  cadfit::sim::Scan scan = cadfit::sim::scan_scene(scene);
+  const cadfit::sim::OfficeScene& scene = scene_test::office().scene;
+  const cadfit::sim::Scan& scan = scene_test::office().scan;
   std::vector<cadfit::FurnitureModel> models = office_models();
   cadfit::PlanesPipelineResult result = cadfit::run_planes_pipeline(scan.cloud, models);
 };
@@ -94,6 +89,74 @@ TEST_CASE("YawPointToPoint recovers a yaw + translation in one step and keeps ro
       cadfit::YawPointToPoint{}.update(sums, cadfit::Similarity3d::identity());
   CHECK((T.rotation.col(2) - Vector3d::UnitZ()).norm() < 1e-12);
   CHECK(std::abs(T.rotation.determinant() - 1.0) < 1e-12);
+}
+
+// YawPointToPlane: pairs on three orthogonal faces (a box corner; the faces' normals as target
+// normals), target = the source turned 0.1 rad about the axis and moved. The linearised step is
+// exact in translation and first-order in the angle, so a few ICP iterations (with exact
+// correspondences: the pairs are re-made at each step from the known truth) converge to it.
+TEST_CASE("YawPointToPlane: the 4-DoF point-to-plane step converges to a known yaw + translation",
+          "[pipeline][planes]") {
+  std::mt19937_64 rng(11);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  Eigen::Matrix3Xd p(3, 300), n(3, 300);
+  for (Eigen::Index i = 0; i < p.cols(); ++i) {
+    const int face = static_cast<int>(i % 3);
+    Vector3d q(u(rng), u(rng), u(rng));
+    q(face) = 0.0;
+    p.col(i) = q;
+    n.col(i) = Vector3d::Unit(face);
+  }
+  for (const Vector3d& axis :
+       std::vector<Vector3d>{Vector3d::UnitZ(), Vector3d(0, 1, 1).normalized()}) {
+    const cadfit::Similarity3d truth = cadfit::Similarity3d::rigid(
+        Eigen::AngleAxisd(0.1, axis).toRotationMatrix(), Vector3d(0.05, -0.03, 0.02));
+    cadfit::YawPointToPlane est;
+    est.axis = axis;
+    cadfit::Similarity3d T = cadfit::Similarity3d::identity();
+    for (int it = 0; it < 8; ++it) {
+      cadfit::PointToPlaneSums sums(Vector3d(0.3, 0.3, 0.3));
+      for (Eigen::Index i = 0; i < p.cols(); ++i)
+        est.add(sums, p.col(i), T * Vector3d(p.col(i)), truth * Vector3d(p.col(i)),
+                truth.rotation * Vector3d(n.col(i)), 1.0);
+      T = est.update(sums, T);
+    }
+    CHECK((T.rotation - truth.rotation).norm() < 1e-9);
+    CHECK((T.translation - truth.translation).norm() < 1e-9);
+    // Only a rotation about the axis: the axis is fixed by every step.
+    CHECK((T.rotation * axis - axis).norm() < 1e-12);
+  }
+  cadfit::PointToPlaneSums empty;
+  CHECK_THROWS_AS(cadfit::YawPointToPlane{}.update(empty, cadfit::Similarity3d::identity()),
+                  cadfit::Error);
+}
+
+// run_gates: the gates are run in order from where the previous one ended, iterations summed.
+TEST_CASE("run_gates: coarse-to-fine gates, iterations summed, bad schedule rejected",
+          "[pipeline][planes]") {
+  std::mt19937_64 rng(3);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  Eigen::Matrix3Xd target(3, 500);
+  for (Eigen::Index i = 0; i < target.cols(); ++i)
+    target.col(i) = Vector3d(u(rng), 0.6 * u(rng), 0.3 * u(rng));
+  const cadfit::Similarity3d truth = cadfit::Similarity3d::rigid(
+      Eigen::AngleAxisd(0.05, Vector3d::UnitZ()).toRotationMatrix(), Vector3d(0.04, 0.02, 0.0));
+  const Eigen::Matrix3Xd source = truth.inverse().rotation * target;
+  const Eigen::Matrix3Xd src = source.colwise() + truth.inverse().translation;
+  cadfit::Icp<cadfit::YawPointToPoint> icp;
+  const auto prepared = icp.prepare(target);
+  cadfit::GateSchedule schedule;
+  schedule.gates = {0.5, 0.2, 0.05};
+  schedule.convergence = cadfit::Convergence{};
+  const cadfit::Result r =
+      cadfit::run_gates(icp, src, prepared, cadfit::Similarity3d::identity(), schedule);
+  CHECK(r.status == cadfit::Status::ok);
+  CHECK((r.transform.rotation - truth.rotation).norm() < 1e-6);
+  CHECK((r.transform.translation - truth.translation).norm() < 1e-6);
+  CHECK(r.iterations >= 3);  // at least one per gate
+  schedule.gates.clear();
+  CHECK_THROWS_AS(cadfit::run_gates(icp, src, prepared, cadfit::Similarity3d::identity(), schedule),
+                  cadfit::Error);
 }
 
 // The paper's Table I: a table rotated to 12, 25, 55, 90, 125 and 160 degrees, scanned from one

@@ -21,6 +21,7 @@
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
+#include <cstdio>
 #include <filesystem>
 #include <limits>
 #include <map>
@@ -42,8 +43,11 @@
 #include "cadfit/core/result.hpp"
 #include "cadfit/core/status.hpp"
 #include "cadfit/estimate/umeyama.hpp"
+#include "cadfit/icp/convergence.hpp"
+#include "cadfit/icp/gate_schedule.hpp"
 #include "cadfit/icp/icp.hpp"
 #include "cadfit/icp/policies.hpp"
+#include "cadfit/icp/yaw_point_to_point.hpp"
 #include "cadfit/io/io.hpp"
 #include "cadfit/mesh/prepare.hpp"
 #include "cadfit/mesh/sample.hpp"
@@ -193,51 +197,6 @@ inline constexpr const char* model_manifest_name = "cadfit-models.txt";
 }
 
 // ---------------------------------------------------------------------------------------------
-// The constrained ICP step
-
-/// ICP estimator policy for furniture: rotation about a fixed `axis` (yaw) plus a free 3-D
-/// translation. Minimises Σ w‖R_axis(θ)·p' + t − q‖² over the currently transformed source points
-/// p' = T·p in closed form: with the centred cross-covariance C = Σ w (q − q̄)(p' − p̄')ᵀ expressed
-/// in a basis (u, v, axis), θ = atan2(C_vu − C_uv, C_uu + C_vv) and t = q̄ − R p̄'; then T ← ΔT·T.
-/// Furniture stands upright on the floor, so the plane stage already fixes roll and pitch (the
-/// hypothesis poses have model z = up); freeing only yaw and translation keeps a table top from
-/// tilting onto a chair's seat and halves the ways ICP can go wrong. In the scan→model direction
-/// the axis is the model's z (the default); model→scan uses the scene's up. Models `IcpEstimator`.
-struct YawPointToPoint {
-  static constexpr bool needs_target_normals = false;
-  static constexpr bool estimates_scale = false;
-  Eigen::Vector3d axis = Eigen::Vector3d::UnitZ();  ///< rotation axis in the target frame (unit)
-  using Sums = CorrespondenceSums;
-  /// Sums pivoted at the transformed source centroid and the target centroid.
-  [[nodiscard]] Sums make_sums(const Eigen::Vector3d& source_centroid,
-                               const Eigen::Vector3d& target_centroid,
-                               const Similarity3d& T) const {
-    return Sums(T * source_centroid, target_centroid);
-  }
-  /// Adds the pair (transformed source point → target point).
-  void add(Sums& s, const Eigen::Vector3d&, const Eigen::Vector3d& pt, const Eigen::Vector3d& q,
-           const Eigen::Vector3d&, double w) const {
-    s.add(pt, q, w);
-  }
-  /// The closed-form step (see the struct comment) composed with T. Throws
-  /// `Error(degenerate_input)` for a zero total weight.
-  [[nodiscard]] Similarity3d update(const Sums& s, const Similarity3d& T) const {
-    if (!(s.weight > 0.0))
-      throw Error(Status::degenerate_input, "YawPointToPoint: zero total weight");
-    const Eigen::Vector3d mx = s.sum_x / s.weight, my = s.sum_y / s.weight;
-    const Eigen::Matrix3d C = s.sum_yx / s.weight - my * mx.transpose();
-    const Eigen::Vector3d a = axis.normalized();
-    const auto [u, v] = detail::scene::plane_basis(a);
-    const double cuu = u.dot(C * u), cvv = v.dot(C * v), cuv = u.dot(C * v), cvu = v.dot(C * u);
-    const double theta = std::atan2(cvu - cuv, cuu + cvv);
-    const Eigen::Matrix3d R = Eigen::AngleAxisd(theta, a).toRotationMatrix();
-    const Eigen::Vector3d x_bar = s.pivot_x + mx, y_bar = s.pivot_y + my;
-    return Similarity3d::rigid(R, y_bar - R * x_bar) * T;
-  }
-};
-static_assert(IcpEstimator<YawPointToPoint>);
-
-// ---------------------------------------------------------------------------------------------
 // Free space seen by a single sensor
 
 /// What one sensor saw: per direction bin (azimuth, elevation about `sensor`, `bin_deg` square),
@@ -307,6 +266,29 @@ template <PointCloud C>
   return static_cast<double>(bad) / static_cast<double>(S.cols());
 }
 
+/// The samples of `model` (model frame) that the sensor should see with the model posed by
+/// `T_scene_model`: in a direction the sensor observed, and not behind the observed surface
+/// there by more than `margin` (+ 3 × the range noise `noise_per_m2`·r²). Samples in seen-free
+/// space count as visible (they should have been seen); samples hidden behind nearer surfaces
+/// (clutter on a top, the top above its own underside) or out of view do not. O(samples).
+[[nodiscard]] inline Eigen::Matrix3Xd visible_samples(const FreeSpace& free,
+                                                      const FurnitureModel& model,
+                                                      const Similarity3d& T_scene_model,
+                                                      double margin = 0.03,
+                                                      double noise_per_m2 = 0.0) {
+  const auto& S = model.samples.points;
+  Eigen::Matrix3Xd out(3, S.cols());
+  Eigen::Index k = 0;
+  for (Eigen::Index i = 0; i < S.cols(); ++i) {
+    const Eigen::Vector3d p = T_scene_model * Eigen::Vector3d(S.col(i));
+    const double r = (p - free.sensor).norm(), seen = free.observed_range(p);
+    if (std::isfinite(seen) && seen >= r - margin - 3.0 * noise_per_m2 * r * r)
+      out.col(k++) = S.col(i);
+  }
+  out.conservativeResize(3, k);
+  return out;
+}
+
 // ---------------------------------------------------------------------------------------------
 // Fitting one hypothesis
 
@@ -337,6 +319,15 @@ enum class FitDof {
   full              ///< full 6-DoF point-to-point ICP (as in the paper)
 };
 
+/// The distance a yaw + translation scan→model fit minimises (`FitDof::yaw_translation`,
+/// `FitDirection::scan_to_model`; the other combinations are point-to-point).
+enum class FitMetric {
+  point_to_point,  ///< `YawPointToPoint`
+  /// `YawPointToPlane` along the model's face normals: a scan top longer than the model's
+  /// slides along it instead of pulling the model diagonally across it.
+  point_to_plane
+};
+
 /// Options of `fit_hypothesis` (lengths in scan units, metres for the defaults).
 struct FurnitureFitOptions {
   FitDirection direction = FitDirection::scan_to_model;
@@ -345,14 +336,23 @@ struct FurnitureFitOptions {
   /// absorbs the initial pose's error, the last rejects neighbouring clutter in the crop box).
   std::vector<double> gates{0.25, 0.1, 0.04};
   int iterations_per_gate = 40;  ///< ICP iteration budget per gate
+  /// The ICP stopping test under every gate (`GateSchedule::convergence`'s reason).
+  Convergence convergence = GateSchedule{}.convergence;
+  FitMetric metric = FitMetric::point_to_point;  ///< see `FitMetric`
+  /// > 0: scan→model yaw fits weight pairs by Tukey's biweight with scale = this × the current
+  /// gate (`Robust<Tukey>`), so a pair's pull fades smoothly to 0 at the gate instead of
+  /// dropping there; 0: plain gate.
+  double tukey_per_gate = 0.0;
   /// Yaw candidates: each initial pose is also tried turned about up by each of these (degrees,
   /// about the pose's origin). A PCA axis of a partly seen or cluttered top can be the short
   /// side; {0, 90} with PCA's θ and θ + π tries all four sides, and coverage picks.
   std::vector<double> yaw_offsets_deg{0.0, 90.0};
   /// ICP runs on at most this many crop points (an even stride through the crop; 0: all);
   /// coverage is scored on the whole crop. A 250k-point RGB-D frame crops 20–40k points per
-  /// hypothesis, more than a 2 cm model grid needs.
-  std::size_t max_fit_points = 4000;
+  /// hypothesis, more than a 2 cm model grid needs. 2000: on pcl/office1.pcd the same desk and
+  /// chair poses within 0.4° and 5 mm as 4000, 30% less CPU (3.9 s against 5.5 s for the whole
+  /// pipeline).
+  std::size_t max_fit_points = 2000;
   /// A fit whose origin moved more than this along up from its initial pose is not accepted:
   /// the plane stage measured the top's / seat's height, so a model that had to climb or sink
   /// to match explains some other object (a chair model on a soft bag rose 0.29 m on
@@ -373,6 +373,19 @@ struct FurnitureFitOptions {
   double free_space_weight = 1.0;
   double max_free_space_violation = 0.25;
   double free_space_noise_per_m2 = 0.0;  ///< range noise of the sensor (see free_space_violation)
+  /// With `free_space` set: after each candidate's scan→model fit, refine it model→scan with
+  /// only the model samples the sensor should see from where they are (`visible_samples`: not
+  /// behind an observed surface, in the sensor's view), one ICP run per gate of
+  /// `visible_gates`. Scan→model alone leaves a model that is longer or deeper than the object
+  /// free to overhang into the room (nothing in the scan pulls it back); its visible samples
+  /// there have no scan point and are pulled back onto the object's edge. Samples hidden behind
+  /// clutter on the top or out of view attract nothing.
+  bool visible_refinement = true;
+  /// The refinement's gates (scan units). Measured on pcl/office1.pcd (desk front edge 3.7 cm,
+  /// yaw 2.1° from the hand measurement): {0.25, 0.1, 0.04} gives 3.4 cm and 3.9° at 0.4 s
+  /// more CPU.
+  std::vector<double> visible_gates{0.1, 0.04};
+  std::size_t min_visible_samples = 50;  ///< fewer visible samples: no refinement
 };
 
 /// The outcome of fitting one model to one hypothesis.
@@ -400,6 +413,9 @@ struct FurnitureFit {
   double free_space_violation = 0.0;
   double penalty = 0.0;  ///< free_space_weight × free_space_violation
   [[nodiscard]] double score() const { return coverage.coverage - penalty; }
+  /// Why the fit was accepted or rejected, in one line for people ("accepted: coverage 0.49 ≥
+  /// 0.35", "rejected: rose 0.29 m above the plane's height", ...).
+  std::string message;
 };
 
 namespace detail::planes {
@@ -410,6 +426,10 @@ inline void require_fit_options(const FurnitureFitOptions& o) {
   for (const double g : o.gates)
     if (!(g > 0.0) || !std::isfinite(g))
       throw Error(Status::invalid_argument, "fit_hypothesis: gates must be positive and finite");
+  for (const double g : o.visible_gates)
+    if (!(g > 0.0) || !std::isfinite(g))
+      throw Error(Status::invalid_argument,
+                  "fit_hypothesis: visible_gates must be positive and finite");
   if (o.iterations_per_gate < 1)
     throw Error(Status::invalid_argument, "fit_hypothesis: iterations_per_gate must be at least 1");
   if (!(o.trim_overlap > 0.0 && o.trim_overlap <= 1.0))
@@ -423,24 +443,27 @@ inline void require_fit_options(const FurnitureFitOptions& o) {
       throw Error(Status::invalid_argument, "fit_hypothesis: yaw offsets must be finite");
 }
 
-/// Runs `icp` through the gates from `T`, returning the last result with summed iterations.
-template <class Solver, class Source>
-Result run_gates(Solver icp, const Source& source, const typename Solver::Target& target,
-                 Similarity3d T, const FurnitureFitOptions& o) {
-  Result r;
-  int iterations = 0;
-  icp.options.max_iterations = o.iterations_per_gate;
-  icp.options.rotation_epsilon = 1e-6;
-  icp.options.translation_epsilon = 1e-6;
-  for (const double g : o.gates) {
-    icp.options.max_correspondence_distance = g;
-    r = icp.solve(source, target, T);
-    iterations += r.iterations;
-    if (r.status == Status::no_correspondences || r.status == Status::numerical_failure) break;
-    T = r.transform;
-  }
-  r.iterations = iterations;
-  return r;
+/// `x` with `digits` decimals.
+inline std::string fixed(double x, int digits) {
+  char buf[64];
+  std::snprintf(buf, sizeof buf, "%.*f", digits, x);
+  return buf;
+}
+
+/// The one-line reason of a candidate's verdict (`FurnitureFit::message`).
+inline std::string fit_message(const FurnitureFit& f, bool failed, double climb,
+                               const FurnitureFitOptions& o) {
+  const std::string cov = "coverage " + fixed(f.coverage.coverage, 3);
+  const std::string bar = fixed(o.coverage.accept_threshold, 2);
+  if (failed) return std::string("rejected: the fit ended ") + std::string(to_string(f.status));
+  if (!f.coverage.accepted) return "rejected: " + cov + " < " + bar;
+  if (climb > o.max_height_change)
+    return "rejected: moved " + fixed(climb, 2) + " m along up from the plane's height (max " +
+           fixed(o.max_height_change, 2) + ")";
+  if (f.free_space_violation > o.max_free_space_violation)
+    return "rejected: " + fixed(100.0 * f.free_space_violation, 0) +
+           "% of the model in space the sensor saw as free";
+  return "accepted: " + cov + " >= " + bar;
 }
 
 /// One ICP fit of `model` to `crop` from the initial T_scene_model `pose`; returns the ICP
@@ -449,12 +472,24 @@ inline Result fit_once(const Eigen::Matrix3Xd& crop, const IcpTarget* crop_targe
                        const FurnitureModel& model, const IcpTarget& model_target,
                        const Similarity3d& pose, const Eigen::Vector3d& up,
                        const FurnitureFitOptions& o) {
+  GateSchedule schedule{o.gates, o.iterations_per_gate, o.convergence};
   if (o.direction == FitDirection::scan_to_model) {
+    const Similarity3d start = pose.inverse();
     Result r;
-    if (o.dof == FitDof::yaw_translation)
-      r = run_gates(Icp<YawPointToPoint>{}, crop, model_target, pose.inverse(), o);
+    auto yaw = [&](auto estimator) {
+      if (o.tukey_per_gate > 0.0) {
+        Icp<decltype(estimator), KdTreeMatcher, Robust<Tukey>> icp;
+        schedule.kernel_scale_per_gate = o.tukey_per_gate;
+        return run_gates(icp, crop, model_target, start, schedule);
+      }
+      return run_gates(Icp<decltype(estimator)>{}, crop, model_target, start, schedule);
+    };
+    if (o.dof == FitDof::full)
+      r = run_gates(Icp<PointToPoint>{}, crop, model_target, start, schedule);
+    else if (o.metric == FitMetric::point_to_plane)
+      r = yaw(YawPointToPlane{});
     else
-      r = run_gates(Icp<PointToPoint>{}, crop, model_target, pose.inverse(), o);
+      r = yaw(YawPointToPoint{});
     r.transform = r.transform.inverse();
     return r;
   }
@@ -462,11 +497,11 @@ inline Result fit_once(const Eigen::Matrix3Xd& crop, const IcpTarget* crop_targe
     Icp<YawPointToPoint, KdTreeMatcher, Trimmed> icp;
     icp.estimator.axis = up;
     icp.rejector.overlap = o.trim_overlap;
-    return run_gates(icp, model.samples.points, *crop_target, pose, o);
+    return run_gates(icp, model.samples.points, *crop_target, pose, schedule);
   }
   Icp<PointToPoint, KdTreeMatcher, Trimmed> icp;
   icp.rejector.overlap = o.trim_overlap;
-  return run_gates(icp, model.samples.points, *crop_target, pose, o);
+  return run_gates(icp, model.samples.points, *crop_target, pose, schedule);
 }
 
 }  // namespace detail::planes
@@ -503,6 +538,8 @@ template <PointCloud C>
   best.crop_points = inside.size();
   if (inside.size() < std::max<std::size_t>(options.min_crop_points, 3)) {
     best.status = Status::too_few_points;
+    best.message = "rejected: " + std::to_string(inside.size()) +
+                   " scan points in the crop box, fewer than min_crop_points";
     return best;
   }
   Eigen::Matrix3Xd crop(3, static_cast<Eigen::Index>(inside.size()));
@@ -522,8 +559,16 @@ template <PointCloud C>
   IcpTarget model_target;
   model_target.tree = model.tree;
   model_target.centroid = model.tree->points().rowwise().mean();
+  // The face normals of the grid samples, for point-to-plane fits.
+  if (options.metric == FitMetric::point_to_plane)
+    model_target.normals = model.samples.normals.cols() == model.samples.points.cols()
+                               ? model.samples.normals
+                               : estimate_normals(*model.tree, NormalOptions{});
   IcpTarget crop_target;
-  if (options.direction == FitDirection::model_to_scan)
+  const bool refine = options.free_space && options.visible_refinement &&
+                      options.direction == FitDirection::scan_to_model &&
+                      !options.visible_gates.empty();
+  if (options.direction == FitDirection::model_to_scan || refine)
     crop_target = PointToPointIcp{}.prepare(fit_points);
   bool have = false;
   const std::size_t offsets = options.yaw_offsets_deg.size();
@@ -532,8 +577,23 @@ template <PointCloud C>
     const double turn = options.yaw_offsets_deg[c % offsets] * std::numbers::pi / 180.0;
     if (turn != 0.0)
       start.rotation = Eigen::AngleAxisd(turn, up.normalized()).toRotationMatrix() * start.rotation;
-    const Result r =
+    Result r =
         detail::planes::fit_once(fit_points, &crop_target, model, model_target, start, up, options);
+    if (refine && r.status != Status::no_correspondences && r.status != Status::numerical_failure) {
+      Icp<YawPointToPoint> icp;
+      icp.estimator.axis = up.normalized();
+      for (const double g : options.visible_gates) {
+        const Eigen::Matrix3Xd vis = visible_samples(*options.free_space, model, r.transform, 0.03,
+                                                     options.free_space_noise_per_m2);
+        if (static_cast<std::size_t>(vis.cols()) < options.min_visible_samples) break;
+        const GateSchedule one{{g}, options.iterations_per_gate, options.convergence};
+        const Result v = run_gates(icp, vis, crop_target, r.transform, one);
+        if (v.status == Status::no_correspondences || v.status == Status::numerical_failure) break;
+        r.iterations += v.iterations;
+        r.transform = v.transform;
+        r.status = v.status;
+      }
+    }
     FurnitureFit f;
     f.candidate = c;
     f.T_scene_model = r.transform;
@@ -553,6 +613,7 @@ template <PointCloud C>
     const double climb = std::abs(up.normalized().dot(r.transform.translation - start.translation));
     f.accepted = f.coverage.accepted && !failed && !(climb > options.max_height_change) &&
                  !(f.free_space_violation > options.max_free_space_violation);
+    f.message = detail::planes::fit_message(f, failed, climb, options);
     const bool better =
         !have || f.score() > best.score() || (f.score() == best.score() && f.rmse < best.rmse);
     if (better) {
@@ -661,6 +722,8 @@ inline void resolve_overlaps(std::vector<FurnitureFit>& fits,
           footprint_overlap(fits[k], mk, fits[f], mf) > max_overlap) {
         fits[f].accepted = false;
         fits[f].suppressed_by = k;
+        fits[f].message = "rejected: its footprint overlaps object " + std::to_string(k) +
+                          " (same class, higher score)";
         break;
       }
     }
@@ -765,17 +828,18 @@ template <PointCloud C>
 /// Options of `run_planes_pipeline`.
 struct PlanesPipelineOptions {
   PlaneExtractionOptions planes{};  ///< `planes.up` is the scene's up axis
+  HypothesisOptions hypotheses{};   ///< `make_hypotheses`' options (wall-aligned yaw candidates)
   FurnitureFitOptions fit{};
   double explain_distance =
       0.05;  ///< hybrid map: a point within this of an accepted model is explained
   bool resolve_overlaps = true;  ///< run `resolve_overlaps` on the fits
-  /// With `planes.sensor` set (a single-viewpoint scan): score fits against the free space the
-  /// sensor saw (`make_free_space`, `FurnitureFitOptions::free_space`). Off by default: on
-  /// pcl/office1.pcd the desk's best fit (yaw 114.6°, 7.5° and up to 18 cm off) has 24% of
-  /// its model in seen-free space, and the penalty prefers the 90°-turned candidate (yaw 12°,
-  /// 7%, coverage 0.36) whose overhang lies outside the camera's view, where nothing is
-  /// evidence: the term needs a visibility-aware coverage beside it before it helps.
-  bool free_space = false;
+  /// With `planes.sensor` set (a single-viewpoint scan): use the free space the sensor saw
+  /// (`make_free_space`, `FurnitureFitOptions::free_space`): each fit is refined on its visible
+  /// samples (`FurnitureFitOptions::visible_refinement`) and penalised for the share of its
+  /// samples in seen-free space. On pcl/office1.pcd this takes the desk from 7.5° and 18 cm
+  /// (front edge) off to 2.1° and 3.7 cm. Ignored without `planes.sensor` (merged
+  /// multi-station scans such as the simulated office have no single viewpoint).
+  bool free_space = true;
   double max_footprint_overlap = 0.3;  ///< its `max_overlap`
 };
 
@@ -812,7 +876,7 @@ template <PointCloud C>
   r.segmentation = extract_planes(scan, options.planes);
   r.seconds_planes = since(t0);
   t0 = clock::now();
-  r.hypotheses = make_hypotheses(r.segmentation, rules);
+  r.hypotheses = make_hypotheses(r.segmentation, rules, options.hypotheses);
   r.seconds_hypotheses = since(t0);
   t0 = clock::now();
   FurnitureFitOptions fit = options.fit;

@@ -16,6 +16,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <limits>
+#include <numbers>
 #include <optional>
 #include <string>
 #include <vector>
@@ -48,7 +49,8 @@ struct Hypothesis {
   std::size_t seed_plane = 0;    ///< the plane that met the class's conditions
   /// Planes its relations matched (sorted, unique; may include the anchor when it is not the seed).
   std::vector<std::size_t> support_planes;
-  /// T_scene_model candidates: two (yaw θ and θ + π) for PCA yaw, one for normal yaw.
+  /// T_scene_model candidates: two (yaw θ and θ + π) for PCA yaw, one for normal yaw; PCA-yaw
+  /// hypotheses also get two per wall direction (`HypothesisOptions::wall_yaw_candidates`).
   std::vector<Similarity3d> initial_poses;
   /// Box around the anchor and support planes, enlarged by the class's crop margin, aligned with
   /// the first pose; down to 2 cm above the ground for `crop_to_ground` classes.
@@ -204,6 +206,22 @@ inline double footprint_gap(const Plane& p, const Eigen::Vector3d& q, const Eige
   return (n > 0 ? sum / n : 0.5) + 0.5 * static_cast<double>(rule.relations.size());
 }
 
+/// Options of `make_hypotheses`.
+struct HypothesisOptions {
+  /// PCA-yaw hypotheses (tables, desks) also get initial poses along the directions of the
+  /// this many largest walls (vertical planes of at least `min_wall_area`, directions distinct
+  /// modulo 90° by `wall_yaw_separation_deg`, each unless within that of the PCA axis modulo
+  /// 90°), both signs: furniture mostly stands square to the walls, while the PCA axis of a
+  /// partly seen or cluttered top can be far off. 0 (the default), by measurement: on
+  /// pcl_data_repo/room_scan1.pcd, where the visible top of the table along the x = −2.6 m wall
+  /// is L-shaped and its PCA axis 20° off, the wall-aligned candidates are fitted but lose on
+  /// coverage (the same pose as without, 106° against the measured 88°), and on pcl/office1.pcd
+  /// they change nothing, at twice the fitting time.
+  std::size_t wall_yaw_candidates = 0;
+  double min_wall_area = 1.0;             ///< m² (cloud units²)
+  double wall_yaw_separation_deg = 10.0;  ///< degrees
+};
+
 /// Applies `rules` to the planes of `seg` and returns the hypotheses, class by class in rule
 /// order, planes in segmentation order within a class.
 ///
@@ -218,7 +236,8 @@ inline double footprint_gap(const Plane& p, const Eigen::Vector3d& q, const Eige
 /// board only because the rules list shelves first. The yaw plane of a `yaw normal` class is the
 /// largest plane its relation matched (ties: lower index). O(classes · planes²).
 [[nodiscard]] inline std::vector<Hypothesis> make_hypotheses(
-    const PlaneSegmentation& seg, const RuleSet& rules = default_rules()) {
+    const PlaneSegmentation& seg, const RuleSet& rules = default_rules(),
+    const HypothesisOptions& options = {}) {
   struct Candidate {
     double score;
     std::size_t rule, plane;
@@ -258,6 +277,33 @@ inline double footprint_gap(const Plane& p, const Eigen::Vector3d& q, const Eige
   std::vector<Hypothesis> out;
   std::vector<bool> claimed(seg.planes.size(), false);
   const Eigen::Vector3d up = seg.up;
+  // Wall directions (horizontal, unit), largest walls first, distinct modulo 90°.
+  const double separation = std::sin(options.wall_yaw_separation_deg * std::numbers::pi / 180.0);
+  auto distinct90 = [&](const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
+    // |sin 2φ| of the angle φ between a and b: small when a ∥ b or a ⟂ b.
+    const double c = a.dot(b), s2 = up.dot(a.cross(b));
+    return std::abs(2.0 * c * s2) > separation;
+  };
+  std::vector<Eigen::Vector3d> walls;
+  {
+    std::vector<std::size_t> vertical;
+    for (std::size_t i = 0; i < seg.planes.size(); ++i)
+      if (seg.planes[i].orientation == PlaneOrientation::vertical &&
+          seg.planes[i].area >= options.min_wall_area)
+        vertical.push_back(i);
+    std::stable_sort(vertical.begin(), vertical.end(), [&](std::size_t a, std::size_t b) {
+      return seg.planes[a].area > seg.planes[b].area;
+    });
+    for (const auto i : vertical) {
+      if (walls.size() >= options.wall_yaw_candidates) break;
+      Eigen::Vector3d d = up.cross(seg.planes[i].normal);
+      if (d.norm() < 1e-6) continue;
+      d.normalize();
+      bool fresh = true;
+      for (const auto& w : walls) fresh = fresh && distinct90(d, w);
+      if (fresh) walls.push_back(d);
+    }
+  }
   for (const Candidate& cand : candidates) {
     const ClassRule& rule = rules.classes[cand.rule];
     const std::size_t i = cand.plane;
@@ -280,6 +326,20 @@ inline double footprint_gap(const Plane& p, const Eigen::Vector3d& q, const Eige
     h.seed_plane = i;
     h.support_planes = support;
     h.initial_poses = initial_poses(seg, anchor, rule.origin, cand.yaw_plane);
+    if (!cand.yaw_plane && !walls.empty()) {
+      const Similarity3d first = h.initial_poses.front();
+      const Eigen::Vector3d x0 = first.rotation.col(0);
+      for (const auto& w : walls) {
+        if (!distinct90(w, x0)) continue;
+        for (const double sign : {1.0, -1.0}) {
+          Similarity3d T = first;
+          T.rotation.col(0) = sign * w;
+          T.rotation.col(1) = up.cross(sign * w);
+          T.rotation.col(2) = up;
+          h.initial_poses.push_back(T);
+        }
+      }
+    }
     claimed[i] = claimed[anchor] = true;
     for (const auto j : support) claimed[j] = true;
 

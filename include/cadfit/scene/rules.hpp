@@ -136,7 +136,7 @@ struct RuleSet {
 /// The default office rules, in this order: floor, ceiling, wall, shelf, desk,
 /// conference_table, chair. Desks and conference tables are horizontal planes at 0.6–0.85 m told
 /// apart by area (0.5–1.8 m² vs 1.8–6 m²); a chair is a seat at 0.3–0.6 m with an upright
-/// (vertical or reclined) backrest within 0.3 m whose top is 0.3–0.6 m above it and no vertical
+/// (vertical or reclined) backrest within 0.3 m whose top is 0.3–0.6 m above it and no upright
 /// panel hanging from its edge towards the floor; a shelf is a board
 /// with at least two more boards stacked 0.15–2.5 m above or below within its footprint. The same
 /// rules as text: `to_text(default_rules())`.
@@ -206,7 +206,9 @@ struct RuleSet {
   chair.name = "chair";
   chair.orientation = O::horizontal;
   chair.height = {0.3, 0.6};
-  chair.area = {0.05, 0.45};
+  // 0.04: the part of a seat that shows beside its backrest (pcl/office1.pcd, the chair seen
+  // from behind: 0.045 m²).
+  chair.area = {0.04, 0.45};
   chair.long_side = {0.2, 0.8};
   PlaneRelation back;
   back.name = "backrest";
@@ -220,7 +222,9 @@ struct RuleSet {
   // tall) are too small to count.
   PlaneRelation skirt;
   skirt.name = "no_skirt";
-  skirt.orientation = O::vertical;
+  // Upright, not only vertical: the sides of a soft bag lean (pcl/office1.pcd: 10° and 15° off
+  // vertical, 0.085 and 0.13 m²); with vertical only, its top was a chair's seat.
+  skirt.orientation = O::upright;
   skirt.max_gap = 0.15;
   skirt.top_above = {-0.05, 0.05};
   skirt.above = {-0.5, -0.08};

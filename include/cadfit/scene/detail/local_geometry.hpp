@@ -4,7 +4,8 @@
 /// Pauly et al. 2002) and the k-nearest-neighbour lists, from one k-NN pass. Private to
 /// `cadfit/scene/`: the public `estimate_normals` (estimate/normals.hpp) gives normals only,
 /// while region growing also needs the curvature (to order seeds) and the neighbour lists (to
-/// grow), so computing all three here saves a second k-NN pass over the cloud.
+/// grow), so computing all three here saves a second k-NN pass over the cloud. The per-point
+/// covariance and its eigen-decomposition are estimate/local_covariance.hpp's.
 
 #include <algorithm>
 #include <cstddef>
@@ -12,9 +13,9 @@
 #include <vector>
 
 #include <Eigen/Core>
-#include <Eigen/Eigenvalues>
 
 #include "cadfit/core/parallel.hpp"
+#include "cadfit/estimate/local_covariance.hpp"
 #include "cadfit/search/kdtree.hpp"
 
 namespace cadfit::detail::scene {
@@ -51,26 +52,16 @@ template <class S>
       const auto i = static_cast<std::size_t>(ii);
       const Eigen::Matrix<S, 3, 1> p = tree.point(i);
       const std::size_t found = tree.knn(p, g.k, nb.data());
-      Eigen::Vector3d mean = Eigen::Vector3d::Zero();
-      for (std::size_t j = 0; j < found; ++j)
-        mean += tree.point(nb[j].index).template cast<double>();
-      mean /= static_cast<double>(found);
-      Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
-      for (std::size_t j = 0; j < found; ++j) {
-        const Eigen::Vector3d d = tree.point(nb[j].index).template cast<double>() - mean;
-        cov.noalias() += d * d.transpose();
-      }
+      const LocalShape shape = local_shape(neighbourhood_scatter(tree, nb.data(), found));
       for (std::size_t j = 0; j < g.k; ++j)
         g.neighbors[i * g.k + j] = j < found ? nb[j].index : static_cast<std::uint32_t>(i);
-      const double trace = cov.trace();
-      if (found >= 3 && trace > 0.0) {
-        const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(cov);
-        Eigen::Vector3d normal = eig.eigenvectors().col(0).normalized();
+      if (found >= 3 && shape.valid) {
+        Eigen::Vector3d normal = shape.normal;
         Eigen::Index largest = 0;
         normal.cwiseAbs().maxCoeff(&largest);
         if (normal(largest) < 0.0) normal = -normal;
         g.normals[i] = normal;
-        g.curvature[i] = std::max(0.0, eig.eigenvalues()(0)) / trace;
+        g.curvature[i] = shape.curvature;
       }
     }
   });
