@@ -11,6 +11,9 @@
 //   200k   200,000 points drawn uniformly over the bunny's mesh (bun_zipper.ply, seed 1); source =
 //          target under a known motion (10 degrees, 2 cm; for scale-ICP also scale 1.2), start at
 //          the identity, gate 1 m (no point is farther).
+//          Open3D's search is a hybrid (radius = gate, 1 neighbour): measured 2026-12-17, its
+//          200k rows cost 5-8x the CPU per point of its scans rows (cadfit's: 1.8x), so part of
+//          the 200k ratios may be the 1 m gate rather than the cloud size (not separated yet).
 // Cases (Args: problem 0 = scans, 1 = 200k; threads):
 //   BM_P2P<lib>, BM_P2Plane<lib>    point-to-point / point-to-plane ICP
 //                                   (PCL IterativeClosestPoint / IterativeClosestPointWithNormals,
@@ -22,6 +25,8 @@
 //                                   triangle normals, which Open3D computes once beforehand)
 //   BM_ReadPly<lib>/file            bun000.ply (ascii) and a generated 200k-point binary PLY with
 //                                   normals (PCL into PointNormal, Open3D and cadfit with normals)
+//                                   (PCL reads bun000's range_grid too: an organized cloud of
+//                                   512 x 400 = 204,800 points, NaN where the scanner saw nothing)
 // Counters: deg / mm = rotation / translation error of the result against the truth, so the rows
 // show that each library solved the same problem; ran_all (PCL) = 1 when the 30 iterations ran.
 // Threads: cadfit::set_threads(t) sets OpenMP's default team, which Open3D's parallel loops use
@@ -421,10 +426,15 @@ void BM_P2Plane_pcl(benchmark::State& s) {
 void BM_ScaleIcp_pcl(benchmark::State& s) {
   run_pcl_point(s, problem(1, true), true);
 }
-BENCHMARK(BM_P2P_pcl)->Apply(args_problems);
-BENCHMARK(BM_P2Plane_pcl)->Apply(args_problems);
+/// PCL's ICP loop is serial: its rows run at 1 thread only (the 200k ones take 40 s of CPU each).
+void args_pcl(benchmark::internal::Benchmark* b) {
+  b->ArgsProduct({{0, 1}, {1}})->ArgNames({"problem", "threads"});
+  b->Unit(benchmark::kMillisecond)->MeasureProcessCPUTime()->UseRealTime();
+}
+BENCHMARK(BM_P2P_pcl)->Apply(args_pcl);
+BENCHMARK(BM_P2Plane_pcl)->Apply(args_pcl);
 BENCHMARK(BM_ScaleIcp_pcl)
-    ->ArgsProduct({{1}, {1, 2}})
+    ->ArgsProduct({{1}, {1}})
     ->ArgNames({"problem", "threads"})
     ->Unit(benchmark::kMillisecond)
     ->MeasureProcessCPUTime()
