@@ -31,6 +31,8 @@
 #if defined(CADFIT_PLANES_PNG)
 #include <cadfit/image/png.hpp>
 #include <cadfit/viz/draw.hpp>
+
+#include "label_font.hpp"
 #endif
 
 #include "cli.hpp"
@@ -60,7 +62,8 @@ const char* usage =
     "  --json OUT.json       write the report there (default: stdout; --demo: no JSON unless "
     "asked)\n"
     "  --map OUT.ply         write the hybrid map: placed models + unexplained scan points\n"
-    "  --picture OUT.png     write a top view: scan grey, accepted models in colour\n"
+    "  --picture OUT.png     write a top view: scan grey, accepted models in colour, every object\n"
+    "                        labelled (index, class, model, coverage), a legend\n"
     "  --spacing M           model sampling grid spacing in metres (default 0.02)\n"
     "  --accept C            coverage threshold for accepting a fit (default 0.35)\n"
     "  --full-dof            fit full 6-DoF ICP instead of yaw + translation\n"
@@ -77,7 +80,10 @@ const char* usage =
     "  --model-manifest F    a manifest outside MODEL_DIR (paths relative to MODEL_DIR)\n"
     "sensor (RGB-D frames):\n"
     "  --range-noise K       depth noise sigma = K*r^2 (Kinect v1: 0.0015); default 0 (laser)\n"
-    "  --sensor X,Y,Z        sensor position in the scan frame (default 0,0,0)\n"
+    "  --sensor X,Y,Z        sensor position in the scan frame (default 0,0,0); with it (or\n"
+    "                        --level) fits are refined on the model parts the sensor should\n"
+    "                        see and penalised for parts in space it saw as free\n"
+    "  --no-free-space       do not use the sensor's free space\n"
     "  --level               turn the scan z-up with the floor at z=0 first (camera frame: y\n"
     "                        down); outputs are in the levelled frame\n"
     "  --threads N           OpenMP threads (default: all; at most 4x the hardware threads)\n"
@@ -167,6 +173,7 @@ std::string report_json(const cadfit::PlanesPipelineResult& r,
     j.key("status").value(cadfit::to_string(f.status));
     j.key("crop_points").value(f.crop_points);
     j.key("explained_points").value(r.map.explained[k]);
+    j.key("message").value(f.message);
     j.end_object();
   }
   j.end_array();
@@ -215,15 +222,49 @@ void write_picture(const std::string& path, const Eigen::Matrix3Xd& scan,
                                                    {"conference_table", {20, 160, 60}},
                                                    {"chair", {220, 60, 40}},
                                                    {"shelf", {170, 60, 200}}};
+  const cadfit::Rgb other{230, 150, 20}, rejected{110, 110, 110}, ink{0, 0, 0};
+  auto colour_of = [&](const std::string& cls) {
+    const auto it = palette.find(cls);
+    return it != palette.end() ? it->second : other;
+  };
   for (const auto& f : r.fits) {
     if (!f.accepted) continue;
-    const auto it = palette.find(models[f.model].class_name);
-    const cadfit::Rgb colour = it != palette.end() ? it->second : cadfit::Rgb{230, 150, 20};
+    const cadfit::Rgb colour = colour_of(models[f.model].class_name);
     const auto& s = models[f.model].samples.points;
     for (Eigen::Index i = 0; i < s.cols(); ++i) {
       const auto [x, y] = to_px(f.T_scene_model * Eigen::Vector3d(s.col(i)));
       cadfit::draw_dot(im, x, y, colour);
     }
+  }
+  // Every object labelled at its origin: "k class model coverage", rejected ones in grey.
+  const int scale = w >= 600 ? 2 : 1;
+  for (std::size_t k = 0; k < r.fits.size(); ++k) {
+    const cadfit::FurnitureFit& f = r.fits[k];
+    const auto [x, y] = to_px(f.T_scene_model.translation);
+    char text[160];
+    std::snprintf(text, sizeof text, "%zu %s %s %.2f%s", k, models[f.model].class_name.c_str(),
+                  models[f.model].name.c_str(), f.coverage.coverage, f.accepted ? "" : " (rej)");
+    const cadfit::Rgb c = f.accepted ? colour_of(models[f.model].class_name) : rejected;
+    cadfit::draw_dot(im, x, y, c, 2 * scale);
+    ex::draw_text(im, x + 4 * scale, y - 3 * scale, text, f.accepted ? ink : rejected, scale);
+  }
+  // Legend, top left: the class colours, the scan and the rejected fits.
+  std::vector<std::pair<std::string, cadfit::Rgb>> legend;
+  for (const auto& [cls, c] : palette) legend.emplace_back(cls, c);
+  legend.emplace_back("other class", other);
+  legend.emplace_back("rejected fit (label only)", rejected);
+  legend.emplace_back("scan points", cadfit::Rgb{150, 150, 150});
+  const int line = 10 * scale;
+  int lw = 0;
+  for (const auto& [t, c] : legend) lw = std::max(lw, ex::text_width(t, scale));
+  for (int yy = 2; yy < 6 + line * static_cast<int>(legend.size()); ++yy)
+    for (int xx = 2; xx < 20 * scale + lw; ++xx) cadfit::draw_dot(im, xx, yy, {255, 255, 255});
+  for (std::size_t i = 0; i < legend.size(); ++i) {
+    const int y0 = 4 + line * static_cast<int>(i);
+    for (int yy = 0; yy < 7 * scale; ++yy)
+      for (int xx = 0; xx < 7 * scale; ++xx)
+        cadfit::draw_dot(im, 4 + xx, y0 + yy, legend[i].second);
+    ex::draw_text(im, 4 + 10 * scale, y0, legend[i].first, ink, scale);
   }
   cadfit::write_png(path, im);
 }
@@ -358,7 +399,7 @@ int main(int argc, char** argv) {
         {"--rules", "--up", "--json", "--map", "--picture", "--spacing", "--accept", "--threads",
          "--write-inputs", "--model-up", "--model-front", "--model-unit", "--model-origin",
          "--model-manifest", "--range-noise", "--sensor"},
-        {"--help", "--demo", "--full-dof", "--model-to-scan", "--level"});
+        {"--help", "--demo", "--full-dof", "--model-to-scan", "--level", "--no-free-space"});
     if (args.has("--help")) {
       std::cout << usage;
       return 0;
@@ -382,6 +423,7 @@ int main(int argc, char** argv) {
       throw ex::UsageError("--accept: must lie in [0, 1]");
     if (args.has("--full-dof")) options.fit.dof = cadfit::FitDof::full;
     if (args.has("--model-to-scan")) options.fit.direction = cadfit::FitDirection::model_to_scan;
+    if (args.has("--no-free-space")) options.free_space = false;
     cadfit::ModelConvention convention;
     try {
       if (args.has("--model-up"))

@@ -88,10 +88,18 @@ TEST_CASE("office: initial poses and crop boxes match the ground truth", "[scene
       REQUIRE(h.initial_poses.size() == 1);  // the backrest resolves the direction
       CHECK(angle_diff_deg(yaw_deg(h.initial_poses[0].rotation), true_yaw) < 5.0);
     } else {
-      REQUIRE(h.initial_poses.size() == 2);
+      // PCA's two, then a pair per wall direction (HypothesisOptions::wall_yaw_candidates).
+      REQUIRE(h.initial_poses.size() >= 2);
+      REQUIRE(h.initial_poses.size() % 2 == 0);
+      for (std::size_t c = 0; c < h.initial_poses.size(); c += 2)
+        CHECK(angle_diff_deg(yaw_deg(h.initial_poses[c].rotation),
+                             yaw_deg(h.initial_poses[c + 1].rotation)) ==
+              Approx(180.0).margin(1e-9));
+      // The room's walls run along x and y: wall-aligned candidates are square to them.
+      for (std::size_t c = 2; c < h.initial_poses.size(); ++c)
+        CHECK(angle_diff_deg(yaw_deg(h.initial_poses[c].rotation), 0.0, 90.0) < 2.0);
       const double y0 = yaw_deg(h.initial_poses[0].rotation),
                    y1 = yaw_deg(h.initial_poses[1].rotation);
-      CHECK(angle_diff_deg(y0, y1) == Approx(180.0).margin(1e-9));
       CHECK(std::min(angle_diff_deg(y0, true_yaw), angle_diff_deg(y1, true_yaw)) < 5.0);
     }
     // The crop box holds nearly all the object's scan points (legs included).
@@ -172,5 +180,38 @@ TEST_CASE("PCA yaw of a scanned table top at the paper's Table I angles",
     REQUIRE(desk->initial_poses.size() == 2);
     const double error = angle_diff_deg(yaw_deg(desk->initial_poses[0].rotation), yaw, 180.0);
     CHECK(error < 3.0);
+    // Opt-in wall-aligned candidates: the walls were cut away, so there are none.
+    cadfit::HypothesisOptions walls;
+    walls.wall_yaw_candidates = 1;
+    for (const auto& h : cadfit::make_hypotheses(seg, cadfit::default_rules(), walls))
+      if (h.class_name == "desk") CHECK(h.initial_poses.size() == 2);
   }
+}
+
+// Opt-in wall-aligned candidates on the simulated office (walls along x and y): PCA-yaw
+// hypotheses get a pair square to the walls after PCA's two, unless PCA's axis already is.
+TEST_CASE("wall-aligned yaw candidates are square to the walls", "[scene][hypotheses]") {
+  const auto& f = scene_test::office();
+  cadfit::HypothesisOptions walls;
+  walls.wall_yaw_candidates = 1;
+  const auto plain = cadfit::make_hypotheses(f.seg);
+  const auto with_walls = cadfit::make_hypotheses(f.seg, cadfit::default_rules(), walls);
+  REQUIRE(plain.size() == with_walls.size());
+  std::size_t extra = 0;
+  for (std::size_t k = 0; k < plain.size(); ++k) {
+    const auto& h = with_walls[k];
+    INFO("hypothesis " << k << " " << h.class_name);
+    REQUIRE(h.initial_poses.size() >= plain[k].initial_poses.size());
+    for (std::size_t c = 0; c < plain[k].initial_poses.size(); ++c)
+      CHECK((h.initial_poses[c].rotation - plain[k].initial_poses[c].rotation).norm() == 0.0);
+    const double pca = yaw_deg(plain[k].initial_poses[0].rotation);
+    if (plain[k].initial_poses.size() == 2 && angle_diff_deg(pca, 0.0, 90.0) > 15.0)
+      CHECK(h.initial_poses.size() == 4);
+    for (std::size_t c = plain[k].initial_poses.size(); c < h.initial_poses.size(); ++c) {
+      ++extra;
+      CHECK(angle_diff_deg(yaw_deg(h.initial_poses[c].rotation), 0.0, 90.0) < 1.0);
+    }
+  }
+  INFO("wall-aligned candidates: " << extra);
+  CHECK(extra % 2 == 0);
 }
