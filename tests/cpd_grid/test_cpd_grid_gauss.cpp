@@ -12,7 +12,7 @@
 #include "cadfit/cpd/exact_gauss.hpp"
 #include "cadfit/cpd/grid_gauss.hpp"
 #include "cadfit/cpd/truncated_gauss.hpp"
-#include "cpd_test_util.hpp"
+#include "cpd/cpd_test_util.hpp"
 #include "support/catch.hpp"
 #include "support/status.hpp"
 

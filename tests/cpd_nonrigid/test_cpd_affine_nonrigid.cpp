@@ -6,7 +6,7 @@
 #include <Eigen/Core>
 
 #include "cadfit/cpd/cpd.hpp"
-#include "cpd_test_util.hpp"
+#include "cpd/cpd_test_util.hpp"
 #include "support/catch.hpp"
 #include "support/data.hpp"
 
