@@ -23,6 +23,7 @@
 #include "cadfit/init/multistart.hpp"
 #include "cadfit/init/retrieval.hpp"
 #include "cadfit/mesh/sample.hpp"
+#include "support/meshes.hpp"
 
 namespace {
 
@@ -32,35 +33,12 @@ namespace {
 /// 2·slices·(stacks − 1) triangles, counter-clockwise seen from outside.
 cadfit::TriangleMeshD make_ellipsoid(double a, double b, double c, double taper, int stacks = 24,
                                      int slices = 32) {
-  cadfit::TriangleMeshD m;
-  const int rings = stacks - 1;
-  m.vertices.resize(3, 2 + rings * slices);
-  m.vertices.col(0) << 0, 0, c;
-  m.vertices.col(1) << 0, 0, -c;
-  for (int k = 0; k < rings; ++k)
-    for (int s = 0; s < slices; ++s) {
-      const double th = std::numbers::pi * (k + 1) / stacks,
-                   ph = 2.0 * std::numbers::pi * s / slices;
-      const double z = c * std::cos(th), shrink = 1.0 - taper * std::cos(th);
-      const double ax = std::cos(ph) >= 0.0 ? a : 0.7 * a;
-      m.vertices.col(2 + k * slices + s) << ax * shrink * std::sin(th) * std::cos(ph),
-          b * shrink * std::sin(th) * std::sin(ph), z;
-    }
-  const auto v = [&](int k, int s) {
-    return static_cast<std::uint32_t>(2 + k * slices + (s % slices));
-  };
-  m.triangles.resize(3, 2 * slices * rings);
-  int t = 0;
-  for (int s = 0; s < slices; ++s) {
-    m.triangles.col(t++) << 0, v(0, s), v(0, s + 1);
-    m.triangles.col(t++) << 1, v(rings - 1, s + 1), v(rings - 1, s);
-  }
-  for (int k = 0; k + 1 < rings; ++k)
-    for (int s = 0; s < slices; ++s) {
-      m.triangles.col(t++) << v(k, s), v(k + 1, s), v(k + 1, s + 1);
-      m.triangles.col(t++) << v(k, s), v(k + 1, s + 1), v(k, s + 1);
-    }
-  return m;
+  return cadfit_test::make_uv_mesh<double>(stacks, slices, [&](double th, double ph) {
+    const double z = c * std::cos(th), shrink = 1.0 - taper * std::cos(th);
+    const double ax = std::cos(ph) >= 0.0 ? a : 0.7 * a;
+    return Eigen::Vector3d(ax * shrink * std::sin(th) * std::cos(ph),
+                           b * shrink * std::sin(th) * std::sin(ph), z);
+  });
 }
 
 /// Model k of the library (k = 0..14): proportions from squat to elongated.

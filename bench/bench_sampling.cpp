@@ -12,38 +12,15 @@
 #include "cadfit/mesh/sample.hpp"
 #include "cadfit/metrics/cube_coverage.hpp"
 #include "cadfit/metrics/inlier_rate.hpp"
+#include "support/meshes.hpp"
 
 namespace {
 
 /// UV sphere of radius 1: 2·slices·(stacks−1) triangles.
 cadfit::TriangleMeshD make_sphere(int stacks, int slices) {
-  cadfit::TriangleMeshD m;
-  const int rings = stacks - 1;
-  m.vertices.resize(3, 2 + rings * slices);
-  m.vertices.col(0) << 0, 0, 1;
-  m.vertices.col(1) << 0, 0, -1;
-  for (int k = 0; k < rings; ++k)
-    for (int s = 0; s < slices; ++s) {
-      const double th = std::numbers::pi * (k + 1) / stacks,
-                   ph = 2.0 * std::numbers::pi * s / slices;
-      m.vertices.col(2 + k * slices + s) << std::sin(th) * std::cos(ph),
-          std::sin(th) * std::sin(ph), std::cos(th);
-    }
-  const auto v = [&](int k, int s) {
-    return static_cast<std::uint32_t>(2 + k * slices + (s % slices));
-  };
-  m.triangles.resize(3, 2 * slices * rings);
-  int t = 0;
-  for (int s = 0; s < slices; ++s) {
-    m.triangles.col(t++) << 0, v(0, s), v(0, s + 1);
-    m.triangles.col(t++) << 1, v(rings - 1, s + 1), v(rings - 1, s);
-  }
-  for (int k = 0; k + 1 < rings; ++k)
-    for (int s = 0; s < slices; ++s) {
-      m.triangles.col(t++) << v(k, s), v(k + 1, s), v(k + 1, s + 1);
-      m.triangles.col(t++) << v(k, s), v(k + 1, s + 1), v(k, s + 1);
-    }
-  return m;
+  return cadfit_test::make_uv_mesh<double>(stacks, slices, [](double th, double ph) {
+    return Eigen::Vector3d(std::sin(th) * std::cos(ph), std::sin(th) * std::sin(ph), std::cos(th));
+  });
 }
 
 const cadfit::TriangleMeshD& sphere() {

@@ -7,6 +7,7 @@
 #include <Eigen/Core>
 
 #include "cadfit/mesh/triangle_mesh.hpp"
+#include "support/meshes.hpp"
 
 namespace cadfit_test {
 
@@ -28,34 +29,10 @@ cadfit::TriangleMesh<S> make_box(S ex, S ey, S ez) {
 /// poles), 2·slices·(stacks−1) triangles, outward winding.
 template <class S>
 cadfit::TriangleMesh<S> make_uv_sphere(int stacks, int slices, S r) {
-  cadfit::TriangleMesh<S> m;
-  const int rings = stacks - 1;
-  m.vertices.resize(3, 2 + rings * slices);
-  m.vertices.col(0) << 0, 0, r;
-  m.vertices.col(1) << 0, 0, -r;
-  for (int k = 0; k < rings; ++k) {
-    const double th = std::numbers::pi * (k + 1) / stacks;
-    for (int s = 0; s < slices; ++s) {
-      const double ph = 2.0 * std::numbers::pi * s / slices;
-      m.vertices.col(2 + k * slices + s) << S(r * std::sin(th) * std::cos(ph)),
-          S(r * std::sin(th) * std::sin(ph)), S(r * std::cos(th));
-    }
-  }
-  const auto v = [&](int k, int s) {
-    return static_cast<std::uint32_t>(2 + k * slices + (s % slices));
-  };
-  m.triangles.resize(3, 2 * slices * rings);
-  int t = 0;
-  for (int s = 0; s < slices; ++s) {
-    m.triangles.col(t++) << 0, v(0, s), v(0, s + 1);
-    m.triangles.col(t++) << 1, v(rings - 1, s + 1), v(rings - 1, s);
-  }
-  for (int k = 0; k + 1 < rings; ++k)
-    for (int s = 0; s < slices; ++s) {
-      m.triangles.col(t++) << v(k, s), v(k + 1, s), v(k + 1, s + 1);
-      m.triangles.col(t++) << v(k, s), v(k + 1, s + 1), v(k, s + 1);
-    }
-  return m;
+  return make_uv_mesh<S>(stacks, slices, [r](double th, double ph) {
+    return Eigen::Vector3d(r * std::sin(th) * std::cos(ph), r * std::sin(th) * std::sin(ph),
+                           r * std::cos(th));
+  });
 }
 
 }  // namespace cadfit_test

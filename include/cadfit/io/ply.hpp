@@ -19,6 +19,7 @@
 #include "cadfit/cloud/cloud.hpp"
 #include "cadfit/core/status.hpp"
 #include "cadfit/io/detail/buffer.hpp"
+#include "cadfit/io/detail/fields.hpp"
 #include "cadfit/io/options.hpp"
 #include "cadfit/mesh/triangle_mesh.hpp"
 
@@ -66,13 +67,7 @@ enum class PlyFormat { ascii, binary_le, binary_be };
 
 // Slots of the vertex element: 0..2 = x y z, 3..5 = nx ny nz, -1 = skipped.
 inline int ply_vertex_slot(std::string_view n) {
-  if (n == "x") return 0;
-  if (n == "y") return 1;
-  if (n == "z") return 2;
-  if (n == "nx" || n == "normal_x") return 3;
-  if (n == "ny" || n == "normal_y") return 4;
-  if (n == "nz" || n == "normal_z") return 5;
-  return -1;
+  return point_field_slot(n);
 }
 
 }  // namespace detail::io

@@ -19,6 +19,7 @@
 #include "cadfit/cloud/cloud.hpp"
 #include "cadfit/core/status.hpp"
 #include "cadfit/io/detail/buffer.hpp"
+#include "cadfit/io/detail/fields.hpp"
 #include "cadfit/io/options.hpp"
 
 namespace cadfit {
@@ -44,13 +45,7 @@ inline void split_fields(std::string_view line, std::vector<std::string_view>& o
 inline int xyz_slot(std::string_view raw) {
   std::string n = lower(raw);
   if (n.size() >= 2 && n.front() == '"' && n.back() == '"') n = n.substr(1, n.size() - 2);
-  if (n == "x") return 0;
-  if (n == "y") return 1;
-  if (n == "z") return 2;
-  if (n == "nx" || n == "normal_x") return 3;
-  if (n == "ny" || n == "normal_y") return 4;
-  if (n == "nz" || n == "normal_z") return 5;
-  return -1;
+  return point_field_slot(n);
 }
 
 }  // namespace detail::io
