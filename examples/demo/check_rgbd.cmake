@@ -6,7 +6,8 @@ cmake_minimum_required(VERSION 3.20)
 file(REMOVE_RECURSE ${WORK_DIR})
 file(MAKE_DIRECTORY ${WORK_DIR})
 set(seed 2)
-execute_process(COMMAND ${DEMO} --out ${WORK_DIR}/demo --seed ${seed} --objects 2 --methods sicp
+# --score evidence: the demo scores as cadfit-rgbd does (its default is consistency).
+execute_process(COMMAND ${DEMO} --out ${WORK_DIR}/demo --seed ${seed} --objects 2 --methods sicp --score evidence
                         --write-inputs ${WORK_DIR}/inputs
                 RESULT_VARIABLE rc)
 if(NOT EXISTS ${WORK_DIR}/inputs/truth.txt)
