@@ -8,6 +8,7 @@
 #include <chrono>
 #include <cmath>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <cadfit/io/io.hpp>
@@ -89,7 +90,7 @@ struct Fit {
 /// fits again with the gate at 10 x the target's point spacing (target units), so that a partial
 /// overlap no longer pulls the fit and `fitness` means the share within the gate. With several
 /// starts, the first phase runs on the coarse sample and the second on all points.
-Fit fit(const Config& c, const Eigen::Matrix3Xd& source, const Eigen::Matrix3Xd& target,
+Fit fit(const Config& c, const Eigen::Matrix3Xd& source, Eigen::Matrix3Xd&& target,
         const Eigen::Matrix3Xd& coarse, const cadfit::MultiStartOptions& starts) {
   const bool icp = is_icp(c.method);
   const bool derive_gate = icp && !std::isfinite(c.method.max_distance);
@@ -105,8 +106,8 @@ Fit fit(const Config& c, const Eigen::Matrix3Xd& source, const Eigen::Matrix3Xd&
   refine.first_phase = &f.starts;
   const bool two_phases = derive_gate || refine.coarse_source != nullptr;
   f.fits =
-      ex::align_multi_start(c.method, source, target, starts, c.output.empty() ? nullptr : &f.moved,
-                            two_phases ? &refine : nullptr);
+      ex::align_multi_start(c.method, source, std::move(target), starts,
+                            c.output.empty() ? nullptr : &f.moved, two_phases ? &refine : nullptr);
   if (two_phases)
     f.gate = refine.gate;
   else
@@ -167,17 +168,19 @@ int main(int argc, char** argv) {
     if (!parse_flags(argc, argv, config)) return 0;
     if (config.method.threads > 0) cadfit::set_threads(config.method.threads);
     const auto source = ex::read_input_cloud(tool, config.source, "source");
-    const auto target = ex::read_input_cloud(tool, config.target, "target");
+    auto target = ex::read_input_cloud(tool, config.target, "target");
+    const std::size_t target_points = target.size();
     const auto t0 = std::chrono::steady_clock::now();
     const Eigen::Matrix3Xd coarse = coarse_sample(config, source.points);
     const cadfit::MultiStartOptions starts = start_options(config.method, source.points);
-    const Fit f = fit(config, source.points, target.points, coarse, starts);
+    // The target's points are handed to the fit (indexed in place): one copy of them is held.
+    const Fit f = fit(config, source.points, std::move(target.points), coarse, starts);
     const double seconds =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     if (!config.output.empty()) cadfit::write_cloud(config.output, cadfit::CloudD(f.moved));
     const ex::FitVerdict verdict = judge(config, f);
     ex::print_json(
-        to_json(config, f, verdict, starts, coarse.cols(), source.size(), target.size(), seconds));
+        to_json(config, f, verdict, starts, coarse.cols(), source.size(), target_points, seconds));
     return ex::report_verdict(tool, verdict);
   });
 }

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <optional>
+#include <utility>
 
 #include <cadfit/mesh/sample.hpp>
 
@@ -9,18 +10,25 @@ namespace cadfit_examples {
 
 cadfit::MultiStartResult align_multi_start(const MethodConfig& config,
                                            const Eigen::Matrix3Xd& source,
-                                           const Eigen::Matrix3Xd& target,
+                                           Eigen::Matrix3Xd&& target,
                                            const cadfit::MultiStartOptions& options,
                                            Eigen::Matrix3Xd* moved, Refinement* refine) {
   return with_solver(config, [&](const auto& solver) {
-    const auto prepared = solver.prepare(target);
+    using Prepared = decltype(solver.prepare(target));
     // ICP's prepared target holds a kd-tree of the target already: score with it (one index).
+    // It takes the matrix over and indexes it in place (no second copy of the target); the
+    // other solvers get their own scoring tree, built before the target is handed on.
+    constexpr bool indexed = requires(const Prepared& p) {
+      p.tree->nearest(Eigen::Vector3d::Zero());
+    };
     std::optional<cadfit::KdTree<double>> own_tree;
+    if constexpr (!indexed) own_tree.emplace(target);
+    const Prepared prepared = solver.prepare(std::move(target));
     const cadfit::KdTree<double>* tree = nullptr;
-    if constexpr (requires { prepared.tree->nearest(Eigen::Vector3d::Zero()); }) {
+    if constexpr (indexed) {
       tree = prepared.tree.get();
     } else {
-      tree = &own_tree.emplace(target);
+      tree = &*own_tree;
     }
     const bool coarse = refine != nullptr && refine->coarse_source != nullptr;
     cadfit::MultiStartResult fits = cadfit::multi_start(

@@ -27,12 +27,13 @@ struct Refinement {
 
 /// Aligns `source` onto `target` from every rotation of `options` (one start for a single
 /// rotation) with the solver `config` names, optionally with a `refine` phase. The target is
-/// prepared and indexed once (the solver's own kd-tree scores the starts). When `moved` is
+/// prepared and indexed once (the solver's own kd-tree scores the starts); `target` is handed
+/// over (ICP indexes that matrix in place, so no copy of it is held). When `moved` is
 /// given it receives the best start's moved source (the deformed points for affine and
 /// non-rigid CPD).
 cadfit::MultiStartResult align_multi_start(const MethodConfig& config,
                                            const Eigen::Matrix3Xd& source,
-                                           const Eigen::Matrix3Xd& target,
+                                           Eigen::Matrix3Xd&& target,
                                            const cadfit::MultiStartOptions& options,
                                            Eigen::Matrix3Xd* moved = nullptr,
                                            Refinement* refine = nullptr);
