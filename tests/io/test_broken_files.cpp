@@ -307,3 +307,14 @@ TEST_CASE("a directory or an unknown extension is named, not misread", "[io][bro
   cadfit::detail::io::write_file_bytes(off, "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n");
   CHECK(cadfit::read_cloud<double>(off, strict).size() == 3);
 }
+
+TEST_CASE("a binary PCD with no points is read without touching its empty buffer", "[io][broken]") {
+  // Found by the CI fuzz run (UBSan: a non-zero offset applied to the null data() of an empty
+  // cloud): WIDTH 99 HEIGHT 0 declares no points, yet the field copy loop took its pointers.
+  const std::string header =
+      "VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\n"
+      "WIDTH 99\nHEIGHT 0\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS 0\nDATA binary\n";
+  (void)throws_error(pcd, header);  // an empty cloud or a cadfit::Error; nothing undefined
+  (void)throws_error(pcd, header + std::string(12, '\0'));
+  SUCCEED();
+}

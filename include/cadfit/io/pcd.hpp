@@ -279,7 +279,8 @@ template <std::floating_point S = double>
     allocate();
     const char* src = compressed ? reinterpret_cast<const char*>(unpacked.data()) : base;
     const bool swap = !host_is_little_endian();
-    for (int s = 0; s < nslots; ++s) {
+    // No points: nothing to copy (and no buffer to point into: data() is null).
+    for (int s = 0; s < nslots && points > 0; ++s) {
       const PcdField& f = fields[static_cast<std::size_t>(slot_field[s])];
       // AoS: point i at i * point_size + offset. SoA (compressed): field block at points * offset.
       const std::size_t start = compressed ? static_cast<std::size_t>(points) * f.offset : f.offset;
