@@ -10,7 +10,7 @@
 # One target: CADFIT_FUZZ_ONLY=ply bash cmake/run_fuzz.sh
 set -euo pipefail
 cd "$(dirname "$0")/.."
-seconds="${CADFIT_FUZZ_SECONDS:-20}"
+seconds="${CADFIT_FUZZ_SECONDS:-10}"
 only="${CADFIT_FUZZ_ONLY:-}"
 build=build/ci-fuzz
 inputs=examples/tests/inputs

@@ -2,7 +2,7 @@
 # Builds and runs the whole test suite twice: a release build and an ASan+UBSan build, both with
 # -Wall -Wextra -Wpedantic -Werror; then the compatibility builds (cmake/run_compat.sh: the
 # search, ICP and consumer tests against nanoflann 1.5.5, 1.6.3, 1.12.1 and Catch2 3.7.1 from
-# ../shared/vendor); then a short run of every fuzzer (cmake/run_fuzz.sh: Clang + libFuzzer, 20 s a
+# ../shared/vendor); then a short run of every fuzzer (cmake/run_fuzz.sh: Clang + libFuzzer, 10 s a
 # parser). Installs missing Debian packages first; checks formatting before building.
 set -euo pipefail
 cd "$(dirname "$0")/.."

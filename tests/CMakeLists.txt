@@ -48,7 +48,13 @@ foreach(dir ${cadfit_test_dirs})
   if(EXISTS ${dir}/extra.cmake)
     include(${dir}/extra.cmake)
   endif()
-  add_test(NAME ${module} COMMAND cadfit_test_${module})
+  # Cases tagged [heavy] (real frames and scans solved end to end: minutes under ASan) run in the
+  # release builds only; the sanitizer build runs every other case of the same executable.
+  if(CADFIT_SANITIZE)
+    add_test(NAME ${module} COMMAND cadfit_test_${module} "~[heavy]")
+  else()
+    add_test(NAME ${module} COMMAND cadfit_test_${module})
+  endif()
   set_tests_properties(${module} PROPERTIES TIMEOUT 900)
 endforeach()
 
