@@ -22,6 +22,8 @@ namespace cadfit {
 /// `y_d = y·(1 + k1 r² + k2 r⁴ + k3 r⁶) + p1 (r² + 2y²) + 2 p2 x y`.
 /// D. C. Brown, "Decentering distortion of lenses", Photogrammetric Engineering 32(3), 1966.
 struct BrownConrady {
+  /// Radial (k1, k2, k3) and tangential (p1, p2) coefficients, dimensionless, in OpenCV's order
+  /// k1 k2 p1 p2 k3; all 0 by default: no distortion, the pinhole that rectified RGB-D data uses.
   double k1 = 0, k2 = 0, p1 = 0, p2 = 0, k3 = 0;
 
   /// True when every coefficient is zero (an ideal pinhole).

@@ -37,6 +37,7 @@ struct Mask {
   int height = 0;                  ///< rows
   std::vector<std::uint8_t> data;  ///< row-major, 0 = outside, non-zero = inside
 
+  /// The empty 0 × 0 mask.
   Mask() = default;
   /// A `w × h` mask, every pixel set to `value`. Throws for a negative size.
   Mask(int w, int h, bool value = false) : width(w), height(h) {
@@ -73,6 +74,8 @@ struct Mask {
 /// An axis-aligned box in continuous pixel coordinates (`x1 ≤ x2`, `y1 ≤ y2`), e.g. a detector's
 /// `xyxy` output. Pixel `(u, v)` is inside when `x1 ≤ u + 0.5 < x2` and `y1 ≤ v + 0.5 < y2`.
 struct PixelBox {
+  /// Left, top, right, bottom edges in pixels (x right, y down, origin at the top-left corner of
+  /// pixel (0, 0)); the all-zero default is the empty box.
   double x1 = 0, y1 = 0, x2 = 0, y2 = 0;
 };
 

@@ -27,13 +27,19 @@
 
 namespace cadfit {
 
-/// Settings of the statistical outlier filter.
+/// Settings of the statistical outlier filter. The defaults are the common published values:
+/// k = 20 is Open3D's documented example (`nb_neighbors=20`), enough neighbours for a stable mean
+/// at the cost of one 20-NN query per point; std_ratio = 1 is PCL's tutorial value
+/// (`setStddevMulThresh(1.0)`), which drops the tail beyond one σ, i.e. specks and mixed pixels.
 struct StatisticalOutlierOptions {
   int neighbors = 20;      ///< k: neighbours (excluding the point itself) averaged per point
   double std_ratio = 1.0;  ///< keep points whose mean distance ≤ μ + std_ratio·σ
 };
 
-/// Settings of the radius outlier filter.
+/// Settings of the radius outlier filter. The defaults suit a metric depth-camera cloud: at 1 m a
+/// 525 px focal length spaces points about 2 mm apart, so a 1 cm ball on a surface holds some 80
+/// others; requiring 5 keeps thin parts and edges and drops isolated points. Scale `radius` with
+/// the cloud's units and density.
 struct RadiusOutlierOptions {
   double radius = 0.01;  ///< search radius (Euclidean, cloud units)
   int min_neighbors =

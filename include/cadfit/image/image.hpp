@@ -20,6 +20,7 @@ namespace cadfit {
 /// Thread safety: a plain value; concurrent reads are safe.
 template <class T>
 struct Image {
+  /// The sample type (`std::uint8_t` colour, `std::uint16_t` raw depth, `float` metric depth).
   using value_type = T;
 
   int width = 0;        ///< columns
@@ -27,6 +28,7 @@ struct Image {
   int channels = 1;     ///< interleaved samples per pixel
   std::vector<T> data;  ///< width·height·channels samples
 
+  /// The empty 0 × 0 image with one channel.
   Image() = default;
   /// A `w × h × c` image filled with `fill`. Throws `Error(invalid_argument)` for a negative
   /// size or `c < 1`.

@@ -48,6 +48,7 @@ struct WriteOptions {
 /// with fewer than 3 corners count but make no triangle).
 template <std::floating_point S>
 struct FileContents {
+  /// Triangle index type, the one `TriangleMesh` uses (3×F, 32-bit, 0-based).
   using Indices = typename TriangleMesh<S>::Indices;
 
   Cloud<S> cloud;                 ///< 3×N points, 3×N or 3×0 normals

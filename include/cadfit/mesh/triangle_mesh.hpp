@@ -24,20 +24,28 @@ namespace cadfit {
 /// vertex count and every vertex is finite. As a `PointCloud` it is its vertices.
 template <std::floating_point S>
 struct TriangleMesh {
+  /// The coordinate type, `float` or `double`.
   using Scalar = S;
+  /// One vertex, in the mesh's own (model) frame and units.
   using Vector3 = Eigen::Matrix<S, 3, 1>;
+  /// Vertices, one per column.
   using Matrix3X = Eigen::Matrix<S, 3, Eigen::Dynamic>;
+  /// Triangles, one per column of three 0-based vertex indices (32 bits: 4·10⁹ vertices is
+  /// beyond any CAD model, and half the memory of `Eigen::Index`).
   using Indices = Eigen::Matrix<std::uint32_t, 3, Eigen::Dynamic>;
 
-  Matrix3X vertices;  ///< 3×V
-  Indices triangles;  ///< 3×F
+  Matrix3X vertices;  ///< 3×V vertex positions, model frame
+  Indices triangles;  ///< 3×F vertex indices, counter-clockwise seen from outside
 
+  /// V, the number of vertices.
   [[nodiscard]] std::size_t vertex_count() const noexcept {
     return static_cast<std::size_t>(vertices.cols());
   }
+  /// F, the number of triangles.
   [[nodiscard]] std::size_t triangle_count() const noexcept {
     return static_cast<std::size_t>(triangles.cols());
   }
+  /// True when the mesh has no triangle (vertices alone make no surface to sample).
   [[nodiscard]] bool empty() const noexcept { return triangles.cols() == 0; }
 
   /// Vertex `k` (0, 1 or 2) of triangle `f`.
@@ -112,14 +120,20 @@ struct TriangleMesh {
   }
 };
 
+/// A single-precision mesh: half the memory of `TriangleMeshD`;
+/// float keeps about 0.1 µm on a metre-sized model.
 using TriangleMeshF = TriangleMesh<float>;
+/// A double-precision mesh.
 using TriangleMeshD = TriangleMesh<double>;
 
 /// A mesh is a `PointCloud` of its vertices.
 template <class S>
 struct cloud_traits<TriangleMesh<S>> {
+  /// The mesh's coordinate type.
   using scalar_type = S;
+  /// V, the vertex count.
   static std::size_t size(const TriangleMesh<S>& m) { return m.vertex_count(); }
+  /// Vertex `i` as a column view (no copy), model frame.
   static auto point(const TriangleMesh<S>& m, std::size_t i) {
     return m.vertices.col(static_cast<Eigen::Index>(i));
   }

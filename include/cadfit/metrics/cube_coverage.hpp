@@ -27,7 +27,11 @@
 
 namespace cadfit {
 
-/// Settings of `cube_coverage`. Distances are in scan-frame units (metres for a metric scan).
+/// Settings of `cube_coverage`. Distances are in scan-frame units (metres for a metric scan);
+/// the defaults are for metric scans of furniture- to cup-sized objects: 5 cm cubes leave a
+/// half-seen object with empty cubes, and δ = 1 cm is about the residual of a converged fit to
+/// depth-camera data, so noise does not empty a cube the model really explains. Scale both with
+/// the object (the tests use 0.1–0.15 for metre-sized synthetic shapes).
 struct CoverageOptions {
   double cube_edge = 0.05;  ///< c: edge of the cubes the posed model is binned into
   double support_distance =
@@ -38,7 +42,7 @@ struct CoverageOptions {
 
 /// Outcome of `cube_coverage`: coverage = present / total (0 when total = 0).
 struct CoverageResult {
-  double coverage = 0.0;
+  double coverage = 0.0;    ///< present / total, in [0, 1]; 0 when no cube holds a model point
   std::size_t present = 0;  ///< cubes with at least min_support supporting scan points
   std::size_t total = 0;    ///< cubes holding at least one model point
   bool accepted = false;    ///< coverage ≥ accept_threshold

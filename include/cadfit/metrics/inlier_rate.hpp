@@ -37,18 +37,18 @@ namespace cadfit {
 /// mean of the two directions' rates); `inlier_rmse` = sqrt(mean of squared scan-frame distances
 /// over the inliers), 0 when there are none.
 struct InlierScore {
-  double inlier_rate = 0.0;
-  double inlier_rmse = 0.0;
-  std::size_t inliers = 0;
-  std::size_t total = 0;
+  double inlier_rate = 0.0;  ///< inliers / total in [0, 1] (symmetric: mean of both directions)
+  double inlier_rmse = 0.0;  ///< scan-frame RMS distance over the inliers; 0 when there are none
+  std::size_t inliers = 0;   ///< query points within epsilon (symmetric: summed over directions)
+  std::size_t total = 0;     ///< query points tested (symmetric: summed over both directions)
 };
 
 /// Nearest-neighbour distance statistics in the scan frame over all query points.
 struct DistanceStats {
-  double mean = 0.0;  ///< mean distance
-  double rmse = 0.0;  ///< sqrt(mean squared distance)
-  double max = 0.0;   ///< largest distance
-  std::size_t count = 0;
+  double mean = 0.0;      ///< mean distance
+  double rmse = 0.0;      ///< sqrt(mean squared distance)
+  double max = 0.0;       ///< largest distance
+  std::size_t count = 0;  ///< query points the statistics are over
 };
 
 namespace detail {
