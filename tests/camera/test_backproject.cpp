@@ -7,6 +7,7 @@
 #include <cadfit/camera/backproject.hpp>
 
 #include "support/catch.hpp"
+#include "support/status.hpp"
 
 namespace {
 
@@ -25,12 +26,7 @@ cadfit::PinholeIntrinsics small_camera() {
 }
 
 std::string error_text(const auto& f) {
-  try {
-    f();
-  } catch (const cadfit::Error& e) {
-    return e.what();
-  }
-  return "no error";
+  return cadfit_test::error_of(f).message;
 }
 }  // namespace
 

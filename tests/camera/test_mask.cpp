@@ -11,6 +11,7 @@
 #include <cadfit/camera/mask.hpp>
 
 #include "support/catch.hpp"
+#include "support/status.hpp"
 
 namespace {
 
@@ -194,13 +195,9 @@ TEST_CASE("YOLO segmentation text: polygons, boxes, confidences, errors naming t
 
   auto error_of = [](const std::string& text) {
     std::istringstream s(text);
-    try {
-      (void)cadfit::parse_yolo(s, "det.txt");
-    } catch (const cadfit::Error& e) {
-      CHECK(e.status() == cadfit::Status::parse_error);
-      return std::string(e.what());
-    }
-    return std::string("no error");
+    const auto e = cadfit_test::error_of([&] { (void)cadfit::parse_yolo(s, "det.txt"); });
+    CHECK(e.status == cadfit::Status::parse_error);
+    return e.message;
   };
   CHECK(contains(error_of("0 0.1 0.1 0.2 0.2 0.3 0.1\n1 0.1 abc 0.2 0.2 0.3 0.3\n"), "det.txt:2"));
   CHECK(contains(error_of("0 0.1 0.1 0.2 0.2 0.3 0.1\n1 0.1 abc 0.2 0.2 0.3 0.3\n"), "abc"));

@@ -10,6 +10,7 @@
 
 #include "support/catch.hpp"
 #include "support/data.hpp"
+#include "support/status.hpp"
 
 namespace {
 template <class T>
@@ -77,14 +78,12 @@ TEST_CASE("real 16-bit depth PNGs decode to their documented depth", "[image][pn
 TEST_CASE("corrupt PNGs give a clear Error", "[image][png]") {
   const auto im = random_image<std::uint8_t>(40, 30, 3, 1u);
   const auto bytes = cadfit::encode_png(im);
+  // The status decoding `b` fails with; every error must name the file.
   auto status_of = [](const std::vector<unsigned char>& b) {
-    try {
-      (void)cadfit::decode_png(b.data(), b.size(), "broken.png");
-    } catch (const cadfit::Error& e) {
-      CHECK(std::string(e.what()).find("broken.png") != std::string::npos);
-      return e.status();
-    }
-    return cadfit::Status::ok;
+    const auto e =
+        cadfit_test::error_of([&] { (void)cadfit::decode_png(b.data(), b.size(), "broken.png"); });
+    if (e.status != cadfit::Status::ok) CHECK(e.message.find("broken.png") != std::string::npos);
+    return e.status;
   };
   CHECK(status_of({}) == cadfit::Status::parse_error);
   std::vector<unsigned char> truncated(

@@ -10,6 +10,7 @@
 #include <cadfit/mesh/render.hpp>
 
 #include "support/catch.hpp"
+#include "support/meshes.hpp"
 
 namespace {
 
@@ -30,36 +31,10 @@ cadfit::TriangleMesh<S> square(S h) {
 
 // A UV sphere of radius r with `seg` longitudes and seg/2 latitudes; vertices lie on the sphere.
 cadfit::TriangleMesh<double> uv_sphere(double r, int seg) {
-  cadfit::TriangleMesh<double> m;
-  const int rings = seg / 2;
-  m.vertices.resize(3, (rings - 1) * seg + 2);
-  int k = 0;
-  for (int i = 1; i < rings; ++i) {
-    const double th = std::numbers::pi * i / rings;
-    for (int j = 0; j < seg; ++j) {
-      const double ph = 2 * std::numbers::pi * j / seg;
-      m.vertices.col(k++) = r * Eigen::Vector3d(std::sin(th) * std::cos(ph),
-                                                std::sin(th) * std::sin(ph), std::cos(th));
-    }
-  }
-  const int top = k, bottom = k + 1;
-  m.vertices.col(top) = Eigen::Vector3d(0, 0, r);
-  m.vertices.col(bottom) = Eigen::Vector3d(0, 0, -r);
-  std::vector<Eigen::Vector3i> tris;
-  for (int j = 0; j < seg; ++j) {
-    const int j1 = (j + 1) % seg;
-    tris.emplace_back(top, j1, j);
-    tris.emplace_back(bottom, (rings - 2) * seg + j, (rings - 2) * seg + j1);
-    for (int i = 0; i + 2 < rings; ++i) {
-      const int a = i * seg + j, b = i * seg + j1, c = (i + 1) * seg + j, d = (i + 1) * seg + j1;
-      tris.emplace_back(a, b, d);
-      tris.emplace_back(a, d, c);
-    }
-  }
-  m.triangles.resize(3, static_cast<Eigen::Index>(tris.size()));
-  for (std::size_t f = 0; f < tris.size(); ++f)
-    m.triangles.col(static_cast<Eigen::Index>(f)) = tris[f].cast<std::uint32_t>();
-  return m;
+  return cadfit_test::make_uv_mesh<double>(seg / 2, seg, [r](double th, double ph) {
+    return Eigen::Vector3d(r * Eigen::Vector3d(std::sin(th) * std::cos(ph),
+                                               std::sin(th) * std::sin(ph), std::cos(th)));
+  });
 }
 
 Eigen::Vector3d ray(const cadfit::PinholeIntrinsics& K, int u, int v) {

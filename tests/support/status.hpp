@@ -1,5 +1,7 @@
 // The status a call fails with: tests of bad input check which `cadfit::Status` an `Error` names.
 #pragma once
+#include <string>
+
 #include <cadfit/core/status.hpp>
 
 namespace cadfit_test {
@@ -14,6 +16,25 @@ cadfit::Status status_of(F&& f) {
     return e.status();
   }
   return cadfit::Status::ok;
+}
+
+/// What a `cadfit::Error` said: its status and its `what()` text.
+struct ErrorReport {
+  cadfit::Status status = cadfit::Status::ok;  ///< `ok` when the call returned normally
+  std::string message;                         ///< `what()`; empty when nothing was thrown
+};
+
+/// Runs `f()` and returns the status and message of the `cadfit::Error` it throws (`ok` and an
+/// empty message when it returns normally; any other exception propagates). For tests that
+/// check an error names the bad input (a file name, a line number, a field).
+template <class F>
+ErrorReport error_of(F&& f) {
+  try {
+    f();
+  } catch (const cadfit::Error& e) {
+    return {e.status(), e.what()};
+  }
+  return {};
 }
 
 }  // namespace cadfit_test

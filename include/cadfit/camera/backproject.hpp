@@ -131,6 +131,17 @@ void check_depth(const Image<T>& depth, const PinholeIntrinsics& K, const DepthO
   if (std::isnan(opt.near_m) || std::isnan(opt.far_m) || opt.near_m < 0 || opt.far_m < opt.near_m)
     throw Error(Status::invalid_argument, "backproject: need 0 <= near_m <= far_m");
 }
+
+/// Validates `mask` and checks that it covers `depth` pixel for pixel; errors start with `what`.
+template <class T>
+void check_mask_fits(const Mask& mask, const Image<T>& depth, const char* what) {
+  mask.validate(std::string(what) + ": mask");
+  if (mask.width != depth.width || mask.height != depth.height)
+    throw Error(Status::invalid_argument,
+                std::string(what) + ": mask is " + std::to_string(mask.width) + "x" +
+                    std::to_string(mask.height) + " but the depth image is " +
+                    std::to_string(depth.width) + "x" + std::to_string(depth.height));
+}
 }  // namespace detail
 
 /// Back-projects the pixels of `depth` that are set in `mask` (see the file comment).
@@ -142,12 +153,7 @@ template <std::floating_point S = double, class T>
 [[nodiscard]] DepthCloud<S> backproject(const Image<T>& depth, const PinholeIntrinsics& K,
                                         const Mask& mask, const DepthOptions& opt = {}) {
   detail::check_depth(depth, K, opt);
-  mask.validate("backproject: mask");
-  if (mask.width != depth.width || mask.height != depth.height)
-    throw Error(Status::invalid_argument,
-                "backproject: mask is " + std::to_string(mask.width) + "x" +
-                    std::to_string(mask.height) + " but the depth image is " +
-                    std::to_string(depth.width) + "x" + std::to_string(depth.height));
+  detail::check_mask_fits(mask, depth, "backproject");
   return detail::backproject_impl<S>(depth, K, &mask, 0, 0, depth.width, depth.height, opt);
 }
 

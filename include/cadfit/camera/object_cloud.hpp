@@ -117,12 +117,7 @@ template <std::floating_point S = double, class T>
                                           const ObjectCloudOptions& options = {}) {
   K.validate("object_cloud: intrinsics");
   depth.validate("object_cloud: depth image");
-  mask.validate("object_cloud: mask");
-  if (mask.width != depth.width || mask.height != depth.height)
-    throw Error(Status::invalid_argument,
-                "object_cloud: mask is " + std::to_string(mask.width) + "x" +
-                    std::to_string(mask.height) + " but the depth image is " +
-                    std::to_string(depth.width) + "x" + std::to_string(depth.height));
+  detail::check_mask_fits(mask, depth, "object_cloud");
   if (options.erode_px < 0)
     throw Error(Status::invalid_argument, "object_cloud: erode_px must be >= 0");
   if (!(options.max_depth_from_median > 0))
