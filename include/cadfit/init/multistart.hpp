@@ -21,6 +21,7 @@
 #include <limits>
 #include <memory>
 #include <optional>
+#include <string>
 #include <type_traits>
 #include <vector>
 
@@ -38,6 +39,44 @@
 #include "cadfit/search/kdtree.hpp"
 
 namespace cadfit {
+
+/// Successive halving over the starts (coarse to fine), an option of `multi_start`.
+///
+/// Round r = 0 .. rounds−1 runs every start still in the race for `round_iterations` solver
+/// iterations on a subsample of min(N, first_points · points_growth^r) source points (evenly
+/// strided over the source's order, the same for every start), each round continuing from the
+/// transform the previous one reached, and scores it by the inlier rate of that subsample. The
+/// best ⌈keep_fraction · alive⌉ (at least `min_survivors`; ties by start index) go on, less any
+/// whose score is below `catch_up_ratio` × the round's best (a start that far behind after the
+/// same work does not catch up). The survivors then finish: the full solver (its own
+/// `max_iterations` and convergence tests) on all source points, from their last transform.
+/// The idea is successive halving (Jamieson & Talwalkar, "Non-stochastic best arm
+/// identification and hyperparameter optimization", AISTATS 2016) applied to the starts of a
+/// multi-start registration: most starts fall into a wrong basin within a few iterations on a
+/// few hundred points, so the full solve is spent on the few that may win. Decisions are taken
+/// after each round has run to the end, so the result is identical for any thread count.
+struct HalvingSchedule {
+  /// Source points in round 0 (the whole source when it has fewer). 128: enough for a stable
+  /// inlier rate (±4% at a rate of 0.5) at a fifth of a 600-point object cloud's cost.
+  std::size_t first_points = 128;
+  /// Factor on the subsample from one round to the next (≥ 1).
+  double points_growth = 4.0;
+  /// Solver iterations per start and round (≥ 1; applied where the solver has
+  /// `options.max_iterations`, capped by it). 15: on 40 random problems of
+  /// tests/init/test_halving.cpp's kind (scale-ICP, 600-point scans, 24 starts) 15 lost the
+  /// oracle's winner in none, 12 in 4 and 8 in 11; the rounds cost about 1/8 of the oracle.
+  int round_iterations = 15;
+  /// Partial rounds before the survivors finish (≥ 1). 2: 24 starts → 6 → 2 at the defaults.
+  int rounds = 2;
+  /// Share of the racing starts kept after each round, in (0, 1].
+  double keep_fraction = 0.25;
+  /// Starts kept after each round at least (≥ 1): the best and a runner-up, so a pair of
+  /// near-symmetric poses both finish.
+  std::size_t min_survivors = 2;
+  /// A start whose round score is below this share of the round's best is dropped even when it
+  /// is within `keep_fraction`, in [0, 1]. 0.5 by default; 0 turns the rule off.
+  double catch_up_ratio = 0.5;
+};
 
 /// Settings of `multi_start`.
 struct MultiStartOptions {
@@ -65,6 +104,10 @@ struct MultiStartOptions {
   std::optional<double> relative_scale_window = 4.0;
   /// Threads over starts (0: the machine's count). Each solve itself runs on one thread.
   int threads = 0;
+  /// When set, starts race by successive halving (see `HalvingSchedule`) instead of every start
+  /// being solved to the end on all points. Off by default: it trades a small risk of dropping
+  /// the winning start early for about a fifth of the work.
+  std::optional<HalvingSchedule> halving{};
 };
 
 /// One start of the multi-start driver.
@@ -72,10 +115,19 @@ struct Start {
   std::size_t rotation_index = 0;  ///< index into `MultiStartOptions::rotations`
   double score = 0.0;              ///< inlier rate of the source at `score_epsilon`
   Similarity3d initial;            ///< the initial guess of this start
-  Result result;                   ///< the solve from it (transform: T_target_source)
+  /// The solve from it (transform: T_target_source). With `MultiStartOptions::halving`,
+  /// `result.iterations` counts the iterations of every round this start ran.
+  Result result;
+  /// False for a start that the halving schedule dropped before it finished: its result is the
+  /// result of its last round (usually status not_converged), its score the inlier rate of the
+  /// whole source there, so it ranks with the rest.
+  bool finished = true;
+  /// Halving rounds this start took part in (0 without a schedule).
+  int rounds = 0;
 };
 
-/// All starts, ranked by score (descending; ties by rotation index).
+/// All starts, ranked: finished starts by score (descending; ties by rotation index), then the
+/// starts the halving schedule dropped, ranked the same way.
 struct MultiStartResult {
   std::vector<Start> starts;  ///< the starts that ran, best first
   /// Scale-estimating solvers: the bounds every start's solve was given (the relative window
@@ -105,6 +157,32 @@ double source_inlier_rate(const Eigen::Matrix3Xd& src, const TargetIndex& target
     if (index_nearest(target, p).squared_distance <= eps2) ++inliers;
   }
   return static_cast<double>(inliers) / static_cast<double>(src.cols());
+}
+
+/// Throws `Error` (invalid_argument) naming the first setting of `h` out of its range.
+inline void check_halving(const HalvingSchedule& h) {
+  const auto bad = [](const char* what) {
+    throw Error(Status::invalid_argument, std::string("multi_start: halving ") + what);
+  };
+  if (h.first_points < 3) bad("first_points must be >= 3");
+  if (!(h.points_growth >= 1.0) || !std::isfinite(h.points_growth))
+    bad("points_growth must be finite and >= 1");
+  if (h.round_iterations < 1) bad("round_iterations must be >= 1");
+  if (h.rounds < 1) bad("rounds must be >= 1");
+  if (!(h.keep_fraction > 0.0 && h.keep_fraction <= 1.0)) bad("keep_fraction must be in (0, 1]");
+  if (h.min_survivors < 1) bad("min_survivors must be >= 1");
+  if (!(h.catch_up_ratio >= 0.0 && h.catch_up_ratio <= 1.0))
+    bad("catch_up_ratio must be in [0, 1]");
+}
+
+/// n columns of `x` evenly strided over its order (column ⌊(2k+1)·N / 2n⌋ for k < n ≤ N).
+inline Eigen::Matrix3Xd strided_columns(const Eigen::Matrix3Xd& x, std::size_t n) {
+  const auto N = static_cast<std::size_t>(x.cols());
+  Eigen::Matrix3Xd out(3, static_cast<Eigen::Index>(n));
+  for (std::size_t k = 0; k < n; ++k)
+    out.col(static_cast<Eigen::Index>(k)) =
+        x.col(static_cast<Eigen::Index>((2 * k + 1) * N / (2 * n)));
+  return out;
 }
 
 /// The indexed points of `index` as a 3×N matrix: a kd-tree's own (no copy), else gathered.
@@ -157,7 +235,9 @@ template <bool EstimatesScale>
 /// an empty or non-finite source, no rotations, or score_epsilon ≤ 0; a start whose solve throws
 /// gets score 0 and that error's status. Complexity: one solve per rotation. Thread safety: reads
 /// everything; solves run concurrently (Registration solvers are const-callable). Results are
-/// identical for any thread count (unless `stop_at_score` is set).
+/// identical for any thread count (unless `stop_at_score` is set). With `options.halving`,
+/// starts race by successive halving first (see `HalvingSchedule`), and `stop_at_score` applies
+/// to the survivors' final solves.
 template <Registration Solver, PointCloud Source, SearchIndex TargetIndex>
 [[nodiscard]] MultiStartResult multi_start(const Solver& solver, const Source& source,
                                            const typename Solver::Target& target,
@@ -210,38 +290,100 @@ template <Registration Solver, PointCloud Source, SearchIndex TargetIndex>
   std::vector<Start> starts(count);
   std::vector<char> ran(count, 0);
   const int threads = options.threads > 0 ? options.threads : max_threads();
-  const std::size_t batch =
-      options.stop_at_score ? static_cast<std::size_t>(std::max(threads, 1)) : count;
-  for (std::size_t first = 0; first < count; first += batch) {
-    const std::size_t last = std::min(count, first + batch);
-    detail::parallel_for(threads, static_cast<std::ptrdiff_t>(last - first), [&](std::ptrdiff_t k) {
-      const std::size_t i = first + static_cast<std::size_t>(k);
-      Start& s = starts[i];
-      s.rotation_index = i;
-      s.initial = initials[i];
-      try {
-        s.result = use.solve(src, target, initials[i]);
-        s.score = detail::source_inlier_rate(src, target_points, s.result.transform,
-                                             options.score_epsilon);
-      } catch (const Error& e) {
-        s.result = Result{};
-        s.result.transform = initials[i];
-        s.result.status = e.status();
-        s.result.message = e.what();
-        s.score = 0.0;
+  // One solve of start i from `from` on `cloud`, scored on `cloud`; a throwing solve scores 0.
+  const auto solve_start = [&](const Solver& s, const Eigen::Matrix3Xd& cloud, std::size_t i,
+                               const Similarity3d& from) {
+    Start& st = starts[i];
+    try {
+      st.result = s.solve(cloud, target, from);
+      st.score = detail::source_inlier_rate(cloud, target_points, st.result.transform,
+                                            options.score_epsilon);
+    } catch (const Error& e) {
+      st.result = Result{};
+      st.result.transform = from;
+      st.result.status = e.status();
+      st.result.message = e.what();
+      st.score = 0.0;
+    }
+  };
+  for (std::size_t i = 0; i < count; ++i) {
+    starts[i].rotation_index = i;
+    starts[i].initial = initials[i];
+  }
+  std::vector<std::size_t> alive(count);
+  for (std::size_t i = 0; i < count; ++i) alive[i] = i;
+  std::vector<Similarity3d> from = initials;  // where each start goes on from
+  std::vector<int> spent(count, 0);           // iterations of the halving rounds, per start
+  if (options.halving) {
+    const HalvingSchedule& h = *options.halving;
+    detail::check_halving(h);
+    Solver partial = use;
+    if constexpr (requires { partial.options.max_iterations; })
+      partial.options.max_iterations = std::min(partial.options.max_iterations, h.round_iterations);
+    std::vector<Start*> dropped;
+    double points = static_cast<double>(h.first_points);
+    Eigen::Matrix3Xd subsample;
+    for (int r = 0; r < h.rounds && alive.size() > h.min_survivors; ++r) {
+      const auto n = static_cast<std::size_t>(std::min(points, static_cast<double>(src.cols())));
+      const bool whole = n >= static_cast<std::size_t>(src.cols());
+      if (!whole) subsample = detail::strided_columns(src, n);
+      const Eigen::Matrix3Xd& cloud = whole ? src : subsample;
+      detail::parallel_for(threads, static_cast<std::ptrdiff_t>(alive.size()),
+                           [&](std::ptrdiff_t k) {
+                             const std::size_t i = alive[static_cast<std::size_t>(k)];
+                             solve_start(partial, cloud, i, from[i]);
+                             from[i] = starts[i].result.transform;
+                             spent[i] += starts[i].result.iterations;
+                             starts[i].rounds = r + 1;
+                           });
+      std::stable_sort(alive.begin(), alive.end(), [&](std::size_t a, std::size_t b) {
+        return starts[a].score > starts[b].score || (starts[a].score == starts[b].score && a < b);
+      });
+      const auto share =
+          static_cast<std::size_t>(std::ceil(h.keep_fraction * static_cast<double>(alive.size())));
+      const std::size_t keep = std::min(alive.size(), std::max(h.min_survivors, share));
+      const double bar = h.catch_up_ratio * starts[alive.front()].score;
+      std::size_t kept = 1;
+      while (kept < keep && starts[alive[kept]].score >= bar) ++kept;
+      for (std::size_t k = kept; k < alive.size(); ++k) {
+        starts[alive[k]].finished = false;
+        dropped.push_back(&starts[alive[k]]);
       }
+      alive.resize(kept);
+      std::sort(alive.begin(), alive.end());
+      points *= h.points_growth;
+    }
+    // A dropped start is scored on the whole source, so its score ranks with the finished ones.
+    detail::parallel_for(
+        threads, static_cast<std::ptrdiff_t>(dropped.size()), [&](std::ptrdiff_t k) {
+          Start& st = *dropped[static_cast<std::size_t>(k)];
+          if (st.result.status == Status::ok || st.result.status == Status::not_converged)
+            st.score = detail::source_inlier_rate(src, target_points, st.result.transform,
+                                                  options.score_epsilon);
+          ran[st.rotation_index] = 1;
+        });
+  }
+  const std::size_t batch =
+      options.stop_at_score ? static_cast<std::size_t>(std::max(threads, 1)) : alive.size();
+  for (std::size_t first = 0; first < alive.size(); first += batch) {
+    const std::size_t last = std::min(alive.size(), first + batch);
+    detail::parallel_for(threads, static_cast<std::ptrdiff_t>(last - first), [&](std::ptrdiff_t k) {
+      const std::size_t i = alive[first + static_cast<std::size_t>(k)];
+      solve_start(use, src, i, from[i]);
+      starts[i].result.iterations += spent[i];
       ran[i] = 1;
     });
     if (options.stop_at_score) {
       bool reached = false;
-      for (std::size_t i = first; i < last; ++i)
-        reached = reached || starts[i].score >= *options.stop_at_score;
+      for (std::size_t k = first; k < last; ++k)
+        reached = reached || starts[alive[k]].score >= *options.stop_at_score;
       if (reached) break;
     }
   }
   for (std::size_t i = 0; i < count; ++i)
     if (ran[i]) out.starts.push_back(std::move(starts[i]));
   std::stable_sort(out.starts.begin(), out.starts.end(), [](const Start& a, const Start& b) {
+    if (a.finished != b.finished) return a.finished;
     return a.score > b.score || (a.score == b.score && a.rotation_index < b.rotation_index);
   });
   return out;
