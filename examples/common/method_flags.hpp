@@ -1,7 +1,5 @@
 // The solver flags (--method, --max-distance, ..., --threads) declared on a `CommandLine`, bound
-// to a `MethodConfig` (methods.hpp) with the checks and messages `parse_method` has. Tools
-// converted to app.hpp call `add_method_flags`; `parse_method(Args)` stays for the others until
-// every main is converted.
+// to a `MethodConfig` (methods.hpp), with their checks and one-line messages.
 #pragma once
 #include <algorithm>
 #include <cmath>

@@ -13,7 +13,7 @@
 #include <cadfit/init/multistart.hpp>
 #include <cadfit/init/rotations.hpp>
 
-#include "cli.hpp"
+#include "usage_error.hpp"
 
 namespace cadfit_examples {
 
@@ -36,30 +36,6 @@ struct MethodConfig {
   double score_epsilon = 0.0;  ///< 0: automatic (2 × the source's point spacing)
   int threads = 0;
 };
-
-inline std::string method_flags_help() {
-  return "  --method icp|icp-plane|sicp|cpd-rigid|cpd-affine|cpd-nonrigid   solver (default icp)\n"
-         "  --max-distance D        reject correspondences farther than D (ICP; default: none)\n"
-         "  --max-iterations N      iteration budget (default 50 for ICP, 150 for CPD)\n"
-         "  --scale-min A --scale-max B   absolute scale bounds for sicp and cpd-rigid (default:\n"
-         "                          a window of x/÷ 4 around the ratio of the clouds' sizes)\n"
-         "  --trim F                keep the best fraction F of correspondences (ICP; default 1)\n"
-         "  --w W                   CPD outlier weight in [0, 1) (default 0.1)\n"
-         "  --no-scale              rigid CPD without scale\n"
-         "  --anderson              Anderson-accelerated ICP (fewer iterations for "
-         "point-to-point)\n"
-         "  --gauss exact|fast|auto CPD Gauss-transform back end (default auto)\n"
-         "  --init identity|cube24|so3-N   initial rotations (default identity)\n"
-         "  --score-epsilon E       inlier distance of the multi-start score (default: 2x point "
-         "spacing)\n" +
-         threads_help();
-}
-
-inline std::vector<std::string> method_value_flags() {
-  return {
-      "--method", "--max-distance", "--max-iterations", "--scale-min",     "--scale-max", "--trim",
-      "--w",      "--gauss",        "--init",           "--score-epsilon", "--threads"};
-}
 
 /// The rotation set of --init: identity, cube24 (the cube group) or so3-N (N near-uniform).
 inline std::vector<Eigen::Matrix3d> init_rotations(const std::string& init) {
@@ -85,46 +61,6 @@ inline cadfit::MultiStartOptions multi_start_options(const MethodConfig& c) {
   ms.threads = c.threads;
   if (c.scale_given) ms.relative_scale_window.reset();
   return ms;
-}
-
-/// Reads and checks the method flags; throws `UsageError` naming a bad one.
-inline MethodConfig parse_method(const Args& args, const std::string& default_method = "icp") {
-  MethodConfig c;
-  c.method = args.text("--method", default_method);
-  const std::vector<std::string> methods{"icp",       "icp-plane",  "sicp",
-                                         "cpd-rigid", "cpd-affine", "cpd-nonrigid"};
-  if (std::find(methods.begin(), methods.end(), c.method) == methods.end())
-    throw UsageError("--method: unknown method '" + c.method + "'");
-  c.max_iterations = args.integer("--max-iterations", 0);
-  if (args.has("--max-iterations") && c.max_iterations < 1)
-    throw UsageError("--max-iterations must be at least 1");
-  c.max_distance = args.number("--max-distance", c.max_distance);
-  if (!(c.max_distance > 0.0)) throw UsageError("--max-distance must be positive");
-  c.scale_given = args.has("--scale-min") || args.has("--scale-max");
-  c.scale_min = args.number("--scale-min", c.scale_min);
-  c.scale_max = args.number("--scale-max", c.scale_max);
-  if (args.has("--scale-min") && !(c.scale_min > 0.0 && std::isfinite(c.scale_min)))
-    throw UsageError("--scale-min must be positive and finite");
-  if (args.has("--scale-max") && !(c.scale_max > 0.0 && std::isfinite(c.scale_max)))
-    throw UsageError("--scale-max must be positive and finite");
-  if (!(c.scale_min <= c.scale_max)) throw UsageError("--scale-min/--scale-max need min <= max");
-  c.trim = args.number("--trim", c.trim);
-  if (!(c.trim > 0.0 && c.trim <= 1.0)) throw UsageError("--trim must be in (0, 1]");
-  c.w = args.number("--w", c.w);
-  if (!(c.w >= 0.0 && c.w < 1.0)) throw UsageError("--w must be in [0, 1)");
-  c.no_scale = args.has("--no-scale");
-  c.anderson = args.has("--anderson");
-  c.gauss = args.text("--gauss", c.gauss);
-  if (c.gauss != "exact" && c.gauss != "fast" && c.gauss != "auto")
-    throw UsageError("--gauss must be exact, fast or auto");
-  c.init = args.text("--init", c.init);
-  c.score_epsilon = args.number("--score-epsilon", 0.0);
-  if (args.has("--score-epsilon") && !(c.score_epsilon > 0.0))
-    throw UsageError("--score-epsilon must be positive");
-  c.threads = args.integer("--threads", 0);
-  if (c.threads < 0) throw UsageError("--threads must be >= 0");
-  (void)init_rotations(c.init);  // validates
-  return c;
 }
 
 namespace detail {
