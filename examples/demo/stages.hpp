@@ -1,0 +1,416 @@
+// cadfit-demo's stages: the model library (15 cups/mugs, 15 bottles, millimetres), the
+// table-top frame, per method the pipeline of cadfit-rgbd (object cloud -> fit every model of
+// the detected class) scored against the ground truth, the table and the report, the picture.
+#pragma once
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <ctime>
+#include <filesystem>
+#include <fstream>
+#include <numbers>
+#include <string>
+#include <vector>
+
+#include <cadfit/image/png.hpp>
+#include <cadfit/io/io.hpp>
+#include <cadfit/pipeline/rgbd.hpp>
+#include <cadfit/sim/tabletop.hpp>
+
+#include "app.hpp"
+#include "rgbd_common.hpp"
+
+namespace cadfit_demo {
+
+namespace ex = cadfit_examples;
+namespace fs = std::filesystem;
+
+inline constexpr const char* tool = "cadfit-demo";
+
+// Accuracy bars over the objects of the frame, for each method (scale-ICP and CPD; both end
+// with the visible-surface refinement of fit_detection).
+inline constexpr double bar_top1 =
+    1.0 / 3.0;  ///< share of objects whose best model is the true one
+inline constexpr double bar_rotation_deg = 10.0;    ///< median rotation error
+inline constexpr double bar_translation_m = 0.015;  ///< median translation error
+inline constexpr double bar_size = 0.10;            ///< median relative size error
+// CPD's E-step costs O(M·N) per iteration: smaller clouds keep it in the demo's budget.
+inline constexpr int cpd_cloud_points = 100, cpd_model_points = 150;
+
+/// What the command line asks for.
+struct Config {
+  std::string out = "demo-out";  ///< --out DIR
+  int seed = 1;                  ///< --seed: frame and library seed
+  int objects = 3;               ///< --objects on the table
+  std::string methods_list = "sicp,cpd";
+  std::vector<std::string> methods;            ///< --methods, split
+  int cloud_points = 600, model_points = 800;  ///< scale-ICP's (CPD: the constants above)
+  int threads = 0;
+  std::string score = "consistency";  ///< --score consistency|evidence|auto
+  int refine = 3, scale_search = 2;   ///< --refine, --scale-search
+  std::string write_inputs;           ///< --write-inputs DIR
+};
+
+/// One object's result for one method, against its ground truth.
+struct ObjectReport {
+  int index = 0;
+  std::string cls, truth, best;
+  bool revolution = true;
+  std::size_t points = 0;
+  double score = 0, rotation_deg = 0, translation_m = 0, size_error = 0, seconds = 0;
+  double silhouette = 0, free_space = 0, visibility = 0, margin = 0;
+  bool ambiguous = false;
+  std::string error;
+};
+
+/// The median of `v` (0 for none).
+inline double median(std::vector<double> v) {
+  if (v.empty()) return 0;
+  std::sort(v.begin(), v.end());
+  return v.size() % 2 ? v[v.size() / 2] : 0.5 * (v[v.size() / 2 - 1] + v[v.size() / 2]);
+}
+
+/// The extent of `m` along z, model units.
+inline double model_height(const cadfit::TriangleMeshD& m) {
+  const auto box = m.bounding_box();
+  return box.max().z() - box.min().z();
+}
+
+// A star-shaped outline of a mask (rays from the centroid, the farthest set pixel per ray), in
+// normalised image coordinates: the YOLO segmentation polygon a detector would write.
+inline std::vector<Eigen::Vector2d> mask_polygon(const cadfit::Mask& m, int rays = 72) {
+  double cu = 0, cv = 0, n = 0;
+  for (int v = 0; v < m.height; ++v)
+    for (int u = 0; u < m.width; ++u)
+      if (m.at(u, v)) cu += u + 0.5, cv += v + 0.5, n += 1;
+  std::vector<Eigen::Vector2d> poly;
+  if (n == 0) return poly;
+  cu /= n, cv /= n;
+  for (int k = 0; k < rays; ++k) {
+    const double a = 2 * std::numbers::pi * k / rays;
+    double far = 0.5;
+    for (double r = 0; r < m.width + m.height; r += 0.5) {
+      const int u = static_cast<int>(std::floor(cu + r * std::cos(a))),
+                v = static_cast<int>(std::floor(cv + r * std::sin(a)));
+      if (u < 0 || v < 0 || u >= m.width || v >= m.height) break;
+      if (m.at(u, v)) far = r + 0.7;
+    }
+    poly.emplace_back(std::clamp((cu + far * std::cos(a)) / m.width, 0.0, 1.0),
+                      std::clamp((cv + far * std::sin(a)) / m.height, 0.0, 1.0));
+  }
+  return poly;
+}
+
+/// --write-inputs: the frame as cadfit-rgbd inputs (see --help).
+inline void write_inputs(const fs::path& dir, const cadfit::TabletopFrame& frame,
+                         const std::vector<cadfit::NamedMesh>& all) {
+  fs::create_directories(dir / "masks");
+  cadfit::write_png((dir / "depth.png").string(), frame.depth_mm);
+  cadfit::write_png((dir / "color.png").string(), frame.color);
+  std::ofstream names(dir / "names.txt");
+  names << "cup\nbottle\n";
+  for (const auto& m : all) {
+    fs::create_directories(dir / "models" / m.category);
+    cadfit::write_mesh(dir / "models" / m.category / (m.name + ".off"), m.mesh);
+  }
+  std::ofstream det(dir / "detections.txt"), truth(dir / "truth.txt");
+  for (std::size_t i = 0; i < frame.objects.size(); ++i) {
+    const auto& o = frame.objects[i];
+    const auto& m = all[o.model_index];
+    const int cls = m.category == "cup" ? 0 : 1;
+    det << cls;
+    for (const auto& p : mask_polygon(o.detection)) det << ' ' << p.x() << ' ' << p.y();
+    det << '\n';
+    truth << i << ' ' << m.category << ' ' << m.name << '\n';
+    cadfit::Image<std::uint8_t> mask(o.detection.width, o.detection.height, 1, 0);
+    for (std::size_t k = 0; k < o.detection.data.size(); ++k)
+      mask.data[k] = o.detection.data[k] ? 255 : 0;
+    cadfit::write_png(
+        (dir / "masks" / (std::to_string(i) + "_" + std::to_string(cls) + ".png")).string(), mask);
+  }
+  const auto& K = frame.intrinsics;
+  std::ofstream(dir / "intrinsics.txt")
+      << K.fx << ',' << K.fy << ',' << K.cx << ',' << K.cy << '\n';
+}
+
+/// The model library: every mesh, and per class ("cup", "bottle") the indices into it.
+struct Library {
+  std::vector<cadfit::NamedMesh> all;
+  std::vector<cadfit::TriangleMeshD> meshes;
+  std::vector<std::string> classes{"cup", "bottle"};
+  std::vector<std::vector<std::size_t>> class_to_all;
+
+  /// Each class's models sampled at about `points` samples.
+  [[nodiscard]] std::vector<cadfit::ModelLibrary> sampled(int points) const {
+    cadfit::SamplingSpec spec;
+    spec.target_points = static_cast<std::size_t>(points);
+    std::vector<cadfit::ModelLibrary> libs(classes.size());
+    for (std::size_t c = 0; c < classes.size(); ++c)
+      for (const std::size_t i : class_to_all[c]) libs[c].add(all[i].name, all[i].mesh, spec);
+    return libs;
+  }
+};
+
+/// Stage 0: 15 cups/mugs and 15 bottles, millimetres, from the seed.
+inline Library make_library(int seed) {
+  Library lib;
+  lib.all = cadfit::make_cup_family(static_cast<std::uint64_t>(seed) * 7919 + 11);
+  for (auto& b : cadfit::make_bottle_family(static_cast<std::uint64_t>(seed) * 7919 + 13))
+    lib.all.push_back(std::move(b));
+  for (const auto& m : lib.all) lib.meshes.push_back(m.mesh);
+  lib.class_to_all.resize(lib.classes.size());
+  for (std::size_t i = 0; i < lib.all.size(); ++i)
+    lib.class_to_all[lib.all[i].category == "cup" ? 0 : 1].push_back(i);
+  return lib;
+}
+
+/// Stage 0: the table-top frame with --objects of the library's models.
+inline cadfit::TabletopFrame make_frame(const Config& c, const Library& lib) {
+  cadfit::TabletopOptions topt;
+  topt.object_count = c.objects;
+  return cadfit::make_tabletop_frame(lib.meshes, static_cast<std::uint64_t>(c.seed), topt);
+}
+
+/// One method's run over the frame.
+struct MethodRun {
+  std::string method;
+  int cloud_points = 0, model_points = 0;
+  std::vector<ObjectReport> rows;
+  std::vector<cadfit::PlacedModel> placed;
+  double wall = 0, cpu = 0;  ///< seconds for the fits
+};
+
+/// The errors of `best` against the truth `o` (see --help), into `r`.
+inline void measure(const cadfit::TabletopObject& o, const cadfit::NamedMesh& truth,
+                    const cadfit::NamedMesh& found, const cadfit::ModelFit& best, ObjectReport& r) {
+  // A cup found for a mug (handle hidden) has no defined turn about its axis either.
+  r.revolution = r.revolution || r.best.rfind("mug_", 0) != 0;
+  const Eigen::Matrix3d& Rt = o.T_camera_model.rotation;
+  const Eigen::Matrix3d& Re = best.T_camera_model.rotation;
+  if (r.revolution) {
+    const double d = std::clamp((Rt.col(2)).dot(Re.col(2)), -1.0, 1.0);
+    r.rotation_deg = std::acos(d) * 180 / std::numbers::pi;
+  } else {
+    r.rotation_deg = cadfit::rotation_distance(Rt, Re) * 180 / std::numbers::pi;
+  }
+  r.translation_m = (o.T_camera_model.translation - best.T_camera_model.translation).norm();
+  const double h_true = o.T_camera_model.scale * model_height(truth.mesh);
+  const double h_est = best.T_camera_model.scale * model_height(found.mesh);
+  r.size_error = std::abs(h_est - h_true) / h_true;
+}
+
+/// Stages 1-2 with `method` for every object: its object cloud, then every model of its class
+/// from every start (the other objects' detections known occluders), measured against the truth.
+inline MethodRun run_method(const Config& c, const Library& lib, const cadfit::TabletopFrame& frame,
+                            const std::string& method) {
+  MethodRun run;
+  run.method = method;
+  ex::RgbdSolverConfig sc;
+  sc.method = method;
+  const bool cpd = method == "cpd";
+  if (cpd) sc.max_iterations = 30;
+  run.cloud_points = cpd ? cpd_cloud_points : c.cloud_points;
+  run.model_points = cpd ? cpd_model_points : c.model_points;
+  const std::vector<cadfit::ModelLibrary> libraries = lib.sampled(run.model_points);
+  const auto& K = frame.intrinsics;
+  // Stage 1 per object.
+  cadfit::ObjectCloudOptions copt;
+  copt.depth.depth_scale = 0.001;
+  copt.target_points = static_cast<std::size_t>(run.cloud_points);
+  std::vector<cadfit::ObjectCloud<double>> clouds;
+  std::vector<cadfit::Mask> masks;
+  for (const auto& o : frame.objects) {
+    clouds.push_back(cadfit::object_cloud(frame.depth_mm, o.detection, K, copt));
+    masks.push_back(o.detection);
+  }
+  cadfit::FitOptions fopt;
+  fopt.multi_start.threads = c.threads;
+  fopt.refine_starts = c.refine;
+  fopt.scale_search_starts = c.scale_search;
+  const auto m0 = std::chrono::steady_clock::now();
+  const std::clock_t c0 = std::clock();
+  for (std::size_t i = 0; i < frame.objects.size(); ++i) {
+    const auto& o = frame.objects[i];
+    const auto& truth = lib.all[o.model_index];
+    ObjectReport r;
+    r.index = static_cast<int>(i);
+    r.cls = truth.category;
+    r.truth = truth.name;
+    r.revolution = truth.name.rfind("mug_", 0) != 0;
+    r.points = clouds[i].cloud.size();
+    const std::size_t k = truth.category == "cup" ? 0 : 1;
+    const auto t0 = std::chrono::steady_clock::now();
+    if (clouds[i].status != cadfit::Status::ok) {
+      r.error = clouds[i].message;
+    } else {
+      fopt.progress = [&](std::size_t done, std::size_t total, const cadfit::ModelFit& f) {
+        std::fprintf(stderr, "\r  %s object %zu (%s): model %zu/%zu %-10s score %.3f   ",
+                     method.c_str(), i, truth.category.c_str(), done, total, f.model.c_str(),
+                     f.score);
+      };
+      // Stage 2: the other objects' detections are known occluders of this one.
+      const cadfit::Mask occluders = cadfit::other_detections(masks, i);
+      fopt.rescore = ex::depth_rescore(frame.depth_mm, o.detection, K, 0.001, occluders);
+      if (c.score == "evidence" || (c.score == "auto" && !cpd))
+        fopt.evidence = ex::view_evidence_of(frame.depth_mm, o.detection, K, 0.001, occluders);
+      const cadfit::DetectionFit fit = ex::fit_with(sc, clouds[i].cloud, libraries[k], fopt);
+      const auto& best = fit.best();
+      const std::size_t best_all = lib.class_to_all[k][best.model_index];
+      r.best = lib.all[best_all].name;
+      r.score = best.score;
+      r.silhouette = best.silhouette;
+      r.free_space = best.free_space;
+      r.visibility = best.visibility;
+      r.margin = fit.margin;
+      r.ambiguous = fit.ambiguous;
+      measure(o, truth, lib.all[best_all], best, r);
+      char label[96];
+      std::snprintf(label, sizeof label, "%s s=%.2f x=%.3g%s", r.best.c_str(), best.score,
+                    best.scale(), fit.ambiguous ? " AMBIGUOUS" : "");
+      run.placed.push_back({&lib.all[best_all].mesh, best.T_camera_model, ex::palette(i), label});
+    }
+    r.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    std::fprintf(stderr, "\r%-90s\r", "");
+    run.rows.push_back(r);
+  }
+  run.wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - m0).count();
+  run.cpu = double(std::clock() - c0) / CLOCKS_PER_SEC;
+  return run;
+}
+
+/// A method's summary against the bars.
+struct Summary {
+  int top1 = 0;
+  double top1_rate = 0, rotation = 0, translation = 0, size = 0;  ///< medians
+  bool pass = false;
+};
+
+/// Stage 3: the table of one method on stdout, and its summary against the bars.
+inline Summary print_table(const MethodRun& run) {
+  std::printf(
+      "\n%s (24 starts x 15 models per object, clouds of ~%d points, models of ~%d; %.1f s "
+      "wall, %.1f s CPU)\n",
+      run.method.c_str(), run.cloud_points, run.model_points, run.wall, run.cpu);
+  std::printf("%-3s %-7s %-10s %-10s %5s %6s %9s %8s %7s %6s %7s\n", "#", "class", "truth", "best",
+              "top1", "pts", "rot[deg]", "trans[mm]", "size[%]", "time[s]", "margin");
+  std::vector<double> rot, trans, size;
+  Summary s;
+  for (const auto& r : run.rows) {
+    if (!r.error.empty()) {
+      std::printf("%-3d %-7s %-10s error: %s\n", r.index, r.cls.c_str(), r.truth.c_str(),
+                  r.error.c_str());
+      rot.push_back(180), trans.push_back(1), size.push_back(1);
+      continue;
+    }
+    const bool ok = r.best == r.truth;
+    s.top1 += ok;
+    rot.push_back(r.rotation_deg), trans.push_back(r.translation_m), size.push_back(r.size_error);
+    std::printf("%-3d %-7s %-10s %-10s %5s %6zu %8.2f%s %9.1f %7.1f %6.2f %6.3f%s\n", r.index,
+                r.cls.c_str(), r.truth.c_str(), r.best.c_str(), ok ? "yes" : "no", r.points,
+                r.rotation_deg, r.revolution ? "a" : " ", 1000 * r.translation_m,
+                100 * r.size_error, r.seconds, r.margin, r.ambiguous ? "?" : " ");
+  }
+  s.top1_rate = run.rows.empty() ? 0.0 : double(s.top1) / double(run.rows.size());
+  s.rotation = median(rot), s.translation = median(trans), s.size = median(size);
+  s.pass = s.top1_rate >= bar_top1 - 1e-9 && s.rotation <= bar_rotation_deg &&
+           s.translation <= bar_translation_m && s.size <= bar_size;
+  std::printf(
+      "summary: top-1 %d/%zu (bar >= %.0f%%), median rotation %.2f deg (bar <= %.0f), median "
+      "translation "
+      "%.1f mm (bar <= %.0f), median size error %.1f%% (bar <= %.0f%%): %s\n",
+      s.top1, run.rows.size(), 100 * bar_top1, s.rotation, bar_rotation_deg, 1000 * s.translation,
+      1000 * bar_translation_m, 100 * s.size, 100 * bar_size, s.pass ? "PASS" : "FAIL");
+  std::printf(
+      "(a: up-axis angle, body of revolution; ?: ambiguous, the best two models within "
+      "the margin)\n");
+  return s;
+}
+
+/// The report's entry of one method: {"objects": [...], "top1_rate", the medians, "seconds",
+/// "cpu_seconds", "pass"}.
+inline ex::JsonValue method_json(const MethodRun& run, const Summary& s) {
+  ex::JsonValue objects = ex::JsonValue::array();
+  for (const auto& r : run.rows) {
+    ex::JsonValue o = {
+        {"index", r.index}, {"class", r.cls}, {"truth", r.truth}, {"points", r.points}};
+    if (!r.error.empty()) {
+      o["error"] = r.error;
+    } else {
+      o["best_model"] = r.best;
+      o["top1"] = r.best == r.truth;
+      o["score"] = r.score;
+      o["silhouette"] = r.silhouette;
+      o["free_space"] = r.free_space;
+      o["visibility"] = r.visibility;
+      o["margin"] = r.margin;
+      o["ambiguous"] = r.ambiguous;
+      o["rotation_error_deg"] = r.rotation_deg;
+      o["rotation_error_kind"] = r.revolution ? "up_axis" : "full";
+      o["translation_error_m"] = r.translation_m;
+      o["size_error"] = r.size_error;
+    }
+    o["seconds"] = r.seconds;
+    objects.push_back(std::move(o));
+  }
+  return {{"objects", std::move(objects)},
+          {"top1_rate", s.top1_rate},
+          {"median_rotation_error_deg", s.rotation},
+          {"median_translation_error_m", s.translation},
+          {"median_size_error", s.size},
+          {"seconds", run.wall},
+          {"cpu_seconds", run.cpu},
+          {"pass", s.pass}};
+}
+
+/// The report's head: {"seed", "bars": {...}}; "methods" and "pass" follow.
+inline ex::JsonValue report_head(const Config& c) {
+  return {{"seed", c.seed},
+          {"bars",
+           {{"top1", bar_top1},
+            {"rotation_deg", bar_rotation_deg},
+            {"translation_m", bar_translation_m},
+            {"size", bar_size}}},
+          {"methods", ex::JsonValue::object()}};
+}
+
+/// One panel of the picture: the frame's colour image with `placed` drawn and a title.
+inline cadfit::Image<std::uint8_t> panel(const cadfit::TabletopFrame& frame,
+                                         const std::vector<cadfit::PlacedModel>& placed,
+                                         const std::string& title) {
+  const cadfit::Rgb white{255, 255, 255}, black{0, 0, 0};
+  cadfit::Image<std::uint8_t> p = frame.color;
+  cadfit::draw_models(p, frame.intrinsics, placed);
+  cadfit::draw_text(p, 4, 4, title, white, 1, &black);
+  return p;
+}
+
+/// The truth panel: every object's true model at its true pose.
+inline cadfit::Image<std::uint8_t> truth_panel(const cadfit::TabletopFrame& frame,
+                                               const Library& lib) {
+  std::vector<cadfit::PlacedModel> truth;
+  for (std::size_t i = 0; i < frame.objects.size(); ++i) {
+    const auto& o = frame.objects[i];
+    char label[96];
+    std::snprintf(label, sizeof label, "%s x=%.3g", lib.all[o.model_index].name.c_str(),
+                  o.T_camera_model.scale);
+    truth.push_back({&lib.all[o.model_index].mesh, o.T_camera_model, ex::palette(i), label});
+  }
+  return panel(frame, truth, "truth (model scale)");
+}
+
+/// The picture: the panels side by side (one per method, then the truth), written as PNG.
+inline void write_picture(const fs::path& path, const cadfit::TabletopFrame& frame,
+                          const std::vector<cadfit::Image<std::uint8_t>>& panels) {
+  const auto& K = frame.intrinsics;
+  cadfit::Image<std::uint8_t> picture(
+      K.width * static_cast<int>(std::max<std::size_t>(panels.size(), 1)), K.height, 3, 0);
+  for (std::size_t p = 0; p < panels.size(); ++p)
+    for (int y = 0; y < K.height; ++y)
+      for (int x = 0; x < K.width; ++x)
+        for (int ch = 0; ch < 3; ++ch)
+          picture(static_cast<int>(p) * K.width + x, y, ch) = panels[p](x, y, ch);
+  cadfit::write_png(path.string(), picture);
+}
+
+}  // namespace cadfit_demo
