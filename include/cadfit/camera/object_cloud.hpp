@@ -41,15 +41,18 @@ struct ObjectCloudOptions {
   /// the erosion are eroded less (halving the radius until at least `min_points` pixels stay).
   int erode_px = 3;
   /// Statistical outlier removal (mean distance to the k nearest neighbours); off when
-  /// `outliers.neighbors` is 0.
+  /// `outliers.neighbors` is 0. k = 16 and 1.5 σ are milder than the filter's own (20, 1σ): an
+  /// eroded object cloud has few true outliers left, and its border points must stay.
   StatisticalOutlierOptions outliers{16, 1.5};
   /// Points to keep after voxel down-sampling (about; the voxel edge is searched so that the
-  /// count lands within ±30%). 0 keeps every point.
+  /// count lands within ±30%). 0 keeps every point. 1500 bounds the cost of the fits that follow
+  /// (a multi-start fit runs each start over every point) whatever the mask's size.
   std::size_t target_points = 1500;
   /// Keep only points within this distance (depth units after scaling) of the median depth of
   /// the detection (removes background seen through a loose mask); infinity = off.
   double max_depth_from_median = std::numeric_limits<double>::infinity();
-  /// Fewer valid points than this after cleaning: status `too_few_points`.
+  /// Fewer valid points than this after cleaning: status `too_few_points` (30: well above the 7
+  /// unknowns of a similarity, so a fit is not decided by a handful of pixels).
   std::size_t min_points = 30;
 };
 
