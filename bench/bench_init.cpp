@@ -111,10 +111,12 @@ void report_fit(benchmark::State& state, const cadfit::Start& best) {
 }
 
 // Args: threads over starts; relative-RMSE stop in units of 1e-6 (0: off, the default; the
-// step thresholds stay at 1e-7 either way).
+// step thresholds stay at 1e-7 either way); halving (1: MultiStartOptions::halving at its
+// defaults, 0: every start solved to the end on all points).
 void BM_MultiStartScaleIcp(benchmark::State& state) {
   const InitFixture& f = init_fixture();
-  const auto options = start_options(static_cast<int>(state.range(0)));
+  auto options = start_options(static_cast<int>(state.range(0)));
+  if (state.range(2) != 0) options.halving = cadfit::HalvingSchedule{};
   const cadfit::ScaleIcp solver = make_solver(1e-6 * static_cast<double>(state.range(1)));
   cadfit::MultiStartResult r;
   for (auto _ : state) {
@@ -129,10 +131,12 @@ void BM_MultiStartScaleIcp(benchmark::State& state) {
   state.counters["scan_points"] = static_cast<double>(f.scan.cols());
 }
 BENCHMARK(BM_MultiStartScaleIcp)
-    ->Args({1, 0})
-    ->Args({2, 0})
-    ->Args({1, 100})
-    ->ArgNames({"threads", "rel_rmse_eps_1e-6"})
+    ->Args({1, 0, 0})
+    ->Args({2, 0, 0})
+    ->Args({1, 100, 0})
+    ->Args({1, 0, 1})
+    ->Args({2, 0, 1})
+    ->ArgNames({"threads", "rel_rmse_eps_1e-6", "halving"})
     ->Unit(benchmark::kMillisecond)
     ->MeasureProcessCPUTime()
     ->UseRealTime();
@@ -161,11 +165,12 @@ void BM_LibraryBuild(benchmark::State& state) {
 }
 BENCHMARK(BM_LibraryBuild)->Unit(benchmark::kMillisecond)->MeasureProcessCPUTime()->UseRealTime();
 
-// Arg: threads over starts. 15 models × 24 starts.
+// Args: threads over starts; halving (as BM_MultiStartScaleIcp's). 15 models × 24 starts.
 void BM_Retrieve15(benchmark::State& state) {
   const RetrievalFixture& f = retrieval_fixture();
   const auto solver = make_solver();
-  const auto options = start_options(static_cast<int>(state.range(0)));
+  auto options = start_options(static_cast<int>(state.range(0)));
+  if (state.range(1) != 0) options.halving = cadfit::HalvingSchedule{};
   std::vector<cadfit::RetrievalEntry> ranking;
   for (auto _ : state) {
     ranking = cadfit::retrieve(f.scan, f.library, solver, options);
@@ -179,9 +184,11 @@ void BM_Retrieve15(benchmark::State& state) {
   report_fit(state, ranking[std::min(rank, ranking.size() - 1)].fits.best());
 }
 BENCHMARK(BM_Retrieve15)
-    ->Arg(1)
-    ->Arg(2)
-    ->ArgName("threads")
+    ->Args({1, 0})
+    ->Args({2, 0})
+    ->Args({1, 1})
+    ->Args({2, 1})
+    ->ArgNames({"threads", "halving"})
     ->Unit(benchmark::kMillisecond)
     ->MeasureProcessCPUTime()
     ->UseRealTime()
