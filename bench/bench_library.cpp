@@ -5,7 +5,9 @@
 // copies of all the real meshes of ../shared/data (the mug's own stretched copies included).
 // A query: a rendered partial view (640x480, f = 525, 1 mm noise, the object 0.24 m across) ->
 // descriptor -> the 10 nearest models -> 24-start scale-ICP on 1,000 scan points (the
-// cadfit-retrieve defaults). Counters: "right_first" (1 when the real mesh ranks first).
+// cadfit-retrieve defaults; "halving" args: MultiStartOptions::halving at its defaults).
+// Counters: "right_first" (1 when the real mesh ranks first), "real_candidate_rank" (its rank
+// among the descriptor's candidates, 0 = pruned) and "real_final_rank" (after registration).
 // BM_Recall prints the recall@k table of the descriptor variants on the real meshes.
 // Run with OMP_WAIT_POLICY=passive; the CPU column is the process's (all threads).
 #include <benchmark/benchmark.h>
@@ -94,12 +96,25 @@ const Eigen::Matrix3Xd& query_scan() {
   return scan;
 }
 
+/// Where the real mesh came out of one query: its rank among the descriptor's candidates and
+/// in the registration's ranking (1 = first; 0 = not among the candidates).
+struct QueryOutcome {
+  std::size_t candidate_rank = 0, final_rank = 0;
+  [[nodiscard]] bool right_first() const { return final_rank == 1; }
+  void report(benchmark::State& state) const {
+    state.counters["right_first"] = right_first() ? 1 : 0;
+    state.counters["real_candidate_rank"] = static_cast<double>(candidate_rank);
+    state.counters["real_final_rank"] = static_cast<double>(final_rank);
+  }
+};
+
 /// Descriptor pruning to `top_k`, then 24-start scale-ICP of a 1,000-point scan subset against
-/// the kept models; returns whether the real mesh ranked first.
-bool query(const cadfit::LibraryIndex& index, const Eigen::Matrix3Xd& scan, std::size_t top_k,
-           int threads) {
+/// the kept models (with `halving`: MultiStartOptions::halving at its defaults).
+QueryOutcome query(const cadfit::LibraryIndex& index, const Eigen::Matrix3Xd& scan,
+                   std::size_t top_k, int threads, bool halving = false) {
   const auto keep = index.candidates(scan, top_k);
   const auto lib = index.library(keep);
+  QueryOutcome out;
   const Eigen::Index n = std::min<Eigen::Index>(scan.cols(), 1000);
   Eigen::Matrix3Xd sub(3, n);
   for (Eigen::Index i = 0; i < n; ++i) sub.col(i) = scan.col((i * scan.cols()) / n);
@@ -107,8 +122,13 @@ bool query(const cadfit::LibraryIndex& index, const Eigen::Matrix3Xd& scan, std:
   cadfit::MultiStartOptions ms;
   ms.score_epsilon = 2.0 * cadfit::scan_spacing(scan);
   ms.threads = threads;
+  if (halving) ms.halving = cadfit::HalvingSchedule{};
   const auto ranking = cadfit::retrieve(sub, lib, sicp, ms);
-  return lib[ranking.front().model_index].name == real_name;
+  for (std::size_t k = 0; k < lib.size(); ++k)
+    if (lib[k].name == real_name) out.candidate_rank = k + 1;
+  for (std::size_t k = 0; k < ranking.size(); ++k)
+    if (lib[ranking[k].model_index].name == real_name) out.final_rank = k + 1;
+  return out;
 }
 
 bool have_data(benchmark::State& state) {
@@ -158,20 +178,23 @@ void BM_IndexLoad(benchmark::State& state) {
 BENCHMARK(BM_IndexLoad)->Arg(200)->Arg(1000)->Unit(benchmark::kMillisecond)->Iterations(3);
 
 /// 200 models, no index: read every mesh, describe it, prune, register (loading included).
+/// Args: threads; halving (1: MultiStartOptions::halving at its defaults).
 void BM_Query200FromFolder(benchmark::State& state) {
   if (!have_data(state)) return;
   const auto& dir = library_folder(200);
   const int threads = static_cast<int>(state.range(0));
-  bool right = false;
+  QueryOutcome outcome;
   for (auto _ : state) {
     const auto index = cadfit::LibraryIndex::build(dir, {}, {}, nullptr, threads);
-    right = query(index, query_scan(), 10, threads);
+    outcome = query(index, query_scan(), 10, threads, state.range(1) != 0);
   }
-  state.counters["right_first"] = right ? 1 : 0;
+  outcome.report(state);
 }
 BENCHMARK(BM_Query200FromFolder)
-    ->Arg(1)
-    ->Arg(2)
+    ->Args({1, 0})
+    ->Args({2, 0})
+    ->Args({1, 1})
+    ->ArgNames({"threads", "halving"})
     ->Unit(benchmark::kMillisecond)
     ->MeasureProcessCPUTime()
     ->UseRealTime()
@@ -182,12 +205,12 @@ void BM_QueryIndexed(benchmark::State& state) {
   if (!have_data(state)) return;
   const auto& file = index_file(static_cast<int>(state.range(0)));
   const int threads = static_cast<int>(state.range(1));
-  bool right = false;
+  QueryOutcome outcome;
   for (auto _ : state) {
     const auto index = cadfit::LibraryIndex::load(file);
-    right = query(index, query_scan(), 10, threads);
+    outcome = query(index, query_scan(), 10, threads);
   }
-  state.counters["right_first"] = right ? 1 : 0;
+  outcome.report(state);
 }
 BENCHMARK(BM_QueryIndexed)
     ->Args({200, 1})
@@ -199,7 +222,8 @@ BENCHMARK(BM_QueryIndexed)
     ->UseRealTime()
     ->Iterations(2);
 
-/// Once indexed and loaded (a process serving many detections): prune + register only.
+/// Once indexed and loaded (a process serving many detections): prune + register only. Args:
+/// models, top_k (descriptor candidates kept), halving (as BM_Query200FromFolder's).
 void BM_DetectionIndexedLoaded(benchmark::State& state) {
   if (!have_data(state)) return;
   static std::map<int, std::unique_ptr<cadfit::LibraryIndex>> loaded;
@@ -207,13 +231,17 @@ void BM_DetectionIndexedLoaded(benchmark::State& state) {
   if (!loaded[n])
     loaded[n] = std::make_unique<cadfit::LibraryIndex>(cadfit::LibraryIndex::load(index_file(n)));
   const std::size_t top_k = static_cast<std::size_t>(state.range(1));
-  bool right = false;
-  for (auto _ : state) right = query(*loaded[n], query_scan(), top_k, 1);
-  state.counters["right_first"] = right ? 1 : 0;
+  QueryOutcome outcome;
+  for (auto _ : state) outcome = query(*loaded[n], query_scan(), top_k, 1, state.range(2) != 0);
+  outcome.report(state);
 }
 BENCHMARK(BM_DetectionIndexedLoaded)
-    ->Args({1000, 10})
-    ->Args({1000, 5})
+    ->Args({1000, 10, 0})
+    ->Args({1000, 5, 0})
+    ->Args({1000, 10, 1})
+    ->Args({1000, 20, 1})
+    ->Args({1000, 40, 1})
+    ->ArgNames({"models", "top_k", "halving"})
     ->Unit(benchmark::kMillisecond)
     ->MeasureProcessCPUTime()
     ->UseRealTime()
