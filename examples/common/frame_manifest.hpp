@@ -42,7 +42,7 @@
 #include <string>
 #include <vector>
 
-#include "json.hpp"
+#include <nlohmann/json.hpp>
 
 namespace cadfit_examples {
 
@@ -258,10 +258,11 @@ ManifestRunStats run_manifest(const std::vector<ManifestFrame>& frames, const Sh
       line += ", \"result\": " + result + "}";
     } catch (const std::exception& e) {
       ++st.failed;
-      Json err;
-      err.begin_object().key("error").value(std::string(e.what())).end_object();
-      const std::string body = err.str();  // {"error": "..."}
-      line += ", " + body.substr(1);
+      // The message as a JSON string (bytes that are not UTF-8 replaced by U+FFFD).
+      line +=
+          ", \"error\": " +
+          nlohmann::json(e.what()).dump(-1, ' ', false, nlohmann::json::error_handler_t::replace) +
+          "}";
     }
     o << line << '\n';
     o.flush();

@@ -1,6 +1,6 @@
 // Shared by cadfit-rgbd and cadfit-demo: the two solvers of the RGB-D pipeline (one scale-ICP
 // type and one rigid-CPD type, so each program instantiates the heavy solver templates once),
-// their settings, and the JSON of one detection.
+// their settings, the re-scoring and the picture labels (the JSON of a detection: rgbd_json.hpp).
 #pragma once
 #include <cstdio>
 #include <memory>
@@ -12,8 +12,7 @@
 #include <cadfit/pipeline/rgbd.hpp>
 #include <cadfit/viz/text.hpp>
 
-#include "cli.hpp"
-#include "json.hpp"
+#include "usage_error.hpp"
 
 namespace cadfit_examples {
 
@@ -113,57 +112,6 @@ inline std::string fit_label(int index, const cadfit::DetectionFit& fit,
   char nums[64];
   std::snprintf(nums, sizeof nums, " s=%.2f x=%.3g", best.score, best.scale());
   return "#" + std::to_string(index) + " " + name + nums + (fit.ambiguous ? " AMBIGUOUS" : "");
-}
-
-/// The JSON of one fitted detection: "index", "class", "points", "best_model", "transform"
-/// (4x4 rows, model -> camera), "scale" (model -> camera), "score", "status" (the best fit's
-/// solver status), "message" (what is wrong with the best fit, empty when nothing), "ranking".
-inline void write_detection(Json& j, int index, const std::string& cls, std::size_t points,
-                            const cadfit::DetectionFit& fit, const cadfit::ModelLibrary& library,
-                            const std::string& message = "") {
-  const auto& best = fit.best();
-  j.begin_object();
-  j.key("index").value(index);
-  j.key("class").value(cls);
-  j.key("points").value(points);
-  j.key("best_model").value(model_stem(library[best.model_index].name));
-  j.key("transform").matrix(best.T_camera_model.matrix());
-  j.key("scale").value(best.scale());
-  j.key("score").value(best.score);
-  j.key("silhouette").value(best.silhouette);
-  j.key("free_space").value(best.free_space);
-  j.key("visibility").value(best.visibility);
-  j.key("margin").value(fit.margin);
-  j.key("ambiguous").value(fit.ambiguous);
-  j.key("inlier_rate").value(best.inlier_rate);
-  j.key("rmse").value(best.rmse);
-  j.key("status").value(cadfit::to_string(best.status));
-  j.key("message").value(message);
-  j.key("ranking").begin_array();
-  for (const auto& f : fit.ranking) {
-    j.begin_object();
-    j.key("model").value(model_stem(library[f.model_index].name));
-    j.key("score").value(f.score);
-    j.key("silhouette").value(f.silhouette);
-    j.key("free_space").value(f.free_space);
-    j.key("visibility").value(f.visibility);
-    j.key("scale").value(f.scale());
-    j.key("rmse").value(f.rmse);
-    j.end_object();
-  }
-  j.end_array();
-  j.end_object();
-}
-
-/// The JSON of a failed detection: "index", "class", "points", "error".
-inline void write_failed_detection(Json& j, int index, const std::string& cls, std::size_t points,
-                                   const std::string& error) {
-  j.begin_object();
-  j.key("index").value(index);
-  j.key("class").value(cls);
-  j.key("points").value(points);
-  j.key("error").value(error);
-  j.end_object();
 }
 
 /// A distinct colour per detection for pictures.

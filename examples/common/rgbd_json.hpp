@@ -1,0 +1,56 @@
+// The JSON of one detection, shared by cadfit-rgbd and cadfit-demo (nlohmann-json via app.hpp).
+#pragma once
+#include <cstddef>
+#include <string>
+
+#include <cadfit/pipeline/rgbd.hpp>
+
+#include "app.hpp"
+#include "rgbd_common.hpp"
+
+namespace cadfit_examples {
+
+/// The JSON of one fitted detection: "index", "class", "points", "best_model", "transform"
+/// (4x4 rows, model -> camera), "scale" (model -> camera), "score", "silhouette", "free_space",
+/// "visibility", "margin", "ambiguous", "inlier_rate", "rmse", "status" (the best fit's solver
+/// status), "message" (what is wrong with the best fit, empty when nothing), "ranking".
+inline JsonValue detection_json(int index, const std::string& cls, std::size_t points,
+                                const cadfit::DetectionFit& fit,
+                                const cadfit::ModelLibrary& library,
+                                const std::string& message = "") {
+  const auto& best = fit.best();
+  JsonValue ranking = JsonValue::array();
+  for (const auto& f : fit.ranking)
+    ranking.push_back({{"model", model_stem(library[f.model_index].name)},
+                       {"score", f.score},
+                       {"silhouette", f.silhouette},
+                       {"free_space", f.free_space},
+                       {"visibility", f.visibility},
+                       {"scale", f.scale()},
+                       {"rmse", f.rmse}});
+  return {{"index", index},
+          {"class", cls},
+          {"points", points},
+          {"best_model", model_stem(library[best.model_index].name)},
+          {"transform", json_rows(best.T_camera_model.matrix())},
+          {"scale", best.scale()},
+          {"score", best.score},
+          {"silhouette", best.silhouette},
+          {"free_space", best.free_space},
+          {"visibility", best.visibility},
+          {"margin", fit.margin},
+          {"ambiguous", fit.ambiguous},
+          {"inlier_rate", best.inlier_rate},
+          {"rmse", best.rmse},
+          {"status", std::string(cadfit::to_string(best.status))},
+          {"message", message},
+          {"ranking", std::move(ranking)}};
+}
+
+/// The JSON of a failed detection: "index", "class", "points", "error".
+inline JsonValue failed_detection_json(int index, const std::string& cls, std::size_t points,
+                                       const std::string& error) {
+  return {{"index", index}, {"class", cls}, {"points", points}, {"error", error}};
+}
+
+}  // namespace cadfit_examples

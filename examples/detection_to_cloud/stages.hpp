@@ -1,0 +1,281 @@
+// cadfit-rgbd's stages for one frame, in the order of the pipeline's figure: read the frame
+// (depth, colour, intrinsics, detections), then per detection the object cloud (stage 1) and
+// every model of its class from every start, re-scored against the depth image (stage 2), then
+// the outputs (stage 3: JSON, scene, picture). `run_frames` runs them for every frame of a
+// manifest.
+#pragma once
+#include <chrono>
+#include <cstdio>
+#include <ctime>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <map>
+#include <string>
+#include <vector>
+
+#include <cadfit/image/png.hpp>
+#include <cadfit/io/io.hpp>
+#include <cadfit/pipeline/rgbd.hpp>
+
+#include "app.hpp"
+#include "frame.hpp"
+#include "frame_manifest.hpp"
+#include "inputs.hpp"
+#include "rgbd_common.hpp"
+#include "rgbd_json.hpp"
+
+namespace cadfit_rgbd {
+
+inline constexpr const char* tool = "cadfit-rgbd";
+
+/// One frame's inputs: from the flags, or from a manifest line.
+struct FrameInputs {
+  fs::path depth, color, detections;
+  std::string intrinsics;      ///< "fx,fy,cx,cy", checked against the depth image when read
+  double depth_scale = 0.001;  ///< metres per depth unit (millimetre PNGs)
+};
+
+/// What the command line asks for (what holds for every frame, and the single frame's inputs).
+struct Config {
+  ex::RgbdSolverConfig solver;
+  cadfit::FitOptions fit_options;
+  std::string init = "cube24";  ///< --init: the starts' rotations
+  std::vector<std::string> names;
+  fs::path names_file, models_dir;
+  cadfit::ObjectCloudOptions cloud_options;  ///< depth_scale is set per frame
+  cadfit::SamplingSpec sampling;
+  double occluder_weight = 0.0;
+  int cloud_points = 0, model_points = 0;  ///< 0: the method's default (600/800 sicp, 250/400 cpd)
+  int erode = 3;
+  FrameInputs frame;                    ///< --depth, --color, --detections, --intrinsics, ...
+  std::string json, scene, picture;     ///< outputs of a single frame ("": not written)
+  std::string manifest, output, shard;  ///< --manifest mode
+  bool intrinsics_given = false, depth_scale_given = false;
+};
+
+/// The class libraries, loaded on first use and shared by every frame.
+struct Libraries {
+  std::map<std::string, cadfit::ModelLibrary> loaded;
+  std::map<std::string, std::string> errors;
+
+  const cadfit::ModelLibrary& of(const std::string& cls, const Config& c) {
+    if (!loaded.count(cls) && !errors.count(cls)) {
+      try {
+        std::vector<std::string> skipped;
+        loaded.emplace(
+            cls, cadfit::ModelLibrary::load_directory(c.models_dir / cls, c.sampling, &skipped));
+        for (const auto& why : skipped)
+          std::fprintf(stderr, "%s: warning: class %s: skipped a model: %s\n", tool, cls.c_str(),
+                       why.c_str());
+      } catch (const std::exception& e) {
+        errors[cls] = e.what();
+      }
+    }
+    if (errors.count(cls)) throw cadfit::Error(cadfit::Status::empty_input, errors[cls]);
+    return loaded.at(cls);
+  }
+};
+
+/// What one frame gave: its JSON, its counts, and what the picture and scene need.
+struct FrameResult {
+  ex::JsonValue json;
+  int failed = 0;   ///< detections that could not be fitted
+  int suspect = 0;  ///< fitted, but the best fit failed or explains nothing
+  std::vector<cadfit::PlacedModel> placed;
+  std::vector<cadfit::CloudD> scans;
+  cadfit::Image<std::uint16_t> depth;
+  cadfit::Image<std::uint8_t> picture;  ///< the colour image, when given
+  cadfit::PinholeIntrinsics K;
+};
+
+/// Stage 0: the frame's images, intrinsics and detections.
+inline std::vector<Detection> read_frame(const FrameInputs& in, FrameResult& out) {
+  try {
+    out.depth = cadfit::read_png_u16(in.depth.string());
+  } catch (const std::exception& e) {
+    throw ex::UsageError(std::string("--depth: ") + e.what());
+  }
+  if (in.intrinsics.empty()) throw ex::UsageError("--intrinsics is required (see --help)");
+  out.K = parse_intrinsics(in.intrinsics, out.depth.width, out.depth.height);
+  warn_depth_range(out.depth, in.depth_scale);
+  if (!in.color.empty()) {
+    try {
+      out.picture = cadfit::read_png_u8(in.color.string());
+    } catch (const std::exception& e) {
+      throw ex::UsageError(std::string("--color: ") + e.what());
+    }
+    if (out.picture.width != out.depth.width || out.picture.height != out.depth.height)
+      throw ex::UsageError("--color: image is " + std::to_string(out.picture.width) + "x" +
+                           std::to_string(out.picture.height) + " but the depth image is " +
+                           std::to_string(out.depth.width) + "x" +
+                           std::to_string(out.depth.height));
+  }
+  try {
+    return read_detections(in.detections, out.depth.width, out.depth.height);
+  } catch (const cadfit::Error& e) {
+    throw ex::UsageError(std::string("--detections: ") + e.what());
+  }
+}
+
+/// Every detection's mask at the depth image's size (an empty one where a mask PNG had another
+/// size), for the known occluders of each.
+inline std::vector<cadfit::Mask> frame_masks(const std::vector<Detection>& detections,
+                                             const cadfit::Image<std::uint16_t>& depth) {
+  std::vector<cadfit::Mask> masks;
+  for (const Detection& d : detections)
+    masks.push_back(d.mask.width == depth.width && d.mask.height == depth.height &&
+                            d.mask.data.size() == static_cast<std::size_t>(depth.width) *
+                                                      static_cast<std::size_t>(depth.height)
+                        ? d.mask
+                        : cadfit::Mask(depth.width, depth.height));
+  return masks;
+}
+
+/// Stages 1-2 for one detection `d` (of `detections`): its object cloud, then every model of
+/// its class from every start, re-scored against the depth image and ranked. Adds its JSON to
+/// `list` and its placed model to `out`; a detection that cannot be fitted gets an "error".
+inline void fit_detection(const Config& c, const FrameInputs& in, Libraries& libraries,
+                          const std::vector<Detection>& detections, std::size_t k,
+                          const std::vector<cadfit::Mask>& masks, FrameResult& out,
+                          ex::JsonValue& list) {
+  const Detection& d = detections[k];
+  const std::string cls = d.class_id >= 0 && static_cast<std::size_t>(d.class_id) < c.names.size()
+                              ? c.names[static_cast<std::size_t>(d.class_id)]
+                              : "class_" + std::to_string(d.class_id);
+  std::size_t points = 0;
+  const auto t0 = std::chrono::steady_clock::now();
+  try {
+    if (!d.error.empty()) throw cadfit::Error(cadfit::Status::parse_error, d.error);
+    if (static_cast<std::size_t>(d.class_id) >= c.names.size())
+      throw cadfit::Error(
+          cadfit::Status::invalid_argument,
+          "class id " + std::to_string(d.class_id) + " has no line in " + c.names_file.string());
+    // Stage 1: the object cloud.
+    cadfit::ObjectCloudOptions cloud_options = c.cloud_options;
+    cloud_options.depth.depth_scale = in.depth_scale;
+    const cadfit::ObjectCloud<double> object =
+        cadfit::object_cloud(out.depth, d.mask, out.K, cloud_options);
+    points = object.cloud.size();
+    if (object.status != cadfit::Status::ok) throw cadfit::Error(object.status, object.message);
+    const cadfit::ModelLibrary& library = libraries.of(cls, c);
+    // Stage 2: every model of the class from every start, re-scored against the depth image.
+    const cadfit::Mask occluders = cadfit::other_detections(masks, k);
+    cadfit::FitOptions fit_options = c.fit_options;
+    fit_options.rescore =
+        ex::depth_rescore(out.depth, d.mask, out.K, in.depth_scale, occluders, c.occluder_weight);
+    fit_options.evidence = ex::view_evidence_of(out.depth, d.mask, out.K, in.depth_scale, occluders,
+                                                c.occluder_weight);
+    fit_options.progress = [&](std::size_t done, std::size_t total, const cadfit::ModelFit& f) {
+      std::fprintf(stderr, "detection %d (%s): model %zu/%zu %s score %.3f scale %.4g\n", d.index,
+                   cls.c_str(), done, total, f.model.c_str(), f.score, f.scale());
+    };
+    const cadfit::DetectionFit fit = ex::fit_with(c.solver, object.cloud, library, fit_options);
+    const double seconds =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    std::fprintf(stderr, "detection %d (%s): best %s, score %.3f (%zu points, %.2f s)\n", d.index,
+                 cls.c_str(), fit.best().model.c_str(), fit.best().score, points, seconds);
+    // not_converged is reported, not failed: the solver's iterations are budgeted.
+    const ex::FitVerdict verdict = ex::judge_fit(
+        "detection " + std::to_string(d.index) + " (" + cls + "): best model " + fit.best().model,
+        fit.best().status, "", fit.best().score, 1.0, 0.0, 0.0, /*not_converged_fails=*/false);
+    if (ex::report_verdict(tool, verdict) != 0) ++out.suspect;
+    list.push_back(ex::detection_json(d.index, cls, points, fit, library, verdict.message));
+    out.placed.push_back({&library[fit.best().model_index].mesh, fit.best().T_camera_model,
+                          ex::palette(out.placed.size()), ex::fit_label(d.index, fit, library)});
+    out.scans.push_back(object.cloud);
+  } catch (const cadfit::Error& e) {
+    ++out.failed;
+    std::fprintf(stderr, "detection %d (%s): error: %s\n", d.index, cls.c_str(), e.what());
+    list.push_back(ex::failed_detection_json(d.index, cls, points, e.what()));
+  }
+}
+
+/// One frame: its inputs read, every detection fitted (stages 1-2). JSON: {"detections",
+/// "method", "seconds", "cpu_seconds"}.
+inline FrameResult fit_frame(const Config& c, const FrameInputs& in, Libraries& libraries) {
+  FrameResult out;
+  const std::vector<Detection> detections = read_frame(in, out);
+  const std::vector<cadfit::Mask> masks = frame_masks(detections, out.depth);
+  const auto wall0 = std::chrono::steady_clock::now();
+  const std::clock_t cpu0 = std::clock();
+  ex::JsonValue list = ex::JsonValue::array();
+  for (std::size_t k = 0; k < detections.size(); ++k)
+    fit_detection(c, in, libraries, detections, k, masks, out, list);
+  out.json = {
+      {"detections", std::move(list)},
+      {"method", c.solver.method},
+      {"seconds", std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count()},
+      {"cpu_seconds", double(std::clock() - cpu0) / CLOCKS_PER_SEC}};
+  return out;
+}
+
+/// A grey (or grey+alpha) image as RGB: the picture's background must take coloured models.
+inline cadfit::Image<std::uint8_t> grey_to_rgb(const cadfit::Image<std::uint8_t>& grey) {
+  cadfit::Image<std::uint8_t> rgb(grey.width, grey.height, 3);
+  for (int y = 0; y < grey.height; ++y)
+    for (int x = 0; x < grey.width; ++x)
+      for (int ch = 0; ch < 3; ++ch) rgb(x, y, ch) = grey(x, y, 0);
+  return rgb;
+}
+
+/// Stage 3 for one frame: the JSON (--json, else stdout), the scene and the picture.
+inline void write_outputs(const Config& c, FrameResult& r) {
+  if (!c.json.empty()) {
+    std::ofstream f(c.json);
+    if (!(f << ex::json_text(r.json) << "\n"))
+      throw ex::UsageError("--json: cannot write " + c.json);
+  } else {
+    ex::print_json(r.json);
+  }
+  if (!c.scene.empty()) cadfit::write_mesh(c.scene, cadfit::scene_mesh(r.placed, r.scans));
+  if (c.picture.empty()) return;
+  cadfit::Image<std::uint8_t>& picture = r.picture;
+  if (picture.empty())
+    picture = cadfit::colorize_depth(r.depth, 0.2 / c.frame.depth_scale, 2.0 / c.frame.depth_scale);
+  if (picture.channels < 3) picture = grey_to_rgb(picture);
+  cadfit::draw_models(picture, r.K, r.placed);
+  const cadfit::Rgb white{255, 255, 255}, black{0, 0, 0};
+  cadfit::draw_text(
+      picture, 4, 4,
+      "cadfit-rgbd " + c.solver.method + ": best model per detection (index name score scale)",
+      white, 1, &black);
+  cadfit::write_png(c.picture, picture);
+}
+
+/// Every frame of --manifest in --shard, one JSON line each in --output (resumable). Exit code:
+/// 1 when a frame failed or has a failed or suspect detection.
+inline int run_frames(const Config& c) {
+  const auto frames = ex::read_manifest(c.manifest);
+  for (const auto& f : frames) {
+    if (f.intrinsics.empty() && !c.intrinsics_given)
+      throw ex::UsageError("--manifest: line " + std::to_string(f.line) +
+                           " gives no intrinsics and --intrinsics is not given");
+    if (!f.depth_scale && !c.depth_scale_given)
+      throw ex::UsageError("--manifest: line " + std::to_string(f.line) +
+                           " gives no depth_scale and --depth-scale is not given");
+  }
+  const ex::Shard shard = c.shard.empty() ? ex::Shard{} : ex::parse_shard(c.shard);
+  Libraries libraries;
+  std::size_t suspect_frames = 0;
+  const ex::ManifestRunStats st =
+      ex::run_manifest(frames, shard, c.output, [&](const ex::ManifestFrame& f) {
+        FrameInputs in = c.frame;
+        in.depth = f.depth;
+        in.color = f.color;
+        in.detections = f.detections;
+        if (!f.intrinsics.empty()) in.intrinsics = f.intrinsics;
+        if (f.depth_scale) in.depth_scale = *f.depth_scale;
+        std::fprintf(stderr, "%s: frame %s\n", tool, f.id.c_str());
+        const FrameResult r = fit_frame(c, in, libraries);
+        if (r.failed || r.suspect) ++suspect_frames;
+        return ex::json_text(r.json);
+      });
+  std::fprintf(stderr,
+               "%s: %zu frames in shard, %zu resumed, %zu run, %zu failed, %zu with a failed or "
+               "suspect detection\n",
+               tool, st.in_shard, st.resumed, st.ran, st.failed, suspect_frames);
+  return st.failed || suspect_frames ? 1 : 0;
+}
+
+}  // namespace cadfit_rgbd
