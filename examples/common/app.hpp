@@ -5,7 +5,7 @@
 // Exit codes, every tool: 0 fine; 1 the fit failed or is suspect (inputs.hpp's `judge_fit`);
 // 2 a bad flag or input file, with exactly one line "tool: what is wrong" on stderr.
 //
-// The flag rules `CommandLine` gives every tool (the same as cli.hpp's `Args`, which it replaces):
+// The flag rules `CommandLine` gives every tool:
 //   * `-h` / `--help` prints the help (CLI11's, from the declarations) and the tool exits 0;
 //   * a flag that takes a value never takes the next flag as its value: `--max-distance
 //     --threads 1` is "--max-distance needs a value, got the option '--threads'"; a negative

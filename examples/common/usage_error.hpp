@@ -1,5 +1,5 @@
 // The error every example program answers with exit code 2 and one stderr line: a bad flag, a
-// bad value or an unusable input file. Shared by app.hpp (CLI11) and the older cli.hpp.
+// bad value or an unusable input file (app.hpp's `run_tool` prints it).
 #pragma once
 #include <cstdlib>
 #include <stdexcept>
