@@ -3,10 +3,10 @@
 #include <benchmark/benchmark.h>
 
 #include <filesystem>
-#include <random>
 #include <string>
 
 #include "cadfit/io/io.hpp"
+#include "random_cloud_file.hpp"
 
 namespace {
 
@@ -14,21 +14,10 @@ const std::filesystem::path& bench_file(cadfit::Encoding e, const char* ext) {
   static std::filesystem::path paths[4][2];
   const int fi = ext[1] == 'p' && ext[2] == 'l' ? 0 : 1;
   std::filesystem::path& p = paths[static_cast<int>(e)][fi];
-  if (p.empty()) {
-    cadfit::CloudF c;
-    const Eigen::Index n = 1000000;
-    std::mt19937 rng(3);
-    std::uniform_real_distribution<float> u(-1.f, 1.f);
-    c.points.resize(3, n);
-    c.normals.resize(3, n);
-    for (Eigen::Index i = 0; i < n; ++i) {
-      c.points.col(i) = Eigen::Vector3f(u(rng), u(rng), u(rng));
-      c.normals.col(i) = Eigen::Vector3f(u(rng), u(rng), u(rng)).normalized();
-    }
-    p = std::filesystem::temp_directory_path() /
-        ("cadfit_bench_1M_" + std::to_string(static_cast<int>(e)) + std::string(ext));
-    cadfit::write_cloud(p, c, cadfit::WriteOptions{e});
-  }
+  if (p.empty())
+    p = cadfit_bench::write_random_cloud(
+        "cadfit_bench_1M_" + std::to_string(static_cast<int>(e)) + std::string(ext), 1000000, 3,
+        1.f, e);
   return p;
 }
 

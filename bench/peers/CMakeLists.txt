@@ -8,7 +8,7 @@ enable_language(C)
 find_package(MPI QUIET COMPONENTS C)
 find_package(PCL QUIET COMPONENTS common io kdtree search features registration)
 add_executable(bench_peers bench_peers.cpp)
-target_include_directories(bench_peers PRIVATE ${PROJECT_SOURCE_DIR}/tests)
+target_include_directories(bench_peers PRIVATE ${PROJECT_SOURCE_DIR}/tests ${PROJECT_SOURCE_DIR}/bench)
 target_link_libraries(bench_peers PRIVATE cadfit::cadfit cadfit_project_options benchmark::benchmark)
 # GCC 12 -Warray-bounds false positives inside Eigen's SSE float code that PCL's headers
 # instantiate (xmmintrin.h: "partly outside array bounds of Matrix<float, 3, 1>").

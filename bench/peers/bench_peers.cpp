@@ -52,6 +52,7 @@
 #include "cadfit/icp/icp.hpp"
 #include "cadfit/io/io.hpp"
 #include "cadfit/mesh/sample.hpp"
+#include "random_cloud_file.hpp"
 #include "support/bun_conf.hpp"
 
 #if CADFIT_PEERS_OPEN3D
@@ -225,21 +226,8 @@ BENCHMARK(BM_Sample_cadfit)->Apply(args_threads);
 /// bun000.ply (0) or a generated 200k binary PLY with float normals (1).
 const fs::path& ply_file(long which) {
   static const fs::path scan = scans_dir / "bun000.ply";
-  static const fs::path generated = [] {
-    cadfit::CloudF c;
-    const Eigen::Index n = 200'000;
-    std::mt19937 rng(5);
-    std::uniform_real_distribution<float> u(-0.5f, 0.5f);
-    c.points.resize(3, n);
-    c.normals.resize(3, n);
-    for (Eigen::Index i = 0; i < n; ++i) {
-      c.points.col(i) = Eigen::Vector3f(u(rng), u(rng), u(rng));
-      c.normals.col(i) = Eigen::Vector3f(u(rng), u(rng), u(rng)).normalized();
-    }
-    const fs::path path = fs::temp_directory_path() / "cadfit_bench_peers_200k_binary.ply";
-    cadfit::write_cloud(path, c, cadfit::WriteOptions{cadfit::Encoding::binary});
-    return path;
-  }();
+  static const fs::path generated = cadfit_bench::write_random_cloud(
+      "cadfit_bench_peers_200k_binary.ply", 200'000, 5, 0.5f, cadfit::Encoding::binary);
   return which == 0 ? scan : generated;
 }
 
