@@ -56,10 +56,13 @@ struct Anderson {
 namespace detail {
 
 /// Type-II Anderson mixing of 7-vectors with a history of up to `Anderson::max_history`, on
-/// fixed-size storage (no allocation).
-class AndersonMixer {
+/// fixed-size storage (no allocation). A class template (on the scalar) so that the QR solve is
+/// compiled only where a solver uses it: as a plain class, every translation unit that includes
+/// icp.hpp instantiated Eigen's ColPivHouseholderQR (about 6 s of compile time each).
+template <class Scalar>
+class BasicAndersonMixer {
  public:
-  using Vector = Eigen::Matrix<double, 7, 1>;
+  using Vector = Eigen::Matrix<Scalar, 7, 1>;
 
   /// Forgets the history; later calls mix at most `m` past iterations.
   void reset(int m) {
@@ -87,7 +90,7 @@ class AndersonMixer {
     if (count_ == 0) return g;
     const Block F = dF_.leftCols(count_);
     const Eigen::ColPivHouseholderQR<Block> qr(F);
-    const Eigen::Matrix<double, Eigen::Dynamic, 1, 0, Anderson::max_history, 1> gamma = qr.solve(f);
+    const Eigen::Matrix<Scalar, Eigen::Dynamic, 1, 0, Anderson::max_history, 1> gamma = qr.solve(f);
     if (!gamma.allFinite()) return g;
     const Vector out = g - dG_.leftCols(count_) * gamma;
     if (!out.allFinite()) return g;
@@ -99,11 +102,11 @@ class AndersonMixer {
   [[nodiscard]] bool mixed() const { return mixed_; }
 
  private:
-  using Block = Eigen::Matrix<double, 7, Eigen::Dynamic, 0, 7, Anderson::max_history>;
-  Eigen::Matrix<double, 7, Anderson::max_history> dF_ =
-      Eigen::Matrix<double, 7, Anderson::max_history>::Zero();
-  Eigen::Matrix<double, 7, Anderson::max_history> dG_ =
-      Eigen::Matrix<double, 7, Anderson::max_history>::Zero();
+  using Block = Eigen::Matrix<Scalar, 7, Eigen::Dynamic, 0, 7, Anderson::max_history>;
+  Eigen::Matrix<Scalar, 7, Anderson::max_history> dF_ =
+      Eigen::Matrix<Scalar, 7, Anderson::max_history>::Zero();
+  Eigen::Matrix<Scalar, 7, Anderson::max_history> dG_ =
+      Eigen::Matrix<Scalar, 7, Anderson::max_history>::Zero();
   Vector f_previous_ = Vector::Zero();
   Vector g_previous_ = Vector::Zero();
   int m_ = 5;
@@ -112,6 +115,9 @@ class AndersonMixer {
   bool have_previous_ = false;
   bool mixed_ = false;
 };
+
+/// The mixer `Icp` uses (double precision).
+using AndersonMixer = BasicAndersonMixer<double>;
 
 }  // namespace detail
 }  // namespace cadfit
