@@ -34,19 +34,28 @@ cadfit::Cloud<S> noisy_cloud(int n_surface, int n_outliers, unsigned seed) {
   return c;
 }
 
+// Every point's distances to all others, ascending; computed once per cloud and shared by the
+// (k, ratio) settings below.
 template <class S>
-std::vector<std::uint32_t> brute_sor(const cadfit::Cloud<S>& c, int k, double ratio) {
+std::vector<std::vector<double>> sorted_distances(const cadfit::Cloud<S>& c) {
   const auto n = static_cast<std::size_t>(c.points.cols());
-  std::vector<double> mean(n);
-  std::vector<double> d;
+  std::vector<std::vector<double>> d(n);
   for (std::size_t i = 0; i < n; ++i) {
-    d.clear();
     for (std::size_t j = 0; j < n; ++j)
       if (j != i)
-        d.push_back(std::sqrt(static_cast<double>((c.point(i) - c.point(j)).squaredNorm())));
-    std::sort(d.begin(), d.end());
+        d[i].push_back(std::sqrt(static_cast<double>((c.point(i) - c.point(j)).squaredNorm())));
+    std::sort(d[i].begin(), d[i].end());
+  }
+  return d;
+}
+
+std::vector<std::uint32_t> brute_sor(const std::vector<std::vector<double>>& d, int k,
+                                     double ratio) {
+  const std::size_t n = d.size();
+  std::vector<double> mean(n);
+  for (std::size_t i = 0; i < n; ++i) {
     double s = 0;
-    for (int j = 0; j < k; ++j) s += d[static_cast<std::size_t>(j)];
+    for (int j = 0; j < k; ++j) s += d[i][static_cast<std::size_t>(j)];
     mean[i] = s / k;
   }
   double mu = 0, var = 0;
@@ -65,10 +74,11 @@ std::vector<std::uint32_t> brute_sor(const cadfit::Cloud<S>& c, int k, double ra
 TEMPLATE_TEST_CASE("statistical outlier removal matches brute force", "[filter]", float, double) {
   using S = TestType;
   const auto c = noisy_cloud<S>(1500, 60, 3);
+  const auto distances = sorted_distances(c);
   for (const auto& [k, ratio] :
        std::vector<std::pair<int, double>>{{8, 1.0}, {20, 0.5}, {4, 2.0}}) {
     const auto kept = cadfit::statistical_outlier_inliers(c, {k, ratio});
-    const auto ref = brute_sor(c, k, ratio);
+    const auto ref = brute_sor(distances, k, ratio);
     // Float distances may flip a point sitting exactly on the threshold; allow none in double.
     if constexpr (std::is_same_v<S, double>) {
       CHECK(kept == ref);
