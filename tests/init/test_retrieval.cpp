@@ -109,3 +109,52 @@ TEST_CASE("model libraries load directories and report bad input", "[init][retri
   CHECK_THROWS_AS(cadfit::retrieve(scan, empty, sicp), cadfit::Error);
   std::filesystem::remove_all(dir);
 }
+
+TEST_CASE("the model race ranks first what exhaustive retrieval ranks first", "[init][retrieval]") {
+  // Eight blobs of different proportions (the oracle: every model solved to the end).
+  const std::vector<Eigen::Vector3d> axes{{10, 10, 10}, {16, 10, 7}, {20, 6, 6}, {12, 12, 4},
+                                          {14, 8, 8},   {10, 10, 6}, {18, 9, 5}, {9, 9, 12}};
+  cadfit::ModelLibrary lib;
+  for (std::size_t k = 0; k < axes.size(); ++k)
+    lib.add("blob" + std::to_string(k), blob(axes[k], 0.3), {0.0, 3000});
+  cadfit::ScaleIcp sicp;
+  sicp.estimator.bounds = {10.0, 1000.0};
+  sicp.options.max_iterations = 40;
+  std::mt19937_64 rng(23);
+  for (const std::size_t truth_model : {std::size_t{1}, std::size_t{6}}) {
+    const auto surface = cadfit::sample_mesh_random(lib[truth_model].mesh, 600, 7 + truth_model);
+    const Similarity3d scan_from_model{cadfit_test::uniform_rotation(rng),
+                                       cadfit_test::random_cloud(rng, 1).col(0), 0.01};
+    Eigen::Matrix3Xd scan(3, static_cast<Eigen::Index>(surface.size()));
+    for (std::size_t i = 0; i < surface.size(); ++i)
+      scan.col(static_cast<Eigen::Index>(i)) = scan_from_model * surface.point(i);
+    cadfit::RetrievalOptions all;
+    all.starts.score_epsilon = 0.005;
+    all.starts.threads = 1;
+    cadfit::RetrievalOptions race = all;
+    race.race = cadfit::ModelRace{};
+    race.starts.halving = cadfit::HalvingSchedule{};
+    const auto oracle = cadfit::retrieve(scan, lib, sicp, all);
+    const auto fast = cadfit::retrieve(scan, lib, sicp, race);
+    REQUIRE(fast.size() == lib.size());
+    CHECK(oracle[0].model_index == truth_model);
+    CHECK(fast[0].model_index == oracle[0].model_index);
+    std::size_t finished = 0;
+    for (std::size_t k = 0; k < fast.size(); ++k) {
+      finished += fast[k].finished;
+      if (k > 0) CHECK(fast[k - 1].finished >= fast[k].finished);
+    }
+    CHECK(finished == 3);  // max(min_models 3, ceil(0.3 * 8) = 3)
+    race.starts.threads = 2;
+    const auto two = cadfit::retrieve(scan, lib, sicp, race);
+    for (std::size_t k = 0; k < fast.size(); ++k) {
+      CHECK(two[k].model_index == fast[k].model_index);
+      CHECK(two[k].score == fast[k].score);
+    }
+  }
+  cadfit::RetrievalOptions bad;
+  bad.race = cadfit::ModelRace{};
+  bad.race->keep_fraction = 0.0;
+  const Eigen::Matrix3Xd scan = Eigen::Matrix3Xd::Random(3, 50);
+  CHECK_THROWS_AS(cadfit::retrieve(scan, lib, sicp, bad), cadfit::Error);
+}

@@ -12,6 +12,7 @@
 #include <cstddef>
 #include <filesystem>
 #include <memory>
+#include <optional>
 #include <string>
 #include <utility>
 #include <vector>
@@ -153,6 +154,9 @@ struct RetrievalEntry {
   std::size_t model_index = 0;  ///< index into the library
   double score = 0.0;           ///< best start's score
   MultiStartResult fits;        ///< every start against this model, ranked
+  /// False for a model the race (`RetrievalOptions::race`) dropped after its first round: `fits`
+  /// and `score` are then those of that round (short solves on a subsample of the scan).
+  bool finished = true;
   /// T_model_scan of the best start (scan → model); invert for the model's pose in the scan.
   [[nodiscard]] const Similarity3d& transform() const { return fits.best().result.transform; }
 };
@@ -168,35 +172,103 @@ typename Solver::Target prepare_library_model(const Solver& solver, const Librar
 }
 }  // namespace detail
 
+/// Successive halving over the models of a retrieval (one round): every model's starts first
+/// run `iterations` solver iterations on `points` strided scan points; the models whose best
+/// start scores in the best ⌈keep_fraction · models⌉ (at least `min_models`; ties by index) go
+/// on to the full `multi_start`. The first round costs about |rotations| · iterations · points
+/// queries per model, a small share of a full multi-start, and the wrong models of a library
+/// mostly lose there (successive halving, Jamieson & Talwalkar, AISTATS 2016, over models).
+struct ModelRace {
+  std::size_t points = 128;    ///< scan points of the first round (all when the scan has fewer)
+  int iterations = 15;         ///< solver iterations per start there (capped by the solver's)
+  double keep_fraction = 0.3;  ///< share of the models kept, in (0, 1]
+  std::size_t min_models = 3;  ///< models kept at least (≥ 1)
+};
+
+/// Settings of `retrieve`.
+struct RetrievalOptions {
+  MultiStartOptions starts{};  ///< the multi-start of every (kept) model
+  /// When set, the models race first (see `ModelRace`); off by default (every model solved).
+  std::optional<ModelRace> race{};
+};
+
 /// Aligns `scan` (source) to every model of `library` (target) with `multi_start` and ranks the
-/// models by best score (descending; ties by the best start's RMSE in scan units, then index).
-/// Throws `Error` for an empty library or an invalid scan. Thread safety as `multi_start`.
+/// models by best score (descending; ties by the best start's RMSE in scan units, then index);
+/// with `options.race`, the models the race dropped follow the finished ones, ranked the same
+/// way. Throws `Error` for an empty library, an invalid scan or bad race settings. Thread
+/// safety as `multi_start`; the result does not depend on the thread count.
 template <Registration Solver, PointCloud Scan>
 [[nodiscard]] std::vector<RetrievalEntry> retrieve(const Scan& scan, const ModelLibrary& library,
                                                    const Solver& solver,
-                                                   const MultiStartOptions& options = {}) {
+                                                   const RetrievalOptions& options) {
   if (library.empty()) throw Error(Status::empty_input, "retrieve: the model library is empty");
   require_valid_cloud(scan, "retrieve scan");
-  std::vector<RetrievalEntry> out;
-  out.reserve(library.size());
-  for (std::size_t i = 0; i < library.size(); ++i) {
+  std::vector<RetrievalEntry> out(library.size());
+  std::vector<std::size_t> go_on(library.size());
+  for (std::size_t i = 0; i < library.size(); ++i) go_on[i] = i;
+  if (options.race) {
+    const ModelRace& race = *options.race;
+    if (race.points < 3 || race.iterations < 1 ||
+        !(race.keep_fraction > 0.0 && race.keep_fraction <= 1.0) || race.min_models < 1)
+      throw Error(Status::invalid_argument,
+                  "retrieve: race needs points >= 3, iterations >= 1, keep_fraction in (0, 1] "
+                  "and min_models >= 1");
+  }
+  if (options.race && library.size() > options.race->min_models) {
+    const ModelRace& race = *options.race;
+    const Eigen::Matrix3Xd full = to_matrix<double>(scan);
+    const Eigen::Matrix3Xd sub = static_cast<std::size_t>(full.cols()) > race.points
+                                     ? detail::strided_columns(full, race.points)
+                                     : full;
+    Solver quick = solver;
+    if constexpr (requires { quick.options.max_iterations; })
+      quick.options.max_iterations = std::min(quick.options.max_iterations, race.iterations);
+    MultiStartOptions first = options.starts;
+    first.halving.reset();
+    first.stop_at_score.reset();
+    for (std::size_t i = 0; i < library.size(); ++i) {
+      const LibraryModel& model = library[i];
+      const auto prepared = detail::prepare_library_model(quick, model);
+      out[i].model_index = i;
+      out[i].fits = multi_start(quick, sub, prepared, *model.tree, first);
+      out[i].score = out[i].fits.best().score;
+      out[i].finished = false;
+    }
+    std::stable_sort(go_on.begin(), go_on.end(),
+                     [&](std::size_t a, std::size_t b) { return out[a].score > out[b].score; });
+    const auto share = static_cast<std::size_t>(
+        std::ceil(race.keep_fraction * static_cast<double>(library.size())));
+    go_on.resize(std::min(library.size(), std::max(race.min_models, share)));
+  }
+  for (const std::size_t i : go_on) {
     const LibraryModel& model = library[i];
     const auto prepared = detail::prepare_library_model(solver, model);
-    RetrievalEntry e;
+    RetrievalEntry& e = out[i];
     e.model_index = i;
-    e.fits = multi_start(solver, scan, prepared, *model.tree, options);
+    e.fits = multi_start(solver, scan, prepared, *model.tree, options.starts);
     e.score = e.fits.best().score;
-    out.push_back(std::move(e));
+    e.finished = true;
   }
   auto rmse_scan = [](const RetrievalEntry& e) {
     const auto& r = e.fits.best().result;
     return r.rmse / r.transform.scale;
   };
   std::stable_sort(out.begin(), out.end(), [&](const RetrievalEntry& a, const RetrievalEntry& b) {
+    if (a.finished != b.finished) return a.finished;
     if (a.score != b.score) return a.score > b.score;
     return rmse_scan(a) < rmse_scan(b);
   });
   return out;
+}
+
+/// `retrieve` with every model solved (no race): `options` is every model's multi-start.
+template <Registration Solver, PointCloud Scan>
+[[nodiscard]] std::vector<RetrievalEntry> retrieve(const Scan& scan, const ModelLibrary& library,
+                                                   const Solver& solver,
+                                                   const MultiStartOptions& options = {}) {
+  RetrievalOptions all;
+  all.starts = options;
+  return retrieve(scan, library, solver, all);
 }
 
 }  // namespace cadfit
