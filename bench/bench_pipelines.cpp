@@ -9,7 +9,8 @@
 //                                     demo's solvers and its default scoring (inlier rate x depth
 //                                     consistency, 3 refined starts); one iteration = one
 //                                     detection, the 3 objects in turn (Iterations(3): the mean
-//                                     per detection); counter top1 = share of right models
+//                                     per detection); counter top1 = share of right models;
+//                                     <method>_halving: the same with MultiStartOptions::halving
 // Planes (pipeline/planes.hpp), on the real Kinect frame pcl/office1.pcd (254,456 points, 640 x
 // 480) with the Sweet Home 3D models and manifest of tests/pipeline_planes/test_office1.cpp:
 //   BM_PlanesLevel, BM_PlanesExtract, BM_PlanesHypotheses, BM_PlanesFit (fit_hypotheses +
@@ -46,6 +47,7 @@
 #include "cadfit/pipeline/rgbd.hpp"
 #include "cadfit/scene/level.hpp"
 #include "cadfit/sim/tabletop.hpp"
+#include "random_cloud_file.hpp"
 #include "rgbd_common.hpp"
 
 namespace {
@@ -163,7 +165,7 @@ void BM_RgbdLibrary(benchmark::State& state, const std::string& method) {
 BENCHMARK_CAPTURE(BM_RgbdLibrary, sicp, std::string("sicp"))->Apply(thread_args);
 BENCHMARK_CAPTURE(BM_RgbdLibrary, cpd, std::string("cpd"))->Apply(thread_args);
 
-void BM_RgbdDetection(benchmark::State& state, const std::string& method) {
+void BM_RgbdDetection(benchmark::State& state, const std::string& method, bool halving) {
   const Tabletop& t = tabletop();
   const RgbdInputs& in = rgbd_inputs(method);
   const int threads = static_cast<int>(state.range(0));
@@ -173,6 +175,7 @@ void BM_RgbdDetection(benchmark::State& state, const std::string& method) {
   if (method == "cpd") sc.max_iterations = 30;
   cadfit::FitOptions fopt;
   fopt.multi_start.threads = threads;
+  if (halving) fopt.multi_start.halving = cadfit::HalvingSchedule{};
   std::size_t k = 0, right = 0, runs = 0;
   for (auto _ : state) {
     const std::size_t i = k++ % t.frame.objects.size();
@@ -196,8 +199,11 @@ void detection_args(benchmark::internal::Benchmark* b) {
   thread_args(b);
   b->Iterations(3);  // the frame's 3 objects, once each
 }
-BENCHMARK_CAPTURE(BM_RgbdDetection, sicp, std::string("sicp"))->Apply(detection_args);
-BENCHMARK_CAPTURE(BM_RgbdDetection, cpd, std::string("cpd"))->Apply(detection_args);
+BENCHMARK_CAPTURE(BM_RgbdDetection, sicp, std::string("sicp"), false)->Apply(detection_args);
+BENCHMARK_CAPTURE(BM_RgbdDetection, cpd, std::string("cpd"), false)->Apply(detection_args);
+// The same with MultiStartOptions::halving at its defaults (successive halving over the starts).
+BENCHMARK_CAPTURE(BM_RgbdDetection, sicp_halving, std::string("sicp"), true)->Apply(detection_args);
+BENCHMARK_CAPTURE(BM_RgbdDetection, cpd_halving, std::string("cpd"), true)->Apply(detection_args);
 
 // ---------------------------------------------------------------------------------------------
 // Planes
@@ -372,21 +378,8 @@ BENCHMARK(BM_SampleGrid)->Apply(thread_args);
 
 /// A 200,000-point binary PLY with normals (float), uniform in a 1 m cube, written once.
 const fs::path& generated_ply() {
-  static const fs::path p = [] {
-    cadfit::CloudF c;
-    const Eigen::Index n = 200'000;
-    std::mt19937 rng(5);
-    std::uniform_real_distribution<float> u(-0.5f, 0.5f);
-    c.points.resize(3, n);
-    c.normals.resize(3, n);
-    for (Eigen::Index i = 0; i < n; ++i) {
-      c.points.col(i) = Eigen::Vector3f(u(rng), u(rng), u(rng));
-      c.normals.col(i) = Eigen::Vector3f(u(rng), u(rng), u(rng)).normalized();
-    }
-    const fs::path path = fs::temp_directory_path() / "cadfit_bench_200k_binary.ply";
-    cadfit::write_cloud(path, c, cadfit::WriteOptions{cadfit::Encoding::binary});
-    return path;
-  }();
+  static const fs::path p = cadfit_bench::write_random_cloud(
+      "cadfit_bench_200k_binary.ply", 200'000, 5, 0.5f, cadfit::Encoding::binary);
   return p;
 }
 
