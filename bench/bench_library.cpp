@@ -5,7 +5,8 @@
 // copies of all the real meshes of ../shared/data (the mug's own stretched copies included).
 // A query: a rendered partial view (640x480, f = 525, 1 mm noise, the object 0.24 m across) ->
 // descriptor -> the 10 nearest models -> 24-start scale-ICP on 1,000 scan points (the
-// cadfit-retrieve defaults; "halving" args: MultiStartOptions::halving at its defaults).
+// cadfit-retrieve defaults; "halving" args: 1 = MultiStartOptions::halving at its defaults,
+// 2 = that and the model race RetrievalOptions::race).
 // Counters: "right_first" (1 when the real mesh ranks first), "real_candidate_rank" (its rank
 // among the descriptor's candidates, 0 = pruned) and "real_final_rank" (after registration).
 // BM_Recall prints the recall@k table of the descriptor variants on the real meshes.
@@ -109,9 +110,10 @@ struct QueryOutcome {
 };
 
 /// Descriptor pruning to `top_k`, then 24-start scale-ICP of a 1,000-point scan subset against
-/// the kept models (with `halving`: MultiStartOptions::halving at its defaults).
+/// the kept models (halving 1: MultiStartOptions::halving at its defaults; 2: that and the
+/// model race, RetrievalOptions::race at its defaults).
 QueryOutcome query(const cadfit::LibraryIndex& index, const Eigen::Matrix3Xd& scan,
-                   std::size_t top_k, int threads, bool halving = false) {
+                   std::size_t top_k, int threads, long halving = 0) {
   const auto keep = index.candidates(scan, top_k);
   const auto lib = index.library(keep);
   QueryOutcome out;
@@ -122,8 +124,11 @@ QueryOutcome query(const cadfit::LibraryIndex& index, const Eigen::Matrix3Xd& sc
   cadfit::MultiStartOptions ms;
   ms.score_epsilon = 2.0 * cadfit::scan_spacing(scan);
   ms.threads = threads;
-  if (halving) ms.halving = cadfit::HalvingSchedule{};
-  const auto ranking = cadfit::retrieve(sub, lib, sicp, ms);
+  if (halving != 0) ms.halving = cadfit::HalvingSchedule{};
+  cadfit::RetrievalOptions ro;
+  ro.starts = ms;
+  if (halving == 2) ro.race = cadfit::ModelRace{};
+  const auto ranking = cadfit::retrieve(sub, lib, sicp, ro);
   for (std::size_t k = 0; k < lib.size(); ++k)
     if (lib[k].name == real_name) out.candidate_rank = k + 1;
   for (std::size_t k = 0; k < ranking.size(); ++k)
@@ -178,7 +183,8 @@ void BM_IndexLoad(benchmark::State& state) {
 BENCHMARK(BM_IndexLoad)->Arg(200)->Arg(1000)->Unit(benchmark::kMillisecond)->Iterations(3);
 
 /// 200 models, no index: read every mesh, describe it, prune, register (loading included).
-/// Args: threads; halving (1: MultiStartOptions::halving at its defaults).
+/// Args: threads; halving (1: MultiStartOptions::halving at its defaults; 2: and the model
+/// race, RetrievalOptions::race).
 void BM_Query200FromFolder(benchmark::State& state) {
   if (!have_data(state)) return;
   const auto& dir = library_folder(200);
@@ -186,7 +192,7 @@ void BM_Query200FromFolder(benchmark::State& state) {
   QueryOutcome outcome;
   for (auto _ : state) {
     const auto index = cadfit::LibraryIndex::build(dir, {}, {}, nullptr, threads);
-    outcome = query(index, query_scan(), 10, threads, state.range(1) != 0);
+    outcome = query(index, query_scan(), 10, threads, state.range(1));
   }
   outcome.report(state);
 }
@@ -194,6 +200,7 @@ BENCHMARK(BM_Query200FromFolder)
     ->Args({1, 0})
     ->Args({2, 0})
     ->Args({1, 1})
+    ->Args({1, 2})
     ->ArgNames({"threads", "halving"})
     ->Unit(benchmark::kMillisecond)
     ->MeasureProcessCPUTime()
@@ -232,7 +239,7 @@ void BM_DetectionIndexedLoaded(benchmark::State& state) {
     loaded[n] = std::make_unique<cadfit::LibraryIndex>(cadfit::LibraryIndex::load(index_file(n)));
   const std::size_t top_k = static_cast<std::size_t>(state.range(1));
   QueryOutcome outcome;
-  for (auto _ : state) outcome = query(*loaded[n], query_scan(), top_k, 1, state.range(2) != 0);
+  for (auto _ : state) outcome = query(*loaded[n], query_scan(), top_k, 1, state.range(2));
   outcome.report(state);
 }
 BENCHMARK(BM_DetectionIndexedLoaded)
@@ -241,6 +248,8 @@ BENCHMARK(BM_DetectionIndexedLoaded)
     ->Args({1000, 10, 1})
     ->Args({1000, 20, 1})
     ->Args({1000, 40, 1})
+    ->Args({1000, 20, 2})
+    ->Args({1000, 40, 2})
     ->ArgNames({"models", "top_k", "halving"})
     ->Unit(benchmark::kMillisecond)
     ->MeasureProcessCPUTime()
