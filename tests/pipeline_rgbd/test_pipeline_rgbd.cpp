@@ -72,6 +72,7 @@ double height(const cadfit::TriangleMeshD& m) {
 struct Errors {
   bool right_model = false;
   double up_deg = 180, translation_m = 1, size = 1;
+  cadfit::Status status = cadfit::Status::not_converged;  // the best fit's
   std::string what;
 };
 
@@ -104,6 +105,7 @@ Errors run_object(const Scene& sc, std::size_t k, const cadfit::Mask& mask, cons
             .isApprox(Eigen::Matrix4d::Identity(), 1e-9));
   Errors e;
   e.right_model = best.model == truth.name;
+  e.status = best.status;
   e.up_deg =
       std::acos(std::clamp(
           best.T_camera_model.rotation.col(2).dot(o.T_camera_model.rotation.col(2)), -1.0, 1.0)) *
@@ -116,7 +118,7 @@ Errors run_object(const Scene& sc, std::size_t k, const cadfit::Mask& mask, cons
   e.what = "object " + std::to_string(k) + " truth " + truth.name + " best " + best.model +
            " score " + std::to_string(best.score) + " up " + std::to_string(e.up_deg) +
            " deg, translation " + std::to_string(e.translation_m) + " m, size error " +
-           std::to_string(e.size);
+           std::to_string(e.size) + ", status " + std::string(cadfit::to_string(e.status));
   return e;
 }
 

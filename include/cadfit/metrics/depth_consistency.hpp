@@ -18,6 +18,7 @@
 #include "cadfit/image/image.hpp"
 #include "cadfit/mesh/render.hpp"
 #include "cadfit/mesh/triangle_mesh.hpp"
+#include "cadfit/metrics/rendered_window.hpp"
 
 namespace cadfit {
 
@@ -94,13 +95,11 @@ template <class T>
     throw Error(Status::invalid_argument,
                 "depth_consistency: depth, mask and intrinsics differ in size");
   Consistency c;
-  const auto window = mask_window(mask, K, options.margin_px, options.margin_fraction);
-  if (!window) return c;
-  const int u0 = window->u0, v0 = window->v0, u1 = window->u1, v1 = window->v1;
-  const PinholeIntrinsics& roi = window->K;
-  DepthRenderer renderer(roi, 1e-3);
-  renderer.draw(mesh, T_camera_model, 1);
-  const Image<float>& rendered = renderer.depth();
+  const auto view =
+      render_in_window(mask, K, mesh, T_camera_model, options.margin_px, options.margin_fraction);
+  if (!view) return c;
+  const int u0 = view->window.u0, v0 = view->window.v0, u1 = view->window.u1, v1 = view->window.v1;
+  const Image<float>& rendered = view->depth;
   const double tol = options.depth_tolerance, scale = options.depth_scale;
   const int r = options.border_px;
   // Whether a pixel outside the mask lies within `border_px` (Chebyshev) of it.

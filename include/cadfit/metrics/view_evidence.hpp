@@ -29,6 +29,7 @@
 #include "cadfit/image/image.hpp"
 #include "cadfit/mesh/render.hpp"
 #include "cadfit/mesh/triangle_mesh.hpp"
+#include "cadfit/metrics/rendered_window.hpp"
 
 namespace cadfit {
 
@@ -134,13 +135,11 @@ template <class T>
                 "view_evidence: need depth_scale > 0, tolerances >= 0 (not both 0), margins >= 0, "
                 "mask_depth_band > 0 and occluded weights in [0, 1]");
   ViewEvidence e;
-  const auto window = mask_window(mask, K, options.margin_px, options.margin_fraction);
-  if (!window) return e;
-  const int u0 = window->u0, v0 = window->v0, u1 = window->u1, v1 = window->v1;
-  const PinholeIntrinsics& roi = window->K;
-  DepthRenderer renderer(roi, 1e-3);
-  renderer.draw(mesh, T_camera_model, 1);
-  const Image<float>& rendered = renderer.depth();
+  const auto view =
+      render_in_window(mask, K, mesh, T_camera_model, options.margin_px, options.margin_fraction);
+  if (!view) return e;
+  const int u0 = view->window.u0, v0 = view->window.v0, u1 = view->window.u1, v1 = view->window.v1;
+  const Image<float>& rendered = view->depth;
   const double scale = options.depth_scale;
   const auto tol = [&](double z) { return options.tolerance + options.tolerance_z2 * z * z; };
   const auto observed_at = [&](int u, int v) {

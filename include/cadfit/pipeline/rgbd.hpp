@@ -35,6 +35,7 @@
 #include <memory>
 #include <optional>
 #include <string>
+#include <type_traits>
 #include <utility>
 #include <vector>
 
@@ -54,6 +55,7 @@
 #include "cadfit/estimate/umeyama.hpp"
 #include "cadfit/icp/icp.hpp"
 #include "cadfit/icp/policies.hpp"
+#include "cadfit/icp/refine_visible.hpp"
 #include "cadfit/image/image.hpp"
 #include "cadfit/init/multistart.hpp"
 #include "cadfit/init/retrieval.hpp"
@@ -86,6 +88,7 @@ struct ModelFit {
   bool refined = false;         ///< the pose comes from the visible-surface refinement
   bool scale_searched = false;  ///< the pose comes from the view-evidence scale search
   bool polished = false;        ///< the pose comes from the scale-ICP polish (`polish_starts`)
+  bool settled = false;  ///< the pose comes from the settle solve (`FitOptions::settle_iterations`)
   /// The parts of the view evidence at the pose (`FitOptions::evidence`; all 0 without it):
   /// silhouette IoU with the mask, free-space agreement, depth support of the visible surface
   /// (see `ViewEvidence`); `score` = inlier_rate × silhouette × free_space × visibility then.
@@ -111,28 +114,6 @@ struct DetectionFit {
     if (ranking.empty()) throw Error(Status::empty_input, "DetectionFit: no model was fitted");
     return ranking.front();
   }
-};
-
-/// Settings of `refine_visible`.
-struct VisibleRefineOptions {
-  int max_iterations = 40;  ///< at most this many match-and-solve rounds
-  /// Fraction of the visible-model → scan pairs kept (the nearest ones): the rest are model
-  /// surface the scan does not see (hidden by another object, outside the eroded mask). The
-  /// default keeps all: on a partial view every visible sample must find scan support, which is
-  /// what pins the scale; an occluded object keeps its unrefined fit when that scores higher.
-  double model_keep = 1.0;
-  double scan_keep = 0.95;  ///< fraction of the scan → visible-model pairs kept
-  /// A sample is visible when cos(angle between its normal and the ray to the camera) exceeds
-  /// this: grazing samples at the silhouette are left out, because depth cameras lose those
-  /// pixels (mixed depth, mask erosion) and unsupported rim samples would shrink the model.
-  double min_facing = 0.3;
-  double epsilon = 1e-6;  ///< stop once an update moves no model point by more than ε × extent
-  /// Model → camera scale bounds (camera units per model unit); lo == hi: scale fixed.
-  ScaleBounds scale{};
-  /// Optional occlusion test: true when a camera-frame point is hidden behind a nearer observed
-  /// surface (another object in front). Hidden samples are not visible. `occlusion_test` makes
-  /// one from a depth image; empty: only back-facing samples are culled.
-  std::function<bool(const Eigen::Vector3d&)> hidden{};
 };
 
 /// Settings of `fit_detection`.
@@ -186,11 +167,39 @@ struct FitOptions {
   /// back and the scale comes out small (0.66 on the YCB mustard bottle); scale-ICP from its pose
   /// removes that bias. For scale-ICP itself it re-runs converged starts (a few rounds each).
   int polish_starts = 3;
+  /// For scale-estimating solvers other than scale-ICP (CPD): scale-ICP is also run from the
+  /// same initial guesses and its starts are ranked with the solver's. CPD's 24 starts can all
+  /// fall into one wrong orientation of a body that is not round (the YCB mustard bottle of
+  /// YCB-Video 000001: all at 180° about its axis, the mesh 8th at scale 0.66), where scale-ICP
+  /// from the cube rotations finds it (first, 0.98); CPD keeps the wide basin elsewhere.
+  /// Off by default: on the synthetic table-top bottles (consistency scoring, 150-point clouds)
+  /// the extra starts put bottle_02 upside down (168°) with a higher score.
+  bool scale_icp_starts = false;
+  /// Coarse to fine (0 turns it off; solvers with `options.max_iterations`): every start is
+  /// first solved for at most `coarse_iterations` on `coarse_points` scan points (evenly strided
+  /// over the cloud), scored on the whole scan, and each model's `fine_starts` best go on from
+  /// there on all points with the solver's own limit; the others keep their coarse result (and
+  /// may still be refined and polished when they rank high). Most starts land in a wrong basin
+  /// within a few rounds on a few points, so the full solve goes to the few that may win.
+  /// Only for clouds over 2 × `coarse_points`. Off by default (0): scale-ICP per detection
+  /// 7.3 → 4.4 s CPU on demo seed 1, but the synthetic bottle_02 then ends upside down and the
+  /// real can of YCB-Video 000002 ranks a plastic cup first (0.60 vs 0.57).
+  std::size_t coarse_points = 0;
+  int coarse_iterations = 15;  ///< see `coarse_points`
+  int fine_starts = 4;         ///< see `coarse_points`
   int polish_iterations = 40;  ///< see `polish_starts`
   int scale_search_starts = 2;
   double scale_search_step = 0.03;   ///< see `scale_search_starts` (relative)
   int scale_search_steps = 3;        ///< see `scale_search_starts`
   int scale_search_iterations = 15;  ///< ICP iterations per scale
+  /// Settle (scale-estimating solvers; 0 turns it off): a model's fit whose last solve did not
+  /// converge (status not_converged: CPD or the scale search stopped at their iteration limit)
+  /// is solved on by scale-ICP (scale held when the scale search chose it) for at most this many
+  /// rounds; the settled pose replaces it, status ok, when that converges and scores at least
+  /// (1 − `settle_tolerance`) × the fit's score. So a sensible chosen fit reports ok.
+  /// Off by default (0) until measured on its own.
+  int settle_iterations = 0;
+  double settle_tolerance = 0.02;  ///< see `settle_iterations` (relative)
   /// `DetectionFit::ambiguous` when the relative margin of the best over the second model is
   /// below this.
   double ambiguity_margin = 0.03;
@@ -199,133 +208,56 @@ struct FitOptions {
 };
 
 namespace detail {
-inline double diagonal_of(const Eigen::Matrix3Xd& p) {
-  return p.cols() ? (p.rowwise().maxCoeff() - p.rowwise().minCoeff()).norm() : 0.0;
+/// The scale-ICP of the polish and of `FitOptions::scale_icp_starts` (scan → model, untrimmed).
+using ScaleIcp = Icp<ScaledPointToPoint, KdTreeMatcher, Trimmed>;
+
+/// That scale-ICP with `iterations` rounds at most, tolerances 1e-5, scale inside `window`.
+inline ScaleIcp polish_icp(int iterations, const std::optional<ScaleBounds>& window) {
+  ScaleIcp icp;
+  icp.rejector.overlap = 1.0;
+  icp.options.max_iterations = iterations;
+  icp.options.rotation_epsilon = icp.options.translation_epsilon = 1e-5;
+  icp.options.scale_epsilon = 1e-5;
+  if (window) icp.estimator.bounds = *window;
+  return icp;
 }
-}  // namespace detail
 
-/// What `refine_visible` returns.
-struct VisibleRefinement {
-  Similarity3d T_camera_model;  ///< the refined pose
-  int iterations = 0;           ///< rounds run
-  std::size_t visible = 0;      ///< model samples facing the camera at the final pose
-  double rmse = 0.0;  ///< RMS distance of the kept pairs at the final round (camera units)
-};
-
-/// Refines a model pose against an object cloud by *symmetric* scale-ICP on the model's visible
-/// surface. A scan → model fit alone (what scale-ICP minimises) cannot see model surface that
-/// has no scan support, so on a partial view it can shrink the scan into a narrower part of the
-/// model (a bottle's neck) or slide it along a cylinder; matching the model's camera-facing
-/// samples back to the scan as well penalises exactly that. Each round: the model samples are
-/// moved to the camera frame, those whose normal faces the camera (−n·p/‖p‖ > `min_facing`,
-/// camera at the origin) are the visible set; every scan point is paired with its nearest visible
-/// sample and every visible sample with its nearest scan point (each set trimmed to its `keep`
-/// fraction of nearest pairs); one similarity (Umeyama, scale clamped to `options.scale`) moves the
-/// model.
-///
-/// `scan` is in the camera frame, `scan_tree` its kd-tree (built once by the caller and shared),
-/// `samples` the model's samples with outward normals (model frame). Throws `Error` for samples
-/// without normals, empty inputs or options out of range. Returns the start pose unchanged when
-/// fewer than 3 samples are visible. O(iterations × (N + M) log(N + M)). Pure.
-template <PointCloud Scan>
-[[nodiscard]] VisibleRefinement refine_visible(const Scan& scan, const KdTree<double>& scan_tree,
-                                               const CloudD& samples,
-                                               const Similarity3d& T_camera_model,
-                                               const VisibleRefineOptions& options = {}) {
-  if (!samples.has_normals())
-    throw Error(Status::invalid_argument, "refine_visible: the model samples have no normals");
-  if (point_count(scan) < 3 || samples.size() < 3)
-    throw Error(Status::too_few_points,
-                "refine_visible: scan and model need at least 3 points each");
-  if (!(options.min_facing >= 0.0 && options.min_facing < 1.0))
-    throw Error(Status::invalid_argument, "refine_visible: min_facing must be in [0, 1)");
-  if (!(options.model_keep > 0.0 && options.model_keep <= 1.0) ||
-      !(options.scan_keep > 0.0 && options.scan_keep <= 1.0))
-    throw Error(Status::invalid_argument,
-                "refine_visible: model_keep and scan_keep must be in (0, 1]");
-  if (!(options.scale.lo > 0.0 && options.scale.lo <= options.scale.hi) &&
-      !(options.scale.lo == 0.0 && options.scale.hi > 0.0))
-    throw Error(Status::invalid_argument,
-                "refine_visible: scale bounds need 0 <= lo <= hi, hi > 0");
-  const Eigen::Matrix3Xd q = to_matrix<double>(scan);
-  const Eigen::Index n = q.cols(), m = samples.points.cols();
-  VisibleRefinement out;
-  out.T_camera_model = T_camera_model;
-  Eigen::Matrix3Xd visible(3, m);
-  std::vector<std::pair<double, Eigen::Index>> scan_pairs(static_cast<std::size_t>(n));
-  std::vector<std::pair<double, Eigen::Index>> model_pairs(static_cast<std::size_t>(m));
-  std::vector<std::uint32_t> scan_match(static_cast<std::size_t>(n)),
-      model_match(static_cast<std::size_t>(m));
-  const double extent = detail::diagonal_of(q);
-  const Eigen::Vector3d centre = q.rowwise().mean();
-  Similarity3d T = T_camera_model;
-  for (int it = 0; it < options.max_iterations; ++it) {
-    // Visible samples at the current pose.
-    const Eigen::Matrix3d sR = T.scale * T.rotation;
-    Eigen::Index v = 0;
-    for (Eigen::Index j = 0; j < m; ++j) {
-      const Eigen::Vector3d p = sR * samples.points.col(j) + T.translation;
-      if (-(T.rotation * samples.normals.col(j)).dot(p) > options.min_facing * p.norm() &&
-          !(options.hidden && options.hidden(p)))
-        visible.col(v++) = p;
-    }
-    out.visible = static_cast<std::size_t>(v);
-    if (v < 3) break;
-    const Eigen::Matrix3Xd vis = visible.leftCols(v);
-    const KdTree<double> vis_tree(vis);
-    for (Eigen::Index i = 0; i < n; ++i) {
-      const auto nb = vis_tree.nearest(Eigen::Vector3d(q.col(i)));
-      scan_pairs[static_cast<std::size_t>(i)] = {nb.squared_distance, i};
-      scan_match[static_cast<std::size_t>(i)] = nb.index;
-    }
-    model_pairs.resize(static_cast<std::size_t>(v));
-    for (Eigen::Index j = 0; j < v; ++j) {
-      const auto nb = scan_tree.nearest(Eigen::Vector3d(vis.col(j)));
-      model_pairs[static_cast<std::size_t>(j)] = {nb.squared_distance, j};
-      model_match[static_cast<std::size_t>(j)] = nb.index;
-    }
-    const auto keep = [](std::vector<std::pair<double, Eigen::Index>>& pairs, double fraction) {
-      const auto k = std::max<std::size_t>(
-          1, static_cast<std::size_t>(std::ceil(fraction * static_cast<double>(pairs.size()))));
-      if (k < pairs.size())
-        std::nth_element(pairs.begin(), pairs.begin() + static_cast<std::ptrdiff_t>(k - 1),
-                         pairs.end());
-      return std::min(k, pairs.size());
-    };
-    const std::size_t ks = keep(scan_pairs, options.scan_keep),
-                      km = keep(model_pairs, options.model_keep);
-    // Pairs model point (camera frame, current pose) → scan point; one similarity for both sets.
-    CorrespondenceSums sums(centre, centre);
-    double sq = 0.0;
-    for (std::size_t a = 0; a < ks; ++a) {
-      const Eigen::Index i = scan_pairs[a].second;
-      sums.add(vis.col(scan_match[static_cast<std::size_t>(i)]), q.col(i));
-      sq += scan_pairs[a].first;
-    }
-    for (std::size_t a = 0; a < km; ++a) {
-      const Eigen::Index j = model_pairs[a].second;
-      sums.add(vis.col(j), q.col(model_match[static_cast<std::size_t>(j)]));
-      sq += model_pairs[a].first;
-    }
-    out.rmse = std::sqrt(sq / static_cast<double>(ks + km));
-    const ScaleBounds b{options.scale.lo / T.scale, options.scale.hi / T.scale};
-    Similarity3d delta;
-    try {
-      delta = umeyama(sums, b);
-    } catch (const Error&) {
-      break;  // degenerate pairs: keep the last good pose
-    }
-    T = delta * T;
-    out.iterations = it + 1;
-    // Bound on how far the update moves a point within the scan's extent of its centre.
-    const double move =
-        (delta.scale * delta.rotation - Eigen::Matrix3d::Identity()).norm() * extent +
-        (delta * centre - centre).norm();
-    if (move <= options.epsilon * extent) break;
-  }
-  out.T_camera_model = T;
+/// `n` columns of `x` evenly strided over its order (column ⌊(2k+1)·N / 2n⌋, k < n ≤ N): the
+/// coarse subsample of `FitOptions::coarse_points`.
+inline Eigen::Matrix3Xd strided_subsample(const Eigen::Matrix3Xd& x, std::size_t n) {
+  const auto N = static_cast<std::size_t>(x.cols());
+  n = std::min(n, N);
+  Eigen::Matrix3Xd out(3, static_cast<Eigen::Index>(n));
+  for (std::size_t k = 0; k < n; ++k)
+    out.col(static_cast<Eigen::Index>(k)) =
+        x.col(static_cast<Eigen::Index>((2 * k + 1) * N / (2 * n)));
   return out;
 }
+
+/// Gives `f` a candidate's pose (scan → model `T_model_scan`, its `inlier` rate, `score`, RMSE in
+/// scan units and solver `status`); `stage` is the `ModelFit` flag of the stage that made it
+/// (`refined`, `polished`, `scale_searched`, `settled`).
+inline void adopt(ModelFit& f, double score, double inlier, const Similarity3d& T_model_scan,
+                  double rmse, Status status, bool ModelFit::*stage) {
+  f.score = score;
+  f.inlier_rate = inlier;
+  f.T_model_scan = T_model_scan;
+  f.T_camera_model = T_model_scan.inverse();
+  f.rmse = rmse;
+  f.status = status;
+  f.*stage = true;
+}
+
+/// `adopt` when the candidate scores higher than `f`: the one "keep the better pose" rule of
+/// every `fit_detection` stage. Returns whether it did.
+inline bool adopt_if_better(ModelFit& f, double score, double inlier,
+                            const Similarity3d& T_model_scan, double rmse, Status status,
+                            bool ModelFit::*stage) {
+  if (!(score > f.score)) return false;
+  adopt(f, score, inlier, T_model_scan, rmse, status, stage);
+  return true;
+}
+}  // namespace detail
 
 /// Stage 2: aligns `cloud` (source: the object cloud, camera frame) to every model of `library`
 /// (target: each model's samples) with `solver` from the multi-start driver, and ranks the
@@ -364,6 +296,12 @@ template <Registration Solver, PointCloud Scan>
     throw Error(Status::invalid_argument,
                 "fit_detection: scale search needs starts >= 0, steps >= 0, iterations >= 1 and "
                 "0 < step < 0.5 / steps");
+  if (options.coarse_iterations < 1 || options.fine_starts < 0)
+    throw Error(Status::invalid_argument,
+                "fit_detection: coarse_iterations must be >= 1 and fine_starts >= 0");
+  if (options.settle_iterations < 0 || !(options.settle_tolerance >= 0.0))
+    throw Error(Status::invalid_argument,
+                "fit_detection: settle_iterations and settle_tolerance must be >= 0");
   if (!(options.ambiguity_margin >= 0.0))
     throw Error(Status::invalid_argument, "fit_detection: ambiguity_margin must be >= 0");
   const Eigen::Vector3d scan_centroid = scan.rowwise().mean();
@@ -383,14 +321,80 @@ template <Registration Solver, PointCloud Scan>
       window = ScaleBounds{lo, hi};
     }
     const auto prepared = detail::prepare_library_model(s, model);
-    const MultiStartResult fits = multi_start(s, scan, prepared, *model.tree, msi);
     const auto score_of = [&](const Similarity3d& T_camera_model, double inlier) {
       const double base = options.rescore ? options.rescore(model, T_camera_model, inlier) : inlier;
       return options.evidence ? base * options.evidence(model, T_camera_model).score : base;
     };
-    std::vector<double> scores(fits.starts.size());
-    for (std::size_t k = 0; k < fits.starts.size(); ++k)
-      scores[k] = score_of(fits.starts[k].result.transform.inverse(), fits.starts[k].score);
+    // Every start and its score (the inlier rate of the whole scan, then `score_of`).
+    MultiStartResult fits;
+    std::vector<double> scores;
+    // The starts of `use` from `mo`'s initial guesses (or rotations), coarse to fine when the
+    // scan is large enough and the solver has an iteration limit: every start on a strided
+    // `coarse_points` subsample for `coarse_iterations`, scored, the `fine_starts` best solved
+    // on from there on all points. Appends to `fits` and `scores`.
+    const auto run_starts = [&](const auto& use, const auto& target, MultiStartOptions mo) {
+      using Use = std::remove_cvref_t<decltype(use)>;
+      const auto add = [&](const Start& st, double inlier) {
+        scores.push_back(score_of(st.result.transform.inverse(), inlier));
+        fits.starts.push_back(st);
+        fits.starts.back().score = inlier;
+      };
+      bool coarse = options.coarse_points >= 3 && options.fine_starts > 0 &&
+                    static_cast<std::size_t>(scan.cols()) > 2 * options.coarse_points;
+      if constexpr (!requires(Use u) { u.options.max_iterations; }) coarse = false;
+      if (!coarse) {
+        for (const Start& st : multi_start(use, scan, target, *model.tree, mo).starts)
+          add(st, st.score);
+        return;
+      }
+      if constexpr (requires(Use u) { u.options.max_iterations; }) {
+        Use quick = use;
+        quick.options.max_iterations =
+            std::min(quick.options.max_iterations, options.coarse_iterations);
+        const Eigen::Matrix3Xd sub = detail::strided_subsample(scan, options.coarse_points);
+        std::vector<Start> rough = multi_start(quick, sub, target, *model.tree, mo).starts;
+        std::vector<double> rough_scores(rough.size()), rough_inliers(rough.size());
+        for (std::size_t k = 0; k < rough.size(); ++k) {
+          rough_inliers[k] = detail::source_inlier_rate(
+              scan, *model.tree, rough[k].result.transform, mo.score_epsilon);
+          rough_scores[k] = score_of(rough[k].result.transform.inverse(), rough_inliers[k]);
+        }
+        std::vector<std::size_t> by(rough.size());
+        for (std::size_t k = 0; k < by.size(); ++k) by[k] = k;
+        std::stable_sort(by.begin(), by.end(), [&](std::size_t a, std::size_t b) {
+          return rough_scores[a] > rough_scores[b];
+        });
+        const std::size_t nf =
+            std::min<std::size_t>(static_cast<std::size_t>(options.fine_starts), by.size());
+        MultiStartOptions fine = mo;
+        fine.initial_guesses.clear();
+        for (std::size_t r = 0; r < nf; ++r)
+          fine.initial_guesses.push_back(rough[by[r]].result.transform);
+        for (Start& st : multi_start(use, scan, target, *model.tree, fine).starts) {
+          const Start& from = rough[by[st.rotation_index]];
+          st.rotation_index = from.rotation_index;
+          st.initial = from.initial;
+          add(st, st.score);
+        }
+        for (std::size_t r = nf; r < by.size(); ++r) {
+          fits.starts.push_back(std::move(rough[by[r]]));
+          fits.starts.back().score = rough_inliers[by[r]];
+          scores.push_back(rough_scores[by[r]]);
+        }
+      }
+    };
+    run_starts(s, prepared, msi);
+    // Scale-ICP from the same initial guesses (for solvers other than it): their starts join
+    // the ranking beside the solver's own.
+    if constexpr (Solver::estimates_scale && !std::is_same_v<Solver, detail::ScaleIcp>) {
+      if (options.scale_icp_starts && !fits.starts.empty()) {
+        const detail::ScaleIcp icp = detail::polish_icp(options.polish_iterations, window);
+        MultiStartOptions mss = msi;
+        mss.initial_guesses.clear();
+        for (const Start& st : fits.starts) mss.initial_guesses.push_back(st.initial);
+        run_starts(icp, icp.prepare(model.tree), mss);
+      }
+    }
     std::vector<std::size_t> order(fits.starts.size());
     for (std::size_t k = 0; k < order.size(); ++k) order[k] = k;
     std::stable_sort(order.begin(), order.end(),
@@ -427,28 +431,16 @@ template <Registration Solver, PointCloud Scan>
           const Similarity3d T_model_scan = ref.T_camera_model.inverse();
           const double inlier =
               detail::source_inlier_rate(scan, *model.tree, T_model_scan, msi.score_epsilon);
-          const double sc = score_of(ref.T_camera_model, inlier);
-          if (sc > f.score) {
-            f.score = sc;
-            f.inlier_rate = inlier;
-            f.T_model_scan = T_model_scan;
-            f.T_camera_model = ref.T_camera_model;
-            f.rmse = ref.rmse;
-            f.refined = true;
-          }
+          detail::adopt_if_better(f, score_of(ref.T_camera_model, inlier), inlier, T_model_scan,
+                                  ref.rmse, ref.converged ? Status::ok : f.status,
+                                  &ModelFit::refined);
         }
       }
     }
     // Scale-ICP polish of the fit and of the best starts.
     if (Solver::estimates_scale && options.polish_starts > 0) {
-      using PolishIcp = Icp<ScaledPointToPoint, KdTreeMatcher, Trimmed>;
-      PolishIcp icp;
-      icp.rejector.overlap = 1.0;
-      icp.options.max_iterations = options.polish_iterations;
-      icp.options.rotation_epsilon = icp.options.translation_epsilon = 1e-5;
-      icp.options.scale_epsilon = 1e-5;
-      if (window) icp.estimator.bounds = *window;
-      const PolishIcp::Target target = icp.prepare(model.tree);
+      const detail::ScaleIcp icp = detail::polish_icp(options.polish_iterations, window);
+      const detail::ScaleIcp::Target target = icp.prepare(model.tree);
       std::vector<Similarity3d> seeds{f.T_model_scan};
       for (std::size_t r = 0;
            r < std::min<std::size_t>(static_cast<std::size_t>(options.polish_starts), order.size());
@@ -462,16 +454,8 @@ template <Registration Solver, PointCloud Scan>
         if (res.status != Status::ok && res.status != Status::not_converged) continue;
         const double inlier =
             detail::source_inlier_rate(scan, *model.tree, res.transform, msi.score_epsilon);
-        const Similarity3d T_camera_model = res.transform.inverse();
-        const double sc = score_of(T_camera_model, inlier);
-        if (!(sc > f.score)) continue;
-        f.score = sc;
-        f.inlier_rate = inlier;
-        f.T_model_scan = res.transform;
-        f.T_camera_model = T_camera_model;
-        f.rmse = res.rmse / res.transform.scale;
-        f.status = res.status;
-        f.polished = true;
+        detail::adopt_if_better(f, score_of(res.transform.inverse(), inlier), inlier, res.transform,
+                                res.rmse / res.transform.scale, res.status, &ModelFit::polished);
       }
     }
     // View-evidence scale search: fixed-scale ICP at a ladder of scales around the best poses.
@@ -503,17 +487,11 @@ template <Registration Solver, PointCloud Scan>
         if (res.status != Status::ok && res.status != Status::not_converged) return false;
         const double inlier =
             detail::source_inlier_rate(scan, *model.tree, res.transform, msi.score_epsilon);
-        const Similarity3d T_camera_model = res.transform.inverse();
-        const double sc = score_of(T_camera_model, inlier);
-        if (!(sc > f.score)) return false;
-        f.score = sc;
-        f.inlier_rate = inlier;
-        f.T_model_scan = res.transform;
-        f.T_camera_model = T_camera_model;
-        f.rmse = res.rmse / res.transform.scale;
-        f.status = res.status;
-        f.scale_searched = true;
-        best_seed = T_camera_model;
+        if (!detail::adopt_if_better(f, score_of(res.transform.inverse(), inlier), inlier,
+                                     res.transform, res.rmse / res.transform.scale, res.status,
+                                     &ModelFit::scale_searched))
+          return false;
+        best_seed = f.T_camera_model;
         return true;
       };
       const int n = options.scale_search_steps;
@@ -523,6 +501,22 @@ template <Registration Solver, PointCloud Scan>
       const Similarity3d centre = best_seed;
       for (int k = -3; k <= 3; ++k)
         if (k != 0) try_scale(centre, centre.scale * (1.0 + k * step / 4.0));
+    }
+    // Settle: a pose whose last solve stopped at its iteration limit is solved on by the same
+    // kind of scale-ICP (the scale held where the scale search set it) until it converges.
+    if (Solver::estimates_scale && options.settle_iterations > 0 && f.status != Status::ok) {
+      std::optional<ScaleBounds> bounds = window;
+      if (f.scale_searched) bounds = ScaleBounds{f.T_model_scan.scale, f.T_model_scan.scale};
+      const detail::ScaleIcp icp = detail::polish_icp(options.settle_iterations, bounds);
+      const Result res = icp.solve(scan, icp.prepare(model.tree), f.T_model_scan);
+      if (res.status == Status::ok) {
+        const double inlier =
+            detail::source_inlier_rate(scan, *model.tree, res.transform, msi.score_epsilon);
+        const double sc = score_of(res.transform.inverse(), inlier);
+        if (sc >= (1.0 - options.settle_tolerance) * f.score)
+          detail::adopt(f, sc, inlier, res.transform, res.rmse / res.transform.scale, res.status,
+                        &ModelFit::settled);
+      }
     }
     if (options.evidence) {
       const ViewEvidence ev = options.evidence(model, f.T_camera_model);
