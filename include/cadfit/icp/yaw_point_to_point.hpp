@@ -44,6 +44,10 @@ struct YawPointToPoint : PointToPoint {
   /// Rotation axis in the target frame (normalised on use). Default z: the up axis of the
   /// canonical furniture frames (and of levelled scans).
   Eigen::Vector3d axis = Eigen::Vector3d::UnitZ();
+  /// true: the yaw stays as it is and only the translation is estimated (t = q̄ − p̄', the
+  /// closed form of the same objective at θ = 0). For poses whose yaw comes from elsewhere (the
+  /// room's wall directions, `FurnitureFitOptions::snap_to_room`). Default false: yaw is free.
+  bool fixed_yaw = false;
   /// The closed-form step (see the struct comment) composed with T. Throws
   /// `Error(degenerate_input)` for a zero total weight.
   [[nodiscard]] Similarity3d update(const Sums& s, const Similarity3d& T) const {
@@ -54,7 +58,7 @@ struct YawPointToPoint : PointToPoint {
     const Eigen::Vector3d a = axis.normalized();
     const auto [u, v] = detail::yaw::axis_basis(a);
     const double cuu = u.dot(C * u), cvv = v.dot(C * v), cuv = u.dot(C * v), cvu = v.dot(C * u);
-    const double theta = std::atan2(cvu - cuv, cuu + cvv);
+    const double theta = fixed_yaw ? 0.0 : std::atan2(cvu - cuv, cuu + cvv);
     const Eigen::Matrix3d R = Eigen::AngleAxisd(theta, a).toRotationMatrix();
     const Eigen::Vector3d x_bar = s.pivot_x + mx, y_bar = s.pivot_y + my;
     return Similarity3d::rigid(R, y_bar - R * x_bar) * T;

@@ -386,6 +386,31 @@ struct FurnitureFitOptions {
   /// more CPU.
   std::vector<double> visible_gates{0.1, 0.04};
   std::size_t min_visible_samples = 50;  ///< fewer visible samples: no refinement
+  /// Square to the room (a Manhattan-world prior: furniture mostly stands square to the walls):
+  /// for a hypothesis with `Hypothesis::room_directions`, the model is also fitted from the
+  /// first initial pose's origin turned along each of ±d, ±up × d for every room direction d,
+  /// with the yaw kept (translation only, `YawPointToPoint::fixed_yaw`); the best of these
+  /// replaces the free fit unless its score is more than `snap_score_per_deg` × (the free fit's
+  /// yaw off square, degrees) below the free fit's (or it is rejected where the free fit was
+  /// accepted): a yaw off the room's axes has to earn its coverage. Measured on
+  /// pcl_data_repo/room_scan1.pcd: the free fits of the two partly seen tables end 20° and 7°
+  /// off the measured yaw (monitors on one top, an L-shaped visible top on the other pull the
+  /// yaw), the squared ones within 1.5°. Only scan→model point-to-point yaw fits
+  /// (`FitDirection::scan_to_model`, `FitDof::yaw_translation`, `FitMetric::point_to_point`,
+  /// the defaults) are squared. Snapped candidates are numbered after the free ones.
+  bool snap_to_room = true;
+  /// Score the squared fit may lose per degree the free fit is off square. 0.005: on
+  /// room_scan1.pcd the free fits 20° off the walls beat the squared ones by 0.07 and 0.02 (the
+  /// squared fits are within 1.5° of the measured yaws); a free fit 2° off needs a 0.01 lead.
+  double snap_score_per_deg = 0.005;
+  /// The most score the squared fit may lose, however far off square the free fit is: a table
+  /// that really stands at 45° to the walls keeps its free fit unless the squared one comes
+  /// within 0.1 of its coverage.
+  double snap_max_margin = 0.1;
+  /// The visible refinement's gates for squared fits (`visible_gates` for free ones). Wider:
+  /// with the yaw fixed only the translation moves, and a model deeper than the visible top
+  /// overhangs its front edge by up to 0.22 m on room_scan1.pcd, beyond a 0.1 gate.
+  std::vector<double> snap_visible_gates{0.25, 0.1, 0.04};
 };
 
 /// The outcome of fitting one model to one hypothesis.
@@ -406,6 +431,9 @@ struct FurnitureFit {
   CoverageResult coverage;      ///< cube coverage of the fitted model by the cropped scan
   std::size_t crop_points = 0;  ///< scan points in the hypothesis's crop box
   bool accepted = false;        ///< coverage.accepted and the ICP did not fail
+  /// The pose was turned onto a wall direction and refitted with its yaw kept
+  /// (`FurnitureFitOptions::snap_to_room`); `candidate` then counts on after the free ones.
+  bool snapped_to_room = false;
 
   /// The score that ranks candidates and models: the coverage.
   /// Share of the posed model's samples in space the sensor saw as free (0 without a
@@ -430,6 +458,15 @@ inline void require_fit_options(const FurnitureFitOptions& o) {
     if (!(g > 0.0) || !std::isfinite(g))
       throw Error(Status::invalid_argument,
                   "fit_hypothesis: visible_gates must be positive and finite");
+  for (const double g : o.snap_visible_gates)
+    if (!(g > 0.0) || !std::isfinite(g))
+      throw Error(Status::invalid_argument,
+                  "fit_hypothesis: snap_visible_gates must be positive and finite");
+  if (!(o.snap_score_per_deg >= 0.0) || !std::isfinite(o.snap_score_per_deg) ||
+      !(o.snap_max_margin >= 0.0) || !std::isfinite(o.snap_max_margin))
+    throw Error(Status::invalid_argument,
+                "fit_hypothesis: snap_score_per_deg and snap_max_margin must be non-negative and "
+                "finite");
   if (o.iterations_per_gate < 1)
     throw Error(Status::invalid_argument, "fit_hypothesis: iterations_per_gate must be at least 1");
   if (!(o.trim_overlap > 0.0 && o.trim_overlap <= 1.0))
@@ -468,10 +505,12 @@ inline std::string fit_message(const FurnitureFit& f, bool failed, double climb,
 
 /// One ICP fit of `model` to `crop` from the initial T_scene_model `pose`; returns the ICP
 /// result with its transform expressed as T_scene_model.
+/// `fixed_yaw` (scan→model point-to-point yaw fits only, see `snap_supported`): translation
+/// only, the yaw of `pose` kept.
 inline Result fit_once(const Eigen::Matrix3Xd& crop, const IcpTarget* crop_target,
                        const FurnitureModel& model, const IcpTarget& model_target,
                        const Similarity3d& pose, const Eigen::Vector3d& up,
-                       const FurnitureFitOptions& o) {
+                       const FurnitureFitOptions& o, bool fixed_yaw = false) {
   GateSchedule schedule{o.gates, o.iterations_per_gate, o.convergence};
   if (o.direction == FitDirection::scan_to_model) {
     const Similarity3d start = pose.inverse();
@@ -479,17 +518,22 @@ inline Result fit_once(const Eigen::Matrix3Xd& crop, const IcpTarget* crop_targe
     auto yaw = [&](auto estimator) {
       if (o.tukey_per_gate > 0.0) {
         Icp<decltype(estimator), KdTreeMatcher, Robust<Tukey>> icp;
+        icp.estimator = estimator;
         schedule.kernel_scale_per_gate = o.tukey_per_gate;
         return run_gates(icp, crop, model_target, start, schedule);
       }
-      return run_gates(Icp<decltype(estimator)>{}, crop, model_target, start, schedule);
+      Icp<decltype(estimator)> icp;
+      icp.estimator = estimator;
+      return run_gates(icp, crop, model_target, start, schedule);
     };
+    YawPointToPoint p2p;
+    p2p.fixed_yaw = fixed_yaw;
     if (o.dof == FitDof::full)
       r = run_gates(Icp<PointToPoint>{}, crop, model_target, start, schedule);
     else if (o.metric == FitMetric::point_to_plane)
       r = yaw(YawPointToPlane{});
     else
-      r = yaw(YawPointToPoint{});
+      r = yaw(p2p);
     r.transform = r.transform.inverse();
     return r;
   }
@@ -502,6 +546,13 @@ inline Result fit_once(const Eigen::Matrix3Xd& crop, const IcpTarget* crop_targe
   Icp<PointToPoint, KdTreeMatcher, Trimmed> icp;
   icp.rejector.overlap = o.trim_overlap;
   return run_gates(icp, model.samples.points, *crop_target, pose, schedule);
+}
+
+/// Whether `o` fits with `YawPointToPoint` scan→model, the one fit that can keep a yaw fixed
+/// (`FurnitureFitOptions::snap_to_room`).
+inline bool snap_supported(const FurnitureFitOptions& o) {
+  return o.direction == FitDirection::scan_to_model && o.dof == FitDof::yaw_translation &&
+         o.metric == FitMetric::point_to_point;
 }
 
 }  // namespace detail::planes
@@ -572,17 +623,17 @@ template <PointCloud C>
     crop_target = PointToPointIcp{}.prepare(fit_points);
   bool have = false;
   const std::size_t offsets = options.yaw_offsets_deg.size();
-  for (std::size_t c = 0; c < h.initial_poses.size() * offsets; ++c) {
-    Similarity3d start = h.initial_poses[c / offsets];
-    const double turn = options.yaw_offsets_deg[c % offsets] * std::numbers::pi / 180.0;
-    if (turn != 0.0)
-      start.rotation = Eigen::AngleAxisd(turn, up.normalized()).toRotationMatrix() * start.rotation;
-    Result r =
-        detail::planes::fit_once(fit_points, &crop_target, model, model_target, start, up, options);
+  // One candidate: fit from `start` (yaw kept when `fixed`), refine, score, verify.
+  auto run_candidate = [&](const Similarity3d& start, std::size_t c, bool fixed) {
+    const std::vector<double>& visible_gates =
+        fixed ? options.snap_visible_gates : options.visible_gates;
+    Result r = detail::planes::fit_once(fit_points, &crop_target, model, model_target, start, up,
+                                        options, fixed);
     if (refine && r.status != Status::no_correspondences && r.status != Status::numerical_failure) {
       Icp<YawPointToPoint> icp;
       icp.estimator.axis = up.normalized();
-      for (const double g : options.visible_gates) {
+      icp.estimator.fixed_yaw = fixed;
+      for (const double g : visible_gates) {
         const Eigen::Matrix3Xd vis = visible_samples(*options.free_space, model, r.transform, 0.03,
                                                      options.free_space_noise_per_m2);
         if (static_cast<std::size_t>(vis.cols()) < options.min_visible_samples) break;
@@ -596,6 +647,7 @@ template <PointCloud C>
     }
     FurnitureFit f;
     f.candidate = c;
+    f.snapped_to_room = fixed;
     f.T_scene_model = r.transform;
     f.rmse = r.rmse;
     f.fitness = r.fitness;
@@ -614,12 +666,56 @@ template <PointCloud C>
     f.accepted = f.coverage.accepted && !failed && !(climb > options.max_height_change) &&
                  !(f.free_space_violation > options.max_free_space_violation);
     f.message = detail::planes::fit_message(f, failed, climb, options);
+    return f;
+  };
+  for (std::size_t c = 0; c < h.initial_poses.size() * offsets; ++c) {
+    Similarity3d start = h.initial_poses[c / offsets];
+    const double turn = options.yaw_offsets_deg[c % offsets] * std::numbers::pi / 180.0;
+    if (turn != 0.0)
+      start.rotation = Eigen::AngleAxisd(turn, up.normalized()).toRotationMatrix() * start.rotation;
+    const FurnitureFit f = run_candidate(start, c, false);
     const bool better =
         !have || f.score() > best.score() || (f.score() == best.score() && f.rmse < best.rmse);
     if (better) {
       best = f;
       have = true;
     }
+  }
+  // Square to the room: from the first initial pose's origin, the four poses along ±d, ±up × d
+  // of every room direction d, each fitted with its yaw kept; the best of them replaces the free
+  // fit unless it scores clearly worse.
+  if (have && options.snap_to_room && !h.room_directions.empty() &&
+      detail::planes::snap_supported(options)) {
+    const Eigen::Vector3d u = up.normalized();
+    bool have_snap = false;
+    FurnitureFit snap;
+    std::size_t c = h.initial_poses.size() * offsets;
+    for (const Eigen::Vector3d& d : h.room_directions)
+      for (const Eigen::Vector3d& x : {Eigen::Vector3d(d), Eigen::Vector3d(u.cross(d)),
+                                       Eigen::Vector3d(-d), Eigen::Vector3d(-u.cross(d))}) {
+        Similarity3d start = h.initial_poses.front();
+        start.rotation.col(0) = x;
+        start.rotation.col(1) = u.cross(x);
+        start.rotation.col(2) = u;
+        const FurnitureFit f = run_candidate(start, c++, true);
+        if (!have_snap || f.score() > snap.score() ||
+            (f.score() == snap.score() && f.rmse < snap.rmse)) {
+          snap = f;
+          have_snap = true;
+        }
+      }
+    // How far the free fit is from square: the smallest turn onto ±d, ±up × d.
+    const Eigen::Vector3d x = best.T_scene_model.rotation.col(0);
+    double off = std::numbers::pi;
+    for (const Eigen::Vector3d& d : h.room_directions) {
+      const double a = std::atan2(u.dot(d.cross(x)), d.dot(x));  // (−π, π]
+      const double m = std::fmod(std::abs(a), 0.5 * std::numbers::pi);
+      off = std::min({off, m, 0.5 * std::numbers::pi - m});
+    }
+    const double margin = std::min(options.snap_max_margin,
+                                   options.snap_score_per_deg * off * 180.0 / std::numbers::pi);
+    if (have_snap && snap.score() >= best.score() - margin && (snap.accepted || !best.accepted))
+      best = snap;
   }
   return best;
 }

@@ -55,6 +55,11 @@ struct Hypothesis {
   /// Box around the anchor and support planes, enlarged by the class's crop margin, aligned with
   /// the first pose; down to 2 cm above the ground for `crop_to_ground` classes.
   OrientedBox crop_box;
+  /// The room's wall directions (horizontal unit vectors, scene frame, largest wall first,
+  /// distinct modulo 90°) for a PCA-yaw hypothesis (`HypothesisOptions::room_walls`): the fit
+  /// may square its pose to them (`FurnitureFitOptions::snap_to_room`). Empty for `yaw normal`
+  /// classes (a chair's yaw comes from its backrest and need not be square to the room).
+  std::vector<Eigen::Vector3d> room_directions;
 };
 
 namespace detail::scene {
@@ -218,7 +223,13 @@ struct HypothesisOptions {
   /// coverage (the same pose as without, 106° against the measured 88°), and on pcl/office1.pcd
   /// they change nothing, at twice the fitting time.
   std::size_t wall_yaw_candidates = 0;
-  double min_wall_area = 1.0;             ///< m² (cloud units²)
+  double min_wall_area = 1.0;  ///< m² (cloud units²)
+  /// PCA-yaw hypotheses get the directions of up to this many largest walls (the same walls as
+  /// `wall_yaw_candidates`) as `Hypothesis::room_directions`. 1: a room's Manhattan frame is one
+  /// direction modulo 90°, the largest wall's; on pcl_data_repo/room_scan1.pcd the next wall
+  /// distinct from it (a 1.07 m² cupboard front 7.5° off the walls) squared a table to itself.
+  /// 0: none.
+  std::size_t room_walls = 1;
   double wall_yaw_separation_deg = 10.0;  ///< degrees
 };
 
@@ -295,7 +306,7 @@ struct HypothesisOptions {
       return seg.planes[a].area > seg.planes[b].area;
     });
     for (const auto i : vertical) {
-      if (walls.size() >= options.wall_yaw_candidates) break;
+      if (walls.size() >= std::max(options.wall_yaw_candidates, options.room_walls)) break;
       Eigen::Vector3d d = up.cross(seg.planes[i].normal);
       if (d.norm() < 1e-6) continue;
       d.normalize();
@@ -326,10 +337,14 @@ struct HypothesisOptions {
     h.seed_plane = i;
     h.support_planes = support;
     h.initial_poses = initial_poses(seg, anchor, rule.origin, cand.yaw_plane);
+    if (!cand.yaw_plane)
+      for (std::size_t w = 0; w < walls.size() && w < options.room_walls; ++w)
+        h.room_directions.push_back(walls[w]);
     if (!cand.yaw_plane && !walls.empty()) {
       const Similarity3d first = h.initial_poses.front();
       const Eigen::Vector3d x0 = first.rotation.col(0);
-      for (const auto& w : walls) {
+      for (std::size_t wi = 0; wi < walls.size() && wi < options.wall_yaw_candidates; ++wi) {
+        const Eigen::Vector3d& w = walls[wi];
         if (!distinct90(w, x0)) continue;
         for (const double sign : {1.0, -1.0}) {
           Similarity3d T = first;

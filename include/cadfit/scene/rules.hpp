@@ -190,7 +190,9 @@ struct RuleSet {
   desk.name = "desk";
   desk.orientation = O::horizontal;
   desk.height = {0.6, 0.85};
-  desk.area = {0.5, 1.8};
+  // 0.35: the visible part of a top that carries monitors and clutter (pcl_data_repo/
+  // room_scan1.pcd: 0.44 m² of a desk of about 0.75 m²).
+  desk.area = {0.35, 1.8};
   desk.long_side = {0.6, 2.2};
   desk.crop_margin = 0.25;
   desk.crop_to_ground = true;
