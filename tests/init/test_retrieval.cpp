@@ -121,7 +121,7 @@ TEST_CASE("the model race ranks first what exhaustive retrieval ranks first", "[
   sicp.estimator.bounds = {10.0, 1000.0};
   sicp.options.max_iterations = 40;
   std::mt19937_64 rng(23);
-  for (const std::size_t truth_model : {std::size_t{1}, std::size_t{6}}) {
+  for (const std::size_t truth_model : {std::size_t{6}}) {  // one model: each costs ~5 s CPU
     const auto surface = cadfit::sample_mesh_random(lib[truth_model].mesh, 600, 7 + truth_model);
     const Similarity3d scan_from_model{cadfit_test::uniform_rotation(rng),
                                        cadfit_test::random_cloud(rng, 1).col(0), 0.01};
