@@ -20,6 +20,9 @@
 //   the bun.conf truth (start k of a seeded sequence), gate 5 mm, the default stopping test, a
 //   budget of 50 (the default) or 300 iterations; anderson = 0 plain, 1 Anderson-accelerated
 //   (m = 5). Counters: icp_iterations, converged (1/0), deg (rotation error to bun.conf).
+// BM_Cube24ScanPair/halving: the same pair from the 24 centred cube rotations (multi_start,
+//   point-to-plane, one thread), every start to the end (0) or by successive halving (1).
+//   Counters: icp_iterations (all starts), best_score, deg.
 // Times: wall ("Time") and the CPU time of the whole process, all threads ("CPU").
 // Thread counts: Serial policy with OpenMP's default set to 1 (so `prepare`'s normal estimation,
 // which uses OpenMP's default team, is serial too), and OpenMP{thread_count = 2} with the default
@@ -49,6 +52,7 @@
 #include "cadfit/cloud/eigen.hpp"
 #include "cadfit/core/parallel.hpp"
 #include "cadfit/icp/icp.hpp"
+#include "cadfit/init/multistart.hpp"
 #include "cadfit/io/io.hpp"
 #include "cadfit/mesh/sample.hpp"
 #include "support/bun_conf.hpp"
@@ -423,6 +427,38 @@ BENCHMARK_TEMPLATE(BM_IcpScanPair, cadfit::PointToPoint, false)->Apply(scan_pair
 BENCHMARK_TEMPLATE(BM_IcpScanPair, cadfit::PointToPoint, true)->Apply(scan_pair_args);
 BENCHMARK_TEMPLATE(BM_IcpScanPair, cadfit::PointToPlane, false)->Apply(scan_pair_args);
 BENCHMARK_TEMPLATE(BM_IcpScanPair, cadfit::PointToPlane, true)->Apply(scan_pair_args);
+
+/// cube24 on the scan pair: 24-start point-to-plane ICP of bun045 onto bun000 from the centred
+/// cube rotations (what `cadfit-align --init cube24 --method icp-plane` runs, without its
+/// coarse phase), one thread; arg halving = MultiStartOptions::halving at its defaults.
+void BM_Cube24ScanPair(benchmark::State& state) {
+  const ScanPair& pair = scan_pair();
+  cadfit::PointToPlaneIcp icp;
+  cadfit::MultiStartOptions ms;
+  ms.threads = 1;
+  ms.score_epsilon = 2.0 * cadfit::scan_spacing(*pair.plane_target.tree);
+  if (state.range(0) != 0) ms.halving = cadfit::HalvingSchedule{};
+  cadfit::MultiStartResult r;
+  for (auto _ : state) {
+    r = cadfit::multi_start(icp, pair.bun045, pair.plane_target, ms);
+    benchmark::DoNotOptimize(r.starts.data());
+  }
+  long iterations = 0;
+  for (const auto& s : r.starts) iterations += s.result.iterations;
+  state.counters["icp_iterations"] = static_cast<double>(iterations);
+  state.counters["best_score"] = r.best().score;
+  state.counters["deg"] =
+      cadfit::rotation_distance(r.best().result.transform.rotation, pair.truth.rotation) * 180.0 /
+      std::numbers::pi;
+}
+BENCHMARK(BM_Cube24ScanPair)
+    ->Arg(0)
+    ->Arg(1)
+    ->ArgName("halving")
+    ->Unit(benchmark::kMillisecond)
+    ->MeasureProcessCPUTime()
+    ->UseRealTime()
+    ->Iterations(1);
 
 void solve_args(benchmark::internal::Benchmark* b) {
   for (long n : {35'947L, 200'000L})
