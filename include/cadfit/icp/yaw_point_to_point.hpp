@@ -13,12 +13,12 @@
 #include <cmath>
 #include <utility>
 
-#include <Eigen/Cholesky>
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 
 #include "cadfit/cloud/similarity.hpp"
 #include "cadfit/core/status.hpp"
+#include "cadfit/estimate/detail/symmetric_eigen.hpp"
 #include "cadfit/estimate/point_to_plane.hpp"
 #include "cadfit/icp/policies.hpp"
 
@@ -88,14 +88,16 @@ struct YawPointToPlane : PointToPlane {
     B.block<3, 3>(3, 1) = Eigen::Matrix3d::Identity();
     const Eigen::Matrix4d A = B.transpose() * s.jtj * B;
     const Eigen::Vector4d b = -(B.transpose() * s.jtr);
-    const Eigen::SelfAdjointEigenSolver<Eigen::Matrix4d> eig(A);
-    const Eigen::Vector4d& lambda = eig.eigenvalues();
+    // The project's Jacobi solver, as in point_to_plane_step: Eigen's SelfAdjointEigenSolver of a
+    // fixed 4x4 cost every translation unit including this header about 10 s to instantiate.
+    const auto eig = detail::symmetric_eigen(A);
+    const Eigen::Vector4d& lambda = eig.values;
     const double lmax = lambda(3);
     if (!(lmax > 0.0)) throw Error(Status::degenerate_input, "YawPointToPlane: empty system");
     Eigen::Vector4d x = Eigen::Vector4d::Zero();
-    const Eigen::Vector4d proj = eig.eigenvectors().transpose() * b;
+    const Eigen::Vector4d proj = eig.vectors.transpose() * b;
     for (int k = 0; k < 4; ++k)
-      if (lambda(k) > 1e-10 * lmax) x += eig.eigenvectors().col(k) * (proj(k) / lambda(k));
+      if (lambda(k) > 1e-10 * lmax) x += eig.vectors.col(k) * (proj(k) / lambda(k));
     const Eigen::Matrix3d R = Eigen::AngleAxisd(x(0), a).toRotationMatrix();
     // p ↦ R (p − c) + c + t
     return Similarity3d::rigid(R, s.pivot + x.tail<3>() - R * s.pivot) * T;
