@@ -41,6 +41,10 @@ inline void add_method_flags(CommandLine& cl, MethodConfig& c) {
   cl.flag("--no-scale", c.no_scale, "rigid CPD without scale");
   cl.flag("--anderson", c.anderson,
           "Anderson-accelerated ICP (fewer iterations for point-to-point)");
+  cl.flag("--halving", c.halving,
+          "race the starts by successive halving: all run a few iterations on a subsample, the "
+          "best fraction goes on, the survivors finish on all points (much less work for "
+          "--init cube24 or so3-N; rigid and similarity methods)");
   cl.option("--gauss", c.gauss, "exact|fast|auto", "CPD Gauss-transform back end (default auto)")
       .require([](const std::string& g) { return g == "exact" || g == "fast" || g == "auto"; },
                "--gauss must be exact, fast or auto");
@@ -57,6 +61,8 @@ inline void add_method_flags(CommandLine& cl, MethodConfig& c) {
         return c.scale_min <= c.scale_max;
       },
       "--scale-min/--scale-max need min <= max");
+  cl.check([&c] { return !c.halving || (c.method != "cpd-affine" && c.method != "cpd-nonrigid"); },
+           "--halving needs a rigid or similarity method (icp, icp-plane, sicp, cpd-rigid)");
 }
 
 }  // namespace cadfit_examples

@@ -30,7 +30,10 @@ struct MethodConfig {
   double trim = 1.0;         ///< kept fraction of correspondences (1: no trimming)
   double w = 0.1;
   bool no_scale = false;
-  bool anderson = false;       ///< --anderson: Anderson-accelerated ICP (icp/anderson.hpp)
+  bool anderson = false;  ///< --anderson: Anderson-accelerated ICP (icp/anderson.hpp)
+  /// --halving: the starts race by successive halving (MultiStartOptions::halving at its
+  /// defaults) instead of each being solved to the end; rigid and similarity methods only.
+  bool halving = false;
   std::string gauss = "auto";  ///< exact | fast | auto
   std::string init = "identity";
   double score_epsilon = 0.0;  ///< 0: automatic (2 × the source's point spacing)
@@ -60,6 +63,7 @@ inline cadfit::MultiStartOptions multi_start_options(const MethodConfig& c) {
   ms.rotations = init_rotations(c.init);
   ms.threads = c.threads;
   if (c.scale_given) ms.relative_scale_window.reset();
+  if (c.halving) ms.halving = cadfit::HalvingSchedule{};
   return ms;
 }
 

@@ -49,7 +49,13 @@ cadfit::MultiStartResult align_multi_start(const MethodConfig& config,
     }
     if (moved) {
       const auto& best = fits.best();
-      if constexpr (requires { solver.solve_detailed(source, prepared, best.initial); }) {
+      // With halving the best start's last solve began from its last round's pose, so a solve
+      // from `best.initial` would not reproduce it; halving is for rigid and similarity
+      // methods only (method_flags.hpp), whose moved source is the transform applied.
+      if (options.halving) {
+        const auto& T = best.result.transform;
+        *moved = ((T.scale * T.rotation) * source).colwise() + T.translation;
+      } else if constexpr (requires { solver.solve_detailed(source, prepared, best.initial); }) {
         *moved = solver.solve_detailed(source, prepared, best.initial).moved;
       } else {
         const auto& T = best.result.transform;
@@ -63,9 +69,13 @@ cadfit::MultiStartResult align_multi_start(const MethodConfig& config,
 std::vector<cadfit::RetrievalEntry> retrieve_models(const MethodConfig& config,
                                                     const Eigen::Matrix3Xd& scan,
                                                     const cadfit::ModelLibrary& library,
-                                                    const cadfit::MultiStartOptions& options) {
+                                                    const cadfit::MultiStartOptions& options,
+                                                    const std::optional<cadfit::ModelRace>& race) {
+  cadfit::RetrievalOptions all;
+  all.starts = options;
+  all.race = race;
   return with_solver(
-      config, [&](const auto& solver) { return cadfit::retrieve(scan, library, solver, options); });
+      config, [&](const auto& solver) { return cadfit::retrieve(scan, library, solver, all); });
 }
 
 }  // namespace cadfit_examples

@@ -1,6 +1,7 @@
 // Compiled entry points over every solver of --method, so that each example program does not
 // instantiate all of cadfit's solver templates again (they live in solve.cpp, built once).
 #pragma once
+#include <optional>
 #include <vector>
 
 #include <Eigen/Core>
@@ -38,10 +39,11 @@ cadfit::MultiStartResult align_multi_start(const MethodConfig& config,
                                            Eigen::Matrix3Xd* moved = nullptr,
                                            Refinement* refine = nullptr);
 
-/// Ranks the models of `library` for `scan` (the source) with the solver `config` names.
-std::vector<cadfit::RetrievalEntry> retrieve_models(const MethodConfig& config,
-                                                    const Eigen::Matrix3Xd& scan,
-                                                    const cadfit::ModelLibrary& library,
-                                                    const cadfit::MultiStartOptions& options);
+/// Ranks the models of `library` for `scan` (the source) with the solver `config` names; with
+/// `race`, the models race first (RetrievalOptions::race) and only the best go on.
+std::vector<cadfit::RetrievalEntry> retrieve_models(
+    const MethodConfig& config, const Eigen::Matrix3Xd& scan, const cadfit::ModelLibrary& library,
+    const cadfit::MultiStartOptions& options,
+    const std::optional<cadfit::ModelRace>& race = std::nullopt);
 
 }  // namespace cadfit_examples

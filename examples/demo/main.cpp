@@ -93,6 +93,9 @@ bool parse_flags(int argc, char** argv, dm::Config& c) {
             "view-evidence scale search from each model's N best poses (default 2; not with "
             "consistency scoring)")
       .require([](int n) { return n >= 0; }, starts_bar);
+  cl.flag("--halving", c.halving,
+          "race each model's starts by successive halving (few iterations on a subsample "
+          "first; the best fraction goes on)");
   cl.option("--write-inputs", c.write_inputs, "DIR",
             "also write the frame as cadfit-rgbd inputs: depth.png (16-bit mm), color.png, "
             "detections.txt (YOLO polygons), masks/<i>_<class>.png, names.txt, "

@@ -49,6 +49,7 @@ struct Config {
   int threads = 0;
   std::string score = "consistency";  ///< --score consistency|evidence|auto
   int refine = 3, scale_search = 2;   ///< --refine, --scale-search
+  bool halving = false;               ///< --halving: the starts race (MultiStartOptions::halving)
   std::string write_inputs;           ///< --write-inputs DIR
 };
 
@@ -226,6 +227,7 @@ inline MethodRun run_method(const Config& c, const Library& lib, const cadfit::T
   }
   cadfit::FitOptions fopt;
   fopt.multi_start.threads = c.threads;
+  if (c.halving) fopt.multi_start.halving = cadfit::HalvingSchedule{};
   fopt.refine_starts = c.refine;
   fopt.scale_search_starts = c.scale_search;
   const auto m0 = std::chrono::steady_clock::now();

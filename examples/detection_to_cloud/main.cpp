@@ -85,6 +85,12 @@ void declare_flags(ex::CommandLine& cl, rg::Config& c) {
             "scale-ICP polish of each model's N best starts, 0..1000 (default " +
                 std::to_string(c.fit_options.polish_starts) + "; 0: off)")
       .require([](int n) { return n >= 0 && n <= 1000; }, "--polish-starts must be in [0, 1000]");
+  cl.flag("--halving", c.halving,
+          "race each model's starts by successive halving (few iterations on a subsample "
+          "first; the best fraction goes on)");
+  cl.flag("--scale-icp-starts", c.fit_options.scale_icp_starts,
+          "with --method cpd: also run scale-ICP from the same initial rotations and rank its "
+          "starts with CPD's (CPD's starts can all fall into one wrong orientation)");
   cl.threads(c.fit_options.multi_start.threads);
   cl.option("--manifest", c.manifest, "FRAMES.txt",
             "many frames: one 'depth=... detections=... [color=...] [intrinsics=fx,fy,cx,cy] "
@@ -124,6 +130,7 @@ bool parse_flags(int argc, char** argv, rg::Config& c) {
   if (!cl.parse(argc, argv)) return false;
   const bool cpd = c.solver.method == "cpd";
   c.fit_options.multi_start.rotations = ex::init_rotations(c.init);
+  if (c.halving) c.fit_options.multi_start.halving = cadfit::HalvingSchedule{};
   if (c.fit_options.multi_start.threads > 0) cadfit::set_threads(c.fit_options.multi_start.threads);
   c.names = rg::read_names(c.names_file);
   if (!std::filesystem::is_directory(c.models_dir))

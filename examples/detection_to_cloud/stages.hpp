@@ -48,6 +48,7 @@ struct Config {
   double occluder_weight = 0.0;
   int cloud_points = 0, model_points = 0;  ///< 0: the method's default (600/800 sicp, 250/400 cpd)
   int erode = 3;
+  bool halving = false;                 ///< --halving: MultiStartOptions::halving at its defaults
   FrameInputs frame;                    ///< --depth, --color, --detections, --intrinsics, ...
   std::string json, scene, picture;     ///< outputs of a single frame ("": not written)
   std::string manifest, output, shard;  ///< --manifest mode

@@ -50,6 +50,9 @@ bool parse_flags(int argc, char** argv, rt::Config& c) {
             "by the global shape descriptor")
       .require([](int k) { return k >= 1; }, "--top-k must be at least 1");
   cl.flag("--exhaustive", c.exhaustive, "register every model (no descriptor pruning)");
+  cl.flag("--model-race", c.model_race,
+          "race the kept models: all run a short first round, the best 30% (at least 3) are "
+          "registered in full (--top-k then defaults to 20)");
   cl.option("--index", c.index, "FILE",
             "read the library from FILE, a saved index of MODEL_DIR (samples and descriptors); "
             "built and saved there when missing, stale (a mesh added, removed or changed) or "
@@ -68,7 +71,9 @@ bool parse_flags(int argc, char** argv, rt::Config& c) {
   cl.check([&c] { return !c.build_index || !c.index.empty(); }, "--build-index needs --index FILE");
   cl.check([&] { return c.build_only() || cl.positional_count() == 2; },
            "expected SCAN and MODEL_DIR (see --help)");
-  return cl.parse(argc, argv);
+  if (!cl.parse(argc, argv)) return false;
+  if (c.model_race && !cl.given("--top-k")) c.top_k = 20;
+  return true;
 }
 
 /// The JSON of --build-index with MODEL_DIR alone.
@@ -114,6 +119,7 @@ ex::JsonValue ranking_json(const rt::Config& c, const rt::Candidates& k,
                        {"rmse", best.rmse},
                        {"model_to_scan", ex::json_rows(best.transform.inverse().matrix())}};
     if (k.distance[e.model_index] >= 0.0) m["descriptor_distance"] = k.distance[e.model_index];
+    if (c.model_race) m["finished"] = e.finished;  // false: dropped by the race's first round
     list.push_back(std::move(m));
   }
   ex::JsonValue j = {
@@ -128,7 +134,9 @@ ex::JsonValue ranking_json(const rt::Config& c, const rt::Candidates& k,
       {"seconds", seconds},
       {"library_size", k.library_size},
       {"registered", k.library.size()},
-      {"pruning", k.library.size() < k.library_size ? "descriptor" : "none"}};
+      {"pruning", k.library.size() < k.library_size ? "descriptor" : "none"},
+      {"halving", c.method.halving},
+      {"model_race", c.model_race}};
   if (!c.index.empty()) j["index_status"] = index_note;
   return j;
 }
@@ -157,7 +165,8 @@ int main(int argc, char** argv) {
     const rt::Candidates k = rt::select_candidates(c, index, scan.points, descriptor);
     const cadfit::MultiStartOptions ms = rt::start_options(c, scan.points);
     const auto ranking =
-        ex::retrieve_models(c.method, rt::registration_subset(c, scan.points), k.library, ms);
+        ex::retrieve_models(c.method, rt::registration_subset(c, scan.points), k.library, ms,
+                            c.model_race ? std::optional{cadfit::ModelRace{}} : std::nullopt);
     const double seconds = seconds_since(t0);
     const ex::FitVerdict verdict = judge(c, k, ranking);
     ex::print_json(ranking_json(c, k, ranking, ms, verdict, index.note, seconds));

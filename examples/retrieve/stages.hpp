@@ -39,10 +39,13 @@ struct Config {
   double sample_spacing = 0.0;  ///< --sample-spacing, model units (0: from the scan's spacing)
   int top_k = 10;               ///< --top-k: models kept by the descriptor
   bool exhaustive = false;      ///< --exhaustive: no descriptor pruning
-  std::string index;            ///< --index FILE ("": none)
-  bool build_index = false;     ///< --build-index
-  int scan_points = 1000;       ///< --scan-points: registered scan subset (0: all)
-  int model_points = 3000;      ///< --model-points: samples a model in the index
+  /// --model-race: every kept model runs a short first round, the best fraction goes on
+  /// (RetrievalOptions::race at its defaults); --top-k then defaults to 20.
+  bool model_race = false;
+  std::string index;         ///< --index FILE ("": none)
+  bool build_index = false;  ///< --build-index
+  int scan_points = 1000;    ///< --scan-points: registered scan subset (0: all)
+  int model_points = 3000;   ///< --model-points: samples a model in the index
   /// --build-index with MODEL_DIR alone: only build the index.
   [[nodiscard]] bool build_only() const {
     return build_index && !scan.empty() && model_dir.empty();
