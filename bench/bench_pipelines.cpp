@@ -49,6 +49,7 @@
 #include "cadfit/sim/tabletop.hpp"
 #include "random_cloud_file.hpp"
 #include "rgbd_common.hpp"
+#include "support/sh3d_manifest.hpp"
 
 namespace {
 
@@ -211,18 +212,10 @@ BENCHMARK_CAPTURE(BM_RgbdDetection, cpd_halving, std::string("cpd"), true)->Appl
 const fs::path office1_pcd = fs::path(data_dir) / "pcl/office1.pcd";
 const fs::path sh3d_root = fs::path(data_dir) / "meshes/sweethome3d/furniture";
 
-/// tests/pipeline_planes/test_office1.cpp's manifest of the Sweet Home 3D models.
+/// The Sweet Home 3D manifest the real-scan planes tests use (tests/support/sh3d_manifest.hpp).
 fs::path sh3d_manifest() {
-  const fs::path p = fs::temp_directory_path() / "cadfit_bench_office1-sh3d-models.txt";
-  std::ofstream(p) << "# Sweet Home 3D: y up, front +z, centimetres\n"
-                      "up = y\nfront = z\nunit = cm\norigin = surface\n"
-                      "[desk/desk.obj]\nclass = desk\n"
-                      "[white_kitchen_table/white_kitchen_table.obj]\nclass = desk\n"
-                      "[oakTable/oakTable.obj]\nclass = desk\n"
-                      "[chair4/chair4.obj]\nclass = chair\n"
-                      "[cafe_set_mota_chair/cafe_set_mota_chair.obj]\nclass = chair\n"
-                      "[dining-chair/dining-chair.obj]\nclass = chair\nheight = 1.0\n";
-  return p;
+  return cadfit_test::write_sh3d_manifest(fs::temp_directory_path() /
+                                          "cadfit_bench_office1-sh3d-models.txt");
 }
 
 /// office1 read, levelled, and each stage's input computed once (on the default team).

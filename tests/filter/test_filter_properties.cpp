@@ -19,6 +19,7 @@
 #include <cadfit/filter/select.hpp>
 #include <cadfit/filter/voxel_grid.hpp>
 
+#include "brute_outliers.hpp"
 #include "support/adaptors.hpp"
 #include "support/catch.hpp"
 #include "support/random.hpp"
@@ -70,28 +71,6 @@ std::vector<std::vector<double>> sorted_distances(const Points<S>& p) {
     std::sort(d[i].begin(), d[i].end());
   }
   return d;
-}
-
-/// Statistical outlier rule by definition (PCL's): mean of the k smallest distances per point,
-/// kept when it is at most μ + ratio·σ over all points (σ the sample standard deviation).
-std::vector<std::uint32_t> brute_statistical(const std::vector<std::vector<double>>& d, int k,
-                                             double ratio) {
-  const std::size_t n = d.size();
-  std::vector<double> mean(n);
-  for (std::size_t i = 0; i < n; ++i) {
-    double s = 0;
-    for (int j = 0; j < k; ++j) s += d[i][static_cast<std::size_t>(j)];
-    mean[i] = s / k;
-  }
-  double mu = 0, var = 0;
-  for (double m : mean) mu += m;
-  mu /= static_cast<double>(n);
-  for (double m : mean) var += (m - mu) * (m - mu);
-  const double threshold = mu + ratio * std::sqrt(var / static_cast<double>(n - 1));
-  std::vector<std::uint32_t> kept;
-  for (std::size_t i = 0; i < n; ++i)
-    if (mean[i] <= threshold) kept.push_back(static_cast<std::uint32_t>(i));
-  return kept;
 }
 
 /// Radius rule by definition: other points with squared distance (in S) strictly below r².
@@ -197,7 +176,7 @@ TEMPLATE_TEST_CASE("statistical outlier removal matches its definition from ever
        std::vector<std::pair<int, double>>{{6, 1.0}, {20, 0.5}, {3, 2.5}}) {
     INFO("k " << k << " std_ratio " << ratio);
     const auto kept = cadfit::statistical_outlier_inliers(cloud, {k, ratio});
-    const auto oracle = brute_statistical(distances, k, ratio);
+    const auto oracle = cadfit_test::brute_statistical(distances, k, ratio);
     if constexpr (std::is_same_v<S, double>)
       CHECK(kept == oracle);
     else

@@ -10,6 +10,7 @@
 #include <cadfit/filter/outliers.hpp>
 #include <cadfit/filter/voxel_grid.hpp>
 
+#include "brute_outliers.hpp"
 #include "support/catch.hpp"
 
 namespace {
@@ -49,26 +50,6 @@ std::vector<std::vector<double>> sorted_distances(const cadfit::Cloud<S>& c) {
   return d;
 }
 
-std::vector<std::uint32_t> brute_sor(const std::vector<std::vector<double>>& d, int k,
-                                     double ratio) {
-  const std::size_t n = d.size();
-  std::vector<double> mean(n);
-  for (std::size_t i = 0; i < n; ++i) {
-    double s = 0;
-    for (int j = 0; j < k; ++j) s += d[i][static_cast<std::size_t>(j)];
-    mean[i] = s / k;
-  }
-  double mu = 0, var = 0;
-  for (double m : mean) mu += m;
-  mu /= static_cast<double>(n);
-  for (double m : mean) var += (m - mu) * (m - mu);
-  const double thr = mu + ratio * std::sqrt(var / static_cast<double>(n - 1));
-  std::vector<std::uint32_t> kept;
-  for (std::size_t i = 0; i < n; ++i)
-    if (mean[i] <= thr) kept.push_back(static_cast<std::uint32_t>(i));
-  return kept;
-}
-
 }  // namespace
 
 TEMPLATE_TEST_CASE("statistical outlier removal matches brute force", "[filter]", float, double) {
@@ -78,7 +59,7 @@ TEMPLATE_TEST_CASE("statistical outlier removal matches brute force", "[filter]"
   for (const auto& [k, ratio] :
        std::vector<std::pair<int, double>>{{8, 1.0}, {20, 0.5}, {4, 2.0}}) {
     const auto kept = cadfit::statistical_outlier_inliers(c, {k, ratio});
-    const auto ref = brute_sor(distances, k, ratio);
+    const auto ref = cadfit_test::brute_statistical(distances, k, ratio);
     // Float distances may flip a point sitting exactly on the threshold; allow none in double.
     if constexpr (std::is_same_v<S, double>) {
       CHECK(kept == ref);

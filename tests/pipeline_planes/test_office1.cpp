@@ -34,6 +34,7 @@
 
 #include "support/catch.hpp"
 #include "support/data.hpp"
+#include "support/sh3d_manifest.hpp"
 
 namespace fs = std::filesystem;
 
@@ -74,15 +75,8 @@ const Office1& office1() {
     cadfit::PlanesPipelineOptions options;
     options.planes.range_noise_per_m2 = 0.0015;
     options.planes.sensor = o.level.T_level_scan.translation;  // the camera: T · 0
-    const fs::path manifest = fs::path(CADFIT_TEST_BINARY_DIR) / "office1-sh3d-models.txt";
-    std::ofstream(manifest) << "# Sweet Home 3D: y up, front +z, centimetres\n"
-                               "up = y\nfront = z\nunit = cm\norigin = surface\n"
-                               "[desk/desk.obj]\nclass = desk\n"
-                               "[white_kitchen_table/white_kitchen_table.obj]\nclass = desk\n"
-                               "[oakTable/oakTable.obj]\nclass = desk\n"
-                               "[chair4/chair4.obj]\nclass = chair\n"
-                               "[cafe_set_mota_chair/cafe_set_mota_chair.obj]\nclass = chair\n"
-                               "[dining-chair/dining-chair.obj]\nclass = chair\nheight = 1.0\n";
+    const fs::path manifest = cadfit_test::write_sh3d_manifest(fs::path(CADFIT_TEST_BINARY_DIR) /
+                                                               "office1-sh3d-models.txt");
     o.models = cadfit::load_furniture_models(desk.parent_path().parent_path(), 0.02, {}, manifest);
     const std::clock_t c0 = std::clock();
     o.r = cadfit::run_planes_pipeline(scan, o.models, cadfit::default_rules(), options);

@@ -30,6 +30,7 @@
 
 #include "support/catch.hpp"
 #include "support/data.hpp"
+#include "support/sh3d_manifest.hpp"
 
 namespace fs = std::filesystem;
 
@@ -67,15 +68,8 @@ RoomRun run_room(const std::string& scan_name) {
   const fs::path desk = cadfit_test::data_path("meshes/sweethome3d/furniture/desk/desk.obj");
   if (!fs::exists(pcd) || !fs::exists(desk)) return o;
   const cadfit::CloudD scan = cadfit::read_cloud<double>(pcd);
-  const fs::path manifest = fs::path(CADFIT_TEST_BINARY_DIR) / "room-sh3d-models.txt";
-  std::ofstream(manifest) << "# Sweet Home 3D: y up, front +z, centimetres\n"
-                             "up = y\nfront = z\nunit = cm\norigin = surface\n"
-                             "[desk/desk.obj]\nclass = desk\n"
-                             "[white_kitchen_table/white_kitchen_table.obj]\nclass = desk\n"
-                             "[oakTable/oakTable.obj]\nclass = desk\n"
-                             "[chair4/chair4.obj]\nclass = chair\n"
-                             "[cafe_set_mota_chair/cafe_set_mota_chair.obj]\nclass = chair\n"
-                             "[dining-chair/dining-chair.obj]\nclass = chair\nheight = 1.0\n";
+  const fs::path manifest =
+      cadfit_test::write_sh3d_manifest(fs::path(CADFIT_TEST_BINARY_DIR) / "room-sh3d-models.txt");
   o.models = cadfit::load_furniture_models(desk.parent_path().parent_path(), 0.02, {}, manifest);
   cadfit::PlanesPipelineOptions options;            // a laser: fixed thresholds
   options.planes.sensor = Eigen::Vector3d::Zero();  // one station: free space is evidence
