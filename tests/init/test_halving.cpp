@@ -66,8 +66,10 @@ void check_shape(const cadfit::MultiStartResult& r, std::size_t starts,
 }
 }  // namespace
 
+// [heavy]: every start is also solved to the end (the oracle); the release build runs these,
+// the sanitizer build the thread-count and schedule cases below.
 TEST_CASE("halving finds the pose of the run-every-start oracle (scale-ICP, 24 starts)",
-          "[init][halving]") {
+          "[init][halving][heavy]") {
   std::mt19937_64 rng(1717);
   cadfit::ScaleIcp sicp;
   sicp.estimator.bounds = {0.05, 20.0};
@@ -106,7 +108,7 @@ TEST_CASE("halving finds the pose of the run-every-start oracle (scale-ICP, 24 s
 }
 
 TEST_CASE("halving finds the oracle's pose with rigid point-to-point ICP and with CPD",
-          "[init][halving]") {
+          "[init][halving][heavy]") {
   std::mt19937_64 rng(99);
   SECTION("point-to-point ICP") {
     cadfit::PointToPointIcp icp;
