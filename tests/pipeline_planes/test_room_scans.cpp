@@ -7,8 +7,11 @@
 // * desk along the wall at y = −1.46: top at z = −0.539, front edge (room side, largest y of
 //   the top's points in 5 cm bins of x) y = −0.773 − 0.0154·x, so yaw −0.9° (mod 180°) and
 //   y = −0.775 at x = 0.2; monitors hide the back of the top (0.44 m² of it visible);
-// * table along the wall at x = −2.6: top at z = −0.581, room-side edge (largest x per 5 cm bin
-//   of y) x = −1.443 + 0.0292·y, yaw 88.3°, x = −1.456 at y = −0.45; its visible top is L-shaped;
+// * table along the wall at x = −2.6: top at z = −0.581, yaw 88.3° (the top plane's room-side
+//   points, largest x per 5 cm bin of y); its room-side edge is the top's front face, a vertical
+//   plane 6 cm high just under the top (z −0.58…−0.64, y −0.46…0.57) at x = −1.368 (−1.369 at
+//   y = −0.45); the top plane's own points stop 7 cm short of it (x −1.44: the last strip is
+//   left out of the plane or given to the face), which an earlier measurement took for the edge;
 // * chair in front of it, facing +y (backrest on the −y side, reclined): seat at z = −0.769;
 //   the seat's front and back edges and the backrest's lower part run at −8.8°, −10.4° and
 //   −6.3°, so the model's yaw (x along the width, backrest at model +y) is 171.5°; the seat's
@@ -133,10 +136,8 @@ TEST_CASE("room_scan1.pcd: both tables and the chair, square to the room, nothin
       ++side_table;
       CHECK(std::abs(t.z() + 0.581) < 0.05);
       CHECK(angle_error_deg(yaw, 88.3, 180.0) < 5.0);
-      // Not yet within 5 cm: the fitted model's room-side edge ends 10 cm into the room
-      // (x = −1.354 with white_kitchen_table, 0.70 m deep against the 0.8 m visible top; the
-      // chair in the crop box pulls it), so this only guards against worse.
-      CHECK(std::abs(edge(f, m, 0, 1, -0.45) + 1.456) < 0.12);
+      // The edge is the top's front face (README): −1.369 at y = −0.45.
+      CHECK(std::abs(edge(f, m, 0, 1, -0.45) + 1.369) < 0.05);
     } else if (cls == "chair" && std::hypot(t.x() + 1.06, t.y() + 0.7) < 0.3) {
       ++chairs;
       CHECK(std::abs(t.z() + 0.769) < 0.05);
