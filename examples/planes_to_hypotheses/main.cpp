@@ -80,7 +80,8 @@ void declare_model_and_sensor_flags(ex::CommandLine& cl, pl::Config& c) {
       .require([](double k) { return k >= 0.0; }, "--range-noise: must be non-negative");
   cl.option(
       "--sensor", c.options.planes.sensor, "X,Y,Z",
-      "sensor position in the scan frame (default 0,0,0); with it (or --level) fits are "
+      "sensor position in the scan frame (laser scans: give it, e.g. --sensor 0,0,0; with "
+      "--level it defaults to the camera, 0,0,0 before levelling); with it fits are "
       "refined on the model parts the sensor should see and penalised for parts in space "
       "it saw as free",
       [](const std::string&, const std::string& t) -> std::optional<Eigen::Vector3d> {
@@ -118,7 +119,14 @@ bool parse_flags(int argc, char** argv, pl::Config& c) {
   cl.option("--accept", c.options.fit.coverage.accept_threshold, "C",
             "coverage threshold for accepting a fit (default 0.35)")
       .require([](double a) { return a >= 0.0 && a <= 1.0; }, "--accept: must lie in [0, 1]");
-  bool full_dof = false, model_to_scan = false, no_free_space = false;
+  bool full_dof = false, model_to_scan = false, no_free_space = false, no_snap = false;
+  int room_walls = 1;
+  cl.option("--room-walls", room_walls, "N",
+            "wall directions (largest walls first, distinct modulo 90 deg) a table's pose may be "
+            "squared to (default 1; 0: none)")
+      .require([](int n) { return n >= 0 && n <= 8; }, "--room-walls: must lie in [0, 8]");
+  cl.flag("--no-snap", no_snap,
+          "do not square tables to the room's walls (FurnitureFitOptions::snap_to_room off)");
   cl.flag("--full-dof", full_dof, "fit full 6-DoF ICP instead of yaw + translation");
   cl.flag("--model-to-scan", model_to_scan,
           "move the model onto the scan (trimmed) instead of the scan onto the model");
@@ -148,6 +156,8 @@ bool parse_flags(int argc, char** argv, pl::Config& c) {
   if (full_dof) c.options.fit.dof = cadfit::FitDof::full;
   if (model_to_scan) c.options.fit.direction = cadfit::FitDirection::model_to_scan;
   if (no_free_space) c.options.free_space = false;
+  if (no_snap) c.options.fit.snap_to_room = false;
+  c.options.hypotheses.room_walls = static_cast<std::size_t>(room_walls);
   if (threads > 0) cadfit::set_threads(threads);
   return true;
 }

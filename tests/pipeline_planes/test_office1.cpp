@@ -18,6 +18,8 @@
 //   desk's side. The seat lies behind the backrest as seen from the camera.
 // * storage box (top at 0.55 m, xy ≈ (0.9, 2.6), closed sides down to 0.13 m) and a soft bag
 //   (xy ≈ (0.8, 3.2), top ≈ 0.33 m): no desk, table or chair, so nothing may be accepted there.
+#include <cadfit/camera/backproject.hpp>
+#include <cadfit/image/png.hpp>
 #include <cadfit/io/io.hpp>
 #include <cadfit/pipeline/planes.hpp>
 #include <cadfit/scene/level.hpp>
@@ -118,7 +120,7 @@ double front_edge_x(const cadfit::FurnitureFit& f, const cadfit::FurnitureModel&
 }  // namespace
 
 TEST_CASE("office1.pcd: levelled, planes merged, the desk found, nothing else",
-          "[pipeline][planes][office1][data]") {
+          "[pipeline][planes][office1][data][heavy]") {
   CADFIT_REQUIRE_DATA(pcd, "pcl/office1.pcd");
   CADFIT_REQUIRE_DATA(library, "meshes/sweethome3d/furniture/desk/desk.obj");
   const Office1& o = office1();
@@ -149,7 +151,8 @@ TEST_CASE("office1.pcd: levelled, planes merged, the desk found, nothing else",
 }
 
 // The chair seen from behind: found from its backrest and the strip of seat beside it.
-TEST_CASE("office1.pcd: the chair found from its backrest", "[pipeline][planes][office1][data]") {
+TEST_CASE("office1.pcd: the chair found from its backrest",
+          "[pipeline][planes][office1][data][heavy]") {
   CADFIT_REQUIRE_DATA(pcd, "pcl/office1.pcd");
   CADFIT_REQUIRE_DATA(library, "meshes/sweethome3d/furniture/chair4/chair4.obj");
   const Office1& o = office1();
@@ -169,4 +172,60 @@ TEST_CASE("office1.pcd: the chair found from its backrest", "[pipeline][planes][
     CHECK(yaw_error_deg(yaw_deg(f.T_scene_model.rotation), 22.0) < 10.0);
   }
   CHECK(chairs == 1);
+}
+
+// rgbd/sun_open3d/SUN_depth.png: a real SUN3D frame of an office corridor, 640 × 480, 251,188
+// pixels with depth (1.06–9.87 m, median 2.72 m), back-projected with the PrimeSense defaults
+// (SOURCES.md gives none of its own) and levelled like office1. Measured by hand from the
+// levelled frame's planes (tests/pipeline_planes/README.md): the corridor's floor (4.7 m² seen)
+// and walls, the ceiling 2.89 m up, and along the right wall at (0.9, 3.0) a cabinet or shelf
+// with horizontal surfaces at 0.73 m (0.08 m²), 1.37 m and 1.70 m. No desk, table or chair is
+// half visible (the one patch at table height is a tenth of the smallest table top of the
+// library, 0.77 m²), so nothing may be accepted.
+TEST_CASE("sun_open3d SUN frame: a corridor, nothing half visible, nothing accepted",
+          "[pipeline][planes][rgbd][data][heavy]") {
+  CADFIT_REQUIRE_DATA(png, "rgbd/sun_open3d/SUN_depth.png");
+  CADFIT_REQUIRE_DATA(library, "meshes/sweethome3d/furniture/desk/desk.obj");
+  cadfit::Image<std::uint16_t> depth = cadfit::read_png_u16(png.string());
+  for (auto& d : depth.data)  // SUN3D stores depth bits rotated (Open3D's SUN reader)
+    d = static_cast<std::uint16_t>((d >> 3) | (d << 13));
+  cadfit::PinholeIntrinsics K;
+  K.fx = K.fy = 525.0;
+  K.cx = 319.5;
+  K.cy = 239.5;
+  K.width = depth.width;
+  K.height = depth.height;
+  const cadfit::DepthCloud<double> dc = cadfit::backproject(depth, K);
+  REQUIRE(dc.cloud.size() == 251188);
+  cadfit::LevelOptions lo;
+  lo.planes.range_noise_per_m2 = 0.0015;
+  const cadfit::LevelResult level = cadfit::level_scan(dc.cloud.points, lo);
+  const Eigen::Matrix3Xd scan =
+      (level.T_level_scan.rotation * dc.cloud.points).colwise() + level.T_level_scan.translation;
+  cadfit::PlanesPipelineOptions options;
+  options.planes.range_noise_per_m2 = 0.0015;
+  options.planes.sensor = level.T_level_scan.translation;
+  const fs::path manifest =
+      cadfit_test::write_sh3d_manifest(fs::path(CADFIT_TEST_BINARY_DIR) / "sun-sh3d-models.txt");
+  const auto models =
+      cadfit::load_furniture_models(library.parent_path().parent_path(), 0.02, {}, manifest);
+  const std::clock_t c0 = std::clock();
+  const cadfit::PlanesPipelineResult r =
+      cadfit::run_planes_pipeline(scan, models, cadfit::default_rules(), options);
+  std::printf(
+      "sun_open3d: %zu planes, %zu hypotheses, %zu fits; wall s planes %.2f, fits %.2f; "
+      "CPU %.2f s\n",
+      r.segmentation.planes.size(), r.hypotheses.size(), r.fits.size(), r.seconds_planes,
+      r.seconds_fits, static_cast<double>(std::clock() - c0) / CLOCKS_PER_SEC);
+  REQUIRE(r.segmentation.ground);
+  CHECK(r.segmentation.planes[*r.segmentation.ground].area > 3.0);
+  double table_height_area = 0.0;  // the largest horizontal patch 0.3-1.0 m up
+  for (const auto& p : r.segmentation.planes)
+    if (p.orientation == cadfit::PlaneOrientation::horizontal && p.height > 0.3 && p.height < 1.0)
+      table_height_area = std::max(table_height_area, p.area);
+  CHECK(table_height_area < 0.2);
+  for (const auto& f : r.fits) {
+    UNSCOPED_INFO(r.hypotheses[f.hypothesis].class_name << ": " << f.message);
+    CHECK(!f.accepted);
+  }
 }
