@@ -112,6 +112,40 @@ TEST_CASE("bad input to the estimators is a clear error", "[estimate]") {
   CHECK(status_of([&] { (void)cadfit::kabsch(ten, nine); }) == cadfit::Status::invalid_argument);
 }
 
+TEST_CASE("the estimators are unit-free: a cloud in nanometres or light years fits the same",
+          "[estimate]") {
+  // The rank test once compared the cross-covariance with the larger of the two spreads, so a
+  // source 1e12 times the target's size was called "coincident". Truth: y = T(x), with the source
+  // given in other units (x · k), so the estimate must be the same rotation with scale T.scale / k.
+  std::mt19937_64 rng(7);
+  const Eigen::Matrix3Xd x = cadfit_test::random_cloud(rng, 60, Eigen::Vector3d(2, 1, 0.5));
+  const cadfit::Similarity3d T{cadfit_test::uniform_rotation(rng), Eigen::Vector3d(1, -2, 3), 1.5};
+  const Eigen::Matrix3Xd y = apply(T, x);
+  Eigen::Matrix3Xd line(3, 10);
+  for (int i = 0; i < 10; ++i) line.col(i) = Eigen::Vector3d(i, 2.0 * i, -1.0 * i);
+  for (const double k : {1e-12, 1e-9, 1e-3, 1e3, 1e9, 1e12}) {
+    INFO("source units x " << k);
+    const Eigen::Matrix3Xd xk = k * x;
+    const auto est = cadfit::umeyama(xk, y);
+    CHECK((est.rotation - T.rotation).norm() < 1e-9);
+    CHECK(est.scale == Approx(T.scale / k).epsilon(1e-9));
+    CHECK((est.translation - T.translation).norm() < 1e-8 * T.translation.norm());
+    // ... and the target in other units too (both sides scaled): the rigid fit is unchanged.
+    const auto rigid =
+        cadfit::kabsch(xk, Eigen::Matrix3Xd(k * apply({T.rotation, T.translation, 1.0}, x)));
+    CHECK((rigid.rotation - T.rotation).norm() < 1e-9);
+    // Degenerate sets stay degenerate in every unit: collinear, and coincident on either side.
+    using cadfit_test::status_of;
+    CHECK(status_of([&] { (void)cadfit::kabsch(Eigen::Matrix3Xd(k * line), line); }) ==
+          cadfit::Status::degenerate_input);
+    const Eigen::Matrix3Xd same = Eigen::Matrix3Xd::Constant(3, 60, k);
+    CHECK(status_of([&] { (void)cadfit::umeyama(same, y); }) == cadfit::Status::degenerate_input);
+    CHECK(status_of([&] {
+            (void)cadfit::umeyama(xk, Eigen::Matrix3Xd(Eigen::Matrix3Xd::Ones(3, 60)));
+          }) == cadfit::Status::degenerate_input);
+  }
+}
+
 TEST_CASE("closed-form estimation, PCL oracle B2", "[estimate][oracle]") {
   // ORACLES.md B2: quaternion (0.9, 0.1, -0.25, 0.15) normalised, t = (0.5, -2, 1); SVD within
   // 1e-6.

@@ -1,6 +1,8 @@
 #include <cadfit/icp/icp.hpp>
 #include <cadfit/init/multistart.hpp>
 
+#include <optional>
+
 #include "support/catch.hpp"
 #include "support/random.hpp"
 
@@ -86,4 +88,35 @@ TEST_CASE("multi-start is identical for any thread count; early exit is opt-in",
   bad = o1;
   bad.score_epsilon = 0.0;
   CHECK_THROWS_AS(cadfit::multi_start_align(icp, scan, model, bad), cadfit::Error);
+}
+
+TEST_CASE("24-start scale-ICP is unit-free: the same fit for a scan 1e9 or 1e-9 times the model's",
+          "[init][scale]") {
+  // Truth: scan -> model = truth, with the scan then given in other units (scan · k), so the fit
+  // must be truth's rotation with scale truth.scale / k. A fixed clamp of the first scale guess
+  // ([1e-6, 1e6], the old default) and a rank test that compared spreads of different units
+  // left such scans at the clamp or threw "coincident".
+  std::mt19937_64 rng(9);
+  const Eigen::Matrix3Xd model = cadfit_test::asymmetric_surface(rng, 800);
+  const Similarity3d truth{cadfit_test::uniform_rotation(rng), Eigen::Vector3d(0.3, 0, -0.2), 1.3};
+  const Eigen::Matrix3Xd scan = apply(truth.inverse(), cadfit_test::asymmetric_surface(rng, 300));
+  cadfit::ScaleIcp sicp;
+  sicp.options.max_iterations = 80;
+  std::optional<Similarity3d> reference;
+  for (const double k : {1.0, 1e9, 1e-9}) {
+    INFO("scan units x " << k);
+    cadfit::MultiStartOptions ms;
+    ms.threads = 1;
+    ms.score_epsilon = k * 0.06 / truth.scale;  // about the model's spacing, in scan units
+    const auto fits = cadfit::multi_start_align(sicp, Eigen::Matrix3Xd(k * scan), model, ms);
+    const Similarity3d& T = fits.best().result.transform;
+    INFO("scale " << T.scale * k << " (truth " << truth.scale << "), score " << fits.best().score);
+    CHECK(recovered(Similarity3d{T.rotation, T.translation, T.scale * k}, truth));
+    if (reference) {
+      CHECK(cadfit::rotation_distance(T.rotation, reference->rotation) < 1e-6);
+      CHECK(T.scale * k == Approx(reference->scale).epsilon(1e-6));
+    } else {
+      reference = T;
+    }
+  }
 }

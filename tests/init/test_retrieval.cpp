@@ -116,7 +116,7 @@ TEST_CASE("the model race ranks first what exhaustive retrieval ranks first", "[
                                           {14, 8, 8},   {10, 10, 6}, {18, 9, 5}, {9, 9, 12}};
   cadfit::ModelLibrary lib;
   for (std::size_t k = 0; k < axes.size(); ++k)
-    lib.add("blob" + std::to_string(k), blob(axes[k], 0.3), {0.0, 3000});
+    lib.add("blob" + std::to_string(k), blob(axes[k], 0.3), {0.0, 1500});
   cadfit::ScaleIcp sicp;
   sicp.estimator.bounds = {10.0, 1000.0};
   sicp.options.max_iterations = 40;

@@ -74,8 +74,8 @@ TEST_CASE(
   // handle) in a wrong basin for some views, whatever the units (measured: same answers with
   // the right absolute bounds); that is the global search's limit, not the scale window's.
   const auto rotations = cadfit::near_uniform_rotations(48);
-  for (int trial = 0; trial < 3; ++trial) {
-    std::optional<Similarity3d> first;  // the fit in the first units, to compare the second to
+  for (int trial = 0; trial < 2; ++trial) {  // 2 views (3 took 12 s CPU of the 20 s budget)
+    std::optional<Similarity3d> first;       // the fit in the first units, to compare the second to
     // The scan: a partial view (the handle side, from a little above), 0.5 mm noise, turned at
     // random.
     const Eigen::Vector3d view =

@@ -100,13 +100,17 @@ inline Similarity3d solve_sums(const CorrespondenceSums& c, bool with_scale, Sca
   const double var_x = c.sum_xx / c.weight - mx.squaredNorm();
   if (!cov.allFinite() || !std::isfinite(var_x))
     throw Error(Status::non_finite_input, std::string(who) + ": non-finite correspondences");
-  const double extent = std::max(var_x, c.sum_yy / c.weight - my.squaredNorm());
+  const double var_y = c.sum_yy / c.weight - my.squaredNorm();
+  // The largest singular value of the cross-covariance is at most sqrt(var_x · var_y)
+  // (Cauchy-Schwarz), so d(0) / reference is unit-free: the test below gives the same answer
+  // for a scan in metres and the same scan in nanometres or light years.
+  const double reference = std::sqrt(std::max(var_x, 0.0)) * std::sqrt(std::max(var_y, 0.0));
   Eigen::JacobiSVD<Eigen::Matrix3d> svd(cov, Eigen::ComputeFullU | Eigen::ComputeFullV);
   const Eigen::Vector3d d = svd.singularValues();
   // Rank test: a rotation is determined when the cross-covariance has rank >= 2. Collinear
-  // sets leave d(1) at round-off level relative to d(0); coincident sets leave d(0) there
-  // relative to the spread of the points.
-  if (!(extent > 0.0) || !(d(0) > 1e-12 * extent) || !(d(1) > 1e-9 * d(0)))
+  // sets leave d(1) at round-off level relative to d(0); coincident sets (either side) leave
+  // d(0) there relative to the product of the two spreads.
+  if (!(reference > 0.0) || !(d(0) > 1e-12 * reference) || !(d(1) > 1e-9 * d(0)))
     throw Error(
         Status::degenerate_input,
         std::string(who) + ": points are coincident or collinear, the rotation is undetermined");

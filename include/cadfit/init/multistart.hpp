@@ -94,9 +94,12 @@ struct MultiStartOptions {
   /// several threads, starts are launched in batches of the thread count, so which starts ran
   /// depends on the thread count; the ranking of those that ran does not.
   std::optional<double> stop_at_score{};
-  /// Bounds of the first scale guess for scale-estimating solvers (a guard against absurd
-  /// clouds; the relative window below is what bounds the solve).
-  ScaleBounds scale_guess_bounds{1e-6, 1e6};
+  /// Bounds of the first scale guess (the ratio of the clouds' RMS spreads) for
+  /// scale-estimating solvers. Unbounded by default: the guess is finite and positive for any
+  /// cloud with spread, and a fixed bound would stall a scan in nanometres against a model in
+  /// metres (ratio 1e9). Set it when the units are known; the relative window below is what
+  /// bounds the solve.
+  ScaleBounds scale_guess_bounds{};
   /// Scale-estimating solvers: the factor f of the window [s0 / f, s0 · f] around the size-ratio
   /// guess s0 that bounds every start's scale (intersected with the solver's own bounds).
   /// 4 by default (see init/scale_window.hpp for why). `std::nullopt`: the solver's own bounds
