@@ -88,7 +88,7 @@ TEMPLATE_TEST_CASE("PCL A4: point-to-plane ICP bun0 -> bun4 with k = 10 normals"
 }
 
 TEST_CASE("libpointmatcher H4: scale-ICP finds the 1.04 scale of car_cloud400_scaled",
-          "[icp][oracle][scale]") {
+          "[icp][oracle][scale][heavy]") {
   CADFIT_REQUIRE_DATA(reading_path, "libpointmatcher/car_cloud400.csv");
   CADFIT_REQUIRE_DATA(reference_path, "libpointmatcher/car_cloud400_scaled.csv");
   const auto reading = cadfit::read_cloud<double>(reading_path);
@@ -186,7 +186,7 @@ double degrees_between(const Eigen::Matrix3d& a, const Eigen::Matrix3d& b) {
 }  // namespace
 
 TEST_CASE("Stanford J: point-to-plane, 10 deg / 1 cm off, gate 5 mm: every start ok, 0.2 deg",
-          "[icp][oracle][convergence]") {
+          "[icp][oracle][convergence][heavy]") {
   CADFIT_REQUIRE_DATA(conf, "stanford_bunny/scans/bun.conf");
   const BunnyPair& bunny = *bunny_pair();
   cadfit::PointToPlaneIcp icp;  // default iteration budget and stopping test
@@ -209,7 +209,7 @@ TEST_CASE("Stanford J: point-to-plane, 10 deg / 1 cm off, gate 5 mm: every start
 }
 
 TEST_CASE("Stanford J: Anderson acceleration, point-to-point and point-to-plane, 10 deg / 1 cm off",
-          "[icp][oracle][anderson]") {
+          "[icp][oracle][anderson][heavy]") {
   CADFIT_REQUIRE_DATA(conf, "stanford_bunny/scans/bun.conf");
   const BunnyPair& bunny = *bunny_pair();
   // The first 3 of the starts above (each plain point-to-point solve to convergence takes about

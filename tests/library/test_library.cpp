@@ -150,7 +150,7 @@ TEST_CASE("the shape descriptor rejects bad input", "[library][descriptor]") {
 }
 
 TEST_CASE("descriptor recall on the real meshes with rendered partial views",
-          "[library][descriptor][data]") {
+          "[library][descriptor][data][heavy]") {
   CADFIT_REQUIRE_DATA(root, "meshes");
   const auto meshes = real_meshes(root);
   REQUIRE(meshes.size() >= 20);
@@ -314,7 +314,7 @@ std::vector<cadfit::RetrievalEntry> register_candidates(const Eigen::Matrix3Xd& 
 }  // namespace
 
 TEST_CASE("descriptor pruning agrees with exhaustive registration on real meshes",
-          "[library][data]") {
+          "[library][data][heavy]") {
   CADFIT_REQUIRE_DATA(root, "meshes");
   const auto meshes = real_meshes(root);
   cadfit::ModelLibrary all;
@@ -354,7 +354,7 @@ TEST_CASE("descriptor pruning agrees with exhaustive registration on real meshes
 }
 
 TEST_CASE("a partial view of a real mesh ranks it first among 200 stretched distractors",
-          "[library][data][scale]") {
+          "[library][data][scale][heavy]") {
   CADFIT_REQUIRE_DATA(root, "meshes/sweethome3d/cups/coffee-mug/coffee-mug.obj");
   const fs::path meshes_root = cadfit_test::data_path("meshes");
   const auto meshes = real_meshes(meshes_root);
