@@ -194,6 +194,53 @@ TEST_CASE("fit_detection with CPD: right model, pose within tolerance", "[pipeli
   }
 }
 
+TEST_CASE("fit_detection: the chosen fit ends ok (settle); finish_models refines the leaders",
+          "[pipeline_rgbd]") {
+  const Scene& sc = scene();
+  const auto& f = sc.frame;
+  const auto& o = f.objects[0];
+  const auto& truth = sc.models[o.model_index];
+  cadfit::ObjectCloudOptions copt;
+  copt.depth.depth_scale = 0.001;
+  copt.target_points = 150;
+  const auto cloud = cadfit::object_cloud(f.depth_mm, o.detection, f.intrinsics, copt);
+  REQUIRE(cloud.status == cadfit::Status::ok);
+  const cadfit::ModelLibrary lib = class_library(sc, truth.category, 250);
+  REQUIRE(lib.size() == 3);
+  cadfit::FitOptions fo;
+  cadfit::ConsistencyOptions co;
+  fo.rescore = [&](const cadfit::LibraryModel& m, const cadfit::Similarity3d& T, double inlier) {
+    return inlier *
+           cadfit::depth_consistency(f.depth_mm, o.detection, f.intrinsics, m.mesh, T, co).score;
+  };
+  // CPD stops at its 40 iterations; the settle solve (on by default) brings the fit to ok.
+  REQUIRE(fo.settle_iterations > 0);
+  const cadfit::DetectionFit all = cadfit::fit_detection(cloud.cloud, lib, make_cpd(), fo);
+  CHECK(all.best().status == cadfit::Status::ok);
+  const auto touched = [](const cadfit::ModelFit& m) {
+    return m.refined || m.polished || m.scale_searched || m.settled;
+  };
+  // finish_models = the library size is the same as 0 (all): the same ranking, score for score.
+  fo.finish_models = lib.size();
+  const cadfit::DetectionFit same = cadfit::fit_detection(cloud.cloud, lib, make_cpd(), fo);
+  REQUIRE(same.ranking.size() == all.ranking.size());
+  for (std::size_t r = 0; r < all.ranking.size(); ++r) {
+    CHECK(same.ranking[r].model == all.ranking[r].model);
+    CHECK(same.ranking[r].score == all.ranking[r].score);
+  }
+  // finish_models = 1: one model at most goes through the refinement stages; every other keeps
+  // its best start's fit, with the score it had before them (which the stages only raise, or
+  // the settle solve lowers by at most settle_tolerance).
+  fo.finish_models = 1;
+  const cadfit::DetectionFit one = cadfit::fit_detection(cloud.cloud, lib, make_cpd(), fo);
+  std::size_t finished = 0;
+  for (const auto& m : one.ranking) finished += touched(m) ? 1 : 0;
+  CHECK(finished <= 1);
+  for (const auto& m : one.ranking)
+    for (const auto& a : all.ranking)
+      if (a.model == m.model) CHECK(m.score <= a.score / (1.0 - fo.settle_tolerance) + 1e-12);
+}
+
 TEST_CASE("a 50%-occluded object (half its mask hidden) is still fitted", "[pipeline_rgbd]") {
   const Scene& sc = scene();
   // The object with the largest mask; keep only the mask columns left of its median column, as

@@ -173,7 +173,10 @@ struct FitOptions {
   /// YCB-Video 000001: all at 180° about its axis, the mesh 8th at scale 0.66), where scale-ICP
   /// from the cube rotations finds it (first, 0.98); CPD keeps the wide basin elsewhere.
   /// Off by default: on the synthetic table-top bottles (consistency scoring, 150-point clouds)
-  /// the extra starts put bottle_02 upside down (168°) with a higher score.
+  /// the extra starts put bottle_02 upside down (168°) with a higher score (tests/pipeline_rgbd,
+  /// 2 of 3 objects, and the half-occluded one). Measured on cadfit-demo seeds 1-6 with CPD
+  /// (100-point clouds), off -> on: top-1 7/18 -> 9/18, gross misses (> 10° or > 10 mm) 5 -> 4,
+  /// median size error 2.7% -> 3.6%, 5.0 -> 6.4 s CPU per detection.
   bool scale_icp_starts = false;
   /// Coarse to fine (0 turns it off; solvers with `options.max_iterations`): every start is
   /// first solved for at most `coarse_iterations` on `coarse_points` scan points (evenly strided
@@ -196,10 +199,24 @@ struct FitOptions {
   /// converge (status not_converged: CPD or the scale search stopped at their iteration limit)
   /// is solved on by scale-ICP (scale held when the scale search chose it) for at most this many
   /// rounds; the settled pose replaces it, status ok, when that converges and scores at least
-  /// (1 − `settle_tolerance`) × the fit's score. So a sensible chosen fit reports ok.
-  /// Off by default (0) until measured on its own.
-  int settle_iterations = 0;
+  /// (1 − `settle_tolerance`) × the fit's score. So a sensible chosen fit reports ok, and a
+  /// tool can treat a chosen fit that is still not_converged as a failure (cadfit-rgbd exits 1).
+  /// On by default (100 rounds): cadfit-demo seeds 1-6 keep their top-1, gross misses and median
+  /// size error with it (scale-ICP 11/18, 4, 2.6%; CPD 7/18, 5, 2.7%), at +0.1-0.4 s CPU per
+  /// detection.
+  int settle_iterations = 100;
   double settle_tolerance = 0.02;  ///< see `settle_iterations` (relative)
+  /// Models finished (0: all): after every model's starts are solved and scored, only the
+  /// `finish_models` models whose best start scores highest go through the refinement stages
+  /// (`refine_starts`, `polish_starts`, the scale search, `settle_iterations`); the others keep
+  /// their best start's fit (status as the solver left it). Those stages cost as much as the
+  /// starts under `MultiStartOptions::halving` and change the ranking mostly among the models
+  /// that already lead (successive halving over models, as `RetrievalOptions::race`). Off by
+  /// default: cadfit-demo seeds 1-2 with 4 (scale-ICP 6.1 -> 4.4 s CPU per detection) lose
+  /// top-1 2/6 -> 1/6 for each method and CPD's gross misses go 2 -> 5; with
+  /// `MultiStartOptions::halving` as well, seeds 1-6: scale-ICP 1.9 s CPU per detection but
+  /// top-1 11/18 -> 7/18 and gross misses 4 -> 8, CPD 1/12.
+  std::size_t finish_models = 0;
   /// `DetectionFit::ambiguous` when the relative margin of the best over the second model is
   /// below this.
   double ambiguity_margin = 0.03;
@@ -308,6 +325,15 @@ template <Registration Solver, PointCloud Scan>
   DetectionFit out;
   out.ranking.reserve(library.size());
   std::optional<KdTree<double>> scan_tree;  // built on first use, shared by every model
+  // Each model's starts (first pass), kept for the refinement stages of the second pass.
+  struct Pending {
+    MultiStartResult fits;
+    std::vector<std::size_t> order;     // starts by score, best first
+    std::optional<ScaleBounds> window;  // scan → model
+    ModelFit f;                         // the best start's fit
+  };
+  std::vector<Pending> pending;
+  pending.reserve(library.size());
   for (std::size_t i = 0; i < library.size(); ++i) {
     const LibraryModel& model = library[i];
     MultiStartOptions msi = ms;
@@ -409,113 +435,141 @@ template <Registration Solver, PointCloud Scan>
     f.T_camera_model = f.T_model_scan.inverse();
     f.rmse = best.result.rmse / f.T_model_scan.scale;
     f.status = best.result.status;
-    // Visible-surface refinement of the best few starts; a refined pose replaces the fit when it
-    // scores higher.
-    if (options.refine_starts > 0 && model.samples.has_normals()) {
-      if (!scan_tree) scan_tree.emplace(scan);
-      for (std::size_t r = 0;
-           r < std::min<std::size_t>(static_cast<std::size_t>(options.refine_starts), order.size());
-           ++r) {
-        const Start& st = fits.starts[order[r]];
-        if (st.result.status != Status::ok && st.result.status != Status::not_converged) continue;
-        const Similarity3d T0 = st.result.transform.inverse();
-        VisibleRefineOptions ro = options.refine;
-        if (!Solver::estimates_scale)
-          ro.scale = {T0.scale, T0.scale};
-        else if (window)
-          ro.scale = {1.0 / window->hi, 1.0 / window->lo};
-        for (const double keep : {options.refine.model_keep, options.refine_occluded_keep}) {
-          if (!(keep > 0.0)) continue;
-          ro.model_keep = keep;
-          const VisibleRefinement ref = refine_visible(scan, *scan_tree, model.samples, T0, ro);
-          const Similarity3d T_model_scan = ref.T_camera_model.inverse();
-          const double inlier =
-              detail::source_inlier_rate(scan, *model.tree, T_model_scan, msi.score_epsilon);
-          detail::adopt_if_better(f, score_of(ref.T_camera_model, inlier), inlier, T_model_scan,
-                                  ref.rmse, ref.converged ? Status::ok : f.status,
-                                  &ModelFit::refined);
+    pending.push_back({std::move(fits), std::move(order), window, std::move(f)});
+  }
+  // Second pass: the refinement stages for the `finish_models` models that scored best over
+  // their starts (all with 0); the others keep their best start's fit.
+  std::vector<char> finish(library.size(), 1);
+  if (options.finish_models > 0 && options.finish_models < library.size()) {
+    std::vector<std::size_t> by(library.size());
+    for (std::size_t i = 0; i < by.size(); ++i) by[i] = i;
+    std::stable_sort(by.begin(), by.end(), [&](std::size_t a, std::size_t b) {
+      return pending[a].f.score > pending[b].f.score;
+    });
+    for (std::size_t r = options.finish_models; r < by.size(); ++r) finish[by[r]] = 0;
+  }
+  for (std::size_t i = 0; i < library.size(); ++i) {
+    const LibraryModel& model = library[i];
+    const std::optional<ScaleBounds>& window = pending[i].window;
+    const MultiStartResult& fits = pending[i].fits;
+    const std::vector<std::size_t>& order = pending[i].order;
+    ModelFit& f = pending[i].f;
+    const auto score_of = [&](const Similarity3d& T_camera_model, double inlier) {
+      const double base = options.rescore ? options.rescore(model, T_camera_model, inlier) : inlier;
+      return options.evidence ? base * options.evidence(model, T_camera_model).score : base;
+    };
+    if (finish[i]) {
+      // Visible-surface refinement of the best few starts; a refined pose replaces the fit when it
+      // scores higher.
+      if (options.refine_starts > 0 && model.samples.has_normals()) {
+        if (!scan_tree) scan_tree.emplace(scan);
+        for (std::size_t r = 0;
+             r <
+             std::min<std::size_t>(static_cast<std::size_t>(options.refine_starts), order.size());
+             ++r) {
+          const Start& st = fits.starts[order[r]];
+          if (st.result.status != Status::ok && st.result.status != Status::not_converged) continue;
+          const Similarity3d T0 = st.result.transform.inverse();
+          VisibleRefineOptions ro = options.refine;
+          if (!Solver::estimates_scale)
+            ro.scale = {T0.scale, T0.scale};
+          else if (window)
+            ro.scale = {1.0 / window->hi, 1.0 / window->lo};
+          for (const double keep : {options.refine.model_keep, options.refine_occluded_keep}) {
+            if (!(keep > 0.0)) continue;
+            ro.model_keep = keep;
+            const VisibleRefinement ref = refine_visible(scan, *scan_tree, model.samples, T0, ro);
+            const Similarity3d T_model_scan = ref.T_camera_model.inverse();
+            const double inlier =
+                detail::source_inlier_rate(scan, *model.tree, T_model_scan, ms.score_epsilon);
+            detail::adopt_if_better(f, score_of(ref.T_camera_model, inlier), inlier, T_model_scan,
+                                    ref.rmse, ref.converged ? Status::ok : f.status,
+                                    &ModelFit::refined);
+          }
         }
       }
-    }
-    // Scale-ICP polish of the fit and of the best starts.
-    if (Solver::estimates_scale && options.polish_starts > 0) {
-      const detail::ScaleIcp icp = detail::polish_icp(options.polish_iterations, window);
-      const detail::ScaleIcp::Target target = icp.prepare(model.tree);
-      std::vector<Similarity3d> seeds{f.T_model_scan};
-      for (std::size_t r = 0;
-           r < std::min<std::size_t>(static_cast<std::size_t>(options.polish_starts), order.size());
-           ++r) {
-        const Start& st = fits.starts[order[r]];
-        if (st.result.status == Status::ok || st.result.status == Status::not_converged)
-          seeds.push_back(st.result.transform);
+      // Scale-ICP polish of the fit and of the best starts.
+      if (Solver::estimates_scale && options.polish_starts > 0) {
+        const detail::ScaleIcp icp = detail::polish_icp(options.polish_iterations, window);
+        const detail::ScaleIcp::Target target = icp.prepare(model.tree);
+        std::vector<Similarity3d> seeds{f.T_model_scan};
+        for (std::size_t r = 0;
+             r <
+             std::min<std::size_t>(static_cast<std::size_t>(options.polish_starts), order.size());
+             ++r) {
+          const Start& st = fits.starts[order[r]];
+          if (st.result.status == Status::ok || st.result.status == Status::not_converged)
+            seeds.push_back(st.result.transform);
+        }
+        for (const Similarity3d& seed : seeds) {
+          const Result res = icp.solve(scan, target, seed);
+          if (res.status != Status::ok && res.status != Status::not_converged) continue;
+          const double inlier =
+              detail::source_inlier_rate(scan, *model.tree, res.transform, ms.score_epsilon);
+          detail::adopt_if_better(f, score_of(res.transform.inverse(), inlier), inlier,
+                                  res.transform, res.rmse / res.transform.scale, res.status,
+                                  &ModelFit::polished);
+        }
       }
-      for (const Similarity3d& seed : seeds) {
-        const Result res = icp.solve(scan, target, seed);
-        if (res.status != Status::ok && res.status != Status::not_converged) continue;
-        const double inlier =
-            detail::source_inlier_rate(scan, *model.tree, res.transform, msi.score_epsilon);
-        detail::adopt_if_better(f, score_of(res.transform.inverse(), inlier), inlier, res.transform,
-                                res.rmse / res.transform.scale, res.status, &ModelFit::polished);
+      // View-evidence scale search: fixed-scale ICP at a ladder of scales around the best poses.
+      if (options.evidence && Solver::estimates_scale && options.scale_search_starts > 0 &&
+          options.scale_search_steps > 0) {
+        using FixedScaleIcp = Icp<ScaledPointToPoint, KdTreeMatcher, Trimmed>;
+        FixedScaleIcp icp;
+        icp.rejector.overlap = 0.9;  // mixed pixels and background at the mask border
+        icp.options.max_iterations = options.scale_search_iterations;
+        const FixedScaleIcp::Target target = icp.prepare(model.tree);
+        const double s_lo = window ? 1.0 / window->hi : 0.0,
+                     s_hi = window ? 1.0 / window->lo : std::numeric_limits<double>::infinity();
+        std::vector<Similarity3d> seeds{f.T_camera_model};
+        for (std::size_t r = 0;
+             r < order.size() && static_cast<int>(seeds.size()) < options.scale_search_starts; ++r)
+          if (f.refined || f.polished || r > 0)
+            seeds.push_back(fits.starts[order[r]].result.transform.inverse());
+        Similarity3d best_seed = f.T_camera_model;
+        // One ICP at a fixed model → camera scale from `seed` (rescaled about the scan centroid).
+        const auto try_scale = [&](const Similarity3d& seed, double scale) {
+          if (!(scale >= s_lo && scale <= s_hi)) return false;
+          Similarity3d init = seed;
+          init.scale = scale;
+          init.translation =
+              scan_centroid - scale * (seed.rotation * (seed.inverse() * scan_centroid));
+          FixedScaleIcp solver = icp;
+          solver.estimator.bounds = {1.0 / scale, 1.0 / scale};
+          const Result res = solver.solve(scan, target, init.inverse());
+          if (res.status != Status::ok && res.status != Status::not_converged) return false;
+          const double inlier =
+              detail::source_inlier_rate(scan, *model.tree, res.transform, ms.score_epsilon);
+          if (!detail::adopt_if_better(f, score_of(res.transform.inverse(), inlier), inlier,
+                                       res.transform, res.rmse / res.transform.scale, res.status,
+                                       &ModelFit::scale_searched))
+            return false;
+          best_seed = f.T_camera_model;
+          return true;
+        };
+        const int n = options.scale_search_steps;
+        const double step = options.scale_search_step;
+        for (const Similarity3d& seed : seeds)
+          for (int k = -n; k <= n; ++k) try_scale(seed, seed.scale * (1.0 + k * step));
+        const Similarity3d centre = best_seed;
+        for (int k = -3; k <= 3; ++k)
+          if (k != 0) try_scale(centre, centre.scale * (1.0 + k * step / 4.0));
       }
-    }
-    // View-evidence scale search: fixed-scale ICP at a ladder of scales around the best poses.
-    if (options.evidence && Solver::estimates_scale && options.scale_search_starts > 0 &&
-        options.scale_search_steps > 0) {
-      using FixedScaleIcp = Icp<ScaledPointToPoint, KdTreeMatcher, Trimmed>;
-      FixedScaleIcp icp;
-      icp.rejector.overlap = 0.9;  // mixed pixels and background at the mask border
-      icp.options.max_iterations = options.scale_search_iterations;
-      const FixedScaleIcp::Target target = icp.prepare(model.tree);
-      const double s_lo = window ? 1.0 / window->hi : 0.0,
-                   s_hi = window ? 1.0 / window->lo : std::numeric_limits<double>::infinity();
-      std::vector<Similarity3d> seeds{f.T_camera_model};
-      for (std::size_t r = 0;
-           r < order.size() && static_cast<int>(seeds.size()) < options.scale_search_starts; ++r)
-        if (f.refined || f.polished || r > 0)
-          seeds.push_back(fits.starts[order[r]].result.transform.inverse());
-      Similarity3d best_seed = f.T_camera_model;
-      // One ICP at a fixed model → camera scale from `seed` (rescaled about the scan centroid).
-      const auto try_scale = [&](const Similarity3d& seed, double scale) {
-        if (!(scale >= s_lo && scale <= s_hi)) return false;
-        Similarity3d init = seed;
-        init.scale = scale;
-        init.translation =
-            scan_centroid - scale * (seed.rotation * (seed.inverse() * scan_centroid));
-        FixedScaleIcp solver = icp;
-        solver.estimator.bounds = {1.0 / scale, 1.0 / scale};
-        const Result res = solver.solve(scan, target, init.inverse());
-        if (res.status != Status::ok && res.status != Status::not_converged) return false;
-        const double inlier =
-            detail::source_inlier_rate(scan, *model.tree, res.transform, msi.score_epsilon);
-        if (!detail::adopt_if_better(f, score_of(res.transform.inverse(), inlier), inlier,
-                                     res.transform, res.rmse / res.transform.scale, res.status,
-                                     &ModelFit::scale_searched))
-          return false;
-        best_seed = f.T_camera_model;
-        return true;
-      };
-      const int n = options.scale_search_steps;
-      const double step = options.scale_search_step;
-      for (const Similarity3d& seed : seeds)
-        for (int k = -n; k <= n; ++k) try_scale(seed, seed.scale * (1.0 + k * step));
-      const Similarity3d centre = best_seed;
-      for (int k = -3; k <= 3; ++k)
-        if (k != 0) try_scale(centre, centre.scale * (1.0 + k * step / 4.0));
-    }
-    // Settle: a pose whose last solve stopped at its iteration limit is solved on by the same
-    // kind of scale-ICP (the scale held where the scale search set it) until it converges.
-    if (Solver::estimates_scale && options.settle_iterations > 0 && f.status != Status::ok) {
-      std::optional<ScaleBounds> bounds = window;
-      if (f.scale_searched) bounds = ScaleBounds{f.T_model_scan.scale, f.T_model_scan.scale};
-      const detail::ScaleIcp icp = detail::polish_icp(options.settle_iterations, bounds);
-      const Result res = icp.solve(scan, icp.prepare(model.tree), f.T_model_scan);
-      if (res.status == Status::ok) {
-        const double inlier =
-            detail::source_inlier_rate(scan, *model.tree, res.transform, msi.score_epsilon);
-        const double sc = score_of(res.transform.inverse(), inlier);
-        if (sc >= (1.0 - options.settle_tolerance) * f.score)
-          detail::adopt(f, sc, inlier, res.transform, res.rmse / res.transform.scale, res.status,
-                        &ModelFit::settled);
+      // Settle: a pose whose last solve stopped at its iteration limit is solved on by the same
+      // kind of scale-ICP (the scale held where the scale search set it) until it converges.
+      if (Solver::estimates_scale && options.settle_iterations > 0 && f.status != Status::ok) {
+        std::optional<ScaleBounds> bounds = window;
+        if (f.scale_searched) bounds = ScaleBounds{f.T_model_scan.scale, f.T_model_scan.scale};
+        const detail::ScaleIcp icp = detail::polish_icp(options.settle_iterations, bounds);
+        const Result res = icp.solve(scan, icp.prepare(model.tree), f.T_model_scan);
+        if (res.status == Status::ok) {
+          const double inlier =
+              detail::source_inlier_rate(scan, *model.tree, res.transform, ms.score_epsilon);
+          const double sc = score_of(res.transform.inverse(), inlier);
+          if (sc >= (1.0 - options.settle_tolerance) * f.score)
+            detail::adopt(f, sc, inlier, res.transform, res.rmse / res.transform.scale, res.status,
+                          &ModelFit::settled);
+        }
       }
     }
     if (options.evidence) {
