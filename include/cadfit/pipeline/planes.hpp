@@ -53,6 +53,8 @@
 #include "cadfit/mesh/sample.hpp"
 #include "cadfit/mesh/triangle_mesh.hpp"
 #include "cadfit/metrics/cube_coverage.hpp"
+#include "cadfit/metrics/free_space.hpp"
+#include "cadfit/scene/footprint.hpp"
 #include "cadfit/scene/hypotheses.hpp"
 #include "cadfit/scene/planes.hpp"
 #include "cadfit/scene/rules.hpp"
@@ -197,96 +199,22 @@ inline constexpr const char* model_manifest_name = "cadfit-models.txt";
 }
 
 // ---------------------------------------------------------------------------------------------
-// Free space seen by a single sensor
+// Free space seen by a single sensor (`FreeSpace`, `make_free_space`: metrics/free_space.hpp)
 
-/// What one sensor saw: per direction bin (azimuth, elevation about `sensor`, `bin_deg` square),
-/// the nearest observed range. Space nearer than that along the bin's rays is free: a model
-/// surface placed there contradicts the scan (the sensor looked through it). Valid for one
-/// viewpoint (an RGB-D frame, one laser station), not for merged multi-station scans.
-/// Immutable after `make_free_space`; safe to share across threads.
-struct FreeSpace {
-  Eigen::Vector3d sensor = Eigen::Vector3d::Zero();
-  double bin_rad = 0.0;
-  std::ptrdiff_t na = 0, ne = 0;  ///< azimuth × elevation bins
-  std::vector<float> nearest;     ///< per bin; +inf where nothing was seen
-  /// The nearest observed range in the direction of `p`, +inf when none.
-  [[nodiscard]] double observed_range(const Eigen::Vector3d& p) const {
-    const Eigen::Vector3d d = p - sensor;
-    const double az = std::atan2(d.y(), d.x()) + std::numbers::pi;
-    const double el = std::atan2(d.z(), std::hypot(d.x(), d.y())) + 0.5 * std::numbers::pi;
-    const auto a = std::min(na - 1, static_cast<std::ptrdiff_t>(az / bin_rad));
-    const auto e = std::min(ne - 1, static_cast<std::ptrdiff_t>(el / bin_rad));
-    return nearest[static_cast<std::size_t>(a * ne + e)];
-  }
-};
-
-/// Bins `scan` by direction from `sensor` (see `FreeSpace`). Throws `Error(invalid_argument)`
-/// for bin_deg outside (0, 10]. O(N + bins).
-template <PointCloud C>
-[[nodiscard]] FreeSpace make_free_space(const C& scan, const Eigen::Vector3d& sensor,
-                                        double bin_deg = 0.3) {
-  if (!(bin_deg > 0.0 && bin_deg <= 10.0))
-    throw Error(Status::invalid_argument, "make_free_space: bin_deg must lie in (0, 10]");
-  FreeSpace f;
-  f.sensor = sensor;
-  f.bin_rad = bin_deg * std::numbers::pi / 180.0;
-  f.na = static_cast<std::ptrdiff_t>(std::ceil(2.0 * std::numbers::pi / f.bin_rad));
-  f.ne = static_cast<std::ptrdiff_t>(std::ceil(std::numbers::pi / f.bin_rad)) + 1;
-  f.nearest.assign(static_cast<std::size_t>(f.na * f.ne), std::numeric_limits<float>::infinity());
-  const std::size_t n = point_count(scan);
-  for (std::size_t i = 0; i < n; ++i) {
-    const Eigen::Vector3d p = point_at(scan, i).template cast<double>();
-    const Eigen::Vector3d d = p - sensor;
-    const double az = std::atan2(d.y(), d.x()) + std::numbers::pi;
-    const double el = std::atan2(d.z(), std::hypot(d.x(), d.y())) + 0.5 * std::numbers::pi;
-    const auto a = std::min(f.na - 1, static_cast<std::ptrdiff_t>(az / f.bin_rad));
-    const auto e = std::min(f.ne - 1, static_cast<std::ptrdiff_t>(el / f.bin_rad));
-    float& r = f.nearest[static_cast<std::size_t>(a * f.ne + e)];
-    r = std::min(r, static_cast<float>(d.norm()));
-  }
-  return f;
-}
-
-/// Share of `model`'s samples, posed by `T_scene_model`, that lie in space the sensor saw as
-/// free: nearer than the observed range of their direction by more than `margin` (+ the range
-/// noise `noise_per_m2`·r²·3); directions the sensor saw nothing in are no evidence. A model
-/// overhanging a visible table edge into the room, where the sensor sees the floor behind,
-/// scores high. O(samples).
+/// `free_space_violation` (metrics/free_space.hpp) of `model`'s samples posed by `T_scene_model`.
 [[nodiscard]] inline double free_space_violation(const FreeSpace& free, const FurnitureModel& model,
                                                  const Similarity3d& T_scene_model,
                                                  double margin = 0.03, double noise_per_m2 = 0.0) {
-  const auto& S = model.samples.points;
-  if (S.cols() == 0) return 0.0;
-  std::size_t bad = 0;
-  for (Eigen::Index i = 0; i < S.cols(); ++i) {
-    const Eigen::Vector3d p = T_scene_model * Eigen::Vector3d(S.col(i));
-    const double r = (p - free.sensor).norm(), seen = free.observed_range(p);
-    if (std::isfinite(seen) && r + margin + 3.0 * noise_per_m2 * r * r < seen) ++bad;
-  }
-  return static_cast<double>(bad) / static_cast<double>(S.cols());
+  return free_space_violation(free, model.samples.points, T_scene_model, margin, noise_per_m2);
 }
 
-/// The samples of `model` (model frame) that the sensor should see with the model posed by
-/// `T_scene_model`: in a direction the sensor observed, and not behind the observed surface
-/// there by more than `margin` (+ 3 × the range noise `noise_per_m2`·r²). Samples in seen-free
-/// space count as visible (they should have been seen); samples hidden behind nearer surfaces
-/// (clutter on a top, the top above its own underside) or out of view do not. O(samples).
+/// `visible_samples` (metrics/free_space.hpp) of `model`'s samples posed by `T_scene_model`.
 [[nodiscard]] inline Eigen::Matrix3Xd visible_samples(const FreeSpace& free,
                                                       const FurnitureModel& model,
                                                       const Similarity3d& T_scene_model,
                                                       double margin = 0.03,
                                                       double noise_per_m2 = 0.0) {
-  const auto& S = model.samples.points;
-  Eigen::Matrix3Xd out(3, S.cols());
-  Eigen::Index k = 0;
-  for (Eigen::Index i = 0; i < S.cols(); ++i) {
-    const Eigen::Vector3d p = T_scene_model * Eigen::Vector3d(S.col(i));
-    const double r = (p - free.sensor).norm(), seen = free.observed_range(p);
-    if (std::isfinite(seen) && seen >= r - margin - 3.0 * noise_per_m2 * r * r)
-      out.col(k++) = S.col(i);
-  }
-  out.conservativeResize(3, k);
-  return out;
+  return visible_samples(free, model.samples.points, T_scene_model, margin, noise_per_m2);
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -724,69 +652,67 @@ template <PointCloud C>
 /// (`fit_hypothesis`) and keeps, per hypothesis, the best model (highest coverage; ties: lower
 /// RMSE, then the earlier model). Hypotheses of classes without a model (floor, walls) are
 /// skipped. Returns the fits in hypothesis order, with `hypothesis` and `model` filled in.
-/// Hypotheses run in parallel under OpenMP, each into its own slot, so the result does not
-/// depend on the thread count. Throws what `fit_hypothesis` throws.
+/// The (hypothesis, model) pairs run in parallel under OpenMP, each into its own slot, so the
+/// result does not depend on the thread count. Throws what `fit_hypothesis` throws (the first
+/// failing pair's message, in hypothesis then model order).
 template <PointCloud C>
 [[nodiscard]] std::vector<FurnitureFit> fit_hypotheses(
     const C& scan, const std::vector<Hypothesis>& hypotheses,
     const std::vector<FurnitureModel>& models, const FurnitureFitOptions& options = {},
     const Eigen::Vector3d& up = Eigen::Vector3d::UnitZ()) {
   detail::planes::require_fit_options(options);
-  std::vector<std::size_t> todo;
-  for (std::size_t k = 0; k < hypotheses.size(); ++k)
-    for (const auto& m : models)
-      if (m.class_name == hypotheses[k].class_name) {
-        todo.push_back(k);
-        break;
-      }
-  std::vector<FurnitureFit> fits(todo.size());
-  std::vector<std::string> errors(todo.size());
-  const auto n = static_cast<std::ptrdiff_t>(todo.size());
+  // One task per (hypothesis, model of its class), so that a few hypotheses still keep every
+  // thread busy; each task writes its own slot and the best model per hypothesis is chosen
+  // afterwards in model order, as a serial loop would.
+  struct Task {
+    std::size_t hypothesis, model;
+  };
+  std::vector<Task> tasks;
+  std::vector<std::size_t> first_task;  // per hypothesis with models: its first task
+  for (std::size_t k = 0; k < hypotheses.size(); ++k) {
+    const std::size_t before = tasks.size();
+    for (std::size_t m = 0; m < models.size(); ++m)
+      if (models[m].class_name == hypotheses[k].class_name) tasks.push_back({k, m});
+    if (tasks.size() > before) first_task.push_back(before);
+  }
+  first_task.push_back(tasks.size());
+  std::vector<FurnitureFit> per_task(tasks.size());
+  std::vector<std::string> errors(tasks.size());
+  const auto n = static_cast<std::ptrdiff_t>(tasks.size());
   CADFIT_OMP(parallel for schedule(dynamic, 1))
   for (std::ptrdiff_t t = 0; t < n; ++t) {
-    const std::size_t k = todo[static_cast<std::size_t>(t)];
+    const Task& task = tasks[static_cast<std::size_t>(t)];
     try {
-      bool have = false;
-      FurnitureFit best;
-      for (std::size_t m = 0; m < models.size(); ++m) {
-        if (models[m].class_name != hypotheses[k].class_name) continue;
-        FurnitureFit f = fit_hypothesis(scan, hypotheses[k], models[m], options, up);
-        f.model = m;
-        f.hypothesis = k;
-        if (!have || f.score() > best.score() ||
-            (f.score() == best.score() && f.rmse < best.rmse)) {
-          best = f;
-          have = true;
-        }
-      }
-      fits[static_cast<std::size_t>(t)] = best;
+      FurnitureFit f =
+          fit_hypothesis(scan, hypotheses[task.hypothesis], models[task.model], options, up);
+      f.model = task.model;
+      f.hypothesis = task.hypothesis;
+      per_task[static_cast<std::size_t>(t)] = std::move(f);
     } catch (const std::exception& e) {
       errors[static_cast<std::size_t>(t)] = e.what();
     }
   }
   for (const auto& e : errors)
     if (!e.empty()) throw Error(Status::invalid_argument, e);
+  std::vector<FurnitureFit> fits(first_task.size() - 1);
+  for (std::size_t h = 0; h + 1 < first_task.size(); ++h) {
+    FurnitureFit& best = fits[h];
+    for (std::size_t t = first_task[h]; t < first_task[h + 1]; ++t) {
+      const FurnitureFit& f = per_task[t];
+      if (t == first_task[h] || f.score() > best.score() ||
+          (f.score() == best.score() && f.rmse < best.rmse))
+        best = f;
+    }
+  }
   return fits;
 }
 
 /// Share of the footprint of fit `a` (its model's bounding box in x, y, posed) that lies inside
-/// the footprint of fit `b`, estimated on a 16 × 16 grid of cell centres over `a`'s footprint.
+/// the footprint of fit `b` (`footprint_overlap` of scene/footprint.hpp).
 [[nodiscard]] inline double footprint_overlap(const FurnitureFit& a, const FurnitureModel& ma,
                                               const FurnitureFit& b, const FurnitureModel& mb) {
-  const Similarity3d T_b_a = b.T_scene_model.inverse() * a.T_scene_model;
-  constexpr int n = 16;
-  int inside = 0;
-  for (int i = 0; i < n; ++i)
-    for (int j = 0; j < n; ++j) {
-      const double u = (i + 0.5) / n, v = (j + 0.5) / n;
-      const Eigen::Vector3d p(ma.box_min.x() + u * (ma.box_max.x() - ma.box_min.x()),
-                              ma.box_min.y() + v * (ma.box_max.y() - ma.box_min.y()), 0.0);
-      const Eigen::Vector3d q = T_b_a * p;
-      if (q.x() >= mb.box_min.x() && q.x() <= mb.box_max.x() && q.y() >= mb.box_min.y() &&
-          q.y() <= mb.box_max.y())
-        ++inside;
-    }
-  return static_cast<double>(inside) / (n * n);
+  return footprint_overlap(a.T_scene_model, ma.box_min, ma.box_max, b.T_scene_model, mb.box_min,
+                           mb.box_max);
 }
 
 /// Two accepted objects of one class cannot occupy the same floor: when the footprints of two
