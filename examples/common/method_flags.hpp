@@ -11,6 +11,15 @@
 
 namespace cadfit_examples {
 
+/// Declares --halving on `cl`, bound to `halving` (set: the tool turns on
+/// `MultiStartOptions::halving` at its defaults, successive halving of the starts). One
+/// declaration for cadfit-rgbd and cadfit-demo, whose starts race the same way.
+inline void add_halving_flag(CommandLine& cl, bool& halving) {
+  cl.flag("--halving", halving,
+          "race each model's starts by successive halving (few iterations on a subsample "
+          "first; the best fraction goes on)");
+}
+
 /// Declares the method flags on `cl`, writing into `c` (whose values are the defaults: set
 /// `c.method` or `c.init` first for a tool whose defaults differ). After `cl.parse`, `c` holds
 /// checked values and `c.scale_given` says whether --scale-min or --scale-max was given.

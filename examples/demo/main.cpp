@@ -16,6 +16,7 @@
 #include <vector>
 
 #include "app.hpp"
+#include "method_flags.hpp"
 #include "stages.hpp"
 
 namespace ex = cadfit_examples;
@@ -78,7 +79,8 @@ bool parse_flags(int argc, char** argv, dm::Config& c) {
             "how starts and models are scored: inlier rate x depth consistency (default), times "
             "the view evidence (silhouette x free space x visibility) with 'evidence' (as "
             "cadfit-rgbd), auto: evidence for scale-ICP only. Seeds 1-6 with evidence, scale-ICP: "
-            "top-1 12/18, median size error 1.2% (consistency: 12/18, 2.1%) but seed 1 misses the "
+            "top-1 12/18, median size error 1.2% (consistency: 12/18, 2.1%; 11/18, 2.5% at "
+            "4ffafca) but seed 1 misses the "
             "size bar (10.1%); CPD with evidence: worse (its 100-point clouds)")
       .require(
           [](const std::string& s) { return s == "auto" || s == "evidence" || s == "consistency"; },
@@ -93,9 +95,20 @@ bool parse_flags(int argc, char** argv, dm::Config& c) {
             "view-evidence scale search from each model's N best poses (default 2; not with "
             "consistency scoring)")
       .require([](int n) { return n >= 0; }, starts_bar);
-  cl.flag("--halving", c.halving,
-          "race each model's starts by successive halving (few iterations on a subsample "
-          "first; the best fraction goes on)");
+  ex::add_halving_flag(cl, c.halving);
+  cl.option("--finish-models", c.finish_models, "N",
+            "refine, polish and scale-search only the N models whose best start scores highest "
+            "(0: all; default " +
+                std::to_string(c.finish_models) + ")");
+  cl.option("--settle", c.settle, "N",
+            "settle solve of an unconverged fit, at most N scale-ICP rounds (0: off; default " +
+                std::to_string(c.settle) + ")")
+      .require([](int n) { return n >= 0; }, "--settle must be >= 0");
+  cl.option("--scale-icp-starts", c.scale_icp_starts, "0|1",
+            "CPD: 1 also runs scale-ICP from the same initial rotations and ranks its starts "
+            "with CPD's (FitOptions::scale_icp_starts; default: the library's, " +
+                std::string(cadfit::FitOptions{}.scale_icp_starts ? "1" : "0") + ")")
+      .require([](int n) { return n == 0 || n == 1; }, "--scale-icp-starts must be 0 or 1");
   cl.option("--write-inputs", c.write_inputs, "DIR",
             "also write the frame as cadfit-rgbd inputs: depth.png (16-bit mm), color.png, "
             "detections.txt (YOLO polygons), masks/<i>_<class>.png, names.txt, "

@@ -50,7 +50,13 @@ struct Config {
   std::string score = "consistency";  ///< --score consistency|evidence|auto
   int refine = 3, scale_search = 2;   ///< --refine, --scale-search
   bool halving = false;               ///< --halving: the starts race (MultiStartOptions::halving)
-  std::string write_inputs;           ///< --write-inputs DIR
+  /// --finish-models N: FitOptions::finish_models (the library default unless given)
+  std::size_t finish_models = cadfit::FitOptions{}.finish_models;
+  int settle =
+      cadfit::FitOptions{}.settle_iterations;  ///< --settle N: FitOptions::settle_iterations
+  /// --scale-icp-starts 0|1: FitOptions::scale_icp_starts (-1: the library default)
+  int scale_icp_starts = -1;
+  std::string write_inputs;  ///< --write-inputs DIR
 };
 
 /// One object's result for one method, against its ground truth.
@@ -230,6 +236,9 @@ inline MethodRun run_method(const Config& c, const Library& lib, const cadfit::T
   if (c.halving) fopt.multi_start.halving = cadfit::HalvingSchedule{};
   fopt.refine_starts = c.refine;
   fopt.scale_search_starts = c.scale_search;
+  fopt.finish_models = c.finish_models;
+  fopt.settle_iterations = c.settle;
+  if (c.scale_icp_starts >= 0) fopt.scale_icp_starts = c.scale_icp_starts == 1;
   const auto m0 = std::chrono::steady_clock::now();
   const std::clock_t c0 = std::clock();
   for (std::size_t i = 0; i < frame.objects.size(); ++i) {

@@ -18,6 +18,7 @@
 #include <string>
 
 #include "app.hpp"
+#include "method_flags.hpp"
 #include "methods.hpp"
 #include "stages.hpp"
 
@@ -34,8 +35,9 @@ const char* summary =
     "appears in the JSON with an \"error\" field; the others still run. A corrupt mesh in a\n"
     "class folder is skipped with a warning. A principal point outside the depth image is an\n"
     "error, one far from its centre a warning. Exit status 1 when some detection failed or its\n"
-    "best fit is suspect (a failed solver status, a score near 0; not_converged is only\n"
-    "reported: the solver's iterations are budgeted).";
+    "best fit is suspect (a failed solver status, not_converged included, or a score near\n"
+    "0; the chosen fit is settled by scale-ICP until it converges, so a normal detection\n"
+    "ends ok).";
 
 /// Declares the flags of cadfit-rgbd on `cl`, bound to `c`.
 void declare_flags(ex::CommandLine& cl, rg::Config& c) {
@@ -85,9 +87,16 @@ void declare_flags(ex::CommandLine& cl, rg::Config& c) {
             "scale-ICP polish of each model's N best starts, 0..1000 (default " +
                 std::to_string(c.fit_options.polish_starts) + "; 0: off)")
       .require([](int n) { return n >= 0 && n <= 1000; }, "--polish-starts must be in [0, 1000]");
-  cl.flag("--halving", c.halving,
-          "race each model's starts by successive halving (few iterations on a subsample "
-          "first; the best fraction goes on)");
+  cl.option("--max-iterations", c.solver.max_iterations, "N",
+            "solver iterations per start, 1..100000 (default 60)")
+      .require([](int n) { return n >= 1 && n <= 100000; },
+               "--max-iterations must be in [1, 100000]");
+  cl.option("--settle", c.fit_options.settle_iterations, "N",
+            "scale-ICP rounds that settle a best fit which did not converge, 0..100000 (default " +
+                std::to_string(c.fit_options.settle_iterations) +
+                "; 0: off, and such a fit makes the exit status 1)")
+      .require([](int n) { return n >= 0 && n <= 100000; }, "--settle must be in [0, 100000]");
+  ex::add_halving_flag(cl, c.halving);
   cl.flag("--scale-icp-starts", c.fit_options.scale_icp_starts,
           "with --method cpd: also run scale-ICP from the same initial rotations and rank its "
           "starts with CPD's (CPD's starts can all fall into one wrong orientation)");

@@ -176,10 +176,11 @@ inline void fit_detection(const Config& c, const FrameInputs& in, Libraries& lib
         std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     std::fprintf(stderr, "detection %d (%s): best %s, score %.3f (%zu points, %.2f s)\n", d.index,
                  cls.c_str(), fit.best().model.c_str(), fit.best().score, points, seconds);
-    // not_converged is reported, not failed: the solver's iterations are budgeted.
+    // A chosen fit still not_converged fails (exit 1, a stderr line): fit_detection's settle
+    // solve (FitOptions::settle_iterations) brings a sensible fit to ok.
     const ex::FitVerdict verdict = ex::judge_fit(
         "detection " + std::to_string(d.index) + " (" + cls + "): best model " + fit.best().model,
-        fit.best().status, "", fit.best().score, 1.0, 0.0, 0.0, /*not_converged_fails=*/false);
+        fit.best().status, "", fit.best().score, 1.0, 0.0, 0.0, /*not_converged_fails=*/true);
     if (ex::report_verdict(tool, verdict) != 0) ++out.suspect;
     list.push_back(ex::detection_json(d.index, cls, points, fit, library, verdict.message));
     out.placed.push_back({&library[fit.best().model_index].mesh, fit.best().T_camera_model,
