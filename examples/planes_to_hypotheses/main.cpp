@@ -13,8 +13,9 @@
 // exits 1 when below the bars (every desk, conference table, chair and shelf found, nothing
 // else accepted, yaw within 1 degree, position within 3 cm).
 //
-// Stages (stages.hpp): flags -> models -> scan (levelled) -> planes, hypotheses, fits, hybrid
-// map (cadfit::run_planes_pipeline) -> report, map, picture -> the accepted objects judged.
+// Stages (stages.hpp, pipeline/planes.hpp): flags -> models -> scan (levelled) -> planes
+// (extract_planes) -> hypotheses (make_hypotheses) -> fits (fit_stage) -> hybrid map
+// (make_hybrid_map) -> report, map, picture -> the accepted objects judged.
 #include <chrono>
 #include <cstdio>
 #include <iostream>
@@ -180,8 +181,19 @@ int main(int argc, char** argv) {
     const double seconds_models =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     const cadfit::CloudD scan = pl::read_scan(c);
-    const cadfit::PlanesPipelineResult r =
-        cadfit::run_planes_pipeline(scan.points, models, rules, c.options);
+    // The paper's stages: planes -> hypotheses -> fits (ICP + coverage) -> hybrid map.
+    cadfit::PlanesPipelineResult r;
+    r.seconds_planes =
+        pl::timed([&] { r.segmentation = cadfit::extract_planes(scan.points, c.options.planes); });
+    r.seconds_hypotheses = pl::timed([&] {
+      r.hypotheses = cadfit::make_hypotheses(r.segmentation, rules, c.options.hypotheses);
+    });
+    r.seconds_fits = pl::timed([&] {
+      r.fits = cadfit::fit_stage(scan.points, r.hypotheses, models, c.options, r.segmentation.up);
+    });
+    r.seconds_map = pl::timed([&] {
+      r.map = cadfit::make_hybrid_map(scan.points, r.fits, models, c.options.explain_distance);
+    });
     const std::string json =
         ex::json_text(pl::report_json(r, models, scan.size(), seconds_models)) + "\n";
     pl::write_outputs(c.out, scan.points, r, models, c.options.planes.up, json);

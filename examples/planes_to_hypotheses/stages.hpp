@@ -43,9 +43,16 @@ inline constexpr double bar_yaw_deg = 1.0;
 inline constexpr double bar_position_m = 0.03;
 
 /// The yaw of `R` about z, degrees.
-/// The yaw of `R` about z, degrees.
 inline double yaw_deg(const Eigen::Matrix3d& R) {
   return std::atan2(R(1, 0), R(0, 0)) * 180.0 / std::numbers::pi;
+}
+
+/// Runs `stage` and returns its wall-clock seconds (the JSON `timing` of each stage).
+template <class Stage>
+double timed(Stage&& stage) {
+  const auto t0 = std::chrono::steady_clock::now();
+  stage();
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 }
 
 /// |a - b| modulo `period`, degrees.

@@ -877,9 +877,31 @@ struct PlanesPipelineResult {
   double seconds_map = 0.0;
 };
 
+/// The fit stage of the pipeline: with `options.free_space` and `options.planes.sensor` set (and
+/// no `options.fit.free_space` given), the free space the sensor saw (`make_free_space`) and its
+/// range noise go into the fit options; then `fit_hypotheses` against `models`, and
+/// `resolve_overlaps` when `options.resolve_overlaps`. `up`: the segmentation's up vector.
+/// Throws what `fit_hypotheses` throws.
+template <PointCloud C>
+[[nodiscard]] std::vector<FurnitureFit> fit_stage(const C& scan,
+                                                  const std::vector<Hypothesis>& hypotheses,
+                                                  const std::vector<FurnitureModel>& models,
+                                                  const PlanesPipelineOptions& options,
+                                                  const Eigen::Vector3d& up) {
+  FurnitureFitOptions fit = options.fit;
+  if (options.free_space && options.planes.sensor && !fit.free_space) {
+    fit.free_space =
+        std::make_shared<const FreeSpace>(make_free_space(scan, *options.planes.sensor));
+    fit.free_space_noise_per_m2 = options.planes.range_noise_per_m2;
+  }
+  std::vector<FurnitureFit> fits = fit_hypotheses(scan, hypotheses, models, fit, up);
+  if (options.resolve_overlaps) resolve_overlaps(fits, models, options.max_footprint_overlap);
+  return fits;
+}
+
 /// Scan → planes (`extract_planes`) → hypotheses (`make_hypotheses` with `rules`) → fits
-/// (`fit_hypotheses` against `models`, then `resolve_overlaps`) → hybrid map
-/// (`make_hybrid_map`). Throws
+/// (`fit_stage`: `fit_hypotheses` against `models`, then `resolve_overlaps`) → hybrid map
+/// (`make_hybrid_map`), with each stage's wall-clock seconds. Throws
 /// `Error(empty_input)` for an empty scan or an empty model list, and what the stages throw.
 template <PointCloud C>
 [[nodiscard]] PlanesPipelineResult run_planes_pipeline(const C& scan,
@@ -901,14 +923,7 @@ template <PointCloud C>
   r.hypotheses = make_hypotheses(r.segmentation, rules, options.hypotheses);
   r.seconds_hypotheses = since(t0);
   t0 = clock::now();
-  FurnitureFitOptions fit = options.fit;
-  if (options.free_space && options.planes.sensor && !fit.free_space) {
-    fit.free_space =
-        std::make_shared<const FreeSpace>(make_free_space(scan, *options.planes.sensor));
-    fit.free_space_noise_per_m2 = options.planes.range_noise_per_m2;
-  }
-  r.fits = fit_hypotheses(scan, r.hypotheses, models, fit, r.segmentation.up);
-  if (options.resolve_overlaps) resolve_overlaps(r.fits, models, options.max_footprint_overlap);
+  r.fits = fit_stage(scan, r.hypotheses, models, options, r.segmentation.up);
   r.seconds_fits = since(t0);
   t0 = clock::now();
   r.map = make_hybrid_map(scan, r.fits, models, options.explain_distance);
