@@ -42,9 +42,14 @@ namespace cadfit {
 /// The most threads cadfit asks OpenMP for: 4 × the machine's hardware threads (at least 4).
 /// More only oversubscribes the cores, and an unbounded count reaches OpenMP's thread creation
 /// (100000 made libgomp crash). `set_threads` and `OpenMP::threads()` clamp to it.
+/// Read once per process: `hardware_concurrency` reads sysfs on every call (glibc), which cost
+/// 5.6% of a one-thread RGB-D fit when every parallel loop asked for it.
 [[nodiscard]] inline int thread_cap() noexcept {
-  const unsigned hw = std::thread::hardware_concurrency();
-  return 4 * (hw > 0 ? static_cast<int>(std::min(hw, 1u << 20)) : 1);
+  static const int cap = [] {
+    const unsigned hw = std::thread::hardware_concurrency();
+    return 4 * (hw > 0 ? static_cast<int>(std::min(hw, 1u << 20)) : 1);
+  }();
+  return cap;
 }
 
 /// Sets the thread count of later parallel regions, clamped to `thread_cap()` (no-op without
