@@ -29,6 +29,14 @@ add_test(NAME tool_align_units_mm_to_m COMMAND ${CMAKE_COMMAND}
 add_test(NAME tool_align_units_m_to_mm COMMAND ${CMAKE_COMMAND}
   "-DCOMMAND=$<TARGET_FILE:cadfit-align>;${CMAKE_CURRENT_SOURCE_DIR}/inputs/surface.xyz;${CMAKE_CURRENT_SOURCE_DIR}/inputs/surface_mm.xyz;--method;sicp;--init;cube24"
   -DEXPECT_RC=0 "-DJSON_CHECKS=scale|1000|1e-3;status|ok|eq" -P ${runner})
+# Unit-free (issue 17): the same surface given in units 1e12 and 1e-12 times the model's fits
+# with scale 1e-12 and 1e12 (relative 1e-9) and the identity rotation.
+add_test(NAME tool_align_units_1e12 COMMAND ${CMAKE_COMMAND}
+  "-DCOMMAND=$<TARGET_FILE:cadfit-align>;${CMAKE_CURRENT_SOURCE_DIR}/inputs/surface_1e12.xyz;${CMAKE_CURRENT_SOURCE_DIR}/inputs/surface.xyz;--method;sicp;--init;cube24"
+  -DEXPECT_RC=0 "-DJSON_CHECKS=scale|1e-12|1e-21;status|ok|eq;starts/0/rotation_index|0|eq" -P ${runner})
+add_test(NAME tool_align_units_1e-12 COMMAND ${CMAKE_COMMAND}
+  "-DCOMMAND=$<TARGET_FILE:cadfit-align>;${CMAKE_CURRENT_SOURCE_DIR}/inputs/surface_1e-12.xyz;${CMAKE_CURRENT_SOURCE_DIR}/inputs/surface.xyz;--method;sicp;--init;cube24"
+  -DEXPECT_RC=0 "-DJSON_CHECKS=scale|1e12|1e3;status|ok|eq;starts/0/rotation_index|0|eq" -P ${runner})
 # The default gate (issue 13): without --max-distance, 10 x the target's point spacing refines
 # the best ungated starts; reported in the JSON. PCL's bun4 -> bun0 converges with it.
 add_test(NAME tool_align_default_gate COMMAND ${CMAKE_COMMAND}
