@@ -13,11 +13,12 @@ namespace cadfit_examples {
 
 /// Declares --halving on `cl`, bound to `halving` (set: the tool turns on
 /// `MultiStartOptions::halving` at its defaults, successive halving of the starts). One
-/// declaration for cadfit-rgbd and cadfit-demo, whose starts race the same way.
+/// declaration for every tool whose starts race (cadfit-align, -retrieve, -rgbd, -demo).
 inline void add_halving_flag(CommandLine& cl, bool& halving) {
   cl.flag("--halving", halving,
-          "race each model's starts by successive halving (few iterations on a subsample "
-          "first; the best fraction goes on)");
+          "race the starts by successive halving: all run a few iterations on a subsample, the "
+          "best fraction goes on, the survivors finish on all points (much less work for "
+          "--init cube24 or so3-N; rigid and similarity methods)");
 }
 
 /// Declares the method flags on `cl`, writing into `c` (whose values are the defaults: set
@@ -50,10 +51,7 @@ inline void add_method_flags(CommandLine& cl, MethodConfig& c) {
   cl.flag("--no-scale", c.no_scale, "rigid CPD without scale");
   cl.flag("--anderson", c.anderson,
           "Anderson-accelerated ICP (fewer iterations for point-to-point)");
-  cl.flag("--halving", c.halving,
-          "race the starts by successive halving: all run a few iterations on a subsample, the "
-          "best fraction goes on, the survivors finish on all points (much less work for "
-          "--init cube24 or so3-N; rigid and similarity methods)");
+  add_halving_flag(cl, c.halving);
   cl.option("--gauss", c.gauss, "exact|fast|auto", "CPD Gauss-transform back end (default auto)")
       .require([](const std::string& g) { return g == "exact" || g == "fast" || g == "auto"; },
                "--gauss must be exact, fast or auto");

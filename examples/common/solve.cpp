@@ -49,18 +49,18 @@ cadfit::MultiStartResult align_multi_start(const MethodConfig& config,
     }
     if (moved) {
       const auto& best = fits.best();
+      const auto applied = [&] {
+        const auto& T = best.result.transform;
+        return Eigen::Matrix3Xd(((T.scale * T.rotation) * source).colwise() + T.translation);
+      };
       // With halving the best start's last solve began from its last round's pose, so a solve
       // from `best.initial` would not reproduce it; halving is for rigid and similarity
       // methods only (method_flags.hpp), whose moved source is the transform applied.
-      if (options.halving) {
-        const auto& T = best.result.transform;
-        *moved = ((T.scale * T.rotation) * source).colwise() + T.translation;
-      } else if constexpr (requires { solver.solve_detailed(source, prepared, best.initial); }) {
-        *moved = solver.solve_detailed(source, prepared, best.initial).moved;
-      } else {
-        const auto& T = best.result.transform;
-        *moved = ((T.scale * T.rotation) * source).colwise() + T.translation;
-      }
+      if constexpr (requires { solver.solve_detailed(source, prepared, best.initial); })
+        *moved = options.halving ? applied()
+                                 : solver.solve_detailed(source, prepared, best.initial).moved;
+      else
+        *moved = applied();
     }
     return fits;
   });
