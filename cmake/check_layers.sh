@@ -7,7 +7,7 @@ cd "$(dirname "$0")/../include/cadfit"
 declare -A level=(
   [core]=0 [cloud]=1 [search]=2 [estimate]=3 [filter]=3 [image]=3
   [icp]=4 [cpd]=4 [scene]=4 [camera]=4 [mesh]=5 [metrics]=6 [io]=6
-  [init]=7 [viz]=8 [pipeline]=9
+  [init]=7 [viz]=8 [fit]=8 [pipeline]=9
 )
 bad=0
 echo "include graph of include/cadfit (folder [layer] -> folders it includes):"
