@@ -4,7 +4,7 @@
 /// decreasing list of distance gates in turn, each from where the previous one ended. The
 /// first (wide) gate absorbs the initial pose's error, the last (narrow) one rejects the clutter
 /// next to the object (Günther et al., "Matching CAD Object Models in Semantic Mapping", fit
-/// cropped scans this way; the gate schedule of the planes pipeline, `pipeline/planes.hpp`).
+/// cropped scans this way; the gate schedule of the planes pipeline, `fit/furniture.hpp`).
 
 #include <vector>
 

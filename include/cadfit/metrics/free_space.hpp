@@ -3,7 +3,7 @@
 /// Free space seen by a single sensor: per viewing direction the nearest range it observed, and
 /// two measures of a posed model against it (the share of the model in space the sensor saw
 /// through; the model points the sensor should have seen). Used by the planes pipeline to
-/// penalise and refine furniture fits (pipeline/planes.hpp); valid for one viewpoint (an RGB-D
+/// penalise and refine furniture fits (fit/furniture.hpp); valid for one viewpoint (an RGB-D
 /// frame, one laser station), not for merged multi-station scans.
 
 #include <algorithm>

@@ -1,7 +1,7 @@
 #pragma once
 /// \file
 /// Floor footprints of posed objects: how much of one object's floor area another one takes
-/// (the planes pipeline's overlap resolution, pipeline/planes.hpp: two desks cannot occupy the
+/// (the planes pipeline's overlap resolution, fit/furniture.hpp: two desks cannot occupy the
 /// same floor).
 
 #include <Eigen/Core>
