@@ -1,0 +1,686 @@
+#pragma once
+/// \file
+/// Fitting every model of a detection's class to its object cloud and ranking them (stage 2 of the
+/// RGB-D CAD paper's figure, used by pipeline/rgbd.hpp): `fit_detection` runs any `Registration`
+/// solver from the multi-start driver against every model of a `ModelLibrary`, refines the best
+/// starts (visible-surface refinement, scale-ICP polish, view-evidence scale search, settle) and
+/// ranks the models with a margin; `view_evidence_scorer` makes its `FitOptions::evidence` from
+/// a depth image and the detection mask.
+///
+/// Frames: the object cloud is in the camera frame. In the alignment the scan is the *source*
+/// and the model the *target*, so solvers return T_model_scan (scan → model, scale ≈ model units
+/// per metre); the pose reported is its inverse, T_camera_model (model → camera, scale ≈ metres
+/// per model unit, 0.001 for millimetre models).
+
+#include <algorithm>
+#include <cmath>
+#include <cstddef>
+#include <cstdint>
+#include <functional>
+#include <limits>
+#include <memory>
+#include <optional>
+#include <string>
+#include <type_traits>
+#include <utility>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "cadfit/camera/intrinsics.hpp"
+#include "cadfit/camera/mask.hpp"
+#include "cadfit/cloud/cloud.hpp"
+#include "cadfit/cloud/eigen.hpp"
+#include "cadfit/cloud/similarity.hpp"
+#include "cadfit/core/registration.hpp"
+#include "cadfit/core/result.hpp"
+#include "cadfit/core/status.hpp"
+#include "cadfit/icp/icp.hpp"
+#include "cadfit/icp/policies.hpp"
+#include "cadfit/icp/refine_visible.hpp"
+#include "cadfit/image/image.hpp"
+#include "cadfit/init/multistart.hpp"
+#include "cadfit/init/retrieval.hpp"
+#include "cadfit/init/scale_window.hpp"
+#include "cadfit/metrics/view_evidence.hpp"
+#include "cadfit/search/kdtree.hpp"
+
+namespace cadfit {
+
+/// One model's fit to a detection.
+struct ModelFit {
+  std::size_t model_index = 0;  ///< index into the library
+  std::string model;            ///< the model's name in the library
+  /// Best start's score: the inlier rate of the scan at `score_epsilon`, or, with
+  /// `FitOptions::rescore`, what that returns (e.g. inlier rate × `depth_consistency`).
+  double score = 0.0;
+  double inlier_rate = 0.0;     ///< the best start's inlier rate of the scan
+  double rmse = 0.0;            ///< best start's RMSE, scan units
+  Similarity3d T_model_scan;    ///< the solver's transform (scan → model)
+  Similarity3d T_camera_model;  ///< the pose: model → camera (the inverse), scale included
+  Status status = Status::ok;   ///< the best start's solver status
+  bool refined = false;         ///< the pose comes from the visible-surface refinement
+  bool scale_searched = false;  ///< the pose comes from the view-evidence scale search
+  bool polished = false;        ///< the pose comes from the scale-ICP polish (`polish_starts`)
+  bool settled = false;  ///< the pose comes from the settle solve (`FitOptions::settle_iterations`)
+  /// The parts of the view evidence at the pose (`FitOptions::evidence`; all 0 without it):
+  /// silhouette IoU with the mask, free-space agreement, depth support of the visible surface
+  /// (see `ViewEvidence`); `score` = inlier_rate × silhouette × free_space × visibility then.
+  double silhouette = 0.0;
+  double free_space = 0.0;
+  double visibility = 0.0;  ///< see `silhouette`
+  /// Model → camera scale (camera units per model unit, ≈ 0.001 for mm models seen in metres).
+  [[nodiscard]] double scale() const noexcept { return T_camera_model.scale; }
+};
+
+/// The ranked fits of one detection (best first).
+struct DetectionFit {
+  std::vector<ModelFit> ranking;  ///< one per model, by score (desc), ties by RMSE then index
+  /// (best score − second score) / best score, in [0, 1]; 1 with a single model (or a best
+  /// score of 0 with a single model), 0 for a tie.
+  double margin = 1.0;
+  /// margin < `FitOptions::ambiguity_margin`: the two best models explain the view about equally
+  /// well (e.g. a can and a glass of the same size seen from the side), so the choice between
+  /// them is not evidence.
+  bool ambiguous = false;
+  /// The best fit; throws `Error(empty_input)` when nothing was fitted.
+  [[nodiscard]] const ModelFit& best() const {
+    if (ranking.empty()) throw Error(Status::empty_input, "DetectionFit: no model was fitted");
+    return ranking.front();
+  }
+};
+
+/// Settings of `fit_detection`.
+struct FitOptions {
+  /// Starts (rotations; the cube group's 24 by default), score ε, threads over starts.
+  /// `score_epsilon` is in scan units (metres); ≤ 0 there means "automatic" here:
+  /// `auto_epsilon_factor` × the cloud's point spacing.
+  MultiStartOptions multi_start{};
+  double auto_epsilon_factor = 2.0;  ///< see `multi_start`
+  /// Per-model scale window for scale-estimating solvers, relative to the size ratio
+  /// ρ = diag(model samples) / diag(scan) (model units per scan unit): the scan → model scale is
+  /// bounded to [lo·ρ, hi·ρ]. A partial view makes the scan smaller than the object, so the true
+  /// scale lies below ρ; `lo` allows heavy occlusion, `hi` a scan with some background. Applied
+  /// to solvers that expose bounds (`Icp<ScaledPointToPoint, ...>::estimator.bounds`,
+  /// `Cpd<RigidTransform, ...>::transform.scale_min/max`) and to the first scale guess.
+  /// Set `use_scale_window = false` to keep the solver's own bounds.
+  bool use_scale_window = true;
+  double scale_window_lo = 0.3;  ///< see above
+  double scale_window_hi = 2.0;  ///< see above
+  /// Optional re-scoring of every start: `rescore(model, T_camera_model, inlier_rate)` → score
+  /// (higher is better). Starts and models are then ranked by it. Called on the calling thread.
+  /// Typical: `inlier_rate * depth_consistency(...).score`, which rejects poses whose rendering
+  /// disagrees with the depth image (upside-down cups, wrong proportions) that the scan-only
+  /// inlier rate cannot tell apart.
+  std::function<double(const LibraryModel&, const Similarity3d&, double)> rescore{};
+  /// Visible-surface refinement (`refine_visible`, symmetric scale-ICP on the model's
+  /// camera-facing samples) of each model's `refine_starts` best starts (by score); a refined
+  /// pose replaces the start's when it scores higher. 0 turns it off. Its scale bounds come from
+  /// the scale window (a rigid solver's scale stays fixed); `refine.scale` is ignored.
+  int refine_starts = 3;
+  /// When in (0, 1] (0: off): each of those starts is refined a second time with this `model_keep`
+  /// (for views where other objects hide part of the model), and the better-scoring one counts.
+  double refine_occluded_keep = 0.7;
+  VisibleRefineOptions refine{};  ///< see `refine_starts`
+  /// Optional view evidence of a pose (`view_evidence_scorer` makes one from the depth image
+  /// and the detection mask). When set, every start's score (the inlier rate, or what `rescore`
+  /// returns) is multiplied by its `ViewEvidence::score`, the parts are reported in each
+  /// `ModelFit`, and the scale search below runs.
+  std::function<ViewEvidence(const LibraryModel&, const Similarity3d&)> evidence{};
+  /// View-evidence scale search (with `evidence` and a scale-estimating solver): each model's
+  /// `scale_search_starts` best poses are re-fitted by fixed-scale ICP (scan → model, the scale
+  /// held at s·(1 + k·`scale_search_step`), k = −`scale_search_steps`..`scale_search_steps`,
+  /// inside the scale window) and scored; then around the best, at a quarter of the step. The
+  /// best-scoring pose counts. A partial view leaves the scale weakly pinned by scan → model
+  /// distances; the silhouette and free space pin it. 0 turns it off.
+  /// Scale-ICP polish (scale-estimating solvers only; 0 turns it off): the fit so far and each
+  /// model's `polish_starts` best starts (by score) are re-fitted by scan → model scale-ICP
+  /// (`Icp<ScaledPointToPoint>`, scale inside the scale window, `polish_iterations` rounds) and
+  /// re-scored; a polished pose replaces the fit when it scores higher. CPD's wide basin finds
+  /// the orientation, but on a partial view its mixture pulls the scan toward the model's unseen
+  /// back and the scale comes out small (0.66 on the YCB mustard bottle); scale-ICP from its pose
+  /// removes that bias. For scale-ICP itself it re-runs converged starts (a few rounds each).
+  int polish_starts = 3;
+  /// For scale-estimating solvers other than scale-ICP (CPD): scale-ICP is also run from the
+  /// same initial guesses and its starts are ranked with the solver's. CPD's 24 starts can all
+  /// fall into one wrong orientation of a body that is not round (the YCB mustard bottle of
+  /// YCB-Video 000001: all at 180° about its axis, the mesh 8th at scale 0.66), where scale-ICP
+  /// from the cube rotations finds it (first, 0.98); CPD keeps the wide basin elsewhere.
+  /// Off by default: on the synthetic table-top bottles (consistency scoring, 150-point clouds)
+  /// the extra starts put bottle_02 upside down (168°) with a higher score (tests/pipeline_rgbd,
+  /// 2 of 3 objects, and the half-occluded one). Measured on cadfit-demo seeds 1-6 with CPD
+  /// (100-point clouds), off -> on: top-1 7/18 -> 9/18, gross misses (> 10° or > 10 mm) 5 -> 4,
+  /// median size error 2.7% -> 3.6%, 5.0 -> 6.4 s CPU per detection.
+  bool scale_icp_starts = false;
+  /// Coarse to fine (0 turns it off; solvers with `options.max_iterations`): every start is
+  /// first solved for at most `coarse_iterations` on `coarse_points` scan points (evenly strided
+  /// over the cloud), scored on the whole scan, and each model's `fine_starts` best go on from
+  /// there on all points with the solver's own limit; the others keep their coarse result (and
+  /// may still be refined and polished when they rank high). Most starts land in a wrong basin
+  /// within a few rounds on a few points, so the full solve goes to the few that may win.
+  /// Only for clouds over 2 × `coarse_points`. Off by default (0): scale-ICP per detection
+  /// 7.3 → 4.4 s CPU on demo seed 1, but the synthetic bottle_02 then ends upside down and the
+  /// real can of YCB-Video 000002 ranks a plastic cup first (0.60 vs 0.57).
+  std::size_t coarse_points = 0;
+  int coarse_iterations = 15;  ///< see `coarse_points`
+  int fine_starts = 4;         ///< see `coarse_points`
+  int polish_iterations = 40;  ///< see `polish_starts`
+  int scale_search_starts = 2;
+  double scale_search_step = 0.03;   ///< see `scale_search_starts` (relative)
+  int scale_search_steps = 3;        ///< see `scale_search_starts`
+  int scale_search_iterations = 15;  ///< ICP iterations per scale
+  /// Settle (scale-estimating solvers; 0 turns it off): a model's fit whose last solve did not
+  /// converge (status not_converged: CPD or the scale search stopped at their iteration limit)
+  /// is solved on by scale-ICP (scale held when the scale search chose it) for at most this many
+  /// rounds; the settled pose replaces it, status ok, when that converges and scores at least
+  /// (1 − `settle_tolerance`) × the fit's score. So a sensible chosen fit reports ok, and a
+  /// tool can treat a chosen fit that is still not_converged as a failure (cadfit-rgbd exits 1).
+  /// On by default (100 rounds): cadfit-demo seeds 1-6 keep their top-1, gross misses and median
+  /// size error with it (scale-ICP 11/18, 4, 2.6%; CPD 7/18, 5, 2.7%), at +0.1-0.4 s CPU per
+  /// detection.
+  int settle_iterations = 100;
+  double settle_tolerance = 0.02;  ///< see `settle_iterations` (relative)
+  /// Models finished (0: all): after every model's starts are solved and scored, only the
+  /// `finish_models` models whose best start scores highest go through the refinement stages
+  /// (`refine_starts`, `polish_starts`, the scale search, `settle_iterations`); the others keep
+  /// their best start's fit (status as the solver left it). Those stages cost as much as the
+  /// starts under `MultiStartOptions::halving` and change the ranking mostly among the models
+  /// that already lead (successive halving over models, as `RetrievalOptions::race`). Off by
+  /// default: cadfit-demo seeds 1-2 with 4 (scale-ICP 6.1 -> 4.4 s CPU per detection) lose
+  /// top-1 2/6 -> 1/6 for each method and CPD's gross misses go 2 -> 5; with
+  /// `MultiStartOptions::halving` as well, seeds 1-6: scale-ICP 1.9 s CPU per detection but
+  /// top-1 11/18 -> 7/18 and gross misses 4 -> 8, CPD 1/12.
+  std::size_t finish_models = 0;
+  /// `DetectionFit::ambiguous` when the relative margin of the best over the second model is
+  /// below this.
+  double ambiguity_margin = 0.03;
+  /// Called after each model (on the calling thread): (models done, model count, that fit).
+  std::function<void(std::size_t, std::size_t, const ModelFit&)> progress{};
+};
+
+namespace detail {
+/// The scale-ICP of the polish and of `FitOptions::scale_icp_starts` (scan → model, untrimmed).
+using ScaleIcp = Icp<ScaledPointToPoint, KdTreeMatcher, Trimmed>;
+
+/// That scale-ICP with `iterations` rounds at most, tolerances 1e-5, scale inside `window`.
+inline ScaleIcp polish_icp(int iterations, const std::optional<ScaleBounds>& window) {
+  ScaleIcp icp;
+  icp.rejector.overlap = 1.0;
+  icp.options.max_iterations = iterations;
+  icp.options.rotation_epsilon = icp.options.translation_epsilon = 1e-5;
+  icp.options.scale_epsilon = 1e-5;
+  if (window) icp.estimator.bounds = *window;
+  return icp;
+}
+
+/// `n` columns of `x` evenly strided over its order (column ⌊(2k+1)·N / 2n⌋, k < n ≤ N): the
+/// coarse subsample of `FitOptions::coarse_points`.
+inline Eigen::Matrix3Xd strided_subsample(const Eigen::Matrix3Xd& x, std::size_t n) {
+  const auto N = static_cast<std::size_t>(x.cols());
+  n = std::min(n, N);
+  Eigen::Matrix3Xd out(3, static_cast<Eigen::Index>(n));
+  for (std::size_t k = 0; k < n; ++k)
+    out.col(static_cast<Eigen::Index>(k)) =
+        x.col(static_cast<Eigen::Index>((2 * k + 1) * N / (2 * n)));
+  return out;
+}
+
+/// Gives `f` a candidate's pose (scan → model `T_model_scan`, its `inlier` rate, `score`, RMSE in
+/// scan units and solver `status`); `stage` is the `ModelFit` flag of the stage that made it
+/// (`refined`, `polished`, `scale_searched`, `settled`).
+inline void adopt(ModelFit& f, double score, double inlier, const Similarity3d& T_model_scan,
+                  double rmse, Status status, bool ModelFit::*stage) {
+  f.score = score;
+  f.inlier_rate = inlier;
+  f.T_model_scan = T_model_scan;
+  f.T_camera_model = T_model_scan.inverse();
+  f.rmse = rmse;
+  f.status = status;
+  f.*stage = true;
+}
+
+/// `adopt` when the candidate scores higher than `f`: the one "keep the better pose" rule of
+/// every `fit_detection` stage. Returns whether it did.
+inline bool adopt_if_better(ModelFit& f, double score, double inlier,
+                            const Similarity3d& T_model_scan, double rmse, Status status,
+                            bool ModelFit::*stage) {
+  if (!(score > f.score)) return false;
+  adopt(f, score, inlier, T_model_scan, rmse, status, stage);
+  return true;
+}
+
+/// The object cloud as every stage of `fit_detection` uses it: the points (camera frame), the
+/// multi-start options with the score ε resolved, and the scan's size and centroid.
+struct DetectionScan {
+  Eigen::Matrix3Xd points;             ///< the object cloud, camera frame
+  MultiStartOptions multi_start;       ///< `FitOptions::multi_start`, ε > 0 resolved
+  double diagonal = 0.0;               ///< the scan's bounding-box diagonal (scan units)
+  Eigen::Vector3d centroid;            ///< the scan's centroid (camera frame)
+  std::optional<KdTree<double>> tree;  ///< built on first use, shared by every model
+  /// The scan's kd-tree (built at the first call).
+  const KdTree<double>& kd_tree() {
+    if (!tree) tree.emplace(points);
+    return *tree;
+  }
+};
+
+/// Stage check: throws `Error(invalid_argument)` naming the first option out of range.
+inline void check_fit_options(const FitOptions& options) {
+  if (options.refine_starts < 0)
+    throw Error(Status::invalid_argument, "fit_detection: refine_starts must be >= 0");
+  if (options.polish_starts < 0 || options.polish_iterations < 1)
+    throw Error(Status::invalid_argument,
+                "fit_detection: polish_starts must be >= 0 and polish_iterations >= 1");
+  if (options.scale_search_starts < 0 || options.scale_search_steps < 0 ||
+      options.scale_search_iterations < 1 ||
+      !(options.scale_search_step > 0.0 &&
+        options.scale_search_step < 0.5 / std::max(1, options.scale_search_steps)))
+    throw Error(Status::invalid_argument,
+                "fit_detection: scale search needs starts >= 0, steps >= 0, iterations >= 1 and "
+                "0 < step < 0.5 / steps");
+  if (options.coarse_iterations < 1 || options.fine_starts < 0)
+    throw Error(Status::invalid_argument,
+                "fit_detection: coarse_iterations must be >= 1 and fine_starts >= 0");
+  if (options.settle_iterations < 0 || !(options.settle_tolerance >= 0.0))
+    throw Error(Status::invalid_argument,
+                "fit_detection: settle_iterations and settle_tolerance must be >= 0");
+  if (!(options.ambiguity_margin >= 0.0))
+    throw Error(Status::invalid_argument, "fit_detection: ambiguity_margin must be >= 0");
+}
+
+/// Stage check and set-up: the cloud checked (≥ 3 finite points) and converted, the automatic ε
+/// resolved (`FitOptions::auto_epsilon_factor` × point spacing). Throws `Error` as
+/// `fit_detection` documents.
+template <PointCloud Scan>
+[[nodiscard]] DetectionScan detection_scan(const Scan& cloud, const FitOptions& options) {
+  require_valid_cloud(cloud, "fit_detection: object cloud");
+  if (point_count(cloud) < 3)
+    throw Error(Status::too_few_points, "fit_detection: the object cloud has fewer than 3 points");
+  DetectionScan d;
+  d.points = to_matrix<double>(cloud);
+  d.multi_start = options.multi_start;
+  if (!(d.multi_start.score_epsilon > 0.0))
+    d.multi_start.score_epsilon = options.auto_epsilon_factor * scan_spacing(d.points);
+  if (!(d.multi_start.score_epsilon > 0.0))
+    throw Error(Status::degenerate_input, "fit_detection: the object cloud has zero point spacing");
+  d.diagonal = diagonal_of(d.points);
+  check_fit_options(options);
+  d.centroid = d.points.rowwise().mean();
+  return d;
+}
+
+/// The score of `model` at `T_camera_model` whose scan inlier rate is `inlier`: the inlier rate,
+/// or what `FitOptions::rescore` makes of it, times `FitOptions::evidence`'s score when set.
+inline double pose_score(const FitOptions& options, const LibraryModel& model,
+                         const Similarity3d& T_camera_model, double inlier) {
+  const double base = options.rescore ? options.rescore(model, T_camera_model, inlier) : inlier;
+  return options.evidence ? base * options.evidence(model, T_camera_model).score : base;
+}
+
+/// The scan inlier rate of scan → model `T_model_scan` at the scan's ε.
+inline double scan_inlier(const DetectionScan& d, const LibraryModel& model,
+                          const Similarity3d& T_model_scan) {
+  return source_inlier_rate(d.points, *model.tree, T_model_scan, d.multi_start.score_epsilon);
+}
+
+/// One model's first pass: every start solved and scored, kept for the refinement stages.
+struct ModelStarts {
+  MultiStartResult fits;              ///< every start (`Start::score`: its scan inlier rate)
+  std::vector<double> scores;         ///< each start's `pose_score`
+  std::vector<std::size_t> order;     ///< starts by score, best first
+  std::optional<ScaleBounds> window;  ///< the scan → model scale window (none: solver's own)
+  ModelFit fit;                       ///< the best start's fit
+};
+
+/// The starts of `use` from `mo`'s initial guesses (or rotations), appended to `m`: coarse to
+/// fine when the scan is large enough and the solver has an iteration limit (every start on a
+/// strided `coarse_points` subsample for `coarse_iterations`, scored, the `fine_starts` best
+/// solved on from there on all points), else every start on all points.
+template <class Use, class Target>
+void run_starts(const DetectionScan& d, const LibraryModel& model, const FitOptions& options,
+                const Use& use, const Target& target, const MultiStartOptions& mo, ModelStarts& m) {
+  const Eigen::Matrix3Xd& scan = d.points;
+  const auto add = [&](const Start& st, double inlier) {
+    m.scores.push_back(pose_score(options, model, st.result.transform.inverse(), inlier));
+    m.fits.starts.push_back(st);
+    m.fits.starts.back().score = inlier;
+  };
+  bool coarse = options.coarse_points >= 3 && options.fine_starts > 0 &&
+                static_cast<std::size_t>(scan.cols()) > 2 * options.coarse_points;
+  if constexpr (!requires(Use u) { u.options.max_iterations; }) coarse = false;
+  if (!coarse) {
+    for (const Start& st : multi_start(use, scan, target, *model.tree, mo).starts)
+      add(st, st.score);
+    return;
+  }
+  if constexpr (requires(Use u) { u.options.max_iterations; }) {
+    Use quick = use;
+    quick.options.max_iterations =
+        std::min(quick.options.max_iterations, options.coarse_iterations);
+    const Eigen::Matrix3Xd sub = strided_subsample(scan, options.coarse_points);
+    std::vector<Start> rough = multi_start(quick, sub, target, *model.tree, mo).starts;
+    std::vector<double> rough_scores(rough.size()), rough_inliers(rough.size());
+    for (std::size_t k = 0; k < rough.size(); ++k) {
+      rough_inliers[k] =
+          source_inlier_rate(scan, *model.tree, rough[k].result.transform, mo.score_epsilon);
+      rough_scores[k] =
+          pose_score(options, model, rough[k].result.transform.inverse(), rough_inliers[k]);
+    }
+    std::vector<std::size_t> by(rough.size());
+    for (std::size_t k = 0; k < by.size(); ++k) by[k] = k;
+    std::stable_sort(by.begin(), by.end(), [&](std::size_t a, std::size_t b) {
+      return rough_scores[a] > rough_scores[b];
+    });
+    const std::size_t nf =
+        std::min<std::size_t>(static_cast<std::size_t>(options.fine_starts), by.size());
+    MultiStartOptions fine = mo;
+    fine.initial_guesses.clear();
+    for (std::size_t r = 0; r < nf; ++r)
+      fine.initial_guesses.push_back(rough[by[r]].result.transform);
+    for (Start& st : multi_start(use, scan, target, *model.tree, fine).starts) {
+      const Start& from = rough[by[st.rotation_index]];
+      st.rotation_index = from.rotation_index;
+      st.initial = from.initial;
+      add(st, st.score);
+    }
+    for (std::size_t r = nf; r < by.size(); ++r) {
+      m.fits.starts.push_back(std::move(rough[by[r]]));
+      m.fits.starts.back().score = rough_inliers[by[r]];
+      m.scores.push_back(rough_scores[by[r]]);
+    }
+  }
+}
+
+/// Stage first pass: model `i`'s starts with `solver` (its scale bounded to the model's scale
+/// window, see `FitOptions::use_scale_window`), and for solvers other than scale-ICP with
+/// `FitOptions::scale_icp_starts` scale-ICP's from the same initial guesses; ranked by score,
+/// the best one as the model's fit.
+template <Registration Solver>
+[[nodiscard]] ModelStarts first_pass(const DetectionScan& d, const ModelLibrary& library,
+                                     std::size_t i, const Solver& solver,
+                                     const FitOptions& options) {
+  const LibraryModel& model = library[i];
+  ModelStarts m;
+  MultiStartOptions msi = d.multi_start;
+  Solver s = solver;
+  if (Solver::estimates_scale && options.use_scale_window && d.diagonal > 0.0) {
+    const double rho = diagonal_of(model.samples.points) / d.diagonal;
+    const double lo = options.scale_window_lo * rho, hi = options.scale_window_hi * rho;
+    s = with_scale_bounds(solver, ScaleBounds{lo, hi});
+    msi.scale_guess_bounds = {lo, hi};
+    m.window = ScaleBounds{lo, hi};
+  }
+  run_starts(d, model, options, s, prepare_library_model(s, model), msi, m);
+  if constexpr (Solver::estimates_scale && !std::is_same_v<Solver, ScaleIcp>) {
+    if (options.scale_icp_starts && !m.fits.starts.empty()) {
+      const ScaleIcp icp = polish_icp(options.polish_iterations, m.window);
+      MultiStartOptions mss = msi;
+      mss.initial_guesses.clear();
+      for (const Start& st : m.fits.starts) mss.initial_guesses.push_back(st.initial);
+      run_starts(d, model, options, icp, icp.prepare(model.tree), mss, m);
+    }
+  }
+  m.order.resize(m.fits.starts.size());
+  for (std::size_t k = 0; k < m.order.size(); ++k) m.order[k] = k;
+  std::stable_sort(m.order.begin(), m.order.end(),
+                   [&](std::size_t a, std::size_t b) { return m.scores[a] > m.scores[b]; });
+  const Start& best = m.fits.starts[m.order.front()];
+  ModelFit& f = m.fit;
+  f.model_index = i;
+  f.model = model.name;
+  f.score = m.scores[m.order.front()];
+  f.inlier_rate = best.score;
+  f.T_model_scan = best.result.transform;
+  f.T_camera_model = f.T_model_scan.inverse();
+  f.rmse = best.result.rmse / f.T_model_scan.scale;
+  f.status = best.result.status;
+  return m;
+}
+
+/// Stage choice of models to finish: per model whether it goes through the refinement stages
+/// (the `FitOptions::finish_models` best by their best start's score; all with 0).
+[[nodiscard]] inline std::vector<char> models_to_finish(const std::vector<ModelStarts>& models,
+                                                        const FitOptions& options) {
+  std::vector<char> finish(models.size(), 1);
+  if (options.finish_models > 0 && options.finish_models < models.size()) {
+    std::vector<std::size_t> by(models.size());
+    for (std::size_t i = 0; i < by.size(); ++i) by[i] = i;
+    std::stable_sort(by.begin(), by.end(), [&](std::size_t a, std::size_t b) {
+      return models[a].fit.score > models[b].fit.score;
+    });
+    for (std::size_t r = options.finish_models; r < by.size(); ++r) finish[by[r]] = 0;
+  }
+  return finish;
+}
+
+/// Whether a start's solve gave a usable pose (converged or stopped at its limit).
+inline bool usable(const Start& st) {
+  return st.result.status == Status::ok || st.result.status == Status::not_converged;
+}
+
+/// Stage visible refinement (`FitOptions::refine_starts`): `refine_visible` of the model's best
+/// starts, at `refine.model_keep` and `refine_occluded_keep`; a refined pose replaces the fit
+/// when it scores higher. `estimates_scale`: the solver's; a rigid fit's scale stays fixed.
+inline void refine_visible_stage(DetectionScan& d, const LibraryModel& model,
+                                 const FitOptions& options, bool estimates_scale, ModelStarts& m) {
+  if (!(options.refine_starts > 0 && model.samples.has_normals())) return;
+  const KdTree<double>& scan_tree = d.kd_tree();
+  const std::size_t n =
+      std::min<std::size_t>(static_cast<std::size_t>(options.refine_starts), m.order.size());
+  for (std::size_t r = 0; r < n; ++r) {
+    const Start& st = m.fits.starts[m.order[r]];
+    if (!usable(st)) continue;
+    const Similarity3d T0 = st.result.transform.inverse();
+    VisibleRefineOptions ro = options.refine;
+    if (!estimates_scale)
+      ro.scale = {T0.scale, T0.scale};
+    else if (m.window)
+      ro.scale = {1.0 / m.window->hi, 1.0 / m.window->lo};
+    for (const double keep : {options.refine.model_keep, options.refine_occluded_keep}) {
+      if (!(keep > 0.0)) continue;
+      ro.model_keep = keep;
+      const VisibleRefinement ref = refine_visible(d.points, scan_tree, model.samples, T0, ro);
+      const Similarity3d T_model_scan = ref.T_camera_model.inverse();
+      const double inlier = scan_inlier(d, model, T_model_scan);
+      adopt_if_better(m.fit, pose_score(options, model, ref.T_camera_model, inlier), inlier,
+                      T_model_scan, ref.rmse, ref.converged ? Status::ok : m.fit.status,
+                      &ModelFit::refined);
+    }
+  }
+}
+
+/// Stage polish (`FitOptions::polish_starts`, scale-estimating solvers): scan → model scale-ICP
+/// from the fit and from the model's best starts; a polished pose replaces the fit when it scores
+/// higher.
+inline void polish_stage(const DetectionScan& d, const LibraryModel& model,
+                         const FitOptions& options, ModelStarts& m) {
+  if (!(options.polish_starts > 0)) return;
+  const ScaleIcp icp = polish_icp(options.polish_iterations, m.window);
+  const ScaleIcp::Target target = icp.prepare(model.tree);
+  std::vector<Similarity3d> seeds{m.fit.T_model_scan};
+  const std::size_t n =
+      std::min<std::size_t>(static_cast<std::size_t>(options.polish_starts), m.order.size());
+  for (std::size_t r = 0; r < n; ++r) {
+    const Start& st = m.fits.starts[m.order[r]];
+    if (usable(st)) seeds.push_back(st.result.transform);
+  }
+  for (const Similarity3d& seed : seeds) {
+    const Result res = icp.solve(d.points, target, seed);
+    if (res.status != Status::ok && res.status != Status::not_converged) continue;
+    const double inlier = scan_inlier(d, model, res.transform);
+    adopt_if_better(m.fit, pose_score(options, model, res.transform.inverse(), inlier), inlier,
+                    res.transform, res.rmse / res.transform.scale, res.status, &ModelFit::polished);
+  }
+}
+
+/// Stage scale search (`FitOptions::scale_search_starts`, with `evidence` and a
+/// scale-estimating solver): fixed-scale ICP at a ladder of scales around the fit and the best
+/// starts, then a finer ladder around the best; the best-scoring pose counts.
+inline void scale_search_stage(const DetectionScan& d, const LibraryModel& model,
+                               const FitOptions& options, ModelStarts& m) {
+  if (!(options.evidence && options.scale_search_starts > 0 && options.scale_search_steps > 0))
+    return;
+  ModelFit& f = m.fit;
+  using FixedScaleIcp = Icp<ScaledPointToPoint, KdTreeMatcher, Trimmed>;
+  FixedScaleIcp icp;
+  icp.rejector.overlap = 0.9;  // mixed pixels and background at the mask border
+  icp.options.max_iterations = options.scale_search_iterations;
+  const FixedScaleIcp::Target target = icp.prepare(model.tree);
+  const double s_lo = m.window ? 1.0 / m.window->hi : 0.0,
+               s_hi = m.window ? 1.0 / m.window->lo : std::numeric_limits<double>::infinity();
+  std::vector<Similarity3d> seeds{f.T_camera_model};
+  for (std::size_t r = 0;
+       r < m.order.size() && static_cast<int>(seeds.size()) < options.scale_search_starts; ++r)
+    if (f.refined || f.polished || r > 0)
+      seeds.push_back(m.fits.starts[m.order[r]].result.transform.inverse());
+  Similarity3d best_seed = f.T_camera_model;
+  // One ICP at a fixed model → camera scale from `seed` (rescaled about the scan centroid).
+  const auto try_scale = [&](const Similarity3d& seed, double scale) {
+    if (!(scale >= s_lo && scale <= s_hi)) return false;
+    Similarity3d init = seed;
+    init.scale = scale;
+    init.translation = d.centroid - scale * (seed.rotation * (seed.inverse() * d.centroid));
+    FixedScaleIcp solver = icp;
+    solver.estimator.bounds = {1.0 / scale, 1.0 / scale};
+    const Result res = solver.solve(d.points, target, init.inverse());
+    if (res.status != Status::ok && res.status != Status::not_converged) return false;
+    const double inlier = scan_inlier(d, model, res.transform);
+    if (!adopt_if_better(f, pose_score(options, model, res.transform.inverse(), inlier), inlier,
+                         res.transform, res.rmse / res.transform.scale, res.status,
+                         &ModelFit::scale_searched))
+      return false;
+    best_seed = f.T_camera_model;
+    return true;
+  };
+  const int n = options.scale_search_steps;
+  const double step = options.scale_search_step;
+  for (const Similarity3d& seed : seeds)
+    for (int k = -n; k <= n; ++k) try_scale(seed, seed.scale * (1.0 + k * step));
+  const Similarity3d centre = best_seed;
+  for (int k = -3; k <= 3; ++k)
+    if (k != 0) try_scale(centre, centre.scale * (1.0 + k * step / 4.0));
+}
+
+/// Stage settle (`FitOptions::settle_iterations`, scale-estimating solvers): a fit whose last
+/// solve stopped at its iteration limit is solved on by scale-ICP (the scale held where the
+/// scale search set it); the settled pose replaces it when that converges and scores at least
+/// (1 − `settle_tolerance`) × the fit's score.
+inline void settle_stage(const DetectionScan& d, const LibraryModel& model,
+                         const FitOptions& options, ModelStarts& m) {
+  ModelFit& f = m.fit;
+  if (!(options.settle_iterations > 0 && f.status != Status::ok)) return;
+  std::optional<ScaleBounds> bounds = m.window;
+  if (f.scale_searched) bounds = ScaleBounds{f.T_model_scan.scale, f.T_model_scan.scale};
+  const ScaleIcp icp = polish_icp(options.settle_iterations, bounds);
+  const Result res = icp.solve(d.points, icp.prepare(model.tree), f.T_model_scan);
+  if (res.status != Status::ok) return;
+  const double inlier = scan_inlier(d, model, res.transform);
+  const double sc = pose_score(options, model, res.transform.inverse(), inlier);
+  if (sc >= (1.0 - options.settle_tolerance) * f.score)
+    adopt(f, sc, inlier, res.transform, res.rmse / res.transform.scale, res.status,
+          &ModelFit::settled);
+}
+
+/// The parts of the view evidence at the fit's pose into `f` (with `FitOptions::evidence`).
+inline void record_evidence(const LibraryModel& model, const FitOptions& options, ModelFit& f) {
+  if (!options.evidence) return;
+  const ViewEvidence ev = options.evidence(model, f.T_camera_model);
+  f.silhouette = ev.silhouette;
+  f.free_space = ev.free_space;
+  f.visibility = ev.visibility;
+}
+
+/// Stage ranking: `out.ranking` by score (desc; ties by RMSE, then index), and the margin of the
+/// best over the second and whether it is below `FitOptions::ambiguity_margin`.
+inline void rank_fits(DetectionFit& out, const FitOptions& options) {
+  std::stable_sort(out.ranking.begin(), out.ranking.end(),
+                   [](const ModelFit& a, const ModelFit& b) {
+                     if (a.score != b.score) return a.score > b.score;
+                     return a.rmse < b.rmse;
+                   });
+  if (out.ranking.size() > 1) {
+    const double s1 = out.ranking[0].score, s2 = out.ranking[1].score;
+    out.margin = s1 > 0.0 ? std::clamp((s1 - s2) / s1, 0.0, 1.0) : 0.0;
+  }
+  out.ambiguous = out.margin < options.ambiguity_margin;
+}
+}  // namespace detail
+
+/// Stage 2: aligns `cloud` (source: the object cloud, camera frame) to every model of `library`
+/// (target: each model's samples) with `solver` from the multi-start driver, and ranks the
+/// models by their best start's score (the inlier rate of the scan; ties by RMSE in scan units,
+/// then by index) — Table 2 of the RGB-D CAD paper. Each fit carries T_model_scan and the pose
+/// T_camera_model = T_model_scan⁻¹. Generic over the solver (any `Registration`: ICP,
+/// scale-ICP, CPD). See `FitOptions` for the per-model scale window and the automatic ε.
+///
+/// Stages (each a `detail::` function): the first pass (every model's starts), the choice of
+/// models to finish, then per finished model the visible refinement, the polish, the scale search
+/// and the settle solve, and the ranking with its margin.
+///
+/// Throws `Error` for an empty library or an invalid cloud (fewer than 3 points, non-finite).
+/// Complexity: |library| × |rotations| solves. Thread safety: pure; starts run on
+/// `multi_start.threads` threads, and the result does not depend on their number.
+template <Registration Solver, PointCloud Scan>
+[[nodiscard]] DetectionFit fit_detection(const Scan& cloud, const ModelLibrary& library,
+                                         const Solver& solver, const FitOptions& options = {}) {
+  if (library.empty())
+    throw Error(Status::empty_input, "fit_detection: the model library is empty");
+  detail::DetectionScan scan = detail::detection_scan(cloud, options);
+  std::vector<detail::ModelStarts> models;
+  models.reserve(library.size());
+  for (std::size_t i = 0; i < library.size(); ++i)
+    models.push_back(detail::first_pass(scan, library, i, solver, options));
+  const std::vector<char> finish = detail::models_to_finish(models, options);
+  DetectionFit out;
+  out.ranking.reserve(library.size());
+  for (std::size_t i = 0; i < library.size(); ++i) {
+    const LibraryModel& model = library[i];
+    detail::ModelStarts& m = models[i];
+    if (finish[i]) {
+      detail::refine_visible_stage(scan, model, options, Solver::estimates_scale, m);
+      if (Solver::estimates_scale) {
+        detail::polish_stage(scan, model, options, m);
+        detail::scale_search_stage(scan, model, options, m);
+        detail::settle_stage(scan, model, options, m);
+      }
+    }
+    detail::record_evidence(model, options, m.fit);
+    out.ranking.push_back(m.fit);
+    if (options.progress) options.progress(i + 1, library.size(), out.ranking.back());
+  }
+  detail::rank_fits(out, options);
+  return out;
+}
+
+/// A `FitOptions::evidence` callable: `view_evidence` of a model at a pose against `depth`
+/// under `mask` with `K`. The mask border is uncertain by `border_px` pixels either way
+/// (detector masks overlap the background by a few pixels, hand-drawn ones miss by one or two):
+/// the mask eroded by `border_px` is the object for sure and outside the mask dilated by it is
+/// not (see the two-mask `view_evidence`); both are made once here. The callable keeps a
+/// reference to `depth`, which must outlive it. Throws `Error` for a negative `border_px` or,
+/// at the call, as `view_evidence` does.
+///
+/// `occluders` (empty: none) is the union of the *other* detections' masks of the frame: model
+/// pixels there, behind the observed surface, are hidden by another object and weigh
+/// `ViewEvidenceOptions::known_occluder_weight` (see `view_evidence`). It is dilated by
+/// `border_px` as the mask is.
+template <class T>
+[[nodiscard]] std::function<ViewEvidence(const LibraryModel&, const Similarity3d&)>
+view_evidence_scorer(const Image<T>& depth, const Mask& mask, const PinholeIntrinsics& K,
+                     const ViewEvidenceOptions& options = {}, int border_px = 2,
+                     const Mask& occluders = {}) {
+  if (border_px < 0) throw Error(Status::invalid_argument, "view_evidence_scorer: border_px < 0");
+  mask.validate("view_evidence_scorer: mask");
+  if (!occluders.data.empty()) occluders.validate("view_evidence_scorer: occluders");
+  auto inner = std::make_shared<const Mask>(border_px ? erode_mask(mask, border_px) : mask);
+  auto outer = std::make_shared<const Mask>(border_px ? dilate_mask(mask, border_px) : mask);
+  auto occ = std::make_shared<const Mask>(
+      border_px && !occluders.data.empty() ? dilate_mask(occluders, border_px) : occluders);
+  return [&depth, inner, outer, occ, K, options](const LibraryModel& model,
+                                                 const Similarity3d& T_camera_model) {
+    return view_evidence(depth, *inner, *outer, K, model.mesh, T_camera_model, options,
+                         occ->data.empty() ? nullptr : occ.get());
+  };
+}
+
+}  // namespace cadfit
