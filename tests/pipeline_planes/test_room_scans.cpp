@@ -17,8 +17,12 @@
 //   −6.3°, so the model's yaw (x along the width, backrest at model +y) is 171.5°; the seat's
 //   front edge (largest y per 5 cm bin of x) at y = −0.521 for x = −1.07, its sides at
 //   x ≈ −1.24 and −0.87 (centre −1.055).
-// From room_scan2's pose the same furniture shows at most 0.23 m² of any top (under a third of
-// each) and 0.05 m² of seat: no object there is half visible, so nothing may be accepted.
+// room_scan2 (measured the same way, README): no table top is half visible (the largest
+// horizontal patches at table height are 0.17–0.23 m²), but one chair is, seen from the front
+// at xy ≈ (0.45, 1.1): seat plane at z = −0.82 (0.45 m above the floor at −1.27), backrest on
+// its +y side (front faces −y), reclined, 0.46 m wide, from 0.29 to 0.75 in x; its left and
+// right edges (5 cm slices of z over −0.50…−0.15) give the width's direction at −5.6° (median;
+// so the model's yaw is −5.6°) and the backrest's centre at x = 0.491.
 #include <cadfit/io/io.hpp>
 #include <cadfit/pipeline/planes.hpp>
 
@@ -155,7 +159,7 @@ TEST_CASE("room_scan1.pcd: both tables and the chair, square to the room, nothin
   CHECK(others == 0);
 }
 
-TEST_CASE("room_scan2.pcd: nothing half visible, nothing accepted",
+TEST_CASE("room_scan2.pcd: the chair seen from the front, nothing else",
           "[pipeline][planes][laser][data]") {
   CADFIT_REQUIRE_DATA(pcd, "pcl_data_repo/room_scan2.pcd");
   CADFIT_REQUIRE_DATA(library, "meshes/sweethome3d/furniture/desk/desk.obj");
@@ -165,9 +169,33 @@ TEST_CASE("room_scan2.pcd: nothing half visible, nothing accepted",
   }
   const RoomRun o = run_room("room_scan2.pcd");
   REQUIRE(!o.models.empty());
-  CHECK(!o.r.fits.empty());  // hypotheses were fitted and rejected, not never made
+  int chairs = 0, others = 0;
   for (const auto& f : o.r.fits) {
-    UNSCOPED_INFO(o.r.hypotheses[f.hypothesis].class_name << ": " << f.message);
-    CHECK(!f.accepted);
+    if (!f.accepted) continue;
+    const std::string& cls = o.r.hypotheses[f.hypothesis].class_name;
+    const cadfit::FurnitureModel& m = o.models[f.model];
+    const Eigen::Vector3d t = f.T_scene_model.translation;
+    if (cls == "chair" && std::hypot(t.x() - 0.45, t.y() - 1.05) < 0.3) {
+      ++chairs;
+      CHECK(f.status == cadfit::Status::ok);
+      CHECK(std::abs(t.z() + 0.82) < 0.05);
+      CHECK(angle_error_deg(yaw_deg(f.T_scene_model.rotation), -5.6, 360.0) < 5.0);
+      // The posed backrest's centre in x (samples 0.3–0.6 m above the seat): 0.491.
+      double lo = 1e9, hi = -1e9;
+      for (Eigen::Index i = 0; i < m.samples.points.cols(); ++i) {
+        const double z = m.samples.points(2, i);
+        if (z < 0.3 || z > 0.6) continue;
+        const Eigen::Vector3d p = f.T_scene_model * Eigen::Vector3d(m.samples.points.col(i));
+        lo = std::min(lo, p.x());
+        hi = std::max(hi, p.x());
+      }
+      UNSCOPED_INFO("backrest x " << lo << " .. " << hi);
+      CHECK(std::abs(0.5 * (lo + hi) - 0.491) < 0.05);
+    } else {
+      ++others;
+      UNSCOPED_INFO("unexpected " << cls << " " << m.name << " at " << t.transpose());
+    }
   }
+  CHECK(chairs == 1);
+  CHECK(others == 0);
 }

@@ -134,10 +134,11 @@ struct FurnitureFitOptions {
   /// chair poses within 0.4° and 5 mm as 4000, 30% less CPU (3.9 s against 5.5 s for the whole
   /// pipeline).
   std::size_t max_fit_points = 2000;
-  /// A fit whose origin moved more than this along up from its initial pose is not accepted:
-  /// the plane stage measured the top's / seat's height, so a model that had to climb or sink
-  /// to match explains some other object (a chair model on a soft bag rose 0.29 m on
-  /// pcl/office1.pcd). Infinite: no check.
+  /// A fit whose origin ends more than this along up from every level the scan shows (its
+  /// initial pose's height, and the other horizontal planes in the crop box,
+  /// `Hypothesis::level_heights`) is not accepted: the plane stage measured the top's / seat's
+  /// height, so a model that had to climb or sink to match explains some other object (a chair
+  /// model on a soft bag rose 0.29 m on pcl/office1.pcd). Infinite: no check.
   double max_height_change = 0.1;
   double trim_overlap = 0.6;         ///< model_to_scan: fraction of model points kept
   std::size_t min_crop_points = 30;  ///< fewer cropped points: rejected without a fit
@@ -276,7 +277,8 @@ inline std::string fit_message(const FurnitureFit& f, bool failed, double climb,
   if (failed) return std::string("rejected: the fit ended ") + std::string(to_string(f.status));
   if (!f.coverage.accepted) return "rejected: " + cov + " < " + bar;
   if (climb > o.max_height_change)
-    return "rejected: moved " + fixed(climb, 2) + " m along up from the plane's height (max " +
+    return "rejected: moved " + fixed(climb, 2) +
+           " m along up from the plane's height and every level in the crop (max " +
            fixed(o.max_height_change, 2) + ")";
   if (f.free_space_violation > o.max_free_space_violation)
     return "rejected: " + fixed(100.0 * f.free_space_violation, 0) +
@@ -443,7 +445,11 @@ template <PointCloud C>
     }
     const bool failed =
         r.status == Status::no_correspondences || r.status == Status::numerical_failure;
-    const double climb = std::abs(up.normalized().dot(r.transform.translation - start.translation));
+    // Along up from the nearest level the scan shows: the anchor's height or another
+    // horizontal plane inside the object (`Hypothesis::level_heights`).
+    const double height = up.normalized().dot(r.transform.translation);
+    double climb = std::abs(height - up.normalized().dot(start.translation));
+    for (const double level : h.level_heights) climb = std::min(climb, std::abs(height - level));
     f.accepted = f.coverage.accepted && !failed && !(climb > options.max_height_change) &&
                  !(f.free_space_violation > options.max_free_space_violation);
     f.message = detail::planes::fit_message(f, failed, climb, options);

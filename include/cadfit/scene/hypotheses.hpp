@@ -60,6 +60,14 @@ struct Hypothesis {
   /// may square its pose to them (`FurnitureFitOptions::snap_to_room`). Empty for `yaw normal`
   /// classes (a chair's yaw comes from its backrest and need not be square to the room).
   std::vector<Eigen::Vector3d> room_directions;
+  /// Heights along up (up · centroid, scene frame) of the horizontal planes other than the
+  /// anchor whose centroid lies in `crop_box` and whose occupied area is at least
+  /// `HypothesisOptions::min_level_area`: levels the scan shows inside the object, where a fit
+  /// may legitimately place the model's origin (`FurnitureFitOptions::max_height_change` is
+  /// measured to the nearest of the anchor's height and these). On
+  /// pcl_data_repo/room_scan2.pcd the chair rule anchors a chair on a 0.05 m² patch at 0.58 m
+  /// (an armrest's height) while the seat is a 0.04 m² plane at 0.45 m.
+  std::vector<double> level_heights;
 };
 
 namespace detail::scene {
@@ -231,6 +239,10 @@ struct HypothesisOptions {
   /// 0: none.
   std::size_t room_walls = 1;
   double wall_yaw_separation_deg = 10.0;  ///< degrees
+  /// Smallest occupied area (m², cloud units²) of a horizontal plane in the crop box that
+  /// counts as a level of the object (`Hypothesis::level_heights`). 0.03: a chair seat's
+  /// visible strip is 0.043 m² on room_scan2.pcd and 0.045 m² on pcl/office1.pcd.
+  double min_level_area = 0.03;
 };
 
 /// Applies `rules` to the planes of `seg` and returns the hypotheses, class by class in rule
@@ -383,6 +395,12 @@ struct HypothesisOptions {
     h.crop_box.axes = T.rotation;
     h.crop_box.centre = T * Eigen::Vector3d(0.5 * (lo + hi));
     h.crop_box.half_extents = 0.5 * (hi - lo);
+    for (std::size_t k = 0; k < seg.planes.size(); ++k) {
+      const Plane& p = seg.planes[k];
+      if (k != anchor && p.orientation == PlaneOrientation::horizontal &&
+          p.area >= options.min_level_area && h.crop_box.contains(p.centroid))
+        h.level_heights.push_back(up.dot(p.centroid));
+    }
     out.push_back(std::move(h));
   }
   std::stable_sort(out.begin(), out.end(), [](const Hypothesis& a, const Hypothesis& b) {
