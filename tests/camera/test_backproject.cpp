@@ -11,9 +11,7 @@
 
 namespace {
 
-bool contains(const std::string& text, const std::string& part) {
-  return text.find(part) != std::string::npos;
-}
+using cadfit_test::contains;
 cadfit::PinholeIntrinsics small_camera() {
   cadfit::PinholeIntrinsics K;
   K.fx = 2;

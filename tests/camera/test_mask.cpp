@@ -15,9 +15,7 @@
 
 namespace {
 
-bool contains(const std::string& text, const std::string& part) {
-  return text.find(part) != std::string::npos;
-}
+using cadfit_test::contains;
 
 using Poly = std::vector<Eigen::Vector2d>;
 

@@ -7,11 +7,10 @@
 #include "support/catch.hpp"
 #include "support/random.hpp"
 #include "support/status.hpp"
+#include "support/transform.hpp"
 
 namespace {
-Eigen::Matrix3Xd apply(const cadfit::Similarity3d& T, const Eigen::Matrix3Xd& x) {
-  return ((T.scale * T.rotation) * x).colwise() + T.translation;
-}
+using cadfit_test::apply;
 }  // namespace
 
 TEST_CASE("Kabsch and Umeyama recover random known transforms to 1e-9", "[estimate]") {

@@ -38,7 +38,7 @@ cadfit::Cloud<S> noisy_cloud(int n_surface, int n_outliers, unsigned seed) {
 // Every point's distances to all others, ascending; computed once per cloud and shared by the
 // (k, ratio) settings below.
 template <class S>
-std::vector<std::vector<double>> sorted_distances(const cadfit::Cloud<S>& c) {
+std::vector<std::vector<double>> neighbour_distances(const cadfit::Cloud<S>& c) {
   const auto n = static_cast<std::size_t>(c.points.cols());
   std::vector<std::vector<double>> d(n);
   for (std::size_t i = 0; i < n; ++i) {
@@ -55,7 +55,7 @@ std::vector<std::vector<double>> sorted_distances(const cadfit::Cloud<S>& c) {
 TEMPLATE_TEST_CASE("statistical outlier removal matches brute force", "[filter]", float, double) {
   using S = TestType;
   const auto c = noisy_cloud<S>(1500, 60, 3);
-  const auto distances = sorted_distances(c);
+  const auto distances = neighbour_distances(c);
   for (const auto& [k, ratio] :
        std::vector<std::pair<int, double>>{{8, 1.0}, {20, 0.5}, {4, 2.0}}) {
     const auto kept = cadfit::statistical_outlier_inliers(c, {k, ratio});

@@ -10,14 +10,13 @@
 #include "support/catch.hpp"
 #include "support/random.hpp"
 #include "support/status.hpp"
+#include "support/transform.hpp"
 
 namespace {
 
 using cadfit::Similarity3d;
 
-Eigen::Matrix3Xd apply(const Similarity3d& T, const Eigen::Matrix3Xd& x) {
-  return ((T.scale * T.rotation) * x).colwise() + T.translation;
-}
+using cadfit_test::apply;
 
 /// The first guess a multi-start driver would give: centroids aligned, scale from the spread.
 Similarity3d centroid_guess(const Eigen::Matrix3Xd& src, const Eigen::Matrix3Xd& tgt,

@@ -6,19 +6,19 @@
 
 #include <algorithm>
 #include <cstdint>
+#include <type_traits>
 #include <vector>
 
 #include "support/adaptors.hpp"
 #include "support/catch.hpp"
 #include "support/random.hpp"
+#include "support/transform.hpp"
 
 namespace {
 
 using cadfit::Similarity3d;
 
-Eigen::Matrix3Xd apply(const Similarity3d& T, const Eigen::Matrix3Xd& x) {
-  return ((T.scale * T.rotation) * x).colwise() + T.translation;
-}
+using cadfit_test::apply;
 
 /// A user's index: exhaustive search over its own copy of the points (the truth a kd-tree must
 /// equal), adapted through `search_index_traits` below. Ties keep the lower index, like KdTree.
@@ -229,6 +229,12 @@ TEMPLATE_TEST_CASE("every Rejector recovers a known transform", "[icp][rejector]
                    cadfit::Robust<cadfit::GemanMcClure>) {
   static_assert(cadfit::IcpRejector<TestType>);
   cadfit::Icp<cadfit::PointToPoint, cadfit::KdTreeMatcher, TestType> icp;
+  // Tukey's weight is zero beyond c, so with its 3 cm default most of this 2-unit surface's
+  // first matches (0.2 rad off) weigh nothing and the fixed point reached hangs on round-off
+  // (Clang 14 ended 0.20 rad off where GCC 12 converged). A c above the start's residuals
+  // makes the case what it means to test: the kernel's weights lead to the truth.
+  if constexpr (std::is_same_v<TestType, cadfit::Robust<cadfit::Tukey>>)
+    icp.rejector.kernel.scale = 0.5;
   // Trimming a full overlap keeps the closest 80%, which converges more slowly: the bound of
   // the result is the same.
   check_recovers(icp, 1e-6);

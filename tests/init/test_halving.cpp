@@ -1,20 +1,20 @@
 // The successive-halving schedule of multi_start (MultiStartOptions::halving) against two
 // independent truths: the known transform of each problem, and the brute-force oracle that runs
 // every start to the end on all points (the driver without a schedule).
+#include <numbers>
+
 #include <cadfit/cpd/cpd.hpp>
 #include <cadfit/icp/icp.hpp>
 #include <cadfit/init/multistart.hpp>
-
 #include "support/catch.hpp"
 #include "support/random.hpp"
+#include "support/transform.hpp"
 
 namespace {
 using cadfit::Similarity3d;
-constexpr double deg = 3.14159265358979323846 / 180.0;
+constexpr double degree = std::numbers::pi / 180.0;
 
-Eigen::Matrix3Xd apply(const Similarity3d& T, const Eigen::Matrix3Xd& x) {
-  return ((T.scale * T.rotation) * x).colwise() + T.translation;
-}
+using cadfit_test::apply;
 
 /// A problem with a known answer: an asymmetric "CAD model" and a scan of it sampled
 /// independently and posed by truth⁻¹ (so T_model_scan = truth).
@@ -32,7 +32,7 @@ Problem make_problem(std::mt19937_64& rng, int model_points, int scan_points, bo
 }
 
 bool same_pose(const Similarity3d& a, const Similarity3d& b, double degrees, double scale_rel) {
-  return cadfit::rotation_distance(a.rotation, b.rotation) < degrees * deg &&
+  return cadfit::rotation_distance(a.rotation, b.rotation) < degrees * degree &&
          std::abs(a.scale / b.scale - 1.0) < scale_rel;
 }
 

@@ -5,12 +5,11 @@
 
 #include "support/catch.hpp"
 #include "support/random.hpp"
+#include "support/transform.hpp"
 
 namespace {
 using cadfit::Similarity3d;
-Eigen::Matrix3Xd apply(const Similarity3d& T, const Eigen::Matrix3Xd& x) {
-  return ((T.scale * T.rotation) * x).colwise() + T.translation;
-}
+using cadfit_test::apply;
 bool recovered(const Similarity3d& est, const Similarity3d& truth) {
   // Success = the right basin: within 10 degrees (the sparse, independently sampled scan leaves
   // a shallow valley around the optimum) and 2% in scale.

@@ -110,7 +110,9 @@ TEST_CASE("model libraries load directories and report bad input", "[init][retri
   std::filesystem::remove_all(dir);
 }
 
-TEST_CASE("the model race ranks first what exhaustive retrieval ranks first", "[init][retrieval]") {
+// [heavy]: 34 s under ASan; "retrieval ranks the right model first" runs the same solves there.
+TEST_CASE("the model race ranks first what exhaustive retrieval ranks first",
+          "[init][retrieval][heavy]") {
   // Eight blobs of different proportions (the oracle: every model solved to the end).
   const std::vector<Eigen::Vector3d> axes{{10, 10, 10}, {16, 10, 7}, {20, 6, 6}, {12, 12, 4},
                                           {14, 8, 8},   {10, 10, 6}, {18, 9, 5}, {9, 9, 12}};

@@ -12,14 +12,13 @@
 #include "support/catch.hpp"
 #include "support/data.hpp"
 #include "support/random.hpp"
+#include "support/transform.hpp"
 
 namespace {
 using cadfit::Similarity3d;
 constexpr double deg = std::numbers::pi / 180.0;
 
-Eigen::Matrix3Xd apply(const Similarity3d& T, const Eigen::Matrix3Xd& x) {
-  return ((T.scale * T.rotation) * x).colwise() + T.translation;
-}
+using cadfit_test::apply;
 
 /// A partial noisy view of `samples` (points whose normals face `view`), in the samples' frame.
 Eigen::Matrix3Xd partial_view(const cadfit::CloudD& samples, const Eigen::Vector3d& view,
@@ -59,7 +58,7 @@ TEST_CASE("scale window: the rule's parts", "[init][scale]") {
 TEST_CASE(
     "scale window: the YCB mug scanned in m fits its mesh in mm, and in mm its mesh in m, "
     "with no flags",
-    "[init][scale][data]") {
+    "[init][scale][data][heavy]") {
   CADFIT_REQUIRE_DATA(path, "meshes/ycb/robosandbox_google16k/025_mug_visual.obj");
   const auto mesh_m = cadfit::read_mesh<double>(path);  // metres, z up, axis at x = y = 0
   const cadfit::CloudD model_m = cadfit::sample_mesh_random(mesh_m, 4000, 7);

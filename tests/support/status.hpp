@@ -6,6 +6,11 @@
 
 namespace cadfit_test {
 
+/// Whether `text` (an error message) contains `part`.
+inline bool contains(const std::string& text, const std::string& part) {
+  return text.find(part) != std::string::npos;
+}
+
 /// Runs `f()` and returns the status of the `cadfit::Error` it throws, or `Status::ok` when it
 /// returns normally (any other exception propagates, so the test fails loudly).
 template <class F>
