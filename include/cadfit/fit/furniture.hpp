@@ -130,10 +130,14 @@ struct FurnitureFitOptions {
   std::vector<double> yaw_offsets_deg{0.0, 90.0};
   /// ICP runs on at most this many crop points (an even stride through the crop; 0: all);
   /// coverage is scored on the whole crop. A 250k-point RGB-D frame crops 20–40k points per
-  /// hypothesis, more than a 2 cm model grid needs. 2000: on pcl/office1.pcd the same desk and
-  /// chair poses within 0.4° and 5 mm as 4000, 30% less CPU (3.9 s against 5.5 s for the whole
-  /// pipeline).
-  std::size_t max_fit_points = 2000;
+  /// hypothesis, more than a 2 cm model grid needs. 1500, measured against 2000 (1 thread, the
+  /// machine shared): CPU of the whole pipeline on pcl/office1.pcd 4.8 s against 5.8 s; every
+  /// object of office1, room_scan1 and room_scan2 within 3 cm and 1.7° of its pose at 2000.
+  /// 1000 saves 21% but turns room_scan1's chair into another model 4.3 cm off; 2000 had the
+  /// same poses as 4000 within 0.4° and 5 mm at 30% less CPU. A 2 cm voxel grid before the
+  /// stride (points spread evenly instead of dense near the camera) was tried and lost office1's
+  /// desk (0.36 coverage at 88.7°, 18° off).
+  std::size_t max_fit_points = 1500;
   /// A fit whose origin ends more than this along up from every level the scan shows (its
   /// initial pose's height, and the other horizontal planes in the crop box,
   /// `Hypothesis::level_heights`) is not accepted: the plane stage measured the top's / seat's
