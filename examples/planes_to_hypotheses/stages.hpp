@@ -3,6 +3,7 @@
 // read (levelled with --level), the report, the hybrid map and the top view written, the
 // accepted objects judged; and --demo, the simulated office checked against its ground truth.
 #pragma once
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -180,17 +181,34 @@ inline void write_picture(const std::string& path, const Eigen::Matrix3Xd& scan,
       cadfit::draw_dot(im, x, y, colour);
     }
   }
-  // Every object labelled at its origin: "k class model coverage", rejected ones in grey.
+  // Every object labelled at its origin: "k class model coverage", rejected ones in grey. The
+  // model is named by its file stem; a label that would leave the picture goes to the left of
+  // its dot, and one that would cover an earlier label moves down a line until it does not.
   const int scale = w >= 600 ? 2 : 1;
+  const int text_h = 10 * scale;
+  std::vector<std::array<int, 4>> placed;  // x0, y0, x1, y1 of the labels drawn so far
   for (std::size_t k = 0; k < r.fits.size(); ++k) {
     const cadfit::FurnitureFit& f = r.fits[k];
     const auto [x, y] = to_px(f.T_scene_model.translation);
+    const std::string stem = std::filesystem::path(models[f.model].name).stem().string();
     char text[160];
     std::snprintf(text, sizeof text, "%zu %s %s %.2f%s", k, models[f.model].class_name.c_str(),
-                  models[f.model].name.c_str(), f.coverage.coverage, f.accepted ? "" : " (rej)");
+                  stem.c_str(), f.coverage.coverage, f.accepted ? "" : " (rej)");
     const cadfit::Rgb c = f.accepted ? colour_of(models[f.model].class_name) : rejected;
     cadfit::draw_dot(im, x, y, c, 2 * scale);
-    ex::draw_text(im, x + 4 * scale, y - 3 * scale, text, f.accepted ? ink : rejected, scale);
+    const int tw = ex::text_width(text, scale);
+    int tx = x + 4 * scale;
+    if (tx + tw > w) tx = std::max(0, x - 4 * scale - tw);
+    int ty = y - 3 * scale;
+    for (int tries = 0; tries < 20; ++tries) {
+      bool clear = true;
+      for (const auto& p : placed)
+        if (tx < p[2] && p[0] < tx + tw && ty < p[3] && p[1] < ty + text_h) clear = false;
+      if (clear) break;
+      ty += text_h;
+    }
+    placed.push_back({tx, ty, tx + tw, ty + text_h});
+    ex::draw_text(im, tx, ty, text, f.accepted ? ink : rejected, scale);
   }
   // Legend, top left: the class colours, the scan and the rejected fits.
   std::vector<std::pair<std::string, cadfit::Rgb>> legend;
