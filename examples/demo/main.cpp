@@ -113,6 +113,26 @@ bool parse_flags(int argc, char** argv, dm::Config& c) {
             "also write the frame as cadfit-rgbd inputs: depth.png (16-bit mm), color.png, "
             "detections.txt (YOLO polygons), masks/<i>_<class>.png, names.txt, "
             "models/<class>/<name>.off, intrinsics.txt, truth.txt");
+  cl.option("--cross-starts", c.cross_starts, "N",
+            "start every model from the best poses of the N best other models too "
+            "(FitOptions::cross_starts; default " +
+                std::to_string(c.cross_starts) + ")")
+      .require([](int n) { return n >= 0; }, "--cross-starts must be >= 0");
+  cl.flag("--cross-starts-sicp", c.cross_starts_scale_icp,
+          "cross starts with scale-ICP too (FitOptions::cross_starts_scale_icp; off by default)");
+  cl.option("--turn-starts", c.turn_starts, "N",
+            "start every model from its best pose turned about its up axis by k*360/N too "
+            "(FitOptions::turn_starts; default " +
+                std::to_string(c.turn_starts) + ")")
+      .require([](int n) { return n >= 0; }, "--turn-starts must be >= 0");
+  cl.option("--score-epsilon", c.score_epsilon, "M",
+            "inlier distance of the score in metres (0: twice the cloud's point spacing; "
+            "default " +
+                std::to_string(c.score_epsilon) + ")")
+      .require([](double e) { return e >= 0; }, "--score-epsilon must be >= 0");
+  cl.flag("--diagnose", c.diagnose,
+          "per object, whether a miss is the search's or the score's: the true model scored at "
+          "its true pose, and every model fitted from the true pose (slower)");
   if (!cl.parse(argc, argv)) return false;
   c.methods = split_methods(c.methods_list);
   if (c.threads > 0) cadfit::set_threads(c.threads);

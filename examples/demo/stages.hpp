@@ -56,7 +56,28 @@ struct Config {
       cadfit::FitOptions{}.settle_iterations;  ///< --settle N: FitOptions::settle_iterations
   /// --scale-icp-starts 0|1: FitOptions::scale_icp_starts (-1: the library default)
   int scale_icp_starts = -1;
-  std::string write_inputs;  ///< --write-inputs DIR
+  std::string write_inputs;                                          ///< --write-inputs DIR
+  int cross_starts = cadfit::FitOptions{}.cross_starts;              ///< --cross-starts N
+  int turn_starts = cadfit::FitOptions{}.turn_starts;                ///< --turn-starts N
+  bool cross_starts_scale_icp = false;                               ///< --cross-starts-sicp
+  double score_epsilon = cadfit::MultiStartOptions{}.score_epsilon;  ///< --score-epsilon M
+  bool diagnose = false;  ///< --diagnose: search or scoring, per object (see `Diagnosis`)
+};
+
+/// --diagnose: whether a miss is the search's or the score's. The true model is scored at its
+/// true pose with the pipeline's own score (`at_truth`), and the whole fit is run again with the
+/// true pose as the only start of every model (`from_truth`: the search taken away). When the
+/// chosen model outscores the true model at its true pose, the score prefers the wrong answer;
+/// when the true model at its true pose (or fitted from it) scores higher than what was chosen,
+/// the search did not reach it.
+struct Diagnosis {
+  double chosen = 0;                 ///< the chosen fit's score
+  double true_ranked = 0;            ///< the true model's score in the ranking (its best start)
+  double at_truth = 0;               ///< the true model at the true pose, the same score
+  double at_truth_inlier = 0;        ///< its scan inlier rate
+  double from_truth = 0;             ///< the true model fitted from the true pose
+  std::string from_truth_best;       ///< the best model when every model starts from the true pose
+  double from_truth_best_score = 0;  ///< its score
 };
 
 /// One object's result for one method, against its ground truth.
@@ -68,6 +89,7 @@ struct ObjectReport {
   double score = 0, rotation_deg = 0, translation_m = 0, size_error = 0, seconds = 0;
   double silhouette = 0, free_space = 0, visibility = 0, margin = 0;
   bool ambiguous = false;
+  Diagnosis diagnosis;  ///< with --diagnose
   std::string error;
 };
 
@@ -207,6 +229,31 @@ inline void measure(const cadfit::TabletopObject& o, const cadfit::NamedMesh& tr
   r.size_error = std::abs(h_est - h_true) / h_true;
 }
 
+/// --diagnose for one object (see `Diagnosis`): `fit` is the pipeline's ranking of `library`
+/// (class `k` of `lib`) for the object `o` with `options`.
+inline Diagnosis diagnose(const ex::RgbdSolverConfig& sc, const cadfit::CloudD& cloud,
+                          const cadfit::ModelLibrary& library, const Library& lib, std::size_t k,
+                          const cadfit::TabletopObject& o, cadfit::FitOptions options,
+                          const cadfit::DetectionFit& fit) {
+  Diagnosis d;
+  d.chosen = fit.best().score;
+  std::size_t j = 0;
+  while (j < library.size() && lib.class_to_all[k][j] != o.model_index) ++j;
+  for (const auto& f : fit.ranking)
+    if (f.model_index == j) d.true_ranked = f.score;
+  const cadfit::detail::DetectionScan scan = cadfit::detail::detection_scan(cloud, options);
+  d.at_truth_inlier = cadfit::detail::scan_inlier(scan, library[j], o.T_camera_model.inverse());
+  d.at_truth = cadfit::detail::pose_score(options, library[j], o.T_camera_model, d.at_truth_inlier);
+  options.progress = {};
+  options.multi_start.initial_guesses = {o.T_camera_model.inverse()};
+  const cadfit::DetectionFit again = ex::fit_with(sc, cloud, library, options);
+  for (const auto& f : again.ranking)
+    if (f.model_index == j) d.from_truth = f.score;
+  d.from_truth_best = lib.all[lib.class_to_all[k][again.best().model_index]].name;
+  d.from_truth_best_score = again.best().score;
+  return d;
+}
+
 /// Stages 1-2 with `method` for every object: its object cloud, then every model of its class
 /// from every start (the other objects' detections known occluders), measured against the truth.
 inline MethodRun run_method(const Config& c, const Library& lib, const cadfit::TabletopFrame& frame,
@@ -239,6 +286,10 @@ inline MethodRun run_method(const Config& c, const Library& lib, const cadfit::T
   fopt.finish_models = c.finish_models;
   fopt.settle_iterations = c.settle;
   if (c.scale_icp_starts >= 0) fopt.scale_icp_starts = c.scale_icp_starts == 1;
+  fopt.cross_starts = c.cross_starts;
+  fopt.cross_starts_scale_icp = c.cross_starts_scale_icp;
+  fopt.multi_start.score_epsilon = c.score_epsilon;
+  fopt.turn_starts = c.turn_starts;
   const auto m0 = std::chrono::steady_clock::now();
   const std::clock_t c0 = std::clock();
   for (std::size_t i = 0; i < frame.objects.size(); ++i) {
@@ -276,6 +327,8 @@ inline MethodRun run_method(const Config& c, const Library& lib, const cadfit::T
       r.margin = fit.margin;
       r.ambiguous = fit.ambiguous;
       measure(o, truth, lib.all[best_all], best, r);
+      if (c.diagnose)
+        r.diagnosis = diagnose(sc, clouds[i].cloud, libraries[k], lib, k, o, fopt, fit);
       char label[96];
       std::snprintf(label, sizeof label, "%s s=%.2f x=%.3g%s", r.best.c_str(), best.score,
                     best.scale(), fit.ambiguous ? " AMBIGUOUS" : "");
@@ -335,6 +388,26 @@ inline Summary print_table(const MethodRun& run) {
   std::printf(
       "(a: up-axis angle, body of revolution; ?: ambiguous, the best two models within "
       "the margin)\n");
+  bool diag = false;
+  for (const auto& r : run.rows) diag = diag || r.diagnosis.chosen > 0;
+  if (diag) {
+    std::printf(
+        "diagnosis (score of: chosen, true model as ranked, true model at true pose "
+        "[its inlier rate], true model fitted from the true pose; best model from the true "
+        "pose): verdict\n");
+    for (const auto& r : run.rows) {
+      const Diagnosis& d = r.diagnosis;
+      if (!r.error.empty()) continue;
+      const double truth_best = std::max(d.at_truth, d.from_truth);
+      const char* verdict = r.best == r.truth       ? "hit"
+                            : truth_best > d.chosen ? "SEARCH (truth scores higher)"
+                                                    : "SCORING (chosen outscores truth)";
+      std::printf("D %-3d %-10s %-10s %.4f %.4f %.4f [%.3f] %.4f; %s %.4f: %s\n", r.index,
+                  r.truth.c_str(), r.best.c_str(), d.chosen, d.true_ranked, d.at_truth,
+                  d.at_truth_inlier, d.from_truth, d.from_truth_best.c_str(),
+                  d.from_truth_best_score, verdict);
+    }
+  }
   return s;
 }
 
@@ -360,6 +433,12 @@ inline ex::JsonValue method_json(const MethodRun& run, const Summary& s) {
       o["rotation_error_kind"] = r.revolution ? "up_axis" : "full";
       o["translation_error_m"] = r.translation_m;
       o["size_error"] = r.size_error;
+      if (r.diagnosis.chosen > 0)
+        o["diagnosis"] = {{"chosen", r.diagnosis.chosen},
+                          {"true_ranked", r.diagnosis.true_ranked},
+                          {"true_at_true_pose", r.diagnosis.at_truth},
+                          {"true_from_true_pose", r.diagnosis.from_truth},
+                          {"best_from_true_pose", r.diagnosis.from_truth_best}};
     }
     o["seconds"] = r.seconds;
     objects.push_back(std::move(o));

@@ -159,7 +159,8 @@ TEST_CASE("object_cloud: cleaned camera-frame points near the true surface, abou
 // 4-10 cm off (the scan shrinks onto the neck), so the right model lost. The visible-surface
 // refinement (FitOptions::refine_starts, on by default) pins the scale; this case checks both the
 // retrieval and the pose, and that turning the refinement off is what makes the difference.
-TEST_CASE("fit_detection with scale-ICP: right model, pose within tolerance", "[pipeline_rgbd]") {
+TEST_CASE("fit_detection with scale-ICP: right model, pose within tolerance",
+          "[pipeline_rgbd][heavy]") {
   const Scene& sc = scene();
   for (std::size_t k = 0; k < sc.frame.objects.size(); ++k) {
     const Errors e = run_object(sc, k, sc.frame.objects[k].detection, make_sicp(), 600, 800);
@@ -182,7 +183,7 @@ TEST_CASE("fit_detection with scale-ICP: right model, pose within tolerance", "[
   CHECK(worst_unrefined > 2 * worst_refined);
 }
 
-TEST_CASE("fit_detection with CPD: right model, pose within tolerance", "[pipeline_rgbd]") {
+TEST_CASE("fit_detection with CPD: right model, pose within tolerance", "[pipeline_rgbd][heavy]") {
   const Scene& sc = scene();
   for (std::size_t k = 0; k < sc.frame.objects.size(); ++k) {
     const Errors e = run_object(sc, k, sc.frame.objects[k].detection, make_cpd(), 150, 250);
@@ -195,7 +196,7 @@ TEST_CASE("fit_detection with CPD: right model, pose within tolerance", "[pipeli
 }
 
 TEST_CASE("fit_detection: the chosen fit ends ok (settle); finish_models refines the leaders",
-          "[pipeline_rgbd]") {
+          "[pipeline_rgbd][heavy]") {
   const Scene& sc = scene();
   const auto& f = sc.frame;
   const auto& o = f.objects[0];
@@ -241,7 +242,8 @@ TEST_CASE("fit_detection: the chosen fit ends ok (settle); finish_models refines
       if (a.model == m.model) CHECK(m.score <= a.score / (1.0 - fo.settle_tolerance) + 1e-12);
 }
 
-TEST_CASE("a 50%-occluded object (half its mask hidden) is still fitted", "[pipeline_rgbd]") {
+TEST_CASE("a 50%-occluded object (half its mask hidden) is still fitted",
+          "[pipeline_rgbd][heavy]") {
   const Scene& sc = scene();
   // The object with the largest mask; keep only the mask columns left of its median column, as
   // when an occluder hides the right half.

@@ -64,4 +64,7 @@ TEST_CASE("fit_detection: coarse-to-fine and settle options out of range are err
   CHECK(rejects([](cadfit::FitOptions& f) { f.fine_starts = -1; }));
   CHECK(rejects([](cadfit::FitOptions& f) { f.settle_iterations = -1; }));
   CHECK(rejects([](cadfit::FitOptions& f) { f.settle_tolerance = -0.1; }));
+  CHECK(rejects([](cadfit::FitOptions& f) { f.cross_starts = -1; }));
+  CHECK(rejects([](cadfit::FitOptions& f) { f.turn_starts = -2; }));
+  CHECK_FALSE(rejects([](cadfit::FitOptions& f) { f.cross_starts = 2, f.turn_starts = 4; }));
 }

@@ -19,6 +19,7 @@
 #include <functional>
 #include <limits>
 #include <memory>
+#include <numbers>
 #include <optional>
 #include <string>
 #include <type_traits>
@@ -26,6 +27,7 @@
 #include <vector>
 
 #include <Eigen/Core>
+#include <Eigen/Geometry>
 
 #include "cadfit/camera/intrinsics.hpp"
 #include "cadfit/camera/mask.hpp"
@@ -63,6 +65,8 @@ struct ModelFit {
   bool scale_searched = false;  ///< the pose comes from the view-evidence scale search
   bool polished = false;        ///< the pose comes from the scale-ICP polish (`polish_starts`)
   bool settled = false;  ///< the pose comes from the settle solve (`FitOptions::settle_iterations`)
+  /// The pose comes from a cross start (`FitOptions::cross_starts`, `FitOptions::turn_starts`).
+  bool cross_started = false;
   /// The parts of the view evidence at the pose (`FitOptions::evidence`; all 0 without it):
   /// silhouette IoU with the mask, free-space agreement, depth support of the visible surface
   /// (see `ViewEvidence`); `score` = inlier_rate × silhouette × free_space × visibility then.
@@ -180,6 +184,29 @@ struct FitOptions {
   /// detection.
   int settle_iterations = 100;
   double settle_tolerance = 0.02;  ///< see `settle_iterations` (relative)
+  /// Cross starts (scale-estimating solvers other than scale-ICP, unless
+  /// `cross_starts_scale_icp`; 0 turns it off): after every model's first pass,
+  /// the best poses (T_camera_model) of the `cross_starts` models that score highest start each
+  /// other model as well, solved by scan → model scale-ICP (`polish_iterations` rounds, the
+  /// model's scale window) and ranked with its own starts. The models of a class share a frame
+  /// convention (up axis, base at the origin), so the pose one model found is a start near the
+  /// truth for the others; a model whose own 24 starts all missed its basin (a mug's handle on
+  /// the wrong side) gets it from a neighbour. cadfit-demo `--diagnose` shows why: on seeds 1-6,
+  /// 5 of scale-ICP's 7 misses and 9 of CPD's 11 were the search's (the true model at its true
+  /// pose outscores the chosen fit, but none of its starts reached it). Measured on seeds 1-6
+  /// (1 thread), off -> 3: CPD top-1 7/18 -> 10/18, gross misses 5 -> 4, median size error
+  /// 2.65% -> 2.70%, 5.9 -> 4.1 s CPU per detection (the machine shared); scale-ICP 11/18 ->
+  /// 10/18, gross 4 -> 4, 2.65% -> 3.25% (the mugs' extra poses reach cups that outscore them:
+  /// the score, not the search, limits it there), hence never for scale-ICP unless asked. Off
+  /// by default (0) all the same: on tests/pipeline_rgbd's CPD scene (150-point clouds) the
+  /// extra poses let bottle_01 outscore the true bottle_00 (0.88, 6.5% size error).
+  int cross_starts = 0;
+  bool cross_starts_scale_icp = false;  ///< see `cross_starts`
+  /// Turn starts (scale-estimating solvers; 0 or 1: off): each model's best start turned about
+  /// the model's z axis (its up axis in the class convention) by k·360°/`turn_starts`,
+  /// k = 1..`turn_starts`−1, solved and ranked as the cross starts: the turn of a handle about a
+  /// body of revolution is where the cube's 24 rotations are coarsest (90°).
+  int turn_starts = 0;
   /// Models finished (0: all): after every model's starts are solved and scored, only the
   /// `finish_models` models whose best start scores highest go through the refinement stages
   /// (`refine_starts`, `polish_starts`, the scale search, `settle_iterations`); the others keep
@@ -286,6 +313,9 @@ inline void check_fit_options(const FitOptions& options) {
                 "fit_detection: settle_iterations and settle_tolerance must be >= 0");
   if (!(options.ambiguity_margin >= 0.0))
     throw Error(Status::invalid_argument, "fit_detection: ambiguity_margin must be >= 0");
+  if (options.cross_starts < 0 || options.turn_starts < 0)
+    throw Error(Status::invalid_argument,
+                "fit_detection: cross_starts and turn_starts must be >= 0");
 }
 
 /// Stage check and set-up: the cloud checked (≥ 3 finite points) and converted, the automatic ε
@@ -391,6 +421,22 @@ void run_starts(const DetectionScan& d, const LibraryModel& model, const FitOpti
   }
 }
 
+/// The fit of `m`'s best start (by score) into `m.fit`; `cross` marks it as a cross start's.
+inline void fit_from_best_start(const LibraryModel& model, std::size_t i, bool cross,
+                                ModelStarts& m) {
+  const Start& best = m.fits.starts[m.order.front()];
+  ModelFit& f = m.fit;
+  f.model_index = i;
+  f.model = model.name;
+  f.score = m.scores[m.order.front()];
+  f.inlier_rate = best.score;
+  f.T_model_scan = best.result.transform;
+  f.T_camera_model = f.T_model_scan.inverse();
+  f.rmse = best.result.rmse / f.T_model_scan.scale;
+  f.status = best.result.status;
+  f.cross_started = cross;
+}
+
 /// Stage first pass: model `i`'s starts with `solver` (its scale bounded to the model's scale
 /// window, see `FitOptions::use_scale_window`), and for solvers other than scale-ICP with
 /// `FitOptions::scale_icp_starts` scale-ICP's from the same initial guesses; ranked by score,
@@ -424,17 +470,72 @@ template <Registration Solver>
   for (std::size_t k = 0; k < m.order.size(); ++k) m.order[k] = k;
   std::stable_sort(m.order.begin(), m.order.end(),
                    [&](std::size_t a, std::size_t b) { return m.scores[a] > m.scores[b]; });
-  const Start& best = m.fits.starts[m.order.front()];
-  ModelFit& f = m.fit;
-  f.model_index = i;
-  f.model = model.name;
-  f.score = m.scores[m.order.front()];
-  f.inlier_rate = best.score;
-  f.T_model_scan = best.result.transform;
-  f.T_camera_model = f.T_model_scan.inverse();
-  f.rmse = best.result.rmse / f.T_model_scan.scale;
-  f.status = best.result.status;
+  fit_from_best_start(model, i, false, m);
   return m;
+}
+
+/// Stage cross starts (`FitOptions::cross_starts`, `FitOptions::turn_starts`; scale-estimating
+/// solvers): every model marked in `finish` is also started from the first-pass poses of the
+/// `cross_starts` best other models and from its own best pose turned about its z axis, each
+/// solved by scale-ICP and ranked with its starts. The leaders are chosen from the first pass
+/// only, so the result does not depend on the order of the models.
+inline void cross_starts_stage(const DetectionScan& d, const ModelLibrary& library,
+                               const FitOptions& options, const std::vector<char>& finish,
+                               std::vector<ModelStarts>& models) {
+  if (options.cross_starts <= 0 && options.turn_starts <= 1) return;
+  std::vector<std::size_t> by(models.size());
+  for (std::size_t i = 0; i < by.size(); ++i) by[i] = i;
+  std::stable_sort(by.begin(), by.end(), [&](std::size_t a, std::size_t b) {
+    return models[a].fit.score > models[b].fit.score;
+  });
+  const std::size_t leaders = std::min<std::size_t>(
+      static_cast<std::size_t>(std::max(options.cross_starts, 0)) + 1, by.size());
+  std::vector<Similarity3d> leader_poses;
+  std::vector<std::size_t> leader_index;
+  for (std::size_t r = 0; r < leaders; ++r) {
+    leader_poses.push_back(models[by[r]].fit.T_camera_model);
+    leader_index.push_back(by[r]);
+  }
+  for (std::size_t i = 0; i < models.size(); ++i) {
+    if (!finish[i]) continue;
+    ModelStarts& m = models[i];
+    const LibraryModel& model = library[i];
+    std::vector<Similarity3d> seeds;  // T_camera_model
+    for (std::size_t r = 0, used = 0;
+         r < leader_poses.size() && used < static_cast<std::size_t>(options.cross_starts); ++r)
+      if (leader_index[r] != i) {
+        seeds.push_back(leader_poses[r]);
+        ++used;
+      }
+    const Similarity3d own = m.fit.T_camera_model;
+    for (int k = 1; k < options.turn_starts; ++k) {
+      const double a = 2.0 * std::numbers::pi * k / options.turn_starts;
+      Similarity3d turned = own;
+      turned.rotation = own.rotation * Eigen::AngleAxisd(a, Eigen::Vector3d::UnitZ()).matrix();
+      seeds.push_back(turned);
+    }
+    if (seeds.empty()) continue;
+    const ScaleIcp icp = polish_icp(options.polish_iterations, m.window);
+    const ScaleIcp::Target target = icp.prepare(model.tree);
+    const std::size_t before = m.fits.starts.size();
+    for (std::size_t q = 0; q < seeds.size(); ++q) {
+      Similarity3d T_model_scan = seeds[q].inverse();
+      if (m.window) T_model_scan.scale = std::clamp(T_model_scan.scale, m.window->lo, m.window->hi);
+      Start st;
+      st.rotation_index = before + q;
+      st.initial = T_model_scan;
+      st.result = icp.solve(d.points, target, T_model_scan);
+      if (st.result.status != Status::ok && st.result.status != Status::not_converged) continue;
+      st.score = scan_inlier(d, model, st.result.transform);
+      m.scores.push_back(pose_score(options, model, st.result.transform.inverse(), st.score));
+      m.fits.starts.push_back(std::move(st));
+    }
+    m.order.resize(m.fits.starts.size());
+    for (std::size_t k = 0; k < m.order.size(); ++k) m.order[k] = k;
+    std::stable_sort(m.order.begin(), m.order.end(),
+                     [&](std::size_t a, std::size_t b) { return m.scores[a] > m.scores[b]; });
+    if (m.order.front() >= before) fit_from_best_start(model, i, true, m);
+  }
 }
 
 /// Stage choice of models to finish: per model whether it goes through the refinement stages
@@ -631,6 +732,9 @@ template <Registration Solver, PointCloud Scan>
   for (std::size_t i = 0; i < library.size(); ++i)
     models.push_back(detail::first_pass(scan, library, i, solver, options));
   const std::vector<char> finish = detail::models_to_finish(models, options);
+  if constexpr (Solver::estimates_scale)
+    if (!std::is_same_v<Solver, detail::ScaleIcp> || options.cross_starts_scale_icp)
+      detail::cross_starts_stage(scan, library, options, finish, models);
   DetectionFit out;
   out.ranking.reserve(library.size());
   for (std::size_t i = 0; i < library.size(); ++i) {
