@@ -212,6 +212,50 @@ TEST_CASE("Table I: PCA yaw, then ICP yaw within half a degree", "[pipeline][pla
   }
 }
 
+// The height gate (`FurnitureFitOptions::max_height_change`) measures from the nearest level
+// the scan shows: the anchor's height or another horizontal plane in the crop box
+// (`Hypothesis::level_heights`). A desk hypothesis started 0.15 m above its top sinks back
+// onto it: rejected when no level is there, accepted when the top is a level, rejected again
+// when the only level is somewhere else.
+TEST_CASE("fit_hypothesis: the height gate counts the crop's levels", "[pipeline][planes]") {
+  const cadfit::FurnitureModel desk =
+      cadfit::make_furniture_model("desk", "desk", cadfit::sim::make_table());
+  cadfit::sim::Room room;
+  room.length = 5.0;
+  room.width = 5.0;
+  const auto pose = cadfit::sim::pose_xyz_yaw(2.5, 2.5, 0.72, 25.0 * deg);
+  const cadfit::sim::OfficeScene scene = cadfit::sim::make_scene(
+      room, {{"desk", pose, cadfit::sim::make_table(cadfit::sim::desk_size())}});
+  cadfit::sim::ScannerOptions opt;
+  opt.stations = {{0.9, 1.2, 1.2}};
+  opt.min_elevation_deg = -60;
+  opt.max_elevation_deg = 0;
+  const cadfit::sim::Scan scan = cadfit::sim::scan_scene(scene, opt);
+  const cadfit::PlaneSegmentation seg = cadfit::extract_planes(scan.cloud.points);
+  const auto hyps = cadfit::make_hypotheses(seg);
+  const cadfit::Hypothesis* found = nullptr;
+  for (const auto& x : hyps)
+    if (x.class_name == "desk") found = &x;
+  REQUIRE(found != nullptr);
+  cadfit::Hypothesis h = *found;
+  for (auto& T : h.initial_poses) T.translation.z() += 0.15;
+  auto fit = [&](std::vector<double> levels) {
+    h.level_heights = std::move(levels);
+    return cadfit::fit_hypothesis(scan.cloud.points, h, desk);
+  };
+  const cadfit::FurnitureFit none = fit({});
+  INFO(none.message);
+  // It sank from 0.87 back to the top (ending 2.8 cm from it, measured; walls in the crop).
+  CHECK(std::abs(none.T_scene_model.translation.z() - 0.72) < 0.05);
+  CHECK(none.coverage.accepted);
+  CHECK(!none.accepted);
+  const cadfit::FurnitureFit top = fit({0.72});
+  CHECK(top.accepted);
+  CHECK((top.T_scene_model.translation - pose.translation).norm() < 0.05);
+  const cadfit::FurnitureFit elsewhere = fit({0.40});
+  CHECK(!elsewhere.accepted);
+}
+
 // End to end on the simulated office. Tolerances: every desk, conference table, chair and the
 // shelf has exactly one accepted fit of its class within 3 cm of the true position; its yaw
 // within 1° of the truth (modulo 180° for tables, whose model is symmetric; exactly for chairs
