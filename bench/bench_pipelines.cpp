@@ -15,7 +15,8 @@
 // 480) with the Sweet Home 3D models and manifest of tests/pipeline_planes/test_office1.cpp:
 //   BM_PlanesLevel, BM_PlanesExtract, BM_PlanesHypotheses, BM_PlanesFit (fit_hypotheses +
 //   resolve_overlaps), BM_PlanesMap (make_hybrid_map), BM_PlanesModels (load_furniture_models:
-//   reading, preparing and grid-sampling the 6 meshes).
+//   reading, preparing and grid-sampling the 6 meshes), BM_PlanesPipeline (level_scan +
+//   run_planes_pipeline: the whole pipeline as cadfit-planes runs it, with free space).
 // Mesh sampling and PLY reading, the problems bench/peers times against Open3D and PCL:
 //   BM_SampleUniform/N/threads   sample_mesh_random of the Stanford bunny (bun_zipper.ply)
 //   BM_SampleGrid/threads        sample_mesh_grid of the bunny at 1 mm
@@ -310,6 +311,29 @@ void BM_PlanesMap(benchmark::State& state) {
   }
 }
 BENCHMARK(BM_PlanesMap)->Apply(thread_args);
+
+/// The whole pipeline on office1 as cadfit-planes runs it, reading and model loading aside:
+/// `level_scan`, then `run_planes_pipeline` (planes, hypotheses, `fit_stage` with the camera's
+/// free space, hybrid map). Issue 17's bar: under 5 s wall on 2 cores.
+void BM_PlanesPipeline(benchmark::State& state) {
+  const Office1* o = office1(state);
+  if (!o) return;
+  cadfit::set_threads(static_cast<int>(state.range(0)));
+  std::size_t accepted = 0;
+  for (auto _ : state) {
+    const cadfit::LevelResult level = cadfit::level_scan(o->raw, o->level_options);
+    const Eigen::Matrix3Xd scan =
+        (level.T_level_scan.rotation * o->raw).colwise() + level.T_level_scan.translation;
+    cadfit::PlanesPipelineOptions options = o->options;
+    options.planes.sensor = level.T_level_scan.translation;
+    const auto r = cadfit::run_planes_pipeline(scan, o->models, cadfit::default_rules(), options);
+    accepted = static_cast<std::size_t>(
+        std::count_if(r.fits.begin(), r.fits.end(), [](const auto& f) { return f.accepted; }));
+    benchmark::DoNotOptimize(r.map.residual.points.data());
+  }
+  state.counters["accepted"] = static_cast<double>(accepted);
+}
+BENCHMARK(BM_PlanesPipeline)->Apply(thread_args);
 
 void BM_PlanesModels(benchmark::State& state) {
   if (!have(state, sh3d_root / "desk/desk.obj")) return;
