@@ -10,13 +10,15 @@
 /// `prepare_model` applies it. Conventions of the common libraries (check your copy):
 /// | library | up | front | unit | manifest lines |
 /// |---|---|---|---|---|
-/// | Sweet Home 3D (catalogue OBJ) | +y | +z | cm for most models; some are in arbitrary units and
-/// are scaled by the catalogue to its size (give `height`) | `up = y`, `front = z`, `unit = cm` |
-/// | ModelNet10/40 (OFF) | +z | varies per class (aligned ModelNet40: mostly −y) | arbitrary (not
-/// to scale) | `up = z`, `front = -y`, `height = <m>` | | ShapeNetCore v1 (OBJ) | +y | −z (v2
-/// copies are reported with +z: check one model) | normalised to a unit bounding-box diagonal (not
-/// to scale) | `up = y`, `front = -z`, `height = <m>` | | already canonical (cadfit sim,
-/// `--write-inputs`) | +z | −y | m | `up = z`, `front = -y`, `unit = m` (the defaults) |
+/// | Sweet Home 3D (catalogue OBJ) | +y | +z | cm (1) | `up = y`, `front = z`, `unit = cm` |
+/// | ModelNet10/40 (OFF) | +z | (2) | none (4) | `up = z`, `front = -y`, `height = H` |
+/// | ShapeNetCore v1 (OBJ) | +y | -z (3) | none (4) | `up = y`, `front = -z`, `height = H` |
+/// | canonical (cadfit sim, `--write-inputs`) | +z | -y | m | none (the defaults) |
+///
+/// (1) most models; some are in arbitrary units, scaled by the catalogue to its size: give
+/// `height`. (2) per class; aligned ModelNet40 mostly −y. (3) v2 copies are reported with +z:
+/// check one model. (4) not to scale (ShapeNet: normalised to a unit bounding-box diagonal):
+/// give the real height H in metres.
 ///
 /// A manifest (`cadfit-models.txt`, read by `load_furniture_models`) holds `key = value` lines;
 /// `#` starts a comment. Lines before any section apply to every model of the folder the
