@@ -2,6 +2,12 @@
 # cadfit_test_<module> (Catch2 2.x or 3.x) registered with CTest.
 find_package(Catch2 REQUIRED)
 option(CADFIT_HEADER_TESTS "Compile every public header in a translation unit of its own" ON)
+# One translation unit per test executable (CMake's unity build): the files of a module share
+# most of their template instantiations and headers, so compiling them once saves about a third
+# of a sanitizer build (tests/camera: 88 -> 64 s CPU). Off by default, since an edit of one file
+# then recompiles its whole module; the CI presets turn it on. File-local names must then be
+# unique within a module (helpers shared by several files live in tests/support/).
+option(CADFIT_UNITY_TESTS "Compile each test executable as one translation unit" OFF)
 
 set(CADFIT_DATA_DIR "${PROJECT_SOURCE_DIR}/../shared/data" CACHE PATH "Folder of the shared test data")
 
@@ -44,6 +50,9 @@ foreach(dir ${cadfit_test_dirs})
     continue()
   endif()
   add_executable(cadfit_test_${module} ${sources})
+  if(CADFIT_UNITY_TESTS)
+    set_target_properties(cadfit_test_${module} PROPERTIES UNITY_BUILD ON UNITY_BUILD_BATCH_SIZE 0)
+  endif()
   target_link_libraries(cadfit_test_${module} PRIVATE cadfit_test_support)
   if(EXISTS ${dir}/extra.cmake)
     include(${dir}/extra.cmake)
@@ -60,7 +69,18 @@ endforeach()
 
 # Every public header compiles on its own: one syntax-only compile per header (the parse and
 # template checks are the point; object code is not needed), with the project's warnings.
+# Clang when it is installed: it parses these headers in about 60% of GCC's time
+# (pipeline/planes.hpp: 16 vs 29 s), and every public header is then proven to build with a
+# second compiler, warnings as errors. CADFIT_HEADER_TEST_COMPILER picks another.
+find_program(CADFIT_CLANGXX NAMES clang++ clang++-14 clang++-15 clang++-16)
+set(cadfit_header_compiler_default ${CMAKE_CXX_COMPILER})
+if(CADFIT_CLANGXX)
+  set(cadfit_header_compiler_default ${CADFIT_CLANGXX})
+endif()
+set(CADFIT_HEADER_TEST_COMPILER ${cadfit_header_compiler_default} CACHE FILEPATH
+    "Compiler of the header-stands-alone checks (default: clang++ when found)")
 if(CADFIT_HEADER_TESTS)
+  message(STATUS "cadfit header checks: ${CADFIT_HEADER_TEST_COMPILER}")
   file(GLOB_RECURSE cadfit_headers RELATIVE ${PROJECT_SOURCE_DIR}/include CONFIGURE_DEPENDS
        ${PROJECT_SOURCE_DIR}/include/cadfit/*.hpp)
   get_target_property(nanoflann_includes nanoflann::nanoflann INTERFACE_INCLUDE_DIRECTORIES)
@@ -79,7 +99,7 @@ if(CADFIT_HEADER_TESTS)
     set(stamp ${CMAKE_CURRENT_BINARY_DIR}/headers/${id}.ok)
     file(CONFIGURE OUTPUT ${src} CONTENT "#include <${h}>\n#include <${h}>\n")
     add_custom_command(OUTPUT ${stamp}
-      COMMAND ${CMAKE_CXX_COMPILER} ${header_flags} ${src}
+      COMMAND ${CADFIT_HEADER_TEST_COMPILER} ${header_flags} ${src}
       COMMAND ${CMAKE_COMMAND} -E touch ${stamp}
       DEPENDS ${PROJECT_SOURCE_DIR}/include/${h} ${src}
       COMMENT "header stands alone: ${h}" VERBATIM)

@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "support/catch.hpp"
+#include "support/status.hpp"
 
 namespace ex = cadfit_examples;
 namespace fs = std::filesystem;
@@ -29,10 +30,6 @@ std::string parse_error(const std::string& text) {
   return "(no error)";
 }
 
-bool has(const std::string& s, const std::string& sub) {
-  return s.find(sub) != std::string::npos;
-}
-
 std::vector<std::string> read_lines(const fs::path& p) {
   std::ifstream in(p);
   std::vector<std::string> out;
@@ -40,7 +37,7 @@ std::vector<std::string> read_lines(const fs::path& p) {
   return out;
 }
 
-fs::path scratch(const std::string& name) {
+fs::path manifest_scratch(const std::string& name) {
   const fs::path d = fs::path(CADFIT_TEST_BINARY_DIR) / "manifest_scratch" / name;
   fs::remove_all(d);
   fs::create_directories(d);
@@ -75,19 +72,23 @@ TEST_CASE("manifests parse frames with defaults and relative paths", "[library][
 }
 
 TEST_CASE("bad manifest lines are errors naming the line", "[library][manifest]") {
-  CHECK(has(parse_error("depth=a.png\n"), "line 1: no detections="));
-  CHECK(has(parse_error("# c\ndetections=a.txt\n"), "line 2: no depth="));
-  CHECK(has(parse_error("depth=a detections=b colour=c\n"), "unknown key 'colour'"));
-  CHECK(has(parse_error("depth=a detections=b depth=c\n"), "'depth' is given twice"));
-  CHECK(has(parse_error("depth=a detections=b depth_scale=-1\n"),
-            "depth_scale must be a positive number"));
-  CHECK(has(parse_error("depth=a detections=b depth_scale=1mm\n"), "depth_scale"));
-  CHECK(has(parse_error("depth=a detections=b stray\n"), "expected key=value, got 'stray'"));
-  CHECK(has(parse_error("depth=a detections=b id=\n"), "expected key=value"));
-  CHECK(has(parse_error("depth=a detections=b id=x\"y\n"), "may hold only"));
-  CHECK(has(parse_error("depth=a detections=b\ndepth=a detections=c\n"),
-            "line 2: the frame id 'a' is listed twice"));
-  CHECK(has(parse_error("# only comments\n\n"), "lists no frame"));
+  CHECK(cadfit_test::contains(parse_error("depth=a.png\n"), "line 1: no detections="));
+  CHECK(cadfit_test::contains(parse_error("# c\ndetections=a.txt\n"), "line 2: no depth="));
+  CHECK(cadfit_test::contains(parse_error("depth=a detections=b colour=c\n"),
+                              "unknown key 'colour'"));
+  CHECK(cadfit_test::contains(parse_error("depth=a detections=b depth=c\n"),
+                              "'depth' is given twice"));
+  CHECK(cadfit_test::contains(parse_error("depth=a detections=b depth_scale=-1\n"),
+                              "depth_scale must be a positive number"));
+  CHECK(
+      cadfit_test::contains(parse_error("depth=a detections=b depth_scale=1mm\n"), "depth_scale"));
+  CHECK(cadfit_test::contains(parse_error("depth=a detections=b stray\n"),
+                              "expected key=value, got 'stray'"));
+  CHECK(cadfit_test::contains(parse_error("depth=a detections=b id=\n"), "expected key=value"));
+  CHECK(cadfit_test::contains(parse_error("depth=a detections=b id=x\"y\n"), "may hold only"));
+  CHECK(cadfit_test::contains(parse_error("depth=a detections=b\ndepth=a detections=c\n"),
+                              "line 2: the frame id 'a' is listed twice"));
+  CHECK(cadfit_test::contains(parse_error("# only comments\n\n"), "lists no frame"));
   CHECK_THROWS_AS(ex::read_manifest("/nonexistent/manifest.txt"), ex::ManifestError);
 }
 
@@ -108,7 +109,7 @@ TEST_CASE("shards split a manifest into disjoint parts that cover it", "[library
 
 TEST_CASE("a manifest run writes JSON lines, resumes, and records failures",
           "[library][manifest]") {
-  const fs::path dir = scratch("run");
+  const fs::path dir = manifest_scratch("run");
   std::string text;
   for (int i = 0; i < 6; ++i)
     text += "id=f" + std::to_string(i) + " depth=" + std::to_string(i) + ".png detections=x\n";

@@ -37,13 +37,12 @@
 #include "support/catch.hpp"
 #include "support/data.hpp"
 #include "support/sh3d_manifest.hpp"
+#include "support/transform.hpp"
 
 namespace fs = std::filesystem;
 
 namespace {
-double yaw_deg(const Eigen::Matrix3d& R) {
-  return std::atan2(R(1, 0), R(0, 0)) * 180.0 / std::numbers::pi;
-}
+using cadfit_test::yaw_deg;
 }  // namespace
 
 namespace {

@@ -10,6 +10,8 @@
 #include <numbers>
 #include <vector>
 
+#include "support/transform.hpp"
+
 namespace scene_test {
 
 struct OfficeFixture {
@@ -45,9 +47,7 @@ inline double axis_angle_deg(const Eigen::Vector3d& a, const Eigen::Vector3d& b)
 }
 
 /// Yaw (rotation about z) of a rotation matrix, degrees in (−180, 180].
-inline double yaw_deg(const Eigen::Matrix3d& R) {
-  return std::atan2(R(1, 0), R(0, 0)) * 180.0 / std::numbers::pi;
-}
+using cadfit_test::yaw_deg;
 
 /// |a − b| wrapped to [0, period/2].
 inline double angle_diff_deg(double a, double b, double period = 360.0) {

@@ -26,6 +26,7 @@
 
 #include "support/catch.hpp"
 #include "support/random.hpp"
+#include "support/transform.hpp"
 
 #if defined(__SANITIZE_ADDRESS__)
 #define CADFIT_SOAK_SANITIZED 1
@@ -64,9 +65,7 @@ double resident_bytes() {
   return resident * static_cast<double>(sysconf(_SC_PAGESIZE));
 }
 
-Eigen::Matrix3Xd apply(const cadfit::Similarity3d& T, const Eigen::Matrix3Xd& p) {
-  return ((T.scale * T.rotation) * p).colwise() + T.translation;
-}
+using cadfit_test::apply;
 
 bool finite(const cadfit::Similarity3d& T) {
   return T.rotation.allFinite() && T.translation.allFinite() && std::isfinite(T.scale);
