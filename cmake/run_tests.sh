@@ -24,6 +24,7 @@ rm -f build/ci-steps.txt
 step deps bash cmake/install_deps.sh
 step format bash cmake/check_format.sh
 step layers bash cmake/check_layers.sh
+step docs python3 tests/support/doc_coverage.py --require-all include/cadfit
 for preset in ci ci-asan; do
   step "configure-$preset" cmake --preset "$preset" >/dev/null
   step "build-$preset" cmake --build --preset "$preset"

@@ -1,8 +1,9 @@
 #!/usr/bin/env python3
 """Counts the public entities of cadfit headers and how many carry a `///` comment.
 
-Usage: python3 tests/support/doc_coverage.py [-v | -a] PATH...   (a PATH is a header or a folder;
-folders skip detail/). -v lists the undocumented entities, -a every entity.
+Usage: python3 tests/support/doc_coverage.py [-v | -a] [--require-all] PATH...   (a PATH is a
+header or a folder; folders skip detail/). -v lists the undocumented entities, -a every entity;
+--require-all lists the undocumented ones and exits 1 when there is any (CI's `docs` step).
 
 An entity is a declaration at namespace scope (outside `namespace detail` and unnamed namespaces)
 or in the public part of a class: a type, alias, concept, function, data member or enumeration.
@@ -160,7 +161,8 @@ def scan(path):
 
 def main():
     args = sys.argv[1:]
-    verbose = '-v' in args; args = [a for a in args if a not in ('-v', '-a')]
+    require = '--require-all' in args
+    verbose = '-v' in args or require; args = [a for a in args if a not in ('-v', '-a', '--require-all')]
     tot = [0, 0]
     for a in args:
         files = [a] if os.path.isfile(a) else sorted(os.path.join(r, f) for r, _, fs in os.walk(a) for f in fs if f.endswith('.hpp') and '/detail' not in r)
@@ -173,4 +175,7 @@ def main():
         tot[0] += n; tot[1] += d
         print(f'{a}: {d}/{n} documented')
     print(f'total: {tot[1]}/{tot[0]}')
+    if require and tot[1] != tot[0]:
+        print(f'doc_coverage: {tot[0] - tot[1]} public entities have no /// comment', file=sys.stderr)
+        sys.exit(1)
 main()

@@ -33,6 +33,7 @@ namespace cadfit {
 template <class C>
 struct cloud_traits;
 
+/// A const cloud has the traits of its type.
 template <class C>
 struct cloud_traits<const C> : cloud_traits<C> {};
 

@@ -66,6 +66,7 @@ constexpr std::string_view to_string(Status s) noexcept {
 /// e.g. `"kabsch: source has 2 points, at least 3 are needed"`.
 class Error : public std::runtime_error {
  public:
+  /// An error of kind `status`; `message` names the input and the problem.
   Error(Status status, const std::string& message) : std::runtime_error(message), status_(status) {}
   /// The kind of problem.
   [[nodiscard]] Status status() const noexcept { return status_; }

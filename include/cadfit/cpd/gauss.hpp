@@ -65,7 +65,7 @@ struct GaussTerms {
     std::vector<double> kernel;                ///< 1-D blur weights
     std::vector<double> values;                ///< per fixed point: 1/s_n, x_n/s_n (4 each)
     std::vector<int> isolated;                 ///< fixed points with s_n = 0 (done exactly)
-  } grid;
+  } grid;                                      ///< `GridGauss`'s scratch
   /// `TruncatedGauss`: the fixed points' Morton (Z-order) keys and query order.
   std::vector<std::pair<std::uint64_t, Eigen::Index>> query_order;
   /// `AutoGauss`'s branch of the last call: 0 exact, 1 grid, 2 truncated (diagnostics).

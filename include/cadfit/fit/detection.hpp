@@ -70,8 +70,8 @@ struct ModelFit {
   /// The parts of the view evidence at the pose (`FitOptions::evidence`; all 0 without it):
   /// silhouette IoU with the mask, free-space agreement, depth support of the visible surface
   /// (see `ViewEvidence`); `score` = inlier_rate × silhouette × free_space × visibility then.
-  double silhouette = 0.0;
-  double free_space = 0.0;
+  double silhouette = 0.0;  ///< see above: silhouette IoU with the mask
+  double free_space = 0.0;  ///< see `silhouette`
   double visibility = 0.0;  ///< see `silhouette`
   /// Model → camera scale (camera units per model unit, ≈ 0.001 for mm models seen in metres).
   [[nodiscard]] double scale() const noexcept { return T_camera_model.scale; }
@@ -131,12 +131,6 @@ struct FitOptions {
   /// returns) is multiplied by its `ViewEvidence::score`, the parts are reported in each
   /// `ModelFit`, and the scale search below runs.
   std::function<ViewEvidence(const LibraryModel&, const Similarity3d&)> evidence{};
-  /// View-evidence scale search (with `evidence` and a scale-estimating solver): each model's
-  /// `scale_search_starts` best poses are re-fitted by fixed-scale ICP (scan → model, the scale
-  /// held at s·(1 + k·`scale_search_step`), k = −`scale_search_steps`..`scale_search_steps`,
-  /// inside the scale window) and scored; then around the best, at a quarter of the step. The
-  /// best-scoring pose counts. A partial view leaves the scale weakly pinned by scan → model
-  /// distances; the silhouette and free space pin it. 0 turns it off.
   /// Scale-ICP polish (scale-estimating solvers only; 0 turns it off): the fit so far and each
   /// model's `polish_starts` best starts (by score) are re-fitted by scan → model scale-ICP
   /// (`Icp<ScaledPointToPoint>`, scale inside the scale window, `polish_iterations` rounds) and
@@ -169,6 +163,12 @@ struct FitOptions {
   int coarse_iterations = 15;  ///< see `coarse_points`
   int fine_starts = 4;         ///< see `coarse_points`
   int polish_iterations = 40;  ///< see `polish_starts`
+  /// View-evidence scale search (with `evidence` and a scale-estimating solver): each model's
+  /// `scale_search_starts` best poses are re-fitted by fixed-scale ICP (scan → model, the scale
+  /// held at s·(1 + k·`scale_search_step`), k = −`scale_search_steps`..`scale_search_steps`,
+  /// inside the scale window) and scored; then around the best, at a quarter of the step. The
+  /// best-scoring pose counts. A partial view leaves the scale weakly pinned by scan → model
+  /// distances; the silhouette and free space pin it. 0 turns it off.
   int scale_search_starts = 2;
   double scale_search_step = 0.03;   ///< see `scale_search_starts` (relative)
   int scale_search_steps = 3;        ///< see `scale_search_starts`

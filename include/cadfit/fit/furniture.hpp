@@ -111,8 +111,8 @@ enum class FitMetric {
 
 /// Options of `fit_hypothesis` (lengths in scan units, metres for the defaults).
 struct FurnitureFitOptions {
-  FitDirection direction = FitDirection::scan_to_model;
-  FitDof dof = FitDof::yaw_translation;
+  FitDirection direction = FitDirection::scan_to_model;  ///< which cloud moves (see `FitDirection`)
+  FitDof dof = FitDof::yaw_translation;  ///< the pose parameters fitted (see `FitDof`)
   /// Coarse-to-fine correspondence gates: ICP runs to convergence under each in turn (the first
   /// absorbs the initial pose's error, the last rejects neighbouring clutter in the crop box).
   std::vector<double> gates{0.25, 0.1, 0.04};
@@ -156,9 +156,9 @@ struct FurnitureFitOptions {
   /// minus `free_space_weight` × its `free_space_violation`, and a fit violating more than
   /// `max_free_space_violation` is not accepted.
   std::shared_ptr<const FreeSpace> free_space;
-  double free_space_weight = 1.0;
-  double max_free_space_violation = 0.25;
-  double free_space_noise_per_m2 = 0.0;  ///< range noise of the sensor (see free_space_violation)
+  double free_space_weight = 1.0;          ///< see `free_space`
+  double max_free_space_violation = 0.25;  ///< see `free_space`
+  double free_space_noise_per_m2 = 0.0;    ///< range noise of the sensor (see free_space_violation)
   /// With `free_space` set: after each candidate's scan→model fit, refine it model→scan with
   /// only the model samples the sensor should see from where they are (`visible_samples`: not
   /// behind an observed surface, in the sensor's view), one ICP run per gate of
@@ -221,11 +221,11 @@ struct FurnitureFit {
   /// (`FurnitureFitOptions::snap_to_room`); `candidate` then counts on after the free ones.
   bool snapped_to_room = false;
 
-  /// The score that ranks candidates and models: the coverage.
   /// Share of the posed model's samples in space the sensor saw as free (0 without a
   /// `FurnitureFitOptions::free_space`).
   double free_space_violation = 0.0;
   double penalty = 0.0;  ///< free_space_weight × free_space_violation
+  /// The score that ranks candidates and models: the coverage less `penalty`.
   [[nodiscard]] double score() const { return coverage.coverage - penalty; }
   /// Why the fit was accepted or rejected, in one line for people ("accepted: coverage 0.49 ≥
   /// 0.35", "rejected: rose 0.29 m above the plane's height", ...).

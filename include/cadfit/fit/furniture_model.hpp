@@ -47,7 +47,7 @@ struct FurnitureModel {
   std::shared_ptr<const KdTree<double>> tree;         ///< kd-tree of `samples`
   double spacing = 0.0;                               ///< grid spacing of `samples` (model units)
   Eigen::Vector3d box_min = Eigen::Vector3d::Zero();  ///< bounding box of `samples`
-  Eigen::Vector3d box_max = Eigen::Vector3d::Zero();
+  Eigen::Vector3d box_max = Eigen::Vector3d::Zero();  ///< see `box_min`
 };
 
 /// Grid-samples `mesh` at `spacing` (Algorithm 1 of the paper, `sample_mesh_grid`) and indexes

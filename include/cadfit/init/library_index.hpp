@@ -363,19 +363,23 @@ struct LibraryIndex {
   }
 
  private:
+  /// A bounds-checked cursor over an index file's bytes.
   struct Reader {
-    const std::string& b;
-    std::size_t pos;
-    std::string path;
+    const std::string& b;  ///< the whole file
+    std::size_t pos;       ///< the next byte to read
+    std::string path;      ///< for messages
+    /// Throws the parse error that names the file and `why`.
     [[noreturn]] void corrupt(const std::string& why) const {
       throw Error(Status::parse_error,
                   "index " + path + " is corrupt or cut short (" + why + "); rebuild it");
     }
+    /// The next `n` bytes into `out`, or `corrupt` when fewer are left.
     void bytes(void* out, std::size_t n) {
       if (n > b.size() - pos) corrupt("ends at byte " + std::to_string(b.size()));
       std::memcpy(out, b.data() + pos, n);
       pos += n;
     }
+    /// The next trivially copyable `T`.
     template <class T>
     T get() {
       T v;

@@ -32,8 +32,8 @@ namespace cadfit {
 /// How a library samples its meshes: a fixed grid spacing (model units) when `spacing` > 0,
 /// else the spacing that gives about `target_points` grid samples (d = sqrt(area / target_points)).
 struct SamplingSpec {
-  double spacing = 0.0;
-  std::size_t target_points = 3000;
+  double spacing = 0.0;              ///< grid spacing, model units (0: from `target_points`)
+  std::size_t target_points = 3000;  ///< samples aimed at when `spacing` is 0
 };
 
 /// One model of a library.
@@ -140,9 +140,13 @@ class ModelLibrary {
     return ext == ".off" || ext == ".ply" || ext == ".obj" || ext == ".stl";
   }
 
+  /// The models, in load order.
   [[nodiscard]] const std::vector<LibraryModel>& models() const noexcept { return models_; }
+  /// How many models.
   [[nodiscard]] std::size_t size() const noexcept { return models_.size(); }
+  /// No model.
   [[nodiscard]] bool empty() const noexcept { return models_.empty(); }
+  /// Model `i` (throws std::out_of_range past the end).
   [[nodiscard]] const LibraryModel& operator[](std::size_t i) const { return models_.at(i); }
 
  private:

@@ -63,13 +63,14 @@ namespace cadfit {
 
 /// A signed coordinate axis of a model file (+x, −x, +y, −y, +z, −z).
 struct SignedAxis {
-  int axis = 2;  ///< 0, 1 or 2
-  bool negative = false;
+  int axis = 2;           ///< 0, 1 or 2
+  bool negative = false;  ///< the axis points the other way (−x, −y, −z)
   /// The unit vector.
   [[nodiscard]] Eigen::Vector3d vector() const {
     Eigen::Vector3d v = Eigen::Vector3d::Unit(axis);
     return negative ? Eigen::Vector3d(-v) : v;
   }
+  /// The same axis and sign.
   friend bool operator==(const SignedAxis&, const SignedAxis&) = default;
 };
 
@@ -108,7 +109,8 @@ struct ModelConvention {
   SignedAxis front{1, true};       ///< the file's axis the object's front faces (canonical −y)
   double metres_per_unit = 1.0;    ///< unit of the file's coordinates
   std::optional<double> height_m;  ///< when set: scale uniformly to this height (overrides unit)
-  ModelOrigin origin = ModelOrigin::keep;
+  ModelOrigin origin = ModelOrigin::keep;  ///< where the canonical origin goes
+  /// Every field equal.
   friend bool operator==(const ModelConvention&, const ModelConvention&) = default;
 };
 
@@ -332,9 +334,9 @@ inline double parse_length(std::string_view s, std::string_view what) {
 
 /// Keys a manifest set: unset keys are inherited (outer manifest, then the caller's default).
 struct ConventionOverrides {
-  std::optional<SignedAxis> up, front;
-  std::optional<double> metres_per_unit, height_m;
-  std::optional<ModelOrigin> origin;
+  std::optional<SignedAxis> up, front;              ///< `up = ...`, `front = ...`
+  std::optional<double> metres_per_unit, height_m;  ///< `unit = ...`, `height = ...`
+  std::optional<ModelOrigin> origin;                ///< `origin = keep|surface|floor`
   /// `class = <name>`: the furniture class of the model(s) (not part of the convention; read by
   /// `load_furniture_models`, which otherwise takes the first folder name under the root).
   std::optional<std::string> class_name;
@@ -356,8 +358,8 @@ struct ConventionOverrides {
 /// A parsed manifest: folder-wide keys and per-file sections (paths as written, '/'-separated,
 /// relative to the manifest's folder).
 struct ModelManifest {
-  ConventionOverrides folder;
-  std::map<std::string, ConventionOverrides> files;
+  ConventionOverrides folder;                        ///< keys before the first `[file]` section
+  std::map<std::string, ConventionOverrides> files;  ///< per `[file]` section, by path
 };
 
 /// Parses a manifest (format in the file comment). `source` names it in errors. Throws

@@ -29,7 +29,7 @@ struct ConsistencyOptions {
   /// The region checked: the mask's bounding box grown by max(margin_px, margin_fraction × its
   /// larger side) on every side.
   int margin_px = 16;
-  double margin_fraction = 0.5;
+  double margin_fraction = 0.5;  ///< see `margin_px`
   /// Weight of a model pixel hidden behind a nearer observed surface, as a fraction of a
   /// disagreement: 0 trusts every occluder; the default 0.5 keeps the table from hiding a model
   /// pushed through it (a bottle too large and too low) at half the cost of a visible error.

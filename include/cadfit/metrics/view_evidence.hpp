@@ -44,7 +44,7 @@ struct ViewEvidenceOptions {
   /// The region checked: the mask's bounding box grown by max(margin_px, margin_fraction × its
   /// larger side) on every side (a model that spills further is clipped there).
   int margin_px = 16;
-  double margin_fraction = 0.5;
+  double margin_fraction = 0.5;  ///< see `margin_px`
   /// Mask pixels count toward the silhouette only when their observed depth lies within this
   /// far behind the nearest rendered or observed object depth (camera units, plus τ): a loose
   /// detection mask that also covers the far background is not the object.
@@ -85,9 +85,9 @@ struct ViewEvidence {
   /// Model pixels inside the mask with valid depth: `supported` within τ (weighted by
   /// 1 − (Δ/τ)², so a tighter fit scores higher), `unsupported` behind the observed surface by
   /// more than τ (the camera sees the object's own surface in front of where the model puts it).
-  double supported = 0.0;
-  std::size_t in_mask_observed = 0;
-  std::size_t unsupported = 0;
+  double supported = 0.0;            ///< see above (weighted count)
+  std::size_t in_mask_observed = 0;  ///< model pixels inside the mask with valid depth
+  std::size_t unsupported = 0;       ///< see `supported`
   /// |model ∩ mask| / (|mask| + spill + occluded_weight · (occluded − occluded_known) +
   /// known_occluder_weight · occluded_known): the intersection over union of the silhouettes,
   /// model pixels hidden by a nearer surface counted at `occluded_weight` (at

@@ -95,7 +95,7 @@ template <PointCloud C>
       }
     }
   }
-  HybridMap map;
+  HybridMap map;  ///< the accepted models and the unexplained points
   map.explained.assign(fits.size(), 0);
   for (std::ptrdiff_t i = 0; i < n; ++i) {
     const std::int32_t o = owner[static_cast<std::size_t>(i)];
@@ -141,7 +141,7 @@ template <PointCloud C>
 struct PlanesPipelineOptions {
   PlaneExtractionOptions planes{};  ///< `planes.up` is the scene's up axis
   HypothesisOptions hypotheses{};   ///< `make_hypotheses`' options (wall-aligned yaw candidates)
-  FurnitureFitOptions fit{};
+  FurnitureFitOptions fit{};        ///< `fit_hypotheses`' options
   double explain_distance =
       0.05;  ///< hybrid map: a point within this of an accepted model is explained
   bool resolve_overlaps = true;  ///< run `resolve_overlaps` on the fits
@@ -157,14 +157,14 @@ struct PlanesPipelineOptions {
 
 /// Everything the pipeline produced, with the wall-clock seconds of each stage.
 struct PlanesPipelineResult {
-  PlaneSegmentation segmentation;
-  std::vector<Hypothesis> hypotheses;
-  std::vector<FurnitureFit> fits;  ///< one per hypothesis of a class with models, hypothesis order
-  HybridMap map;
-  double seconds_planes = 0.0;
-  double seconds_hypotheses = 0.0;
-  double seconds_fits = 0.0;
-  double seconds_map = 0.0;
+  PlaneSegmentation segmentation;      ///< `extract_planes`' planes and labels
+  std::vector<Hypothesis> hypotheses;  ///< `make_hypotheses`' output
+  std::vector<FurnitureFit> fits;   ///< one per hypothesis of a class with models, hypothesis order
+  HybridMap map;                    ///< the accepted models and the unexplained points
+  double seconds_planes = 0.0;      ///< wall time of plane extraction
+  double seconds_hypotheses = 0.0;  ///< wall time of the rules
+  double seconds_fits = 0.0;        ///< wall time of the fit stage
+  double seconds_map = 0.0;         ///< wall time of the hybrid map
 };
 
 /// The fit stage of the pipeline: with `options.free_space` and `options.planes.sensor` set (and

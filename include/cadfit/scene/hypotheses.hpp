@@ -32,9 +32,9 @@ namespace cadfit {
 
 /// An oriented box: points x with |axesᵀ(x − centre)| ≤ half_extents componentwise.
 struct OrientedBox {
-  Eigen::Vector3d centre = Eigen::Vector3d::Zero();
-  Eigen::Matrix3d axes = Eigen::Matrix3d::Identity();  ///< columns: the box axes (a rotation)
-  Eigen::Vector3d half_extents = Eigen::Vector3d::Zero();
+  Eigen::Vector3d centre = Eigen::Vector3d::Zero();        ///< scan frame
+  Eigen::Matrix3d axes = Eigen::Matrix3d::Identity();      ///< columns: the box axes (a rotation)
+  Eigen::Vector3d half_extents = Eigen::Vector3d::Zero();  ///< along `axes`' columns
   /// Whether `p` lies inside or on the box.
   [[nodiscard]] bool contains(const Eigen::Vector3d& p) const {
     return ((axes.transpose() * (p - centre)).cwiseAbs().array() <= half_extents.array()).all();
@@ -43,7 +43,7 @@ struct OrientedBox {
 
 /// One object hypothesis.
 struct Hypothesis {
-  std::string class_name;
+  std::string class_name;        ///< the `ClassRule::name` it is an instance of
   std::size_t rule_index = 0;    ///< index of its class in the `RuleSet`
   std::size_t anchor_plane = 0;  ///< the plane the pose comes from (index into the segmentation)
   std::size_t seed_plane = 0;    ///< the plane that met the class's conditions

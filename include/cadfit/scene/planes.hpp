@@ -71,7 +71,7 @@ enum class PlaneOrientation {
 /// `extents(0) ≥ extents(1)` is not guaranteed (the axes come from PCA of the occupied area, the
 /// extents from the points).
 struct PlaneRectangle {
-  Eigen::Vector3d centre = Eigen::Vector3d::Zero();
+  Eigen::Vector3d centre = Eigen::Vector3d::Zero();  ///< in the plane, scan frame
   Eigen::Vector3d major_axis =
       Eigen::Vector3d::UnitX();  ///< largest-variance direction of the patch
   Eigen::Vector3d minor_axis = Eigen::Vector3d::UnitY();  ///< normal × major_axis
@@ -93,7 +93,7 @@ struct Plane {
   PlaneRectangle rectangle;                            ///< PCA-oriented bounding rectangle
   double area = 0.0;  ///< occupied area: cells of the in-plane grid holding a point × cell²
   double rms = 0.0;   ///< RMS distance of the inliers to the plane
-  PlaneOrientation orientation = PlaneOrientation::other;
+  PlaneOrientation orientation = PlaneOrientation::other;  ///< from the normal and the up axis
   double height = 0.0;      ///< of the rectangle centre above the ground plane
   double height_min = 0.0;  ///< lowest inlier above the ground plane
   double height_max = 0.0;  ///< highest inlier above the ground plane

@@ -53,15 +53,15 @@ namespace cadfit {
 
 /// A closed interval [min, max]; the default is unbounded.
 struct Range {
-  double min = -std::numeric_limits<double>::infinity();
-  double max = std::numeric_limits<double>::infinity();
+  double min = -std::numeric_limits<double>::infinity();  ///< lower end
+  double max = std::numeric_limits<double>::infinity();   ///< upper end
   /// min ≤ x ≤ max.
   [[nodiscard]] bool contains(double x) const { return x >= min && x <= max; }
   /// Both ends infinite.
   [[nodiscard]] bool unbounded() const {
     return std::isinf(min) && min < 0 && std::isinf(max) && max > 0;
   }
-  friend bool operator==(const Range&, const Range&) = default;
+  friend bool operator==(const Range&, const Range&) = default;  ///< both ends equal
 };
 
 /// Which plane orientations a condition accepts.
@@ -79,7 +79,7 @@ enum class OrientationRequirement {
 /// measured above the ground plane (see `Plane::height`).
 struct PlaneRelation {
   std::string name;  ///< referenced by `ClassRule::yaw_relation`; unique within its class
-  OrientationRequirement orientation = OrientationRequirement::any;
+  OrientationRequirement orientation = OrientationRequirement::any;  ///< of the other plane
   /// Horizontal distance from the other plane's rectangle centre to this plane's rectangle
   /// (0 inside its footprint) at most this.
   double max_gap = std::numeric_limits<double>::infinity();
@@ -89,6 +89,7 @@ struct PlaneRelation {
   Range area;               ///< other.area
   int min_count = 1;        ///< at least this many planes match (≥ 0)
   int max_count = -1;       ///< at most this many (−1: no limit)
+  /// Every field equal.
   friend bool operator==(const PlaneRelation&, const PlaneRelation&) = default;
 };
 
@@ -102,34 +103,36 @@ enum class PoseOrigin { plane, ground };
 
 /// One class of object and how planes reveal it.
 struct ClassRule {
-  std::string name;
-  OrientationRequirement orientation = OrientationRequirement::any;
-  Range height;      ///< Plane::height
-  Range top;         ///< Plane::height_max
-  Range area;        ///< Plane::area
-  Range long_side;   ///< max of the rectangle extents
-  Range short_side;  ///< min of the rectangle extents
-  std::vector<PlaneRelation> relations;
-  AnchorChoice anchor = AnchorChoice::self;
-  PoseOrigin origin = PoseOrigin::plane;
+  std::string name;  ///< the class name hypotheses carry (unique in a `RuleSet`)
+  OrientationRequirement orientation = OrientationRequirement::any;  ///< of the candidate plane
+  Range height;                                                      ///< Plane::height
+  Range top;                                                         ///< Plane::height_max
+  Range area;                                                        ///< Plane::area
+  Range long_side;                           ///< max of the rectangle extents
+  Range short_side;                          ///< min of the rectangle extents
+  std::vector<PlaneRelation> relations;      ///< all must hold
+  AnchorChoice anchor = AnchorChoice::self;  ///< the plane the pose comes from
+  PoseOrigin origin = PoseOrigin::plane;     ///< where the model origin goes
   /// Empty: yaw from PCA of the anchor (model x along its major axis; two candidates, θ and
   /// θ + π). Otherwise the name of a relation: model +y points along the horizontal normal of
   /// the largest plane it matched, away from the anchor (one candidate; chairs: the backrest).
   std::string yaw_relation;
   double crop_margin = 0.3;     ///< the crop box exceeds the planes' extents by this (m)
   bool crop_to_ground = false;  ///< the crop box reaches down to just above the ground
+  /// Every field equal.
   friend bool operator==(const ClassRule&, const ClassRule&) = default;
 };
 
 /// An ordered list of class rules (the order breaks ties between equally good explanations).
 struct RuleSet {
-  std::vector<ClassRule> classes;
+  std::vector<ClassRule> classes;  ///< in tie-breaking order
   /// The rule of a class, or nullptr.
   [[nodiscard]] const ClassRule* find(std::string_view name) const {
     for (const auto& c : classes)
       if (c.name == name) return &c;
     return nullptr;
   }
+  /// The same classes in the same order.
   friend bool operator==(const RuleSet&, const RuleSet&) = default;
 };
 
