@@ -353,6 +353,25 @@ inline double scan_inlier(const DetectionScan& d, const LibraryModel& model,
   return source_inlier_rate(d.points, *model.tree, T_model_scan, d.multi_start.score_epsilon);
 }
 
+/// Indices 0..n−1 by `key(i)`, largest first; equal keys keep index order.
+template <class Key>
+[[nodiscard]] std::vector<std::size_t> descending_order(std::size_t n, Key key) {
+  std::vector<std::size_t> by(n);
+  for (std::size_t i = 0; i < n; ++i) by[i] = i;
+  std::stable_sort(by.begin(), by.end(),
+                   [&](std::size_t a, std::size_t b) { return key(a) > key(b); });
+  return by;
+}
+
+/// Whether a solve gave a usable pose (converged or stopped at its limit).
+inline bool usable(const Result& r) {
+  return r.status == Status::ok || r.status == Status::not_converged;
+}
+/// Whether a start's solve gave a usable pose.
+inline bool usable(const Start& st) {
+  return usable(st.result);
+}
+
 /// One model's first pass: every start solved and scored, kept for the refinement stages.
 struct ModelStarts {
   MultiStartResult fits;              ///< every start (`Start::score`: its scan inlier rate)
@@ -360,6 +379,10 @@ struct ModelStarts {
   std::vector<std::size_t> order;     ///< starts by score, best first
   std::optional<ScaleBounds> window;  ///< the scan → model scale window (none: solver's own)
   ModelFit fit;                       ///< the best start's fit
+  /// Recomputes `order` from `scores`.
+  void rank() {
+    order = descending_order(scores.size(), [&](std::size_t k) { return scores[k]; });
+  }
 };
 
 /// The starts of `use` from `mo`'s initial guesses (or rotations), appended to `m`: coarse to
@@ -396,11 +419,8 @@ void run_starts(const DetectionScan& d, const LibraryModel& model, const FitOpti
       rough_scores[k] =
           pose_score(options, model, rough[k].result.transform.inverse(), rough_inliers[k]);
     }
-    std::vector<std::size_t> by(rough.size());
-    for (std::size_t k = 0; k < by.size(); ++k) by[k] = k;
-    std::stable_sort(by.begin(), by.end(), [&](std::size_t a, std::size_t b) {
-      return rough_scores[a] > rough_scores[b];
-    });
+    const std::vector<std::size_t> by =
+        descending_order(rough.size(), [&](std::size_t k) { return rough_scores[k]; });
     const std::size_t nf =
         std::min<std::size_t>(static_cast<std::size_t>(options.fine_starts), by.size());
     MultiStartOptions fine = mo;
@@ -466,12 +486,15 @@ template <Registration Solver>
       run_starts(d, model, options, icp, icp.prepare(model.tree), mss, m);
     }
   }
-  m.order.resize(m.fits.starts.size());
-  for (std::size_t k = 0; k < m.order.size(); ++k) m.order[k] = k;
-  std::stable_sort(m.order.begin(), m.order.end(),
-                   [&](std::size_t a, std::size_t b) { return m.scores[a] > m.scores[b]; });
+  m.rank();
   fit_from_best_start(model, i, false, m);
   return m;
+}
+
+/// The models by their fit's score, best first (ties in library order).
+[[nodiscard]] inline std::vector<std::size_t> models_by_score(
+    const std::vector<ModelStarts>& models) {
+  return descending_order(models.size(), [&](std::size_t i) { return models[i].fit.score; });
 }
 
 /// Stage cross starts (`FitOptions::cross_starts`, `FitOptions::turn_starts`; scale-estimating
@@ -483,11 +506,7 @@ inline void cross_starts_stage(const DetectionScan& d, const ModelLibrary& libra
                                const FitOptions& options, const std::vector<char>& finish,
                                std::vector<ModelStarts>& models) {
   if (options.cross_starts <= 0 && options.turn_starts <= 1) return;
-  std::vector<std::size_t> by(models.size());
-  for (std::size_t i = 0; i < by.size(); ++i) by[i] = i;
-  std::stable_sort(by.begin(), by.end(), [&](std::size_t a, std::size_t b) {
-    return models[a].fit.score > models[b].fit.score;
-  });
+  const std::vector<std::size_t> by = models_by_score(models);
   const std::size_t leaders = std::min<std::size_t>(
       static_cast<std::size_t>(std::max(options.cross_starts, 0)) + 1, by.size());
   std::vector<Similarity3d> leader_poses;
@@ -525,15 +544,12 @@ inline void cross_starts_stage(const DetectionScan& d, const ModelLibrary& libra
       st.rotation_index = before + q;
       st.initial = T_model_scan;
       st.result = icp.solve(d.points, target, T_model_scan);
-      if (st.result.status != Status::ok && st.result.status != Status::not_converged) continue;
+      if (!usable(st.result)) continue;
       st.score = scan_inlier(d, model, st.result.transform);
       m.scores.push_back(pose_score(options, model, st.result.transform.inverse(), st.score));
       m.fits.starts.push_back(std::move(st));
     }
-    m.order.resize(m.fits.starts.size());
-    for (std::size_t k = 0; k < m.order.size(); ++k) m.order[k] = k;
-    std::stable_sort(m.order.begin(), m.order.end(),
-                     [&](std::size_t a, std::size_t b) { return m.scores[a] > m.scores[b]; });
+    m.rank();
     if (m.order.front() >= before) fit_from_best_start(model, i, true, m);
   }
 }
@@ -544,19 +560,10 @@ inline void cross_starts_stage(const DetectionScan& d, const ModelLibrary& libra
                                                         const FitOptions& options) {
   std::vector<char> finish(models.size(), 1);
   if (options.finish_models > 0 && options.finish_models < models.size()) {
-    std::vector<std::size_t> by(models.size());
-    for (std::size_t i = 0; i < by.size(); ++i) by[i] = i;
-    std::stable_sort(by.begin(), by.end(), [&](std::size_t a, std::size_t b) {
-      return models[a].fit.score > models[b].fit.score;
-    });
+    const std::vector<std::size_t> by = models_by_score(models);
     for (std::size_t r = options.finish_models; r < by.size(); ++r) finish[by[r]] = 0;
   }
   return finish;
-}
-
-/// Whether a start's solve gave a usable pose (converged or stopped at its limit).
-inline bool usable(const Start& st) {
-  return st.result.status == Status::ok || st.result.status == Status::not_converged;
 }
 
 /// Stage visible refinement (`FitOptions::refine_starts`): `refine_visible` of the model's best
@@ -607,7 +614,7 @@ inline void polish_stage(const DetectionScan& d, const LibraryModel& model,
   }
   for (const Similarity3d& seed : seeds) {
     const Result res = icp.solve(d.points, target, seed);
-    if (res.status != Status::ok && res.status != Status::not_converged) continue;
+    if (!usable(res)) continue;
     const double inlier = scan_inlier(d, model, res.transform);
     adopt_if_better(m.fit, pose_score(options, model, res.transform.inverse(), inlier), inlier,
                     res.transform, res.rmse / res.transform.scale, res.status, &ModelFit::polished);
@@ -644,7 +651,7 @@ inline void scale_search_stage(const DetectionScan& d, const LibraryModel& model
     FixedScaleIcp solver = icp;
     solver.estimator.bounds = {1.0 / scale, 1.0 / scale};
     const Result res = solver.solve(d.points, target, init.inverse());
-    if (res.status != Status::ok && res.status != Status::not_converged) return false;
+    if (!usable(res)) return false;
     const double inlier = scan_inlier(d, model, res.transform);
     if (!adopt_if_better(f, pose_score(options, model, res.transform.inverse(), inlier), inlier,
                          res.transform, res.rmse / res.transform.scale, res.status,
