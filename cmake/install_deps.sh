@@ -3,7 +3,7 @@
 # and libclang-rt-dev: the libFuzzer targets of cmake/run_fuzz.sh),
 # only when one is missing. Runs as root (or through sudo when it is available).
 set -euo pipefail
-packages=(cmake g++ make clang-format git libeigen3-dev libnanoflann-dev catch2 libbenchmark-dev libpng-dev zlib1g-dev libcli11-dev nlohmann-json3-dev clang libclang-rt-dev python3)
+packages=(cmake g++ make clang-format git libeigen3-dev libnanoflann-dev catch2 libbenchmark-dev libpng-dev zlib1g-dev libcli11-dev nlohmann-json3-dev clang libclang-rt-dev libomp-dev python3)
 missing=()
 for p in "${packages[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

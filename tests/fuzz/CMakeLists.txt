@@ -4,7 +4,8 @@
 # nothing. Each target also gets a short CTest run (fuzz_<name>_smoke: 10 s, label fuzz). A
 # longer run, e.g. 5 minutes a parser:
 #   ./cadfit_fuzz_ply -max_total_time=300 -rss_limit_mb=2048 corpus_dir/
-if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+option(CADFIT_FUZZ_TARGETS "Build the libFuzzer targets and their smoke tests (Clang only)" ON)
+if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang" OR NOT CADFIT_FUZZ_TARGETS)
   return()
 endif()
 file(GLOB cadfit_fuzz_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/fuzz_*.cpp)
