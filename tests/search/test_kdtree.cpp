@@ -129,3 +129,87 @@ TEMPLATE_TEST_CASE(
   CHECK_THROWS_AS(cadfit::KdTree<S>(std::move(bad)), cadfit::Error);
   CHECK_THROWS_AS(cadfit::KdTree<S>(Matrix(3, 0)), cadfit::Error);
 }
+
+TEMPLATE_TEST_CASE("nearest_accepted and any_within agree with brute force", "[search]", float,
+                   double) {
+  using S = TestType;
+  std::mt19937_64 rng(23);
+  const Eigen::Matrix<S, 3, Eigen::Dynamic> pts = cadfit_test::random_cloud(rng, 1500).cast<S>();
+  const cadfit::KdTree<S> tree(pts);
+  // Accept every third point (a subset fixed per query, as the visible samples of a round).
+  std::vector<char> mask(static_cast<std::size_t>(pts.cols()));
+  for (std::size_t i = 0; i < mask.size(); ++i) mask[i] = i % 3 == 0 ? 1 : 0;
+  const auto accept = [&mask](std::uint32_t i) { return mask[i] != 0; };
+  for (int qi = 0; qi < 200; ++qi) {
+    const Eigen::Matrix<S, 3, 1> q =
+        cadfit_test::random_cloud(rng, 1, Eigen::Vector3d::Constant(1.2)).col(0).cast<S>();
+    const auto all = brute_force(pts, q);
+    const auto first_accepted = std::find_if(
+        all.begin(), all.end(), [&](const cadfit::Neighbor<S>& n) { return accept(n.index); });
+    REQUIRE(first_accepted != all.end());
+    const auto got = tree.nearest_accepted(q, accept);
+    CHECK(got.squared_distance == first_accepted->squared_distance);
+    CHECK(accept(got.index));
+    // Warm-started from an accepted point: the same answer.
+    const std::uint32_t some = static_cast<std::uint32_t>(3 * (qi % 400));
+    const S bound =
+        brute_force(Eigen::Matrix<S, 3, Eigen::Dynamic>(pts.col(some)), q)[0].squared_distance;
+    const auto warm = tree.nearest_accepted(q, accept, some, bound);
+    CHECK(warm.squared_distance == std::min(bound, first_accepted->squared_distance));
+    // any_within at the nearest distance itself, just below it, and far above.
+    const S d0 = all[0].squared_distance;
+    CHECK(tree.any_within(q, d0));
+    CHECK_FALSE(tree.any_within(q, std::nextafter(d0, S(0))));
+    CHECK(tree.any_within(q, S(100)));
+    const S r2 = S(0.01);
+    CHECK(tree.any_within(q, r2) == (d0 <= r2));
+    CHECK(cadfit::index_any_within(tree, q, r2) == (d0 <= r2));
+  }
+  CHECK_FALSE(tree.any_within(Eigen::Matrix<S, 3, 1>::Zero(), S(-1)));
+  CHECK_FALSE(tree.any_within(Eigen::Matrix<S, 3, 1>::Zero(), std::numeric_limits<S>::quiet_NaN()));
+  // Nothing accepted: none found.
+  const auto none =
+      tree.nearest_accepted(Eigen::Matrix<S, 3, 1>::Zero(), [](std::uint32_t) { return false; });
+  CHECK(none.squared_distance == std::numeric_limits<S>::infinity());
+}
+
+TEMPLATE_TEST_CASE("nearest_near agrees with brute force", "[search]", float, double) {
+  using S = TestType;
+  std::mt19937_64 rng(29);
+  Eigen::Matrix<S, 3, Eigen::Dynamic> pts = cadfit_test::random_cloud(rng, 800).cast<S>();
+  for (int d = 0; d < 12; ++d) pts.col(100 + d) = pts.col(40);  // many duplicates of one point
+  const cadfit::KdTree<S> tree(pts);
+  std::vector<char> mask(800);
+  for (std::size_t i = 0; i < mask.size(); ++i) mask[i] = i % 4 != 1 ? 1 : 0;
+  const auto accept = [&mask](std::uint32_t i) { return mask[i] != 0; };
+  for (int qi = 0; qi < 2000; ++qi) {
+    auto c = static_cast<std::uint32_t>((qi * 7) % 800);
+    if (qi % 50 == 0) c = 40;
+    // Queries near point c (where the ring certifies) and farther (where it must not).
+    const S spread = S(0.004) * static_cast<S>(qi % 40);
+    const Eigen::Matrix<S, 3, 1> q = pts.col(c) + spread * cadfit_test::random_unit(rng).cast<S>();
+    const auto truth = brute_force(pts, q);
+    const S bound = cadfit::detail::kd_squared_distance<S>(q, pts.col(c));
+    const auto got = tree.nearest_near(q, c, bound);
+    CHECK(got.squared_distance == truth[0].squared_distance);
+    CHECK(pts.col(got.index) == pts.col(truth[0].index));
+    if (accept(c)) {
+      const auto first =
+          std::find_if(truth.begin(), truth.end(),
+                       [&](const cadfit::Neighbor<S>& n) { return accept(n.index); });
+      const auto sub = tree.nearest_near_accepted(q, accept, c, bound);
+      CHECK(sub.squared_distance == first->squared_distance);
+      CHECK(accept(sub.index));
+    }
+  }
+  // A tree smaller than a ring: every other point is in it.
+  const Eigen::Matrix<S, 3, Eigen::Dynamic> few = pts.leftCols(5);
+  const cadfit::KdTree<S> small(few);
+  for (std::uint32_t c = 0; c < 5; ++c) {
+    const Eigen::Matrix<S, 3, 1> q = few.col((c + 2) % 5) + S(0.01) * few.col(c);
+    const auto truth = brute_force(few, q);
+    const auto got =
+        small.nearest_near(q, c, cadfit::detail::kd_squared_distance<S>(q, few.col(c)));
+    CHECK(got.squared_distance == truth[0].squared_distance);
+  }
+}

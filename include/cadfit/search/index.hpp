@@ -19,6 +19,8 @@
 ///   // required: every point strictly within `r` (Euclidean, not squared), ascending
 ///   static void radius(const MyIndex&, const Eigen::Vector3d& q, double r,
 ///                      std::vector<Neighbor<double>>& out);
+///   // optional: whether a point lies within squared distance r2 (distance² <= r2)
+///   static bool any_within(const MyIndex&, const Eigen::Vector3d& q, double r2);
 ///   // optional: the nearest point strictly closer than bound2, else {fallback, bound2}
 ///   static Neighbor<double> nearest_within(const MyIndex&, const Eigen::Vector3d& q,
 ///                                          std::uint32_t fallback, double bound2);
@@ -120,6 +122,23 @@ template <SearchIndex I>
   } else {
     const Neighbor<index_scalar_t<I>> n = T::nearest(index, q);
     return n.squared_distance < bound2 ? n : Neighbor<index_scalar_t<I>>{fallback, bound2};
+  }
+}
+
+/// Whether an indexed point lies within squared distance `r2` of `q` (distance² ≤ `r2`; false
+/// for a negative or NaN `r2`): `index_nearest(index, q).squared_distance <= r2`, answered by the
+/// traits' optional `any_within` (which may stop at the first such point) when the index has one.
+template <SearchIndex I>
+[[nodiscard]] inline bool index_any_within(const I& index,
+                                           const Eigen::Matrix<index_scalar_t<I>, 3, 1>& q,
+                                           index_scalar_t<I> r2) {
+  using T = search_index_traits<std::remove_cvref_t<I>>;
+  if constexpr (requires {
+                  { T::any_within(index, q, r2) } -> std::convertible_to<bool>;
+                }) {
+    return T::any_within(index, q, r2);
+  } else {
+    return T::nearest(index, q).squared_distance <= r2;
   }
 }
 

@@ -15,11 +15,13 @@
 /// `checks`, not eps) and never uses nanoflann's result containers, only its callback interface.
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <concepts>
 #include <cstdint>
 #include <limits>
 #include <memory>
+#include <mutex>
 #include <string>
 #include <vector>
 
@@ -45,6 +47,19 @@ inline NanoflannParams make_search_params(float eps, bool sorted) {
   return NanoflannParams(/*checks_IGNORED_=*/32, eps, sorted);
 }
 #endif
+
+/// Squared distance of two points summed as nanoflann's L2 metric sums it (x, then y, then z,
+/// from 0), so a distance computed here has the bits of the one a kd-tree query reports.
+template <class S>
+[[nodiscard]] inline S kd_squared_distance(const Eigen::Matrix<S, 3, 1>& a,
+                                           const Eigen::Matrix<S, 3, 1>& b) {
+  S r = S(0);
+  for (int k = 0; k < 3; ++k) {
+    const S d = a(k) - b(k);
+    r += d * d;
+  }
+  return r;
+}
 
 /// The dataset adaptor nanoflann reads: a 3×N column-major matrix.
 template <class S>
@@ -88,6 +103,62 @@ class NearestResultSet {
  private:
   Neighbor<S> start_;
   Neighbor<S> best_;
+};
+
+/// nanoflann result set keeping the single nearest point among those `accept(index)` admits
+/// (the others are skipped as if they were not indexed).
+template <class S, class Accept>
+class AcceptedNearestResultSet {
+ public:
+  using DistanceType = S;           // nanoflann 1.7+ reads the result set's distance type
+  using IndexType = std::uint32_t;  // and index type from it
+  AcceptedNearestResultSet(Neighbor<S> start, const Accept& accept)
+      : start_(start), best_(start), accept_(accept) {}
+  void init() { best_ = start_; }
+  void clear() { init(); }
+  [[nodiscard]] std::size_t size() const {
+    return best_.squared_distance < std::numeric_limits<S>::infinity() ? 1 : 0;
+  }
+  [[nodiscard]] bool empty() const { return size() == 0; }
+  [[nodiscard]] bool full() const { return true; }
+  bool addPoint(S dist, std::uint32_t index) {
+    if (dist < best_.squared_distance && accept_(index)) best_ = {index, dist};
+    return true;
+  }
+  [[nodiscard]] S worstDist() const { return best_.squared_distance; }
+  void sort() {}  // one element: always sorted
+  [[nodiscard]] const Neighbor<S>& best() const { return best_; }
+
+ private:
+  Neighbor<S> start_;
+  Neighbor<S> best_;
+  const Accept& accept_;
+};
+
+/// nanoflann result set that stops the search at the first point within its bound.
+template <class S>
+class AnyWithinResultSet {
+ public:
+  using DistanceType = S;           // nanoflann 1.7+ reads the result set's distance type
+  using IndexType = std::uint32_t;  // and index type from it
+  /// nanoflann offers a point when its squared distance is < `bound` (the worst distance).
+  explicit AnyWithinResultSet(S bound) : bound_(bound) {}
+  void init() { found_ = false; }
+  void clear() { init(); }
+  [[nodiscard]] std::size_t size() const { return found_ ? 1 : 0; }
+  [[nodiscard]] bool empty() const { return !found_; }
+  [[nodiscard]] bool full() const { return true; }
+  bool addPoint(S dist, std::uint32_t) {
+    if (dist < bound_) found_ = true;
+    return !found_;  // false: nanoflann ends the search
+  }
+  [[nodiscard]] S worstDist() const { return bound_; }
+  void sort() {}
+  [[nodiscard]] bool found() const { return found_; }
+
+ private:
+  S bound_;
+  bool found_ = false;
 };
 
 /// nanoflann result set keeping the k nearest, sorted ascending (insertion into a small array).
@@ -235,6 +306,79 @@ class KdTree {
     return result.best();
   }
 
+  /// The nearest of the indexed points `i` for which `accept(i)` is true (a subset chosen per
+  /// query, e.g. the samples of a model that face the camera at the current pose), strictly
+  /// closer than `bound_squared`; otherwise `{fallback_index, bound_squared}` (the defaults: none
+  /// found, index 0 at an infinite distance). As `nearest_within`, a bound that is the squared
+  /// distance to an accepted point `fallback_index` makes it an exact query that prunes more.
+  /// Exact, no allocation; the cost grows with the rejected points near `query`.
+  template <class Accept>
+  [[nodiscard]] Neighbor<S> nearest_accepted(
+      const Vector3& query, const Accept& accept, std::uint32_t fallback_index = 0,
+      S bound_squared = std::numeric_limits<S>::infinity()) const {
+    detail::AcceptedNearestResultSet<S, Accept> result(Neighbor<S>{fallback_index, bound_squared},
+                                                       accept);
+    result.init();
+    index_->findNeighbors(result, query.data(), detail::make_search_params(0.0f, false));
+    return result.best();
+  }
+
+  /// Whether some indexed point lies within squared distance `radius_squared` of `query`
+  /// (distance² ≤ `radius_squared`): the same answer as `nearest(query).squared_distance <=
+  /// radius_squared`, but the search ends at the first such point and prunes everything farther
+  /// (an inlier count needs no nearest point, only whether one is near).
+  [[nodiscard]] bool any_within(const Vector3& query, S radius_squared) const {
+    if (!(radius_squared >= S(0))) return false;
+    detail::AnyWithinResultSet<S> result(
+        std::nextafter(radius_squared, std::numeric_limits<S>::infinity()));
+    result.init();
+    index_->findNeighbors(result, query.data(), detail::make_search_params(0.0f, false));
+    return result.found();
+  }
+
+  /// Neighbours kept per point by the certificate of `nearest_near`.
+  static constexpr std::size_t ring_size = 10;
+
+  /// The exact nearest point of `query` given a point `candidate` expected near it (e.g. the
+  /// previous ICP iteration's match), usually without a search. `bound_squared` must be the
+  /// squared distance from `query` to `candidate`. Certificate: with R the distance from
+  /// `candidate` to the farthest of its `ring_size` nearest other points (its ring) and c the
+  /// query's distance to `candidate`, every point outside the ring is at least R − c from the
+  /// query (triangle inequality); so when the nearest of `candidate` and its ring lies closer
+  /// than that (with a 0.1% margin that round-off cannot cross), it is the nearest point of all.
+  /// Otherwise `nearest_within(query, candidate, bound_squared)`. The answer (index and the
+  /// distance's bits) is `nearest_within`'s but for exact ties. A point's ring is found the first
+  /// time it is a candidate (a k-nearest query) and kept: safe to call from many threads at once;
+  /// memory 4·`ring_size` + 2·sizeof(S) bytes a point, allocated at the first call.
+  [[nodiscard]] Neighbor<S> nearest_near(const Vector3& query, std::uint32_t candidate,
+                                         S bound_squared) const {
+    return nearest_near_accepted(
+        query, [](std::uint32_t) { return true; }, candidate, bound_squared);
+  }
+
+  /// `nearest_near` among the points that `accept` admits (as `nearest_accepted`; `candidate`
+  /// must be one of them): the ring's points that `accept` rejects are skipped, and the
+  /// certificate still holds, since every point outside the ring is at least R − c away.
+  template <class Accept>
+  [[nodiscard]] Neighbor<S> nearest_near_accepted(const Vector3& query, const Accept& accept,
+                                                  std::uint32_t candidate, S bound_squared) const {
+    if (const Ring* ring = ring_of(candidate)) {
+      const S dc = detail::kd_squared_distance<S>(query, point(candidate));
+      std::uint32_t best = candidate;
+      S best_d2 = dc;
+      for (std::uint32_t k = 0; k < ring->count; ++k) {
+        const std::uint32_t j = ring->index[k];
+        if (!accept(j)) continue;
+        const S d2 = detail::kd_squared_distance<S>(query, point(j));
+        if (d2 < best_d2) best = j, best_d2 = d2;
+      }
+      if (std::sqrt(best_d2) + std::sqrt(dc) < S(0.999) * ring->radius)
+        return best == candidate ? Neighbor<S>{candidate, std::min(bound_squared, dc)}
+                                 : Neighbor<S>{best, best_d2};
+    }
+    return nearest_accepted(query, accept, candidate, bound_squared);
+  }
+
   /// The `k` nearest points, ascending by distance (ties by index), written to `out[0..count)`;
   /// returns count = min(k, size()). `out` must have room for k entries. No allocation.
   std::size_t knn(const Vector3& query, std::size_t k, Neighbor<S>* out) const {
@@ -299,6 +443,48 @@ class KdTree {
       3, std::uint32_t>;
   std::unique_ptr<detail::KdDataset<S>> dataset_;
   std::unique_ptr<Index> index_;
+  /// A point's `ring_size` nearest other points (fewer in a small tree) and the distance R to
+  /// the farthest of them (∞ when they are all the others): every other point is at least R away.
+  struct Ring {
+    std::uint32_t index[ring_size];  ///< the nearest other points, nearest first
+    std::uint32_t count;             ///< how many of `index` are set
+    S radius;                        ///< R: no point outside the ring is nearer than this
+  };
+  /// The rings, each found the first time it is asked for. state: 0 none, 1 being found (the
+  /// asker then searches instead of waiting), 2 ready (published with release, read with acquire).
+  struct Rings {
+    std::once_flag once;                                 ///< allocates both arrays
+    std::unique_ptr<Ring[]> ring;                        ///< one ring per indexed point
+    std::unique_ptr<std::atomic<std::uint8_t>[]> state;  ///< 0, 1 or 2 per point (see above)
+  };
+  std::unique_ptr<Rings> rings_ = std::make_unique<Rings>();
+
+  /// Point `i`'s ring, found now when nobody has; null while another thread is finding it.
+  [[nodiscard]] const Ring* ring_of(std::uint32_t i) const {
+    Rings& r = *rings_;
+    std::call_once(r.once, [&] {
+      r.ring = std::make_unique<Ring[]>(size());
+      r.state = std::make_unique<std::atomic<std::uint8_t>[]>(size());  // value-initialised: 0
+    });
+    std::atomic<std::uint8_t>& st = r.state[i];
+    std::uint8_t seen = st.load(std::memory_order_acquire);
+    if (seen == 2) return &r.ring[i];
+    if (seen == 1 || !st.compare_exchange_strong(seen, 1, std::memory_order_acq_rel))
+      return seen == 2 ? &r.ring[i] : nullptr;
+    Ring& ring = r.ring[i];
+    Neighbor<S> found[ring_size + 1];
+    const std::size_t n = knn(point(i), ring_size + 1, found);
+    ring.count = 0;
+    for (std::size_t k = 0; k < n && ring.count < ring_size; ++k)
+      if (found[k].index != i) ring.index[ring.count++] = found[k].index;
+    // The k-nearest of point i hold i itself (distance 0) unless more than ring_size duplicates
+    // of it do; either way every point not listed is at least as far as the last one listed.
+    ring.radius = ring.count + 1 >= size() ? std::numeric_limits<S>::infinity()
+                  : ring.count > 0         ? std::sqrt(found[n - 1].squared_distance)
+                                           : S(0);
+    st.store(2, std::memory_order_release);
+    return &ring;
+  }
 };
 
 template <PointCloud C>
@@ -320,6 +506,8 @@ struct search_index_traits<KdTree<S>> {
                                     S bound2) {
     return t.nearest_within(q, fallback, bound2);
   }
+  /// Whether a point lies within squared distance r2 of q (see `KdTree::any_within`).
+  static bool any_within(const KdTree<S>& t, const Vector3& q, S r2) { return t.any_within(q, r2); }
   /// The k nearest points of q into out (see `KdTree::knn`).
   static std::size_t knn(const KdTree<S>& t, const Vector3& q, std::size_t k, Neighbor<S>* out) {
     return t.knn(q, k, out);
