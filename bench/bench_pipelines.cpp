@@ -11,6 +11,10 @@
 //                                     detection, the 3 objects in turn (Iterations(3): the mean
 //                                     per detection); counter top1 = share of right models;
 //                                     <method>_halving: the same with MultiStartOptions::halving
+//   BM_RgbdRefineVisible/threads      refine_visible of object 0 against its true model from a
+//                                     start 3 deg / 4 mm / 5% off (serial kernel: the 2-thread
+//                                     row shows that nothing else runs)
+//   BM_RgbdScanInlier/threads         the scan inlier rate of one pose (every start's score)
 // Planes (pipeline/planes.hpp), on the real Kinect frame pcl/office1.pcd (254,456 points, 640 x
 // 480) with the Sweet Home 3D models and manifest of tests/pipeline_planes/test_office1.cpp:
 //   BM_PlanesLevel, BM_PlanesExtract, BM_PlanesHypotheses, BM_PlanesFit (fit_hypotheses +
@@ -206,6 +210,81 @@ BENCHMARK_CAPTURE(BM_RgbdDetection, cpd, std::string("cpd"), false)->Apply(detec
 // The same with MultiStartOptions::halving at its defaults (successive halving over the starts).
 BENCHMARK_CAPTURE(BM_RgbdDetection, sicp_halving, std::string("sicp"), true)->Apply(detection_args);
 BENCHMARK_CAPTURE(BM_RgbdDetection, cpd_halving, std::string("cpd"), true)->Apply(detection_args);
+
+/// The kernels of one detection on object 0 against its true model (800 samples), from the
+/// true pose turned by 3 deg, moved 4 mm and scaled by 1.05, as fit_detection's stages start
+/// them: refine_visible (FitOptions' refinement settings, the scale window of the pipeline) and
+/// the scan inlier rate that scores every start (source_inlier_rate, epsilon = 2 x spacing).
+struct RgbdKernelInputs {
+  const cadfit::CloudD* cloud = nullptr;
+  const cadfit::LibraryModel* model = nullptr;
+  cadfit::Similarity3d start;
+  std::unique_ptr<cadfit::KdTree<double>> scan_tree;
+  cadfit::VisibleRefineOptions refine;
+  double epsilon = 0.0;
+};
+const RgbdKernelInputs& rgbd_kernel_inputs() {
+  static const RgbdKernelInputs in = [] {
+    const Tabletop& t = tabletop();
+    const RgbdInputs& r = rgbd_inputs("sicp");
+    RgbdKernelInputs k;
+    const auto& o = t.frame.objects[0];
+    const auto& lib = r.libraries[t.class_of(0)];
+    for (std::size_t m = 0; m < lib.size(); ++m)
+      if (lib[m].name == t.all[o.model_index].name) k.model = &lib[m];
+    if (!k.model)
+      throw std::runtime_error("bench_pipelines: object 0's model is not in its library");
+    k.cloud = &r.clouds[0].cloud;
+    k.scan_tree = std::make_unique<cadfit::KdTree<double>>(k.cloud->points);
+    k.start = o.T_camera_model;
+    k.start.rotation =
+        Eigen::AngleAxisd(0.05, Eigen::Vector3d(1, 2, 0).normalized()).toRotationMatrix() *
+        k.start.rotation;
+    k.start.translation += Eigen::Vector3d(0.004, 0.0, -0.002);
+    k.start.scale *= 1.05;
+    k.refine = cadfit::FitOptions{}.refine;
+    k.refine.scale = {0.5 * o.T_camera_model.scale, 2.0 * o.T_camera_model.scale};
+    k.epsilon = 2.0 * cadfit::scan_spacing(k.cloud->points);
+    return k;
+  }();
+  return in;
+}
+
+/// refine_visible, as fit_detection calls it (the model's samples tree built per call).
+void BM_RgbdRefineVisible(benchmark::State& state) {
+  const RgbdKernelInputs& k = rgbd_kernel_inputs();
+  cadfit::set_threads(static_cast<int>(state.range(0)));
+  int iterations = 0;
+  for (auto _ : state) {
+    const auto r =
+        cadfit::refine_visible(k.cloud->points, *k.scan_tree, k.model->samples, k.start, k.refine);
+    iterations = r.iterations;
+    benchmark::DoNotOptimize(r.T_camera_model.scale);
+  }
+  state.counters["rounds"] = iterations;
+  state.counters["scan_points"] = static_cast<double>(k.cloud->size());
+  state.counters["samples"] = static_cast<double>(k.model->samples.size());
+}
+void kernel_args(benchmark::internal::Benchmark* b) {
+  thread_args(b);
+  b->Unit(benchmark::kMicrosecond);
+}
+BENCHMARK(BM_RgbdRefineVisible)->Apply(kernel_args);
+
+/// The scan inlier rate of one pose (every start and every refined pose is scored by it).
+void BM_RgbdScanInlier(benchmark::State& state) {
+  const RgbdKernelInputs& k = rgbd_kernel_inputs();
+  cadfit::set_threads(static_cast<int>(state.range(0)));
+  const cadfit::Similarity3d T_model_scan = k.start.inverse();
+  double rate = 0.0;
+  for (auto _ : state) {
+    rate = cadfit::detail::source_inlier_rate(k.cloud->points, *k.model->tree, T_model_scan,
+                                              k.epsilon);
+    benchmark::DoNotOptimize(rate);
+  }
+  state.counters["inlier_rate"] = rate;
+}
+BENCHMARK(BM_RgbdScanInlier)->Apply(kernel_args);
 
 // ---------------------------------------------------------------------------------------------
 // Planes

@@ -330,6 +330,11 @@ struct Icp {
     if constexpr (!rejector_reads_distances<Rejector>) {
       w.rejector.prepare(w.gated, w.scratch);  // it ignores them: none gathered
       return;
+    } else if constexpr (requires { w.rejector.needs_distances(); }) {
+      if (!w.rejector.needs_distances()) {  // e.g. Trimmed keeping every match
+        w.rejector.prepare(w.gated, w.scratch);
+        return;
+      }
     }
     for (std::size_t i = 0; i < w.match_index.size(); ++i)
       if (w.match_index[i] != no_match && w.match_d2[i] <= w.gate2)

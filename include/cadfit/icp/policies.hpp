@@ -267,7 +267,9 @@ struct ReciprocalMatcher {
 /// first), `prepare(squared_distances_of_gated_matches, scratch)` called once per iteration, and
 /// `weight(squared_distance) -> double` in [0, 1]. Optional: `static constexpr bool
 /// reads_distances = false` for a rejector whose `prepare` ignores the distances (ICP then does
-/// not gather them: 8 bytes a source point less per solve). Models: `NoRejection`,
+/// not gather them: 8 bytes a source point less per solve), and `bool needs_distances() const`
+/// for one whose settings decide it at run time (false: `prepare` is handed no distances that
+/// iteration, and must then give the same weights as with them). Models: `NoRejection`,
 /// `MaxDistance`, `Trimmed`, `Robust<Kernel>`.
 template <class R>
 concept IcpRejector = requires(R& r, const R& cr, std::span<const double> d2,
@@ -310,6 +312,9 @@ struct Trimmed {
   /// Fraction kept, in (0, 1]. 0.8: a typical partial overlap of two scans; set it to the
   /// expected overlap when known (tests use 0.55 to 0.75).
   double overlap = 0.8;
+  /// Whether `prepare` reads the distances at this `overlap` (not when it keeps them all): ICP
+  /// then skips gathering them (optional member of the Rejector role).
+  [[nodiscard]] bool needs_distances() const { return overlap < 1.0; }
   /// Finds the distance threshold that keeps `overlap` of `d2` (O(n), nth_element in scratch).
   void prepare(std::span<const double> d2, std::vector<double>& scratch) {
     threshold_ = std::numeric_limits<double>::infinity();

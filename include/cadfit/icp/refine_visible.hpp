@@ -10,6 +10,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <functional>
+#include <limits>
 #include <utility>
 #include <vector>
 
@@ -75,12 +76,21 @@ struct VisibleRefinement {
 /// model.
 ///
 /// `scan` is in the camera frame, `scan_tree` its kd-tree (built once by the caller and shared),
-/// `samples` the model's samples with outward normals (model frame). Throws `Error` for samples
-/// without normals, empty inputs or options out of range. Returns the start pose unchanged when
-/// fewer than 3 samples are visible. O(iterations × (N + M) log(N + M)). Pure.
+/// `samples` the model's samples with outward normals (model frame), `samples_tree` a kd-tree of
+/// `samples.points` in the same order (e.g. `LibraryModel::tree`; the overload without it builds
+/// one). The visible set changes every round, but the nearest visible sample of a scan point is
+/// found in `samples_tree` (the scan point taken to the model frame, the samples that are not
+/// visible skipped), so no tree is built per round; both searches start from the previous
+/// round's match (`KdTree::nearest_near`: its ring of neighbours usually certifies the answer
+/// without a search; exact either way, the same pairs as searching a tree of the visible
+/// samples but for exact ties). Throws `Error` for samples without normals, empty
+/// inputs, a `samples_tree` of another size, or options out of range. Returns the start pose
+/// unchanged when fewer than 3 samples are visible. O(iterations × (N + M) log(N + M)), no
+/// allocation per round. Pure.
 template <PointCloud Scan>
 [[nodiscard]] VisibleRefinement refine_visible(const Scan& scan, const KdTree<double>& scan_tree,
                                                const CloudD& samples,
+                                               const KdTree<double>& samples_tree,
                                                const Similarity3d& T_camera_model,
                                                const VisibleRefineOptions& options = {}) {
   if (!samples.has_normals())
@@ -88,6 +98,9 @@ template <PointCloud Scan>
   if (point_count(scan) < 3 || samples.size() < 3)
     throw Error(Status::too_few_points,
                 "refine_visible: scan and model need at least 3 points each");
+  if (samples_tree.size() != samples.size() || scan_tree.size() != point_count(scan))
+    throw Error(Status::invalid_argument,
+                "refine_visible: a kd-tree does not index its cloud (sizes differ)");
   if (!(options.min_facing >= 0.0 && options.min_facing < 1.0))
     throw Error(Status::invalid_argument, "refine_visible: min_facing must be in [0, 1)");
   if (!(options.model_keep > 0.0 && options.model_keep <= 1.0) ||
@@ -98,17 +111,25 @@ template <PointCloud Scan>
       !(options.scale.lo == 0.0 && options.scale.hi > 0.0))
     throw Error(Status::invalid_argument,
                 "refine_visible: scale bounds need 0 <= lo <= hi, hi > 0");
+  constexpr std::uint32_t none = std::numeric_limits<std::uint32_t>::max();
   const Eigen::Matrix3Xd q = to_matrix<double>(scan);
   const Eigen::Index n = q.cols(), m = samples.points.cols();
   VisibleRefinement out;
   out.T_camera_model = T_camera_model;
-  Eigen::Matrix3Xd visible(3, m);
+  Eigen::Matrix3Xd visible(3, m);  // columns 0..v-1: the visible samples, camera frame
+  std::vector<std::uint32_t> column(static_cast<std::size_t>(m), none);  // sample → column
+  std::vector<std::uint32_t> sample_of(static_cast<std::size_t>(m));     // column → sample
+  // The previous round's matches (warm starts): scan point → sample, sample → scan point.
+  std::vector<std::uint32_t> scan_last(static_cast<std::size_t>(n), none),
+      sample_last(static_cast<std::size_t>(m), none);
   std::vector<std::pair<double, Eigen::Index>> scan_pairs(static_cast<std::size_t>(n));
-  std::vector<std::pair<double, Eigen::Index>> model_pairs(static_cast<std::size_t>(m));
+  std::vector<std::pair<double, Eigen::Index>> model_pairs;
+  model_pairs.reserve(static_cast<std::size_t>(m));
   std::vector<std::uint32_t> scan_match(static_cast<std::size_t>(n)),
       model_match(static_cast<std::size_t>(m));
   const double extent = detail::diagonal_of(q);
   const Eigen::Vector3d centre = q.rowwise().mean();
+  const auto is_visible = [&column](std::uint32_t j) { return column[j] != none; };
   Similarity3d T = T_camera_model;
   for (int it = 0; it < options.max_iterations; ++it) {
     // Visible samples at the current pose.
@@ -116,24 +137,51 @@ template <PointCloud Scan>
     Eigen::Index v = 0;
     for (Eigen::Index j = 0; j < m; ++j) {
       const Eigen::Vector3d p = sR * samples.points.col(j) + T.translation;
+      const auto js = static_cast<std::size_t>(j);
       if (-(T.rotation * samples.normals.col(j)).dot(p) > options.min_facing * p.norm() &&
-          !(options.hidden && options.hidden(p)))
-        visible.col(v++) = p;
+          !(options.hidden && options.hidden(p))) {
+        visible.col(v) = p;
+        column[js] = static_cast<std::uint32_t>(v);
+        sample_of[static_cast<std::size_t>(v)] = static_cast<std::uint32_t>(j);
+        ++v;
+      } else {
+        column[js] = none;
+      }
     }
     out.visible = static_cast<std::size_t>(v);
     if (v < 3) break;
-    const Eigen::Matrix3Xd vis = visible.leftCols(v);
-    const KdTree<double> vis_tree(vis);
+    // Scan → nearest visible sample, searched in the model frame among the visible samples.
+    const Similarity3d T_model_camera = T.inverse();
     for (Eigen::Index i = 0; i < n; ++i) {
-      const auto nb = vis_tree.nearest(Eigen::Vector3d(q.col(i)));
-      scan_pairs[static_cast<std::size_t>(i)] = {nb.squared_distance, i};
-      scan_match[static_cast<std::size_t>(i)] = nb.index;
+      const auto is = static_cast<std::size_t>(i);
+      const Eigen::Vector3d qi = q.col(i);
+      const Eigen::Vector3d qm = T_model_camera * qi;
+      const std::uint32_t last = scan_last[is];
+      const Neighbor<double> nb =
+          last != none && is_visible(last)
+              ? samples_tree.nearest_near_accepted(
+                    qm, is_visible, last,
+                    detail::kd_squared_distance<double>(qm, samples_tree.point(last)))
+              : samples_tree.nearest_accepted(qm, is_visible);
+      scan_last[is] = nb.index;
+      const std::uint32_t c = column[nb.index];
+      scan_pairs[is] = {detail::kd_squared_distance<double>(qi, visible.col(c)), i};
+      scan_match[is] = c;
     }
+    // Visible sample → nearest scan point.
     model_pairs.resize(static_cast<std::size_t>(v));
-    for (Eigen::Index j = 0; j < v; ++j) {
-      const auto nb = scan_tree.nearest(Eigen::Vector3d(vis.col(j)));
-      model_pairs[static_cast<std::size_t>(j)] = {nb.squared_distance, j};
-      model_match[static_cast<std::size_t>(j)] = nb.index;
+    for (Eigen::Index c = 0; c < v; ++c) {
+      const auto cs = static_cast<std::size_t>(c);
+      const Eigen::Vector3d p = visible.col(c);
+      const std::uint32_t j = sample_of[cs];
+      const std::uint32_t last = sample_last[j];
+      const Neighbor<double> nb =
+          last != none ? scan_tree.nearest_near(
+                             p, last, detail::kd_squared_distance<double>(p, scan_tree.point(last)))
+                       : scan_tree.nearest(p);
+      sample_last[j] = nb.index;
+      model_pairs[cs] = {nb.squared_distance, c};
+      model_match[cs] = nb.index;
     }
     const auto keep = [](std::vector<std::pair<double, Eigen::Index>>& pairs, double fraction) {
       const auto k = std::max<std::size_t>(
@@ -150,12 +198,12 @@ template <PointCloud Scan>
     double sq = 0.0;
     for (std::size_t a = 0; a < ks; ++a) {
       const Eigen::Index i = scan_pairs[a].second;
-      sums.add(vis.col(scan_match[static_cast<std::size_t>(i)]), q.col(i));
+      sums.add(visible.col(scan_match[static_cast<std::size_t>(i)]), q.col(i));
       sq += scan_pairs[a].first;
     }
     for (std::size_t a = 0; a < km; ++a) {
       const Eigen::Index j = model_pairs[a].second;
-      sums.add(vis.col(j), q.col(model_match[static_cast<std::size_t>(j)]));
+      sums.add(visible.col(j), q.col(model_match[static_cast<std::size_t>(j)]));
       sq += model_pairs[a].first;
     }
     out.rmse = std::sqrt(sq / static_cast<double>(ks + km));
@@ -179,6 +227,22 @@ template <PointCloud Scan>
   }
   out.T_camera_model = T;
   return out;
+}
+
+/// `refine_visible` with a kd-tree of `samples` built here (once per call). Callers that refine
+/// many poses of one model pass its tree instead (`LibraryModel::tree`).
+template <PointCloud Scan>
+[[nodiscard]] VisibleRefinement refine_visible(const Scan& scan, const KdTree<double>& scan_tree,
+                                               const CloudD& samples,
+                                               const Similarity3d& T_camera_model,
+                                               const VisibleRefineOptions& options = {}) {
+  if (!samples.has_normals())
+    throw Error(Status::invalid_argument, "refine_visible: the model samples have no normals");
+  if (point_count(scan) < 3 || samples.size() < 3)
+    throw Error(Status::too_few_points,
+                "refine_visible: scan and model need at least 3 points each");
+  const KdTree<double> samples_tree(samples.points);
+  return refine_visible(scan, scan_tree, samples, samples_tree, T_camera_model, options);
 }
 
 }  // namespace cadfit

@@ -157,7 +157,7 @@ double source_inlier_rate(const Eigen::Matrix3Xd& src, const TargetIndex& target
   const Eigen::Matrix3d sR = T.scale * T.rotation;
   for (Eigen::Index i = 0; i < src.cols(); ++i) {
     const Eigen::Vector3d p = sR * src.col(i) + T.translation;
-    if (index_nearest(target, p).squared_distance <= eps2) ++inliers;
+    if (index_any_within(target, p, eps2)) ++inliers;
   }
   return static_cast<double>(inliers) / static_cast<double>(src.cols());
 }

@@ -74,18 +74,32 @@ class DepthRenderer {
     if (label == 0)
       throw Error(Status::invalid_argument, "DepthRenderer::draw: label 0 is the background");
     const Similarity3<double> T = T_camera_model.template cast<double>();
-    cam_.resize(3, mesh.vertices.cols());
-    for (Eigen::Index i = 0; i < mesh.vertices.cols(); ++i)
+    const Eigen::Index nv = mesh.vertices.cols();
+    cam_.resize(3, nv);
+    screen_.resize(3, nv);
+    for (Eigen::Index i = 0; i < nv; ++i) {
       cam_.col(i) = T * Eigen::Vector3d(mesh.vertices.col(i).template cast<double>());
+      // Each vertex projected once (a vertex is shared by about six triangles); a triangle with
+      // a vertex before the near plane is clipped and projected from its clipped polygon.
+      const Eigen::Vector3d p = cam_.col(i);
+      if (p.z() >= near_) screen_.col(i) = project(p);
+    }
     for (Eigen::Index f = 0; f < mesh.triangles.cols(); ++f) {
+      const auto i0 = static_cast<Eigen::Index>(mesh.triangles(0, f)),
+                 i1 = static_cast<Eigen::Index>(mesh.triangles(1, f)),
+                 i2 = static_cast<Eigen::Index>(mesh.triangles(2, f));
+      if (cam_(2, i0) >= near_ && cam_(2, i1) >= near_ && cam_(2, i2) >= near_) {
+        // Unclipped: the polygon is the triangle itself (what clip_near returns for it).
+        raster(screen_.col(i0), screen_.col(i1), screen_.col(i2), label,
+               static_cast<std::int32_t>(f));
+        continue;
+      }
       std::array<Eigen::Vector3d, 4> poly;
       int n = 0;
-      clip_near({cam_.col(mesh.triangles(0, f)), cam_.col(mesh.triangles(1, f)),
-                 cam_.col(mesh.triangles(2, f))},
-                poly, n);
+      clip_near({cam_.col(i0), cam_.col(i1), cam_.col(i2)}, poly, n);
       for (int k = 1; k + 1 < n; ++k)
-        raster(poly[0], poly[static_cast<std::size_t>(k)], poly[static_cast<std::size_t>(k + 1)],
-               label, static_cast<std::int32_t>(f));
+        raster(project(poly[0]), project(poly[static_cast<std::size_t>(k)]),
+               project(poly[static_cast<std::size_t>(k + 1)]), label, static_cast<std::int32_t>(f));
     }
   }
 
@@ -117,12 +131,17 @@ class DepthRenderer {
     }
   }
 
+  /// A camera-frame point in front of the near plane as (u, v, 1/z): its pixel coordinates and
+  /// its inverse depth, what the rasteriser interpolates.
+  [[nodiscard]] Eigen::Vector3d project(const Eigen::Vector3d& p) const {
+    return Eigen::Vector3d(K_.fx * p.x() / p.z() + K_.cx, K_.fy * p.y() / p.z() + K_.cy,
+                           1.0 / p.z());
+  }
+
+  /// Draws the triangle of projected vertices (u, v, 1/z) `a`, `b`, `c` (see `project`).
   void raster(const Eigen::Vector3d& a, const Eigen::Vector3d& b, const Eigen::Vector3d& c,
               std::int32_t label, std::int32_t tri) {
-    const auto px = [&](const Eigen::Vector3d& p) {
-      return Eigen::Vector2d(K_.fx * p.x() / p.z() + K_.cx, K_.fy * p.y() / p.z() + K_.cy);
-    };
-    const Eigen::Vector2d pa = px(a), pb = px(b), pc = px(c);
+    const Eigen::Vector2d pa = a.head<2>(), pb = b.head<2>(), pc = c.head<2>();
     const double area =
         (pb.x() - pa.x()) * (pc.y() - pa.y()) - (pb.y() - pa.y()) * (pc.x() - pa.x());
     if (!(std::abs(area) > 1e-12) || !std::isfinite(area)) return;
@@ -136,7 +155,7 @@ class DepthRenderer {
     const int v1 = static_cast<int>(std::min(double(K_.height - 1), std::floor(maxy)));
     if (u0 > u1 || v0 > v1) return;
     const double inv_area = 1.0 / area;
-    const double iza = 1.0 / a.z(), izb = 1.0 / b.z(), izc = 1.0 / c.z();
+    const double iza = a.z(), izb = b.z(), izc = c.z();
     for (int v = v0; v <= v1; ++v) {
       const double y = v;
       for (int u = u0; u <= u1; ++u) {
@@ -164,6 +183,7 @@ class DepthRenderer {
   Image<std::int32_t> triangles_;
   std::vector<double> zbuf_;
   Eigen::Matrix3Xd cam_;
+  Eigen::Matrix3Xd screen_;  // per vertex (u, v, 1/z) when in front of the near plane
 };
 
 /// Renders one mesh at a pose and returns its depth image (0 = background). See `DepthRenderer`.
