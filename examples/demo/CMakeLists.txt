@@ -17,13 +17,14 @@ if(CADFIT_BUILD_TESTS)
               -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/rgbd-test -P ${CMAKE_CURRENT_SOURCE_DIR}/check_rgbd.cmake)
   set_tests_properties(rgbd_on_demo_inputs PROPERTIES TIMEOUT 600)
   # Issue 15's bars over several seeds (check_seeds.cmake), at what the pipeline reaches now on
-  # seeds 5 and 6 (measured, see the rgbd note of issue 15): scale-ICP 5/6 top-1, 1 gross miss
-  # (a bottle 13.7 mm off), upper median size error 4.7%; CPD 3/6, 1 gross miss, 5.1%. Over
-  # seeds 1-6 it is 11/18 and 7/18 (the mugs and cups of seeds 1-3 differ by millimetres).
+  # seeds 5 and 6 (measured, see the rgbd note of issue 15): scale-ICP (view evidence and the
+  # score search) 5/6 top-1, 1 gross miss (mug_08's handle turned 42 deg, the right model within
+  # 1.2 mm and 0.2%), upper median size error 0.56% (4.7% before the score search: the bar fails
+  # there); CPD 3/6, 1 gross miss, 5.1%. Over seeds 1-6 it is 15/18 and 7/18.
   add_test(NAME demo_seeds
       COMMAND ${CMAKE_COMMAND} -DDEMO=$<TARGET_FILE:cadfit-demo>
               -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/demo-seeds "-DSEEDS=5;6" "-DMETHODS=sicp;cpd"
-              "-DMIN_TOP1=5;3" "-DMAX_GROSS=1;1" "-DMAX_SIZE=0.05;0.06"
+              "-DMIN_TOP1=5;3" "-DMAX_GROSS=1;1" "-DMAX_SIZE=0.015;0.06"
               -P ${CMAKE_CURRENT_SOURCE_DIR}/check_seeds.cmake)
   set_tests_properties(demo_seeds PROPERTIES TIMEOUT 900)
 endif()

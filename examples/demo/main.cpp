@@ -76,12 +76,12 @@ bool parse_flags(int argc, char** argv, dm::Config& c) {
       .require([](int n) { return n >= 50; }, points_bar);
   cl.threads(c.threads);
   cl.option("--score", c.score, "consistency|evidence|auto",
-            "how starts and models are scored: inlier rate x depth consistency (default), times "
-            "the view evidence (silhouette x free space x visibility) with 'evidence' (as "
-            "cadfit-rgbd), auto: evidence for scale-ICP only. Seeds 1-6 with evidence, scale-ICP: "
-            "top-1 12/18, median size error 1.2% (consistency: 12/18, 2.1%; 11/18, 2.5% at "
-            "4ffafca) but seed 1 misses the "
-            "size bar (10.1%); CPD with evidence: worse (its 100-point clouds)")
+            "how starts and models are scored: inlier rate x depth consistency ('consistency'), "
+            "times the view evidence (silhouette x free space x visibility) with 'evidence' (as "
+            "cadfit-rgbd; it also turns on the scale search and the score search), auto "
+            "(default): evidence for scale-ICP, consistency for CPD. Seeds 1-6, scale-ICP: "
+            "consistency top-1 11/18, median size error 2.7%; evidence 12/18, 1.2% without the "
+            "score search, 15/18, 0.9% with it")
       .require(
           [](const std::string& s) { return s == "auto" || s == "evidence" || s == "consistency"; },
           [](const std::string& s) {
@@ -125,6 +125,17 @@ bool parse_flags(int argc, char** argv, dm::Config& c) {
             "(FitOptions::turn_starts; default " +
                 std::to_string(c.turn_starts) + ")")
       .require([](int n) { return n >= 0; }, "--turn-starts must be >= 0");
+  cl.option("--axis-turns", c.axis_turns, "N",
+            "also start every model with its up axis along the object cloud's axis of "
+            "revolution, both ways, at N turns about it (FitOptions::axis_turns; 0: off; "
+            "default " +
+                std::to_string(c.axis_turns) + ")")
+      .require([](int n) { return n >= 0; }, "--axis-turns must be >= 0");
+  cl.option("--score-search", c.score_search, "N",
+            "pattern search of the pose on the score itself for the N best models, with the "
+            "view evidence only (FitOptions::score_search_models, off in the library; 0: off; "
+            "default " +
+                std::to_string(c.score_search) + ")");
   cl.option("--score-epsilon", c.score_epsilon, "M",
             "inlier distance of the score in metres (0: twice the cloud's point spacing; "
             "default " +

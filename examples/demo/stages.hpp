@@ -47,18 +47,21 @@ struct Config {
   std::vector<std::string> methods;            ///< --methods, split
   int cloud_points = 600, model_points = 800;  ///< scale-ICP's (CPD: the constants above)
   int threads = 0;
-  std::string score = "consistency";  ///< --score consistency|evidence|auto
-  int refine = 3, scale_search = 2;   ///< --refine, --scale-search
-  bool halving = false;               ///< --halving: the starts race (MultiStartOptions::halving)
+  std::string score = "auto";        ///< --score consistency|evidence|auto
+  int refine = 3, scale_search = 2;  ///< --refine, --scale-search
+  bool halving = false;              ///< --halving: the starts race (MultiStartOptions::halving)
   /// --finish-models N: FitOptions::finish_models (the library default unless given)
   std::size_t finish_models = cadfit::FitOptions{}.finish_models;
   int settle =
       cadfit::FitOptions{}.settle_iterations;  ///< --settle N: FitOptions::settle_iterations
   /// --scale-icp-starts 0|1: FitOptions::scale_icp_starts (-1: the library default)
   int scale_icp_starts = -1;
-  std::string write_inputs;                                          ///< --write-inputs DIR
-  int cross_starts = cadfit::FitOptions{}.cross_starts;              ///< --cross-starts N
-  int turn_starts = cadfit::FitOptions{}.turn_starts;                ///< --turn-starts N
+  std::string write_inputs;                              ///< --write-inputs DIR
+  int cross_starts = cadfit::FitOptions{}.cross_starts;  ///< --cross-starts N
+  int turn_starts = cadfit::FitOptions{}.turn_starts;    ///< --turn-starts N
+  int axis_turns = cadfit::FitOptions{}.axis_turns;      ///< --axis-turns N
+  /// --score-search N: FitOptions::score_search_models (it runs with the view evidence only)
+  std::size_t score_search = 4;
   bool cross_starts_scale_icp = false;                               ///< --cross-starts-sicp
   double score_epsilon = cadfit::MultiStartOptions{}.score_epsilon;  ///< --score-epsilon M
   bool diagnose = false;  ///< --diagnose: search or scoring, per object (see `Diagnosis`)
@@ -78,6 +81,9 @@ struct Diagnosis {
   double from_truth = 0;             ///< the true model fitted from the true pose
   std::string from_truth_best;       ///< the best model when every model starts from the true pose
   double from_truth_best_score = 0;  ///< its score
+  /// The true model's own fit in the ranking against the truth: up-axis angle (degrees), full
+  /// rotation angle (degrees), translation (metres) and scale ratio (fitted / true).
+  double true_up_deg = 0, true_rot_deg = 0, true_translation_m = 0, true_scale_ratio = 0;
 };
 
 /// One object's result for one method, against its ground truth.
@@ -240,7 +246,16 @@ inline Diagnosis diagnose(const ex::RgbdSolverConfig& sc, const cadfit::CloudD& 
   std::size_t j = 0;
   while (j < library.size() && lib.class_to_all[k][j] != o.model_index) ++j;
   for (const auto& f : fit.ranking)
-    if (f.model_index == j) d.true_ranked = f.score;
+    if (f.model_index == j) {
+      d.true_ranked = f.score;
+      const Eigen::Matrix3d& Rt = o.T_camera_model.rotation;
+      const Eigen::Matrix3d& Re = f.T_camera_model.rotation;
+      d.true_up_deg =
+          std::acos(std::clamp(Rt.col(2).dot(Re.col(2)), -1.0, 1.0)) * 180 / std::numbers::pi;
+      d.true_rot_deg = cadfit::rotation_distance(Rt, Re) * 180 / std::numbers::pi;
+      d.true_translation_m = (o.T_camera_model.translation - f.T_camera_model.translation).norm();
+      d.true_scale_ratio = f.T_camera_model.scale / o.T_camera_model.scale;
+    }
   const cadfit::detail::DetectionScan scan = cadfit::detail::detection_scan(cloud, options);
   d.at_truth_inlier = cadfit::detail::scan_inlier(scan, library[j], o.T_camera_model.inverse());
   d.at_truth = cadfit::detail::pose_score(options, library[j], o.T_camera_model, d.at_truth_inlier);
@@ -290,6 +305,8 @@ inline MethodRun run_method(const Config& c, const Library& lib, const cadfit::T
   fopt.cross_starts_scale_icp = c.cross_starts_scale_icp;
   fopt.multi_start.score_epsilon = c.score_epsilon;
   fopt.turn_starts = c.turn_starts;
+  fopt.axis_turns = c.axis_turns;
+  fopt.score_search_models = c.score_search;
   const auto m0 = std::chrono::steady_clock::now();
   const std::clock_t c0 = std::clock();
   for (std::size_t i = 0; i < frame.objects.size(); ++i) {
@@ -402,10 +419,12 @@ inline Summary print_table(const MethodRun& run) {
       const char* verdict = r.best == r.truth       ? "hit"
                             : truth_best > d.chosen ? "SEARCH (truth scores higher)"
                                                     : "SCORING (chosen outscores truth)";
-      std::printf("D %-3d %-10s %-10s %.4f %.4f %.4f [%.3f] %.4f; %s %.4f: %s\n", r.index,
-                  r.truth.c_str(), r.best.c_str(), d.chosen, d.true_ranked, d.at_truth,
-                  d.at_truth_inlier, d.from_truth, d.from_truth_best.c_str(),
-                  d.from_truth_best_score, verdict);
+      std::printf(
+          "D %-3d %-10s %-10s %.4f %.4f %.4f [%.3f] %.4f; %s %.4f: %s; true model's fit: up "
+          "%.1f deg, rotation %.1f deg, %.1f mm, scale x%.3f\n",
+          r.index, r.truth.c_str(), r.best.c_str(), d.chosen, d.true_ranked, d.at_truth,
+          d.at_truth_inlier, d.from_truth, d.from_truth_best.c_str(), d.from_truth_best_score,
+          verdict, d.true_up_deg, d.true_rot_deg, 1000 * d.true_translation_m, d.true_scale_ratio);
     }
   }
   return s;
@@ -438,7 +457,11 @@ inline ex::JsonValue method_json(const MethodRun& run, const Summary& s) {
                           {"true_ranked", r.diagnosis.true_ranked},
                           {"true_at_true_pose", r.diagnosis.at_truth},
                           {"true_from_true_pose", r.diagnosis.from_truth},
-                          {"best_from_true_pose", r.diagnosis.from_truth_best}};
+                          {"best_from_true_pose", r.diagnosis.from_truth_best},
+                          {"true_fit_up_deg", r.diagnosis.true_up_deg},
+                          {"true_fit_rotation_deg", r.diagnosis.true_rot_deg},
+                          {"true_fit_translation_m", r.diagnosis.true_translation_m},
+                          {"true_fit_scale_ratio", r.diagnosis.true_scale_ratio}};
     }
     o["seconds"] = r.seconds;
     objects.push_back(std::move(o));

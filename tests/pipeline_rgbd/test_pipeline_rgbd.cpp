@@ -445,6 +445,73 @@ TEST_CASE("depth_consistency: the true pose beats upside-down, shifted and resca
   }
 }
 
+// revolution_axis: the line that the normal lines of a surface of revolution meet. Truth 1: a
+// tapered cup's front half (side and flat base, exact normals) at a known pose, plus a few
+// off-axis outliers (a handle's worth), gives the axis within 1 degree. Truth 2: the object
+// clouds of the table-top frame (estimated normals, noise, mixed pixels) give the true models'
+// up axes within 6 degrees, and the axis starts contain a rotation that puts the model's z axis
+// on it.
+TEST_CASE("revolution_axis: the axis of a cup or bottle from a partial view's normals",
+          "[pipeline_rgbd]") {
+  const auto angle_deg = [](const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
+    return std::acos(std::clamp(std::abs(a.normalized().dot(b.normalized())), 0.0, 1.0)) * 180 /
+           std::numbers::pi;
+  };
+  {
+    const Eigen::Matrix3d R = (Eigen::AngleAxisd(0.7, Eigen::Vector3d(1, 2, 3).normalized()) *
+                               Eigen::AngleAxisd(-0.4, Eigen::Vector3d::UnitX()))
+                                  .toRotationMatrix();
+    const Eigen::Vector3d t(0.05, -0.02, 0.8), axis = R.col(2);
+    std::vector<Eigen::Vector3d> p, n;
+    const double r0 = 0.035, taper = 0.15, h = 0.09;  // radius r0 + taper z
+    for (int i = 0; i < 30; ++i)
+      for (int j = 0; j < 20; ++j) {
+        const double th = std::numbers::pi * (i + 0.5) / 30, z = h * (j + 0.5) / 20;
+        const double r = r0 + taper * z;
+        const Eigen::Vector3d radial(std::cos(th), std::sin(th), 0);
+        p.push_back(R * (r * radial + Eigen::Vector3d(0, 0, z)) + t);
+        n.push_back(R * (radial - taper * Eigen::Vector3d::UnitZ()).normalized());
+      }
+    for (int i = 0; i < 100; ++i) {  // the base: normals along the axis
+      const double th = 0.0628 * i, r = r0 * std::sqrt((i % 10 + 0.5) / 10);
+      p.push_back(R * Eigen::Vector3d(r * std::cos(th), r * std::sin(th), 0) + t);
+      n.push_back(-axis);
+    }
+    for (int i = 0; i < 40; ++i) {  // outliers: normal lines that miss the axis
+      p.push_back(R * Eigen::Vector3d(0.06 + 0.001 * i, 0.02, 0.04) + t);
+      n.push_back(R * Eigen::Vector3d(0, 1, 0.2 * (i % 3)).normalized());
+    }
+    Eigen::Matrix3Xd P(3, static_cast<Eigen::Index>(p.size())), N(3, P.cols());
+    for (std::size_t i = 0; i < p.size(); ++i) {
+      P.col(static_cast<Eigen::Index>(i)) = p[i];
+      N.col(static_cast<Eigen::Index>(i)) = n[i];
+    }
+    const auto a = cadfit::detail::revolution_axis(P, N);
+    REQUIRE(a);
+    CHECK(angle_deg(*a, axis) < 1.0);
+    CHECK_FALSE(cadfit::detail::revolution_axis(P.leftCols(5), N.leftCols(5)));
+  }
+  const Scene& sc = scene();
+  const auto& f = sc.frame;
+  for (const auto& o : f.objects) {
+    cadfit::ObjectCloudOptions copt;
+    copt.depth.depth_scale = 0.001;
+    copt.target_points = 600;
+    const auto c = cadfit::object_cloud(f.depth_mm, o.detection, f.intrinsics, copt);
+    REQUIRE(c.status == cadfit::Status::ok);
+    cadfit::FitOptions fo;
+    fo.axis_turns = 4;
+    cadfit::detail::DetectionScan d = cadfit::detail::detection_scan(c.cloud, fo);
+    REQUIRE(d.axis_rotations.size() == 8);
+    const Eigen::Vector3d up = o.T_camera_model.rotation.col(2);
+    double best = 180;
+    for (const auto& R : d.axis_rotations)
+      best = std::min(best, angle_deg(R.transpose().col(2), up));
+    INFO(sc.models[o.model_index].name);
+    CHECK(best < 6.0);
+  }
+}
+
 TEST_CASE("downsample_to_count lands within 30% of the target", "[pipeline_rgbd]") {
   const auto mesh = cadfit::make_bottle(cadfit::BottleShape{});
   const auto dense = cadfit::sample_mesh_random(mesh, 20000, 3);

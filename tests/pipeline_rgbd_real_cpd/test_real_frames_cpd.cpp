@@ -42,8 +42,9 @@ TEST_CASE("real frames, CPD: the mustard bottle of 000001", "[pipeline_rgbd_real
 
 // Cheap (not [heavy], so the sanitizer build runs a case of this executable too): the options
 // these cases turn on are checked before any solve.
-TEST_CASE("fit_detection: coarse-to-fine and settle options out of range are errors",
-          "[pipeline_rgbd_real]") {
+TEST_CASE(
+    "fit_detection: coarse-to-fine, settle, axis and score-search options out of range are errors",
+    "[pipeline_rgbd_real]") {
   cadfit::ModelLibrary lib;
   cadfit::SamplingSpec spec;
   spec.target_points = 50;
@@ -66,5 +67,10 @@ TEST_CASE("fit_detection: coarse-to-fine and settle options out of range are err
   CHECK(rejects([](cadfit::FitOptions& f) { f.settle_tolerance = -0.1; }));
   CHECK(rejects([](cadfit::FitOptions& f) { f.cross_starts = -1; }));
   CHECK(rejects([](cadfit::FitOptions& f) { f.turn_starts = -2; }));
+  CHECK(rejects([](cadfit::FitOptions& f) { f.axis_turns = -1; }));
+  CHECK(rejects([](cadfit::FitOptions& f) { f.score_search_step = 0.0; }));
+  CHECK(rejects([](cadfit::FitOptions& f) { f.score_search_angle = 1.5; }));
+  CHECK(rejects([](cadfit::FitOptions& f) { f.score_search_levels = 0; }));
   CHECK_FALSE(rejects([](cadfit::FitOptions& f) { f.cross_starts = 2, f.turn_starts = 4; }));
+  CHECK_FALSE(rejects([](cadfit::FitOptions& f) { f.axis_turns = 3, f.score_search_models = 1; }));
 }

@@ -37,6 +37,7 @@
 #include "cadfit/core/registration.hpp"
 #include "cadfit/core/result.hpp"
 #include "cadfit/core/status.hpp"
+#include "cadfit/estimate/normals.hpp"
 #include "cadfit/icp/icp.hpp"
 #include "cadfit/icp/policies.hpp"
 #include "cadfit/icp/refine_visible.hpp"
@@ -67,6 +68,7 @@ struct ModelFit {
   bool settled = false;  ///< the pose comes from the settle solve (`FitOptions::settle_iterations`)
   /// The pose comes from a cross start (`FitOptions::cross_starts`, `FitOptions::turn_starts`).
   bool cross_started = false;
+  bool score_searched = false;  ///< the pose comes from the score search (`score_search_models`)
   /// The parts of the view evidence at the pose (`FitOptions::evidence`; all 0 without it):
   /// silhouette IoU with the mask, free-space agreement, depth support of the visible surface
   /// (see `ViewEvidence`); `score` = inlier_rate × silhouette × free_space × visibility then.
@@ -207,6 +209,42 @@ struct FitOptions {
   /// k = 1..`turn_starts`−1, solved and ranked as the cross starts: the turn of a handle about a
   /// body of revolution is where the cube's 24 rotations are coarsest (90°).
   int turn_starts = 0;
+  /// Axis starts (0: off): the axis of revolution of the object cloud is estimated from its
+  /// normals (`detail::revolution_axis`: the normal lines of a surface of revolution all meet its
+  /// axis) and every model is also started with its z axis (the up axis of the class
+  /// convention) along it, both ways, turned about it by k·360°/`axis_turns`,
+  /// k = 0..`axis_turns`−1: 2·`axis_turns` starts beside `multi_start.rotations`, solved and
+  /// ranked with them. The cube's 24 rotations leave a cup's axis up to ~55° from the nearest
+  /// one, and a partial view of a cylinder pulls scale-ICP into a wrong basin from there.
+  /// Off by default: cadfit-demo seeds 1-6 (consistency scoring, 1 thread), scale-ICP with 6:
+  /// top-1 11/18 -> 12/18, gross misses 4 -> 3 (seed 2's mug_04 no longer upside down: 177 ->
+  /// 13 deg), median size error 2.7% -> 2.5%; CPD (seeds 1-4) top-1 4/12 either way, median size
+  /// error worse; ~+30% starts.
+  int axis_turns = 0;
+  /// Score search (with `evidence`; 0: off): after the other stages, the fits of the
+  /// `score_search_models` models that score highest are moved by a pattern search on the score
+  /// itself (translation along the camera axes by `score_search_step` × the scan's diagonal,
+  /// rotation about the model's three axes through its centre by `score_search_angle`, scale
+  /// about the scan centroid by `score_search_step`; each move kept when it raises the score, the
+  /// steps halved `score_search_levels` − 1 times when none does). ICP minimises scan → model
+  /// distances, whose optimum on a partial view is not the pose that best explains the depth
+  /// image and the mask: cadfit-demo `--diagnose` finds the true model a few millimetres off
+  /// scoring below a wrong model, and the true model at its true pose above it. Only with the
+  /// view evidence, whose support term peaks at the surface: with `rescore` alone (depth
+  /// consistency, 10 mm tolerance, a plateau) the search drifts (demo seed 1, scale-ICP:
+  /// translation errors 3-6 -> 7-8 mm). Measured on cadfit-demo seeds 1-6 (--score evidence,
+  /// 1 thread), scale-ICP, off -> 4: top-1 12/18 -> 15/18, median size error 1.23% -> 0.92%,
+  /// gross misses 1 -> 3 (two of them the right mug within 1.2 mm whose handle is turned 31-42°,
+  /// which the full rotation error counts; a cup found for it counts only its axis), +9% CPU;
+  /// cadfit-demo turns it on with the view evidence (`--score-search`, default 4). Off by
+  /// default all the same: on the lying can of YCB-Video 000002 (tests/pipeline_rgbd_real) it
+  /// lifts the plastic cup, within 1-2% of the can before, past it (the can 0.637 at scale
+  /// 1.016, ranked second).
+  std::size_t score_search_models = 0;
+  double score_search_step = 0.02;   ///< see `score_search_models` (relative)
+  double score_search_angle = 0.06;  ///< see `score_search_models` (radians)
+  int score_search_levels = 3;       ///< see `score_search_models`
+  int score_search_sweeps = 4;       ///< sweeps over the moves per level at most
   /// Models finished (0: all): after every model's starts are solved and scored, only the
   /// `finish_models` models whose best start scores highest go through the refinement stages
   /// (`refine_starts`, `polish_starts`, the scale search, `settle_iterations`); the others keep
@@ -284,12 +322,88 @@ struct DetectionScan {
   double diagonal = 0.0;               ///< the scan's bounding-box diagonal (scan units)
   Eigen::Vector3d centroid;            ///< the scan's centroid (camera frame)
   std::optional<KdTree<double>> tree;  ///< built on first use, shared by every model
+  /// The axis starts' rotations (scan → model; `FitOptions::axis_turns`), empty without them.
+  std::vector<Eigen::Matrix3d> axis_rotations;
   /// The scan's kd-tree (built at the first call).
   const KdTree<double>& kd_tree() {
     if (!tree) tree.emplace(points);
     return *tree;
   }
 };
+
+/// The axis of a surface of revolution seen in `points` (camera frame) with unit `normals`:
+/// the direction c and moment c̄ of the line that the normal lines (p_i, n_i) meet best, in the
+/// least-squares sense of Pottmann and Randrup ("Rotational and helical surface approximation
+/// for reverse engineering", Computing 1998): a line meets the normal line of p_i when
+/// (p_i × n_i)·c + n_i·c̄ = 0, so c minimises cᵀ(A − B C⁻¹ Bᵀ)c over |c| = 1 with
+/// A = Σ u uᵀ, B = Σ u nᵀ, C = Σ n nᵀ, u = p × n (points centred and scaled to unit size).
+/// The normals of a cylinder side and of a flat base both meet the axis; points whose normal
+/// line misses it by most (a handle, table pixels) are trimmed: `rounds` re-solves on the
+/// `keep` share of smallest residuals. Returns the unit direction (its sign arbitrary), or
+/// nothing for fewer than 6 points.
+inline std::optional<Eigen::Vector3d> revolution_axis(const Eigen::Matrix3Xd& points,
+                                                      const Eigen::Matrix3Xd& normals,
+                                                      double keep = 0.75, int rounds = 3) {
+  const Eigen::Index n = points.cols();
+  if (n < 6 || normals.cols() != n) return std::nullopt;
+  const Eigen::Vector3d c0 = points.rowwise().mean();
+  const double L = std::max(diagonal_of(points), std::numeric_limits<double>::min());
+  std::vector<Eigen::Matrix<double, 6, 1>> lines(static_cast<std::size_t>(n));
+  for (Eigen::Index i = 0; i < n; ++i) {
+    const Eigen::Vector3d q = (points.col(i) - c0) / L, nn = normals.col(i);
+    lines[static_cast<std::size_t>(i)] << q.cross(nn), nn;
+  }
+  std::vector<char> use(lines.size(), 1);
+  Eigen::Vector3d c = Eigen::Vector3d::UnitZ();
+  for (int r = 0; r <= rounds; ++r) {
+    Eigen::Matrix<double, 6, 6> M = Eigen::Matrix<double, 6, 6>::Zero();
+    for (std::size_t i = 0; i < lines.size(); ++i)
+      if (use[i]) M.noalias() += lines[i] * lines[i].transpose();
+    const Eigen::Matrix3d A = M.topLeftCorner<3, 3>(), B = M.topRightCorner<3, 3>();
+    const Eigen::Matrix3d C =
+        M.bottomRightCorner<3, 3>() +
+        (1e-9 * M.bottomRightCorner<3, 3>().trace() + 1e-300) * Eigen::Matrix3d::Identity();
+    const Eigen::Matrix3d Cinv_Bt = C.ldlt().solve(B.transpose());
+    const Eigen::Matrix3d S = A - B * Cinv_Bt;
+    const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(0.5 * (S + S.transpose()));
+    c = eig.eigenvectors().col(0).normalized();
+    if (r == rounds) break;
+    const Eigen::Vector3d cbar = -Cinv_Bt * c;
+    std::vector<double> res(lines.size());
+    for (std::size_t i = 0; i < lines.size(); ++i)
+      res[i] = std::abs(lines[i].head<3>().dot(c) + lines[i].tail<3>().dot(cbar));
+    std::vector<double> sorted = res;
+    const auto k = static_cast<std::ptrdiff_t>(std::clamp(keep, 0.1, 1.0) *
+                                               static_cast<double>(sorted.size() - 1));
+    std::nth_element(sorted.begin(), sorted.begin() + k, sorted.end());
+    const double cut = sorted[static_cast<std::size_t>(k)];
+    for (std::size_t i = 0; i < lines.size(); ++i) use[i] = res[i] <= cut;
+  }
+  if (!c.allFinite()) return std::nullopt;
+  return c;
+}
+
+/// The rotations (scan → model) that put the model's z axis along ±`axis` (camera frame),
+/// turned about it by k·360°/`turns`: 2·`turns` of them.
+inline std::vector<Eigen::Matrix3d> axis_start_rotations(const Eigen::Vector3d& axis, int turns) {
+  std::vector<Eigen::Matrix3d> out;
+  if (turns <= 0) return out;
+  const Eigen::Vector3d e3 = axis.normalized();
+  const Eigen::Vector3d e1 = e3.unitOrthogonal(), e2 = e3.cross(e1);
+  Eigen::Matrix3d Ra;  // camera → model: e1, e2, e3 onto x, y, z
+  Ra.row(0) = e1.transpose();
+  Ra.row(1) = e2.transpose();
+  Ra.row(2) = e3.transpose();
+  const Eigen::Matrix3d flip =
+      Eigen::AngleAxisd(std::numbers::pi, Eigen::Vector3d::UnitX()).matrix();
+  for (const bool flipped : {false, true})
+    for (int k = 0; k < turns; ++k) {
+      const double a = 2.0 * std::numbers::pi * k / turns;
+      const Eigen::Matrix3d turn = Eigen::AngleAxisd(a, Eigen::Vector3d::UnitZ()).matrix();
+      out.push_back(flipped ? Eigen::Matrix3d(flip * turn * Ra) : Eigen::Matrix3d(turn * Ra));
+    }
+  return out;
+}
 
 /// Stage check: throws `Error(invalid_argument)` naming the first option out of range.
 inline void check_fit_options(const FitOptions& options) {
@@ -313,9 +427,15 @@ inline void check_fit_options(const FitOptions& options) {
                 "fit_detection: settle_iterations and settle_tolerance must be >= 0");
   if (!(options.ambiguity_margin >= 0.0))
     throw Error(Status::invalid_argument, "fit_detection: ambiguity_margin must be >= 0");
-  if (options.cross_starts < 0 || options.turn_starts < 0)
+  if (!(options.score_search_step > 0.0 && options.score_search_step < 0.5) ||
+      !(options.score_search_angle > 0.0 && options.score_search_angle < 1.0) ||
+      options.score_search_levels < 1 || options.score_search_sweeps < 1)
     throw Error(Status::invalid_argument,
-                "fit_detection: cross_starts and turn_starts must be >= 0");
+                "fit_detection: score search needs 0 < step < 0.5, 0 < angle < 1, levels >= 1 "
+                "and sweeps >= 1");
+  if (options.cross_starts < 0 || options.turn_starts < 0 || options.axis_turns < 0)
+    throw Error(Status::invalid_argument,
+                "fit_detection: cross_starts, turn_starts and axis_turns must be >= 0");
 }
 
 /// Stage check and set-up: the cloud checked (≥ 3 finite points) and converted, the automatic ε
@@ -336,6 +456,14 @@ template <PointCloud Scan>
   d.diagonal = diagonal_of(d.points);
   check_fit_options(options);
   d.centroid = d.points.rowwise().mean();
+  if (options.axis_turns > 0 && d.points.cols() >= 6) {
+    NormalOptions no;
+    no.k = 12;
+    no.viewpoint = Eigen::Vector3d::Zero();
+    const Eigen::Matrix3Xd normals = estimate_normals(d.kd_tree(), no);
+    if (const auto axis = revolution_axis(d.points, normals))
+      d.axis_rotations = axis_start_rotations(*axis, options.axis_turns);
+  }
   return d;
 }
 
@@ -468,6 +596,8 @@ template <Registration Solver>
   const LibraryModel& model = library[i];
   ModelStarts m;
   MultiStartOptions msi = d.multi_start;
+  if (msi.initial_guesses.empty())
+    msi.rotations.insert(msi.rotations.end(), d.axis_rotations.begin(), d.axis_rotations.end());
   Solver s = solver;
   if (Solver::estimates_scale && options.use_scale_window && d.diagonal > 0.0) {
     const double rho = diagonal_of(model.samples.points) / d.diagonal;
@@ -689,6 +819,69 @@ inline void settle_stage(const DetectionScan& d, const LibraryModel& model,
           &ModelFit::settled);
 }
 
+/// The scan inlier rate at ε and the RMS distance (scan units) of scan → model `T_model_scan`.
+inline std::pair<double, double> scan_inlier_rmse(const DetectionScan& d, const LibraryModel& model,
+                                                  const Similarity3d& T_model_scan) {
+  const double eps = d.multi_start.score_epsilon * T_model_scan.scale;
+  const Eigen::Matrix3d sR = T_model_scan.scale * T_model_scan.rotation;
+  std::size_t in = 0;
+  double sum = 0.0;
+  for (Eigen::Index i = 0; i < d.points.cols(); ++i) {
+    const Eigen::Vector3d p = sR * d.points.col(i) + T_model_scan.translation;
+    const double d2 = index_nearest(*model.tree, p).squared_distance;
+    in += d2 <= eps * eps ? 1 : 0;
+    sum += d2;
+  }
+  const auto n = static_cast<double>(d.points.cols());
+  return {static_cast<double>(in) / n, std::sqrt(sum / n) / T_model_scan.scale};
+}
+
+/// Stage score search (`FitOptions::score_search_models`): a pattern search of the fit's pose
+/// (T_camera_model) on `pose_score` over translation, rotation about the model's axes through
+/// its samples' centre and scale about the scan centroid; a move is kept when it raises the
+/// score.
+inline void score_search_stage(const DetectionScan& d, const LibraryModel& model,
+                               const FitOptions& options, ModelStarts& m) {
+  ModelFit& f = m.fit;
+  const double s_lo = m.window ? 1.0 / m.window->hi : 0.0,
+               s_hi = m.window ? 1.0 / m.window->lo : std::numeric_limits<double>::infinity();
+  const Eigen::Vector3d centre_model = model.samples.points.rowwise().mean();
+  const auto try_pose = [&](const Similarity3d& T) {
+    if (!(T.scale >= s_lo && T.scale <= s_hi)) return false;
+    const Similarity3d T_model_scan = T.inverse();
+    const auto [inlier, rmse] = scan_inlier_rmse(d, model, T_model_scan);
+    return adopt_if_better(f, pose_score(options, model, T, inlier), inlier, T_model_scan, rmse,
+                           f.status, &ModelFit::score_searched);
+  };
+  double step = options.score_search_step, angle = options.score_search_angle;
+  for (int level = 0; level < options.score_search_levels; ++level) {
+    for (int sweep = 0; sweep < options.score_search_sweeps; ++sweep) {
+      bool moved = false;
+      for (int k = 0; k < 7; ++k)
+        for (const double sign : {1.0, -1.0}) {
+          const Similarity3d T = f.T_camera_model;
+          Similarity3d U = T;
+          if (k < 3) {
+            U.translation += sign * step * d.diagonal * Eigen::Vector3d::Unit(k);
+          } else if (k < 6) {
+            const Eigen::Vector3d axis = T.rotation.col(k - 3);
+            const Eigen::Matrix3d dR = Eigen::AngleAxisd(sign * angle, axis).matrix();
+            const Eigen::Vector3d c = T * centre_model;
+            U.rotation = dR * T.rotation;
+            U.translation = c - dR * (c - T.translation);
+          } else {
+            U.scale = T.scale * (1.0 + sign * step);
+            U.translation = d.centroid - U.scale * (T.rotation * (T.inverse() * d.centroid));
+          }
+          moved = try_pose(U) || moved;
+        }
+      if (!moved) break;
+    }
+    step *= 0.5;
+    angle *= 0.5;
+  }
+}
+
 /// The parts of the view evidence at the fit's pose into `f` (with `FitOptions::evidence`).
 inline void record_evidence(const LibraryModel& model, const FitOptions& options, ModelFit& f) {
   if (!options.evidence) return;
@@ -721,9 +914,11 @@ inline void rank_fits(DetectionFit& out, const FitOptions& options) {
 /// T_camera_model = T_model_scan⁻¹. Generic over the solver (any `Registration`: ICP,
 /// scale-ICP, CPD). See `FitOptions` for the per-model scale window and the automatic ε.
 ///
-/// Stages (each a `detail::` function): the first pass (every model's starts), the choice of
-/// models to finish, then per finished model the visible refinement, the polish, the scale search
-/// and the settle solve, and the ranking with its margin.
+/// Stages (each a `detail::` function): the first pass (every model's starts, with the axis
+/// starts of `FitOptions::axis_turns`), the choice of models to finish, the cross starts, then
+/// per finished model the visible refinement, the polish, the scale search and the settle
+/// solve, the score search of the leading models (`FitOptions::score_search_models`, with
+/// `evidence`), and the ranking with its margin.
 ///
 /// Throws `Error` for an empty library or an invalid cloud (fewer than 3 points, non-finite).
 /// Complexity: |library| × |rotations| solves. Thread safety: pure; starts run on
@@ -742,8 +937,6 @@ template <Registration Solver, PointCloud Scan>
   if constexpr (Solver::estimates_scale)
     if (!std::is_same_v<Solver, detail::ScaleIcp> || options.cross_starts_scale_icp)
       detail::cross_starts_stage(scan, library, options, finish, models);
-  DetectionFit out;
-  out.ranking.reserve(library.size());
   for (std::size_t i = 0; i < library.size(); ++i) {
     const LibraryModel& model = library[i];
     detail::ModelStarts& m = models[i];
@@ -755,6 +948,17 @@ template <Registration Solver, PointCloud Scan>
         detail::settle_stage(scan, model, options, m);
       }
     }
+  }
+  if (options.evidence && options.score_search_models > 0) {
+    const std::vector<std::size_t> by = detail::models_by_score(models);
+    for (std::size_t r = 0; r < std::min(options.score_search_models, by.size()); ++r)
+      detail::score_search_stage(scan, library[by[r]], options, models[by[r]]);
+  }
+  DetectionFit out;
+  out.ranking.reserve(library.size());
+  for (std::size_t i = 0; i < library.size(); ++i) {
+    const LibraryModel& model = library[i];
+    detail::ModelStarts& m = models[i];
     detail::record_evidence(model, options, m.fit);
     out.ranking.push_back(m.fit);
     if (options.progress) options.progress(i + 1, library.size(), out.ranking.back());
