@@ -717,7 +717,10 @@ inline void refine_visible_stage(DetectionScan& d, const LibraryModel& model,
     for (const double keep : {options.refine.model_keep, options.refine_occluded_keep}) {
       if (!(keep > 0.0)) continue;
       ro.model_keep = keep;
-      const VisibleRefinement ref = refine_visible(d.points, scan_tree, model.samples, T0, ro);
+      // The library's tree of the samples, built once, instead of one per call.
+      const VisibleRefinement ref =
+          model.tree ? refine_visible(d.points, scan_tree, model.samples, *model.tree, T0, ro)
+                     : refine_visible(d.points, scan_tree, model.samples, T0, ro);
       const Similarity3d T_model_scan = ref.T_camera_model.inverse();
       const double inlier = scan_inlier(d, model, T_model_scan);
       adopt_if_better(m.fit, pose_score(options, model, ref.T_camera_model, inlier), inlier,
