@@ -64,6 +64,19 @@ struct VisibleRefinement {
   bool converged = false;
 };
 
+namespace detail {
+/// The inputs both `refine_visible` overloads refuse before any work: samples without normals,
+/// and a scan or model of fewer than 3 points (throws `Error`).
+template <PointCloud Scan>
+void check_refine_visible_clouds(const Scan& scan, const CloudD& samples) {
+  if (!samples.has_normals())
+    throw Error(Status::invalid_argument, "refine_visible: the model samples have no normals");
+  if (point_count(scan) < 3 || samples.size() < 3)
+    throw Error(Status::too_few_points,
+                "refine_visible: scan and model need at least 3 points each");
+}
+}  // namespace detail
+
 /// Refines a model pose against an object cloud by *symmetric* scale-ICP on the model's visible
 /// surface. A scan → model fit alone (what scale-ICP minimises) cannot see model surface that
 /// has no scan support, so on a partial view it can shrink the scan into a narrower part of the
@@ -93,11 +106,7 @@ template <PointCloud Scan>
                                                const KdTree<double>& samples_tree,
                                                const Similarity3d& T_camera_model,
                                                const VisibleRefineOptions& options = {}) {
-  if (!samples.has_normals())
-    throw Error(Status::invalid_argument, "refine_visible: the model samples have no normals");
-  if (point_count(scan) < 3 || samples.size() < 3)
-    throw Error(Status::too_few_points,
-                "refine_visible: scan and model need at least 3 points each");
+  detail::check_refine_visible_clouds(scan, samples);
   if (samples_tree.size() != samples.size() || scan_tree.size() != point_count(scan))
     throw Error(Status::invalid_argument,
                 "refine_visible: a kd-tree does not index its cloud (sizes differ)");
@@ -236,11 +245,7 @@ template <PointCloud Scan>
                                                const CloudD& samples,
                                                const Similarity3d& T_camera_model,
                                                const VisibleRefineOptions& options = {}) {
-  if (!samples.has_normals())
-    throw Error(Status::invalid_argument, "refine_visible: the model samples have no normals");
-  if (point_count(scan) < 3 || samples.size() < 3)
-    throw Error(Status::too_few_points,
-                "refine_visible: scan and model need at least 3 points each");
+  detail::check_refine_visible_clouds(scan, samples);
   const KdTree<double> samples_tree(samples.points);
   return refine_visible(scan, scan_tree, samples, samples_tree, T_camera_model, options);
 }

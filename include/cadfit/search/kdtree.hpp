@@ -77,42 +77,22 @@ struct KdDataset {
   }
 };
 
-/// nanoflann result set keeping the single nearest point.
-template <class S>
+/// Admits every index: `NearestResultSet`'s default, the plain nearest-point search.
+struct AcceptAll {
+  constexpr bool operator()(std::uint32_t) const noexcept { return true; }
+};
+
+/// nanoflann result set keeping the single nearest point among those `accept(index)` admits
+/// (the others are skipped as if they were not indexed; `AcceptAll`: every point). `Accept` may
+/// be a reference type (`const F&`), so that a caller's predicate is not copied.
+template <class S, class Accept = AcceptAll>
 class NearestResultSet {
  public:
   using DistanceType = S;           // nanoflann 1.7+ reads the result set's distance type
   using IndexType = std::uint32_t;  // and index type from it
   NearestResultSet() = default;
   explicit NearestResultSet(Neighbor<S> start) : start_(start), best_(start) {}
-  void init() { best_ = start_; }
-  void clear() { init(); }
-  [[nodiscard]] std::size_t size() const {
-    return best_.squared_distance < std::numeric_limits<S>::infinity() ? 1 : 0;
-  }
-  [[nodiscard]] bool empty() const { return size() == 0; }
-  [[nodiscard]] bool full() const { return true; }
-  bool addPoint(S dist, std::uint32_t index) {
-    if (dist < best_.squared_distance) best_ = {index, dist};
-    return true;
-  }
-  [[nodiscard]] S worstDist() const { return best_.squared_distance; }
-  void sort() {}  // one element: always sorted (nanoflann 1.6+ calls it for sorted searches)
-  [[nodiscard]] const Neighbor<S>& best() const { return best_; }
-
- private:
-  Neighbor<S> start_;
-  Neighbor<S> best_;
-};
-
-/// nanoflann result set keeping the single nearest point among those `accept(index)` admits
-/// (the others are skipped as if they were not indexed).
-template <class S, class Accept>
-class AcceptedNearestResultSet {
- public:
-  using DistanceType = S;           // nanoflann 1.7+ reads the result set's distance type
-  using IndexType = std::uint32_t;  // and index type from it
-  AcceptedNearestResultSet(Neighbor<S> start, const Accept& accept)
+  NearestResultSet(Neighbor<S> start, Accept accept)
       : start_(start), best_(start), accept_(accept) {}
   void init() { best_ = start_; }
   void clear() { init(); }
@@ -126,13 +106,13 @@ class AcceptedNearestResultSet {
     return true;
   }
   [[nodiscard]] S worstDist() const { return best_.squared_distance; }
-  void sort() {}  // one element: always sorted
+  void sort() {}  // one element: always sorted (nanoflann 1.6+ calls it for sorted searches)
   [[nodiscard]] const Neighbor<S>& best() const { return best_; }
 
  private:
   Neighbor<S> start_;
   Neighbor<S> best_;
-  const Accept& accept_;
+  Accept accept_;
 };
 
 /// nanoflann result set that stops the search at the first point within its bound.
@@ -316,8 +296,8 @@ class KdTree {
   [[nodiscard]] Neighbor<S> nearest_accepted(
       const Vector3& query, const Accept& accept, std::uint32_t fallback_index = 0,
       S bound_squared = std::numeric_limits<S>::infinity()) const {
-    detail::AcceptedNearestResultSet<S, Accept> result(Neighbor<S>{fallback_index, bound_squared},
-                                                       accept);
+    detail::NearestResultSet<S, const Accept&> result(Neighbor<S>{fallback_index, bound_squared},
+                                                      accept);
     result.init();
     index_->findNeighbors(result, query.data(), detail::make_search_params(0.0f, false));
     return result.best();
