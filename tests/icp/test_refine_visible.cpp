@@ -116,8 +116,10 @@ Eigen::Matrix3Xd refine_view(const cadfit::TriangleMeshD& mesh, const cadfit::Si
 
 }  // namespace
 
+// [heavy]: the brute-force reference is O(N·M) a round (4.9 s in Release, 81 s of CPU under
+// Clang's ASan+UBSan); the sanitizer build keeps the size check below and pipeline_rgbd's fits.
 TEST_CASE("refine_visible equals its brute-force definition and moves toward the truth",
-          "[icp][refine_visible]") {
+          "[icp][refine_visible][heavy]") {
   std::mt19937_64 rng(5);
   const cadfit::TriangleMeshD mesh = refine_ellipsoid();
   const cadfit::CloudD samples = cadfit::sample_mesh_grid(mesh, 6.0);

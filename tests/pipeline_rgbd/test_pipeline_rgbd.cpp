@@ -64,6 +64,16 @@ cadfit::ModelLibrary class_library(const Scene& sc, const std::string& category,
   return lib;
 }
 
+/// The scene's depth (millimetres) under `mask`, back-projected and thinned to about
+/// `target_points`: the object cloud the cases of this file fit.
+cadfit::ObjectCloud<double> scene_cloud(const Scene& sc, const cadfit::Mask& mask,
+                                        std::size_t target_points) {
+  cadfit::ObjectCloudOptions copt;
+  copt.depth.depth_scale = 0.001;
+  copt.target_points = target_points;
+  return cadfit::object_cloud(sc.frame.depth_mm, mask, sc.frame.intrinsics, copt);
+}
+
 double height(const cadfit::TriangleMeshD& m) {
   const auto b = m.bounding_box();
   return b.max().z() - b.min().z();
@@ -82,10 +92,7 @@ Errors run_object(const Scene& sc, std::size_t k, const cadfit::Mask& mask, cons
   const auto& f = sc.frame;
   const auto& o = f.objects[k];
   const auto& truth = sc.models[o.model_index];
-  cadfit::ObjectCloudOptions copt;
-  copt.depth.depth_scale = 0.001;
-  copt.target_points = cloud_points;
-  const auto cloud = cadfit::object_cloud(f.depth_mm, mask, f.intrinsics, copt);
+  const auto cloud = scene_cloud(sc, mask, cloud_points);
   REQUIRE(cloud.status == cadfit::Status::ok);
   const cadfit::ModelLibrary lib = class_library(sc, truth.category, model_points);
   cadfit::FitOptions fo;
@@ -130,10 +137,7 @@ TEST_CASE("object_cloud: cleaned camera-frame points near the true surface, abou
   const auto& f = sc.frame;
   REQUIRE(f.objects.size() >= 2);
   for (const auto& o : f.objects) {
-    cadfit::ObjectCloudOptions copt;
-    copt.depth.depth_scale = 0.001;
-    copt.target_points = 400;
-    const auto c = cadfit::object_cloud(f.depth_mm, o.detection, f.intrinsics, copt);
+    const auto c = scene_cloud(sc, o.detection, 400);
     REQUIRE(c.status == cadfit::Status::ok);
     CHECK(c.cloud.size() >= 280);
     CHECK(c.cloud.size() <= 520);
@@ -201,10 +205,7 @@ TEST_CASE("fit_detection: the chosen fit ends ok (settle); finish_models refines
   const auto& f = sc.frame;
   const auto& o = f.objects[0];
   const auto& truth = sc.models[o.model_index];
-  cadfit::ObjectCloudOptions copt;
-  copt.depth.depth_scale = 0.001;
-  copt.target_points = 150;
-  const auto cloud = cadfit::object_cloud(f.depth_mm, o.detection, f.intrinsics, copt);
+  const auto cloud = scene_cloud(sc, o.detection, 150);
   REQUIRE(cloud.status == cadfit::Status::ok);
   const cadfit::ModelLibrary lib = class_library(sc, truth.category, 250);
   REQUIRE(lib.size() == 3);
@@ -295,10 +296,7 @@ TEST_CASE("refine_visible recovers a pose from a too-large or too-small, shifted
   }
   const auto& o = f.objects[k];
   const auto& mesh = sc.models[o.model_index].mesh;
-  cadfit::ObjectCloudOptions copt;
-  copt.depth.depth_scale = 0.001;
-  copt.target_points = 600;
-  const auto cloud = cadfit::object_cloud(f.depth_mm, o.detection, f.intrinsics, copt);
+  const auto cloud = scene_cloud(sc, o.detection, 600);
   REQUIRE(cloud.status == cadfit::Status::ok);
   const cadfit::CloudD samples =
       cadfit::sample_mesh_grid(mesh, std::sqrt(mesh.surface_area() / 1500));
@@ -494,10 +492,7 @@ TEST_CASE("revolution_axis: the axis of a cup or bottle from a partial view's no
   const Scene& sc = scene();
   const auto& f = sc.frame;
   for (const auto& o : f.objects) {
-    cadfit::ObjectCloudOptions copt;
-    copt.depth.depth_scale = 0.001;
-    copt.target_points = 600;
-    const auto c = cadfit::object_cloud(f.depth_mm, o.detection, f.intrinsics, copt);
+    const auto c = scene_cloud(sc, o.detection, 600);
     REQUIRE(c.status == cadfit::Status::ok);
     cadfit::FitOptions fo;
     fo.axis_turns = 4;
