@@ -216,6 +216,16 @@ struct MethodRun {
   double wall = 0, cpu = 0;  ///< seconds for the fits
 };
 
+/// The angle in degrees between the z axes (the class convention's up) of two rotations.
+inline double up_axis_deg(const Eigen::Matrix3d& Rt, const Eigen::Matrix3d& Re) {
+  return std::acos(std::clamp(Rt.col(2).dot(Re.col(2)), -1.0, 1.0)) * 180 / std::numbers::pi;
+}
+
+/// The angle in degrees of the rotation between two rotations.
+inline double rotation_deg(const Eigen::Matrix3d& Rt, const Eigen::Matrix3d& Re) {
+  return cadfit::rotation_distance(Rt, Re) * 180 / std::numbers::pi;
+}
+
 /// The errors of `best` against the truth `o` (see --help), into `r`.
 inline void measure(const cadfit::TabletopObject& o, const cadfit::NamedMesh& truth,
                     const cadfit::NamedMesh& found, const cadfit::ModelFit& best, ObjectReport& r) {
@@ -223,12 +233,7 @@ inline void measure(const cadfit::TabletopObject& o, const cadfit::NamedMesh& tr
   r.revolution = r.revolution || r.best.rfind("mug_", 0) != 0;
   const Eigen::Matrix3d& Rt = o.T_camera_model.rotation;
   const Eigen::Matrix3d& Re = best.T_camera_model.rotation;
-  if (r.revolution) {
-    const double d = std::clamp((Rt.col(2)).dot(Re.col(2)), -1.0, 1.0);
-    r.rotation_deg = std::acos(d) * 180 / std::numbers::pi;
-  } else {
-    r.rotation_deg = cadfit::rotation_distance(Rt, Re) * 180 / std::numbers::pi;
-  }
+  r.rotation_deg = r.revolution ? up_axis_deg(Rt, Re) : rotation_deg(Rt, Re);
   r.translation_m = (o.T_camera_model.translation - best.T_camera_model.translation).norm();
   const double h_true = o.T_camera_model.scale * model_height(truth.mesh);
   const double h_est = best.T_camera_model.scale * model_height(found.mesh);
@@ -250,9 +255,8 @@ inline Diagnosis diagnose(const ex::RgbdSolverConfig& sc, const cadfit::CloudD& 
       d.true_ranked = f.score;
       const Eigen::Matrix3d& Rt = o.T_camera_model.rotation;
       const Eigen::Matrix3d& Re = f.T_camera_model.rotation;
-      d.true_up_deg =
-          std::acos(std::clamp(Rt.col(2).dot(Re.col(2)), -1.0, 1.0)) * 180 / std::numbers::pi;
-      d.true_rot_deg = cadfit::rotation_distance(Rt, Re) * 180 / std::numbers::pi;
+      d.true_up_deg = up_axis_deg(Rt, Re);
+      d.true_rot_deg = rotation_deg(Rt, Re);
       d.true_translation_m = (o.T_camera_model.translation - f.T_camera_model.translation).norm();
       d.true_scale_ratio = f.T_camera_model.scale / o.T_camera_model.scale;
     }

@@ -822,21 +822,17 @@ inline void settle_stage(const DetectionScan& d, const LibraryModel& model,
           &ModelFit::settled);
 }
 
-/// The scan inlier rate at ε and the RMS distance (scan units) of scan → model `T_model_scan`.
+/// The scan inlier rate at ε (`scan_inlier`) and the RMS distance (scan units) of scan → model
+/// `T_model_scan`.
 inline std::pair<double, double> scan_inlier_rmse(const DetectionScan& d, const LibraryModel& model,
                                                   const Similarity3d& T_model_scan) {
-  const double eps = d.multi_start.score_epsilon * T_model_scan.scale;
   const Eigen::Matrix3d sR = T_model_scan.scale * T_model_scan.rotation;
-  std::size_t in = 0;
   double sum = 0.0;
-  for (Eigen::Index i = 0; i < d.points.cols(); ++i) {
-    const Eigen::Vector3d p = sR * d.points.col(i) + T_model_scan.translation;
-    const double d2 = index_nearest(*model.tree, p).squared_distance;
-    in += d2 <= eps * eps ? 1 : 0;
-    sum += d2;
-  }
+  for (Eigen::Index i = 0; i < d.points.cols(); ++i)
+    sum += index_nearest(*model.tree, sR * d.points.col(i) + T_model_scan.translation)
+               .squared_distance;
   const auto n = static_cast<double>(d.points.cols());
-  return {static_cast<double>(in) / n, std::sqrt(sum / n) / T_model_scan.scale};
+  return {scan_inlier(d, model, T_model_scan), std::sqrt(sum / n) / T_model_scan.scale};
 }
 
 /// Stage score search (`FitOptions::score_search_models`): a pattern search of the fit's pose
