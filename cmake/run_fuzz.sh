@@ -1,9 +1,9 @@
 #!/usr/bin/env bash
 # Short CI run of every libFuzzer target in tests/fuzz (issue 14): builds them with Clang
 # (libFuzzer + ASan + UBSan, -O1) in build/ci-fuzz and runs each for CADFIT_FUZZ_SECONDS
-# (default 20) from a seed corpus of the repository's own small inputs (examples/tests/inputs,
-# by format). A crash, sanitizer report, leak, slow input (over 10 s) or an input that needs
-# more than 2 GB fails the run; the reproducer is left in build/ci-fuzz/findings/ (replay it
+# (default 10; two targets at a time) from a seed corpus of the repository's own small inputs
+# (examples/tests/inputs, by format). A crash, sanitizer report, leak, slow input (over 10 s)
+# or an input that needs more than 2 GB fails the run; the reproducer is left in build/ci-fuzz/findings/ (replay it
 # with build/ci-fuzz/tests/fuzz/cadfit_fuzz_<name> <file>).
 #
 # Longer run (README, Testing): CADFIT_FUZZ_SECONDS=300 bash cmake/run_fuzz.sh
@@ -45,27 +45,40 @@ seeds_of() {
 }
 
 mkdir -p "$build/findings"
-failed=()
-for n in "${names[@]}"; do
-  corpus="$build/corpus/$n"
-  seeds="$build/seeds/$n"
-  rm -rf "$seeds"
+# One target's run; its verdict goes to findings/<name>.verdict ("clean ..." or "FAILED").
+fuzz_one() {
+  local n=$1 corpus="$build/corpus/$1" seeds="$build/seeds/$1" exe="$build/tests/fuzz/cadfit_fuzz_$1"
+  local log="$build/findings/$1.log" verdict="$build/findings/$1.verdict"
+  rm -rf "$seeds" "$log"
   mkdir -p "$corpus" "$seeds"
   while IFS= read -r f; do cp "$f" "$seeds/"; done < <(seeds_of "$n")
-  exe="$build/tests/fuzz/cadfit_fuzz_$n"
   if [ ! -x "$exe" ]; then
-    echo "run_fuzz: $exe was not built (fuzz_png needs libpng)" >&2
-    failed+=("$n")
-    continue
+    echo "FAILED: $exe was not built (fuzz_png needs libpng)" >"$verdict"
+    return
   fi
-  log="$build/findings/$n.log"
   # The first corpus folder receives the new inputs; the seeds stay read-only.
   if "$exe" -max_total_time="$seconds" -rss_limit_mb=2048 -timeout=10 -seed=1 \
     -print_final_stats=1 -artifact_prefix="$build/findings/$n-" "$corpus" "$seeds" >"$log" 2>&1; then
-    echo "fuzz $n: $(grep -m1 -o 'stat::number_of_executed_units: *[0-9]*' "$log" | grep -o '[0-9]*$') inputs in ${seconds} s, clean"
+    echo "clean: $(grep -m1 -o 'stat::number_of_executed_units: *[0-9]*' "$log" | grep -o '[0-9]*$') inputs in ${seconds} s" >"$verdict"
   else
-    echo "fuzz $n: FAILED (log $log):" >&2
-    tail -30 "$log" >&2
+    echo "FAILED (log $log)" >"$verdict"
+  fi
+}
+# Two targets at a time (libFuzzer runs one thread; CI has 2 cores), each for its full time.
+for n in "${names[@]}"; do
+  rm -f "$build/findings/$n.verdict"
+  while [ "$(jobs -rp | wc -l)" -ge 2 ]; do wait -n || true; done
+  fuzz_one "$n" &
+done
+wait
+failed=()
+for n in "${names[@]}"; do
+  verdict=$(cat "$build/findings/$n.verdict" 2>/dev/null || echo "FAILED (no verdict)")
+  if [[ $verdict == clean* ]]; then
+    echo "fuzz $n: ${verdict#clean: }, clean"
+  else
+    echo "fuzz $n: $verdict" >&2
+    [ -f "$build/findings/$n.log" ] && tail -30 "$build/findings/$n.log" >&2
     failed+=("$n")
   fi
 done

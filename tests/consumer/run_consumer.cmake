@@ -25,6 +25,9 @@ set(nanoflann_arg "")
 if(NANOFLANN_DIR)
   set(nanoflann_arg "-DCADFIT_NANOFLANN_INCLUDE_DIR=${NANOFLANN_DIR}")
 endif()
+# The consumer is built as a user would ship it (Release): compiling the example costs the same
+# at -O0 and -O2 (~31 s), and its 24-start fit of the bunny runs in 0.5 s instead of 16 s.
+set(build_type -DCMAKE_BUILD_TYPE=Release)
 if(MODE STREQUAL "find_package")
   run(${CMAKE_COMMAND} -S ${SOURCE_DIR} -B ${WORK_DIR}/cadfit-build -G ${GENERATOR}
       -DCADFIT_BUILD_TESTS=OFF -DCADFIT_BUILD_EXAMPLES=OFF -DCADFIT_BUILD_BENCH=OFF
@@ -34,10 +37,11 @@ if(MODE STREQUAL "find_package")
     message(FATAL_ERROR "install did not write cadfitConfigVersion.cmake")
   endif()
   run(${CMAKE_COMMAND} -S ${WORK_DIR}/project -B ${WORK_DIR}/build -G ${GENERATOR}
-      -DCMAKE_PREFIX_PATH=${WORK_DIR}/prefix -DCADFIT_CONSUMER_MODE=find_package)
+      -DCMAKE_PREFIX_PATH=${WORK_DIR}/prefix -DCADFIT_CONSUMER_MODE=find_package ${build_type})
 else()
   run(${CMAKE_COMMAND} -S ${WORK_DIR}/project -B ${WORK_DIR}/build -G ${GENERATOR}
-      -DCADFIT_SOURCE_DIR=${SOURCE_DIR} -DCADFIT_CONSUMER_MODE=add_subdirectory ${nanoflann_arg})
+      -DCADFIT_SOURCE_DIR=${SOURCE_DIR} -DCADFIT_CONSUMER_MODE=add_subdirectory ${nanoflann_arg}
+      ${build_type})
 endif()
 run(${CMAKE_COMMAND} --build ${WORK_DIR}/build)
 # The usage example fits a real mesh to a real scan (ARGS: MESH;SCAN from ../shared/data).

@@ -163,53 +163,66 @@ TEST_CASE("run_gates: coarse-to-fine gates, iterations summed, bad schedule reje
 // off-axis station. Günther et al. report PCA yaw errors of 3–9° and after ICP errors under 0.5°.
 // Asserted here: the PCA yaw within 9° (modulo 180°, the PCA ambiguity), the fitted yaw within
 // 0.5° (modulo 180°: the table is symmetric under a half turn) and the position within 2 cm.
-TEST_CASE("Table I: PCA yaw, then ICP yaw within half a degree", "[pipeline][planes][table1]") {
+namespace {
+// One desk scanned at `yaw` degrees (0.25° scan steps), PCA's initial yaw and the fitted one.
+void check_table1_yaw(const cadfit::FurnitureModel& desk, double yaw) {
+  INFO("yaw " << yaw);
+  cadfit::sim::Room room;
+  room.length = 5.0;
+  room.width = 5.0;
+  const auto pose = cadfit::sim::pose_xyz_yaw(2.5, 2.5, 0.72, yaw * deg);
+  const cadfit::sim::OfficeScene scene = cadfit::sim::make_scene(
+      room, {{"desk", pose, cadfit::sim::make_table(cadfit::sim::desk_size())}});
+  cadfit::sim::ScannerOptions opt;
+  opt.stations = {{0.9, 1.2, 1.2}};
+  opt.azimuth_step_deg = 0.25;
+  opt.elevation_step_deg = 0.25;
+  opt.min_elevation_deg = -60;
+  opt.max_elevation_deg = 0;
+  const cadfit::sim::Scan scan = cadfit::sim::scan_scene(scene, opt);
+  std::vector<Eigen::Index> keep;
+  for (std::size_t i = 0; i < scan.cloud.size(); ++i) {
+    const Vector3d p = scan.cloud.point(i);
+    if (scan.object_ids[i] == 5 ||
+        (scan.object_ids[i] == 0 && std::hypot(p.x() - 2.5, p.y() - 2.5) < 1.5))
+      keep.push_back(static_cast<Eigen::Index>(i));
+  }
+  Eigen::Matrix3Xd pts(3, static_cast<Eigen::Index>(keep.size()));
+  for (std::size_t i = 0; i < keep.size(); ++i)
+    pts.col(static_cast<Eigen::Index>(i)) = scan.cloud.points.col(keep[i]);
+  const cadfit::PlaneSegmentation seg = cadfit::extract_planes(pts);
+  const auto hyps = cadfit::make_hypotheses(seg);
+  const cadfit::Hypothesis* h = nullptr;
+  for (const auto& x : hyps)
+    if (x.class_name == "desk") h = &x;
+  REQUIRE(h != nullptr);
+  const double pca_error = angle_diff_deg(yaw_deg(h->initial_poses[0].rotation), yaw, 180.0);
+  const cadfit::FurnitureFit fit = cadfit::fit_hypothesis(pts, *h, desk);
+  const double icp_error = angle_diff_deg(yaw_deg(fit.T_scene_model.rotation), yaw, 180.0);
+  const double pos_error = (fit.T_scene_model.translation - pose.translation).norm();
+  std::printf(
+      "table1 yaw %5.1f: PCA error %.3f deg, ICP error %.3f deg, position %.4f m, coverage "
+      "%.3f\n",
+      yaw, pca_error, icp_error, pos_error, fit.coverage.coverage);
+  CHECK(pca_error < 9.0);
+  CHECK(icp_error < 0.5);
+  CHECK(pos_error < 0.02);
+  CHECK(fit.accepted);
+}
+}  // namespace
+
+// One yaw in every build; the other five in the release builds (about 25 s of CPU each under
+// the sanitizers, where the one yaw already runs every stage).
+TEST_CASE("Table I: PCA yaw, then ICP yaw within half a degree (25 deg)",
+          "[pipeline][planes][table1]") {
+  check_table1_yaw(cadfit::make_furniture_model("desk", "desk", cadfit::sim::make_table()), 25.0);
+}
+
+TEST_CASE("Table I: PCA yaw, then ICP yaw within half a degree (5 more yaws)",
+          "[pipeline][planes][table1][heavy]") {
   const cadfit::FurnitureModel desk =
       cadfit::make_furniture_model("desk", "desk", cadfit::sim::make_table());
-  for (const double yaw : {12.0, 25.0, 55.0, 90.0, 125.0, 160.0}) {
-    INFO("yaw " << yaw);
-    cadfit::sim::Room room;
-    room.length = 5.0;
-    room.width = 5.0;
-    const auto pose = cadfit::sim::pose_xyz_yaw(2.5, 2.5, 0.72, yaw * deg);
-    const cadfit::sim::OfficeScene scene = cadfit::sim::make_scene(
-        room, {{"desk", pose, cadfit::sim::make_table(cadfit::sim::desk_size())}});
-    cadfit::sim::ScannerOptions opt;
-    opt.stations = {{0.9, 1.2, 1.2}};
-    opt.azimuth_step_deg = 0.25;
-    opt.elevation_step_deg = 0.25;
-    opt.min_elevation_deg = -60;
-    opt.max_elevation_deg = 0;
-    const cadfit::sim::Scan scan = cadfit::sim::scan_scene(scene, opt);
-    std::vector<Eigen::Index> keep;
-    for (std::size_t i = 0; i < scan.cloud.size(); ++i) {
-      const Vector3d p = scan.cloud.point(i);
-      if (scan.object_ids[i] == 5 ||
-          (scan.object_ids[i] == 0 && std::hypot(p.x() - 2.5, p.y() - 2.5) < 1.5))
-        keep.push_back(static_cast<Eigen::Index>(i));
-    }
-    Eigen::Matrix3Xd pts(3, static_cast<Eigen::Index>(keep.size()));
-    for (std::size_t i = 0; i < keep.size(); ++i)
-      pts.col(static_cast<Eigen::Index>(i)) = scan.cloud.points.col(keep[i]);
-    const cadfit::PlaneSegmentation seg = cadfit::extract_planes(pts);
-    const auto hyps = cadfit::make_hypotheses(seg);
-    const cadfit::Hypothesis* h = nullptr;
-    for (const auto& x : hyps)
-      if (x.class_name == "desk") h = &x;
-    REQUIRE(h != nullptr);
-    const double pca_error = angle_diff_deg(yaw_deg(h->initial_poses[0].rotation), yaw, 180.0);
-    const cadfit::FurnitureFit fit = cadfit::fit_hypothesis(pts, *h, desk);
-    const double icp_error = angle_diff_deg(yaw_deg(fit.T_scene_model.rotation), yaw, 180.0);
-    const double pos_error = (fit.T_scene_model.translation - pose.translation).norm();
-    std::printf(
-        "table1 yaw %5.1f: PCA error %.3f deg, ICP error %.3f deg, position %.4f m, coverage "
-        "%.3f\n",
-        yaw, pca_error, icp_error, pos_error, fit.coverage.coverage);
-    CHECK(pca_error < 9.0);
-    CHECK(icp_error < 0.5);
-    CHECK(pos_error < 0.02);
-    CHECK(fit.accepted);
-  }
+  for (const double yaw : {12.0, 55.0, 90.0, 125.0, 160.0}) check_table1_yaw(desk, yaw);
 }
 
 // The height gate (`FurnitureFitOptions::max_height_change`) measures from the nearest level
