@@ -74,10 +74,14 @@ struct Config {
 /// when the true model at its true pose (or fitted from it) scores higher than what was chosen,
 /// the search did not reach it.
 struct Diagnosis {
-  double chosen = 0;                 ///< the chosen fit's score
-  double true_ranked = 0;            ///< the true model's score in the ranking (its best start)
-  double at_truth = 0;               ///< the true model at the true pose, the same score
-  double at_truth_inlier = 0;        ///< its scan inlier rate
+  double chosen = 0;           ///< the chosen fit's score
+  double true_ranked = 0;      ///< the true model's score in the ranking (its best start)
+  double at_truth = 0;         ///< the true model at the true pose, the same score
+  double at_truth_inlier = 0;  ///< its scan inlier rate
+  /// The view evidence's parts at the true pose (silhouette, free space, visibility; 0 without
+  /// the evidence) and the score before them (inlier rate × depth consistency).
+  double at_truth_silhouette = 0, at_truth_free_space = 0, at_truth_visibility = 0,
+         at_truth_base = 0;
   double from_truth = 0;             ///< the true model fitted from the true pose
   std::string from_truth_best;       ///< the best model when every model starts from the true pose
   double from_truth_best_score = 0;  ///< its score
@@ -94,6 +98,7 @@ struct ObjectReport {
   std::size_t points = 0;
   double score = 0, rotation_deg = 0, translation_m = 0, size_error = 0, seconds = 0;
   double silhouette = 0, free_space = 0, visibility = 0, margin = 0;
+  double base = 0;  ///< the score without the view evidence (score / its three parts)
   bool ambiguous = false;
   Diagnosis diagnosis;  ///< with --diagnose
   std::string error;
@@ -263,6 +268,15 @@ inline Diagnosis diagnose(const ex::RgbdSolverConfig& sc, const cadfit::CloudD& 
   const cadfit::detail::DetectionScan scan = cadfit::detail::detection_scan(cloud, options);
   d.at_truth_inlier = cadfit::detail::scan_inlier(scan, library[j], o.T_camera_model.inverse());
   d.at_truth = cadfit::detail::pose_score(options, library[j], o.T_camera_model, d.at_truth_inlier);
+  d.at_truth_base = options.rescore
+                        ? options.rescore(library[j], o.T_camera_model, d.at_truth_inlier)
+                        : d.at_truth_inlier;
+  if (options.evidence) {
+    const cadfit::ViewEvidence ev = options.evidence(library[j], o.T_camera_model);
+    d.at_truth_silhouette = ev.silhouette;
+    d.at_truth_free_space = ev.free_space;
+    d.at_truth_visibility = ev.visibility;
+  }
   options.progress = {};
   options.multi_start.initial_guesses = {o.T_camera_model.inverse()};
   const cadfit::DetectionFit again = ex::fit_with(sc, cloud, library, options);
@@ -345,6 +359,8 @@ inline MethodRun run_method(const Config& c, const Library& lib, const cadfit::T
       r.silhouette = best.silhouette;
       r.free_space = best.free_space;
       r.visibility = best.visibility;
+      const double parts = best.silhouette * best.free_space * best.visibility;
+      r.base = fopt.evidence && parts > 0 ? best.score / parts : best.score;
       r.margin = fit.margin;
       r.ambiguous = fit.ambiguous;
       measure(o, truth, lib.all[best_all], best, r);
@@ -425,10 +441,14 @@ inline Summary print_table(const MethodRun& run) {
                                                     : "SCORING (chosen outscores truth)";
       std::printf(
           "D %-3d %-10s %-10s %.4f %.4f %.4f [%.3f] %.4f; %s %.4f: %s; true model's fit: up "
-          "%.1f deg, rotation %.1f deg, %.1f mm, scale x%.3f\n",
+          "%.1f deg, rotation %.1f deg, %.1f mm, scale x%.3f\n"
+          "  parts (base x silhouette x free space x visibility): chosen %.4f x %.4f x %.4f x "
+          "%.4f, true at true pose %.4f x %.4f x %.4f x %.4f\n",
           r.index, r.truth.c_str(), r.best.c_str(), d.chosen, d.true_ranked, d.at_truth,
           d.at_truth_inlier, d.from_truth, d.from_truth_best.c_str(), d.from_truth_best_score,
-          verdict, d.true_up_deg, d.true_rot_deg, 1000 * d.true_translation_m, d.true_scale_ratio);
+          verdict, d.true_up_deg, d.true_rot_deg, 1000 * d.true_translation_m, d.true_scale_ratio,
+          r.base, r.silhouette, r.free_space, r.visibility, d.at_truth_base, d.at_truth_silhouette,
+          d.at_truth_free_space, d.at_truth_visibility);
     }
   }
   return s;
@@ -460,6 +480,10 @@ inline ex::JsonValue method_json(const MethodRun& run, const Summary& s) {
         o["diagnosis"] = {{"chosen", r.diagnosis.chosen},
                           {"true_ranked", r.diagnosis.true_ranked},
                           {"true_at_true_pose", r.diagnosis.at_truth},
+                          {"true_at_true_pose_base", r.diagnosis.at_truth_base},
+                          {"true_at_true_pose_silhouette", r.diagnosis.at_truth_silhouette},
+                          {"true_at_true_pose_free_space", r.diagnosis.at_truth_free_space},
+                          {"true_at_true_pose_visibility", r.diagnosis.at_truth_visibility},
                           {"true_from_true_pose", r.diagnosis.from_truth},
                           {"best_from_true_pose", r.diagnosis.from_truth_best},
                           {"true_fit_up_deg", r.diagnosis.true_up_deg},
