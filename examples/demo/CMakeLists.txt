@@ -17,9 +17,9 @@ if(CADFIT_BUILD_TESTS)
               -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/rgbd-test -P ${CMAKE_CURRENT_SOURCE_DIR}/check_rgbd.cmake)
   set_tests_properties(rgbd_on_demo_inputs PROPERTIES TIMEOUT 600)
   # Issue 15's bars over several seeds (check_seeds.cmake), at what the pipeline reaches now on
-  # seeds 5 and 6 (measured, see the rgbd note of issue 15): scale-ICP (view evidence and the
-  # score search) 5/6 top-1, 1 gross miss (mug_08's handle turned 42 deg, the right model within
-  # 1.2 mm and 0.2%), upper median size error 0.56% (4.7% before the score search: the bar fails
+  # seeds 5 and 6 (measured, see the rgbd note of issue 15): scale-ICP (view evidence, score
+  # search and 6 axis turns) 5/6 top-1, no gross miss (mug_08's handle was turned 42 deg without
+  # the axis starts), upper median size error 0.68% (4.7% before the score search: the bar fails
   # there); CPD 3/6, 1 gross miss, 5.1%. Over seeds 1-6 it is 15/18 and 7/18.
   add_test(NAME demo_seeds
       COMMAND ${CMAKE_COMMAND} -DDEMO=$<TARGET_FILE:cadfit-demo>

@@ -129,7 +129,9 @@ bool parse_flags(int argc, char** argv, dm::Config& c) {
             "also start every model with its up axis along the object cloud's axis of "
             "revolution, both ways, at N turns about it (FitOptions::axis_turns; 0: off; "
             "default " +
-                std::to_string(c.axis_turns) + ")")
+                std::to_string(dm::sicp_axis_turns) +
+                " for scale-ICP, off for CPD; seeds 1-6, scale-ICP: gross misses 3 -> 2, "
+                "median size error 0.92% -> 0.85%, top-1 15/18 either way)")
       .require([](int n) { return n >= 0; }, "--axis-turns must be >= 0");
   cl.option("--score-search", c.score_search, "N",
             "pattern search of the pose on the score itself for the N best models, with the "

@@ -37,6 +37,12 @@ inline constexpr double bar_translation_m = 0.015;  ///< median translation erro
 inline constexpr double bar_size = 0.10;            ///< median relative size error
 // CPD's E-step costs O(M·N) per iteration: smaller clouds keep it in the demo's budget.
 inline constexpr int cpd_cloud_points = 100, cpd_model_points = 150;
+/// Axis starts for scale-ICP by default (FitOptions::axis_turns; --axis-turns). Seeds 1-6, 1
+/// thread, with the view evidence and the score search: 0 -> 6 keeps top-1 at 15/18, gross
+/// misses 3 -> 2 (seed 6's mug_08 handle 42 deg -> right; seed 2's mug_06 handle 31 -> 67 deg),
+/// median size error 0.92% -> 0.85%, ~+8% CPU; 4: 14/18, 1 gross, 0.92%. CPD keeps the
+/// library's (off): axis starts made its median size error worse (see FitOptions::axis_turns).
+inline constexpr int sicp_axis_turns = 6;
 
 /// What the command line asks for.
 struct Config {
@@ -59,7 +65,9 @@ struct Config {
   std::string write_inputs;                              ///< --write-inputs DIR
   int cross_starts = cadfit::FitOptions{}.cross_starts;  ///< --cross-starts N
   int turn_starts = cadfit::FitOptions{}.turn_starts;    ///< --turn-starts N
-  int axis_turns = cadfit::FitOptions{}.axis_turns;      ///< --axis-turns N
+  /// --axis-turns N (FitOptions::axis_turns); -1 (the default): `sicp_axis_turns` for
+  /// scale-ICP, the library's (off) for CPD.
+  int axis_turns = -1;
   /// --score-search N: FitOptions::score_search_models (it runs with the view evidence only)
   std::size_t score_search = 4;
   bool cross_starts_scale_icp = false;                               ///< --cross-starts-sicp
@@ -323,7 +331,9 @@ inline MethodRun run_method(const Config& c, const Library& lib, const cadfit::T
   fopt.cross_starts_scale_icp = c.cross_starts_scale_icp;
   fopt.multi_start.score_epsilon = c.score_epsilon;
   fopt.turn_starts = c.turn_starts;
-  fopt.axis_turns = c.axis_turns;
+  fopt.axis_turns = c.axis_turns >= 0 ? c.axis_turns
+                    : cpd             ? cadfit::FitOptions{}.axis_turns
+                                      : sicp_axis_turns;
   fopt.score_search_models = c.score_search;
   const auto m0 = std::chrono::steady_clock::now();
   const std::clock_t c0 = std::clock();
