@@ -120,4 +120,5 @@ if(CADFIT_CONSUMER_TESTS)
     COMMAND ${CMAKE_COMMAND} -DSOURCE_DIR=${PROJECT_SOURCE_DIR} -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/consumer_sub
             -DMODE=add_subdirectory -DGENERATOR=${CMAKE_GENERATOR} "-DARGS=${CADFIT_DATA_DIR}/stanford_bunny/reconstruction/bun_zipper_res2.ply;${CADFIT_DATA_DIR}/pcl/bun4.pcd" -DNANOFLANN_DIR=${CADFIT_NANOFLANN_INCLUDE_DIR} -P ${CMAKE_CURRENT_SOURCE_DIR}/consumer/run_consumer.cmake)
   set_tests_properties(consumer_find_package consumer_add_subdirectory PROPERTIES TIMEOUT 600)
+  set_tests_properties(consumer_find_package consumer_add_subdirectory PROPERTIES COST 60)
 endif()

@@ -27,4 +27,9 @@ if(CADFIT_BUILD_TESTS)
               "-DMIN_TOP1=5;3" "-DMAX_GROSS=1;1" "-DMAX_SIZE=0.015;0.06"
               -P ${CMAKE_CURRENT_SOURCE_DIR}/check_seeds.cmake)
   set_tests_properties(demo_seeds PROPERTIES TIMEOUT 900)
+  # The three longest tests of the release build (single-threaded demo runs): started first, so
+  # that the short tests fill the other core (ctest -j orders by COST when it has no timings).
+  set_tests_properties(demo_seeds PROPERTIES COST 180)
+  set_tests_properties(rgbd_on_demo_inputs PROPERTIES COST 120)
+  set_tests_properties(demo PROPERTIES COST 90)
 endif()
