@@ -3,10 +3,12 @@
 // partial view of an ellipsoid; and against the truth the view was made from.
 #include <cadfit/icp/refine_visible.hpp>
 #include <cadfit/mesh/sample.hpp>
+#include <cadfit/search/cell_index.hpp>
 
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <memory>
 #include <utility>
 #include <vector>
 
@@ -177,4 +179,37 @@ TEST_CASE("refine_visible refuses a samples tree of another size", "[icp][refine
                   cadfit::Error);
   const cadfit::KdTree<double> other_scan(Eigen::Matrix3Xd(scan.leftCols(20)));
   CHECK_THROWS_AS(cadfit::refine_visible(scan, other_scan, samples, pose), cadfit::Error);
+}
+
+TEST_CASE("refine_visible through a cell index of the samples: the kd-tree's refinement",
+          "[icp][refine_visible]") {
+  std::mt19937_64 rng(8);
+  const cadfit::TriangleMeshD mesh = refine_ellipsoid();
+  const cadfit::CloudD samples = cadfit::sample_mesh_grid(mesh, 6.0);
+  cadfit::Similarity3d truth;
+  truth.rotation = cadfit_test::uniform_rotation(rng);
+  truth.translation = Eigen::Vector3d(-0.02, 0.01, 0.55);
+  truth.scale = 0.001;
+  const Eigen::Matrix3Xd scan = refine_view(mesh, truth, rng);
+  const cadfit::KdTree<double> scan_tree(scan);
+  auto samples_tree = std::make_shared<const cadfit::KdTree<double>>(samples.points);
+  const cadfit::CellIndex<double> cells(samples_tree);
+  for (int trial = 0; trial < 2; ++trial) {
+    cadfit::Similarity3d start = truth;
+    start.rotation = cadfit_test::random_rotation(rng, 0.1) * truth.rotation;
+    start.translation += 0.005 * cadfit_test::random_unit(rng);
+    start.scale *= trial ? 1.06 : 0.95;
+    cadfit::VisibleRefineOptions o;
+    o.scale = {0.5 * truth.scale, 2.0 * truth.scale};
+    o.max_iterations = 25;
+    o.model_keep = trial ? 0.7 : 1.0;
+    const auto kd = cadfit::refine_visible(scan, scan_tree, samples, *samples_tree, start, o);
+    const auto got = cadfit::refine_visible(scan, scan_tree, samples, cells, start, o);
+    CHECK(got.iterations == kd.iterations);
+    CHECK(got.visible == kd.visible);
+    CHECK(got.rmse == kd.rmse);
+    CHECK(got.T_camera_model.rotation == kd.T_camera_model.rotation);
+    CHECK(got.T_camera_model.translation == kd.T_camera_model.translation);
+    CHECK(got.T_camera_model.scale == kd.T_camera_model.scale);
+  }
 }

@@ -604,6 +604,22 @@ struct Icp {
   }
 };
 
+/// `icp` with every policy and setting kept and `NewIndex` as the target's search index type
+/// (e.g. a `CellIndex<double>` of a target searched many times): the same solves, through
+/// another index (the same answers when both are exact and no nearest point ties).
+template <SearchIndex NewIndex, IcpEstimator E, IcpMatcher M, IcpRejector R, ParallelPolicy P,
+          SearchIndex I>
+requires IcpMatcher<M, NewIndex>
+[[nodiscard]] Icp<E, M, R, P, NewIndex> with_index(const Icp<E, M, R, P, I>& icp) {
+  Icp<E, M, R, P, NewIndex> out;
+  out.estimator = icp.estimator;
+  out.matcher = icp.matcher;
+  out.rejector = icp.rejector;
+  out.parallel = icp.parallel;
+  out.options = icp.options;
+  return out;
+}
+
 /// Point-to-point ICP.
 using PointToPointIcp = Icp<PointToPoint>;
 /// Point-to-plane ICP.

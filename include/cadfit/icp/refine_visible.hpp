@@ -7,6 +7,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <concepts>
 #include <cstddef>
 #include <cstdint>
 #include <functional>
@@ -21,6 +22,7 @@
 #include "cadfit/cloud/similarity.hpp"
 #include "cadfit/core/status.hpp"
 #include "cadfit/estimate/umeyama.hpp"
+#include "cadfit/search/cell_index.hpp"
 #include "cadfit/search/kdtree.hpp"
 
 namespace cadfit {
@@ -90,20 +92,22 @@ void check_refine_visible_clouds(const Scan& scan, const CloudD& samples) {
 ///
 /// `scan` is in the camera frame, `scan_tree` its kd-tree (built once by the caller and shared),
 /// `samples` the model's samples with outward normals (model frame), `samples_tree` a kd-tree of
-/// `samples.points` in the same order (e.g. `LibraryModel::tree`; the overload without it builds
-/// one). The visible set changes every round, but the nearest visible sample of a scan point is
-/// found in `samples_tree` (the scan point taken to the model frame, the samples that are not
-/// visible skipped), so no tree is built per round; both searches start from the previous
+/// `samples.points` in the same order, or a `CellIndex` of them (e.g. `LibraryModel::tree` or
+/// `LibraryModel::cell_index()`: the same pairs but for exact ties; the overload without it
+/// builds a kd-tree). The visible set changes every round, but the nearest visible sample of a scan
+/// point is found in `samples_tree` (the scan point taken to the model frame, the samples that are
+/// not visible skipped), so no tree is built per round; both searches start from the previous
 /// round's match (`KdTree::nearest_near`: its ring of neighbours usually certifies the answer
 /// without a search; exact either way, the same pairs as searching a tree of the visible
 /// samples but for exact ties). Throws `Error` for samples without normals, empty
 /// inputs, a `samples_tree` of another size, or options out of range. Returns the start pose
 /// unchanged when fewer than 3 samples are visible. O(iterations × (N + M) log(N + M)), no
 /// allocation per round. Pure.
-template <PointCloud Scan>
+template <PointCloud Scan, class SamplesIndex>
+requires std::same_as<SamplesIndex, KdTree<double>> || std::same_as<SamplesIndex, CellIndex<double>>
 [[nodiscard]] VisibleRefinement refine_visible(const Scan& scan, const KdTree<double>& scan_tree,
                                                const CloudD& samples,
-                                               const KdTree<double>& samples_tree,
+                                               const SamplesIndex& samples_tree,
                                                const Similarity3d& T_camera_model,
                                                const VisibleRefineOptions& options = {}) {
   detail::check_refine_visible_clouds(scan, samples);
