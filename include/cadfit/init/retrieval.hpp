@@ -9,9 +9,11 @@
 #include <algorithm>
 #include <cctype>
 #include <cmath>
+#include <concepts>
 #include <cstddef>
 #include <filesystem>
 #include <memory>
+#include <mutex>
 #include <optional>
 #include <string>
 #include <utility>
@@ -21,10 +23,12 @@
 #include "cadfit/cloud/eigen.hpp"
 #include "cadfit/core/registration.hpp"
 #include "cadfit/core/status.hpp"
+#include "cadfit/icp/icp.hpp"
 #include "cadfit/init/multistart.hpp"
 #include "cadfit/io/io.hpp"
 #include "cadfit/mesh/sample.hpp"
 #include "cadfit/mesh/triangle_mesh.hpp"
+#include "cadfit/search/cell_index.hpp"
 #include "cadfit/search/kdtree.hpp"
 
 namespace cadfit {
@@ -36,6 +40,14 @@ struct SamplingSpec {
   std::size_t target_points = 3000;  ///< samples aimed at when `spacing` is 0
 };
 
+namespace detail {
+/// A model's cell index, built at the first ask (`LibraryModel::cell_index`).
+struct LazyCellIndex {
+  std::once_flag once;                             ///< builds `index` once
+  std::shared_ptr<const CellIndex<double>> index;  ///< null until then
+};
+}  // namespace detail
+
 /// One model of a library.
 struct LibraryModel {
   std::string name;                            ///< e.g. the file path relative to the library root
@@ -43,6 +55,23 @@ struct LibraryModel {
   CloudD samples;                              ///< grid samples of the surface, with face normals
   std::shared_ptr<const KdTree<double>> tree;  ///< kd-tree of `samples`
   double spacing = 0.0;                        ///< the grid spacing used (model units)
+  /// The cell index of `cell_index()`, shared by the copies of this model (made anew, e.g.
+  /// `std::make_shared<detail::LazyCellIndex>()`, by one that changes `tree` or `samples`).
+  std::shared_ptr<detail::LazyCellIndex> cells = std::make_shared<detail::LazyCellIndex>();
+
+  /// An exact nearest-point index of `samples` (`CellIndex` over `tree`, or over a kd-tree of
+  /// `samples` when `tree` is null), built at the first call and kept: the library's solves
+  /// search the model through it (the same answers as `tree`, faster). Thread-safe. Memory: a
+  /// few hundred kB for a model of 3,000 samples (`CellIndex::memory_bytes`), only for the
+  /// models asked for. Throws `Error` as `KdTree` does for samples it cannot index.
+  [[nodiscard]] const std::shared_ptr<const CellIndex<double>>& cell_index() const {
+    if (!cells) throw Error(Status::invalid_argument, "LibraryModel " + name + ": null cells");
+    std::call_once(cells->once, [&] {
+      cells->index = std::make_shared<const CellIndex<double>>(
+          tree ? tree : std::make_shared<const KdTree<double>>(samples.points));
+    });
+    return cells->index;
+  }
 };
 
 /// A set of CAD models, each sampled and indexed once. Not thread-safe to modify; once built,
@@ -166,9 +195,36 @@ struct RetrievalEntry {
 };
 
 namespace detail {
+/// Whether `Solver` is an ICP whose target index is a library model's `CellIndex<double>`.
+template <class Solver>
+inline constexpr bool searches_cells = requires {
+  typename Solver::Target::IndexType;
+  requires std::same_as<typename Solver::Target::IndexType, CellIndex<double>>;
+};
+
+/// The solver a library model is fitted with: an ICP over a `KdTree<double>` becomes the same
+/// ICP over the model's `CellIndex<double>` (`with_index`: the same answers, faster queries);
+/// any other solver is returned as it is.
+template <Registration Solver>
+[[nodiscard]] auto library_solver(const Solver& solver) {
+  if constexpr (requires {
+                  typename Solver::Target::IndexType;
+                  requires std::same_as<typename Solver::Target::IndexType, KdTree<double>>;
+                  with_index<CellIndex<double>>(solver);
+                }) {
+    return with_index<CellIndex<double>>(solver);
+  } else {
+    return solver;
+  }
+}
+
+/// `solver`'s target for `model`: its cell index (`LibraryModel::cell_index`) for a solver over
+/// one, its kd-tree for a solver that takes it, else its samples.
 template <Registration Solver>
 typename Solver::Target prepare_library_model(const Solver& solver, const LibraryModel& model) {
-  if constexpr (requires { solver.prepare(model.tree); }) {
+  if constexpr (searches_cells<Solver>) {
+    return solver.prepare(model.cell_index());
+  } else if constexpr (requires { solver.prepare(model.tree); }) {
     return solver.prepare(model.tree);
   } else {
     return solver.prepare(model.samples);
