@@ -265,7 +265,7 @@ struct FitOptions {
 
 namespace detail {
 /// The scale-ICP of the polish and of `FitOptions::scale_icp_starts` (scan → model, untrimmed).
-using ScaleIcp = Icp<ScaledPointToPoint, KdTreeMatcher, Trimmed>;
+using ScaleIcp = Icp<ScaledPointToPoint, KdTreeMatcher, Trimmed, Serial, CellIndex<double>>;
 
 /// That scale-ICP with `iterations` rounds at most, tolerances 1e-5, scale inside `window`.
 inline ScaleIcp polish_icp(int iterations, const std::optional<ScaleBounds>& window) {
@@ -478,7 +478,8 @@ inline double pose_score(const FitOptions& options, const LibraryModel& model,
 /// The scan inlier rate of scan → model `T_model_scan` at the scan's ε.
 inline double scan_inlier(const DetectionScan& d, const LibraryModel& model,
                           const Similarity3d& T_model_scan) {
-  return source_inlier_rate(d.points, *model.tree, T_model_scan, d.multi_start.score_epsilon);
+  return source_inlier_rate(d.points, *model.cell_index(), T_model_scan,
+                            d.multi_start.score_epsilon);
 }
 
 /// Indices 0..n−1 by `key(i)`, largest first; equal keys keep index order.
@@ -530,7 +531,7 @@ void run_starts(const DetectionScan& d, const LibraryModel& model, const FitOpti
                 static_cast<std::size_t>(scan.cols()) > 2 * options.coarse_points;
   if constexpr (!requires(Use u) { u.options.max_iterations; }) coarse = false;
   if (!coarse) {
-    for (const Start& st : multi_start(use, scan, target, *model.tree, mo).starts)
+    for (const Start& st : multi_start(use, scan, target, *model.cell_index(), mo).starts)
       add(st, st.score);
     return;
   }
@@ -539,11 +540,11 @@ void run_starts(const DetectionScan& d, const LibraryModel& model, const FitOpti
     quick.options.max_iterations =
         std::min(quick.options.max_iterations, options.coarse_iterations);
     const Eigen::Matrix3Xd sub = strided_subsample(scan, options.coarse_points);
-    std::vector<Start> rough = multi_start(quick, sub, target, *model.tree, mo).starts;
+    std::vector<Start> rough = multi_start(quick, sub, target, *model.cell_index(), mo).starts;
     std::vector<double> rough_scores(rough.size()), rough_inliers(rough.size());
     for (std::size_t k = 0; k < rough.size(); ++k) {
-      rough_inliers[k] =
-          source_inlier_rate(scan, *model.tree, rough[k].result.transform, mo.score_epsilon);
+      rough_inliers[k] = source_inlier_rate(scan, *model.cell_index(), rough[k].result.transform,
+                                            mo.score_epsilon);
       rough_scores[k] =
           pose_score(options, model, rough[k].result.transform.inverse(), rough_inliers[k]);
     }
@@ -555,7 +556,7 @@ void run_starts(const DetectionScan& d, const LibraryModel& model, const FitOpti
     fine.initial_guesses.clear();
     for (std::size_t r = 0; r < nf; ++r)
       fine.initial_guesses.push_back(rough[by[r]].result.transform);
-    for (Start& st : multi_start(use, scan, target, *model.tree, fine).starts) {
+    for (Start& st : multi_start(use, scan, target, *model.cell_index(), fine).starts) {
       const Start& from = rough[by[st.rotation_index]];
       st.rotation_index = from.rotation_index;
       st.initial = from.initial;
@@ -606,14 +607,16 @@ template <Registration Solver>
     msi.scale_guess_bounds = {lo, hi};
     m.window = ScaleBounds{lo, hi};
   }
-  run_starts(d, model, options, s, prepare_library_model(s, model), msi, m);
-  if constexpr (Solver::estimates_scale && !std::is_same_v<Solver, ScaleIcp>) {
+  const auto ls = library_solver(s);  // over the model's cell index
+  run_starts(d, model, options, ls, prepare_library_model(ls, model), msi, m);
+  if constexpr (Solver::estimates_scale &&
+                !std::is_same_v<decltype(library_solver(solver)), ScaleIcp>) {
     if (options.scale_icp_starts && !m.fits.starts.empty()) {
       const ScaleIcp icp = polish_icp(options.polish_iterations, m.window);
       MultiStartOptions mss = msi;
       mss.initial_guesses.clear();
       for (const Start& st : m.fits.starts) mss.initial_guesses.push_back(st.initial);
-      run_starts(d, model, options, icp, icp.prepare(model.tree), mss, m);
+      run_starts(d, model, options, icp, icp.prepare(model.cell_index()), mss, m);
     }
   }
   m.rank();
@@ -665,7 +668,7 @@ inline void cross_starts_stage(const DetectionScan& d, const ModelLibrary& libra
     }
     if (seeds.empty()) continue;
     const ScaleIcp icp = polish_icp(options.polish_iterations, m.window);
-    const ScaleIcp::Target target = icp.prepare(model.tree);
+    const ScaleIcp::Target target = icp.prepare(model.cell_index());
     const std::size_t before = m.fits.starts.size();
     for (std::size_t q = 0; q < seeds.size(); ++q) {
       Similarity3d T_model_scan = seeds[q].inverse();
@@ -717,10 +720,11 @@ inline void refine_visible_stage(DetectionScan& d, const LibraryModel& model,
     for (const double keep : {options.refine.model_keep, options.refine_occluded_keep}) {
       if (!(keep > 0.0)) continue;
       ro.model_keep = keep;
-      // The library's tree of the samples, built once, instead of one per call.
+      // The library's cell index of the samples (over its tree), built once, not a tree per call.
       const VisibleRefinement ref =
-          model.tree ? refine_visible(d.points, scan_tree, model.samples, *model.tree, T0, ro)
-                     : refine_visible(d.points, scan_tree, model.samples, T0, ro);
+          model.tree
+              ? refine_visible(d.points, scan_tree, model.samples, *model.cell_index(), T0, ro)
+              : refine_visible(d.points, scan_tree, model.samples, T0, ro);
       const Similarity3d T_model_scan = ref.T_camera_model.inverse();
       const double inlier = scan_inlier(d, model, T_model_scan);
       adopt_if_better(m.fit, pose_score(options, model, ref.T_camera_model, inlier), inlier,
@@ -737,7 +741,7 @@ inline void polish_stage(const DetectionScan& d, const LibraryModel& model,
                          const FitOptions& options, ModelStarts& m) {
   if (!(options.polish_starts > 0)) return;
   const ScaleIcp icp = polish_icp(options.polish_iterations, m.window);
-  const ScaleIcp::Target target = icp.prepare(model.tree);
+  const ScaleIcp::Target target = icp.prepare(model.cell_index());
   std::vector<Similarity3d> seeds{m.fit.T_model_scan};
   const std::size_t n =
       std::min<std::size_t>(static_cast<std::size_t>(options.polish_starts), m.order.size());
@@ -762,11 +766,11 @@ inline void scale_search_stage(const DetectionScan& d, const LibraryModel& model
   if (!(options.evidence && options.scale_search_starts > 0 && options.scale_search_steps > 0))
     return;
   ModelFit& f = m.fit;
-  using FixedScaleIcp = Icp<ScaledPointToPoint, KdTreeMatcher, Trimmed>;
+  using FixedScaleIcp = Icp<ScaledPointToPoint, KdTreeMatcher, Trimmed, Serial, CellIndex<double>>;
   FixedScaleIcp icp;
   icp.rejector.overlap = 0.9;  // mixed pixels and background at the mask border
   icp.options.max_iterations = options.scale_search_iterations;
-  const FixedScaleIcp::Target target = icp.prepare(model.tree);
+  const FixedScaleIcp::Target target = icp.prepare(model.cell_index());
   const double s_lo = m.window ? 1.0 / m.window->hi : 0.0,
                s_hi = m.window ? 1.0 / m.window->lo : std::numeric_limits<double>::infinity();
   std::vector<Similarity3d> seeds{f.T_camera_model};
@@ -813,7 +817,7 @@ inline void settle_stage(const DetectionScan& d, const LibraryModel& model,
   std::optional<ScaleBounds> bounds = m.window;
   if (f.scale_searched) bounds = ScaleBounds{f.T_model_scan.scale, f.T_model_scan.scale};
   const ScaleIcp icp = polish_icp(options.settle_iterations, bounds);
-  const Result res = icp.solve(d.points, icp.prepare(model.tree), f.T_model_scan);
+  const Result res = icp.solve(d.points, icp.prepare(model.cell_index()), f.T_model_scan);
   if (res.status != Status::ok) return;
   const double inlier = scan_inlier(d, model, res.transform);
   const double sc = pose_score(options, model, res.transform.inverse(), inlier);
@@ -829,7 +833,7 @@ inline std::pair<double, double> scan_inlier_rmse(const DetectionScan& d, const 
   const Eigen::Matrix3d sR = T_model_scan.scale * T_model_scan.rotation;
   double sum = 0.0;
   for (Eigen::Index i = 0; i < d.points.cols(); ++i)
-    sum += index_nearest(*model.tree, sR * d.points.col(i) + T_model_scan.translation)
+    sum += index_nearest(*model.cell_index(), sR * d.points.col(i) + T_model_scan.translation)
                .squared_distance;
   const auto n = static_cast<double>(d.points.cols());
   return {scan_inlier(d, model, T_model_scan), std::sqrt(sum / n) / T_model_scan.scale};
@@ -934,7 +938,8 @@ template <Registration Solver, PointCloud Scan>
     models.push_back(detail::first_pass(scan, library, i, solver, options));
   const std::vector<char> finish = detail::models_to_finish(models, options);
   if constexpr (Solver::estimates_scale)
-    if (!std::is_same_v<Solver, detail::ScaleIcp> || options.cross_starts_scale_icp)
+    if (!std::is_same_v<decltype(detail::library_solver(solver)), detail::ScaleIcp> ||
+        options.cross_starts_scale_icp)
       detail::cross_starts_stage(scan, library, options, finish, models);
   for (std::size_t i = 0; i < library.size(); ++i) {
     const LibraryModel& model = library[i];
