@@ -15,6 +15,10 @@
 //                                     start 3 deg / 4 mm / 5% off (serial kernel: the 2-thread
 //                                     row shows that nothing else runs)
 //   BM_RgbdScanInlier/threads         the scan inlier rate of one pose (every start's score)
+//   BM_RgbdStarts<index>/threads      one model's first pass: the demo's scale-ICP from the 24
+//                                     starts of object 0 against its true model, scored, with
+//                                     the model's kd-tree (kdtree) or its cell index (cells) as
+//                                     the target's index (the same solves; cells: fit_detection's)
 // Planes (pipeline/planes.hpp), on the real Kinect frame pcl/office1.pcd (254,456 points, 640 x
 // 480) with the Sweet Home 3D models and manifest of tests/pipeline_planes/test_office1.cpp:
 //   BM_PlanesLevel, BM_PlanesExtract, BM_PlanesHypotheses, BM_PlanesFit (fit_hypotheses +
@@ -285,6 +289,35 @@ void BM_RgbdScanInlier(benchmark::State& state) {
   state.counters["inlier_rate"] = rate;
 }
 BENCHMARK(BM_RgbdScanInlier)->Apply(kernel_args);
+
+/// One model's 24 starts (the first pass's kernel) through the kd-tree or the cell index.
+void BM_RgbdStarts(benchmark::State& state, bool cells) {
+  const RgbdKernelInputs& k = rgbd_kernel_inputs();
+  const int threads = static_cast<int>(state.range(0));
+  cadfit::set_threads(threads);
+  ex::RgbdSolverConfig sc;
+  sc.method = "sicp";
+  const auto kd = ex::make_scale_icp(sc);
+  const auto cell = cadfit::with_index<cadfit::CellIndex<double>>(kd);
+  cadfit::MultiStartOptions mo;
+  mo.threads = threads;
+  mo.score_epsilon = k.epsilon;
+  (void)k.model->cell_index();  // built once, outside the timing (as the library keeps it)
+  double best = 0.0;
+  for (auto _ : state) {
+    const cadfit::MultiStartResult r =
+        cells ? cadfit::multi_start(cell, k.cloud->points, cell.prepare(k.model->cell_index()),
+                                    *k.model->cell_index(), mo)
+              : cadfit::multi_start(kd, k.cloud->points, kd.prepare(k.model->tree), *k.model->tree,
+                                    mo);
+    best = r.best().score;
+    benchmark::DoNotOptimize(best);
+  }
+  state.counters["best_score"] = best;
+  state.counters["grid_kB"] = static_cast<double>(k.model->cell_index()->memory_bytes()) / 1024.0;
+}
+BENCHMARK_CAPTURE(BM_RgbdStarts, kdtree, false)->Apply(kernel_args);
+BENCHMARK_CAPTURE(BM_RgbdStarts, cells, true)->Apply(kernel_args);
 
 // ---------------------------------------------------------------------------------------------
 // Planes
