@@ -16,7 +16,8 @@
 //                                     row shows that nothing else runs)
 //   BM_RgbdScanInlier/threads         the scan inlier rate of one pose (every start's score)
 //   BM_RgbdStarts<index>/threads      one model's first pass: the demo's scale-ICP from the 24
-//                                     starts of object 0 against its true model, scored, with
+//                                     starts of object 0 against its true model in the first
+//                                     pass's scale window, scored, with
 //                                     the model's kd-tree (kdtree) or its cell index (cells) as
 //                                     the target's index (the same solves; cells: fit_detection's)
 // Planes (pipeline/planes.hpp), on the real Kinect frame pcl/office1.pcd (254,456 points, 640 x
@@ -297,23 +298,29 @@ void BM_RgbdStarts(benchmark::State& state, bool cells) {
   cadfit::set_threads(threads);
   ex::RgbdSolverConfig sc;
   sc.method = "sicp";
-  const auto kd = ex::make_scale_icp(sc);
+  // the first pass's scale window (FitOptions' defaults, model diagonal over scan diagonal)
+  const cadfit::FitOptions fo;
+  const double rho = cadfit::detail::diagonal_of(k.model->samples.points) /
+                     cadfit::detail::diagonal_of(k.cloud->points);
+  const cadfit::ScaleBounds window{fo.scale_window_lo * rho, fo.scale_window_hi * rho};
+  const auto kd = cadfit::with_scale_bounds(ex::make_scale_icp(sc), window);
   const auto cell = cadfit::with_index<cadfit::CellIndex<double>>(kd);
   cadfit::MultiStartOptions mo;
   mo.threads = threads;
   mo.score_epsilon = k.epsilon;
+  mo.scale_guess_bounds = window;
   (void)k.model->cell_index();  // built once, outside the timing (as the library keeps it)
-  double best = 0.0;
+  std::size_t starts = 0;
   for (auto _ : state) {
     const cadfit::MultiStartResult r =
         cells ? cadfit::multi_start(cell, k.cloud->points, cell.prepare(k.model->cell_index()),
                                     *k.model->cell_index(), mo)
               : cadfit::multi_start(kd, k.cloud->points, kd.prepare(k.model->tree), *k.model->tree,
                                     mo);
-    best = r.best().score;
-    benchmark::DoNotOptimize(best);
+    starts = r.starts.size();
+    benchmark::DoNotOptimize(r.starts.data());
   }
-  state.counters["best_score"] = best;
+  state.counters["starts"] = static_cast<double>(starts);
   state.counters["grid_kB"] = static_cast<double>(k.model->cell_index()->memory_bytes()) / 1024.0;
 }
 BENCHMARK_CAPTURE(BM_RgbdStarts, kdtree, false)->Apply(kernel_args);
