@@ -55,4 +55,40 @@ inline double angle_diff_deg(double a, double b, double period = 360.0) {
   return std::min(d, period - d);
 }
 
+/// The paper's Table I scene: one desk at `yaw_deg` degrees in a 5 × 5 m room, scanned from one
+/// off-axis station (0.25° steps: a partial, density-varying view), cropped to the desk and the
+/// floor around it (walls add nothing but time). `pose` is the desk's true pose.
+struct Table1Scan {
+  cadfit::Similarity3d pose;  ///< scene ← desk model
+  Eigen::Matrix3Xd points;    ///< the kept scan points
+};
+
+inline Table1Scan table1_scan(double yaw_deg) {
+  cadfit::sim::Room room;
+  room.length = 5.0;
+  room.width = 5.0;
+  Table1Scan out;
+  out.pose = cadfit::sim::pose_xyz_yaw(2.5, 2.5, 0.72, yaw_deg * std::numbers::pi / 180.0);
+  const cadfit::sim::OfficeScene scene = cadfit::sim::make_scene(
+      room, {{"desk", out.pose, cadfit::sim::make_table(cadfit::sim::desk_size())}});
+  cadfit::sim::ScannerOptions opt;
+  opt.stations = {{0.9, 1.2, 1.2}};
+  opt.azimuth_step_deg = 0.25;
+  opt.elevation_step_deg = 0.25;
+  opt.min_elevation_deg = -60;
+  opt.max_elevation_deg = 0;
+  const cadfit::sim::Scan scan = cadfit::sim::scan_scene(scene, opt);
+  std::vector<Eigen::Index> keep;
+  for (std::size_t i = 0; i < scan.cloud.size(); ++i) {
+    const Eigen::Vector3d p = scan.cloud.point(i);
+    if (scan.object_ids[i] == 5 ||
+        (scan.object_ids[i] == 0 && std::hypot(p.x() - 2.5, p.y() - 2.5) < 1.5))
+      keep.push_back(static_cast<Eigen::Index>(i));
+  }
+  out.points.resize(3, static_cast<Eigen::Index>(keep.size()));
+  for (std::size_t i = 0; i < keep.size(); ++i)
+    out.points.col(static_cast<Eigen::Index>(i)) = scan.cloud.points.col(keep[i]);
+  return out;
+}
+
 }  // namespace scene_test

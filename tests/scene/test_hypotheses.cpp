@@ -147,30 +147,7 @@ TEST_CASE("PCA yaw of a scanned table top at the paper's Table I angles",
           "[scene][hypotheses][table1]") {
   for (const double yaw : {12.0, 25.0, 55.0, 90.0, 125.0, 160.0}) {
     INFO("yaw " << yaw);
-    cadfit::sim::Room room;
-    room.length = 5.0;
-    room.width = 5.0;
-    const auto pose = cadfit::sim::pose_xyz_yaw(2.5, 2.5, 0.72, yaw * std::numbers::pi / 180.0);
-    const cadfit::sim::OfficeScene scene = cadfit::sim::make_scene(
-        room, {{"desk", pose, cadfit::sim::make_table(cadfit::sim::desk_size())}});
-    cadfit::sim::ScannerOptions opt;
-    opt.stations = {{0.9, 1.2, 1.2}};  // one station, off-axis: a partial, density-varying view
-    opt.azimuth_step_deg = 0.25;
-    opt.elevation_step_deg = 0.25;
-    opt.min_elevation_deg = -60;
-    opt.max_elevation_deg = 0;
-    const cadfit::sim::Scan scan = cadfit::sim::scan_scene(scene, opt);
-    // Keep the desk and the floor around it (walls add nothing here but time).
-    std::vector<Eigen::Index> keep;
-    for (std::size_t i = 0; i < scan.cloud.size(); ++i) {
-      const Vector3d p = scan.cloud.point(i);
-      if (scan.object_ids[i] == 5 ||
-          (scan.object_ids[i] == 0 && std::hypot(p.x() - 2.5, p.y() - 2.5) < 1.5))
-        keep.push_back(static_cast<Eigen::Index>(i));
-    }
-    Eigen::Matrix3Xd pts(3, static_cast<Eigen::Index>(keep.size()));
-    for (std::size_t i = 0; i < keep.size(); ++i)
-      pts.col(static_cast<Eigen::Index>(i)) = scan.cloud.points.col(keep[i]);
+    const Eigen::Matrix3Xd pts = scene_test::table1_scan(yaw).points;
     const cadfit::PlaneSegmentation seg = cadfit::extract_planes(pts);
     const auto hyps = cadfit::make_hypotheses(seg);
     const cadfit::Hypothesis* desk = nullptr;

@@ -404,33 +404,7 @@ CellIndex(const C&, const CellIndexOptions& = {}) -> CellIndex<cloud_scalar_t<C>
 
 /// `CellIndex<S>` as a `SearchIndex`: every query forwards to the member of the same name.
 template <std::floating_point S>
-struct search_index_traits<CellIndex<S>> {
-  using scalar_type = S;                   ///< the index's scalar
-  using Vector3 = Eigen::Matrix<S, 3, 1>;  ///< a query point, index units
-  /// Number of indexed points.
-  static std::size_t size(const CellIndex<S>& t) noexcept { return t.size(); }
-  /// Indexed point i.
-  static Vector3 point(const CellIndex<S>& t, std::size_t i) { return t.point(i); }
-  /// Exact nearest point of q.
-  static Neighbor<S> nearest(const CellIndex<S>& t, const Vector3& q) { return t.nearest(q); }
-  /// Exact nearest point of q strictly closer than bound2 (see `CellIndex::nearest_within`).
-  static Neighbor<S> nearest_within(const CellIndex<S>& t, const Vector3& q, std::uint32_t fallback,
-                                    S bound2) {
-    return t.nearest_within(q, fallback, bound2);
-  }
-  /// Whether a point lies within squared distance r2 of q (see `CellIndex::any_within`).
-  static bool any_within(const CellIndex<S>& t, const Vector3& q, S r2) {
-    return t.any_within(q, r2);
-  }
-  /// The k nearest points of q into out (the kd-tree's).
-  static std::size_t knn(const CellIndex<S>& t, const Vector3& q, std::size_t k, Neighbor<S>* out) {
-    return t.knn(q, k, out);
-  }
-  /// Every point strictly within r of q, sorted (the kd-tree's).
-  static void radius(const CellIndex<S>& t, const Vector3& q, S r, std::vector<Neighbor<S>>& out) {
-    t.radius(q, r, out);
-  }
-};
+struct search_index_traits<CellIndex<S>> : member_search_index_traits<CellIndex<S>, S> {};
 
 static_assert(SearchIndex<CellIndex<double>>);
 static_assert(SearchIndex<CellIndex<float>>);

@@ -88,6 +88,37 @@ concept SearchIndex = requires {
   search_index_traits<std::remove_cvref_t<I>>::radius(index, q, r, found);
 };
 
+/// `search_index_traits` for an index type `I` (scalar `S`) whose own members answer every query
+/// under the trait's names (`size`, `point`, `nearest`, `nearest_within`, `any_within`, `knn`,
+/// `radius`, with the meanings of the file comment): specialise `search_index_traits<MyIndex>` by
+/// deriving from `member_search_index_traits<MyIndex, double>`, as `KdTree` and `CellIndex` do.
+template <class I, std::floating_point S>
+struct member_search_index_traits {
+  using scalar_type = S;                   ///< the index's scalar
+  using Vector3 = Eigen::Matrix<S, 3, 1>;  ///< a query point, index units
+  /// Number of indexed points.
+  static std::size_t size(const I& t) noexcept { return t.size(); }
+  /// Indexed point i.
+  static Vector3 point(const I& t, std::size_t i) { return t.point(i); }
+  /// Exact nearest point of q.
+  static Neighbor<S> nearest(const I& t, const Vector3& q) { return t.nearest(q); }
+  /// Exact nearest point of q strictly closer than bound2, else `{fallback, bound2}`.
+  static Neighbor<S> nearest_within(const I& t, const Vector3& q, std::uint32_t fallback,
+                                    S bound2) {
+    return t.nearest_within(q, fallback, bound2);
+  }
+  /// Whether a point lies within squared distance r2 of q.
+  static bool any_within(const I& t, const Vector3& q, S r2) { return t.any_within(q, r2); }
+  /// The k nearest points of q into out, ascending (ties by index).
+  static std::size_t knn(const I& t, const Vector3& q, std::size_t k, Neighbor<S>* out) {
+    return t.knn(q, k, out);
+  }
+  /// Every point strictly within r of q, ascending, into out.
+  static void radius(const I& t, const Vector3& q, S r, std::vector<Neighbor<S>>& out) {
+    t.radius(q, r, out);
+  }
+};
+
 /// Number of indexed points.
 template <SearchIndex I>
 [[nodiscard]] inline std::size_t index_size(const I& index) {

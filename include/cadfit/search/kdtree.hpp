@@ -472,31 +472,7 @@ KdTree(const C&, int = 10) -> KdTree<cloud_scalar_t<C>>;
 
 /// `KdTree<S>` as a `SearchIndex`: every query forwards to the tree's member of the same name.
 template <std::floating_point S>
-struct search_index_traits<KdTree<S>> {
-  using scalar_type = S;                   ///< the tree's scalar
-  using Vector3 = Eigen::Matrix<S, 3, 1>;  ///< a query point, index units
-  /// Number of indexed points.
-  static std::size_t size(const KdTree<S>& t) noexcept { return t.size(); }
-  /// Indexed point i.
-  static Vector3 point(const KdTree<S>& t, std::size_t i) { return t.point(i); }
-  /// Exact nearest point of q.
-  static Neighbor<S> nearest(const KdTree<S>& t, const Vector3& q) { return t.nearest(q); }
-  /// Exact nearest point of q, pruned by a known bound (see `KdTree::nearest_within`).
-  static Neighbor<S> nearest_within(const KdTree<S>& t, const Vector3& q, std::uint32_t fallback,
-                                    S bound2) {
-    return t.nearest_within(q, fallback, bound2);
-  }
-  /// Whether a point lies within squared distance r2 of q (see `KdTree::any_within`).
-  static bool any_within(const KdTree<S>& t, const Vector3& q, S r2) { return t.any_within(q, r2); }
-  /// The k nearest points of q into out (see `KdTree::knn`).
-  static std::size_t knn(const KdTree<S>& t, const Vector3& q, std::size_t k, Neighbor<S>* out) {
-    return t.knn(q, k, out);
-  }
-  /// Every point strictly within r of q, sorted (see `KdTree::radius`).
-  static void radius(const KdTree<S>& t, const Vector3& q, S r, std::vector<Neighbor<S>>& out) {
-    t.radius(q, r, out);
-  }
-};
+struct search_index_traits<KdTree<S>> : member_search_index_traits<KdTree<S>, S> {};
 
 static_assert(SearchIndex<KdTree<double>>);
 static_assert(SearchIndex<KdTree<float>>);
