@@ -1,14 +1,16 @@
 // cadfit-rgbd: detections in an RGB-D frame -> best CAD model and its pose per detection.
 //   cadfit-rgbd --depth D.png [--color C.png] --detections DET --names NAMES.txt
 //               --intrinsics fx,fy,cx,cy --depth-scale S --models DIR [--method sicp|cpd]
-//               [--init cube24|so3-N] [--json OUT.json] [--scene OUT.ply] [--picture OUT.png]
+//               [--init cube24|so3-N] [--score-search N] [--axis-turns N]
+//               [--json OUT.json] [--scene OUT.ply] [--picture OUT.png]
 // The picture labels each placed model "#index name s=score x=scale", "AMBIGUOUS" when the two
 // best models score within the ambiguity margin.
 // Per detection: object cloud (eroded mask, outlier removal, voxel down-sampling), 24-start
 // alignment against every model of the detection's class (DIR/<class>/), re-scored against the
 // depth image, ranked. JSON: {"detections": [{"index", "class", "points", "best_model",
 // "transform" (4x4, model -> camera), "scale", "score", "ranking": [{"model", "score",
-// "scale"}, ...]} or {"index", "class", "points", "error"}, ...]}.
+// "scale"}, ...]} or {"index", "class", "points", "error"}, ...], "method", "score_search",
+// "axis_turns", "seconds", "cpu_seconds"}.
 // With --manifest FRAMES --output OUT.jsonl [--shard i/n]: every frame of the manifest in the
 // shard, one line {"frame", "line", "result": <the JSON above>} (or "error") per frame.
 //
@@ -96,6 +98,22 @@ void declare_flags(ex::CommandLine& cl, rg::Config& c) {
                 std::to_string(c.fit_options.settle_iterations) +
                 "; 0: off, and such a fit makes the exit status 1)")
       .require([](int n) { return n >= 0 && n <= 100000; }, "--settle must be in [0, 100000]");
+  cl.option("--score-search", c.score_search, "N",
+            "pattern search of the pose on the score itself for the N best models of each "
+            "detection, 0..100000 (FitOptions::score_search_models; default " +
+                std::to_string(c.score_search) +
+                ", the library's: off; cadfit-demo uses 4 for scale-ICP)")
+      .require(
+          [](int n) { return n >= 0 && n <= 100000; },
+          [](int n) { return "--score-search must be in [0, 100000], got " + std::to_string(n); });
+  cl.option("--axis-turns", c.fit_options.axis_turns, "N",
+            "also start every model with its up axis along the object cloud's axis of "
+            "revolution, both ways, at N turns about it, 0..360 (FitOptions::axis_turns; "
+            "default " +
+                std::to_string(c.fit_options.axis_turns) +
+                ", the library's: off; cadfit-demo uses 6 for scale-ICP)")
+      .require([](int n) { return n >= 0 && n <= 360; },
+               [](int n) { return "--axis-turns must be in [0, 360], got " + std::to_string(n); });
   ex::add_halving_flag(cl, c.halving);
   cl.flag("--scale-icp-starts", c.fit_options.scale_icp_starts,
           "with --method cpd: also run scale-ICP from the same initial rotations and rank its "
@@ -138,8 +156,12 @@ bool parse_flags(int argc, char** argv, rg::Config& c) {
   declare_checks(cl);
   if (!cl.parse(argc, argv)) return false;
   const bool cpd = c.solver.method == "cpd";
-  c.fit_options.multi_start.rotations = ex::init_rotations(c.init);
-  if (c.halving) c.fit_options.multi_start.halving = cadfit::HalvingSchedule{};
+  ex::MethodConfig starts;  // --init, --halving and --threads: the starts, as the other tools
+  starts.init = c.init;
+  starts.halving = c.halving;
+  starts.threads = c.fit_options.multi_start.threads;
+  c.fit_options.multi_start = ex::multi_start_options(starts);
+  c.fit_options.score_search_models = static_cast<std::size_t>(c.score_search);
   if (c.fit_options.multi_start.threads > 0) cadfit::set_threads(c.fit_options.multi_start.threads);
   c.names = rg::read_names(c.names_file);
   if (!std::filesystem::is_directory(c.models_dir))

@@ -48,8 +48,9 @@ struct Config {
   double occluder_weight = 0.0;
   int cloud_points = 0, model_points = 0;  ///< 0: the method's default (600/800 sicp, 250/400 cpd)
   int erode = 3;
-  bool halving = false;                 ///< --halving: MultiStartOptions::halving at its defaults
-  FrameInputs frame;                    ///< --depth, --color, --detections, --intrinsics, ...
+  int score_search = 0;  ///< --score-search N: FitOptions::score_search_models (library's: 0)
+  bool halving = false;  ///< --halving: MultiStartOptions::halving at its defaults
+  FrameInputs frame;     ///< --depth, --color, --detections, --intrinsics, ...
   std::string json, scene, picture;     ///< outputs of a single frame ("": not written)
   std::string manifest, output, shard;  ///< --manifest mode
   bool intrinsics_given = false, depth_scale_given = false;
@@ -194,7 +195,8 @@ inline void fit_detection(const Config& c, const FrameInputs& in, Libraries& lib
 }
 
 /// One frame: its inputs read, every detection fitted (stages 1-2). JSON: {"detections",
-/// "method", "seconds", "cpu_seconds"}.
+/// "method", "score_search" (FitOptions::score_search_models), "axis_turns"
+/// (FitOptions::axis_turns), "seconds", "cpu_seconds"}.
 inline FrameResult fit_frame(const Config& c, const FrameInputs& in, Libraries& libraries) {
   FrameResult out;
   const std::vector<Detection> detections = read_frame(in, out);
@@ -207,6 +209,8 @@ inline FrameResult fit_frame(const Config& c, const FrameInputs& in, Libraries& 
   out.json = {
       {"detections", std::move(list)},
       {"method", c.solver.method},
+      {"score_search", c.fit_options.score_search_models},
+      {"axis_turns", c.fit_options.axis_turns},
       {"seconds", std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count()},
       {"cpu_seconds", double(std::clock() - cpu0) / CLOCKS_PER_SEC}};
   return out;
