@@ -267,6 +267,12 @@ namespace detail {
 /// The scale-ICP of the polish and of `FitOptions::scale_icp_starts` (scan → model, untrimmed).
 using ScaleIcp = Icp<ScaledPointToPoint, KdTreeMatcher, Trimmed, Serial, CellIndex<double>>;
 
+/// Whether `Solver`, fitted over a library model (`library_solver`), is that scale-ICP: the
+/// stages that add scale-ICP starts (`scale_icp_starts`, cross starts) skip it.
+template <class Solver>
+inline constexpr bool fits_as_scale_icp =
+    std::is_same_v<decltype(library_solver(std::declval<const Solver&>())), ScaleIcp>;
+
 /// That scale-ICP with `iterations` rounds at most, tolerances 1e-5, scale inside `window`.
 inline ScaleIcp polish_icp(int iterations, const std::optional<ScaleBounds>& window) {
   ScaleIcp icp;
@@ -609,8 +615,7 @@ template <Registration Solver>
   }
   const auto ls = library_solver(s);  // over the model's cell index
   run_starts(d, model, options, ls, prepare_library_model(ls, model), msi, m);
-  if constexpr (Solver::estimates_scale &&
-                !std::is_same_v<decltype(library_solver(solver)), ScaleIcp>) {
+  if constexpr (Solver::estimates_scale && !fits_as_scale_icp<Solver>) {
     if (options.scale_icp_starts && !m.fits.starts.empty()) {
       const ScaleIcp icp = polish_icp(options.polish_iterations, m.window);
       MultiStartOptions mss = msi;
@@ -720,11 +725,10 @@ inline void refine_visible_stage(DetectionScan& d, const LibraryModel& model,
     for (const double keep : {options.refine.model_keep, options.refine_occluded_keep}) {
       if (!(keep > 0.0)) continue;
       ro.model_keep = keep;
-      // The library's cell index of the samples (over its tree), built once, not a tree per call.
+      // The model's cell index of the samples (over its tree, or a tree it builds when the model
+      // has none), built once, not a tree per call.
       const VisibleRefinement ref =
-          model.tree
-              ? refine_visible(d.points, scan_tree, model.samples, *model.cell_index(), T0, ro)
-              : refine_visible(d.points, scan_tree, model.samples, T0, ro);
+          refine_visible(d.points, scan_tree, model.samples, *model.cell_index(), T0, ro);
       const Similarity3d T_model_scan = ref.T_camera_model.inverse();
       const double inlier = scan_inlier(d, model, T_model_scan);
       adopt_if_better(m.fit, pose_score(options, model, ref.T_camera_model, inlier), inlier,
@@ -826,17 +830,15 @@ inline void settle_stage(const DetectionScan& d, const LibraryModel& model,
           &ModelFit::settled);
 }
 
-/// The scan inlier rate at ε (`scan_inlier`) and the RMS distance (scan units) of scan → model
-/// `T_model_scan`.
-inline std::pair<double, double> scan_inlier_rmse(const DetectionScan& d, const LibraryModel& model,
-                                                  const Similarity3d& T_model_scan) {
+/// The RMS distance (scan units) of scan → model `T_model_scan` to the model's samples.
+inline double scan_rmse(const DetectionScan& d, const LibraryModel& model,
+                        const Similarity3d& T_model_scan) {
   const Eigen::Matrix3d sR = T_model_scan.scale * T_model_scan.rotation;
   double sum = 0.0;
   for (Eigen::Index i = 0; i < d.points.cols(); ++i)
     sum += index_nearest(*model.cell_index(), sR * d.points.col(i) + T_model_scan.translation)
                .squared_distance;
-  const auto n = static_cast<double>(d.points.cols());
-  return {scan_inlier(d, model, T_model_scan), std::sqrt(sum / n) / T_model_scan.scale};
+  return std::sqrt(sum / static_cast<double>(d.points.cols())) / T_model_scan.scale;
 }
 
 /// Stage score search (`FitOptions::score_search_models`): a pattern search of the fit's pose
@@ -852,9 +854,12 @@ inline void score_search_stage(const DetectionScan& d, const LibraryModel& model
   const auto try_pose = [&](const Similarity3d& T) {
     if (!(T.scale >= s_lo && T.scale <= s_hi)) return false;
     const Similarity3d T_model_scan = T.inverse();
-    const auto [inlier, rmse] = scan_inlier_rmse(d, model, T_model_scan);
-    return adopt_if_better(f, pose_score(options, model, T, inlier), inlier, T_model_scan, rmse,
-                           f.status, &ModelFit::score_searched);
+    const double inlier = scan_inlier(d, model, T_model_scan);
+    const double score = pose_score(options, model, T, inlier);
+    if (!(score > f.score)) return false;  // adopt_if_better's rule; the RMS only for a move kept
+    adopt(f, score, inlier, T_model_scan, scan_rmse(d, model, T_model_scan), f.status,
+          &ModelFit::score_searched);
+    return true;
   };
   double step = options.score_search_step, angle = options.score_search_angle;
   for (int level = 0; level < options.score_search_levels; ++level) {
@@ -938,8 +943,7 @@ template <Registration Solver, PointCloud Scan>
     models.push_back(detail::first_pass(scan, library, i, solver, options));
   const std::vector<char> finish = detail::models_to_finish(models, options);
   if constexpr (Solver::estimates_scale)
-    if (!std::is_same_v<decltype(detail::library_solver(solver)), detail::ScaleIcp> ||
-        options.cross_starts_scale_icp)
+    if (!detail::fits_as_scale_icp<Solver> || options.cross_starts_scale_icp)
       detail::cross_starts_stage(scan, library, options, finish, models);
   for (std::size_t i = 0; i < library.size(); ++i) {
     const LibraryModel& model = library[i];
