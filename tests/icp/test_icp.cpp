@@ -5,6 +5,7 @@
 #include <Eigen/LU>
 #include <Eigen/QR>
 
+#include <limits>
 #include <vector>
 
 #include "support/catch.hpp"
@@ -404,6 +405,50 @@ TEST_CASE("Anderson mixing solves a linear fixed-point problem that plain iterat
   std::mt19937_64 rng2(3);
   const Eigen::Matrix3Xd cloud = cadfit_test::random_cloud(rng2, 50);
   CHECK_THROWS_AS(icp.align(cloud, cloud), cadfit::Error);
+}
+
+TEST_CASE("Anderson's least squares: the minimum residual, as Eigen's pivoted QR gives",
+          "[icp][anderson]") {
+  // Oracle: Eigen's ColPivHouseholderQR (the solver the mixer used before). Full column rank
+  // (k <= 7): the same unique γ. Rank deficient (a repeated column, or k = 8 > 7 rows): γ may
+  // differ, but the residual is the least-squares minimum, as the oracle's.
+  using F = Eigen::Matrix<double, 7, cadfit::Anderson::max_history>;
+  using V = Eigen::Matrix<double, 7, 1>;
+  std::mt19937_64 rng(41);
+  const auto residual = [](const F& A, int k, const V& f, const Eigen::VectorXd& g) {
+    return (f - A.leftCols(k) * g.head(k)).norm();
+  };
+  for (int k = 1; k <= cadfit::Anderson::max_history; ++k) {
+    for (int trial = 0; trial < 20; ++trial) {
+      F A = F::Zero();
+      V f;
+      for (int i = 0; i < 7; ++i) {
+        f(i) = cadfit_test::gaussian(rng);
+        for (int j = 0; j < k; ++j) A(i, j) = cadfit_test::gaussian(rng) * (j + 1);
+      }
+      const bool repeat = trial % 4 == 3 && k >= 3;
+      if (repeat) A.col(k - 1) = 2.0 * A.col(0);
+      const Eigen::MatrixXd Ak = A.leftCols(k);
+      const Eigen::ColPivHouseholderQR<Eigen::MatrixXd> qr(Ak);
+      const Eigen::VectorXd want = qr.solve(Eigen::VectorXd(f));
+      const Eigen::Matrix<double, cadfit::Anderson::max_history, 1> got =
+          cadfit::detail::pivoted_least_squares(A, k, f);
+      INFO("k " << k << " trial " << trial);
+      CHECK(got.tail(cadfit::Anderson::max_history - k).isZero(0.0));
+      CHECK(residual(A, k, f, got) == Approx(residual(A, k, f, want)).margin(1e-12));
+      if (k <= 7 && !repeat) CHECK((got.head(k) - want).norm() < 1e-10 * (1.0 + want.norm()));
+    }
+  }
+  // Closed form: one column, γ = aᵀf / aᵀa; a zero column gives γ = 0, not NaN.
+  F A = F::Zero();
+  V f = V::Zero();
+  A(0, 0) = 2.0;
+  A(1, 0) = 1.0;
+  f << 3.0, 4.0, 0, 0, 0, 0, 0;
+  CHECK(cadfit::detail::pivoted_least_squares(A, 1, f)(0) == Approx(10.0 / 5.0));
+  CHECK(cadfit::detail::pivoted_least_squares(F(F::Zero()), 3, f).isZero(0.0));
+  A(2, 0) = std::numeric_limits<double>::quiet_NaN();
+  CHECK_FALSE(cadfit::detail::pivoted_least_squares(A, 1, f).allFinite());
 }
 
 TEST_CASE("Anderson-accelerated ICP: noiseless recovery, bit-identical for any thread count",

@@ -18,10 +18,11 @@
 /// G(x_k) and the history restarts there; so the error of the accepted iterates never rises.
 
 #include <algorithm>
+#include <limits>
 #include <string>
+#include <utility>
 
 #include <Eigen/Core>
-#include <Eigen/QR>
 
 #include "cadfit/core/status.hpp"
 
@@ -55,10 +56,72 @@ struct Anderson {
 
 namespace detail {
 
+/// The least-squares solution γ of min ‖f − F γ‖₂ for the first `k` columns of `F` (7 rows, at
+/// most `Anderson::max_history` columns; the rest of γ is zero): Householder QR with column
+/// pivoting (Golub & Van Loan, Matrix Computations, 5.4.2), on fixed-size storage. Columns left
+/// once the remaining norms are at most 8ε times the largest column norm (rank deficiency), and
+/// those past the seventh pivot (k > 7 rows), get γ = 0: the basic solution, as Eigen's
+/// ColPivHouseholderQR::solve gives. Written out rather than Eigen's solver because that one,
+/// instantiated for this 7 × dynamic shape, cost about 6.8 s of Clang front-end time in every
+/// translation unit that runs a solver (fit/detection.hpp's 15.6 s syntax-only check was 43% this);
+/// this one costs almost nothing. γ is non-finite only when F or f is.
+template <class Scalar>
+[[nodiscard]] Eigen::Matrix<Scalar, Anderson::max_history, 1> pivoted_least_squares(
+    const Eigen::Matrix<Scalar, 7, Anderson::max_history>& F, int k,
+    const Eigen::Matrix<Scalar, 7, 1>& f) {
+  constexpr int rows = 7;
+  Eigen::Matrix<Scalar, 7, Anderson::max_history> A = F;
+  Eigen::Matrix<Scalar, 7, 1> b = f;
+  Eigen::Matrix<Scalar, Anderson::max_history, 1> gamma =
+      Eigen::Matrix<Scalar, Anderson::max_history, 1>::Zero();
+  k = std::clamp(k, 0, Anderson::max_history);
+  int perm[Anderson::max_history];
+  for (int c = 0; c < Anderson::max_history; ++c) perm[c] = c;
+  Scalar largest = 0;
+  for (int c = 0; c < k; ++c) largest = std::max(largest, A.col(c).norm());
+  const Scalar cutoff = largest * std::numeric_limits<Scalar>::epsilon() * Scalar(8);
+  int rank = 0;
+  for (int j = 0; j < std::min(rows, k); ++j) {
+    // The pivot: the column with the largest norm below row j (recomputed, 7 × 8 is tiny).
+    int p = j;
+    Scalar best = -1;
+    for (int c = j; c < k; ++c) {
+      const Scalar n = A.col(c).tail(rows - j).norm();
+      if (n > best) best = n, p = c;
+    }
+    if (!(best > cutoff)) break;  // the rest is rank deficient (non-finite input: below)
+    if (p != j) {
+      A.col(j).swap(A.col(p));
+      std::swap(perm[j], perm[p]);
+    }
+    // Householder reflection H = I − 2 v vᵀ / vᵀv taking A(j:, j) to (β, 0, ..., 0).
+    const Scalar beta = A(j, j) >= 0 ? -best : best;
+    Eigen::Matrix<Scalar, 7, 1> v = Eigen::Matrix<Scalar, 7, 1>::Zero();
+    v.tail(rows - j) = A.col(j).tail(rows - j);
+    v(j) -= beta;
+    const Scalar vv = v.squaredNorm();
+    if (vv > 0) {
+      for (int c = j + 1; c < k; ++c) A.col(c) -= v * (Scalar(2) * v.dot(A.col(c)) / vv);
+      b -= v * (Scalar(2) * v.dot(b) / vv);
+    }
+    A(j, j) = beta;
+    rank = j + 1;
+  }
+  // Back substitution on the leading rank × rank block of R.
+  Scalar y[Anderson::max_history] = {};
+  for (int i = rank - 1; i >= 0; --i) {
+    Scalar s = b(i);
+    for (int c = i + 1; c < rank; ++c) s -= A(i, c) * y[c];
+    y[i] = s / A(i, i);
+  }
+  for (int i = 0; i < rank; ++i) gamma(perm[i]) = y[i];
+  if (!F.leftCols(k).allFinite() || !f.allFinite())
+    gamma.setConstant(std::numeric_limits<Scalar>::quiet_NaN());
+  return gamma;
+}
+
 /// Type-II Anderson mixing of 7-vectors with a history of up to `Anderson::max_history`, on
-/// fixed-size storage (no allocation). A class template (on the scalar) so that the QR solve is
-/// compiled only where a solver uses it: as a plain class, every translation unit that includes
-/// icp.hpp instantiated Eigen's ColPivHouseholderQR (about 6 s of compile time each).
+/// fixed-size storage (no allocation); the least-squares problem by `pivoted_least_squares`.
 template <class Scalar>
 class BasicAndersonMixer {
  public:
@@ -88,11 +151,10 @@ class BasicAndersonMixer {
     have_previous_ = true;
     mixed_ = false;
     if (count_ == 0) return g;
-    const Block F = dF_.leftCols(count_);
-    const Eigen::ColPivHouseholderQR<Block> qr(F);
-    const Eigen::Matrix<Scalar, Eigen::Dynamic, 1, 0, Anderson::max_history, 1> gamma = qr.solve(f);
-    if (!gamma.allFinite()) return g;
-    const Vector out = g - dG_.leftCols(count_) * gamma;
+    const auto gamma = pivoted_least_squares(dF_, count_, f);
+    if (!gamma.head(count_).allFinite()) return g;
+    Vector out = g;
+    for (int c = 0; c < count_; ++c) out -= gamma(c) * dG_.col(c);
     if (!out.allFinite()) return g;
     mixed_ = true;
     return out;
@@ -102,7 +164,6 @@ class BasicAndersonMixer {
   [[nodiscard]] bool mixed() const { return mixed_; }
 
  private:
-  using Block = Eigen::Matrix<Scalar, 7, Eigen::Dynamic, 0, 7, Anderson::max_history>;
   Eigen::Matrix<Scalar, 7, Anderson::max_history> dF_ =
       Eigen::Matrix<Scalar, 7, Anderson::max_history>::Zero();
   Eigen::Matrix<Scalar, 7, Anderson::max_history> dG_ =
