@@ -21,9 +21,11 @@ bool recovered(const Similarity3d& est, const Similarity3d& truth) {
 
 TEST_CASE(
     "random SO(3) orientations: single-start scale-ICP fails often, the 24-pose driver succeeds",
-    "[init]") {
+    "[init][heavy]") {
   // 20 random cases (the first 20 of the 50 this test once ran; the full sweep's rates are a
-  // benchmark's business, not a unit test's: it took 22 s).
+  // benchmark's business, not a unit test's: it took 22 s). [heavy]: a success rate over 500
+  // solves, 70 s under the sanitizers (the longest case there); the driver's code runs under them
+  // in the thread-count and halving cases below.
   std::mt19937_64 rng(20240);
   const int cases = 20;
   int single_ok = 0, multi_ok = 0;

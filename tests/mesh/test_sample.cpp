@@ -419,16 +419,32 @@ void check_grid_matches_reference(const cadfit::TriangleMesh<S>& m, double d,
   }
 }
 
-/// Index of the face of `m` that holds p (barycentric coordinates ≥ −1e-9, within 1e-9 of the
-/// plane), or −1.
-int face_holding(const cadfit::TriangleMeshD& m, const V3& p) {
-  for (std::size_t f = 0; f < m.triangle_count(); ++f) {
-    if (!(m.face_area(f) > 0)) continue;
-    const Eigen::Vector4d w = barycentric(p, m.corner(f, 0), m.corner(f, 1), m.corner(f, 2));
-    if (w.head<3>().minCoeff() > -1e-9 && w(3) < 1e-9) return static_cast<int>(f);
+/// The faces of a mesh, for `holding`: the lowest index of a face of positive area that holds p
+/// (barycentric coordinates ≥ −1e-9, within 1e-9 of the plane), or −1. The plane test comes
+/// first (as `barycentric` computes it, so the same bits), which rejects nearly every face
+/// before the barycentric coordinates: 200,000 points against 169 faces took 2 s without it.
+struct FaceLocator {
+  struct Face {
+    V3 a, b, c, unit_normal;
+    std::size_t index;
+  };
+  std::vector<Face> faces;
+  explicit FaceLocator(const cadfit::TriangleMeshD& m) {
+    for (std::size_t f = 0; f < m.triangle_count(); ++f) {
+      if (!(m.face_area(f) > 0)) continue;
+      const V3 a = m.corner(f, 0), b = m.corner(f, 1), c = m.corner(f, 2);
+      faces.push_back({a, b, c, (b - a).cross(c - a).normalized(), f});
+    }
   }
-  return -1;
-}
+  [[nodiscard]] int holding(const V3& p) const {
+    for (const Face& f : faces) {
+      if (!(std::abs((p - f.a).dot(f.unit_normal)) < 1e-9)) continue;
+      const Eigen::Vector4d w = barycentric(p, f.a, f.b, f.c);
+      if (w.head<3>().minCoeff() > -1e-9 && w(3) < 1e-9) return static_cast<int>(f.index);
+    }
+    return -1;
+  }
+};
 
 }  // namespace
 
@@ -462,13 +478,22 @@ TEST_CASE("random sampler: per-face counts follow the area shares (chi-square)",
   const std::size_t faces = m.triangle_count(), n = 200'000;
   const cadfit::CloudD c = cadfit::sample_mesh_random(m, n, 2024);
   REQUIRE(c.size() == n);
+  // Failures counted, one assertion each after the loop (400,000 REQUIREs were most of this
+  // case's time under the sanitizers).
   std::vector<double> count(faces, 0.0);
+  std::size_t off_surface = 0, bad_normals = 0;
+  const FaceLocator locator(m);
   for (std::size_t i = 0; i < n; ++i) {
-    const int f = face_holding(m, c.point(i));
-    REQUIRE(f >= 0);
-    REQUIRE(std::isfinite(c.normal(i).norm()));
+    const int f = locator.holding(c.point(i));
+    if (f < 0) {
+      ++off_surface;
+      continue;
+    }
+    if (!std::isfinite(c.normal(i).norm())) ++bad_normals;
     count[static_cast<std::size_t>(f)] += 1;
   }
+  REQUIRE(off_surface == 0);
+  REQUIRE(bad_normals == 0);
   CHECK(count[faces - 1] == 0.0);
   const double total = m.surface_area();
   // faces − 2 = 167 degrees of freedom: mean 167, σ = √334 ≈ 18.3; the bound is mean + 8σ.

@@ -143,26 +143,36 @@ TEST_CASE("rules from text give the same hypotheses; a user class replaces a bui
 // The paper's Table I experiment: a table top rotated to 12, 25, 55, 90, 125 and 160 degrees,
 // its yaw estimated by PCA of the scanned top. Günther et al. report PCA errors of 3–9°; the
 // density-independent PCA over occupied cells keeps the error modulo 180° under 3° here.
-TEST_CASE("PCA yaw of a scanned table top at the paper's Table I angles",
-          "[scene][hypotheses][table1]") {
-  for (const double yaw : {12.0, 25.0, 55.0, 90.0, 125.0, 160.0}) {
-    INFO("yaw " << yaw);
-    const Eigen::Matrix3Xd pts = scene_test::table1_scan(yaw).points;
-    const cadfit::PlaneSegmentation seg = cadfit::extract_planes(pts);
-    const auto hyps = cadfit::make_hypotheses(seg);
-    const cadfit::Hypothesis* desk = nullptr;
-    for (const auto& h : hyps)
-      if (h.class_name == "desk") desk = &h;
-    REQUIRE(desk != nullptr);
-    REQUIRE(desk->initial_poses.size() == 2);
-    const double error = angle_diff_deg(yaw_deg(desk->initial_poses[0].rotation), yaw, 180.0);
-    CHECK(error < 3.0);
-    // Opt-in wall-aligned candidates: the walls were cut away, so there are none.
-    cadfit::HypothesisOptions walls;
-    walls.wall_yaw_candidates = 1;
-    for (const auto& h : cadfit::make_hypotheses(seg, cadfit::default_rules(), walls))
-      if (h.class_name == "desk") CHECK(h.initial_poses.size() == 2);
-  }
+// One angle runs in every build, the other five in the release build only ([heavy]: the six
+// took 58 s under the sanitizers), as the pipeline's Table I cases.
+namespace {
+void check_table1_pca_yaw(double yaw) {
+  INFO("yaw " << yaw);
+  const Eigen::Matrix3Xd pts = scene_test::table1_scan(yaw).points;
+  const cadfit::PlaneSegmentation seg = cadfit::extract_planes(pts);
+  const auto hyps = cadfit::make_hypotheses(seg);
+  const cadfit::Hypothesis* desk = nullptr;
+  for (const auto& h : hyps)
+    if (h.class_name == "desk") desk = &h;
+  REQUIRE(desk != nullptr);
+  REQUIRE(desk->initial_poses.size() == 2);
+  const double error = angle_diff_deg(yaw_deg(desk->initial_poses[0].rotation), yaw, 180.0);
+  CHECK(error < 3.0);
+  // Opt-in wall-aligned candidates: the walls were cut away, so there are none.
+  cadfit::HypothesisOptions walls;
+  walls.wall_yaw_candidates = 1;
+  for (const auto& h : cadfit::make_hypotheses(seg, cadfit::default_rules(), walls))
+    if (h.class_name == "desk") CHECK(h.initial_poses.size() == 2);
+}
+}  // namespace
+
+TEST_CASE("PCA yaw of a scanned table top at Table I's 25 degrees", "[scene][hypotheses][table1]") {
+  check_table1_pca_yaw(25.0);
+}
+
+TEST_CASE("PCA yaw of a scanned table top at the paper's other Table I angles",
+          "[scene][hypotheses][table1][heavy]") {
+  for (const double yaw : {12.0, 55.0, 90.0, 125.0, 160.0}) check_table1_pca_yaw(yaw);
 }
 
 // Opt-in wall-aligned candidates on the simulated office (walls along x and y): PCA-yaw
