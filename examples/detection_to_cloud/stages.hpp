@@ -168,6 +168,9 @@ inline void fit_detection(const Config& c, const FrameInputs& in, Libraries& lib
         ex::depth_rescore(out.depth, d.mask, out.K, in.depth_scale, occluders, c.occluder_weight);
     fit_options.evidence = ex::view_evidence_of(out.depth, d.mask, out.K, in.depth_scale, occluders,
                                                 c.occluder_weight);
+    // --scale-icp-starts alone decides (off unless given), as before the library ran them for
+    // CPD with the view evidence by default (FitOptions::scale_icp_starts_with_evidence).
+    fit_options.scale_icp_starts_with_evidence = false;
     fit_options.progress = [&](std::size_t done, std::size_t total, const cadfit::ModelFit& f) {
       std::fprintf(stderr, "detection %d (%s): model %zu/%zu %s score %.3f scale %.4g\n", d.index,
                    cls.c_str(), done, total, f.model.c_str(), f.score, f.scale());

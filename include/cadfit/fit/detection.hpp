@@ -150,7 +150,8 @@ struct FitOptions {
   /// the extra starts put bottle_02 upside down (168°) with a higher score (tests/pipeline_rgbd,
   /// 2 of 3 objects, and the half-occluded one). Measured on cadfit-demo seeds 1-6 with CPD
   /// (100-point clouds), off -> on: top-1 7/18 -> 9/18, gross misses (> 10° or > 10 mm) 5 -> 4,
-  /// median size error 2.7% -> 3.6%, 5.0 -> 6.4 s CPU per detection.
+  /// median size error 2.7% -> 3.6%, 5.0 -> 6.4 s CPU per detection. With the view evidence
+  /// they run all the same (`scale_icp_starts_with_evidence`).
   bool scale_icp_starts = false;
   /// Coarse to fine (0 turns it off; solvers with `options.max_iterations`): every start is
   /// first solved for at most `coarse_iterations` on `coarse_points` scan points (evenly strided
@@ -261,6 +262,17 @@ struct FitOptions {
   double ambiguity_margin = 0.03;
   /// Called after each model (on the calling thread): (models done, model count, that fit).
   std::function<void(std::size_t, std::size_t, const ModelFit&)> progress{};
+  /// With `evidence` set, the scale-ICP starts of `scale_icp_starts` run for CPD (solvers other
+  /// than scale-ICP) even when `scale_icp_starts` is off; false: only `scale_icp_starts` decides.
+  /// CPD's own 24 starts can all end in one wrong turn of a body that is not round: on the
+  /// YCB-Video mustard bottle of frame 000001 (4 bottles, view evidence) CPD alone ranks the YCB
+  /// mesh 3rd at scale 0.66 (axis starts change nothing), with the scale-ICP starts 1st at 0.988
+  /// (tests/pipeline_rgbd_real_cpd, now on the library defaults). With the view evidence scoring
+  /// them, the extra starts help where depth consistency alone let them rank wrong poses first:
+  /// cadfit-demo seeds 1-6, CPD, `--score evidence`, 1 thread, off -> on: top-1 5/18 -> 14/18,
+  /// gross misses (> 10° or > 10 mm) 8 -> 4, median size error 11.9% -> 0.87%, CPU of the CPD
+  /// fits 140 -> 162 s (+16%; consistency scoring, off -> on: 7/18 -> 9/18, 5 -> 4, 2.9% -> 3.7%).
+  bool scale_icp_starts_with_evidence = true;
 };
 
 namespace detail {
@@ -409,6 +421,13 @@ inline std::vector<Eigen::Matrix3d> axis_start_rotations(const Eigen::Vector3d& 
       out.push_back(flipped ? Eigen::Matrix3d(flip * turn * Ra) : Eigen::Matrix3d(turn * Ra));
     }
   return out;
+}
+
+/// Whether the first pass also runs scale-ICP from CPD's initial guesses:
+/// `FitOptions::scale_icp_starts`, or `scale_icp_starts_with_evidence` with `evidence` set.
+[[nodiscard]] inline bool runs_scale_icp_starts(const FitOptions& options) {
+  return options.scale_icp_starts ||
+         (options.scale_icp_starts_with_evidence && static_cast<bool>(options.evidence));
 }
 
 /// Stage check: throws `Error(invalid_argument)` naming the first option out of range.
