@@ -635,7 +635,7 @@ template <Registration Solver>
   const auto ls = library_solver(s);  // over the model's cell index
   run_starts(d, model, options, ls, prepare_library_model(ls, model), msi, m);
   if constexpr (Solver::estimates_scale && !fits_as_scale_icp<Solver>) {
-    if (options.scale_icp_starts && !m.fits.starts.empty()) {
+    if (runs_scale_icp_starts(options) && !m.fits.starts.empty()) {
       const ScaleIcp icp = polish_icp(options.polish_iterations, m.window);
       MultiStartOptions mss = msi;
       mss.initial_guesses.clear();
