@@ -6,15 +6,9 @@
 
 using namespace real_frames;
 
-namespace {
-// CPD with the scale-ICP starts from the same initial guesses (off by default) and the settle
-// solve: what makes both cases below pass (measured: the mustard bottle YCB first at 0.988,
-// the lying can first at 1.026).
-void with_scale_icp_starts(cadfit::FitOptions& fo) {
-  fo.scale_icp_starts = true;
-  fo.settle_iterations = 100;
-}
-}  // namespace
+// Both cases below run the library defaults: with the view evidence set, CPD's first pass also
+// runs scale-ICP from the same initial guesses (FitOptions::scale_icp_starts_with_evidence), and
+// a fit still unconverged is settled (FitOptions::settle_iterations).
 
 // The lying can against a plastic cup of the same size seen from the side: at 250 cloud / 400
 // model points the cup scores 0.630 and the can 0.570; at 400 / 600 the can is first (0.634,
@@ -23,19 +17,20 @@ TEST_CASE("real frames, CPD then the refinement and scale search: the lying can 
           "[pipeline_rgbd_real][heavy]") {
   CADFIT_REQUIRE_DATA(d2, "rgbd/ycb_video_posecnn_demo/000002-depth.png");
   CADFIT_REQUIRE_DATA(m1, "meshes/ycb/robosandbox_google16k/005_tomato_soup_can_visual.obj");
-  const Outcome o = run_case(can_2, make_cpd(), 400, 600, true, with_scale_icp_starts);
+  const Outcome o = run_case(can_2, make_cpd(), 400, 600, true);
   CHECK(o.best == can_2.ycb);
   CHECK(std::abs(o.scale - 1.0) < 0.03);
 }
 
 // CPD's own 24 starts all end in one wrong orientation of the mustard bottle (its section is
-// not round: the YCB mesh ranked 8th at scale 0.66); with FitOptions::scale_icp_starts the
-// scale-ICP starts from the same initial guesses are ranked beside them (YCB first, 0.988).
-// Without them (the default) the YCB mesh ranks behind a medicine bottle.
+// not round: the YCB mesh ranked 3rd at scale 0.66, behind a medicine and a yogurt bottle, with
+// scale_icp_starts_with_evidence = false; axis starts, FitOptions::axis_turns = 6, change
+// nothing); the scale-ICP starts from the same initial guesses are ranked beside them (the
+// default with the view evidence): YCB first, 0.988, margin 0.62.
 TEST_CASE("real frames, CPD: the mustard bottle of 000001", "[pipeline_rgbd_real][heavy]") {
   CADFIT_REQUIRE_DATA(d1, "rgbd/ycb_video_posecnn_demo/000001-depth.png");
   CADFIT_REQUIRE_DATA(m1, "meshes/ycb/robosandbox_google16k/006_mustard_bottle_visual.obj");
-  const Outcome o = run_case(mustard_1, make_cpd(), 250, 400, true, with_scale_icp_starts);
+  const Outcome o = run_case(mustard_1, make_cpd(), 250, 400, true);
   CHECK(o.best == mustard_1.ycb);
   CHECK(std::abs(o.scale - 1.0) < 0.03);
 }
@@ -73,4 +68,31 @@ TEST_CASE(
   CHECK(rejects([](cadfit::FitOptions& f) { f.score_search_levels = 0; }));
   CHECK_FALSE(rejects([](cadfit::FitOptions& f) { f.cross_starts = 2, f.turn_starts = 4; }));
   CHECK_FALSE(rejects([](cadfit::FitOptions& f) { f.axis_turns = 3, f.score_search_models = 1; }));
+}
+
+TEST_CASE("fit_detection: CPD runs the scale-ICP starts when asked or with the view evidence",
+          "[pipeline_rgbd_real]") {
+  cadfit::ModelLibrary lib;
+  cadfit::SamplingSpec spec;
+  spec.target_points = 50;
+  const auto cups = cadfit::make_cup_family(1, 1);
+  lib.add(cups.at(0).name, cups.at(0).mesh, spec);
+  const Eigen::Matrix3Xd cloud = lib[0].samples.points.leftCols(30) * 0.001;
+  // The first pass's starts: CPD's 24, and as many scale-ICP ones from the same guesses.
+  const auto starts = [&](const cadfit::FitOptions& fo) {
+    const auto d = cadfit::detail::detection_scan(cloud, fo);
+    return cadfit::detail::first_pass(d, lib, 0, make_cpd(), fo).fits.starts.size();
+  };
+  cadfit::FitOptions fo;
+  const std::size_t cpd_only = starts(fo);  // no evidence, not asked
+  CHECK(cpd_only == fo.multi_start.rotations.size());
+  fo.scale_icp_starts = true;
+  CHECK(starts(fo) == 2 * cpd_only);
+  fo.scale_icp_starts = false;
+  fo.evidence = [](const cadfit::LibraryModel&, const cadfit::Similarity3d&) {
+    return cadfit::ViewEvidence{};
+  };
+  CHECK(starts(fo) == 2 * cpd_only);
+  fo.scale_icp_starts_with_evidence = false;
+  CHECK(starts(fo) == cpd_only);
 }
