@@ -58,6 +58,16 @@ TEST_CASE("real frames, scale-ICP with view evidence: the YCB mesh first, scale 
 // bottle and its lid has no depth. With the bottle's mask as a known occluder, the mask border
 // ring and unobserved pixels no longer contradicting, cadfit-rgbd's 9-model run gives 0.941
 // (was 0.902): the silhouette of the hand-drawn mask at the fitted depth peaks at 0.94-0.96.
+// Stage by stage (the YCB mesh alone, 400/600 points): first pass 0.923, refinement and polish
+// 0.923, scale search 0.929, settle 0.929 (score 0.768); the score search would give 0.938. It
+// is the score's choice, not the search's: with the pose re-searched on the score at each fixed
+// scale (translation and rotation), the score peaks at 0.94 (0.776) and falls to 0.736 at 1.0,
+// where depth consistency (0.951 -> 0.918: model pixels below the can over the shelf at its
+// depth) and the silhouette (spill 47 -> 244 pixels) lose. The mask agrees with the depth edges
+// (its bottom within 1-3 px of the contact line where the depth turns from can to shelf, its
+// right side at the last can pixel), and the scale-1.0 model extends 5-11 px below it: at the
+// fitted depth the frame shows the can ~3-5% smaller than its mesh. A 2 px wider border (4 px)
+// gives 0.929, the mask dilated by 2 px 0.949: neither reaches 3%.
 TEST_CASE("real frames, scale-ICP: the occluded can of frame 000001 within 3%",
           "[pipeline_rgbd_real][heavy][!mayfail]") {
   CADFIT_REQUIRE_DATA(d1, "rgbd/ycb_video_posecnn_demo/000001-depth.png");
