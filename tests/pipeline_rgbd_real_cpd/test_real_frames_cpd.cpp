@@ -78,14 +78,19 @@ TEST_CASE("fit_detection: CPD runs the scale-ICP starts when asked or with the v
   const auto cups = cadfit::make_cup_family(1, 1);
   lib.add(cups.at(0).name, cups.at(0).mesh, spec);
   const Eigen::Matrix3Xd cloud = lib[0].samples.points.leftCols(30) * 0.001;
-  // The first pass's starts: CPD's 24, and as many scale-ICP ones from the same guesses.
+  // The first pass's starts: CPD's (4 rotations and 5 rounds here, to stay cheap under the
+  // sanitizers), and as many scale-ICP ones from the same guesses.
+  cadfit::RigidCpd cpd = make_cpd();
+  cpd.options.max_iterations = 5;
   const auto starts = [&](const cadfit::FitOptions& fo) {
     const auto d = cadfit::detail::detection_scan(cloud, fo);
-    return cadfit::detail::first_pass(d, lib, 0, make_cpd(), fo).fits.starts.size();
+    return cadfit::detail::first_pass(d, lib, 0, cpd, fo).fits.starts.size();
   };
   cadfit::FitOptions fo;
+  fo.multi_start.rotations.resize(4);
+  fo.polish_iterations = 5;
   const std::size_t cpd_only = starts(fo);  // no evidence, not asked
-  CHECK(cpd_only == fo.multi_start.rotations.size());
+  CHECK(cpd_only == 4);
   fo.scale_icp_starts = true;
   CHECK(starts(fo) == 2 * cpd_only);
   fo.scale_icp_starts = false;
