@@ -8,6 +8,7 @@
 #include <algorithm>
 #include <concepts>
 #include <cstddef>
+#include <exception>
 #include <thread>
 #include <vector>
 
@@ -123,6 +124,28 @@ void parallel_for_dynamic(int threads, std::ptrdiff_t n, F&& f) {
   (void)threads;
 #endif
   for (std::ptrdiff_t i = 0; i < n; ++i) f(i);
+}
+
+/// `parallel_for_dynamic` for work items that may throw: every `f(i)` runs (one index at a time,
+/// dynamic schedule); an exception is caught per index, and when any index threw, the exception
+/// of the lowest such index is rethrown after all have finished, which is the exception a
+/// serial loop that stops at the first throw gives. So an error leaves OpenMP's region
+/// cleanly (an exception escaping a parallel region ends the program) and the caller sees what
+/// one thread would show. The same contract as `parallel_for`: `f(i)` writes only state owned
+/// by index i.
+template <class F>
+void parallel_tasks(int threads, std::ptrdiff_t n, F&& f) {
+  if (n <= 0) return;
+  std::vector<std::exception_ptr> errors(static_cast<std::size_t>(n));
+  parallel_for_dynamic(threads, n, [&](std::ptrdiff_t i) {
+    try {
+      f(i);
+    } catch (...) {
+      errors[static_cast<std::size_t>(i)] = std::current_exception();
+    }
+  });
+  for (const std::exception_ptr& e : errors)
+    if (e) std::rethrow_exception(e);
 }
 
 /// Fixed-order blocked reduction: splits [0, n) into blocks of `block_size` indices, computes

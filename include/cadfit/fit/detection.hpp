@@ -34,6 +34,7 @@
 #include "cadfit/cloud/cloud.hpp"
 #include "cadfit/cloud/eigen.hpp"
 #include "cadfit/cloud/similarity.hpp"
+#include "cadfit/core/parallel.hpp"
 #include "cadfit/core/registration.hpp"
 #include "cadfit/core/result.hpp"
 #include "cadfit/core/status.hpp"
@@ -117,7 +118,9 @@ struct FitOptions {
   /// (higher is better). Starts and models are then ranked by it. Called on the calling thread.
   /// Typical: `inlier_rate * depth_consistency(...).score`, which rejects poses whose rendering
   /// disagrees with the depth image (upside-down cups, wrong proportions) that the scan-only
-  /// inlier rate cannot tell apart.
+  /// inlier rate cannot tell apart. Called from several threads at once when the models run in
+  /// parallel (see `parallel_models`), so it must be thread-safe (`depth_consistency` and the
+  /// tools' callables are: they read the depth image and masks and render into their own buffers).
   std::function<double(const LibraryModel&, const Similarity3d&, double)> rescore{};
   /// Visible-surface refinement (`refine_visible`, symmetric scale-ICP on the model's
   /// camera-facing samples) of each model's `refine_starts` best starts (by score); a refined
@@ -131,7 +134,8 @@ struct FitOptions {
   /// Optional view evidence of a pose (`view_evidence_scorer` makes one from the depth image
   /// and the detection mask). When set, every start's score (the inlier rate, or what `rescore`
   /// returns) is multiplied by its `ViewEvidence::score`, the parts are reported in each
-  /// `ModelFit`, and the scale search below runs.
+  /// `ModelFit`, and the scale search below runs. Thread-safe as `rescore` must be
+  /// (`view_evidence_scorer`'s is).
   std::function<ViewEvidence(const LibraryModel&, const Similarity3d&)> evidence{};
   /// Scale-ICP polish (scale-estimating solvers only; 0 turns it off): the fit so far and each
   /// model's `polish_starts` best starts (by score) are re-fitted by scan → model scale-ICP
@@ -273,6 +277,15 @@ struct FitOptions {
   /// gross misses (> 10° or > 10 mm) 8 -> 4, median size error 11.9% -> 0.87%, CPU of the CPD
   /// fits 140 -> 162 s (+16%; consistency scoring, off -> on: 7/18 -> 9/18, 5 -> 4, 2.9% -> 3.7%).
   bool scale_icp_starts_with_evidence = true;
+  /// Models in parallel: with `multi_start.threads` ≠ 1 (0: the machine's count) and at least as
+  /// many models as threads, `fit_detection` runs each stage for different models on different
+  /// threads (each model's starts then on one thread) instead of one model at a time with its
+  /// starts in parallel. The results are the same bits either way (every stage is per model; the
+  /// cross starts and the score search read only the stage before). `rescore` and `evidence`
+  /// are then called concurrently; set false for callables that are not thread-safe. Measured
+  /// (BM_RgbdDetection, demo frame, 2 threads): starts in parallel left the scoring and every
+  /// finishing stage on one thread.
+  bool parallel_models = true;
 };
 
 namespace detail {
@@ -654,61 +667,81 @@ template <Registration Solver>
   return descending_order(models.size(), [&](std::size_t i) { return models[i].fit.score; });
 }
 
+/// The leaders of the cross starts: the first-pass poses (T_camera_model) of the
+/// `FitOptions::cross_starts` + 1 models that score highest, and their indices.
+struct CrossLeaders {
+  std::vector<Similarity3d> poses;  ///< T_camera_model of each leader, best first
+  std::vector<std::size_t> index;   ///< the leaders' model indices
+};
+
+/// The leaders of `cross_starts_model`, chosen from the first pass only (so the result does not
+/// depend on the order in which the models are finished).
+[[nodiscard]] inline CrossLeaders cross_start_leaders(const std::vector<ModelStarts>& models,
+                                                      const FitOptions& options) {
+  CrossLeaders out;
+  const std::vector<std::size_t> by = models_by_score(models);
+  const std::size_t leaders = std::min<std::size_t>(
+      static_cast<std::size_t>(std::max(options.cross_starts, 0)) + 1, by.size());
+  for (std::size_t r = 0; r < leaders; ++r) {
+    out.poses.push_back(models[by[r]].fit.T_camera_model);
+    out.index.push_back(by[r]);
+  }
+  return out;
+}
+
+/// Cross starts of model `i` (see `cross_starts_stage`): started from the `leaders`' poses
+/// other than its own and from its own best pose turned about its z axis, each solved by
+/// scale-ICP and ranked with its starts. Writes only `m`.
+inline void cross_starts_model(const DetectionScan& d, const LibraryModel& model, std::size_t i,
+                               const FitOptions& options, const CrossLeaders& leaders,
+                               ModelStarts& m) {
+  std::vector<Similarity3d> seeds;  // T_camera_model
+  for (std::size_t r = 0, used = 0;
+       r < leaders.poses.size() && used < static_cast<std::size_t>(options.cross_starts); ++r)
+    if (leaders.index[r] != i) {
+      seeds.push_back(leaders.poses[r]);
+      ++used;
+    }
+  const Similarity3d own = m.fit.T_camera_model;
+  for (int k = 1; k < options.turn_starts; ++k) {
+    const double a = 2.0 * std::numbers::pi * k / options.turn_starts;
+    Similarity3d turned = own;
+    turned.rotation = own.rotation * Eigen::AngleAxisd(a, Eigen::Vector3d::UnitZ()).matrix();
+    seeds.push_back(turned);
+  }
+  if (seeds.empty()) return;
+  const ScaleIcp icp = polish_icp(options.polish_iterations, m.window);
+  const ScaleIcp::Target target = icp.prepare(model.cell_index());
+  const std::size_t before = m.fits.starts.size();
+  for (std::size_t q = 0; q < seeds.size(); ++q) {
+    Similarity3d T_model_scan = seeds[q].inverse();
+    if (m.window) T_model_scan.scale = std::clamp(T_model_scan.scale, m.window->lo, m.window->hi);
+    Start st;
+    st.rotation_index = before + q;
+    st.initial = T_model_scan;
+    st.result = icp.solve(d.points, target, T_model_scan);
+    if (!usable(st.result)) continue;
+    st.score = scan_inlier(d, model, st.result.transform);
+    m.scores.push_back(pose_score(options, model, st.result.transform.inverse(), st.score));
+    m.fits.starts.push_back(std::move(st));
+  }
+  m.rank();
+  if (m.order.front() >= before) fit_from_best_start(model, i, true, m);
+}
+
 /// Stage cross starts (`FitOptions::cross_starts`, `FitOptions::turn_starts`; scale-estimating
 /// solvers): every model marked in `finish` is also started from the first-pass poses of the
 /// `cross_starts` best other models and from its own best pose turned about its z axis, each
-/// solved by scale-ICP and ranked with its starts. The leaders are chosen from the first pass
+/// solved by scale-ICP and ranked with its starts (`cross_starts_model`, the models one after
+/// another; `fit_detection` runs them in parallel). The leaders are chosen from the first pass
 /// only, so the result does not depend on the order of the models.
 inline void cross_starts_stage(const DetectionScan& d, const ModelLibrary& library,
                                const FitOptions& options, const std::vector<char>& finish,
                                std::vector<ModelStarts>& models) {
   if (options.cross_starts <= 0 && options.turn_starts <= 1) return;
-  const std::vector<std::size_t> by = models_by_score(models);
-  const std::size_t leaders = std::min<std::size_t>(
-      static_cast<std::size_t>(std::max(options.cross_starts, 0)) + 1, by.size());
-  std::vector<Similarity3d> leader_poses;
-  std::vector<std::size_t> leader_index;
-  for (std::size_t r = 0; r < leaders; ++r) {
-    leader_poses.push_back(models[by[r]].fit.T_camera_model);
-    leader_index.push_back(by[r]);
-  }
-  for (std::size_t i = 0; i < models.size(); ++i) {
-    if (!finish[i]) continue;
-    ModelStarts& m = models[i];
-    const LibraryModel& model = library[i];
-    std::vector<Similarity3d> seeds;  // T_camera_model
-    for (std::size_t r = 0, used = 0;
-         r < leader_poses.size() && used < static_cast<std::size_t>(options.cross_starts); ++r)
-      if (leader_index[r] != i) {
-        seeds.push_back(leader_poses[r]);
-        ++used;
-      }
-    const Similarity3d own = m.fit.T_camera_model;
-    for (int k = 1; k < options.turn_starts; ++k) {
-      const double a = 2.0 * std::numbers::pi * k / options.turn_starts;
-      Similarity3d turned = own;
-      turned.rotation = own.rotation * Eigen::AngleAxisd(a, Eigen::Vector3d::UnitZ()).matrix();
-      seeds.push_back(turned);
-    }
-    if (seeds.empty()) continue;
-    const ScaleIcp icp = polish_icp(options.polish_iterations, m.window);
-    const ScaleIcp::Target target = icp.prepare(model.cell_index());
-    const std::size_t before = m.fits.starts.size();
-    for (std::size_t q = 0; q < seeds.size(); ++q) {
-      Similarity3d T_model_scan = seeds[q].inverse();
-      if (m.window) T_model_scan.scale = std::clamp(T_model_scan.scale, m.window->lo, m.window->hi);
-      Start st;
-      st.rotation_index = before + q;
-      st.initial = T_model_scan;
-      st.result = icp.solve(d.points, target, T_model_scan);
-      if (!usable(st.result)) continue;
-      st.score = scan_inlier(d, model, st.result.transform);
-      m.scores.push_back(pose_score(options, model, st.result.transform.inverse(), st.score));
-      m.fits.starts.push_back(std::move(st));
-    }
-    m.rank();
-    if (m.order.front() >= before) fit_from_best_start(model, i, true, m);
-  }
+  const CrossLeaders leaders = cross_start_leaders(models, options);
+  for (std::size_t i = 0; i < models.size(); ++i)
+    if (finish[i]) cross_starts_model(d, library[i], i, options, leaders, models[i]);
 }
 
 /// Stage choice of models to finish: per model whether it goes through the refinement stages
@@ -948,47 +981,67 @@ inline void rank_fits(DetectionFit& out, const FitOptions& options) {
 /// `evidence`), and the ranking with its margin.
 ///
 /// Throws `Error` for an empty library or an invalid cloud (fewer than 3 points, non-finite).
-/// Complexity: |library| × |rotations| solves. Thread safety: pure; starts run on
-/// `multi_start.threads` threads, and the result does not depend on their number.
+/// Complexity: |library| × |rotations| solves. Thread safety: pure; the models (or, with fewer
+/// models than threads or without `FitOptions::parallel_models`, each model's starts) run on
+/// `multi_start.threads` threads, and the result does not depend on their number; `rescore` and
+/// `evidence` are then called concurrently.
 template <Registration Solver, PointCloud Scan>
 [[nodiscard]] DetectionFit fit_detection(const Scan& cloud, const ModelLibrary& library,
                                          const Solver& solver, const FitOptions& options = {}) {
   if (library.empty())
     throw Error(Status::empty_input, "fit_detection: the model library is empty");
   detail::DetectionScan scan = detail::detection_scan(cloud, options);
-  std::vector<detail::ModelStarts> models;
-  models.reserve(library.size());
-  for (std::size_t i = 0; i < library.size(); ++i)
-    models.push_back(detail::first_pass(scan, library, i, solver, options));
+  const std::size_t n = library.size();
+  const int threads = options.multi_start.threads > 0 ? options.multi_start.threads : max_threads();
+  // Models in parallel (FitOptions::parallel_models), each model's starts then on its thread;
+  // else one model at a time, its starts on `threads` threads. Every task below writes only its
+  // model's ModelStarts, so the bits do not depend on the choice or on the thread count.
+  const bool by_model =
+      options.parallel_models && threads > 1 && n >= static_cast<std::size_t>(threads);
+  const int model_threads = by_model ? threads : 1;
+  if (by_model) scan.multi_start.threads = 1;
+  if (options.refine_starts > 0) (void)scan.kd_tree();  // built here, read by every task
+  const auto each_model = [&](std::size_t count, const auto& task) {
+    detail::parallel_tasks(model_threads, static_cast<std::ptrdiff_t>(count),
+                           [&](std::ptrdiff_t k) { task(static_cast<std::size_t>(k)); });
+  };
+  std::vector<detail::ModelStarts> models(n);
+  each_model(
+      n, [&](std::size_t i) { models[i] = detail::first_pass(scan, library, i, solver, options); });
   const std::vector<char> finish = detail::models_to_finish(models, options);
+  bool cross = false;
   if constexpr (Solver::estimates_scale)
-    if (!detail::fits_as_scale_icp<Solver> || options.cross_starts_scale_icp)
-      detail::cross_starts_stage(scan, library, options, finish, models);
-  for (std::size_t i = 0; i < library.size(); ++i) {
+    cross = (!detail::fits_as_scale_icp<Solver> || options.cross_starts_scale_icp) &&
+            (options.cross_starts > 0 || options.turn_starts > 1);
+  const detail::CrossLeaders leaders =
+      cross ? detail::cross_start_leaders(models, options) : detail::CrossLeaders{};
+  each_model(n, [&](std::size_t i) {
+    if (!finish[i]) return;
     const LibraryModel& model = library[i];
     detail::ModelStarts& m = models[i];
-    if (finish[i]) {
-      detail::refine_visible_stage(scan, model, options, Solver::estimates_scale, m);
-      if (Solver::estimates_scale) {
-        detail::polish_stage(scan, model, options, m);
-        detail::scale_search_stage(scan, model, options, m);
-        detail::settle_stage(scan, model, options, m);
-      }
+    if (cross) detail::cross_starts_model(scan, model, i, options, leaders, m);
+    detail::refine_visible_stage(scan, model, options, Solver::estimates_scale, m);
+    if (Solver::estimates_scale) {
+      detail::polish_stage(scan, model, options, m);
+      detail::scale_search_stage(scan, model, options, m);
+      detail::settle_stage(scan, model, options, m);
     }
-  }
-  if (options.evidence && options.score_search_models > 0) {
-    const std::vector<std::size_t> by = detail::models_by_score(models);
-    for (std::size_t r = 0; r < std::min(options.score_search_models, by.size()); ++r)
-      detail::score_search_stage(scan, library[by[r]], options, models[by[r]]);
-  }
+  });
+  // The score search of the leading models (chosen after every model's stages), then every
+  // model's evidence: the searched models first, the costliest tasks at the front of the queue.
+  std::vector<std::size_t> tasks = detail::models_by_score(models);
+  const std::size_t searched =
+      options.evidence ? std::min(options.score_search_models, n) : std::size_t{0};
+  each_model(n, [&](std::size_t r) {
+    const std::size_t i = tasks[r];
+    if (r < searched) detail::score_search_stage(scan, library[i], options, models[i]);
+    detail::record_evidence(library[i], options, models[i].fit);
+  });
   DetectionFit out;
-  out.ranking.reserve(library.size());
-  for (std::size_t i = 0; i < library.size(); ++i) {
-    const LibraryModel& model = library[i];
-    detail::ModelStarts& m = models[i];
-    detail::record_evidence(model, options, m.fit);
-    out.ranking.push_back(m.fit);
-    if (options.progress) options.progress(i + 1, library.size(), out.ranking.back());
+  out.ranking.reserve(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    out.ranking.push_back(models[i].fit);
+    if (options.progress) options.progress(i + 1, n, out.ranking.back());
   }
   detail::rank_fits(out, options);
   return out;

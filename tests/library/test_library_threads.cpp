@@ -1,0 +1,178 @@
+// fit_detection over a library with its models in parallel (FitOptions::parallel_models): the
+// same bits as one thread for any thread count, every stage on (cross and turn starts, axis
+// starts, refinement, polish, scale search, settle, score search, view evidence), and an error
+// of a scoring callable reaches the caller as the one-thread run throws it.
+#include <cadfit/icp/icp.hpp>
+#include <cadfit/pipeline/rgbd.hpp>
+#include <cadfit/sim/tabletop.hpp>
+
+#include <atomic>
+#include <string>
+#include <vector>
+
+#include "support/catch.hpp"
+
+namespace {
+
+struct ThreadsScene {
+  std::vector<cadfit::NamedMesh> cups;
+  cadfit::TabletopFrame frame;
+  cadfit::ModelLibrary library;
+  cadfit::CloudD cloud;
+};
+
+const ThreadsScene& threads_scene() {
+  static const ThreadsScene s = [] {
+    ThreadsScene sc;
+    sc.cups = cadfit::make_cup_family(11, 5);
+    std::vector<cadfit::TriangleMeshD> meshes;
+    for (const auto& m : sc.cups) meshes.push_back(m.mesh);
+    cadfit::TabletopOptions o;
+    o.object_count = 1;
+    sc.frame = cadfit::make_tabletop_frame(meshes, 7, o);
+    cadfit::SamplingSpec spec;
+    spec.target_points = 200;
+    for (const auto& m : sc.cups) sc.library.add(m.name, m.mesh, spec);
+    cadfit::ObjectCloudOptions copt;
+    copt.depth.depth_scale = 0.001;
+    copt.target_points = 120;
+    const auto oc = cadfit::object_cloud(sc.frame.depth_mm, sc.frame.objects[0].detection,
+                                         sc.frame.intrinsics, copt);
+    if (oc.status != cadfit::Status::ok) throw std::runtime_error("object cloud: " + oc.message);
+    sc.cloud = oc.cloud;
+    return sc;
+  }();
+  return s;
+}
+
+using ThreadsIcp = cadfit::Icp<cadfit::ScaledPointToPoint, cadfit::KdTreeMatcher, cadfit::Trimmed>;
+
+ThreadsIcp threads_sicp() {
+  ThreadsIcp s;
+  s.rejector.overlap = 1.0;
+  s.options.max_iterations = 30;
+  s.options.rotation_epsilon = s.options.translation_epsilon = s.options.scale_epsilon = 1e-5;
+  return s;
+}
+
+/// Every stage on, small budgets: 8 cube starts + 4 axis starts, cross and turn starts for
+/// scale-ICP, view evidence and depth consistency, score search of the 2 best models.
+cadfit::FitOptions all_stages(const ThreadsScene& sc, int threads, bool parallel_models) {
+  cadfit::FitOptions fo;
+  fo.multi_start.rotations.resize(8);
+  fo.multi_start.threads = threads;
+  fo.parallel_models = parallel_models;
+  fo.axis_turns = 2;
+  fo.cross_starts = 1;
+  fo.cross_starts_scale_icp = true;
+  fo.turn_starts = 2;
+  fo.polish_iterations = 15;
+  fo.scale_search_iterations = 8;
+  fo.settle_iterations = 20;
+  fo.score_search_models = 2;
+  fo.score_search_levels = 2;
+  fo.score_search_sweeps = 2;
+  const auto& f = sc.frame;
+  const cadfit::Mask& mask = f.objects[0].detection;
+  cadfit::ConsistencyOptions co;
+  co.depth_scale = 0.001;
+  fo.rescore = [&f, &mask, co](const cadfit::LibraryModel& m, const cadfit::Similarity3d& T,
+                               double inlier) {
+    return inlier * cadfit::depth_consistency(f.depth_mm, mask, f.intrinsics, m.mesh, T, co).score;
+  };
+  cadfit::ViewEvidenceOptions vo;
+  vo.depth_scale = 0.001;
+  fo.evidence = cadfit::view_evidence_scorer(f.depth_mm, mask, f.intrinsics, vo);
+  return fo;
+}
+
+/// Whether two fits are the same bits, field by field.
+void require_same_fits(const cadfit::DetectionFit& a, const cadfit::DetectionFit& b) {
+  REQUIRE(a.ranking.size() == b.ranking.size());
+  CHECK(a.margin == b.margin);
+  CHECK(a.ambiguous == b.ambiguous);
+  for (std::size_t r = 0; r < a.ranking.size(); ++r) {
+    const cadfit::ModelFit &x = a.ranking[r], &y = b.ranking[r];
+    INFO("rank " << r << ": " << x.model << " / " << y.model);
+    CHECK(x.model_index == y.model_index);
+    CHECK(x.score == y.score);
+    CHECK(x.inlier_rate == y.inlier_rate);
+    CHECK(x.rmse == y.rmse);
+    CHECK(x.T_model_scan.matrix() == y.T_model_scan.matrix());
+    CHECK(x.T_camera_model.matrix() == y.T_camera_model.matrix());
+    CHECK(x.status == y.status);
+    CHECK(x.refined == y.refined);
+    CHECK(x.polished == y.polished);
+    CHECK(x.scale_searched == y.scale_searched);
+    CHECK(x.settled == y.settled);
+    CHECK(x.cross_started == y.cross_started);
+    CHECK(x.score_searched == y.score_searched);
+    CHECK(x.silhouette == y.silhouette);
+    CHECK(x.free_space == y.free_space);
+    CHECK(x.visibility == y.visibility);
+  }
+}
+
+}  // namespace
+
+TEST_CASE("fit_detection with models in parallel: the one-thread bits", "[library][threads]") {
+  const ThreadsScene& sc = threads_scene();
+  const ThreadsIcp solver = threads_sicp();
+  std::vector<std::size_t> progress_order;
+  cadfit::FitOptions one = all_stages(sc, 1, true);
+  one.progress = [&](std::size_t done, std::size_t total, const cadfit::ModelFit& f) {
+    CHECK(total == sc.library.size());
+    CHECK(f.model_index == done - 1);
+    progress_order.push_back(done);
+  };
+  const cadfit::DetectionFit ref = cadfit::fit_detection(sc.cloud, sc.library, solver, one);
+  REQUIRE(progress_order.size() == sc.library.size());
+  for (std::size_t i = 0; i < progress_order.size(); ++i) CHECK(progress_order[i] == i + 1);
+  // the stages ran: some fit came from them (else the comparison below proves little)
+  bool staged = false, searched = false;
+  for (const auto& f : ref.ranking) {
+    staged = staged || f.refined || f.polished || f.scale_searched || f.cross_started;
+    searched = searched || f.score_searched;
+    CHECK(f.silhouette > 0.0);
+  }
+  CHECK(staged);
+  CHECK(searched);
+  for (const int threads : {2, 3}) {
+    INFO(threads << " threads");
+    require_same_fits(
+        ref, cadfit::fit_detection(sc.cloud, sc.library, solver, all_stages(sc, threads, true)));
+  }
+  INFO("starts in parallel, one model at a time");
+  require_same_fits(ref,
+                    cadfit::fit_detection(sc.cloud, sc.library, solver, all_stages(sc, 2, false)));
+}
+
+TEST_CASE("fit_detection with models in parallel: a scoring error reaches the caller",
+          "[library][threads]") {
+  const ThreadsScene& sc = threads_scene();
+  const ThreadsIcp solver = threads_sicp();
+  for (const int threads : {1, 3}) {
+    INFO(threads << " threads");
+    cadfit::FitOptions fo = all_stages(sc, threads, true);
+    fo.score_search_models = 0;
+    std::atomic<int> calls{0};
+    const auto evidence = fo.evidence;
+    // models 1 and 3 fail; the error of model 1 (the first a serial run meets) is the one seen
+    fo.evidence = [&, evidence](const cadfit::LibraryModel& m, const cadfit::Similarity3d& T) {
+      ++calls;
+      if (m.name == sc.library[1].name)
+        throw cadfit::Error(cadfit::Status::invalid_argument, "evidence of model 1");
+      if (m.name == sc.library[3].name)
+        throw cadfit::Error(cadfit::Status::degenerate_input, "evidence of model 3");
+      return evidence(m, T);
+    };
+    try {
+      (void)cadfit::fit_detection(sc.cloud, sc.library, solver, fo);
+      FAIL("fit_detection did not throw");
+    } catch (const cadfit::Error& e) {
+      CHECK(e.status() == cadfit::Status::invalid_argument);
+      CHECK(std::string(e.what()).find("evidence of model 1") != std::string::npos);
+    }
+    CHECK(calls.load() > 0);
+  }
+}
