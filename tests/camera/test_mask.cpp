@@ -1,6 +1,8 @@
 // Masks: boxes, binary and label images, polygon fill (against brute-force point-in-polygon),
 // YOLO text parsing and erosion / dilation (against brute force).
+#include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <limits>
 #include <numbers>
 #include <random>
@@ -90,6 +92,31 @@ TEST_CASE("mask_from_box selects the pixels whose centres lie in the box", "[cam
   CHECK_THROWS_AS(cadfit::mask_from_box({3, 0, 1, 2}, 6, 4), cadfit::Error);
   CHECK(cadfit::mask_bounding_box(m)->x2 == 3.0);
   CHECK_FALSE(cadfit::mask_bounding_box(cadfit::Mask(3, 3)).has_value());
+}
+
+TEST_CASE("mask_bounding_box matches brute force on sparse random masks", "[camera][mask]") {
+  std::mt19937 rng(17);
+  for (int trial = 0; trial < 300; ++trial) {
+    // widths around the 8-byte words of the row test, sparse and single-pixel masks, set
+    // values other than 1
+    const int w = 1 + static_cast<int>(rng() % 37), h = 1 + static_cast<int>(rng() % 9);
+    cadfit::Mask m(w, h);
+    const int set = static_cast<int>(rng() % 4);
+    for (int k = 0; k < set; ++k)
+      m.data[rng() % m.data.size()] = static_cast<std::uint8_t>(1 + rng() % 255);
+    int u0 = w, v0 = h, u1 = -1, v1 = -1;
+    for (int v = 0; v < h; ++v)
+      for (int u = 0; u < w; ++u)
+        if (m.at(u, v))
+          u0 = std::min(u0, u), u1 = std::max(u1, u), v0 = std::min(v0, v), v1 = std::max(v1, v);
+    const auto box = cadfit::mask_bounding_box(m);
+    REQUIRE(box.has_value() == (u1 >= 0));
+    if (!box) continue;
+    CHECK(box->x1 == u0);
+    CHECK(box->y1 == v0);
+    CHECK(box->x2 == u1 + 1);
+    CHECK(box->y2 == v1 + 1);
+  }
 }
 
 TEST_CASE("masks from binary and instance-id images", "[camera][mask]") {

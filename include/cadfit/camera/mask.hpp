@@ -12,6 +12,7 @@
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <istream>
@@ -381,12 +382,39 @@ inline Mask erode_disc(const Mask& mask, int r, bool outside_value) {
 
 /// The tightest box (in `PixelBox` continuous coordinates) holding every set pixel, or
 /// `std::nullopt` for an empty mask.
+///
+/// Each row is first tested whole (its bytes OR-ed eight at a time, which the compiler
+/// vectorises), and only a row with a set pixel is searched for its first set pixel left of the
+/// box so far and its last one right of it: every scoring of a pose (`depth_consistency`,
+/// `view_evidence`) asks for the box of a full-image mask, which the pixel-by-pixel loop made
+/// two thirds of their time.
 [[nodiscard]] inline std::optional<PixelBox> mask_bounding_box(const Mask& mask) {
+  const auto w = static_cast<std::size_t>(std::max(mask.width, 0));
   int u0 = mask.width, v0 = mask.height, u1 = -1, v1 = -1;
-  for (int v = 0; v < mask.height; ++v)
-    for (int u = 0; u < mask.width; ++u)
-      if (mask.at(u, v))
-        u0 = std::min(u0, u), u1 = std::max(u1, u), v0 = std::min(v0, v), v1 = std::max(v1, v);
+  for (int v = 0; v < mask.height; ++v) {
+    const std::uint8_t* row = mask.data.data() + static_cast<std::size_t>(v) * w;
+    std::uint64_t any = 0;
+    std::size_t i = 0;
+    for (; i + 8 <= w; i += 8) {
+      std::uint64_t x;
+      std::memcpy(&x, row + i, 8);
+      any |= x;
+    }
+    for (; i < w; ++i) any |= row[i];
+    if (!any) continue;
+    if (v0 > v) v0 = v;
+    v1 = v;
+    for (int u = 0; u < u0; ++u)
+      if (row[u]) {
+        u0 = u;
+        break;
+      }
+    for (int u = mask.width - 1; u > u1; --u)
+      if (row[u]) {
+        u1 = u;
+        break;
+      }
+  }
   if (u1 < 0) return std::nullopt;
   return PixelBox{double(u0), double(v0), double(u1 + 1), double(v1 + 1)};
 }
