@@ -20,6 +20,7 @@
 //                                     pass's scale window, scored, with
 //                                     the model's kd-tree (kdtree) or its cell index (cells) as
 //                                     the target's index (the same solves; cells: fit_detection's)
+//   BM_RgbdStartsGrid/reach/max_candidates  the cells case (1 thread) with other grid layouts
 // Planes (pipeline/planes.hpp), on the real Kinect frame pcl/office1.pcd (254,456 points, 640 x
 // 480) with the Sweet Home 3D models and manifest of tests/pipeline_planes/test_office1.cpp:
 //   BM_PlanesLevel, BM_PlanesExtract, BM_PlanesHypotheses, BM_PlanesFit (fit_hypotheses +
@@ -33,9 +34,10 @@
 //                                generated 200k-point binary PLY with normals (in /tmp)
 //   (the samplers and readers are serial: their 2-thread rows show that nothing else runs.)
 // Threads: cadfit::set_threads(t) (OpenMP's default team, which the stages without a policy
-// argument use) and, for the RGB-D fits, MultiStartOptions::threads = t. Times: wall ("Time") and
-// the CPU time of the whole process, all threads ("CPU"). Run with OMP_WAIT_POLICY=passive so an
-// idle OpenMP thread does not spin into the CPU column.
+// argument use) and, for the RGB-D fits, MultiStartOptions::threads = t (fit_detection then runs
+// the 15 models on the t threads, FitOptions::parallel_models, each model's starts on one). Times:
+// wall ("Time") and the CPU time of the whole process, all threads ("CPU"). Run with
+// OMP_WAIT_POLICY=passive so an idle OpenMP thread does not spin into the CPU column.
 #include <algorithm>
 #include <cstddef>
 #include <cstdint>
@@ -325,6 +327,46 @@ void BM_RgbdStarts(benchmark::State& state, bool cells) {
 }
 BENCHMARK_CAPTURE(BM_RgbdStarts, kdtree, false)->Apply(kernel_args);
 BENCHMARK_CAPTURE(BM_RgbdStarts, cells, true)->Apply(kernel_args);
+
+/// BM_RgbdStarts' cells case with a cell index of other layouts (reach, max_candidates; 1 thread):
+/// what a grid covering more of the kd-tree's fallbacks (hollow interiors, queries off the
+/// surface) buys and costs in memory.
+void BM_RgbdStartsGrid(benchmark::State& state) {
+  const RgbdKernelInputs& k = rgbd_kernel_inputs();
+  cadfit::set_threads(1);
+  ex::RgbdSolverConfig sc;
+  sc.method = "sicp";
+  const cadfit::FitOptions fo;
+  const double rho = cadfit::detail::diagonal_of(k.model->samples.points) /
+                     cadfit::detail::diagonal_of(k.cloud->points);
+  const cadfit::ScaleBounds window{fo.scale_window_lo * rho, fo.scale_window_hi * rho};
+  const auto cell = cadfit::with_index<cadfit::CellIndex<double>>(
+      cadfit::with_scale_bounds(ex::make_scale_icp(sc), window));
+  cadfit::CellIndexOptions co;
+  co.reach = static_cast<int>(state.range(0));
+  co.max_candidates = static_cast<std::size_t>(state.range(1));
+  const auto index = std::make_shared<const cadfit::CellIndex<double>>(k.model->tree, co);
+  cadfit::MultiStartOptions mo;
+  mo.threads = 1;
+  mo.score_epsilon = k.epsilon;
+  mo.scale_guess_bounds = window;
+  for (auto _ : state) {
+    const cadfit::MultiStartResult r =
+        cadfit::multi_start(cell, k.cloud->points, cell.prepare(index), *index, mo);
+    benchmark::DoNotOptimize(r.starts.data());
+  }
+  state.counters["grid_kB"] = static_cast<double>(index->memory_bytes()) / 1024.0;
+}
+BENCHMARK(BM_RgbdStartsGrid)
+    ->ArgNames({"reach", "max_candidates"})
+    ->Args({1, 32})
+    ->Args({2, 32})
+    ->Args({1, 64})
+    ->Args({2, 64})
+    ->Args({3, 128})
+    ->Unit(benchmark::kMillisecond)
+    ->MeasureProcessCPUTime()
+    ->UseRealTime();
 
 // ---------------------------------------------------------------------------------------------
 // Planes
