@@ -51,9 +51,14 @@ struct CellIndexOptions {
   double cell_spacings = 1.5;
   /// Cells within this many cells (in x, y and z) of a cell that holds a point keep a list;
   /// queries farther from the cloud go to the kd-tree (their lists would be long). At most 8.
-  int reach = 1;
+  /// 3 (with `max_candidates` 128) by measurement: scale-ICP's starts query the hollow inside of
+  /// a cup and points off its surface, which reach 1 (and 32) left to the kd-tree.
+  /// `BM_RgbdStartsGrid` (one model's 24 starts, 3,121 samples, 1 thread; reach, max_candidates:
+  /// CPU, grid): 1, 32: 130 ms, 0.90 MB; 2, 32: 111 ms, 1.5 MB; 1, 64: 132 ms, 0.94 MB; 2, 64:
+  /// 108 ms, 1.6 MB; 3, 128: 93 ms, 2.5 MB.
+  int reach = 3;
   /// A cell with more candidates than this is left to the kd-tree (cells far from the cloud).
-  std::size_t max_candidates = 32;
+  std::size_t max_candidates = 128;
   /// The grid has at most this many cells (the cell edge grows until it fits, down to
   /// (1 + 2·reach)³ cells).
   std::size_t max_cells = std::size_t{1} << 17;
