@@ -20,11 +20,13 @@ if(CADFIT_BUILD_TESTS)
   # seeds 5 and 6 (measured, see the rgbd note of issue 15): scale-ICP (view evidence, score
   # search and 6 axis turns) 5/6 top-1, no gross miss (mug_08's handle was turned 42 deg without
   # the axis starts), upper median size error 0.68% (4.7% before the score search: the bar fails
-  # there); CPD 3/6, 1 gross miss, 5.1%. Over seeds 1-6 it is 15/18 and 7/18.
+  # there); CPD (view evidence, with the scale-ICP starts it turns on) 6/6, 2 gross misses (the
+  # right mugs with the handle turned 16 and 27 deg), 0.55% (with the depth consistency score
+  # it was 3/6, 1 gross miss, 5.1%). Over seeds 1-6 it is 15/18 and 14/18.
   add_test(NAME demo_seeds
       COMMAND ${CMAKE_COMMAND} -DDEMO=$<TARGET_FILE:cadfit-demo>
               -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/demo-seeds "-DSEEDS=5;6" "-DMETHODS=sicp;cpd"
-              "-DMIN_TOP1=5;3" "-DMAX_GROSS=1;1" "-DMAX_SIZE=0.015;0.06"
+              "-DMIN_TOP1=5;5" "-DMAX_GROSS=1;2" "-DMAX_SIZE=0.015;0.015"
               -P ${CMAKE_CURRENT_SOURCE_DIR}/check_seeds.cmake)
   set_tests_properties(demo_seeds PROPERTIES TIMEOUT 900)
   # The three longest tests of the release build (single-threaded demo runs): started first, so

@@ -78,10 +78,11 @@ bool parse_flags(int argc, char** argv, dm::Config& c) {
   cl.option("--score", c.score, "consistency|evidence|auto",
             "how starts and models are scored: inlier rate x depth consistency ('consistency'), "
             "times the view evidence (silhouette x free space x visibility) with 'evidence' (as "
-            "cadfit-rgbd; it also turns on the scale search and the score search), auto "
-            "(default): evidence for scale-ICP, consistency for CPD. Seeds 1-6, scale-ICP: "
+            "cadfit-rgbd; it also turns on the scale search and the score search; and CPD's "
+            "scale-ICP starts), auto (default): evidence, for both methods. Seeds 1-6, scale-ICP: "
             "consistency top-1 11/18, median size error 2.7%; evidence 12/18, 1.2% without the "
-            "score search, 15/18, 0.9% with it")
+            "score search, 15/18, 0.9% with it. CPD: consistency 7/18, 2.9%; evidence 14/18, "
+            "0.87%")
       .require(
           [](const std::string& s) { return s == "auto" || s == "evidence" || s == "consistency"; },
           [](const std::string& s) {
@@ -106,8 +107,8 @@ bool parse_flags(int argc, char** argv, dm::Config& c) {
       .require([](int n) { return n >= 0; }, "--settle must be >= 0");
   cl.option("--scale-icp-starts", c.scale_icp_starts, "0|1",
             "CPD: 1 also runs scale-ICP from the same initial rotations and ranks its starts "
-            "with CPD's (FitOptions::scale_icp_starts; default: the library's, " +
-                std::string(cadfit::FitOptions{}.scale_icp_starts ? "1" : "0") + ")")
+            "with CPD's, 0 never (FitOptions::scale_icp_starts, scale_icp_starts_with_evidence; "
+            "default: the library's, on with the view evidence)")
       .require([](int n) { return n == 0 || n == 1; }, "--scale-icp-starts must be 0 or 1");
   cl.option("--write-inputs", c.write_inputs, "DIR",
             "also write the frame as cadfit-rgbd inputs: depth.png (16-bit mm), color.png, "

@@ -60,7 +60,8 @@ struct Config {
   std::size_t finish_models = cadfit::FitOptions{}.finish_models;
   int settle =
       cadfit::FitOptions{}.settle_iterations;  ///< --settle N: FitOptions::settle_iterations
-  /// --scale-icp-starts 0|1: FitOptions::scale_icp_starts (-1: the library default)
+  /// --scale-icp-starts 0|1: FitOptions::scale_icp_starts and scale_icp_starts_with_evidence
+  /// (-1: the library's defaults: on with the view evidence)
   int scale_icp_starts = -1;
   std::string write_inputs;                              ///< --write-inputs DIR
   int cross_starts = cadfit::FitOptions{}.cross_starts;  ///< --cross-starts N
@@ -326,7 +327,10 @@ inline MethodRun run_method(const Config& c, const Library& lib, const cadfit::T
   fopt.scale_search_starts = c.scale_search;
   fopt.finish_models = c.finish_models;
   fopt.settle_iterations = c.settle;
-  if (c.scale_icp_starts >= 0) fopt.scale_icp_starts = c.scale_icp_starts == 1;
+  if (c.scale_icp_starts >= 0) {  // 0: off even with the view evidence; 1: on without it
+    fopt.scale_icp_starts = c.scale_icp_starts == 1;
+    fopt.scale_icp_starts_with_evidence = c.scale_icp_starts == 1;
+  }
   fopt.cross_starts = c.cross_starts;
   fopt.cross_starts_scale_icp = c.cross_starts_scale_icp;
   fopt.multi_start.score_epsilon = c.score_epsilon;
@@ -359,7 +363,7 @@ inline MethodRun run_method(const Config& c, const Library& lib, const cadfit::T
       // Stage 2: the other objects' detections are known occluders of this one.
       const cadfit::Mask occluders = cadfit::other_detections(masks, i);
       fopt.rescore = ex::depth_rescore(frame.depth_mm, o.detection, K, 0.001, occluders);
-      if (c.score == "evidence" || (c.score == "auto" && !cpd))
+      if (c.score != "consistency")  // "auto" and "evidence" alike, for both methods
         fopt.evidence = ex::view_evidence_of(frame.depth_mm, o.detection, K, 0.001, occluders);
       const cadfit::DetectionFit fit = ex::fit_with(sc, clouds[i].cloud, libraries[k], fopt);
       const auto& best = fit.best();

@@ -117,7 +117,12 @@ void declare_flags(ex::CommandLine& cl, rg::Config& c) {
   ex::add_halving_flag(cl, c.halving);
   cl.flag("--scale-icp-starts", c.fit_options.scale_icp_starts,
           "with --method cpd: also run scale-ICP from the same initial rotations and rank its "
-          "starts with CPD's (CPD's starts can all fall into one wrong orientation)");
+          "starts with CPD's (CPD's starts can all fall into one wrong orientation); the "
+          "default, as the library's with the view evidence "
+          "(FitOptions::scale_icp_starts_with_evidence)");
+  cl.flag("--no-scale-icp-starts", c.no_scale_icp_starts,
+          "with --method cpd: CPD's own starts only (YCB-Video 000001's mustard bottle then ranks "
+          "3rd at scale 0.66)");
   cl.threads(c.fit_options.multi_start.threads);
   cl.option("--manifest", c.manifest, "FRAMES.txt",
             "many frames: one 'depth=... detections=... [color=...] [intrinsics=fx,fy,cx,cy] "
@@ -155,6 +160,9 @@ bool parse_flags(int argc, char** argv, rg::Config& c) {
   declare_flags(cl, c);
   declare_checks(cl);
   if (!cl.parse(argc, argv)) return false;
+  if (c.fit_options.scale_icp_starts && c.no_scale_icp_starts)
+    throw ex::UsageError("--scale-icp-starts and --no-scale-icp-starts exclude each other");
+  c.fit_options.scale_icp_starts_with_evidence = !c.no_scale_icp_starts;
   const bool cpd = c.solver.method == "cpd";
   ex::MethodConfig starts;  // --init, --halving and --threads: the starts, as the other tools
   starts.init = c.init;

@@ -50,7 +50,10 @@ struct Config {
   int erode = 3;
   int score_search = 0;  ///< --score-search N: FitOptions::score_search_models (library's: 0)
   bool halving = false;  ///< --halving: MultiStartOptions::halving at its defaults
-  FrameInputs frame;     ///< --depth, --color, --detections, --intrinsics, ...
+  /// --no-scale-icp-starts: CPD without the scale-ICP starts the library runs beside its own
+  /// when the view evidence is set (`FitOptions::scale_icp_starts_with_evidence`).
+  bool no_scale_icp_starts = false;
+  FrameInputs frame;                    ///< --depth, --color, --detections, --intrinsics, ...
   std::string json, scene, picture;     ///< outputs of a single frame ("": not written)
   std::string manifest, output, shard;  ///< --manifest mode
   bool intrinsics_given = false, depth_scale_given = false;
@@ -168,9 +171,6 @@ inline void fit_detection(const Config& c, const FrameInputs& in, Libraries& lib
         ex::depth_rescore(out.depth, d.mask, out.K, in.depth_scale, occluders, c.occluder_weight);
     fit_options.evidence = ex::view_evidence_of(out.depth, d.mask, out.K, in.depth_scale, occluders,
                                                 c.occluder_weight);
-    // --scale-icp-starts alone decides (off unless given), as before the library ran them for
-    // CPD with the view evidence by default (FitOptions::scale_icp_starts_with_evidence).
-    fit_options.scale_icp_starts_with_evidence = false;
     fit_options.progress = [&](std::size_t done, std::size_t total, const cadfit::ModelFit& f) {
       std::fprintf(stderr, "detection %d (%s): model %zu/%zu %s score %.3f scale %.4g\n", d.index,
                    cls.c_str(), done, total, f.model.c_str(), f.score, f.scale());
@@ -199,7 +199,8 @@ inline void fit_detection(const Config& c, const FrameInputs& in, Libraries& lib
 
 /// One frame: its inputs read, every detection fitted (stages 1-2). JSON: {"detections",
 /// "method", "score_search" (FitOptions::score_search_models), "axis_turns"
-/// (FitOptions::axis_turns), "seconds", "cpu_seconds"}.
+/// (FitOptions::axis_turns), "scale_icp_starts" (CPD also ran scale-ICP's starts; false for
+/// scale-ICP), "seconds", "cpu_seconds"}.
 inline FrameResult fit_frame(const Config& c, const FrameInputs& in, Libraries& libraries) {
   FrameResult out;
   const std::vector<Detection> detections = read_frame(in, out);
@@ -214,6 +215,9 @@ inline FrameResult fit_frame(const Config& c, const FrameInputs& in, Libraries& 
       {"method", c.solver.method},
       {"score_search", c.fit_options.score_search_models},
       {"axis_turns", c.fit_options.axis_turns},
+      {"scale_icp_starts",
+       c.solver.method == "cpd" &&
+           (c.fit_options.scale_icp_starts || c.fit_options.scale_icp_starts_with_evidence)},
       {"seconds", std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count()},
       {"cpu_seconds", double(std::clock() - cpu0) / CLOCKS_PER_SEC}};
   return out;
