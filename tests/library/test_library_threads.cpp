@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "support/catch.hpp"
+#include "support/rgbd_solvers.hpp"
 
 namespace {
 
@@ -45,14 +46,10 @@ const ThreadsScene& threads_scene() {
   return s;
 }
 
-using ThreadsIcp = cadfit::Icp<cadfit::ScaledPointToPoint, cadfit::KdTreeMatcher, cadfit::Trimmed>;
+using ThreadsIcp = cadfit_test::RgbdScaleIcp;
 
 ThreadsIcp threads_sicp() {
-  ThreadsIcp s;
-  s.rejector.overlap = 1.0;
-  s.options.max_iterations = 30;
-  s.options.rotation_epsilon = s.options.translation_epsilon = s.options.scale_epsilon = 1e-5;
-  return s;
+  return cadfit_test::rgbd_scale_icp(30);
 }
 
 /// Every stage on, small budgets: 8 cube starts + 4 axis starts, cross and turn starts for

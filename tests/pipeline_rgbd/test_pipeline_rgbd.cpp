@@ -13,17 +13,14 @@
 #include <cadfit/sim/tabletop.hpp>
 
 #include "support/catch.hpp"
+#include "support/rgbd_solvers.hpp"
 
 namespace {
 
-using ScaleIcpT = cadfit::Icp<cadfit::ScaledPointToPoint, cadfit::KdTreeMatcher, cadfit::Trimmed>;
+using ScaleIcpT = cadfit_test::RgbdScaleIcp;
 
 ScaleIcpT make_sicp() {
-  ScaleIcpT s;
-  s.rejector.overlap = 1.0;
-  s.options.max_iterations = 100;
-  s.options.rotation_epsilon = s.options.translation_epsilon = s.options.scale_epsilon = 1e-5;
-  return s;
+  return cadfit_test::rgbd_scale_icp(100);
 }
 
 cadfit::RigidCpd make_cpd() {

@@ -19,6 +19,7 @@
 
 #include "support/catch.hpp"
 #include "support/data.hpp"
+#include "support/rgbd_solvers.hpp"
 
 namespace real_frames {
 
@@ -28,15 +29,11 @@ namespace fs = std::filesystem;
 const cadfit::PinholeIntrinsics ycb_K{1066.778, 1067.487, 312.9869, 241.3109, 640, 480, {}};
 constexpr double ycb_depth_scale = 1e-4;
 
-using ScaleIcpT = cadfit::Icp<cadfit::ScaledPointToPoint, cadfit::KdTreeMatcher, cadfit::Trimmed>;
+using ScaleIcpT = cadfit_test::RgbdScaleIcp;
 
-ScaleIcpT make_sicp() {  // as cadfit-rgbd's scale-ICP
-  ScaleIcpT s;
-  s.rejector.overlap = 1.0;
-  s.options.max_iterations = 60;
-  s.options.rotation_epsilon = s.options.translation_epsilon = s.options.scale_epsilon = 1e-5;
-  return s;
-}
+ScaleIcpT make_sicp() {
+  return cadfit_test::rgbd_scale_icp(60);
+}  // as cadfit-rgbd's scale-ICP
 
 cadfit::RigidCpd make_cpd() {  // as cadfit-rgbd's CPD
   cadfit::RigidCpd c;

@@ -6,6 +6,18 @@
 
 using namespace real_frames;
 
+namespace {
+// One procedural cup, 50 samples: the library of the cheap cases below.
+cadfit::ModelLibrary one_cup_library() {
+  cadfit::ModelLibrary lib;
+  cadfit::SamplingSpec spec;
+  spec.target_points = 50;
+  const auto cups = cadfit::make_cup_family(1, 1);
+  lib.add(cups.at(0).name, cups.at(0).mesh, spec);
+  return lib;
+}
+}  // namespace
+
 // Both cases below run the library defaults: with the view evidence set, CPD's first pass also
 // runs scale-ICP from the same initial guesses (FitOptions::scale_icp_starts_with_evidence), and
 // a fit still unconverged is settled (FitOptions::settle_iterations).
@@ -40,11 +52,7 @@ TEST_CASE("real frames, CPD: the mustard bottle of 000001", "[pipeline_rgbd_real
 TEST_CASE(
     "fit_detection: coarse-to-fine, settle, axis and score-search options out of range are errors",
     "[pipeline_rgbd_real]") {
-  cadfit::ModelLibrary lib;
-  cadfit::SamplingSpec spec;
-  spec.target_points = 50;
-  const auto cups = cadfit::make_cup_family(1, 1);
-  lib.add(cups.at(0).name, cups.at(0).mesh, spec);
+  const cadfit::ModelLibrary lib = one_cup_library();
   Eigen::Matrix3Xd cloud = Eigen::Matrix3Xd::Random(3, 40);
   const auto rejects = [&](auto&& tune) {
     cadfit::FitOptions fo;
@@ -72,11 +80,7 @@ TEST_CASE(
 
 TEST_CASE("fit_detection: CPD runs the scale-ICP starts when asked or with the view evidence",
           "[pipeline_rgbd_real]") {
-  cadfit::ModelLibrary lib;
-  cadfit::SamplingSpec spec;
-  spec.target_points = 50;
-  const auto cups = cadfit::make_cup_family(1, 1);
-  lib.add(cups.at(0).name, cups.at(0).mesh, spec);
+  const cadfit::ModelLibrary lib = one_cup_library();
   const Eigen::Matrix3Xd cloud = lib[0].samples.points.leftCols(30) * 0.001;
   // The first pass's starts: CPD's (4 rotations and 5 rounds here, to stay cheap under the
   // sanitizers), and as many scale-ICP ones from the same guesses.
