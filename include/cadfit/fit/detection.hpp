@@ -626,8 +626,9 @@ inline void fit_from_best_start(const LibraryModel& model, std::size_t i, bool c
 
 /// Stage first pass: model `i`'s starts with `solver` (its scale bounded to the model's scale
 /// window, see `FitOptions::use_scale_window`), and for solvers other than scale-ICP with
-/// `FitOptions::scale_icp_starts` scale-ICP's from the same initial guesses; ranked by score,
-/// the best one as the model's fit.
+/// `FitOptions::scale_icp_starts` (or the view evidence and
+/// `FitOptions::scale_icp_starts_with_evidence`: `runs_scale_icp_starts`) scale-ICP's from the
+/// same initial guesses; ranked by score, the best one as the model's fit.
 template <Registration Solver>
 [[nodiscard]] ModelStarts first_pass(const DetectionScan& d, const ModelLibrary& library,
                                      std::size_t i, const Solver& solver,
