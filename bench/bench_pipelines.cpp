@@ -293,19 +293,29 @@ void BM_RgbdScanInlier(benchmark::State& state) {
 }
 BENCHMARK(BM_RgbdScanInlier)->Apply(kernel_args);
 
+/// The first pass's scale window for the kernel inputs: FitOptions' defaults times the model
+/// diagonal over the scan diagonal, as `fit_detection` sets it.
+cadfit::ScaleBounds first_pass_window(const RgbdKernelInputs& k) {
+  const cadfit::FitOptions fo;
+  const double rho = cadfit::detail::diagonal_of(k.model->samples.points) /
+                     cadfit::detail::diagonal_of(k.cloud->points);
+  return {fo.scale_window_lo * rho, fo.scale_window_hi * rho};
+}
+
+/// cadfit-rgbd's scale-ICP (`--method sicp` at its defaults).
+auto demo_scale_icp() {
+  ex::RgbdSolverConfig sc;
+  sc.method = "sicp";
+  return ex::make_scale_icp(sc);
+}
+
 /// One model's 24 starts (the first pass's kernel) through the kd-tree or the cell index.
 void BM_RgbdStarts(benchmark::State& state, bool cells) {
   const RgbdKernelInputs& k = rgbd_kernel_inputs();
   const int threads = static_cast<int>(state.range(0));
   cadfit::set_threads(threads);
-  ex::RgbdSolverConfig sc;
-  sc.method = "sicp";
-  // the first pass's scale window (FitOptions' defaults, model diagonal over scan diagonal)
-  const cadfit::FitOptions fo;
-  const double rho = cadfit::detail::diagonal_of(k.model->samples.points) /
-                     cadfit::detail::diagonal_of(k.cloud->points);
-  const cadfit::ScaleBounds window{fo.scale_window_lo * rho, fo.scale_window_hi * rho};
-  const auto kd = cadfit::with_scale_bounds(ex::make_scale_icp(sc), window);
+  const cadfit::ScaleBounds window = first_pass_window(k);
+  const auto kd = cadfit::with_scale_bounds(demo_scale_icp(), window);
   const auto cell = cadfit::with_index<cadfit::CellIndex<double>>(kd);
   cadfit::MultiStartOptions mo;
   mo.threads = threads;
@@ -334,14 +344,9 @@ BENCHMARK_CAPTURE(BM_RgbdStarts, cells, true)->Apply(kernel_args);
 void BM_RgbdStartsGrid(benchmark::State& state) {
   const RgbdKernelInputs& k = rgbd_kernel_inputs();
   cadfit::set_threads(1);
-  ex::RgbdSolverConfig sc;
-  sc.method = "sicp";
-  const cadfit::FitOptions fo;
-  const double rho = cadfit::detail::diagonal_of(k.model->samples.points) /
-                     cadfit::detail::diagonal_of(k.cloud->points);
-  const cadfit::ScaleBounds window{fo.scale_window_lo * rho, fo.scale_window_hi * rho};
+  const cadfit::ScaleBounds window = first_pass_window(k);
   const auto cell = cadfit::with_index<cadfit::CellIndex<double>>(
-      cadfit::with_scale_bounds(ex::make_scale_icp(sc), window));
+      cadfit::with_scale_bounds(demo_scale_icp(), window));
   cadfit::CellIndexOptions co;
   co.reach = static_cast<int>(state.range(0));
   co.max_candidates = static_cast<std::size_t>(state.range(1));
