@@ -690,9 +690,11 @@ struct CrossLeaders {
   return out;
 }
 
-/// Cross starts of model `i` (see `cross_starts_stage`): started from the `leaders`' poses
+/// Stage cross starts of model `i` (`FitOptions::cross_starts`, `FitOptions::turn_starts`;
+/// scale-estimating solvers): started from the `leaders`' poses (the first pass's best models)
 /// other than its own and from its own best pose turned about its z axis, each solved by
-/// scale-ICP and ranked with its starts. Writes only `m`.
+/// scale-ICP and ranked with its starts. The leaders come from the first pass only, so the
+/// result does not depend on the order of the models. Writes only `m`.
 inline void cross_starts_model(const DetectionScan& d, const LibraryModel& model, std::size_t i,
                                const FitOptions& options, const CrossLeaders& leaders,
                                ModelStarts& m) {
@@ -728,21 +730,6 @@ inline void cross_starts_model(const DetectionScan& d, const LibraryModel& model
   }
   m.rank();
   if (m.order.front() >= before) fit_from_best_start(model, i, true, m);
-}
-
-/// Stage cross starts (`FitOptions::cross_starts`, `FitOptions::turn_starts`; scale-estimating
-/// solvers): every model marked in `finish` is also started from the first-pass poses of the
-/// `cross_starts` best other models and from its own best pose turned about its z axis, each
-/// solved by scale-ICP and ranked with its starts (`cross_starts_model`, the models one after
-/// another; `fit_detection` runs them in parallel). The leaders are chosen from the first pass
-/// only, so the result does not depend on the order of the models.
-inline void cross_starts_stage(const DetectionScan& d, const ModelLibrary& library,
-                               const FitOptions& options, const std::vector<char>& finish,
-                               std::vector<ModelStarts>& models) {
-  if (options.cross_starts <= 0 && options.turn_starts <= 1) return;
-  const CrossLeaders leaders = cross_start_leaders(models, options);
-  for (std::size_t i = 0; i < models.size(); ++i)
-    if (finish[i]) cross_starts_model(d, library[i], i, options, leaders, models[i]);
 }
 
 /// Stage choice of models to finish: per model whether it goes through the refinement stages
