@@ -93,6 +93,18 @@ auto view_evidence_of(const cadfit::Image<T>& depth, const cadfit::Mask& mask,
   return cadfit::view_evidence_scorer(depth, mask, K, o, 2, occluders);
 }
 
+/// The duel of the pipeline (`FitOptions::duel`): `cadfit::view_duel_scorer` with the masks,
+/// tolerances and occluders of `view_evidence_of`.
+template <class T>
+auto view_duel_of(const cadfit::Image<T>& depth, const cadfit::Mask& mask,
+                  const cadfit::PinholeIntrinsics& K, double depth_scale,
+                  const cadfit::Mask& occluders = {}, double occluder_weight = 0.0) {
+  cadfit::ViewEvidenceOptions o;
+  o.depth_scale = depth_scale;
+  o.known_occluder_weight = occluder_weight;
+  return cadfit::view_duel_scorer(depth, mask, K, o, 2, occluders);
+}
+
 /// A model name without its file extension ("cup/mug_03.off" -> "cup/mug_03").
 inline std::string model_stem(const std::string& name) {
   const auto slash = name.find_last_of('/');

@@ -13,7 +13,9 @@ namespace cadfit_examples {
 /// The JSON of one fitted detection: "index", "class", "points", "best_model", "transform"
 /// (4x4 rows, model -> camera), "scale" (model -> camera), "score", "silhouette", "free_space",
 /// "visibility", "margin", "ambiguous", "inlier_rate", "rmse", "status" (the best fit's solver
-/// status), "message" (what is wrong with the best fit, empty when nothing), "ranking".
+/// status), "message" (what is wrong with the best fit, empty when nothing), "ranking"; and
+/// "duel" ({"turn_deg", "flipped", "preference"}) when the best pose won its duel
+/// (`FitOptions::duel_models`).
 inline JsonValue detection_json(int index, const std::string& cls, std::size_t points,
                                 const cadfit::DetectionFit& fit,
                                 const cadfit::ModelLibrary& library,
@@ -28,23 +30,28 @@ inline JsonValue detection_json(int index, const std::string& cls, std::size_t p
                        {"visibility", f.visibility},
                        {"scale", f.scale()},
                        {"rmse", f.rmse}});
-  return {{"index", index},
-          {"class", cls},
-          {"points", points},
-          {"best_model", model_stem(library[best.model_index].name)},
-          {"transform", json_rows(best.T_camera_model.matrix())},
-          {"scale", best.scale()},
-          {"score", best.score},
-          {"silhouette", best.silhouette},
-          {"free_space", best.free_space},
-          {"visibility", best.visibility},
-          {"margin", fit.margin},
-          {"ambiguous", fit.ambiguous},
-          {"inlier_rate", best.inlier_rate},
-          {"rmse", best.rmse},
-          {"status", std::string(cadfit::to_string(best.status))},
-          {"message", message},
-          {"ranking", std::move(ranking)}};
+  JsonValue out = {{"index", index},
+                   {"class", cls},
+                   {"points", points},
+                   {"best_model", model_stem(library[best.model_index].name)},
+                   {"transform", json_rows(best.T_camera_model.matrix())},
+                   {"scale", best.scale()},
+                   {"score", best.score},
+                   {"silhouette", best.silhouette},
+                   {"free_space", best.free_space},
+                   {"visibility", best.visibility},
+                   {"margin", fit.margin},
+                   {"ambiguous", fit.ambiguous},
+                   {"inlier_rate", best.inlier_rate},
+                   {"rmse", best.rmse},
+                   {"status", std::string(cadfit::to_string(best.status))},
+                   {"message", message},
+                   {"ranking", std::move(ranking)}};
+  if (best.dueled)
+    out["duel"] = {{"turn_deg", best.duel_turn_deg},
+                   {"flipped", best.duel_flipped},
+                   {"preference", best.duel_preference}};
+  return out;
 }
 
 /// The JSON of a failed detection: "index", "class", "points", "error".

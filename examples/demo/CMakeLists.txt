@@ -22,11 +22,15 @@ if(CADFIT_BUILD_TESTS)
   # the axis starts), upper median size error 0.68% (4.7% before the score search: the bar fails
   # there); CPD (view evidence, with the scale-ICP starts it turns on) 6/6, 2 gross misses (the
   # right mugs with the handle turned 16 and 27 deg), 0.55% (with the depth consistency score
-  # it was 3/6, 1 gross miss, 5.1%). Over seeds 1-6 it is 15/18 and 14/18.
+  # it was 3/6, 1 gross miss, 5.1%). Over seeds 1-6 it is 15/18 and 14/18. With the duel
+  # (--duel 4, the demo's default since issue 15's duel) CPD's mug_08 handle is turned back:
+  # scale-ICP 5/6, no gross miss, 0.50%; CPD 6/6, 1 gross miss (mug_02's handle, 16 deg, hidden
+  # behind the body: a 30 deg turn changes 4 pixels), 0.45%. Over seeds 1-6: 15/18, 2 gross and
+  # 13/18, 1 gross (4 without the duel).
   add_test(NAME demo_seeds
       COMMAND ${CMAKE_COMMAND} -DDEMO=$<TARGET_FILE:cadfit-demo>
               -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/demo-seeds "-DSEEDS=5;6" "-DMETHODS=sicp;cpd"
-              "-DMIN_TOP1=5;5" "-DMAX_GROSS=1;2" "-DMAX_SIZE=0.015;0.015"
+              "-DMIN_TOP1=5;6" "-DMAX_GROSS=0;1" "-DMAX_SIZE=0.015;0.015"
               -P ${CMAKE_CURRENT_SOURCE_DIR}/check_seeds.cmake)
   set_tests_properties(demo_seeds PROPERTIES TIMEOUT 900)
   # The three longest tests of the release build (single-threaded demo runs): started first, so

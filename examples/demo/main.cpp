@@ -139,6 +139,18 @@ bool parse_flags(int argc, char** argv, dm::Config& c) {
             "view evidence only (FitOptions::score_search_models, off in the library; 0: off; "
             "default " +
                 std::to_string(c.score_search) + ")");
+  cl.option("--duel", c.duel, "N",
+            "duel of the N best models' poses against their turns about the up axis and their "
+            "upside-down twins on the pixels where the renders differ, with the view evidence "
+            "only (FitOptions::duel_models, off in the library; 0: off; default " +
+                std::to_string(c.duel) +
+                "; seeds 1-6, CPD: gross misses 4 -> 1, top-1 14/18 -> 13/18; scale-ICP "
+                "unchanged)");
+  cl.option("--duel-turns", c.duel_turns, "N",
+            "the duel's turns about the up axis, every 360/N deg (FitOptions::duel_turns; "
+            "default " +
+                std::to_string(c.duel_turns) + ")")
+      .require([](int n) { return n >= 1; }, "--duel-turns must be >= 1");
   cl.option("--score-epsilon", c.score_epsilon, "M",
             "inlier distance of the score in metres (0: twice the cloud's point spacing; "
             "default " +

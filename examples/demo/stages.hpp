@@ -71,6 +71,13 @@ struct Config {
   int axis_turns = -1;
   /// --score-search N: FitOptions::score_search_models (it runs with the view evidence only)
   std::size_t score_search = 4;
+  /// --duel N: FitOptions::duel_models (with the view evidence only); --duel-turns N. Seeds
+  /// 1-6, 1 thread, 0 -> 4: CPD gross misses 4 -> 1 (seed 2's mug_04 and seed 4's bottle_08
+  /// no longer upside down, seed 6's mug_08 handle 27 deg -> right), top-1 14/18 -> 13/18
+  /// (bottle_08 upright loses to bottle_05, 9.6 mm off), median size error 0.87% either way;
+  /// scale-ICP the same objects (15/18, 2 gross, 0.82%); +5% CPU over both methods.
+  std::size_t duel = 4;
+  int duel_turns = cadfit::FitOptions{}.duel_turns;
   bool cross_starts_scale_icp = false;                               ///< --cross-starts-sicp
   double score_epsilon = cadfit::MultiStartOptions{}.score_epsilon;  ///< --score-epsilon M
   bool diagnose = false;  ///< --diagnose: search or scoring, per object (see `Diagnosis`)
@@ -109,6 +116,9 @@ struct ObjectReport {
   double silhouette = 0, free_space = 0, visibility = 0, margin = 0;
   double base = 0;  ///< the score without the view evidence (score / its three parts)
   bool ambiguous = false;
+  /// The best fit's duel (`ModelFit::dueled` and its rival's turn, flip and preference).
+  bool dueled = false, duel_flipped = false;
+  double duel_turn_deg = 0, duel_preference = 0;
   Diagnosis diagnosis;  ///< with --diagnose
   std::string error;
 };
@@ -339,6 +349,8 @@ inline MethodRun run_method(const Config& c, const Library& lib, const cadfit::T
                     : cpd             ? cadfit::FitOptions{}.axis_turns
                                       : sicp_axis_turns;
   fopt.score_search_models = c.score_search;
+  fopt.duel_models = c.duel;
+  fopt.duel_turns = c.duel_turns;
   const auto m0 = std::chrono::steady_clock::now();
   const std::clock_t c0 = std::clock();
   for (std::size_t i = 0; i < frame.objects.size(); ++i) {
@@ -363,8 +375,10 @@ inline MethodRun run_method(const Config& c, const Library& lib, const cadfit::T
       // Stage 2: the other objects' detections are known occluders of this one.
       const cadfit::Mask occluders = cadfit::other_detections(masks, i);
       fopt.rescore = ex::depth_rescore(frame.depth_mm, o.detection, K, 0.001, occluders);
-      if (c.score != "consistency")  // "auto" and "evidence" alike, for both methods
+      if (c.score != "consistency") {  // "auto" and "evidence" alike, for both methods
         fopt.evidence = ex::view_evidence_of(frame.depth_mm, o.detection, K, 0.001, occluders);
+        fopt.duel = ex::view_duel_of(frame.depth_mm, o.detection, K, 0.001, occluders);
+      }
       const cadfit::DetectionFit fit = ex::fit_with(sc, clouds[i].cloud, libraries[k], fopt);
       const auto& best = fit.best();
       const std::size_t best_all = lib.class_to_all[k][best.model_index];
@@ -377,6 +391,10 @@ inline MethodRun run_method(const Config& c, const Library& lib, const cadfit::T
       r.base = fopt.evidence && parts > 0 ? best.score / parts : best.score;
       r.margin = fit.margin;
       r.ambiguous = fit.ambiguous;
+      r.dueled = best.dueled;
+      r.duel_flipped = best.duel_flipped;
+      r.duel_turn_deg = best.duel_turn_deg;
+      r.duel_preference = best.duel_preference;
       measure(o, truth, lib.all[best_all], best, r);
       if (c.diagnose)
         r.diagnosis = diagnose(sc, clouds[i].cloud, libraries[k], lib, k, o, fopt, fit);
@@ -490,6 +508,10 @@ inline ex::JsonValue method_json(const MethodRun& run, const Summary& s) {
       o["rotation_error_kind"] = r.revolution ? "up_axis" : "full";
       o["translation_error_m"] = r.translation_m;
       o["size_error"] = r.size_error;
+      if (r.dueled)
+        o["duel"] = {{"turn_deg", r.duel_turn_deg},
+                     {"flipped", r.duel_flipped},
+                     {"preference", r.duel_preference}};
       if (r.diagnosis.chosen > 0)
         o["diagnosis"] = {{"chosen", r.diagnosis.chosen},
                           {"true_ranked", r.diagnosis.true_ranked},

@@ -10,7 +10,7 @@
 // depth image, ranked. JSON: {"detections": [{"index", "class", "points", "best_model",
 // "transform" (4x4, model -> camera), "scale", "score", "ranking": [{"model", "score",
 // "scale"}, ...]} or {"index", "class", "points", "error"}, ...], "method", "score_search",
-// "axis_turns", "seconds", "cpu_seconds"}.
+// "duel", "axis_turns", "seconds", "cpu_seconds"}.
 // With --manifest FRAMES --output OUT.jsonl [--shard i/n]: every frame of the manifest in the
 // shard, one line {"frame", "line", "result": <the JSON above>} (or "error") per frame.
 //
@@ -106,6 +106,13 @@ void declare_flags(ex::CommandLine& cl, rg::Config& c) {
       .require(
           [](int n) { return n >= 0 && n <= 100000; },
           [](int n) { return "--score-search must be in [0, 100000], got " + std::to_string(n); });
+  cl.option("--duel", c.duel, "N",
+            "duel of the N best models' poses of each detection against their turns about the "
+            "up axis and their upside-down twins, on the pixels where the renders differ, "
+            "0..100000 (FitOptions::duel_models; default " +
+                std::to_string(c.duel) + ", the library's: off; cadfit-demo uses 4)")
+      .require([](int n) { return n >= 0 && n <= 100000; },
+               [](int n) { return "--duel must be in [0, 100000], got " + std::to_string(n); });
   cl.option("--axis-turns", c.fit_options.axis_turns, "N",
             "also start every model with its up axis along the object cloud's axis of "
             "revolution, both ways, at N turns about it, 0..360 (FitOptions::axis_turns; "
@@ -170,6 +177,7 @@ bool parse_flags(int argc, char** argv, rg::Config& c) {
   starts.threads = c.fit_options.multi_start.threads;
   c.fit_options.multi_start = ex::multi_start_options(starts);
   c.fit_options.score_search_models = static_cast<std::size_t>(c.score_search);
+  c.fit_options.duel_models = static_cast<std::size_t>(c.duel);
   if (c.fit_options.multi_start.threads > 0) cadfit::set_threads(c.fit_options.multi_start.threads);
   c.names = rg::read_names(c.names_file);
   if (!std::filesystem::is_directory(c.models_dir))

@@ -49,6 +49,7 @@ struct Config {
   int cloud_points = 0, model_points = 0;  ///< 0: the method's default (600/800 sicp, 250/400 cpd)
   int erode = 3;
   int score_search = 0;  ///< --score-search N: FitOptions::score_search_models (library's: 0)
+  int duel = 0;          ///< --duel N: FitOptions::duel_models (library's: 0)
   bool halving = false;  ///< --halving: MultiStartOptions::halving at its defaults
   /// --no-scale-icp-starts: CPD without the scale-ICP starts the library runs beside its own
   /// when the view evidence is set (`FitOptions::scale_icp_starts_with_evidence`).
@@ -171,6 +172,8 @@ inline void fit_detection(const Config& c, const FrameInputs& in, Libraries& lib
         ex::depth_rescore(out.depth, d.mask, out.K, in.depth_scale, occluders, c.occluder_weight);
     fit_options.evidence = ex::view_evidence_of(out.depth, d.mask, out.K, in.depth_scale, occluders,
                                                 c.occluder_weight);
+    fit_options.duel =
+        ex::view_duel_of(out.depth, d.mask, out.K, in.depth_scale, occluders, c.occluder_weight);
     fit_options.progress = [&](std::size_t done, std::size_t total, const cadfit::ModelFit& f) {
       std::fprintf(stderr, "detection %d (%s): model %zu/%zu %s score %.3f scale %.4g\n", d.index,
                    cls.c_str(), done, total, f.model.c_str(), f.score, f.scale());
@@ -198,7 +201,8 @@ inline void fit_detection(const Config& c, const FrameInputs& in, Libraries& lib
 }
 
 /// One frame: its inputs read, every detection fitted (stages 1-2). JSON: {"detections",
-/// "method", "score_search" (FitOptions::score_search_models), "axis_turns"
+/// "method", "score_search" (FitOptions::score_search_models), "duel"
+/// (FitOptions::duel_models), "axis_turns"
 /// (FitOptions::axis_turns), "scale_icp_starts" (CPD also ran scale-ICP's starts; false for
 /// scale-ICP), "seconds", "cpu_seconds"}.
 inline FrameResult fit_frame(const Config& c, const FrameInputs& in, Libraries& libraries) {
@@ -214,6 +218,7 @@ inline FrameResult fit_frame(const Config& c, const FrameInputs& in, Libraries& 
       {"detections", std::move(list)},
       {"method", c.solver.method},
       {"score_search", c.fit_options.score_search_models},
+      {"duel", c.fit_options.duel_models},
       {"axis_turns", c.fit_options.axis_turns},
       {"scale_icp_starts",
        c.solver.method == "cpd" &&

@@ -70,6 +70,15 @@ struct ModelFit {
   /// The pose comes from a cross start (`FitOptions::cross_starts`, `FitOptions::turn_starts`).
   bool cross_started = false;
   bool score_searched = false;  ///< the pose comes from the score search (`score_search_models`)
+  /// The pose comes from the duel (`FitOptions::duel_models`): a rival turned about the model's
+  /// z axis by `duel_turn_deg` (and upside down when `duel_flipped`) from the pose before it,
+  /// won on the pixels where the two renders differ by `duel_preference` (see
+  /// `ViewDuel::preference`). All 0 / false when no rival won. (A turned rival meets the fit
+  /// unsettled, a flipped one re-settled: see `FitOptions::duel_models`.)
+  bool dueled = false;
+  double duel_turn_deg = 0.0;    ///< see `dueled` (degrees, in [0, 360))
+  bool duel_flipped = false;     ///< see `dueled`
+  double duel_preference = 0.0;  ///< see `dueled`
   /// The parts of the view evidence at the pose (`FitOptions::evidence`; all 0 without it):
   /// silhouette IoU with the mask, free-space agreement, depth support of the visible surface
   /// (see `ViewEvidence`); `score` = inlier_rate × silhouette × free_space × visibility then.
@@ -261,6 +270,44 @@ struct FitOptions {
   /// `MultiStartOptions::halving` as well, seeds 1-6: scale-ICP 1.9 s CPU per detection but
   /// top-1 11/18 -> 7/18 and gross misses 4 -> 8, CPD 1/12.
   std::size_t finish_models = 0;
+  /// Duel (with `duel` set; 0: off): after the score search, the fits of the `duel_models`
+  /// models that score highest meet their rivals: the pose turned about the model's z axis (the
+  /// up axis of the class convention, through its origin) by k·360°/`duel_turns`,
+  /// k = 1..`duel_turns`−1, and with `duel_flip` the pose upside down (180° about the model's x
+  /// axis through its samples' centre) at every turn k = 0..`duel_turns`−1, then turns of
+  /// ±1/2 and ±1/4 of the step about the best of those (or the fit). Each rival is compared
+  /// with the fit by `duel` on the pixels where their renders differ (`view_duel`). Turned
+  /// poses meet the fit as they are (a turn about the axis leaves a body of revolution in
+  /// place, so the differing pixels are the handle's); flipped ones are re-settled by
+  /// `duel_iterations` rounds of scale-ICP (scan → model, the scale free in the model's window:
+  /// an upside-down fit's scale is off too) and meet the fit re-settled the same way. Of the
+  /// rivals whose `ViewDuel::preference` exceeds `duel_margin` and whose cost is lower by at
+  /// least `duel_min_pixels`, the one with the largest gain (cost_a − cost_b, pixels) replaces
+  /// the fit; a flipped winner goes through the scale search again; its score is recomputed as
+  /// every stage's (`rescore`, `evidence`) and, for a model of the score search, the score
+  /// search runs again from it. The score sums over the whole mask: a handle or a bottle's cap
+  /// and neck is a few per cent of the pixels, and fit noise on the body hides it; on the
+  /// pixels where the two poses differ it decides.
+  /// Measured on cadfit-demo seeds 1-6 (1 thread), off -> 4: CPD gross misses (> 10° or
+  /// > 10 mm) 4 -> 1 (seed 2's mug_04 and seed 4's bottle_08 no longer upside down, seed 6's
+  /// mug_08 handle 27° -> right; seed 5's mug_02 stays 16° off: its handle is hidden behind
+  /// the body, a 30° turn changes 4 pixels), top-1 14/18 -> 13/18 (seed 4's bottle_08, upright
+  /// now, loses to bottle_05 9.6 mm off), median size error 0.87% either way; scale-ICP the
+  /// same objects (15/18, 2 gross, 0.82%); +5% CPU over both methods. Off by default: on the
+  /// lying can of YCB-Video 000002 with CPD (tests/pipeline_rgbd_real_cpd) the duel turns the
+  /// plastic cup to a pose that outscores the can (0.622 vs 0.583, the can's own fit unchanged
+  /// at scale 1.026); scale-ICP's real frames are unchanged (0.982, 1.021, 0.929). cadfit-demo
+  /// turns it on (`--duel`, default 4), cadfit-rgbd offers `--duel`.
+  std::size_t duel_models = 0;
+  int duel_turns = 12;         ///< see `duel_models` (1: no turns)
+  bool duel_flip = true;       ///< see `duel_models`
+  int duel_iterations = 30;    ///< see `duel_models`
+  double duel_margin = 0.1;    ///< see `duel_models` (a preference, in [0, 1))
+  double duel_min_pixels = 5;  ///< see `duel_models` (pixels of cost)
+  /// The duel of two poses of one model (`view_duel_scorer` makes one from the depth image and
+  /// the detection mask): (model, incumbent T_camera_model, rival T_camera_model) → `ViewDuel`,
+  /// its preference > 0 when the rival explains the frame better. Thread-safe as `evidence`.
+  std::function<ViewDuel(const LibraryModel&, const Similarity3d&, const Similarity3d&)> duel{};
   /// `DetectionFit::ambiguous` when the relative margin of the best over the second model is
   /// below this.
   double ambiguity_margin = 0.03;
@@ -471,6 +518,12 @@ inline void check_fit_options(const FitOptions& options) {
     throw Error(Status::invalid_argument,
                 "fit_detection: score search needs 0 < step < 0.5, 0 < angle < 1, levels >= 1 "
                 "and sweeps >= 1");
+  if (options.duel_turns < 1 || options.duel_iterations < 1 ||
+      !(options.duel_margin >= 0.0 && options.duel_margin < 1.0) ||
+      !(options.duel_min_pixels >= 0.0))
+    throw Error(Status::invalid_argument,
+                "fit_detection: the duel needs duel_turns >= 1, duel_iterations >= 1, "
+                "0 <= duel_margin < 1 and duel_min_pixels >= 0");
   if (options.cross_starts < 0 || options.turn_starts < 0 || options.axis_turns < 0)
     throw Error(Status::invalid_argument,
                 "fit_detection: cross_starts, turn_starts and axis_turns must be >= 0");
@@ -930,6 +983,105 @@ inline void score_search_stage(const DetectionScan& d, const LibraryModel& model
   }
 }
 
+/// Stage duel (`FitOptions::duel_models`, with `FitOptions::duel`): the fit against its turned
+/// and flipped rivals, each re-settled by fixed-scale scale-ICP, on the pixels where their
+/// renders differ; the rival preferred most (above `duel_margin`, by `duel_min_pixels` at
+/// least) replaces the fit, its score recomputed. Returns whether one did.
+inline bool duel_stage(const DetectionScan& d, const LibraryModel& model, const FitOptions& options,
+                       ModelStarts& m) {
+  if (!options.duel) return false;
+  ModelFit& f = m.fit;
+  const Similarity3d T0 = f.T_camera_model;
+  // An upside-down fit's scale is off as its pose is (a bottle pushed through the table), so
+  // the flipped poses are re-settled with the scale free in the model's window.
+  const ScaleIcp icp = polish_icp(options.duel_iterations, m.window);
+  const ScaleIcp::Target target = icp.prepare(model.cell_index());
+  const Eigen::Vector3d centre = model.samples.points.rowwise().mean();
+  const Eigen::Matrix3d Rx = Eigen::AngleAxisd(std::numbers::pi, Eigen::Vector3d::UnitX()).matrix();
+  struct Rival {
+    Result result;
+    ViewDuel duel;
+    double turn = 0.0;  // radians about the model's z axis
+    bool flipped = false;
+  };
+  // Model frame: x -> F(Rz(a) x), F the flip about the x axis through the samples' centre.
+  const auto rival_pose = [&](double a, bool flip) {
+    const Eigen::Matrix3d Rz = Eigen::AngleAxisd(a, Eigen::Vector3d::UnitZ()).matrix();
+    Similarity3d T = T0;
+    T.rotation = flip ? Eigen::Matrix3d(T0.rotation * Rx * Rz) : Eigen::Matrix3d(T0.rotation * Rz);
+    if (flip) T.translation += T0.scale * (T0.rotation * (centre - Rx * centre));
+    return T;
+  };
+  // A turn about the model's axis leaves a body of revolution where it was, so the turned pose
+  // meets the fit as it is: the pixels where they differ are the handle's. An upside-down body
+  // is not where the fit's was, so it is re-settled, and meets the fit re-settled the same way
+  // (the fit came out of the score search, whose moves along the silhouette a re-settled pose
+  // lacks; against the fit itself it would lose on the border pixels first).
+  std::optional<Similarity3d> T_own;
+  std::optional<Rival> best;
+  // Each rival met; the one preferred most (by the margins) kept in `best`.
+  const auto meet = [&](double a, bool flip) {
+    const Similarity3d start = rival_pose(a, flip);
+    Result res;
+    res.transform = start.inverse();
+    res.status = f.status;
+    Similarity3d incumbent = T0;
+    if (flip) {
+      if (!T_own) {
+        const Result own = icp.solve(d.points, target, T0.inverse());
+        T_own = usable(own) ? own.transform.inverse() : T0;
+      }
+      incumbent = *T_own;
+      res = icp.solve(d.points, target, start.inverse());
+      if (!usable(res)) return;
+    }
+    const ViewDuel duel = options.duel(model, incumbent, res.transform.inverse());
+    if (!(duel.preference > options.duel_margin &&
+          duel.cost_a - duel.cost_b >= options.duel_min_pixels))
+      return;
+    // The gain in pixels (cost_a − cost_b) ranks the rivals: it is the difference of the two
+    // renders' costs over the whole window (where they agree they cost alike), while the
+    // preference, per differing pixel, is larger for a rival that differs on fewer pixels.
+    if (!best || duel.cost_a - duel.cost_b > best->duel.cost_a - best->duel.cost_b)
+      best = Rival{res, duel, a, flip};
+  };
+  const double step = 2.0 * std::numbers::pi / options.duel_turns;
+  for (const bool flip : {false, true}) {
+    if (flip && !options.duel_flip) continue;
+    for (int k = flip ? 0 : 1; k < options.duel_turns; ++k) meet(k * step, flip);
+  }
+  // Then finer turns about the best so far (the fit itself when no rival won): a handle turned by
+  // less than the step lies between two rivals.
+  if (options.duel_turns > 1) {
+    const double a0 = best ? best->turn : 0.0;
+    const bool flip0 = best && best->flipped;
+    for (const double f : {-0.5, 0.5, -0.25, 0.25}) meet(a0 + f * step, flip0);
+  }
+  if (!best) return false;
+  if (best->flipped) {
+    // The scale search runs again for the upside-down winner (from its pose only, as the starts
+    // the first pass ranked are the pose it beat): its scale came from ICP alone.
+    ModelStarts flipped;
+    flipped.window = m.window;
+    flipped.fit = f;
+    const Similarity3d& T = best->result.transform;
+    const double inlier = scan_inlier(d, model, T);
+    adopt(flipped.fit, pose_score(options, model, T.inverse(), inlier), inlier, T,
+          scan_rmse(d, model, T), best->result.status, &ModelFit::dueled);
+    scale_search_stage(d, model, options, flipped);
+    best->result.transform = flipped.fit.T_model_scan;
+    best->result.status = flipped.fit.status;
+  }
+  const Similarity3d& T_model_scan = best->result.transform;
+  const double inlier = scan_inlier(d, model, T_model_scan);
+  adopt(f, pose_score(options, model, T_model_scan.inverse(), inlier), inlier, T_model_scan,
+        scan_rmse(d, model, T_model_scan), best->result.status, &ModelFit::dueled);
+  f.duel_turn_deg = std::fmod(best->turn * 180.0 / std::numbers::pi + 360.0, 360.0);
+  f.duel_flipped = best->flipped;
+  f.duel_preference = best->duel.preference;
+  return true;
+}
+
 /// The parts of the view evidence at the fit's pose into `f` (with `FitOptions::evidence`).
 inline void record_evidence(const LibraryModel& model, const FitOptions& options, ModelFit& f) {
   if (!options.evidence) return;
@@ -1017,12 +1169,17 @@ template <Registration Solver, PointCloud Scan>
   });
   // The score search of the leading models (chosen after every model's stages), then every
   // model's evidence: the searched models first, the costliest tasks at the front of the queue.
+  // The duel of the leading models follows their score search (and, when a rival wins, the
+  // score search again from it).
   std::vector<std::size_t> tasks = detail::models_by_score(models);
   const std::size_t searched =
       options.evidence ? std::min(options.score_search_models, n) : std::size_t{0};
+  const std::size_t dueled = options.duel ? std::min(options.duel_models, n) : std::size_t{0};
   each_model(n, [&](std::size_t r) {
     const std::size_t i = tasks[r];
     if (r < searched) detail::score_search_stage(scan, library[i], options, models[i]);
+    if (r < dueled && detail::duel_stage(scan, library[i], options, models[i]) && r < searched)
+      detail::score_search_stage(scan, library[i], options, models[i]);
     detail::record_evidence(library[i], options, models[i].fit);
   });
   DetectionFit out;
@@ -1064,6 +1221,30 @@ view_evidence_scorer(const Image<T>& depth, const Mask& mask, const PinholeIntri
     return view_evidence(depth, *inner, *outer, K, model.mesh, T_camera_model, options,
                          occ->data.empty() ? nullptr : occ.get());
   };
+}
+
+/// A `FitOptions::duel` callable: `view_duel` of a model at two poses against `depth` under
+/// `mask` with `K`, the masks and occluders made as `view_evidence_scorer` makes them (the same
+/// `options`, `border_px` and `occluders`). The callable keeps a reference to `depth`, which
+/// must outlive it. Throws `Error` for a negative `border_px` or, at the call, as `view_duel`.
+template <class T>
+[[nodiscard]] std::function<ViewDuel(const LibraryModel&, const Similarity3d&, const Similarity3d&)>
+view_duel_scorer(const Image<T>& depth, const Mask& mask, const PinholeIntrinsics& K,
+                 const ViewEvidenceOptions& options = {}, int border_px = 2,
+                 const Mask& occluders = {}) {
+  if (border_px < 0) throw Error(Status::invalid_argument, "view_duel_scorer: border_px < 0");
+  mask.validate("view_duel_scorer: mask");
+  if (!occluders.data.empty()) occluders.validate("view_duel_scorer: occluders");
+  auto inner = std::make_shared<const Mask>(border_px ? erode_mask(mask, border_px) : mask);
+  auto outer = std::make_shared<const Mask>(border_px ? dilate_mask(mask, border_px) : mask);
+  auto occ = std::make_shared<const Mask>(
+      border_px && !occluders.data.empty() ? dilate_mask(occluders, border_px) : occluders);
+  return
+      [&depth, inner, outer, occ, K, options](
+          const LibraryModel& model, const Similarity3d& T_incumbent, const Similarity3d& T_rival) {
+        return view_duel(depth, *inner, *outer, K, model.mesh, T_incumbent, model.mesh, T_rival,
+                         options, occ->data.empty() ? nullptr : occ.get());
+      };
 }
 
 }  // namespace cadfit

@@ -19,6 +19,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <limits>
+#include <string>
 #include <vector>
 
 #include "cadfit/camera/intrinsics.hpp"
@@ -100,6 +101,53 @@ struct ViewEvidence {
   double score = 0.0;
 };
 
+namespace detail {
+/// The nearest object depth of `view_evidence` and `view_duel`: the 5th percentile of the
+/// observed depth (raw × `scale`) under `inner` in the window [u0, u1) × [v0, v1), or `z_near`
+/// when it is nearer (a rendered model's nearest depth; infinity for none).
+template <class T>
+[[nodiscard]] double object_near_depth(const Image<T>& depth, const Mask& inner, int u0, int v0,
+                                       int u1, int v1, double scale, double z_near) {
+  std::vector<double> zs;
+  for (int v = v0; v < v1; ++v)
+    for (int u = u0; u < u1; ++u)
+      if (inner.at(u, v)) {
+        const double zo = static_cast<double>(depth(u, v, 0)) * scale;
+        if (std::isfinite(zo) && zo > 0) zs.push_back(zo);
+      }
+  if (zs.empty()) return z_near;
+  // The 5th percentile, not the minimum: a few flying pixels at the border are not the object.
+  const auto k = static_cast<std::ptrdiff_t>(zs.size() / 20);
+  std::nth_element(zs.begin(), zs.begin() + k, zs.end());
+  return std::min(z_near, zs[static_cast<std::size_t>(k)]);
+}
+
+/// Throws `Error(invalid_argument)`, naming `who`, for invalid intrinsics, a depth / mask /
+/// occluder / intrinsics size mismatch or options out of range (`view_evidence`, `view_duel`).
+template <class T>
+void check_view_inputs(const char* who, const Image<T>& depth, const Mask& inner, const Mask& outer,
+                       const PinholeIntrinsics& K, const ViewEvidenceOptions& options,
+                       const Mask* occluders) {
+  K.validate(std::string(who) + ": intrinsics");
+  if (occluders && occluders->data.empty()) occluders = nullptr;
+  if (depth.width != K.width || depth.height != K.height || outer.width != K.width ||
+      outer.height != K.height || inner.width != K.width || inner.height != K.height ||
+      (occluders && (occluders->width != K.width || occluders->height != K.height)))
+    throw Error(Status::invalid_argument,
+                std::string(who) + ": depth, mask, occluders and intrinsics differ in size");
+  if (!(options.depth_scale > 0) || !(options.tolerance >= 0) || !(options.tolerance_z2 >= 0) ||
+      !(options.tolerance + options.tolerance_z2 > 0) || options.margin_px < 0 ||
+      !(options.margin_fraction >= 0) || !(options.mask_depth_band > 0) ||
+      !(options.occluded_weight >= 0 && options.occluded_weight <= 1) ||
+      !(options.known_occluder_weight >= 0 && options.known_occluder_weight <= 1))
+    throw Error(Status::invalid_argument,
+                std::string(who) +
+                    ": need depth_scale > 0, tolerances >= 0 (not both 0), margins >= 0, "
+                    "mask_depth_band > 0 and occluded weights in [0, 1]");
+}
+
+}  // namespace detail
+
 /// Renders `mesh` at `T_camera_model` with `K` (distortion ignored) in a region around the
 /// detection and compares it with the observed `depth` (raw units × `depth_scale`; 0 or
 /// non-finite = no depth) pixel by pixel; see `ViewEvidence` for what is counted. The detection
@@ -118,22 +166,9 @@ template <class T>
                                          const Similarity3d& T_camera_model,
                                          const ViewEvidenceOptions& options = {},
                                          const Mask* occluders = nullptr) {
-  K.validate("view_evidence: intrinsics");
+  detail::check_view_inputs("view_evidence", depth, inner, outer, K, options, occluders);
   const Mask& mask = outer;
   if (occluders && occluders->data.empty()) occluders = nullptr;
-  if (depth.width != K.width || depth.height != K.height || mask.width != K.width ||
-      mask.height != K.height || inner.width != K.width || inner.height != K.height ||
-      (occluders && (occluders->width != K.width || occluders->height != K.height)))
-    throw Error(Status::invalid_argument,
-                "view_evidence: depth, mask, occluders and intrinsics differ in size");
-  if (!(options.depth_scale > 0) || !(options.tolerance >= 0) || !(options.tolerance_z2 >= 0) ||
-      !(options.tolerance + options.tolerance_z2 > 0) || options.margin_px < 0 ||
-      !(options.margin_fraction >= 0) || !(options.mask_depth_band > 0) ||
-      !(options.occluded_weight >= 0 && options.occluded_weight <= 1) ||
-      !(options.known_occluder_weight >= 0 && options.known_occluder_weight <= 1))
-    throw Error(Status::invalid_argument,
-                "view_evidence: need depth_scale > 0, tolerances >= 0 (not both 0), margins >= 0, "
-                "mask_depth_band > 0 and occluded weights in [0, 1]");
   ViewEvidence e;
   const auto view =
       render_in_window(mask, K, mesh, T_camera_model, options.margin_px, options.margin_fraction);
@@ -154,19 +189,7 @@ template <class T>
       const double zr = rendered(u - u0, v - v0);
       if (zr > 0) z_near = std::min(z_near, zr);
     }
-  {
-    std::vector<double> zs;
-    for (int v = v0; v < v1; ++v)
-      for (int u = u0; u < u1; ++u)
-        if (inner.at(u, v))
-          if (const double zo = observed_at(u, v); zo > 0) zs.push_back(zo);
-    if (!zs.empty()) {
-      // The 5th percentile, not the minimum: a few flying pixels at the border are not the object.
-      const auto k = static_cast<std::ptrdiff_t>(zs.size() / 20);
-      std::nth_element(zs.begin(), zs.begin() + k, zs.end());
-      z_near = std::min(z_near, zs[static_cast<std::size_t>(k)]);
-    }
-  }
+  z_near = detail::object_near_depth(depth, inner, u0, v0, u1, v1, scale, z_near);
   const double z_far = z_near + options.mask_depth_band;
   for (int v = v0; v < v1; ++v)
     for (int u = u0; u < u1; ++u) {
@@ -211,6 +234,95 @@ template <class T>
   e.visibility = e.in_mask_observed ? e.supported / static_cast<double>(e.in_mask_observed) : 0.0;
   e.score = e.silhouette * e.free_space * e.visibility;
   return e;
+}
+
+/// The result of `view_duel`: two renders compared only where they differ.
+struct ViewDuel {
+  /// Window pixels where the two renders differ: one covers the pixel and the other not, or both
+  /// do at depths more than τ apart (`ViewEvidenceOptions::tolerance`).
+  std::size_t differing = 0;
+  /// The contradiction of render a (b) with the frame summed over the differing pixels, each in
+  /// [0, 1]: a model pixel in the mask costs min(1, (Δ/τ)²) for its depth error Δ against the
+  /// observed depth, a pixel in front of the observed surface (free space) or outside the mask
+  /// over background at or behind it (spill) 1, one outside the mask behind a nearer surface
+  /// `occluded_weight` (`known_occluder_weight` inside a known occluder), an object pixel of the
+  /// mask the render leaves uncovered 1, and so does a pixel inside the outer mask that it leaves
+  /// uncovered where the other render is at the observed depth (a handle is a few pixels wide:
+  /// the ring between the masks may hold all of it); otherwise the ring and pixels without depth
+  /// outside the mask cost nothing, as in `view_evidence`.
+  double cost_a = 0.0;
+  double cost_b = 0.0;  ///< see `cost_a`
+  /// (cost_a − cost_b) / differing, in [−1, 1]: > 0 when b explains the pixels where the two
+  /// disagree better than a; 0 when they do not differ.
+  double preference = 0.0;
+};
+
+/// A duel of two posed models (`mesh_a` at `T_a`, `mesh_b` at `T_b`, T_camera_model each) over
+/// one detection: both are rendered in the window of `view_evidence` and compared with the
+/// observed `depth` only on the pixels where the renders differ (see `ViewDuel`). A score summed
+/// over the whole mask lets fit noise on a mug's body hide its handle, or a bottle's cap and
+/// neck, which cover a few per cent of the pixels; on the pixels where a handle turned by 30°,
+/// or a body upside down, differs from the pose at hand, the frame says which one is there.
+/// Masks, occluders, tolerances, the depth band and weights as in `view_evidence` (`inner`:
+/// the object for sure, outside `outer`: not the object). Throws `Error(invalid_argument)` as
+/// `view_evidence` does. Complexity O(window pixels + triangles of both). Thread safety: pure.
+template <class T>
+[[nodiscard]] ViewDuel view_duel(const Image<T>& depth, const Mask& inner, const Mask& outer,
+                                 const PinholeIntrinsics& K, const TriangleMeshD& mesh_a,
+                                 const Similarity3d& T_a, const TriangleMeshD& mesh_b,
+                                 const Similarity3d& T_b, const ViewEvidenceOptions& options = {},
+                                 const Mask* occluders = nullptr) {
+  detail::check_view_inputs("view_duel", depth, inner, outer, K, options, occluders);
+  if (occluders && occluders->data.empty()) occluders = nullptr;
+  ViewDuel out;
+  const auto va =
+      render_in_window(outer, K, mesh_a, T_a, options.margin_px, options.margin_fraction);
+  const auto vb =
+      render_in_window(outer, K, mesh_b, T_b, options.margin_px, options.margin_fraction);
+  if (!va || !vb) return out;
+  const int u0 = va->window.u0, v0 = va->window.v0, u1 = va->window.u1, v1 = va->window.v1;
+  const double scale = options.depth_scale;
+  const auto tol = [&](double z) { return options.tolerance + options.tolerance_z2 * z * z; };
+  double z_near = std::numeric_limits<double>::infinity();
+  for (int v = v0; v < v1; ++v)
+    for (int u = u0; u < u1; ++u)
+      for (const Image<float>* r : {&va->depth, &vb->depth})
+        if (const double z = (*r)(u - u0, v - v0); z > 0) z_near = std::min(z_near, z);
+  z_near = detail::object_near_depth(depth, inner, u0, v0, u1, v1, scale, z_near);
+  const double z_far = z_near + options.mask_depth_band;
+  for (int v = v0; v < v1; ++v)
+    for (int u = u0; u < u1; ++u) {
+      const double za = va->depth(u - u0, v - v0), zb = vb->depth(u - u0, v - v0);
+      const bool differ =
+          (za > 0) != (zb > 0) || (za > 0 && std::abs(za - zb) > tol(std::min(za, zb)));
+      if (!differ) continue;
+      ++out.differing;
+      double zo = static_cast<double>(depth(u, v, 0)) * scale;
+      if (!(std::isfinite(zo) && zo > 0)) zo = 0.0;
+      const bool in_inner = inner.at(u, v), in_outer = outer.at(u, v);
+      const bool object_pixel = in_inner && (zo == 0.0 || zo <= z_far + tol(zo));
+      const bool known = occluders && occluders->at(u, v);
+      // Whether a render at depth z there is at the observed depth.
+      const auto explains = [&](double z) { return z > 0 && std::abs(z - zo) <= tol(z); };
+      const auto cost = [&](double zr, double z_other) {
+        // Uncovered: the mask's object left out, or, inside the outer mask, what the other render
+        // explains (a mug's handle is a few pixels wide: the eroded mask may hold none of it).
+        if (!(zr > 0))
+          return object_pixel || (zo > 0.0 && in_outer && explains(z_other)) ? 1.0 : 0.0;
+        if (zo == 0.0) return 0.0;  // nothing observed: no contradiction
+        const double t = tol(zr), d = (zr - zo) / t;
+        if (object_pixel) return std::min(1.0, d * d);
+        if (in_inner) return d < 1.0 ? 1.0 : 0.0;  // in front of far background: free space
+        if (in_outer) return options.free_space_in_ring && d < -1.0 ? 1.0 : 0.0;
+        if (d > 1.0) return known ? options.known_occluder_weight : options.occluded_weight;
+        return 1.0;  // spill over background, or in front of it (free space)
+      };
+      out.cost_a += cost(za, zb);
+      out.cost_b += cost(zb, za);
+    }
+  if (out.differing)
+    out.preference = (out.cost_a - out.cost_b) / static_cast<double>(out.differing);
+  return out;
 }
 
 /// `view_evidence` with one mask for both: the mask is the object, outside it is not.

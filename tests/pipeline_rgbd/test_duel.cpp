@@ -1,0 +1,214 @@
+// The duel (metrics/view_evidence.hpp `view_duel`, fit/detection.hpp `FitOptions::duel_models`)
+// on rendered frames with a known truth: a mug seen from the side with its handle in profile
+// and a bottle standing upright, each in front of a wall. A pose whose handle is turned away,
+// or a bottle upside down, loses to the true pose on the pixels where the two renders differ,
+// and the duel stage of fit_detection turns (flips) a fit back to the truth.
+#include <algorithm>
+#include <cmath>
+#include <numbers>
+
+#include <cadfit/pipeline/rgbd.hpp>
+#include <cadfit/sim/tabletop.hpp>
+
+#include "support/catch.hpp"
+
+namespace {
+
+const cadfit::PinholeIntrinsics K{525.0, 525.0, 319.5, 239.5, 640, 480, {}};
+
+// A frame of one object (millimetre mesh, scale 0.001) at `T_camera_model` before a wall at
+// 1.2 m: depth in metres (0: none) and the object's mask.
+struct Frame {
+  cadfit::Image<float> depth;
+  cadfit::Mask mask;
+};
+
+Frame render(const cadfit::TriangleMeshD& mesh, const cadfit::Similarity3d& T_camera_model) {
+  cadfit::DepthRenderer r(K, 1e-3);
+  r.draw(mesh, T_camera_model, 1);
+  cadfit::TriangleMeshD wall;
+  wall.vertices.resize(3, 4);
+  wall.vertices << -2, 2, 2, -2, -2, -2, 2, 2, 1.2, 1.2, 1.2, 1.2;
+  wall.triangles.resize(3, 2);
+  wall.triangles << 0, 0, 1, 2, 2, 3;
+  r.draw(wall, cadfit::Similarity3d{}, 2);
+  Frame f{r.depth(), cadfit::Mask(K.width, K.height)};
+  for (int v = 0; v < K.height; ++v)
+    for (int u = 0; u < K.width; ++u) f.mask.set(u, v, r.labels()(u, v) == 1);
+  return f;
+}
+
+// The model's up (z) along the camera's −y, tilted 20° toward the camera (seen a little from
+// above), its +x (the mug's handle) to the right: the handle in profile. Base at 0.8 m.
+cadfit::Similarity3d upright(double base_y = 0.06) {
+  Eigen::Matrix3d R0;
+  R0.col(0) = Eigen::Vector3d::UnitX();
+  R0.col(1) = Eigen::Vector3d::UnitZ();
+  R0.col(2) = -Eigen::Vector3d::UnitY();
+  cadfit::Similarity3d T;
+  T.rotation = Eigen::AngleAxisd(-20.0 * std::numbers::pi / 180, Eigen::Vector3d::UnitX()) * R0;
+  T.translation = {0.0, base_y, 0.8};
+  T.scale = 0.001;
+  return T;
+}
+
+// `T` turned about the model's z axis by `deg`.
+cadfit::Similarity3d turned(cadfit::Similarity3d T, double deg) {
+  T.rotation =
+      T.rotation * Eigen::AngleAxisd(deg * std::numbers::pi / 180, Eigen::Vector3d::UnitZ());
+  return T;
+}
+
+// `T` upside down about the model's x axis through the model point `centre`.
+cadfit::Similarity3d flipped(cadfit::Similarity3d T, const Eigen::Vector3d& centre) {
+  const Eigen::Matrix3d Rx = Eigen::AngleAxisd(std::numbers::pi, Eigen::Vector3d::UnitX()).matrix();
+  T.translation += T.scale * (T.rotation * (centre - Rx * centre));
+  T.rotation = T.rotation * Rx;
+  return T;
+}
+
+double rotation_deg(const Eigen::Matrix3d& a, const Eigen::Matrix3d& b) {
+  return cadfit::rotation_distance(a, b) * 180 / std::numbers::pi;
+}
+
+cadfit::ViewEvidenceOptions metres() {
+  cadfit::ViewEvidenceOptions o;
+  o.depth_scale = 1.0;
+  return o;
+}
+
+const cadfit::TriangleMeshD& mug() {
+  static const cadfit::TriangleMeshD m = cadfit::make_cup(cadfit::CupShape{});
+  return m;
+}
+
+const cadfit::TriangleMeshD& bottle() {
+  static const cadfit::TriangleMeshD m = cadfit::make_bottle(cadfit::BottleShape{});
+  return m;
+}
+
+// What fit_detection's duel stage gets: the object cloud, the options with the view evidence
+// and the duel, and the model's fit at `T_fit` (the incumbent).
+struct Stage {
+  cadfit::ModelLibrary library;
+  cadfit::FitOptions options;
+  cadfit::detail::DetectionScan scan;
+  cadfit::detail::ModelStarts starts;
+};
+
+void set_up(Stage& s, const Frame& f, const cadfit::TriangleMeshD& mesh,
+            const cadfit::Similarity3d& T_fit) {
+  cadfit::SamplingSpec spec;
+  spec.target_points = 800;
+  s.library.add("model", mesh, spec);
+  s.options.evidence = cadfit::view_evidence_scorer(f.depth, f.mask, K, metres());
+  s.options.duel = cadfit::view_duel_scorer(f.depth, f.mask, K, metres());
+  s.options.duel_models = 1;
+  cadfit::ObjectCloudOptions co;
+  co.depth.depth_scale = 1.0;
+  co.target_points = 600;
+  const auto cloud = cadfit::object_cloud(f.depth, f.mask, K, co);
+  REQUIRE(cloud.status == cadfit::Status::ok);
+  s.scan = cadfit::detail::detection_scan(cloud.cloud, s.options);
+  s.starts.window = cadfit::ScaleBounds{1000.0 / 1.3, 1000.0 / 0.7};
+  cadfit::ModelFit& fit = s.starts.fit;
+  fit.T_camera_model = T_fit;
+  fit.T_model_scan = T_fit.inverse();
+  fit.inlier_rate = cadfit::detail::scan_inlier(s.scan, s.library[0], fit.T_model_scan);
+  fit.score = cadfit::detail::pose_score(s.options, s.library[0], T_fit, fit.inlier_rate);
+}
+
+}  // namespace
+
+TEST_CASE("view_duel: the true handle and the upright bottle win where the renders differ",
+          "[pipeline_rgbd][duel]") {
+  const cadfit::Similarity3d T = upright();
+  const Frame f = render(mug(), T);
+  const cadfit::Mask inner = cadfit::erode_mask(f.mask, 2), outer = cadfit::dilate_mask(f.mask, 2);
+  // The handle turned behind the body (90°) against the truth: the truth explains the handle's
+  // pixels, the turned pose leaves them uncovered.
+  const auto d =
+      cadfit::view_duel(f.depth, inner, outer, K, mug(), turned(T, 90), mug(), T, metres());
+  CHECK(d.differing > 50);
+  CHECK(d.cost_b < 0.1 * d.cost_a);
+  CHECK(d.preference > 0.5);
+  const auto back =
+      cadfit::view_duel(f.depth, inner, outer, K, mug(), T, mug(), turned(T, 90), metres());
+  CHECK(back.differing == d.differing);
+  CHECK(back.preference == Approx(-d.preference));
+  // The same pose twice: nothing differs, no preference.
+  const auto same = cadfit::view_duel(f.depth, inner, outer, K, mug(), T, mug(), T, metres());
+  CHECK(same.differing == 0);
+  CHECK(same.preference == 0.0);
+  // A cup without a handle is a body of revolution: a turn changes (almost) no pixel.
+  cadfit::CupShape plain;
+  plain.handle = false;
+  const cadfit::TriangleMeshD cup = cadfit::make_cup(plain);
+  const Frame fc = render(cup, T);
+  const auto c =
+      cadfit::view_duel(fc.depth, cadfit::erode_mask(fc.mask, 2), cadfit::dilate_mask(fc.mask, 2),
+                        K, cup, turned(T, 37), cup, T, metres());
+  CHECK(static_cast<double>(c.differing) < 0.02 * static_cast<double>(fc.mask.count()));
+  // A bottle upside down (about its centre) against the upright truth.
+  const cadfit::Similarity3d Tb = upright(0.12);
+  const Frame fb = render(bottle(), Tb);
+  const Eigen::Vector3d centre(0, 0, 0.5 * bottle().bounding_box().max().z());
+  const auto b =
+      cadfit::view_duel(fb.depth, cadfit::erode_mask(fb.mask, 2), cadfit::dilate_mask(fb.mask, 2),
+                        K, bottle(), flipped(Tb, centre), bottle(), Tb, metres());
+  CHECK(b.preference > 0.5);
+  // Bad input: a mask of another size, a scorer with a negative border.
+  const cadfit::Mask small(10, 10);
+  CHECK_THROWS_AS(cadfit::view_duel(f.depth, small, outer, K, mug(), T, mug(), T, metres()),
+                  cadfit::Error);
+  CHECK_THROWS_AS(cadfit::view_duel_scorer(f.depth, f.mask, K, metres(), -1), cadfit::Error);
+  cadfit::FitOptions bad;
+  bad.duel_turns = 0;
+  CHECK_THROWS_AS(cadfit::detail::check_fit_options(bad), cadfit::Error);
+  bad.duel_turns = 12;
+  bad.duel_margin = 1.0;
+  CHECK_THROWS_AS(cadfit::detail::check_fit_options(bad), cadfit::Error);
+  bad.duel_margin = 0.1;
+  CHECK_NOTHROW(cadfit::detail::check_fit_options(bad));
+}
+
+TEST_CASE("fit_detection's duel turns a mug's handle back to the truth",
+          "[pipeline_rgbd][duel][heavy]") {
+  const cadfit::Similarity3d T = upright();
+  const Frame f = render(mug(), T);
+  for (const double wrong : {90.0, 150.0}) {
+    Stage s;
+    set_up(s, f, mug(), turned(T, wrong));
+    REQUIRE(cadfit::detail::duel_stage(s.scan, s.library[0], s.options, s.starts));
+    const cadfit::ModelFit& fit = s.starts.fit;
+    CHECK(fit.dueled);
+    CHECK_FALSE(fit.duel_flipped);
+    CHECK(std::fmod(wrong + fit.duel_turn_deg, 360.0) == Approx(0.0).margin(1e-6));
+    CHECK(rotation_deg(fit.T_camera_model.rotation, T.rotation) < 1.0);
+    CHECK(fit.duel_preference > s.options.duel_margin);
+  }
+  // At the true pose no rival wins.
+  Stage s;
+  set_up(s, f, mug(), T);
+  CHECK_FALSE(cadfit::detail::duel_stage(s.scan, s.library[0], s.options, s.starts));
+  CHECK_FALSE(s.starts.fit.dueled);
+}
+
+TEST_CASE("fit_detection's duel puts an upside-down bottle upright, its size found again",
+          "[pipeline_rgbd][duel][heavy]") {
+  const cadfit::Similarity3d T = upright(0.12);
+  const Frame f = render(bottle(), T);
+  const Eigen::Vector3d centre(0, 0, 0.5 * bottle().bounding_box().max().z());
+  cadfit::Similarity3d wrong = flipped(T, centre);
+  wrong.scale *= 1.08;  // an upside-down fit's scale is off as well
+  Stage s;
+  set_up(s, f, bottle(), wrong);
+  REQUIRE(cadfit::detail::duel_stage(s.scan, s.library[0], s.options, s.starts));
+  const cadfit::ModelFit& fit = s.starts.fit;
+  CHECK(fit.duel_flipped);
+  const double up =
+      std::acos(std::clamp(fit.T_camera_model.rotation.col(2).dot(T.rotation.col(2)), -1.0, 1.0));
+  CHECK(up * 180 / std::numbers::pi < 3.0);
+  CHECK(std::abs(fit.scale() / T.scale - 1.0) < 0.03);
+  CHECK((fit.T_camera_model.translation - T.translation).norm() < 0.005);
+}
