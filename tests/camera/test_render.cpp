@@ -1,8 +1,12 @@
 // The depth renderer against the analytic depth of a plane and a sphere, occlusion between
 // objects, near-plane clipping, and consistency with back-projection.
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <limits>
 #include <numbers>
+#include <random>
+#include <vector>
 
 #include <Eigen/Geometry>
 
@@ -41,7 +45,107 @@ Eigen::Vector3d ray(const cadfit::PinholeIntrinsics& K, int u, int v) {
   return {(u - K.cx) / K.fx, (v - K.cy) / K.fy, 1.0};
 }
 
+// The renderer's pixel rule for one unclipped mesh, by brute force: every pixel centre of the
+// image against every triangle (edge-function weights signed by the area, all >= 0 inside;
+// 1/z interpolated; the nearest wins, the first drawn on a tie), with the projection and the
+// arithmetic the class documents. Depth and triangle index per pixel.
+struct Reference {
+  std::vector<float> depth;
+  std::vector<std::int32_t> triangle;
+};
+Reference brute_force_render(const cadfit::TriangleMeshD& mesh,
+                             const cadfit::PinholeIntrinsics& K) {
+  const auto n = static_cast<std::size_t>(K.width * K.height);
+  Reference out{std::vector<float>(n, 0.f), std::vector<std::int32_t>(n, -1)};
+  std::vector<double> zbuf(n, std::numeric_limits<double>::infinity());
+  const auto project = [&](const Eigen::Vector3d& p) {
+    return Eigen::Vector3d(K.fx * p.x() / p.z() + K.cx, K.fy * p.y() / p.z() + K.cy, 1.0 / p.z());
+  };
+  for (Eigen::Index f = 0; f < mesh.triangles.cols(); ++f) {
+    const Eigen::Vector3d a = project(mesh.vertices.col(mesh.triangles(0, f))),
+                          b = project(mesh.vertices.col(mesh.triangles(1, f))),
+                          c = project(mesh.vertices.col(mesh.triangles(2, f)));
+    const double area = (b.x() - a.x()) * (c.y() - a.y()) - (b.y() - a.y()) * (c.x() - a.x());
+    if (!(std::abs(area) > 1e-12)) continue;
+    const double inv_area = 1.0 / area;
+    for (int v = 0; v < K.height; ++v)
+      for (int u = 0; u < K.width; ++u) {
+        const double x = u, y = v;
+        if (x < std::min({a.x(), b.x(), c.x()}) || x > std::max({a.x(), b.x(), c.x()}) ||
+            y < std::min({a.y(), b.y(), c.y()}) || y > std::max({a.y(), b.y(), c.y()}))
+          continue;
+        const double w0 = ((b.x() - x) * (c.y() - y) - (b.y() - y) * (c.x() - x)) * inv_area;
+        const double w1 = ((c.x() - x) * (a.y() - y) - (c.y() - y) * (a.x() - x)) * inv_area;
+        const double w2 = 1.0 - w0 - w1;
+        if (w0 < 0 || w1 < 0 || w2 < 0) continue;
+        const double z = 1.0 / (w0 * a.z() + w1 * b.z() + w2 * c.z());
+        const auto i = static_cast<std::size_t>(v * K.width + u);
+        if (!(z < zbuf[i])) continue;
+        zbuf[i] = z;
+        out.depth[i] = static_cast<float>(z);
+        out.triangle[i] = static_cast<std::int32_t>(f);
+      }
+  }
+  return out;
+}
+
 }  // namespace
+
+TEST_CASE("the rasteriser draws exactly the pixels of the brute-force pixel rule", "[render]") {
+  // Random triangles of every shape in front of the camera: slivers (a cylinder's side), large
+  // and tiny ones, both windings, and triangles with integer pixel coordinates, whose edges pass
+  // exactly through pixel centres (ties of the inside test). Depth and triangle index of every
+  // pixel must have the brute force's bits.
+  cadfit::PinholeIntrinsics K{100, 100, 40, 30, 80, 60, {}};
+  std::mt19937 rng(17);
+  std::uniform_real_distribution<double> U(0.0, 1.0);
+  for (int round = 0; round < 6; ++round) {
+    cadfit::TriangleMeshD mesh;
+    const int n = 300;
+    mesh.vertices.resize(3, 3 * n);
+    mesh.triangles.resize(3, n);
+    for (int f = 0; f < n; ++f) {
+      const double z = 0.5 + U(rng);
+      // pixel coordinates of the three corners, then back to the camera frame at depths near z
+      Eigen::Vector2d px[3];
+      const int kind = f % 4;
+      const Eigen::Vector2d centre(-10 + 100 * U(rng), -10 + 80 * U(rng));
+      for (auto& p : px) {
+        if (kind == 0) {  // sliver: long in one direction, under two pixels wide
+          const double t = 60 * (U(rng) - 0.5), w = 2 * U(rng);
+          const double ang = 3.2 * U(rng);
+          p = centre + Eigen::Vector2d(std::cos(ang) * t - std::sin(ang) * w,
+                                       std::sin(ang) * t + std::cos(ang) * w);
+        } else if (kind == 1) {  // large
+          p = centre + Eigen::Vector2d(60 * (U(rng) - 0.5), 60 * (U(rng) - 0.5));
+        } else if (kind == 2) {  // tiny
+          p = centre + Eigen::Vector2d(3 * U(rng), 3 * U(rng));
+        } else {  // integer pixel coordinates: edges through pixel centres
+          p = Eigen::Vector2d(std::round(centre.x() + 20 * (U(rng) - 0.5)),
+                              std::round(centre.y() + 20 * (U(rng) - 0.5)));
+        }
+      }
+      for (int k = 0; k < 3; ++k) {
+        const double zk = kind == 3 ? z : z * (1.0 + 0.2 * (U(rng) - 0.5));
+        mesh.vertices.col(3 * f + k) << (px[k].x() - K.cx) / K.fx * zk,
+            (px[k].y() - K.cy) / K.fy * zk, zk;
+        mesh.triangles(k, f) = static_cast<std::uint32_t>(3 * f + k);
+      }
+    }
+    const Reference ref = brute_force_render(mesh, K);
+    cadfit::DepthRenderer r(K);
+    r.draw(mesh, cadfit::Similarity3d{});
+    std::size_t drawn = 0, same_depth = 0, same_triangle = 0;
+    for (std::size_t i = 0; i < ref.depth.size(); ++i) {
+      drawn += ref.triangle[i] >= 0;
+      same_depth += r.depth().data[i] == ref.depth[i];
+      same_triangle += r.triangles().data[i] == ref.triangle[i];
+    }
+    CHECK(drawn > ref.depth.size() / 2);
+    CHECK(same_depth == ref.depth.size());
+    CHECK(same_triangle == ref.depth.size());
+  }
+}
 
 TEMPLATE_TEST_CASE("rendered depth of a tilted plane equals the analytic ray-plane depth",
                    "[render]", float, double) {

@@ -156,9 +156,43 @@ class DepthRenderer {
     if (u0 > u1 || v0 > v1) return;
     const double inv_area = 1.0 / area;
     const double iza = a.z(), izb = b.z(), izc = c.z();
+    // Per row, the weights are linear in x: w_k(x) = α_k + β_k·x. A pixel where one of them lies
+    // below −tol is rejected by the test below whatever its round-off (tol is 10⁸ times the
+    // largest error of either evaluation), so each row only tests the span where all three are
+    // at least −tol (padded by a pixel): the same pixels pass, with the same bits, but a sliver
+    // (a cylinder's side) no longer tests its whole bounding box.
+    const double cmax =
+        std::max({std::abs(minx), std::abs(maxx), std::abs(miny), std::abs(maxy), 1.0});
+    const double tol = 1e-8 * (4.0 * cmax * cmax * std::abs(inv_area) + 1.0);
+    const bool spans = u1 - u0 >= 4;
     for (int v = v0; v <= v1; ++v) {
       const double y = v;
-      for (int u = u0; u <= u1; ++u) {
+      int us = u0, ue = u1;
+      if (spans) {
+        const double a0 = (pb.x() * (pc.y() - y) - (pb.y() - y) * pc.x()) * inv_area,
+                     b0 = (pb.y() - pc.y()) * inv_area;
+        const double a1 = (pc.x() * (pa.y() - y) - (pc.y() - y) * pa.x()) * inv_area,
+                     b1 = (pc.y() - pa.y()) * inv_area;
+        const double alpha[3] = {a0, a1, 1.0 - a0 - a1}, beta[3] = {b0, b1, -b0 - b1};
+        double lo = u0, hi = u1;
+        bool empty = false;
+        for (int k = 0; k < 3; ++k) {
+          if (beta[k] == 0.0) {
+            empty = empty || alpha[k] < -tol;
+            continue;
+          }
+          const double x = (-tol - alpha[k]) / beta[k];  // w_k(x) = −tol
+          if (!(std::abs(x) < 1e9)) continue;            // too far to bound the row: no limit
+          if (beta[k] > 0.0)
+            lo = std::max(lo, std::ceil(x - 1.0));
+          else
+            hi = std::min(hi, std::floor(x + 1.0));
+        }
+        if (empty || lo > hi) continue;
+        us = static_cast<int>(lo);
+        ue = static_cast<int>(hi);
+      }
+      for (int u = us; u <= ue; ++u) {
         const double x = u;
         // Barycentric weights from edge functions (signed by the area, so either winding works).
         const double w0 = ((pb.x() - x) * (pc.y() - y) - (pb.y() - y) * (pc.x() - x)) * inv_area;
