@@ -71,12 +71,10 @@ auto depth_rescore(const cadfit::Image<T>& depth, const cadfit::Mask& mask,
   cadfit::ConsistencyOptions o;
   o.depth_scale = depth_scale;
   o.known_occluder_weight = occluder_weight;
-  auto occ = std::make_shared<const cadfit::Mask>(occluders);
-  return [&depth, &mask, K, o, occ](const cadfit::LibraryModel& m,
-                                    const cadfit::Similarity3d& T_camera_model, double inlier) {
-    return inlier *
-           cadfit::depth_consistency(depth, mask, K, m.mesh, T_camera_model, o, occ.get()).score;
-  };
+  auto consistency = cadfit::depth_consistency_scorer(depth, mask, K, o, occluders);
+  return
+      [consistency](const cadfit::LibraryModel& m, const cadfit::Similarity3d& T_camera_model,
+                    double inlier) { return inlier * consistency(m.mesh, T_camera_model).score; };
 }
 
 /// The view evidence of the pipeline (silhouette, free space, visible-surface support against

@@ -3,8 +3,15 @@
 // model pushed toward the camera violates free space; a model shrunk (or grown) about its front
 // face keeps its depth support but loses silhouette by the area ratio; an occluder in front of
 // half the box costs nothing.
+#include <algorithm>
 #include <cmath>
+#include <cstdint>
+#include <cstdlib>
+#include <tuple>
+#include <vector>
 
+#include <cadfit/camera/mask.hpp>
+#include <cadfit/fit/detection.hpp>
 #include <cadfit/metrics/depth_consistency.hpp>
 #include <cadfit/metrics/view_evidence.hpp>
 #include <cadfit/sim/office.hpp>
@@ -186,4 +193,65 @@ TEST_CASE("view_evidence: bad input is an error naming the problem", "[view_evid
   // An empty mask gives no evidence (all zero), not an exception.
   const cadfit::Mask empty(K.width, K.height);
   CHECK(cadfit::view_evidence(f.depth, empty, K, cube, at(1.0, 1.0), options()).score == 0.0);
+}
+
+TEST_CASE("the scorers of one detection give the per-call metrics bit for bit", "[view_evidence]") {
+  // depth_consistency_scorer and view_evidence_scorer find the window, the border ring and the
+  // object's depth once; at every pose (on, beside, too large, too far, outside the view) they
+  // must give exactly what depth_consistency and view_evidence give, occluders or not.
+  const Frame f = make_frame(true);
+  cadfit::ConsistencyOptions co;
+  co.depth_scale = 1.0;
+  const cadfit::ViewEvidenceOptions vo = options();
+  const cadfit::LibraryModel model{"cube", cube, {}, nullptr, 0.0};
+  for (const bool with_occluders : {false, true}) {
+    const cadfit::Mask occ = with_occluders ? f.plate : cadfit::Mask{};
+    const auto consistency = cadfit::depth_consistency_scorer(f.depth, f.mask, K, co, occ);
+    const auto evidence = cadfit::view_evidence_scorer(f.depth, f.mask, K, vo, 2, occ);
+    const cadfit::Mask inner = cadfit::erode_mask(f.mask, 2),
+                       outer = cadfit::dilate_mask(f.mask, 2);
+    const cadfit::Mask occ_outer =
+        with_occluders ? cadfit::dilate_mask(f.plate, 2) : cadfit::Mask{};
+    for (const auto& [scale, z, dx] :
+         {std::tuple{1.0, 1.0, 0.0}, std::tuple{1.0, 1.0, 0.03}, std::tuple{1.3, 0.95, 0.0},
+          std::tuple{0.8, 1.2, -0.02}, std::tuple{1.0, 1.0, 5.0}}) {
+      cadfit::Similarity3d T = at(scale, z);
+      T.translation.x() = dx;
+      const cadfit::Consistency a = consistency(cube, T),
+                                b = cadfit::depth_consistency(f.depth, f.mask, K, cube, T, co,
+                                                              with_occluders ? &f.plate : nullptr);
+      CHECK(a.agree == b.agree);
+      CHECK(a.disagree == b.disagree);
+      CHECK(a.occluded == b.occluded);
+      CHECK(a.occluded_known == b.occluded_known);
+      CHECK(a.missed == b.missed);
+      CHECK(a.score == b.score);
+      const cadfit::ViewEvidence e = evidence(model, T),
+                                 g = cadfit::view_evidence(f.depth, inner, outer, K, cube, T, vo,
+                                                           with_occluders ? &occ_outer : nullptr);
+      CHECK(e.rendered == g.rendered);
+      CHECK(e.mask_pixels == g.mask_pixels);
+      CHECK(e.spill == g.spill);
+      CHECK(e.occluded_known == g.occluded_known);
+      CHECK(e.score == g.score);
+    }
+  }
+  // the ring of pixels outside the mask within border_px (Chebyshev) of it, by brute force
+  const auto window = cadfit::mask_window(f.mask, K, co.margin_px, co.margin_fraction);
+  REQUIRE(window);
+  const std::vector<std::uint8_t> ring = cadfit::detail::mask_border_ring(f.mask, *window, 2);
+  std::size_t set = 0;
+  for (int v = window->v0; v < window->v1; ++v)
+    for (int u = window->u0; u < window->u1; ++u) {
+      bool near = false;
+      for (int y = std::max(0, v - 4); y < std::min(K.height, v + 5); ++y)
+        for (int x = std::max(0, u - 4); x < std::min(K.width, u + 5); ++x)
+          near = near || (f.mask.at(x, y) && std::max(std::abs(x - u), std::abs(y - v)) <= 2);
+      const bool expected = !f.mask.at(u, v) && near;
+      const auto i =
+          static_cast<std::size_t>((v - window->v0) * (window->u1 - window->u0) + (u - window->u0));
+      CHECK((ring[i] != 0) == expected);
+      set += expected;
+    }
+  CHECK(set > 0);
 }

@@ -31,6 +31,7 @@
 
 #include "cadfit/camera/intrinsics.hpp"
 #include "cadfit/camera/mask.hpp"
+#include "cadfit/camera/window.hpp"
 #include "cadfit/cloud/cloud.hpp"
 #include "cadfit/cloud/eigen.hpp"
 #include "cadfit/cloud/similarity.hpp"
@@ -1197,8 +1198,10 @@ template <Registration Solver, PointCloud Scan>
 /// (detector masks overlap the background by a few pixels, hand-drawn ones miss by one or two):
 /// the mask eroded by `border_px` is the object for sure and outside the mask dilated by it is
 /// not (see the two-mask `view_evidence`); both are made once here. The callable keeps a
-/// reference to `depth`, which must outlive it. Throws `Error` for a negative `border_px` or,
-/// at the call, as `view_evidence` does.
+/// reference to `depth`, which must outlive it. The window around the mask and the observed
+/// depth of the object under the eroded mask do not depend on the pose: they are found here,
+/// once, and every call gives what `view_evidence` gives, bit for bit. Throws `Error` for a
+/// negative `border_px` or inputs that `view_evidence` refuses (here, not at the call).
 ///
 /// `occluders` (empty: none) is the union of the *other* detections' masks of the frame: model
 /// pixels there, behind the observed surface, are hidden by another object and weigh
@@ -1216,10 +1219,18 @@ view_evidence_scorer(const Image<T>& depth, const Mask& mask, const PinholeIntri
   auto outer = std::make_shared<const Mask>(border_px ? dilate_mask(mask, border_px) : mask);
   auto occ = std::make_shared<const Mask>(
       border_px && !occluders.data.empty() ? dilate_mask(occluders, border_px) : occluders);
-  return [&depth, inner, outer, occ, K, options](const LibraryModel& model,
-                                                 const Similarity3d& T_camera_model) {
-    return view_evidence(depth, *inner, *outer, K, model.mesh, T_camera_model, options,
-                         occ->data.empty() ? nullptr : occ.get());
+  detail::check_view_inputs("view_evidence", depth, *inner, *outer, K, options,
+                            occ->data.empty() ? nullptr : occ.get());
+  const std::optional<MaskWindow> window =
+      mask_window(*outer, K, options.margin_px, options.margin_fraction);
+  const double inner_depth =
+      window ? detail::inner_mask_depth(depth, *inner, *window, options.depth_scale) : 0.0;
+  return [&depth, inner, outer, occ, window, inner_depth, options](
+             const LibraryModel& model, const Similarity3d& T_camera_model) {
+    if (!window) return ViewEvidence{};
+    return detail::view_evidence_in(depth, *inner, *outer, *window, inner_depth, model.mesh,
+                                    T_camera_model, options,
+                                    occ->data.empty() ? nullptr : occ.get());
   };
 }
 

@@ -9,6 +9,11 @@
 
 #include <cmath>
 #include <cstddef>
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <optional>
+#include <vector>
 
 #include "cadfit/camera/intrinsics.hpp"
 #include "cadfit/camera/mask.hpp"
@@ -77,14 +82,12 @@ struct Consistency {
 /// without observed depth are unknown unless `unobserved_disagrees`. Throws `Error` for invalid
 /// intrinsics or a mask/depth/occluder/intrinsics size mismatch. O(region pixels + triangles).
 /// Thread safety: pure.
+namespace detail {
+/// The checks of `depth_consistency` (throws `Error` as it documents).
 template <class T>
-[[nodiscard]] Consistency depth_consistency(const Image<T>& depth, const Mask& mask,
-                                            const PinholeIntrinsics& K, const TriangleMeshD& mesh,
-                                            const Similarity3d& T_camera_model,
-                                            const ConsistencyOptions& options = {},
-                                            const Mask* occluders = nullptr) {
+void check_consistency_inputs(const Image<T>& depth, const Mask& mask, const PinholeIntrinsics& K,
+                              const ConsistencyOptions& options, const Mask* occluders) {
   K.validate("depth_consistency: intrinsics");
-  if (occluders && occluders->data.empty()) occluders = nullptr;
   if (options.border_px < 0 || options.border_px > 64)
     throw Error(Status::invalid_argument, "depth_consistency: border_px must be in [0, 64]");
   if (occluders && (occluders->width != K.width || occluders->height != K.height))
@@ -94,23 +97,45 @@ template <class T>
       mask.height != K.height)
     throw Error(Status::invalid_argument,
                 "depth_consistency: depth, mask and intrinsics differ in size");
+}
+
+/// Per pixel of `window` (row-major), whether it lies outside `mask` within `border_px`
+/// (Chebyshev) of a mask pixel: the pixels `depth_consistency` does not count.
+inline std::vector<std::uint8_t> mask_border_ring(const Mask& mask, const MaskWindow& window,
+                                                  int border_px) {
+  const int r = border_px, w = window.u1 - window.u0;
+  std::vector<std::uint8_t> ring(
+      static_cast<std::size_t>(w) * static_cast<std::size_t>(window.v1 - window.v0), 0);
+  for (int v = window.v0; v < window.v1; ++v)
+    for (int u = window.u0; u < window.u1; ++u) {
+      if (mask.at(u, v)) continue;
+      bool near = false;
+      for (int dv = -r; dv <= r && !near; ++dv)
+        for (int du = -r; du <= r; ++du)
+          if ((du || dv) && u + du >= 0 && v + dv >= 0 && u + du < mask.width &&
+              v + dv < mask.height && mask.at(u + du, v + dv)) {
+            near = true;
+            break;
+          }
+      ring[static_cast<std::size_t>(v - window.v0) * static_cast<std::size_t>(w) +
+           static_cast<std::size_t>(u - window.u0)] = near;
+    }
+  return ring;
+}
+
+/// `depth_consistency` in its window, with the window's border ring (`mask_border_ring`) found
+/// before; inputs checked by the caller.
+template <class T>
+[[nodiscard]] Consistency depth_consistency_in(
+    const Image<T>& depth, const Mask& mask, const MaskWindow& window,
+    const std::vector<std::uint8_t>& ring, const TriangleMeshD& mesh,
+    const Similarity3d& T_camera_model, const ConsistencyOptions& options, const Mask* occluders) {
   Consistency c;
-  const auto view =
-      render_in_window(mask, K, mesh, T_camera_model, options.margin_px, options.margin_fraction);
-  if (!view) return c;
-  const int u0 = view->window.u0, v0 = view->window.v0, u1 = view->window.u1, v1 = view->window.v1;
-  const Image<float>& rendered = view->depth;
+  const WindowRendering view = render_in_window(window, mesh, T_camera_model);
+  const int u0 = window.u0, v0 = window.v0, u1 = window.u1, v1 = window.v1;
+  const auto w = static_cast<std::size_t>(u1 - u0);
+  const Image<float>& rendered = view.depth;
   const double tol = options.depth_tolerance, scale = options.depth_scale;
-  const int r = options.border_px;
-  // Whether a pixel outside the mask lies within `border_px` (Chebyshev) of it.
-  const auto near_mask = [&](int u, int v) {
-    for (int dv = -r; dv <= r; ++dv)
-      for (int du = -r; du <= r; ++du)
-        if ((du || dv) && u + du >= 0 && v + dv >= 0 && u + du < mask.width &&
-            v + dv < mask.height && mask.at(u + du, v + dv))
-          return true;
-    return false;
-  };
   for (int v = v0; v < v1; ++v)
     for (int u = u0; u < u1; ++u) {
       const double zr = rendered(u - u0, v - v0);
@@ -129,7 +154,8 @@ template <class T>
             ++c.occluded_known;
           else
             ++c.occluded;
-        } else if ((observed || options.unobserved_disagrees) && !near_mask(u, v)) {
+        } else if ((observed || options.unobserved_disagrees) &&
+                   !ring[static_cast<std::size_t>(v - v0) * w + static_cast<std::size_t>(u - u0)]) {
           ++c.disagree;
         }
       } else if (in_mask && observed) {
@@ -141,6 +167,61 @@ template <class T>
                        options.known_occluder_weight * static_cast<double>(c.occluded_known);
   c.score = total > 0 ? static_cast<double>(c.agree) / total : 0.0;
   return c;
+}
+}  // namespace detail
+
+/// How well a model at a pose explains a detection in the depth image (a render-and-compare
+/// check, as the verification step of model-based detection): the model is rendered with `K`
+/// at `T_camera_model` in a region around the mask; each model pixel inside the mask agrees
+/// when its depth matches the observed depth within `depth_tolerance` (pixels without depth are
+/// skipped), a model pixel outside the mask (beyond `border_px`) over observed depth is a
+/// free-space violation unless the observed surface there is nearer (an occluder); each mask pixel
+/// with valid depth that the model leaves uncovered is a miss. Upside-down poses, wrong proportions
+/// and wrong scales score low; partial occlusion does not. `occluders` (optional; null or empty:
+/// none): pixels of other detections, where a model pixel behind the observed surface is hidden by
+/// that object (counted at `known_occluder_weight`, default 0). Model pixels outside the mask
+/// without observed depth are unknown unless `unobserved_disagrees`. Throws `Error` for invalid
+/// intrinsics or a mask/depth/occluder/intrinsics size mismatch. O(region pixels + triangles).
+/// Thread safety: pure. Many poses against one detection: `depth_consistency_scorer`.
+template <class T>
+[[nodiscard]] Consistency depth_consistency(const Image<T>& depth, const Mask& mask,
+                                            const PinholeIntrinsics& K, const TriangleMeshD& mesh,
+                                            const Similarity3d& T_camera_model,
+                                            const ConsistencyOptions& options = {},
+                                            const Mask* occluders = nullptr) {
+  if (occluders && occluders->data.empty()) occluders = nullptr;
+  detail::check_consistency_inputs(depth, mask, K, options, occluders);
+  const auto window = mask_window(mask, K, options.margin_px, options.margin_fraction);
+  if (!window) return {};
+  return detail::depth_consistency_in(depth, mask, *window,
+                                      detail::mask_border_ring(mask, *window, options.border_px),
+                                      mesh, T_camera_model, options, occluders);
+}
+
+/// `depth_consistency` of many poses against one detection: checks the inputs and finds the
+/// window around `mask` and its border ring once, and returns a callable (mesh, T_camera_model)
+/// → `Consistency` that gives what `depth_consistency(depth, mask, K, mesh, T_camera_model,
+/// options, occluders)` gives, bit for bit. It keeps references to `depth` and `mask` and a copy
+/// of `occluders` (empty: none); `depth` and `mask` must outlive it. Throws as
+/// `depth_consistency`. Thread safety: the callable is const and may be called concurrently.
+template <class T>
+[[nodiscard]] std::function<Consistency(const TriangleMeshD&, const Similarity3d&)>
+depth_consistency_scorer(const Image<T>& depth, const Mask& mask, const PinholeIntrinsics& K,
+                         const ConsistencyOptions& options = {}, const Mask& occluders = {}) {
+  mask.validate("depth_consistency_scorer: mask");
+  auto occ = std::make_shared<const Mask>(occluders);
+  detail::check_consistency_inputs(depth, mask, K, options,
+                                   occ->data.empty() ? nullptr : occ.get());
+  const auto window = mask_window(mask, K, options.margin_px, options.margin_fraction);
+  auto ring = std::make_shared<const std::vector<std::uint8_t>>(
+      window ? detail::mask_border_ring(mask, *window, options.border_px)
+             : std::vector<std::uint8_t>{});
+  return [&depth, &mask, window, ring, occ, options](const TriangleMeshD& mesh,
+                                                     const Similarity3d& T_camera_model) {
+    if (!window) return Consistency{};
+    return detail::depth_consistency_in(depth, mask, *window, *ring, mesh, T_camera_model, options,
+                                        occ->data.empty() ? nullptr : occ.get());
+  };
 }
 
 }  // namespace cadfit

@@ -146,35 +146,30 @@ void check_view_inputs(const char* who, const Image<T>& depth, const Mask& inner
                     "mask_depth_band > 0 and occluded weights in [0, 1]");
 }
 
-}  // namespace detail
-
-/// Renders `mesh` at `T_camera_model` with `K` (distortion ignored) in a region around the
-/// detection and compares it with the observed `depth` (raw units × `depth_scale`; 0 or
-/// non-finite = no depth) pixel by pixel; see `ViewEvidence` for what is counted. The detection
-/// is given by two nested masks: `inner` is the object for sure (the silhouette counts it and
-/// the visible surface must be supported there), outside `outer` is not the object (model
-/// pixels there spill); the ring between them (a loose or slightly misplaced mask border) is
-/// neither. Pixels without observed depth count only toward the silhouette. `occluders`
-/// (optional; null or empty: none) marks pixels of other detected objects: a model pixel there
-/// behind the observed surface is hidden by that object (see `known_occluder_weight`). Throws
-/// `Error(invalid_argument)` for invalid intrinsics, a depth/mask/occluder/intrinsics size
-/// mismatch or options out of range. Complexity O(region pixels + triangles). Thread safety: pure.
+/// The observed depth (camera units) of the object under `inner` in `window`: the 5th
+/// percentile of the valid depths there, not the minimum (a few flying pixels at the border are
+/// not the object); +∞ when none is valid. It does not depend on the pose.
 template <class T>
-[[nodiscard]] ViewEvidence view_evidence(const Image<T>& depth, const Mask& inner,
-                                         const Mask& outer, const PinholeIntrinsics& K,
-                                         const TriangleMeshD& mesh,
-                                         const Similarity3d& T_camera_model,
-                                         const ViewEvidenceOptions& options = {},
-                                         const Mask* occluders = nullptr) {
-  detail::check_view_inputs("view_evidence", depth, inner, outer, K, options, occluders);
+[[nodiscard]] double inner_mask_depth(const Image<T>& depth, const Mask& inner,
+                                      const MaskWindow& window, double depth_scale) {
+  return object_near_depth(depth, inner, window.u0, window.v0, window.u1, window.v1, depth_scale,
+                           std::numeric_limits<double>::infinity());
+}
+
+/// `view_evidence` in the window around `outer` (`mask_window`), with `inner_mask_depth` found
+/// before; inputs checked by the caller.
+template <class T>
+[[nodiscard]] ViewEvidence view_evidence_in(const Image<T>& depth, const Mask& inner,
+                                            const Mask& outer, const MaskWindow& window,
+                                            double inner_depth, const TriangleMeshD& mesh,
+                                            const Similarity3d& T_camera_model,
+                                            const ViewEvidenceOptions& options,
+                                            const Mask* occluders) {
   const Mask& mask = outer;
-  if (occluders && occluders->data.empty()) occluders = nullptr;
   ViewEvidence e;
-  const auto view =
-      render_in_window(mask, K, mesh, T_camera_model, options.margin_px, options.margin_fraction);
-  if (!view) return e;
-  const int u0 = view->window.u0, v0 = view->window.v0, u1 = view->window.u1, v1 = view->window.v1;
-  const Image<float>& rendered = view->depth;
+  const WindowRendering view = render_in_window(window, mesh, T_camera_model);
+  const int u0 = window.u0, v0 = window.v0, u1 = window.u1, v1 = window.v1;
+  const Image<float>& rendered = view.depth;
   const double scale = options.depth_scale;
   const auto tol = [&](double z) { return options.tolerance + options.tolerance_z2 * z * z; };
   const auto observed_at = [&](int u, int v) {
@@ -189,7 +184,7 @@ template <class T>
       const double zr = rendered(u - u0, v - v0);
       if (zr > 0) z_near = std::min(z_near, zr);
     }
-  z_near = detail::object_near_depth(depth, inner, u0, v0, u1, v1, scale, z_near);
+  z_near = std::min(z_near, inner_depth);
   const double z_far = z_near + options.mask_depth_band;
   for (int v = v0; v < v1; ++v)
     for (int u = u0; u < u1; ++u) {
@@ -234,6 +229,35 @@ template <class T>
   e.visibility = e.in_mask_observed ? e.supported / static_cast<double>(e.in_mask_observed) : 0.0;
   e.score = e.silhouette * e.free_space * e.visibility;
   return e;
+}
+}  // namespace detail
+
+/// Renders `mesh` at `T_camera_model` with `K` (distortion ignored) in a region around the
+/// detection and compares it with the observed `depth` (raw units × `depth_scale`; 0 or
+/// non-finite = no depth) pixel by pixel; see `ViewEvidence` for what is counted. The detection
+/// is given by two nested masks: `inner` is the object for sure (the silhouette counts it and
+/// the visible surface must be supported there), outside `outer` is not the object (model
+/// pixels there spill); the ring between them (a loose or slightly misplaced mask border) is
+/// neither. Pixels without observed depth count only toward the silhouette. `occluders`
+/// (optional; null or empty: none) marks pixels of other detected objects: a model pixel there
+/// behind the observed surface is hidden by that object (see `known_occluder_weight`). Throws
+/// `Error(invalid_argument)` for invalid intrinsics, a depth/mask/occluder/intrinsics size
+/// mismatch or options out of range. Complexity O(region pixels + triangles). Thread safety: pure.
+template <class T>
+[[nodiscard]] ViewEvidence view_evidence(const Image<T>& depth, const Mask& inner,
+                                         const Mask& outer, const PinholeIntrinsics& K,
+                                         const TriangleMeshD& mesh,
+                                         const Similarity3d& T_camera_model,
+                                         const ViewEvidenceOptions& options = {},
+                                         const Mask* occluders = nullptr) {
+  detail::check_view_inputs("view_evidence", depth, inner, outer, K, options, occluders);
+  if (occluders && occluders->data.empty()) occluders = nullptr;
+  const auto window = mask_window(outer, K, options.margin_px, options.margin_fraction);
+  if (!window) return {};
+  return detail::view_evidence_in(
+      depth, inner, outer, *window,
+      detail::inner_mask_depth(depth, inner, *window, options.depth_scale), mesh, T_camera_model,
+      options, occluders);
 }
 
 /// The result of `view_duel`: two renders compared only where they differ.
