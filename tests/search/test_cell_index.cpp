@@ -187,3 +187,59 @@ TEST_CASE("cell index options: a tight cap and a small grid stay exact", "[searc
     check_cell_queries(index, pts, queries);
   }
 }
+
+TEST_CASE("cell index nearest_accepted and nearest_near_accepted agree with brute force",
+          "[search]") {
+  // A noisy sphere shell (samples of a model) and a subset admitted per round (the samples that
+  // face a camera, as refine_visible asks): queries on and off the surface and far outside the
+  // grid; the answer must be the nearest admitted point, the distance's bits included, and the
+  // kd-tree's answer to the same query.
+  std::mt19937_64 rng(29);
+  std::normal_distribution<double> N(0.0, 1.0);
+  std::uniform_real_distribution<double> U(0.0, 1.0);
+  const int n = 1500;
+  Eigen::Matrix3Xd pts(3, n);
+  for (int i = 0; i < n; ++i) {
+    const Eigen::Vector3d d = Eigen::Vector3d(N(rng), N(rng), N(rng)).normalized();
+    pts.col(i) = d * (1.0 + 0.01 * N(rng));
+  }
+  const cadfit::CellIndex<double> index(pts);
+  std::size_t grid = 0, checked = 0;
+  for (int round = 0; round < 6; ++round) {
+    const Eigen::Vector3d view = Eigen::Vector3d(N(rng), N(rng), N(rng)).normalized();
+    std::vector<char> admitted(static_cast<std::size_t>(n));
+    for (int i = 0; i < n; ++i) admitted[static_cast<std::size_t>(i)] = pts.col(i).dot(view) > 0.1;
+    const auto accept = [&](std::uint32_t j) { return admitted[j] != 0; };
+    for (int k = 0; k < 400; ++k) {
+      const double r = k % 4 == 0 ? 3.0 * U(rng) : 1.0 + 0.1 * (U(rng) - 0.5);
+      const Eigen::Vector3d q = r * Eigen::Vector3d(N(rng), N(rng), N(rng)).normalized();
+      cadfit::Neighbor<double> truth;
+      for (int i = 0; i < n; ++i)
+        if (accept(static_cast<std::uint32_t>(i))) {
+          const double d = cadfit::detail::kd_squared_distance<double>(q, pts.col(i));
+          if (d < truth.squared_distance) truth = {static_cast<std::uint32_t>(i), d};
+        }
+      const auto got = index.nearest_accepted(q, accept);
+      REQUIRE(got.squared_distance == truth.squared_distance);
+      REQUIRE(accept(got.index));
+      const auto tree = index.tree().nearest_accepted(q, accept);
+      CHECK(got.squared_distance == tree.squared_distance);
+      // from an admitted candidate (a previous match), near and far from the query
+      const auto cand = static_cast<std::uint32_t>(k % 2 ? truth.index : (k * 37) % n);
+      if (accept(cand)) {
+        const double bound = cadfit::detail::kd_squared_distance<double>(q, pts.col(cand));
+        const auto near = index.nearest_near_accepted(q, accept, cand, bound);
+        REQUIRE(near.squared_distance == truth.squared_distance);
+        REQUIRE(accept(near.index));
+        ++checked;
+      }
+      // a bound at the truth gives the fallback
+      const auto none = index.nearest_accepted(q, accept, 7, truth.squared_distance);
+      CHECK(none.index == 7);
+      CHECK(none.squared_distance == truth.squared_distance);
+      grid += index.candidates_at(q) >= 0;
+    }
+  }
+  CHECK(grid > 1000);  // most queries answered in the grid's cells
+  CHECK(checked > 1000);
+}

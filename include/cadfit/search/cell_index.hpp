@@ -148,29 +148,46 @@ class CellIndex {
   /// The nearest of the points `i` that `accept(i)` admits, strictly closer than
   /// `bound_squared`, else `{fallback_index, bound_squared}` (as `KdTree::nearest_accepted`):
   /// answered by the grid when the nearest of all points is admitted (then it is the nearest
-  /// admitted one) or lies no nearer than the bound, else by the kd-tree.
+  /// admitted one) or lies no nearer than the bound, else by the kd-tree, whose search then
+  /// starts bounded by the nearest admitted candidate of the cell, when there is one (the same
+  /// answer: the search still visits every point no farther than that candidate, in the same
+  /// order, so it picks the same one; it only prunes what lies beyond).
   template <class Accept>
   [[nodiscard]] Neighbor<S> nearest_accepted(
       const Vector3& query, const Accept& accept, std::uint32_t fallback_index = 0,
       S bound_squared = std::numeric_limits<S>::infinity()) const {
     std::size_t c = 0;
     if (cell_of(query, c)) {
-      const Neighbor<S> best = scan_cell(c, query, fallback_index, bound_squared);
+      Neighbor<S> admitted{fallback_index, bound_squared};
+      const Neighbor<S> best =
+          scan_cell_admitted(c, query, accept, fallback_index, bound_squared, admitted);
       if (!(best.squared_distance < bound_squared) || accept(best.index)) return best;
+      if (admitted.squared_distance < bound_squared) {
+        // strictly closer than the bound just above it: that candidate or one no farther
+        Neighbor<S> nb = tree_->nearest_accepted(
+            query, accept, admitted.index,
+            std::nextafter(admitted.squared_distance, std::numeric_limits<S>::infinity()));
+        if (nb.index == admitted.index) nb.squared_distance = admitted.squared_distance;
+        return nb;
+      }
     }
     return tree_->nearest_accepted(query, accept, fallback_index, bound_squared);
   }
 
   /// `KdTree::nearest_near_accepted` (`candidate`, admitted, at squared distance
   /// `bound_squared` from `query`): the grid's answer as `nearest_accepted`'s, else the
-  /// kd-tree's `nearest_near_accepted`.
+  /// kd-tree's `nearest_near_accepted`, from the nearest admitted candidate of the cell when it
+  /// is nearer than `candidate` (exact either way; the same answer but for exact ties).
   template <class Accept>
   [[nodiscard]] Neighbor<S> nearest_near_accepted(const Vector3& query, const Accept& accept,
                                                   std::uint32_t candidate, S bound_squared) const {
     std::size_t c = 0;
     if (cell_of(query, c)) {
-      const Neighbor<S> best = scan_cell(c, query, candidate, bound_squared);
+      Neighbor<S> admitted{candidate, bound_squared};
+      const Neighbor<S> best =
+          scan_cell_admitted(c, query, accept, candidate, bound_squared, admitted);
       if (!(best.squared_distance < bound_squared) || accept(best.index)) return best;
+      return tree_->nearest_near_accepted(query, accept, admitted.index, admitted.squared_distance);
     }
     return tree_->nearest_near_accepted(query, accept, candidate, bound_squared);
   }
@@ -237,6 +254,24 @@ class CellIndex {
     for (; e != end; ++e) {
       const S d2 = squared_distance(query, p + 3 * std::size_t{*e});
       if (d2 < best.squared_distance) best = {*e, d2};
+    }
+    return best;
+  }
+
+  /// `scan_cell`, and the nearest of the candidates that `accept` admits strictly closer than
+  /// `admitted.squared_distance` into `admitted` (unchanged when none is).
+  template <class Accept>
+  [[nodiscard]] Neighbor<S> scan_cell_admitted(std::size_t c, const Vector3& query,
+                                               const Accept& accept, std::uint32_t fallback_index,
+                                               S bound_squared, Neighbor<S>& admitted) const {
+    Neighbor<S> best{fallback_index, bound_squared};
+    const std::uint32_t* e = entries_.data() + offsets_[c];
+    const std::uint32_t* end = entries_.data() + offsets_[c + 1];
+    const S* p = points().data();
+    for (; e != end; ++e) {
+      const S d2 = squared_distance(query, p + 3 * std::size_t{*e});
+      if (d2 < best.squared_distance) best = {*e, d2};
+      if (d2 < admitted.squared_distance && accept(*e)) admitted = {*e, d2};
     }
     return best;
   }
