@@ -197,8 +197,9 @@ TEST_CASE("view_evidence: bad input is an error naming the problem", "[view_evid
 
 TEST_CASE("the scorers of one detection give the per-call metrics bit for bit", "[view_evidence]") {
   // depth_consistency_scorer and view_evidence_scorer find the window, the border ring and the
-  // object's depth once; at every pose (on, beside, too large, too far, outside the view) they
-  // must give exactly what depth_consistency and view_evidence give, occluders or not.
+  // object's depth once, and the consistency reads the evidence's rendering of the same pose; at
+  // every pose (on, beside, too large, too far, outside the view) they must give exactly what
+  // depth_consistency and view_evidence give, occluders or not.
   const Frame f = make_frame(true);
   cadfit::ConsistencyOptions co;
   co.depth_scale = 1.0;
@@ -217,17 +218,19 @@ TEST_CASE("the scorers of one detection give the per-call metrics bit for bit", 
           std::tuple{0.8, 1.2, -0.02}, std::tuple{1.0, 1.0, 5.0}}) {
       cadfit::Similarity3d T = at(scale, z);
       T.translation.x() = dx;
-      const cadfit::Consistency a = consistency(cube, T),
+      // the evidence first, as fit_detection asks: the consistency then reads its rendering
+      const cadfit::ViewEvidence e = evidence(model, T);
+      const cadfit::Consistency a = consistency(model.mesh, T), again = consistency(model.mesh, T),
                                 b = cadfit::depth_consistency(f.depth, f.mask, K, cube, T, co,
                                                               with_occluders ? &f.plate : nullptr);
+      CHECK(again.score == b.score);
       CHECK(a.agree == b.agree);
       CHECK(a.disagree == b.disagree);
       CHECK(a.occluded == b.occluded);
       CHECK(a.occluded_known == b.occluded_known);
       CHECK(a.missed == b.missed);
       CHECK(a.score == b.score);
-      const cadfit::ViewEvidence e = evidence(model, T),
-                                 g = cadfit::view_evidence(f.depth, inner, outer, K, cube, T, vo,
+      const cadfit::ViewEvidence g = cadfit::view_evidence(f.depth, inner, outer, K, cube, T, vo,
                                                            with_occluders ? &occ_outer : nullptr);
       CHECK(e.rendered == g.rendered);
       CHECK(e.mask_pixels == g.mask_pixels);
@@ -236,9 +239,19 @@ TEST_CASE("the scorers of one detection give the per-call metrics bit for bit", 
       CHECK(e.score == g.score);
     }
   }
-  // the ring of pixels outside the mask within border_px (Chebyshev) of it, by brute force
+  // the rendering is shared: the evidence leaves it, and it is taken by a score of the same mesh
+  // (the model's, not a copy) at the same pose in a window inside its own, once
   const auto window = cadfit::mask_window(f.mask, K, co.margin_px, co.margin_fraction);
   REQUIRE(window);
+  const auto evidence = cadfit::view_evidence_scorer(f.depth, f.mask, K, vo);
+  (void)evidence(model, at(1.0, 1.0));
+  CHECK(cadfit::detail::take_rendering(model.mesh, at(1.0, 1.0), *window) != nullptr);
+  CHECK(cadfit::detail::take_rendering(model.mesh, at(1.0, 1.0), *window) == nullptr);
+  (void)evidence(model, at(1.0, 1.0));
+  CHECK(cadfit::detail::take_rendering(model.mesh, at(1.0, 1.01), *window) == nullptr);
+  (void)evidence(model, at(1.0, 1.0));
+  CHECK(cadfit::detail::take_rendering(cube, at(1.0, 1.0), *window) == nullptr);
+  // the ring of pixels outside the mask within border_px (Chebyshev) of it, by brute force
   const std::vector<std::uint8_t> ring = cadfit::detail::mask_border_ring(f.mask, *window, 2);
   std::size_t set = 0;
   for (int v = window->v0; v < window->v1; ++v)

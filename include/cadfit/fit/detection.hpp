@@ -563,8 +563,11 @@ template <PointCloud Scan>
 /// or what `FitOptions::rescore` makes of it, times `FitOptions::evidence`'s score when set.
 inline double pose_score(const FitOptions& options, const LibraryModel& model,
                          const Similarity3d& T_camera_model, double inlier) {
+  // The evidence first: `view_evidence_scorer` leaves its rendering of the pose to a
+  // `depth_consistency_scorer` rescore on this thread (one rendering for both).
+  const double evidence = options.evidence ? options.evidence(model, T_camera_model).score : 1.0;
   const double base = options.rescore ? options.rescore(model, T_camera_model, inlier) : inlier;
-  return options.evidence ? base * options.evidence(model, T_camera_model).score : base;
+  return options.evidence ? base * evidence : base;
 }
 
 /// The scan inlier rate of scan → model `T_model_scan` at the scan's ε.
@@ -1200,7 +1203,9 @@ template <Registration Solver, PointCloud Scan>
 /// not (see the two-mask `view_evidence`); both are made once here. The callable keeps a
 /// reference to `depth`, which must outlive it. The window around the mask and the observed
 /// depth of the object under the eroded mask do not depend on the pose: they are found here,
-/// once, and every call gives what `view_evidence` gives, bit for bit. Throws `Error` for a
+/// once, and every call gives what `view_evidence` gives, bit for bit. Each call leaves its
+/// rendering for a `depth_consistency_scorer` call of the same pose that follows on the same
+/// thread (see there). Throws `Error` for a
 /// negative `border_px` or inputs that `view_evidence` refuses (here, not at the call).
 ///
 /// `occluders` (empty: none) is the union of the *other* detections' masks of the frame: model
@@ -1230,7 +1235,7 @@ view_evidence_scorer(const Image<T>& depth, const Mask& mask, const PinholeIntri
     if (!window) return ViewEvidence{};
     return detail::view_evidence_in(depth, *inner, *outer, *window, inner_depth, model.mesh,
                                     T_camera_model, options,
-                                    occ->data.empty() ? nullptr : occ.get());
+                                    occ->data.empty() ? nullptr : occ.get(), true);
   };
 }
 

@@ -124,21 +124,28 @@ inline std::vector<std::uint8_t> mask_border_ring(const Mask& mask, const MaskWi
 }
 
 /// `depth_consistency` in its window, with the window's border ring (`mask_border_ring`) found
-/// before; inputs checked by the caller.
+/// before; inputs checked by the caller. `share_rendering`: the pose's rendering offered on this
+/// thread (`take_rendering`) is read when it holds the window, instead of rendering again.
 template <class T>
 [[nodiscard]] Consistency depth_consistency_in(
     const Image<T>& depth, const Mask& mask, const MaskWindow& window,
     const std::vector<std::uint8_t>& ring, const TriangleMeshD& mesh,
-    const Similarity3d& T_camera_model, const ConsistencyOptions& options, const Mask* occluders) {
+    const Similarity3d& T_camera_model, const ConsistencyOptions& options, const Mask* occluders,
+    bool share_rendering = false) {
   Consistency c;
-  const WindowRendering view = render_in_window(window, mesh, T_camera_model);
+  // The view evidence's rendering of this pose when it was just made (a window around it)
+  std::optional<WindowRendering> own;
+  const WindowRendering* view =
+      share_rendering ? take_rendering(mesh, T_camera_model, window) : nullptr;
+  if (!view) view = &own.emplace(render_in_window(window, mesh, T_camera_model));
   const int u0 = window.u0, v0 = window.v0, u1 = window.u1, v1 = window.v1;
   const auto w = static_cast<std::size_t>(u1 - u0);
-  const Image<float>& rendered = view.depth;
+  const int du = u0 - view->window.u0, dv = v0 - view->window.v0;  // into the rendered window
+  const Image<float>& rendered = view->depth;
   const double tol = options.depth_tolerance, scale = options.depth_scale;
   for (int v = v0; v < v1; ++v)
     for (int u = u0; u < u1; ++u) {
-      const double zr = rendered(u - u0, v - v0);
+      const double zr = rendered(u - u0 + du, v - v0 + dv);
       const double zo = static_cast<double>(depth(u, v, 0)) * scale;
       const bool observed = std::isfinite(zo) && zo > 0;
       const bool in_mask = mask.at(u, v);
@@ -204,6 +211,10 @@ template <class T>
 /// options, occluders)` gives, bit for bit. It keeps references to `depth` and `mask` and a copy
 /// of `occluders` (empty: none); `depth` and `mask` must outlive it. Throws as
 /// `depth_consistency`. Thread safety: the callable is const and may be called concurrently.
+/// When `view_evidence_scorer`'s callable has just rendered the same mesh at the same pose on
+/// this thread in a window that holds this one (`fit_detection` asks the evidence first, then
+/// the rescore), its rendering is read instead of rendering again (the pixels of one camera at
+/// one pose; the mesh must not change in place between the two calls).
 template <class T>
 [[nodiscard]] std::function<Consistency(const TriangleMeshD&, const Similarity3d&)>
 depth_consistency_scorer(const Image<T>& depth, const Mask& mask, const PinholeIntrinsics& K,
@@ -220,7 +231,7 @@ depth_consistency_scorer(const Image<T>& depth, const Mask& mask, const PinholeI
                                                      const Similarity3d& T_camera_model) {
     if (!window) return Consistency{};
     return detail::depth_consistency_in(depth, mask, *window, *ring, mesh, T_camera_model, options,
-                                        occ->data.empty() ? nullptr : occ.get());
+                                        occ->data.empty() ? nullptr : occ.get(), true);
   };
 }
 

@@ -4,6 +4,9 @@
 /// the first step that `depth_consistency` and `view_evidence` share.
 
 #include <optional>
+#include <utility>
+
+#include <Eigen/Core>
 
 #include "cadfit/camera/intrinsics.hpp"
 #include "cadfit/camera/mask.hpp"
@@ -20,6 +23,72 @@ struct WindowRendering {
   MaskWindow window;   ///< the window (full-image pixel bounds and its own intrinsics)
   Image<float> depth;  ///< rendered depth per window pixel (camera units; 0: no model there)
 };
+
+namespace detail {
+/// A rendering that `view_evidence_scorer` leaves for the next render-and-compare score of the
+/// same pose on the same thread (`pose_score` asks the view evidence first, then the rescore):
+/// `depth_consistency_scorer`, whose window lies inside the evidence's, reads its pixels there
+/// instead of rendering the pose again. Taken once, then dropped.
+struct OfferedRendering {
+  bool valid = false;               ///< holds a rendering not taken yet
+  const void* mesh = nullptr;       ///< the mesh rendered (its address, never read)
+  const void* vertices = nullptr;   ///< its vertex buffer
+  const void* triangles = nullptr;  ///< its triangle buffer
+  Eigen::Index vertex_count = 0;    ///< its vertex count
+  Eigen::Index triangle_count = 0;  ///< its triangle count
+  Similarity3d T_camera_model;      ///< the pose rendered
+  WindowRendering view;             ///< the window and its depth
+};
+
+/// This thread's offered rendering.
+inline OfferedRendering& offered_rendering() {
+  thread_local OfferedRendering offer;
+  return offer;
+}
+
+/// Whether two windows come from the same camera (focal lengths and principal point in the full
+/// image) and `inner` lies inside `outer`.
+inline bool window_inside(const MaskWindow& inner, const MaskWindow& outer) {
+  return inner.K.fx == outer.K.fx && inner.K.fy == outer.K.fy &&
+         inner.K.cx + inner.u0 == outer.K.cx + outer.u0 &&
+         inner.K.cy + inner.v0 == outer.K.cy + outer.v0 && inner.u0 >= outer.u0 &&
+         inner.v0 >= outer.v0 && inner.u1 <= outer.u1 && inner.v1 <= outer.v1;
+}
+
+/// Leaves `view` (of `mesh` at `T_camera_model`) for the next `take_rendering` on this thread.
+inline void offer_rendering(const TriangleMeshD& mesh, const Similarity3d& T_camera_model,
+                            WindowRendering&& view) {
+  OfferedRendering& o = offered_rendering();
+  o.valid = true;
+  o.mesh = &mesh;
+  o.vertices = mesh.vertices.data();
+  o.triangles = mesh.triangles.data();
+  o.vertex_count = mesh.vertices.cols();
+  o.triangle_count = mesh.triangles.cols();
+  o.T_camera_model = T_camera_model;
+  o.view = std::move(view);
+}
+
+/// The offered rendering when it is of `mesh` (the same buffers) at exactly `T_camera_model` and
+/// its window holds `window` (same camera), dropped from the offer; else null. The caller reads
+/// it before the next offer on this thread.
+inline const WindowRendering* take_rendering(const TriangleMeshD& mesh,
+                                             const Similarity3d& T_camera_model,
+                                             const MaskWindow& window) {
+  OfferedRendering& o = offered_rendering();
+  if (!o.valid) return nullptr;
+  o.valid = false;
+  const Similarity3d& T = o.T_camera_model;
+  if (o.mesh != &mesh || o.vertices != mesh.vertices.data() ||
+      o.triangles != mesh.triangles.data() || o.vertex_count != mesh.vertices.cols() ||
+      o.triangle_count != mesh.triangles.cols() || !(T.scale == T_camera_model.scale) ||
+      !(T.rotation.array() == T_camera_model.rotation.array()).all() ||
+      !(T.translation.array() == T_camera_model.translation.array()).all() ||
+      !window_inside(window, o.view.window))
+    return nullptr;
+  return &o.view;
+}
+}  // namespace detail
 
 /// Renders `mesh` at `T_camera_model` in a window found before (`mask_window`), as the overload
 /// below does with the window it finds: the same bits, without finding the window again (the

@@ -20,6 +20,7 @@
 #include <cstdint>
 #include <limits>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "cadfit/camera/intrinsics.hpp"
@@ -157,17 +158,18 @@ template <class T>
 }
 
 /// `view_evidence` in the window around `outer` (`mask_window`), with `inner_mask_depth` found
-/// before; inputs checked by the caller.
+/// before; inputs checked by the caller. `offer`: the rendering is left for the next score of
+/// the same pose on this thread (`offer_rendering`).
 template <class T>
 [[nodiscard]] ViewEvidence view_evidence_in(const Image<T>& depth, const Mask& inner,
                                             const Mask& outer, const MaskWindow& window,
                                             double inner_depth, const TriangleMeshD& mesh,
                                             const Similarity3d& T_camera_model,
                                             const ViewEvidenceOptions& options,
-                                            const Mask* occluders) {
+                                            const Mask* occluders, bool offer = false) {
   const Mask& mask = outer;
   ViewEvidence e;
-  const WindowRendering view = render_in_window(window, mesh, T_camera_model);
+  WindowRendering view = render_in_window(window, mesh, T_camera_model);
   const int u0 = window.u0, v0 = window.v0, u1 = window.u1, v1 = window.v1;
   const Image<float>& rendered = view.depth;
   const double scale = options.depth_scale;
@@ -228,6 +230,7 @@ template <class T>
                             : 0.0;
   e.visibility = e.in_mask_observed ? e.supported / static_cast<double>(e.in_mask_observed) : 0.0;
   e.score = e.silhouette * e.free_space * e.visibility;
+  if (offer) offer_rendering(mesh, T_camera_model, std::move(view));
   return e;
 }
 }  // namespace detail
