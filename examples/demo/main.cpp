@@ -101,6 +101,17 @@ bool parse_flags(int argc, char** argv, dm::Config& c) {
             "refine, polish and scale-search only the N models whose best start scores highest "
             "(0: all; default " +
                 std::to_string(c.finish_models) + ")");
+  cl.option("--coarse-points", c.coarse_points, "N",
+            "coarse to fine: every start first on N strided cloud points for --coarse-iterations "
+            "rounds, the --fine-starts best of each model on all points (0: off; default " +
+                std::to_string(c.coarse_points) + ")");
+  cl.option("--coarse-iterations", c.coarse_iterations, "N",
+            "rounds of a coarse solve (default " + std::to_string(c.coarse_iterations) + ")")
+      .require([](int n) { return n >= 1; }, "--coarse-iterations must be >= 1");
+  cl.option("--fine-starts", c.fine_starts, "N",
+            "starts per model solved on all points after the coarse pass (default " +
+                std::to_string(c.fine_starts) + ")")
+      .require([](int n) { return n >= 0; }, "--fine-starts must be >= 0");
   cl.option("--settle", c.settle, "N",
             "settle solve of an unconverged fit, at most N scale-ICP rounds (0: off; default " +
                 std::to_string(c.settle) + ")")

@@ -58,6 +58,11 @@ struct Config {
   bool halving = false;              ///< --halving: the starts race (MultiStartOptions::halving)
   /// --finish-models N: FitOptions::finish_models (the library default unless given)
   std::size_t finish_models = cadfit::FitOptions{}.finish_models;
+  /// --coarse-points N, --coarse-iterations N, --fine-starts N: FitOptions::coarse_points,
+  /// coarse_iterations and fine_starts (the library defaults unless given)
+  std::size_t coarse_points = cadfit::FitOptions{}.coarse_points;
+  int coarse_iterations = cadfit::FitOptions{}.coarse_iterations;  ///< see `coarse_points`
+  int fine_starts = cadfit::FitOptions{}.fine_starts;              ///< see `coarse_points`
   int settle =
       cadfit::FitOptions{}.settle_iterations;  ///< --settle N: FitOptions::settle_iterations
   /// --scale-icp-starts 0|1: FitOptions::scale_icp_starts and scale_icp_starts_with_evidence
@@ -336,6 +341,9 @@ inline MethodRun run_method(const Config& c, const Library& lib, const cadfit::T
   fopt.refine_starts = c.refine;
   fopt.scale_search_starts = c.scale_search;
   fopt.finish_models = c.finish_models;
+  fopt.coarse_points = c.coarse_points;
+  fopt.coarse_iterations = c.coarse_iterations;
+  fopt.fine_starts = c.fine_starts;
   fopt.settle_iterations = c.settle;
   if (c.scale_icp_starts >= 0) {  // 0: off even with the view evidence; 1: on without it
     fopt.scale_icp_starts = c.scale_icp_starts == 1;
