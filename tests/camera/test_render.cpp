@@ -6,6 +6,7 @@
 #include <limits>
 #include <numbers>
 #include <random>
+#include <utility>
 #include <vector>
 
 #include <Eigen/Geometry>
@@ -144,6 +145,13 @@ TEST_CASE("the rasteriser draws exactly the pixels of the brute-force pixel rule
     CHECK(drawn > ref.depth.size() / 2);
     CHECK(same_depth == ref.depth.size());
     CHECK(same_triangle == ref.depth.size());
+    // depth only: the same depth bits, no label or triangle buffers
+    cadfit::DepthRenderer d(K, 1e-3, true);
+    d.draw(mesh, cadfit::Similarity3d{});
+    CHECK(d.labels().data.empty());
+    CHECK(d.triangles().data.empty());
+    const cadfit::Image<float> depth = std::move(d).take_depth();
+    CHECK(depth.data == r.depth().data);
   }
 }
 

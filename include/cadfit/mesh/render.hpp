@@ -14,6 +14,7 @@
 #include <cstdint>
 #include <limits>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <Eigen/Core>
@@ -43,7 +44,14 @@ class DepthRenderer {
  public:
   /// Prepares empty buffers of the intrinsics' size. Throws `Error(invalid_argument)` for
   /// invalid intrinsics or `near_m ≤ 0`, `Error(unsupported)` for non-zero distortion.
-  explicit DepthRenderer(const PinholeIntrinsics& K, double near_m = 1e-3) : K_(K), near_(near_m) {
+  explicit DepthRenderer(const PinholeIntrinsics& K, double near_m = 1e-3)
+      : DepthRenderer(K, near_m, false) {}
+
+  /// As above; with `depth_only` the label and triangle buffers are not kept (`labels()` and
+  /// `triangles()` are then empty images): a render-and-compare score that reads only the depth
+  /// allocates, fills and writes half the bytes. The depth has the same bits either way.
+  DepthRenderer(const PinholeIntrinsics& K, double near_m, bool depth_only)
+      : K_(K), near_(near_m), depth_only_(depth_only) {
     K.validate("DepthRenderer: intrinsics");
     if (!K.distortion.is_zero())
       throw Error(Status::unsupported,
@@ -51,8 +59,10 @@ class DepthRenderer {
     if (!(near_m > 0) || !std::isfinite(near_m))
       throw Error(Status::invalid_argument, "DepthRenderer: near_m must be positive");
     depth_ = Image<float>(K.width, K.height, 1, 0.f);
-    labels_ = Image<std::int32_t>(K.width, K.height, 1, 0);
-    triangles_ = Image<std::int32_t>(K.width, K.height, 1, -1);
+    if (!depth_only_) {
+      labels_ = Image<std::int32_t>(K.width, K.height, 1, 0);
+      triangles_ = Image<std::int32_t>(K.width, K.height, 1, -1);
+    }
     zbuf_.assign(depth_.pixel_count(), std::numeric_limits<double>::infinity());
   }
 
@@ -105,6 +115,8 @@ class DepthRenderer {
 
   /// Depth (z) of the nearest surface per pixel; 0 = nothing drawn.
   [[nodiscard]] const Image<float>& depth() const noexcept { return depth_; }
+  /// The depth image, moved out of a renderer that is done (see `depth`).
+  [[nodiscard]] Image<float> take_depth() && { return std::move(depth_); }
   /// Label of the nearest surface per pixel; 0 = background.
   [[nodiscard]] const Image<std::int32_t>& labels() const noexcept { return labels_; }
   /// Triangle index (within its mesh) of the nearest surface per pixel; −1 = background.
@@ -204,6 +216,7 @@ class DepthRenderer {
         if (!(z < zbuf_[i])) continue;
         zbuf_[i] = z;
         depth_.data[i] = static_cast<float>(z);
+        if (depth_only_) continue;
         labels_.data[i] = label;
         triangles_.data[i] = tri;
       }
@@ -212,6 +225,7 @@ class DepthRenderer {
 
   PinholeIntrinsics K_;
   double near_;
+  bool depth_only_ = false;
   Image<float> depth_;
   Image<std::int32_t> labels_;
   Image<std::int32_t> triangles_;

@@ -96,9 +96,9 @@ inline const WindowRendering* take_rendering(const TriangleMeshD& mesh,
 [[nodiscard]] inline WindowRendering render_in_window(const MaskWindow& window,
                                                       const TriangleMeshD& mesh,
                                                       const Similarity3d& T_camera_model) {
-  DepthRenderer renderer(window.K, 1e-3);
+  DepthRenderer renderer(window.K, 1e-3, true);  // only the depth is read
   renderer.draw(mesh, T_camera_model, 1);
-  return WindowRendering{window, renderer.depth()};
+  return WindowRendering{window, std::move(renderer).take_depth()};
 }
 
 /// Renders `mesh` at `T_camera_model` (model → camera) in `mask_window(mask, K, margin_px,
