@@ -77,6 +77,15 @@ auto depth_rescore(const cadfit::Image<T>& depth, const cadfit::Mask& mask,
                     double inlier) { return inlier * consistency(m.mesh, T_camera_model).score; };
 }
 
+/// The pipeline's view-evidence options (`view_evidence_of`, `view_duel_of`): the frame's depth
+/// scale and the weight of model pixels hidden by another detection.
+inline cadfit::ViewEvidenceOptions evidence_options(double depth_scale, double occluder_weight) {
+  cadfit::ViewEvidenceOptions o;
+  o.depth_scale = depth_scale;
+  o.known_occluder_weight = occluder_weight;
+  return o;
+}
+
 /// The view evidence of the pipeline (silhouette, free space, visible-surface support against
 /// the depth image under the detection mask; see `cadfit::view_evidence`), for
 /// `FitOptions::evidence`.
@@ -85,10 +94,8 @@ template <class T>
 auto view_evidence_of(const cadfit::Image<T>& depth, const cadfit::Mask& mask,
                       const cadfit::PinholeIntrinsics& K, double depth_scale,
                       const cadfit::Mask& occluders = {}, double occluder_weight = 0.0) {
-  cadfit::ViewEvidenceOptions o;
-  o.depth_scale = depth_scale;
-  o.known_occluder_weight = occluder_weight;
-  return cadfit::view_evidence_scorer(depth, mask, K, o, 2, occluders);
+  return cadfit::view_evidence_scorer(depth, mask, K,
+                                      evidence_options(depth_scale, occluder_weight), 2, occluders);
 }
 
 /// The duel of the pipeline (`FitOptions::duel`): `cadfit::view_duel_scorer` with the masks,
@@ -97,10 +104,8 @@ template <class T>
 auto view_duel_of(const cadfit::Image<T>& depth, const cadfit::Mask& mask,
                   const cadfit::PinholeIntrinsics& K, double depth_scale,
                   const cadfit::Mask& occluders = {}, double occluder_weight = 0.0) {
-  cadfit::ViewEvidenceOptions o;
-  o.depth_scale = depth_scale;
-  o.known_occluder_weight = occluder_weight;
-  return cadfit::view_duel_scorer(depth, mask, K, o, 2, occluders);
+  return cadfit::view_duel_scorer(depth, mask, K, evidence_options(depth_scale, occluder_weight), 2,
+                                  occluders);
 }
 
 /// A model name without its file extension ("cup/mug_03.off" -> "cup/mug_03").

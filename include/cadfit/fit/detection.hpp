@@ -1196,6 +1196,31 @@ template <Registration Solver, PointCloud Scan>
   return out;
 }
 
+namespace detail {
+/// The masks of the view scorers (`view_evidence_scorer`, `view_duel_scorer`): the mask eroded
+/// and dilated by `border_px` (the object for sure, and outside it not the object) and the
+/// occluders dilated as the mask is, each shared by the callable's copies. Throws `Error`,
+/// naming `who`, for a negative `border_px` or an invalid mask or occluder mask.
+struct ScorerMasks {
+  std::shared_ptr<const Mask> inner;      ///< the mask eroded by `border_px`
+  std::shared_ptr<const Mask> outer;      ///< the mask dilated by `border_px`
+  std::shared_ptr<const Mask> occluders;  ///< the occluders dilated by `border_px` (empty: none)
+};
+
+/// See `ScorerMasks`.
+inline ScorerMasks scorer_masks(const char* who, const Mask& mask, int border_px,
+                                const Mask& occluders) {
+  if (border_px < 0) throw Error(Status::invalid_argument, std::string(who) + ": border_px < 0");
+  mask.validate(std::string(who) + ": mask");
+  if (!occluders.data.empty()) occluders.validate(std::string(who) + ": occluders");
+  return {std::make_shared<const Mask>(border_px ? erode_mask(mask, border_px) : mask),
+          std::make_shared<const Mask>(border_px ? dilate_mask(mask, border_px) : mask),
+          std::make_shared<const Mask>(border_px && !occluders.data.empty()
+                                           ? dilate_mask(occluders, border_px)
+                                           : occluders)};
+}
+}  // namespace detail
+
 /// A `FitOptions::evidence` callable: `view_evidence` of a model at a pose against `depth`
 /// under `mask` with `K`. The mask border is uncertain by `border_px` pixels either way
 /// (detector masks overlap the background by a few pixels, hand-drawn ones miss by one or two):
@@ -1217,13 +1242,10 @@ template <class T>
 view_evidence_scorer(const Image<T>& depth, const Mask& mask, const PinholeIntrinsics& K,
                      const ViewEvidenceOptions& options = {}, int border_px = 2,
                      const Mask& occluders = {}) {
-  if (border_px < 0) throw Error(Status::invalid_argument, "view_evidence_scorer: border_px < 0");
-  mask.validate("view_evidence_scorer: mask");
-  if (!occluders.data.empty()) occluders.validate("view_evidence_scorer: occluders");
-  auto inner = std::make_shared<const Mask>(border_px ? erode_mask(mask, border_px) : mask);
-  auto outer = std::make_shared<const Mask>(border_px ? dilate_mask(mask, border_px) : mask);
-  auto occ = std::make_shared<const Mask>(
-      border_px && !occluders.data.empty() ? dilate_mask(occluders, border_px) : occluders);
+  detail::ScorerMasks masks =
+      detail::scorer_masks("view_evidence_scorer", mask, border_px, occluders);
+  auto inner = std::move(masks.inner), outer = std::move(masks.outer),
+       occ = std::move(masks.occluders);
   detail::check_view_inputs("view_evidence", depth, *inner, *outer, K, options,
                             occ->data.empty() ? nullptr : occ.get());
   const std::optional<MaskWindow> window =
@@ -1248,13 +1270,9 @@ template <class T>
 view_duel_scorer(const Image<T>& depth, const Mask& mask, const PinholeIntrinsics& K,
                  const ViewEvidenceOptions& options = {}, int border_px = 2,
                  const Mask& occluders = {}) {
-  if (border_px < 0) throw Error(Status::invalid_argument, "view_duel_scorer: border_px < 0");
-  mask.validate("view_duel_scorer: mask");
-  if (!occluders.data.empty()) occluders.validate("view_duel_scorer: occluders");
-  auto inner = std::make_shared<const Mask>(border_px ? erode_mask(mask, border_px) : mask);
-  auto outer = std::make_shared<const Mask>(border_px ? dilate_mask(mask, border_px) : mask);
-  auto occ = std::make_shared<const Mask>(
-      border_px && !occluders.data.empty() ? dilate_mask(occluders, border_px) : occluders);
+  detail::ScorerMasks masks = detail::scorer_masks("view_duel_scorer", mask, border_px, occluders);
+  auto inner = std::move(masks.inner), outer = std::move(masks.outer),
+       occ = std::move(masks.occluders);
   return
       [&depth, inner, outer, occ, K, options](
           const LibraryModel& model, const Similarity3d& T_incumbent, const Similarity3d& T_rival) {
