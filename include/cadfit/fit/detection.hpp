@@ -988,8 +988,9 @@ inline void score_search_stage(const DetectionScan& d, const LibraryModel& model
 }
 
 /// Stage duel (`FitOptions::duel_models`, with `FitOptions::duel`): the fit against its turned
-/// and flipped rivals, each re-settled by fixed-scale scale-ICP, on the pixels where their
-/// renders differ; the rival preferred most (above `duel_margin`, by `duel_min_pixels` at
+/// rivals (as they are) and flipped ones (re-settled by scale-ICP with the scale free in the
+/// model's window, against the fit re-settled the same way), on the pixels where their renders
+/// differ; the rival preferred most (above `duel_margin`, by `duel_min_pixels` at
 /// least) replaces the fit, its score recomputed. Returns whether one did.
 inline bool duel_stage(const DetectionScan& d, const LibraryModel& model, const FitOptions& options,
                        ModelStarts& m) {
