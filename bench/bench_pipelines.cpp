@@ -373,6 +373,21 @@ BENCHMARK(BM_RgbdStartsGrid)
     ->MeasureProcessCPUTime()
     ->UseRealTime();
 
+/// The one-off build of a library model's cell index (default options, the kd-tree built once
+/// outside the loop): the grid's candidate lists, once per model per library.
+void BM_CellIndexBuild(benchmark::State& state) {
+  const RgbdKernelInputs& k = rgbd_kernel_inputs();
+  for (auto _ : state) {
+    const cadfit::CellIndex<double> index(k.model->tree);
+    benchmark::DoNotOptimize(index.candidate_count());
+  }
+  const cadfit::CellIndex<double> index(k.model->tree);
+  state.counters["points"] = static_cast<double>(index.size());
+  state.counters["cells"] = static_cast<double>(index.dims().prod());
+  state.counters["candidates"] = static_cast<double>(index.candidate_count());
+}
+BENCHMARK(BM_CellIndexBuild)->Unit(benchmark::kMillisecond)->MeasureProcessCPUTime()->UseRealTime();
+
 // ---------------------------------------------------------------------------------------------
 // Planes
 

@@ -188,6 +188,33 @@ TEST_CASE("cell index options: a tight cap and a small grid stay exact", "[searc
   }
 }
 
+TEST_CASE("cell index with the widest reach and no cap: long lists from the buckets stay exact",
+          "[search]") {
+  // reach 8 and no cap: cells up to 8 cells from the cloud keep lists, whose R spans many cells
+  // (the build scans many rows of buckets); a point far off the surface stretches the grid
+  std::mt19937_64 rng(31);
+  const Eigen::Matrix3Xd surf = cadfit_test::asymmetric_surface(rng, 600);
+  Eigen::Matrix3Xd pts(3, surf.cols() + 1);
+  pts << surf, Eigen::Vector3d(3.0, -2.5, 1.5);
+  cadfit::CellIndexOptions o;
+  o.reach = 8;
+  o.max_candidates = 1000000;
+  const cadfit::CellIndex<double> index(pts, o);
+  CHECK(index.overflow_cells() < static_cast<std::size_t>(index.dims().prod()));
+  std::vector<Eigen::Vector3d> queries;
+  const Eigen::Vector3d span = index.cell_size() * index.dims().cast<double>();
+  for (int k = 0; k < 1500; ++k) {
+    Eigen::Vector3d q;
+    for (int a = 0; a < 3; ++a)
+      q(a) = index.origin()(a) + span(a) * cadfit_test::uniform(rng, 0.0, 1.0);
+    queries.push_back(q);
+  }
+  for (int k = 0; k < 300; ++k) queries.push_back(pts.col(k) + 0.2 * cadfit_test::random_unit(rng));
+  // (most of the uniform queries lie in cells more than 8 cells from the cloud: the kd-tree's)
+  const std::size_t in_grid = check_cell_queries(index, pts, queries);
+  CHECK(in_grid > queries.size() / 3);
+}
+
 TEST_CASE("cell index nearest_accepted and nearest_near_accepted agree with brute force",
           "[search]") {
   // A noisy sphere shell (samples of a model) and a subset admitted per round (the samples that
