@@ -1264,8 +1264,10 @@ view_evidence_scorer(const Image<T>& depth, const Mask& mask, const PinholeIntri
 
 /// A `FitOptions::duel` callable: `view_duel` of a model at two poses against `depth` under
 /// `mask` with `K`, the masks and occluders made as `view_evidence_scorer` makes them (the same
-/// `options`, `border_px` and `occluders`). The callable keeps a reference to `depth`, which
-/// must outlive it. Throws `Error` for a negative `border_px` or, at the call, as `view_duel`.
+/// `options`, `border_px` and `occluders`), and, as there, the window around the mask and the
+/// object's observed depth found once here: every call gives what `view_duel` gives, bit for
+/// bit. The callable keeps a reference to `depth`, which must outlive it. Throws `Error` for a
+/// negative `border_px` or inputs that `view_duel` refuses (here, not at the call).
 template <class T>
 [[nodiscard]] std::function<ViewDuel(const LibraryModel&, const Similarity3d&, const Similarity3d&)>
 view_duel_scorer(const Image<T>& depth, const Mask& mask, const PinholeIntrinsics& K,
@@ -1274,11 +1276,19 @@ view_duel_scorer(const Image<T>& depth, const Mask& mask, const PinholeIntrinsic
   detail::ScorerMasks masks = detail::scorer_masks("view_duel_scorer", mask, border_px, occluders);
   auto inner = std::move(masks.inner), outer = std::move(masks.outer),
        occ = std::move(masks.occluders);
+  detail::check_view_inputs("view_duel", depth, *inner, *outer, K, options,
+                            occ->data.empty() ? nullptr : occ.get());
+  const std::optional<MaskWindow> window =
+      mask_window(*outer, K, options.margin_px, options.margin_fraction);
+  const double inner_depth =
+      window ? detail::inner_mask_depth(depth, *inner, *window, options.depth_scale) : 0.0;
   return
-      [&depth, inner, outer, occ, K, options](
+      [&depth, inner, outer, occ, window, inner_depth, options](
           const LibraryModel& model, const Similarity3d& T_incumbent, const Similarity3d& T_rival) {
-        return view_duel(depth, *inner, *outer, K, model.mesh, T_incumbent, model.mesh, T_rival,
-                         options, occ->data.empty() ? nullptr : occ.get());
+        if (!window) return ViewDuel{};
+        return detail::view_duel_in(depth, *inner, *outer, *window, inner_depth, model.mesh,
+                                    T_incumbent, model.mesh, T_rival, options,
+                                    occ->data.empty() ? nullptr : occ.get());
       };
 }
 

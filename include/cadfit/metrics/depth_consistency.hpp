@@ -69,19 +69,6 @@ struct Consistency {
   double score = 0.0;
 };
 
-/// How well a model at a pose explains a detection in the depth image (a render-and-compare
-/// check, as the verification step of model-based detection): the model is rendered with `K`
-/// at `T_camera_model` in a region around the mask; each model pixel inside the mask agrees
-/// when its depth matches the observed depth within `depth_tolerance` (pixels without depth are
-/// skipped), a model pixel outside the mask (beyond `border_px`) over observed depth is a
-/// free-space violation unless the observed surface there is nearer (an occluder); each mask pixel
-/// with valid depth that the model leaves uncovered is a miss. Upside-down poses, wrong proportions
-/// and wrong scales score low; partial occlusion does not. `occluders` (optional; null or empty:
-/// none): pixels of other detections, where a model pixel behind the observed surface is hidden by
-/// that object (counted at `known_occluder_weight`, default 0). Model pixels outside the mask
-/// without observed depth are unknown unless `unobserved_disagrees`. Throws `Error` for invalid
-/// intrinsics or a mask/depth/occluder/intrinsics size mismatch. O(region pixels + triangles).
-/// Thread safety: pure.
 namespace detail {
 /// The checks of `depth_consistency` (throws `Error` as it documents).
 template <class T>

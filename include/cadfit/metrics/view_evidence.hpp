@@ -103,26 +103,6 @@ struct ViewEvidence {
 };
 
 namespace detail {
-/// The nearest object depth of `view_evidence` and `view_duel`: the 5th percentile of the
-/// observed depth (raw × `scale`) under `inner` in the window [u0, u1) × [v0, v1), or `z_near`
-/// when it is nearer (a rendered model's nearest depth; infinity for none).
-template <class T>
-[[nodiscard]] double object_near_depth(const Image<T>& depth, const Mask& inner, int u0, int v0,
-                                       int u1, int v1, double scale, double z_near) {
-  std::vector<double> zs;
-  for (int v = v0; v < v1; ++v)
-    for (int u = u0; u < u1; ++u)
-      if (inner.at(u, v)) {
-        const double zo = static_cast<double>(depth(u, v, 0)) * scale;
-        if (std::isfinite(zo) && zo > 0) zs.push_back(zo);
-      }
-  if (zs.empty()) return z_near;
-  // The 5th percentile, not the minimum: a few flying pixels at the border are not the object.
-  const auto k = static_cast<std::ptrdiff_t>(zs.size() / 20);
-  std::nth_element(zs.begin(), zs.begin() + k, zs.end());
-  return std::min(z_near, zs[static_cast<std::size_t>(k)]);
-}
-
 /// Throws `Error(invalid_argument)`, naming `who`, for invalid intrinsics, a depth / mask /
 /// occluder / intrinsics size mismatch or options out of range (`view_evidence`, `view_duel`).
 template <class T>
@@ -149,12 +129,22 @@ void check_view_inputs(const char* who, const Image<T>& depth, const Mask& inner
 
 /// The observed depth (camera units) of the object under `inner` in `window`: the 5th
 /// percentile of the valid depths there, not the minimum (a few flying pixels at the border are
-/// not the object); +∞ when none is valid. It does not depend on the pose.
+/// not the object); +∞ when none is valid. It does not depend on the pose (`view_evidence` and
+/// `view_duel` take the nearer of it and their renders' nearest depth).
 template <class T>
 [[nodiscard]] double inner_mask_depth(const Image<T>& depth, const Mask& inner,
                                       const MaskWindow& window, double depth_scale) {
-  return object_near_depth(depth, inner, window.u0, window.v0, window.u1, window.v1, depth_scale,
-                           std::numeric_limits<double>::infinity());
+  std::vector<double> zs;
+  for (int v = window.v0; v < window.v1; ++v)
+    for (int u = window.u0; u < window.u1; ++u)
+      if (inner.at(u, v)) {
+        const double z = static_cast<double>(depth(u, v, 0)) * depth_scale;
+        if (std::isfinite(z) && z > 0) zs.push_back(z);
+      }
+  if (zs.empty()) return std::numeric_limits<double>::infinity();
+  const auto k = static_cast<std::ptrdiff_t>(zs.size() / 20);
+  std::nth_element(zs.begin(), zs.begin() + k, zs.end());
+  return zs[static_cast<std::size_t>(k)];
 }
 
 /// `view_evidence` in the window around `outer` (`mask_window`), with `inner_mask_depth` found
@@ -284,42 +274,31 @@ struct ViewDuel {
   double preference = 0.0;
 };
 
-/// A duel of two posed models (`mesh_a` at `T_a`, `mesh_b` at `T_b`, T_camera_model each) over
-/// one detection: both are rendered in the window of `view_evidence` and compared with the
-/// observed `depth` only on the pixels where the renders differ (see `ViewDuel`). A score summed
-/// over the whole mask lets fit noise on a mug's body hide its handle, or a bottle's cap and
-/// neck, which cover a few per cent of the pixels; on the pixels where a handle turned by 30°,
-/// or a body upside down, differs from the pose at hand, the frame says which one is there.
-/// Masks, occluders, tolerances, the depth band and weights as in `view_evidence` (`inner`:
-/// the object for sure, outside `outer`: not the object). Throws `Error(invalid_argument)` as
-/// `view_evidence` does. Complexity O(window pixels + triangles of both). Thread safety: pure.
+namespace detail {
+/// `view_duel` in the window around `outer` (`mask_window`), with `inner_mask_depth` found
+/// before; inputs checked by the caller.
 template <class T>
-[[nodiscard]] ViewDuel view_duel(const Image<T>& depth, const Mask& inner, const Mask& outer,
-                                 const PinholeIntrinsics& K, const TriangleMeshD& mesh_a,
-                                 const Similarity3d& T_a, const TriangleMeshD& mesh_b,
-                                 const Similarity3d& T_b, const ViewEvidenceOptions& options = {},
-                                 const Mask* occluders = nullptr) {
-  detail::check_view_inputs("view_duel", depth, inner, outer, K, options, occluders);
-  if (occluders && occluders->data.empty()) occluders = nullptr;
+[[nodiscard]] ViewDuel view_duel_in(const Image<T>& depth, const Mask& inner, const Mask& outer,
+                                    const MaskWindow& window, double inner_depth,
+                                    const TriangleMeshD& mesh_a, const Similarity3d& T_a,
+                                    const TriangleMeshD& mesh_b, const Similarity3d& T_b,
+                                    const ViewEvidenceOptions& options, const Mask* occluders) {
   ViewDuel out;
-  const auto va =
-      render_in_window(outer, K, mesh_a, T_a, options.margin_px, options.margin_fraction);
-  const auto vb =
-      render_in_window(outer, K, mesh_b, T_b, options.margin_px, options.margin_fraction);
-  if (!va || !vb) return out;
-  const int u0 = va->window.u0, v0 = va->window.v0, u1 = va->window.u1, v1 = va->window.v1;
+  const WindowRendering va = render_in_window(window, mesh_a, T_a);
+  const WindowRendering vb = render_in_window(window, mesh_b, T_b);
+  const int u0 = window.u0, v0 = window.v0, u1 = window.u1, v1 = window.v1;
   const double scale = options.depth_scale;
   const auto tol = [&](double z) { return options.tolerance + options.tolerance_z2 * z * z; };
   double z_near = std::numeric_limits<double>::infinity();
   for (int v = v0; v < v1; ++v)
     for (int u = u0; u < u1; ++u)
-      for (const Image<float>* r : {&va->depth, &vb->depth})
+      for (const Image<float>* r : {&va.depth, &vb.depth})
         if (const double z = (*r)(u - u0, v - v0); z > 0) z_near = std::min(z_near, z);
-  z_near = detail::object_near_depth(depth, inner, u0, v0, u1, v1, scale, z_near);
+  z_near = std::min(z_near, inner_depth);
   const double z_far = z_near + options.mask_depth_band;
   for (int v = v0; v < v1; ++v)
     for (int u = u0; u < u1; ++u) {
-      const double za = va->depth(u - u0, v - v0), zb = vb->depth(u - u0, v - v0);
+      const double za = va.depth(u - u0, v - v0), zb = vb.depth(u - u0, v - v0);
       const bool differ =
           (za > 0) != (zb > 0) || (za > 0 && std::abs(za - zb) > tol(std::min(za, zb)));
       if (!differ) continue;
@@ -350,6 +329,31 @@ template <class T>
   if (out.differing)
     out.preference = (out.cost_a - out.cost_b) / static_cast<double>(out.differing);
   return out;
+}
+}  // namespace detail
+
+/// A duel of two posed models (`mesh_a` at `T_a`, `mesh_b` at `T_b`, T_camera_model each) over
+/// one detection: both are rendered in the window of `view_evidence` and compared with the
+/// observed `depth` only on the pixels where the renders differ (see `ViewDuel`). A score summed
+/// over the whole mask lets fit noise on a mug's body hide its handle, or a bottle's cap and
+/// neck, which cover a few per cent of the pixels; on the pixels where a handle turned by 30°,
+/// or a body upside down, differs from the pose at hand, the frame says which one is there.
+/// Masks, occluders, tolerances, the depth band and weights as in `view_evidence` (`inner`:
+/// the object for sure, outside `outer`: not the object). Throws `Error(invalid_argument)` as
+/// `view_evidence` does. Complexity O(window pixels + triangles of both). Thread safety: pure.
+template <class T>
+[[nodiscard]] ViewDuel view_duel(const Image<T>& depth, const Mask& inner, const Mask& outer,
+                                 const PinholeIntrinsics& K, const TriangleMeshD& mesh_a,
+                                 const Similarity3d& T_a, const TriangleMeshD& mesh_b,
+                                 const Similarity3d& T_b, const ViewEvidenceOptions& options = {},
+                                 const Mask* occluders = nullptr) {
+  detail::check_view_inputs("view_duel", depth, inner, outer, K, options, occluders);
+  if (occluders && occluders->data.empty()) occluders = nullptr;
+  const auto window = mask_window(outer, K, options.margin_px, options.margin_fraction);
+  if (!window) return {};
+  return detail::view_duel_in(depth, inner, outer, *window,
+                              detail::inner_mask_depth(depth, inner, *window, options.depth_scale),
+                              mesh_a, T_a, mesh_b, T_b, options, occluders);
 }
 
 /// `view_evidence` with one mask for both: the mask is the object, outside it is not.
