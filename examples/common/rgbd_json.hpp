@@ -10,12 +10,20 @@
 
 namespace cadfit_examples {
 
+/// The JSON of a fit's duel (`FitOptions::duel_models`): {"turn_deg", "flipped", "preference"}
+/// of the rival that won it; null when the fit did not win a duel (`ModelFit::dueled`).
+inline JsonValue duel_json(const cadfit::ModelFit& fit) {
+  if (!fit.dueled) return nullptr;
+  return {{"turn_deg", fit.duel_turn_deg},
+          {"flipped", fit.duel_flipped},
+          {"preference", fit.duel_preference}};
+}
+
 /// The JSON of one fitted detection: "index", "class", "points", "best_model", "transform"
 /// (4x4 rows, model -> camera), "scale" (model -> camera), "score", "silhouette", "free_space",
 /// "visibility", "margin", "ambiguous", "inlier_rate", "rmse", "status" (the best fit's solver
 /// status), "message" (what is wrong with the best fit, empty when nothing), "ranking"; and
-/// "duel" ({"turn_deg", "flipped", "preference"}) when the best pose won its duel
-/// (`FitOptions::duel_models`).
+/// "duel" (`duel_json`) when the best pose won its duel.
 inline JsonValue detection_json(int index, const std::string& cls, std::size_t points,
                                 const cadfit::DetectionFit& fit,
                                 const cadfit::ModelLibrary& library,
@@ -47,10 +55,7 @@ inline JsonValue detection_json(int index, const std::string& cls, std::size_t p
                    {"status", std::string(cadfit::to_string(best.status))},
                    {"message", message},
                    {"ranking", std::move(ranking)}};
-  if (best.dueled)
-    out["duel"] = {{"turn_deg", best.duel_turn_deg},
-                   {"flipped", best.duel_flipped},
-                   {"preference", best.duel_preference}};
+  if (best.dueled) out["duel"] = duel_json(best);
   return out;
 }
 

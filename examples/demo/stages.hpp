@@ -20,6 +20,7 @@
 
 #include "app.hpp"
 #include "rgbd_common.hpp"
+#include "rgbd_json.hpp"
 
 namespace cadfit_demo {
 
@@ -121,9 +122,8 @@ struct ObjectReport {
   double silhouette = 0, free_space = 0, visibility = 0, margin = 0;
   double base = 0;  ///< the score without the view evidence (score / its three parts)
   bool ambiguous = false;
-  /// The best fit's duel (`ModelFit::dueled` and its rival's turn, flip and preference).
-  bool dueled = false, duel_flipped = false;
-  double duel_turn_deg = 0, duel_preference = 0;
+  /// The best fit's duel (`duel_json`: null when it won none).
+  ex::JsonValue duel;
   Diagnosis diagnosis;  ///< with --diagnose
   std::string error;
 };
@@ -399,10 +399,7 @@ inline MethodRun run_method(const Config& c, const Library& lib, const cadfit::T
       r.base = fopt.evidence && parts > 0 ? best.score / parts : best.score;
       r.margin = fit.margin;
       r.ambiguous = fit.ambiguous;
-      r.dueled = best.dueled;
-      r.duel_flipped = best.duel_flipped;
-      r.duel_turn_deg = best.duel_turn_deg;
-      r.duel_preference = best.duel_preference;
+      r.duel = ex::duel_json(best);
       measure(o, truth, lib.all[best_all], best, r);
       if (c.diagnose)
         r.diagnosis = diagnose(sc, clouds[i].cloud, libraries[k], lib, k, o, fopt, fit);
@@ -516,10 +513,7 @@ inline ex::JsonValue method_json(const MethodRun& run, const Summary& s) {
       o["rotation_error_kind"] = r.revolution ? "up_axis" : "full";
       o["translation_error_m"] = r.translation_m;
       o["size_error"] = r.size_error;
-      if (r.dueled)
-        o["duel"] = {{"turn_deg", r.duel_turn_deg},
-                     {"flipped", r.duel_flipped},
-                     {"preference", r.duel_preference}};
+      if (!r.duel.is_null()) o["duel"] = r.duel;
       if (r.diagnosis.chosen > 0)
         o["diagnosis"] = {{"chosen", r.diagnosis.chosen},
                           {"true_ranked", r.diagnosis.true_ranked},
