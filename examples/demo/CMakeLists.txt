@@ -26,7 +26,9 @@ if(CADFIT_BUILD_TESTS)
   # (--duel 4, the demo's default since issue 15's duel) CPD's mug_08 handle is turned back:
   # scale-ICP 5/6, no gross miss, 0.50%; CPD 6/6, 1 gross miss (mug_02's handle, 16 deg, hidden
   # behind the body: a 30 deg turn changes 4 pixels), 0.45%. Over seeds 1-6: 15/18, 2 gross and
-  # 13/18, 1 gross (4 without the duel).
+  # 13/18, 1 gross (4 without the duel). With the score search of every model for scale-ICP
+  # (the demo's default since, `sicp_score_search`): scale-ICP 6/6 (seed 5's mug_02 found, its
+  # handle 9.7 deg off), no gross miss, 0.32%; CPD as before.
   add_test(NAME demo_seeds
       COMMAND ${CMAKE_COMMAND} -DDEMO=$<TARGET_FILE:cadfit-demo>
               -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/demo-seeds "-DSEEDS=5;6" "-DMETHODS=sicp;cpd"

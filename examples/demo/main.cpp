@@ -149,7 +149,10 @@ bool parse_flags(int argc, char** argv, dm::Config& c) {
             "pattern search of the pose on the score itself for the N best models, with the "
             "view evidence only (FitOptions::score_search_models, off in the library; 0: off; "
             "default " +
-                std::to_string(c.score_search) + ")");
+                std::to_string(dm::sicp_score_search) + " for scale-ICP, every model, and " +
+                std::to_string(c.score_search) +
+                " for CPD; seeds 1-6, scale-ICP, 4 -> 15: top-1 15/18 -> 17/18, gross misses 2 "
+                "-> 1)");
   cl.option("--duel", c.duel, "N",
             "duel of the N best models' poses against their turns about the up axis and their "
             "upside-down twins on the pixels where the renders differ, with the view evidence "
@@ -171,6 +174,7 @@ bool parse_flags(int argc, char** argv, dm::Config& c) {
           "per object, whether a miss is the search's or the score's: the true model scored at "
           "its true pose, and every model fitted from the true pose (slower)");
   if (!cl.parse(argc, argv)) return false;
+  c.score_search_given = cl.given("--score-search");
   c.methods = split_methods(c.methods_list);
   if (c.threads > 0) cadfit::set_threads(c.threads);
   return true;

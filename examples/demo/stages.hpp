@@ -44,6 +44,17 @@ inline constexpr int cpd_cloud_points = 100, cpd_model_points = 150;
 /// median size error 0.92% -> 0.85%, ~+8% CPU; 4: 14/18, 1 gross, 0.92%. CPD keeps the
 /// library's (off): axis starts made its median size error worse (see FitOptions::axis_turns).
 inline constexpr int sicp_axis_turns = 6;
+/// Score search for scale-ICP by default: every model of the class (15; FitOptions::
+/// score_search_models; --score-search). With 4, seed 2's true mug_04 was never searched: its
+/// fit, 2 deg and 7.8 mm off at scale 0.956, scored 0.067 (10th of 15; the true pose 0.389),
+/// and mug_14 upside down (0.267) was chosen; searched, it reaches 0.323 and is chosen (4.8 deg,
+/// 4.4 mm). Seeds 1-6, 1 thread, 4 -> 15: top-1 15/18 -> 17/18, gross misses (> 10 deg or
+/// > 10 mm) 2 -> 1, median size error 0.82% -> 0.76%; seeds 7-12: 12/18 either way (seed 7's
+/// cup_01 found, seed 9's mug_00 lost to mug_10, which outscores the true mug_00 at its true
+/// pose, 0.669 vs 0.653), gross 5 -> 4, 1.11% either way; +14-16% CPU of the scale-ICP fits.
+/// CPD keeps 4: with 15 its gross misses go 1 -> 2 on seeds 1-6 (seed 1's mug_04 found, its
+/// handle hidden behind the body and 26 deg off).
+inline constexpr std::size_t sicp_score_search = 15;
 
 /// What the command line asks for.
 struct Config {
@@ -75,8 +86,10 @@ struct Config {
   /// --axis-turns N (FitOptions::axis_turns); -1 (the default): `sicp_axis_turns` for
   /// scale-ICP, the library's (off) for CPD.
   int axis_turns = -1;
-  /// --score-search N: FitOptions::score_search_models (it runs with the view evidence only)
+  /// --score-search N: FitOptions::score_search_models (it runs with the view evidence only);
+  /// unless given, `sicp_score_search` for scale-ICP and 4 for CPD.
   std::size_t score_search = 4;
+  bool score_search_given = false;  ///< whether --score-search was given
   /// --duel N: FitOptions::duel_models (with the view evidence only); --duel-turns N. Seeds
   /// 1-6, 1 thread, 0 -> 4: CPD gross misses 4 -> 1 (seed 2's mug_04 and seed 4's bottle_08
   /// no longer upside down, seed 6's mug_08 handle 27 deg -> right), top-1 14/18 -> 13/18
@@ -356,7 +369,7 @@ inline MethodRun run_method(const Config& c, const Library& lib, const cadfit::T
   fopt.axis_turns = c.axis_turns >= 0 ? c.axis_turns
                     : cpd             ? cadfit::FitOptions{}.axis_turns
                                       : sicp_axis_turns;
-  fopt.score_search_models = c.score_search;
+  fopt.score_search_models = c.score_search_given || cpd ? c.score_search : sicp_score_search;
   fopt.duel_models = c.duel;
   fopt.duel_turns = c.duel_turns;
   const auto m0 = std::chrono::steady_clock::now();

@@ -212,3 +212,31 @@ TEST_CASE("fit_detection's duel puts an upside-down bottle upright, its size fou
   CHECK(std::abs(fit.scale() / T.scale - 1.0) < 0.03);
   CHECK((fit.T_camera_model.translation - T.translation).norm() < 0.005);
 }
+
+TEST_CASE("score search: a fit a few millimetres off and too small comes back toward the truth",
+          "[pipeline_rgbd][duel]") {
+  const cadfit::Similarity3d T = upright();
+  const Frame f = render(mug(), T);
+  // The true mug 6 mm off along the camera's x and 4% small, where the support of the view
+  // evidence has fallen away: demo seed 2's mug_04 sat 7.8 mm off at scale 0.956 and ranked
+  // 10th of 15 until every model's fit went through the score search.
+  cadfit::Similarity3d off = T;
+  off.translation += Eigen::Vector3d(0.006, 0.0, 0.0);
+  off.scale *= 0.96;
+  Stage s;
+  set_up(s, f, mug(), off);
+  const double before = s.starts.fit.score;
+  const double at_truth = cadfit::detail::pose_score(
+      s.options, s.library[0], T, cadfit::detail::scan_inlier(s.scan, s.library[0], T.inverse()));
+  REQUIRE(at_truth > before);
+  cadfit::detail::score_search_stage(s.scan, s.library[0], s.options, s.starts);
+  const cadfit::ModelFit& fit = s.starts.fit;
+  CHECK(fit.score_searched);
+  CHECK(fit.score > before);
+  CHECK(fit.score <= at_truth);
+  const double err_before = (off.translation - T.translation).norm();
+  const double err_after = (fit.T_camera_model.translation - T.translation).norm();
+  CHECK(err_after < 0.5 * err_before);
+  CHECK(std::abs(fit.scale() / T.scale - 1.0) < std::abs(off.scale / T.scale - 1.0));
+  CHECK(rotation_deg(fit.T_camera_model.rotation, T.rotation) < 5.0);
+}

@@ -251,7 +251,9 @@ struct FitOptions {
   /// 1 thread), scale-ICP, off -> 4: top-1 12/18 -> 15/18, median size error 1.23% -> 0.92%,
   /// gross misses 1 -> 3 (two of them the right mug within 1.2 mm whose handle is turned 31-42°,
   /// which the full rotation error counts; a cup found for it counts only its axis), +9% CPU;
-  /// cadfit-demo turns it on with the view evidence (`--score-search`, default 4). Off by
+  /// cadfit-demo turns it on with the view evidence (`--score-search`: every model for
+  /// scale-ICP, 4 for CPD; scale-ICP 4 -> 15 on seeds 1-6: top-1 15/18 -> 17/18, gross misses
+  /// 2 -> 1, median size error 0.82% -> 0.76%, +15% CPU; seeds 7-12: 12/18, 5 -> 4, 1.11%). Off by
   /// default all the same: on the lying can of YCB-Video 000002 (tests/pipeline_rgbd_real) it
   /// lifts the plastic cup, within 1-2% of the can before, past it (the can 0.637 at scale
   /// 1.016, ranked second).
