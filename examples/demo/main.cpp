@@ -137,6 +137,18 @@ bool parse_flags(int argc, char** argv, dm::Config& c) {
             "(FitOptions::turn_starts; default " +
                 std::to_string(c.turn_starts) + ")")
       .require([](int n) { return n >= 0; }, "--turn-starts must be >= 0");
+  cl.option("--flip-starts", c.flip_starts, "N",
+            "also start every model from its N best starts turned upside down, re-solved by "
+            "scale-ICP, before the refinement (FitOptions::flip_starts, off in the library; 0: "
+            "off; default " +
+                std::to_string(c.flip_starts) +
+                "; seeds 1-6: CPD top-1 13/18 -> 14/18, scale-ICP gross misses 2 -> 1)")
+      .require([](int n) { return n >= 0; }, "--flip-starts must be >= 0");
+  cl.option("--flip-turns", c.flip_turns, "N",
+            "each flip start also turned about the up axis every 360/N deg "
+            "(FitOptions::flip_turns; default " +
+                std::to_string(c.flip_turns) + ")")
+      .require([](int n) { return n >= 1; }, "--flip-turns must be >= 1");
   cl.option("--axis-turns", c.axis_turns, "N",
             "also start every model with its up axis along the object cloud's axis of "
             "revolution, both ways, at N turns about it (FitOptions::axis_turns; 0: off; "

@@ -83,6 +83,13 @@ struct Config {
   std::string write_inputs;                              ///< --write-inputs DIR
   int cross_starts = cadfit::FitOptions{}.cross_starts;  ///< --cross-starts N
   int turn_starts = cadfit::FitOptions{}.turn_starts;    ///< --turn-starts N
+  /// --flip-starts N: FitOptions::flip_starts (off in the library). Seeds 1-6, 1 thread, 0 -> 1:
+  /// CPD top-1 13/18 -> 14/18 (seed 4's bottle_08 no longer loses to bottle_05), 1 gross miss
+  /// either way, median size error 0.87%; scale-ICP 15/18, gross 2 -> 1 (seed 2's mug_04 no
+  /// longer upside down), 0.82%; seeds 7-12: CPD top-1 10/18 -> 11/18, scale-ICP 12/18, gross
+  /// 8 and 5, median size 2.93% and 1.11% either way; +2-3% CPU.
+  int flip_starts = 1;
+  int flip_turns = cadfit::FitOptions{}.flip_turns;  ///< --flip-turns N
   /// --axis-turns N (FitOptions::axis_turns); -1 (the default): `sicp_axis_turns` for
   /// scale-ICP, the library's (off) for CPD.
   int axis_turns = -1;
@@ -366,6 +373,8 @@ inline MethodRun run_method(const Config& c, const Library& lib, const cadfit::T
   fopt.cross_starts_scale_icp = c.cross_starts_scale_icp;
   fopt.multi_start.score_epsilon = c.score_epsilon;
   fopt.turn_starts = c.turn_starts;
+  fopt.flip_starts = c.flip_starts;
+  fopt.flip_turns = c.flip_turns;
   fopt.axis_turns = c.axis_turns >= 0 ? c.axis_turns
                     : cpd             ? cadfit::FitOptions{}.axis_turns
                                       : sicp_axis_turns;

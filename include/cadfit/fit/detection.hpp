@@ -70,6 +70,9 @@ struct ModelFit {
   bool settled = false;  ///< the pose comes from the settle solve (`FitOptions::settle_iterations`)
   /// The pose comes from a cross start (`FitOptions::cross_starts`, `FitOptions::turn_starts`).
   bool cross_started = false;
+  /// The pose comes from a flip start (`FitOptions::flip_starts`): one of the model's best
+  /// starts turned upside down and re-solved.
+  bool flip_started = false;
   bool score_searched = false;  ///< the pose comes from the score search (`score_search_models`)
   /// The pose comes from the duel (`FitOptions::duel_models`): a rival turned about the model's
   /// z axis by `duel_turn_deg` (and upside down when `duel_flipped`) from the pose before it,
@@ -224,6 +227,32 @@ struct FitOptions {
   /// k = 1..`turn_starts`−1, solved and ranked as the cross starts: the turn of a handle about a
   /// body of revolution is where the cube's 24 rotations are coarsest (90°).
   int turn_starts = 0;
+  /// Flip starts (scale-estimating solvers; 0: off): each model's `flip_starts` best starts of
+  /// the first pass (by score; after the cross starts) turned upside down (180° about the
+  /// model's x axis through its samples' centre, as the duel's flipped rivals) are solved again
+  /// by the solver (its scale in the model's window) and by scan → model scale-ICP with the
+  /// scale held (`polish_iterations` rounds); those that outscore the model's best start join
+  /// its starts (the best of them its fit) before the refinement, polish and scale search, and
+  /// where none does the first pass stays as it was. A partial view of a bottle or a mug seen
+  /// from above fits about as well upside down, and all of CPD's 24 starts can end there; the
+  /// duel (`duel_models`) flips only the leading models' final fits and re-fits only their
+  /// scale, so a true model upside down after its first pass either never meets its flip or
+  /// keeps an upright pose off along its axis. cadfit-demo `--diagnose`, seed 4 with CPD:
+  /// bottle_08 (object 0) flipped by the duel stays 27 mm off at ×1.106 and loses to bottle_05;
+  /// bottle_05 (object 2) stays upside down, 217 mm off. With flip starts both are upright
+  /// after the first pass: object 0 is right (bottle_08), object 2's bottle_05 fits within
+  /// 4.7 mm at ×1.023 and scores as it does at its true pose (0.694), 0.2% below bottle_08 (a
+  /// miss of the score now, not of the search). Measured on cadfit-demo seeds 1-6 (1 thread,
+  /// its defaults otherwise), 0 -> 1: CPD top-1 13/18 -> 14/18, gross misses (> 10° or
+  /// > 10 mm) 1 -> 1, median size error 0.87% either way; scale-ICP top-1 15/18 either way,
+  /// gross 2 -> 1 (seed 2's mug_04, upside down as mug_14 at 102 mm, now upright as mug_14
+  /// at 3.6 mm), 0.82% either way; +2% CPU. Off by default: not measured on the real frames.
+  int flip_starts = 0;
+  /// Each flip start also turned about the model's z axis by k·360°/`flip_turns`,
+  /// k = 1..`flip_turns`−1 (1, the default: no turns), each turn solved as the flip itself. A
+  /// handle's turn is the duel's to find: with 4 (before flips had to outscore the best start
+  /// to join), demo seed 1 with CPD lost cup_03 to mug_14.
+  int flip_turns = 1;
   /// Axis starts (0: off): the axis of revolution of the object cloud is estimated from its
   /// normals (`detail::revolution_axis`: the normal lines of a surface of revolution all meet its
   /// axis) and every model is also started with its z axis (the up axis of the class
@@ -527,9 +556,12 @@ inline void check_fit_options(const FitOptions& options) {
     throw Error(Status::invalid_argument,
                 "fit_detection: the duel needs duel_turns >= 1, duel_iterations >= 1, "
                 "0 <= duel_margin < 1 and duel_min_pixels >= 0");
-  if (options.cross_starts < 0 || options.turn_starts < 0 || options.axis_turns < 0)
-    throw Error(Status::invalid_argument,
-                "fit_detection: cross_starts, turn_starts and axis_turns must be >= 0");
+  if (options.cross_starts < 0 || options.turn_starts < 0 || options.axis_turns < 0 ||
+      options.flip_starts < 0 || options.flip_turns < 1)
+    throw Error(
+        Status::invalid_argument,
+        "fit_detection: cross_starts, turn_starts, flip_starts and axis_turns must be >= 0, "
+        "flip_turns >= 1");
 }
 
 /// Stage check and set-up: the cloud checked (≥ 3 finite points) and converted, the automatic ε
@@ -789,6 +821,83 @@ inline void cross_starts_model(const DetectionScan& d, const LibraryModel& model
   }
   m.rank();
   if (m.order.front() >= before) fit_from_best_start(model, i, true, m);
+}
+
+/// The pose `T_camera_model` of `model` upside down: turned 180° about the model's x axis
+/// through its samples' centre c (model frame: x → c + Rx·(x − c)), so the body stays where it
+/// was and its top and bottom swap.
+[[nodiscard]] inline Similarity3d flipped_pose(const LibraryModel& model,
+                                               const Similarity3d& T_camera_model) {
+  const Eigen::Vector3d centre = model.samples.points.rowwise().mean();
+  const Eigen::Matrix3d Rx = Eigen::AngleAxisd(std::numbers::pi, Eigen::Vector3d::UnitX()).matrix();
+  Similarity3d T = T_camera_model;
+  T.rotation = T_camera_model.rotation * Rx;
+  T.translation += T_camera_model.scale * (T_camera_model.rotation * (centre - Rx * centre));
+  return T;
+}
+
+/// Stage flip starts of model `i` (`FitOptions::flip_starts`; scale-estimating solvers): its
+/// best starts (by score) turned upside down (`flipped_pose`) and about the z axis
+/// (`FitOptions::flip_turns`), each solved by `solver` (its scale in the model's window) and by
+/// scale-ICP with the scale held; those that outscore the model's best start join its starts,
+/// the best of them its fit. Writes only `m`.
+template <Registration Solver>
+void flip_starts_model(const DetectionScan& d, const LibraryModel& model, std::size_t i,
+                       const Solver& solver, const FitOptions& options, ModelStarts& m) {
+  if (options.flip_starts <= 0 || m.order.empty()) return;
+  MultiStartOptions mo = d.multi_start;  // the seeds as T_model_scan
+  mo.initial_guesses.clear();
+  for (std::size_t r = 0, used = 0;
+       r < m.order.size() && used < static_cast<std::size_t>(options.flip_starts); ++r) {
+    const Start& st = m.fits.starts[m.order[r]];
+    if (!usable(st)) continue;
+    ++used;
+    const Similarity3d flipped = flipped_pose(model, st.result.transform.inverse());
+    for (int k = 0; k < options.flip_turns; ++k) {
+      Similarity3d turned = flipped;
+      const double a = 2.0 * std::numbers::pi * k / options.flip_turns;
+      turned.rotation = flipped.rotation * Eigen::AngleAxisd(a, Eigen::Vector3d::UnitZ()).matrix();
+      Similarity3d T_model_scan = turned.inverse();
+      if (m.window) T_model_scan.scale = std::clamp(T_model_scan.scale, m.window->lo, m.window->hi);
+      mo.initial_guesses.push_back(T_model_scan);
+    }
+  }
+  if (mo.initial_guesses.empty()) return;
+  // The flipped poses solved into `flips`; only those that outscore the model's best start join
+  // its starts, so where no flip wins the later stages see the first pass as it was (a flipped
+  // start ranked second would take a place of the refinement's and polish's best starts).
+  ModelStarts flips;
+  // The solver's own basin from each flipped pose (CPD's is wide: a flipped fit of a partial
+  // view can be tilted as well).
+  const Solver s = m.window ? with_scale_bounds(solver, *m.window) : solver;
+  const auto ls = library_solver(s);
+  run_starts(d, model, options, ls, prepare_library_model(ls, model), mo, flips);
+  // And scale-ICP with the scale held: an upside-down fit of a partial view is often the right
+  // size, and a solve with the scale free from a pose that far off can inflate it (demo seed
+  // 2's mug_04: x0.98 held, x1.39 free).
+  for (const Similarity3d& seed : mo.initial_guesses) {
+    const ScaleIcp icp = polish_icp(options.polish_iterations, ScaleBounds{seed.scale, seed.scale});
+    Start st;
+    st.initial = seed;
+    st.result = icp.solve(d.points, icp.prepare(model.cell_index()), seed);
+    if (!usable(st.result)) continue;
+    st.score = scan_inlier(d, model, st.result.transform);
+    flips.scores.push_back(pose_score(options, model, st.result.transform.inverse(), st.score));
+    flips.fits.starts.push_back(std::move(st));
+  }
+  const double best = m.scores[m.order.front()];
+  bool won = false;
+  for (std::size_t k = 0; k < flips.fits.starts.size(); ++k) {
+    if (!(flips.scores[k] > best) || !usable(flips.fits.starts[k])) continue;
+    flips.fits.starts[k].rotation_index = m.fits.starts.size();
+    m.fits.starts.push_back(std::move(flips.fits.starts[k]));
+    m.scores.push_back(flips.scores[k]);
+    won = true;
+  }
+  if (!won) return;
+  m.rank();
+  fit_from_best_start(model, i, false, m);
+  m.fit.flip_started = true;
 }
 
 /// Stage choice of models to finish: per model whether it goes through the refinement stages
@@ -1122,7 +1231,8 @@ inline void rank_fits(DetectionFit& out, const FitOptions& options) {
 /// scale-ICP, CPD). See `FitOptions` for the per-model scale window and the automatic ε.
 ///
 /// Stages (each a `detail::` function): the first pass (every model's starts, with the axis
-/// starts of `FitOptions::axis_turns`), the choice of models to finish, the cross starts, then
+/// starts of `FitOptions::axis_turns`), the choice of models to finish, the cross starts and the
+/// flip starts (`FitOptions::flip_starts`), then
 /// per finished model the visible refinement, the polish, the scale search and the settle
 /// solve, the score search of the leading models (`FitOptions::score_search_models`, with
 /// `evidence`), and the ranking with its margin.
@@ -1167,6 +1277,7 @@ template <Registration Solver, PointCloud Scan>
     const LibraryModel& model = library[i];
     detail::ModelStarts& m = models[i];
     if (cross) detail::cross_starts_model(scan, model, i, options, leaders, m);
+    if (Solver::estimates_scale) detail::flip_starts_model(scan, model, i, solver, options, m);
     detail::refine_visible_stage(scan, model, options, Solver::estimates_scale, m);
     if (Solver::estimates_scale) {
       detail::polish_stage(scan, model, options, m);
