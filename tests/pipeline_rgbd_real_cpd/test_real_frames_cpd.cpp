@@ -47,6 +47,20 @@ TEST_CASE("real frames, CPD: the mustard bottle of 000001", "[pipeline_rgbd_real
   CHECK(std::abs(o.scale - 1.0) < 0.03);
 }
 
+// Known shortfall, as scale-ICP's case in test_real_frames.cpp: the can of frame 000001, half
+// hidden by the mustard bottle, with CPD and the library defaults (400 cloud / 600 model
+// points, the view evidence), measured, not tuned: the YCB mesh first (margin 0.24) at scale
+// 0.940, 6% small (scale-ICP's case: 0.929).
+TEST_CASE("real frames, CPD: the occluded can of frame 000001 within 3%",
+          "[pipeline_rgbd_real][heavy][!mayfail]") {
+  CADFIT_REQUIRE_DATA(d1, "rgbd/ycb_video_posecnn_demo/000001-depth.png");
+  CADFIT_REQUIRE_DATA(m1, "meshes/ycb/robosandbox_google16k/005_tomato_soup_can_visual.obj");
+  const Outcome o = run_case(can_1, make_cpd(), 400, 600, true);
+  CAPTURE(o.best, o.scale, o.margin);
+  CHECK(o.best == can_1.ycb);
+  CHECK(std::abs(o.scale - 1.0) < 0.03);
+}
+
 // Cheap (not [heavy], so the sanitizer build runs a case of this executable too): the options
 // these cases turn on are checked before any solve.
 TEST_CASE(
