@@ -246,7 +246,12 @@ struct FitOptions {
   /// its defaults otherwise), 0 -> 1: CPD top-1 13/18 -> 14/18, gross misses (> 10° or
   /// > 10 mm) 1 -> 1, median size error 0.87% either way; scale-ICP top-1 15/18 either way,
   /// gross 2 -> 1 (seed 2's mug_04, upside down as mug_14 at 102 mm, now upright as mug_14
-  /// at 3.6 mm), 0.82% either way; +2% CPU. Off by default: not measured on the real frames.
+  /// at 3.6 mm), 0.82% either way; +2% CPU; held-out seeds 7-12: CPD top-1 10/18 -> 11/18,
+  /// scale-ICP 12/18, gross misses (8, 5) and median size errors unchanged. On the real frames with
+  /// it on (tests/pipeline_rgbd_real and _real_cpd) every case passes as it does off and the
+  /// occluded can of 000001 keeps its scale (scale-ICP 0.929, CPD 0.940; CPD's margin 0.24 ->
+  /// 0.17). Off by default all the same, as the duel: cadfit-demo turns it on (`--flip-starts`,
+  /// default 1).
   int flip_starts = 0;
   /// Each flip start also turned about the model's z axis by k·360°/`flip_turns`,
   /// k = 1..`flip_turns`−1 (1, the default: no turns), each turn solved as the flip itself. A
