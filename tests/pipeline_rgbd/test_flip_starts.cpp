@@ -108,7 +108,7 @@ TEST_CASE("flip starts put an upside-down bottle upright at its size", "[pipelin
   REQUIRE(up_deg(m.fit.T_camera_model, T) > 170.0);
   const double before = m.fit.score;
 
-  const cadfit::ScaleIcp solver;
+  const cadfit::ScaleIcp solver{};
   cadfit::detail::flip_starts_model(scan, model, 0, solver, options, m);
   // The flipped pose at 4 turns, each by the solver and by scale-ICP with the scale held: those
   // that outscore the upside-down start join the starts.
