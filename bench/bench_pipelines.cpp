@@ -11,6 +11,9 @@
 //                                     detection, the 3 objects in turn (Iterations(3): the mean
 //                                     per detection); counter top1 = share of right models;
 //                                     <method>_halving: the same with MultiStartOptions::halving
+//   BM_RgbdDetectionIndexed<method>_<cold|warm>/threads  BM_RgbdDetection with every model's
+//                                     cell index built inside the detection (cold: a library
+//                                     used once) or before it (warm: a library reused)
 //   BM_RgbdRefineVisible/threads      refine_visible of object 0 against its true model from a
 //                                     start 3 deg / 4 mm / 5% off (serial kernel: the 2-thread
 //                                     row shows that nothing else runs)
@@ -208,12 +211,58 @@ void BM_RgbdDetection(benchmark::State& state, const std::string& method, bool h
   state.counters["models"] = static_cast<double>(in.libraries[0].size());
   state.counters["starts"] = static_cast<double>(fopt.multi_start.rotations.size());
 }
+/// fit_detection per detection as BM_RgbdDetection, with the library's cell indexes (one-off per
+/// model, `LibraryModel::cell_index`) either built before the timing (warm: a library reused
+/// across detections) or sampled anew, untimed, for each detection and built inside it (cold:
+/// every model's index built in the detection that searches it, a library used once).
+void BM_RgbdDetectionIndexed(benchmark::State& state, const std::string& method, bool warm) {
+  const Tabletop& t = tabletop();
+  const RgbdInputs& in = rgbd_inputs(method);
+  const int threads = static_cast<int>(state.range(0));
+  cadfit::set_threads(threads);
+  ex::RgbdSolverConfig sc;
+  sc.method = method;
+  if (method == "cpd") sc.max_iterations = 30;
+  cadfit::FitOptions fopt;
+  fopt.multi_start.threads = threads;
+  const std::size_t points = sizes_of(method).model;
+  std::vector<cadfit::ModelLibrary> libraries = t.libraries(points);  // indexes not built yet
+  if (warm)
+    for (const auto& lib : libraries)
+      for (const auto& model : lib.models()) (void)model.cell_index();
+  std::size_t k = 0;
+  for (auto _ : state) {
+    const std::size_t i = k++ % t.frame.objects.size();
+    if (in.clouds[i].status != cadfit::Status::ok) {
+      state.SkipWithError(("object cloud failed: " + in.clouds[i].message).c_str());
+      break;
+    }
+    const std::size_t c = t.class_of(i);
+    if (!warm) {  // the same samples, no index built
+      state.PauseTiming();
+      libraries = t.libraries(points);
+      state.ResumeTiming();
+    }
+    const auto& o = t.frame.objects[i];
+    fopt.rescore = ex::depth_rescore(t.frame.depth_mm, o.detection, t.frame.intrinsics, 0.001);
+    const cadfit::DetectionFit fit = ex::fit_with(sc, in.clouds[i].cloud, libraries[c], fopt);
+    benchmark::DoNotOptimize(fit.ranking.data());
+  }
+}
 void detection_args(benchmark::internal::Benchmark* b) {
   thread_args(b);
   b->Iterations(3);  // the frame's 3 objects, once each
 }
 BENCHMARK_CAPTURE(BM_RgbdDetection, sicp, std::string("sicp"), false)->Apply(detection_args);
 BENCHMARK_CAPTURE(BM_RgbdDetection, cpd, std::string("cpd"), false)->Apply(detection_args);
+BENCHMARK_CAPTURE(BM_RgbdDetectionIndexed, sicp_cold, std::string("sicp"), false)
+    ->Apply(detection_args);
+BENCHMARK_CAPTURE(BM_RgbdDetectionIndexed, sicp_warm, std::string("sicp"), true)
+    ->Apply(detection_args);
+BENCHMARK_CAPTURE(BM_RgbdDetectionIndexed, cpd_cold, std::string("cpd"), false)
+    ->Apply(detection_args);
+BENCHMARK_CAPTURE(BM_RgbdDetectionIndexed, cpd_warm, std::string("cpd"), true)
+    ->Apply(detection_args);
 // The same with MultiStartOptions::halving at its defaults (successive halving over the starts).
 BENCHMARK_CAPTURE(BM_RgbdDetection, sicp_halving, std::string("sicp"), true)->Apply(detection_args);
 BENCHMARK_CAPTURE(BM_RgbdDetection, cpd_halving, std::string("cpd"), true)->Apply(detection_args);

@@ -181,8 +181,9 @@ TEST_CASE("refine_visible refuses a samples tree of another size", "[icp][refine
   CHECK_THROWS_AS(cadfit::refine_visible(scan, other_scan, samples, pose), cadfit::Error);
 }
 
-TEST_CASE("refine_visible through a cell index of the samples: the kd-tree's refinement",
-          "[icp][refine_visible]") {
+TEST_CASE(
+    "refine_visible through cell indexes of the samples and the scan: the kd-tree's refinement",
+    "[icp][refine_visible]") {
   std::mt19937_64 rng(8);
   const cadfit::TriangleMeshD mesh = refine_ellipsoid();
   const cadfit::CloudD samples = cadfit::sample_mesh_grid(mesh, 6.0);
@@ -192,6 +193,7 @@ TEST_CASE("refine_visible through a cell index of the samples: the kd-tree's ref
   truth.scale = 0.001;
   const Eigen::Matrix3Xd scan = refine_view(mesh, truth, rng);
   const cadfit::KdTree<double> scan_tree(scan);
+  const cadfit::CellIndex<double> scan_cells(scan);
   auto samples_tree = std::make_shared<const cadfit::KdTree<double>>(samples.points);
   const cadfit::CellIndex<double> cells(samples_tree);
   for (int trial = 0; trial < 2; ++trial) {
@@ -204,12 +206,16 @@ TEST_CASE("refine_visible through a cell index of the samples: the kd-tree's ref
     o.max_iterations = 25;
     o.model_keep = trial ? 0.7 : 1.0;
     const auto kd = cadfit::refine_visible(scan, scan_tree, samples, *samples_tree, start, o);
-    const auto got = cadfit::refine_visible(scan, scan_tree, samples, cells, start, o);
-    CHECK(got.iterations == kd.iterations);
-    CHECK(got.visible == kd.visible);
-    CHECK(got.rmse == kd.rmse);
-    CHECK(got.T_camera_model.rotation == kd.T_camera_model.rotation);
-    CHECK(got.T_camera_model.translation == kd.T_camera_model.translation);
-    CHECK(got.T_camera_model.scale == kd.T_camera_model.scale);
+    // the samples through their cell index; then the scan through its own as well
+    for (const bool both : {false, true}) {
+      const auto got = both ? cadfit::refine_visible(scan, scan_cells, samples, cells, start, o)
+                            : cadfit::refine_visible(scan, scan_tree, samples, cells, start, o);
+      CHECK(got.iterations == kd.iterations);
+      CHECK(got.visible == kd.visible);
+      CHECK(got.rmse == kd.rmse);
+      CHECK(got.T_camera_model.rotation == kd.T_camera_model.rotation);
+      CHECK(got.T_camera_model.translation == kd.T_camera_model.translation);
+      CHECK(got.T_camera_model.scale == kd.T_camera_model.scale);
+    }
   }
 }

@@ -2,6 +2,7 @@
 #include <cadfit/search/cell_index.hpp>
 
 #include <algorithm>
+#include <cmath>
 #include <cstdint>
 #include <limits>
 #include <memory>
@@ -269,4 +270,74 @@ TEST_CASE("cell index nearest_accepted and nearest_near_accepted agree with brut
   }
   CHECK(grid > 1000);  // most queries answered in the grid's cells
   CHECK(checked > 1000);
+}
+
+TEST_CASE("cell index nearest admitted point within a cell's cover: sparse subsets and ties",
+          "[search]") {
+  // Sparse admitted subsets put the nearest admitted point a few spacings from the query, at
+  // and beyond the cells' covers (where the grid answers without the kd-tree, and where it does
+  // not): every answer must be brute force's distance, bit for bit, an admitted point, and with
+  // a previous match the same; on a lattice with exact ties, one of the tied admitted points.
+  std::mt19937_64 rng(41);
+  std::normal_distribution<double> N(0.0, 1.0);
+  std::uniform_real_distribution<double> U(0.0, 1.0);
+  const int n = 2000;
+  Eigen::Matrix3Xd pts(3, n);
+  for (int i = 0; i < n; ++i) {  // a cylinder side and its base: a cup-like shell
+    const double a = 2.0 * 3.141592653589793 * U(rng), h = U(rng);
+    pts.col(i) = i % 5 == 0 ? Eigen::Vector3d(0.6 * std::sqrt(U(rng)) * std::cos(a),
+                                              0.6 * std::sqrt(U(rng)) * std::sin(a), 0.0)
+                            : Eigen::Vector3d(0.6 * std::cos(a), 0.6 * std::sin(a), 1.5 * h);
+  }
+  const cadfit::CellIndex<double> index(pts);
+  std::size_t covered = 0, beyond = 0;
+  for (const double share : {0.5, 0.2, 0.05}) {
+    std::vector<char> admitted(static_cast<std::size_t>(n));
+    for (auto& a : admitted) a = U(rng) < share;
+    const auto accept = [&](std::uint32_t j) { return admitted[j] != 0; };
+    for (int k = 0; k < 1500; ++k) {
+      const Eigen::Vector3d q = pts.col(k % n) + 0.05 * Eigen::Vector3d(N(rng), N(rng), N(rng));
+      cadfit::Neighbor<double> truth, all;
+      for (int i = 0; i < n; ++i) {
+        const double d = cadfit::detail::kd_squared_distance<double>(q, pts.col(i));
+        if (d < all.squared_distance) all = {static_cast<std::uint32_t>(i), d};
+        if (accept(static_cast<std::uint32_t>(i)) && d < truth.squared_distance)
+          truth = {static_cast<std::uint32_t>(i), d};
+      }
+      const auto got = index.nearest_accepted(q, accept);
+      REQUIRE(got.squared_distance == truth.squared_distance);
+      REQUIRE(got.index == truth.index);  // no ties in a random cloud
+      const auto cand = static_cast<std::uint32_t>((k * 7919) % n);
+      if (accept(cand)) {
+        const double bound = cadfit::detail::kd_squared_distance<double>(q, pts.col(cand));
+        const auto near = index.nearest_near_accepted(q, accept, cand, bound);
+        REQUIRE(near.squared_distance == truth.squared_distance);
+        REQUIRE(near.index == truth.index);
+      }
+      const double cover = index.cover_squared_at(q);
+      if (cover >= 0.0 && !accept(all.index))
+        ++(truth.squared_distance <= cover ? covered : beyond);
+    }
+  }
+  CHECK(covered > 500);  // the grid's certificate was exercised
+  CHECK(beyond > 100);   // and the kd-tree's search from the nearest admitted candidate
+
+  // exact ties: a lattice, every other point admitted, queries at midpoints
+  Eigen::Matrix3Xd lat(3, 400);
+  for (int i = 0; i < 20; ++i)
+    for (int j = 0; j < 20; ++j) lat.col(20 * i + j) = Eigen::Vector3d(0.25 * i, 0.25 * j, 0.0);
+  const cadfit::CellIndex<double> lattice(lat);
+  const auto odd = [](std::uint32_t j) { return (j / 20 + j % 20) % 2 == 1; };
+  for (int i = 0; i < 19; ++i)
+    for (int j = 0; j < 19; ++j) {
+      const Eigen::Vector3d q(0.25 * (i + 0.5), 0.25 * (j + 0.5), 0.05);  // 2 admitted tie
+      double best = std::numeric_limits<double>::infinity();
+      for (int p = 0; p < 400; ++p)
+        if (odd(static_cast<std::uint32_t>(p)))
+          best = std::min(best, cadfit::detail::kd_squared_distance<double>(q, lat.col(p)));
+      const auto got = lattice.nearest_accepted(q, odd);
+      REQUIRE(odd(got.index));
+      REQUIRE(got.squared_distance == best);
+      REQUIRE(cadfit::detail::kd_squared_distance<double>(q, lat.col(got.index)) == best);
+    }
 }

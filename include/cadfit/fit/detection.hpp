@@ -48,6 +48,7 @@
 #include "cadfit/init/retrieval.hpp"
 #include "cadfit/init/scale_window.hpp"
 #include "cadfit/metrics/view_evidence.hpp"
+#include "cadfit/search/cell_index.hpp"
 #include "cadfit/search/kdtree.hpp"
 
 namespace cadfit {
@@ -432,17 +433,27 @@ inline bool adopt_if_better(ModelFit& f, double score, double inlier,
 /// The object cloud as every stage of `fit_detection` uses it: the points (camera frame), the
 /// multi-start options with the score ε resolved, and the scan's size and centroid.
 struct DetectionScan {
-  Eigen::Matrix3Xd points;             ///< the object cloud, camera frame
-  MultiStartOptions multi_start;       ///< `FitOptions::multi_start`, ε > 0 resolved
-  double diagonal = 0.0;               ///< the scan's bounding-box diagonal (scan units)
-  Eigen::Vector3d centroid;            ///< the scan's centroid (camera frame)
-  std::optional<KdTree<double>> tree;  ///< built on first use, shared by every model
+  Eigen::Matrix3Xd points;                     ///< the object cloud, camera frame
+  MultiStartOptions multi_start;               ///< `FitOptions::multi_start`, ε > 0 resolved
+  double diagonal = 0.0;                       ///< the scan's bounding-box diagonal (scan units)
+  Eigen::Vector3d centroid;                    ///< the scan's centroid (camera frame)
+  std::shared_ptr<const KdTree<double>> tree;  ///< built on first use, shared by every model
+  /// A cell index over `tree` (built on first use): the visible refinement's scan searches.
+  std::optional<CellIndex<double>> cells;
   /// The axis starts' rotations (scan → model; `FitOptions::axis_turns`), empty without them.
   std::vector<Eigen::Matrix3d> axis_rotations;
   /// The scan's kd-tree (built at the first call).
   const KdTree<double>& kd_tree() {
-    if (!tree) tree.emplace(points);
+    if (!tree) tree = std::make_shared<const KdTree<double>>(points);
     return *tree;
+  }
+  /// The scan's cell index (built at the first call, with the kd-tree).
+  const CellIndex<double>& cell_index() {
+    if (!cells) {
+      (void)kd_tree();
+      cells.emplace(tree);
+    }
+    return *cells;
   }
 };
 
@@ -923,7 +934,7 @@ void flip_starts_model(const DetectionScan& d, const LibraryModel& model, std::s
 inline void refine_visible_stage(DetectionScan& d, const LibraryModel& model,
                                  const FitOptions& options, bool estimates_scale, ModelStarts& m) {
   if (!(options.refine_starts > 0 && model.samples.has_normals())) return;
-  const KdTree<double>& scan_tree = d.kd_tree();
+  const CellIndex<double>& scan_cells = d.cell_index();
   const std::size_t n =
       std::min<std::size_t>(static_cast<std::size_t>(options.refine_starts), m.order.size());
   for (std::size_t r = 0; r < n; ++r) {
@@ -941,7 +952,7 @@ inline void refine_visible_stage(DetectionScan& d, const LibraryModel& model,
       // The model's cell index of the samples (over its tree, or a tree it builds when the model
       // has none), built once, not a tree per call.
       const VisibleRefinement ref =
-          refine_visible(d.points, scan_tree, model.samples, *model.cell_index(), T0, ro);
+          refine_visible(d.points, scan_cells, model.samples, *model.cell_index(), T0, ro);
       const Similarity3d T_model_scan = ref.T_camera_model.inverse();
       const double inlier = scan_inlier(d, model, T_model_scan);
       adopt_if_better(m.fit, pose_score(options, model, ref.T_camera_model, inlier), inlier,
@@ -1262,7 +1273,7 @@ template <Registration Solver, PointCloud Scan>
       options.parallel_models && threads > 1 && n >= static_cast<std::size_t>(threads);
   const int model_threads = by_model ? threads : 1;
   if (by_model) scan.multi_start.threads = 1;
-  if (options.refine_starts > 0) (void)scan.kd_tree();  // built here, read by every task
+  if (options.refine_starts > 0) (void)scan.cell_index();  // built here, read by every task
   const auto each_model = [&](std::size_t count, const auto& task) {
     detail::parallel_tasks(model_threads, static_cast<std::ptrdiff_t>(count),
                            [&](std::ptrdiff_t k) { task(static_cast<std::size_t>(k)); });

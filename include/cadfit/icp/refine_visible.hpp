@@ -67,6 +67,12 @@ struct VisibleRefinement {
 };
 
 namespace detail {
+/// The indexes `refine_visible` searches the scan and the samples through: a kd-tree or a cell
+/// index over it (the same nearest points but for exact ties).
+template <class Index>
+concept VisibleRefineIndex =
+    std::same_as<Index, KdTree<double>> || std::same_as<Index, CellIndex<double>>;
+
 /// The inputs both `refine_visible` overloads refuse before any work: samples without normals,
 /// and a scan or model of fewer than 3 points (throws `Error`).
 template <PointCloud Scan>
@@ -90,7 +96,9 @@ void check_refine_visible_clouds(const Scan& scan, const CloudD& samples) {
 /// fraction of nearest pairs); one similarity (Umeyama, scale clamped to `options.scale`) moves the
 /// model.
 ///
-/// `scan` is in the camera frame, `scan_tree` its kd-tree (built once by the caller and shared),
+/// `scan` is in the camera frame, `scan_tree` its kd-tree or a `CellIndex` of it (built once by
+/// the caller and shared; a cell index gives the same pairs but for exact ties, at less cost when
+/// many poses are refined against one scan),
 /// `samples` the model's samples with outward normals (model frame), `samples_tree` a kd-tree of
 /// `samples.points` in the same order, or a `CellIndex` of them (e.g. `LibraryModel::tree` or
 /// `LibraryModel::cell_index()`: the same pairs but for exact ties; the overload without it
@@ -103,9 +111,9 @@ void check_refine_visible_clouds(const Scan& scan, const CloudD& samples) {
 /// inputs, a `samples_tree` of another size, or options out of range. Returns the start pose
 /// unchanged when fewer than 3 samples are visible. O(iterations × (N + M) log(N + M)), no
 /// allocation per round. Pure.
-template <PointCloud Scan, class SamplesIndex>
-requires std::same_as<SamplesIndex, KdTree<double>> || std::same_as<SamplesIndex, CellIndex<double>>
-[[nodiscard]] VisibleRefinement refine_visible(const Scan& scan, const KdTree<double>& scan_tree,
+template <PointCloud Scan, detail::VisibleRefineIndex ScanIndex,
+          detail::VisibleRefineIndex SamplesIndex>
+[[nodiscard]] VisibleRefinement refine_visible(const Scan& scan, const ScanIndex& scan_tree,
                                                const CloudD& samples,
                                                const SamplesIndex& samples_tree,
                                                const Similarity3d& T_camera_model,
@@ -188,10 +196,16 @@ requires std::same_as<SamplesIndex, KdTree<double>> || std::same_as<SamplesIndex
       const Eigen::Vector3d p = visible.col(c);
       const std::uint32_t j = sample_of[cs];
       const std::uint32_t last = sample_last[j];
-      const Neighbor<double> nb =
-          last != none ? scan_tree.nearest_near(
-                             p, last, detail::kd_squared_distance<double>(p, scan_tree.point(last)))
-                       : scan_tree.nearest(p);
+      Neighbor<double> nb;
+      if (last == none) {
+        nb = scan_tree.nearest(p);
+      } else {
+        const double bound = detail::kd_squared_distance<double>(p, scan_tree.point(last));
+        if constexpr (std::same_as<ScanIndex, CellIndex<double>>)
+          nb = scan_tree.nearest_near_accepted(p, detail::AcceptAll{}, last, bound);
+        else
+          nb = scan_tree.nearest_near(p, last, bound);
+      }
       sample_last[j] = nb.index;
       model_pairs[cs] = {nb.squared_distance, c};
       model_match[cs] = nb.index;

@@ -67,11 +67,11 @@ struct CellIndexOptions {
 /// An exact nearest-point index over a fixed cloud, scalar `S`: a grid of candidate lists in
 /// front of a `KdTree<S>` (see the file comment); models `SearchIndex`.
 ///
-/// Memory: the kd-tree, plus 5 bytes a cell (its offset and flag) and 4 bytes a candidate (an
-/// index; the scan reads the coordinates from the kd-tree's points); `memory_bytes()` reports the
-/// grid's share. Build: one nearest and one radius
-/// query a cell. Thread safety: immutable once built, every query const and safe to call
-/// concurrently. Movable; copies share nothing but the kd-tree (held by `shared_ptr`).
+/// Memory: the kd-tree, plus 5 + sizeof(S) bytes a cell (its offset, flag and cover) and 4 bytes
+/// a candidate (an index; the scan reads the coordinates from the kd-tree's points);
+/// `memory_bytes()` reports the grid's share. Build: one nearest and one radius query a cell.
+/// Thread safety: immutable once built, every query const and safe to call concurrently. Movable;
+/// copies share nothing but the kd-tree (held by `shared_ptr`).
 template <std::floating_point S = double>
 class CellIndex {
  public:
@@ -120,7 +120,7 @@ class CellIndex {
   /// Bytes of the grid (offsets and candidates), the kd-tree not counted.
   [[nodiscard]] std::size_t memory_bytes() const noexcept {
     return offsets_.capacity() * sizeof(std::uint32_t) + overflow_flag_.capacity() +
-           entries_.capacity() * sizeof(std::uint32_t);
+           cover_squared_.capacity() * sizeof(S) + entries_.capacity() * sizeof(std::uint32_t);
   }
 
   /// How many candidates a query at `q` scans, or −1 when the kd-tree answers it (outside the
@@ -129,6 +129,14 @@ class CellIndex {
     std::size_t c = 0;
     if (!cell_of(q, c)) return -1;
     return static_cast<std::ptrdiff_t>(offsets_[c + 1] - offsets_[c]);
+  }
+
+  /// The squared cover of the cell holding `q`: every indexed point within this squared distance
+  /// of `q` is one of the cell's candidates (so the nearest admitted candidate is the nearest
+  /// admitted point when it lies within it); −1 when the kd-tree answers `q`.
+  [[nodiscard]] S cover_squared_at(const Vector3& q) const {
+    std::size_t c = 0;
+    return cell_of(q, c) ? cover_squared_[c] : S(-1);
   }
 
   /// The nearest indexed point to `query` (exact; ties: see the file comment).
@@ -148,10 +156,13 @@ class CellIndex {
   /// The nearest of the points `i` that `accept(i)` admits, strictly closer than
   /// `bound_squared`, else `{fallback_index, bound_squared}` (as `KdTree::nearest_accepted`):
   /// answered by the grid when the nearest of all points is admitted (then it is the nearest
-  /// admitted one) or lies no nearer than the bound, else by the kd-tree, whose search then
-  /// starts bounded by the nearest admitted candidate of the cell, when there is one (the same
-  /// answer: the search still visits every point no farther than that candidate, in the same
-  /// order, so it picks the same one; it only prunes what lies beyond).
+  /// admitted one) or lies no nearer than the bound, or when the nearest admitted candidate of
+  /// the cell (or the bound) lies within the cell's cover (`cover_squared_at`: every point that
+  /// near is a candidate) and no other admitted candidate ties with it; else by the kd-tree,
+  /// whose search then starts bounded by the nearest admitted candidate of the cell, when there
+  /// is one (the same answer: the search still visits every point no farther than that
+  /// candidate, in the same order, so it picks the same one; it only prunes what lies beyond).
+  /// The grid's answer within the cover is the one the kd-tree would give.
   template <class Accept>
   [[nodiscard]] Neighbor<S> nearest_accepted(
       const Vector3& query, const Accept& accept, std::uint32_t fallback_index = 0,
@@ -159,9 +170,15 @@ class CellIndex {
     std::size_t c = 0;
     if (cell_of(query, c)) {
       Neighbor<S> admitted{fallback_index, bound_squared};
+      bool tied = false;
       const Neighbor<S> best =
-          scan_cell_admitted(c, query, accept, fallback_index, bound_squared, admitted);
+          scan_cell_admitted(c, query, accept, fallback_index, bound_squared, admitted, &tied);
       if (!(best.squared_distance < bound_squared) || accept(best.index)) return best;
+      // the cell's list holds every point within its cover of the query: no admitted point
+      // outside it is as near (without an exact tie among the candidates, the kd-tree's answer)
+      if (admitted.squared_distance <= cover_squared_[c] &&
+          !(tied && admitted.squared_distance < bound_squared))
+        return admitted;
       if (admitted.squared_distance < bound_squared) {
         // strictly closer than the bound just above it: that candidate or one no farther
         Neighbor<S> nb = tree_->nearest_accepted(
@@ -175,9 +192,11 @@ class CellIndex {
   }
 
   /// `KdTree::nearest_near_accepted` (`candidate`, admitted, at squared distance
-  /// `bound_squared` from `query`): the grid's answer as `nearest_accepted`'s, else the
-  /// kd-tree's `nearest_near_accepted`, from the nearest admitted candidate of the cell when it
-  /// is nearer than `candidate` (exact either way; the same answer but for exact ties).
+  /// `bound_squared` from `query`): the grid's answer as `nearest_accepted`'s (within the cover,
+  /// the nearest admitted candidate, or `candidate` when none is strictly nearer, whatever the
+  /// ties: the kd-tree, asked from it, keeps it), else the kd-tree's `nearest_near_accepted`,
+  /// from the nearest admitted candidate of the cell when it is nearer than `candidate` (exact
+  /// either way; the same answer but for exact ties).
   template <class Accept>
   [[nodiscard]] Neighbor<S> nearest_near_accepted(const Vector3& query, const Accept& accept,
                                                   std::uint32_t candidate, S bound_squared) const {
@@ -185,8 +204,11 @@ class CellIndex {
     if (cell_of(query, c)) {
       Neighbor<S> admitted{candidate, bound_squared};
       const Neighbor<S> best =
-          scan_cell_admitted(c, query, accept, candidate, bound_squared, admitted);
+          scan_cell_admitted(c, query, accept, candidate, bound_squared, admitted, nullptr);
       if (!(best.squared_distance < bound_squared) || accept(best.index)) return best;
+      // as in `nearest_accepted`: within the cell's cover the nearest admitted candidate (or
+      // `candidate`, when none is nearer) is the answer; the kd-tree, asked from it, keeps it
+      if (admitted.squared_distance <= cover_squared_[c]) return admitted;
       return tree_->nearest_near_accepted(query, accept, admitted.index, admitted.squared_distance);
     }
     return tree_->nearest_near_accepted(query, accept, candidate, bound_squared);
@@ -228,6 +250,9 @@ class CellIndex {
   std::vector<std::uint32_t> offsets_;       ///< cell c's candidates: [offsets_[c], offsets_[c+1])
   std::vector<std::uint32_t> entries_;       ///< every cell's candidates, cell by cell, by index
   std::vector<std::uint8_t> overflow_flag_;  ///< per cell: 1 when left to the kd-tree
+  /// Per cell with a list: R², R the cover of the build (every point within R of a query in the
+  /// cell is one of its candidates; the margin of the lists lies beyond it).
+  std::vector<S> cover_squared_;
   std::size_t overflow_ = 0;
 
   /// |q − p|² summed as nanoflann's L2 metric sums it (x, then y, then z, from 0): the bits a
@@ -259,20 +284,27 @@ class CellIndex {
   }
 
   /// `scan_cell`, and the nearest of the candidates that `accept` admits strictly closer than
-  /// `admitted.squared_distance` into `admitted` (unchanged when none is).
+  /// `admitted.squared_distance` into `admitted` (unchanged when none is). With `tied` given:
+  /// whether another admitted candidate lies at exactly the distance `admitted` ends at.
   template <class Accept>
   [[nodiscard]] Neighbor<S> scan_cell_admitted(std::size_t c, const Vector3& query,
                                                const Accept& accept, std::uint32_t fallback_index,
-                                               S bound_squared, Neighbor<S>& admitted) const {
+                                               S bound_squared, Neighbor<S>& admitted,
+                                               bool* tied) const {
     Neighbor<S> best{fallback_index, bound_squared};
     const std::uint32_t* e = entries_.data() + offsets_[c];
     const std::uint32_t* end = entries_.data() + offsets_[c + 1];
     const S* p = points().data();
+    bool tie = false;
     for (; e != end; ++e) {
       const S d2 = squared_distance(query, p + 3 * std::size_t{*e});
       if (d2 < best.squared_distance) best = {*e, d2};
-      if (d2 < admitted.squared_distance && accept(*e)) admitted = {*e, d2};
+      if (d2 <= admitted.squared_distance && accept(*e)) {
+        tie = d2 == admitted.squared_distance;
+        if (!tie) admitted = {*e, d2};
+      }
     }
+    if (tied) *tied = tie;
     return best;
   }
 
@@ -391,6 +423,7 @@ class CellIndex {
         }
     const S h = S(0.5) * std::sqrt(S(3)) * cell;  // half diagonal
     offsets_.assign(n_cells + 1, 0);
+    cover_squared_.assign(n_cells, S(0));
     std::vector<Neighbor<S>> found;
     std::vector<std::uint32_t> ids;
     constexpr std::size_t probe = 8;
@@ -417,6 +450,7 @@ class CellIndex {
           S R = std::numeric_limits<S>::infinity();
           for (std::size_t j = 0; j < k; ++j)
             R = std::min(R, far_to_box(point(probe_found[j].index), box_lo, box_hi));
+          cover_squared_[c] = R * R;
           R += S(1e-6) * cell +
                S(8) * std::numeric_limits<S>::epsilon() * (R + h + centre.cwiseAbs().sum());
           tree_->radius(centre, R + h, found, false);
