@@ -5,6 +5,7 @@
 #include "cadfit/camera/backproject.hpp"
 #include "cadfit/camera/intrinsics.hpp"
 #include "cadfit/camera/mask.hpp"
+#include "cadfit/camera/support_plane.hpp"
 #include "cadfit/cloud/cloud.hpp"
 #include "cadfit/cloud/eigen.hpp"
 #include "cadfit/cloud/similarity.hpp"

@@ -77,12 +77,14 @@ struct Outcome {
   double scale = 0, margin = 0;
   bool ambiguous = false;
   double silhouette = 0, free_space = 0, visibility = 0;
+  double support = 0;          // the support part of the best fit (1 without a plane)
+  bool support_found = false;  // with `support`: whether the frame gave the plane
 };
 
 template <class Solver>
 Outcome run_case(const Case& c, const Solver& solver, std::size_t cloud_points,
                  std::size_t model_points, bool evidence,
-                 const std::function<void(cadfit::FitOptions&)>& tune = {}) {
+                 const std::function<void(cadfit::FitOptions&)>& tune = {}, bool support = false) {
   const fs::path depth_path =
       cadfit_test::data_path("rgbd/ycb_video_posecnn_demo/" + c.frame + "-depth.png");
   const auto depth = cadfit::read_png_u16(depth_path.string());
@@ -116,6 +118,21 @@ Outcome run_case(const Case& c, const Solver& solver, std::size_t cloud_points,
   };
   cadfit::ViewEvidenceOptions vo;
   vo.depth_scale = ycb_depth_scale;
+  bool support_found = false;
+  if (support) {  // the plane the object rests on, from this frame around the detection
+    cadfit::SupportPlaneOptions so;
+    so.depth_scale = ycb_depth_scale;
+    const cadfit::SupportPlane sp =
+        cadfit::support_plane(depth, mask, occluders, ycb_K, object.cloud, so);
+    UNSCOPED_INFO(c.frame << " support plane: " << (sp.found() ? "found" : sp.message) << ", "
+                          << sp.inliers << " inliers, rms " << sp.rms << ", object gap " << sp.gap
+                          << (sp.occluded ? ", occluded" : ""));
+    support_found = sp.found();
+    if (sp.found()) vo.support_plane = sp.plane;
+    // The fits of these frames sink 4-5 mm into the estimated shelf without the support (a bias
+    // of the real depth); cadfit-rgbd's 5 mm tolerance absorbs it (see README).
+    vo.support_tolerance = 0.005;
+  }
   if (evidence) fo.evidence = cadfit::view_evidence_scorer(depth, mask, ycb_K, vo, 2, occluders);
   if (tune) tune(fo);
   const cadfit::DetectionFit fit = cadfit::fit_detection(object.cloud, lib, solver, fo);
@@ -125,7 +142,8 @@ Outcome run_case(const Case& c, const Solver& solver, std::size_t cloud_points,
                         << " score " << fit.ranking[r].score);
   UNSCOPED_INFO(c.frame << " " << c.ycb << ": best " << b.model << " scale " << b.scale()
                         << " score " << b.score << " margin " << fit.margin);
-  return {b.model, b.scale(), fit.margin, fit.ambiguous, b.silhouette, b.free_space, b.visibility};
+  return {b.model,      b.scale(),    fit.margin, fit.ambiguous, b.silhouette,
+          b.free_space, b.visibility, b.support,  support_found};
 }
 
 const Case mustard_1{"000001", 0, "006_mustard_bottle", bottle_others};

@@ -77,6 +77,30 @@ TEST_CASE("real frames, scale-ICP: the occluded can of frame 000001 within 3%",
   CHECK(std::abs(o.scale - 1.0) < 0.03);
 }
 
+// The support plane (camera/support_plane.hpp) from each frame around its detection: the shelf
+// the objects stand on (the lying can of 000002 rests on its side), in the view evidence with
+// cadfit-rgbd's 5 mm tolerance. Measured (scale, without -> with): mustard 0.982 -> 0.982, can of
+// 000002 1.021 -> 1.015, the occluded can of 000001 0.929 -> 0.929. Without the tolerance the
+// fits shrink to touch the shelf (0.955, 0.950; the occluded can 0.946): these fits sink 4-5 mm
+// into the estimated plane without the support, a bias of the real depth that the synthetic
+// frames do not have.
+TEST_CASE("real frames, scale-ICP with the support plane: the plane found, the YCB mesh first",
+          "[pipeline_rgbd_real][heavy][support]") {
+  CADFIT_REQUIRE_DATA(d1, "rgbd/ycb_video_posecnn_demo/000001-depth.png");
+  CADFIT_REQUIRE_DATA(m1, "meshes/ycb/robosandbox_google16k/006_mustard_bottle_visual.obj");
+  CADFIT_REQUIRE_DATA(s1, "meshes/sweethome3d/cups/plasticCup/plasticCup.obj");
+  for (const Case& c : {mustard_1, can_2, can_1}) {
+    const bool occluded_can = c.ycb == can_1.ycb && c.frame == can_1.frame;
+    const Outcome o = run_case(c, make_sicp(), occluded_can ? 400 : 600, occluded_can ? 600 : 800,
+                               true, {}, true);
+    UNSCOPED_INFO("support " << o.support);
+    CHECK(o.support_found);
+    CHECK(o.best == c.ycb);
+    CHECK(o.support > 0.5);
+    if (!occluded_can) CHECK(std::abs(o.scale - 1.0) < 0.03);
+  }
+}
+
 TEST_CASE("real frames: two models that explain the view equally are flagged ambiguous",
           "[pipeline_rgbd_real][heavy]") {
   CADFIT_REQUIRE_DATA(d1, "rgbd/ycb_video_posecnn_demo/000001-depth.png");

@@ -90,6 +90,10 @@ struct ModelFit {
   double silhouette = 0.0;  ///< see above: silhouette IoU with the mask
   double free_space = 0.0;  ///< see `silhouette`
   double visibility = 0.0;  ///< see `silhouette`
+  /// The support part of the view evidence (`ViewEvidence::support`: the model's lowest point on
+  /// `ViewEvidenceOptions::support_plane`; 1 with evidence but no plane, 0 without evidence);
+  /// the score is then multiplied by it too.
+  double support = 0.0;
   /// Model → camera scale (camera units per model unit, ≈ 0.001 for mm models seen in metres).
   [[nodiscard]] double scale() const noexcept { return T_camera_model.scale; }
 };
@@ -1221,6 +1225,7 @@ inline void record_evidence(const LibraryModel& model, const FitOptions& options
   f.silhouette = ev.silhouette;
   f.free_space = ev.free_space;
   f.visibility = ev.visibility;
+  f.support = ev.support;
 }
 
 /// Stage ranking: `out.ranking` by score (desc; ties by RMSE, then index), and the margin of the

@@ -19,12 +19,14 @@
 #include <cstddef>
 #include <cstdint>
 #include <limits>
+#include <optional>
 #include <string>
 #include <utility>
 #include <vector>
 
 #include "cadfit/camera/intrinsics.hpp"
 #include "cadfit/camera/mask.hpp"
+#include "cadfit/camera/support_plane.hpp"
 #include "cadfit/camera/window.hpp"
 #include "cadfit/cloud/similarity.hpp"
 #include "cadfit/core/status.hpp"
@@ -67,6 +69,18 @@ struct ViewEvidenceOptions {
   /// mixes object and background, and a model of the right size whose rim covers those pixels
   /// is not contradicted there (a tight hand-drawn mask otherwise shrinks it by the ring).
   bool free_space_in_ring = false;
+  /// The plane the object rests on (`support_plane`; camera frame, normal away from the
+  /// support), or none. With a plane, the model's lowest point along the normal at the pose
+  /// (`support_gap`) should touch it: `ViewEvidence::support` = exp(−½ (gap / support_sigma)²),
+  /// so a model floating above its table, or sunk into it, costs. Without one (the default)
+  /// `support` is 1 and the score has exactly the bits it has without this option.
+  std::optional<PlaneEquation> support_plane{};
+  double support_sigma = 0.005;  ///< see `support_plane` (camera units, > 0)
+  /// A gap of at most this (camera units, ≥ 0) either way costs nothing; beyond it the excess
+  /// counts: `support` = exp(−½ (max(0, |gap| − support_tolerance) / support_sigma)²). 0 (the
+  /// default): every millimetre counts. Real frames (YCB-Video 000001, 000002) fit their objects
+  /// 4-5 mm into the estimated shelf, which a tolerance absorbs.
+  double support_tolerance = 0.0;
 };
 
 /// Pixel counts of `view_evidence` and the three scores they give (each in [0, 1], 1 = no
@@ -97,10 +111,31 @@ struct ViewEvidence {
   double silhouette = 0.0;
   double free_space = 0.0;  ///< 1 − free_space_violations / observed
   double visibility = 0.0;  ///< supported / in_mask_observed
-  /// silhouette · free_space · visibility: the product, so that any one contradiction is enough
-  /// to lose.
+  /// exp(−½ (support_gap / σ)²) with `ViewEvidenceOptions::support_plane` (σ its
+  /// `support_sigma`; |support_gap| less its `support_tolerance`); 1 without a plane.
+  double support = 1.0;
+  /// The model's lowest point above the support plane (`support_gap`; < 0: sunk into it), camera
+  /// units; 0 without a plane.
+  double support_gap = 0.0;
+  /// silhouette · free_space · visibility (· support with a support plane): the product, so
+  /// that any one contradiction is enough to lose.
   double score = 0.0;
 };
+
+/// The signed distance from `plane` of the lowest point of `mesh` posed by `T_camera_model`:
+/// min over the mesh's vertices v of n · (T v) + d = s (Rᵀn) · v + n · t + d (a vertex is where a
+/// linear function of the surface is least). > 0: the model floats above the plane; < 0: it is
+/// sunk into it. +∞ for a mesh without vertices. O(vertices). Thread safety: pure.
+[[nodiscard]] inline double support_gap(const TriangleMeshD& mesh,
+                                        const Similarity3d& T_camera_model,
+                                        const PlaneEquation& plane) {
+  const Eigen::Vector3d m =
+      T_camera_model.scale * (T_camera_model.rotation.transpose() * plane.normal);
+  double low = std::numeric_limits<double>::infinity();
+  for (Eigen::Index i = 0; i < mesh.vertices.cols(); ++i)
+    low = std::min(low, m.dot(mesh.vertices.col(i)));
+  return low + plane.normal.dot(T_camera_model.translation) + plane.offset;
+}
 
 namespace detail {
 /// Throws `Error(invalid_argument)`, naming `who`, for invalid intrinsics, a depth / mask /
@@ -120,11 +155,17 @@ void check_view_inputs(const char* who, const Image<T>& depth, const Mask& inner
       !(options.tolerance + options.tolerance_z2 > 0) || options.margin_px < 0 ||
       !(options.margin_fraction >= 0) || !(options.mask_depth_band > 0) ||
       !(options.occluded_weight >= 0 && options.occluded_weight <= 1) ||
-      !(options.known_occluder_weight >= 0 && options.known_occluder_weight <= 1))
+      !(options.known_occluder_weight >= 0 && options.known_occluder_weight <= 1) ||
+      !(options.support_sigma > 0) || !(options.support_tolerance >= 0) ||
+      (options.support_plane && !(options.support_plane->normal.allFinite() &&
+                                  std::isfinite(options.support_plane->offset) &&
+                                  std::abs(options.support_plane->normal.norm() - 1.0) < 1e-6)))
     throw Error(Status::invalid_argument,
                 std::string(who) +
                     ": need depth_scale > 0, tolerances >= 0 (not both 0), margins >= 0, "
-                    "mask_depth_band > 0 and occluded weights in [0, 1]");
+                    "mask_depth_band > 0, occluded weights in [0, 1], support_sigma > 0, "
+                    "support_tolerance >= 0 and a "
+                    "finite support plane with a unit normal");
 }
 
 /// The observed depth (camera units) of the object under `inner` in `window`: the 5th
@@ -220,6 +261,13 @@ template <class T>
                             : 0.0;
   e.visibility = e.in_mask_observed ? e.supported / static_cast<double>(e.in_mask_observed) : 0.0;
   e.score = e.silhouette * e.free_space * e.visibility;
+  if (options.support_plane) {
+    e.support_gap = support_gap(mesh, T_camera_model, *options.support_plane);
+    const double g =
+        std::max(0.0, std::abs(e.support_gap) - options.support_tolerance) / options.support_sigma;
+    e.support = std::exp(-0.5 * g * g);
+    e.score *= e.support;
+  }
   if (offer) offer_rendering(mesh, T_camera_model, std::move(view));
   return e;
 }

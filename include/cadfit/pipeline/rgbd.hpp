@@ -16,7 +16,9 @@
 ///      (metrics/view_evidence.hpp, through `view_evidence_scorer` of fit/detection.hpp):
 ///      render-and-compare checks of a pose against the depth image, used through
 ///      `FitOptions::rescore` and `FitOptions::evidence` to re-rank the starts; `other_detections`
-///      (camera/object_cloud.hpp) gives them the frame's known occluders.
+///      (camera/object_cloud.hpp) gives them the frame's known occluders, and `support_plane`
+///      (camera/support_plane.hpp) the plane the object rests on
+///      (`ViewEvidenceOptions::support_plane`).
 ///   3. `draw_models(picture, K, placed)` and `scene_mesh(placed, scans)` (viz/models.hpp): a
 ///      picture of the best models projected onto the image and a merged virtual reconstruction.
 ///
@@ -45,6 +47,7 @@
 #include "cadfit/camera/mask.hpp"
 #include "cadfit/camera/object_cloud.hpp"
 #include "cadfit/camera/occlusion.hpp"
+#include "cadfit/camera/support_plane.hpp"
 #include "cadfit/camera/window.hpp"
 #include "cadfit/cloud/cloud.hpp"
 #include "cadfit/cloud/eigen.hpp"

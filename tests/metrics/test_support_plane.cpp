@@ -1,0 +1,275 @@
+// support_plane (camera/support_plane.hpp) and the support part of view_evidence
+// (metrics/view_evidence.hpp) against a rendered table-top frame of known geometry: a camera
+// above and in front of a table (world z = 0 its top, z up) looks down at a box standing on it.
+// The estimated plane must be the true table top; the support factor is exp(-0.5 (gap/sigma)^2)
+// of the box's lowest point, ~1 at the true pose and exp(-2) lifted or sunk by 2 sigma.
+#include <cmath>
+#include <cstdint>
+#include <limits>
+#include <random>
+
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+
+#include <cadfit/camera/backproject.hpp>
+#include <cadfit/camera/mask.hpp>
+#include <cadfit/camera/support_plane.hpp>
+#include <cadfit/mesh/render.hpp>
+#include <cadfit/metrics/view_evidence.hpp>
+#include <cadfit/sim/office.hpp>
+
+#include "support/catch.hpp"
+#include "support/random.hpp"
+
+namespace {
+
+const cadfit::PinholeIntrinsics table_K{300.0, 300.0, 159.5, 119.5, 320, 240, {}};
+
+// World → camera: the camera at (0, -0.75, 0.55) looking at the world origin, x right, y down.
+cadfit::Similarity3d camera_from_world() {
+  const Eigen::Vector3d eye(0, -0.75, 0.55);
+  const Eigen::Vector3d forward = (-eye).normalized();
+  const Eigen::Vector3d right = forward.cross(Eigen::Vector3d::UnitZ()).normalized();
+  const Eigen::Vector3d down = forward.cross(right);
+  cadfit::Similarity3d T_world_camera;
+  T_world_camera.rotation.col(0) = right;
+  T_world_camera.rotation.col(1) = down;
+  T_world_camera.rotation.col(2) = forward;
+  T_world_camera.translation = eye;
+  return T_world_camera.inverse();
+}
+
+// The object: a 6 x 6 x 10 cm box, its base at z = 0 of its model frame.
+const cadfit::TriangleMeshD object_box =
+    cadfit::sim::make_box({-0.03, -0.03, 0.0}, {0.03, 0.03, 0.10});
+
+struct TableFrame {
+  cadfit::Image<float> depth;  // metres, 0 = none, with 1 mm Gaussian noise
+  cadfit::Mask object;         // the box's visible pixels
+  cadfit::Mask front;          // the front box's visible pixels (empty without one)
+  cadfit::Similarity3d T_camera_object;
+  Eigen::Vector3d normal;  // the true table top in the camera frame: n . x + d = 0, n up
+  double offset = 0;
+};
+
+// The table (1.2 x 0.8 m, top at z = 0), the box at (x, y) raised by `lift` (m), and optionally a
+// taller box in front of it (nearer the camera) that hides its lower part.
+TableFrame make_table_frame(double lift = 0.0, bool front_box = false) {
+  const cadfit::Similarity3d T_cw = camera_from_world();
+  cadfit::DepthRenderer r(table_K, 1e-3);
+  r.draw(cadfit::sim::make_box({-0.6, -0.4, -0.05}, {0.6, 0.4, 0.0}), T_cw, 1);
+  cadfit::Similarity3d T_world_object;
+  T_world_object.translation = {0.02, 0.05, lift};
+  const cadfit::Similarity3d T_co = T_cw * T_world_object;
+  r.draw(object_box, T_co, 2);
+  if (front_box) r.draw(cadfit::sim::make_box({-0.05, -0.07, 0.0}, {0.09, -0.03, 0.085}), T_cw, 3);
+  TableFrame f{r.depth(),
+               cadfit::Mask(table_K.width, table_K.height),
+               cadfit::Mask(table_K.width, table_K.height),
+               T_co,
+               Eigen::Vector3d::Zero(),
+               0.0};
+  std::mt19937_64 rng(7);
+  for (int v = 0; v < table_K.height; ++v)
+    for (int u = 0; u < table_K.width; ++u) {
+      f.object.set(u, v, r.labels()(u, v) == 2);
+      f.front.set(u, v, r.labels()(u, v) == 3);
+      float& z = f.depth(u, v, 0);
+      if (z > 0) z += static_cast<float>(0.001 * cadfit_test::gaussian(rng));
+    }
+  f.normal = T_cw.rotation.col(2);
+  f.offset = -f.normal.dot(T_cw.translation);
+  return f;
+}
+
+cadfit::CloudD object_points(const TableFrame& f) {
+  cadfit::DepthOptions o;
+  o.depth_scale = 1.0;
+  return cadfit::backproject<double>(f.depth, table_K, f.object, o).cloud;
+}
+
+cadfit::SupportPlaneOptions metres() {
+  cadfit::SupportPlaneOptions o;
+  o.depth_scale = 1.0;
+  return o;
+}
+
+cadfit::ViewEvidenceOptions evidence_options() {
+  cadfit::ViewEvidenceOptions o;
+  o.depth_scale = 1.0;
+  return o;
+}
+
+}  // namespace
+
+TEST_CASE("support_plane: the table a box stands on, within 0.5 deg and 2 mm of the truth",
+          "[support]") {
+  const TableFrame f = make_table_frame();
+  const cadfit::CloudD cloud = object_points(f);
+  REQUIRE(cloud.size() > 200);
+  const cadfit::SupportPlane sp =
+      cadfit::support_plane(f.depth, f.object, cadfit::Mask{}, table_K, cloud, metres());
+  INFO(sp.message);
+  REQUIRE(sp.found());
+  const double angle_deg =
+      std::acos(std::min(1.0, sp.plane.normal.dot(f.normal))) * 180.0 / 3.14159265358979;
+  CHECK(angle_deg < 0.5);  // and the normal points up, to the object (and the camera)
+  CHECK(std::abs(sp.plane.offset - f.offset) < 0.002);
+  CHECK(std::abs(sp.plane.normal.norm() - 1.0) < 1e-12);
+  CHECK(sp.inliers > 1000);
+  CHECK(sp.rms < 0.002);
+  CHECK(std::abs(sp.gap) < 0.01);  // the box's lowest visible points touch it
+  CHECK_FALSE(sp.occluded);
+  // Deterministic: the same seed gives the same bits.
+  const cadfit::SupportPlane again =
+      cadfit::support_plane(f.depth, f.object, cadfit::Mask{}, table_K, cloud, metres());
+  CHECK(again.plane.normal == sp.plane.normal);
+  CHECK(again.plane.offset == sp.plane.offset);
+}
+
+TEST_CASE("support_plane: no plane when the object does not rest on one, or too few points",
+          "[support]") {
+  SECTION("a box floating 12 cm above the table") {
+    const TableFrame f = make_table_frame(0.12);
+    const cadfit::SupportPlane sp = cadfit::support_plane(f.depth, f.object, cadfit::Mask{},
+                                                          table_K, object_points(f), metres());
+    CHECK_FALSE(sp.found());
+    CHECK(sp.status == cadfit::Status::degenerate_input);
+    CHECK(sp.message.find("above it") != std::string::npos);
+  }
+  SECTION("no depth around the detection") {
+    TableFrame f = make_table_frame();
+    const cadfit::CloudD cloud = object_points(f);
+    for (int v = 0; v < table_K.height; ++v)
+      for (int u = 0; u < table_K.width; ++u)
+        if (!f.object.at(u, v)) f.depth(u, v, 0) = std::numeric_limits<float>::quiet_NaN();
+    const cadfit::SupportPlane sp =
+        cadfit::support_plane(f.depth, f.object, cadfit::Mask{}, table_K, cloud, metres());
+    CHECK(sp.status == cadfit::Status::too_few_points);
+    CHECK(sp.candidates == 0);
+  }
+}
+
+TEST_CASE("support_plane: a box half hidden behind another detection still finds its table",
+          "[support]") {
+  const TableFrame f = make_table_frame(0.0, true);
+  const cadfit::CloudD cloud = object_points(f);
+  REQUIRE(cloud.size() > 50);
+  cadfit::SupportPlaneOptions o = metres();
+  // The front box hides its lower part, so its lowest visible points lie more than max_gap above
+  // the table: without the other detection known, it does not rest on it as far as the frame
+  // shows...
+  const cadfit::SupportPlane alone =
+      cadfit::support_plane(f.depth, f.object, cadfit::Mask{}, table_K, cloud, o);
+  CHECK_FALSE(alone.found());
+  // ... with it, the nearer detection bordering it explains the gap.
+  const cadfit::SupportPlane sp =
+      cadfit::support_plane(f.depth, f.object, f.front, table_K, cloud, o);
+  INFO(sp.message);
+  REQUIRE(sp.found());
+  CHECK(sp.occluded);
+  CHECK(sp.gap > o.max_gap);
+  CHECK(std::acos(std::min(1.0, sp.plane.normal.dot(f.normal))) * 180.0 / 3.14159265358979 < 0.5);
+  CHECK(std::abs(sp.plane.offset - f.offset) < 0.002);
+}
+
+TEST_CASE("support_plane: bad inputs are refused by name", "[support]") {
+  const TableFrame f = make_table_frame();
+  const cadfit::CloudD cloud = object_points(f);
+  const cadfit::Mask none;
+  CHECK_THROWS_AS(
+      cadfit::support_plane(f.depth, f.object, none, table_K, cadfit::CloudD{}, metres()),
+      cadfit::Error);
+  cadfit::CloudD nan_cloud = cloud;
+  nan_cloud.points(1, 3) = std::numeric_limits<double>::quiet_NaN();
+  try {
+    (void)cadfit::support_plane(f.depth, f.object, none, table_K, nan_cloud, metres());
+    FAIL("a NaN object point was accepted");
+  } catch (const cadfit::Error& e) {
+    CHECK(e.status() == cadfit::Status::non_finite_input);
+  }
+  try {
+    (void)cadfit::support_plane(f.depth, f.object, none, table_K, cadfit::CloudD{}, metres());
+    FAIL("an empty object cloud was accepted");
+  } catch (const cadfit::Error& e) {
+    CHECK(e.status() == cadfit::Status::empty_input);
+  }
+  CHECK_THROWS_AS(cadfit::support_plane(f.depth, cadfit::Mask(table_K.width, table_K.height), none,
+                                        table_K, cloud, metres()),
+                  cadfit::Error);  // empty detection mask
+  CHECK_THROWS_AS(
+      cadfit::support_plane(f.depth, cadfit::Mask(10, 10), none, table_K, cloud, metres()),
+      cadfit::Error);  // size mismatch
+  cadfit::SupportPlaneOptions bad = metres();
+  bad.stride_px = 0;
+  CHECK_THROWS_AS(cadfit::support_plane(f.depth, f.object, none, table_K, cloud, bad),
+                  cadfit::Error);
+  bad = metres();
+  bad.contact_quantile = 1.5;
+  CHECK_THROWS_AS(cadfit::support_plane(f.depth, f.object, none, table_K, cloud, bad),
+                  cadfit::Error);
+}
+
+TEST_CASE("view_evidence support: ~1 at the true pose, exp(-2) lifted or sunk by 2 sigma",
+          "[support]") {
+  const TableFrame f = make_table_frame();
+  const cadfit::SupportPlane sp =
+      cadfit::support_plane(f.depth, f.object, cadfit::Mask{}, table_K, object_points(f), metres());
+  REQUIRE(sp.found());
+  cadfit::ViewEvidenceOptions o = evidence_options();
+  const cadfit::ViewEvidence off =
+      cadfit::view_evidence(f.depth, f.object, table_K, object_box, f.T_camera_object, o);
+  CHECK(off.support == 1.0);
+  CHECK(off.support_gap == 0.0);
+  CHECK(off.score == off.silhouette * off.free_space * off.visibility);  // today's bits
+  o.support_plane = sp.plane;
+  const double sigma = o.support_sigma;
+  const cadfit::ViewEvidence at =
+      cadfit::view_evidence(f.depth, f.object, table_K, object_box, f.T_camera_object, o);
+  CHECK(std::abs(at.support_gap) < 0.0015);  // the plane estimate's error only
+  CHECK(at.support > 0.95);
+  CHECK(at.score == off.score * at.support);
+  CHECK(at.silhouette == off.silhouette);
+  // Lifted and sunk along the true table normal by 2 sigma.
+  for (const double sign : {1.0, -1.0}) {
+    cadfit::Similarity3d T = f.T_camera_object;
+    T.translation += sign * 2.0 * sigma * f.normal;
+    const cadfit::ViewEvidence e =
+        cadfit::view_evidence(f.depth, f.object, table_K, object_box, T, o);
+    CHECK(std::abs(e.support_gap - (at.support_gap + sign * 2.0 * sigma)) < 1e-4);
+    CHECK(std::abs(e.support - std::exp(-2.0)) < 0.03);
+  }
+  // The closed form of the lowest point: the box's base corners, at every rotation and scale.
+  std::mt19937_64 rng(3);
+  for (int k = 0; k < 20; ++k) {
+    cadfit::Similarity3d T;
+    T.rotation = cadfit_test::random_rotation(rng, cadfit_test::uniform(rng, 0.0, 3.0));
+    T.translation = {cadfit_test::uniform(rng, -1, 1), cadfit_test::uniform(rng, -1, 1), 1.0};
+    T.scale = cadfit_test::uniform(rng, 0.5, 2.0);
+    double low = std::numeric_limits<double>::infinity();
+    for (const double x : {-0.03, 0.03})
+      for (const double y : {-0.03, 0.03})
+        for (const double z : {0.0, 0.10})
+          low = std::min(low, sp.plane.signed_distance(T * Eigen::Vector3d(x, y, z)));
+    CHECK(std::abs(cadfit::support_gap(object_box, T, sp.plane) - low) < 1e-12);
+  }
+}
+
+TEST_CASE("view_evidence support: bad sigma or plane refused", "[support]") {
+  const TableFrame f = make_table_frame();
+  cadfit::ViewEvidenceOptions o = evidence_options();
+  o.support_sigma = 0.0;
+  CHECK_THROWS_AS(
+      cadfit::view_evidence(f.depth, f.object, table_K, object_box, f.T_camera_object, o),
+      cadfit::Error);
+  o = evidence_options();
+  o.support_plane = cadfit::PlaneEquation{Eigen::Vector3d(0, 0, 2), 0.0};  // not unit
+  CHECK_THROWS_AS(
+      cadfit::view_evidence(f.depth, f.object, table_K, object_box, f.T_camera_object, o),
+      cadfit::Error);
+  o.support_plane =
+      cadfit::PlaneEquation{Eigen::Vector3d(0, 0, 1), std::numeric_limits<double>::quiet_NaN()};
+  CHECK_THROWS_AS(
+      cadfit::view_evidence(f.depth, f.object, table_K, object_box, f.T_camera_object, o),
+      cadfit::Error);
+}
