@@ -4,6 +4,7 @@
 #pragma once
 #include <cstdio>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -89,13 +90,34 @@ inline cadfit::ViewEvidenceOptions evidence_options(double depth_scale, double o
 /// The view evidence of the pipeline (silhouette, free space, visible-surface support against
 /// the depth image under the detection mask; see `cadfit::view_evidence`), for
 /// `FitOptions::evidence`.
-/// `occluders` and `occluder_weight` as for `depth_rescore`.
+/// `occluders` and `occluder_weight` as for `depth_rescore`; `support` (none: off) the plane the
+/// object rests on (`support_plane_of`), with its `support_sigma` and `support_tolerance` (metres;
+/// see `cadfit::ViewEvidenceOptions`).
 template <class T>
 auto view_evidence_of(const cadfit::Image<T>& depth, const cadfit::Mask& mask,
                       const cadfit::PinholeIntrinsics& K, double depth_scale,
-                      const cadfit::Mask& occluders = {}, double occluder_weight = 0.0) {
-  return cadfit::view_evidence_scorer(depth, mask, K,
-                                      evidence_options(depth_scale, occluder_weight), 2, occluders);
+                      const cadfit::Mask& occluders = {}, double occluder_weight = 0.0,
+                      const std::optional<cadfit::PlaneEquation>& support = std::nullopt,
+                      double support_sigma = cadfit::ViewEvidenceOptions{}.support_sigma,
+                      double support_tolerance = cadfit::ViewEvidenceOptions{}.support_tolerance) {
+  cadfit::ViewEvidenceOptions o = evidence_options(depth_scale, occluder_weight);
+  o.support_plane = support;
+  o.support_sigma = support_sigma;
+  o.support_tolerance = support_tolerance;
+  return cadfit::view_evidence_scorer(depth, mask, K, o, 2, occluders);
+}
+
+/// The support plane of a detection for `view_evidence_of` (`cadfit::support_plane` with its
+/// defaults and the frame's depth scale): the pixels around `mask` outside it and outside
+/// `occluders` (the other detections' masks), against the detection's object cloud.
+template <class T>
+cadfit::SupportPlane support_plane_of(const cadfit::Image<T>& depth, const cadfit::Mask& mask,
+                                      const cadfit::Mask& occluders,
+                                      const cadfit::PinholeIntrinsics& K, double depth_scale,
+                                      const cadfit::CloudD& object) {
+  cadfit::SupportPlaneOptions o;
+  o.depth_scale = depth_scale;
+  return cadfit::support_plane(depth, mask, occluders, K, object, o);
 }
 
 /// The duel of the pipeline (`FitOptions::duel`): `cadfit::view_duel_scorer` with the masks,

@@ -21,9 +21,10 @@ inline JsonValue duel_json(const cadfit::ModelFit& fit) {
 
 /// The JSON of one fitted detection: "index", "class", "points", "best_model", "transform"
 /// (4x4 rows, model -> camera), "scale" (model -> camera), "score", "silhouette", "free_space",
-/// "visibility", "margin", "ambiguous", "inlier_rate", "rmse", "status" (the best fit's solver
-/// status), "message" (what is wrong with the best fit, empty when nothing), "ranking"; and
-/// "duel" (`duel_json`) when the best pose won its duel.
+/// "visibility", "support" (the support plane's part; 1 without a plane), "margin", "ambiguous",
+/// "inlier_rate", "rmse", "status" (the best fit's solver status), "message" (what is wrong with
+/// the best fit, empty when nothing), "ranking"; and "duel" (`duel_json`) when the best pose won
+/// its duel.
 inline JsonValue detection_json(int index, const std::string& cls, std::size_t points,
                                 const cadfit::DetectionFit& fit,
                                 const cadfit::ModelLibrary& library,
@@ -36,6 +37,7 @@ inline JsonValue detection_json(int index, const std::string& cls, std::size_t p
                        {"silhouette", f.silhouette},
                        {"free_space", f.free_space},
                        {"visibility", f.visibility},
+                       {"support", f.support},
                        {"scale", f.scale()},
                        {"rmse", f.rmse}});
   JsonValue out = {{"index", index},
@@ -48,6 +50,7 @@ inline JsonValue detection_json(int index, const std::string& cls, std::size_t p
                    {"silhouette", best.silhouette},
                    {"free_space", best.free_space},
                    {"visibility", best.visibility},
+                   {"support", best.support},
                    {"margin", fit.margin},
                    {"ambiguous", fit.ambiguous},
                    {"inlier_rate", best.inlier_rate},

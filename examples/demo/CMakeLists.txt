@@ -29,6 +29,9 @@ if(CADFIT_BUILD_TESTS)
   # 13/18, 1 gross (4 without the duel). With the score search of every model for scale-ICP
   # (the demo's default since, `sicp_score_search`): scale-ICP 6/6 (seed 5's mug_02 found, its
   # handle 9.7 deg off), no gross miss, 0.32%; CPD as before.
+  # With the support plane (--support on, the default since issue 15's support) seeds 5 and 6
+  # give the same (scale-ICP 5/6, 0, 0.50%; CPD 6/6, 1, 0.45%), measured without the score search
+  # of every model.
   add_test(NAME demo_seeds
       COMMAND ${CMAKE_COMMAND} -DDEMO=$<TARGET_FILE:cadfit-demo>
               -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/demo-seeds "-DSEEDS=5;6" "-DMETHODS=sicp;cpd"

@@ -10,6 +10,7 @@
 #include <filesystem>
 #include <fstream>
 #include <numbers>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -107,6 +108,16 @@ struct Config {
   bool cross_starts_scale_icp = false;                               ///< --cross-starts-sicp
   double score_epsilon = cadfit::MultiStartOptions{}.score_epsilon;  ///< --score-epsilon M
   bool diagnose = false;  ///< --diagnose: search or scoring, per object (see `Diagnosis`)
+  /// --support on|off: each detection's support plane (`cadfit::support_plane`, from the
+  /// frame's depth around it) in the view evidence (`ViewEvidenceOptions::support_plane`);
+  /// --support-sigma M, --support-tolerance M. Seeds 1-12, both methods, 1 thread, off -> on
+  /// (sigma 5 mm, tolerance 5 mm): scale-ICP top-1 27/36 -> 26/36, gross misses 7 -> 4, median
+  /// size error 0.87% -> 0.90%; CPD 23/36 -> 25/36, 9 -> 5, 1.62% -> 0.84%; +1.7% CPU. Without
+  /// the tolerance: 32/36, 8, 0.25% and 28/36, 9, 0.19%, but the real frames of
+  /// tests/pipeline_rgbd_real then shrink by 3-7% (see README).
+  std::string support = "on";
+  double support_sigma = cadfit::ViewEvidenceOptions{}.support_sigma;  ///< see `support`
+  double support_tolerance = 0.005;                                    ///< see `support`
 };
 
 /// --diagnose: whether a miss is the search's or the score's. The true model is scored at its
@@ -140,7 +151,15 @@ struct ObjectReport {
   std::size_t points = 0;
   double score = 0, rotation_deg = 0, translation_m = 0, size_error = 0, seconds = 0;
   double silhouette = 0, free_space = 0, visibility = 0, margin = 0;
-  double base = 0;  ///< the score without the view evidence (score / its three parts)
+  double base = 0;     ///< the score without the view evidence (score / its parts)
+  double support = 0;  ///< the support part of the best fit's evidence (`ModelFit::support`)
+  /// With --support on: whether the support plane was found, why not, whether a nearer
+  /// detection borders it, its inliers, the object's gap above it and its error against the true
+  /// table (normal angle, degrees; offset, metres).
+  bool support_used = false, support_found = false, support_occluded = false;
+  std::string support_message;
+  std::size_t support_inliers = 0;
+  double support_object_gap = 0, support_angle_deg = 0, support_offset_m = 0;
   bool ambiguous = false;
   /// The best fit's duel (`duel_json`: null when it won none).
   ex::JsonValue duel;
@@ -405,8 +424,29 @@ inline MethodRun run_method(const Config& c, const Library& lib, const cadfit::T
       // Stage 2: the other objects' detections are known occluders of this one.
       const cadfit::Mask occluders = cadfit::other_detections(masks, i);
       fopt.rescore = ex::depth_rescore(frame.depth_mm, o.detection, K, 0.001, occluders);
+      std::optional<cadfit::PlaneEquation> support;
+      if (c.support == "on") {
+        const cadfit::SupportPlane sp =
+            ex::support_plane_of(frame.depth_mm, o.detection, occluders, K, 0.001, clouds[i].cloud);
+        r.support_used = true;
+        r.support_found = sp.found();
+        r.support_occluded = sp.occluded;
+        r.support_message = sp.message;
+        r.support_inliers = sp.inliers;
+        r.support_object_gap = sp.gap;
+        if (sp.found()) {
+          support = sp.plane;
+          // The true table top (world z = 0) in the camera frame.
+          const Eigen::Vector3d n = frame.T_camera_world.rotation.col(2);
+          const double d = -n.dot(frame.T_camera_world.translation);
+          r.support_angle_deg =
+              std::acos(std::clamp(n.dot(sp.plane.normal), -1.0, 1.0)) * 180 / std::numbers::pi;
+          r.support_offset_m = sp.plane.offset - d;
+        }
+      }
       if (c.score != "consistency") {  // "auto" and "evidence" alike, for both methods
-        fopt.evidence = ex::view_evidence_of(frame.depth_mm, o.detection, K, 0.001, occluders);
+        fopt.evidence = ex::view_evidence_of(frame.depth_mm, o.detection, K, 0.001, occluders, 0.0,
+                                             support, c.support_sigma, c.support_tolerance);
         fopt.duel = ex::view_duel_of(frame.depth_mm, o.detection, K, 0.001, occluders);
       }
       const cadfit::DetectionFit fit = ex::fit_with(sc, clouds[i].cloud, libraries[k], fopt);
@@ -417,7 +457,9 @@ inline MethodRun run_method(const Config& c, const Library& lib, const cadfit::T
       r.silhouette = best.silhouette;
       r.free_space = best.free_space;
       r.visibility = best.visibility;
-      const double parts = best.silhouette * best.free_space * best.visibility;
+      r.support = best.support;
+      const double parts =
+          best.silhouette * best.free_space * best.visibility * (support ? best.support : 1.0);
       r.base = fopt.evidence && parts > 0 ? best.score / parts : best.score;
       r.margin = fit.margin;
       r.ambiguous = fit.ambiguous;
@@ -529,6 +571,15 @@ inline ex::JsonValue method_json(const MethodRun& run, const Summary& s) {
       o["silhouette"] = r.silhouette;
       o["free_space"] = r.free_space;
       o["visibility"] = r.visibility;
+      o["support"] = r.support;
+      if (r.support_used)
+        o["support_plane"] = {{"found", r.support_found},
+                              {"message", r.support_message},
+                              {"occluded", r.support_occluded},
+                              {"inliers", r.support_inliers},
+                              {"object_gap_m", r.support_object_gap},
+                              {"error_deg", r.support_angle_deg},
+                              {"offset_error_m", r.support_offset_m}};
       o["margin"] = r.margin;
       o["ambiguous"] = r.ambiguous;
       o["rotation_error_deg"] = r.rotation_deg;

@@ -11,6 +11,7 @@
 #include <fstream>
 #include <iostream>
 #include <map>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -50,6 +51,13 @@ struct Config {
   int erode = 3;
   int score_search = 0;  ///< --score-search N: FitOptions::score_search_models (library's: 0)
   int duel = 0;          ///< --duel N: FitOptions::duel_models (library's: 0)
+  /// --support on|off: each detection's support plane (`cadfit::support_plane`) in the view
+  /// evidence (`ViewEvidenceOptions::support_plane`); --support-sigma M, --support-tolerance M.
+  /// Off by default: on the real frames of tests/pipeline_rgbd_real it leaves the fits as they
+  /// are at a 5 mm tolerance and shrinks them by 3-6% without one (see README).
+  std::string support = "off";
+  double support_sigma = cadfit::ViewEvidenceOptions{}.support_sigma;  ///< see `support`
+  double support_tolerance = 0.005;                                    ///< see `support`
   bool halving = false;  ///< --halving: MultiStartOptions::halving at its defaults
   /// --no-scale-icp-starts: CPD without the scale-ICP starts the library runs beside its own
   /// when the view evidence is set (`FitOptions::scale_icp_starts_with_evidence`).
@@ -170,8 +178,15 @@ inline void fit_detection(const Config& c, const FrameInputs& in, Libraries& lib
     cadfit::FitOptions fit_options = c.fit_options;
     fit_options.rescore =
         ex::depth_rescore(out.depth, d.mask, out.K, in.depth_scale, occluders, c.occluder_weight);
-    fit_options.evidence = ex::view_evidence_of(out.depth, d.mask, out.K, in.depth_scale, occluders,
-                                                c.occluder_weight);
+    std::optional<cadfit::SupportPlane> support;
+    if (c.support == "on")
+      support =
+          ex::support_plane_of(out.depth, d.mask, occluders, out.K, in.depth_scale, object.cloud);
+    fit_options.evidence = ex::view_evidence_of(
+        out.depth, d.mask, out.K, in.depth_scale, occluders, c.occluder_weight,
+        support && support->found() ? std::optional<cadfit::PlaneEquation>(support->plane)
+                                    : std::nullopt,
+        c.support_sigma, c.support_tolerance);
     fit_options.duel =
         ex::view_duel_of(out.depth, d.mask, out.K, in.depth_scale, occluders, c.occluder_weight);
     fit_options.progress = [&](std::size_t done, std::size_t total, const cadfit::ModelFit& f) {
@@ -190,6 +205,16 @@ inline void fit_detection(const Config& c, const FrameInputs& in, Libraries& lib
         fit.best().status, "", fit.best().score, 1.0, 0.0, 0.0, /*not_converged_fails=*/true);
     if (ex::report_verdict(tool, verdict) != 0) ++out.suspect;
     list.push_back(ex::detection_json(d.index, cls, points, fit, library, verdict.message));
+    if (support)
+      list.back()["support_plane"] = {
+          {"found", support->found()},
+          {"message", support->message},
+          {"occluded", support->occluded},
+          {"inliers", support->inliers},
+          {"object_gap_m", support->gap},
+          {"normal",
+           {support->plane.normal.x(), support->plane.normal.y(), support->plane.normal.z()}},
+          {"offset_m", support->plane.offset}};
     out.placed.push_back({&library[fit.best().model_index].mesh, fit.best().T_camera_model,
                           ex::palette(out.placed.size()), ex::fit_label(d.index, fit, library)});
     out.scans.push_back(object.cloud);
@@ -203,7 +228,9 @@ inline void fit_detection(const Config& c, const FrameInputs& in, Libraries& lib
 /// One frame: its inputs read, every detection fitted (stages 1-2). JSON: {"detections",
 /// "method", "score_search" (FitOptions::score_search_models), "duel"
 /// (FitOptions::duel_models), "axis_turns"
-/// (FitOptions::axis_turns), "scale_icp_starts" (CPD also ran scale-ICP's starts; false for
+/// (FitOptions::axis_turns), "support" ("on" | "off"; with "on" each detection has a
+/// "support_plane": {"found", "message", "occluded", "inliers", "object_gap_m", "normal",
+/// "offset_m"}), "scale_icp_starts" (CPD also ran scale-ICP's starts; false for
 /// scale-ICP), "seconds", "cpu_seconds"}.
 inline FrameResult fit_frame(const Config& c, const FrameInputs& in, Libraries& libraries) {
   FrameResult out;
@@ -220,6 +247,7 @@ inline FrameResult fit_frame(const Config& c, const FrameInputs& in, Libraries& 
       {"score_search", c.fit_options.score_search_models},
       {"duel", c.fit_options.duel_models},
       {"axis_turns", c.fit_options.axis_turns},
+      {"support", c.support},
       {"scale_icp_starts",
        c.solver.method == "cpd" &&
            (c.fit_options.scale_icp_starts || c.fit_options.scale_icp_starts_with_evidence)},
