@@ -21,6 +21,30 @@ inline void add_halving_flag(CommandLine& cl, bool& halving) {
           "--init cube24 or so3-N; rigid and similarity methods)");
 }
 
+/// Declares --support on|off, --support-sigma M and --support-tolerance M on `cl`, bound to
+/// `support`, `sigma` and `tolerance` (their values are the defaults): the support plane in the
+/// view evidence (`cadfit::support_plane`, `ViewEvidenceOptions::support_plane`). One
+/// declaration for cadfit-rgbd and cadfit-demo, whose defaults differ.
+inline void add_support_flags(CommandLine& cl, std::string& support, double& sigma,
+                              double& tolerance) {
+  cl.option("--support", support, "on|off",
+            "the plane each object rests on, estimated from the frame around its detection, in "
+            "the view evidence: a model floating above it or sunk into it costs "
+            "(ViewEvidenceOptions::support_plane; default " +
+                support + ")")
+      .require([](const std::string& s) { return s == "on" || s == "off"; },
+               "--support must be on or off");
+  cl.option("--support-sigma", sigma, "M",
+            "the support's width in metres (ViewEvidenceOptions::support_sigma; default " +
+                std::to_string(sigma) + ")")
+      .require([](double s) { return s > 0; }, "--support-sigma must be > 0");
+  cl.option("--support-tolerance", tolerance, "M",
+            "a gap to the support plane of at most this (metres) costs nothing "
+            "(ViewEvidenceOptions::support_tolerance; default " +
+                std::to_string(tolerance) + ")")
+      .require([](double s) { return s >= 0; }, "--support-tolerance must be >= 0");
+}
+
 /// Declares the method flags on `cl`, writing into `c` (whose values are the defaults: set
 /// `c.method` or `c.init` first for a tool whose defaults differ). After `cl.parse`, `c` holds
 /// checked values and `c.scale_given` says whether --scale-min or --scale-max was given.

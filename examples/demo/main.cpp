@@ -182,22 +182,7 @@ bool parse_flags(int argc, char** argv, dm::Config& c) {
             "default " +
                 std::to_string(c.score_epsilon) + ")")
       .require([](double e) { return e >= 0; }, "--score-epsilon must be >= 0");
-  cl.option("--support", c.support, "on|off",
-            "the plane each object rests on, estimated from the frame around its detection, in "
-            "the view evidence: a model floating above it or sunk into it costs "
-            "(ViewEvidenceOptions::support_plane; default " +
-                c.support + ")")
-      .require([](const std::string& s) { return s == "on" || s == "off"; },
-               "--support must be on or off");
-  cl.option("--support-sigma", c.support_sigma, "M",
-            "the support's tolerance in metres (ViewEvidenceOptions::support_sigma; default " +
-                std::to_string(c.support_sigma) + ")")
-      .require([](double s) { return s > 0; }, "--support-sigma must be > 0");
-  cl.option("--support-tolerance", c.support_tolerance, "M",
-            "a gap to the support plane of at most this (metres) costs nothing "
-            "(ViewEvidenceOptions::support_tolerance; default " +
-                std::to_string(c.support_tolerance) + ")")
-      .require([](double s) { return s >= 0; }, "--support-tolerance must be >= 0");
+  ex::add_support_flags(cl, c.support, c.support_sigma, c.support_tolerance);
   cl.flag("--diagnose", c.diagnose,
           "per object, whether a miss is the search's or the score's: the true model scored at "
           "its true pose, and every model fitted from the true pose (slower)");

@@ -113,22 +113,7 @@ void declare_flags(ex::CommandLine& cl, rg::Config& c) {
                 std::to_string(c.duel) + ", the library's: off; cadfit-demo uses 4)")
       .require([](int n) { return n >= 0 && n <= 100000; },
                [](int n) { return "--duel must be in [0, 100000], got " + std::to_string(n); });
-  cl.option("--support", c.support, "on|off",
-            "the plane each object rests on, estimated from the frame around its detection, in "
-            "the view evidence: a model floating above it or sunk into it costs "
-            "(ViewEvidenceOptions::support_plane; default " +
-                c.support + ")")
-      .require([](const std::string& s) { return s == "on" || s == "off"; },
-               "--support must be on or off");
-  cl.option("--support-sigma", c.support_sigma, "M",
-            "the support's width in metres (ViewEvidenceOptions::support_sigma; default " +
-                std::to_string(c.support_sigma) + ")")
-      .require([](double s) { return s > 0; }, "--support-sigma must be > 0");
-  cl.option("--support-tolerance", c.support_tolerance, "M",
-            "a gap to the support plane of at most this (metres) costs nothing "
-            "(ViewEvidenceOptions::support_tolerance; default " +
-                std::to_string(c.support_tolerance) + ")")
-      .require([](double s) { return s >= 0; }, "--support-tolerance must be >= 0");
+  ex::add_support_flags(cl, c.support, c.support_sigma, c.support_tolerance);
   cl.option("--axis-turns", c.fit_options.axis_turns, "N",
             "also start every model with its up axis along the object cloud's axis of "
             "revolution, both ways, at N turns about it, 0..360 (FitOptions::axis_turns; "

@@ -10,46 +10,12 @@
 #include <cadfit/pipeline/rgbd.hpp>
 #include <cadfit/sim/tabletop.hpp>
 
+#include "rendered_frame.hpp"
 #include "support/catch.hpp"
 
+using namespace rendered_frame;
+
 namespace {
-
-const cadfit::PinholeIntrinsics K{525.0, 525.0, 319.5, 239.5, 640, 480, {}};
-
-// Depth (metres, 0: none) and mask of `mesh` (millimetres) at `T_camera_model` before a wall at
-// 1.2 m.
-struct Frame {
-  cadfit::Image<float> depth;
-  cadfit::Mask mask;
-};
-
-Frame render(const cadfit::TriangleMeshD& mesh, const cadfit::Similarity3d& T_camera_model) {
-  cadfit::DepthRenderer r(K, 1e-3);
-  r.draw(mesh, T_camera_model, 1);
-  cadfit::TriangleMeshD wall;
-  wall.vertices.resize(3, 4);
-  wall.vertices << -2, 2, 2, -2, -2, -2, 2, 2, 1.2, 1.2, 1.2, 1.2;
-  wall.triangles.resize(3, 2);
-  wall.triangles << 0, 0, 1, 2, 2, 3;
-  r.draw(wall, cadfit::Similarity3d{}, 2);
-  Frame f{r.depth(), cadfit::Mask(K.width, K.height)};
-  for (int v = 0; v < K.height; ++v)
-    for (int u = 0; u < K.width; ++u) f.mask.set(u, v, r.labels()(u, v) == 1);
-  return f;
-}
-
-// Up (model z) along the camera's −y tilted 20° toward the camera, base at (0, 0.12, 0.8) m.
-cadfit::Similarity3d upright() {
-  Eigen::Matrix3d R0;
-  R0.col(0) = Eigen::Vector3d::UnitX();
-  R0.col(1) = Eigen::Vector3d::UnitZ();
-  R0.col(2) = -Eigen::Vector3d::UnitY();
-  cadfit::Similarity3d T;
-  T.rotation = Eigen::AngleAxisd(-20.0 * std::numbers::pi / 180, Eigen::Vector3d::UnitX()) * R0;
-  T.translation = {0.0, 0.12, 0.8};
-  T.scale = 0.001;
-  return T;
-}
 
 double up_deg(const cadfit::Similarity3d& a, const cadfit::Similarity3d& b) {
   const double c = std::clamp(a.rotation.col(2).dot(b.rotation.col(2)), -1.0, 1.0);
@@ -60,7 +26,7 @@ double up_deg(const cadfit::Similarity3d& a, const cadfit::Similarity3d& b) {
 
 TEST_CASE("flip starts put an upside-down bottle upright at its size", "[pipeline_rgbd][flip]") {
   const cadfit::TriangleMeshD bottle = cadfit::make_bottle(cadfit::BottleShape{});
-  const cadfit::Similarity3d T = upright();
+  const cadfit::Similarity3d T = upright(0.12);
   const Frame f = render(bottle, T);
   cadfit::ModelLibrary library;
   cadfit::SamplingSpec spec;
