@@ -14,6 +14,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <limits>
+#include <span>
 #include <string>
 #include <utility>
 #include <vector>
@@ -23,6 +24,7 @@
 #include "cadfit/camera/intrinsics.hpp"
 #include "cadfit/camera/mask.hpp"
 #include "cadfit/camera/window.hpp"
+#include "cadfit/cloud/eigen.hpp"
 #include "cadfit/cloud/traits.hpp"
 #include "cadfit/core/status.hpp"
 #include "cadfit/estimate/pca.hpp"
@@ -127,22 +129,14 @@ inline std::vector<std::size_t> plane_inliers(const Eigen::Matrix3Xd& points,
   return in;
 }
 
-/// The least-squares plane of `points` at `idx` (the normal of least variance, through the
-/// centroid).
+/// The least-squares plane of `points` at `idx`: the normal of least variance of their PCA
+/// frame (`pca_frame`), through their centroid.
 inline PlaneEquation fit_plane(const Eigen::Matrix3Xd& points,
                                const std::vector<std::size_t>& idx) {
-  Eigen::Vector3d mean = Eigen::Vector3d::Zero();
-  for (const std::size_t i : idx) mean += points.col(static_cast<Eigen::Index>(i));
-  mean /= static_cast<double>(idx.size());
-  Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
-  for (const std::size_t i : idx) {
-    const Eigen::Vector3d d = points.col(static_cast<Eigen::Index>(i)) - mean;
-    cov.noalias() += d * d.transpose();
-  }
-  const PcaFrame f = pca_from_moments(mean, cov / static_cast<double>(idx.size()));
+  const PcaFrame f = pca_frame(points, std::span<const std::size_t>(idx));
   PlaneEquation p;
   p.normal = f.axes.col(2).normalized();
-  p.offset = -p.normal.dot(mean);
+  p.offset = -p.normal.dot(f.centroid);
   return p;
 }
 

@@ -1332,27 +1332,45 @@ template <Registration Solver, PointCloud Scan>
 }
 
 namespace detail {
-/// The masks of the view scorers (`view_evidence_scorer`, `view_duel_scorer`): the mask eroded
-/// and dilated by `border_px` (the object for sure, and outside it not the object) and the
-/// occluders dilated as the mask is, each shared by the callable's copies. Throws `Error`,
-/// naming `who`, for a negative `border_px` or an invalid mask or occluder mask.
-struct ScorerMasks {
-  std::shared_ptr<const Mask> inner;      ///< the mask eroded by `border_px`
-  std::shared_ptr<const Mask> outer;      ///< the mask dilated by `border_px`
-  std::shared_ptr<const Mask> occluders;  ///< the occluders dilated by `border_px` (empty: none)
+/// What the view scorers (`view_evidence_scorer`, `view_duel_scorer`) find once per detection:
+/// the mask eroded and dilated by `border_px` (the object for sure, and outside it not the
+/// object), the occluders dilated as the mask is, the window around the dilated mask
+/// (`mask_window`; none when it leaves the image) and the object's observed depth under the
+/// eroded mask (`inner_mask_depth`). None of it depends on the pose.
+struct ScorerInputs {
+  Mask inner;                        ///< the mask eroded by `border_px`
+  Mask outer;                        ///< the mask dilated by `border_px`
+  Mask occluders;                    ///< the occluders dilated by `border_px` (empty: none)
+  std::optional<MaskWindow> window;  ///< the window around `outer`
+  double inner_depth = 0.0;          ///< `inner_mask_depth` in `window` (0 without one)
+  /// `occluders`, or null when there are none (as `view_evidence` takes them).
+  [[nodiscard]] const Mask* occluders_or_null() const noexcept {
+    return occluders.data.empty() ? nullptr : &occluders;
+  }
 };
 
-/// See `ScorerMasks`.
-inline ScorerMasks scorer_masks(const char* who, const Mask& mask, int border_px,
-                                const Mask& occluders) {
+/// See `ScorerInputs`; shared by the callable's copies. Throws `Error`, naming `who`, for a
+/// negative `border_px` or an invalid mask or occluder mask, and, naming `checked_as`, for the
+/// inputs `view_evidence` / `view_duel` refuse.
+template <class T>
+std::shared_ptr<const ScorerInputs> scorer_inputs(const char* who, const char* checked_as,
+                                                  const Image<T>& depth, const Mask& mask,
+                                                  const PinholeIntrinsics& K,
+                                                  const ViewEvidenceOptions& options, int border_px,
+                                                  const Mask& occluders) {
   if (border_px < 0) throw Error(Status::invalid_argument, std::string(who) + ": border_px < 0");
   mask.validate(std::string(who) + ": mask");
   if (!occluders.data.empty()) occluders.validate(std::string(who) + ": occluders");
-  return {std::make_shared<const Mask>(border_px ? erode_mask(mask, border_px) : mask),
-          std::make_shared<const Mask>(border_px ? dilate_mask(mask, border_px) : mask),
-          std::make_shared<const Mask>(border_px && !occluders.data.empty()
-                                           ? dilate_mask(occluders, border_px)
-                                           : occluders)};
+  auto in = std::make_shared<ScorerInputs>();
+  in->inner = border_px ? erode_mask(mask, border_px) : mask;
+  in->outer = border_px ? dilate_mask(mask, border_px) : mask;
+  in->occluders =
+      border_px && !occluders.data.empty() ? dilate_mask(occluders, border_px) : occluders;
+  check_view_inputs(checked_as, depth, in->inner, in->outer, K, options, in->occluders_or_null());
+  in->window = mask_window(in->outer, K, options.margin_px, options.margin_fraction);
+  if (in->window)
+    in->inner_depth = inner_mask_depth(depth, in->inner, *in->window, options.depth_scale);
+  return in;
 }
 }  // namespace detail
 
@@ -1377,22 +1395,13 @@ template <class T>
 view_evidence_scorer(const Image<T>& depth, const Mask& mask, const PinholeIntrinsics& K,
                      const ViewEvidenceOptions& options = {}, int border_px = 2,
                      const Mask& occluders = {}) {
-  detail::ScorerMasks masks =
-      detail::scorer_masks("view_evidence_scorer", mask, border_px, occluders);
-  auto inner = std::move(masks.inner), outer = std::move(masks.outer),
-       occ = std::move(masks.occluders);
-  detail::check_view_inputs("view_evidence", depth, *inner, *outer, K, options,
-                            occ->data.empty() ? nullptr : occ.get());
-  const std::optional<MaskWindow> window =
-      mask_window(*outer, K, options.margin_px, options.margin_fraction);
-  const double inner_depth =
-      window ? detail::inner_mask_depth(depth, *inner, *window, options.depth_scale) : 0.0;
-  return [&depth, inner, outer, occ, window, inner_depth, options](
-             const LibraryModel& model, const Similarity3d& T_camera_model) {
-    if (!window) return ViewEvidence{};
-    return detail::view_evidence_in(depth, *inner, *outer, *window, inner_depth, model.mesh,
-                                    T_camera_model, options,
-                                    occ->data.empty() ? nullptr : occ.get(), true);
+  const auto in = detail::scorer_inputs("view_evidence_scorer", "view_evidence", depth, mask, K,
+                                        options, border_px, occluders);
+  return [&depth, in, options](const LibraryModel& model, const Similarity3d& T_camera_model) {
+    if (!in->window) return ViewEvidence{};
+    return detail::view_evidence_in(depth, in->inner, in->outer, *in->window, in->inner_depth,
+                                    model.mesh, T_camera_model, options, in->occluders_or_null(),
+                                    true);
   };
 }
 
@@ -1407,23 +1416,15 @@ template <class T>
 view_duel_scorer(const Image<T>& depth, const Mask& mask, const PinholeIntrinsics& K,
                  const ViewEvidenceOptions& options = {}, int border_px = 2,
                  const Mask& occluders = {}) {
-  detail::ScorerMasks masks = detail::scorer_masks("view_duel_scorer", mask, border_px, occluders);
-  auto inner = std::move(masks.inner), outer = std::move(masks.outer),
-       occ = std::move(masks.occluders);
-  detail::check_view_inputs("view_duel", depth, *inner, *outer, K, options,
-                            occ->data.empty() ? nullptr : occ.get());
-  const std::optional<MaskWindow> window =
-      mask_window(*outer, K, options.margin_px, options.margin_fraction);
-  const double inner_depth =
-      window ? detail::inner_mask_depth(depth, *inner, *window, options.depth_scale) : 0.0;
-  return
-      [&depth, inner, outer, occ, window, inner_depth, options](
-          const LibraryModel& model, const Similarity3d& T_incumbent, const Similarity3d& T_rival) {
-        if (!window) return ViewDuel{};
-        return detail::view_duel_in(depth, *inner, *outer, *window, inner_depth, model.mesh,
-                                    T_incumbent, model.mesh, T_rival, options,
-                                    occ->data.empty() ? nullptr : occ.get());
-      };
+  const auto in = detail::scorer_inputs("view_duel_scorer", "view_duel", depth, mask, K, options,
+                                        border_px, occluders);
+  return [&depth, in, options](const LibraryModel& model, const Similarity3d& T_incumbent,
+                               const Similarity3d& T_rival) {
+    if (!in->window) return ViewDuel{};
+    return detail::view_duel_in(depth, in->inner, in->outer, *in->window, in->inner_depth,
+                                model.mesh, T_incumbent, model.mesh, T_rival, options,
+                                in->occluders_or_null());
+  };
 }
 
 }  // namespace cadfit
