@@ -19,6 +19,19 @@ inline JsonValue duel_json(const cadfit::ModelFit& fit) {
           {"preference", fit.duel_preference}};
 }
 
+/// The JSON of a detection's support plane (`cadfit::support_plane`): {"found", "message",
+/// "occluded", "inliers", "object_gap_m", "normal", "offset_m"}.
+inline JsonValue support_plane_json(const cadfit::SupportPlane& support) {
+  return {
+      {"found", support.found()},
+      {"message", support.message},
+      {"occluded", support.occluded},
+      {"inliers", support.inliers},
+      {"object_gap_m", support.gap},
+      {"normal", {support.plane.normal.x(), support.plane.normal.y(), support.plane.normal.z()}},
+      {"offset_m", support.plane.offset}};
+}
+
 /// The JSON of one fitted detection: "index", "class", "points", "best_model", "transform"
 /// (4x4 rows, model -> camera), "scale" (model -> camera), "score", "silhouette", "free_space",
 /// "visibility", "support" (the support plane's part; 1 without a plane), "margin", "ambiguous",

@@ -153,13 +153,9 @@ struct ObjectReport {
   double silhouette = 0, free_space = 0, visibility = 0, margin = 0;
   double base = 0;     ///< the score without the view evidence (score / its parts)
   double support = 0;  ///< the support part of the best fit's evidence (`ModelFit::support`)
-  /// With --support on: whether the support plane was found, why not, whether a nearer
-  /// detection borders it, its inliers, the object's gap above it and its error against the true
-  /// table (normal angle, degrees; offset, metres).
-  bool support_used = false, support_found = false, support_occluded = false;
-  std::string support_message;
-  std::size_t support_inliers = 0;
-  double support_object_gap = 0, support_angle_deg = 0, support_offset_m = 0;
+  /// With --support on: the support plane (`ex::support_plane_json`) and its error against the
+  /// true table ("error_deg": the normals' angle; "offset_error_m"); null with --support off.
+  ex::JsonValue support_plane;
   bool ambiguous = false;
   /// The best fit's duel (`duel_json`: null when it won none).
   ex::JsonValue duel;
@@ -428,21 +424,19 @@ inline MethodRun run_method(const Config& c, const Library& lib, const cadfit::T
       if (c.support == "on") {
         const cadfit::SupportPlane sp =
             ex::support_plane_of(frame.depth_mm, o.detection, occluders, K, 0.001, clouds[i].cloud);
-        r.support_used = true;
-        r.support_found = sp.found();
-        r.support_occluded = sp.occluded;
-        r.support_message = sp.message;
-        r.support_inliers = sp.inliers;
-        r.support_object_gap = sp.gap;
+        double angle_deg = 0, offset_m = 0;
         if (sp.found()) {
           support = sp.plane;
           // The true table top (world z = 0) in the camera frame.
           const Eigen::Vector3d n = frame.T_camera_world.rotation.col(2);
           const double d = -n.dot(frame.T_camera_world.translation);
-          r.support_angle_deg =
+          angle_deg =
               std::acos(std::clamp(n.dot(sp.plane.normal), -1.0, 1.0)) * 180 / std::numbers::pi;
-          r.support_offset_m = sp.plane.offset - d;
+          offset_m = sp.plane.offset - d;
         }
+        r.support_plane = ex::support_plane_json(sp);
+        r.support_plane["error_deg"] = angle_deg;
+        r.support_plane["offset_error_m"] = offset_m;
       }
       if (c.score != "consistency") {  // "auto" and "evidence" alike, for both methods
         fopt.evidence = ex::view_evidence_of(frame.depth_mm, o.detection, K, 0.001, occluders, 0.0,
@@ -572,14 +566,7 @@ inline ex::JsonValue method_json(const MethodRun& run, const Summary& s) {
       o["free_space"] = r.free_space;
       o["visibility"] = r.visibility;
       o["support"] = r.support;
-      if (r.support_used)
-        o["support_plane"] = {{"found", r.support_found},
-                              {"message", r.support_message},
-                              {"occluded", r.support_occluded},
-                              {"inliers", r.support_inliers},
-                              {"object_gap_m", r.support_object_gap},
-                              {"error_deg", r.support_angle_deg},
-                              {"offset_error_m", r.support_offset_m}};
+      if (!r.support_plane.is_null()) o["support_plane"] = r.support_plane;
       o["margin"] = r.margin;
       o["ambiguous"] = r.ambiguous;
       o["rotation_error_deg"] = r.rotation_deg;

@@ -205,16 +205,7 @@ inline void fit_detection(const Config& c, const FrameInputs& in, Libraries& lib
         fit.best().status, "", fit.best().score, 1.0, 0.0, 0.0, /*not_converged_fails=*/true);
     if (ex::report_verdict(tool, verdict) != 0) ++out.suspect;
     list.push_back(ex::detection_json(d.index, cls, points, fit, library, verdict.message));
-    if (support)
-      list.back()["support_plane"] = {
-          {"found", support->found()},
-          {"message", support->message},
-          {"occluded", support->occluded},
-          {"inliers", support->inliers},
-          {"object_gap_m", support->gap},
-          {"normal",
-           {support->plane.normal.x(), support->plane.normal.y(), support->plane.normal.z()}},
-          {"offset_m", support->plane.offset}};
+    if (support) list.back()["support_plane"] = ex::support_plane_json(*support);
     out.placed.push_back({&library[fit.best().model_index].mesh, fit.best().T_camera_model,
                           ex::palette(out.placed.size()), ex::fit_label(d.index, fit, library)});
     out.scans.push_back(object.cloud);
