@@ -21,12 +21,13 @@ inline void add_halving_flag(CommandLine& cl, bool& halving) {
           "--init cube24 or so3-N; rigid and similarity methods)");
 }
 
-/// Declares --support on|off, --support-sigma M and --support-tolerance M on `cl`, bound to
-/// `support`, `sigma` and `tolerance` (their values are the defaults): the support plane in the
-/// view evidence (`cadfit::support_plane`, `ViewEvidenceOptions::support_plane`). One
-/// declaration for cadfit-rgbd and cadfit-demo, whose defaults differ.
+/// Declares --support on|off, --support-sigma M, --support-tolerance M and
+/// --support-sink-tolerance M on `cl`, bound to `support`, `sigma`, `tolerance` and
+/// `sink_tolerance` (their values are the defaults): the support plane in the view evidence
+/// (`cadfit::support_plane`, `ViewEvidenceOptions::support_plane`). One declaration for
+/// cadfit-rgbd and cadfit-demo, whose defaults differ.
 inline void add_support_flags(CommandLine& cl, std::string& support, double& sigma,
-                              double& tolerance) {
+                              double& tolerance, double& sink_tolerance) {
   cl.option("--support", support, "on|off",
             "the plane each object rests on, estimated from the frame around its detection, in "
             "the view evidence: a model floating above it or sunk into it costs "
@@ -43,6 +44,12 @@ inline void add_support_flags(CommandLine& cl, std::string& support, double& sig
             "(ViewEvidenceOptions::support_tolerance; default " +
                 std::to_string(tolerance) + ")")
       .require([](double s) { return s >= 0; }, "--support-tolerance must be >= 0");
+  cl.option("--support-sink-tolerance", sink_tolerance, "M",
+            "a model sunk into the support plane by at most this (metres; the larger of it and "
+            "--support-tolerance) costs nothing, one floating above it only up to "
+            "--support-tolerance (ViewEvidenceOptions::support_sink_tolerance; default " +
+                std::to_string(sink_tolerance) + ")")
+      .require([](double s) { return s >= 0; }, "--support-sink-tolerance must be >= 0");
 }
 
 /// Declares the method flags on `cl`, writing into `c` (whose values are the defaults: set

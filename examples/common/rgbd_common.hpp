@@ -91,19 +91,21 @@ inline cadfit::ViewEvidenceOptions evidence_options(double depth_scale, double o
 /// the depth image under the detection mask; see `cadfit::view_evidence`), for
 /// `FitOptions::evidence`.
 /// `occluders` and `occluder_weight` as for `depth_rescore`; `support` (none: off) the plane the
-/// object rests on (`support_plane_of`), with its `support_sigma` and `support_tolerance` (metres;
-/// see `cadfit::ViewEvidenceOptions`).
+/// object rests on (`support_plane_of`), with its `support_sigma`, `support_tolerance` and
+/// `support_sink_tolerance` (metres; see `cadfit::ViewEvidenceOptions`).
 template <class T>
-auto view_evidence_of(const cadfit::Image<T>& depth, const cadfit::Mask& mask,
-                      const cadfit::PinholeIntrinsics& K, double depth_scale,
-                      const cadfit::Mask& occluders = {}, double occluder_weight = 0.0,
-                      const std::optional<cadfit::PlaneEquation>& support = std::nullopt,
-                      double support_sigma = cadfit::ViewEvidenceOptions{}.support_sigma,
-                      double support_tolerance = cadfit::ViewEvidenceOptions{}.support_tolerance) {
+auto view_evidence_of(
+    const cadfit::Image<T>& depth, const cadfit::Mask& mask, const cadfit::PinholeIntrinsics& K,
+    double depth_scale, const cadfit::Mask& occluders = {}, double occluder_weight = 0.0,
+    const std::optional<cadfit::PlaneEquation>& support = std::nullopt,
+    double support_sigma = cadfit::ViewEvidenceOptions{}.support_sigma,
+    double support_tolerance = cadfit::ViewEvidenceOptions{}.support_tolerance,
+    double support_sink_tolerance = cadfit::ViewEvidenceOptions{}.support_sink_tolerance) {
   cadfit::ViewEvidenceOptions o = evidence_options(depth_scale, occluder_weight);
   o.support_plane = support;
   o.support_sigma = support_sigma;
   o.support_tolerance = support_tolerance;
+  o.support_sink_tolerance = support_sink_tolerance;
   return cadfit::view_evidence_scorer(depth, mask, K, o, 2, occluders);
 }
 

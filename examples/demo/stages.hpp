@@ -118,6 +118,7 @@ struct Config {
   std::string support = "on";
   double support_sigma = cadfit::ViewEvidenceOptions{}.support_sigma;  ///< see `support`
   double support_tolerance = 0.005;                                    ///< see `support`
+  double support_sink_tolerance = 0.0;  ///< --support-sink-tolerance M; see `support`
 };
 
 /// --diagnose: whether a miss is the search's or the score's. The true model is scored at its
@@ -439,8 +440,9 @@ inline MethodRun run_method(const Config& c, const Library& lib, const cadfit::T
         r.support_plane["offset_error_m"] = offset_m;
       }
       if (c.score != "consistency") {  // "auto" and "evidence" alike, for both methods
-        fopt.evidence = ex::view_evidence_of(frame.depth_mm, o.detection, K, 0.001, occluders, 0.0,
-                                             support, c.support_sigma, c.support_tolerance);
+        fopt.evidence =
+            ex::view_evidence_of(frame.depth_mm, o.detection, K, 0.001, occluders, 0.0, support,
+                                 c.support_sigma, c.support_tolerance, c.support_sink_tolerance);
         fopt.duel = ex::view_duel_of(frame.depth_mm, o.detection, K, 0.001, occluders);
       }
       const cadfit::DetectionFit fit = ex::fit_with(sc, clouds[i].cloud, libraries[k], fopt);

@@ -113,7 +113,8 @@ void declare_flags(ex::CommandLine& cl, rg::Config& c) {
                 std::to_string(c.duel) + ", the library's: off; cadfit-demo uses 4)")
       .require([](int n) { return n >= 0 && n <= 100000; },
                [](int n) { return "--duel must be in [0, 100000], got " + std::to_string(n); });
-  ex::add_support_flags(cl, c.support, c.support_sigma, c.support_tolerance);
+  ex::add_support_flags(cl, c.support, c.support_sigma, c.support_tolerance,
+                        c.support_sink_tolerance);
   cl.option("--axis-turns", c.fit_options.axis_turns, "N",
             "also start every model with its up axis along the object cloud's axis of "
             "revolution, both ways, at N turns about it, 0..360 (FitOptions::axis_turns; "

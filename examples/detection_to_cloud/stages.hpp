@@ -58,7 +58,8 @@ struct Config {
   std::string support = "off";
   double support_sigma = cadfit::ViewEvidenceOptions{}.support_sigma;  ///< see `support`
   double support_tolerance = 0.005;                                    ///< see `support`
-  bool halving = false;  ///< --halving: MultiStartOptions::halving at its defaults
+  double support_sink_tolerance = 0.0;  ///< --support-sink-tolerance M; see `support`
+  bool halving = false;                 ///< --halving: MultiStartOptions::halving at its defaults
   /// --no-scale-icp-starts: CPD without the scale-ICP starts the library runs beside its own
   /// when the view evidence is set (`FitOptions::scale_icp_starts_with_evidence`).
   bool no_scale_icp_starts = false;
@@ -186,7 +187,7 @@ inline void fit_detection(const Config& c, const FrameInputs& in, Libraries& lib
         out.depth, d.mask, out.K, in.depth_scale, occluders, c.occluder_weight,
         support && support->found() ? std::optional<cadfit::PlaneEquation>(support->plane)
                                     : std::nullopt,
-        c.support_sigma, c.support_tolerance);
+        c.support_sigma, c.support_tolerance, c.support_sink_tolerance);
     fit_options.duel =
         ex::view_duel_of(out.depth, d.mask, out.K, in.depth_scale, occluders, c.occluder_weight);
     fit_options.progress = [&](std::size_t done, std::size_t total, const cadfit::ModelFit& f) {

@@ -273,3 +273,52 @@ TEST_CASE("view_evidence support: bad sigma or plane refused", "[support]") {
       cadfit::view_evidence(f.depth, f.object, table_K, object_box, f.T_camera_object, o),
       cadfit::Error);
 }
+
+// The asymmetric band (support_sink_tolerance): a model sunk into its table by less than the
+// band costs nothing, one lifted off it by the same amount costs as without the band; the
+// closed form of each from the gap the evidence reports.
+TEST_CASE("view_evidence support: a sink tolerance forgives sinking, not floating", "[support]") {
+  const TableFrame f = make_table_frame();
+  const cadfit::SupportPlane sp =
+      cadfit::support_plane(f.depth, f.object, cadfit::Mask{}, table_K, object_points(f), metres());
+  REQUIRE(sp.found());
+  cadfit::ViewEvidenceOptions sym = evidence_options();
+  sym.support_plane = sp.plane;
+  const double sigma = sym.support_sigma;
+  cadfit::ViewEvidenceOptions asym = sym;
+  asym.support_sink_tolerance = 3.0 * sigma;
+  const auto evidence = [&](double lift, const cadfit::ViewEvidenceOptions& o) {
+    cadfit::Similarity3d T = f.T_camera_object;
+    T.translation += lift * f.normal;
+    return cadfit::view_evidence(f.depth, f.object, table_K, object_box, T, o);
+  };
+  for (const double lift : {-2.0 * sigma, 2.0 * sigma, -4.0 * sigma}) {
+    const cadfit::ViewEvidence s = evidence(lift, sym), a = evidence(lift, asym);
+    CHECK(a.support_gap == s.support_gap);
+    CHECK(a.silhouette == s.silhouette);
+    const double gap = a.support_gap;
+    CHECK(std::abs(gap - lift) < 0.0015);  // the plane estimate's error only
+    CHECK(s.support == Approx(std::exp(-0.5 * (gap / sigma) * (gap / sigma))).epsilon(1e-12));
+    const double excess = gap < 0 ? std::max(0.0, -gap - 3.0 * sigma) : gap;
+    CHECK(a.support == Approx(std::exp(-0.5 * (excess / sigma) * (excess / sigma))).epsilon(1e-12));
+    CHECK(a.score == Approx(s.score / s.support * a.support).epsilon(1e-12));
+  }
+  CHECK(evidence(-2.0 * sigma, asym).support == 1.0);                                // forgiven
+  CHECK(evidence(2.0 * sigma, asym).support == evidence(2.0 * sigma, sym).support);  // not
+  CHECK(evidence(-4.0 * sigma, asym).support < 0.85);  // about 1 sigma past the band: costs
+  // A sink tolerance below support_tolerance changes nothing: the band is the larger of the two.
+  cadfit::ViewEvidenceOptions wide = sym, wide_sink = sym;
+  wide.support_tolerance = 0.004;
+  wide_sink.support_tolerance = 0.004;
+  wide_sink.support_sink_tolerance = 0.001;
+  for (const double lift : {-0.008, 0.008}) {
+    CHECK(evidence(lift, wide).support == evidence(lift, wide_sink).support);
+    CHECK(evidence(lift, wide).score == evidence(lift, wide_sink).score);
+  }
+  // Refused: a negative or NaN sink tolerance.
+  for (const double bad : {-0.001, std::numeric_limits<double>::quiet_NaN()}) {
+    cadfit::ViewEvidenceOptions o = asym;
+    o.support_sink_tolerance = bad;
+    CHECK_THROWS_AS(evidence(0.0, o), cadfit::Error);
+  }
+}

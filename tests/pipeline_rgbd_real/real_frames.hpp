@@ -84,7 +84,8 @@ struct Outcome {
 template <class Solver>
 Outcome run_case(const Case& c, const Solver& solver, std::size_t cloud_points,
                  std::size_t model_points, bool evidence,
-                 const std::function<void(cadfit::FitOptions&)>& tune = {}, bool support = false) {
+                 const std::function<void(cadfit::FitOptions&)>& tune = {}, bool support = false,
+                 double support_tolerance = 0.005, double support_sink_tolerance = 0.0) {
   const fs::path depth_path =
       cadfit_test::data_path("rgbd/ycb_video_posecnn_demo/" + c.frame + "-depth.png");
   const auto depth = cadfit::read_png_u16(depth_path.string());
@@ -130,8 +131,10 @@ Outcome run_case(const Case& c, const Solver& solver, std::size_t cloud_points,
     support_found = sp.found();
     if (sp.found()) vo.support_plane = sp.plane;
     // The fits of these frames sink 4-5 mm into the estimated shelf without the support (a bias
-    // of the real depth); cadfit-rgbd's 5 mm tolerance absorbs it (see README).
-    vo.support_tolerance = 0.005;
+    // of the real depth); cadfit-rgbd's 5 mm tolerance absorbs it (see README), as does a
+    // band for sinking only (support_sink_tolerance).
+    vo.support_tolerance = support_tolerance;
+    vo.support_sink_tolerance = support_sink_tolerance;
   }
   if (evidence) fo.evidence = cadfit::view_evidence_scorer(depth, mask, ycb_K, vo, 2, occluders);
   if (tune) tune(fo);

@@ -68,6 +68,16 @@ TEST_CASE("real frames, scale-ICP with view evidence: the YCB mesh first, scale 
 // right side at the last can pixel), and the scale-1.0 model extends 5-11 px below it: at the
 // fitted depth the frame shows the can ~3-5% smaller than its mesh. A 2 px wider border (4 px)
 // gives 0.929, the mask dilated by 2 px 0.949: neither reaches 3%.
+// Probed further: the estimated shelf agrees with the table near the contact (median residual
+// at most 1.1 mm within 8 px of the mask, 0.6 mm farther out) and the can's observed top lies
+// 101.3 mm above it (99th percentile; mesh 101.9 mm), so neither the plane nor the frame's metric
+// scale explains the 7% (a depth factor 3% larger scales every fit by 3%: mustard 0.982 -> 1.011,
+// lying can 1.021 -> 1.051, this can 0.929 -> 0.971). At scale 1 the model must sink ~4 mm into the
+// shelf to match the observed surface. The colour edges lie 1-2 px above the depth edges in 000001
+// (the colour gradient at the depth edges peaks at a (+1, -2) px shift; 000002 (0, -1), flat):
+// the masks moved onto the depth give 0.963 here (CPD 0.956; mustard 1.001, lying can 1.012),
+// but one pixel more either way gives 0.934-0.964, and the shift estimated from the edges was
+// not stable (from (0, 0) to (3, 0) px with the edge threshold), so nothing applies it.
 TEST_CASE("real frames, scale-ICP: the occluded can of frame 000001 within 3%",
           "[pipeline_rgbd_real][heavy][!mayfail]") {
   CADFIT_REQUIRE_DATA(d1, "rgbd/ycb_video_posecnn_demo/000001-depth.png");
@@ -99,6 +109,29 @@ TEST_CASE("real frames, scale-ICP with the support plane: the plane found, the Y
     CHECK(o.support > 0.5);
     if (!occluded_can) CHECK(std::abs(o.scale - 1.0) < 0.03);
   }
+}
+
+// The asymmetric band (ViewEvidenceOptions::support_sink_tolerance): a fit sunk into the shelf
+// by up to 5 mm is forgiven, one floating above it is not (tolerance 0). Measured (scale, the
+// symmetric 5 mm band -> this): mustard 0.982 -> 0.982, the lying can of 000002 1.015 -> 1.015,
+// the occluded can of 000001 0.929 -> 0.946 (it floated 1.0 mm above the shelf; now 0.2 mm).
+// Truth is scale 1: the occluded can comes closer to it, the other two stay within 3%.
+TEST_CASE("real frames, scale-ICP with a support that forgives sinking only",
+          "[pipeline_rgbd_real][heavy][support]") {
+  CADFIT_REQUIRE_DATA(d1, "rgbd/ycb_video_posecnn_demo/000001-depth.png");
+  CADFIT_REQUIRE_DATA(m1, "meshes/ycb/robosandbox_google16k/006_mustard_bottle_visual.obj");
+  CADFIT_REQUIRE_DATA(s1, "meshes/sweethome3d/cups/plasticCup/plasticCup.obj");
+  for (const Case& c : {mustard_1, can_2}) {
+    const Outcome o = run_case(c, make_sicp(), 600, 800, true, {}, true, 0.0, 0.005);
+    CHECK(o.support_found);
+    CHECK(o.best == c.ycb);
+    CHECK(std::abs(o.scale - 1.0) < 0.03);
+  }
+  const Outcome sym = run_case(can_1, make_sicp(), 400, 600, true, {}, true, 0.005, 0.0);
+  const Outcome asym = run_case(can_1, make_sicp(), 400, 600, true, {}, true, 0.0, 0.005);
+  CAPTURE(sym.scale, asym.scale);
+  CHECK(asym.best == can_1.ycb);
+  CHECK(std::abs(asym.scale - 1.0) < std::abs(sym.scale - 1.0));
 }
 
 TEST_CASE("real frames: two models that explain the view equally are flagged ambiguous",

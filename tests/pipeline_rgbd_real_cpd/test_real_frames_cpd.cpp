@@ -61,6 +61,28 @@ TEST_CASE("real frames, CPD: the occluded can of frame 000001 within 3%",
   CHECK(std::abs(o.scale - 1.0) < 0.03);
 }
 
+// CPD with the support plane in a band for sinking only (tolerance 0 above the shelf, 5 mm
+// into it; ViewEvidenceOptions::support_sink_tolerance). Measured (scale, the symmetric 5 mm
+// band -> this): mustard 0.993 -> 0.976, the lying can of 000002 1.026 -> 1.026, the occluded
+// can of 000001 0.940 -> 0.961 (it floated 0.7 mm above the shelf; now 0.1 mm). Truth is 1.
+TEST_CASE("real frames, CPD with a support that forgives sinking only",
+          "[pipeline_rgbd_real][heavy][support]") {
+  CADFIT_REQUIRE_DATA(d1, "rgbd/ycb_video_posecnn_demo/000001-depth.png");
+  CADFIT_REQUIRE_DATA(m1, "meshes/ycb/robosandbox_google16k/006_mustard_bottle_visual.obj");
+  CADFIT_REQUIRE_DATA(s1, "meshes/sweethome3d/cups/plasticCup/plasticCup.obj");
+  const Outcome mustard = run_case(mustard_1, make_cpd(), 250, 400, true, {}, true, 0.0, 0.005);
+  CHECK(mustard.best == mustard_1.ycb);
+  CHECK(std::abs(mustard.scale - 1.0) < 0.03);
+  const Outcome lying = run_case(can_2, make_cpd(), 400, 600, true, {}, true, 0.0, 0.005);
+  CHECK(lying.best == can_2.ycb);
+  CHECK(std::abs(lying.scale - 1.0) < 0.03);
+  const Outcome sym = run_case(can_1, make_cpd(), 400, 600, true, {}, true, 0.005, 0.0);
+  const Outcome asym = run_case(can_1, make_cpd(), 400, 600, true, {}, true, 0.0, 0.005);
+  CAPTURE(sym.scale, asym.scale);
+  CHECK(asym.best == can_1.ycb);
+  CHECK(std::abs(asym.scale - 1.0) < std::abs(sym.scale - 1.0));
+}
+
 // Cheap (not [heavy], so the sanitizer build runs a case of this executable too): the options
 // these cases turn on are checked before any solve.
 TEST_CASE(

@@ -81,6 +81,13 @@ struct ViewEvidenceOptions {
   /// default): every millimetre counts. Real frames (YCB-Video 000001, 000002) fit their objects
   /// 4-5 mm into the estimated shelf, which a tolerance absorbs.
   double support_tolerance = 0.0;
+  /// A model sunk into the plane by at most max(support_tolerance, support_sink_tolerance)
+  /// (camera units, ≥ 0) costs nothing, one floating above it only up to `support_tolerance`:
+  /// an asymmetric band for a sensor whose objects' depth lies behind its table's near the
+  /// contact (the real frames above) while a model floating above its table stays a
+  /// contradiction. 0 (the default): the band is `support_tolerance` both ways, and the score
+  /// has exactly the bits it has without this option.
+  double support_sink_tolerance = 0.0;
 };
 
 /// Pixel counts of `view_evidence` and the three scores they give (each in [0, 1], 1 = no
@@ -112,7 +119,8 @@ struct ViewEvidence {
   double free_space = 0.0;  ///< 1 − free_space_violations / observed
   double visibility = 0.0;  ///< supported / in_mask_observed
   /// exp(−½ (support_gap / σ)²) with `ViewEvidenceOptions::support_plane` (σ its
-  /// `support_sigma`; |support_gap| less its `support_tolerance`); 1 without a plane.
+  /// `support_sigma`; |support_gap| less its `support_tolerance`, a sunk gap less the larger of
+  /// it and `support_sink_tolerance`); 1 without a plane.
   double support = 1.0;
   /// The model's lowest point above the support plane (`support_gap`; < 0: sunk into it), camera
   /// units; 0 without a plane.
@@ -157,6 +165,7 @@ void check_view_inputs(const char* who, const Image<T>& depth, const Mask& inner
       !(options.occluded_weight >= 0 && options.occluded_weight <= 1) ||
       !(options.known_occluder_weight >= 0 && options.known_occluder_weight <= 1) ||
       !(options.support_sigma > 0) || !(options.support_tolerance >= 0) ||
+      !(options.support_sink_tolerance >= 0) ||
       (options.support_plane && !(options.support_plane->normal.allFinite() &&
                                   std::isfinite(options.support_plane->offset) &&
                                   std::abs(options.support_plane->normal.norm() - 1.0) < 1e-6)))
@@ -164,7 +173,7 @@ void check_view_inputs(const char* who, const Image<T>& depth, const Mask& inner
                 std::string(who) +
                     ": need depth_scale > 0, tolerances >= 0 (not both 0), margins >= 0, "
                     "mask_depth_band > 0, occluded weights in [0, 1], support_sigma > 0, "
-                    "support_tolerance >= 0 and a "
+                    "support_tolerance >= 0, support_sink_tolerance >= 0 and a "
                     "finite support plane with a unit normal");
 }
 
@@ -263,8 +272,11 @@ template <class T>
   e.score = e.silhouette * e.free_space * e.visibility;
   if (options.support_plane) {
     e.support_gap = support_gap(mesh, T_camera_model, *options.support_plane);
-    const double g =
-        std::max(0.0, std::abs(e.support_gap) - options.support_tolerance) / options.support_sigma;
+    const double g = (e.support_gap < 0.0
+                          ? std::max(0.0, -e.support_gap - std::max(options.support_tolerance,
+                                                                    options.support_sink_tolerance))
+                          : std::max(0.0, e.support_gap - options.support_tolerance)) /
+                     options.support_sigma;
     e.support = std::exp(-0.5 * g * g);
     e.score *= e.support;
   }
