@@ -73,11 +73,18 @@ TEST_CASE("real frames, scale-ICP with view evidence: the YCB mesh first, scale 
 // 101.3 mm above it (99th percentile; mesh 101.9 mm), so neither the plane nor the frame's metric
 // scale explains the 7% (a depth factor 3% larger scales every fit by 3%: mustard 0.982 -> 1.011,
 // lying can 1.021 -> 1.051, this can 0.929 -> 0.971). At scale 1 the model must sink ~4 mm into the
-// shelf to match the observed surface. The colour edges lie 1-2 px above the depth edges in 000001
-// (the colour gradient at the depth edges peaks at a (+1, -2) px shift; 000002 (0, -1), flat):
-// the masks moved onto the depth give 0.963 here (CPD 0.956; mustard 1.001, lying can 1.012),
-// but one pixel more either way gives 0.934-0.964, and the shift estimated from the edges was
-// not stable (from (0, 0) to (3, 0) px with the edge threshold), so nothing applies it.
+// shelf to match the observed surface. The lying can of 000002 shows it without a model or a mask
+// edge: a circle fitted to its body's depth across its axis (the middle 60% of its length, 5084
+// points) has radius 32.6 mm (mesh body 32.9 mm: the metric scale holds to 1%) and its centre
+// 30.1 mm above the plane, so the can's depth lies 2.5 mm into the table's (circle rms 2.8 mm).
+// Across the middle half of its height this can's depth ends 3 px (median over 68 rows; the lying
+// can's 4 px) inside the mask's right edge, with no depth or the background between: the depth
+// loses the outer ~2.5 mm of the silhouette that the colour image shows. The
+// colour edges lie 1-2 px above the depth edges in 000001 (the colour gradient at the depth edges
+// peaks at a (+1, -2) px shift; 000002 (0, -1), flat): the masks moved onto the depth give 0.963
+// here (CPD 0.956; mustard 1.001, lying can 1.012), but one pixel more either way gives
+// 0.934-0.964, and the shift estimated from the edges was not stable (from (0, 0) to (3, 0) px with
+// the edge threshold), so nothing applies it.
 TEST_CASE("real frames, scale-ICP: the occluded can of frame 000001 within 3%",
           "[pipeline_rgbd_real][heavy][!mayfail]") {
   CADFIT_REQUIRE_DATA(d1, "rgbd/ycb_video_posecnn_demo/000001-depth.png");
