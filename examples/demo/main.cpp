@@ -100,7 +100,8 @@ bool parse_flags(int argc, char** argv, dm::Config& c) {
   cl.option("--finish-models", c.finish_models, "N",
             "refine, polish and scale-search only the N models whose best start scores highest "
             "(0: all; default " +
-                std::to_string(c.finish_models) + ")");
+                std::to_string(dm::sicp_finish_models) + " for scale-ICP, " +
+                std::to_string(c.finish_models) + " for CPD)");
   cl.option("--coarse-points", c.coarse_points, "N",
             "coarse to fine: every start first on N strided cloud points for --coarse-iterations "
             "rounds, the --fine-starts best of each model on all points (0: off; default " +
@@ -112,6 +113,10 @@ bool parse_flags(int argc, char** argv, dm::Config& c) {
             "starts per model solved on all points after the coarse pass (default " +
                 std::to_string(c.fine_starts) + ")")
       .require([](int n) { return n >= 0; }, "--fine-starts must be >= 0");
+  cl.option("--iterations", c.iterations, "N",
+            "iterations of each start's solve at most (0: the method's default, 60 for "
+            "scale-ICP and 30 for CPD)")
+      .require([](int n) { return n >= 0; }, "--iterations must be >= 0");
   cl.option("--settle", c.settle, "N",
             "settle solve of an unconverged fit, at most N scale-ICP rounds (0: off; default " +
                 std::to_string(c.settle) + ")")
@@ -189,6 +194,7 @@ bool parse_flags(int argc, char** argv, dm::Config& c) {
           "its true pose, and every model fitted from the true pose (slower)");
   if (!cl.parse(argc, argv)) return false;
   c.score_search_given = cl.given("--score-search");
+  c.finish_models_given = cl.given("--finish-models");
   c.methods = split_methods(c.methods_list);
   if (c.threads > 0) cadfit::set_threads(c.threads);
   return true;

@@ -56,6 +56,14 @@ inline constexpr int sicp_axis_turns = 6;
 /// CPD keeps 4: with 15 its gross misses go 1 -> 2 on seeds 1-6 (seed 1's mug_04 found, its
 /// handle hidden behind the body and 26 deg off).
 inline constexpr std::size_t sicp_score_search = 15;
+/// Models finished for scale-ICP by default (FitOptions::finish_models; --finish-models): the 6
+/// whose best first-pass start scores highest go through the refinement, polish, scale search
+/// and settle; the score search still moves every model (`sicp_score_search`). Seeds 1-6, 1
+/// thread, 0 -> 6: top-1 16/18, 1 gross miss, median size error 0.76% either way; seeds 7-12:
+/// 12/18 either way, gross misses 2 -> 1, 0.96% -> 0.93%; CPU of the 36 scale-ICP detections
+/// 135.5 -> 114.7 s (-15%).
+/// CPD keeps all (0): with 6 its top-1 goes 12/18 -> 10/18 and 14/18 -> 9/18.
+inline constexpr std::size_t sicp_finish_models = 6;
 
 /// What the command line asks for.
 struct Config {
@@ -69,13 +77,17 @@ struct Config {
   std::string score = "auto";        ///< --score consistency|evidence|auto
   int refine = 3, scale_search = 2;  ///< --refine, --scale-search
   bool halving = false;              ///< --halving: the starts race (MultiStartOptions::halving)
-  /// --finish-models N: FitOptions::finish_models (the library default unless given)
+  /// --finish-models N: FitOptions::finish_models; unless given, `sicp_finish_models` for
+  /// scale-ICP and the library default (all) for CPD.
   std::size_t finish_models = cadfit::FitOptions{}.finish_models;
+  bool finish_models_given = false;  ///< whether --finish-models was given
   /// --coarse-points N, --coarse-iterations N, --fine-starts N: FitOptions::coarse_points,
   /// coarse_iterations and fine_starts (the library defaults unless given)
   std::size_t coarse_points = cadfit::FitOptions{}.coarse_points;
   int coarse_iterations = cadfit::FitOptions{}.coarse_iterations;  ///< see `coarse_points`
   int fine_starts = cadfit::FitOptions{}.fine_starts;              ///< see `coarse_points`
+  /// --iterations N: the first-pass solver's iteration limit (0: 60 for scale-ICP, 30 for CPD)
+  int iterations = 0;
   int settle =
       cadfit::FitOptions{}.settle_iterations;  ///< --settle N: FitOptions::settle_iterations
   /// --scale-icp-starts 0|1: FitOptions::scale_icp_starts and scale_icp_starts_with_evidence
@@ -357,6 +369,7 @@ inline MethodRun run_method(const Config& c, const Library& lib, const cadfit::T
   sc.method = method;
   const bool cpd = method == "cpd";
   if (cpd) sc.max_iterations = 30;
+  if (c.iterations > 0) sc.max_iterations = c.iterations;
   run.cloud_points = cpd ? cpd_cloud_points : c.cloud_points;
   run.model_points = cpd ? cpd_model_points : c.model_points;
   const std::vector<cadfit::ModelLibrary> libraries = lib.sampled(run.model_points);
@@ -376,7 +389,7 @@ inline MethodRun run_method(const Config& c, const Library& lib, const cadfit::T
   if (c.halving) fopt.multi_start.halving = cadfit::HalvingSchedule{};
   fopt.refine_starts = c.refine;
   fopt.scale_search_starts = c.scale_search;
-  fopt.finish_models = c.finish_models;
+  fopt.finish_models = c.finish_models_given || cpd ? c.finish_models : sicp_finish_models;
   fopt.coarse_points = c.coarse_points;
   fopt.coarse_iterations = c.coarse_iterations;
   fopt.fine_starts = c.fine_starts;
