@@ -52,6 +52,31 @@ inline void add_support_flags(CommandLine& cl, std::string& support, double& sig
       .require([](double s) { return s >= 0; }, "--support-sink-tolerance must be >= 0");
 }
 
+/// Declares --turn-range on|off (`FitOptions::turn_range`: the best model's range of turns about
+/// its up axis that the frame cannot tell apart from its pose, in the JSON), --turn-rescue
+/// on|off (`FitOptions::turn_rescue`) and --turn-centre on|off (`FitOptions::turn_centre`) on
+/// `cl`, their defaults the values `range`, `rescue` and `centre` hold.
+inline void add_turn_flags(CommandLine& cl, std::string& range, std::string& rescue,
+                           std::string& centre) {
+  const auto on_off = [](const std::string& s) { return s == "on" || s == "off"; };
+  cl.option("--turn-range", range, "on|off",
+            "the best model's range of turns about its up axis that the frame cannot tell apart "
+            "from its pose (a mug's handle hidden behind its body), as turn_range_deg and "
+            "turn_ambiguous in the JSON (FitOptions::turn_range; default " +
+                range + ")")
+      .require(on_off, "--turn-range must be on or off");
+  cl.option("--turn-rescue", rescue, "on|off",
+            "with --turn-range on: move the pose to a turn that explains the frame clearly "
+            "better (FitOptions::turn_rescue; default " +
+                rescue + ")")
+      .require(on_off, "--turn-rescue must be on or off");
+  cl.option("--turn-centre", centre, "on|off",
+            "with --turn-range on: move the pose to the middle of an ambiguous range "
+            "(FitOptions::turn_centre; default " +
+                centre + ")")
+      .require(on_off, "--turn-centre must be on or off");
+}
+
 /// Declares the method flags on `cl`, writing into `c` (whose values are the defaults: set
 /// `c.method` or `c.init` first for a tool whose defaults differ). After `cl.parse`, `c` holds
 /// checked values and `c.scale_given` says whether --scale-min or --scale-max was given.

@@ -19,6 +19,18 @@ inline JsonValue duel_json(const cadfit::ModelFit& fit) {
           {"preference", fit.duel_preference}};
 }
 
+/// The turn range of a fit (`FitOptions::turn_range`) into `out`: "turn_range_deg" [lo, hi]
+/// (degrees about the model's up axis, relative to the pose), "turn_ambiguous", "turn_shift_deg"
+/// (the turn the stage applied), "turn_rescued", "turn_centred"; nothing when it did not run.
+inline void add_turn_json(const cadfit::ModelFit& fit, JsonValue& out) {
+  if (!fit.turn_ranged) return;
+  out["turn_range_deg"] = {fit.turn_lo_deg, fit.turn_hi_deg};
+  out["turn_ambiguous"] = fit.turn_ambiguous;
+  out["turn_shift_deg"] = fit.turn_shift_deg;
+  out["turn_rescued"] = fit.turn_rescued;
+  out["turn_centred"] = fit.turn_centred;
+}
+
 /// The JSON of a detection's support plane (`cadfit::support_plane`): {"found", "message",
 /// "occluded", "inliers", "object_gap_m", "normal", "offset_m"}.
 inline JsonValue support_plane_json(const cadfit::SupportPlane& support) {
@@ -36,8 +48,8 @@ inline JsonValue support_plane_json(const cadfit::SupportPlane& support) {
 /// (4x4 rows, model -> camera), "scale" (model -> camera), "score", "silhouette", "free_space",
 /// "visibility", "support" (the support plane's part; 1 without a plane), "margin", "ambiguous",
 /// "inlier_rate", "rmse", "status" (the best fit's solver status), "message" (what is wrong with
-/// the best fit, empty when nothing), "ranking"; and "duel" (`duel_json`) when the best pose won
-/// its duel.
+/// the best fit, empty when nothing), "ranking"; "duel" (`duel_json`) when the best pose won
+/// its duel; the turn range's fields (`add_turn_json`) when it ran.
 inline JsonValue detection_json(int index, const std::string& cls, std::size_t points,
                                 const cadfit::DetectionFit& fit,
                                 const cadfit::ModelLibrary& library,
@@ -72,6 +84,7 @@ inline JsonValue detection_json(int index, const std::string& cls, std::size_t p
                    {"message", message},
                    {"ranking", std::move(ranking)}};
   if (best.dueled) out["duel"] = duel_json(best);
+  add_turn_json(best, out);
   return out;
 }
 

@@ -131,6 +131,17 @@ struct Config {
   double support_sigma = cadfit::ViewEvidenceOptions{}.support_sigma;  ///< see `support`
   double support_tolerance = 0.005;                                    ///< see `support`
   double support_sink_tolerance = 0.0;  ///< --support-sink-tolerance M; see `support`
+  /// --turn-range, --turn-rescue, --turn-centre on|off (`ex::add_turn_flags`;
+  /// FitOptions::turn_range, turn_rescue, turn_centre), with the view evidence only. Seeds
+  /// 1-12, 1 thread, off -> on (rescue on, centre off): scale-ICP unchanged (28/36 top-1, 3
+  /// gross, 0.82%); CPD top-1 26/36, median size error 0.69% either way, gross misses 5 -> 4
+  /// (seed 11's mug_08, its handle in view but 110 deg off, rescued to 0.5 deg); +0.4% CPU.
+  /// Every hidden-handle miss is flagged turn_ambiguous with the truth inside its range. Centre
+  /// on as well: CPD gross 4 -> 3 (seed 8's mug_14 45 -> 7 deg) but scale-ICP 3 -> 4 (seed 5's
+  /// mug_02 9.7 -> 19.7 deg, seed 9's mug_10 1.3 -> 26 deg), so off.
+  std::string turn_range = "on";
+  std::string turn_rescue = "on";   ///< see `turn_range`
+  std::string turn_centre = "off";  ///< see `turn_range`
 };
 
 /// --diagnose: whether a miss is the search's or the score's. The true model is scored at its
@@ -154,6 +165,15 @@ struct Diagnosis {
   /// The true model's own fit in the ranking against the truth: up-axis angle (degrees), full
   /// rotation angle (degrees), translation (metres) and scale ratio (fitted / true).
   double true_up_deg = 0, true_rot_deg = 0, true_translation_m = 0, true_scale_ratio = 0;
+  /// Whether the view can tell the truth's turn (with the duel): the true model at the true
+  /// pose against itself turned by the chosen fit's turn about the up axis (the turn of
+  /// Rtᵀ·Re about z; a mug found for a mug only): the pixels where the two renders differ and
+  /// the turned pose's extra cost on them (`ViewDuel`; ≤ the turn range's noise: the view's
+  /// limit, the handle hidden), and the turn range about the true pose (`cadfit::turn_range`,
+  /// degrees; it holds `turn_error_deg` when the view cannot decide). `turn_checked` when run.
+  bool turn_checked = false;
+  double turn_error_deg = 0, turn_differing = 0, turn_extra_cost = 0;
+  double truth_turn_lo_deg = 0, truth_turn_hi_deg = 0;
 };
 
 /// One object's result for one method, against its ground truth.
@@ -172,6 +192,11 @@ struct ObjectReport {
   bool ambiguous = false;
   /// The best fit's duel (`duel_json`: null when it won none).
   ex::JsonValue duel;
+  /// The best fit's turn range (`ex::add_turn_json`; empty without --turn-range on), and, for a
+  /// mug found for a mug, the rotation error of the nearest pose in that range (degrees: 0 when
+  /// the truth's turn lies in it; < 0 when the range did not run).
+  ex::JsonValue turn = ex::JsonValue::object();
+  double rotation_in_range_deg = -1;
   Diagnosis diagnosis;  ///< with --diagnose
   std::string error;
 };
@@ -315,6 +340,14 @@ inline void measure(const cadfit::TabletopObject& o, const cadfit::NamedMesh& tr
   const double h_true = o.T_camera_model.scale * model_height(truth.mesh);
   const double h_est = best.T_camera_model.scale * model_height(found.mesh);
   r.size_error = std::abs(h_est - h_true) / h_true;
+  if (best.turn_ranged && !r.revolution) {
+    // The nearest pose of the range [lo, hi] about the fit's up axis, at 0.5 deg steps.
+    double nearest = 180;
+    for (double a = best.turn_lo_deg; a <= best.turn_hi_deg + 1e-9; a += 0.5)
+      nearest = std::min(
+          nearest, rotation_deg(Rt, cadfit::turned_about_up(best.T_camera_model, a).rotation));
+    r.rotation_in_range_deg = nearest;
+  }
 }
 
 /// --diagnose for one object (see `Diagnosis`): `fit` is the pipeline's ranking of `library`
@@ -348,6 +381,23 @@ inline Diagnosis diagnose(const ex::RgbdSolverConfig& sc, const cadfit::CloudD& 
     d.at_truth_silhouette = ev.silhouette;
     d.at_truth_free_space = ev.free_space;
     d.at_truth_visibility = ev.visibility;
+  }
+  const auto& best = fit.best();
+  if (options.duel && best.model_index == j && lib.all[o.model_index].name.rfind("mug_", 0) == 0) {
+    const Eigen::Matrix3d D = o.T_camera_model.rotation.transpose() * best.T_camera_model.rotation;
+    d.turn_checked = true;
+    d.turn_error_deg = std::atan2(D(1, 0), D(0, 0)) * 180 / std::numbers::pi;
+    const cadfit::LibraryModel& m = library[j];
+    const auto duel = [&](const cadfit::Similarity3d& a, const cadfit::Similarity3d& b) {
+      return options.duel(m, a, b);
+    };
+    const cadfit::ViewDuel q =
+        duel(o.T_camera_model, cadfit::turned_about_up(o.T_camera_model, d.turn_error_deg));
+    d.turn_differing = static_cast<double>(q.differing);
+    d.turn_extra_cost = q.cost_b - q.cost_a;
+    const cadfit::TurnRange tr = cadfit::turn_range(duel, o.T_camera_model, options.turn);
+    d.truth_turn_lo_deg = tr.lo_deg;
+    d.truth_turn_hi_deg = tr.hi_deg;
   }
   options.progress = {};
   options.multi_start.initial_guesses = {o.T_camera_model.inverse()};
@@ -410,6 +460,9 @@ inline MethodRun run_method(const Config& c, const Library& lib, const cadfit::T
   fopt.score_search_models = c.score_search_given || cpd ? c.score_search : sicp_score_search;
   fopt.duel_models = c.duel;
   fopt.duel_turns = c.duel_turns;
+  fopt.turn_range = c.turn_range == "on";
+  fopt.turn_rescue = c.turn_rescue == "on";
+  fopt.turn_centre = c.turn_centre == "on";
   const auto m0 = std::chrono::steady_clock::now();
   const std::clock_t c0 = std::clock();
   for (std::size_t i = 0; i < frame.objects.size(); ++i) {
@@ -473,6 +526,7 @@ inline MethodRun run_method(const Config& c, const Library& lib, const cadfit::T
       r.margin = fit.margin;
       r.ambiguous = fit.ambiguous;
       r.duel = ex::duel_json(best);
+      ex::add_turn_json(best, r.turn);
       measure(o, truth, lib.all[best_all], best, r);
       if (c.diagnose)
         r.diagnosis = diagnose(sc, clouds[i].cloud, libraries[k], lib, k, o, fopt, fit);
@@ -559,6 +613,15 @@ inline Summary print_table(const MethodRun& run) {
           verdict, d.true_up_deg, d.true_rot_deg, 1000 * d.true_translation_m, d.true_scale_ratio,
           r.base, r.silhouette, r.free_space, r.visibility, d.at_truth_base, d.at_truth_silhouette,
           d.at_truth_free_space, d.at_truth_visibility);
+      if (d.turn_checked)
+        std::printf(
+            "  turn: the fit %.1f deg from the truth about the up axis; the truth turned so "
+            "differs on %.0f px and costs %.1f px more (%s); the truth's turn range [%.1f, %.1f] "
+            "deg\n",
+            d.turn_error_deg, d.turn_differing, d.turn_extra_cost,
+            d.turn_extra_cost > cadfit::TurnRangeOptions{}.noise_pixels ? "the view decides"
+                                                                        : "the view's limit",
+            d.truth_turn_lo_deg, d.truth_turn_hi_deg);
     }
   }
   return s;
@@ -589,6 +652,9 @@ inline ex::JsonValue method_json(const MethodRun& run, const Summary& s) {
       o["translation_error_m"] = r.translation_m;
       o["size_error"] = r.size_error;
       if (!r.duel.is_null()) o["duel"] = r.duel;
+      for (const auto& [key, value] : r.turn.items()) o[key] = value;
+      if (r.rotation_in_range_deg >= 0)
+        o["rotation_error_in_turn_range_deg"] = r.rotation_in_range_deg;
       if (r.diagnosis.chosen > 0)
         o["diagnosis"] = {{"chosen", r.diagnosis.chosen},
                           {"true_ranked", r.diagnosis.true_ranked},
@@ -603,6 +669,13 @@ inline ex::JsonValue method_json(const MethodRun& run, const Summary& s) {
                           {"true_fit_rotation_deg", r.diagnosis.true_rot_deg},
                           {"true_fit_translation_m", r.diagnosis.true_translation_m},
                           {"true_fit_scale_ratio", r.diagnosis.true_scale_ratio}};
+      if (r.diagnosis.turn_checked) {
+        o["diagnosis"]["turn_error_deg"] = r.diagnosis.turn_error_deg;
+        o["diagnosis"]["turn_differing_pixels"] = r.diagnosis.turn_differing;
+        o["diagnosis"]["turn_extra_cost"] = r.diagnosis.turn_extra_cost;
+        o["diagnosis"]["truth_turn_range_deg"] = {r.diagnosis.truth_turn_lo_deg,
+                                                  r.diagnosis.truth_turn_hi_deg};
+      }
     }
     o["seconds"] = r.seconds;
     objects.push_back(std::move(o));

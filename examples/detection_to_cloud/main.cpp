@@ -10,7 +10,8 @@
 // depth image, ranked. JSON: {"detections": [{"index", "class", "points", "best_model",
 // "transform" (4x4, model -> camera), "scale", "score", "ranking": [{"model", "score",
 // "scale"}, ...]} or {"index", "class", "points", "error"}, ...], "method", "score_search",
-// "duel", "axis_turns", "support", "seconds", "cpu_seconds"}.
+// "duel", "axis_turns", "support", "turn_range", "seconds", "cpu_seconds"}; with --turn-range on
+// each detection also has "turn_range_deg" [lo, hi], "turn_ambiguous", "turn_shift_deg", ...
 // With --manifest FRAMES --output OUT.jsonl [--shard i/n]: every frame of the manifest in the
 // shard, one line {"frame", "line", "result": <the JSON above>} (or "error") per frame.
 //
@@ -115,6 +116,7 @@ void declare_flags(ex::CommandLine& cl, rg::Config& c) {
                [](int n) { return "--duel must be in [0, 100000], got " + std::to_string(n); });
   ex::add_support_flags(cl, c.support, c.support_sigma, c.support_tolerance,
                         c.support_sink_tolerance);
+  ex::add_turn_flags(cl, c.turn_range, c.turn_rescue, c.turn_centre);
   cl.option("--axis-turns", c.fit_options.axis_turns, "N",
             "also start every model with its up axis along the object cloud's axis of "
             "revolution, both ways, at N turns about it, 0..360 (FitOptions::axis_turns; "
@@ -180,6 +182,9 @@ bool parse_flags(int argc, char** argv, rg::Config& c) {
   c.fit_options.multi_start = ex::multi_start_options(starts);
   c.fit_options.score_search_models = static_cast<std::size_t>(c.score_search);
   c.fit_options.duel_models = static_cast<std::size_t>(c.duel);
+  c.fit_options.turn_range = c.turn_range == "on";
+  c.fit_options.turn_rescue = c.turn_rescue == "on";
+  c.fit_options.turn_centre = c.turn_centre == "on";
   if (c.fit_options.multi_start.threads > 0) cadfit::set_threads(c.fit_options.multi_start.threads);
   c.names = rg::read_names(c.names_file);
   if (!std::filesystem::is_directory(c.models_dir))

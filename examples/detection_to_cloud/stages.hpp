@@ -59,7 +59,12 @@ struct Config {
   double support_sigma = cadfit::ViewEvidenceOptions{}.support_sigma;  ///< see `support`
   double support_tolerance = 0.005;                                    ///< see `support`
   double support_sink_tolerance = 0.0;  ///< --support-sink-tolerance M; see `support`
-  bool halving = false;                 ///< --halving: MultiStartOptions::halving at its defaults
+  /// --turn-range, --turn-rescue, --turn-centre on|off (`ex::add_turn_flags`;
+  /// FitOptions::turn_range, turn_rescue, turn_centre).
+  std::string turn_range = "off";
+  std::string turn_rescue = "on";   ///< see `turn_range`
+  std::string turn_centre = "off";  ///< see `turn_range`
+  bool halving = false;             ///< --halving: MultiStartOptions::halving at its defaults
   /// --no-scale-icp-starts: CPD without the scale-ICP starts the library runs beside its own
   /// when the view evidence is set (`FitOptions::scale_icp_starts_with_evidence`).
   bool no_scale_icp_starts = false;
@@ -222,7 +227,8 @@ inline void fit_detection(const Config& c, const FrameInputs& in, Libraries& lib
 /// (FitOptions::duel_models), "axis_turns"
 /// (FitOptions::axis_turns), "support" ("on" | "off"; with "on" each detection has a
 /// "support_plane": {"found", "message", "occluded", "inliers", "object_gap_m", "normal",
-/// "offset_m"}), "scale_icp_starts" (CPD also ran scale-ICP's starts; false for
+/// "offset_m"}), "turn_range" ("on" | "off"; with "on" each detection has the turn range's
+/// fields, `ex::add_turn_json`), "scale_icp_starts" (CPD also ran scale-ICP's starts; false for
 /// scale-ICP), "seconds", "cpu_seconds"}.
 inline FrameResult fit_frame(const Config& c, const FrameInputs& in, Libraries& libraries) {
   FrameResult out;
@@ -240,6 +246,7 @@ inline FrameResult fit_frame(const Config& c, const FrameInputs& in, Libraries& 
       {"duel", c.fit_options.duel_models},
       {"axis_turns", c.fit_options.axis_turns},
       {"support", c.support},
+      {"turn_range", c.turn_range},
       {"scale_icp_starts",
        c.solver.method == "cpd" &&
            (c.fit_options.scale_icp_starts || c.fit_options.scale_icp_starts_with_evidence)},

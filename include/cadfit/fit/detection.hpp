@@ -40,6 +40,7 @@
 #include "cadfit/core/result.hpp"
 #include "cadfit/core/status.hpp"
 #include "cadfit/estimate/normals.hpp"
+#include "cadfit/fit/turn_range.hpp"
 #include "cadfit/icp/icp.hpp"
 #include "cadfit/icp/policies.hpp"
 #include "cadfit/icp/refine_visible.hpp"
@@ -94,6 +95,20 @@ struct ModelFit {
   /// `ViewEvidenceOptions::support_plane`; 1 with evidence but no plane, 0 without evidence);
   /// the score is then multiplied by it too.
   double support = 0.0;
+  /// The turn range (`FitOptions::turn_range`; the best model only): `turn_ranged` when it ran;
+  /// [`turn_lo_deg`, `turn_hi_deg`] the turns about the model's z axis (degrees, relative to
+  /// the pose reported) that the frame cannot tell apart from it (see `turn_range`; [−180, 180]
+  /// for a body of revolution), `turn_ambiguous` when that is wider than
+  /// `TurnRangeOptions::ambiguity_deg`. `turn_shift_deg` is the turn the stage applied to the
+  /// pose before it (degrees: to a turn that explains the frame clearly better,
+  /// `turn_rescued`, and/or to the middle of the range, `turn_centred`); 0 when it applied none.
+  bool turn_ranged = false;
+  double turn_lo_deg = 0.0;     ///< see `turn_ranged`
+  double turn_hi_deg = 0.0;     ///< see `turn_ranged`
+  bool turn_ambiguous = false;  ///< see `turn_ranged`
+  bool turn_rescued = false;    ///< see `turn_ranged`
+  bool turn_centred = false;    ///< see `turn_ranged`
+  double turn_shift_deg = 0.0;  ///< see `turn_ranged`
   /// Model → camera scale (camera units per model unit, ≈ 0.001 for mm models seen in metres).
   [[nodiscard]] double scale() const noexcept { return T_camera_model.scale; }
 };
@@ -346,6 +361,25 @@ struct FitOptions {
   int duel_iterations = 30;    ///< see `duel_models`
   double duel_margin = 0.1;    ///< see `duel_models` (a preference, in [0, 1))
   double duel_min_pixels = 5;  ///< see `duel_models` (pixels of cost)
+  /// Turn range (with `duel` set; off by default): after the ranking, the best model's fit is
+  /// duelled (`duel`) against itself turned about the model's z axis at every
+  /// `turn.step_deg` (`turn_range`), and the range of turns the frame cannot tell apart from it
+  /// is reported (`ModelFit::turn_lo_deg` ...). A mug whose handle hides behind its body, or
+  /// behind another object, renders the same pixels over a wide range of turns: a pose anywhere
+  /// in it is a coin toss against the truth, which the range makes visible.
+  /// With `turn_rescue`, a sampled turn that explains the frame clearly better than the fit
+  /// (gain above `turn.noise_pixels` and `ViewDuel::preference` above `duel_margin`: a handle
+  /// the view shows where the fit puts none; the duel's 30° turns can step over a handle seen
+  /// edge-on, whose basin is ±5° wide) is refined by ±1/2 and ±1/4 of the step and replaces the
+  /// fit, and the range is found again about it. With `turn_centre`, an ambiguous range (not a
+  /// full turn) moves the pose to its middle (scale and translation kept), the turn of least
+  /// worst-case error under a uniform prior over the range. The score and the evidence are
+  /// recomputed at a moved pose and the models ranked again; a new best model goes through the
+  /// stage too (each model at most once).
+  bool turn_range = false;
+  bool turn_rescue = true;   ///< see `turn_range`
+  bool turn_centre = false;  ///< see `turn_range`
+  TurnRangeOptions turn{};   ///< see `turn_range`
   /// The duel of two poses of one model (`view_duel_scorer` makes one from the depth image and
   /// the detection mask): (model, incumbent T_camera_model, rival T_camera_model) → `ViewDuel`,
   /// its preference > 0 when the rival explains the frame better. Thread-safe as `evidence`.
@@ -576,6 +610,7 @@ inline void check_fit_options(const FitOptions& options) {
     throw Error(Status::invalid_argument,
                 "fit_detection: the duel needs duel_turns >= 1, duel_iterations >= 1, "
                 "0 <= duel_margin < 1 and duel_min_pixels >= 0");
+  check_turn_range_options(options.turn, "fit_detection");
   if (options.cross_starts < 0 || options.turn_starts < 0 || options.axis_turns < 0 ||
       options.flip_starts < 0 || options.flip_turns < 1)
     throw Error(
@@ -1228,6 +1263,57 @@ inline void record_evidence(const LibraryModel& model, const FitOptions& options
   f.support = ev.support;
 }
 
+/// Stage turn range of one model's fit `f` (`FitOptions::turn_range`, with `FitOptions::duel`):
+/// the range of turns about the model's z axis the frame cannot tell apart from the fit, the
+/// rescue to a clearly better turn and the move to the middle (see there) into `f`. Returns
+/// whether the pose moved (its score and evidence then recomputed).
+inline bool turn_range_stage(const DetectionScan& d, const LibraryModel& model,
+                             const FitOptions& options, ModelFit& f) {
+  if (!options.duel) return false;
+  const auto duel = [&](const Similarity3d& a, const Similarity3d& b) {
+    return options.duel(model, a, b);
+  };
+  const Similarity3d T0 = f.T_camera_model;
+  double shift = 0.0;
+  TurnRange range = turn_range(duel, T0, options.turn);
+  if (options.turn_rescue && range.best_gain > options.turn.noise_pixels &&
+      range.best_preference > options.duel_margin) {
+    // Finer turns about the best sampled one, each against the fit.
+    const double step = 180.0 / std::max(1.0, std::round(180.0 / options.turn.step_deg));
+    double best = range.best_turn_deg, gain = range.best_gain;
+    const double a0 = best;
+    for (const double k : {-0.5, 0.5, -0.25, 0.25}) {
+      const ViewDuel q = duel(T0, turned_about_up(T0, a0 + k * step));
+      if (q.cost_a - q.cost_b > gain) gain = q.cost_a - q.cost_b, best = a0 + k * step;
+    }
+    shift = best;
+    f.turn_rescued = true;
+    range = turn_range(duel, turned_about_up(T0, shift), options.turn);
+  }
+  if (options.turn_centre && range.ambiguous && !range.full && range.middle_deg() != 0.0) {
+    const double mid = range.middle_deg();
+    shift += mid;
+    range.lo_deg -= mid;
+    range.hi_deg -= mid;
+    f.turn_centred = true;
+  }
+  f.turn_ranged = true;
+  f.turn_lo_deg = range.lo_deg;
+  f.turn_hi_deg = range.hi_deg;
+  f.turn_ambiguous = range.ambiguous;
+  if (shift == 0.0) return false;
+  f.turn_shift_deg = std::remainder(shift, 360.0);
+  const Similarity3d T_model_scan = turned_about_up(T0, shift).inverse();
+  const double inlier = scan_inlier(d, model, T_model_scan);
+  f.score = pose_score(options, model, T_model_scan.inverse(), inlier);
+  f.inlier_rate = inlier;
+  f.T_model_scan = T_model_scan;
+  f.T_camera_model = T_model_scan.inverse();
+  f.rmse = scan_rmse(d, model, T_model_scan);
+  record_evidence(model, options, f);
+  return true;
+}
+
 /// Stage ranking: `out.ranking` by score (desc; ties by RMSE, then index), and the margin of the
 /// best over the second and whether it is below `FitOptions::ambiguity_margin`.
 inline void rank_fits(DetectionFit& out, const FitOptions& options) {
@@ -1328,6 +1414,16 @@ template <Registration Solver, PointCloud Scan>
     if (options.progress) options.progress(i + 1, n, out.ranking.back());
   }
   detail::rank_fits(out, options);
+  if (options.turn_range && options.duel) {
+    // The best model's turn range; a moved pose is re-ranked, and a new best goes through it too.
+    std::vector<char> ranged(n, 0);
+    while (!out.ranking.empty() && !ranged[out.ranking.front().model_index]) {
+      ModelFit& best = out.ranking.front();
+      ranged[best.model_index] = 1;
+      if (detail::turn_range_stage(scan, library[best.model_index], options, best))
+        detail::rank_fits(out, options);
+    }
+  }
   return out;
 }
 
