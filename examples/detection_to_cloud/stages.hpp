@@ -60,8 +60,12 @@ struct Config {
   double support_tolerance = 0.005;                                    ///< see `support`
   double support_sink_tolerance = 0.0;  ///< --support-sink-tolerance M; see `support`
   /// --turn-range, --turn-rescue, --turn-centre on|off (`ex::add_turn_flags`;
-  /// FitOptions::turn_range, turn_rescue, turn_centre).
-  std::string turn_range = "off";
+  /// FitOptions::turn_range, turn_rescue, turn_centre). On by default: on the real frames of
+  /// tests/pipeline_rgbd_real and _real_cpd (YCB-Video 000001, 000002) with it every fit keeps
+  /// its model, scale and score (no turn rescued), the mustard bottle's turn is pinned ([0, 0])
+  /// and the cans' are ambiguous; with the rescue alone (centre off) the stage never changes
+  /// the chosen model (a rescued pose scores higher).
+  std::string turn_range = "on";
   std::string turn_rescue = "on";   ///< see `turn_range`
   std::string turn_centre = "off";  ///< see `turn_range`
   bool halving = false;             ///< --halving: MultiStartOptions::halving at its defaults

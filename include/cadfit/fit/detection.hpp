@@ -371,11 +371,11 @@ struct FitOptions {
   /// (gain above `turn.noise_pixels` and `ViewDuel::preference` above `duel_margin`: a handle
   /// the view shows where the fit puts none; the duel's 30° turns can step over a handle seen
   /// edge-on, whose basin is ±5° wide) is refined by ±1/2 and ±1/4 of the step and replaces the
-  /// fit, and the range is found again about it. With `turn_centre`, an ambiguous range (not a
-  /// full turn) moves the pose to its middle (scale and translation kept), the turn of least
-  /// worst-case error under a uniform prior over the range. The score and the evidence are
-  /// recomputed at a moved pose and the models ranked again; a new best model goes through the
-  /// stage too (each model at most once).
+  /// fit when it also scores higher, and the range is found again about it. With `turn_centre`, an
+  /// ambiguous range (not a full turn) moves the pose to its middle (scale and translation kept),
+  /// the turn of least worst-case error under a uniform prior over the range. The score and the
+  /// evidence are recomputed at a moved pose and the models ranked again; a new best model goes
+  /// through the stage too (each model at most once).
   bool turn_range = false;
   bool turn_rescue = true;   ///< see `turn_range`
   bool turn_centre = false;  ///< see `turn_range`
@@ -1286,9 +1286,15 @@ inline bool turn_range_stage(const DetectionScan& d, const LibraryModel& model,
       const ViewDuel q = duel(T0, turned_about_up(T0, a0 + k * step));
       if (q.cost_a - q.cost_b > gain) gain = q.cost_a - q.cost_b, best = a0 + k * step;
     }
-    shift = best;
-    f.turn_rescued = true;
-    range = turn_range(duel, turned_about_up(T0, shift), options.turn);
+    // Only a pose that also scores higher (the "keep the better pose" rule of every stage): on
+    // the lying can of YCB-Video 000002 a turn preferred on the differing pixels scores lower
+    // and let the plastic cup past the can.
+    const Similarity3d T1 = turned_about_up(T0, best);
+    if (pose_score(options, model, T1, scan_inlier(d, model, T1.inverse())) > f.score) {
+      shift = best;
+      f.turn_rescued = true;
+      range = turn_range(duel, T1, options.turn);
+    }
   }
   if (options.turn_centre && range.ambiguous && !range.full && range.middle_deg() != 0.0) {
     const double mid = range.middle_deg();
