@@ -140,8 +140,17 @@ inline std::string model_stem(const std::string& name) {
   return name.substr(0, dot);
 }
 
-/// The picture label of a detection's best fit: "#index name s=score x=scale", and
-/// " AMBIGUOUS" when the two best models score within the ambiguity margin.
+/// " TURN lo..hi" (degrees) for a fit whose turn about its up axis the frame cannot decide
+/// (`ModelFit::turn_ambiguous`, a range short of the full turn: a hidden handle); "" otherwise.
+inline std::string turn_note(const cadfit::ModelFit& fit) {
+  if (!fit.turn_ambiguous || (fit.turn_lo_deg <= -180.0 && fit.turn_hi_deg >= 180.0)) return "";
+  char note[48];
+  std::snprintf(note, sizeof note, " TURN %.0f..%.0f", fit.turn_lo_deg, fit.turn_hi_deg);
+  return note;
+}
+
+/// The picture label of a detection's best fit: "#index name s=score x=scale", " AMBIGUOUS"
+/// when the two best models score within the ambiguity margin, then its `turn_note`.
 inline std::string fit_label(int index, const cadfit::DetectionFit& fit,
                              const cadfit::ModelLibrary& library) {
   const auto& best = fit.best();
@@ -150,7 +159,8 @@ inline std::string fit_label(int index, const cadfit::DetectionFit& fit,
     name = name.substr(slash + 1);
   char nums[64];
   std::snprintf(nums, sizeof nums, " s=%.2f x=%.3g", best.score, best.scale());
-  return "#" + std::to_string(index) + " " + name + nums + (fit.ambiguous ? " AMBIGUOUS" : "");
+  return "#" + std::to_string(index) + " " + name + nums + (fit.ambiguous ? " AMBIGUOUS" : "") +
+         turn_note(best);
 }
 
 /// A distinct colour per detection for pictures.

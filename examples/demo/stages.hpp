@@ -531,8 +531,8 @@ inline MethodRun run_method(const Config& c, const Library& lib, const cadfit::T
       if (c.diagnose)
         r.diagnosis = diagnose(sc, clouds[i].cloud, libraries[k], lib, k, o, fopt, fit);
       char label[96];
-      std::snprintf(label, sizeof label, "%s s=%.2f x=%.3g%s", r.best.c_str(), best.score,
-                    best.scale(), fit.ambiguous ? " AMBIGUOUS" : "");
+      std::snprintf(label, sizeof label, "%s s=%.2f x=%.3g%s%s", r.best.c_str(), best.score,
+                    best.scale(), fit.ambiguous ? " AMBIGUOUS" : "", ex::turn_note(best).c_str());
       run.placed.push_back({&lib.all[best_all].mesh, best.T_camera_model, ex::palette(i), label});
     }
     r.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();

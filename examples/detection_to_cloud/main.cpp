@@ -4,7 +4,8 @@
 //               [--init cube24|so3-N] [--score-search N] [--axis-turns N] [--support on|off]
 //               [--json OUT.json] [--scene OUT.ply] [--picture OUT.png]
 // The picture labels each placed model "#index name s=score x=scale", "AMBIGUOUS" when the two
-// best models score within the ambiguity margin.
+// best models score within the ambiguity margin, "TURN lo..hi" when the frame cannot decide its
+// turn about its up axis (a hidden handle; --turn-range).
 // Per detection: object cloud (eroded mask, outlier removal, voxel down-sampling), 24-start
 // alignment against every model of the detection's class (DIR/<class>/), re-scored against the
 // depth image, ranked. JSON: {"detections": [{"index", "class", "points", "best_model",
