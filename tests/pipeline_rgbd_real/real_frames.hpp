@@ -79,13 +79,17 @@ struct Outcome {
   double silhouette = 0, free_space = 0, visibility = 0;
   double support = 0;          // the support part of the best fit (1 without a plane)
   bool support_found = false;  // with `support`: whether the frame gave the plane
+  // With `turn_range`: the best fit's turn range (FitOptions::turn_range, the duel's scorer).
+  bool turn_ranged = false, turn_ambiguous = false, turn_rescued = false;
+  double turn_lo_deg = 0, turn_hi_deg = 0;
 };
 
 template <class Solver>
 Outcome run_case(const Case& c, const Solver& solver, std::size_t cloud_points,
                  std::size_t model_points, bool evidence,
                  const std::function<void(cadfit::FitOptions&)>& tune = {}, bool support = false,
-                 double support_tolerance = 0.005, double support_sink_tolerance = 0.0) {
+                 double support_tolerance = 0.005, double support_sink_tolerance = 0.0,
+                 bool turn_range = false) {
   const fs::path depth_path =
       cadfit_test::data_path("rgbd/ycb_video_posecnn_demo/" + c.frame + "-depth.png");
   const auto depth = cadfit::read_png_u16(depth_path.string());
@@ -137,6 +141,10 @@ Outcome run_case(const Case& c, const Solver& solver, std::size_t cloud_points,
     vo.support_sink_tolerance = support_sink_tolerance;
   }
   if (evidence) fo.evidence = cadfit::view_evidence_scorer(depth, mask, ycb_K, vo, 2, occluders);
+  if (turn_range) {  // as cadfit-rgbd: the duel's scorer with the evidence's masks and options
+    fo.duel = cadfit::view_duel_scorer(depth, mask, ycb_K, vo, 2, occluders);
+    fo.turn_range = true;
+  }
   if (tune) tune(fo);
   const cadfit::DetectionFit fit = cadfit::fit_detection(object.cloud, lib, solver, fo);
   const auto& b = fit.best();
@@ -145,8 +153,12 @@ Outcome run_case(const Case& c, const Solver& solver, std::size_t cloud_points,
                         << " score " << fit.ranking[r].score);
   UNSCOPED_INFO(c.frame << " " << c.ycb << ": best " << b.model << " scale " << b.scale()
                         << " score " << b.score << " margin " << fit.margin);
-  return {b.model,      b.scale(),    fit.margin, fit.ambiguous, b.silhouette,
-          b.free_space, b.visibility, b.support,  support_found};
+  UNSCOPED_INFO("  turn range " << b.turn_ranged << " [" << b.turn_lo_deg << ", " << b.turn_hi_deg
+                                << "] ambiguous " << b.turn_ambiguous << " rescued "
+                                << b.turn_rescued);
+  return {b.model,          b.scale(),      fit.margin,    fit.ambiguous, b.silhouette,
+          b.free_space,     b.visibility,   b.support,     support_found, b.turn_ranged,
+          b.turn_ambiguous, b.turn_rescued, b.turn_lo_deg, b.turn_hi_deg};
 }
 
 const Case mustard_1{"000001", 0, "006_mustard_bottle", bottle_others};

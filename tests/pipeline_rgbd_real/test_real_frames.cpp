@@ -141,6 +141,31 @@ TEST_CASE("real frames, scale-ICP with a support that forgives sinking only",
   CHECK(std::abs(asym.scale - 1.0) < std::abs(sym.scale - 1.0));
 }
 
+// The turn range on (cadfit-rgbd's default): the fits keep their model and scale (the rescue,
+// which must also raise the score, moves none of them: before that rule scale-ICP's lying can
+// of 000002 was turned by -45 deg to a lower score and lost to the plastic cup), and the mustard
+// bottle, whose shape is no body of revolution, has its turn pinned.
+TEST_CASE(
+    "real frames, scale-ICP with the turn range: the YCB mesh first, the bottle's turn pinned",
+    "[pipeline_rgbd_real][heavy][turn_range]") {
+  CADFIT_REQUIRE_DATA(d1, "rgbd/ycb_video_posecnn_demo/000001-depth.png");
+  CADFIT_REQUIRE_DATA(m1, "meshes/ycb/robosandbox_google16k/006_mustard_bottle_visual.obj");
+  CADFIT_REQUIRE_DATA(s1, "meshes/sweethome3d/cups/plasticCup/plasticCup.obj");
+  for (const Case& c : {mustard_1, can_2}) {
+    const Outcome o = run_case(c, make_sicp(), 600, 800, true, {}, false, 0.005, 0.0, true);
+    CHECK(o.best == c.ycb);
+    CHECK(std::abs(o.scale - 1.0) < 0.03);
+    CHECK(o.turn_ranged);
+    CHECK(o.turn_lo_deg <= 0.0);
+    CHECK(o.turn_hi_deg >= 0.0);
+    CHECK_FALSE(o.turn_rescued);
+    if (c.ycb == mustard_1.ycb) {
+      CHECK_FALSE(o.turn_ambiguous);
+      CHECK(o.turn_hi_deg - o.turn_lo_deg <= 10.0);
+    }
+  }
+}
+
 TEST_CASE("real frames: two models that explain the view equally are flagged ambiguous",
           "[pipeline_rgbd_real][heavy]") {
   CADFIT_REQUIRE_DATA(d1, "rgbd/ycb_video_posecnn_demo/000001-depth.png");
