@@ -68,6 +68,14 @@ TEST_CASE("turn_range: a hidden handle is ambiguous about the truth, a visible o
   CHECK(r.hi_deg >= -20.0);
   CHECK(std::abs(r.middle_deg() - (-20.0)) <= 10.0);  // mirror-symmetric view: centred on it
   CHECK(r.hi_deg - r.lo_deg >= 40.0);
+  // A step that does not divide 180° is rounded to one that does (180 / 26 for 7°).
+  cadfit::TurnRangeOptions seven;
+  seven.step_deg = 7.0;
+  const cadfit::TurnRange r7 = cadfit::turn_range(duel, cadfit::turned_about_up(T, 20.0), seven);
+  CHECK(r7.duels == 51);
+  CHECK(r7.lo_deg <= -20.0 + 180.0 / 26);
+  CHECK(r7.hi_deg >= -20.0 - 180.0 / 26);
+  CHECK(std::fmod(std::abs(r7.lo_deg) + 1e-9, 180.0 / 26) < 1e-6);
   // Visible: the handle in profile pins the turn; from the truth the range is narrow.
   const cadfit::Similarity3d Tv = rendered_frame::upright();
   const Frame fv = rendered_frame::render(the_mug(), Tv);

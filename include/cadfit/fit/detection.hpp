@@ -1348,7 +1348,8 @@ inline void rank_fits(DetectionFit& out, const FitOptions& options) {
 /// flip starts (`FitOptions::flip_starts`), then
 /// per finished model the visible refinement, the polish, the scale search and the settle
 /// solve, the score search of the leading models (`FitOptions::score_search_models`, with
-/// `evidence`), and the ranking with its margin.
+/// `evidence`), the duel (`FitOptions::duel_models`), the ranking with its margin, and the turn
+/// range of the best model (`FitOptions::turn_range`).
 ///
 /// Throws `Error` for an empty library or an invalid cloud (fewer than 3 points, non-finite).
 /// Complexity: |library| × |rotations| solves. Thread safety: pure; the models (or, with fewer
