@@ -1,6 +1,7 @@
 // Filters against brute-force references: statistical and radius outlier removal, voxel grid.
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <map>
 #include <random>
 #include <tuple>
@@ -167,4 +168,110 @@ TEMPLATE_TEST_CASE("voxel down-sampling gives per-voxel centroids in a determini
   CHECK_FALSE(lat.has_normals());
   CHECK_THROWS_AS(cadfit::voxel_downsample(lattice, 0.0), cadfit::Error);
   CHECK_THROWS_AS(cadfit::voxel_downsample(lattice, 1e-9), cadfit::Error);
+}
+
+// A brute-force `voxel_thin`: per voxel floor((p - min) / edge), the point nearest its centre
+// (ties: the lower index), as the set of kept input indices.
+template <class S>
+std::vector<int> brute_thin(const cadfit::Cloud<S>& c, double edge) {
+  const Eigen::Vector3d lo = c.points.rowwise().minCoeff().template cast<double>();
+  std::map<std::tuple<long, long, long>, std::pair<double, int>> best;
+  for (int i = 0; i < static_cast<int>(c.size()); ++i) {
+    const Eigen::Vector3d q = (c.points.col(i).template cast<double>() - lo) * (1.0 / edge);
+    const Eigen::Vector3d f = q.array().floor();
+    const double d = (q - f - Eigen::Vector3d::Constant(0.5)).squaredNorm() * edge * edge;
+    const auto key =
+        std::make_tuple(static_cast<long>(f[0]), static_cast<long>(f[1]), static_cast<long>(f[2]));
+    auto [it, fresh] = best.try_emplace(key, d, i);
+    if (!fresh && d < it->second.first) it->second = {d, i};
+  }
+  std::vector<int> kept;
+  for (const auto& [key, e] : best) kept.push_back(e.second);
+  std::sort(kept.begin(), kept.end());
+  return kept;
+}
+
+// The input index of each output point (it must be one of them, in ascending order).
+template <class S>
+std::vector<int> source_indices(const cadfit::Cloud<S>& in, const cadfit::Cloud<S>& out) {
+  std::vector<int> idx;
+  int j = 0;
+  for (Eigen::Index k = 0; k < out.points.cols(); ++k) {
+    while (j < static_cast<int>(in.size()) && in.points.col(j) != out.points.col(k)) ++j;
+    idx.push_back(j < static_cast<int>(in.size()) ? j : -1);
+    ++j;
+  }
+  return idx;
+}
+
+TEMPLATE_TEST_CASE("thin_to_count keeps at most N of the cloud's own points, spread evenly",
+                   "[filter]", float, double) {
+  using S = TestType;
+  std::mt19937 rng(11);
+  std::normal_distribution<double> g(0, 1);
+  // 4,000 points on an ellipsoid's surface (0.3 x 0.2 x 0.1), outward normals.
+  const int n = 4000;
+  cadfit::Cloud<S> c;
+  c.points.resize(3, n);
+  c.normals.resize(3, n);
+  for (int i = 0; i < n; ++i) {
+    const Eigen::Vector3d u = Eigen::Vector3d(g(rng), g(rng), g(rng)).normalized();
+    c.points.col(i) = Eigen::Vector3d(0.3 * u.x(), 0.2 * u.y(), 0.1 * u.z()).cast<S>();
+    c.normals.col(i) =
+        Eigen::Vector3d(u.x() / 0.3, u.y() / 0.2, u.z() / 0.1).normalized().cast<S>();
+  }
+  for (const std::size_t cap :
+       {std::size_t{1}, std::size_t{7}, std::size_t{150}, std::size_t{800}, std::size_t{3999}}) {
+    CAPTURE(cap);
+    double edge = 0;
+    const cadfit::Cloud<S> out = cadfit::thin_to_count(c, cap, &edge);
+    REQUIRE(out.size() <= cap);
+    REQUIRE(out.size() >= 1);
+    REQUIRE(edge > 0);
+    if (cap >= 150) CHECK(static_cast<double>(out.size()) >= 0.8 * static_cast<double>(cap));
+    // Its own points with their own normals, in input order: the brute-force thinning.
+    const std::vector<int> idx = source_indices(c, out);
+    REQUIRE(idx == brute_thin(c, edge));
+    REQUIRE(out.has_normals());
+    for (std::size_t k = 0; k < idx.size(); ++k)
+      REQUIRE(out.normals.col(static_cast<Eigen::Index>(k)) == c.normals.col(idx[k]));
+    // Every input point within sqrt(3) edges of a kept one (brute force).
+    double worst = 0;
+    for (int i = 0; i < n; ++i) {
+      double d = std::numeric_limits<double>::infinity();
+      for (Eigen::Index k = 0; k < out.points.cols(); ++k)
+        d = std::min(d, (c.points.col(i) - out.points.col(k)).template cast<double>().norm());
+      worst = std::max(worst, d);
+    }
+    CHECK(worst <= std::sqrt(3.0) * edge * (1 + 1e-6));
+    // Deterministic.
+    const cadfit::Cloud<S> again = cadfit::thin_to_count(c, cap);
+    REQUIRE(again.points == out.points);
+  }
+  // Already small enough: unchanged, edge 0.
+  double edge = -1;
+  const cadfit::Cloud<S> same = cadfit::thin_to_count(c, 4000, &edge);
+  CHECK(same.points == c.points);
+  CHECK(edge == 0);
+  // One location repeated: one point.
+  cadfit::Cloud<S> dup;
+  dup.points = Eigen::Matrix<S, 3, Eigen::Dynamic>::Ones(3, 10);
+  CHECK(cadfit::thin_to_count(dup, 3).size() == 1);
+  // voxel_thin against the brute force directly, without normals.
+  cadfit::Cloud<S> bare;
+  bare.points = c.points;
+  const cadfit::Cloud<S> vt = cadfit::voxel_thin(bare, 0.05);
+  CHECK(source_indices(bare, vt) == brute_thin(bare, 0.05));
+  CHECK_FALSE(vt.has_normals());
+  // Bad input.
+  CHECK_THROWS_AS(cadfit::thin_to_count(c, 0), cadfit::Error);
+  CHECK_THROWS_AS(cadfit::thin_to_count(cadfit::Cloud<S>{}, 5), cadfit::Error);
+  CHECK_THROWS_AS(cadfit::voxel_thin(c, 0.0), cadfit::Error);
+  CHECK_THROWS_AS(cadfit::voxel_thin(c, 1e-9), cadfit::Error);
+  cadfit::Cloud<S> nan = bare;
+  nan.points(1, 7) = std::numeric_limits<S>::quiet_NaN();
+  CHECK_THROWS_AS(cadfit::thin_to_count(nan, 5), cadfit::Error);
+  cadfit::Cloud<S> wrong = bare;
+  wrong.normals = c.normals.leftCols(5);
+  CHECK_THROWS_AS(cadfit::thin_to_count(wrong, 5), cadfit::Error);
 }

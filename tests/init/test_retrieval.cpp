@@ -1,4 +1,5 @@
 #include <cadfit/icp/icp.hpp>
+#include <cadfit/init/library_index.hpp>
 #include <cadfit/init/retrieval.hpp>
 #include <cadfit/io/io.hpp>
 
@@ -98,6 +99,14 @@ TEST_CASE("model libraries load directories and report bad input", "[init][retri
   CHECK(lib[1].name == "mugs/a.ply");
   CHECK(lib[0].samples.size() > 1000);
   CHECK(lib[0].samples.has_normals());
+  // SamplingSpec::max_points: not stored in an index file, so refused there (0 builds).
+  cadfit::SamplingSpec capped;
+  capped.max_points = 200;
+  CHECK_THROWS_AS(cadfit::LibraryIndex::build(dir, capped), cadfit::Error);
+  const cadfit::LibraryIndex index = cadfit::LibraryIndex::build(dir);
+  CHECK(index.models.size() == 2);
+  CHECK(index.stale_reason(dir, {}, index.descriptor).empty());
+  CHECK_FALSE(index.stale_reason(dir, capped, index.descriptor).empty());
   CHECK_THROWS_AS(cadfit::ModelLibrary::load_directory(dir / "missing"), cadfit::Error);
   std::filesystem::create_directories(dir / "empty");
   CHECK_THROWS_AS(cadfit::ModelLibrary::load_directory(dir / "empty"), cadfit::Error);
@@ -159,4 +168,45 @@ TEST_CASE("the model race ranks first what exhaustive retrieval ranks first",
   bad.race->keep_fraction = 0.0;
   const Eigen::Matrix3Xd scan = Eigen::Matrix3Xd::Random(3, 50);
   CHECK_THROWS_AS(cadfit::retrieve(scan, lib, sicp, bad), cadfit::Error);
+}
+
+TEST_CASE("SamplingSpec::max_points thins a model's grid samples to at most that many",
+          "[init][retrieval]") {
+  const cadfit::TriangleMeshD mesh = blob({1, 0.6, 0.4}, 0.2);
+  cadfit::SamplingSpec spec;
+  spec.target_points = 150;
+  cadfit::ModelLibrary lib;
+  lib.add("grid", mesh, spec);
+  const cadfit::CloudD grid = lib[0].samples;  // a copy: adding models moves lib[0]
+  // The grid spacing for 150 is not a count: this 960-triangle mesh gets several times that.
+  REQUIRE(grid.size() > 300);
+  for (const std::size_t cap : {std::size_t{3}, std::size_t{150}, std::size_t{300}}) {
+    CAPTURE(cap);
+    spec.max_points = cap;
+    lib.add("capped", mesh, spec);
+    const cadfit::LibraryModel& m = lib[lib.size() - 1];
+    REQUIRE(m.samples.size() <= cap);
+    if (cap > 3) CHECK(static_cast<double>(m.samples.size()) >= 0.8 * static_cast<double>(cap));
+    CHECK(m.spacing == lib[0].spacing);  // the grid spacing the samples came from
+    REQUIRE(m.samples.has_normals());
+    REQUIRE(m.tree);
+    // Each kept sample is a grid sample with its normal.
+    for (Eigen::Index k = 0; k < m.samples.points.cols(); ++k) {
+      Eigen::Index j = 0;
+      while (j < grid.points.cols() && grid.points.col(j) != m.samples.points.col(k)) ++j;
+      REQUIRE(j < grid.points.cols());
+      CHECK(grid.normals.col(j) == m.samples.normals.col(k));
+    }
+  }
+  // Off (0) and a cap above the grid's count leave the grid samples as they are.
+  spec.max_points = 0;
+  lib.add("off", mesh, spec);
+  CHECK(lib[lib.size() - 1].samples.points == grid.points);
+  spec.max_points = grid.size();
+  lib.add("loose", mesh, spec);
+  CHECK(lib[lib.size() - 1].samples.points == grid.points);
+  for (const std::size_t bad : {std::size_t{1}, std::size_t{2}}) {
+    spec.max_points = bad;
+    CHECK_THROWS_AS(lib.add("bad", mesh, spec), cadfit::Error);
+  }
 }

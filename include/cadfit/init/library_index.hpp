@@ -63,13 +63,18 @@ struct LibraryIndex {
   /// them) on `threads` threads (0: the machine's count; the result does not depend on it).
   /// A bad mesh file is skipped with its message appended to `skipped` when given, else thrown.
   /// Throws `Error(io_error)` for a missing folder, `Error(empty_input)` when it holds no mesh,
-  /// `Error(parse_error)` when no mesh could be read.
+  /// `Error(parse_error)` when no mesh could be read, `Error(invalid_argument)` for a
+  /// `sampling.max_points` other than 0 (the file does not store it).
   [[nodiscard]] static LibraryIndex build(const std::filesystem::path& root,
                                           const SamplingSpec& sampling = {},
                                           const DescriptorOptions& descriptor = {},
                                           std::vector<std::string>* skipped = nullptr,
                                           int threads = 1) {
     descriptor.validate();
+    if (sampling.max_points != 0)
+      throw Error(Status::invalid_argument,
+                  "LibraryIndex: SamplingSpec::max_points is not stored by format version " +
+                      std::to_string(format_version) + "; build the index with 0");
     const auto files = list_files(root);
     std::vector<IndexedModel> built(files.size());
     std::vector<std::string> errors(files.size());
@@ -278,7 +283,8 @@ struct LibraryIndex {
                                          const SamplingSpec& want_sampling,
                                          const DescriptorOptions& want_descriptor) const {
     if (want_sampling.spacing != sampling.spacing ||
-        want_sampling.target_points != sampling.target_points)
+        want_sampling.target_points != sampling.target_points ||
+        want_sampling.max_points != sampling.max_points)
       return "it was sampled with other settings";
     const DescriptorOptions& a = want_descriptor;
     const DescriptorOptions& d = descriptor;

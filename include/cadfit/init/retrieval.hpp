@@ -23,6 +23,7 @@
 #include "cadfit/cloud/eigen.hpp"
 #include "cadfit/core/registration.hpp"
 #include "cadfit/core/status.hpp"
+#include "cadfit/filter/voxel_grid.hpp"
 #include "cadfit/icp/icp.hpp"
 #include "cadfit/init/multistart.hpp"
 #include "cadfit/io/io.hpp"
@@ -34,10 +35,17 @@
 namespace cadfit {
 
 /// How a library samples its meshes: a fixed grid spacing (model units) when `spacing` > 0,
-/// else the spacing that gives about `target_points` grid samples (d = sqrt(area / target_points)).
+/// else the spacing d = sqrt(area / target_points). That spacing is not a count: the grid
+/// sampler gives every triangle at least its own samples, so a mesh of many small triangles
+/// gets several times `target_points` (cadfit-demo's cups and bottles, seeds 1-12: 930-2,000
+/// samples at target 150, 1,800-4,700 at 800). `max_points` > 0 thins them to at most that many
+/// (`thin_to_count`: the grid sample nearest each occupied voxel's centre, normals kept).
 struct SamplingSpec {
   double spacing = 0.0;              ///< grid spacing, model units (0: from `target_points`)
   std::size_t target_points = 3000;  ///< samples aimed at when `spacing` is 0
+  /// At most this many samples per model (0: off, the default; else at least 3): the grid
+  /// samples thinned by `thin_to_count`, so each lies within √3 voxel edges of a kept one.
+  std::size_t max_points = 0;
 };
 
 namespace detail {
@@ -78,7 +86,8 @@ struct LibraryModel {
 /// concurrent reads (and solves against its trees) are safe.
 class ModelLibrary {
  public:
-  /// Adds a model. Throws `Error` for a mesh with no faces, bad indices or non-finite vertices.
+  /// Adds a model, sampled as `spec` says. Throws `Error` for a mesh with no faces, bad indices
+  /// or non-finite vertices, and for a spec with neither spacing nor target, or `max_points` 1-2.
   void add(std::string name, TriangleMeshD mesh, const SamplingSpec& spec = {}) {
     mesh.validate(name);
     if (mesh.empty()) throw Error(Status::empty_input, "model " + name + " has no triangles");
@@ -88,6 +97,10 @@ class ModelLibrary {
     if (!(spec.spacing >= 0.0) || (spec.spacing == 0.0 && spec.target_points == 0))
       throw Error(Status::invalid_argument,
                   "ModelLibrary: sampling needs a positive spacing or target_points");
+    if (spec.max_points > 0 && spec.max_points < 3)
+      throw Error(Status::invalid_argument,
+                  "ModelLibrary: max_points must be 0 (off) or at least 3, got " +
+                      std::to_string(spec.max_points));
     LibraryModel m;
     m.name = std::move(name);
     m.spacing = spec.spacing > 0.0 ? spec.spacing
@@ -97,6 +110,7 @@ class ModelLibrary {
         3) {  // a very coarse spacing on a tiny model: fall back to random samples
       m.samples = sample_mesh_random(mesh, std::max<std::size_t>(spec.target_points, 100), 1);
     }
+    if (spec.max_points > 0) m.samples = thin_to_count(m.samples, spec.max_points);
     m.tree = std::make_shared<const KdTree<double>>(m.samples.points);
     m.mesh = std::move(mesh);
     models_.push_back(std::move(m));
