@@ -74,6 +74,15 @@ bool parse_flags(int argc, char** argv, dm::Config& c) {
   cl.option("--model-points", c.model_points, "N",
             "model samples for scale-ICP (default 800; CPD: 150)")
       .require([](int n) { return n >= 50; }, points_bar);
+  const std::string cap_bar = "--model-cap/--cpd-model-cap must be 0 (off) or >= 3";
+  cl.option("--model-cap", c.model_cap, "N",
+            "at most N samples per scale-ICP model (SamplingSpec::max_points; 0: off, default: "
+            "the grid spacing for 800 gives 1,800-4,700 on seeds 1-12)")
+      .require([](int n) { return n == 0 || n >= 3; }, cap_bar);
+  cl.option("--cpd-model-cap", c.cpd_model_cap, "N",
+            "at most N samples per CPD model (0: off, default: its grid for 150 gives 930-"
+            "2,000)")
+      .require([](int n) { return n == 0 || n >= 3; }, cap_bar);
   cl.threads(c.threads);
   cl.option("--score", c.score, "consistency|evidence|auto",
             "how starts and models are scored: inlier rate x depth consistency ('consistency'), "

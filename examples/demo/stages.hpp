@@ -9,6 +9,7 @@
 #include <ctime>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <numbers>
 #include <optional>
 #include <string>
@@ -73,6 +74,9 @@ struct Config {
   std::string methods_list = "sicp,cpd";
   std::vector<std::string> methods;            ///< --methods, split
   int cloud_points = 600, model_points = 800;  ///< scale-ICP's (CPD: the constants above)
+  /// --model-cap N, --cpd-model-cap N: SamplingSpec::max_points of scale-ICP's and CPD's
+  /// models (0: off, the default: the grid gives several times --model-points samples)
+  int model_cap = 0, cpd_model_cap = 0;
   int threads = 0;
   std::string score = "auto";        ///< --score consistency|evidence|auto
   int refine = 3, scale_search = 2;  ///< --refine, --scale-search
@@ -278,10 +282,12 @@ struct Library {
   std::vector<std::string> classes{"cup", "bottle"};
   std::vector<std::vector<std::size_t>> class_to_all;
 
-  /// Each class's models sampled at about `points` samples.
-  [[nodiscard]] std::vector<cadfit::ModelLibrary> sampled(int points) const {
+  /// Each class's models sampled at the grid spacing for `points` samples, thinned to at most
+  /// `cap` (0: not thinned).
+  [[nodiscard]] std::vector<cadfit::ModelLibrary> sampled(int points, int cap = 0) const {
     cadfit::SamplingSpec spec;
     spec.target_points = static_cast<std::size_t>(points);
+    spec.max_points = static_cast<std::size_t>(cap);
     std::vector<cadfit::ModelLibrary> libs(classes.size());
     for (std::size_t c = 0; c < classes.size(); ++c)
       for (const std::size_t i : class_to_all[c]) libs[c].add(all[i].name, all[i].mesh, spec);
@@ -313,6 +319,8 @@ inline cadfit::TabletopFrame make_frame(const Config& c, const Library& lib) {
 struct MethodRun {
   std::string method;
   int cloud_points = 0, model_points = 0;
+  int model_cap = 0;                             ///< SamplingSpec::max_points (0: off)
+  std::size_t samples_min = 0, samples_max = 0;  ///< samples per model, over the library
   std::vector<ObjectReport> rows;
   std::vector<cadfit::PlacedModel> placed;
   double wall = 0, cpu = 0;  ///< seconds for the fits
@@ -422,7 +430,14 @@ inline MethodRun run_method(const Config& c, const Library& lib, const cadfit::T
   if (c.iterations > 0) sc.max_iterations = c.iterations;
   run.cloud_points = cpd ? cpd_cloud_points : c.cloud_points;
   run.model_points = cpd ? cpd_model_points : c.model_points;
-  const std::vector<cadfit::ModelLibrary> libraries = lib.sampled(run.model_points);
+  run.model_cap = cpd ? c.cpd_model_cap : c.model_cap;
+  const std::vector<cadfit::ModelLibrary> libraries = lib.sampled(run.model_points, run.model_cap);
+  run.samples_min = std::numeric_limits<std::size_t>::max();
+  for (const auto& l : libraries)
+    for (std::size_t i = 0; i < l.size(); ++i) {
+      run.samples_min = std::min(run.samples_min, l[i].samples.size());
+      run.samples_max = std::max(run.samples_max, l[i].samples.size());
+    }
   const auto& K = frame.intrinsics;
   // Stage 1 per object.
   cadfit::ObjectCloudOptions copt;
@@ -687,6 +702,8 @@ inline ex::JsonValue method_json(const MethodRun& run, const Summary& s) {
           {"median_size_error", s.size},
           {"seconds", run.wall},
           {"cpu_seconds", run.cpu},
+          {"model_cap", run.model_cap},
+          {"model_samples", {run.samples_min, run.samples_max}},
           {"pass", s.pass}};
 }
 
