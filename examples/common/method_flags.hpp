@@ -52,28 +52,43 @@ inline void add_support_flags(CommandLine& cl, std::string& support, double& sig
       .require([](double s) { return s >= 0; }, "--support-sink-tolerance must be >= 0");
 }
 
+/// The values of --turn-range, --turn-rescue and --turn-centre (on|off; `add_turn_flags`), one
+/// for cadfit-demo and cadfit-rgbd: `FitOptions::turn_range`, `turn_rescue` and `turn_centre`.
+struct TurnFlags {
+  std::string range = "on";    ///< --turn-range
+  std::string rescue = "on";   ///< --turn-rescue
+  std::string centre = "off";  ///< --turn-centre
+  /// Sets `o.turn_range`, `o.turn_rescue` and `o.turn_centre` (a `cadfit::FitOptions`) from the
+  /// flags.
+  template <class FitOptions>
+  void apply(FitOptions& o) const {
+    o.turn_range = range == "on";
+    o.turn_rescue = rescue == "on";
+    o.turn_centre = centre == "on";
+  }
+};
+
 /// Declares --turn-range on|off (`FitOptions::turn_range`: the best model's range of turns about
 /// its up axis that the frame cannot tell apart from its pose, in the JSON), --turn-rescue
 /// on|off (`FitOptions::turn_rescue`) and --turn-centre on|off (`FitOptions::turn_centre`) on
-/// `cl`, their defaults the values `range`, `rescue` and `centre` hold.
-inline void add_turn_flags(CommandLine& cl, std::string& range, std::string& rescue,
-                           std::string& centre) {
+/// `cl`, bound to `t` (whose values are the defaults).
+inline void add_turn_flags(CommandLine& cl, TurnFlags& t) {
   const auto on_off = [](const std::string& s) { return s == "on" || s == "off"; };
-  cl.option("--turn-range", range, "on|off",
+  cl.option("--turn-range", t.range, "on|off",
             "the best model's range of turns about its up axis that the frame cannot tell apart "
             "from its pose (a mug's handle hidden behind its body), as turn_range_deg and "
             "turn_ambiguous in the JSON (FitOptions::turn_range; default " +
-                range + ")")
+                t.range + ")")
       .require(on_off, "--turn-range must be on or off");
-  cl.option("--turn-rescue", rescue, "on|off",
+  cl.option("--turn-rescue", t.rescue, "on|off",
             "with --turn-range on: move the pose to a turn that explains the frame clearly "
             "better (FitOptions::turn_rescue; default " +
-                rescue + ")")
+                t.rescue + ")")
       .require(on_off, "--turn-rescue must be on or off");
-  cl.option("--turn-centre", centre, "on|off",
+  cl.option("--turn-centre", t.centre, "on|off",
             "with --turn-range on: move the pose to the middle of an ambiguous range "
             "(FitOptions::turn_centre; default " +
-                centre + ")")
+                t.centre + ")")
       .require(on_off, "--turn-centre must be on or off");
 }
 

@@ -198,7 +198,7 @@ bool parse_flags(int argc, char** argv, dm::Config& c) {
       .require([](double e) { return e >= 0; }, "--score-epsilon must be >= 0");
   ex::add_support_flags(cl, c.support, c.support_sigma, c.support_tolerance,
                         c.support_sink_tolerance);
-  ex::add_turn_flags(cl, c.turn_range, c.turn_rescue, c.turn_centre);
+  ex::add_turn_flags(cl, c.turn);
   cl.flag("--diagnose", c.diagnose,
           "per object, whether a miss is the search's or the score's: the true model scored at "
           "its true pose, and every model fitted from the true pose (slower)");

@@ -21,6 +21,7 @@
 #include <cadfit/sim/tabletop.hpp>
 
 #include "app.hpp"
+#include "method_flags.hpp"
 #include "rgbd_common.hpp"
 #include "rgbd_json.hpp"
 
@@ -143,9 +144,7 @@ struct Config {
   /// Every hidden-handle miss is flagged turn_ambiguous with the truth inside its range. Centre
   /// on as well: CPD gross 4 -> 3 (seed 8's mug_14 45 -> 7 deg) but scale-ICP 3 -> 4 (seed 5's
   /// mug_02 9.7 -> 19.7 deg, seed 9's mug_10 1.3 -> 26 deg), so off.
-  std::string turn_range = "on";
-  std::string turn_rescue = "on";   ///< see `turn_range`
-  std::string turn_centre = "off";  ///< see `turn_range`
+  ex::TurnFlags turn{};
 };
 
 /// --diagnose: whether a miss is the search's or the score's. The true model is scored at its
@@ -475,9 +474,7 @@ inline MethodRun run_method(const Config& c, const Library& lib, const cadfit::T
   fopt.score_search_models = c.score_search_given || cpd ? c.score_search : sicp_score_search;
   fopt.duel_models = c.duel;
   fopt.duel_turns = c.duel_turns;
-  fopt.turn_range = c.turn_range == "on";
-  fopt.turn_rescue = c.turn_rescue == "on";
-  fopt.turn_centre = c.turn_centre == "on";
+  c.turn.apply(fopt);
   const auto m0 = std::chrono::steady_clock::now();
   const std::clock_t c0 = std::clock();
   for (std::size_t i = 0; i < frame.objects.size(); ++i) {

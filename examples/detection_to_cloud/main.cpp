@@ -117,7 +117,7 @@ void declare_flags(ex::CommandLine& cl, rg::Config& c) {
                [](int n) { return "--duel must be in [0, 100000], got " + std::to_string(n); });
   ex::add_support_flags(cl, c.support, c.support_sigma, c.support_tolerance,
                         c.support_sink_tolerance);
-  ex::add_turn_flags(cl, c.turn_range, c.turn_rescue, c.turn_centre);
+  ex::add_turn_flags(cl, c.turn);
   cl.option("--axis-turns", c.fit_options.axis_turns, "N",
             "also start every model with its up axis along the object cloud's axis of "
             "revolution, both ways, at N turns about it, 0..360 (FitOptions::axis_turns; "
@@ -183,9 +183,7 @@ bool parse_flags(int argc, char** argv, rg::Config& c) {
   c.fit_options.multi_start = ex::multi_start_options(starts);
   c.fit_options.score_search_models = static_cast<std::size_t>(c.score_search);
   c.fit_options.duel_models = static_cast<std::size_t>(c.duel);
-  c.fit_options.turn_range = c.turn_range == "on";
-  c.fit_options.turn_rescue = c.turn_rescue == "on";
-  c.fit_options.turn_centre = c.turn_centre == "on";
+  c.turn.apply(c.fit_options);
   if (c.fit_options.multi_start.threads > 0) cadfit::set_threads(c.fit_options.multi_start.threads);
   c.names = rg::read_names(c.names_file);
   if (!std::filesystem::is_directory(c.models_dir))

@@ -23,6 +23,7 @@
 #include "frame.hpp"
 #include "frame_manifest.hpp"
 #include "inputs.hpp"
+#include "method_flags.hpp"
 #include "rgbd_common.hpp"
 #include "rgbd_json.hpp"
 
@@ -65,10 +66,8 @@ struct Config {
   /// its model, scale and score (no turn rescued), the mustard bottle's turn is pinned ([0, 0])
   /// and the cans' are ambiguous; with the rescue alone (centre off) the stage never changes
   /// the chosen model (a rescued pose scores higher).
-  std::string turn_range = "on";
-  std::string turn_rescue = "on";   ///< see `turn_range`
-  std::string turn_centre = "off";  ///< see `turn_range`
-  bool halving = false;             ///< --halving: MultiStartOptions::halving at its defaults
+  ex::TurnFlags turn{};
+  bool halving = false;  ///< --halving: MultiStartOptions::halving at its defaults
   /// --no-scale-icp-starts: CPD without the scale-ICP starts the library runs beside its own
   /// when the view evidence is set (`FitOptions::scale_icp_starts_with_evidence`).
   bool no_scale_icp_starts = false;
@@ -250,7 +249,7 @@ inline FrameResult fit_frame(const Config& c, const FrameInputs& in, Libraries& 
       {"duel", c.fit_options.duel_models},
       {"axis_turns", c.fit_options.axis_turns},
       {"support", c.support},
-      {"turn_range", c.turn_range},
+      {"turn_range", c.turn.range},
       {"scale_icp_starts",
        c.solver.method == "cpd" &&
            (c.fit_options.scale_icp_starts || c.fit_options.scale_icp_starts_with_evidence)},
