@@ -31,6 +31,9 @@ struct RgbdSolverConfig {
   /// frames: trimming drops the points that pin a partial view's pose and scale.
   double trim = 1.0;
   double w = 0.9;  ///< CPD outlier weight (the unseen back of the model is "outliers")
+  /// Scale-ICP: Anderson acceleration of every start's solve (IcpOptions::anderson,
+  /// icp/anderson.hpp; the mixed iterates kept inside the model's scale window). Off by default.
+  bool anderson = false;
 };
 
 inline RgbdScaleIcp make_scale_icp(const RgbdSolverConfig& c) {
@@ -40,6 +43,7 @@ inline RgbdScaleIcp make_scale_icp(const RgbdSolverConfig& c) {
   s.options.rotation_epsilon = 1e-5;
   s.options.translation_epsilon = 1e-5;
   s.options.scale_epsilon = 1e-5;
+  s.options.anderson.enabled = c.anderson;
   return s;
 }
 

@@ -106,6 +106,11 @@ bool parse_flags(int argc, char** argv, dm::Config& c) {
             "consistency scoring)")
       .require([](int n) { return n >= 0; }, starts_bar);
   ex::add_halving_flag(cl, c.halving);
+  cl.option("--anderson", c.anderson, "on|off",
+            "Anderson acceleration of scale-ICP's starts (IcpOptions::anderson; default " +
+                c.anderson + ")")
+      .require([](const std::string& s) { return s == "on" || s == "off"; },
+               "--anderson must be on or off");
   cl.option("--finish-models", c.finish_models, "N",
             "refine, polish and scale-search only the N models whose best start scores highest "
             "(0: all; default " +

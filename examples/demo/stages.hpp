@@ -82,6 +82,8 @@ struct Config {
   std::string score = "auto";        ///< --score consistency|evidence|auto
   int refine = 3, scale_search = 2;  ///< --refine, --scale-search
   bool halving = false;              ///< --halving: the starts race (MultiStartOptions::halving)
+  /// --anderson on|off: scale-ICP's starts Anderson-accelerated (RgbdSolverConfig::anderson)
+  std::string anderson = "off";
   /// --finish-models N: FitOptions::finish_models; unless given, `sicp_finish_models` for
   /// scale-ICP and the library default (all) for CPD.
   std::size_t finish_models = cadfit::FitOptions{}.finish_models;
@@ -318,7 +320,8 @@ inline cadfit::TabletopFrame make_frame(const Config& c, const Library& lib) {
 struct MethodRun {
   std::string method;
   int cloud_points = 0, model_points = 0;
-  int model_cap = 0;                             ///< SamplingSpec::max_points (0: off)
+  int model_cap = 0;      ///< SamplingSpec::max_points (0: off)
+  bool anderson = false;  ///< scale-ICP's starts Anderson-accelerated (false for CPD)
   std::size_t samples_min = 0, samples_max = 0;  ///< samples per model, over the library
   std::vector<ObjectReport> rows;
   std::vector<cadfit::PlacedModel> placed;
@@ -426,6 +429,8 @@ inline MethodRun run_method(const Config& c, const Library& lib, const cadfit::T
   sc.method = method;
   const bool cpd = method == "cpd";
   if (cpd) sc.max_iterations = 30;
+  sc.anderson = !cpd && c.anderson == "on";
+  run.anderson = sc.anderson;
   if (c.iterations > 0) sc.max_iterations = c.iterations;
   run.cloud_points = cpd ? cpd_cloud_points : c.cloud_points;
   run.model_points = cpd ? cpd_model_points : c.model_points;
@@ -700,6 +705,7 @@ inline ex::JsonValue method_json(const MethodRun& run, const Summary& s) {
           {"seconds", run.wall},
           {"cpu_seconds", run.cpu},
           {"model_cap", run.model_cap},
+          {"anderson", run.anderson},
           {"model_samples", {run.samples_min, run.samples_max}},
           {"pass", s.pass}};
 }

@@ -127,6 +127,11 @@ void declare_flags(ex::CommandLine& cl, rg::Config& c) {
       .require([](int n) { return n >= 0 && n <= 360; },
                [](int n) { return "--axis-turns must be in [0, 360], got " + std::to_string(n); });
   ex::add_halving_flag(cl, c.halving);
+  cl.option("--anderson", c.anderson, "on|off",
+            "Anderson acceleration of scale-ICP's starts (IcpOptions::anderson; default " +
+                c.anderson + ")")
+      .require([](const std::string& s) { return s == "on" || s == "off"; },
+               "--anderson must be on or off");
   cl.flag("--scale-icp-starts", c.fit_options.scale_icp_starts,
           "with --method cpd: also run scale-ICP from the same initial rotations and rank its "
           "starts with CPD's (CPD's starts can all fall into one wrong orientation); the "
@@ -176,6 +181,7 @@ bool parse_flags(int argc, char** argv, rg::Config& c) {
     throw ex::UsageError("--scale-icp-starts and --no-scale-icp-starts exclude each other");
   c.fit_options.scale_icp_starts_with_evidence = !c.no_scale_icp_starts;
   const bool cpd = c.solver.method == "cpd";
+  c.solver.anderson = c.anderson == "on";
   ex::MethodConfig starts;  // --init, --halving and --threads: the starts, as the other tools
   starts.init = c.init;
   starts.halving = c.halving;

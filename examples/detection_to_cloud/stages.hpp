@@ -68,6 +68,8 @@ struct Config {
   /// the chosen model (a rescued pose scores higher).
   ex::TurnFlags turn{};
   bool halving = false;  ///< --halving: MultiStartOptions::halving at its defaults
+  /// --anderson on|off: scale-ICP's starts Anderson-accelerated (RgbdSolverConfig::anderson)
+  std::string anderson = "off";
   /// --no-scale-icp-starts: CPD without the scale-ICP starts the library runs beside its own
   /// when the view evidence is set (`FitOptions::scale_icp_starts_with_evidence`).
   bool no_scale_icp_starts = false;
@@ -245,6 +247,7 @@ inline FrameResult fit_frame(const Config& c, const FrameInputs& in, Libraries& 
   out.json = {
       {"detections", std::move(list)},
       {"method", c.solver.method},
+      {"anderson", c.solver.method == "sicp" && c.solver.anderson},
       {"score_search", c.fit_options.score_search_models},
       {"duel", c.fit_options.duel_models},
       {"axis_turns", c.fit_options.axis_turns},

@@ -5,6 +5,7 @@
 #include <Eigen/LU>
 #include <Eigen/QR>
 
+#include <algorithm>
 #include <limits>
 #include <vector>
 
@@ -123,6 +124,43 @@ TEST_CASE("scale bounds are honoured exactly when the true scale lies outside th
     const auto r = sicp.align(src, tgt, centroid_guess(src, tgt, true));
     INFO("true scale " << truth_scale << " estimated " << r.transform.scale);
     CHECK(r.transform.scale == (truth_scale < 0.5 ? 0.5 : 2.0));
+  }
+}
+
+TEST_CASE("Anderson-accelerated scale-ICP keeps every iterate inside the scale bounds",
+          "[icp][scale][anderson]") {
+  // The true scale lies outside the bounds. From the spread's guess the plain steps sit on a
+  // bound at once; from scale 1 they climb toward it, and a mix of them extrapolates past it
+  // (unprojected: iterates up to 2.25 for the 2.2 case and 65 iterations instead of 43), so the
+  // accelerated iterates are projected back (log-scale clamped). Truth: the bounds themselves
+  // (every iterate's scale in [lo, hi]) and the bound the solve ends on.
+  std::mt19937_64 rng(6);
+  const Eigen::Matrix3Xd tgt = cadfit_test::asymmetric_surface(rng, 2000);
+  for (double truth_scale : {0.3, 2.2}) {
+    for (bool spread_guess : {true, false}) {
+      const Similarity3d truth{cadfit_test::random_rotation(rng, 0.3),
+                               Eigen::Vector3d(0.05, -0.02, 0.01), truth_scale};
+      const Eigen::Matrix3Xd src = apply(truth.inverse(), tgt);
+      cadfit::ScaleIcp sicp;
+      sicp.estimator.bounds = {0.5, 2.0};
+      sicp.options.max_iterations = 100;
+      sicp.options.anderson.enabled = true;
+      double lowest = std::numeric_limits<double>::infinity(), highest = 0.0;
+      int seen = 0;
+      sicp.options.observer = [&](const cadfit::IterationInfo& info) {
+        lowest = std::min(lowest, info.transform.scale);
+        highest = std::max(highest, info.transform.scale);
+        ++seen;
+      };
+      const auto r = sicp.align(src, tgt, centroid_guess(src, tgt, spread_guess));
+      INFO("true scale " << truth_scale << " spread guess " << spread_guess << " estimated "
+                         << r.transform.scale << " iterates " << seen << " in [" << lowest << ", "
+                         << highest << "]");
+      CHECK(seen >= 2);
+      CHECK(lowest >= 0.5);
+      CHECK(highest <= 2.0);
+      CHECK(r.transform.scale == (truth_scale < 0.5 ? 0.5 : 2.0));
+    }
   }
 }
 

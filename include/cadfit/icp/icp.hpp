@@ -487,6 +487,13 @@ struct Icp {
       x(6) = std::log(T.scale / anchor.scale);
       return x;
     }
+    /// Projects x onto the estimator's scale bounds (log(s / s_a) clamped to
+    /// [log(lo / s_a), log(hi / s_a)]), so an accelerated iterate never leaves them: the mix
+    /// extrapolates, and the plain step it replaces is inside them by construction.
+    void clamp_scale(detail::AndersonMixer::Vector& x, const ScaleBounds& bounds) const {
+      x(6) =
+          std::clamp(x(6), std::log(bounds.lo / anchor.scale), std::log(bounds.hi / anchor.scale));
+    }
     [[nodiscard]] Similarity3d from_params(const detail::AndersonMixer::Vector& x) const {
       Similarity3d T;
       const Eigen::Vector3d omega = x.head<3>();
@@ -577,8 +584,9 @@ struct Icp {
       accepted_error = pass.error;
       accelerated = false;
       if (accelerate && !done) {
-        const Similarity3d mixed =
-            chart.from_params(mixer.mix(chart.to_params(T), chart.to_params(next)));
+        detail::AndersonMixer::Vector x = mixer.mix(chart.to_params(T), chart.to_params(next));
+        if constexpr (requires { estimator.bounds; }) chart.clamp_scale(x, estimator.bounds);
+        const Similarity3d mixed = chart.from_params(x);
         fallback = next;
         if (mixer.mixed() && finite_similarity(mixed)) {
           T = mixed;
