@@ -69,6 +69,45 @@ void BM_Estep(benchmark::State& st) {
   set_threads(2);
 }
 
+// The RGB-D pipeline's shape (fit/detection.hpp, cadfit-demo): the model is the fixed set (N =
+// 300-2,000 grid samples), the 100-point scan cloud moves; one thread.
+template <class Gauss>
+void BM_EstepDetection(benchmark::State& st) {
+  const int n = static_cast<int>(st.range(0));
+  set_threads(1);
+  const double sigma2 = static_cast<double>(st.range(1)) * 1e-3;  // normalised units
+  const Eigen::Matrix3Xd X = surface(n, 1) / 0.9;
+  const Eigen::Matrix3Xd Y = surface(100, 2) / 0.9;
+  cadfit::GaussTerms terms;
+  const Gauss g{};
+  for (auto _ : st) {
+    g.compute(X, Y, sigma2, 1e-1, terms);
+    benchmark::DoNotOptimize(terms.sum_log_s);
+  }
+  st.counters["branch"] = terms.branch;  // AutoGauss: 0 exact, 1 grid, 2 truncated
+  set_threads(2);
+}
+
+/// `GridGauss` with quadratic splines (27 taps per point instead of the cubic's 64).
+struct QuadraticGridGauss {
+  cadfit::GridGauss grid{.degree = 2};
+  void compute(const Eigen::Matrix3Xd& X, const Eigen::Matrix3Xd& Y, double sigma2, double c,
+               cadfit::GaussTerms& terms) const {
+    grid.compute(X, Y, sigma2, c, terms);
+  }
+};
+
+/// `AutoGauss` with the crossover it had before the detection-shape measurements (every
+/// M·N ≤ 1e5 exact, 1,500 ns per truncated query whatever M), for before/after in one run.
+struct AutoGaussBefore {
+  cadfit::AutoGauss automatic{
+      .exact_max_pairs = 1.0e5, .cost_truncated_query = 1500.0, .cost_truncated_level = 0.0};
+  void compute(const Eigen::Matrix3Xd& X, const Eigen::Matrix3Xd& Y, double sigma2, double c,
+               cadfit::GaussTerms& terms) const {
+    automatic.compute(X, Y, sigma2, c, terms);
+  }
+};
+
 template <class Gauss>
 void BM_Solve(benchmark::State& st) {
   const int n = static_cast<int>(st.range(0));
@@ -111,6 +150,26 @@ BENCHMARK_TEMPLATE(BM_Estep, cadfit::GridGauss)
 BENCHMARK_TEMPLATE(BM_Estep, cadfit::AutoGauss)
     ->ArgsProduct({{1000, 5000, 20000, 100000}, {1, 2}, {100, 10, 1}})
     ->Unit(benchmark::kMillisecond);
+// The detection shape: N model points against the 100-point scan, σ² = 0.5 ... 0.01 (arg
+// 500 ... 10, ×1e-3; cadfit-demo's CPD E-steps: 5% below 0.03, median 0.066, 95% below 0.67).
+BENCHMARK_TEMPLATE(BM_EstepDetection, cadfit::ExactGauss)
+    ->ArgsProduct({{300, 800, 1600}, {500, 120, 30, 10}})
+    ->Unit(benchmark::kMicrosecond);
+BENCHMARK_TEMPLATE(BM_EstepDetection, cadfit::TruncatedGauss)
+    ->ArgsProduct({{300, 800, 1600}, {500, 120, 30, 10}})
+    ->Unit(benchmark::kMicrosecond);
+BENCHMARK_TEMPLATE(BM_EstepDetection, cadfit::GridGauss)
+    ->ArgsProduct({{300, 800, 1600}, {500, 120, 30, 10}})
+    ->Unit(benchmark::kMicrosecond);
+BENCHMARK_TEMPLATE(BM_EstepDetection, QuadraticGridGauss)
+    ->ArgsProduct({{300, 800, 1600}, {500, 120, 30, 10}})
+    ->Unit(benchmark::kMicrosecond);
+BENCHMARK_TEMPLATE(BM_EstepDetection, cadfit::AutoGauss)
+    ->ArgsProduct({{300, 800, 1600}, {500, 120, 30, 10}})
+    ->Unit(benchmark::kMicrosecond);
+BENCHMARK_TEMPLATE(BM_EstepDetection, AutoGaussBefore)
+    ->ArgsProduct({{300, 800, 1600}, {500, 120, 30, 10}})
+    ->Unit(benchmark::kMicrosecond);
 // Full rigid solves with scale.
 BENCHMARK_TEMPLATE(BM_Solve, cadfit::ExactGauss)
     ->ArgsProduct({{1000, 5000}, {1, 2}})

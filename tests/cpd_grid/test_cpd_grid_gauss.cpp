@@ -184,9 +184,18 @@ TEST_CASE("AutoGauss picks exact when tiny, the grid for wide sigma, truncation 
   // Once the solve asks for accuracy, never the grid: exact while the kernel is dense.
   CHECK(g.choose(X, Y, 0.5, /*accurate_only=*/true) == Branch::exact);
   CHECK(g.choose(X, Y, 1e-5, true) == Branch::truncated);
+  // At or below exact_max_pairs (1e4) the direct sum; above it the cost model: a 200 x 200
+  // pair at a wide sigma goes to the grid (bench_cpd BM_EstepDetection: the grid is 2-4x
+  // faster than the direct sum there), a 1,000-point model against a 100-point scan at a
+  // small sigma to the truncation (2-3x faster than either).
   Eigen::Matrix3Xd Xs, Ys;
-  normalised_pair(200, 200, 16, Xs, Ys);
+  normalised_pair(80, 80, 16, Xs, Ys);
   CHECK(g.choose(Xs, Ys, 0.5) == Branch::exact);
+  normalised_pair(200, 200, 16, Xs, Ys);
+  CHECK(g.choose(Xs, Ys, 0.5) == Branch::grid);
+  CHECK(g.choose(Xs, Ys, 0.5, /*accurate_only=*/true) == Branch::exact);
+  normalised_pair(1000, 100, 17, Xs, Ys);
+  CHECK(g.choose(Xs, Ys, 0.005) == Branch::truncated);
   // The branch taken is recorded; the result is that branch's.
   cadfit::GaussTerms t, r;
   g.compute(X, Y, 0.5, 1e-3, t);

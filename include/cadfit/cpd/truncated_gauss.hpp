@@ -133,9 +133,14 @@ struct TruncatedGauss {
 ///
 /// Cost model (nanoseconds, measured on one core of the bench machine, default flags; only
 /// ratios matter): exact `cost_exact_pair`·M·N; grid `cost_grid_point`·(M+N)·(p+1)³ +
-/// `cost_grid_cell_tap`·cells·(2R+1); truncated `cost_truncated_query`·N +
-/// `cost_truncated_pair`·(estimated pairs), the pairs estimated from 64 fixed points (evenly
-/// strided) against at most 2048 strided moving points inside radius k·σ.
+/// `cost_grid_cell_tap`·cells·(2R+1); truncated (`cost_truncated_query` +
+/// `cost_truncated_level`·log₂(1 + M/leaf))·N + `cost_truncated_pair`·(estimated pairs): a
+/// query walks a tree over the M moving points (about 500 ns at M = 100, 1,500 at 20,000), the
+/// pairs estimated from at most 64 fixed points (evenly strided) against at most 512 strided
+/// moving points inside radius k·σ. Measured at the RGB-D pipeline's shape (bench_cpd
+/// BM_EstepDetection: a model of N = 300-1,600 fixed points, a 100-point scan moving), the
+/// exact sum never wins above M·N = 1e4 and the truncation is 2-3× faster than the grid at
+/// σ² = 0.01 (see bench/bench_cpd.cpp).
 ///
 /// Accuracy: the final iterations are accurate. `Cpd` does not accept convergence on a grid
 /// E-step (`terms.approximate`): it sets `terms.accurate_only` and goes on, so the solve ends on
@@ -143,19 +148,20 @@ struct TruncatedGauss {
 /// fixed point (see `GridGauss` and `TruncatedGauss` for the per-call bounds).
 ///
 /// The choice depends on the data, σ and `terms.accurate_only` only, never on threads.
-/// Complexity of the choice: O(M + N + 64·2048). `compute` is const and re-entrant.
+/// Complexity of the choice: O(M + N + 64·512). `compute` is const and re-entrant.
 struct AutoGauss {
   ExactGauss exact;                 ///< tiny problems, or dense kernels once accuracy is required
   GridGauss grid;                   ///< wide σ
   TruncatedGauss truncated;         ///< small σ
-  double exact_max_pairs = 1.0e5;   ///< M·N at or below this: always exact
+  double exact_max_pairs = 1.0e4;   ///< M·N at or below this: always exact
   double dense_fraction = 0.5;      ///< exact is a candidate when k·σ ≥ this × diagonal
   bool use_grid = true;             ///< allow the grid branch
   double cost_exact_pair = 10.0;    ///< ns per kernel pair, exact
   double cost_grid_point = 2.4;     ///< ns per point and spline tap, grid (both passes)
   double cost_grid_cell_tap = 5.0;  ///< ns per lattice cell and blur tap, grid (3 axes, 5 channels)
-  double cost_truncated_query = 1500.0;  ///< ns per fixed point, truncated (tree build and queries)
-  double cost_truncated_pair = 15.0;     ///< ns per kept pair, truncated
+  double cost_truncated_query = 100.0;  ///< ns per fixed point, truncated (the query's fixed part)
+  double cost_truncated_level = 140.0;  ///< ns per fixed point and tree level, truncated
+  double cost_truncated_pair = 15.0;    ///< ns per kept pair, truncated
 
   /// The branches `compute` can take.
   enum class Branch { exact, grid, truncated };
@@ -170,8 +176,10 @@ struct AutoGauss {
     const double cut = truncated.cutoff_sigmas * sigma;
     // Truncated: estimated pairs inside the cut from a strided sample.
     const Eigen::Index n = X.cols(), m = Y.cols();
-    const Eigen::Index sx = std::max<Eigen::Index>(1, n / 64),
-                       sy = std::max<Eigen::Index>(1, m / 2048);
+    // At most 64 fixed and 512 moving samples (ceil strides): the estimate stays a small share
+    // of the call when the transform itself is cheap.
+    const Eigen::Index sx = std::max<Eigen::Index>(1, (n + 63) / 64),
+                       sy = std::max<Eigen::Index>(1, (m + 511) / 512);
     double inside = 0.0, tried_x = 0.0, tried_y = 0.0;
     for (Eigen::Index i = 0; i < m; i += sy) tried_y += 1.0;
     for (Eigen::Index j = 0; j < n; j += sx) {
@@ -181,7 +189,10 @@ struct AutoGauss {
     }
     const double est_pairs = inside / (tried_x * tried_y) * pairs;
     Branch best = Branch::truncated;
-    double best_cost = cost_truncated_query * N + cost_truncated_pair * std::max(est_pairs, N);
+    const double levels =
+        std::log2(1.0 + M / std::max(1.0, static_cast<double>(truncated.leaf_size)));
+    double best_cost = (cost_truncated_query + cost_truncated_level * levels) * N +
+                       cost_truncated_pair * std::max(est_pairs, N);
     const double diagonal = (X.rowwise().maxCoeff() - X.rowwise().minCoeff()).norm();
     if (cut >= dense_fraction * diagonal && cost_exact_pair * pairs < best_cost) {
       best = Branch::exact;
