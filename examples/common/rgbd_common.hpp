@@ -34,6 +34,9 @@ struct RgbdSolverConfig {
   /// Scale-ICP: Anderson acceleration of every start's solve (IcpOptions::anderson,
   /// icp/anderson.hpp; the mixed iterates kept inside the model's scale window). Off by default.
   bool anderson = false;
+  /// CPD: stop when the relative change of the negative log-likelihood is at most this
+  /// (`CpdOptions::tolerance`); 0: 1e-4 (cadfit-demo's `--cpd-tolerance`).
+  double tolerance = 0.0;
 };
 
 inline RgbdScaleIcp make_scale_icp(const RgbdSolverConfig& c) {
@@ -51,7 +54,7 @@ inline RgbdCpd make_cpd(const RgbdSolverConfig& c) {
   RgbdCpd s;
   s.options.w = c.w;
   s.options.max_iterations = c.max_iterations > 0 ? c.max_iterations : 60;
-  s.options.tolerance = 1e-4;
+  s.options.tolerance = c.tolerance > 0.0 ? c.tolerance : 1e-4;
   return s;
 }
 

@@ -131,6 +131,11 @@ bool parse_flags(int argc, char** argv, dm::Config& c) {
             "iterations of each start's solve at most (0: the method's default, 60 for "
             "scale-ICP and 30 for CPD)")
       .require([](int n) { return n >= 0; }, "--iterations must be >= 0");
+  cl.option("--cpd-tolerance", c.cpd_tolerance, "T",
+            "CPD stops when its negative log-likelihood changes by at most T relatively "
+            "(default 1e-4, as cadfit-rgbd; 1e-3: 14-19% less CPU, median size error 0.51% -> "
+            "0.67% on seeds 7-12)")
+      .require([](double t) { return t > 0.0 && t < 1.0; }, "--cpd-tolerance must be in (0, 1)");
   cl.option("--settle", c.settle, "N",
             "settle solve of an unconverged fit, at most N scale-ICP rounds (0: off; default " +
                 std::to_string(c.settle) + ")")

@@ -95,6 +95,12 @@ struct Config {
   int fine_starts = cadfit::FitOptions{}.fine_starts;              ///< see `coarse_points`
   /// --iterations N: the first-pass solver's iteration limit (0: 60 for scale-ICP, 30 for CPD)
   int iterations = 0;
+  /// --cpd-tolerance T: CPD's stopping rule, the relative change of its negative log-likelihood
+  /// (`CpdOptions::tolerance`, as cadfit-rgbd's). Seeds 1-12, 1 thread, 1e-4 -> 1e-3: 14-19%
+  /// less CPU in the fits; seeds 1-6 the same (top-1 12/18, 1 gross miss, 0.87%), seeds 7-12
+  /// top-1 and gross misses the same (14/18, 3) but the median size error 0.51% -> 0.67% (three
+  /// objects stop early: 1.58% -> 2.63%, 0.13% -> 0.84%, 0.06% -> 0.12%), so 1e-4 stays.
+  double cpd_tolerance = 1e-4;
   int settle =
       cadfit::FitOptions{}.settle_iterations;  ///< --settle N: FitOptions::settle_iterations
   /// --scale-icp-starts 0|1: FitOptions::scale_icp_starts and scale_icp_starts_with_evidence
@@ -432,6 +438,7 @@ inline MethodRun run_method(const Config& c, const Library& lib, const cadfit::T
   sc.anderson = !cpd && c.anderson == "on";
   run.anderson = sc.anderson;
   if (c.iterations > 0) sc.max_iterations = c.iterations;
+  sc.tolerance = c.cpd_tolerance;
   run.cloud_points = cpd ? cpd_cloud_points : c.cloud_points;
   run.model_points = cpd ? cpd_model_points : c.model_points;
   run.model_cap = cpd ? c.cpd_model_cap : c.model_cap;
