@@ -201,6 +201,17 @@ bool parse_flags(int argc, char** argv, dm::Config& c) {
             "default " +
                 std::to_string(c.duel_turns) + ")")
       .require([](int n) { return n >= 1; }, "--duel-turns must be >= 1");
+  cl.option("--leader-starts", c.leader_starts, "N",
+            "after the duel, the final poses of the N best models start every other model "
+            "(as they are and rescaled to each model's height, by scale-ICP), then the score "
+            "search and the duel for those that come within --leader-within of the best, with "
+            "the view evidence only (FitOptions::leader_starts; 0: off; default " +
+                std::to_string(c.leader_starts) + ")");
+  cl.option("--leader-within", c.leader_within, "R",
+            "relative score below the best within which a leader-started model is searched "
+            "(FitOptions::leader_search_within; default " +
+                std::to_string(c.leader_within) + ")")
+      .require([](double r) { return r >= 0 && r <= 1; }, "--leader-within must be in [0, 1]");
   cl.option("--score-epsilon", c.score_epsilon, "M",
             "inlier distance of the score in metres (0: twice the cloud's point spacing; "
             "default " +

@@ -130,6 +130,10 @@ struct Config {
   /// scale-ICP the same objects (15/18, 2 gross, 0.82%); +5% CPU over both methods.
   std::size_t duel = 4;
   int duel_turns = cadfit::FitOptions{}.duel_turns;
+  /// --leader-starts N, --leader-within R: FitOptions::leader_starts and leader_search_within
+  /// (with the view evidence only).
+  std::size_t leader_starts = cadfit::FitOptions{}.leader_starts;
+  double leader_within = cadfit::FitOptions{}.leader_search_within;  ///< see `leader_starts`
   bool cross_starts_scale_icp = false;                               ///< --cross-starts-sicp
   double score_epsilon = cadfit::MultiStartOptions{}.score_epsilon;  ///< --score-epsilon M
   bool diagnose = false;  ///< --diagnose: search or scoring, per object (see `Diagnosis`)
@@ -170,6 +174,9 @@ struct Diagnosis {
   /// the evidence) and the score before them (inlier rate × depth consistency).
   double at_truth_silhouette = 0, at_truth_free_space = 0, at_truth_visibility = 0,
          at_truth_base = 0;
+  double at_truth_support = 0;  ///< the support part at the true pose (1 without a plane)
+  /// The true model's own fit in the ranking: its view evidence parts (as `at_truth_*`).
+  double true_silhouette = 0, true_free_space = 0, true_visibility = 0, true_support = 0;
   double from_truth = 0;             ///< the true model fitted from the true pose
   std::string from_truth_best;       ///< the best model when every model starts from the true pose
   double from_truth_best_score = 0;  ///< its score
@@ -385,6 +392,10 @@ inline Diagnosis diagnose(const ex::RgbdSolverConfig& sc, const cadfit::CloudD& 
       d.true_rot_deg = rotation_deg(Rt, Re);
       d.true_translation_m = (o.T_camera_model.translation - f.T_camera_model.translation).norm();
       d.true_scale_ratio = f.T_camera_model.scale / o.T_camera_model.scale;
+      d.true_silhouette = f.silhouette;
+      d.true_free_space = f.free_space;
+      d.true_visibility = f.visibility;
+      d.true_support = f.support;
     }
   const cadfit::detail::DetectionScan scan = cadfit::detail::detection_scan(cloud, options);
   d.at_truth_inlier = cadfit::detail::scan_inlier(scan, library[j], o.T_camera_model.inverse());
@@ -397,6 +408,7 @@ inline Diagnosis diagnose(const ex::RgbdSolverConfig& sc, const cadfit::CloudD& 
     d.at_truth_silhouette = ev.silhouette;
     d.at_truth_free_space = ev.free_space;
     d.at_truth_visibility = ev.visibility;
+    d.at_truth_support = ev.support;
   }
   const auto& best = fit.best();
   if (options.duel && best.model_index == j && lib.all[o.model_index].name.rfind("mug_", 0) == 0) {
@@ -486,6 +498,8 @@ inline MethodRun run_method(const Config& c, const Library& lib, const cadfit::T
   fopt.score_search_models = c.score_search_given || cpd ? c.score_search : sicp_score_search;
   fopt.duel_models = c.duel;
   fopt.duel_turns = c.duel_turns;
+  fopt.leader_starts = c.leader_starts;
+  fopt.leader_search_within = c.leader_within;
   c.turn.apply(fopt);
   const auto m0 = std::chrono::steady_clock::now();
   const std::clock_t c0 = std::clock();
@@ -630,13 +644,15 @@ inline Summary print_table(const MethodRun& run) {
       std::printf(
           "D %-3d %-10s %-10s %.4f %.4f %.4f [%.3f] %.4f; %s %.4f: %s; true model's fit: up "
           "%.1f deg, rotation %.1f deg, %.1f mm, scale x%.3f\n"
-          "  parts (base x silhouette x free space x visibility): chosen %.4f x %.4f x %.4f x "
-          "%.4f, true at true pose %.4f x %.4f x %.4f x %.4f\n",
+          "  parts (base x silhouette x free space x visibility x support): chosen %.4f x %.4f x "
+          "%.4f x %.4f x %.4f, true at true pose %.4f x %.4f x %.4f x %.4f x %.4f, true as "
+          "ranked . x %.4f x %.4f x %.4f x %.4f\n",
           r.index, r.truth.c_str(), r.best.c_str(), d.chosen, d.true_ranked, d.at_truth,
           d.at_truth_inlier, d.from_truth, d.from_truth_best.c_str(), d.from_truth_best_score,
           verdict, d.true_up_deg, d.true_rot_deg, 1000 * d.true_translation_m, d.true_scale_ratio,
-          r.base, r.silhouette, r.free_space, r.visibility, d.at_truth_base, d.at_truth_silhouette,
-          d.at_truth_free_space, d.at_truth_visibility);
+          r.base, r.silhouette, r.free_space, r.visibility, r.support, d.at_truth_base,
+          d.at_truth_silhouette, d.at_truth_free_space, d.at_truth_visibility, d.at_truth_support,
+          d.true_silhouette, d.true_free_space, d.true_visibility, d.true_support);
       if (d.turn_checked)
         std::printf(
             "  turn: the fit %.1f deg from the truth about the up axis; the truth turned so "
@@ -687,6 +703,10 @@ inline ex::JsonValue method_json(const MethodRun& run, const Summary& s) {
                           {"true_at_true_pose_silhouette", r.diagnosis.at_truth_silhouette},
                           {"true_at_true_pose_free_space", r.diagnosis.at_truth_free_space},
                           {"true_at_true_pose_visibility", r.diagnosis.at_truth_visibility},
+                          {"true_at_true_pose_support", r.diagnosis.at_truth_support},
+                          {"true_fit_parts",
+                           {r.diagnosis.true_silhouette, r.diagnosis.true_free_space,
+                            r.diagnosis.true_visibility, r.diagnosis.true_support}},
                           {"true_from_true_pose", r.diagnosis.from_truth},
                           {"best_from_true_pose", r.diagnosis.from_truth_best},
                           {"true_fit_up_deg", r.diagnosis.true_up_deg},

@@ -76,6 +76,9 @@ struct ModelFit {
   /// starts turned upside down and re-solved.
   bool flip_started = false;
   bool score_searched = false;  ///< the pose comes from the score search (`score_search_models`)
+  /// The pose comes from a leader start (`FitOptions::leader_starts`): a leading model's final
+  /// pose given to this model and solved on (with the stages after it).
+  bool leader_started = false;
   /// The pose comes from the duel (`FitOptions::duel_models`): a rival turned about the model's
   /// z axis by `duel_turn_deg` (and upside down when `duel_flipped`) from the pose before it,
   /// won on the pixels where the two renders differ by `duel_preference` (see
@@ -316,6 +319,24 @@ struct FitOptions {
   double score_search_angle = 0.06;  ///< see `score_search_models` (radians)
   int score_search_levels = 3;       ///< see `score_search_models`
   int score_search_sweeps = 4;       ///< sweeps over the moves per level at most
+  /// Leader starts (scale-estimating solvers, with `evidence`; 0: off): after the score search
+  /// and the duel, the final poses (T_camera_model) of the `leader_starts` models that score
+  /// highest start every other model: each pose as it is and rescaled so that the model's height
+  /// (the z extent of its samples, the up axis of the class convention, base at the origin)
+  /// matches the leader's, both solved by scan → model scale-ICP (`polish_iterations` rounds,
+  /// the model's scale window). The better pose replaces the model's fit when it scores higher;
+  /// when it then scores within `leader_search_within` (relative) of the best leader, it goes
+  /// through the score search and the duel (`duel_models` > 0) as the leading models did. The
+  /// first pass (and the first-pass cross starts, `cross_starts`) gives every model the same
+  /// 24 rotations; where all of the true model's starts end in a wrong basin (upside down, or a
+  /// handle on the wrong side) while a similar model found the object, the later stages never
+  /// see it: cadfit-demo `--diagnose` on seeds 1-6 finds every top-1 miss to be the search's
+  /// (the true model at its true pose outscores the chosen fit), and CPD's true bottle of seed
+  /// 4 (objects 0 and 2) upside down 219-254 mm off at a score of 0.15 while the chosen model,
+  /// upright and 4-5 mm off, scores 0.61-0.67. The leaders are the fits after the last stage,
+  /// so the pose handed on is the most refined one.
+  std::size_t leader_starts = 0;
+  double leader_search_within = 0.1;  ///< see `leader_starts` (relative, in [0, 1])
   /// Models finished (0: all): after every model's starts are solved and scored, only the
   /// `finish_models` models whose best start scores highest go through the refinement stages
   /// (`refine_starts`, `polish_starts`, the scale search, `settle_iterations`); the others keep
@@ -611,6 +632,8 @@ inline void check_fit_options(const FitOptions& options) {
                 "fit_detection: the duel needs duel_turns >= 1, duel_iterations >= 1, "
                 "0 <= duel_margin < 1 and duel_min_pixels >= 0");
   check_turn_range_options(options.turn, "fit_detection");
+  if (!(options.leader_search_within >= 0.0 && options.leader_search_within <= 1.0))
+    throw Error(Status::invalid_argument, "fit_detection: leader_search_within must be in [0, 1]");
   if (options.cross_starts < 0 || options.turn_starts < 0 || options.axis_turns < 0 ||
       options.flip_starts < 0 || options.flip_turns < 1)
     throw Error(
@@ -1253,6 +1276,71 @@ inline bool duel_stage(const DetectionScan& d, const LibraryModel& model, const 
   return true;
 }
 
+/// The leaders of `leader_starts_model`: the final poses (T_camera_model) of the
+/// `FitOptions::leader_starts` models that score highest, their indices and their models'
+/// heights (z extent of the samples, model units), copied before any model moves.
+struct FinalLeaders {
+  std::vector<Similarity3d> poses;  ///< T_camera_model of each leader, best first
+  std::vector<std::size_t> index;   ///< the leaders' model indices
+  std::vector<double> heights;      ///< each leader's model height (model units)
+  double best_score = 0.0;          ///< the best leader's score
+};
+
+/// The z extent of `model`'s samples (model units): its height in the class convention.
+[[nodiscard]] inline double sample_height(const LibraryModel& model) {
+  if (model.samples.points.cols() == 0) return 0.0;
+  return model.samples.points.row(2).maxCoeff() - model.samples.points.row(2).minCoeff();
+}
+
+/// See `FinalLeaders`.
+[[nodiscard]] inline FinalLeaders final_leaders(const std::vector<ModelStarts>& models,
+                                                const ModelLibrary& library,
+                                                const FitOptions& options) {
+  FinalLeaders out;
+  const std::vector<std::size_t> by = models_by_score(models);
+  const std::size_t n = std::min(options.leader_starts, by.size());
+  for (std::size_t r = 0; r < n; ++r) {
+    out.poses.push_back(models[by[r]].fit.T_camera_model);
+    out.index.push_back(by[r]);
+    out.heights.push_back(sample_height(library[by[r]]));
+  }
+  if (!by.empty()) out.best_score = models[by.front()].fit.score;
+  return out;
+}
+
+/// Stage leader starts of model `i` (`FitOptions::leader_starts`): every leader's pose other
+/// than its own, as it is and rescaled to the leader's height, solved by scale-ICP in the
+/// model's window; the best-scoring pose replaces the fit when it scores higher. Returns whether
+/// it did. Writes only `m`.
+inline bool leader_starts_model(const DetectionScan& d, const LibraryModel& model, std::size_t i,
+                                const FitOptions& options, const FinalLeaders& leaders,
+                                ModelStarts& m) {
+  const ScaleIcp icp = polish_icp(options.polish_iterations, m.window);
+  const ScaleIcp::Target target = icp.prepare(model.cell_index());
+  const double h = sample_height(model);
+  bool won = false;
+  for (std::size_t r = 0; r < leaders.poses.size(); ++r) {
+    if (leaders.index[r] == i) continue;
+    const Similarity3d& lead = leaders.poses[r];
+    std::vector<double> scales{lead.scale};
+    if (h > 0.0 && leaders.heights[r] > 0.0) scales.push_back(lead.scale * leaders.heights[r] / h);
+    for (const double scale : scales) {
+      Similarity3d seed = lead;
+      seed.scale = scale;
+      Similarity3d T_model_scan = seed.inverse();
+      if (m.window) T_model_scan.scale = std::clamp(T_model_scan.scale, m.window->lo, m.window->hi);
+      const Result res = icp.solve(d.points, target, T_model_scan);
+      if (!usable(res)) continue;
+      const double inlier = scan_inlier(d, model, res.transform);
+      won = adopt_if_better(m.fit, pose_score(options, model, res.transform.inverse(), inlier),
+                            inlier, res.transform, res.rmse / res.transform.scale, res.status,
+                            &ModelFit::leader_started) ||
+            won;
+    }
+  }
+  return won;
+}
+
 /// The parts of the view evidence at the fit's pose into `f` (with `FitOptions::evidence`).
 inline void record_evidence(const LibraryModel& model, const FitOptions& options, ModelFit& f) {
   if (!options.evidence) return;
@@ -1348,8 +1436,9 @@ inline void rank_fits(DetectionFit& out, const FitOptions& options) {
 /// flip starts (`FitOptions::flip_starts`), then
 /// per finished model the visible refinement, the polish, the scale search and the settle
 /// solve, the score search of the leading models (`FitOptions::score_search_models`, with
-/// `evidence`), the duel (`FitOptions::duel_models`), the ranking with its margin, and the turn
-/// range of the best model (`FitOptions::turn_range`).
+/// `evidence`), the duel (`FitOptions::duel_models`), the leader starts
+/// (`FitOptions::leader_starts`), the ranking with its margin, and the turn range of the best
+/// model (`FitOptions::turn_range`).
 ///
 /// Throws `Error` for an empty library or an invalid cloud (fewer than 3 points, non-finite).
 /// Complexity: |library| × |rotations| solves. Thread safety: pure; the models (or, with fewer
@@ -1414,6 +1503,23 @@ template <Registration Solver, PointCloud Scan>
       detail::score_search_stage(scan, library[i], options, models[i]);
     detail::record_evidence(library[i], options, models[i].fit);
   });
+  if constexpr (Solver::estimates_scale) {
+    if (options.leader_starts > 0 && options.evidence) {
+      // The leaders' poses and score are copied first: every task then writes only its model.
+      const detail::FinalLeaders leaders = detail::final_leaders(models, library, options);
+      const double near = (1.0 - options.leader_search_within) * leaders.best_score;
+      each_model(n, [&](std::size_t i) {
+        detail::ModelStarts& m = models[i];
+        if (!detail::leader_starts_model(scan, library[i], i, options, leaders, m)) return;
+        if (m.fit.score >= near) {
+          detail::score_search_stage(scan, library[i], options, m);
+          if (options.duel_models > 0 && detail::duel_stage(scan, library[i], options, m))
+            detail::score_search_stage(scan, library[i], options, m);
+        }
+        detail::record_evidence(library[i], options, m.fit);
+      });
+    }
+  }
   DetectionFit out;
   out.ranking.reserve(n);
   for (std::size_t i = 0; i < n; ++i) {
