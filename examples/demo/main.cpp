@@ -212,6 +212,9 @@ bool parse_flags(int argc, char** argv, dm::Config& c) {
             "(FitOptions::leader_search_within; default " +
                 std::to_string(c.leader_within) + ")")
       .require([](double r) { return r >= 0 && r <= 1; }, "--leader-within must be in [0, 1]");
+  cl.flag("--leader-scale-search", c.leader_scale_search,
+          "a leader-started model within --leader-within of the best also goes through the "
+          "scale search first (FitOptions::leader_scale_search; off by default)");
   cl.option("--score-epsilon", c.score_epsilon, "M",
             "inlier distance of the score in metres (0: twice the cloud's point spacing; "
             "default " +

@@ -134,7 +134,8 @@ struct Config {
   /// (with the view evidence only).
   std::size_t leader_starts = cadfit::FitOptions{}.leader_starts;
   double leader_within = cadfit::FitOptions{}.leader_search_within;  ///< see `leader_starts`
-  bool cross_starts_scale_icp = false;                               ///< --cross-starts-sicp
+  bool leader_scale_search = false;     ///< --leader-scale-search: FitOptions::leader_scale_search
+  bool cross_starts_scale_icp = false;  ///< --cross-starts-sicp
   double score_epsilon = cadfit::MultiStartOptions{}.score_epsilon;  ///< --score-epsilon M
   bool diagnose = false;  ///< --diagnose: search or scoring, per object (see `Diagnosis`)
   /// --support on|off: each detection's support plane (`cadfit::support_plane`, from the
@@ -500,6 +501,7 @@ inline MethodRun run_method(const Config& c, const Library& lib, const cadfit::T
   fopt.duel_turns = c.duel_turns;
   fopt.leader_starts = c.leader_starts;
   fopt.leader_search_within = c.leader_within;
+  fopt.leader_scale_search = c.leader_scale_search;
   c.turn.apply(fopt);
   const auto m0 = std::chrono::steady_clock::now();
   const std::clock_t c0 = std::clock();

@@ -326,7 +326,8 @@ struct FitOptions {
   /// matches the leader's, both solved by scan → model scale-ICP (`polish_iterations` rounds,
   /// the model's scale window). The better pose replaces the model's fit when it scores higher;
   /// when it then scores within `leader_search_within` (relative) of the best leader, it goes
-  /// through the score search and the duel (`duel_models` > 0) as the leading models did. The
+  /// through the score search (`score_search_models` > 0) and the duel (`duel_models` > 0) as
+  /// the leading models did. The
   /// first pass (and the first-pass cross starts, `cross_starts`) gives every model the same
   /// 24 rotations; where all of the true model's starts end in a wrong basin (upside down, or a
   /// handle on the wrong side) while a similar model found the object, the later stages never
@@ -337,6 +338,11 @@ struct FitOptions {
   /// so the pose handed on is the most refined one.
   std::size_t leader_starts = 0;
   double leader_search_within = 0.1;  ///< see `leader_starts` (relative, in [0, 1])
+  /// With `leader_starts`: a leader-started model within `leader_search_within` of the best
+  /// also goes through the scale search (`scale_search_starts` > 0; from its new pose only)
+  /// before the score search. The leader's size is the wrong model's: a height 12% off is
+  /// beyond what the score search's 2% steps climb.
+  bool leader_scale_search = false;
   /// Models finished (0: all): after every model's starts are solved and scored, only the
   /// `finish_models` models whose best start scores highest go through the refinement stages
   /// (`refine_starts`, `polish_starts`, the scale search, `settle_iterations`); the others keep
@@ -1512,8 +1518,17 @@ template <Registration Solver, PointCloud Scan>
         detail::ModelStarts& m = models[i];
         if (!detail::leader_starts_model(scan, library[i], i, options, leaders, m)) return;
         if (m.fit.score >= near) {
-          detail::score_search_stage(scan, library[i], options, m);
-          if (options.duel_models > 0 && detail::duel_stage(scan, library[i], options, m))
+          if (options.leader_scale_search) {
+            // From the new pose only (the first pass's starts are the poses it beat).
+            detail::ModelStarts one;
+            one.window = m.window;
+            one.fit = m.fit;
+            detail::scale_search_stage(scan, library[i], options, one);
+            m.fit = one.fit;
+          }
+          const bool search = options.score_search_models > 0;
+          if (search) detail::score_search_stage(scan, library[i], options, m);
+          if (options.duel_models > 0 && detail::duel_stage(scan, library[i], options, m) && search)
             detail::score_search_stage(scan, library[i], options, m);
         }
         detail::record_evidence(library[i], options, m.fit);
