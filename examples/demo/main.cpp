@@ -205,8 +205,11 @@ bool parse_flags(int argc, char** argv, dm::Config& c) {
             "after the duel, the final poses of the N best models start every other model "
             "(as they are and rescaled to each model's height, by scale-ICP), then the score "
             "search and the duel for those that come within --leader-within of the best, with "
-            "the view evidence only (FitOptions::leader_starts; 0: off; default " +
-                std::to_string(c.leader_starts) + ")");
+            "the view evidence only (FitOptions::leader_starts, off in the library; 0: off; "
+            "default " +
+                std::to_string(c.leader_starts) +
+                "; seeds 1-6: scale-ICP top-1 16/18 -> 17/18, CPD 12/18 -> 15/18; seeds 7-12: "
+                "12/18 -> 15/18 and 14/18 -> 15/18)");
   cl.option("--leader-within", c.leader_within, "R",
             "relative score below the best within which a leader-started model is searched "
             "(FitOptions::leader_search_within; default " +

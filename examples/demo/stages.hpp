@@ -130,9 +130,12 @@ struct Config {
   /// scale-ICP the same objects (15/18, 2 gross, 0.82%); +5% CPU over both methods.
   std::size_t duel = 4;
   int duel_turns = cadfit::FitOptions{}.duel_turns;
-  /// --leader-starts N, --leader-within R: FitOptions::leader_starts and leader_search_within
-  /// (with the view evidence only).
-  std::size_t leader_starts = cadfit::FitOptions{}.leader_starts;
+  /// --leader-starts N, --leader-within R: FitOptions::leader_starts (off in the library) and
+  /// leader_search_within (with the view evidence only). Seeds 1-12, release, 1 thread, 0 -> 1:
+  /// seeds 1-6 scale-ICP top-1 16/18 -> 17/18, gross misses 1 -> 1, median size error 0.76% ->
+  /// 0.71%, CPD 12/18 -> 15/18, 1 -> 1, 0.87% -> 0.76%; seeds 7-12 scale-ICP 12/18 -> 15/18,
+  /// 1 -> 1, 0.93% -> 0.34%, CPD 14/18 -> 15/18, 3 -> 2, 0.51% either way (README).
+  std::size_t leader_starts = 1;
   double leader_within = cadfit::FitOptions{}.leader_search_within;  ///< see `leader_starts`
   bool leader_scale_search = false;     ///< --leader-scale-search: FitOptions::leader_scale_search
   bool cross_starts_scale_icp = false;  ///< --cross-starts-sicp
