@@ -11,10 +11,11 @@
 // depth image, ranked. JSON: {"detections": [{"index", "class", "points", "best_model",
 // "transform" (4x4, model -> camera), "scale", "score", "ranking": [{"model", "score",
 // "scale"}, ...]} or {"index", "class", "points", "error"}, ...], "method", "score_search",
-// "duel", "axis_turns", "support", "turn_range", "seconds", "cpu_seconds"}; with --turn-range on
-// each detection also has "turn_range_deg" [lo, hi], "turn_ambiguous", "turn_shift_deg", ...
-// With --manifest FRAMES --output OUT.jsonl [--shard i/n]: every frame of the manifest in the
-// shard, one line {"frame", "line", "result": <the JSON above>} (or "error") per frame.
+// "duel", "leader_starts", "axis_turns", "support", "turn_range", "seconds", "cpu_seconds"}; with
+// --turn-range on each detection also has "turn_range_deg" [lo, hi], "turn_ambiguous",
+// "turn_shift_deg", ... With --manifest FRAMES --output OUT.jsonl [--shard i/n]: every frame of the
+// manifest in the shard, one line {"frame", "line", "result": <the JSON above>} (or "error") per
+// frame.
 //
 // Stages (stages.hpp): flags -> read the frame -> per detection: object cloud, fit every model
 // of its class -> outputs.
@@ -115,6 +116,14 @@ void declare_flags(ex::CommandLine& cl, rg::Config& c) {
                 std::to_string(c.duel) + ", the library's: off; cadfit-demo uses 4)")
       .require([](int n) { return n >= 0 && n <= 100000; },
                [](int n) { return "--duel must be in [0, 100000], got " + std::to_string(n); });
+  cl.option("--leader-starts", c.leader_starts, "N",
+            "after the score search and the duel, the final poses of the N best models start "
+            "every other model of the class (scale-ICP; the view evidence only), 0..100 "
+            "(FitOptions::leader_starts; default " +
+                std::to_string(c.leader_starts) + ", the library's: off; cadfit-demo uses 1)")
+      .require(
+          [](int n) { return n >= 0 && n <= 100; },
+          [](int n) { return "--leader-starts must be in [0, 100], got " + std::to_string(n); });
   ex::add_support_flags(cl, c.support, c.support_sigma, c.support_tolerance,
                         c.support_sink_tolerance);
   ex::add_turn_flags(cl, c.turn);
@@ -189,6 +198,7 @@ bool parse_flags(int argc, char** argv, rg::Config& c) {
   c.fit_options.multi_start = ex::multi_start_options(starts);
   c.fit_options.score_search_models = static_cast<std::size_t>(c.score_search);
   c.fit_options.duel_models = static_cast<std::size_t>(c.duel);
+  c.fit_options.leader_starts = static_cast<std::size_t>(c.leader_starts);
   c.turn.apply(c.fit_options);
   if (c.fit_options.multi_start.threads > 0) cadfit::set_threads(c.fit_options.multi_start.threads);
   c.names = rg::read_names(c.names_file);

@@ -50,8 +50,9 @@ struct Config {
   double occluder_weight = 0.0;
   int cloud_points = 0, model_points = 0;  ///< 0: the method's default (600/800 sicp, 250/400 cpd)
   int erode = 3;
-  int score_search = 0;  ///< --score-search N: FitOptions::score_search_models (library's: 0)
-  int duel = 0;          ///< --duel N: FitOptions::duel_models (library's: 0)
+  int score_search = 0;   ///< --score-search N: FitOptions::score_search_models (library's: 0)
+  int duel = 0;           ///< --duel N: FitOptions::duel_models (library's: 0)
+  int leader_starts = 0;  ///< --leader-starts N: FitOptions::leader_starts (library's: 0)
   /// --support on|off: each detection's support plane (`cadfit::support_plane`) in the view
   /// evidence (`ViewEvidenceOptions::support_plane`); --support-sigma M, --support-tolerance M.
   /// Off by default: on the real frames of tests/pipeline_rgbd_real it leaves the fits as they
@@ -229,7 +230,7 @@ inline void fit_detection(const Config& c, const FrameInputs& in, Libraries& lib
 
 /// One frame: its inputs read, every detection fitted (stages 1-2). JSON: {"detections",
 /// "method", "score_search" (FitOptions::score_search_models), "duel"
-/// (FitOptions::duel_models), "axis_turns"
+/// (FitOptions::duel_models), "leader_starts" (FitOptions::leader_starts), "axis_turns"
 /// (FitOptions::axis_turns), "support" ("on" | "off"; with "on" each detection has a
 /// "support_plane": {"found", "message", "occluded", "inliers", "object_gap_m", "normal",
 /// "offset_m"}), "turn_range" ("on" | "off"; with "on" each detection has the turn range's
@@ -250,6 +251,7 @@ inline FrameResult fit_frame(const Config& c, const FrameInputs& in, Libraries& 
       {"anderson", c.solver.method == "sicp" && c.solver.anderson},
       {"score_search", c.fit_options.score_search_models},
       {"duel", c.fit_options.duel_models},
+      {"leader_starts", c.fit_options.leader_starts},
       {"axis_turns", c.fit_options.axis_turns},
       {"support", c.support},
       {"turn_range", c.turn.range},
