@@ -52,6 +52,22 @@ inline void add_support_flags(CommandLine& cl, std::string& support, double& sig
       .require([](double s) { return s >= 0; }, "--support-sink-tolerance must be >= 0");
 }
 
+/// Declares --spill-depth-agree N on `cl`, bound to `px` (its value is the default): the
+/// contact band below each detection's mask, `spill_depth_agree_px` of `ViewEvidenceOptions`
+/// and `ConsistencyOptions` (0: off).
+inline void add_spill_depth_agree_flag(CommandLine& cl, int& px) {
+  cl.option("--spill-depth-agree", px, "N",
+            "a model pixel at most N px below the detection's mask, over observed depth at the "
+            "model's own, is not spill in the view evidence nor a disagreement in the rescore "
+            "(the contact line with the support), 0..256 (spill_depth_agree_px; 0: off; "
+            "default " +
+                std::to_string(px) + ")")
+      .require([](int n) { return n >= 0 && n <= 256; },
+               [](int n) {
+                 return "--spill-depth-agree must be in [0, 256], got " + std::to_string(n);
+               });
+}
+
 /// The values of --turn-range, --turn-rescue and --turn-centre (on|off; `add_turn_flags`), one
 /// for cadfit-demo and cadfit-rgbd: `FitOptions::turn_range`, `turn_rescue` and `turn_centre`.
 struct TurnFlags {

@@ -152,6 +152,9 @@ struct Config {
   double support_sigma = cadfit::ViewEvidenceOptions{}.support_sigma;  ///< see `support`
   double support_tolerance = 0.005;                                    ///< see `support`
   double support_sink_tolerance = 0.0;  ///< --support-sink-tolerance M; see `support`
+  /// --spill-depth-agree N: the contact band below the mask (`spill_depth_agree_px` of
+  /// `ViewEvidenceOptions` and `ConsistencyOptions`; 0: off, the default).
+  int spill_depth_agree_px = 0;
   /// --turn-range, --turn-rescue, --turn-centre on|off (`ex::add_turn_flags`;
   /// FitOptions::turn_range, turn_rescue, turn_centre), with the view evidence only. Seeds
   /// 1-12, 1 thread, off -> on (rescue on, centre off): scale-ICP unchanged (28/36 top-1, 3
@@ -529,7 +532,8 @@ inline MethodRun run_method(const Config& c, const Library& lib, const cadfit::T
       };
       // Stage 2: the other objects' detections are known occluders of this one.
       const cadfit::Mask occluders = cadfit::other_detections(masks, i);
-      fopt.rescore = ex::depth_rescore(frame.depth_mm, o.detection, K, 0.001, occluders);
+      fopt.rescore = ex::depth_rescore(frame.depth_mm, o.detection, K, 0.001, occluders, 0.0,
+                                       c.spill_depth_agree_px);
       std::optional<cadfit::PlaneEquation> support;
       if (c.support == "on") {
         const cadfit::SupportPlane sp =
@@ -549,9 +553,9 @@ inline MethodRun run_method(const Config& c, const Library& lib, const cadfit::T
         r.support_plane["offset_error_m"] = offset_m;
       }
       if (c.score != "consistency") {  // "auto" and "evidence" alike, for both methods
-        fopt.evidence =
-            ex::view_evidence_of(frame.depth_mm, o.detection, K, 0.001, occluders, 0.0, support,
-                                 c.support_sigma, c.support_tolerance, c.support_sink_tolerance);
+        fopt.evidence = ex::view_evidence_of(frame.depth_mm, o.detection, K, 0.001, occluders, 0.0,
+                                             support, c.support_sigma, c.support_tolerance,
+                                             c.support_sink_tolerance, c.spill_depth_agree_px);
         fopt.duel = ex::view_duel_of(frame.depth_mm, o.detection, K, 0.001, occluders);
       }
       const cadfit::DetectionFit fit = ex::fit_with(sc, clouds[i].cloud, libraries[k], fopt);

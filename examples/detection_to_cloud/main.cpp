@@ -126,6 +126,7 @@ void declare_flags(ex::CommandLine& cl, rg::Config& c) {
           [](int n) { return "--leader-starts must be in [0, 100], got " + std::to_string(n); });
   ex::add_support_flags(cl, c.support, c.support_sigma, c.support_tolerance,
                         c.support_sink_tolerance);
+  ex::add_spill_depth_agree_flag(cl, c.spill_depth_agree_px);
   ex::add_turn_flags(cl, c.turn);
   cl.option("--axis-turns", c.fit_options.axis_turns, "N",
             "also start every model with its up axis along the object cloud's axis of "

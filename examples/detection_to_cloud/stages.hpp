@@ -61,6 +61,9 @@ struct Config {
   double support_sigma = cadfit::ViewEvidenceOptions{}.support_sigma;  ///< see `support`
   double support_tolerance = 0.005;                                    ///< see `support`
   double support_sink_tolerance = 0.0;  ///< --support-sink-tolerance M; see `support`
+  /// --spill-depth-agree N: the contact band below the mask (`spill_depth_agree_px` of
+  /// `ViewEvidenceOptions` and `ConsistencyOptions`; 0: off, the default).
+  int spill_depth_agree_px = 0;
   /// --turn-range, --turn-rescue, --turn-centre on|off (`ex::add_turn_flags`;
   /// FitOptions::turn_range, turn_rescue, turn_centre). On by default: on the real frames of
   /// tests/pipeline_rgbd_real and _real_cpd (YCB-Video 000001, 000002) with it every fit keeps
@@ -188,8 +191,8 @@ inline void fit_detection(const Config& c, const FrameInputs& in, Libraries& lib
     // Stage 2: every model of the class from every start, re-scored against the depth image.
     const cadfit::Mask occluders = cadfit::other_detections(masks, k);
     cadfit::FitOptions fit_options = c.fit_options;
-    fit_options.rescore =
-        ex::depth_rescore(out.depth, d.mask, out.K, in.depth_scale, occluders, c.occluder_weight);
+    fit_options.rescore = ex::depth_rescore(out.depth, d.mask, out.K, in.depth_scale, occluders,
+                                            c.occluder_weight, c.spill_depth_agree_px);
     std::optional<cadfit::SupportPlane> support;
     if (c.support == "on")
       support =
@@ -198,7 +201,7 @@ inline void fit_detection(const Config& c, const FrameInputs& in, Libraries& lib
         out.depth, d.mask, out.K, in.depth_scale, occluders, c.occluder_weight,
         support && support->found() ? std::optional<cadfit::PlaneEquation>(support->plane)
                                     : std::nullopt,
-        c.support_sigma, c.support_tolerance, c.support_sink_tolerance);
+        c.support_sigma, c.support_tolerance, c.support_sink_tolerance, c.spill_depth_agree_px);
     fit_options.duel =
         ex::view_duel_of(out.depth, d.mask, out.K, in.depth_scale, occluders, c.occluder_weight);
     fit_options.progress = [&](std::size_t done, std::size_t total, const cadfit::ModelFit& f) {

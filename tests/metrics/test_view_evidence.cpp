@@ -268,3 +268,110 @@ TEST_CASE("the scorers of one detection give the per-call metrics bit for bit", 
     }
   CHECK(set > 0);
 }
+
+namespace {
+// The cube's mask with its last `rows` rows (image rows, v growing downward) cut off, or its
+// first `rows` when `top`: a mask drawn a few pixels short of the object at its contact line
+// (bottom) or at its top, over observed depth that is the cube's own.
+cadfit::Mask cut_mask(const cadfit::Mask& mask, int rows, bool top) {
+  int v_lo = mask.height, v_hi = -1;
+  for (int v = 0; v < mask.height; ++v)
+    for (int u = 0; u < mask.width; ++u)
+      if (mask.at(u, v)) v_lo = std::min(v_lo, v), v_hi = std::max(v_hi, v);
+  cadfit::Mask out = mask;
+  for (int v = 0; v < mask.height; ++v)
+    for (int u = 0; u < mask.width; ++u)
+      if (top ? v < v_lo + rows : v > v_hi - rows) out.set(u, v, false);
+  return out;
+}
+}  // namespace
+
+TEST_CASE("spill_depth_agree_px: model pixels below the mask over their own depth are not spill",
+          "[view_evidence]") {
+  const Frame f = make_frame(false);
+  const int cut = 3;
+  const cadfit::Mask short_mask = cut_mask(f.mask, cut, false);
+  const std::size_t kept = short_mask.count(), below = f.mask.count() - kept;
+  REQUIRE(below == static_cast<std::size_t>(40 * cut));  // 0.1 m at 1 m, f = 400 px: 40 columns
+  cadfit::ViewEvidenceOptions off = options(), on = options();
+  on.spill_depth_agree_px = cut;
+  // Off: the cut rows are model pixels outside the mask over surface at the model's depth, spill.
+  const auto a = cadfit::view_evidence(f.depth, short_mask, K, cube, at(1.0, 1.0), off);
+  CHECK(a.spill == below);
+  CHECK(a.spill_agreed == 0);
+  CHECK(a.overlap == kept);
+  CHECK(a.silhouette == Approx(static_cast<double>(kept) / static_cast<double>(kept + below)));
+  // On, with a band as deep as the cut: none of them is spill, every part is 1.
+  const auto b = cadfit::view_evidence(f.depth, short_mask, K, cube, at(1.0, 1.0), on);
+  CHECK(b.spill == 0);
+  CHECK(b.spill_agreed == below);
+  CHECK(b.silhouette == 1.0);
+  CHECK(b.free_space == 1.0);
+  CHECK(b.visibility == 1.0);
+  CHECK(b.score == 1.0);
+  // A band of one row forgives the first row below the mask only.
+  on.spill_depth_agree_px = 1;
+  const auto c = cadfit::view_evidence(f.depth, short_mask, K, cube, at(1.0, 1.0), on);
+  CHECK(c.spill_agreed == 40);
+  CHECK(c.spill == below - 40);
+  // The mask cut at the top: the model above it still spills, the band lies below the mask only.
+  on.spill_depth_agree_px = 16;
+  const cadfit::Mask low_mask = cut_mask(f.mask, cut, true);
+  const auto d = cadfit::view_evidence(f.depth, low_mask, K, cube, at(1.0, 1.0), on);
+  const auto d0 = cadfit::view_evidence(f.depth, low_mask, K, cube, at(1.0, 1.0), off);
+  CHECK(d.spill == below);
+  CHECK(d.spill_agreed == 0);
+  CHECK(d.score == d0.score);
+  // A model too large spills below the mask over the wall 0.5 m behind it: still spill, the same
+  // bits as without the band.
+  for (const double s : {1.2, 1.3}) {
+    const auto g = cadfit::view_evidence(f.depth, f.mask, K, cube, at(s, 1.0), on);
+    const auto g0 = cadfit::view_evidence(f.depth, f.mask, K, cube, at(s, 1.0), off);
+    CHECK(g.spill_agreed == 0);
+    CHECK(g.spill == g0.spill);
+    CHECK(g.spill > 0);
+    CHECK(g.score == g0.score);
+  }
+  // The same for depth consistency (no border ring, to count every pixel).
+  cadfit::ConsistencyOptions co;
+  co.depth_scale = 1.0;
+  co.border_px = 0;
+  const auto n = cadfit::depth_consistency(f.depth, short_mask, K, cube, at(1.0, 1.0), co);
+  CHECK(n.agree == kept);
+  CHECK(n.disagree == below);
+  CHECK(n.contact == 0);
+  co.spill_depth_agree_px = cut;
+  const auto m = cadfit::depth_consistency(f.depth, short_mask, K, cube, at(1.0, 1.0), co);
+  CHECK(m.agree == kept);
+  CHECK(m.disagree == 0);
+  CHECK(m.contact == below);
+  CHECK(m.score == 1.0);
+  CHECK(n.score == Approx(static_cast<double>(kept) / static_cast<double>(kept + below)));
+  const auto t = cadfit::depth_consistency(f.depth, low_mask, K, cube, at(1.0, 1.0), co);
+  CHECK(t.disagree == below);
+  CHECK(t.contact == 0);
+  // The scorers carry the option: as the per-call metrics, bit for bit.
+  const cadfit::LibraryModel model{"cube", cube, {}, nullptr, 0.0};
+  on.spill_depth_agree_px = cut + 2;  // the scorer's outer mask is the mask dilated by 2
+  const auto scorer = cadfit::view_evidence_scorer(f.depth, short_mask, K, on);
+  const auto sv = scorer(model, at(1.0, 1.0));
+  const auto pv =
+      cadfit::view_evidence(f.depth, cadfit::erode_mask(short_mask, 2),
+                            cadfit::dilate_mask(short_mask, 2), K, cube, at(1.0, 1.0), on);
+  CHECK(sv.spill_agreed == pv.spill_agreed);
+  CHECK(sv.spill_agreed > 0);
+  CHECK(sv.score == pv.score);
+  const auto cs = cadfit::depth_consistency_scorer(f.depth, short_mask, K, co);
+  CHECK(cs(cube, at(1.0, 1.0)).contact == m.contact);
+  // Out of range: refused by name.
+  for (const int bad : {-1, 257}) {
+    cadfit::ViewEvidenceOptions o = options();
+    o.spill_depth_agree_px = bad;
+    CHECK_THROWS_AS(cadfit::view_evidence(f.depth, f.mask, K, cube, at(1.0, 1.0), o),
+                    cadfit::Error);
+    cadfit::ConsistencyOptions c2 = co;
+    c2.spill_depth_agree_px = bad;
+    CHECK_THROWS_AS(cadfit::depth_consistency(f.depth, f.mask, K, cube, at(1.0, 1.0), c2),
+                    cadfit::Error);
+  }
+}

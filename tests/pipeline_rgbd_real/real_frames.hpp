@@ -89,7 +89,7 @@ Outcome run_case(const Case& c, const Solver& solver, std::size_t cloud_points,
                  std::size_t model_points, bool evidence,
                  const std::function<void(cadfit::FitOptions&)>& tune = {}, bool support = false,
                  double support_tolerance = 0.005, double support_sink_tolerance = 0.0,
-                 bool turn_range = false) {
+                 bool turn_range = false, int spill_agree_px = 0) {
   const fs::path depth_path =
       cadfit_test::data_path("rgbd/ycb_video_posecnn_demo/" + c.frame + "-depth.png");
   const auto depth = cadfit::read_png_u16(depth_path.string());
@@ -117,12 +117,16 @@ Outcome run_case(const Case& c, const Solver& solver, std::size_t cloud_points,
   cadfit::FitOptions fo;
   cadfit::ConsistencyOptions cons;
   cons.depth_scale = ycb_depth_scale;
+  // The contact band below the mask (spill_depth_agree_px; 0: off) in both the rescore and the
+  // evidence.
+  cons.spill_depth_agree_px = spill_agree_px;
   fo.rescore = [&](const cadfit::LibraryModel& m, const cadfit::Similarity3d& T, double inlier) {
     return inlier *
            cadfit::depth_consistency(depth, mask, ycb_K, m.mesh, T, cons, &occluders).score;
   };
   cadfit::ViewEvidenceOptions vo;
   vo.depth_scale = ycb_depth_scale;
+  vo.spill_depth_agree_px = spill_agree_px;
   bool support_found = false;
   if (support) {  // the plane the object rests on, from this frame around the detection
     cadfit::SupportPlaneOptions so;

@@ -141,6 +141,30 @@ TEST_CASE("real frames, scale-ICP with a support that forgives sinking only",
   CHECK(std::abs(asym.scale - 1.0) < std::abs(sym.scale - 1.0));
 }
 
+// The contact band (spill_depth_agree_px of ViewEvidenceOptions and ConsistencyOptions, 8 px):
+// model pixels at most 8 px below the mask over observed depth at the model's own (the shelf at
+// the contact line, which the hand-drawn masks cut 1-3 px high) are neither spill nor
+// disagreements. Measured (scale, off -> 8 px): mustard 0.982 -> 1.012, the lying can of 000002
+// 1.021 -> 1.021, the occluded can of 000001 0.929 -> 0.964 (score 0.768 -> 0.775, margin 0.154 ->
+// 0.111; 0.943 at 3 px, 0.964 at 5-32 px); with the support plane (5 mm band) 0.982 -> 0.989,
+// 1.015 -> 1.023, 0.929 -> 0.964; with the sink-only band 0.946 -> 0.968 for the occluded can.
+TEST_CASE("real frames, scale-ICP with the contact band: the YCB mesh first, the can nearer 1",
+          "[pipeline_rgbd_real][heavy][contact]") {
+  CADFIT_REQUIRE_DATA(d1, "rgbd/ycb_video_posecnn_demo/000001-depth.png");
+  CADFIT_REQUIRE_DATA(m1, "meshes/ycb/robosandbox_google16k/006_mustard_bottle_visual.obj");
+  CADFIT_REQUIRE_DATA(s1, "meshes/sweethome3d/cups/plasticCup/plasticCup.obj");
+  for (const Case& c : {mustard_1, can_2}) {
+    const Outcome o = run_case(c, make_sicp(), 600, 800, true, {}, false, 0.005, 0.0, false, 8);
+    CHECK(o.best == c.ycb);
+    CHECK(std::abs(o.scale - 1.0) < 0.03);
+  }
+  const Outcome off = run_case(can_1, make_sicp(), 400, 600, true);
+  const Outcome on = run_case(can_1, make_sicp(), 400, 600, true, {}, false, 0.005, 0.0, false, 8);
+  CAPTURE(off.scale, on.scale);
+  CHECK(on.best == can_1.ycb);
+  CHECK(std::abs(on.scale - 1.0) < std::abs(off.scale - 1.0));
+}
+
 // The turn range on (cadfit-rgbd's default): the fits keep their model and scale (the rescue,
 // which must also raise the score, moves none of them: before that rule scale-ICP's lying can
 // of 000002 was turned by -45 deg to a lower score and lost to the plastic cup), and the mustard

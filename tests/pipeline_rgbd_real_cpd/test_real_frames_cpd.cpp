@@ -141,3 +141,22 @@ TEST_CASE("fit_detection: CPD runs the scale-ICP starts when asked or with the v
   fo.scale_icp_starts_with_evidence = false;
   CHECK(starts(fo) == cpd_only);
 }
+
+// The contact band (spill_depth_agree_px, 8 px; see the scale-ICP case): measured (scale, off
+// -> 8 px) mustard 0.988 -> 0.988, the lying can of 000002 1.026 -> 1.026, the occluded can of
+// 000001 0.940 -> 0.958 (margin 0.243 -> 0.188); with the sink-only support band 0.961 -> 0.961.
+TEST_CASE("real frames, CPD with the contact band: the YCB mesh first, the can nearer 1",
+          "[pipeline_rgbd_real][heavy][contact]") {
+  CADFIT_REQUIRE_DATA(d1, "rgbd/ycb_video_posecnn_demo/000001-depth.png");
+  CADFIT_REQUIRE_DATA(d2, "rgbd/ycb_video_posecnn_demo/000002-depth.png");
+  CADFIT_REQUIRE_DATA(m1, "meshes/ycb/robosandbox_google16k/005_tomato_soup_can_visual.obj");
+  const Outcome lying =
+      run_case(can_2, make_cpd(), 400, 600, true, {}, false, 0.005, 0.0, false, 8);
+  CHECK(lying.best == can_2.ycb);
+  CHECK(std::abs(lying.scale - 1.0) < 0.03);
+  const Outcome off = run_case(can_1, make_cpd(), 400, 600, true);
+  const Outcome on = run_case(can_1, make_cpd(), 400, 600, true, {}, false, 0.005, 0.0, false, 8);
+  CAPTURE(off.scale, on.scale);
+  CHECK(on.best == can_1.ycb);
+  CHECK(std::abs(on.scale - 1.0) < std::abs(off.scale - 1.0));
+}

@@ -50,6 +50,13 @@ struct ConsistencyOptions {
   /// uncertain by a pixel or two: hand-drawn masks miss by that much). 0: every pixel counts.
   /// The default 2 matches `view_evidence_scorer`'s border.
   int border_px = 2;
+  /// A model pixel outside the mask at most this many pixels below a mask pixel in its column
+  /// (the band under an upright object where it meets its support), over observed depth within
+  /// `depth_tolerance` of the rendered one, is not a disagreement (`Consistency::contact`): the
+  /// camera sees the support at the model's own depth there, the contact line a mask cuts a
+  /// pixel or two high. Above, beside or beyond the band a model too large still disagrees. 0
+  /// (the default, ≤ 256): off, the same bits as without this option.
+  int spill_depth_agree_px = 0;
 };
 
 /// Pixel counts of `depth_consistency` and the score they give.
@@ -64,6 +71,9 @@ struct Consistency {
   /// (another detection's mask): hidden by that object, counted at `known_occluder_weight`
   std::size_t occluded_known = 0;
   std::size_t missed = 0;  ///< mask pixel with valid depth that the model does not cover
+  /// Model pixels outside the mask in the contact band below it over depth that agrees
+  /// (`ConsistencyOptions::spill_depth_agree_px`): not counted; 0 with the option off.
+  std::size_t contact = 0;
   /// agree / (agree + disagree + missed + occluded_weight·occluded +
   /// known_occluder_weight·occluded_known), in [0, 1]; 0 when nothing is counted.
   double score = 0.0;
@@ -77,6 +87,9 @@ void check_consistency_inputs(const Image<T>& depth, const Mask& mask, const Pin
   K.validate("depth_consistency: intrinsics");
   if (options.border_px < 0 || options.border_px > 64)
     throw Error(Status::invalid_argument, "depth_consistency: border_px must be in [0, 64]");
+  if (options.spill_depth_agree_px < 0 || options.spill_depth_agree_px > 256)
+    throw Error(Status::invalid_argument,
+                "depth_consistency: spill_depth_agree_px must be in [0, 256]");
   if (occluders && (occluders->width != K.width || occluders->height != K.height))
     throw Error(Status::invalid_argument,
                 "depth_consistency: occluders and intrinsics differ in size");
@@ -150,7 +163,11 @@ template <class T>
             ++c.occluded;
         } else if ((observed || options.unobserved_disagrees) &&
                    !ring[static_cast<std::size_t>(v - v0) * w + static_cast<std::size_t>(u - u0)]) {
-          ++c.disagree;
+          if (options.spill_depth_agree_px > 0 && observed && std::abs(zr - zo) <= tol &&
+              below_mask(mask, u, v, options.spill_depth_agree_px))
+            ++c.contact;
+          else
+            ++c.disagree;
         }
       } else if (in_mask && observed) {
         ++c.missed;

@@ -40,6 +40,16 @@ struct OfferedRendering {
   WindowRendering view;             ///< the window and its depth
 };
 
+/// Whether pixel (u, v) lies at most `rows` pixels below a pixel of `mask` in its column (a
+/// mask pixel at (u, v − k) for some 1 ≤ k ≤ rows): the band under an upright object's
+/// silhouette where it meets its support, the contact line (`spill_depth_agree_px` of
+/// `ViewEvidenceOptions` and `ConsistencyOptions`). O(rows).
+inline bool below_mask(const Mask& mask, int u, int v, int rows) {
+  for (int k = 1; k <= rows && v - k >= 0; ++k)
+    if (mask.at(u, v - k)) return true;
+  return false;
+}
+
 /// This thread's offered rendering.
 inline OfferedRendering& offered_rendering() {
   thread_local OfferedRendering offer;

@@ -88,6 +88,14 @@ struct ViewEvidenceOptions {
   /// contradiction. 0 (the default): the band is `support_tolerance` both ways, and the score
   /// has exactly the bits it has without this option.
   double support_sink_tolerance = 0.0;
+  /// A model pixel outside `outer` at most this many pixels below a pixel of it in its column
+  /// (image rows: the band under an upright object where it meets its support), over observed
+  /// depth within τ of the rendered one, is not spill (`ViewEvidence::spill_agreed`): the camera
+  /// sees the support at the model's own depth there, the contact line, which a hand-drawn or
+  /// detector mask cuts a pixel or two high. Elsewhere (above or beside the mask, or beyond this
+  /// band) a model too large still spills. 0 (the default, ≤ 256): off, and the score has
+  /// exactly the bits it has without this option. `view_duel` ignores it.
+  int spill_depth_agree_px = 0;
 };
 
 /// Pixel counts of `view_evidence` and the three scores they give (each in [0, 1], 1 = no
@@ -100,6 +108,10 @@ struct ViewEvidence {
   /// past the silhouette where the camera sees something else at or behind its depth). Pixels
   /// without depth outside the mask (the shadow beside a near object) are unknown, not spill.
   std::size_t spill = 0;
+  /// Model pixels outside the mask that would be spill but lie in the contact band below it
+  /// with the observed depth at the model's (`ViewEvidenceOptions::spill_depth_agree_px`; not
+  /// in `spill` and not in the silhouette's union); 0 with the option off.
+  std::size_t spill_agreed = 0;
   std::size_t occluded = 0;  ///< model pixels outside the mask behind a nearer observed surface
   /// Of `occluded`, those inside a known occluder's mask (weighted by `known_occluder_weight`).
   std::size_t occluded_known = 0;
@@ -165,7 +177,8 @@ void check_view_inputs(const char* who, const Image<T>& depth, const Mask& inner
       !(options.occluded_weight >= 0 && options.occluded_weight <= 1) ||
       !(options.known_occluder_weight >= 0 && options.known_occluder_weight <= 1) ||
       !(options.support_sigma > 0) || !(options.support_tolerance >= 0) ||
-      !(options.support_sink_tolerance >= 0) ||
+      !(options.support_sink_tolerance >= 0) || options.spill_depth_agree_px < 0 ||
+      options.spill_depth_agree_px > 256 ||
       (options.support_plane && !(options.support_plane->normal.allFinite() &&
                                   std::isfinite(options.support_plane->offset) &&
                                   std::abs(options.support_plane->normal.norm() - 1.0) < 1e-6)))
@@ -173,7 +186,8 @@ void check_view_inputs(const char* who, const Image<T>& depth, const Mask& inner
                 std::string(who) +
                     ": need depth_scale > 0, tolerances >= 0 (not both 0), margins >= 0, "
                     "mask_depth_band > 0, occluded weights in [0, 1], support_sigma > 0, "
-                    "support_tolerance >= 0, support_sink_tolerance >= 0 and a "
+                    "support_tolerance >= 0, support_sink_tolerance >= 0, "
+                    "spill_depth_agree_px in [0, 256] and a "
                     "finite support plane with a unit normal");
 }
 
@@ -257,7 +271,10 @@ template <class T>
         if (zo < zr - t) {
           ++e.occluded;
           if (occluders && occluders->at(u, v)) ++e.occluded_known;
-        } else
+        } else if (options.spill_depth_agree_px > 0 && std::abs(zr - zo) <= t &&
+                   below_mask(mask, u, v, options.spill_depth_agree_px))
+          ++e.spill_agreed;
+        else
           ++e.spill;
       }
     }
