@@ -148,6 +148,12 @@ TEST_CASE("real frames, scale-ICP with a support that forgives sinking only",
 // 1.021 -> 1.021, the occluded can of 000001 0.929 -> 0.964 (score 0.768 -> 0.775, margin 0.154 ->
 // 0.111; 0.943 at 3 px, 0.964 at 5-32 px); with the support plane (5 mm band) 0.982 -> 0.989,
 // 1.015 -> 1.023, 0.929 -> 0.964; with the sink-only band 0.946 -> 0.968 for the occluded can.
+// What keeps the occluded can near 0.96 with the band (probes, not in the library): without the
+// "below the mask" limit (every agreeing model pixel outside the mask left out) still 0.964;
+// with the score search (score_search_models 1) 0.964 (score 0.787; off 0.938, 0.776), plus 5
+// scale-search steps 0.964, and unlimited 0.969 (0.795): the score is flat from 0.96 to 1.0
+// (the hand probe's 0.797 at 0.99-1.00), so the frame no longer pulls the can small but does not
+// pull it to 1 either.
 TEST_CASE("real frames, scale-ICP with the contact band: the YCB mesh first, the can nearer 1",
           "[pipeline_rgbd_real][heavy][contact]") {
   CADFIT_REQUIRE_DATA(d1, "rgbd/ycb_video_posecnn_demo/000001-depth.png");
