@@ -62,8 +62,12 @@ struct Config {
   double support_tolerance = 0.005;                                    ///< see `support`
   double support_sink_tolerance = 0.0;  ///< --support-sink-tolerance M; see `support`
   /// --spill-depth-agree N: the contact band below the mask (`spill_depth_agree_px` of
-  /// `ViewEvidenceOptions` and `ConsistencyOptions`; 0: off, the default).
-  int spill_depth_agree_px = 0;
+  /// `ViewEvidenceOptions` and `ConsistencyOptions`; 0: off, the library's). 8 px here: masks of
+  /// real frames (hand-drawn or a detector's) stop a pixel or two above the contact line. On the
+  /// real frames of tests/pipeline_rgbd_real (support off, as here), 0 -> 8: scale-ICP mustard
+  /// 0.982 -> 1.012, lying can 1.021 either way, occluded can 0.929 -> 0.964; CPD 0.988, 1.026
+  /// either way, 0.940 -> 0.958.
+  int spill_depth_agree_px = 8;
   /// --turn-range, --turn-rescue, --turn-centre on|off (`ex::add_turn_flags`;
   /// FitOptions::turn_range, turn_rescue, turn_centre). On by default: on the real frames of
   /// tests/pipeline_rgbd_real and _real_cpd (YCB-Video 000001, 000002) with it every fit keeps
@@ -233,7 +237,8 @@ inline void fit_detection(const Config& c, const FrameInputs& in, Libraries& lib
 
 /// One frame: its inputs read, every detection fitted (stages 1-2). JSON: {"detections",
 /// "method", "score_search" (FitOptions::score_search_models), "duel"
-/// (FitOptions::duel_models), "leader_starts" (FitOptions::leader_starts), "axis_turns"
+/// (FitOptions::duel_models), "leader_starts" (FitOptions::leader_starts), "spill_depth_agree_px"
+/// (`--spill-depth-agree`), "axis_turns"
 /// (FitOptions::axis_turns), "support" ("on" | "off"; with "on" each detection has a
 /// "support_plane": {"found", "message", "occluded", "inliers", "object_gap_m", "normal",
 /// "offset_m"}), "turn_range" ("on" | "off"; with "on" each detection has the turn range's
@@ -255,6 +260,7 @@ inline FrameResult fit_frame(const Config& c, const FrameInputs& in, Libraries& 
       {"score_search", c.fit_options.score_search_models},
       {"duel", c.fit_options.duel_models},
       {"leader_starts", c.fit_options.leader_starts},
+      {"spill_depth_agree_px", c.spill_depth_agree_px},
       {"axis_turns", c.fit_options.axis_turns},
       {"support", c.support},
       {"turn_range", c.turn.range},
