@@ -21,6 +21,16 @@
 
 namespace cadfit {
 
+namespace detail {
+/// Occupied voxels of `keyed`, voxel keys with point indices sorted by key.
+inline std::size_t voxel_count(const std::vector<std::pair<std::uint64_t, std::uint32_t>>& keyed) {
+  std::size_t voxels = 0;
+  for (std::size_t i = 0; i < keyed.size(); ++i)
+    voxels += (i == 0 || keyed[i].first != keyed[i - 1].first) ? 1 : 0;
+  return voxels;
+}
+}  // namespace detail
+
 /// Down-samples `cloud` on a grid of cubic voxels of edge `voxel_size` anchored at the origin:
 /// point p falls in voxel `floor(p · (1/voxel_size))` (per axis, computed in the cloud's scalar,
 /// the rule of PCL's `VoxelGrid`), and each occupied voxel gives the centroid of its points
@@ -69,9 +79,7 @@ template <PointCloud C>
     keyed[i] = {(z << 42) | (y << 21) | x, static_cast<std::uint32_t>(i)};
   }
   std::sort(keyed.begin(), keyed.end());  // by key, then by index: deterministic sums
-  std::size_t voxels = 0;
-  for (std::size_t i = 0; i < n; ++i)
-    voxels += (i == 0 || keyed[i].first != keyed[i - 1].first) ? 1 : 0;
+  const std::size_t voxels = detail::voxel_count(keyed);
   bool normals = false;
   if constexpr (NormalCloud<C>) normals = has_normals(cloud);
   Cloud<S> out;
@@ -125,14 +133,6 @@ bool voxel_keys(const Cloud<S>& cloud, const Eigen::Vector3d& origin, double vox
   }
   std::sort(keyed.begin(), keyed.end());
   return true;
-}
-
-/// Occupied voxels of sorted `keyed`.
-inline std::size_t voxel_count(const std::vector<std::pair<std::uint64_t, std::uint32_t>>& keyed) {
-  std::size_t voxels = 0;
-  for (std::size_t i = 0; i < keyed.size(); ++i)
-    voxels += (i == 0 || keyed[i].first != keyed[i - 1].first) ? 1 : 0;
-  return voxels;
 }
 
 /// The points of `cloud` (with their normals) nearest the centres of the voxels of sorted

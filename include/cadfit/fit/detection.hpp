@@ -843,26 +843,32 @@ template <Registration Solver>
   return descending_order(models.size(), [&](std::size_t i) { return models[i].fit.score; });
 }
 
-/// The leaders of the cross starts: the first-pass poses (T_camera_model) of the
-/// `FitOptions::cross_starts` + 1 models that score highest, and their indices.
+/// Leading models of a stage that starts the other models from them (the cross starts, the
+/// leader starts): the current poses (T_camera_model) of the models that score highest and
+/// their indices, copied so that every model can then move without changing them.
 struct CrossLeaders {
   std::vector<Similarity3d> poses;  ///< T_camera_model of each leader, best first
   std::vector<std::size_t> index;   ///< the leaders' model indices
 };
 
-/// The leaders of `cross_starts_model`, chosen from the first pass only (so the result does not
-/// depend on the order in which the models are finished).
-[[nodiscard]] inline CrossLeaders cross_start_leaders(const std::vector<ModelStarts>& models,
-                                                      const FitOptions& options) {
+/// The `count` models of `models` that score highest (fewer when there are fewer), best first.
+[[nodiscard]] inline CrossLeaders top_models(const std::vector<ModelStarts>& models,
+                                             std::size_t count) {
   CrossLeaders out;
   const std::vector<std::size_t> by = models_by_score(models);
-  const std::size_t leaders = std::min<std::size_t>(
-      static_cast<std::size_t>(std::max(options.cross_starts, 0)) + 1, by.size());
-  for (std::size_t r = 0; r < leaders; ++r) {
+  for (std::size_t r = 0; r < std::min(count, by.size()); ++r) {
     out.poses.push_back(models[by[r]].fit.T_camera_model);
     out.index.push_back(by[r]);
   }
   return out;
+}
+
+/// The leaders of `cross_starts_model`: the `FitOptions::cross_starts` + 1 best models, chosen
+/// from the first pass only (so the result does not depend on the order in which the models
+/// are finished).
+[[nodiscard]] inline CrossLeaders cross_start_leaders(const std::vector<ModelStarts>& models,
+                                                      const FitOptions& options) {
+  return top_models(models, static_cast<std::size_t>(std::max(options.cross_starts, 0)) + 1);
 }
 
 /// Stage cross starts of model `i` (`FitOptions::cross_starts`, `FitOptions::turn_starts`;
@@ -1283,13 +1289,12 @@ inline bool duel_stage(const DetectionScan& d, const LibraryModel& model, const 
 }
 
 /// The leaders of `leader_starts_model`: the final poses (T_camera_model) of the
-/// `FitOptions::leader_starts` models that score highest, their indices and their models'
-/// heights (z extent of the samples, model units), copied before any model moves.
-struct FinalLeaders {
-  std::vector<Similarity3d> poses;  ///< T_camera_model of each leader, best first
-  std::vector<std::size_t> index;   ///< the leaders' model indices
-  std::vector<double> heights;      ///< each leader's model height (model units)
-  double best_score = 0.0;          ///< the best leader's score
+/// `FitOptions::leader_starts` models that score highest and their indices (`top_models`),
+/// their models' heights (z extent of the samples, model units) and the best score, copied
+/// before any model moves.
+struct FinalLeaders : CrossLeaders {
+  std::vector<double> heights;  ///< each leader's model height (model units)
+  double best_score = 0.0;      ///< the best leader's score (0 without leaders)
 };
 
 /// The z extent of `model`'s samples (model units): its height in the class convention.
@@ -1303,14 +1308,9 @@ struct FinalLeaders {
                                                 const ModelLibrary& library,
                                                 const FitOptions& options) {
   FinalLeaders out;
-  const std::vector<std::size_t> by = models_by_score(models);
-  const std::size_t n = std::min(options.leader_starts, by.size());
-  for (std::size_t r = 0; r < n; ++r) {
-    out.poses.push_back(models[by[r]].fit.T_camera_model);
-    out.index.push_back(by[r]);
-    out.heights.push_back(sample_height(library[by[r]]));
-  }
-  if (!by.empty()) out.best_score = models[by.front()].fit.score;
+  static_cast<CrossLeaders&>(out) = top_models(models, options.leader_starts);
+  for (const std::size_t i : out.index) out.heights.push_back(sample_height(library[i]));
+  if (!out.index.empty()) out.best_score = models[out.index.front()].fit.score;
   return out;
 }
 
