@@ -150,8 +150,26 @@ TEST_CASE("the rasteriser draws exactly the pixels of the brute-force pixel rule
     d.draw(mesh, cadfit::Similarity3d{});
     CHECK(d.labels().data.empty());
     CHECK(d.triangles().data.empty());
+    // drawn(): the bounding box of the pixels drawn, in either mode
+    int u0 = K.width, v0 = K.height, u1 = 0, v1 = 0;
+    for (int v = 0; v < K.height; ++v)
+      for (int u = 0; u < K.width; ++u)
+        if (ref.triangle[static_cast<std::size_t>(v * K.width + u)] >= 0) {
+          u0 = std::min(u0, u);
+          v0 = std::min(v0, v);
+          u1 = std::max(u1, u + 1);
+          v1 = std::max(v1, v + 1);
+        }
+    for (const cadfit::PixelBounds& b : {r.drawn(), d.drawn()}) {
+      CHECK(b.u0 == u0);
+      CHECK(b.v0 == v0);
+      CHECK(b.u1 == u1);
+      CHECK(b.v1 == v1);
+    }
     const cadfit::Image<float> depth = std::move(d).take_depth();
     CHECK(depth.data == r.depth().data);
+    r.clear();
+    CHECK(r.drawn().empty());
   }
 }
 

@@ -13,6 +13,7 @@
 /// per model unit, 0.001 for millimetre models).
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
@@ -1142,7 +1143,8 @@ inline double scan_rmse(const DetectionScan& d, const LibraryModel& model,
 /// Stage score search (`FitOptions::score_search_models`): a pattern search of the fit's pose
 /// (T_camera_model) on `pose_score` over translation, rotation about the model's axes through
 /// its samples' centre and scale about the scan centroid; a move is kept when it raises the
-/// score.
+/// score. A move already tried from the same pose (an earlier sweep's, after its last kept move)
+/// is not scored again, nor the move straight back along a translation or rotation just kept.
 inline void score_search_stage(const DetectionScan& d, const LibraryModel& model,
                                const FitOptions& options, ModelStarts& m) {
   ModelFit& f = m.fit;
@@ -1160,11 +1162,21 @@ inline void score_search_stage(const DetectionScan& d, const LibraryModel& model
     return true;
   };
   double step = options.score_search_step, angle = options.score_search_angle;
+  // The moves from the current pose that did not raise the score: tried again from the same pose
+  // (the next sweep, before a move is kept) they give the same score, so they are skipped; a
+  // kept move forgets them. And the move back along the translation or rotation just kept
+  // (sign −1 right after +1) returns to the pose it left, up to round-off, which scored lower:
+  // it is skipped too.
+  std::array<bool, 14> failed{};
   for (int level = 0; level < options.score_search_levels; ++level) {
+    failed.fill(false);
     for (int sweep = 0; sweep < options.score_search_sweeps; ++sweep) {
       bool moved = false;
-      for (int k = 0; k < 7; ++k)
+      for (int k = 0; k < 7; ++k) {
+        bool forward_kept = false;
         for (const double sign : {1.0, -1.0}) {
+          const std::size_t move = static_cast<std::size_t>(2 * k) + (sign < 0.0 ? 1 : 0);
+          if (failed[move] || (sign < 0.0 && forward_kept && k < 6)) continue;
           const Similarity3d T = f.T_camera_model;
           Similarity3d U = T;
           if (k < 3) {
@@ -1179,8 +1191,15 @@ inline void score_search_stage(const DetectionScan& d, const LibraryModel& model
             U.scale = T.scale * (1.0 + sign * step);
             U.translation = d.centroid - U.scale * (T.rotation * (T.inverse() * d.centroid));
           }
-          moved = try_pose(U) || moved;
+          if (try_pose(U)) {
+            moved = true;
+            forward_kept = sign > 0.0;
+            failed.fill(false);
+          } else {
+            failed[move] = true;
+          }
         }
+      }
       if (!moved) break;
     }
     step *= 0.5;
@@ -1567,6 +1586,7 @@ struct ScorerInputs {
   Mask occluders;                    ///< the occluders dilated by `border_px` (empty: none)
   std::optional<MaskWindow> window;  ///< the window around `outer`
   double inner_depth = 0.0;          ///< `inner_mask_depth` in `window` (0 without one)
+  PixelBounds inner_bounds;          ///< `inner`'s pixels in `window` (`mask_bounds_in`)
   /// `occluders`, or null when there are none (as `view_evidence` takes them).
   [[nodiscard]] const Mask* occluders_or_null() const noexcept {
     return occluders.data.empty() ? nullptr : &occluders;
@@ -1592,8 +1612,10 @@ std::shared_ptr<const ScorerInputs> scorer_inputs(const char* who, const char* c
       border_px && !occluders.data.empty() ? dilate_mask(occluders, border_px) : occluders;
   check_view_inputs(checked_as, depth, in->inner, in->outer, K, options, in->occluders_or_null());
   in->window = mask_window(in->outer, K, options.margin_px, options.margin_fraction);
-  if (in->window)
+  if (in->window) {
     in->inner_depth = inner_mask_depth(depth, in->inner, *in->window, options.depth_scale);
+    in->inner_bounds = mask_bounds_in(in->inner, *in->window);
+  }
   return in;
 }
 }  // namespace detail
@@ -1624,8 +1646,8 @@ view_evidence_scorer(const Image<T>& depth, const Mask& mask, const PinholeIntri
   return [&depth, in, options](const LibraryModel& model, const Similarity3d& T_camera_model) {
     if (!in->window) return ViewEvidence{};
     return detail::view_evidence_in(depth, in->inner, in->outer, *in->window, in->inner_depth,
-                                    model.mesh, T_camera_model, options, in->occluders_or_null(),
-                                    true);
+                                    in->inner_bounds, model.mesh, T_camera_model, options,
+                                    in->occluders_or_null(), true);
   };
 }
 

@@ -27,6 +27,24 @@
 
 namespace cadfit {
 
+/// The bounds of the pixels a `DepthRenderer` drew: columns [u0, u1) and rows [v0, v1) of its
+/// image (empty: u0 ≥ u1).
+struct PixelBounds {
+  int u0 = std::numeric_limits<int>::max();  ///< first column drawn
+  int v0 = std::numeric_limits<int>::max();  ///< first row drawn
+  int u1 = std::numeric_limits<int>::min();  ///< one past the last column drawn
+  int v1 = std::numeric_limits<int>::min();  ///< one past the last row drawn
+  /// Whether no pixel was drawn.
+  [[nodiscard]] bool empty() const noexcept { return u0 >= u1 || v0 >= v1; }
+  /// Grows the bounds to hold columns [lo, hi] of row v.
+  void add_row(int v, int lo, int hi) noexcept {
+    u0 = std::min(u0, lo);
+    u1 = std::max(u1, hi + 1);
+    v0 = std::min(v0, v);
+    v1 = std::max(v1, v + 1);
+  }
+};
+
 /// Renders meshes at poses into depth, label and triangle buffers.
 ///
 /// For every pixel centre `(u, v)` the buffers hold the nearest surface along the pixel's ray:
@@ -63,7 +81,7 @@ class DepthRenderer {
       labels_ = Image<std::int32_t>(K.width, K.height, 1, 0);
       triangles_ = Image<std::int32_t>(K.width, K.height, 1, -1);
     }
-    zbuf_.assign(depth_.pixel_count(), std::numeric_limits<double>::infinity());
+    zbuf_.assign(depth_.pixel_count(), empty_z());
   }
 
   /// Empties every buffer.
@@ -71,7 +89,8 @@ class DepthRenderer {
     std::fill(depth_.data.begin(), depth_.data.end(), 0.f);
     std::fill(labels_.data.begin(), labels_.data.end(), 0);
     std::fill(triangles_.data.begin(), triangles_.data.end(), -1);
-    std::fill(zbuf_.begin(), zbuf_.end(), std::numeric_limits<double>::infinity());
+    std::fill(zbuf_.begin(), zbuf_.end(), empty_z());
+    drawn_ = PixelBounds{};
   }
 
   /// Draws `mesh` mapped into the camera frame by `T_camera_model` (`x_cam = s·R·x + t`, so
@@ -123,6 +142,9 @@ class DepthRenderer {
   [[nodiscard]] const Image<std::int32_t>& triangles() const noexcept { return triangles_; }
   /// The intrinsics rendered with.
   [[nodiscard]] const PinholeIntrinsics& intrinsics() const noexcept { return K_; }
+  /// The bounds of the pixels drawn since construction or `clear` (empty when none was): every
+  /// pixel outside them holds the background in every buffer.
+  [[nodiscard]] const PixelBounds& drawn() const noexcept { return drawn_; }
 
  private:
   // Sutherland–Hodgman against z >= near: a triangle becomes 0, 3 or 4 vertices.
@@ -148,6 +170,12 @@ class DepthRenderer {
   [[nodiscard]] Eigen::Vector3d project(const Eigen::Vector3d& p) const {
     return Eigen::Vector3d(K_.fx * p.x() / p.z() + K_.cx, K_.fy * p.y() / p.z() + K_.cy,
                            1.0 / p.z());
+  }
+
+  /// The z-buffer's value for a pixel where nothing is drawn: +∞ (depth), or 0 (inverse depth,
+  /// with `depth_only`; see `raster`).
+  [[nodiscard]] double empty_z() const noexcept {
+    return depth_only_ ? 0.0 : std::numeric_limits<double>::infinity();
   }
 
   /// Draws the triangle of projected vertices (u, v, 1/z) `a`, `b`, `c` (see `project`).
@@ -177,15 +205,20 @@ class DepthRenderer {
         std::max({std::abs(minx), std::abs(maxx), std::abs(miny), std::abs(maxy), 1.0});
     const double tol = 1e-8 * (4.0 * cmax * cmax * std::abs(inv_area) + 1.0);
     const bool spans = u1 - u0 >= 4;
+    const double b0 = (pb.y() - pc.y()) * inv_area, b1 = (pc.y() - pa.y()) * inv_area;
+    const double beta[3] = {b0, b1, -b0 - b1};
+    // 1/β_k once per triangle, not a division per row and edge: x below is then off by a few
+    // ulps, far less than the pixel of padding, so the same pixels are tested.
+    const double inv_beta[3] = {beta[0] != 0.0 ? 1.0 / beta[0] : 0.0,
+                                beta[1] != 0.0 ? 1.0 / beta[1] : 0.0,
+                                beta[2] != 0.0 ? 1.0 / beta[2] : 0.0};
     for (int v = v0; v <= v1; ++v) {
       const double y = v;
       int us = u0, ue = u1;
       if (spans) {
-        const double a0 = (pb.x() * (pc.y() - y) - (pb.y() - y) * pc.x()) * inv_area,
-                     b0 = (pb.y() - pc.y()) * inv_area;
-        const double a1 = (pc.x() * (pa.y() - y) - (pc.y() - y) * pa.x()) * inv_area,
-                     b1 = (pc.y() - pa.y()) * inv_area;
-        const double alpha[3] = {a0, a1, 1.0 - a0 - a1}, beta[3] = {b0, b1, -b0 - b1};
+        const double a0 = (pb.x() * (pc.y() - y) - (pb.y() - y) * pc.x()) * inv_area;
+        const double a1 = (pc.x() * (pa.y() - y) - (pc.y() - y) * pa.x()) * inv_area;
+        const double alpha[3] = {a0, a1, 1.0 - a0 - a1};
         double lo = u0, hi = u1;
         bool empty = false;
         for (int k = 0; k < 3; ++k) {
@@ -193,8 +226,8 @@ class DepthRenderer {
             empty = empty || alpha[k] < -tol;
             continue;
           }
-          const double x = (-tol - alpha[k]) / beta[k];  // w_k(x) = −tol
-          if (!(std::abs(x) < 1e9)) continue;            // too far to bound the row: no limit
+          const double x = (-tol - alpha[k]) * inv_beta[k];  // w_k(x) = −tol
+          if (!(std::abs(x) < 1e9)) continue;                // too far to bound the row: no limit
           if (beta[k] > 0.0)
             lo = std::max(lo, std::ceil(x - 1.0));
           else
@@ -204,6 +237,7 @@ class DepthRenderer {
         us = static_cast<int>(lo);
         ue = static_cast<int>(hi);
       }
+      int drawn_lo = ue + 1, drawn_hi = us - 1;  // the row's pixels drawn
       for (int u = us; u <= ue; ++u) {
         const double x = u;
         // Barycentric weights from edge functions (signed by the area, so either winding works).
@@ -211,15 +245,28 @@ class DepthRenderer {
         const double w1 = ((pc.x() - x) * (pa.y() - y) - (pc.y() - y) * (pa.x() - x)) * inv_area;
         const double w2 = 1.0 - w0 - w1;
         if (w0 < 0 || w1 < 0 || w2 < 0) continue;
-        const double z = 1.0 / (w0 * iza + w1 * izb + w2 * izc);
+        const double iz = w0 * iza + w1 * izb + w2 * izc;
         const std::size_t i = depth_.index(u, v);
-        if (!(z < zbuf_[i])) continue;
-        zbuf_[i] = z;
-        depth_.data[i] = static_cast<float>(z);
-        if (depth_only_) continue;
-        labels_.data[i] = label;
-        triangles_.data[i] = tri;
+        if (depth_only_) {
+          // The z-buffer holds the inverse depth iz: a hidden pixel is rejected before the
+          // division. z = 1/iz rounds monotonically (iz larger: z no larger), so the pixel keeps
+          // 1/(the largest iz), the least z, and the depth has the bits of the test on z below
+          // (only the labels' first-drawn-wins ties differ, and there are none).
+          if (!(iz > zbuf_[i])) continue;
+          zbuf_[i] = iz;
+          depth_.data[i] = static_cast<float>(1.0 / iz);
+        } else {
+          const double z = 1.0 / iz;
+          if (!(z < zbuf_[i])) continue;
+          zbuf_[i] = z;
+          depth_.data[i] = static_cast<float>(z);
+          labels_.data[i] = label;
+          triangles_.data[i] = tri;
+        }
+        drawn_lo = std::min(drawn_lo, u);
+        drawn_hi = std::max(drawn_hi, u);
       }
+      if (drawn_lo <= drawn_hi) drawn_.add_row(v, drawn_lo, drawn_hi);
     }
   }
 
@@ -229,7 +276,8 @@ class DepthRenderer {
   Image<float> depth_;
   Image<std::int32_t> labels_;
   Image<std::int32_t> triangles_;
-  std::vector<double> zbuf_;
+  std::vector<double> zbuf_;  // per pixel z (+∞: empty), or 1/z with depth_only_ (0: empty)
+  PixelBounds drawn_;
   Eigen::Matrix3Xd cam_;
   Eigen::Matrix3Xd screen_;  // per vertex (u, v, 1/z) when in front of the near plane
 };

@@ -123,28 +123,32 @@ inline std::vector<std::uint8_t> mask_border_ring(const Mask& mask, const MaskWi
   return ring;
 }
 
-/// `depth_consistency` in its window, with the window's border ring (`mask_border_ring`) found
-/// before; inputs checked by the caller. `share_rendering`: the pose's rendering offered on this
-/// thread (`take_rendering`) is read when it holds the window, instead of rendering again.
+/// `depth_consistency` in its window, with the window's border ring (`mask_border_ring`) and the
+/// bounds of the mask's pixels in the window (`mask_bounds_in`) found before; inputs checked by
+/// the caller. Only the pixels drawn and the mask's count, so only their bounds are visited.
+/// `share_rendering`: the pose's rendering offered on this thread (`take_rendering`) is read
+/// when it holds the window, instead of rendering again.
 template <class T>
 [[nodiscard]] Consistency depth_consistency_in(
     const Image<T>& depth, const Mask& mask, const MaskWindow& window,
-    const std::vector<std::uint8_t>& ring, const TriangleMeshD& mesh,
-    const Similarity3d& T_camera_model, const ConsistencyOptions& options, const Mask* occluders,
-    bool share_rendering = false) {
+    const std::vector<std::uint8_t>& ring, const PixelBounds& mask_bounds,
+    const TriangleMeshD& mesh, const Similarity3d& T_camera_model,
+    const ConsistencyOptions& options, const Mask* occluders, bool share_rendering = false) {
   Consistency c;
   // The view evidence's rendering of this pose when it was just made (a window around it)
   std::optional<WindowRendering> own;
   const WindowRendering* view =
       share_rendering ? take_rendering(mesh, T_camera_model, window) : nullptr;
   if (!view) view = &own.emplace(render_in_window(window, mesh, T_camera_model));
-  const int u0 = window.u0, v0 = window.v0, u1 = window.u1, v1 = window.v1;
+  const int u0 = window.u0, v0 = window.v0, u1 = window.u1;
   const auto w = static_cast<std::size_t>(u1 - u0);
   const int du = u0 - view->window.u0, dv = v0 - view->window.v0;  // into the rendered window
   const Image<float>& rendered = view->depth;
   const double tol = options.depth_tolerance, scale = options.depth_scale;
-  for (int v = v0; v < v1; ++v)
-    for (int u = u0; u < u1; ++u) {
+  // Outside the pixels drawn and the mask's a pixel counts nowhere.
+  const PixelBounds visit = bounds_union(bounds_within(view->drawn, window), mask_bounds);
+  for (int v = visit.v0; v < visit.v1; ++v)
+    for (int u = visit.u0; u < visit.u1; ++u) {
       const double zr = rendered(u - u0 + du, v - v0 + dv);
       const double zo = static_cast<double>(depth(u, v, 0)) * scale;
       const bool observed = std::isfinite(zo) && zo > 0;
@@ -204,9 +208,9 @@ template <class T>
   detail::check_consistency_inputs(depth, mask, K, options, occluders);
   const auto window = mask_window(mask, K, options.margin_px, options.margin_fraction);
   if (!window) return {};
-  return detail::depth_consistency_in(depth, mask, *window,
-                                      detail::mask_border_ring(mask, *window, options.border_px),
-                                      mesh, T_camera_model, options, occluders);
+  return detail::depth_consistency_in(
+      depth, mask, *window, detail::mask_border_ring(mask, *window, options.border_px),
+      detail::mask_bounds_in(mask, *window), mesh, T_camera_model, options, occluders);
 }
 
 /// `depth_consistency` of many poses against one detection: checks the inputs and finds the
@@ -231,11 +235,12 @@ depth_consistency_scorer(const Image<T>& depth, const Mask& mask, const PinholeI
   auto ring = std::make_shared<const std::vector<std::uint8_t>>(
       window ? detail::mask_border_ring(mask, *window, options.border_px)
              : std::vector<std::uint8_t>{});
-  return [&depth, &mask, window, ring, occ, options](const TriangleMeshD& mesh,
-                                                     const Similarity3d& T_camera_model) {
+  const PixelBounds bounds = window ? detail::mask_bounds_in(mask, *window) : PixelBounds{};
+  return [&depth, &mask, window, ring, bounds, occ, options](const TriangleMeshD& mesh,
+                                                             const Similarity3d& T_camera_model) {
     if (!window) return Consistency{};
-    return detail::depth_consistency_in(depth, mask, *window, *ring, mesh, T_camera_model, options,
-                                        occ->data.empty() ? nullptr : occ.get(), true);
+    return detail::depth_consistency_in(depth, mask, *window, *ring, bounds, mesh, T_camera_model,
+                                        options, occ->data.empty() ? nullptr : occ.get(), true);
   };
 }
 

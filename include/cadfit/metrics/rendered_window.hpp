@@ -3,6 +3,7 @@
 /// `render_in_window`: a posed model's depth rendered in the window around a detection mask,
 /// the first step that `depth_consistency` and `view_evidence` share.
 
+#include <algorithm>
 #include <optional>
 #include <utility>
 
@@ -22,6 +23,9 @@ namespace cadfit {
 struct WindowRendering {
   MaskWindow window;   ///< the window (full-image pixel bounds and its own intrinsics)
   Image<float> depth;  ///< rendered depth per window pixel (camera units; 0: no model there)
+  /// The pixels drawn, in full-image pixels inside `window` (empty: none; the depth is 0
+  /// outside them): the scorers skip the rest of the window where only the mask counts.
+  PixelBounds drawn;
 };
 
 namespace detail {
@@ -48,6 +52,37 @@ inline bool below_mask(const Mask& mask, int u, int v, int rows) {
   for (int k = 1; k <= rows && v - k >= 0; ++k)
     if (mask.at(u, v - k)) return true;
   return false;
+}
+
+/// The bounds of the pixels of `window` (full-image pixels) that `mask` holds; empty when it
+/// holds none there. O(window pixels).
+[[nodiscard]] inline PixelBounds mask_bounds_in(const Mask& mask, const MaskWindow& window) {
+  PixelBounds b;
+  for (int v = window.v0; v < window.v1; ++v) {
+    int lo = window.u1, hi = window.u0 - 1;
+    for (int u = window.u0; u < window.u1; ++u)
+      if (mask.at(u, v)) {
+        lo = std::min(lo, u);
+        hi = u;
+      }
+    if (lo <= hi) b.add_row(v, lo, hi);
+  }
+  return b;
+}
+
+/// The smallest bounds holding `a` and `b` (either may be empty).
+[[nodiscard]] inline PixelBounds bounds_union(const PixelBounds& a, const PixelBounds& b) {
+  if (a.empty()) return b;
+  if (b.empty()) return a;
+  return PixelBounds{std::min(a.u0, b.u0), std::min(a.v0, b.v0), std::max(a.u1, b.u1),
+                     std::max(a.v1, b.v1)};
+}
+
+/// `b` clipped to `window` (full-image pixels).
+[[nodiscard]] inline PixelBounds bounds_within(const PixelBounds& b, const MaskWindow& window) {
+  PixelBounds c{std::max(b.u0, window.u0), std::max(b.v0, window.v0), std::min(b.u1, window.u1),
+                std::min(b.v1, window.v1)};
+  return c.empty() ? PixelBounds{} : c;
 }
 
 /// This thread's offered rendering.
@@ -108,7 +143,11 @@ inline const WindowRendering* take_rendering(const TriangleMeshD& mesh,
                                                       const Similarity3d& T_camera_model) {
   DepthRenderer renderer(window.K, 1e-3, true);  // only the depth is read
   renderer.draw(mesh, T_camera_model, 1);
-  return WindowRendering{window, std::move(renderer).take_depth()};
+  PixelBounds drawn = renderer.drawn();
+  if (!drawn.empty())
+    drawn = PixelBounds{drawn.u0 + window.u0, drawn.v0 + window.v0, drawn.u1 + window.u0,
+                        drawn.v1 + window.v0};
+  return WindowRendering{window, std::move(renderer).take_depth(), drawn};
 }
 
 /// Renders `mesh` at `T_camera_model` (model → camera) in `mask_window(mask, K, margin_px,

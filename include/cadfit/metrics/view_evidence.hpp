@@ -211,21 +211,24 @@ template <class T>
   return zs[static_cast<std::size_t>(k)];
 }
 
-/// `view_evidence` in the window around `outer` (`mask_window`), with `inner_mask_depth` found
-/// before; inputs checked by the caller. `offer`: the rendering is left for the next score of
-/// the same pose on this thread (`offer_rendering`).
+/// `view_evidence` in the window around `outer` (`mask_window`), with `inner_mask_depth` and
+/// the bounds of `inner` in the window (`mask_bounds_in`) found before; inputs checked by the
+/// caller. Only the pixels drawn and those of `inner` count, so only their bounds are visited.
+/// `offer`: the rendering is left for the next score of the same pose on this thread
+/// (`offer_rendering`).
 template <class T>
 [[nodiscard]] ViewEvidence view_evidence_in(const Image<T>& depth, const Mask& inner,
                                             const Mask& outer, const MaskWindow& window,
-                                            double inner_depth, const TriangleMeshD& mesh,
+                                            double inner_depth, const PixelBounds& inner_bounds,
+                                            const TriangleMeshD& mesh,
                                             const Similarity3d& T_camera_model,
                                             const ViewEvidenceOptions& options,
                                             const Mask* occluders, bool offer = false) {
   const Mask& mask = outer;
   ViewEvidence e;
   WindowRendering view = render_in_window(window, mesh, T_camera_model);
-  const int u0 = window.u0, v0 = window.v0, u1 = window.u1, v1 = window.v1;
   const Image<float>& rendered = view.depth;
+  const int wu0 = window.u0, wv0 = window.v0;
   const double scale = options.depth_scale;
   const auto tol = [&](double z) { return options.tolerance + options.tolerance_z2 * z * z; };
   const auto observed_at = [&](int u, int v) {
@@ -235,16 +238,18 @@ template <class T>
   // The object's depth: the nearest of the rendered model and of the observed depth in the mask
   // (a model placed too far back must not move the band behind the object).
   double z_near = std::numeric_limits<double>::infinity();
-  for (int v = v0; v < v1; ++v)
-    for (int u = u0; u < u1; ++u) {
-      const double zr = rendered(u - u0, v - v0);
+  for (int v = view.drawn.v0; v < view.drawn.v1; ++v)
+    for (int u = view.drawn.u0; u < view.drawn.u1; ++u) {
+      const double zr = rendered(u - wu0, v - wv0);
       if (zr > 0) z_near = std::min(z_near, zr);
     }
   z_near = std::min(z_near, inner_depth);
   const double z_far = z_near + options.mask_depth_band;
-  for (int v = v0; v < v1; ++v)
-    for (int u = u0; u < u1; ++u) {
-      const double zr = rendered(u - u0, v - v0);
+  // Outside the pixels drawn and those of `inner` a pixel counts nowhere.
+  const PixelBounds visit = bounds_union(view.drawn, inner_bounds);
+  for (int v = visit.v0; v < visit.v1; ++v)
+    for (int u = visit.u0; u < visit.u1; ++u) {
+      const double zr = rendered(u - wu0, v - wv0);
       const double zo = observed_at(u, v);
       const bool in_mask = mask.at(u, v);
       const bool object_pixel = inner.at(u, v) && (zo == 0.0 || zo <= z_far + tol(zo));
@@ -326,8 +331,8 @@ template <class T>
   if (!window) return {};
   return detail::view_evidence_in(
       depth, inner, outer, *window,
-      detail::inner_mask_depth(depth, inner, *window, options.depth_scale), mesh, T_camera_model,
-      options, occluders);
+      detail::inner_mask_depth(depth, inner, *window, options.depth_scale),
+      detail::mask_bounds_in(inner, *window), mesh, T_camera_model, options, occluders);
 }
 
 /// The result of `view_duel`: two renders compared only where they differ.
@@ -363,18 +368,20 @@ template <class T>
   ViewDuel out;
   const WindowRendering va = render_in_window(window, mesh_a, T_a);
   const WindowRendering vb = render_in_window(window, mesh_b, T_b);
-  const int u0 = window.u0, v0 = window.v0, u1 = window.u1, v1 = window.v1;
+  const int u0 = window.u0, v0 = window.v0;
   const double scale = options.depth_scale;
   const auto tol = [&](double z) { return options.tolerance + options.tolerance_z2 * z * z; };
+  // Where neither render drew, they do not differ: only the bounds of the pixels drawn count.
+  const PixelBounds visit = bounds_union(va.drawn, vb.drawn);
   double z_near = std::numeric_limits<double>::infinity();
-  for (int v = v0; v < v1; ++v)
-    for (int u = u0; u < u1; ++u)
+  for (int v = visit.v0; v < visit.v1; ++v)
+    for (int u = visit.u0; u < visit.u1; ++u)
       for (const Image<float>* r : {&va.depth, &vb.depth})
         if (const double z = (*r)(u - u0, v - v0); z > 0) z_near = std::min(z_near, z);
   z_near = std::min(z_near, inner_depth);
   const double z_far = z_near + options.mask_depth_band;
-  for (int v = v0; v < v1; ++v)
-    for (int u = u0; u < u1; ++u) {
+  for (int v = visit.v0; v < visit.v1; ++v)
+    for (int u = visit.u0; u < visit.u1; ++u) {
       const double za = va.depth(u - u0, v - v0), zb = vb.depth(u - u0, v - v0);
       const bool differ =
           (za > 0) != (zb > 0) || (za > 0 && std::abs(za - zb) > tol(std::min(za, zb)));
