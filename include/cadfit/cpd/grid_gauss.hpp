@@ -138,10 +138,14 @@ void grid_splat(const GaussLattice& lat, const std::vector<int>& base,
                                static_cast<std::size_t>(bx)) *
                                   C;
           const double wy = w[(P + 1) + dy];
+          // The row's (P+1)·C contributions first, then one contiguous add (the compiler
+          // vectorises both loops; each node gets the same terms in the same order).
+          double add[(P + 1) * C];
           for (int dx = 0; dx <= P; ++dx) {
             const double wxy = wy * w[dx];
-            for (int ch = 0; ch < C; ++ch) row[dx * C + ch] += wxy * v[ch];
+            for (int ch = 0; ch < C; ++ch) add[dx * C + ch] = wxy * v[ch];
           }
+          for (int i = 0; i < (P + 1) * C; ++i) row[i] += add[i];
         }
       }
     }
