@@ -18,6 +18,9 @@
 //                                     start 3 deg / 4 mm / 5% off (serial kernel: the 2-thread
 //                                     row shows that nothing else runs)
 //   BM_RgbdScanInlier/threads         the scan inlier rate of one pose (every start's score)
+//   BM_RgbdPoseScore/threads          the render-and-compare score of one pose (view evidence x
+//                                     depth consistency, one rendering for both), as every start
+//                                     and every score-search move pays it
 //   BM_RgbdStarts<index>/threads      one model's first pass: the demo's scale-ICP from the 24
 //                                     starts of object 0 against its true model in the first
 //                                     pass's scale window, scored, with
@@ -341,6 +344,34 @@ void BM_RgbdScanInlier(benchmark::State& state) {
   state.counters["inlier_rate"] = rate;
 }
 BENCHMARK(BM_RgbdScanInlier)->Apply(kernel_args);
+
+/// One pose's render-and-compare score, as every start and every score-search move pays it
+/// (`detail::pose_score` with the demo's scoring: the view evidence of object 0's detection,
+/// which renders the model in the window around its mask, times the depth-consistency rescore,
+/// which reads that rendering), of the true model at the kernel inputs' start; the other
+/// detections are known occluders, as in the demo.
+void BM_RgbdPoseScore(benchmark::State& state) {
+  const RgbdKernelInputs& k = rgbd_kernel_inputs();
+  const Tabletop& t = tabletop();
+  cadfit::set_threads(static_cast<int>(state.range(0)));
+  std::vector<cadfit::Mask> masks;
+  for (const auto& o : t.frame.objects) masks.push_back(o.detection);
+  const cadfit::Mask occluders = cadfit::other_detections(masks, 0);
+  const auto& o = t.frame.objects[0];
+  cadfit::FitOptions fopt;
+  fopt.evidence =
+      ex::view_evidence_of(t.frame.depth_mm, o.detection, t.frame.intrinsics, 0.001, occluders);
+  fopt.rescore =
+      ex::depth_rescore(t.frame.depth_mm, o.detection, t.frame.intrinsics, 0.001, occluders);
+  double score = 0.0;
+  for (auto _ : state) {
+    score = cadfit::detail::pose_score(fopt, *k.model, k.start, 1.0);
+    benchmark::DoNotOptimize(score);
+  }
+  state.counters["score"] = score;
+  state.counters["triangles"] = static_cast<double>(k.model->mesh.triangles.cols());
+}
+BENCHMARK(BM_RgbdPoseScore)->Apply(kernel_args);
 
 /// The first pass's scale window for the kernel inputs: FitOptions' defaults times the model
 /// diagonal over the scan diagonal, as `fit_detection` sets it.
