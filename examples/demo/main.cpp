@@ -215,6 +215,17 @@ bool parse_flags(int argc, char** argv, dm::Config& c) {
             "(FitOptions::leader_search_within; default " +
                 std::to_string(c.leader_within) + ")")
       .require([](double r) { return r >= 0 && r <= 1; }, "--leader-within must be in [0, 1]");
+  cl.option("--leader-presearch", c.leader_presearch, "N",
+            "a leader-started model below --leader-within first goes through N levels of the "
+            "score search, and the window test follows it (FitOptions::leader_presearch_levels; "
+            "0: off; default " +
+                std::to_string(c.leader_presearch) + ")")
+      .require([](int n) { return n >= 0 && n <= 8; }, "--leader-presearch must be in 0..8");
+  cl.option("--duel-min-share", c.duel_min_share, "R",
+            "a rival that wins the duel replaces the fit only when it scores at least R times "
+            "the fit's score (FitOptions::duel_min_score_share; 0: always; default " +
+                std::to_string(c.duel_min_share) + ")")
+      .require([](double r) { return r >= 0 && r <= 1; }, "--duel-min-share must be in [0, 1]");
   cl.flag("--leader-scale-search", c.leader_scale_search,
           "a leader-started model within --leader-within of the best also goes through the "
           "scale search first (FitOptions::leader_scale_search; off by default)");

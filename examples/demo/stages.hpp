@@ -137,8 +137,17 @@ struct Config {
   /// 1 -> 1, 0.93% -> 0.34%, CPD 14/18 -> 15/18, 3 -> 2, 0.51% either way (README).
   std::size_t leader_starts = 1;
   double leader_within = cadfit::FitOptions{}.leader_search_within;  ///< see `leader_starts`
-  bool leader_scale_search = false;     ///< --leader-scale-search: FitOptions::leader_scale_search
-  bool cross_starts_scale_icp = false;  ///< --cross-starts-sicp
+  bool leader_scale_search = false;  ///< --leader-scale-search: FitOptions::leader_scale_search
+  /// --leader-presearch N: FitOptions::leader_presearch_levels (0: off, the library's). Seeds
+  /// 1-12, 1 thread, 0 -> 1: CPD seeds 1-6 top-1 15/18 -> 17/18, median size error 0.76% ->
+  /// 0.62%, gross misses 1 -> 2 (seed 1's mug_04 found, its handle hidden, 90 deg off, the
+  /// truth in the flagged turn range); seeds 7-12 and scale-ICP unchanged: off by the landing
+  /// rule (no half worse in gross misses).
+  int leader_presearch = cadfit::FitOptions{}.leader_presearch_levels;
+  /// --duel-min-share R: FitOptions::duel_min_score_share (0, the library's: off). With 0.8 (and
+  /// --leader-presearch 1): seed 8's CPD mug_12 found, seed 12's cup_05 lost by both methods.
+  double duel_min_share = cadfit::FitOptions{}.duel_min_score_share;
+  bool cross_starts_scale_icp = false;                               ///< --cross-starts-sicp
   double score_epsilon = cadfit::MultiStartOptions{}.score_epsilon;  ///< --score-epsilon M
   bool diagnose = false;  ///< --diagnose: search or scoring, per object (see `Diagnosis`)
   /// --support on|off: each detection's support plane (`cadfit::support_plane`, from the
@@ -508,6 +517,8 @@ inline MethodRun run_method(const Config& c, const Library& lib, const cadfit::T
   fopt.leader_starts = c.leader_starts;
   fopt.leader_search_within = c.leader_within;
   fopt.leader_scale_search = c.leader_scale_search;
+  fopt.leader_presearch_levels = c.leader_presearch;
+  fopt.duel_min_score_share = c.duel_min_share;
   c.turn.apply(fopt);
   const auto m0 = std::chrono::steady_clock::now();
   const std::clock_t c0 = std::clock();

@@ -135,6 +135,12 @@ TEST_CASE("view_duel: the true handle and the upright bottle win where the rende
   CHECK_THROWS_AS(cadfit::detail::check_fit_options(bad), cadfit::Error);
   bad.duel_margin = 0.1;
   CHECK_NOTHROW(cadfit::detail::check_fit_options(bad));
+  bad.duel_min_score_share = 1.5;
+  CHECK_THROWS_AS(cadfit::detail::check_fit_options(bad), cadfit::Error);
+  bad.duel_min_score_share = -0.1;
+  CHECK_THROWS_AS(cadfit::detail::check_fit_options(bad), cadfit::Error);
+  bad.duel_min_score_share = 0.8;
+  CHECK_NOTHROW(cadfit::detail::check_fit_options(bad));
 }
 
 TEST_CASE("fit_detection's duel turns a mug's handle back to the truth",
@@ -204,4 +210,25 @@ TEST_CASE("score search: a fit a few millimetres off and too small comes back to
   CHECK(err_after < 0.5 * err_before);
   CHECK(std::abs(fit.scale() / T.scale - 1.0) < std::abs(off.scale / T.scale - 1.0));
   CHECK(rotation_deg(fit.T_camera_model.rotation, T.rotation) < 5.0);
+
+  // The leader starts' pre-search (FitOptions::leader_presearch_levels): the stage with its
+  // `levels` given is the stage with FitOptions::score_search_levels set so, bit for bit, and
+  // one level already climbs toward the truth.
+  Stage one, given;
+  set_up(one, f, mug(), off);
+  set_up(given, f, mug(), off);
+  one.options.score_search_levels = 1;
+  cadfit::detail::score_search_stage(one.scan, one.library[0], one.options, one.starts);
+  cadfit::detail::score_search_stage(given.scan, given.library[0], given.options, given.starts, 1);
+  CHECK(given.starts.fit.score == one.starts.fit.score);
+  CHECK((given.starts.fit.T_camera_model.translation - one.starts.fit.T_camera_model.translation)
+            .norm() == 0.0);
+  CHECK(given.starts.fit.scale() == one.starts.fit.scale());
+  CHECK(given.starts.fit.score > before);
+  CHECK(given.starts.fit.score <= fit.score);
+  cadfit::FitOptions bad;
+  bad.leader_presearch_levels = -1;
+  CHECK_THROWS_AS(cadfit::detail::check_fit_options(bad), cadfit::Error);
+  bad.leader_presearch_levels = 1;
+  CHECK_NOTHROW(cadfit::detail::check_fit_options(bad));
 }

@@ -344,6 +344,19 @@ struct FitOptions {
   /// before the score search. The leader's size is the wrong model's: a height 12% off is
   /// beyond what the score search's 2% steps climb.
   bool leader_scale_search = false;
+  /// With `leader_starts`: a leader-started model whose new fit scores below the window
+  /// (`leader_search_within`) first goes through this many levels of the score search (0: off,
+  /// the default; the steps of `score_search_step` and `score_search_angle`, halved per level),
+  /// and the window test is made after it. A leader's pose given to a model of another size can
+  /// leave it a few millimetres off, where the view evidence (its visibility above all) is a
+  /// fraction of what the model scores at the pose it is near: cadfit-demo seed 2 with CPD, the
+  /// true mug_04 leader-started 7 mm off at ×1.039 scores 0.081 (visibility 0.22), its true pose
+  /// 0.384, so the window never lets it into the score search. Measured on cadfit-demo seeds
+  /// 1-12 (1 thread), 0 -> 1: CPD seeds 1-6 top-1 15/18 -> 17/18, median size error 0.76% ->
+  /// 0.62%, gross misses 1 -> 2 (seed 1's true mug_04 is found with its handle hidden behind
+  /// the body, 90° off, inside the flagged turn range); seeds 7-12 and scale-ICP unchanged;
+  /// about +1% CPU. Off (library and cadfit-demo) for that gross miss.
+  int leader_presearch_levels = 0;
   /// Models finished (0: all): after every model's starts are solved and scored, only the
   /// `finish_models` models whose best start scores highest go through the refinement stages
   /// (`refine_starts`, `polish_starts`, the scale search, `settle_iterations`); the others keep
@@ -368,27 +381,39 @@ struct FitOptions {
   /// an upside-down fit's scale is off too) and meet the fit re-settled the same way. Of the
   /// rivals whose `ViewDuel::preference` exceeds `duel_margin` and whose cost is lower by at
   /// least `duel_min_pixels`, the one with the largest gain (cost_a − cost_b, pixels) replaces
-  /// the fit; a flipped winner goes through the scale search again; its score is recomputed as
-  /// every stage's (`rescore`, `evidence`) and, for a model of the score search, the score
-  /// search runs again from it. The score sums over the whole mask: a handle or a bottle's cap
-  /// and neck is a few per cent of the pixels, and fit noise on the body hides it; on the
-  /// pixels where the two poses differ it decides.
-  /// Measured on cadfit-demo seeds 1-6 (1 thread), off -> 4: CPD gross misses (> 10° or
-  /// > 10 mm) 4 -> 1 (seed 2's mug_04 and seed 4's bottle_08 no longer upside down, seed 6's
-  /// mug_08 handle 27° -> right; seed 5's mug_02 stays 16° off: its handle is hidden behind
-  /// the body, a 30° turn changes 4 pixels), top-1 14/18 -> 13/18 (seed 4's bottle_08, upright
-  /// now, loses to bottle_05 9.6 mm off), median size error 0.87% either way; scale-ICP the
-  /// same objects (15/18, 2 gross, 0.82%); +5% CPU over both methods. Off by default: on the
-  /// lying can of YCB-Video 000002 with CPD (tests/pipeline_rgbd_real_cpd) the duel turns the
-  /// plastic cup to a pose that outscores the can (0.622 vs 0.583, the can's own fit unchanged
-  /// at scale 1.026); scale-ICP's real frames are unchanged (0.982, 1.021, 0.929). cadfit-demo
-  /// turns it on (`--duel`, default 4), cadfit-rgbd offers `--duel`.
+  /// the fit (when it keeps `duel_min_score_share` of the fit's score); a flipped winner goes
+  /// through the scale search again; its score is recomputed as every stage's (`rescore`,
+  /// `evidence`) and, for a model of the score search, the score search runs again from it. The
+  /// score sums over the whole mask: a handle or a bottle's cap and neck is a few per cent of the
+  /// pixels, and fit noise on the body hides it; on the pixels where the two poses differ it
+  /// decides. Measured on cadfit-demo seeds 1-6 (1 thread), off -> 4: CPD gross misses (> 10° or >
+  /// 10 mm) 4 -> 1 (seed 2's mug_04 and seed 4's bottle_08 no longer upside down, seed 6's mug_08
+  /// handle 27° -> right; seed 5's mug_02 stays 16° off: its handle is hidden behind the body, a
+  /// 30° turn changes 4 pixels), top-1 14/18 -> 13/18 (seed 4's bottle_08, upright now, loses to
+  /// bottle_05 9.6 mm off), median size error 0.87% either way; scale-ICP the same objects (15/18,
+  /// 2 gross, 0.82%); +5% CPU over both methods. Off by default: on the lying can of YCB-Video
+  /// 000002 with CPD (tests/pipeline_rgbd_real_cpd) the duel turns the plastic cup to a pose that
+  /// outscores the can (0.622 vs 0.583, the can's own fit unchanged at scale 1.026); scale-ICP's
+  /// real frames are unchanged (0.982, 1.021, 0.929). cadfit-demo turns it on (`--duel`, default
+  /// 4), cadfit-rgbd offers `--duel`.
   std::size_t duel_models = 0;
   int duel_turns = 12;         ///< see `duel_models` (1: no turns)
   bool duel_flip = true;       ///< see `duel_models`
   int duel_iterations = 30;    ///< see `duel_models`
   double duel_margin = 0.1;    ///< see `duel_models` (a preference, in [0, 1))
   double duel_min_pixels = 5;  ///< see `duel_models` (pixels of cost)
+  /// A rival that wins the duel replaces the fit only when its score (recomputed at its pose, a
+  /// flipped one's after its scale search) is at least this share of the fit's (in [0, 1]; 0,
+  /// the default: always). The duel decides on the pixels where the two renders differ, which
+  /// for a turned handle are a few per cent of the mask, so the winner's score stays near the
+  /// fit's; a flipped rival meets the fit re-settled by scale-ICP, and where that re-settled
+  /// incumbent slid off, an upside-down rival wins against it and replaces a fit that explained
+  /// the frame far better: cadfit-demo seed 8 with CPD, the true mug_12 at 0.541 (its true pose
+  /// 0.546) turned upside down by the duel (the winner at 0.000, 0.254 after the score search),
+  /// 99 mm off, and mug_02 chosen. Off: with 0.8 that mug
+  /// is found (0.5 mm), but seed 12's cup_11, upside down, is no longer flipped away (its
+  /// flipped winner scored 0.014), and cup_05 is lost with both methods.
+  double duel_min_score_share = 0.0;
   /// Turn range (with `duel` set; off by default): after the ranking, the best model's fit is
   /// duelled (`duel`) against itself turned about the model's z axis at every
   /// `turn.step_deg` (`turn_range`), and the range of turns the frame cannot tell apart from it
@@ -633,14 +658,17 @@ inline void check_fit_options(const FitOptions& options) {
                 "fit_detection: score search needs 0 < step < 0.5, 0 < angle < 1, levels >= 1 "
                 "and sweeps >= 1");
   if (options.duel_turns < 1 || options.duel_iterations < 1 ||
+      !(options.duel_min_score_share >= 0.0 && options.duel_min_score_share <= 1.0) ||
       !(options.duel_margin >= 0.0 && options.duel_margin < 1.0) ||
       !(options.duel_min_pixels >= 0.0))
     throw Error(Status::invalid_argument,
                 "fit_detection: the duel needs duel_turns >= 1, duel_iterations >= 1, "
-                "0 <= duel_margin < 1 and duel_min_pixels >= 0");
+                "0 <= duel_min_score_share <= 1, 0 <= duel_margin < 1 and duel_min_pixels >= 0");
   check_turn_range_options(options.turn, "fit_detection");
   if (!(options.leader_search_within >= 0.0 && options.leader_search_within <= 1.0))
     throw Error(Status::invalid_argument, "fit_detection: leader_search_within must be in [0, 1]");
+  if (options.leader_presearch_levels < 0)
+    throw Error(Status::invalid_argument, "fit_detection: leader_presearch_levels must be >= 0");
   if (options.cross_starts < 0 || options.turn_starts < 0 || options.axis_turns < 0 ||
       options.flip_starts < 0 || options.flip_turns < 1)
     throw Error(
@@ -1145,8 +1173,9 @@ inline double scan_rmse(const DetectionScan& d, const LibraryModel& model,
 /// its samples' centre and scale about the scan centroid; a move is kept when it raises the
 /// score. A move already tried from the same pose (an earlier sweep's, after its last kept move)
 /// is not scored again, nor the move straight back along a translation or rotation just kept.
+/// `levels` (> 0) replaces `FitOptions::score_search_levels` (the leader starts' pre-search).
 inline void score_search_stage(const DetectionScan& d, const LibraryModel& model,
-                               const FitOptions& options, ModelStarts& m) {
+                               const FitOptions& options, ModelStarts& m, int levels = 0) {
   ModelFit& f = m.fit;
   const double s_lo = m.window ? 1.0 / m.window->hi : 0.0,
                s_hi = m.window ? 1.0 / m.window->lo : std::numeric_limits<double>::infinity();
@@ -1168,7 +1197,8 @@ inline void score_search_stage(const DetectionScan& d, const LibraryModel& model
   // (sign −1 right after +1) returns to the pose it left, up to round-off, which scored lower:
   // it is skipped too.
   std::array<bool, 14> failed{};
-  for (int level = 0; level < options.score_search_levels; ++level) {
+  if (levels <= 0) levels = options.score_search_levels;
+  for (int level = 0; level < levels; ++level) {
     failed.fill(false);
     for (int sweep = 0; sweep < options.score_search_sweeps; ++sweep) {
       bool moved = false;
@@ -1299,8 +1329,10 @@ inline bool duel_stage(const DetectionScan& d, const LibraryModel& model, const 
   }
   const Similarity3d& T_model_scan = best->result.transform;
   const double inlier = scan_inlier(d, model, T_model_scan);
-  adopt(f, pose_score(options, model, T_model_scan.inverse(), inlier), inlier, T_model_scan,
-        scan_rmse(d, model, T_model_scan), best->result.status, &ModelFit::dueled);
+  const double score = pose_score(options, model, T_model_scan.inverse(), inlier);
+  if (score < options.duel_min_score_share * f.score) return false;
+  adopt(f, score, inlier, T_model_scan, scan_rmse(d, model, T_model_scan), best->result.status,
+        &ModelFit::dueled);
   f.duel_turn_deg = std::fmod(best->turn * 180.0 / std::numbers::pi + 360.0, 360.0);
   f.duel_flipped = best->flipped;
   f.duel_preference = best->duel.preference;
@@ -1536,6 +1568,8 @@ template <Registration Solver, PointCloud Scan>
       each_model(n, [&](std::size_t i) {
         detail::ModelStarts& m = models[i];
         if (!detail::leader_starts_model(scan, library[i], i, options, leaders, m)) return;
+        if (m.fit.score < near && options.leader_presearch_levels > 0)
+          detail::score_search_stage(scan, library[i], options, m, options.leader_presearch_levels);
         if (m.fit.score >= near) {
           if (options.leader_scale_search) {
             // From the new pose only (the first pass's starts are the poses it beat).
