@@ -142,8 +142,13 @@ struct Config {
   /// 1-12, 1 thread, 0 -> 1: CPD seeds 1-6 top-1 15/18 -> 17/18, median size error 0.76% ->
   /// 0.62%, gross misses 1 -> 2 (seed 1's mug_04 found, its handle hidden, 90 deg off, the
   /// truth in the flagged turn range); seeds 7-12 and scale-ICP unchanged: off by the landing
-  /// rule (no half worse in gross misses).
-  int leader_presearch = cadfit::FitOptions{}.leader_presearch_levels;
+  /// rule (no half worse in gross misses) at first; on (1) with --duel-keep-unsettled on, for
+  /// top-1 (README: a hidden handle found on the right model is flagged turn_ambiguous).
+  int leader_presearch = 1;
+  /// --duel-keep-unsettled on|off: FitOptions::duel_keep_unsettled (off in the library). Seeds
+  /// 1-12, 1 thread, with --leader-presearch 1, off -> on: CPD seeds 7-12 top-1 15/18 -> 16/18
+  /// (seed 8's mug_12), median size error 0.51% -> 0.43%; the rest unchanged.
+  std::string duel_keep_unsettled = "on";
   /// --duel-min-share R: FitOptions::duel_min_score_share (0, the library's: off). With 0.8 (and
   /// --leader-presearch 1): seed 8's CPD mug_12 found, seed 12's cup_05 lost by both methods.
   double duel_min_share = cadfit::FitOptions{}.duel_min_score_share;
@@ -519,6 +524,7 @@ inline MethodRun run_method(const Config& c, const Library& lib, const cadfit::T
   fopt.leader_scale_search = c.leader_scale_search;
   fopt.leader_presearch_levels = c.leader_presearch;
   fopt.duel_min_score_share = c.duel_min_share;
+  fopt.duel_keep_unsettled = c.duel_keep_unsettled == "on";
   c.turn.apply(fopt);
   const auto m0 = std::chrono::steady_clock::now();
   const std::clock_t c0 = std::clock();

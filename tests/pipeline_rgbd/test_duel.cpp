@@ -158,11 +158,16 @@ TEST_CASE("fit_detection's duel turns a mug's handle back to the truth",
     CHECK(rotation_deg(fit.T_camera_model.rotation, T.rotation) < 1.0);
     CHECK(fit.duel_preference > s.options.duel_margin);
   }
-  // At the true pose no rival wins.
-  Stage s;
-  set_up(s, f, mug(), T);
-  CHECK_FALSE(cadfit::detail::duel_stage(s.scan, s.library[0], s.options, s.starts));
-  CHECK_FALSE(s.starts.fit.dueled);
+  // At the true pose no rival wins, whichever incumbent meets the flipped ones
+  // (FitOptions::duel_keep_unsettled).
+  for (const bool keep : {false, true}) {
+    CAPTURE(keep);
+    Stage s;
+    s.options.duel_keep_unsettled = keep;
+    set_up(s, f, mug(), T);
+    CHECK_FALSE(cadfit::detail::duel_stage(s.scan, s.library[0], s.options, s.starts));
+    CHECK_FALSE(s.starts.fit.dueled);
+  }
 }
 
 TEST_CASE("fit_detection's duel puts an upside-down bottle upright, its size found again",
@@ -172,16 +177,22 @@ TEST_CASE("fit_detection's duel puts an upside-down bottle upright, its size fou
   const Eigen::Vector3d centre(0, 0, 0.5 * bottle().bounding_box().max().z());
   cadfit::Similarity3d wrong = flipped(T, centre);
   wrong.scale *= 1.08;  // an upside-down fit's scale is off as well
-  Stage s;
-  set_up(s, f, bottle(), wrong);
-  REQUIRE(cadfit::detail::duel_stage(s.scan, s.library[0], s.options, s.starts));
-  const cadfit::ModelFit& fit = s.starts.fit;
-  CHECK(fit.duel_flipped);
-  const double up =
-      std::acos(std::clamp(fit.T_camera_model.rotation.col(2).dot(T.rotation.col(2)), -1.0, 1.0));
-  CHECK(up * 180 / std::numbers::pi < 3.0);
-  CHECK(std::abs(fit.scale() / T.scale - 1.0) < 0.03);
-  CHECK((fit.T_camera_model.translation - T.translation).norm() < 0.005);
+  // FitOptions::duel_keep_unsettled: the upside-down fit's re-settled twin, or the fit itself
+  // where the twin scores lower, meets the rivals; either way the upright rival wins.
+  for (const bool keep : {false, true}) {
+    CAPTURE(keep);
+    Stage s;
+    s.options.duel_keep_unsettled = keep;
+    set_up(s, f, bottle(), wrong);
+    REQUIRE(cadfit::detail::duel_stage(s.scan, s.library[0], s.options, s.starts));
+    const cadfit::ModelFit& fit = s.starts.fit;
+    CHECK(fit.duel_flipped);
+    const double up =
+        std::acos(std::clamp(fit.T_camera_model.rotation.col(2).dot(T.rotation.col(2)), -1.0, 1.0));
+    CHECK(up * 180 / std::numbers::pi < 3.0);
+    CHECK(std::abs(fit.scale() / T.scale - 1.0) < 0.03);
+    CHECK((fit.T_camera_model.translation - T.translation).norm() < 0.005);
+  }
 }
 
 TEST_CASE("score search: a fit a few millimetres off and too small comes back toward the truth",

@@ -414,6 +414,16 @@ struct FitOptions {
   /// is found (0.5 mm), but seed 12's cup_11, upside down, is no longer flipped away (its
   /// flipped winner scored 0.014), and cup_05 is lost with both methods.
   double duel_min_score_share = 0.0;
+  /// Flipped rivals meet the fit re-settled by scale-ICP (`duel_models`); with this set, when
+  /// that re-settled twin scores lower than the fit (`pose_score`), they meet the fit as it is
+  /// instead: a re-settle that slid off is no stand-in for the fit, and an upside-down rival
+  /// beats it while it would not beat the fit (cadfit-demo seed 8 with CPD: the true mug_12 at
+  /// 0.541 turned upside down, 99 mm off, and mug_02 chosen). Costs one pose score per duel.
+  /// Measured on cadfit-demo seeds 1-12 (1 thread) with `leader_presearch_levels` 1, off -> on:
+  /// scale-ICP unchanged; CPD seeds 1-6 unchanged (17/18), seeds 7-12 top-1 15/18 -> 16/18,
+  /// median size error 0.51% -> 0.43% (seed 8's mug_12 found, 0.5 mm). Off by default (the
+  /// same bits); cadfit-demo turns it on (`--duel-keep-unsettled`).
+  bool duel_keep_unsettled = false;
   /// Turn range (with `duel` set; off by default): after the ranking, the best model's fit is
   /// duelled (`duel`) against itself turned about the model's z axis at every
   /// `turn.step_deg` (`turn_range`), and the range of turns the frame cannot tell apart from it
@@ -1285,6 +1295,9 @@ inline bool duel_stage(const DetectionScan& d, const LibraryModel& model, const 
       if (!T_own) {
         const Result own = icp.solve(d.points, target, T0.inverse());
         T_own = usable(own) ? own.transform.inverse() : T0;
+        if (options.duel_keep_unsettled && usable(own) &&
+            pose_score(options, model, *T_own, scan_inlier(d, model, own.transform)) < f.score)
+          T_own = T0;
       }
       incumbent = *T_own;
       res = icp.solve(d.points, target, start.inverse());
