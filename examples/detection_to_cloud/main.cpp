@@ -125,6 +125,20 @@ void declare_flags(ex::CommandLine& cl, rg::Config& c) {
       .require(
           [](int n) { return n >= 0 && n <= 100; },
           [](int n) { return "--leader-starts must be in [0, 100], got " + std::to_string(n); });
+  cl.option("--leader-presearch", c.leader_presearch, "N",
+            "with --leader-starts: a leader-started model scoring below the leader window "
+            "first gets N levels of the score search, 0..8 (FitOptions::leader_presearch_levels; "
+            "default " +
+                std::to_string(c.leader_presearch) + ", the library's: off; cadfit-demo uses 1)")
+      .require(
+          [](int n) { return n >= 0 && n <= 8; },
+          [](int n) { return "--leader-presearch must be in [0, 8], got " + std::to_string(n); });
+  cl.option("--duel-keep-unsettled", c.duel_keep_unsettled, "on|off",
+            "with --duel: flipped rivals meet the fit itself when its scale-ICP re-settled twin "
+            "scores lower (FitOptions::duel_keep_unsettled; default " +
+                c.duel_keep_unsettled + ", the library's; cadfit-demo uses on)")
+      .require([](const std::string& v) { return v == "on" || v == "off"; },
+               "--duel-keep-unsettled must be on or off");
   ex::add_support_flags(cl, c.support, c.support_sigma, c.support_tolerance,
                         c.support_sink_tolerance);
   ex::add_spill_depth_agree_flag(cl, c.spill_depth_agree_px);
@@ -201,6 +215,8 @@ bool parse_flags(int argc, char** argv, rg::Config& c) {
   c.fit_options.score_search_models = static_cast<std::size_t>(c.score_search);
   c.fit_options.duel_models = static_cast<std::size_t>(c.duel);
   c.fit_options.leader_starts = static_cast<std::size_t>(c.leader_starts);
+  c.fit_options.leader_presearch_levels = c.leader_presearch;
+  c.fit_options.duel_keep_unsettled = c.duel_keep_unsettled == "on";
   c.turn.apply(c.fit_options);
   if (c.fit_options.multi_start.threads > 0) cadfit::set_threads(c.fit_options.multi_start.threads);
   c.names = rg::read_names(c.names_file);

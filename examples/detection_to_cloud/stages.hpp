@@ -53,6 +53,10 @@ struct Config {
   int score_search = 0;   ///< --score-search N: FitOptions::score_search_models (library's: 0)
   int duel = 0;           ///< --duel N: FitOptions::duel_models (library's: 0)
   int leader_starts = 0;  ///< --leader-starts N: FitOptions::leader_starts (library's: 0)
+  /// --leader-presearch N: FitOptions::leader_presearch_levels (library's: 0)
+  int leader_presearch = 0;
+  /// --duel-keep-unsettled on|off: FitOptions::duel_keep_unsettled (library's: off)
+  std::string duel_keep_unsettled = "off";
   /// --support on|off: each detection's support plane (`cadfit::support_plane`) in the view
   /// evidence (`ViewEvidenceOptions::support_plane`); --support-sigma M, --support-tolerance M.
   /// Off by default: on the real frames of tests/pipeline_rgbd_real it leaves the fits as they
@@ -260,6 +264,8 @@ inline FrameResult fit_frame(const Config& c, const FrameInputs& in, Libraries& 
       {"score_search", c.fit_options.score_search_models},
       {"duel", c.fit_options.duel_models},
       {"leader_starts", c.fit_options.leader_starts},
+      {"leader_presearch", c.fit_options.leader_presearch_levels},
+      {"duel_keep_unsettled", c.fit_options.duel_keep_unsettled ? "on" : "off"},
       {"spill_depth_agree_px", c.spill_depth_agree_px},
       {"axis_turns", c.fit_options.axis_turns},
       {"support", c.support},
