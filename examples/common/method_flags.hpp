@@ -11,6 +11,22 @@
 
 namespace cadfit_examples {
 
+/// Whether `s` is a value of an on|off flag.
+inline bool is_on_off(const std::string& s) {
+  return s == "on" || s == "off";
+}
+
+/// Declares --duel-keep-unsettled on|off on `cl`, bound to `keep` (its value is the default):
+/// `FitOptions::duel_keep_unsettled`. One declaration for cadfit-rgbd and cadfit-demo, whose
+/// defaults differ.
+inline void add_duel_keep_unsettled_flag(CommandLine& cl, std::string& keep) {
+  cl.option("--duel-keep-unsettled", keep, "on|off",
+            "with the duel: flipped rivals meet the fit itself when its scale-ICP re-settled "
+            "twin scores lower (FitOptions::duel_keep_unsettled; default " +
+                keep + ")")
+      .require(is_on_off, "--duel-keep-unsettled must be on or off");
+}
+
 /// Declares --halving on `cl`, bound to `halving` (set: the tool turns on
 /// `MultiStartOptions::halving` at its defaults, successive halving of the starts). One
 /// declaration for every tool whose starts race (cadfit-align, -retrieve, -rgbd, -demo).
@@ -33,8 +49,7 @@ inline void add_support_flags(CommandLine& cl, std::string& support, double& sig
             "the view evidence: a model floating above it or sunk into it costs "
             "(ViewEvidenceOptions::support_plane; default " +
                 support + ")")
-      .require([](const std::string& s) { return s == "on" || s == "off"; },
-               "--support must be on or off");
+      .require(is_on_off, "--support must be on or off");
   cl.option("--support-sigma", sigma, "M",
             "the support's width in metres (ViewEvidenceOptions::support_sigma; default " +
                 std::to_string(sigma) + ")")
@@ -89,23 +104,22 @@ struct TurnFlags {
 /// on|off (`FitOptions::turn_rescue`) and --turn-centre on|off (`FitOptions::turn_centre`) on
 /// `cl`, bound to `t` (whose values are the defaults).
 inline void add_turn_flags(CommandLine& cl, TurnFlags& t) {
-  const auto on_off = [](const std::string& s) { return s == "on" || s == "off"; };
   cl.option("--turn-range", t.range, "on|off",
             "the best model's range of turns about its up axis that the frame cannot tell apart "
             "from its pose (a mug's handle hidden behind its body), as turn_range_deg and "
             "turn_ambiguous in the JSON (FitOptions::turn_range; default " +
                 t.range + ")")
-      .require(on_off, "--turn-range must be on or off");
+      .require(is_on_off, "--turn-range must be on or off");
   cl.option("--turn-rescue", t.rescue, "on|off",
             "with --turn-range on: move the pose to a turn that explains the frame clearly "
             "better (FitOptions::turn_rescue; default " +
                 t.rescue + ")")
-      .require(on_off, "--turn-rescue must be on or off");
+      .require(is_on_off, "--turn-rescue must be on or off");
   cl.option("--turn-centre", t.centre, "on|off",
             "with --turn-range on: move the pose to the middle of an ambiguous range "
             "(FitOptions::turn_centre; default " +
                 t.centre + ")")
-      .require(on_off, "--turn-centre must be on or off");
+      .require(is_on_off, "--turn-centre must be on or off");
 }
 
 /// Declares the method flags on `cl`, writing into `c` (whose values are the defaults: set

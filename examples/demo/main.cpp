@@ -109,8 +109,7 @@ bool parse_flags(int argc, char** argv, dm::Config& c) {
   cl.option("--anderson", c.anderson, "on|off",
             "Anderson acceleration of scale-ICP's starts (IcpOptions::anderson; default " +
                 c.anderson + ")")
-      .require([](const std::string& s) { return s == "on" || s == "off"; },
-               "--anderson must be on or off");
+      .require(ex::is_on_off, "--anderson must be on or off");
   cl.option("--finish-models", c.finish_models, "N",
             "refine, polish and scale-search only the N models whose best start scores highest "
             "(0: all; default " +
@@ -226,12 +225,7 @@ bool parse_flags(int argc, char** argv, dm::Config& c) {
             "the fit's score (FitOptions::duel_min_score_share; 0: always; default " +
                 std::to_string(c.duel_min_share) + ")")
       .require([](double r) { return r >= 0 && r <= 1; }, "--duel-min-share must be in [0, 1]");
-  cl.option("--duel-keep-unsettled", c.duel_keep_unsettled, "on|off",
-            "flipped rivals meet the fit itself when its scale-ICP re-settled twin scores "
-            "lower (FitOptions::duel_keep_unsettled; default " +
-                c.duel_keep_unsettled + ")")
-      .require([](const std::string& v) { return v == "on" || v == "off"; },
-               "--duel-keep-unsettled must be on or off");
+  ex::add_duel_keep_unsettled_flag(cl, c.duel_keep_unsettled);
   cl.flag("--leader-scale-search", c.leader_scale_search,
           "a leader-started model within --leader-within of the best also goes through the "
           "scale search first (FitOptions::leader_scale_search; off by default)");

@@ -133,12 +133,7 @@ void declare_flags(ex::CommandLine& cl, rg::Config& c) {
       .require(
           [](int n) { return n >= 0 && n <= 8; },
           [](int n) { return "--leader-presearch must be in [0, 8], got " + std::to_string(n); });
-  cl.option("--duel-keep-unsettled", c.duel_keep_unsettled, "on|off",
-            "with --duel: flipped rivals meet the fit itself when its scale-ICP re-settled twin "
-            "scores lower (FitOptions::duel_keep_unsettled; default " +
-                c.duel_keep_unsettled + ", the library's; cadfit-demo uses on)")
-      .require([](const std::string& v) { return v == "on" || v == "off"; },
-               "--duel-keep-unsettled must be on or off");
+  ex::add_duel_keep_unsettled_flag(cl, c.duel_keep_unsettled);
   ex::add_support_flags(cl, c.support, c.support_sigma, c.support_tolerance,
                         c.support_sink_tolerance);
   ex::add_spill_depth_agree_flag(cl, c.spill_depth_agree_px);
@@ -155,8 +150,7 @@ void declare_flags(ex::CommandLine& cl, rg::Config& c) {
   cl.option("--anderson", c.anderson, "on|off",
             "Anderson acceleration of scale-ICP's starts (IcpOptions::anderson; default " +
                 c.anderson + ")")
-      .require([](const std::string& s) { return s == "on" || s == "off"; },
-               "--anderson must be on or off");
+      .require(ex::is_on_off, "--anderson must be on or off");
   cl.flag("--scale-icp-starts", c.fit_options.scale_icp_starts,
           "with --method cpd: also run scale-ICP from the same initial rotations and rank its "
           "starts with CPD's (CPD's starts can all fall into one wrong orientation); the "
