@@ -13,7 +13,9 @@
 #include <algorithm>
 #include <cmath>
 #include <cstddef>
+#include <cstdint>
 #include <limits>
+#include <memory>
 #include <numbers>
 #include <vector>
 
@@ -110,15 +112,71 @@ void grid_footprints(const Eigen::Matrix3Xd& P3, const GaussLattice& lat, std::v
   start[0] = 0;
 }
 
+/// One point's splat (`grid_splat`): node (x, y, z) of the footprint gets
+/// (w_y·w_x)·(value·w_z), per channel, in the planes `dz_lo..dz_hi` of the footprint.
+/// `plane0` is the footprint's first plane; `Aligned`: every row starts 16-byte aligned.
+template <int P, int C, bool Aligned>
+inline void splat_point(std::size_t nx, std::size_t plane, const double* w, std::size_t bx,
+                        std::size_t by, const double* val, int dz_lo, int dz_hi, double* plane0) {
+  double wxy[(P + 1) * (P + 1)];
+  for (int dy = 0; dy <= P; ++dy)
+    for (int dx = 0; dx <= P; ++dx) wxy[dy * (P + 1) + dx] = w[(P + 1) + dy] * w[dx];
+  for (int dz = dz_lo; dz <= dz_hi; ++dz) {
+    double v[C];
+    for (int ch = 0; ch < C; ++ch) v[ch] = val[ch] * w[2 * (P + 1) + dz];
+    double* out = plane0 + static_cast<std::size_t>(dz) * plane;
+    for (int dy = 0; dy <= P; ++dy) {
+      double* row = out + ((by + static_cast<std::size_t>(dy)) * nx + bx) * C;
+      if constexpr (Aligned) row = std::assume_aligned<16>(row);
+      // The row's (P+1)·C contributions first, then one contiguous add (the compiler
+      // vectorises both loops; each node gets the same terms in the same order).
+      double add[(P + 1) * C];
+      for (int dx = 0; dx <= P; ++dx) {
+        const double wt = wxy[dy * (P + 1) + dx];
+        for (int ch = 0; ch < C; ++ch) add[dx * C + ch] = wt * v[ch];
+      }
+      for (int i = 0; i < (P + 1) * C; ++i) row[i] += add[i];
+    }
+  }
+}
+
 /// Splats `count` points with C values each (`value(j, c)`) onto `grid` (cells × C,
-/// interleaved), zeroing it first. Parallel over z planes: each plane gathers the points whose
-/// footprint covers it, in a fixed order, so the sums do not depend on the thread count.
+/// interleaved), zeroing it first. Every node sums its terms in one fixed order: by footprint
+/// plane offset dz ascending (points whose first plane is the node's own first), then by point
+/// order within a first plane. On one thread the points are visited once each, first planes
+/// descending (which gives that order); on several, each z plane gathers the points whose
+/// footprint covers it. Either way the sums do not depend on the thread count.
 template <int P, int C, class Value>
 void grid_splat(const GaussLattice& lat, const std::vector<int>& base,
                 const std::vector<double>& weights, const std::vector<int>& order,
                 const std::vector<int>& start, Value&& value, double* grid) {
-  const int nx = lat.n[0], ny = lat.n[1], nz = lat.n[2];
-  const std::size_t plane = static_cast<std::size_t>(nx) * static_cast<std::size_t>(ny) * C;
+  const int nz = lat.n[2];
+  const auto nx = static_cast<std::size_t>(lat.n[0]);
+  const std::size_t plane = nx * static_cast<std::size_t>(lat.n[1]) * C;
+  // Rows of an even channel count start on a 16-byte boundary when the grid does (operator
+  // new's alignment): the compiler may then use aligned vector loads and stores.
+  const bool aligned = C % 2 == 0 && reinterpret_cast<std::uintptr_t>(grid) % 16 == 0;
+  const auto point = [&](std::size_t j, int dz_lo, int dz_hi, double* plane0) {
+    const double* w = &weights[3 * j * (P + 1)];
+    const auto bx = static_cast<std::size_t>(base[3 * j]),
+               by = static_cast<std::size_t>(base[3 * j + 1]);
+    double val[C];
+    for (int ch = 0; ch < C; ++ch) val[ch] = value(j, ch);
+    if (aligned)
+      splat_point<P, C, C % 2 == 0>(nx, plane, w, bx, by, val, dz_lo, dz_hi, plane0);
+    else
+      splat_point<P, C, false>(nx, plane, w, bx, by, val, dz_lo, dz_hi, plane0);
+  };
+  if (lat.threads <= 1) {
+    std::fill(grid, grid + static_cast<std::size_t>(nz) * plane, 0.0);
+    for (int bz = nz - 1; bz >= 0; --bz) {
+      double* plane0 = grid + static_cast<std::size_t>(bz) * plane;
+      for (int e = start[static_cast<std::size_t>(bz)]; e < start[static_cast<std::size_t>(bz) + 1];
+           ++e)
+        point(static_cast<std::size_t>(order[static_cast<std::size_t>(e)]), 0, P, plane0);
+    }
+    return;
+  }
   CADFIT_OMP(parallel for num_threads(lat.threads) schedule(static))
   for (int iz = 0; iz < nz; ++iz) {
     double* out = grid + static_cast<std::size_t>(iz) * plane;
@@ -126,28 +184,10 @@ void grid_splat(const GaussLattice& lat, const std::vector<int>& base,
     for (int dz = 0; dz <= P; ++dz) {
       const int bz = iz - dz;
       if (bz < 0) break;
+      double* plane0 = grid + static_cast<std::size_t>(bz) * plane;
       for (int e = start[static_cast<std::size_t>(bz)]; e < start[static_cast<std::size_t>(bz) + 1];
-           ++e) {
-        const auto j = static_cast<std::size_t>(order[static_cast<std::size_t>(e)]);
-        const double* w = &weights[3 * j * (P + 1)];
-        const int bx = base[3 * j], by = base[3 * j + 1];
-        double v[C];
-        for (int ch = 0; ch < C; ++ch) v[ch] = value(j, ch) * w[2 * (P + 1) + dz];
-        for (int dy = 0; dy <= P; ++dy) {
-          double* row = out + (static_cast<std::size_t>(by + dy) * static_cast<std::size_t>(nx) +
-                               static_cast<std::size_t>(bx)) *
-                                  C;
-          const double wy = w[(P + 1) + dy];
-          // The row's (P+1)·C contributions first, then one contiguous add (the compiler
-          // vectorises both loops; each node gets the same terms in the same order).
-          double add[(P + 1) * C];
-          for (int dx = 0; dx <= P; ++dx) {
-            const double wxy = wy * w[dx];
-            for (int ch = 0; ch < C; ++ch) add[dx * C + ch] = wxy * v[ch];
-          }
-          for (int i = 0; i < (P + 1) * C; ++i) row[i] += add[i];
-        }
-      }
+           ++e)
+        point(static_cast<std::size_t>(order[static_cast<std::size_t>(e)]), dz, dz, plane0);
     }
   }
 }

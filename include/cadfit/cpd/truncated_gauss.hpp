@@ -174,6 +174,25 @@ struct AutoGauss {
     if (pairs <= exact_max_pairs) return Branch::exact;
     const double sigma = std::sqrt(sigma2);
     const double cut = truncated.cutoff_sigmas * sigma;
+    const double levels =
+        std::log2(1.0 + M / std::max(1.0, static_cast<double>(truncated.leaf_size)));
+    const double diagonal = (X.rowwise().maxCoeff() - X.rowwise().minCoeff()).norm();
+    const bool exact_candidate = cut >= dense_fraction * diagonal;
+    // The grid's cost first: when it is below the truncation's least cost (every fixed point
+    // keeps at least one pair) and below the direct sum's, the grid wins whatever the pair
+    // estimate, so the estimate is skipped (the same choice as with it).
+    double grid_cost = std::numeric_limits<double>::infinity();
+    if (use_grid && !accurate_only) {
+      const detail::GaussLattice lat = grid.lattice(X, Y, sigma2);
+      if (lat.n[0] > 0)
+        grid_cost =
+            cost_grid_point * (M + N) * std::pow(grid.degree + 1.0, 3.0) +
+            cost_grid_cell_tap * static_cast<double>(lat.cells()) * (2.0 * lat.radius + 1.0);
+    }
+    const double truncated_fixed = (cost_truncated_query + cost_truncated_level * levels) * N;
+    if (grid_cost < truncated_fixed + cost_truncated_pair * N &&
+        (!exact_candidate || grid_cost < cost_exact_pair * pairs))
+      return Branch::grid;
     // Truncated: estimated pairs inside the cut from a strided sample.
     const Eigen::Index n = X.cols(), m = Y.cols();
     // At most 64 fixed and 512 moving samples (ceil strides): the estimate stays a small share
@@ -189,25 +208,12 @@ struct AutoGauss {
     }
     const double est_pairs = inside / (tried_x * tried_y) * pairs;
     Branch best = Branch::truncated;
-    const double levels =
-        std::log2(1.0 + M / std::max(1.0, static_cast<double>(truncated.leaf_size)));
-    double best_cost = (cost_truncated_query + cost_truncated_level * levels) * N +
-                       cost_truncated_pair * std::max(est_pairs, N);
-    const double diagonal = (X.rowwise().maxCoeff() - X.rowwise().minCoeff()).norm();
-    if (cut >= dense_fraction * diagonal && cost_exact_pair * pairs < best_cost) {
+    double best_cost = truncated_fixed + cost_truncated_pair * std::max(est_pairs, N);
+    if (exact_candidate && cost_exact_pair * pairs < best_cost) {
       best = Branch::exact;
       best_cost = cost_exact_pair * pairs;
     }
-    if (use_grid && !accurate_only) {
-      const detail::GaussLattice lat = grid.lattice(X, Y, sigma2);
-      if (lat.n[0] > 0) {
-        const double taps = std::pow(grid.degree + 1.0, 3.0);
-        const double cost =
-            cost_grid_point * (M + N) * taps +
-            cost_grid_cell_tap * static_cast<double>(lat.cells()) * (2.0 * lat.radius + 1.0);
-        if (cost < best_cost) best = Branch::grid;
-      }
-    }
+    if (grid_cost < best_cost) best = Branch::grid;
     return best;
   }
 
