@@ -341,3 +341,25 @@ TEST_CASE("cell index nearest admitted point within a cell's cover: sparse subse
       REQUIRE(cadfit::detail::kd_squared_distance<double>(q, lat.col(got.index)) == best);
     }
 }
+
+TEST_CASE("cell index of more than 2^16 points: 32-bit lists stay exact", "[search]") {
+  // Up to 2^16 points the lists hold 16-bit indices; beyond, 32-bit ones: the same answers.
+  std::mt19937_64 rng(63);
+  const Eigen::Matrix3Xd pts = cadfit_test::asymmetric_surface(rng, 70000);
+  // (so many points fill the default grid's cells past max_candidates: no cap here)
+  cadfit::CellIndexOptions o;
+  o.max_candidates = 100000;
+  o.reach = 1;
+  const cadfit::CellIndex<double> index(pts, o);
+  const cadfit::CellIndex<double> small(Eigen::Matrix3Xd(pts.leftCols(65536)), o);
+  std::vector<Eigen::Vector3d> queries;
+  for (int k = 0; k < 300; ++k)
+    queries.push_back(pts.col((k * 9973) % pts.cols()) + 0.01 * cadfit_test::random_unit(rng));
+  const std::size_t in_grid = check_cell_queries(index, pts, queries);
+  CHECK(in_grid > queries.size() / 2);
+  // the largest index a 16-bit list holds: the last of 2^16 points, found by a query at it
+  const Eigen::Matrix3Xd head = pts.leftCols(65536);
+  REQUIRE(small.candidates_at(head.col(65535)) >= 0);
+  CHECK(small.nearest(head.col(65535)).index == 65535);
+  check_cell_queries(small, head, queries);
+}

@@ -70,7 +70,7 @@ struct LibraryModel {
   /// An exact nearest-point index of `samples` (`CellIndex` over `tree`, or over a kd-tree of
   /// `samples` when `tree` is null), built at the first call and kept: the library's solves
   /// search the model through it (the same answers as `tree`, faster). Thread-safe. Memory: a
-  /// 2.5 MB for a model of 3,100 samples (`CellIndex::memory_bytes`), only for the
+  /// 1.9 MB for a model of 3,100 samples (`CellIndex::memory_bytes`), only for the
   /// models asked for. Throws `Error` as `KdTree` does for samples it cannot index.
   [[nodiscard]] const std::shared_ptr<const CellIndex<double>>& cell_index() const {
     if (!cells) throw Error(Status::invalid_argument, "LibraryModel " + name + ": null cells");

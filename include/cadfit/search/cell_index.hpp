@@ -39,6 +39,7 @@
 #include "cadfit/core/status.hpp"
 #include "cadfit/search/index.hpp"
 #include "cadfit/search/kdtree.hpp"
+#include "cadfit/search/morton.hpp"
 
 namespace cadfit {
 
@@ -55,7 +56,8 @@ struct CellIndexOptions {
   /// a cup and points off its surface, which reach 1 (and 32) left to the kd-tree.
   /// `BM_RgbdStartsGrid` (one model's 24 starts, 3,121 samples, 1 thread; reach, max_candidates:
   /// CPU, grid): 1, 32: 130 ms, 0.90 MB; 2, 32: 111 ms, 1.5 MB; 1, 64: 132 ms, 0.94 MB; 2, 64:
-  /// 108 ms, 1.6 MB; 3, 128: 93 ms, 2.5 MB.
+  /// 108 ms, 1.6 MB; 3, 128: 93 ms, 2.5 MB (grids of 32-bit lists; with 16-bit ones 0.93, 1.3,
+  /// 0.95, 1.4 and 1.9 MB).
   int reach = 3;
   /// A cell with more candidates than this is left to the kd-tree (cells far from the cloud).
   std::size_t max_candidates = 128;
@@ -67,11 +69,14 @@ struct CellIndexOptions {
 /// An exact nearest-point index over a fixed cloud, scalar `S`: a grid of candidate lists in
 /// front of a `KdTree<S>` (see the file comment); models `SearchIndex`.
 ///
-/// Memory: the kd-tree, plus 5 + sizeof(S) bytes a cell (its offset, flag and cover) and 4 bytes
-/// a candidate (an index; the scan reads the coordinates from the kd-tree's points);
-/// `memory_bytes()` reports the grid's share. Build: one nearest and one radius query a cell.
-/// Thread safety: immutable once built, every query const and safe to call concurrently. Movable;
-/// copies share nothing but the kd-tree (held by `shared_ptr`).
+/// Memory: the kd-tree, plus 8 + sizeof(S) bytes a cell (where its list starts, its length and
+/// its cover) and 2 bytes a candidate (an index; 4 for a cloud of more than 2¹⁶ points; the scan
+/// reads the coordinates from the kd-tree's points); `memory_bytes()` reports the grid's share. The
+/// lists lie in the Morton (Z) order of their cells, so the lists of cells near each other lie near
+/// each other in memory (ICP's queries come in Morton order too: consecutive queries read nearby
+/// lists). Build: one nearest and one radius query a cell. Thread safety: immutable once built,
+/// every query const and safe to call concurrently. Movable; copies share nothing but the kd-tree
+/// (held by `shared_ptr`).
 template <std::floating_point S = double>
 class CellIndex {
  public:
@@ -114,13 +119,16 @@ class CellIndex {
   /// The cell edge (index units).
   [[nodiscard]] S cell_size() const noexcept { return cell_; }
   /// Candidates kept over all cells.
-  [[nodiscard]] std::size_t candidate_count() const noexcept { return entries_.size(); }
+  [[nodiscard]] std::size_t candidate_count() const noexcept {
+    return narrow_ ? narrow_entries_.size() : entries_.size();
+  }
   /// Cells left to the kd-tree (too many candidates).
   [[nodiscard]] std::size_t overflow_cells() const noexcept { return overflow_; }
   /// Bytes of the grid (offsets and candidates), the kd-tree not counted.
   [[nodiscard]] std::size_t memory_bytes() const noexcept {
-    return offsets_.capacity() * sizeof(std::uint32_t) + overflow_flag_.capacity() +
-           cover_squared_.capacity() * sizeof(S) + entries_.capacity() * sizeof(std::uint32_t);
+    return spans_.capacity() * sizeof(Span) + cover_squared_.capacity() * sizeof(S) +
+           entries_.capacity() * sizeof(std::uint32_t) +
+           narrow_entries_.capacity() * sizeof(std::uint16_t);
   }
 
   /// How many candidates a query at `q` scans, or −1 when the kd-tree answers it (outside the
@@ -128,7 +136,7 @@ class CellIndex {
   [[nodiscard]] std::ptrdiff_t candidates_at(const Vector3& q) const {
     std::size_t c = 0;
     if (!cell_of(q, c)) return -1;
-    return static_cast<std::ptrdiff_t>(offsets_[c + 1] - offsets_[c]);
+    return static_cast<std::ptrdiff_t>(spans_[c].count);
   }
 
   /// The squared cover of the cell holding `q`: every indexed point within this squared distance
@@ -220,12 +228,12 @@ class CellIndex {
     if (!(radius_squared >= S(0))) return false;
     std::size_t c = 0;
     if (!cell_of(query, c)) return tree_->any_within(query, radius_squared);
-    const std::uint32_t* e = entries_.data() + offsets_[c];
-    const std::uint32_t* end = entries_.data() + offsets_[c + 1];
-    const S* p = points().data();
-    for (; e != end; ++e)
-      if (squared_distance(query, p + 3 * std::size_t{*e}) <= radius_squared) return true;
-    return false;  // the nearest point is a candidate, and none is within the radius
+    return with_list(c, [&](const auto* e, const auto* end) {
+      const S* p = points().data();
+      for (; e != end; ++e)
+        if (squared_distance(query, p + 3 * std::size_t{*e}) <= radius_squared) return true;
+      return false;  // the nearest point is a candidate, and none is within the radius
+    });
   }
 
   /// The `k` nearest points (the kd-tree's `knn`).
@@ -239,17 +247,24 @@ class CellIndex {
   }
 
  private:
-  /// Cells with no list (left to the kd-tree) have this offset pair: [overflow_mark, ...).
-  static constexpr std::uint32_t overflow_mark = std::numeric_limits<std::uint32_t>::max();
+  /// A cell's list: entries [begin, begin + count); count 0: no list (the kd-tree answers; a
+  /// cell with a list has at least the centre's nearest point).
+  struct Span {
+    std::uint32_t begin = 0;  ///< where the list starts in `entries_`
+    std::uint32_t count = 0;  ///< its length
+  };
 
   std::shared_ptr<const Tree> tree_;
   Vector3 origin_ = Vector3::Zero();  ///< the grid's lowest corner
   S cell_ = S(1);                     ///< cell edge
   S inv_cell_ = S(1);                 ///< 1 / cell edge
   Eigen::Matrix<std::size_t, 3, 1> dims_ = Eigen::Matrix<std::size_t, 3, 1>::Zero();
-  std::vector<std::uint32_t> offsets_;       ///< cell c's candidates: [offsets_[c], offsets_[c+1])
-  std::vector<std::uint32_t> entries_;       ///< every cell's candidates, cell by cell, by index
-  std::vector<std::uint8_t> overflow_flag_;  ///< per cell: 1 when left to the kd-tree
+  std::vector<Span> spans_;             ///< per cell: its list in `entries_` or `narrow_entries_`
+  std::vector<std::uint32_t> entries_;  ///< the lists, cells in Morton order, each by index
+  /// `entries_` in 16 bits, for a cloud of at most 2¹⁶ points (then `entries_` is empty): half
+  /// the bytes for the scans to read.
+  std::vector<std::uint16_t> narrow_entries_;
+  bool narrow_ = false;  ///< whether the lists are `narrow_entries_`
   /// Per cell with a list: R², R the cover of the build (every point within R of a query in the
   /// cell is one of its candidates; the margin of the lists lies beyond it).
   std::vector<S> cover_squared_;
@@ -272,15 +287,28 @@ class CellIndex {
   /// index), else `{fallback_index, bound_squared}`.
   [[nodiscard]] Neighbor<S> scan_cell(std::size_t c, const Vector3& query,
                                       std::uint32_t fallback_index, S bound_squared) const {
-    Neighbor<S> best{fallback_index, bound_squared};
-    const std::uint32_t* e = entries_.data() + offsets_[c];
-    const std::uint32_t* end = entries_.data() + offsets_[c + 1];
-    const S* p = points().data();
-    for (; e != end; ++e) {
-      const S d2 = squared_distance(query, p + 3 * std::size_t{*e});
-      if (d2 < best.squared_distance) best = {*e, d2};
+    return with_list(c, [&](const auto* e, const auto* end) {
+      Neighbor<S> best{fallback_index, bound_squared};
+      const S* p = points().data();
+      for (; e != end; ++e) {
+        const std::uint32_t j = *e;
+        const S d2 = squared_distance(query, p + 3 * std::size_t{j});
+        if (d2 < best.squared_distance) best = {j, d2};
+      }
+      return best;
+    });
+  }
+
+  /// `f(begin, end)` over cell `c`'s list (pointers to its 16- or 32-bit entries).
+  template <class F>
+  [[nodiscard]] decltype(auto) with_list(std::size_t c, F&& f) const {
+    const Span sp = spans_[c];
+    if (narrow_) {
+      const std::uint16_t* e = narrow_entries_.data() + sp.begin;
+      return f(e, e + sp.count);
     }
-    return best;
+    const std::uint32_t* e = entries_.data() + sp.begin;
+    return f(e, e + sp.count);
   }
 
   /// `scan_cell`, and the nearest of the candidates that `accept` admits strictly closer than
@@ -291,26 +319,27 @@ class CellIndex {
                                                const Accept& accept, std::uint32_t fallback_index,
                                                S bound_squared, Neighbor<S>& admitted,
                                                bool* tied) const {
-    Neighbor<S> best{fallback_index, bound_squared};
-    const std::uint32_t* e = entries_.data() + offsets_[c];
-    const std::uint32_t* end = entries_.data() + offsets_[c + 1];
-    const S* p = points().data();
-    bool tie = false;
-    for (; e != end; ++e) {
-      const S d2 = squared_distance(query, p + 3 * std::size_t{*e});
-      if (d2 < best.squared_distance) best = {*e, d2};
-      if (d2 <= admitted.squared_distance && accept(*e)) {
-        tie = d2 == admitted.squared_distance;
-        if (!tie) admitted = {*e, d2};
+    return with_list(c, [&](const auto* e, const auto* end) {
+      Neighbor<S> best{fallback_index, bound_squared};
+      const S* p = points().data();
+      bool tie = false;
+      for (; e != end; ++e) {
+        const std::uint32_t j = *e;
+        const S d2 = squared_distance(query, p + 3 * std::size_t{j});
+        if (d2 < best.squared_distance) best = {j, d2};
+        if (d2 <= admitted.squared_distance && accept(j)) {
+          tie = d2 == admitted.squared_distance;
+          if (!tie) admitted = {j, d2};
+        }
       }
-    }
-    if (tied) *tied = tie;
-    return best;
+      if (tied) *tied = tie;
+      return best;
+    });
   }
 
   /// The cell holding `q` when it lies in the grid and the cell has a list.
   [[nodiscard]] bool cell_of(const Vector3& q, std::size_t& c) const {
-    return locate(q, c) && !overflow_flag_[c];
+    return locate(q, c) && spans_[c].count != 0;
   }
   /// The cell holding `q` when it lies in the grid.
   [[nodiscard]] bool locate(const Vector3& q, std::size_t& c) const {
@@ -333,14 +362,26 @@ class CellIndex {
     }
     return std::sqrt(r);
   }
-  /// The distance from `p` to the box [lo, hi] (0 inside).
-  [[nodiscard]] static S near_to_box(const Vector3& p, const Vector3& lo, const Vector3& hi) {
+  /// The squared distance from `p` to the box [lo, hi] (0 inside).
+  [[nodiscard]] static S near_to_box_squared(const Vector3& p, const Vector3& lo,
+                                             const Vector3& hi) {
     S r = S(0);
     for (int k = 0; k < 3; ++k) {
       const S d = std::max({lo(k) - p(k), p(k) - hi(k), S(0)});
       r += d * d;
     }
-    return std::sqrt(r);
+    return r;
+  }
+  /// Whether the distance from `p` to the box [lo, hi], √`near_to_box_squared` rounded, exceeds
+  /// `R` (`R_squared_lo`, `R_squared_hi`: R² times 1 ∓ 4ε, between which the square root
+  /// decides; outside them the squared distance does: √ is correctly rounded and monotone, so
+  /// r ≤ R²(1 − 4ε) gives √r ≤ R(1 − ε) < R and r > R²(1 + 4ε) gives √r > R).
+  [[nodiscard]] static bool beyond_box(const Vector3& p, const Vector3& lo, const Vector3& hi, S R,
+                                       S R_squared_lo, S R_squared_hi) {
+    const S r = near_to_box_squared(p, lo, hi);
+    if (r <= R_squared_lo) return false;
+    if (r > R_squared_hi) return true;
+    return std::sqrt(r) > R;
   }
 
   /// The median distance to the nearest other point (duplicates skipped) of up to 256 points (0
@@ -405,7 +446,7 @@ class CellIndex {
       std::size_t c = 0;
       if (locate(p.col(i), c)) occupied[c] = 1;
     }
-    overflow_flag_.assign(n_cells, 1);
+    std::vector<std::uint8_t> overflow_flag(n_cells, 1);  // per cell: 1 when left to the tree
     const auto id = [&](std::size_t x, std::size_t y, std::size_t z) {
       return (z * dims_(1) + y) * dims_(0) + x;
     };
@@ -419,57 +460,75 @@ class CellIndex {
                  ++yy)
               for (std::size_t xx = x - std::min(x, reach); xx <= std::min(x + reach, dims_(0) - 1);
                    ++xx)
-                overflow_flag_[id(xx, yy, zz)] = 0;
+                overflow_flag[id(xx, yy, zz)] = 0;
         }
     const S h = S(0.5) * std::sqrt(S(3)) * cell;  // half diagonal
-    offsets_.assign(n_cells + 1, 0);
+    spans_.assign(n_cells, Span{});
     cover_squared_.assign(n_cells, S(0));
+    // the cells with a list, in Morton order of their (x, y, z): the order of their lists
+    std::vector<std::pair<std::uint64_t, std::size_t>> order;
+    for (std::size_t z = 0, c = 0; z < dims_(2); ++z)
+      for (std::size_t y = 0; y < dims_(1); ++y)
+        for (std::size_t x = 0; x < dims_(0); ++x, ++c)
+          if (!overflow_flag[c])
+            order.emplace_back(detail::morton_spread_bits(x) | detail::morton_spread_bits(y) << 1 |
+                                   detail::morton_spread_bits(z) << 2,
+                               c);
+    std::sort(order.begin(), order.end());
     std::vector<Neighbor<S>> found;
     std::vector<std::uint32_t> ids;
     constexpr std::size_t probe = 8;
     Neighbor<S> probe_found[probe];
-    for (std::size_t z = 0, c = 0; z < dims_(2); ++z)
-      for (std::size_t y = 0; y < dims_(1); ++y)
-        for (std::size_t x = 0; x < dims_(0); ++x, ++c) {
-          offsets_[c] = static_cast<std::uint32_t>(entries_.size());
-          if (overflow_flag_[c]) continue;
-          const Vector3 centre =
-              origin_ +
-              cell * (Vector3(static_cast<S>(x), static_cast<S>(y), static_cast<S>(z)).array() +
-                      S(0.5))
-                         .matrix();
-          // R: the least, over the centre's nearest points, of a point's farthest distance to
-          // the cell box; a query in the cell is within R of that point, so its nearest point
-          // lies within R of it, i.e. at most R from the box: the candidates are the points
-          // whose distance to the box is at most R (found among those within R + h of the
-          // centre), with a margin that the round-off of the distances and of the query's cell
-          // lookup cannot cross
-          const Vector3 box_lo = centre.array() - S(0.5) * cell;
-          const Vector3 box_hi = centre.array() + S(0.5) * cell;
-          const std::size_t k = tree_->knn(centre, probe, probe_found);
-          S R = std::numeric_limits<S>::infinity();
-          for (std::size_t j = 0; j < k; ++j)
-            R = std::min(R, far_to_box(point(probe_found[j].index), box_lo, box_hi));
-          cover_squared_[c] = R * R;
-          R += S(1e-6) * cell +
-               S(8) * std::numeric_limits<S>::epsilon() * (R + h + centre.cwiseAbs().sum());
-          tree_->radius(centre, R + h, found, false);
-          std::erase_if(found, [&](const Neighbor<S>& f) {
-            return near_to_box(point(f.index), box_lo, box_hi) > R;
-          });
-          if (found.size() > o.max_candidates) {
-            overflow_flag_[c] = 1;
-            continue;
-          }
-          ids.clear();
-          for (const Neighbor<S>& f : found) ids.push_back(f.index);
-          std::sort(ids.begin(), ids.end());  // ascending: ties go to the lowest index
-          entries_.insert(entries_.end(), ids.begin(), ids.end());
-        }
-    offsets_[n_cells] = static_cast<std::uint32_t>(entries_.size());
-    entries_.shrink_to_fit();
-    overflow_ =
-        static_cast<std::size_t>(std::count(overflow_flag_.begin(), overflow_flag_.end(), 1));
+    for (const auto& cell_in_order : order) {
+      const std::size_t c = cell_in_order.second;
+      const std::size_t x = c % dims_(0), y = c / dims_(0) % dims_(1), z = c / dims_(0) / dims_(1);
+      const Vector3 centre =
+          origin_ +
+          cell * (Vector3(static_cast<S>(x), static_cast<S>(y), static_cast<S>(z)).array() + S(0.5))
+                     .matrix();
+      // R: the least, over the centre's nearest points, of a point's farthest distance to
+      // the cell box; a query in the cell is within R of that point, so its nearest point
+      // lies within R of it, i.e. at most R from the box: the candidates are the points
+      // whose distance to the box is at most R (found among those within R + h of the
+      // centre), with a margin that the round-off of the distances and of the query's cell
+      // lookup cannot cross
+      const Vector3 box_lo = centre.array() - S(0.5) * cell;
+      const Vector3 box_hi = centre.array() + S(0.5) * cell;
+      const std::size_t k = tree_->knn(centre, probe, probe_found);
+      S R = std::numeric_limits<S>::infinity();
+      for (std::size_t j = 0; j < k; ++j)
+        R = std::min(R, far_to_box(point(probe_found[j].index), box_lo, box_hi));
+      cover_squared_[c] = R * R;
+      R += S(1e-6) * cell +
+           S(8) * std::numeric_limits<S>::epsilon() * (R + h + centre.cwiseAbs().sum());
+      tree_->radius(centre, R + h, found, false);
+      // (where R² is subnormal, its relative round-off is unbounded: the square roots decide)
+      const S eps4 = S(4) * std::numeric_limits<S>::epsilon();
+      const bool normal = R * R >= S(16) * std::numeric_limits<S>::min();
+      const S R_squared_lo = normal ? R * R * (S(1) - eps4) : S(-1);
+      const S R_squared_hi = normal ? R * R * (S(1) + eps4) : std::numeric_limits<S>::infinity();
+      std::erase_if(found, [&](const Neighbor<S>& f) {
+        return beyond_box(point(f.index), box_lo, box_hi, R, R_squared_lo, R_squared_hi);
+      });
+      if (found.size() > o.max_candidates) continue;  // left to the kd-tree
+      if (entries_.size() + found.size() >= std::numeric_limits<std::uint32_t>::max())
+        throw Error(Status::invalid_argument, "CellIndex: more than 2^32-1 candidates");
+      ids.clear();
+      for (const Neighbor<S>& f : found) ids.push_back(f.index);
+      std::sort(ids.begin(), ids.end());  // ascending: ties go to the lowest index
+      spans_[c] = {static_cast<std::uint32_t>(entries_.size()),
+                   static_cast<std::uint32_t>(ids.size())};
+      entries_.insert(entries_.end(), ids.begin(), ids.end());
+    }
+    if (size() <= std::size_t{1} << 16) {
+      narrow_entries_.assign(entries_.begin(), entries_.end());
+      std::vector<std::uint32_t>().swap(entries_);  // (its storage freed)
+      narrow_ = true;
+    } else {
+      entries_.shrink_to_fit();
+    }
+    overflow_ = static_cast<std::size_t>(
+        std::count_if(spans_.begin(), spans_.end(), [](const Span& sp) { return sp.count == 0; }));
   }
 };
 
