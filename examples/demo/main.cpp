@@ -220,6 +220,13 @@ bool parse_flags(int argc, char** argv, dm::Config& c) {
             "0: off; default " +
                 std::to_string(c.leader_presearch) + ")")
       .require([](int n) { return n >= 0 && n <= 8; }, "--leader-presearch must be in 0..8");
+  cl.option("--duel-search-turns", c.duel_search_turns, "N",
+            "with the duel: the N turned rivals of largest gain each go through the score "
+            "search, the best replacing the fit when it scores higher "
+            "(FitOptions::duel_search_turns; 0: off; default " +
+                std::to_string(dm::sicp_duel_search_turns) +
+                " for scale-ICP, off for CPD; seeds 7-12, scale-ICP: top-1 15/18 -> 16/18)")
+      .require([](int n) { return n >= 0 && n <= 16; }, "--duel-search-turns must be in 0..16");
   cl.option("--duel-min-share", c.duel_min_share, "R",
             "a rival that wins the duel replaces the fit only when it scores at least R times "
             "the fit's score (FitOptions::duel_min_score_share; 0: always; default " +

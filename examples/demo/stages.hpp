@@ -47,6 +47,14 @@ inline constexpr int cpd_cloud_points = 100, cpd_model_points = 150;
 /// median size error 0.92% -> 0.85%, ~+8% CPU; 4: 14/18, 1 gross, 0.92%. CPD keeps the
 /// library's (off): axis starts made its median size error worse (see FitOptions::axis_turns).
 inline constexpr int sicp_axis_turns = 6;
+/// The duel's searched turns for scale-ICP by default (FitOptions::duel_search_turns;
+/// --duel-search-turns). Seeds 1-12, 1 thread, 0 -> 2: scale-ICP seeds 7-12 top-1 15/18 ->
+/// 16/18 (seed 11's mug_04, 7.8 mm off as cup_09 -> found, 5.3 mm, its handle in view), gross
+/// misses 1 either way, median size error 0.34% -> 0.42% (seed 12's mug_06 0.03% -> 0.47%),
+/// seeds 1-6 unchanged; CPD with 2 (the turned-back duel then on every searched pose): no
+/// top-1, gross or median change (seed 11's mug_04 stays mug_06) at more CPU, so CPD keeps
+/// the library's (off).
+inline constexpr int sicp_duel_search_turns = 2;
 /// Score search for scale-ICP by default: every model of the class (15; FitOptions::
 /// score_search_models; --score-search). With 4, seed 2's true mug_04 was never searched: its
 /// fit, 2 deg and 7.8 mm off at scale 0.956, scored 0.067 (10th of 15; the true pose 0.389),
@@ -145,6 +153,9 @@ struct Config {
   /// rule (no half worse in gross misses) at first; on (1) with --duel-keep-unsettled on, for
   /// top-1 (README: a hidden handle found on the right model is flagged turn_ambiguous).
   int leader_presearch = 1;
+  /// --duel-search-turns N (FitOptions::duel_search_turns); -1 (the default):
+  /// `sicp_duel_search_turns` for scale-ICP, the library's (off) for CPD.
+  int duel_search_turns = -1;
   /// --duel-keep-unsettled on|off: FitOptions::duel_keep_unsettled (off in the library). Seeds
   /// 1-12, 1 thread, with --leader-presearch 1, off -> on: CPD seeds 7-12 top-1 15/18 -> 16/18
   /// (seed 8's mug_12), median size error 0.51% -> 0.43%; the rest unchanged.
@@ -523,6 +534,9 @@ inline MethodRun run_method(const Config& c, const Library& lib, const cadfit::T
   fopt.leader_search_within = c.leader_within;
   fopt.leader_scale_search = c.leader_scale_search;
   fopt.leader_presearch_levels = c.leader_presearch;
+  fopt.duel_search_turns = c.duel_search_turns >= 0 ? c.duel_search_turns
+                           : cpd                    ? cadfit::FitOptions{}.duel_search_turns
+                                                    : sicp_duel_search_turns;
   fopt.duel_min_score_share = c.duel_min_share;
   fopt.duel_keep_unsettled = c.duel_keep_unsettled == "on";
   c.turn.apply(fopt);

@@ -243,3 +243,43 @@ TEST_CASE("score search: a fit a few millimetres off and too small comes back to
   bad.leader_presearch_levels = 1;
   CHECK_NOTHROW(cadfit::detail::check_fit_options(bad));
 }
+
+TEST_CASE("duel search turns: a mug whose handle and body are both off comes back to the truth",
+          "[pipeline_rgbd][duel][heavy]") {
+  const cadfit::Similarity3d T = upright();
+  const Frame f = render(mug(), T);
+  // The handle turned 90 deg off and the body 5 mm off with it (demo seed 11's mug_04: 80 deg
+  // and 7.3 mm): a rival turned as it is keeps the body where the fit put it.
+  cadfit::Similarity3d wrong = turned(T, 90.0);
+  wrong.translation += Eigen::Vector3d(0.005, 0.0, 0.0);
+  Stage s;
+  s.options.duel_search_turns = 2;
+  set_up(s, f, mug(), wrong);
+  const double before = s.starts.fit.score;
+  REQUIRE(cadfit::detail::duel_stage(s.scan, s.library[0], s.options, s.starts));
+  const cadfit::ModelFit& fit = s.starts.fit;
+  CHECK(fit.dueled);
+  CHECK(fit.score > before);
+  CHECK(rotation_deg(fit.T_camera_model.rotation, T.rotation) < 10.0);
+  CHECK((fit.T_camera_model.translation - T.translation).norm() < 0.0025);
+  // Without the searched turns the duel turns the handle back but leaves the body where it was.
+  Stage as_is;
+  set_up(as_is, f, mug(), wrong);
+  REQUIRE(cadfit::detail::duel_stage(as_is.scan, as_is.library[0], as_is.options, as_is.starts));
+  CHECK((as_is.starts.fit.T_camera_model.translation - T.translation).norm() > 0.004);
+  CHECK(fit.score > as_is.starts.fit.score);
+  // From the true pose the fit stays at the truth (a turn the view cannot tell is not taken).
+  Stage at;
+  at.options.duel_search_turns = 2;
+  set_up(at, f, mug(), T);
+  (void)cadfit::detail::duel_stage(at.scan, at.library[0], at.options, at.starts);
+  CHECK(rotation_deg(at.starts.fit.T_camera_model.rotation, T.rotation) < 3.0);
+  CHECK((at.starts.fit.T_camera_model.translation - T.translation).norm() < 0.0015);
+  cadfit::FitOptions bad;
+  bad.duel_search_turns = -1;
+  CHECK_THROWS_AS(cadfit::detail::check_fit_options(bad), cadfit::Error);
+  bad.duel_search_turns = 17;
+  CHECK_THROWS_AS(cadfit::detail::check_fit_options(bad), cadfit::Error);
+  bad.duel_search_turns = 16;
+  CHECK_NOTHROW(cadfit::detail::check_fit_options(bad));
+}

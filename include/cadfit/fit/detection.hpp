@@ -424,6 +424,20 @@ struct FitOptions {
   /// median size error 0.51% -> 0.43% (seed 8's mug_12 found, 0.5 mm). Off by default (the
   /// same bits); cadfit-demo turns it on (`--duel-keep-unsettled`).
   bool duel_keep_unsettled = false;
+  /// With the duel (`duel_models`; 0: off): the `duel_search_turns` turned rivals (as they are,
+  /// not flipped) with the largest gain on the differing pixels (`ViewDuel::cost_a − cost_b`,
+  /// won or not) each go through the score search (`score_search_levels`, with `evidence`)
+  /// from the turned pose, after the duel, and the best replaces the fit when it scores higher
+  /// and, when turned from the fit by half the duel's step or more, wins the duel
+  /// (`duel_margin`, `duel_min_pixels`) against itself turned back to the fit's turn (a turn
+  /// the view cannot tell, a handle hidden, is no evidence: seed 11's
+  /// object 2, mug_08 hidden-handled, would go from 1.5° to 29.7° on a higher score).
+  /// A turn about the axis leaves the body in place only where the body is already right: a
+  /// fit whose handle is turned off the view has its body pulled off with it, and the turned
+  /// pose as it is wins nothing (cadfit-demo seed 11, object 0, scale-ICP: the true mug_04 at
+  /// 0.377, 7.3 mm off with its handle 80° off, below cup_09 at 0.387; the truth scores 0.511).
+  /// Off by default (the same bits).
+  int duel_search_turns = 0;
   /// Turn range (with `duel` set; off by default): after the ranking, the best model's fit is
   /// duelled (`duel`) against itself turned about the model's z axis at every
   /// `turn.step_deg` (`turn_range`), and the range of turns the frame cannot tell apart from it
@@ -679,6 +693,8 @@ inline void check_fit_options(const FitOptions& options) {
     throw Error(Status::invalid_argument, "fit_detection: leader_search_within must be in [0, 1]");
   if (options.leader_presearch_levels < 0)
     throw Error(Status::invalid_argument, "fit_detection: leader_presearch_levels must be >= 0");
+  if (options.duel_search_turns < 0 || options.duel_search_turns > 16)
+    throw Error(Status::invalid_argument, "fit_detection: duel_search_turns must be in [0, 16]");
   if (options.cross_starts < 0 || options.turn_starts < 0 || options.axis_turns < 0 ||
       options.flip_starts < 0 || options.flip_turns < 1)
     throw Error(
@@ -1284,6 +1300,8 @@ inline bool duel_stage(const DetectionScan& d, const LibraryModel& model, const 
   // lacks; against the fit itself it would lose on the border pixels first).
   std::optional<Similarity3d> T_own;
   std::optional<Rival> best;
+  // (gain, turn) of every turned rival met as it is, for `duel_search_turns`.
+  std::vector<std::pair<double, double>> turned;
   // Each rival met; the one preferred most (by the margins) kept in `best`.
   const auto meet = [&](double a, bool flip) {
     const Similarity3d start = rival_pose(a, flip);
@@ -1304,6 +1322,7 @@ inline bool duel_stage(const DetectionScan& d, const LibraryModel& model, const 
       if (!usable(res)) return;
     }
     const ViewDuel duel = options.duel(model, incumbent, res.transform.inverse());
+    if (!flip && options.duel_search_turns > 0) turned.emplace_back(duel.cost_a - duel.cost_b, a);
     if (!(duel.preference > options.duel_margin &&
           duel.cost_a - duel.cost_b >= options.duel_min_pixels))
       return;
@@ -1325,30 +1344,71 @@ inline bool duel_stage(const DetectionScan& d, const LibraryModel& model, const 
     const bool flip0 = best && best->flipped;
     for (const double f : {-0.5, 0.5, -0.25, 0.25}) meet(a0 + f * step, flip0);
   }
-  if (!best) return false;
-  if (best->flipped) {
-    // The scale search runs again for the upside-down winner (from its pose only, as the starts
-    // the first pass ranked are the pose it beat): its scale came from ICP alone.
-    ModelStarts flipped;
-    flipped.window = m.window;
-    flipped.fit = f;
-    const Similarity3d& T = best->result.transform;
-    const double inlier = scan_inlier(d, model, T);
-    adopt(flipped.fit, pose_score(options, model, T.inverse(), inlier), inlier, T,
-          scan_rmse(d, model, T), best->result.status, &ModelFit::dueled);
-    scale_search_stage(d, model, options, flipped);
-    best->result.transform = flipped.fit.T_model_scan;
-    best->result.status = flipped.fit.status;
+  const auto adopt_best = [&]() -> bool {
+    if (best->flipped) {
+      // The scale search runs again for the upside-down winner (from its pose only, as the starts
+      // the first pass ranked are the pose it beat): its scale came from ICP alone.
+      ModelStarts flipped;
+      flipped.window = m.window;
+      flipped.fit = f;
+      const Similarity3d& T = best->result.transform;
+      const double inlier = scan_inlier(d, model, T);
+      adopt(flipped.fit, pose_score(options, model, T.inverse(), inlier), inlier, T,
+            scan_rmse(d, model, T), best->result.status, &ModelFit::dueled);
+      scale_search_stage(d, model, options, flipped);
+      best->result.transform = flipped.fit.T_model_scan;
+      best->result.status = flipped.fit.status;
+    }
+    const Similarity3d& T_model_scan = best->result.transform;
+    const double inlier = scan_inlier(d, model, T_model_scan);
+    const double score = pose_score(options, model, T_model_scan.inverse(), inlier);
+    if (score < options.duel_min_score_share * f.score) return false;
+    adopt(f, score, inlier, T_model_scan, scan_rmse(d, model, T_model_scan), best->result.status,
+          &ModelFit::dueled);
+    f.duel_turn_deg = std::fmod(best->turn * 180.0 / std::numbers::pi + 360.0, 360.0);
+    f.duel_flipped = best->flipped;
+    f.duel_preference = best->duel.preference;
+    return true;
+  };
+  const bool won = best && adopt_best();
+  if (options.duel_search_turns <= 0 || !options.evidence || turned.empty()) return won;
+  // The turned rivals of largest gain, each through the score search from its pose.
+  std::stable_sort(turned.begin(), turned.end(),
+                   [](const auto& x, const auto& y) { return x.first > y.first; });
+  std::optional<ModelStarts> searched;
+  for (std::size_t r = 0;
+       r < std::min(turned.size(), static_cast<std::size_t>(options.duel_search_turns)); ++r) {
+    const Similarity3d T = rival_pose(turned[r].second, false);
+    ModelStarts one;
+    one.window = m.window;
+    one.fit = f;
+    const Similarity3d T_model_scan = T.inverse();
+    const double inlier = scan_inlier(d, model, T_model_scan);
+    adopt(one.fit, pose_score(options, model, T, inlier), inlier, T_model_scan,
+          scan_rmse(d, model, T_model_scan), f.status, &ModelFit::dueled);
+    score_search_stage(d, model, options, one);
+    if (one.fit.score > (searched ? searched->fit.score : f.score)) {
+      one.fit.duel_turn_deg = std::fmod(turned[r].second * 180.0 / std::numbers::pi + 360.0, 360.0);
+      one.fit.duel_flipped = false;
+      searched = std::move(one);
+    }
   }
-  const Similarity3d& T_model_scan = best->result.transform;
-  const double inlier = scan_inlier(d, model, T_model_scan);
-  const double score = pose_score(options, model, T_model_scan.inverse(), inlier);
-  if (score < options.duel_min_score_share * f.score) return false;
-  adopt(f, score, inlier, T_model_scan, scan_rmse(d, model, T_model_scan), best->result.status,
-        &ModelFit::dueled);
-  f.duel_turn_deg = std::fmod(best->turn * 180.0 / std::numbers::pi + 360.0, 360.0);
-  f.duel_flipped = best->flipped;
-  f.duel_preference = best->duel.preference;
+  if (!searched) return won;
+  // A turn the view cannot tell (a handle hidden behind the body) is no evidence: a searched
+  // pose turned from the fit by half the duel's step or more must win the duel against itself
+  // turned back to the fit's turn about the axis (the body where the search put it, so the
+  // pixels where they differ are the handle's), as every turned rival wins against the fit.
+  const Similarity3d& S = searched->fit.T_camera_model;
+  const Eigen::Matrix3d R = f.T_camera_model.rotation.transpose() * S.rotation;
+  const double back = -std::atan2(R(1, 0), R(0, 0)) * 180.0 / std::numbers::pi;
+  if (std::abs(back) >= 180.0 / options.duel_turns) {
+    const ViewDuel duel = options.duel(model, turned_about_up(S, back), S);
+    if (!(duel.preference > options.duel_margin &&
+          duel.cost_a - duel.cost_b >= options.duel_min_pixels))
+      return won;
+    searched->fit.duel_preference = duel.preference;
+  }
+  f = searched->fit;
   return true;
 }
 
