@@ -134,6 +134,15 @@ void declare_flags(ex::CommandLine& cl, rg::Config& c) {
           [](int n) { return n >= 0 && n <= 8; },
           [](int n) { return "--leader-presearch must be in [0, 8], got " + std::to_string(n); });
   ex::add_duel_keep_unsettled_flag(cl, c.duel_keep_unsettled);
+  cl.option("--duel-search-turns", c.duel_search_turns, "N",
+            "with --duel and --score-search: the duel's N turned rivals of largest gain each go "
+            "through the score search, the best replacing the fit when it scores higher, 0..16 "
+            "(FitOptions::duel_search_turns; default " +
+                std::to_string(c.duel_search_turns) +
+                ", the library's: off; cadfit-demo uses 2 for scale-ICP)")
+      .require(
+          [](int n) { return n >= 0 && n <= 16; },
+          [](int n) { return "--duel-search-turns must be in [0, 16], got " + std::to_string(n); });
   ex::add_support_flags(cl, c.support, c.support_sigma, c.support_tolerance,
                         c.support_sink_tolerance);
   ex::add_spill_depth_agree_flag(cl, c.spill_depth_agree_px);
@@ -211,6 +220,7 @@ bool parse_flags(int argc, char** argv, rg::Config& c) {
   c.fit_options.leader_starts = static_cast<std::size_t>(c.leader_starts);
   c.fit_options.leader_presearch_levels = c.leader_presearch;
   c.fit_options.duel_keep_unsettled = c.duel_keep_unsettled == "on";
+  c.fit_options.duel_search_turns = c.duel_search_turns;
   c.turn.apply(c.fit_options);
   if (c.fit_options.multi_start.threads > 0) cadfit::set_threads(c.fit_options.multi_start.threads);
   c.names = rg::read_names(c.names_file);

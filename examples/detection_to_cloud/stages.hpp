@@ -57,6 +57,8 @@ struct Config {
   int leader_presearch = 0;
   /// --duel-keep-unsettled on|off: FitOptions::duel_keep_unsettled (library's: off)
   std::string duel_keep_unsettled = "off";
+  /// --duel-search-turns N: FitOptions::duel_search_turns (library's: 0)
+  int duel_search_turns = 0;
   /// --support on|off: each detection's support plane (`cadfit::support_plane`) in the view
   /// evidence (`ViewEvidenceOptions::support_plane`); --support-sigma M, --support-tolerance M.
   /// Off by default: on the real frames of tests/pipeline_rgbd_real it leaves the fits as they
@@ -266,6 +268,7 @@ inline FrameResult fit_frame(const Config& c, const FrameInputs& in, Libraries& 
       {"leader_starts", c.fit_options.leader_starts},
       {"leader_presearch", c.fit_options.leader_presearch_levels},
       {"duel_keep_unsettled", c.fit_options.duel_keep_unsettled ? "on" : "off"},
+      {"duel_search_turns", c.fit_options.duel_search_turns},
       {"spill_depth_agree_px", c.spill_depth_agree_px},
       {"axis_turns", c.fit_options.axis_turns},
       {"support", c.support},
