@@ -22,6 +22,7 @@
 
 #include <algorithm>
 #include <charconv>
+#include <concepts>
 #include <cstdio>
 #include <exception>
 #include <filesystem>
@@ -214,6 +215,14 @@ class CommandLine {
     Value& require(std::function<bool(const T&)> ok, std::function<std::string(const T&)> message) {
       checks_.push_back({std::move(ok), std::move(message)});
       return *this;
+    }
+    /// An integer flag's range: `lo <= value <= hi`, else "NAME must be in [lo, hi], got v".
+    Value& require_range(T lo, T hi) requires std::integral<T> {
+      return require([lo, hi](const T& v) { return v >= lo && v <= hi; },
+                     [name = name_, lo, hi](const T& v) {
+                       return name + " must be in [" + std::to_string(lo) + ", " +
+                              std::to_string(hi) + "], got " + std::to_string(v);
+                     });
     }
 
    private:

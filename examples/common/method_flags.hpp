@@ -77,10 +77,7 @@ inline void add_spill_depth_agree_flag(CommandLine& cl, int& px) {
             "(the contact line with the support), 0..256 (spill_depth_agree_px; 0: off; "
             "default " +
                 std::to_string(px) + ")")
-      .require([](int n) { return n >= 0 && n <= 256; },
-               [](int n) {
-                 return "--spill-depth-agree must be in [0, 256], got " + std::to_string(n);
-               });
+      .require_range(0, 256);
 }
 
 /// The values of --turn-range, --turn-rescue and --turn-centre (on|off; `add_turn_flags`), one

@@ -82,8 +82,7 @@ void declare_flags(ex::CommandLine& cl, rg::Config& c) {
             "model samples, 10..1e6 (default 800 for sicp, 400 for cpd)")
       .require(in_range, points_range);
   cl.option("--erode", c.erode, "N", "mask border erosion in pixels, 0..1000 (default 3)")
-      .require([](int n) { return n >= 0 && n <= 1000; },
-               [](int n) { return "--erode must be in [0, 1000], got " + std::to_string(n); });
+      .require_range(0, 1000);
   cl.option("--occluder-weight", c.occluder_weight, "W",
             "weight in [0, 1] of model pixels hidden behind another detection (default 0: that "
             "object hides them; 0.5: as any nearer surface)")
@@ -107,32 +106,25 @@ void declare_flags(ex::CommandLine& cl, rg::Config& c) {
             "detection, 0..100000 (FitOptions::score_search_models; default " +
                 std::to_string(c.score_search) +
                 ", the library's: off; cadfit-demo uses 4 for scale-ICP)")
-      .require(
-          [](int n) { return n >= 0 && n <= 100000; },
-          [](int n) { return "--score-search must be in [0, 100000], got " + std::to_string(n); });
+      .require_range(0, 100000);
   cl.option("--duel", c.duel, "N",
             "duel of the N best models' poses of each detection against their turns about the "
             "up axis and their upside-down twins, on the pixels where the renders differ, "
             "0..100000 (FitOptions::duel_models; default " +
                 std::to_string(c.duel) + ", the library's: off; cadfit-demo uses 4)")
-      .require([](int n) { return n >= 0 && n <= 100000; },
-               [](int n) { return "--duel must be in [0, 100000], got " + std::to_string(n); });
+      .require_range(0, 100000);
   cl.option("--leader-starts", c.leader_starts, "N",
             "after the score search and the duel, the final poses of the N best models start "
             "every other model of the class (scale-ICP; the view evidence only), 0..100 "
             "(FitOptions::leader_starts; default " +
                 std::to_string(c.leader_starts) + ", the library's: off; cadfit-demo uses 1)")
-      .require(
-          [](int n) { return n >= 0 && n <= 100; },
-          [](int n) { return "--leader-starts must be in [0, 100], got " + std::to_string(n); });
+      .require_range(0, 100);
   cl.option("--leader-presearch", c.leader_presearch, "N",
             "with --leader-starts: a leader-started model scoring below the leader window "
             "first gets N levels of the score search, 0..8 (FitOptions::leader_presearch_levels; "
             "default " +
                 std::to_string(c.leader_presearch) + ", the library's: off; cadfit-demo uses 1)")
-      .require(
-          [](int n) { return n >= 0 && n <= 8; },
-          [](int n) { return "--leader-presearch must be in [0, 8], got " + std::to_string(n); });
+      .require_range(0, 8);
   ex::add_duel_keep_unsettled_flag(cl, c.duel_keep_unsettled);
   cl.option("--duel-search-turns", c.duel_search_turns, "N",
             "with --duel and --score-search: the duel's N turned rivals of largest gain each go "
@@ -140,9 +132,7 @@ void declare_flags(ex::CommandLine& cl, rg::Config& c) {
             "(FitOptions::duel_search_turns; default " +
                 std::to_string(c.duel_search_turns) +
                 ", the library's: off; cadfit-demo uses 2 for scale-ICP)")
-      .require(
-          [](int n) { return n >= 0 && n <= 16; },
-          [](int n) { return "--duel-search-turns must be in [0, 16], got " + std::to_string(n); });
+      .require_range(0, 16);
   ex::add_support_flags(cl, c.support, c.support_sigma, c.support_tolerance,
                         c.support_sink_tolerance);
   ex::add_spill_depth_agree_flag(cl, c.spill_depth_agree_px);
@@ -153,8 +143,7 @@ void declare_flags(ex::CommandLine& cl, rg::Config& c) {
             "default " +
                 std::to_string(c.fit_options.axis_turns) +
                 ", the library's: off; cadfit-demo uses 6 for scale-ICP)")
-      .require([](int n) { return n >= 0 && n <= 360; },
-               [](int n) { return "--axis-turns must be in [0, 360], got " + std::to_string(n); });
+      .require_range(0, 360);
   ex::add_halving_flag(cl, c.halving);
   cl.option("--anderson", c.anderson, "on|off",
             "Anderson acceleration of scale-ICP's starts (IcpOptions::anderson; default " +
