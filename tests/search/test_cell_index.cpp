@@ -351,14 +351,14 @@ TEST_CASE("cell index of more than 2^16 points: 32-bit lists stay exact", "[sear
   o.max_candidates = 100000;
   o.reach = 1;
   const cadfit::CellIndex<double> index(pts, o);
-  const cadfit::CellIndex<double> small(Eigen::Matrix3Xd(pts.leftCols(65536)), o);
+  const Eigen::Matrix3Xd head = pts.leftCols(65536);  // 2^16 points: 16-bit lists
+  const cadfit::CellIndex<double> small(head, o);
   std::vector<Eigen::Vector3d> queries;
   for (int k = 0; k < 300; ++k)
     queries.push_back(pts.col((k * 9973) % pts.cols()) + 0.01 * cadfit_test::random_unit(rng));
   const std::size_t in_grid = check_cell_queries(index, pts, queries);
   CHECK(in_grid > queries.size() / 2);
   // the largest index a 16-bit list holds: the last of 2^16 points, found by a query at it
-  const Eigen::Matrix3Xd head = pts.leftCols(65536);
   REQUIRE(small.candidates_at(head.col(65535)) >= 0);
   CHECK(small.nearest(head.col(65535)).index == 65535);
   check_cell_queries(small, head, queries);
