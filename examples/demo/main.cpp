@@ -227,6 +227,13 @@ bool parse_flags(int argc, char** argv, dm::Config& c) {
                 std::to_string(dm::sicp_duel_search_turns) +
                 " for scale-ICP, off for CPD; seeds 7-12, scale-ICP: top-1 15/18 -> 16/18)")
       .require([](int n) { return n >= 0 && n <= 16; }, "--duel-search-turns must be in 0..16");
+  cl.option("--axis-search", c.axis_search, "DEG",
+            "before the score search, a searched model's fit tilted more than DEG degrees from "
+            "the object cloud's axis of revolution is also tried tilted onto it, as it is and "
+            "re-solved by scale-ICP (FitOptions::axis_search_deg; 0: off; default " +
+                std::to_string(dm::cpd_axis_search_deg) +
+                " for CPD, off for scale-ICP; seeds 7-12, CPD: top-1 16/18 -> 17/18)")
+      .require([](double d) { return d >= 0 && d <= 90; }, "--axis-search must be in 0..90");
   cl.option("--duel-min-share", c.duel_min_share, "R",
             "a rival that wins the duel replaces the fit only when it scores at least R times "
             "the fit's score (FitOptions::duel_min_score_share; 0: always; default " +

@@ -55,6 +55,14 @@ inline constexpr int sicp_axis_turns = 6;
 /// top-1, gross or median change (seed 11's mug_04 stays mug_06) at more CPU, so CPD keeps
 /// the library's (off).
 inline constexpr int sicp_duel_search_turns = 2;
+/// The axis search for CPD by default (FitOptions::axis_search_deg; --axis-search): a
+/// score-searched fit more than 15 deg from the cloud's axis is tilted onto it and searched
+/// again. Seeds 1-12, 1 thread, off -> 15: CPD seeds 7-12 top-1 16/18 -> 17/18 (seed 11's
+/// mug_04, 7.6 mm off as mug_06 at 8.3% -> found, 3.0 deg, 1.2 mm, 0.88%), gross misses 2
+/// either way, median size error 0.43% either way; seeds 1-6 unchanged (no object moves);
+/// user+sys of the 12 CPD runs, side by side, 238.2 -> 236.3 s. With 10 seed 11's true mug_08
+/// (object 1) is lost to cup_01. Scale-ICP keeps the library's (off).
+inline constexpr double cpd_axis_search_deg = 15.0;
 /// Score search for scale-ICP by default: every model of the class (15; FitOptions::
 /// score_search_models; --score-search). With 4, seed 2's true mug_04 was never searched: its
 /// fit, 2 deg and 7.8 mm off at scale 0.956, scored 0.067 (10th of 15; the true pose 0.389),
@@ -156,6 +164,9 @@ struct Config {
   /// --duel-search-turns N (FitOptions::duel_search_turns); -1 (the default):
   /// `sicp_duel_search_turns` for scale-ICP, the library's (off) for CPD.
   int duel_search_turns = -1;
+  /// --axis-search DEG (FitOptions::axis_search_deg); < 0 (the default): `cpd_axis_search_deg`
+  /// for CPD, the library's (off) for scale-ICP.
+  double axis_search = -1.0;
   /// --duel-keep-unsettled on|off: FitOptions::duel_keep_unsettled (off in the library). Seeds
   /// 1-12, 1 thread, with --leader-presearch 1, off -> on: CPD seeds 7-12 top-1 15/18 -> 16/18
   /// (seed 8's mug_12), median size error 0.51% -> 0.43%; the rest unchanged.
@@ -537,6 +548,9 @@ inline MethodRun run_method(const Config& c, const Library& lib, const cadfit::T
   fopt.duel_search_turns = c.duel_search_turns >= 0 ? c.duel_search_turns
                            : cpd                    ? cadfit::FitOptions{}.duel_search_turns
                                                     : sicp_duel_search_turns;
+  fopt.axis_search_deg = c.axis_search >= 0 ? c.axis_search
+                         : cpd              ? cpd_axis_search_deg
+                                            : cadfit::FitOptions{}.axis_search_deg;
   fopt.duel_min_score_share = c.duel_min_share;
   fopt.duel_keep_unsettled = c.duel_keep_unsettled == "on";
   c.turn.apply(fopt);

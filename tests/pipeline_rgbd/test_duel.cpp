@@ -5,6 +5,7 @@
 // and the duel stage of fit_detection turns (flips) a fit back to the truth.
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <numbers>
 
 #include <cadfit/pipeline/rgbd.hpp>
@@ -281,5 +282,67 @@ TEST_CASE("duel search turns: a mug whose handle and body are both off comes bac
   bad.duel_search_turns = 17;
   CHECK_THROWS_AS(cadfit::detail::check_fit_options(bad), cadfit::Error);
   bad.duel_search_turns = 16;
+  CHECK_NOTHROW(cadfit::detail::check_fit_options(bad));
+}
+
+TEST_CASE("axis search: a mug tilted off the cloud's axis comes back upright",
+          "[pipeline_rgbd][duel][heavy]") {
+  const cadfit::Similarity3d T = upright();
+  const Frame f = render(mug(), T);
+  // The truth tilted 20 deg about the model's x axis (through its samples' centre) and 4 mm
+  // off: demo seed 11's mug_04 with CPD, 17 deg from the cloud's axis after its score search.
+  const auto tilted = [&](const cadfit::Similarity3d& P, double deg) {
+    const Eigen::Vector3d c = P * Eigen::Vector3d(0, 0, 0.5 * mug().bounding_box().max().z());
+    const Eigen::Matrix3d Q =
+        Eigen::AngleAxisd(deg * std::numbers::pi / 180, P.rotation.col(0)).matrix();
+    cadfit::Similarity3d U = P;
+    U.rotation = Q * P.rotation;
+    U.translation = c - Q * (c - P.translation);
+    return U;
+  };
+  cadfit::Similarity3d wrong = tilted(T, 20.0);
+  wrong.translation += Eigen::Vector3d(0.004, 0.0, 0.0);
+  const auto up_deg = [](const cadfit::Similarity3d& a, const cadfit::Similarity3d& b) {
+    return std::acos(std::clamp(a.rotation.col(2).dot(b.rotation.col(2)), -1.0, 1.0)) * 180 /
+           std::numbers::pi;
+  };
+  Stage s;
+  s.options.axis_search_deg = 10.0;
+  set_up(s, f, mug(), wrong);
+  REQUIRE(s.scan.axis);
+  // The cloud's axis (either sign) lies near the truth's up.
+  CHECK(std::abs(s.scan.axis->dot(T.rotation.col(2))) > std::cos(5.0 * std::numbers::pi / 180));
+  const double before = s.starts.fit.score;
+  REQUIRE(cadfit::detail::axis_search_stage(s.scan, s.library[0], s.options, s.starts));
+  const cadfit::ModelFit& fit = s.starts.fit;
+  CHECK(fit.axis_searched);
+  CHECK(fit.score > before);
+  CHECK(up_deg(fit.T_camera_model, T) < 5.0);
+  CHECK((fit.T_camera_model.translation - T.translation).norm() < 0.003);
+  // The score search alone from the tilted pose stays farther from upright.
+  Stage alone;
+  alone.options.axis_search_deg = 10.0;
+  set_up(alone, f, mug(), wrong);
+  cadfit::detail::score_search_stage(alone.scan, alone.library[0], alone.options, alone.starts);
+  CHECK(fit.score > alone.starts.fit.score);
+  // A fit within the threshold of the axis is left as it is.
+  Stage at;
+  at.options.axis_search_deg = 10.0;
+  set_up(at, f, mug(), T);
+  CHECK_FALSE(cadfit::detail::axis_search_stage(at.scan, at.library[0], at.options, at.starts));
+  CHECK((at.starts.fit.T_camera_model.translation - T.translation).norm() == 0.0);
+  // Off (0, the default): no axis estimated, nothing searched.
+  Stage off;
+  set_up(off, f, mug(), wrong);
+  CHECK_FALSE(off.scan.axis);
+  CHECK_FALSE(cadfit::detail::axis_search_stage(off.scan, off.library[0], off.options, off.starts));
+  cadfit::FitOptions bad;
+  bad.axis_search_deg = -1.0;
+  CHECK_THROWS_AS(cadfit::detail::check_fit_options(bad), cadfit::Error);
+  bad.axis_search_deg = 91.0;
+  CHECK_THROWS_AS(cadfit::detail::check_fit_options(bad), cadfit::Error);
+  bad.axis_search_deg = std::numeric_limits<double>::quiet_NaN();
+  CHECK_THROWS_AS(cadfit::detail::check_fit_options(bad), cadfit::Error);
+  bad.axis_search_deg = 90.0;
   CHECK_NOTHROW(cadfit::detail::check_fit_options(bad));
 }

@@ -77,6 +77,9 @@ struct ModelFit {
   /// starts turned upside down and re-solved.
   bool flip_started = false;
   bool score_searched = false;  ///< the pose comes from the score search (`score_search_models`)
+  /// The pose comes from the axis search (`FitOptions::axis_search_deg`): the fit tilted onto
+  /// the object cloud's axis of revolution, then scale- and score-searched.
+  bool axis_searched = false;
   /// The pose comes from a leader start (`FitOptions::leader_starts`): a leading model's final
   /// pose given to this model and solved on (with the stages after it).
   bool leader_started = false;
@@ -438,6 +441,22 @@ struct FitOptions {
   /// 0.377, 7.3 mm off with its handle 80° off, below cup_09 at 0.387; the truth scores 0.511).
   /// Off by default (the same bits).
   int duel_search_turns = 0;
+  /// Axis search of the score-searched models (`score_search_models`, with `evidence`; 0: off):
+  /// after its score search, a fit whose z axis (the class convention's up) lies more than
+  /// `axis_search_deg` degrees from the object cloud's axis of revolution (the nearer of its
+  /// two signs; `detail::revolution_axis`, as for the axis starts of `axis_turns`) is tried
+  /// tilted onto that axis by the smallest rotation about its samples' centre (its turn about
+  /// the axis kept), then moved by the scale search (`scale_search_steps` fixed-scale ICPs
+  /// about its scale) and the score search; that pose replaces the fit when it scores higher.
+  /// A first pass whose every start ends tilted leaves the score search a tilt it does not
+  /// climb out of: cadfit-demo seed 11, object 0, CPD: the true mug_04's best start 71° from
+  /// upright, 18° after the scale search, 10.6° and 13.8 mm off after the score search (0.343,
+  /// below mug_06 at 0.385; the truth scores 0.486); tilted onto the axis (17° away) and
+  /// searched, 0.401 (3° and 1.2 mm off after the duel, 0.449, chosen). Range [0, 90]; off by
+  /// default (the same bits); a threshold below the axis estimate's error (a few degrees on
+  /// ~100 points) searches fits that are right (demo seed 11 with 10: the true mug_08 of
+  /// object 1 lost to cup_01).
+  double axis_search_deg = 0.0;
   /// Turn range (with `duel` set; off by default): after the ranking, the best model's fit is
   /// duelled (`duel`) against itself turned about the model's z axis at every
   /// `turn.step_deg` (`turn_range`), and the range of turns the frame cannot tell apart from it
@@ -557,6 +576,9 @@ struct DetectionScan {
   std::optional<CellIndex<double>> cells;
   /// The axis starts' rotations (scan → model; `FitOptions::axis_turns`), empty without them.
   std::vector<Eigen::Matrix3d> axis_rotations;
+  /// The object cloud's axis of revolution (unit, camera frame, its sign arbitrary), with
+  /// `FitOptions::axis_turns` or `FitOptions::axis_search_deg`; none when not estimated.
+  std::optional<Eigen::Vector3d> axis;
   /// The scan's kd-tree (built at the first call).
   const KdTree<double>& kd_tree() {
     if (!tree) tree = std::make_shared<const KdTree<double>>(points);
@@ -695,6 +717,8 @@ inline void check_fit_options(const FitOptions& options) {
     throw Error(Status::invalid_argument, "fit_detection: leader_presearch_levels must be >= 0");
   if (options.duel_search_turns < 0 || options.duel_search_turns > 16)
     throw Error(Status::invalid_argument, "fit_detection: duel_search_turns must be in [0, 16]");
+  if (!(options.axis_search_deg >= 0.0 && options.axis_search_deg <= 90.0))
+    throw Error(Status::invalid_argument, "fit_detection: axis_search_deg must be in [0, 90]");
   if (options.cross_starts < 0 || options.turn_starts < 0 || options.axis_turns < 0 ||
       options.flip_starts < 0 || options.flip_turns < 1)
     throw Error(
@@ -721,13 +745,14 @@ template <PointCloud Scan>
   d.diagonal = diagonal_of(d.points);
   check_fit_options(options);
   d.centroid = d.points.rowwise().mean();
-  if (options.axis_turns > 0 && d.points.cols() >= 6) {
+  if ((options.axis_turns > 0 || options.axis_search_deg > 0.0) && d.points.cols() >= 6) {
     NormalOptions no;
     no.k = 12;
     no.viewpoint = Eigen::Vector3d::Zero();
     const Eigen::Matrix3Xd normals = estimate_normals(d.kd_tree(), no);
-    if (const auto axis = revolution_axis(d.points, normals))
-      d.axis_rotations = axis_start_rotations(*axis, options.axis_turns);
+    d.axis = revolution_axis(d.points, normals);
+    if (d.axis && options.axis_turns > 0)
+      d.axis_rotations = axis_start_rotations(*d.axis, options.axis_turns);
   }
   return d;
 }
@@ -1263,6 +1288,45 @@ inline void score_search_stage(const DetectionScan& d, const LibraryModel& model
   }
 }
 
+/// Stage axis search of one score-searched model (`FitOptions::axis_search_deg`, with the
+/// cloud's axis `d.axis`), after its score search: a fit tilted more than that from the axis is
+/// tilted onto it, then scale-searched (`scale_search_stage`) and score-searched
+/// (`score_search_stage`); that pose replaces the fit when it scores higher. Returns whether it
+/// did.
+inline bool axis_search_stage(const DetectionScan& d, const LibraryModel& model,
+                              const FitOptions& options, ModelStarts& m) {
+  if (!(options.axis_search_deg > 0.0 && d.axis)) return false;
+  ModelFit& f = m.fit;
+  const Similarity3d T = f.T_camera_model;
+  const Eigen::Vector3d z = T.rotation.col(2);
+  const Eigen::Vector3d a = z.dot(*d.axis) >= 0.0 ? Eigen::Vector3d(*d.axis) : -*d.axis;
+  const double tilt = std::acos(std::clamp(z.dot(a), -1.0, 1.0));
+  if (!(tilt > options.axis_search_deg * std::numbers::pi / 180.0)) return false;
+  const Eigen::Matrix3d Q = Eigen::Quaterniond::FromTwoVectors(z, a).toRotationMatrix();
+  const Eigen::Vector3d c = T * Eigen::Vector3d(model.samples.points.rowwise().mean());
+  Similarity3d U = T;
+  U.rotation = Q * T.rotation;
+  U.translation = c - Q * (c - T.translation);
+  const Similarity3d U_model_scan = U.inverse();
+  // The tilted pose keeps the tilted fit's scale and translation, neither right for it: the
+  // scale search's fixed-scale ladder from it first (scale-ICP with the scale free slid to the
+  // window's top on demo seed 11's mug_04), then the score search.
+  ModelStarts one;
+  one.window = m.window;
+  one.fit = f;
+  one.fit.inlier_rate = scan_inlier(d, model, U_model_scan);
+  one.fit.score = pose_score(options, model, U, one.fit.inlier_rate);
+  one.fit.T_camera_model = U;
+  one.fit.T_model_scan = U_model_scan;
+  one.fit.rmse = scan_rmse(d, model, U_model_scan);
+  scale_search_stage(d, model, options, one);
+  score_search_stage(d, model, options, one);
+  if (!(one.fit.score > f.score)) return false;
+  f = one.fit;
+  f.axis_searched = true;
+  return true;
+}
+
 /// Stage duel (`FitOptions::duel_models`, with `FitOptions::duel`): the fit against its turned
 /// rivals (as they are) and flipped ones (re-settled by scale-ICP with the scale free in the
 /// model's window, against the fit re-settled the same way), on the pixels where their renders
@@ -1566,7 +1630,8 @@ inline void rank_fits(DetectionFit& out, const FitOptions& options) {
 /// flip starts (`FitOptions::flip_starts`), then
 /// per finished model the visible refinement, the polish, the scale search and the settle
 /// solve, the score search of the leading models (`FitOptions::score_search_models`, with
-/// `evidence`), the duel (`FitOptions::duel_models`), the leader starts
+/// `evidence`) and their axis search (`FitOptions::axis_search_deg`), the duel
+/// (`FitOptions::duel_models`), the leader starts
 /// (`FitOptions::leader_starts`), the ranking with its margin, and the turn range of the best
 /// model (`FitOptions::turn_range`).
 ///
@@ -1596,6 +1661,7 @@ template <Registration Solver, PointCloud Scan>
                            [&](std::ptrdiff_t k) { task(static_cast<std::size_t>(k)); });
   };
   std::vector<detail::ModelStarts> models(n);
+
   each_model(
       n, [&](std::size_t i) { models[i] = detail::first_pass(scan, library, i, solver, options); });
   const std::vector<char> finish = detail::models_to_finish(models, options);
@@ -1628,7 +1694,10 @@ template <Registration Solver, PointCloud Scan>
   const std::size_t dueled = options.duel ? std::min(options.duel_models, n) : std::size_t{0};
   each_model(n, [&](std::size_t r) {
     const std::size_t i = tasks[r];
-    if (r < searched) detail::score_search_stage(scan, library[i], options, models[i]);
+    if (r < searched) {
+      detail::score_search_stage(scan, library[i], options, models[i]);
+      detail::axis_search_stage(scan, library[i], options, models[i]);
+    }
     if (r < dueled && detail::duel_stage(scan, library[i], options, models[i]) && r < searched)
       detail::score_search_stage(scan, library[i], options, models[i]);
     detail::record_evidence(library[i], options, models[i].fit);
