@@ -228,12 +228,24 @@ bool parse_flags(int argc, char** argv, dm::Config& c) {
                 " for scale-ICP, off for CPD; seeds 7-12, scale-ICP: top-1 15/18 -> 16/18)")
       .require([](int n) { return n >= 0 && n <= 16; }, "--duel-search-turns must be in 0..16");
   cl.option("--axis-search", c.axis_search, "DEG",
-            "before the score search, a searched model's fit tilted more than DEG degrees from "
-            "the object cloud's axis of revolution is also tried tilted onto it, as it is and "
-            "re-solved by scale-ICP (FitOptions::axis_search_deg; 0: off; default " +
+            "after the score search, a searched model's fit tilted more than DEG degrees from "
+            "the object cloud's axis of revolution is also tried tilted onto it, scale- and "
+            "score-searched again (FitOptions::axis_search_deg; 0: off; default " +
                 std::to_string(dm::cpd_axis_search_deg) +
                 " for CPD, off for scale-ICP; seeds 7-12, CPD: top-1 16/18 -> 17/18)")
       .require([](double d) { return d >= 0 && d <= 90; }, "--axis-search must be in 0..90");
+  cl.option("--fine-search", c.fine_search, "N",
+            "after the leader starts, the N best models go on with the score search at finer "
+            "steps (FitOptions::fine_search_models; 0: off; default " +
+                std::to_string(dm::sicp_fine_search) +
+                " for scale-ICP, off for CPD; seeds 1-12, scale-ICP: top-1 33/36 -> 34/36, "
+                "median size error 0.71%/0.42% -> 0.52%/0.30%)")
+      .require([](int n) { return n >= 0 && n <= 100; }, "--fine-search must be in 0..100");
+  cl.option("--fine-search-levels", c.fine_search_levels, "N",
+            "levels of the fine search, each step half the last (FitOptions::fine_search_levels; "
+            "default " +
+                std::to_string(c.fine_search_levels) + ")")
+      .require([](int n) { return n >= 1 && n <= 8; }, "--fine-search-levels must be in 1..8");
   cl.option("--duel-min-share", c.duel_min_share, "R",
             "a rival that wins the duel replaces the fit only when it scores at least R times "
             "the fit's score (FitOptions::duel_min_score_share; 0: always; default " +

@@ -63,6 +63,15 @@ inline constexpr int sicp_duel_search_turns = 2;
 /// user+sys of the 12 CPD runs, side by side, 238.2 -> 236.3 s. With 10 seed 11's true mug_08
 /// (object 1) is lost to cup_01. Scale-ICP keeps the library's (off).
 inline constexpr double cpd_axis_search_deg = 15.0;
+/// The fine search for scale-ICP by default (FitOptions::fine_search_models; --fine-search):
+/// the 2 models that score highest after the leader starts go on with the score search at 2
+/// finer levels (FitOptions::fine_search_levels; --fine-search-levels). Seeds 1-12, 1 thread,
+/// 0 -> 2 (3: the same objects): seeds 1-6 top-1 17/18 -> 18/18, gross misses 1 -> 2 (seed 1's
+/// mug_04 found, its handle hidden 24 deg off, flagged turn_ambiguous), median size error 0.71%
+/// -> 0.52%; seeds 7-12 16/18 either way (seed 8's mug_14 found; seed 11's hidden-handled
+/// mug_08 lost to cup_01, which searched finer outscores mug_08 at its true pose), 1 gross,
+/// 0.42% -> 0.30%; view evidence calls +4.8% (3: +7.1%). CPD keeps the library's (off).
+inline constexpr std::size_t sicp_fine_search = 2;
 /// Score search for scale-ICP by default: every model of the class (15; FitOptions::
 /// score_search_models; --score-search). With 4, seed 2's true mug_04 was never searched: its
 /// fit, 2 deg and 7.8 mm off at scale 0.956, scored 0.067 (10th of 15; the true pose 0.389),
@@ -167,6 +176,11 @@ struct Config {
   /// --axis-search DEG (FitOptions::axis_search_deg); < 0 (the default): `cpd_axis_search_deg`
   /// for CPD, the library's (off) for scale-ICP.
   double axis_search = -1.0;
+  /// --fine-search N (FitOptions::fine_search_models); -1 (the default): `sicp_fine_search`
+  /// for scale-ICP, the library's (off) for CPD. --fine-search-levels N
+  /// (FitOptions::fine_search_levels).
+  int fine_search = -1;
+  int fine_search_levels = cadfit::FitOptions{}.fine_search_levels;  ///< see `fine_search`
   /// --duel-keep-unsettled on|off: FitOptions::duel_keep_unsettled (off in the library). Seeds
   /// 1-12, 1 thread, with --leader-presearch 1, off -> on: CPD seeds 7-12 top-1 15/18 -> 16/18
   /// (seed 8's mug_12), median size error 0.51% -> 0.43%; the rest unchanged.
@@ -551,6 +565,10 @@ inline MethodRun run_method(const Config& c, const Library& lib, const cadfit::T
   fopt.axis_search_deg = c.axis_search >= 0 ? c.axis_search
                          : cpd              ? cpd_axis_search_deg
                                             : cadfit::FitOptions{}.axis_search_deg;
+  fopt.fine_search_models = c.fine_search >= 0 ? static_cast<std::size_t>(c.fine_search)
+                            : cpd              ? cadfit::FitOptions{}.fine_search_models
+                                               : sicp_fine_search;
+  fopt.fine_search_levels = c.fine_search_levels;
   fopt.duel_min_score_share = c.duel_min_share;
   fopt.duel_keep_unsettled = c.duel_keep_unsettled == "on";
   c.turn.apply(fopt);

@@ -346,3 +346,56 @@ TEST_CASE("axis search: a mug tilted off the cloud's axis comes back upright",
   bad.axis_search_deg = 90.0;
   CHECK_NOTHROW(cadfit::detail::check_fit_options(bad));
 }
+
+TEST_CASE("fine search: finer levels go on from where the score search stops, toward the truth",
+          "[pipeline_rgbd][duel]") {
+  const cadfit::Similarity3d T = upright();
+  const Frame f = render(mug(), T);
+  // The true mug 3 mm off along the view and sideways and 1.5% large: the score search's last
+  // step (0.5% of the scan's diagonal) leaves it short of the peak at the truth (here 0.4 mm
+  // off; demo seed 8's mug_14 stopped 4.8 mm off at x1.009), which finer steps climb.
+  cadfit::Similarity3d off = T;
+  off.translation += Eigen::Vector3d(0.002, -0.001, 0.002);
+  off.scale *= 1.015;
+  Stage s;
+  set_up(s, f, mug(), off);
+  const double at_truth = cadfit::detail::pose_score(
+      s.options, s.library[0], T, cadfit::detail::scan_inlier(s.scan, s.library[0], T.inverse()));
+  cadfit::detail::score_search_stage(s.scan, s.library[0], s.options, s.starts);
+  const cadfit::ModelFit coarse = s.starts.fit;
+  const double err_coarse = (coarse.T_camera_model.translation - T.translation).norm();
+  // Two levels finer, from the searched pose.
+  cadfit::detail::score_search_stage(s.scan, s.library[0], s.options, s.starts, 2,
+                                     s.options.score_search_levels);
+  const cadfit::ModelFit& fine = s.starts.fit;
+  const double err_fine = (fine.T_camera_model.translation - T.translation).norm();
+  CHECK(fine.score > coarse.score);
+  CHECK(fine.score <= at_truth);
+  CHECK(err_fine < 0.75 * err_coarse);
+  CHECK(std::abs(fine.scale() / T.scale - 1.0) < 0.005);
+  // The up axis stays (the turn about it is the coarse levels' business: the fine steps do not
+  // turn it further).
+  const double up_deg =
+      std::acos(std::clamp(fine.T_camera_model.rotation.col(2).dot(T.rotation.col(2)), -1.0, 1.0)) *
+      180 / std::numbers::pi;
+  CHECK(up_deg < 2.0);
+  CHECK(rotation_deg(fine.T_camera_model.rotation, T.rotation) <
+        rotation_deg(coarse.T_camera_model.rotation, T.rotation) + 1.0);
+  // The levels are independent of each other but for the pose they start from: three levels
+  // and then two finer ones are five levels, bit for bit.
+  Stage five;
+  set_up(five, f, mug(), off);
+  five.options.score_search_levels = 5;
+  cadfit::detail::score_search_stage(five.scan, five.library[0], five.options, five.starts);
+  CHECK(five.starts.fit.score == fine.score);
+  CHECK((five.starts.fit.T_camera_model.translation - fine.T_camera_model.translation).norm() ==
+        0.0);
+  CHECK(five.starts.fit.scale() == fine.scale());
+  cadfit::FitOptions bad;
+  bad.fine_search_levels = 0;
+  CHECK_THROWS_AS(cadfit::detail::check_fit_options(bad), cadfit::Error);
+  bad.fine_search_levels = 9;
+  CHECK_THROWS_AS(cadfit::detail::check_fit_options(bad), cadfit::Error);
+  bad.fine_search_levels = 8;
+  CHECK_NOTHROW(cadfit::detail::check_fit_options(bad));
+}

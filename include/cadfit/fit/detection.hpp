@@ -323,6 +323,24 @@ struct FitOptions {
   double score_search_angle = 0.06;  ///< see `score_search_models` (radians)
   int score_search_levels = 3;       ///< see `score_search_models`
   int score_search_sweeps = 4;       ///< sweeps over the moves per level at most
+  /// Fine search (with `evidence`; 0: off): after the last stage (the leader starts), the
+  /// `fine_search_models` models that score highest go on with the score search at
+  /// `fine_search_levels` finer levels: the steps of `score_search_step` and
+  /// `score_search_angle` halved `score_search_levels` times and on (`score_search_sweeps`
+  /// sweeps per level at most), each move kept when it raises the score. The evidence peaks
+  /// sharply at the true pose (a millimetre each way costs several per cent of the score) on a
+  /// ridge that mixes translation and scale: at the score search's last step (0.5% of the
+  /// scan's diagonal, 1.1 mm for a mug) no move along one axis climbs it, while the straight
+  /// path to the truth rises all the way. cadfit-demo seed 8, object 0, scale-ICP: the true
+  /// mug_14 stops 4.8 mm off at ×1.009, scoring 0.619 below mug_08's 0.683 (the truth 0.753);
+  /// two finer levels take it to 0.738 (2.1 mm), mug_08 to 0.697. Only the leading models, for
+  /// the cost (every level a few dozen pose scores a model). Measured on cadfit-demo seeds 1-12
+  /// (scale-ICP, 1 thread), 0 -> 2: top-1 17/18 -> 18/18 and 16/18 -> 16/18 (seeds 1-6 | 7-12),
+  /// median size error 0.71% -> 0.52% and 0.42% -> 0.30%, gross misses 1 -> 2 (a hidden handle
+  /// found on the right model, flagged `turn_ambiguous`) and 1; +4.8% view evidence calls.
+  /// Off by default (the same bits); cadfit-demo runs 2 for scale-ICP (`--fine-search`).
+  std::size_t fine_search_models = 0;
+  int fine_search_levels = 2;  ///< see `fine_search_models` (levels finer than the score search's)
   /// Leader starts (scale-estimating solvers, with `evidence`; 0: off): after the score search
   /// and the duel, the final poses (T_camera_model) of the `leader_starts` models that score
   /// highest start every other model: each pose as it is and rescaled so that the model's height
@@ -715,6 +733,8 @@ inline void check_fit_options(const FitOptions& options) {
     throw Error(Status::invalid_argument, "fit_detection: leader_search_within must be in [0, 1]");
   if (options.leader_presearch_levels < 0)
     throw Error(Status::invalid_argument, "fit_detection: leader_presearch_levels must be >= 0");
+  if (options.fine_search_levels < 1 || options.fine_search_levels > 8)
+    throw Error(Status::invalid_argument, "fit_detection: fine_search_levels must be in [1, 8]");
   if (options.duel_search_turns < 0 || options.duel_search_turns > 16)
     throw Error(Status::invalid_argument, "fit_detection: duel_search_turns must be in [0, 16]");
   if (!(options.axis_search_deg >= 0.0 && options.axis_search_deg <= 90.0))
@@ -1224,9 +1244,11 @@ inline double scan_rmse(const DetectionScan& d, const LibraryModel& model,
 /// its samples' centre and scale about the scan centroid; a move is kept when it raises the
 /// score. A move already tried from the same pose (an earlier sweep's, after its last kept move)
 /// is not scored again, nor the move straight back along a translation or rotation just kept.
-/// `levels` (> 0) replaces `FitOptions::score_search_levels` (the leader starts' pre-search).
+/// `levels` (> 0) replaces `FitOptions::score_search_levels` (the leader starts' pre-search);
+/// the steps start halved `first_level` times (the fine search, `FitOptions::fine_search_models`).
 inline void score_search_stage(const DetectionScan& d, const LibraryModel& model,
-                               const FitOptions& options, ModelStarts& m, int levels = 0) {
+                               const FitOptions& options, ModelStarts& m, int levels = 0,
+                               int first_level = 0) {
   ModelFit& f = m.fit;
   const double s_lo = m.window ? 1.0 / m.window->hi : 0.0,
                s_hi = m.window ? 1.0 / m.window->lo : std::numeric_limits<double>::infinity();
@@ -1241,7 +1263,8 @@ inline void score_search_stage(const DetectionScan& d, const LibraryModel& model
           &ModelFit::score_searched);
     return true;
   };
-  double step = options.score_search_step, angle = options.score_search_angle;
+  double step = std::ldexp(options.score_search_step, -first_level),
+         angle = std::ldexp(options.score_search_angle, -first_level);
   // The moves from the current pose that did not raise the score: tried again from the same pose
   // (the next sweep, before a move is kept) they give the same score, so they are skipped; a
   // kept move forgets them. And the move back along the translation or rotation just kept
@@ -1631,9 +1654,9 @@ inline void rank_fits(DetectionFit& out, const FitOptions& options) {
 /// per finished model the visible refinement, the polish, the scale search and the settle
 /// solve, the score search of the leading models (`FitOptions::score_search_models`, with
 /// `evidence`) and their axis search (`FitOptions::axis_search_deg`), the duel
-/// (`FitOptions::duel_models`), the leader starts
-/// (`FitOptions::leader_starts`), the ranking with its margin, and the turn range of the best
-/// model (`FitOptions::turn_range`).
+/// (`FitOptions::duel_models`), the leader starts (`FitOptions::leader_starts`), the fine
+/// search of the leading models (`FitOptions::fine_search_models`), the ranking with its
+/// margin, and the turn range of the best model (`FitOptions::turn_range`).
 ///
 /// Throws `Error` for an empty library or an invalid cloud (fewer than 3 points, non-finite).
 /// Complexity: |library| × |rotations| solves. Thread safety: pure; the models (or, with fewer
@@ -1729,6 +1752,16 @@ template <Registration Solver, PointCloud Scan>
         detail::record_evidence(library[i], options, m.fit);
       });
     }
+  }
+  if (options.evidence && options.fine_search_models > 0) {
+    // The fine search of the leading models, chosen after every stage.
+    const std::vector<std::size_t> order = detail::models_by_score(models);
+    each_model(std::min(options.fine_search_models, n), [&](std::size_t r) {
+      const std::size_t i = order[r];
+      detail::score_search_stage(scan, library[i], options, models[i], options.fine_search_levels,
+                                 options.score_search_levels);
+      detail::record_evidence(library[i], options, models[i].fit);
+    });
   }
   DetectionFit out;
   out.ranking.reserve(n);
