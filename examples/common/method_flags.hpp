@@ -3,6 +3,7 @@
 #pragma once
 #include <algorithm>
 #include <cmath>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -35,6 +36,44 @@ inline void add_halving_flag(CommandLine& cl, bool& halving) {
           "race the starts by successive halving: all run a few iterations on a subsample, the "
           "best fraction goes on, the survivors finish on all points (much less work for "
           "--init cube24 or so3-N; rigid and similarity methods)");
+}
+
+/// Declares --merge-starts N, --merge-tolerance T and --merge-turns on|off on `cl`, bound to
+/// `every`, `tolerance` and `turns` (their values are the defaults): `MultiStartOptions::merging`
+/// (`merge_options`); `every_default` describes --merge-starts' default in the help (empty: its
+/// value). One declaration for cadfit-rgbd and cadfit-demo, whose defaults differ.
+inline void add_merge_flags(CommandLine& cl, int& every, double& tolerance, std::string& turns,
+                            const std::string& every_default = "") {
+  cl.option("--merge-starts", every, "N",
+            "every N iterations, starts whose poses coincide are merged: one runs on, the others "
+            "report its result (MultiStartOptions::merging; 0: off; default " +
+                (every_default.empty() ? std::to_string(every) : every_default) + ")")
+      .require([](int n) { return n >= 0 && n <= 1000; }, "--merge-starts must be in 0..1000");
+  cl.option("--merge-tolerance", tolerance, "T",
+            "with --merge-starts: poses coincide within T degrees, T/100 of the scan's extent and "
+            "of the scale, 5T/100 of CPD's sigma^2 (default " +
+                std::to_string(tolerance) + ")")
+      .require([](double t) { return t > 0 && t <= 10; }, "--merge-tolerance must be in (0, 10]");
+  cl.option("--merge-turns", turns, "on|off",
+            "with --merge-starts: poses that differ by a turn about the model's z axis coincide "
+            "too, a merged start reporting its survivor's pose turned back (StartMerging::"
+            "turn_axis; default " +
+                turns + ")")
+      .require(is_on_off, "--merge-turns must be on or off");
+}
+
+/// The `MultiStartOptions::merging` of --merge-starts `every` (0: none), --merge-tolerance
+/// `tolerance` and --merge-turns `turns` (see `add_merge_flags`).
+inline std::optional<cadfit::StartMerging> merge_options(int every, double tolerance,
+                                                         const std::string& turns) {
+  if (every <= 0) return std::nullopt;
+  cadfit::StartMerging m;
+  m.every = every;
+  m.rotation_deg = tolerance;
+  m.translation = m.scale = tolerance / 100.0;
+  m.spread = 5.0 * tolerance / 100.0;
+  if (turns == "on") m.turn_axis = Eigen::Vector3d::UnitZ();
+  return m;
 }
 
 /// Declares --support on|off, --support-sigma M, --support-tolerance M and

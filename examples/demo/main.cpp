@@ -106,6 +106,10 @@ bool parse_flags(int argc, char** argv, dm::Config& c) {
             "consistency scoring)")
       .require([](int n) { return n >= 0; }, starts_bar);
   ex::add_halving_flag(cl, c.halving);
+  ex::add_merge_flags(cl, c.merge_starts, c.merge_tolerance, c.merge_turns,
+                      std::to_string(dm::cpd_merge_starts) + " for CPD, off for scale-ICP");
+  cl.check([&c] { return !(c.halving && c.merge_starts > 0); },
+           "--halving and --merge-starts exclude each other");
   cl.option("--anderson", c.anderson, "on|off",
             "Anderson acceleration of scale-ICP's starts (IcpOptions::anderson; default " +
                 c.anderson + ")")

@@ -47,6 +47,13 @@ inline constexpr int cpd_cloud_points = 100, cpd_model_points = 150;
 /// median size error 0.92% -> 0.85%, ~+8% CPU; 4: 14/18, 1 gross, 0.92%. CPD keeps the
 /// library's (off): axis starts made its median size error worse (see FitOptions::axis_turns).
 inline constexpr int sicp_axis_turns = 6;
+/// Merging of CPD's starts by default (MultiStartOptions::merging, --merge-starts N; the turns
+/// about the model's z axis on, --merge-turns, tolerance 1): every 3 iterations, starts whose
+/// poses coincide up to a turn about the model's up axis (the cube group's 4 turns of each axis
+/// direction on a body of revolution) are merged, the merged reporting the survivor's pose
+/// turned back. Seeds 1-12, 1 thread, off -> 3: see README (issue 17). Scale-ICP keeps it off:
+/// its seeds 7-12 lost cup_05 of seed 12 (upside down as cup_13) with it.
+inline constexpr int cpd_merge_starts = 3;
 /// The duel's searched turns for scale-ICP by default (FitOptions::duel_search_turns;
 /// --duel-search-turns). Seeds 1-12, 1 thread, 0 -> 2: scale-ICP seeds 7-12 top-1 15/18 ->
 /// 16/18 (seed 11's mug_04, 7.8 mm off as cup_09 -> found, 5.3 mm, its handle in view), gross
@@ -107,6 +114,12 @@ struct Config {
   std::string score = "auto";        ///< --score consistency|evidence|auto
   int refine = 3, scale_search = 2;  ///< --refine, --scale-search
   bool halving = false;              ///< --halving: the starts race (MultiStartOptions::halving)
+  /// --merge-starts N, --merge-tolerance T, --merge-turns on|off: MultiStartOptions::merging
+  /// (ex::merge_options); -1 (the default): `cpd_merge_starts` for CPD (off with --halving),
+  /// off for scale-ICP.
+  int merge_starts = -1;
+  double merge_tolerance = 1.0;    ///< see `merge_starts`
+  std::string merge_turns = "on";  ///< see `merge_starts`
   /// --anderson on|off: scale-ICP's starts Anderson-accelerated (RgbdSolverConfig::anderson)
   std::string anderson = "off";
   /// --finish-models N: FitOptions::finish_models; unless given, `sicp_finish_models` for
@@ -532,6 +545,10 @@ inline MethodRun run_method(const Config& c, const Library& lib, const cadfit::T
   cadfit::FitOptions fopt;
   fopt.multi_start.threads = c.threads;
   if (c.halving) fopt.multi_start.halving = cadfit::HalvingSchedule{};
+  fopt.multi_start.merging = ex::merge_options(c.merge_starts >= 0 ? c.merge_starts
+                                               : cpd && !c.halving ? cpd_merge_starts
+                                                                   : 0,
+                                               c.merge_tolerance, c.merge_turns);
   fopt.refine_starts = c.refine;
   fopt.scale_search_starts = c.scale_search;
   fopt.finish_models = c.finish_models_given || cpd ? c.finish_models : sicp_finish_models;

@@ -145,6 +145,7 @@ void declare_flags(ex::CommandLine& cl, rg::Config& c) {
                 ", the library's: off; cadfit-demo uses 6 for scale-ICP)")
       .require_range(0, 360);
   ex::add_halving_flag(cl, c.halving);
+  ex::add_merge_flags(cl, c.merge_starts, c.merge_tolerance, c.merge_turns);
   cl.option("--anderson", c.anderson, "on|off",
             "Anderson acceleration of scale-ICP's starts (IcpOptions::anderson; default " +
                 c.anderson + ")")
@@ -204,6 +205,10 @@ bool parse_flags(int argc, char** argv, rg::Config& c) {
   starts.halving = c.halving;
   starts.threads = c.fit_options.multi_start.threads;
   c.fit_options.multi_start = ex::multi_start_options(starts);
+  c.fit_options.multi_start.merging =
+      ex::merge_options(c.merge_starts, c.merge_tolerance, c.merge_turns);
+  if (c.halving && c.merge_starts > 0)
+    throw ex::UsageError("--halving and --merge-starts exclude each other");
   c.fit_options.score_search_models = static_cast<std::size_t>(c.score_search);
   c.fit_options.duel_models = static_cast<std::size_t>(c.duel);
   c.fit_options.leader_starts = static_cast<std::size_t>(c.leader_starts);

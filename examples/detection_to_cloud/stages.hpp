@@ -82,6 +82,11 @@ struct Config {
   /// the chosen model (a rescued pose scores higher).
   ex::TurnFlags turn{};
   bool halving = false;  ///< --halving: MultiStartOptions::halving at its defaults
+  /// --merge-starts N, --merge-tolerance T, --merge-turns on|off: MultiStartOptions::merging
+  /// (ex::merge_options; off by default, the library's)
+  int merge_starts = 0;
+  double merge_tolerance = 1.0;     ///< see `merge_starts`
+  std::string merge_turns = "off";  ///< see `merge_starts`
   /// --anderson on|off: scale-ICP's starts Anderson-accelerated (RgbdSolverConfig::anderson)
   std::string anderson = "off";
   /// --no-scale-icp-starts: CPD without the scale-ICP starts the library runs beside its own

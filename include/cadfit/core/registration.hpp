@@ -13,6 +13,7 @@
 /// first scale guess). `solve` must be safe to call concurrently on the same solver value.
 
 #include <concepts>
+#include <memory>
 
 #include <Eigen/Core>
 
@@ -29,6 +30,25 @@ concept Registration = requires(const S& solver, const Eigen::Matrix3Xd& cloud,
   { solver.prepare(cloud) } -> std::same_as<typename S::Target>;
   { solver.solve(cloud, target, initial) } -> std::same_as<Result>;
   { S::estimates_scale } -> std::convertible_to<bool>;
+};
+
+/// A `Registration` solver whose solve also runs in steps (`Icp`, `Cpd`): `begin(source,
+/// prepared_target, T_initial)` returns a `std::unique_ptr<S::Solve>`, a solve in progress with
+/// `advance(k)` (at most k more iterations; returns whether it has stopped), `stopped()`,
+/// `iterations()`, `transform()` (the current T_target_source), `spread()` (CPD's σ² in target
+/// units², 0 for ICP) and `finish()` (the `Result`; `begin`, `advance` to the end and `finish`
+/// give the bits of `solve`). The multi-start driver compares starts part-way with it.
+template <class S>
+concept SteppedRegistration = Registration<S> &&
+    requires(const S& solver, const Eigen::Matrix3Xd& cloud, const typename S::Target& target,
+             const Similarity3d& initial, typename S::Solve& run, int k) {
+  { solver.begin(cloud, target, initial) } -> std::same_as<std::unique_ptr<typename S::Solve>>;
+  { run.advance(k) } -> std::same_as<bool>;
+  { run.stopped() } -> std::convertible_to<bool>;
+  { run.iterations() } -> std::convertible_to<int>;
+  { run.transform() } -> std::convertible_to<Similarity3d>;
+  { run.spread() } -> std::convertible_to<double>;
+  { run.finish() } -> std::same_as<Result>;
 };
 
 }  // namespace cadfit

@@ -15,6 +15,7 @@
 #include <cmath>
 #include <cstddef>
 #include <limits>
+#include <memory>
 #include <numbers>
 #include <string>
 #include <utility>
@@ -156,145 +157,222 @@ struct Cpd {
   template <PointCloud C>
   [[nodiscard]] CpdResult solve_detailed(const C& source, const Target& target,
                                          const Similarity3d& T_initial = {}) const {
-    validate_options();
-    require_valid_cloud(source, "Cpd::solve: source");
-    const std::size_t m_count = point_count(source);
-    if (m_count < Transform::min_points)
-      throw Error(Status::too_few_points,
-                  "Cpd::solve: source has " + std::to_string(m_count) + " points, at least " +
-                      std::to_string(Transform::min_points) + " are needed");
-    const Eigen::Index n = target.points.cols();
-    if (static_cast<std::size_t>(n) < Transform::min_points)
-      throw Error(Status::too_few_points, "Cpd::solve: the prepared target has too few points");
-    if (!(T_initial.scale > 0.0) || !T_initial.rotation.allFinite() ||
-        !T_initial.translation.allFinite())
-      throw Error(Status::invalid_argument,
-                  "Cpd::solve: T_initial is not a finite similarity with s > 0");
+    const std::unique_ptr<Solve> run = begin(source, target, T_initial);
+    run->advance(options.max_iterations);
+    return run->finish_detailed();
+  }
 
-    const double D = static_cast<double>(options.dimension);
-    const double M = static_cast<double>(m_count);
-    const double N = static_cast<double>(n);
-    const Eigen::Matrix3Xd& X = target.points;
+  /// One solve in progress, run an EM iteration at a time: `begin` makes it, `advance` runs
+  /// iterations, `finish` / `finish_detailed` give the result. `solve_detailed` is `begin`,
+  /// `advance` to the end and `finish_detailed`, so a solve advanced in several calls (k
+  /// iterations, then the rest) returns the same bits as one uninterrupted solve: the state
+  /// between calls is the loop's whole state (the motion, σ², the previous likelihood, the
+  /// back end's accurate-only switch, the last good iterate). `multi_start` uses it to compare
+  /// starts part-way (`MultiStartOptions::merging`). Holds pointers to the solver and the
+  /// prepared target, which must outlive it; not thread-safe itself.
+  class Solve {
+   public:
+    /// Starts a solve of `source` from `T_initial`; throws as `solve` does.
+    template <PointCloud C>
+    Solve(const Cpd& cpd, const C& source, const Target& target, const Similarity3d& T_initial)
+        : cpd_(&cpd), target_(&target), T_initial_(T_initial) {
+      const CpdOptions& options = cpd.options;
+      cpd.validate_options();
+      require_valid_cloud(source, "Cpd::solve: source");
+      const std::size_t m_count = point_count(source);
+      if (m_count < Transform::min_points)
+        throw Error(Status::too_few_points,
+                    "Cpd::solve: source has " + std::to_string(m_count) + " points, at least " +
+                        std::to_string(Transform::min_points) + " are needed");
+      const Eigen::Index n = target.points.cols();
+      if (static_cast<std::size_t>(n) < Transform::min_points)
+        throw Error(Status::too_few_points, "Cpd::solve: the prepared target has too few points");
+      if (!(T_initial.scale > 0.0) || !T_initial.rotation.allFinite() ||
+          !T_initial.translation.allFinite())
+        throw Error(Status::invalid_argument,
+                    "Cpd::solve: T_initial is not a finite similarity with s > 0");
 
-    // Source under T_initial, then into the target's normalised frame (the target's centroid and
-    // scale for both sets, so the identity there is T_initial itself: a partial source keeps its
-    // initial placement instead of being moved onto the target's centroid).
-    Eigen::Matrix3Xd Y = to_matrix<double>(source);
-    Y = (T_initial.scale * T_initial.rotation) * Y;
-    Y.colwise() += T_initial.translation;
-    const Eigen::Vector3d mu_y = target.centroid;
-    Y.colwise() -= mu_y;
-    Y /= target.scale;
+      D_ = static_cast<double>(options.dimension);
+      M_ = static_cast<double>(m_count);
+      N_ = static_cast<double>(n);
+      const Eigen::Matrix3Xd& X = target.points;
 
-    double sigma2 = options.sigma2_initial > 0.0
-                        ? options.sigma2_initial / (target.scale * target.scale)
-                        : (M * X.squaredNorm() + N * Y.squaredNorm() -
-                           2.0 * X.rowwise().sum().dot(Y.rowwise().sum())) /
-                              (D * M * N);
-    if (!(sigma2 > 0.0) || !std::isfinite(sigma2))
-      throw Error(Status::degenerate_input,
-                  "Cpd::solve: initial sigma^2 is 0 (all points coincide)");
+      // Source under T_initial, then into the target's normalised frame (the target's centroid
+      // and scale for both sets, so the identity there is T_initial itself: a partial source
+      // keeps its initial placement instead of being moved onto the target's centroid).
+      Y_ = to_matrix<double>(source);
+      Y_ = (T_initial.scale * T_initial.rotation) * Y_;
+      Y_.colwise() += T_initial.translation;
+      Y_.colwise() -= target.centroid;
+      Y_ /= target.scale;
 
-    // Maps a normalised-frame similarity to T_target_source (composed with T_initial).
-    const auto to_target = [&](const Similarity3d& T) {
+      sigma2_ = options.sigma2_initial > 0.0
+                    ? options.sigma2_initial / (target.scale * target.scale)
+                    : (M_ * X.squaredNorm() + N_ * Y_.squaredNorm() -
+                       2.0 * X.rowwise().sum().dot(Y_.rowwise().sum())) /
+                          (D_ * M_ * N_);
+      if (!(sigma2_ > 0.0) || !std::isfinite(sigma2_))
+        throw Error(Status::degenerate_input,
+                    "Cpd::solve: initial sigma^2 is 0 (all points coincide)");
+      cpd.transform.init(state_, Y_, T_initial.scale);
+      terms_.threads = cpd.parallel.threads();
+      out_.result.transform = T_initial;
+      out_.result.status = Status::not_converged;
+      // Snapshot of the last good iterate (O(M) per iteration; the state itself may be large).
+      good_moved_ = state_.moved;
+      good_similarity_ = cpd.transform.similarity(state_, Y_);
+      good_affine_ = cpd.transform.affine(state_, Y_);
+      if constexpr (requires { state_.W; }) good_coefficients_ = state_.W;
+      good_sigma2_ = sigma2_;
+      outlier_ratio_ = options.w / (1.0 - options.w) * M_ / N_;
+    }
+    Solve(const Solve&) = delete;             ///< one solve's state: not copied
+    Solve& operator=(const Solve&) = delete;  ///< see the copy constructor
+    ~Solve() = default;                       ///< frees the working set
+
+    /// Runs at most `iterations` more EM iterations (fewer when the solve stops: converged, a
+    /// numerical failure, or the iteration budget spent). Returns whether it has stopped.
+    bool advance(int iterations) {
+      for (int k = 0; k < iterations && !stopped_; ++k) iterate();
+      return stopped_;
+    }
+    /// Whether the solve has stopped (further `advance` calls do nothing).
+    [[nodiscard]] bool stopped() const { return stopped_; }
+    /// EM iterations run so far.
+    [[nodiscard]] int iterations() const { return it_; }
+    /// The last good iterate's transform, T_target_source (the initial guess before the first).
+    [[nodiscard]] Similarity3d transform() const { return to_target(good_similarity_); }
+    /// The last good iterate's σ², target units².
+    [[nodiscard]] double spread() const { return good_sigma2_ * target_->scale * target_->scale; }
+    /// Ends the solve and returns its `Result` (as `solve`). Call once.
+    [[nodiscard]] Result finish() { return finish_detailed().result; }
+    /// Ends the solve and returns the detailed result (as `solve_detailed`). Call once.
+    [[nodiscard]] CpdResult finish_detailed() {
+      const Target& target = *target_;
+      if (out_.result.status == Status::not_converged)
+        out_.result.message = "Cpd: not converged after " +
+                              std::to_string(cpd_->options.max_iterations) +
+                              " iterations (relative likelihood change above " +
+                              std::to_string(cpd_->options.tolerance) + ")";
+      // Report the last good state.
+      out_.result.transform = to_target(good_similarity_);
+      out_.sigma2 = good_sigma2_ * target.scale * target.scale;
+      out_.result.rmse = std::sqrt(D_ * out_.sigma2);
+      out_.result.fitness =
+          terms_.Np > 0.0 && std::isfinite(terms_.Np) ? std::min(1.0, terms_.Np / N_) : 0.0;
+      out_.moved = good_moved_ * target.scale;
+      out_.moved.colwise() += target.centroid;
+      // Affine part in target units: x = scale·(A·y_n + t_n) + μx with
+      // y_n = (T_init·y − μy)/scale.
+      const Eigen::Matrix3d A = good_affine_.template leftCols<3>();
+      const Eigen::Matrix3d Ri = T_initial_.scale * T_initial_.rotation;
+      out_.linear = A * Ri;
+      out_.translation = A * (T_initial_.translation - target.centroid) +
+                         target.scale * good_affine_.col(3) + target.centroid;
+      out_.coefficients = std::move(good_coefficients_);
+      return std::move(out_);
+    }
+
+   private:
+    /// A normalised-frame similarity as T_target_source (composed with T_initial).
+    [[nodiscard]] Similarity3d to_target(const Similarity3d& T) const {
       Similarity3d out = T;
-      out.translation =
-          target.scale * T.translation + target.centroid - T.scale * T.rotation * mu_y;
-      return out * T_initial;
-    };
-
-    typename Transform::State state;
-    transform.init(state, Y, T_initial.scale);
-    GaussTerms terms;
-    terms.threads = parallel.threads();
-    CpdResult out;
-    out.result.transform = T_initial;
-    out.result.status = Status::not_converged;
-    double L_old = std::numeric_limits<double>::quiet_NaN();
-    // Snapshot of the last good iterate (O(M) per iteration; the state itself may be large).
-    Eigen::Matrix3Xd good_moved = state.moved;
-    Similarity3d good_similarity = transform.similarity(state, Y);
-    Eigen::Matrix<double, 3, 4> good_affine = transform.affine(state, Y);
-    Eigen::MatrixX3d good_coefficients;
-    if constexpr (requires { state.W; }) good_coefficients = state.W;
-    double good_sigma2 = sigma2;
-    const double outlier_ratio = options.w / (1.0 - options.w) * M / N;
-    for (int it = 1; it <= options.max_iterations; ++it) {
-      const double c = outlier_ratio * std::pow(2.0 * std::numbers::pi * sigma2, D / 2.0);
-      gauss.compute(X, state.moved, sigma2, c, terms);
-      const double L = -terms.sum_log_s + N * D / 2.0 * std::log(sigma2) + transform.penalty(state);
-      if (!std::isfinite(L) || !(terms.Np > 0.0) || !std::isfinite(terms.Np)) {
-        out.result.status = Status::numerical_failure;
-        out.result.message = "Cpd: at iteration " + std::to_string(it) +
-                             (std::isfinite(L) ? " every posterior vanished (sum of P is " +
-                                                     std::to_string(terms.Np) + ")"
-                                               : " the likelihood is not finite");
-        break;
+      out.translation = target_->scale * T.translation + target_->centroid -
+                        T.scale * T.rotation * target_->centroid;
+      return out * T_initial_;
+    }
+    void iterate() {
+      const Cpd& cpd = *cpd_;
+      const CpdOptions& options = cpd.options;
+      const Eigen::Matrix3Xd& X = target_->points;
+      const int it = ++it_;
+      if (it >= options.max_iterations) stopped_ = true;  // the budget is spent after this one
+      const double c = outlier_ratio_ * std::pow(2.0 * std::numbers::pi * sigma2_, D_ / 2.0);
+      cpd.gauss.compute(X, state_.moved, sigma2_, c, terms_);
+      const double L =
+          -terms_.sum_log_s + N_ * D_ / 2.0 * std::log(sigma2_) + cpd.transform.penalty(state_);
+      if (!std::isfinite(L) || !(terms_.Np > 0.0) || !std::isfinite(terms_.Np)) {
+        out_.result.status = Status::numerical_failure;
+        out_.result.message = "Cpd: at iteration " + std::to_string(it) +
+                              (std::isfinite(L) ? " every posterior vanished (sum of P is " +
+                                                      std::to_string(terms_.Np) + ")"
+                                                : " the likelihood is not finite");
+        stopped_ = true;
+        return;
       }
-      double new_sigma2 = transform.m_step(state, X, Y, terms, sigma2, options.dimension);
-      out.result.iterations = it;
-      if (std::isnan(new_sigma2) || !state.moved.allFinite()) {
-        out.result.status = Status::numerical_failure;
-        out.result.message = "Cpd: the M-step at iteration " + std::to_string(it) +
-                             " gave a non-finite sigma^2 or moved set";
-        break;
+      double new_sigma2 = cpd.transform.m_step(state_, X, Y_, terms_, sigma2_, options.dimension);
+      out_.result.iterations = it;
+      if (std::isnan(new_sigma2) || !state_.moved.allFinite()) {
+        out_.result.status = Status::numerical_failure;
+        out_.result.message = "Cpd: the M-step at iteration " + std::to_string(it) +
+                              " gave a non-finite sigma^2 or moved set";
+        stopped_ = true;
+        return;
       }
       bool done = false;
       if (!(new_sigma2 > options.sigma2_min)) {  // exact fit: σ² collapsed onto the guard
         new_sigma2 = options.sigma2_min;
         done = true;
       }
-      sigma2 = new_sigma2;
-      good_moved = state.moved;
-      good_similarity = transform.similarity(state, Y);
-      good_affine = transform.affine(state, Y);
-      if constexpr (requires { state.W; }) good_coefficients = state.W;
-      good_sigma2 = sigma2;
+      sigma2_ = new_sigma2;
+      good_moved_ = state_.moved;
+      good_similarity_ = cpd.transform.similarity(state_, Y_);
+      good_affine_ = cpd.transform.affine(state_, Y_);
+      if constexpr (requires { state_.W; }) good_coefficients_ = state_.W;
+      good_sigma2_ = sigma2_;
       if (options.observer) {
         IterationInfo info;
         info.iteration = it;
-        info.sigma2 = sigma2 * target.scale * target.scale;
-        info.rmse = std::sqrt(D * info.sigma2);
-        info.transform = to_target(good_similarity);
-        info.correspondences = m_count;
+        info.sigma2 = sigma2_ * target_->scale * target_->scale;
+        info.rmse = std::sqrt(D_ * info.sigma2);
+        info.transform = to_target(good_similarity_);
+        info.correspondences = static_cast<std::size_t>(M_);
         options.observer(info);
       }
-      if (std::isfinite(L_old) && std::abs(L - L_old) <= options.tolerance * std::abs(L))
+      if (std::isfinite(L_old_) && std::abs(L - L_old_) <= options.tolerance * std::abs(L))
         done = true;
-      L_old = L;
-      if (done && terms.approximate && !terms.accurate_only) {
+      L_old_ = L;
+      if (done && terms_.approximate && !terms_.accurate_only) {
         // Converged on an approximate (grid) E-step: finish on accurate ones (AutoGauss honours
         // accurate_only), with the same stopping rule between two accurate likelihoods.
-        terms.accurate_only = true;
+        terms_.accurate_only = true;
         done = false;
-        L_old = std::numeric_limits<double>::quiet_NaN();
+        L_old_ = std::numeric_limits<double>::quiet_NaN();
       }
       if (done) {
-        out.result.status = Status::ok;
-        out.result.converged = true;
-        break;
+        out_.result.status = Status::ok;
+        out_.result.converged = true;
+        stopped_ = true;
       }
     }
-    if (out.result.status == Status::not_converged)
-      out.result.message = "Cpd: not converged after " + std::to_string(options.max_iterations) +
-                           " iterations (relative likelihood change above " +
-                           std::to_string(options.tolerance) + ")";
-    // Report the last good state.
-    out.result.transform = to_target(good_similarity);
-    out.sigma2 = good_sigma2 * target.scale * target.scale;
-    out.result.rmse = std::sqrt(D * out.sigma2);
-    out.result.fitness =
-        terms.Np > 0.0 && std::isfinite(terms.Np) ? std::min(1.0, terms.Np / N) : 0.0;
-    out.moved = good_moved * target.scale;
-    out.moved.colwise() += target.centroid;
-    // Affine part in target units: x = scale·(A·y_n + t_n) + μx with y_n = (T_init·y − μy)/scale.
-    const Eigen::Matrix3d A = good_affine.template leftCols<3>();
-    const Eigen::Matrix3d Ri = T_initial.scale * T_initial.rotation;
-    out.linear = A * Ri;
-    out.translation =
-        A * (T_initial.translation - mu_y) + target.scale * good_affine.col(3) + target.centroid;
-    out.coefficients = std::move(good_coefficients);
-    return out;
+
+    const Cpd* cpd_;
+    const Target* target_;
+    Similarity3d T_initial_;
+    double D_ = 3.0, M_ = 0.0, N_ = 0.0;
+    Eigen::Matrix3Xd Y_;  // the source under T_initial, normalised frame
+    double sigma2_ = 0.0;
+    typename Transform::State state_;
+    GaussTerms terms_;
+    CpdResult out_;
+    double L_old_ = std::numeric_limits<double>::quiet_NaN();
+    Eigen::Matrix3Xd good_moved_;
+    Similarity3d good_similarity_;
+    Eigen::Matrix<double, 3, 4> good_affine_;
+    Eigen::MatrixX3d good_coefficients_;
+    double good_sigma2_ = 0.0;
+    double outlier_ratio_ = 0.0;
+    int it_ = 0;
+    bool stopped_ = false;
+  };
+
+  /// Starts a solve of `source` onto the prepared `target` from `T_initial` (T_target_source),
+  /// to be run by `Solve::advance` and ended by `Solve::finish`; `solve` in steps. Throws as
+  /// `solve` does. The solver and `target` must outlive the returned solve.
+  template <PointCloud C>
+  [[nodiscard]] std::unique_ptr<Solve> begin(const C& source, const Target& target,
+                                             const Similarity3d& T_initial = {}) const {
+    return std::make_unique<Solve>(*this, source, target, T_initial);
   }
 
  private:
@@ -325,5 +403,7 @@ using NonrigidCpd = Cpd<NonrigidTransform, AutoGauss>;
 static_assert(Registration<RigidCpd>);
 static_assert(Registration<AffineCpd>);
 static_assert(Registration<NonrigidCpd>);
+static_assert(SteppedRegistration<RigidCpd>);
+static_assert(SteppedRegistration<NonrigidCpd>);
 
 }  // namespace cadfit

@@ -739,6 +739,12 @@ inline void check_fit_options(const FitOptions& options) {
     throw Error(Status::invalid_argument, "fit_detection: duel_search_turns must be in [0, 16]");
   if (!(options.axis_search_deg >= 0.0 && options.axis_search_deg <= 90.0))
     throw Error(Status::invalid_argument, "fit_detection: axis_search_deg must be in [0, 90]");
+  if (options.multi_start.merging) {
+    check_merging(*options.multi_start.merging, "fit_detection");
+    if (options.multi_start.halving || options.multi_start.stop_at_score)
+      throw Error(Status::invalid_argument,
+                  "fit_detection: merging does not combine with halving or stop_at_score");
+  }
   if (options.cross_starts < 0 || options.turn_starts < 0 || options.axis_turns < 0 ||
       options.flip_starts < 0 || options.flip_turns < 1)
     throw Error(

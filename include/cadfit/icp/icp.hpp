@@ -195,9 +195,9 @@ struct Icp {
   template <PointCloud C>
   [[nodiscard]] Result solve(const C& source, const Target& target,
                              const Similarity3d& T_initial = {}) const {
-    validate(target);
-    require_valid_cloud(source, "ICP source");
-    return run(detail::morton_ordered(source), target, T_initial);
+    const std::unique_ptr<Solve> run = begin(source, target, T_initial);
+    run->advance(options.max_iterations);
+    return run->finish();
   }
 
   /// Prepares `target` and solves (one-off use).
@@ -514,101 +514,165 @@ struct Icp {
     return AndersonChart{T, w.source_centroid, extent > 0.0 ? extent : 1.0};
   }
 
-  Result run(const Eigen::Matrix3Xd& src, const Target& target,
-             const Similarity3d& T_initial) const {
-    Workspace w = make_workspace(src);
-    Similarity3d T = T_initial;
-    Result result;
-    result.transform = T;
-    result.status = Status::not_converged;
-    double previous_rmse = std::numeric_limits<double>::infinity();
-    Convergence::State convergence;
-    // Anderson acceleration: the mixer, its chart, and what to fall back to when an accelerated
-    // iterate is worse than the last accepted one (the plain step from that one).
-    const bool accelerate = options.anderson.enabled;
-    detail::AndersonMixer mixer;
-    mixer.reset(options.anderson.history);
-    AndersonChart chart = chart_at(w, T);
-    bool accelerated = false;
-    Similarity3d fallback = T;
-    double accepted_error = std::numeric_limits<double>::infinity();
-    const auto reject = [&](int it, double rmse, std::size_t accepted) {
-      T = fallback;
-      accelerated = false;
-      mixer.reset(options.anderson.history);
-      chart = chart_at(w, T);
-      if (options.observer) options.observer(IterationInfo{it, rmse, T, accepted, 0.0});
-    };
-    for (int it = 1; it <= options.max_iterations; ++it) {
-      auto [sums, pass] = correspond(w, target, T);
-      result.iterations = it;
-      result.rmse = pass.rmse;
-      result.fitness = pass.fitness;
+ public:
+  /// One solve in progress, run an iteration at a time: `begin` makes it, `advance` runs
+  /// iterations, `finish` gives the `Result`. `solve` is `begin`, `advance` to the end and
+  /// `finish`, so a solve advanced in several calls (k iterations, then the rest) returns the
+  /// same bits as one uninterrupted solve: the state between calls is the whole state of the
+  /// loop (pose, matches that warm-start the next search, convergence counters, Anderson history).
+  /// `multi_start` uses it to compare starts part-way (`MultiStartOptions::merging`). Holds
+  /// pointers to the solver and the prepared target, which must outlive it; not thread-safe
+  /// itself (distinct solves run concurrently).
+  class Solve {
+   public:
+    /// Starts a solve of `source` (Morton-ordered here, as `solve` does) from `T_initial`.
+    Solve(const Icp& icp, const Target& target, Eigen::Matrix3Xd&& source,
+          const Similarity3d& T_initial)
+        : icp_(&icp),
+          target_(&target),
+          src_(std::move(source)),
+          w_(icp.make_workspace(src_)),
+          T_(T_initial),
+          chart_(chart_at(w_, T_initial)),
+          fallback_(T_initial) {
+      result_.transform = T_;
+      result_.status = Status::not_converged;
+      mixer_.reset(icp.options.anderson.history);
+    }
+    Solve(const Solve&) = delete;             ///< holds its workspace's source: not copied
+    Solve& operator=(const Solve&) = delete;  ///< see the copy constructor
+    ~Solve() = default;                       ///< frees the working set
+
+    /// Runs at most `iterations` more iterations (fewer when the solve stops: converged, a
+    /// failure, or the iteration budget spent). Returns whether it has stopped.
+    bool advance(int iterations) {
+      for (int k = 0; k < iterations && !stopped_; ++k) iterate();
+      return stopped_;
+    }
+    /// Whether the solve has stopped (further `advance` calls do nothing).
+    [[nodiscard]] bool stopped() const { return stopped_; }
+    /// Iterations run so far.
+    [[nodiscard]] int iterations() const { return it_; }
+    /// The pose the next iteration starts from (T_target_source; with Anderson acceleration the
+    /// accelerated iterate).
+    [[nodiscard]] const Similarity3d& transform() const { return T_; }
+    /// The spread of the correspondences: 0 for ICP (CPD reports its σ²); for `multi_start`'s
+    /// comparison of two solves.
+    [[nodiscard]] double spread() const { return 0.0; }
+    /// Ends the solve (one more matching pass for the final RMSE and fitness unless it failed)
+    /// and returns its result. Call once.
+    [[nodiscard]] Result finish() {
+      if (failed_) return std::move(result_);
+      if (accelerated_) T_ = fallback_;
+      icp_->finish(result_, w_, *target_, T_);
+      return std::move(result_);
+    }
+
+   private:
+    void stop_failed(Status status, std::string message) {
+      fail(result_, status, std::move(message), T_);
+      stopped_ = failed_ = true;
+    }
+    void reject(double rmse, std::size_t accepted) {
+      T_ = fallback_;
+      accelerated_ = false;
+      mixer_.reset(icp_->options.anderson.history);
+      chart_ = chart_at(w_, T_);
+      if (icp_->options.observer)
+        icp_->options.observer(IterationInfo{it_, rmse, T_, accepted, 0.0});
+    }
+    void iterate() {
+      const Icp& icp = *icp_;
+      const IcpOptions& options = icp.options;
+      const int it = ++it_;
+      if (it >= options.max_iterations) stopped_ = true;  // the budget is spent after this one
+      auto [sums, pass] = icp.correspond(w_, *target_, T_);
+      result_.iterations = it;
+      result_.rmse = pass.rmse;
+      result_.fitness = pass.fitness;
       // Safeguard: an accelerated iterate that raised the error (or lost the correspondences)
       // is dropped for the plain step it was mixed from.
-      if (accelerated && (pass.accepted < 3 || !(pass.error <= accepted_error))) {
-        reject(it, pass.rmse, pass.accepted);
-        continue;
+      if (accelerated_ && (pass.accepted < 3 || !(pass.error <= accepted_error_))) {
+        reject(pass.rmse, pass.accepted);
+        return;
       }
       if (pass.accepted < 3)
-        return fail(
-            result, Status::no_correspondences,
+        return stop_failed(
+            Status::no_correspondences,
             "ICP: " + std::to_string(pass.accepted) + " correspondences accepted at iteration " +
                 std::to_string(it) + " (max_correspondence_distance " +
-                std::to_string(options.max_correspondence_distance) + "), at least 3 are needed",
-            T);
+                std::to_string(options.max_correspondence_distance) + "), at least 3 are needed");
       Similarity3d next;
       try {
-        next = estimator.update(sums, T);
+        next = icp.estimator.update(sums, T_);
       } catch (const Error& e) {
-        if (accelerated) {
-          reject(it, pass.rmse, pass.accepted);
-          continue;
-        }
+        if (accelerated_) return reject(pass.rmse, pass.accepted);
         // The estimator names what went wrong (degenerate_input, too_few_points, ...): keep it.
-        return fail(result, e.status(), "ICP iteration " + std::to_string(it) + ": " + e.what(), T);
+        return stop_failed(e.status(), "ICP iteration " + std::to_string(it) + ": " + e.what());
       }
       if (!finite_similarity(next)) {
-        if (accelerated) {
-          reject(it, pass.rmse, pass.accepted);
-          continue;
-        }
-        return fail(result, Status::numerical_failure,
-                    "ICP iteration " + std::to_string(it) +
-                        ": the estimator's step is not a finite similarity with s > 0",
-                    T);
+        if (accelerated_) return reject(pass.rmse, pass.accepted);
+        return stop_failed(Status::numerical_failure,
+                           "ICP iteration " + std::to_string(it) +
+                               ": the estimator's step is not a finite similarity with s > 0");
       }
-      const bool done = options.convergence.update(convergence, measure(w, T, next, pass.error)) ||
-                        legacy_converged(T, next, pass.rmse, previous_rmse);
-      previous_rmse = pass.rmse;
-      accepted_error = pass.error;
-      accelerated = false;
-      if (accelerate && !done) {
-        detail::AndersonMixer::Vector x = mixer.mix(chart.to_params(T), chart.to_params(next));
-        if constexpr (requires { estimator.bounds; }) chart.clamp_scale(x, estimator.bounds);
-        const Similarity3d mixed = chart.from_params(x);
-        fallback = next;
-        if (mixer.mixed() && finite_similarity(mixed)) {
-          T = mixed;
-          accelerated = true;
+      const bool done =
+          options.convergence.update(convergence_, measure(w_, T_, next, pass.error)) ||
+          icp.legacy_converged(T_, next, pass.rmse, previous_rmse_);
+      previous_rmse_ = pass.rmse;
+      accepted_error_ = pass.error;
+      accelerated_ = false;
+      if (options.anderson.enabled && !done) {
+        detail::AndersonMixer::Vector x = mixer_.mix(chart_.to_params(T_), chart_.to_params(next));
+        if constexpr (requires { icp.estimator.bounds; })
+          chart_.clamp_scale(x, icp.estimator.bounds);
+        const Similarity3d mixed = chart_.from_params(x);
+        fallback_ = next;
+        if (mixer_.mixed() && finite_similarity(mixed)) {
+          T_ = mixed;
+          accelerated_ = true;
         } else {
-          T = next;
+          T_ = next;
         }
       } else {
-        T = next;
+        T_ = next;
       }
-      if (options.observer) options.observer(IterationInfo{it, pass.rmse, T, pass.accepted, 0.0});
+      if (options.observer) options.observer(IterationInfo{it, pass.rmse, T_, pass.accepted, 0.0});
       if (done) {
-        result.converged = true;
-        result.status = Status::ok;
-        break;
+        result_.converged = true;
+        result_.status = Status::ok;
+        stopped_ = true;
       }
     }
-    // A budget that ran out on an accelerated iterate returns the plain step it came from, whose
-    // error is known not to exceed the last accepted one's (point-to-point).
-    if (accelerated) T = fallback;
-    finish(result, w, target, T);
-    return result;
+
+    const Icp* icp_;
+    const Target* target_;
+    Eigen::Matrix3Xd src_;  // before `w_`, which refers to it
+    Workspace w_;
+    Similarity3d T_;
+    Result result_;
+    int it_ = 0;
+    bool stopped_ = false, failed_ = false;
+    double previous_rmse_ = std::numeric_limits<double>::infinity();
+    Convergence::State convergence_;
+    // Anderson acceleration: the mixer, its chart, and what to fall back to when an accelerated
+    // iterate is worse than the last accepted one (the plain step from that one).
+    detail::AndersonMixer mixer_;
+    AndersonChart chart_;
+    bool accelerated_ = false;
+    Similarity3d fallback_;
+    double accepted_error_ = std::numeric_limits<double>::infinity();
+  };
+
+  /// Starts a solve of `source` onto the prepared `target` from `T_initial` (T_target_source),
+  /// to be run by `Solve::advance` and ended by `Solve::finish`; `solve` in steps. Throws as
+  /// `solve` does. The solver and `target` must outlive the returned solve.
+  template <PointCloud C>
+  [[nodiscard]] std::unique_ptr<Solve> begin(const C& source, const Target& target,
+                                             const Similarity3d& T_initial = {}) const {
+    validate(target);
+    require_valid_cloud(source, "ICP source");
+    return std::make_unique<Solve>(*this, target, detail::morton_ordered(source), T_initial);
   }
 };
 
@@ -639,5 +703,6 @@ using TrimmedIcp = Icp<PointToPoint, KdTreeMatcher, Trimmed>;
 
 static_assert(Registration<PointToPointIcp>);
 static_assert(Registration<ScaleIcp>);
+static_assert(SteppedRegistration<ScaleIcp>);
 
 }  // namespace cadfit

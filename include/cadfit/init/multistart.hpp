@@ -20,12 +20,14 @@
 #include <cstddef>
 #include <limits>
 #include <memory>
+#include <numbers>
 #include <optional>
 #include <string>
 #include <type_traits>
 #include <vector>
 
 #include <Eigen/Core>
+#include <Eigen/Geometry>
 
 #include "cadfit/cloud/cloud.hpp"
 #include "cadfit/cloud/similarity.hpp"
@@ -78,6 +80,39 @@ struct HalvingSchedule {
   double catch_up_ratio = 0.5;
 };
 
+/// Merging of starts that coincide, an option of `multi_start` (solvers that run in steps,
+/// `SteppedRegistration`: ICP, scale-ICP, CPD).
+///
+/// The starts of one model fall into a few basins, and after a few iterations the starts of a
+/// basin sit at one pose and follow one path. Every start runs `every` iterations at a time, all
+/// in lockstep; after each such phase, a start still running whose pose agrees with an earlier
+/// start's (lower index, not itself merged; running or stopped) within every tolerance below is
+/// stopped and merged into it. A survivor runs to its end exactly as it would alone (its state is
+/// never touched), so its result is the unmerged solve's, bit for bit; a merged start reports
+/// its survivor's result and score and names it (`Start::merged_into`). Decisions are taken
+/// after each phase has run to the end, in index order, so the result is the same for any
+/// thread count. Two poses agree when the rotation between them is below `rotation_deg`, the
+/// source's centroid lands within `translation` × (the source's RMS radius × scale) of itself,
+/// the scales differ by less than `scale` (relative) and, for CPD, the variances σ² by less than
+/// `spread` (relative).
+struct StartMerging {
+  int every = 5;              ///< iterations between comparisons (≥ 1)
+  double rotation_deg = 1.0;  ///< rotation tolerance, degrees (> 0)
+  double translation = 0.01;  ///< translation tolerance, relative to the source's extent (> 0)
+  double scale = 0.01;        ///< scale tolerance, relative (> 0)
+  double spread = 0.05;       ///< σ² tolerance, relative (> 0; ICP's σ² is 0)
+  /// When set (a unit axis of the target frame, through its origin): poses that differ by a
+  /// turn Q about it also coincide (the axis direction under the two rotations within
+  /// `rotation_deg`, the source's centroid of one within `translation` of the other's turned by
+  /// Q), and a start merged so reports its survivor's result turned by Q, T_target_source =
+  /// Q·T_survivor, scored at that pose (RMSE, fitness and status the survivor's). For a target
+  /// that is a body of revolution about the axis (a library model's z axis, the up axis of the
+  /// class convention, for cups and bottles) the turned solve is the survivor's solve carried by
+  /// the symmetry; for a target that is only about symmetric (a mug: its handle) it is an
+  /// approximation. None (the default): only poses that agree coincide.
+  std::optional<Eigen::Vector3d> turn_axis{};
+};
+
 /// Settings of `multi_start`.
 struct MultiStartOptions {
   /// Initial rotations (applied to the centred source). Default: the 24 of the cube group.
@@ -111,6 +146,10 @@ struct MultiStartOptions {
   /// being solved to the end on all points. Off by default: it trades a small risk of dropping
   /// the winning start early for about a fifth of the work.
   std::optional<HalvingSchedule> halving{};
+  /// When set, starts that coincide part-way are merged (see `StartMerging`): the survivors'
+  /// results are the unmerged solves', the merged starts report theirs. Off by default (the
+  /// same bits). Not with `halving` or `stop_at_score`.
+  std::optional<StartMerging> merging{};
 };
 
 /// One start of the multi-start driver.
@@ -127,6 +166,10 @@ struct Start {
   bool finished = true;
   /// Halving rounds this start took part in (0 without a schedule).
   int rounds = 0;
+  /// With `MultiStartOptions::merging`: the rotation index of the start this one coincided with
+  /// part-way and was merged into (its result and score are that start's); none when it ran to
+  /// its own end.
+  std::optional<std::size_t> merged_into{};
 };
 
 /// All starts, ranked: finished starts by score (descending; ties by rotation index), then the
@@ -178,6 +221,50 @@ inline void check_halving(const HalvingSchedule& h) {
     bad("catch_up_ratio must be in [0, 1]");
 }
 
+/// Throws `Error` (invalid_argument) naming the first setting of `m` out of its range.
+inline void check_merging(const StartMerging& m, const char* who = "multi_start") {
+  const auto bad = [who](const char* what) {
+    throw Error(Status::invalid_argument, std::string(who) + ": merging " + what);
+  };
+  if (m.every < 1) bad("every must be >= 1");
+  if (!(m.rotation_deg > 0.0 && m.rotation_deg < 180.0)) bad("rotation_deg must be in (0, 180)");
+  if (!(m.translation > 0.0) || !std::isfinite(m.translation))
+    bad("translation must be finite and > 0");
+  if (!(m.scale > 0.0) || !std::isfinite(m.scale)) bad("scale must be finite and > 0");
+  if (!(m.spread > 0.0) || !std::isfinite(m.spread)) bad("spread must be finite and > 0");
+  if (m.turn_axis && !(m.turn_axis->allFinite() && m.turn_axis->norm() > 0.0))
+    bad("turn_axis must be finite and non-zero");
+}
+
+/// Whether poses `a` and `b` (T_target_source) of a source with centroid `c` and RMS radius
+/// `radius` agree within `m`'s tolerances, with variances `va`, `vb` (0 for ICP): the turn Q of
+/// the target frame with b ≈ Q·a (the identity without `StartMerging::turn_axis`), or none.
+[[nodiscard]] inline std::optional<Eigen::Matrix3d> starts_coincide(
+    const StartMerging& m, const Similarity3d& a, double va, const Similarity3d& b, double vb,
+    const Eigen::Vector3d& c, double radius) {
+  const double mean_scale = 0.5 * (a.scale + b.scale);
+  if (!(std::abs(a.scale - b.scale) <= m.scale * mean_scale)) return std::nullopt;
+  if (!(std::abs(va - vb) <= m.spread * 0.5 * (va + vb))) return std::nullopt;
+  const double cos_tolerance = std::cos(m.rotation_deg * std::numbers::pi / 180.0);
+  Eigen::Matrix3d Q = Eigen::Matrix3d::Identity();
+  if (m.turn_axis) {
+    const Eigen::Vector3d axis = m.turn_axis->normalized();
+    if (!((a.rotation.transpose() * axis).dot(b.rotation.transpose() * axis) >= cos_tolerance))
+      return std::nullopt;
+    const Eigen::Matrix3d delta = b.rotation * a.rotation.transpose();
+    const Eigen::Vector3d w(delta(2, 1) - delta(1, 2), delta(0, 2) - delta(2, 0),
+                            delta(1, 0) - delta(0, 1));
+    const double angle =
+        std::atan2(0.5 * axis.dot(w), 0.5 * (delta.trace() - axis.dot(delta * axis)));
+    Q = Eigen::AngleAxisd(angle, axis).toRotationMatrix();
+  } else {
+    const double cos_angle = 0.5 * ((a.rotation * b.rotation.transpose()).trace() - 1.0);
+    if (!(cos_angle >= cos_tolerance)) return std::nullopt;
+  }
+  if (!((b * c - Q * (a * c)).norm() <= m.translation * radius * mean_scale)) return std::nullopt;
+  return Q;
+}
+
 /// n columns of `x` evenly strided over its order (column ⌊(2k+1)·N / 2n⌋ for k < n ≤ N).
 inline Eigen::Matrix3Xd strided_columns(const Eigen::Matrix3Xd& x, std::size_t n) {
   const auto N = static_cast<std::size_t>(x.cols());
@@ -202,6 +289,99 @@ const Eigen::Matrix3Xd& indexed_points(const TargetIndex& index,
       storage->col(static_cast<Eigen::Index>(i)) = index_point(index, i);
     return *storage;
   }
+}
+}  // namespace detail
+
+namespace detail {
+/// The starts of `multi_start` with `options.merging` (see `StartMerging`): `starts` holds each
+/// start's `initial` and `rotation_index`; fills in every result and score.
+template <SteppedRegistration Solver, SearchIndex TargetIndex>
+void merged_starts(const Solver& solver, const Eigen::Matrix3Xd& src,
+                   const typename Solver::Target& target, const TargetIndex& target_points,
+                   const MultiStartOptions& options, int threads, std::vector<Start>& starts) {
+  const StartMerging& mg = *options.merging;
+  const std::size_t count = starts.size();
+  const Eigen::Vector3d c = src.rowwise().mean();
+  const double radius =
+      std::sqrt((src.colwise() - c).squaredNorm() / static_cast<double>(src.cols()));
+  std::vector<std::unique_ptr<typename Solver::Solve>> runs(count);
+  std::vector<std::size_t> into(count, count);  // the survivor a start was merged into
+  std::vector<Eigen::Matrix3d> turn(count, Eigen::Matrix3d::Identity());  // T_start ≈ turn·T_into
+  const auto failed = [&](std::size_t i, const Error& e) {
+    runs[i].reset();
+    starts[i].result = Result{};
+    starts[i].result.transform = starts[i].initial;
+    starts[i].result.status = e.status();
+    starts[i].result.message = e.what();
+    starts[i].score = 0.0;
+  };
+  parallel_for(threads, static_cast<std::ptrdiff_t>(count), [&](std::ptrdiff_t k) {
+    const auto i = static_cast<std::size_t>(k);
+    try {
+      runs[i] = solver.begin(src, target, starts[i].initial);
+    } catch (const Error& e) {
+      failed(i, e);
+    }
+  });
+  std::vector<std::size_t> running;
+  for (;;) {
+    running.clear();
+    for (std::size_t i = 0; i < count; ++i)
+      if (runs[i] && into[i] == count && !runs[i]->stopped()) running.push_back(i);
+    if (running.empty()) break;
+    parallel_for(threads, static_cast<std::ptrdiff_t>(running.size()), [&](std::ptrdiff_t k) {
+      const std::size_t i = running[static_cast<std::size_t>(k)];
+      try {
+        runs[i]->advance(mg.every);
+      } catch (const Error& e) {
+        failed(i, e);
+      }
+    });
+    for (const std::size_t j : running) {
+      if (!runs[j] || runs[j]->stopped()) continue;
+      const Similarity3d Tj = runs[j]->transform();
+      const double vj = runs[j]->spread();
+      for (std::size_t i = 0; i < j; ++i) {
+        if (!runs[i] || into[i] != count) continue;
+        const std::optional<Eigen::Matrix3d> Q =
+            starts_coincide(mg, runs[i]->transform(), runs[i]->spread(), Tj, vj, c, radius);
+        if (!Q) continue;
+        into[j] = i;
+        turn[j] = *Q;
+        runs[j].reset();
+        break;
+      }
+    }
+  }
+  parallel_for(threads, static_cast<std::ptrdiff_t>(count), [&](std::ptrdiff_t k) {
+    const auto i = static_cast<std::size_t>(k);
+    if (!runs[i]) return;
+    try {
+      starts[i].result = runs[i]->finish();
+      starts[i].score =
+          source_inlier_rate(src, target_points, starts[i].result.transform, options.score_epsilon);
+    } catch (const Error& e) {
+      failed(i, e);
+    }
+    runs[i].reset();
+  });
+  parallel_for(threads, static_cast<std::ptrdiff_t>(count), [&](std::ptrdiff_t k) {
+    const auto j = static_cast<std::size_t>(k);
+    if (into[j] == count) return;
+    Eigen::Matrix3d Q = turn[j];
+    std::size_t root = into[j];
+    for (; into[root] != count; root = into[root]) Q = Q * turn[root];
+    Start& st = starts[j];
+    st.result = starts[root].result;
+    st.merged_into = starts[root].rotation_index;
+    if (!mg.turn_axis) {
+      st.score = starts[root].score;
+      return;
+    }
+    st.result.transform.rotation = Q * st.result.transform.rotation;
+    st.result.transform.translation = Q * st.result.transform.translation;
+    st.score = source_inlier_rate(src, target_points, st.result.transform, options.score_epsilon);
+  });
 }
 }  // namespace detail
 
@@ -240,7 +420,9 @@ template <bool EstimatesScale>
 /// everything; solves run concurrently (Registration solvers are const-callable). Results are
 /// identical for any thread count (unless `stop_at_score` is set). With `options.halving`,
 /// starts race by successive halving first (see `HalvingSchedule`), and `stop_at_score` applies
-/// to the survivors' final solves.
+/// to the survivors' final solves. With `options.merging` (solvers that run in steps,
+/// `SteppedRegistration`; not with `halving` or `stop_at_score`, which throw) starts that
+/// coincide part-way are merged (see `StartMerging`); every start is still returned.
 template <Registration Solver, PointCloud Source, SearchIndex TargetIndex>
 [[nodiscard]] MultiStartResult multi_start(const Solver& solver, const Source& source,
                                            const typename Solver::Target& target,
@@ -312,6 +494,23 @@ template <Registration Solver, PointCloud Source, SearchIndex TargetIndex>
   for (std::size_t i = 0; i < count; ++i) {
     starts[i].rotation_index = i;
     starts[i].initial = initials[i];
+  }
+  if (options.merging) {
+    detail::check_merging(*options.merging);
+    if (options.halving || options.stop_at_score)
+      throw Error(Status::invalid_argument,
+                  "multi_start: merging does not combine with halving or stop_at_score");
+    if constexpr (SteppedRegistration<Solver>) {
+      detail::merged_starts(use, src, target, target_points, options, threads, starts);
+      out.starts = std::move(starts);
+      std::stable_sort(out.starts.begin(), out.starts.end(), [](const Start& a, const Start& b) {
+        return a.score > b.score || (a.score == b.score && a.rotation_index < b.rotation_index);
+      });
+      return out;
+    } else {
+      throw Error(Status::invalid_argument,
+                  "multi_start: merging needs a solver that runs in steps (SteppedRegistration)");
+    }
   }
   std::vector<std::size_t> alive(count);
   for (std::size_t i = 0; i < count; ++i) alive[i] = i;

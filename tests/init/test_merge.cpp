@@ -1,0 +1,282 @@
+// Solves in steps (`Icp::begin`, `Cpd::begin`) against the uninterrupted solve, and the merging
+// of starts that coincide (MultiStartOptions::merging) against the driver without it: a survivor's
+// result is the unmerged solve's, bit for bit.
+#include <numbers>
+
+#include <cadfit/cpd/cpd.hpp>
+#include <cadfit/icp/icp.hpp>
+#include <cadfit/init/multistart.hpp>
+#include "support/catch.hpp"
+#include "support/random.hpp"
+#include "support/transform.hpp"
+
+namespace {
+using cadfit::Similarity3d;
+constexpr double degree = std::numbers::pi / 180.0;
+
+/// An asymmetric "CAD model" and a scan of it sampled independently, posed by truth⁻¹ (so
+/// T_model_scan = truth).
+struct Problem {
+  Eigen::Matrix3Xd model, scan;
+  Similarity3d truth;
+};
+Problem make_problem(std::uint64_t seed, int model_points, int scan_points) {
+  std::mt19937_64 rng(seed);
+  Problem p;
+  p.model = cadfit_test::asymmetric_surface(rng, model_points);
+  p.truth = {cadfit_test::uniform_rotation(rng), cadfit_test::random_cloud(rng, 1).col(0),
+             cadfit_test::uniform(rng, 0.5, 2.0)};
+  p.scan = cadfit_test::apply(p.truth.inverse(), cadfit_test::asymmetric_surface(rng, scan_points));
+  return p;
+}
+
+/// `T` turned by `angle` about `axis` (model frame, about the model origin).
+Similarity3d turned(const Similarity3d& T, double angle, const Eigen::Vector3d& axis) {
+  Similarity3d out = T;
+  const Eigen::Matrix3d R = Eigen::AngleAxisd(angle, axis.normalized()).toRotationMatrix();
+  out.rotation = R * T.rotation;
+  out.translation = R * T.translation;
+  return out;
+}
+
+void check_same_bits(const cadfit::Result& a, const cadfit::Result& b) {
+  CHECK(a.transform.matrix() == b.transform.matrix());
+  CHECK(a.iterations == b.iterations);
+  CHECK(a.converged == b.converged);
+  CHECK(a.status == b.status);
+  CHECK(a.rmse == b.rmse);
+  CHECK(a.fitness == b.fitness);
+}
+
+template <class Solver>
+void check_stepped(const Solver& solver, const Problem& p, const Similarity3d& from, int k) {
+  const auto target = solver.prepare(p.model);
+  const cadfit::Result whole = solver.solve(p.scan, target, from);
+  const auto run = solver.begin(p.scan, target, from);
+  const bool stopped = run->advance(k);
+  CHECK(run->iterations() == std::min(k, whole.iterations));
+  CHECK(stopped == (k >= whole.iterations));
+  run->advance(1000000);
+  CHECK(run->stopped());
+  check_same_bits(run->finish(), whole);
+}
+
+cadfit::StartMerging loose_merging(int every) {
+  cadfit::StartMerging m;
+  m.every = every;
+  m.rotation_deg = 2.0;
+  m.translation = m.scale = 0.02;
+  m.spread = 0.1;
+  return m;
+}
+}  // namespace
+
+TEST_CASE("a solve advanced in steps is the uninterrupted solve, bit for bit", "[init][merge]") {
+  const Problem p = make_problem(31, 800, 300);
+  const Similarity3d from = turned(p.truth, 20.0 * degree, {1.0, 2.0, 0.5});
+  SECTION("scale-ICP") {
+    cadfit::ScaleIcp sicp;
+    sicp.estimator.bounds = {0.05, 20.0};
+    for (const int k : {1, 3, 7}) check_stepped(sicp, p, from, k);
+  }
+  SECTION("scale-ICP with Anderson acceleration") {
+    cadfit::ScaleIcp sicp;
+    sicp.estimator.bounds = {0.05, 20.0};
+    sicp.options.anderson.enabled = true;
+    for (const int k : {1, 4, 9}) check_stepped(sicp, p, from, k);
+  }
+  SECTION("an iteration budget smaller than the first step") {
+    cadfit::PointToPointIcp icp;
+    icp.options.max_iterations = 2;
+    check_stepped(icp, p, from, 5);
+  }
+  SECTION("rigid CPD with scale") {
+    cadfit::RigidCpd cpd;
+    cpd.options.max_iterations = 60;
+    for (const int k : {1, 5, 12}) check_stepped(cpd, p, from, k);
+  }
+}
+
+TEST_CASE("starts in one basin are merged; the survivor's result is the unmerged solve's",
+          "[init][merge]") {
+  const Problem p = make_problem(77, 1200, 400);
+  cadfit::ScaleIcp sicp;
+  sicp.estimator.bounds = {0.05, 20.0};
+  sicp.options.max_iterations = 80;
+  const auto target = sicp.prepare(p.model);
+  cadfit::MultiStartOptions plain;
+  plain.score_epsilon = 0.06 / p.truth.scale;
+  plain.threads = 1;
+  // Starts 0 and 1: 10° off the truth and 0.3° apart (one basin); start 2: upside down
+  // (another).
+  plain.initial_guesses = {turned(p.truth, 10.0 * degree, {0.0, 0.0, 1.0}),
+                           turned(p.truth, 10.3 * degree, {0.0, 0.0, 1.0}),
+                           turned(p.truth, 180.0 * degree, {1.0, 0.0, 0.0})};
+  cadfit::MultiStartOptions merged = plain;
+  merged.merging = loose_merging(2);
+  const auto unmerged = cadfit::multi_start(sicp, p.scan, target, plain);
+  const auto with = cadfit::multi_start(sicp, p.scan, target, merged);
+  const auto find = [](const cadfit::MultiStartResult& r, std::size_t index) {
+    for (const auto& s : r.starts)
+      if (s.rotation_index == index) return s;
+    FAIL("start " << index << " missing");
+    return cadfit::Start{};
+  };
+  REQUIRE(with.starts.size() == 3);
+  const cadfit::Start a = find(with, 0), b = find(with, 1), c = find(with, 2);
+  const cadfit::Start a0 = find(unmerged, 0), c0 = find(unmerged, 2);
+  // The upside-down start ends in another basin without merging (so the case means something).
+  REQUIRE(cadfit::rotation_distance(c0.result.transform.rotation, a0.result.transform.rotation) >
+          30.0 * degree);
+  CHECK_FALSE(a.merged_into.has_value());
+  REQUIRE(b.merged_into.has_value());
+  CHECK(*b.merged_into == 0);
+  CHECK_FALSE(c.merged_into.has_value());
+  check_same_bits(a.result, a0.result);
+  CHECK(a.score == a0.score);
+  check_same_bits(c.result, c0.result);
+  CHECK(c.score == c0.score);
+  // The merged start reports its survivor's result; both are at the truth.
+  check_same_bits(b.result, a.result);
+  CHECK(b.score == a.score);
+  // (The sparse scan leaves a valley of a few degrees about the optimum: 1.9° with clang -O1,
+  // 3.5° with the release g++.)
+  CHECK(cadfit::rotation_distance(a.result.transform.rotation, p.truth.rotation) < 6.0 * degree);
+  CHECK(a.score > c.score);
+  // Thread count does not change what is merged.
+  cadfit::MultiStartOptions two = merged;
+  two.threads = 2;
+  const auto par = cadfit::multi_start(sicp, p.scan, target, two);
+  REQUIRE(par.starts.size() == with.starts.size());
+  for (std::size_t k = 0; k < par.starts.size(); ++k) {
+    CHECK(par.starts[k].rotation_index == with.starts[k].rotation_index);
+    CHECK(par.starts[k].merged_into == with.starts[k].merged_into);
+    check_same_bits(par.starts[k].result, with.starts[k].result);
+  }
+}
+
+TEST_CASE("CPD starts in one basin are merged, their survivor unchanged", "[init][merge]") {
+  const Problem p = make_problem(5, 300, 200);
+  cadfit::RigidCpd cpd;
+  cpd.options.max_iterations = 80;
+  const auto target = cpd.prepare(p.model);
+  const cadfit::KdTree<double> tree(p.model);
+  cadfit::MultiStartOptions plain;
+  plain.score_epsilon = 0.1 / p.truth.scale;
+  plain.threads = 1;
+  plain.initial_guesses = {turned(p.truth, 5.0 * degree, {0.0, 1.0, 0.0}),
+                           turned(p.truth, -5.0 * degree, {0.0, 1.0, 0.0})};
+  cadfit::MultiStartOptions merged = plain;
+  merged.merging = loose_merging(5);
+  const auto unmerged = cadfit::multi_start(cpd, p.scan, target, tree, plain);
+  const auto with = cadfit::multi_start(cpd, p.scan, target, tree, merged);
+  REQUIRE(with.starts.size() == 2);
+  const cadfit::Start& first = with.starts[0].rotation_index == 0 ? with.starts[0] : with.starts[1];
+  const cadfit::Start& second =
+      with.starts[0].rotation_index == 0 ? with.starts[1] : with.starts[0];
+  const cadfit::Start& first0 =
+      unmerged.starts[0].rotation_index == 0 ? unmerged.starts[0] : unmerged.starts[1];
+  CHECK_FALSE(first.merged_into.has_value());
+  REQUIRE(second.merged_into.has_value());
+  CHECK(*second.merged_into == 0);
+  check_same_bits(first.result, first0.result);
+  check_same_bits(second.result, first.result);
+}
+
+TEST_CASE("merging: bad settings and combinations throw", "[init][merge]") {
+  const Problem p = make_problem(9, 300, 100);
+  cadfit::PointToPointIcp icp;
+  const auto target = icp.prepare(p.model);
+  cadfit::MultiStartOptions o;
+  o.score_epsilon = 0.06;
+  const auto refused = [&](const cadfit::MultiStartOptions& bad) {
+    CHECK_THROWS_AS((void)cadfit::multi_start(icp, p.scan, target, bad), cadfit::Error);
+  };
+  cadfit::StartMerging m;
+  m.every = 0;
+  o.merging = m;
+  refused(o);
+  m = {};
+  m.rotation_deg = 0.0;
+  o.merging = m;
+  refused(o);
+  m = {};
+  m.translation = -1.0;
+  o.merging = m;
+  refused(o);
+  m = {};
+  m.spread = std::numeric_limits<double>::quiet_NaN();
+  o.merging = m;
+  refused(o);
+  o.merging = cadfit::StartMerging{};
+  o.halving = cadfit::HalvingSchedule{};
+  refused(o);
+  o.halving.reset();
+  o.stop_at_score = 0.5;
+  refused(o);
+  o.stop_at_score.reset();
+  CHECK_NOTHROW((void)cadfit::multi_start(icp, p.scan, target, o));
+}
+
+TEST_CASE("with a turn axis, starts a turn apart on a body of revolution are merged, turned",
+          "[init][merge]") {
+  // A vase about the model's z axis (radius varying with height, and a base), and a partial scan
+  // of it (the half facing +x, resampled), posed by truth⁻¹.
+  std::mt19937_64 rng(4);
+  const auto vase = [&](int n, bool half) {
+    Eigen::Matrix3Xd out(3, n);
+    for (int k = 0; k < n;) {
+      const double phi = cadfit_test::uniform(rng, 0.0, 2.0 * std::numbers::pi);
+      const double z = cadfit_test::uniform(rng, 0.0, 1.0);
+      const bool base = k % 6 == 0;
+      const double r =
+          base ? 0.6 * std::sqrt(cadfit_test::uniform(rng, 0.0, 1.0)) : 0.4 + 0.3 * z - 0.2 * z * z;
+      const Eigen::Vector3d p(r * std::cos(phi), r * std::sin(phi), base ? 0.0 : z);
+      if (half && p.x() < 0.0) continue;
+      out.col(k++) = p;
+    }
+    return out;
+  };
+  const Eigen::Matrix3Xd model = vase(3000, false);
+  const Similarity3d truth{
+      Eigen::AngleAxisd(0.7, Eigen::Vector3d(1.0, 1.0, 0.0).normalized()).toRotationMatrix(),
+      Eigen::Vector3d(0.1, -0.2, 0.3), 1.3};
+  const Eigen::Matrix3Xd scan = cadfit_test::apply(truth.inverse(), vase(500, true));
+  cadfit::ScaleIcp sicp;
+  sicp.estimator.bounds = {0.05, 20.0};
+  const auto target = sicp.prepare(model);
+  const Eigen::Matrix3d quarter =
+      Eigen::AngleAxisd(0.5 * std::numbers::pi, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+  const Similarity3d from = turned(truth, 6.0 * degree, {1.0, 0.0, 0.0});
+  Similarity3d from_turned = from;
+  from_turned.rotation = quarter * from.rotation;
+  from_turned.translation = quarter * from.translation;
+  cadfit::MultiStartOptions o;
+  o.score_epsilon = 0.03;
+  o.threads = 1;
+  o.initial_guesses = {from, from_turned};
+  o.merging = loose_merging(3);
+  const auto without_turns = cadfit::multi_start(sicp, scan, target, o);
+  for (const auto& s : without_turns.starts) CHECK_FALSE(s.merged_into.has_value());
+  o.merging->turn_axis = Eigen::Vector3d::UnitZ();
+  const auto with = cadfit::multi_start(sicp, scan, target, o);
+  REQUIRE(with.starts.size() == 2);
+  const cadfit::Start& a = with.starts[0].rotation_index == 0 ? with.starts[0] : with.starts[1];
+  const cadfit::Start& b = with.starts[0].rotation_index == 0 ? with.starts[1] : with.starts[0];
+  CHECK_FALSE(a.merged_into.has_value());
+  REQUIRE(b.merged_into.has_value());
+  // The survivor is its unmerged solve; the merged start reports it turned by about a quarter.
+  const cadfit::Start& a0 = without_turns.starts[0].rotation_index == 0 ? without_turns.starts[0]
+                                                                        : without_turns.starts[1];
+  check_same_bits(a.result, a0.result);
+  const Similarity3d& Ta = a.result.transform;
+  const Similarity3d& Tb = b.result.transform;
+  CHECK(cadfit::rotation_distance(Tb.rotation, quarter * Ta.rotation) < 2.0 * degree);
+  CHECK((Tb.translation - quarter * Ta.translation).norm() < 0.02);
+  CHECK(Tb.scale == Ta.scale);
+  CHECK(b.score == cadfit::detail::source_inlier_rate(scan, target.index(), Tb, o.score_epsilon));
+  // Both are the truth up to the turn: the axis is where the truth puts it.
+  const Eigen::Vector3d axis_truth = truth.rotation.transpose() * Eigen::Vector3d::UnitZ();
+  CHECK((Tb.rotation.transpose() * Eigen::Vector3d::UnitZ()).dot(axis_truth) >
+        std::cos(2.0 * degree));
+}
