@@ -133,6 +133,24 @@ void declare_flags(ex::CommandLine& cl, rg::Config& c) {
                 std::to_string(c.duel_search_turns) +
                 ", the library's: off; cadfit-demo uses 2 for scale-ICP)")
       .require_range(0, 16);
+  cl.option("--fine-search", c.fine_search, "N",
+            "after the score search, the duel and the leader starts, the N models that score "
+            "highest go on with the score search at finer steps, 0..100 "
+            "(FitOptions::fine_search_models; default " +
+                std::to_string(c.fine_search) +
+                ", the library's: off; cadfit-demo uses 2 for scale-ICP)")
+      .require_range(0, 100);
+  cl.option("--fine-search-levels", c.fine_search_levels, "N",
+            "with --fine-search: its levels, each step half the last, 1..8 "
+            "(FitOptions::fine_search_levels; default " +
+                std::to_string(c.fine_search_levels) + ", the library's)")
+      .require_range(1, 8);
+  cl.option("--axis-search", c.axis_search, "DEG",
+            "with --score-search: a searched model's fit tilted more than DEG degrees from the "
+            "object cloud's axis of revolution is also tried tilted onto it, scale- and "
+            "score-searched again, 0..90 (FitOptions::axis_search_deg; default 0, the "
+            "library's: off; cadfit-demo uses 15 for CPD)")
+      .require([](double d) { return d >= 0.0 && d <= 90.0; }, "--axis-search must be in [0, 90]");
   ex::add_support_flags(cl, c.support, c.support_sigma, c.support_tolerance,
                         c.support_sink_tolerance);
   ex::add_spill_depth_agree_flag(cl, c.spill_depth_agree_px);
@@ -215,6 +233,9 @@ bool parse_flags(int argc, char** argv, rg::Config& c) {
   c.fit_options.leader_presearch_levels = c.leader_presearch;
   c.fit_options.duel_keep_unsettled = c.duel_keep_unsettled == "on";
   c.fit_options.duel_search_turns = c.duel_search_turns;
+  c.fit_options.fine_search_models = static_cast<std::size_t>(c.fine_search);
+  c.fit_options.fine_search_levels = c.fine_search_levels;
+  c.fit_options.axis_search_deg = c.axis_search;
   c.turn.apply(c.fit_options);
   if (c.fit_options.multi_start.threads > 0) cadfit::set_threads(c.fit_options.multi_start.threads);
   c.names = rg::read_names(c.names_file);

@@ -59,6 +59,12 @@ struct Config {
   std::string duel_keep_unsettled = "off";
   /// --duel-search-turns N: FitOptions::duel_search_turns (library's: 0)
   int duel_search_turns = 0;
+  /// --fine-search N: FitOptions::fine_search_models (library's: 0)
+  int fine_search = 0;
+  /// --fine-search-levels N: FitOptions::fine_search_levels (the library's default)
+  int fine_search_levels = cadfit::FitOptions{}.fine_search_levels;
+  /// --axis-search DEG: FitOptions::axis_search_deg (library's: 0, off)
+  double axis_search = 0.0;
   /// --support on|off: each detection's support plane (`cadfit::support_plane`) in the view
   /// evidence (`ViewEvidenceOptions::support_plane`); --support-sigma M, --support-tolerance M.
   /// Off by default: on the real frames of tests/pipeline_rgbd_real it leaves the fits as they
@@ -250,7 +256,9 @@ inline void fit_detection(const Config& c, const FrameInputs& in, Libraries& lib
 /// "method", "score_search" (FitOptions::score_search_models), "duel"
 /// (FitOptions::duel_models), "leader_starts" (FitOptions::leader_starts), "spill_depth_agree_px"
 /// (`--spill-depth-agree`), "axis_turns"
-/// (FitOptions::axis_turns), "support" ("on" | "off"; with "on" each detection has a
+/// (FitOptions::axis_turns), "fine_search" (FitOptions::fine_search_models),
+/// "fine_search_levels" (FitOptions::fine_search_levels), "axis_search"
+/// (FitOptions::axis_search_deg), "support" ("on" | "off"; with "on" each detection has a
 /// "support_plane": {"found", "message", "occluded", "inliers", "object_gap_m", "normal",
 /// "offset_m"}), "turn_range" ("on" | "off"; with "on" each detection has the turn range's
 /// fields, `ex::add_turn_json`), "scale_icp_starts" (CPD also ran scale-ICP's starts; false for
@@ -274,6 +282,9 @@ inline FrameResult fit_frame(const Config& c, const FrameInputs& in, Libraries& 
       {"leader_presearch", c.fit_options.leader_presearch_levels},
       {"duel_keep_unsettled", c.fit_options.duel_keep_unsettled ? "on" : "off"},
       {"duel_search_turns", c.fit_options.duel_search_turns},
+      {"fine_search", c.fit_options.fine_search_models},
+      {"fine_search_levels", c.fit_options.fine_search_levels},
+      {"axis_search", c.fit_options.axis_search_deg},
       {"spill_depth_agree_px", c.spill_depth_agree_px},
       {"axis_turns", c.fit_options.axis_turns},
       {"support", c.support},
