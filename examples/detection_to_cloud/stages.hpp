@@ -258,11 +258,12 @@ inline void fit_detection(const Config& c, const FrameInputs& in, Libraries& lib
 /// (`--spill-depth-agree`), "axis_turns"
 /// (FitOptions::axis_turns), "fine_search" (FitOptions::fine_search_models),
 /// "fine_search_levels" (FitOptions::fine_search_levels), "axis_search"
-/// (FitOptions::axis_search_deg), "support" ("on" | "off"; with "on" each detection has a
-/// "support_plane": {"found", "message", "occluded", "inliers", "object_gap_m", "normal",
-/// "offset_m"}), "turn_range" ("on" | "off"; with "on" each detection has the turn range's
-/// fields, `ex::add_turn_json`), "scale_icp_starts" (CPD also ran scale-ICP's starts; false for
-/// scale-ICP), "seconds", "cpu_seconds"}.
+/// (FitOptions::axis_search_deg), "merge_starts", "merge_tolerance", "merge_turns"
+/// (MultiStartOptions::merging: `--merge-starts`, 0 off), "support" ("on" | "off"; with "on" each
+/// detection has a "support_plane": {"found", "message", "occluded", "inliers", "object_gap_m",
+/// "normal", "offset_m"}), "turn_range" ("on" | "off"; with "on" each detection has the turn
+/// range's fields, `ex::add_turn_json`), "scale_icp_starts" (CPD also ran scale-ICP's starts; false
+/// for scale-ICP), "seconds", "cpu_seconds"}.
 inline FrameResult fit_frame(const Config& c, const FrameInputs& in, Libraries& libraries) {
   FrameResult out;
   const std::vector<Detection> detections = read_frame(in, out);
@@ -285,6 +286,9 @@ inline FrameResult fit_frame(const Config& c, const FrameInputs& in, Libraries& 
       {"fine_search", c.fit_options.fine_search_models},
       {"fine_search_levels", c.fit_options.fine_search_levels},
       {"axis_search", c.fit_options.axis_search_deg},
+      {"merge_starts", c.merge_starts},
+      {"merge_tolerance", c.merge_tolerance},
+      {"merge_turns", c.merge_turns},
       {"spill_depth_agree_px", c.spill_depth_agree_px},
       {"axis_turns", c.fit_options.axis_turns},
       {"support", c.support},
