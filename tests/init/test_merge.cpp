@@ -12,17 +12,17 @@
 
 namespace {
 using cadfit::Similarity3d;
-constexpr double degree = std::numbers::pi / 180.0;
+constexpr double merge_degree = std::numbers::pi / 180.0;
 
 /// An asymmetric "CAD model" and a scan of it sampled independently, posed by truth⁻¹ (so
 /// T_model_scan = truth).
-struct Problem {
+struct MergeProblem {
   Eigen::Matrix3Xd model, scan;
   Similarity3d truth;
 };
-Problem make_problem(std::uint64_t seed, int model_points, int scan_points) {
+MergeProblem make_merge_problem(std::uint64_t seed, int model_points, int scan_points) {
   std::mt19937_64 rng(seed);
-  Problem p;
+  MergeProblem p;
   p.model = cadfit_test::asymmetric_surface(rng, model_points);
   p.truth = {cadfit_test::uniform_rotation(rng), cadfit_test::random_cloud(rng, 1).col(0),
              cadfit_test::uniform(rng, 0.5, 2.0)};
@@ -49,7 +49,7 @@ void check_same_bits(const cadfit::Result& a, const cadfit::Result& b) {
 }
 
 template <class Solver>
-void check_stepped(const Solver& solver, const Problem& p, const Similarity3d& from, int k) {
+void check_stepped(const Solver& solver, const MergeProblem& p, const Similarity3d& from, int k) {
   const auto target = solver.prepare(p.model);
   const cadfit::Result whole = solver.solve(p.scan, target, from);
   const auto run = solver.begin(p.scan, target, from);
@@ -72,8 +72,8 @@ cadfit::StartMerging loose_merging(int every) {
 }  // namespace
 
 TEST_CASE("a solve advanced in steps is the uninterrupted solve, bit for bit", "[init][merge]") {
-  const Problem p = make_problem(31, 800, 300);
-  const Similarity3d from = turned(p.truth, 20.0 * degree, {1.0, 2.0, 0.5});
+  const MergeProblem p = make_merge_problem(31, 800, 300);
+  const Similarity3d from = turned(p.truth, 20.0 * merge_degree, {1.0, 2.0, 0.5});
   SECTION("scale-ICP") {
     cadfit::ScaleIcp sicp;
     sicp.estimator.bounds = {0.05, 20.0};
@@ -99,7 +99,7 @@ TEST_CASE("a solve advanced in steps is the uninterrupted solve, bit for bit", "
 
 TEST_CASE("starts in one basin are merged; the survivor's result is the unmerged solve's",
           "[init][merge]") {
-  const Problem p = make_problem(77, 1200, 400);
+  const MergeProblem p = make_merge_problem(77, 1200, 400);
   cadfit::ScaleIcp sicp;
   sicp.estimator.bounds = {0.05, 20.0};
   sicp.options.max_iterations = 80;
@@ -109,9 +109,9 @@ TEST_CASE("starts in one basin are merged; the survivor's result is the unmerged
   plain.threads = 1;
   // Starts 0 and 1: 10° off the truth and 0.3° apart (one basin); start 2: upside down
   // (another).
-  plain.initial_guesses = {turned(p.truth, 10.0 * degree, {0.0, 0.0, 1.0}),
-                           turned(p.truth, 10.3 * degree, {0.0, 0.0, 1.0}),
-                           turned(p.truth, 180.0 * degree, {1.0, 0.0, 0.0})};
+  plain.initial_guesses = {turned(p.truth, 10.0 * merge_degree, {0.0, 0.0, 1.0}),
+                           turned(p.truth, 10.3 * merge_degree, {0.0, 0.0, 1.0}),
+                           turned(p.truth, 180.0 * merge_degree, {1.0, 0.0, 0.0})};
   cadfit::MultiStartOptions merged = plain;
   merged.merging = loose_merging(2);
   const auto unmerged = cadfit::multi_start(sicp, p.scan, target, plain);
@@ -127,7 +127,7 @@ TEST_CASE("starts in one basin are merged; the survivor's result is the unmerged
   const cadfit::Start a0 = find(unmerged, 0), c0 = find(unmerged, 2);
   // The upside-down start ends in another basin without merging (so the case means something).
   REQUIRE(cadfit::rotation_distance(c0.result.transform.rotation, a0.result.transform.rotation) >
-          30.0 * degree);
+          30.0 * merge_degree);
   CHECK_FALSE(a.merged_into.has_value());
   REQUIRE(b.merged_into.has_value());
   CHECK(*b.merged_into == 0);
@@ -141,7 +141,8 @@ TEST_CASE("starts in one basin are merged; the survivor's result is the unmerged
   CHECK(b.score == a.score);
   // (The sparse scan leaves a valley of a few degrees about the optimum: 1.9° with clang -O1,
   // 3.5° with the release g++.)
-  CHECK(cadfit::rotation_distance(a.result.transform.rotation, p.truth.rotation) < 6.0 * degree);
+  CHECK(cadfit::rotation_distance(a.result.transform.rotation, p.truth.rotation) <
+        6.0 * merge_degree);
   CHECK(a.score > c.score);
   // Thread count does not change what is merged.
   cadfit::MultiStartOptions two = merged;
@@ -156,7 +157,7 @@ TEST_CASE("starts in one basin are merged; the survivor's result is the unmerged
 }
 
 TEST_CASE("CPD starts in one basin are merged, their survivor unchanged", "[init][merge]") {
-  const Problem p = make_problem(5, 300, 200);
+  const MergeProblem p = make_merge_problem(5, 300, 200);
   cadfit::RigidCpd cpd;
   cpd.options.max_iterations = 80;
   const auto target = cpd.prepare(p.model);
@@ -164,8 +165,8 @@ TEST_CASE("CPD starts in one basin are merged, their survivor unchanged", "[init
   cadfit::MultiStartOptions plain;
   plain.score_epsilon = 0.1 / p.truth.scale;
   plain.threads = 1;
-  plain.initial_guesses = {turned(p.truth, 5.0 * degree, {0.0, 1.0, 0.0}),
-                           turned(p.truth, -5.0 * degree, {0.0, 1.0, 0.0})};
+  plain.initial_guesses = {turned(p.truth, 5.0 * merge_degree, {0.0, 1.0, 0.0}),
+                           turned(p.truth, -5.0 * merge_degree, {0.0, 1.0, 0.0})};
   cadfit::MultiStartOptions merged = plain;
   merged.merging = loose_merging(5);
   const auto unmerged = cadfit::multi_start(cpd, p.scan, target, tree, plain);
@@ -184,7 +185,7 @@ TEST_CASE("CPD starts in one basin are merged, their survivor unchanged", "[init
 }
 
 TEST_CASE("merging: bad settings and combinations throw", "[init][merge]") {
-  const Problem p = make_problem(9, 300, 100);
+  const MergeProblem p = make_merge_problem(9, 300, 100);
   cadfit::PointToPointIcp icp;
   const auto target = icp.prepare(p.model);
   cadfit::MultiStartOptions o;
@@ -247,7 +248,7 @@ TEST_CASE("with a turn axis, starts a turn apart on a body of revolution are mer
   const auto target = sicp.prepare(model);
   const Eigen::Matrix3d quarter =
       Eigen::AngleAxisd(0.5 * std::numbers::pi, Eigen::Vector3d::UnitZ()).toRotationMatrix();
-  const Similarity3d from = turned(truth, 6.0 * degree, {1.0, 0.0, 0.0});
+  const Similarity3d from = turned(truth, 6.0 * merge_degree, {1.0, 0.0, 0.0});
   Similarity3d from_turned = from;
   from_turned.rotation = quarter * from.rotation;
   from_turned.translation = quarter * from.translation;
@@ -271,12 +272,12 @@ TEST_CASE("with a turn axis, starts a turn apart on a body of revolution are mer
   check_same_bits(a.result, a0.result);
   const Similarity3d& Ta = a.result.transform;
   const Similarity3d& Tb = b.result.transform;
-  CHECK(cadfit::rotation_distance(Tb.rotation, quarter * Ta.rotation) < 2.0 * degree);
+  CHECK(cadfit::rotation_distance(Tb.rotation, quarter * Ta.rotation) < 2.0 * merge_degree);
   CHECK((Tb.translation - quarter * Ta.translation).norm() < 0.02);
   CHECK(Tb.scale == Ta.scale);
   CHECK(b.score == cadfit::detail::source_inlier_rate(scan, target.index(), Tb, o.score_epsilon));
   // Both are the truth up to the turn: the axis is where the truth puts it.
   const Eigen::Vector3d axis_truth = truth.rotation.transpose() * Eigen::Vector3d::UnitZ();
   CHECK((Tb.rotation.transpose() * Eigen::Vector3d::UnitZ()).dot(axis_truth) >
-        std::cos(2.0 * degree));
+        std::cos(2.0 * merge_degree));
 }
