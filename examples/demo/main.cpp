@@ -108,6 +108,17 @@ bool parse_flags(int argc, char** argv, dm::Config& c) {
   ex::add_halving_flag(cl, c.halving);
   ex::add_merge_flags(cl, c.merge_starts, c.merge_tolerance, c.merge_turns,
                       std::to_string(dm::cpd_merge_starts) + " for CPD, off for scale-ICP");
+  cl.option("--merge-prune", c.merge_prune, "N",
+            "with the merging: from iteration N on, a running start whose inlier rate is below "
+            "--merge-prune-ratio times the best start's stops where it is (StartMerging::"
+            "prune_after; 0: off; default " +
+                std::to_string(dm::cpd_merge_prune) + " for CPD, off for scale-ICP)")
+      .require([](int n) { return n >= 0 && n <= 1000; }, "--merge-prune must be in 0..1000");
+  cl.option("--merge-prune-ratio", c.merge_prune_ratio, "R",
+            "with --merge-prune: the share of the best start's inlier rate below which a start "
+            "stops (StartMerging::prune_ratio; default " +
+                std::to_string(c.merge_prune_ratio) + ")")
+      .require([](double r) { return r > 0 && r <= 1; }, "--merge-prune-ratio must be in (0, 1]");
   cl.check([&c] { return !(c.halving && c.merge_starts > 0); },
            "--halving and --merge-starts exclude each other");
   cl.option("--anderson", c.anderson, "on|off",

@@ -54,6 +54,15 @@ inline constexpr int sicp_axis_turns = 6;
 /// turned back. Seeds 1-12, 1 thread, off -> 3: see README (issue 17). Scale-ICP keeps it off:
 /// its seeds 7-12 lost cup_05 of seed 12 (upside down as cup_13) with it.
 inline constexpr int cpd_merge_starts = 3;
+/// Pruning of CPD's lagging starts by default (StartMerging::prune_after / prune_ratio,
+/// --merge-prune N, --merge-prune-ratio R): from iteration 6 on, a CPD start whose inlier rate is
+/// below 0.7 of the best start's stops where it is (the scale-ICP starts beside CPD's are never
+/// pruned). Seeds 1-12, CPD: top-1 17/18 and 17/18, gross misses 2 and 2 either way, median size
+/// error 0.57% -> 0.60% and 0.33% -> 0.40%; CPU of the fits beside main's binary (seeds 1, 3, 8,
+/// 11) 52.5 -> 37.4 s. Ratio 0.8 loses seed 11's mug_04; 9 iterations at 0.5 keep the median
+/// (0.57%, 0.33%) at about half the saving.
+inline constexpr int cpd_merge_prune = 6;
+inline constexpr double cpd_merge_prune_ratio = 0.7;
 /// The duel's searched turns for scale-ICP by default (FitOptions::duel_search_turns;
 /// --duel-search-turns). Seeds 1-12, 1 thread, 0 -> 2: scale-ICP seeds 7-12 top-1 15/18 ->
 /// 16/18 (seed 11's mug_04, 7.8 mm off as cup_09 -> found, 5.3 mm, its handle in view), gross
@@ -120,6 +129,10 @@ struct Config {
   int merge_starts = -1;
   double merge_tolerance = 1.0;    ///< see `merge_starts`
   std::string merge_turns = "on";  ///< see `merge_starts`
+  /// --merge-prune N, --merge-prune-ratio R: StartMerging::prune_after / prune_ratio (with the
+  /// merging; 0: off); -1 (the default): `cpd_merge_prune` for CPD, off for scale-ICP.
+  int merge_prune = -1;
+  double merge_prune_ratio = cpd_merge_prune_ratio;  ///< see `merge_prune`
   /// --anderson on|off: scale-ICP's starts Anderson-accelerated (RgbdSolverConfig::anderson)
   std::string anderson = "off";
   /// --finish-models N: FitOptions::finish_models; unless given, `sicp_finish_models` for
@@ -549,6 +562,12 @@ inline MethodRun run_method(const Config& c, const Library& lib, const cadfit::T
                                                : cpd && !c.halving ? cpd_merge_starts
                                                                    : 0,
                                                c.merge_tolerance, c.merge_turns);
+  if (fopt.multi_start.merging) {
+    fopt.multi_start.merging->prune_after = c.merge_prune >= 0 ? c.merge_prune
+                                            : cpd              ? cpd_merge_prune
+                                                               : 0;
+    fopt.multi_start.merging->prune_ratio = c.merge_prune_ratio;
+  }
   fopt.refine_starts = c.refine;
   fopt.scale_search_starts = c.scale_search;
   fopt.finish_models = c.finish_models_given || cpd ? c.finish_models : sicp_finish_models;

@@ -1,7 +1,10 @@
 // Solves in steps (`Icp::begin`, `Cpd::begin`) against the uninterrupted solve, and the merging
 // of starts that coincide (MultiStartOptions::merging) against the driver without it: a survivor's
 // result is the unmerged solve's, bit for bit.
+#include <limits>
 #include <numbers>
+#include <string>
+#include <utility>
 
 #include <cadfit/cpd/cpd.hpp>
 #include <cadfit/icp/icp.hpp>
@@ -280,4 +283,94 @@ TEST_CASE("with a turn axis, starts a turn apart on a body of revolution are mer
   const Eigen::Vector3d axis_truth = truth.rotation.transpose() * Eigen::Vector3d::UnitZ();
   CHECK((Tb.rotation.transpose() * Eigen::Vector3d::UnitZ()).dot(axis_truth) >
         std::cos(2.0 * merge_degree));
+}
+
+TEST_CASE("a start that lags is pruned where it is; the others' results are unchanged",
+          "[init][merge]") {
+  const MergeProblem p = make_merge_problem(5, 300, 200);
+  cadfit::RigidCpd cpd;
+  cpd.options.max_iterations = 80;
+  const auto target = cpd.prepare(p.model);
+  const cadfit::KdTree<double> tree(p.model);
+  cadfit::MultiStartOptions plain;
+  plain.score_epsilon = 0.1 / p.truth.scale;
+  plain.threads = 1;
+  plain.relative_scale_window = std::nullopt;  // the driver's solver is `cpd` itself
+  // Start 0 near the truth, start 1 upside down and far off (it closes in slowly: inlier rate
+  // 0.34 after 10 iterations against start 0's 0.69).
+  Similarity3d far = turned(p.truth, 180.0 * merge_degree, {1.0, 0.0, 0.0});
+  far.translation += Eigen::Vector3d(1.5, 0.0, 0.0);
+  plain.initial_guesses = {turned(p.truth, 5.0 * merge_degree, {0.0, 1.0, 0.0}), far};
+  plain.merging = loose_merging(5);
+  cadfit::MultiStartOptions pruning = plain;
+  pruning.merging->prune_after = 10;
+  pruning.merging->prune_ratio = 0.9;
+  // Independent truth: each start advanced 10 iterations by hand.
+  const auto good = cpd.begin(p.scan, target, plain.initial_guesses[0]);
+  const auto bad = cpd.begin(p.scan, target, plain.initial_guesses[1]);
+  good->advance(10);
+  bad->advance(10);
+  const double good_rate =
+      cadfit::detail::source_inlier_rate(p.scan, tree, good->transform(), plain.score_epsilon);
+  const double bad_rate =
+      cadfit::detail::source_inlier_rate(p.scan, tree, bad->transform(), plain.score_epsilon);
+  REQUIRE_FALSE(bad->stopped());
+  REQUIRE(bad_rate < 0.9 * good_rate);  // so the case means something
+  const cadfit::Result bad_at_10 = bad->finish();
+  const auto find = [](const cadfit::MultiStartResult& r, std::size_t index) {
+    for (const auto& s : r.starts)
+      if (s.rotation_index == index) return s;
+    FAIL("start " << index << " missing");
+    return cadfit::Start{};
+  };
+  const auto unpruned = cadfit::multi_start(cpd, p.scan, target, tree, plain);
+  const auto with = cadfit::multi_start(cpd, p.scan, target, tree, pruning);
+  REQUIRE(with.starts.size() == 2);
+  const cadfit::Start a = find(with, 0), b = find(with, 1), a0 = find(unpruned, 0),
+                      b0 = find(unpruned, 1);
+  CHECK_FALSE(a.merged_into.has_value());
+  CHECK_FALSE(b.merged_into.has_value());
+  check_same_bits(a.result, a0.result);
+  CHECK(a.score == a0.score);
+  CHECK(b0.result.iterations > 10);
+  // The pruned start reports its solve's pose after the 10 iterations, not converged.
+  CHECK(b.result.iterations == 10);
+  CHECK(b.result.status == cadfit::Status::not_converged);
+  CHECK(b.result.message.find("pruned") != std::string::npos);
+  CHECK(b.result.transform.matrix() == bad_at_10.transform.matrix());
+  CHECK(b.score ==
+        cadfit::detail::source_inlier_rate(p.scan, tree, b.result.transform, plain.score_epsilon));
+  // Pruning from past the iteration budget on prunes nothing: the bits of the plain merging.
+  pruning.merging->prune_after = 1000;
+  const auto late = cadfit::multi_start(cpd, p.scan, target, tree, pruning);
+  check_same_bits(find(late, 1).result, b0.result);
+  CHECK(find(late, 1).score == b0.score);
+  pruning.merging->prune_after = 10;
+  // Thread count does not change what is pruned.
+  pruning.merging->prune_ratio = 0.9;
+  pruning.threads = 2;
+  const auto par = cadfit::multi_start(cpd, p.scan, target, tree, pruning);
+  check_same_bits(find(par, 0).result, a.result);
+  check_same_bits(find(par, 1).result, b.result);
+}
+
+TEST_CASE("merging: bad pruning settings throw", "[init][merge]") {
+  const MergeProblem p = make_merge_problem(9, 300, 100);
+  cadfit::PointToPointIcp icp;
+  const auto target = icp.prepare(p.model);
+  cadfit::MultiStartOptions o;
+  o.score_epsilon = 0.06;
+  for (const auto& [after, ratio] : {std::pair{-1, 0.5}, std::pair{5, 0.0}, std::pair{5, 1.5},
+                                     std::pair{5, std::numeric_limits<double>::quiet_NaN()}}) {
+    cadfit::StartMerging m;
+    m.prune_after = after;
+    m.prune_ratio = ratio;
+    o.merging = m;
+    CHECK_THROWS_AS((void)cadfit::multi_start(icp, p.scan, target, o), cadfit::Error);
+  }
+  cadfit::StartMerging m;
+  m.prune_after = 5;
+  m.prune_ratio = 1.0;
+  o.merging = m;
+  CHECK_NOTHROW((void)cadfit::multi_start(icp, p.scan, target, o));
 }

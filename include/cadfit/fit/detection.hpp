@@ -935,6 +935,9 @@ template <Registration Solver>
       MultiStartOptions mss = msi;
       mss.initial_guesses.clear();
       for (const Start& st : m.fits.starts) mss.initial_guesses.push_back(st.initial);
+      // Only the solver's own starts are pruned (`StartMerging::prune_after`): a scale-ICP start
+      // that lags part-way still wins at times (demo seed 7's bottle_07).
+      if (mss.merging) mss.merging->prune_after = 0;
       run_starts(d, model, options, icp, icp.prepare(model.cell_index()), mss, m);
     }
   }

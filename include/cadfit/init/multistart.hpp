@@ -111,6 +111,17 @@ struct StartMerging {
   /// the symmetry; for a target that is only about symmetric (a mug: its handle) it is an
   /// approximation. None (the default): only poses that agree coincide.
   std::optional<Eigen::Vector3d> turn_axis{};
+  /// Pruning of starts that lag (0: off, the default; the same bits as without it): from the
+  /// comparison at which every start has run at least this many iterations on, a start still
+  /// running whose source inlier rate (at `MultiStartOptions::score_epsilon`, at its current
+  /// pose) is below `prune_ratio` × the best rate of the starts not merged (running or stopped)
+  /// is stopped there and reports that pose (status not_converged, its message naming the
+  /// pruning); the starts merged into it report it too. The decisions are taken as the merging's
+  /// are (after each phase, in index order), so the result does not depend on the thread count.
+  int prune_after = 0;
+  /// See `prune_after`: the share of the best inlier rate below which a start is pruned, in
+  /// (0, 1].
+  double prune_ratio = 0.5;
 };
 
 /// Settings of `multi_start`.
@@ -234,6 +245,8 @@ inline void check_merging(const StartMerging& m, const char* who = "multi_start"
   if (!(m.spread > 0.0) || !std::isfinite(m.spread)) bad("spread must be finite and > 0");
   if (m.turn_axis && !(m.turn_axis->allFinite() && m.turn_axis->norm() > 0.0))
     bad("turn_axis must be finite and non-zero");
+  if (m.prune_after < 0) bad("prune_after must be >= 0");
+  if (!(m.prune_ratio > 0.0 && m.prune_ratio <= 1.0)) bad("prune_ratio must be in (0, 1]");
 }
 
 /// Whether poses `a` and `b` (T_target_source) of a source with centroid `c` and RMS radius
@@ -324,10 +337,13 @@ void merged_starts(const Solver& solver, const Eigen::Matrix3Xd& src,
     }
   });
   std::vector<std::size_t> running;
+  std::vector<char> pruned(count, 0);  // stopped by `StartMerging::prune_after`
+  std::vector<double> rate(count, 0.0);
+  int phase_iterations = 0;  // iterations every start still running has run
   for (;;) {
     running.clear();
     for (std::size_t i = 0; i < count; ++i)
-      if (runs[i] && into[i] == count && !runs[i]->stopped()) running.push_back(i);
+      if (runs[i] && into[i] == count && !pruned[i] && !runs[i]->stopped()) running.push_back(i);
     if (running.empty()) break;
     parallel_for(threads, static_cast<std::ptrdiff_t>(running.size()), [&](std::ptrdiff_t k) {
       const std::size_t i = running[static_cast<std::size_t>(k)];
@@ -342,7 +358,7 @@ void merged_starts(const Solver& solver, const Eigen::Matrix3Xd& src,
       const Similarity3d Tj = runs[j]->transform();
       const double vj = runs[j]->spread();
       for (std::size_t i = 0; i < j; ++i) {
-        if (!runs[i] || into[i] != count) continue;
+        if (!runs[i] || into[i] != count || pruned[i]) continue;  // a pruned pose is no end
         const std::optional<Eigen::Matrix3d> Q =
             starts_coincide(mg, runs[i]->transform(), runs[i]->spread(), Tj, vj, c, radius);
         if (!Q) continue;
@@ -352,12 +368,31 @@ void merged_starts(const Solver& solver, const Eigen::Matrix3Xd& src,
         break;
       }
     }
+    phase_iterations += mg.every;
+    if (mg.prune_after > 0 && phase_iterations >= mg.prune_after) {
+      // The inlier rate of every start not merged at its current pose; the running starts far
+      // below the best stop where they are.
+      double best = 0.0;
+      for (std::size_t i = 0; i < count; ++i) {
+        if (!runs[i] || into[i] != count) continue;
+        rate[i] =
+            source_inlier_rate(src, target_points, runs[i]->transform(), options.score_epsilon);
+        best = std::max(best, rate[i]);
+      }
+      for (const std::size_t j : running)
+        if (runs[j] && into[j] == count && !runs[j]->stopped() && rate[j] < mg.prune_ratio * best)
+          pruned[j] = 1;
+    }
   }
   parallel_for(threads, static_cast<std::ptrdiff_t>(count), [&](std::ptrdiff_t k) {
     const auto i = static_cast<std::size_t>(k);
     if (!runs[i]) return;
     try {
       starts[i].result = runs[i]->finish();
+      if (pruned[i])
+        starts[i].result.message = "multi_start: pruned after " +
+                                   std::to_string(starts[i].result.iterations) +
+                                   " iterations (inlier rate below the best's share)";
       starts[i].score =
           source_inlier_rate(src, target_points, starts[i].result.transform, options.score_epsilon);
     } catch (const Error& e) {
