@@ -119,6 +119,14 @@ bool parse_flags(int argc, char** argv, dm::Config& c) {
             "stops (StartMerging::prune_ratio; default " +
                 std::to_string(c.merge_prune_ratio) + ")")
       .require([](double r) { return r > 0 && r <= 1; }, "--merge-prune-ratio must be in (0, 1]");
+  cl.option("--merge-revolution", c.merge_revolution, "T",
+            "with --merge-starts and --merge-turns on: the turn merging only for models whose "
+            "samples turned about their z axis by 45, 90 and 180 deg lie within T sampling "
+            "spacings of a sample, bodies of revolution (FitOptions::merge_turns_revolution; 0: "
+            "off, every model; default " +
+                std::to_string(c.merge_revolution) + ")")
+      .require([](double t) { return t >= 0 && t <= 100; },
+               "--merge-revolution must be in [0, 100]");
   cl.check([&c] { return !(c.halving && c.merge_starts > 0); },
            "--halving and --merge-starts exclude each other");
   cl.option("--anderson", c.anderson, "on|off",

@@ -133,6 +133,8 @@ struct Config {
   /// merging; 0: off); -1 (the default): `cpd_merge_prune` for CPD, off for scale-ICP.
   int merge_prune = -1;
   double merge_prune_ratio = cpd_merge_prune_ratio;  ///< see `merge_prune`
+  /// --merge-revolution T: FitOptions::merge_turns_revolution (0: off, the library's)
+  double merge_revolution = 0.0;
   /// --anderson on|off: scale-ICP's starts Anderson-accelerated (RgbdSolverConfig::anderson)
   std::string anderson = "off";
   /// --finish-models N: FitOptions::finish_models; unless given, `sicp_finish_models` for
@@ -568,6 +570,7 @@ inline MethodRun run_method(const Config& c, const Library& lib, const cadfit::T
                                                                : 0;
     fopt.multi_start.merging->prune_ratio = c.merge_prune_ratio;
   }
+  fopt.merge_turns_revolution = c.merge_revolution;
   fopt.refine_starts = c.refine;
   fopt.scale_search_starts = c.scale_search;
   fopt.finish_models = c.finish_models_given || cpd ? c.finish_models : sicp_finish_models;

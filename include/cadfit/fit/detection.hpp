@@ -297,6 +297,14 @@ struct FitOptions {
   /// 13 deg), median size error 2.7% -> 2.5%; CPD (seeds 1-4) top-1 4/12 either way, median size
   /// error worse; ~+30% starts.
   int axis_turns = 0;
+  /// Turn merging for bodies of revolution only (0: off, the default): with
+  /// `MultiStartOptions::merging` and its `turn_axis` set, a model keeps the turn merging only
+  /// when its samples turned about that axis (through the model's origin) by 45°, 90° and 180°
+  /// each lie within `merge_turns_revolution` × its sampling spacing (`LibraryModel::spacing`)
+  /// of a sample (`is_revolution`); for any other model (a mug: its handle) only starts whose
+  /// poses agree are merged, so that a start is never reported at its survivor's turn. In
+  /// [0, 100]; 2 measured: the demo's cups and bottles pass, every mug fails.
+  double merge_turns_revolution = 0.0;
   /// Score search (with `evidence`; 0: off): after the other stages, the fits of the
   /// `score_search_models` models that score highest are moved by a pattern search on the score
   /// itself (translation along the camera axes by `score_search_step` × the scan's diagonal,
@@ -745,6 +753,9 @@ inline void check_fit_options(const FitOptions& options) {
       throw Error(Status::invalid_argument,
                   "fit_detection: merging does not combine with halving or stop_at_score");
   }
+  if (!(options.merge_turns_revolution >= 0.0 && options.merge_turns_revolution <= 100.0))
+    throw Error(Status::invalid_argument,
+                "fit_detection: merge_turns_revolution must be in [0, 100]");
   if (options.cross_starts < 0 || options.turn_starts < 0 || options.axis_turns < 0 ||
       options.flip_starts < 0 || options.flip_turns < 1)
     throw Error(
@@ -905,6 +916,26 @@ inline void fit_from_best_start(const LibraryModel& model, std::size_t i, bool c
   f.cross_started = cross;
 }
 
+/// Whether `model` is a body of revolution about `axis` (a unit vector of the model frame,
+/// through its origin) up to `tolerance` × its sampling spacing: every sample turned by 45°, 90°
+/// and 180° about the axis lies within that distance of a sample (the model's cell index). A
+/// model without a spacing (0) is not.
+[[nodiscard]] inline bool is_revolution(const LibraryModel& model, const Eigen::Vector3d& axis,
+                                        double tolerance) {
+  const double bound = tolerance * model.spacing;
+  if (!(bound > 0.0) || model.samples.points.cols() == 0) return false;
+  const CellIndex<double>& cells = *model.cell_index();
+  const double bound_squared = bound * bound;
+  for (const double deg : {45.0, 90.0, 180.0}) {
+    const Eigen::Matrix3d R =
+        Eigen::AngleAxisd(deg * std::numbers::pi / 180.0, axis.normalized()).matrix();
+    for (Eigen::Index k = 0; k < model.samples.points.cols(); ++k)
+      if (cells.nearest(R * model.samples.points.col(k)).squared_distance > bound_squared)
+        return false;
+  }
+  return true;
+}
+
 /// Stage first pass: model `i`'s starts with `solver` (its scale bounded to the model's scale
 /// window, see `FitOptions::use_scale_window`), and for solvers other than scale-ICP with
 /// `FitOptions::scale_icp_starts` (or the view evidence and
@@ -917,6 +948,9 @@ template <Registration Solver>
   const LibraryModel& model = library[i];
   ModelStarts m;
   MultiStartOptions msi = d.multi_start;
+  if (options.merge_turns_revolution > 0.0 && msi.merging && msi.merging->turn_axis &&
+      !is_revolution(model, *msi.merging->turn_axis, options.merge_turns_revolution))
+    msi.merging->turn_axis.reset();
   if (msi.initial_guesses.empty())
     msi.rotations.insert(msi.rotations.end(), d.axis_rotations.begin(), d.axis_rotations.end());
   Solver s = solver;
