@@ -119,6 +119,20 @@ inline void add_spill_depth_agree_flag(CommandLine& cl, int& px) {
       .require_range(0, 256);
 }
 
+/// Declares --table-band M on `cl`, bound to `band` (its value is the default): mask pixels
+/// whose observed point lies within M metres of the support plane are the table, not the object,
+/// in the view evidence and the rescore (`table_band` of `ViewEvidenceOptions` and
+/// `ConsistencyOptions`; acts only with --support on; 0: off).
+inline void add_table_band_flag(CommandLine& cl, double& band) {
+  cl.option("--table-band", band, "M",
+            "with --support on: a detection's mask pixels whose observed point lies within M "
+            "metres of the support plane are the table seen through the mask's border, not the "
+            "object, in the view evidence and the rescore (table_band; 0: off, at most 0.05; "
+            "default " +
+                std::to_string(band) + ")")
+      .require([](double m) { return m >= 0 && m <= 0.05; }, "--table-band must be in [0, 0.05]");
+}
+
 /// The values of --turn-range, --turn-rescue and --turn-centre (on|off; `add_turn_flags`), one
 /// for cadfit-demo and cadfit-rgbd: `FitOptions::turn_range`, `turn_rescue` and `turn_centre`.
 struct TurnFlags {

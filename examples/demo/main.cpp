@@ -286,6 +286,7 @@ bool parse_flags(int argc, char** argv, dm::Config& c) {
   ex::add_support_flags(cl, c.support, c.support_sigma, c.support_tolerance,
                         c.support_sink_tolerance);
   ex::add_spill_depth_agree_flag(cl, c.spill_depth_agree_px);
+  ex::add_table_band_flag(cl, c.table_band);
   ex::add_turn_flags(cl, c.turn);
   cl.flag("--diagnose", c.diagnose,
           "per object, whether a miss is the search's or the score's: the true model scored at "

@@ -233,6 +233,14 @@ struct Config {
   /// --spill-depth-agree N: the contact band below the mask (`spill_depth_agree_px` of
   /// `ViewEvidenceOptions` and `ConsistencyOptions`; 0: off, the default).
   int spill_depth_agree_px = 0;
+  /// --table-band M (metres; 0: off, the default): with --support on, mask pixels on the
+  /// support plane are the table, not the object, in the view evidence and the rescore
+  /// (`table_band` of `ViewEvidenceOptions` and `ConsistencyOptions`). Seeds 1-12, 1 thread,
+  /// off -> 0.003: scale-ICP top-1 18/18 -> 17/18 | 16/18 -> 17/18, gross 2 -> 1 | 1 -> 2,
+  /// median size error 0.52% -> 0.37% | 0.30% -> 0.22%; CPD 17/18 -> 16/18 | 17/18 -> 17/18,
+  /// gross 2 -> 1 | 2 -> 3, 0.57% -> 0.56% | 0.33% -> 0.42%: every scoring miss of issue 15
+  /// found (s9 #1, s11 #2, CPD s2 #2) but four near-ties lost, so off.
+  double table_band = 0.0;
   /// --turn-range, --turn-rescue, --turn-centre on|off (`ex::add_turn_flags`;
   /// FitOptions::turn_range, turn_rescue, turn_centre), with the view evidence only. Seeds
   /// 1-12, 1 thread, off -> on (rescue on, centre off): scale-ICP unchanged (28/36 top-1, 3
@@ -634,8 +642,6 @@ inline MethodRun run_method(const Config& c, const Library& lib, const cadfit::T
       };
       // Stage 2: the other objects' detections are known occluders of this one.
       const cadfit::Mask occluders = cadfit::other_detections(masks, i);
-      fopt.rescore = ex::depth_rescore(frame.depth_mm, o.detection, K, 0.001, occluders, 0.0,
-                                       c.spill_depth_agree_px);
       std::optional<cadfit::PlaneEquation> support;
       if (c.support == "on") {
         const cadfit::SupportPlane sp =
@@ -654,10 +660,12 @@ inline MethodRun run_method(const Config& c, const Library& lib, const cadfit::T
         r.support_plane["error_deg"] = angle_deg;
         r.support_plane["offset_error_m"] = offset_m;
       }
+      fopt.rescore = ex::depth_rescore(frame.depth_mm, o.detection, K, 0.001, occluders, 0.0,
+                                       c.spill_depth_agree_px, support, c.table_band);
       if (c.score != "consistency") {  // "auto" and "evidence" alike, for both methods
-        fopt.evidence = ex::view_evidence_of(frame.depth_mm, o.detection, K, 0.001, occluders, 0.0,
-                                             support, c.support_sigma, c.support_tolerance,
-                                             c.support_sink_tolerance, c.spill_depth_agree_px);
+        fopt.evidence = ex::view_evidence_of(
+            frame.depth_mm, o.detection, K, 0.001, occluders, 0.0, support, c.support_sigma,
+            c.support_tolerance, c.support_sink_tolerance, c.spill_depth_agree_px, c.table_band);
         fopt.duel = ex::view_duel_of(frame.depth_mm, o.detection, K, 0.001, occluders);
       }
       const cadfit::DetectionFit fit = ex::fit_with(sc, clouds[i].cloud, libraries[k], fopt);

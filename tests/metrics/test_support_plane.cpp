@@ -14,7 +14,9 @@
 #include <cadfit/camera/backproject.hpp>
 #include <cadfit/camera/mask.hpp>
 #include <cadfit/camera/support_plane.hpp>
+#include <cadfit/fit/detection.hpp>
 #include <cadfit/mesh/render.hpp>
+#include <cadfit/metrics/depth_consistency.hpp>
 #include <cadfit/metrics/view_evidence.hpp>
 #include <cadfit/sim/office.hpp>
 
@@ -320,5 +322,109 @@ TEST_CASE("view_evidence support: a sink tolerance forgives sinking, not floatin
     cadfit::ViewEvidenceOptions o = asym;
     o.support_sink_tolerance = bad;
     CHECK_THROWS_AS(evidence(0.0, o), cadfit::Error);
+  }
+}
+
+// table_band: a detector's mask spills past the object, and under a box on a table the spilled
+// pixels show the table. Known truth from the renderer's labels: the mask is the box's visible
+// pixels dilated by 3 px, so every mask pixel outside them is table. With the band those are no
+// longer the object: at the true pose the silhouette is 1 but for the box's own base rows, and
+// the rescore misses none of them; off, it is the same bits as without the option, and a box 6%
+// too large covers table pixels the true one cannot and gains silhouette, which the band takes
+// away.
+TEST_CASE("table_band: mask pixels on the support plane are the table, not the object",
+          "[support]") {
+  const TableFrame f = make_table_frame();
+  const cadfit::SupportPlane sp =
+      cadfit::support_plane(f.depth, f.object, cadfit::Mask{}, table_K, object_points(f), metres());
+  REQUIRE(sp.found());
+  const cadfit::Mask mask = cadfit::dilate_mask(f.object, 3);
+  const cadfit::Mask inner = cadfit::erode_mask(mask, 2), outer = cadfit::dilate_mask(mask, 2);
+  std::size_t inner_box = 0, inner_table = 0, mask_table = 0;
+  for (int v = 0; v < table_K.height; ++v)
+    for (int u = 0; u < table_K.width; ++u) {
+      if (inner.at(u, v)) ++(f.object.at(u, v) ? inner_box : inner_table);
+      if (mask.at(u, v) && !f.object.at(u, v)) ++mask_table;
+    }
+  REQUIRE(inner_table > 100);
+  cadfit::ViewEvidenceOptions off = evidence_options(), on = off;
+  off.support_plane = sp.plane;
+  on.support_plane = sp.plane;
+  on.table_band = 0.003;  // 3 sigma of the frame's 1 mm depth noise
+  // A box s times the true one about its base centre (it stays on the table).
+  const auto grown = [&](double s) {
+    cadfit::Similarity3d T = f.T_camera_object;
+    T.scale = s;
+    return T;
+  };
+  const auto ev = [&](double s, const cadfit::ViewEvidenceOptions& o) {
+    return cadfit::view_evidence(f.depth, inner, outer, table_K, object_box, grown(s), o);
+  };
+  const cadfit::ViewEvidence t_off = ev(1.0, off), t_on = ev(1.0, on);
+  // Off: the inner pixels of the table near the box count as the object, which the truth misses.
+  CHECK(t_off.mask_pixels > inner_box + inner_table / 2);  // less the far table above the box
+  CHECK(t_off.silhouette < 0.95);
+  // On: the table pixels are gone (noise past 3 sigma aside) and so are the box's base rows,
+  // within 3 mm of the table; the truth covers what is left.
+  CHECK(t_on.mask_pixels <= inner_box + inner_table / 100);
+  CHECK(t_on.mask_pixels > inner_box * 95 / 100);
+  CHECK(t_on.silhouette > 0.99);
+  CHECK(t_on.score > t_off.score);
+  // Grown by 6%: off, the larger box covers the table ring and outscores its own truth's
+  // silhouette; on, it gains nothing there.
+  const cadfit::ViewEvidence g_off = ev(1.06, off), g_on = ev(1.06, on);
+  CHECK(g_off.silhouette > t_off.silhouette);
+  CHECK(g_on.silhouette <= t_on.silhouette);
+  CHECK(t_on.score > g_on.score);
+  // The rescore: off, the mask's table ring is missed by the true box; on, it counts nowhere.
+  cadfit::ConsistencyOptions c_off;
+  c_off.depth_scale = 1.0;
+  c_off.support_plane = sp.plane;
+  cadfit::ConsistencyOptions c_on = c_off;
+  c_on.table_band = on.table_band;
+  const auto cons = [&](double s, const cadfit::ConsistencyOptions& o) {
+    return cadfit::depth_consistency(f.depth, mask, table_K, object_box, grown(s), o);
+  };
+  const cadfit::Consistency k_off = cons(1.0, c_off), k_on = cons(1.0, c_on);
+  CHECK(k_off.missed >= mask_table * 95 / 100);
+  CHECK(k_on.missed <= mask_table / 100);
+  CHECK(k_on.score > 0.97);
+  CHECK(k_on.score > k_off.score);
+  CHECK(cons(1.0, c_on).score > cons(1.06, c_on).score);
+  // Off (a band of 0, or no plane): the bits of the options without it.
+  cadfit::ViewEvidenceOptions band_no_plane = evidence_options();
+  band_no_plane.table_band = 0.003;
+  const cadfit::ViewEvidence plain = cadfit::view_evidence(
+      f.depth, inner, outer, table_K, object_box, grown(1.0), evidence_options());
+  const cadfit::ViewEvidence np =
+      cadfit::view_evidence(f.depth, inner, outer, table_K, object_box, grown(1.0), band_no_plane);
+  CHECK(np.score == plain.score);
+  CHECK(np.mask_pixels == plain.mask_pixels);
+  cadfit::ConsistencyOptions c_np;
+  c_np.depth_scale = 1.0;
+  c_np.table_band = 0.003;
+  cadfit::ConsistencyOptions c_plain;
+  c_plain.depth_scale = 1.0;
+  CHECK(cadfit::depth_consistency(f.depth, mask, table_K, object_box, grown(1.0), c_np).score ==
+        cadfit::depth_consistency(f.depth, mask, table_K, object_box, grown(1.0), c_plain).score);
+  // The scorers carry the option: the per-call metrics, bit for bit.
+  const cadfit::LibraryModel model{"box", object_box, {}, nullptr, 0.0};
+  for (const double s : {1.0, 1.06}) {
+    const auto scorer = cadfit::view_evidence_scorer(f.depth, mask, table_K, on);
+    const cadfit::ViewEvidence a = scorer(model, grown(s)), b = ev(s, on);
+    CHECK(a.score == b.score);
+    CHECK(a.mask_pixels == b.mask_pixels);
+    const auto cscorer = cadfit::depth_consistency_scorer(f.depth, mask, table_K, c_on);
+    CHECK(cscorer(object_box, grown(s)).score == cons(s, c_on).score);
+  }
+  // Refused: a negative, NaN or infinite band.
+  for (const double bad : {-0.001, std::numeric_limits<double>::quiet_NaN(),
+                           std::numeric_limits<double>::infinity()}) {
+    cadfit::ViewEvidenceOptions o = on;
+    o.table_band = bad;
+    CHECK_THROWS_AS(ev(1.0, o), cadfit::Error);
+    cadfit::ConsistencyOptions c = c_on;
+    c.table_band = bad;
+    CHECK_THROWS_AS(cons(1.0, c), cadfit::Error);
   }
 }

@@ -89,7 +89,7 @@ Outcome run_case(const Case& c, const Solver& solver, std::size_t cloud_points,
                  std::size_t model_points, bool evidence,
                  const std::function<void(cadfit::FitOptions&)>& tune = {}, bool support = false,
                  double support_tolerance = 0.005, double support_sink_tolerance = 0.0,
-                 bool turn_range = false, int spill_agree_px = 0) {
+                 bool turn_range = false, int spill_agree_px = 0, double table_band = 0.0) {
   const fs::path depth_path =
       cadfit_test::data_path("rgbd/ycb_video_posecnn_demo/" + c.frame + "-depth.png");
   const auto depth = cadfit::read_png_u16(depth_path.string());
@@ -120,6 +120,9 @@ Outcome run_case(const Case& c, const Solver& solver, std::size_t cloud_points,
   // The contact band below the mask (spill_depth_agree_px; 0: off) in both the rescore and the
   // evidence.
   cons.spill_depth_agree_px = spill_agree_px;
+  // Mask pixels on the support plane are the shelf, not the object (table_band; 0: off), in
+  // both the rescore and the evidence, with `support`.
+  cons.table_band = table_band;
   fo.rescore = [&](const cadfit::LibraryModel& m, const cadfit::Similarity3d& T, double inlier) {
     return inlier *
            cadfit::depth_consistency(depth, mask, ycb_K, m.mesh, T, cons, &occluders).score;
@@ -137,7 +140,8 @@ Outcome run_case(const Case& c, const Solver& solver, std::size_t cloud_points,
                           << sp.inliers << " inliers, rms " << sp.rms << ", object gap " << sp.gap
                           << (sp.occluded ? ", occluded" : ""));
     support_found = sp.found();
-    if (sp.found()) vo.support_plane = sp.plane;
+    if (sp.found()) vo.support_plane = cons.support_plane = sp.plane;
+    vo.table_band = table_band;
     // The fits of these frames sink 4-5 mm into the estimated shelf without the support (a bias
     // of the real depth); cadfit-rgbd's 5 mm tolerance absorbs it (see README), as does a
     // band for sinking only (support_sink_tolerance).

@@ -118,6 +118,28 @@ TEST_CASE("real frames, scale-ICP with the support plane: the plane found, the Y
   }
 }
 
+// The table band (table_band of ViewEvidenceOptions and ConsistencyOptions, 3 mm, with the
+// support plane in cadfit-rgbd's 5 mm band): mask pixels on the shelf are not the object. The
+// YCB mesh's scale and margin with the band off and on are printed (WARN) for the notes.
+TEST_CASE("real frames, scale-ICP with the table band: the YCB mesh first",
+          "[pipeline_rgbd_real][heavy][support]") {
+  CADFIT_REQUIRE_DATA(d1, "rgbd/ycb_video_posecnn_demo/000001-depth.png");
+  CADFIT_REQUIRE_DATA(m1, "meshes/ycb/robosandbox_google16k/006_mustard_bottle_visual.obj");
+  CADFIT_REQUIRE_DATA(s1, "meshes/sweethome3d/cups/plasticCup/plasticCup.obj");
+  for (const Case& c : {mustard_1, can_2, can_1}) {
+    const bool occluded_can = c.ycb == can_1.ycb && c.frame == can_1.frame;
+    const std::size_t cloud = occluded_can ? 400 : 600, model = occluded_can ? 600 : 800;
+    const Outcome off = run_case(c, make_sicp(), cloud, model, true, {}, true);
+    const Outcome on =
+        run_case(c, make_sicp(), cloud, model, true, {}, true, 0.005, 0.0, false, 0, 0.003);
+    WARN(c.frame << " " << c.ycb << " table band off: " << off.best << " scale " << off.scale
+                 << " margin " << off.margin << "; on: " << on.best << " scale " << on.scale
+                 << " margin " << on.margin);
+    CHECK(on.best == c.ycb);
+    if (!occluded_can) CHECK(std::abs(on.scale - 1.0) < 0.03);
+  }
+}
+
 // The asymmetric band (ViewEvidenceOptions::support_sink_tolerance): a fit sunk into the shelf
 // by up to 5 mm is forgiven, one floating above it is not (tolerance 0). Measured (scale, the
 // symmetric 5 mm band -> this): mustard 0.982 -> 0.982, the lying can of 000002 1.015 -> 1.015,

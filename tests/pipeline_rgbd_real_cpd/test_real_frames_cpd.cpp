@@ -83,6 +83,27 @@ TEST_CASE("real frames, CPD with a support that forgives sinking only",
   CHECK(std::abs(asym.scale - 1.0) < std::abs(sym.scale - 1.0));
 }
 
+// The table band (table_band of ViewEvidenceOptions and ConsistencyOptions, 3 mm, with the
+// support plane in cadfit-rgbd's 5 mm band): mask pixels on the shelf are not the object. The
+// YCB mesh's scale and margin with the band off and on are printed (WARN) for the notes.
+TEST_CASE("real frames, CPD with the table band: the YCB mesh first",
+          "[pipeline_rgbd_real][heavy][support]") {
+  CADFIT_REQUIRE_DATA(d1, "rgbd/ycb_video_posecnn_demo/000001-depth.png");
+  CADFIT_REQUIRE_DATA(m1, "meshes/ycb/robosandbox_google16k/006_mustard_bottle_visual.obj");
+  CADFIT_REQUIRE_DATA(s1, "meshes/sweethome3d/cups/plasticCup/plasticCup.obj");
+  for (const Case& c : {mustard_1, can_2, can_1}) {
+    const bool mustard = c.ycb == mustard_1.ycb;
+    const std::size_t cloud = mustard ? 250 : 400, model = mustard ? 400 : 600;
+    const Outcome off = run_case(c, make_cpd(), cloud, model, true, {}, true);
+    const Outcome on =
+        run_case(c, make_cpd(), cloud, model, true, {}, true, 0.005, 0.0, false, 0, 0.003);
+    WARN(c.frame << " " << c.ycb << " table band off: " << off.best << " scale " << off.scale
+                 << " margin " << off.margin << "; on: " << on.best << " scale " << on.scale
+                 << " margin " << on.margin);
+    CHECK(on.best == c.ycb);
+  }
+}
+
 // Cheap (not [heavy], so the sanitizer build runs a case of this executable too): the options
 // these cases turn on are checked before any solve.
 TEST_CASE(

@@ -1833,7 +1833,9 @@ namespace detail {
 /// (`mask_window`; none when it leaves the image) and the object's observed depth under the
 /// eroded mask (`inner_mask_depth`). None of it depends on the pose.
 struct ScorerInputs {
-  Mask inner;                        ///< the mask eroded by `border_px`
+  /// The mask eroded by `border_px`, less its pixels on the support plane
+  /// (`ViewEvidenceOptions::table_band`).
+  Mask inner;
   Mask outer;                        ///< the mask dilated by `border_px`
   Mask occluders;                    ///< the occluders dilated by `border_px` (empty: none)
   std::optional<MaskWindow> window;  ///< the window around `outer`
@@ -1863,6 +1865,7 @@ std::shared_ptr<const ScorerInputs> scorer_inputs(const char* who, const char* c
   in->occluders =
       border_px && !occluders.data.empty() ? dilate_mask(occluders, border_px) : occluders;
   check_view_inputs(checked_as, depth, in->inner, in->outer, K, options, in->occluders_or_null());
+  in->inner = inner_off_table(in->inner, depth, K, options);
   in->window = mask_window(in->outer, K, options.margin_px, options.margin_fraction);
   if (in->window) {
     in->inner_depth = inner_mask_depth(depth, in->inner, *in->window, options.depth_scale);

@@ -17,6 +17,7 @@
 
 #include "cadfit/camera/intrinsics.hpp"
 #include "cadfit/camera/mask.hpp"
+#include "cadfit/camera/support_plane.hpp"
 #include "cadfit/camera/window.hpp"
 #include "cadfit/cloud/similarity.hpp"
 #include "cadfit/core/status.hpp"
@@ -57,6 +58,15 @@ struct ConsistencyOptions {
   /// pixel or two high. Above, beside or beyond the band a model too large still disagrees. 0
   /// (the default, ≤ 256): off, the same bits as without this option.
   int spill_depth_agree_px = 0;
+  /// The plane the object rests on (`support_plane`; camera frame, unit normal), or none, and
+  /// the band about it: a mask pixel whose observed point lies within `table_band` of the plane
+  /// (camera units, ≥ 0) is the support seen through the mask's border, not the object, and
+  /// counts nowhere (as a pixel without depth: no agreement, disagreement or miss), so a model
+  /// sunk into the table or a few per cent too large gains nothing by covering it (see
+  /// `ViewEvidenceOptions::table_band`). No plane or a band of 0 (the defaults): off, the same
+  /// bits as without these options.
+  std::optional<PlaneEquation> support_plane{};
+  double table_band = 0.0;  ///< see `support_plane`
 };
 
 /// Pixel counts of `depth_consistency` and the score they give.
@@ -97,6 +107,37 @@ void check_consistency_inputs(const Image<T>& depth, const Mask& mask, const Pin
       mask.height != K.height)
     throw Error(Status::invalid_argument,
                 "depth_consistency: depth, mask and intrinsics differ in size");
+  if (!(options.table_band >= 0) || !std::isfinite(options.table_band) ||
+      (options.support_plane && !(options.support_plane->normal.allFinite() &&
+                                  std::isfinite(options.support_plane->offset) &&
+                                  std::abs(options.support_plane->normal.norm() - 1.0) < 1e-6)))
+    throw Error(Status::invalid_argument,
+                "depth_consistency: need a finite table_band >= 0 and a finite support plane "
+                "with a unit normal");
+}
+
+/// Marks with 2, in `ring` (per pixel of `window`, as `mask_border_ring` makes it), the pixels
+/// of `mask` whose observed point lies within `ConsistencyOptions::table_band` of its support
+/// plane (back-projected with `K.unproject`, as `support_plane` finds the plane): the pixels
+/// `depth_consistency` skips.
+/// Nothing without a plane or with a band of 0. O(window pixels).
+template <class T>
+void mark_table_pixels(std::vector<std::uint8_t>& ring, const Image<T>& depth, const Mask& mask,
+                       const MaskWindow& window, const PinholeIntrinsics& K,
+                       const ConsistencyOptions& options) {
+  if (!options.support_plane || !(options.table_band > 0)) return;
+  const PlaneEquation& plane = *options.support_plane;
+  const auto w = static_cast<std::size_t>(window.u1 - window.u0);
+  for (int v = window.v0; v < window.v1; ++v)
+    for (int u = window.u0; u < window.u1; ++u) {
+      if (!mask.at(u, v)) continue;
+      const double z = static_cast<double>(depth(u, v, 0)) * options.depth_scale;
+      if (!(std::isfinite(z) && z > 0)) continue;
+      const Eigen::Vector3d X = K.unproject(static_cast<double>(u), static_cast<double>(v), z);
+      if (std::abs(plane.normal.dot(X) + plane.offset) <= options.table_band)
+        ring[static_cast<std::size_t>(v - window.v0) * w +
+             static_cast<std::size_t>(u - window.u0)] = 2;
+    }
 }
 
 /// Per pixel of `window` (row-major), whether it lies outside `mask` within `border_px`
@@ -123,7 +164,8 @@ inline std::vector<std::uint8_t> mask_border_ring(const Mask& mask, const MaskWi
   return ring;
 }
 
-/// `depth_consistency` in its window, with the window's border ring (`mask_border_ring`) and the
+/// `depth_consistency` in its window, with the window's border ring (`mask_border_ring`, its
+/// table pixels marked 2 by `mark_table_pixels`) and the
 /// bounds of the mask's pixels in the window (`mask_bounds_in`) found before; inputs checked by
 /// the caller. Only the pixels drawn and the mask's count, so only their bounds are visited.
 /// `share_rendering`: the pose's rendering offered on this thread (`take_rendering`) is read
@@ -151,7 +193,9 @@ template <class T>
     for (int u = visit.u0; u < visit.u1; ++u) {
       const double zr = rendered(u - u0 + du, v - v0 + dv);
       const double zo = static_cast<double>(depth(u, v, 0)) * scale;
-      const bool observed = std::isfinite(zo) && zo > 0;
+      const std::size_t at =
+          static_cast<std::size_t>(v - v0) * w + static_cast<std::size_t>(u - u0);
+      const bool observed = std::isfinite(zo) && zo > 0 && ring[at] != 2;  // 2: the table
       const bool in_mask = mask.at(u, v);
       if (zr > 0) {
         if (in_mask) {
@@ -165,8 +209,7 @@ template <class T>
             ++c.occluded_known;
           else
             ++c.occluded;
-        } else if ((observed || options.unobserved_disagrees) &&
-                   !ring[static_cast<std::size_t>(v - v0) * w + static_cast<std::size_t>(u - u0)]) {
+        } else if ((observed || options.unobserved_disagrees) && !ring[at]) {
           if (options.spill_depth_agree_px > 0 && observed && std::abs(zr - zo) <= tol &&
               below_mask(mask, u, v, options.spill_depth_agree_px))
             ++c.contact;
@@ -208,9 +251,11 @@ template <class T>
   detail::check_consistency_inputs(depth, mask, K, options, occluders);
   const auto window = mask_window(mask, K, options.margin_px, options.margin_fraction);
   if (!window) return {};
-  return detail::depth_consistency_in(
-      depth, mask, *window, detail::mask_border_ring(mask, *window, options.border_px),
-      detail::mask_bounds_in(mask, *window), mesh, T_camera_model, options, occluders);
+  std::vector<std::uint8_t> ring = detail::mask_border_ring(mask, *window, options.border_px);
+  detail::mark_table_pixels(ring, depth, mask, *window, K, options);
+  return detail::depth_consistency_in(depth, mask, *window, ring,
+                                      detail::mask_bounds_in(mask, *window), mesh, T_camera_model,
+                                      options, occluders);
 }
 
 /// `depth_consistency` of many poses against one detection: checks the inputs and finds the
@@ -232,9 +277,12 @@ depth_consistency_scorer(const Image<T>& depth, const Mask& mask, const PinholeI
   detail::check_consistency_inputs(depth, mask, K, options,
                                    occ->data.empty() ? nullptr : occ.get());
   const auto window = mask_window(mask, K, options.margin_px, options.margin_fraction);
-  auto ring = std::make_shared<const std::vector<std::uint8_t>>(
-      window ? detail::mask_border_ring(mask, *window, options.border_px)
-             : std::vector<std::uint8_t>{});
+  std::vector<std::uint8_t> border;
+  if (window) {
+    border = detail::mask_border_ring(mask, *window, options.border_px);
+    detail::mark_table_pixels(border, depth, mask, *window, K, options);
+  }
+  auto ring = std::make_shared<const std::vector<std::uint8_t>>(std::move(border));
   const PixelBounds bounds = window ? detail::mask_bounds_in(mask, *window) : PixelBounds{};
   return [&depth, &mask, window, ring, bounds, occ, options](const TriangleMeshD& mesh,
                                                              const Similarity3d& T_camera_model) {

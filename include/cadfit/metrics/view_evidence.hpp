@@ -96,6 +96,18 @@ struct ViewEvidenceOptions {
   /// band) a model too large still spills. 0 (the default, ≤ 256): off, and the score has
   /// exactly the bits it has without this option. `view_duel` ignores it.
   int spill_depth_agree_px = 0;
+  /// With `support_plane`: a pixel of the inner mask (the object for sure) whose observed
+  /// point lies within this distance of the plane (camera units, ≥ 0) is the support seen
+  /// through the mask's border, not the object: it joins the uncertain ring (neither object nor
+  /// background: no silhouette, no support, no spill). A detector's mask spills a few pixels
+  /// past the object, and under an upright object those pixels show the table at the depth of
+  /// the object's base, so a model sunk into the table, or a few per cent too large, covers them
+  /// "supported" and outscores the truth, which cannot (cadfit-demo seed 9: mug_10 6.4% large,
+  /// 5.6 mm into the table, gains 33 such pixels over the true mug_00). The object's own surface
+  /// within this height of the plane drops out too, for every pose alike. 0 (the default) or no
+  /// plane: off, the score has exactly the bits it has without this option. The same for the
+  /// `inner` mask of `view_evidence_scorer` and `view_duel_scorer` made with these options.
+  double table_band = 0.0;
 };
 
 /// Pixel counts of `view_evidence` and the three scores they give (each in [0, 1], 1 = no
@@ -177,7 +189,8 @@ void check_view_inputs(const char* who, const Image<T>& depth, const Mask& inner
       !(options.occluded_weight >= 0 && options.occluded_weight <= 1) ||
       !(options.known_occluder_weight >= 0 && options.known_occluder_weight <= 1) ||
       !(options.support_sigma > 0) || !(options.support_tolerance >= 0) ||
-      !(options.support_sink_tolerance >= 0) || options.spill_depth_agree_px < 0 ||
+      !(options.support_sink_tolerance >= 0) || !(options.table_band >= 0) ||
+      !std::isfinite(options.table_band) || options.spill_depth_agree_px < 0 ||
       options.spill_depth_agree_px > 256 ||
       (options.support_plane && !(options.support_plane->normal.allFinite() &&
                                   std::isfinite(options.support_plane->offset) &&
@@ -186,9 +199,36 @@ void check_view_inputs(const char* who, const Image<T>& depth, const Mask& inner
                 std::string(who) +
                     ": need depth_scale > 0, tolerances >= 0 (not both 0), margins >= 0, "
                     "mask_depth_band > 0, occluded weights in [0, 1], support_sigma > 0, "
-                    "support_tolerance >= 0, support_sink_tolerance >= 0, "
+                    "support_tolerance >= 0, support_sink_tolerance >= 0, finite "
+                    "table_band >= 0, "
                     "spill_depth_agree_px in [0, 256] and a "
                     "finite support plane with a unit normal");
+}
+
+/// Whether the observed point of pixel (u, v) at depth `z` (camera units, > 0; back-projected
+/// with `K.unproject`, as `support_plane` finds the plane) lies within `band` of `plane`.
+[[nodiscard]] inline bool on_plane(const PinholeIntrinsics& K, const PlaneEquation& plane, int u,
+                                   int v, double z, double band) {
+  const Eigen::Vector3d X = K.unproject(static_cast<double>(u), static_cast<double>(v), z);
+  return std::abs(plane.normal.dot(X) + plane.offset) <= band;
+}
+
+/// `inner` without its pixels on the support plane (`ViewEvidenceOptions::table_band`):
+/// unchanged without a plane or with a band of 0. O(pixels).
+template <class T>
+[[nodiscard]] Mask inner_off_table(const Mask& inner, const Image<T>& depth,
+                                   const PinholeIntrinsics& K, const ViewEvidenceOptions& options) {
+  if (!options.support_plane || !(options.table_band > 0)) return inner;
+  Mask out = inner;
+  for (int v = 0; v < inner.height; ++v)
+    for (int u = 0; u < inner.width; ++u)
+      if (inner.at(u, v)) {
+        const double z = static_cast<double>(depth(u, v, 0)) * options.depth_scale;
+        if (std::isfinite(z) && z > 0 &&
+            on_plane(K, *options.support_plane, u, v, z, options.table_band))
+          out.set(u, v, false);
+      }
+  return out;
 }
 
 /// The observed depth (camera units) of the object under `inner` in `window`: the 5th
@@ -329,10 +369,11 @@ template <class T>
   if (occluders && occluders->data.empty()) occluders = nullptr;
   const auto window = mask_window(outer, K, options.margin_px, options.margin_fraction);
   if (!window) return {};
+  const Mask object = detail::inner_off_table(inner, depth, K, options);
   return detail::view_evidence_in(
-      depth, inner, outer, *window,
-      detail::inner_mask_depth(depth, inner, *window, options.depth_scale),
-      detail::mask_bounds_in(inner, *window), mesh, T_camera_model, options, occluders);
+      depth, object, outer, *window,
+      detail::inner_mask_depth(depth, object, *window, options.depth_scale),
+      detail::mask_bounds_in(object, *window), mesh, T_camera_model, options, occluders);
 }
 
 /// The result of `view_duel`: two renders compared only where they differ.
