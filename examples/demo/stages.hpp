@@ -239,7 +239,8 @@ struct Config {
   /// off -> 0.003: scale-ICP top-1 18/18 -> 17/18 | 16/18 -> 17/18, gross 2 -> 1 | 1 -> 2,
   /// median size error 0.52% -> 0.37% | 0.30% -> 0.22%; CPD 17/18 -> 16/18 | 17/18 -> 17/18,
   /// gross 2 -> 1 | 2 -> 3, 0.57% -> 0.56% | 0.33% -> 0.42%: every scoring miss of issue 15
-  /// found (s9 #1, s11 #2, CPD s2 #2) but four near-ties lost, so off.
+  /// found (s9 #1, s11 #2, CPD s2 #2) but four near-ties lost; 0.0015: scale-ICP 17/18 | 17/18,
+  /// 1 | 2, 0.34% | 0.44%, CPD 16/18 | 18/18, 1 | 3, 0.50% | 0.28%; so off.
   double table_band = 0.0;
   /// --turn-range, --turn-rescue, --turn-centre on|off (`ex::add_turn_flags`;
   /// FitOptions::turn_range, turn_rescue, turn_centre), with the view evidence only. Seeds
