@@ -40,10 +40,12 @@ inline void add_halving_flag(CommandLine& cl, bool& halving) {
 
 /// Declares --merge-starts N, --merge-tolerance T and --merge-turns on|off on `cl`, bound to
 /// `every`, `tolerance` and `turns` (their values are the defaults): `MultiStartOptions::merging`
-/// (`merge_options`); `every_default` describes --merge-starts' default in the help (empty: its
-/// value). One declaration for cadfit-rgbd and cadfit-demo, whose defaults differ.
+/// (`merge_options`); `every_default` and `tolerance_default` describe --merge-starts' and
+/// --merge-tolerance's defaults in the help (empty: their values). One declaration for
+/// cadfit-rgbd and cadfit-demo, whose defaults differ.
 inline void add_merge_flags(CommandLine& cl, int& every, double& tolerance, std::string& turns,
-                            const std::string& every_default = "") {
+                            const std::string& every_default = "",
+                            const std::string& tolerance_default = "") {
   cl.option("--merge-starts", every, "N",
             "every N iterations, starts whose poses coincide are merged: one runs on, the others "
             "report its result (MultiStartOptions::merging; 0: off; default " +
@@ -52,7 +54,7 @@ inline void add_merge_flags(CommandLine& cl, int& every, double& tolerance, std:
   cl.option("--merge-tolerance", tolerance, "T",
             "with --merge-starts: poses coincide within T degrees, T/100 of the scan's extent and "
             "of the scale, 5T/100 of CPD's sigma^2 (default " +
-                std::to_string(tolerance) + ")")
+                (tolerance_default.empty() ? std::to_string(tolerance) : tolerance_default) + ")")
       .require([](double t) { return t > 0 && t <= 10; }, "--merge-tolerance must be in (0, 10]");
   cl.option("--merge-turns", turns, "on|off",
             "with --merge-starts: poses that differ by a turn about the model's z axis coincide "

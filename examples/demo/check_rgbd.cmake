@@ -7,15 +7,16 @@ file(REMOVE_RECURSE ${WORK_DIR})
 file(MAKE_DIRECTORY ${WORK_DIR})
 set(seed 2)
 # --score evidence --score-search 0 --axis-turns 0 --flip-starts 0 --support off --finish-models 0
-# --leader-presearch 0 --duel-keep-unsettled off --duel-search-turns 0 --fine-search 0: the demo
-# fits and scores as cadfit-rgbd does (the score search, the axis starts, the flip starts, the
-# support plane, the choice of models to finish, the leader starts' pre-search, the duel's
-# unsettled incumbent and its searched turns, and the fine search are off in the library and in
-# cadfit-rgbd; the demo turns them on by default). (The demo's axis search is CPD's only.)
+# --leader-presearch 0 --duel-keep-unsettled off --duel-search-turns 0 --fine-search 0
+# --merge-starts 0: the demo fits and scores as cadfit-rgbd does (the score search, the axis
+# starts, the flip starts, the support plane, the choice of models to finish, the leader starts'
+# pre-search, the duel's unsettled incumbent and its searched turns, the fine search and the
+# merging of starts are off in the library and in cadfit-rgbd; the demo turns them on by
+# default). (The demo's axis search is CPD's only.)
 execute_process(COMMAND ${DEMO} --out ${WORK_DIR}/demo --seed ${seed} --objects 2 --methods sicp --score evidence
                         --score-search 0 --axis-turns 0 --flip-starts 0 --support off --finish-models 0
                         --leader-presearch 0 --duel-keep-unsettled off --duel-search-turns 0
-                        --fine-search 0 --write-inputs ${WORK_DIR}/inputs
+                        --fine-search 0 --merge-starts 0 --write-inputs ${WORK_DIR}/inputs
                 RESULT_VARIABLE rc)
 if(NOT EXISTS ${WORK_DIR}/inputs/truth.txt)
   message(FATAL_ERROR "cadfit-demo did not write its inputs (exit ${rc})")

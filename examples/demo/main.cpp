@@ -107,17 +107,20 @@ bool parse_flags(int argc, char** argv, dm::Config& c) {
       .require([](int n) { return n >= 0; }, starts_bar);
   ex::add_halving_flag(cl, c.halving);
   ex::add_merge_flags(cl, c.merge_starts, c.merge_tolerance, c.merge_turns,
-                      std::to_string(dm::cpd_merge_starts) + " for CPD, off for scale-ICP");
+                      std::to_string(dm::cpd_merge_starts) + " for CPD, " +
+                          std::to_string(dm::sicp_merge_starts) +
+                          " for scale-ICP; off with --halving",
+                      "1 for CPD, 0.25 for scale-ICP");
   cl.option("--merge-prune", c.merge_prune, "N",
             "with the merging: from iteration N on, a running start whose inlier rate is below "
             "--merge-prune-ratio times the best start's stops where it is (StartMerging::"
             "prune_after; 0: off; default " +
-                std::to_string(dm::cpd_merge_prune) + " for CPD, off for scale-ICP)")
+                std::to_string(dm::cpd_merge_prune) + " for CPD, " +
+                std::to_string(dm::sicp_merge_prune) + " for scale-ICP)")
       .require([](int n) { return n >= 0 && n <= 1000; }, "--merge-prune must be in 0..1000");
   cl.option("--merge-prune-ratio", c.merge_prune_ratio, "R",
             "with --merge-prune: the share of the best start's inlier rate below which a start "
-            "stops (StartMerging::prune_ratio; default " +
-                std::to_string(c.merge_prune_ratio) + ")")
+            "stops (StartMerging::prune_ratio; default 0.7 for CPD, 0.5 for scale-ICP)")
       .require([](double r) { return r > 0 && r <= 1; }, "--merge-prune-ratio must be in (0, 1]");
   cl.option("--merge-revolution", c.merge_revolution, "T",
             "with --merge-starts and --merge-turns on: the turn merging only for models whose "

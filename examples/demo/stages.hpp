@@ -51,9 +51,19 @@ inline constexpr int sicp_axis_turns = 6;
 /// about the model's z axis on, --merge-turns, tolerance 1): every 3 iterations, starts whose
 /// poses coincide up to a turn about the model's up axis (the cube group's 4 turns of each axis
 /// direction on a body of revolution) are merged, the merged reporting the survivor's pose
-/// turned back. Seeds 1-12, 1 thread, off -> 3: see README (issue 17). Scale-ICP keeps it off:
-/// its seeds 7-12 lost cup_05 of seed 12 (upside down as cup_13) with it.
+/// turned back. Seeds 1-12, 1 thread, off -> 3: see README (issue 17). Scale-ICP merges at
+/// `sicp_merge_starts` / `sicp_merge_tolerance` instead: at 3 / 1 its seeds 7-12 lost cup_05 of
+/// seed 12 (upside down as cup_13).
 inline constexpr int cpd_merge_starts = 3;
+/// Merging of scale-ICP's starts by default, tighter (--merge-starts 10 --merge-tolerance 0.25,
+/// the turns on): every 10 iterations, starts within 0.25 deg, 0.25% of the scan's extent and of
+/// the scale of a lower-index start (or of its turn about the model's up axis) are merged. Seeds
+/// 1-12, 1 thread, off -> on: scale-ICP top-1 18/18 and 16/18 -> 18/18 and 17/18 (seed 11's
+/// mug_08, cup_01 before), gross misses 2 and 1 either way, median size error 0.52% and 0.30% ->
+/// 0.38% and 0.28%. At 3 / 1.0 (CPD's) seed 12's cup_05 was lost (issue 15).
+inline constexpr int sicp_merge_starts = 10;
+inline constexpr double sicp_merge_tolerance = 0.25;  ///< see `sicp_merge_starts`
+inline constexpr double cpd_merge_tolerance = 1.0;    ///< CPD's, see `cpd_merge_starts`
 /// Pruning of CPD's lagging starts by default (StartMerging::prune_after / prune_ratio,
 /// --merge-prune N, --merge-prune-ratio R): from iteration 6 on, a CPD start whose inlier rate is
 /// below 0.7 of the best start's stops where it is (the scale-ICP starts beside CPD's are never
@@ -63,6 +73,13 @@ inline constexpr int cpd_merge_starts = 3;
 /// (0.57%, 0.33%) at about half the saving.
 inline constexpr int cpd_merge_prune = 6;
 inline constexpr double cpd_merge_prune_ratio = 0.7;
+/// Pruning of scale-ICP's lagging starts by default (with its merging every 10 iterations): from
+/// iteration 10 on, a start whose inlier rate is below half the best start's stops where it is.
+/// Seeds 1-12, 1 thread: every report the same as without it but for the seconds (as with 20 /
+/// 0.5 and 20 / 0.7; 10 / 0.7 moved three bottles, seed 10's bottle_07 0.19% -> 0.62%); CPU of
+/// the scale-ICP fits, both settings side by side seed by seed, 172.6 -> 163.4 s (-5%) (issue 17).
+inline constexpr int sicp_merge_prune = 10;
+inline constexpr double sicp_merge_prune_ratio = 0.5;  ///< see `sicp_merge_prune`
 /// The duel's searched turns for scale-ICP by default (FitOptions::duel_search_turns;
 /// --duel-search-turns). Seeds 1-12, 1 thread, 0 -> 2: scale-ICP seeds 7-12 top-1 15/18 ->
 /// 16/18 (seed 11's mug_04, 7.8 mm off as cup_09 -> found, 5.3 mm, its handle in view), gross
@@ -124,15 +141,18 @@ struct Config {
   int refine = 3, scale_search = 2;  ///< --refine, --scale-search
   bool halving = false;              ///< --halving: the starts race (MultiStartOptions::halving)
   /// --merge-starts N, --merge-tolerance T, --merge-turns on|off: MultiStartOptions::merging
-  /// (ex::merge_options); -1 (the default): `cpd_merge_starts` for CPD (off with --halving),
-  /// off for scale-ICP.
+  /// (ex::merge_options); -1 (the default): `cpd_merge_starts` for CPD, `sicp_merge_starts`
+  /// for scale-ICP (off with --halving).
   int merge_starts = -1;
-  double merge_tolerance = 1.0;    ///< see `merge_starts`
+  /// --merge-tolerance T; -1 (the default): `cpd_merge_tolerance` for CPD,
+  /// `sicp_merge_tolerance` for scale-ICP
+  double merge_tolerance = -1.0;
   std::string merge_turns = "on";  ///< see `merge_starts`
   /// --merge-prune N, --merge-prune-ratio R: StartMerging::prune_after / prune_ratio (with the
-  /// merging; 0: off); -1 (the default): `cpd_merge_prune` for CPD, off for scale-ICP.
+  /// merging; 0: off); -1 (the default): `cpd_merge_prune` / `cpd_merge_prune_ratio` for CPD,
+  /// `sicp_merge_prune` / `sicp_merge_prune_ratio` for scale-ICP.
   int merge_prune = -1;
-  double merge_prune_ratio = cpd_merge_prune_ratio;  ///< see `merge_prune`
+  double merge_prune_ratio = -1.0;  ///< see `merge_prune`
   /// --merge-revolution T: FitOptions::merge_turns_revolution (0: off, the library's)
   double merge_revolution = 0.0;
   /// --anderson on|off: scale-ICP's starts Anderson-accelerated (RgbdSolverConfig::anderson)
@@ -569,15 +589,21 @@ inline MethodRun run_method(const Config& c, const Library& lib, const cadfit::T
   cadfit::FitOptions fopt;
   fopt.multi_start.threads = c.threads;
   if (c.halving) fopt.multi_start.halving = cadfit::HalvingSchedule{};
-  fopt.multi_start.merging = ex::merge_options(c.merge_starts >= 0 ? c.merge_starts
-                                               : cpd && !c.halving ? cpd_merge_starts
-                                                                   : 0,
-                                               c.merge_tolerance, c.merge_turns);
+  const int merge_every = c.merge_starts >= 0 ? c.merge_starts
+                          : c.halving         ? 0
+                          : cpd               ? cpd_merge_starts
+                                              : sicp_merge_starts;
+  const double merge_tolerance = c.merge_tolerance > 0 ? c.merge_tolerance
+                                 : cpd                 ? cpd_merge_tolerance
+                                                       : sicp_merge_tolerance;
+  fopt.multi_start.merging = ex::merge_options(merge_every, merge_tolerance, c.merge_turns);
   if (fopt.multi_start.merging) {
     fopt.multi_start.merging->prune_after = c.merge_prune >= 0 ? c.merge_prune
                                             : cpd              ? cpd_merge_prune
-                                                               : 0;
-    fopt.multi_start.merging->prune_ratio = c.merge_prune_ratio;
+                                                               : sicp_merge_prune;
+    fopt.multi_start.merging->prune_ratio = c.merge_prune_ratio > 0 ? c.merge_prune_ratio
+                                            : cpd                   ? cpd_merge_prune_ratio
+                                                                    : sicp_merge_prune_ratio;
   }
   fopt.merge_turns_revolution = c.merge_revolution;
   fopt.refine_starts = c.refine;
