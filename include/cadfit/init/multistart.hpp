@@ -339,7 +339,8 @@ void merged_starts(const Solver& solver, const Eigen::Matrix3Xd& src,
   std::vector<std::size_t> running;
   std::vector<char> pruned(count, 0);  // stopped by `StartMerging::prune_after`
   std::vector<double> rate(count, 0.0);
-  int phase_iterations = 0;  // iterations every start still running has run
+  std::vector<char> rated(count, 0);  // rate[i] is at start i's current pose
+  int phase_iterations = 0;           // iterations every start still running has run
   for (;;) {
     running.clear();
     for (std::size_t i = 0; i < count; ++i)
@@ -370,13 +371,18 @@ void merged_starts(const Solver& solver, const Eigen::Matrix3Xd& src,
     }
     phase_iterations += mg.every;
     if (mg.prune_after > 0 && phase_iterations >= mg.prune_after) {
-      // The inlier rate of every start not merged at its current pose; the running starts far
-      // below the best stop where they are.
+      // The inlier rate of every start not merged at its current pose (rated again only when
+      // it moved: a stopped or pruned start keeps its pose); the running starts far below the
+      // best stop where they are.
+      for (const std::size_t j : running) rated[j] = 0;
       double best = 0.0;
       for (std::size_t i = 0; i < count; ++i) {
         if (!runs[i] || into[i] != count) continue;
-        rate[i] =
-            source_inlier_rate(src, target_points, runs[i]->transform(), options.score_epsilon);
+        if (!rated[i]) {
+          rate[i] =
+              source_inlier_rate(src, target_points, runs[i]->transform(), options.score_epsilon);
+          rated[i] = 1;
+        }
         best = std::max(best, rate[i]);
       }
       for (const std::size_t j : running)
