@@ -102,6 +102,15 @@ struct SupportPlane {
 };
 
 namespace detail {
+
+/// Whether the observed point of pixel (u, v) at depth `z` (camera units, > 0; back-projected
+/// with `K.unproject`, as `support_plane` finds the plane) lies within `band` of `plane`: the
+/// table pixels of `ViewEvidenceOptions::table_band` and `ConsistencyOptions::table_band`.
+[[nodiscard]] inline bool on_plane(const PinholeIntrinsics& K, const PlaneEquation& plane, int u,
+                                   int v, double z, double band) {
+  const Eigen::Vector3d X = K.unproject(static_cast<double>(u), static_cast<double>(v), z);
+  return std::abs(plane.signed_distance(X)) <= band;
+}
 /// SplitMix64 (Steele, Lea, Flood 2014): a small deterministic generator, the same on every
 /// platform (the standard distributions are not).
 struct SplitMix64 {

@@ -132,9 +132,7 @@ void mark_table_pixels(std::vector<std::uint8_t>& ring, const Image<T>& depth, c
     for (int u = window.u0; u < window.u1; ++u) {
       if (!mask.at(u, v)) continue;
       const double z = static_cast<double>(depth(u, v, 0)) * options.depth_scale;
-      if (!(std::isfinite(z) && z > 0)) continue;
-      const Eigen::Vector3d X = K.unproject(static_cast<double>(u), static_cast<double>(v), z);
-      if (std::abs(plane.normal.dot(X) + plane.offset) <= options.table_band)
+      if (std::isfinite(z) && z > 0 && on_plane(K, plane, u, v, z, options.table_band))
         ring[static_cast<std::size_t>(v - window.v0) * w +
              static_cast<std::size_t>(u - window.u0)] = 2;
     }

@@ -205,14 +205,6 @@ void check_view_inputs(const char* who, const Image<T>& depth, const Mask& inner
                     "finite support plane with a unit normal");
 }
 
-/// Whether the observed point of pixel (u, v) at depth `z` (camera units, > 0; back-projected
-/// with `K.unproject`, as `support_plane` finds the plane) lies within `band` of `plane`.
-[[nodiscard]] inline bool on_plane(const PinholeIntrinsics& K, const PlaneEquation& plane, int u,
-                                   int v, double z, double band) {
-  const Eigen::Vector3d X = K.unproject(static_cast<double>(u), static_cast<double>(v), z);
-  return std::abs(plane.normal.dot(X) + plane.offset) <= band;
-}
-
 /// `inner` without its pixels on the support plane (`ViewEvidenceOptions::table_band`):
 /// unchanged without a plane or with a band of 0. O(pixels).
 template <class T>
