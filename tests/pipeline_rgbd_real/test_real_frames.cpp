@@ -85,6 +85,40 @@ TEST_CASE("real frames, scale-ICP with view evidence: the YCB mesh first, scale 
 // here (CPD 0.956; mustard 1.001, lying can 1.012), but one pixel more either way gives
 // 0.934-0.964, and the shift estimated from the edges was not stable (from (0, 0) to (3, 0) px with
 // the edge threshold), so nothing applies it.
+// Probed again (issue 15, contact band 8 as cadfit-rgbd; probes in a scratch build, not in the
+// library). Registration: per row, the last pixel of continuous depth (steps < 25 mm) against
+// the mask's edge, the other detection's side left out: the depth ends inside the mask on
+// *every* free side (median px: mustard left 2, right 3, top 4; this can right 3, top 3; the
+// lying can of 000002 right 1, top 1), so the depth silhouette is eroded, not shifted (a shift
+// would put the two sides of the mustard apart). The colour edges (largest grey step within
+// 6 px) sit at the mask on the mustard's left (0 px) and 2 px inside on its right, and 4 px
+// inside this can's right edge (rows 320-360: can to white background at 452-456, mask to
+// 457-461): the hand-drawn mask is loose there by 3-5 px, which pulls a fit larger, not
+// smaller. The lid: the google16k mesh is not flat at rim height (rim 101.9 mm, lid 95.5-98.6
+// mm: recessed 3-6 mm); the lid rows (247-274) have depth on 624 of their 1554 mask pixels, and
+// the observed depth's normals there (neighbours 2 px away, 359 pixels) meet the ray at 44 deg
+// (10-90%: 20-63 deg; the body 35 deg), far below the 65-73 deg of the geometry: the sensor's
+// smoothing hides the grazing view, so no rule on the observed normal finds the lid. The
+// occluder side: 4 px of can depth inside the mustard's mask (row 300, x 400-403), which every
+// scale covers alike. Rules tried (scale-ICP mustard / lying can / this can; off: 1.012 / 1.021
+// / 0.964; CPD off: 0.988 / 1.026 / 0.958): free space and rescore disagreements not counted
+// where the observed depth lies within 3 px behind a nearer one (> 20 mm): 1.012 / 1.021 /
+// 0.964 (no fit moves; margins +0.001..0.005; with score_search_models 1 this can 0.964 ->
+// 0.955), CPD 0.988 / 1.026 / 0.958; a step either way, 3 px: no fit moves; within k px of a
+// step either way (> 20 mm) or of a pixel without depth: k = 1 1.012 / 1.028 / 0.956, k = 2
+// 1.004 / 1.053 / 0.985 (CPD 0.988 / 1.026 / 0.993), k = 3 1.011 / 1.067 / 0.985; of a pixel
+// without depth only, k = 2: 1.004 / 1.053 / 0.956; observed depth at grazing incidence (its
+// normal from neighbours 2 px away more than 60 / 70 deg from the ray) taken as none: 1.004 /
+// 1.043 / 0.964 and 1.012 / 1.043 / 0.964; inside the mask only, depth within k px of a pixel
+// without depth taken as none: k = 2 1.012 / plastic cup first / 0.956, k = 3 0.982 / plastic
+// cup / 0.971; inside the mask only, a model pixel whose rendered surface meets the ray more
+// than 60 / 65 / 70 deg from its normal (the model's outline too) over depth behind it violates
+// nothing: 1.004 / 1.043 / 0.978, 1.004 / 1.045 / 0.978, 1.004 / 1.020 / 0.956 (CPD, 60 deg:
+// 0.996 / 1.026 / 0.974, all three within 3%; the outline left out, 60 / 65 deg: 1.011 / 1.051
+// / 0.978, 1.004 / 1.043 / 0.971). As with incidence_cap and normal_contradiction_deg (branch
+// h-can), what forgives this can's lid and rim forgives scale-ICP's lying can too (1.021 ->
+// 1.043-1.053, the last one scale-search step up), and this can's score is flat enough (0.956,
+// 0.964, 0.978, 0.985 from rules a few pixels apart) that none of these is a fix.
 TEST_CASE("real frames, scale-ICP: the occluded can of frame 000001 within 3%",
           "[pipeline_rgbd_real][heavy][!mayfail]") {
   CADFIT_REQUIRE_DATA(d1, "rgbd/ycb_video_posecnn_demo/000001-depth.png");
