@@ -73,15 +73,17 @@ inline cadfit::DetectionFit fit_with(const RgbdSolverConfig& c, const cadfit::Cl
 /// model pixel behind the observed surface weighs `occluder_weight` (0: hidden by that object;
 /// 0.5: as any nearer surface, the behaviour before occluders were known).
 /// `spill_depth_agree_px`: `ConsistencyOptions::spill_depth_agree_px` (0: off); `support` (none:
-/// off) and `table_band` (metres; 0: off): `ConsistencyOptions::support_plane` and `table_band`.
+/// off) and `table_band` (metres; 0: off): `ConsistencyOptions::support_plane` and `table_band`;
+/// `grazing_deg` (0: off): `ConsistencyOptions::grazing_deg`.
 template <class T>
 auto depth_rescore(const cadfit::Image<T>& depth, const cadfit::Mask& mask,
                    const cadfit::PinholeIntrinsics& K, double depth_scale,
                    const cadfit::Mask& occluders = {}, double occluder_weight = 0.0,
                    int spill_depth_agree_px = 0,
                    const std::optional<cadfit::PlaneEquation>& support = std::nullopt,
-                   double table_band = 0.0) {
+                   double table_band = 0.0, double grazing_deg = 0.0) {
   cadfit::ConsistencyOptions o;
+  o.grazing_deg = grazing_deg;
   o.depth_scale = depth_scale;
   o.known_occluder_weight = occluder_weight;
   o.spill_depth_agree_px = spill_depth_agree_px;
@@ -109,7 +111,8 @@ inline cadfit::ViewEvidenceOptions evidence_options(double depth_scale, double o
 /// object rests on (`support_plane_of`), with its `support_sigma`, `support_tolerance` and
 /// `support_sink_tolerance` (metres; see `cadfit::ViewEvidenceOptions`);
 /// `spill_depth_agree_px`: `ViewEvidenceOptions::spill_depth_agree_px` (0: off); `table_band`
-/// (metres; 0: off): `ViewEvidenceOptions::table_band`, with `support`.
+/// (metres; 0: off): `ViewEvidenceOptions::table_band`, with `support`; `grazing_deg` (0: off):
+/// `ViewEvidenceOptions::grazing_deg`.
 template <class T>
 auto view_evidence_of(
     const cadfit::Image<T>& depth, const cadfit::Mask& mask, const cadfit::PinholeIntrinsics& K,
@@ -118,8 +121,9 @@ auto view_evidence_of(
     double support_sigma = cadfit::ViewEvidenceOptions{}.support_sigma,
     double support_tolerance = cadfit::ViewEvidenceOptions{}.support_tolerance,
     double support_sink_tolerance = cadfit::ViewEvidenceOptions{}.support_sink_tolerance,
-    int spill_depth_agree_px = 0, double table_band = 0.0) {
+    int spill_depth_agree_px = 0, double table_band = 0.0, double grazing_deg = 0.0) {
   cadfit::ViewEvidenceOptions o = evidence_options(depth_scale, occluder_weight);
+  o.grazing_deg = grazing_deg;
   o.table_band = table_band;
   o.support_plane = support;
   o.support_sigma = support_sigma;

@@ -11,8 +11,8 @@
 // depth image, ranked. JSON: {"detections": [{"index", "class", "points", "best_model",
 // "transform" (4x4, model -> camera), "scale", "score", "ranking": [{"model", "score",
 // "scale"}, ...]} or {"index", "class", "points", "error"}, ...], "method", "score_search",
-// "duel", "leader_starts", "spill_depth_agree_px", "axis_turns", "support", "turn_range",
-// "seconds", "cpu_seconds"}; with
+// "duel", "leader_starts", "spill_depth_agree_px", "grazing_deg", "axis_turns", "support",
+// "turn_range", "seconds", "cpu_seconds"}; with
 // --turn-range on each detection also has "turn_range_deg" [lo, hi], "turn_ambiguous",
 // "turn_shift_deg", ... With --manifest FRAMES --output OUT.jsonl [--shard i/n]: every frame of the
 // manifest in the shard, one line {"frame", "line", "result": <the JSON above>} (or "error") per
@@ -154,6 +154,12 @@ void declare_flags(ex::CommandLine& cl, rg::Config& c) {
   ex::add_support_flags(cl, c.support, c.support_sigma, c.support_tolerance,
                         c.support_sink_tolerance);
   ex::add_spill_depth_agree_flag(cl, c.spill_depth_agree_px);
+  cl.option("--grazing", c.grazing_deg, "DEG",
+            "a model pixel inside the detection's mask whose surface is seen more than DEG from "
+            "its normal, over observed depth behind it, is neither a free-space violation nor a "
+            "disagreement (depth cameras read grazing surfaces late), 0..<90 (grazing_deg; "
+            "default 0: off; 60 with --support on measured on YCB-Video 000001/000002)")
+      .require([](double d) { return d >= 0.0 && d < 90.0; }, "--grazing must be in [0, 90)");
   ex::add_turn_flags(cl, c.turn);
   cl.option("--axis-turns", c.fit_options.axis_turns, "N",
             "also start every model with its up axis along the object cloud's axis of "

@@ -80,6 +80,13 @@ struct Config {
   /// 0.982 -> 1.012, lying can 1.021 either way, occluded can 0.929 -> 0.964; CPD 0.988, 1.026
   /// either way, 0.940 -> 0.958.
   int spill_depth_agree_px = 8;
+  /// --grazing DEG: model pixels inside the mask seen more than DEG from their normal over
+  /// observed depth behind them violate nothing (`grazing_deg` of `ViewEvidenceOptions` and
+  /// `ConsistencyOptions`; 0: off, the library's). Off by default: on the real frames of
+  /// tests/pipeline_rgbd_real (contact band 8) it brings the occluded can of 000001 from 0.964 to
+  /// 0.978 (CPD 0.958 -> 0.974) with --support on, but without the support plane scale-ICP's
+  /// lying can of 000002 grows from 1.021 to 1.043.
+  double grazing_deg = 0.0;
   /// --turn-range, --turn-rescue, --turn-centre on|off (`ex::add_turn_flags`;
   /// FitOptions::turn_range, turn_rescue, turn_centre). On by default: on the real frames of
   /// tests/pipeline_rgbd_real and _real_cpd (YCB-Video 000001, 000002) with it every fit keeps
@@ -212,17 +219,19 @@ inline void fit_detection(const Config& c, const FrameInputs& in, Libraries& lib
     // Stage 2: every model of the class from every start, re-scored against the depth image.
     const cadfit::Mask occluders = cadfit::other_detections(masks, k);
     cadfit::FitOptions fit_options = c.fit_options;
-    fit_options.rescore = ex::depth_rescore(out.depth, d.mask, out.K, in.depth_scale, occluders,
-                                            c.occluder_weight, c.spill_depth_agree_px);
     std::optional<cadfit::SupportPlane> support;
     if (c.support == "on")
       support =
           ex::support_plane_of(out.depth, d.mask, occluders, out.K, in.depth_scale, object.cloud);
+    fit_options.rescore =
+        ex::depth_rescore(out.depth, d.mask, out.K, in.depth_scale, occluders, c.occluder_weight,
+                          c.spill_depth_agree_px, std::nullopt, 0.0, c.grazing_deg);
     fit_options.evidence = ex::view_evidence_of(
         out.depth, d.mask, out.K, in.depth_scale, occluders, c.occluder_weight,
         support && support->found() ? std::optional<cadfit::PlaneEquation>(support->plane)
                                     : std::nullopt,
-        c.support_sigma, c.support_tolerance, c.support_sink_tolerance, c.spill_depth_agree_px);
+        c.support_sigma, c.support_tolerance, c.support_sink_tolerance, c.spill_depth_agree_px, 0.0,
+        c.grazing_deg);
     fit_options.duel =
         ex::view_duel_of(out.depth, d.mask, out.K, in.depth_scale, occluders, c.occluder_weight);
     fit_options.progress = [&](std::size_t done, std::size_t total, const cadfit::ModelFit& f) {
@@ -290,6 +299,7 @@ inline FrameResult fit_frame(const Config& c, const FrameInputs& in, Libraries& 
       {"merge_tolerance", c.merge_tolerance},
       {"merge_turns", c.merge_turns},
       {"spill_depth_agree_px", c.spill_depth_agree_px},
+      {"grazing_deg", c.grazing_deg},
       {"axis_turns", c.fit_options.axis_turns},
       {"support", c.support},
       {"turn_range", c.turn.range},

@@ -375,3 +375,133 @@ TEST_CASE("spill_depth_agree_px: model pixels below the mask over their own dept
                     cadfit::Error);
   }
 }
+
+namespace {
+// The cube turned 20 deg about the camera's x axis at 1 m: its front face is seen 20 deg from
+// its normal, its top face (model y = -0.05) 70 deg from it. The observed depth is the cube's
+// own, the top face's read `late_top` later and the front face's `late_front` later (what a
+// depth camera does at grazing incidence), over the wall 0.5 m behind.
+struct TurnedFrame {
+  cadfit::Image<float> depth;
+  cadfit::Mask mask;
+  std::size_t top = 0, top_interior = 0;      // top-face pixels; those whose 4 neighbours are too
+  std::size_t front = 0, front_interior = 0;  // the same for the front face
+};
+
+cadfit::Similarity3d turned() {
+  cadfit::Similarity3d T;
+  T.rotation = Eigen::AngleAxisd(20.0 * std::acos(-1.0) / 180.0, Eigen::Vector3d::UnitX())
+                   .toRotationMatrix();
+  T.translation = {0.0, 0.0, 1.0};
+  return T;
+}
+
+TurnedFrame make_turned_frame(double late_top, double late_front) {
+  const cadfit::Similarity3d T = turned();
+  cadfit::DepthRenderer r(K, 1e-3);
+  r.draw(cube, T, 1);
+  r.draw(cadfit::sim::make_box({-2.0, -2.0, 1.5}, {2.0, 2.0, 1.6}), cadfit::Similarity3d{}, 2);
+  TurnedFrame f{r.depth(), cadfit::Mask(K.width, K.height)};
+  // Which face a pixel shows, from its back-projected point in the model frame (closed form).
+  std::vector<int> face(static_cast<std::size_t>(K.width * K.height), 0);  // 1 top, 2 front
+  for (int v = 0; v < K.height; ++v)
+    for (int u = 0; u < K.width; ++u) {
+      if (r.labels()(u, v) != 1) continue;
+      f.mask.set(u, v, true);
+      const double z = f.depth(u, v);
+      const Eigen::Vector3d p((u - K.cx) * z / K.fx, (v - K.cy) * z / K.fy, z);
+      const Eigen::Vector3d q = T.rotation.transpose() * (p - T.translation);
+      const std::size_t at = static_cast<std::size_t>(v * K.width + u);
+      if (std::abs(q.y() + 0.05) < 1e-4) face[at] = 1;
+      if (std::abs(q.z()) < 1e-4) face[at] = 2;
+    }
+  const auto is = [&](int u, int v, int which) {
+    return u >= 0 && v >= 0 && u < K.width && v < K.height &&
+           face[static_cast<std::size_t>(v * K.width + u)] == which;
+  };
+  for (int v = 0; v < K.height; ++v)
+    for (int u = 0; u < K.width; ++u)
+      for (const int which : {1, 2}) {
+        if (!is(u, v, which)) continue;
+        const bool interior = is(u - 1, v, which) && is(u + 1, v, which) && is(u, v - 1, which) &&
+                              is(u, v + 1, which);
+        (which == 1 ? f.top : f.front) += 1;
+        (which == 1 ? f.top_interior : f.front_interior) += interior;
+        f.depth(u, v) += static_cast<float>(which == 1 ? late_top : late_front);
+      }
+  return f;
+}
+}  // namespace
+
+TEST_CASE(
+    "grazing_deg: model surface seen at grazing incidence over depth read late violates "
+    "nothing",
+    "[view_evidence]") {
+  // The top face read 2 cm late (tolerance at 1 m: 6 mm; 1 cm for the rescore).
+  const TurnedFrame f = make_turned_frame(0.02, 0.0);
+  REQUIRE(f.top_interior > 100);
+  REQUIRE(f.front_interior > 1000);
+  cadfit::ViewEvidenceOptions off = options(), on = options();
+  on.grazing_deg = 60.0;
+  const auto e0 = cadfit::view_evidence(f.depth, f.mask, K, cube, turned(), off);
+  const auto e1 = cadfit::view_evidence(f.depth, f.mask, K, cube, turned(), on);
+  // Off: every top-face pixel is a free-space violation.
+  CHECK(e0.free_space_violations == f.top);
+  // On: none inside the face (its crease with the front face and its outline may keep a few);
+  // those forgiven count as pixels without depth, the front face is untouched.
+  CHECK(e1.free_space_violations <= f.top - f.top_interior);
+  const std::size_t forgiven = f.top - e1.free_space_violations;
+  CHECK(e1.observed == e0.observed - forgiven);
+  CHECK(e1.in_mask_observed == e0.in_mask_observed - forgiven);
+  CHECK(e1.supported == e0.supported);
+  CHECK(e1.silhouette == e0.silhouette);
+  CHECK(e1.free_space > e0.free_space);
+  CHECK(e1.score > e0.score);
+  // 80 deg: the face at 70 deg is not grazing enough; its inside violates again.
+  on.grazing_deg = 80.0;
+  const auto e2 = cadfit::view_evidence(f.depth, f.mask, K, cube, turned(), on);
+  CHECK(e2.free_space_violations >= f.top_interior);
+  // A late reading of the face seen 20 deg from its normal is a violation, on or off.
+  const TurnedFrame g = make_turned_frame(0.0, 0.02);
+  on.grazing_deg = 60.0;
+  const auto g0 = cadfit::view_evidence(g.depth, g.mask, K, cube, turned(), off);
+  const auto g1 = cadfit::view_evidence(g.depth, g.mask, K, cube, turned(), on);
+  CHECK(g0.free_space_violations == g.front);
+  CHECK(g1.free_space_violations >= g.front_interior);
+  // Depth consistency (no border ring, to count every pixel): the same pixels.
+  cadfit::ConsistencyOptions co;
+  co.depth_scale = 1.0;
+  co.border_px = 0;
+  const auto c0 = cadfit::depth_consistency(f.depth, f.mask, K, cube, turned(), co);
+  co.grazing_deg = 60.0;
+  const auto c1 = cadfit::depth_consistency(f.depth, f.mask, K, cube, turned(), co);
+  CHECK(c0.disagree == f.top);
+  CHECK(c1.disagree <= f.top - f.top_interior);
+  CHECK(c1.agree == c0.agree);
+  CHECK(c1.missed == c0.missed);
+  CHECK(c1.score > c0.score);
+  const auto d1 = cadfit::depth_consistency(g.depth, g.mask, K, cube, turned(), co);
+  CHECK(d1.disagree >= g.front_interior);
+  // The scorers carry it: the per-call metrics, bit for bit.
+  const cadfit::LibraryModel model{"cube", cube, {}, nullptr, 0.0};
+  const auto scorer = cadfit::view_evidence_scorer(f.depth, f.mask, K, on);
+  const auto sv = scorer(model, turned());
+  const auto pv = cadfit::view_evidence(f.depth, cadfit::erode_mask(f.mask, 2),
+                                        cadfit::dilate_mask(f.mask, 2), K, cube, turned(), on);
+  CHECK(sv.free_space_violations == pv.free_space_violations);
+  CHECK(sv.score == pv.score);
+  const auto cs = cadfit::depth_consistency_scorer(f.depth, f.mask, K, co);
+  const auto cv = cs(cube, turned());
+  CHECK(cv.disagree == c1.disagree);
+  CHECK(cv.score == c1.score);
+  // Out of range: refused by name.
+  for (const double bad : {-1.0, 90.0, std::nan("")}) {
+    cadfit::ViewEvidenceOptions o = options();
+    o.grazing_deg = bad;
+    CHECK_THROWS_AS(cadfit::view_evidence(f.depth, f.mask, K, cube, turned(), o), cadfit::Error);
+    cadfit::ConsistencyOptions c2 = co;
+    c2.grazing_deg = bad;
+    CHECK_THROWS_AS(cadfit::depth_consistency(f.depth, f.mask, K, cube, turned(), c2),
+                    cadfit::Error);
+  }
+}

@@ -89,7 +89,8 @@ Outcome run_case(const Case& c, const Solver& solver, std::size_t cloud_points,
                  std::size_t model_points, bool evidence,
                  const std::function<void(cadfit::FitOptions&)>& tune = {}, bool support = false,
                  double support_tolerance = 0.005, double support_sink_tolerance = 0.0,
-                 bool turn_range = false, int spill_agree_px = 0, double table_band = 0.0) {
+                 bool turn_range = false, int spill_agree_px = 0, double table_band = 0.0,
+                 double grazing_deg = 0.0) {
   const fs::path depth_path =
       cadfit_test::data_path("rgbd/ycb_video_posecnn_demo/" + c.frame + "-depth.png");
   const auto depth = cadfit::read_png_u16(depth_path.string());
@@ -123,6 +124,9 @@ Outcome run_case(const Case& c, const Solver& solver, std::size_t cloud_points,
   // Mask pixels on the support plane are the shelf, not the object (table_band; 0: off), in
   // both the rescore and the evidence, with `support`.
   cons.table_band = table_band;
+  // Model pixels in the mask seen at grazing incidence over depth behind them (grazing_deg; 0:
+  // off) violate nothing, in both the rescore and the evidence.
+  cons.grazing_deg = grazing_deg;
   fo.rescore = [&](const cadfit::LibraryModel& m, const cadfit::Similarity3d& T, double inlier) {
     return inlier *
            cadfit::depth_consistency(depth, mask, ycb_K, m.mesh, T, cons, &occluders).score;
@@ -130,6 +134,7 @@ Outcome run_case(const Case& c, const Solver& solver, std::size_t cloud_points,
   cadfit::ViewEvidenceOptions vo;
   vo.depth_scale = ycb_depth_scale;
   vo.spill_depth_agree_px = spill_agree_px;
+  vo.grazing_deg = grazing_deg;
   bool support_found = false;
   if (support) {  // the plane the object rests on, from this frame around the detection
     cadfit::SupportPlaneOptions so;

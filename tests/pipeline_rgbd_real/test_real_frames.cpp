@@ -118,7 +118,9 @@ TEST_CASE("real frames, scale-ICP with view evidence: the YCB mesh first, scale 
 // / 0.978, 1.004 / 1.043 / 0.971). As with incidence_cap and normal_contradiction_deg (branch
 // h-can), what forgives this can's lid and rim forgives scale-ICP's lying can too (1.021 ->
 // 1.043-1.053, the last one scale-search step up), and this can's score is flat enough (0.956,
-// 0.964, 0.978, 0.985 from rules a few pixels apart) that none of these is a fix.
+// 0.964, 0.978, 0.985 from rules a few pixels apart) that none of these is a fix alone. With
+// the support plane (5 mm band) the last one (grazing_deg) holds the lying can at 1.023 and
+// brings all three within 3% with both methods (the grazing case below).
 TEST_CASE("real frames, scale-ICP: the occluded can of frame 000001 within 3%",
           "[pipeline_rgbd_real][heavy][!mayfail]") {
   CADFIT_REQUIRE_DATA(d1, "rgbd/ycb_video_posecnn_demo/000001-depth.png");
@@ -276,4 +278,31 @@ TEST_CASE("real frames: two models that explain the view equally are flagged amb
   const auto fit = cadfit::fit_detection(object.cloud, lib, make_sicp(), fo);
   CHECK(fit.margin == Approx(0.0).margin(1e-12));
   CHECK(fit.ambiguous);
+}
+
+// Model pixels inside the mask seen at grazing incidence over depth behind them violate nothing
+// (grazing_deg of ViewEvidenceOptions and ConsistencyOptions, 60 deg), with the support plane
+// in cadfit-rgbd's 5 mm band and its contact band (8 px): the lid of the occluded can, seen
+// 65-73 deg from its normal, reads 5-15 mm behind the mesh's at scale 1 and no longer pulls the
+// can down and small. Measured (scale, margin), support and contact band on, with the table
+// band (3 mm), grazing 0 -> 60: mustard 0.989 -> 0.989 (0.704 -> 0.703), lying can 1.023 ->
+// 1.023 (0.298 -> 0.263), occluded can 0.964 -> 0.978 (0.155 -> 0.123), 55 and 65 deg the same
+// scales; without the table band (as here), 60 deg: 0.989 (0.705), 1.023 (0.267), 0.978 (0.124).
+// Without the support plane the lying can grows (60 deg: 1.043; 70 deg: 1.020 but the occluded
+// can 0.956). The scales and margins are printed (WARN) for the notes.
+TEST_CASE("real frames, scale-ICP with the support plane and the grazing rule: all within 3%",
+          "[pipeline_rgbd_real][heavy][grazing]") {
+  CADFIT_REQUIRE_DATA(d1, "rgbd/ycb_video_posecnn_demo/000001-depth.png");
+  CADFIT_REQUIRE_DATA(m1, "meshes/ycb/robosandbox_google16k/005_tomato_soup_can_visual.obj");
+  CADFIT_REQUIRE_DATA(s1, "meshes/sweethome3d/cups/plasticCup/plasticCup.obj");
+  for (const Case& c : {mustard_1, can_2, can_1}) {
+    const bool occluded_can = c.ycb == can_1.ycb && c.frame == can_1.frame;
+    const Outcome o = run_case(c, make_sicp(), occluded_can ? 400 : 600, occluded_can ? 600 : 800,
+                               true, {}, true, 0.005, 0.0, false, 8, 0.0, 60.0);
+    WARN(c.frame << " " << c.ycb << " grazing 60: " << o.best << " scale " << o.scale << " margin "
+                 << o.margin);
+    CHECK(o.support_found);
+    CHECK(o.best == c.ycb);
+    CHECK(std::abs(o.scale - 1.0) < 0.03);
+  }
 }

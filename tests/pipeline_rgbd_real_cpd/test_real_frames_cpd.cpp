@@ -181,3 +181,26 @@ TEST_CASE("real frames, CPD with the contact band: the YCB mesh first, the can n
   CHECK(on.best == can_1.ycb);
   CHECK(std::abs(on.scale - 1.0) < std::abs(off.scale - 1.0));
 }
+
+// The grazing rule (grazing_deg 60, see scale-ICP's case) with the support plane (5 mm band) and
+// the contact band (8 px). Measured (scale, margin), with the table band (3 mm), grazing 0 -> 60:
+// mustard 0.993 -> 0.993 (0.906 -> 0.903), lying can 1.026 -> 1.026 (0.323 -> 0.305), occluded
+// can 0.958 -> 0.974 (0.233 -> 0.203), 65 deg the same scales; without the table band (as here),
+// 60 deg: 0.993 (0.904), 1.026 (0.311), 0.974 (0.207); without the support plane, 60 deg: 0.996,
+// 1.026, 0.974.
+TEST_CASE("real frames, CPD with the support plane and the grazing rule: all within 3%",
+          "[pipeline_rgbd_real][heavy][grazing]") {
+  CADFIT_REQUIRE_DATA(d1, "rgbd/ycb_video_posecnn_demo/000001-depth.png");
+  CADFIT_REQUIRE_DATA(m1, "meshes/ycb/robosandbox_google16k/005_tomato_soup_can_visual.obj");
+  CADFIT_REQUIRE_DATA(s1, "meshes/sweethome3d/cups/plasticCup/plasticCup.obj");
+  for (const Case& c : {mustard_1, can_2, can_1}) {
+    const bool mustard = c.ycb == mustard_1.ycb;
+    const Outcome o = run_case(c, make_cpd(), mustard ? 250 : 400, mustard ? 400 : 600, true, {},
+                               true, 0.005, 0.0, false, 8, 0.0, 60.0);
+    WARN(c.frame << " " << c.ycb << " grazing 60: " << o.best << " scale " << o.scale << " margin "
+                 << o.margin);
+    CHECK(o.support_found);
+    CHECK(o.best == c.ycb);
+    CHECK(std::abs(o.scale - 1.0) < 0.03);
+  }
+}

@@ -12,6 +12,7 @@
 #include <cstdint>
 #include <functional>
 #include <memory>
+#include <numbers>
 #include <optional>
 #include <vector>
 
@@ -67,6 +68,11 @@ struct ConsistencyOptions {
   /// bits as without these options.
   std::optional<PlaneEquation> support_plane{};
   double table_band = 0.0;  ///< see `support_plane`
+  /// Inside the mask, a model pixel whose rendered surface is seen more than this angle
+  /// (degrees) from its normal (the model's outline too), over observed depth behind it by
+  /// more than `depth_tolerance`, counts nowhere (see `ViewEvidenceOptions::grazing_deg`). 0
+  /// (the default, in [0, 90)): off, the same bits as without this option.
+  double grazing_deg = 0.0;
 };
 
 /// Pixel counts of `depth_consistency` and the score they give.
@@ -100,6 +106,8 @@ void check_consistency_inputs(const Image<T>& depth, const Mask& mask, const Pin
   if (options.spill_depth_agree_px < 0 || options.spill_depth_agree_px > 256)
     throw Error(Status::invalid_argument,
                 "depth_consistency: spill_depth_agree_px must be in [0, 256]");
+  if (!(options.grazing_deg >= 0 && options.grazing_deg < 90))
+    throw Error(Status::invalid_argument, "depth_consistency: grazing_deg must be in [0, 90)");
   if (occluders && (occluders->width != K.width || occluders->height != K.height))
     throw Error(Status::invalid_argument,
                 "depth_consistency: occluders and intrinsics differ in size");
@@ -185,6 +193,7 @@ template <class T>
   const int du = u0 - view->window.u0, dv = v0 - view->window.v0;  // into the rendered window
   const Image<float>& rendered = view->depth;
   const double tol = options.depth_tolerance, scale = options.depth_scale;
+  const double grazing_cos = std::cos(options.grazing_deg * std::numbers::pi / 180.0);
   // Outside the pixels drawn and the mask's a pixel counts nowhere.
   const PixelBounds visit = bounds_union(bounds_within(view->drawn, window), mask_bounds);
   for (int v = visit.v0; v < visit.v1; ++v)
@@ -200,6 +209,10 @@ template <class T>
           if (!observed) continue;
           if (std::abs(zr - zo) <= tol)
             ++c.agree;
+          else if (options.grazing_deg > 0 && zr < zo - tol &&
+                   rendered_grazing(rendered, view->window.K, u - view->window.u0,
+                                    v - view->window.v0, grazing_cos))
+            continue;  // read late at grazing incidence: as no depth
           else
             ++c.disagree;
         } else if (observed && zo < zr - tol) {

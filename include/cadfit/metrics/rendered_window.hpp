@@ -4,6 +4,7 @@
 /// the first step that `depth_consistency` and `view_evidence` share.
 
 #include <algorithm>
+#include <cmath>
 #include <optional>
 #include <utility>
 
@@ -43,6 +44,27 @@ struct OfferedRendering {
   Similarity3d T_camera_model;      ///< the pose rendered
   WindowRendering view;             ///< the window and its depth
 };
+
+/// Whether the model surface rendered at window pixel (x, y) of `rendered` (camera units; 0: no
+/// model) is seen at grazing incidence: its normal, from the back-projected rendered depth of
+/// the four neighbours 1 px away (with the window's intrinsics `K`), meets the pixel's ray at
+/// more than the angle whose cosine is `cos_limit`; a pixel at the model's outline (a
+/// neighbour outside the window or not drawn) is grazing too. O(1).
+[[nodiscard]] inline bool rendered_grazing(const Image<float>& rendered, const PinholeIntrinsics& K,
+                                           int x, int y, double cos_limit) {
+  if (x < 1 || y < 1 || x + 1 >= rendered.width || y + 1 >= rendered.height) return true;
+  const auto point = [&](int px, int py) {
+    const double z = rendered(px, py);
+    return Eigen::Vector3d((px - K.cx) * z / K.fx, (py - K.cy) * z / K.fy, z);
+  };
+  if (!(rendered(x - 1, y) > 0) || !(rendered(x + 1, y) > 0) || !(rendered(x, y - 1) > 0) ||
+      !(rendered(x, y + 1) > 0))
+    return true;
+  const Eigen::Vector3d n =
+      (point(x + 1, y) - point(x - 1, y)).cross(point(x, y + 1) - point(x, y - 1));
+  const Eigen::Vector3d ray((x - K.cx) / K.fx, (y - K.cy) / K.fy, 1.0);
+  return std::abs(n.dot(ray)) < cos_limit * n.norm() * ray.norm();
+}
 
 /// Whether pixel (u, v) lies at most `rows` pixels below a pixel of `mask` in its column (a
 /// mask pixel at (u, v − k) for some 1 ≤ k ≤ rows): the band under an upright object's

@@ -19,6 +19,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <limits>
+#include <numbers>
 #include <optional>
 #include <string>
 #include <utility>
@@ -108,6 +109,16 @@ struct ViewEvidenceOptions {
   /// plane: off, the score has exactly the bits it has without this option. The same for the
   /// `inner` mask of `view_evidence_scorer` and `view_duel_scorer` made with these options.
   double table_band = 0.0;
+  /// Inside `outer`, a model pixel whose rendered surface is seen more than this angle
+  /// (degrees) from its normal (`detail::rendered_grazing`; the model's outline too) over
+  /// observed depth behind it by more than τ violates nothing: no free-space violation, not
+  /// unsupported (it counts toward the silhouette only). Depth cameras read surfaces at grazing
+  /// incidence late (a can's lid seen 65-75 deg from its normal reads 5-15 mm behind it in
+  /// YCB-Video 000001), which otherwise pulls a model down and small to meet it. Outside the
+  /// mask nothing changes, so a model too large still spills and violates free space past the
+  /// object. 0 (the default, in [0, 90)): off, and the score has exactly the bits it has
+  /// without this option. `view_duel` ignores it.
+  double grazing_deg = 0.0;
 };
 
 /// Pixel counts of `view_evidence` and the three scores they give (each in [0, 1], 1 = no
@@ -192,6 +203,7 @@ void check_view_inputs(const char* who, const Image<T>& depth, const Mask& inner
       !(options.support_sink_tolerance >= 0) || !(options.table_band >= 0) ||
       !std::isfinite(options.table_band) || options.spill_depth_agree_px < 0 ||
       options.spill_depth_agree_px > 256 ||
+      !(options.grazing_deg >= 0 && options.grazing_deg < 90) ||
       (options.support_plane && !(options.support_plane->normal.allFinite() &&
                                   std::isfinite(options.support_plane->offset) &&
                                   std::abs(options.support_plane->normal.norm() - 1.0) < 1e-6)))
@@ -201,7 +213,7 @@ void check_view_inputs(const char* who, const Image<T>& depth, const Mask& inner
                     "mask_depth_band > 0, occluded weights in [0, 1], support_sigma > 0, "
                     "support_tolerance >= 0, support_sink_tolerance >= 0, finite "
                     "table_band >= 0, "
-                    "spill_depth_agree_px in [0, 256] and a "
+                    "spill_depth_agree_px in [0, 256], grazing_deg in [0, 90) and a "
                     "finite support plane with a unit normal");
 }
 
@@ -277,13 +289,17 @@ template <class T>
     }
   z_near = std::min(z_near, inner_depth);
   const double z_far = z_near + options.mask_depth_band;
+  const double grazing_cos = std::cos(options.grazing_deg * std::numbers::pi / 180.0);
   // Outside the pixels drawn and those of `inner` a pixel counts nowhere.
   const PixelBounds visit = bounds_union(view.drawn, inner_bounds);
   for (int v = visit.v0; v < visit.v1; ++v)
     for (int u = visit.u0; u < visit.u1; ++u) {
       const double zr = rendered(u - wu0, v - wv0);
-      const double zo = observed_at(u, v);
       const bool in_mask = mask.at(u, v);
+      double zo = observed_at(u, v);
+      if (options.grazing_deg > 0 && in_mask && zr > 0 && zo > 0 && zr < zo - tol(zr) &&
+          rendered_grazing(rendered, window.K, u - wu0, v - wv0, grazing_cos))
+        zo = 0.0;  // read late at grazing incidence: as no depth
       const bool object_pixel = inner.at(u, v) && (zo == 0.0 || zo <= z_far + tol(zo));
       if (object_pixel) ++e.mask_pixels;
       if (!(zr > 0)) continue;
