@@ -168,6 +168,21 @@ TEST_CASE("the rasteriser draws exactly the pixels of the brute-force pixel rule
     }
     const cadfit::Image<float> depth = std::move(d).take_depth();
     CHECK(depth.data == r.depth().data);
+    // depth only, the mesh in two draws (the second drawn over the first), after a clear: the
+    // bits of the one draw (each draw writes the depth of the pixels it drew when it ends)
+    auto first = mesh, second = mesh;
+    const Eigen::Index half = mesh.triangles.cols() / 2;
+    first.triangles = mesh.triangles.leftCols(half);
+    second.triangles = mesh.triangles.rightCols(mesh.triangles.cols() - half);
+    cadfit::DepthRenderer two(K, 1e-3, true);
+    two.draw(second, cadfit::Similarity3d{});
+    two.clear();
+    CHECK(two.drawn().empty());
+    two.draw(first, cadfit::Similarity3d{});
+    two.draw(second, cadfit::Similarity3d{});
+    CHECK(two.depth().data == r.depth().data);
+    CHECK(two.drawn().u0 == u0);
+    CHECK(two.drawn().v1 == v1);
     r.clear();
     CHECK(r.drawn().empty());
   }

@@ -18,6 +18,9 @@
 #include <vector>
 
 #include <Eigen/Core>
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
 
 #include "cadfit/camera/intrinsics.hpp"
 #include "cadfit/cloud/similarity.hpp"
@@ -91,6 +94,7 @@ class DepthRenderer {
     std::fill(triangles_.data.begin(), triangles_.data.end(), -1);
     std::fill(zbuf_.begin(), zbuf_.end(), empty_z());
     drawn_ = PixelBounds{};
+    unresolved_ = PixelBounds{};
   }
 
   /// Draws `mesh` mapped into the camera frame by `T_camera_model` (`x_cam = s·R·x + t`, so
@@ -130,6 +134,7 @@ class DepthRenderer {
         raster(project(poly[0]), project(poly[static_cast<std::size_t>(k)]),
                project(poly[static_cast<std::size_t>(k + 1)]), label, static_cast<std::int32_t>(f));
     }
+    resolve_depth();
   }
 
   /// Depth (z) of the nearest surface per pixel; 0 = nothing drawn.
@@ -162,6 +167,83 @@ class DepthRenderer {
         p.z() = near_;
         if (n < 4) out[static_cast<std::size_t>(n++)] = p;
       }
+    }
+  }
+
+  /// With `depth_only`: the depth of every drawn pixel of the bounds drawn since the last call
+  /// (`unresolved_`), 1/iz from the z-buffer's inverse depth (a pixel drawn before and not since
+  /// gets the bits it had); then none is left unresolved. O(those bounds).
+  void resolve_depth() {
+    if (!depth_only_ || unresolved_.empty()) return;
+    for (int v = unresolved_.v0; v < unresolved_.v1; ++v) {
+      const std::size_t row = depth_.index(0, v);
+      for (int u = unresolved_.u0; u < unresolved_.u1; ++u) {
+        const std::size_t i = row + static_cast<std::size_t>(u);
+        if (zbuf_[i] > 0.0) depth_.data[i] = static_cast<float>(1.0 / zbuf_[i]);
+      }
+    }
+    unresolved_ = PixelBounds{};
+  }
+
+  /// With `depth_only`: row v's pixels us..ue of the triangle (u, v) `pa`, `pb`, `pc` with
+  /// inverse depths `iza`, `izb`, `izc`: where the barycentric weights (edge functions times
+  /// `inv_area`) are all ≥ 0 and the inverse depth iz is larger than the z-buffer's, the
+  /// z-buffer takes iz; `drawn_lo`, `drawn_hi` grow to the pixels it took. The z-buffer holds
+  /// the inverse depth: a pixel keeps the largest iz drawn there, 1/iz the least z (1/iz rounds
+  /// monotonically: iz larger, z no larger), so the depth has the bits of the test on z of the
+  /// full renderer (only the labels' first-drawn-wins ties differ, and there are none); the
+  /// depth itself is written once per pixel when the draw ends (`resolve_depth`), not once per
+  /// triangle drawn over it. Two pixels at a time with SSE2 (each lane the scalar expressions'
+  /// operations in their order: the same bits), selecting rather than branching (a few pixels a
+  /// row, each test a coin toss for a branch predictor).
+  void raster_row_inverse_depth(int v, int us, int ue, const Eigen::Vector2d& pa,
+                                const Eigen::Vector2d& pb, const Eigen::Vector2d& pc,
+                                double inv_area, double iza, double izb, double izc, int& drawn_lo,
+                                int& drawn_hi) {
+    const double y = v;
+    double* zrow = zbuf_.data() + depth_.index(0, v);
+    int u = us;
+#if defined(__SSE2__)
+    const __m128d ay = _mm_set1_pd(pa.y() - y), by = _mm_set1_pd(pb.y() - y),
+                  cy = _mm_set1_pd(pc.y() - y);
+    const __m128d ax = _mm_set1_pd(pa.x()), bx = _mm_set1_pd(pb.x()), cx = _mm_set1_pd(pc.x());
+    const __m128d ia = _mm_set1_pd(inv_area), one = _mm_set1_pd(1.0), zero = _mm_setzero_pd();
+    const __m128d za = _mm_set1_pd(iza), zb = _mm_set1_pd(izb), zc = _mm_set1_pd(izc);
+    const __m128d two = _mm_set1_pd(2.0);  // (integers: exact steps)
+    __m128d x = _mm_set_pd(static_cast<double>(u + 1), static_cast<double>(u));
+    for (; u + 1 <= ue; u += 2, x = _mm_add_pd(x, two)) {
+      const __m128d w0 = _mm_mul_pd(
+          _mm_sub_pd(_mm_mul_pd(_mm_sub_pd(bx, x), cy), _mm_mul_pd(by, _mm_sub_pd(cx, x))), ia);
+      const __m128d w1 = _mm_mul_pd(
+          _mm_sub_pd(_mm_mul_pd(_mm_sub_pd(cx, x), ay), _mm_mul_pd(cy, _mm_sub_pd(ax, x))), ia);
+      const __m128d w2 = _mm_sub_pd(_mm_sub_pd(one, w0), w1);
+      const __m128d iz =
+          _mm_add_pd(_mm_add_pd(_mm_mul_pd(w0, za), _mm_mul_pd(w1, zb)), _mm_mul_pd(w2, zc));
+      const __m128d old = _mm_loadu_pd(zrow + u);
+      // !(w < 0) for each weight (NaN passes, as in the scalar test), and iz > the z-buffer's
+      const __m128d in =
+          _mm_and_pd(_mm_and_pd(_mm_and_pd(_mm_cmpnlt_pd(w0, zero), _mm_cmpnlt_pd(w1, zero)),
+                                _mm_cmpnlt_pd(w2, zero)),
+                     _mm_cmpgt_pd(iz, old));
+      const int lanes = _mm_movemask_pd(in);
+      if (lanes == 0) continue;
+      _mm_storeu_pd(zrow + u, _mm_or_pd(_mm_and_pd(in, iz), _mm_andnot_pd(in, old)));
+      const int first = (lanes & 1) ? u : u + 1, last = (lanes & 2) ? u + 1 : u;
+      drawn_lo = std::min(drawn_lo, first);
+      drawn_hi = std::max(drawn_hi, last);
+    }
+#endif
+    for (; u <= ue; ++u) {
+      const double x = u;
+      const double w0 = ((pb.x() - x) * (pc.y() - y) - (pb.y() - y) * (pc.x() - x)) * inv_area;
+      const double w1 = ((pc.x() - x) * (pa.y() - y) - (pc.y() - y) * (pa.x() - x)) * inv_area;
+      const double w2 = 1.0 - w0 - w1;
+      if (w0 < 0 || w1 < 0 || w2 < 0) continue;
+      const double iz = w0 * iza + w1 * izb + w2 * izc;
+      if (!(iz > zrow[u])) continue;
+      zrow[u] = iz;
+      drawn_lo = std::min(drawn_lo, u);
+      drawn_hi = std::max(drawn_hi, u);
     }
   }
 
@@ -201,17 +283,20 @@ class DepthRenderer {
     // largest error of either evaluation), so each row only tests the span where all three are
     // at least −tol (padded by a pixel): the same pixels pass, with the same bits, but a sliver
     // (a cylinder's side) no longer tests its whole bounding box.
-    const double cmax =
-        std::max({std::abs(minx), std::abs(maxx), std::abs(miny), std::abs(maxy), 1.0});
-    const double tol = 1e-8 * (4.0 * cmax * cmax * std::abs(inv_area) + 1.0);
     const bool spans = u1 - u0 >= 4;
-    const double b0 = (pb.y() - pc.y()) * inv_area, b1 = (pc.y() - pa.y()) * inv_area;
-    const double beta[3] = {b0, b1, -b0 - b1};
-    // 1/β_k once per triangle, not a division per row and edge: x below is then off by a few
-    // ulps, far less than the pixel of padding, so the same pixels are tested.
-    const double inv_beta[3] = {beta[0] != 0.0 ? 1.0 / beta[0] : 0.0,
-                                beta[1] != 0.0 ? 1.0 / beta[1] : 0.0,
-                                beta[2] != 0.0 ? 1.0 / beta[2] : 0.0};
+    double tol = 0.0, beta[3] = {0.0, 0.0, 0.0}, inv_beta[3] = {0.0, 0.0, 0.0};
+    if (spans) {  // (only the rows' spans read them: a narrow triangle tests its whole box)
+      const double cmax =
+          std::max({std::abs(minx), std::abs(maxx), std::abs(miny), std::abs(maxy), 1.0});
+      tol = 1e-8 * (4.0 * cmax * cmax * std::abs(inv_area) + 1.0);
+      const double b0 = (pb.y() - pc.y()) * inv_area, b1 = (pc.y() - pa.y()) * inv_area;
+      beta[0] = b0;
+      beta[1] = b1;
+      beta[2] = -b0 - b1;
+      // 1/β_k once per triangle, not a division per row and edge: x below is then off by a few
+      // ulps, far less than the pixel of padding, so the same pixels are tested.
+      for (int k = 0; k < 3; ++k) inv_beta[k] = beta[k] != 0.0 ? 1.0 / beta[k] : 0.0;
+    }
     for (int v = v0; v <= v1; ++v) {
       const double y = v;
       int us = u0, ue = u1;
@@ -238,6 +323,15 @@ class DepthRenderer {
         ue = static_cast<int>(hi);
       }
       int drawn_lo = ue + 1, drawn_hi = us - 1;  // the row's pixels drawn
+      if (depth_only_) {
+        raster_row_inverse_depth(v, us, ue, pa, pb, pc, inv_area, iza, izb, izc, drawn_lo,
+                                 drawn_hi);
+        if (drawn_lo <= drawn_hi) {
+          drawn_.add_row(v, drawn_lo, drawn_hi);
+          unresolved_.add_row(v, drawn_lo, drawn_hi);
+        }
+        continue;
+      }
       for (int u = us; u <= ue; ++u) {
         const double x = u;
         // Barycentric weights from edge functions (signed by the area, so either winding works).
@@ -247,22 +341,12 @@ class DepthRenderer {
         if (w0 < 0 || w1 < 0 || w2 < 0) continue;
         const double iz = w0 * iza + w1 * izb + w2 * izc;
         const std::size_t i = depth_.index(u, v);
-        if (depth_only_) {
-          // The z-buffer holds the inverse depth iz: a hidden pixel is rejected before the
-          // division. z = 1/iz rounds monotonically (iz larger: z no larger), so the pixel keeps
-          // 1/(the largest iz), the least z, and the depth has the bits of the test on z below
-          // (only the labels' first-drawn-wins ties differ, and there are none).
-          if (!(iz > zbuf_[i])) continue;
-          zbuf_[i] = iz;
-          depth_.data[i] = static_cast<float>(1.0 / iz);
-        } else {
-          const double z = 1.0 / iz;
-          if (!(z < zbuf_[i])) continue;
-          zbuf_[i] = z;
-          depth_.data[i] = static_cast<float>(z);
-          labels_.data[i] = label;
-          triangles_.data[i] = tri;
-        }
+        const double z = 1.0 / iz;
+        if (!(z < zbuf_[i])) continue;
+        zbuf_[i] = z;
+        depth_.data[i] = static_cast<float>(z);
+        labels_.data[i] = label;
+        triangles_.data[i] = tri;
         drawn_lo = std::min(drawn_lo, u);
         drawn_hi = std::max(drawn_hi, u);
       }
@@ -278,6 +362,7 @@ class DepthRenderer {
   Image<std::int32_t> triangles_;
   std::vector<double> zbuf_;  // per pixel z (+∞: empty), or 1/z with depth_only_ (0: empty)
   PixelBounds drawn_;
+  PixelBounds unresolved_;  // with depth_only_: drawn since the last `resolve_depth`
   Eigen::Matrix3Xd cam_;
   Eigen::Matrix3Xd screen_;  // per vertex (u, v, 1/z) when in front of the near plane
 };
