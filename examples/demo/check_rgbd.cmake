@@ -12,7 +12,8 @@ set(seed 2)
 # starts, the flip starts, the support plane, the choice of models to finish, the leader starts'
 # pre-search, the duel's unsettled incumbent and its searched turns, the fine search and the
 # merging of starts are off in the library and in cadfit-rgbd; the demo turns them on by
-# default). (The demo's axis search is CPD's only.)
+# default). (The demo's axis search is CPD's only.) cadfit-rgbd's support plane and grazing rule
+# (on there by default, for real sensors) are turned off below: the demo renders exact depth.
 execute_process(COMMAND ${DEMO} --out ${WORK_DIR}/demo --seed ${seed} --objects 2 --methods sicp --score evidence
                         --score-search 0 --axis-turns 0 --flip-starts 0 --support off --finish-models 0
                         --leader-presearch 0 --duel-keep-unsettled off --duel-search-turns 0
@@ -28,6 +29,7 @@ foreach(det detections.txt masks)
   execute_process(COMMAND ${RGBD} --depth ${WORK_DIR}/inputs/depth.png --color ${WORK_DIR}/inputs/color.png
                           --detections ${WORK_DIR}/inputs/${det} --names ${WORK_DIR}/inputs/names.txt
                           --intrinsics ${intrinsics} --depth-scale 0.001 --models ${WORK_DIR}/inputs/models
+                          --support off --grazing 0
                           --json ${WORK_DIR}/${det}.json --scene ${WORK_DIR}/${det}.ply --picture ${WORK_DIR}/${det}.png
                   RESULT_VARIABLE rc ERROR_VARIABLE err)
   # Exit 1 is cadfit-rgbd's answer to a chosen fit that did not converge even after the settle

@@ -158,7 +158,9 @@ void declare_flags(ex::CommandLine& cl, rg::Config& c) {
             "a model pixel inside the detection's mask whose surface is seen more than DEG from "
             "its normal, over observed depth behind it, is neither a free-space violation nor a "
             "disagreement (depth cameras read grazing surfaces late), 0..<90 (grazing_deg; "
-            "default 0: off; 60 with --support on measured on YCB-Video 000001/000002)")
+            "default " +
+                std::to_string(static_cast<int>(c.grazing_deg)) +
+                "; 0: off; measured with --support on, see README)")
       .require([](double d) { return d >= 0.0 && d < 90.0; }, "--grazing must be in [0, 90)");
   ex::add_turn_flags(cl, c.turn);
   cl.option("--axis-turns", c.fit_options.axis_turns, "N",

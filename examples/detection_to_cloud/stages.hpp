@@ -67,9 +67,13 @@ struct Config {
   double axis_search = 0.0;
   /// --support on|off: each detection's support plane (`cadfit::support_plane`) in the view
   /// evidence (`ViewEvidenceOptions::support_plane`); --support-sigma M, --support-tolerance M.
-  /// Off by default: on the real frames of tests/pipeline_rgbd_real it leaves the fits as they
-  /// are at a 5 mm tolerance and shrinks them by 3-6% without one (see README).
-  std::string support = "off";
+  /// On by default (5 mm tolerance), with --grazing 60: cadfit-rgbd on YCB-Video 000001 and
+  /// 000002 with the full class folders (9 bottles, 8 cans and cups), scale-ICP / CPD: mustard
+  /// 1.012 / 0.988 -> 0.989 / 0.993, occluded can 0.942 / 0.951 -> 0.998 / 0.975, lying can
+  /// 1.021 / plasticCup (the YCB mesh not first) -> 1.023 / 1.020 (see README). Alone, without
+  /// the grazing rule, it leaves the fits as they are at a 5 mm tolerance and shrinks them by
+  /// 3-6% without one.
+  std::string support = "on";
   double support_sigma = cadfit::ViewEvidenceOptions{}.support_sigma;  ///< see `support`
   double support_tolerance = 0.005;                                    ///< see `support`
   double support_sink_tolerance = 0.0;  ///< --support-sink-tolerance M; see `support`
@@ -82,11 +86,12 @@ struct Config {
   int spill_depth_agree_px = 8;
   /// --grazing DEG: model pixels inside the mask seen more than DEG from their normal over
   /// observed depth behind them violate nothing (`grazing_deg` of `ViewEvidenceOptions` and
-  /// `ConsistencyOptions`; 0: off, the library's). Off by default: on the real frames of
-  /// tests/pipeline_rgbd_real (contact band 8) it brings the occluded can of 000001 from 0.964 to
-  /// 0.978 (CPD 0.958 -> 0.974) with --support on, but without the support plane scale-ICP's
-  /// lying can of 000002 grows from 1.021 to 1.043.
-  double grazing_deg = 0.0;
+  /// `ConsistencyOptions`; 0: off, the library's). 60 by default, with --support on (see
+  /// `support`): on the real frames of tests/pipeline_rgbd_real (contact band 8) it brings the
+  /// occluded can of 000001 from 0.964 to 0.978 (CPD 0.958 -> 0.974); 55-65 give the same
+  /// scales. Without the support plane scale-ICP's lying can of 000002 grows from 1.021 to 1.043,
+  /// so --support off wants --grazing 0.
+  double grazing_deg = 60.0;
   /// --turn-range, --turn-rescue, --turn-centre on|off (`ex::add_turn_flags`;
   /// FitOptions::turn_range, turn_rescue, turn_centre). On by default: on the real frames of
   /// tests/pipeline_rgbd_real and _real_cpd (YCB-Video 000001, 000002) with it every fit keeps
