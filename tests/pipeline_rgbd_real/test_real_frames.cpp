@@ -121,6 +121,8 @@ TEST_CASE("real frames, scale-ICP with view evidence: the YCB mesh first, scale 
 // 0.964, 0.978, 0.985 from rules a few pixels apart) that none of these is a fix alone. With
 // the support plane (5 mm band) the last one (grazing_deg) holds the lying can at 1.023 and
 // brings all three within 3% with both methods (the grazing case below).
+// (Support plane and grazing rule off, cadfit-rgbd's defaults before; its defaults now turn both
+// on, the case "with the support plane and the grazing rule" below, which asserts all three.)
 TEST_CASE("real frames, scale-ICP: the occluded can of frame 000001 within 3%",
           "[pipeline_rgbd_real][heavy][!mayfail]") {
   CADFIT_REQUIRE_DATA(d1, "rgbd/ycb_video_posecnn_demo/000001-depth.png");

@@ -51,6 +51,8 @@ TEST_CASE("real frames, CPD: the mustard bottle of 000001", "[pipeline_rgbd_real
 // hidden by the mustard bottle, with CPD and the library defaults (400 cloud / 600 model
 // points, the view evidence), measured, not tuned: the YCB mesh first (margin 0.24) at scale
 // 0.940, 6% small (scale-ICP's case: 0.929).
+// (Support plane and grazing rule off, cadfit-rgbd's defaults before; its defaults now turn both
+// on, the case "with the support plane and the grazing rule" below, which asserts all three.)
 TEST_CASE("real frames, CPD: the occluded can of frame 000001 within 3%",
           "[pipeline_rgbd_real][heavy][!mayfail]") {
   CADFIT_REQUIRE_DATA(d1, "rgbd/ycb_video_posecnn_demo/000001-depth.png");
