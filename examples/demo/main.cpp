@@ -130,6 +130,20 @@ bool parse_flags(int argc, char** argv, dm::Config& c) {
                 std::to_string(c.merge_revolution) + ")")
       .require([](double t) { return t >= 0 && t <= 100; },
                "--merge-revolution must be in [0, 100]");
+  cl.option("--revolution-starts", c.revolution_starts, "T",
+            "first-pass starts by class for models whose samples turned about their z axis by "
+            "45, 90 and 180 deg lie within T sampling spacings of a sample: one start per turn "
+            "class solved, the others its turned copies (FitOptions::revolution_starts; 0: off; "
+            "default -1: " +
+                std::to_string(dm::sicp_revolution_starts) + " for scale-ICP, " +
+                std::to_string(dm::cpd_revolution_starts) + " for CPD)")
+      .require([](double t) { return t == -1 || (t >= 0 && t <= 100); },
+               "--revolution-starts must be -1 or in [0, 100]");
+  cl.option("--revolution-scale-icp", c.revolution_scale_icp, "on|off",
+            "with --revolution-starts: CPD's scale-ICP starts by the same classes "
+            "(FitOptions::revolution_scale_icp_starts; default " +
+                c.revolution_scale_icp + ")")
+      .require(ex::is_on_off, "--revolution-scale-icp must be on or off");
   cl.check([&c] { return !(c.halving && c.merge_starts > 0); },
            "--halving and --merge-starts exclude each other");
   cl.option("--anderson", c.anderson, "on|off",

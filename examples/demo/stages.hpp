@@ -47,6 +47,14 @@ inline constexpr int cpd_cloud_points = 100, cpd_model_points = 150;
 /// median size error 0.92% -> 0.85%, ~+8% CPU; 4: 14/18, 1 gross, 0.92%. CPD keeps the
 /// library's (off): axis starts made its median size error worse (see FitOptions::axis_turns).
 inline constexpr int sicp_axis_turns = 6;
+/// First-pass starts by class for bodies of revolution (FitOptions::revolution_starts;
+/// --revolution-starts), per method. Seeds 1-12, 1 thread, CPD with 2 (its scale-ICP starts all
+/// solved): top-1 17/18 and 17/18 either way, gross misses 2 and 2, median size error 0.60% ->
+/// 0.59% and 0.40% -> 0.48%, CPU of the CPD fits side by side
+/// (seeds 2, 5, 8, 11, 3, 12) 57.0 -> 47.0 s (-17.5%); scale-ICP with 2: seeds 7-12
+/// top-1 17/18 -> 15/18, so off.
+inline constexpr double sicp_revolution_starts = 0.0;
+inline constexpr double cpd_revolution_starts = 2.0;  ///< see `sicp_revolution_starts`
 /// Merging of CPD's starts by default (MultiStartOptions::merging, --merge-starts N; the turns
 /// about the model's z axis on, --merge-turns, tolerance 1): every 3 iterations, starts whose
 /// poses coincide up to a turn about the model's up axis (the cube group's 4 turns of each axis
@@ -155,6 +163,12 @@ struct Config {
   double merge_prune_ratio = -1.0;  ///< see `merge_prune`
   /// --merge-revolution T: FitOptions::merge_turns_revolution (0: off, the library's)
   double merge_revolution = 0.0;
+  /// --revolution-starts T: FitOptions::revolution_starts (0: off); -1 (the default):
+  /// `sicp_revolution_starts` for scale-ICP, `cpd_revolution_starts` for CPD
+  double revolution_starts = -1.0;
+  /// --revolution-scale-icp on|off: FitOptions::revolution_scale_icp_starts (CPD's companion
+  /// scale-ICP starts by class as well; off, the library's)
+  std::string revolution_scale_icp = "off";
   /// --anderson on|off: scale-ICP's starts Anderson-accelerated (RgbdSolverConfig::anderson)
   std::string anderson = "off";
   /// --finish-models N: FitOptions::finish_models; unless given, `sicp_finish_models` for
@@ -606,6 +620,10 @@ inline MethodRun run_method(const Config& c, const Library& lib, const cadfit::T
                                                                     : sicp_merge_prune_ratio;
   }
   fopt.merge_turns_revolution = c.merge_revolution;
+  fopt.revolution_starts = c.revolution_starts >= 0 ? c.revolution_starts
+                           : cpd                    ? cpd_revolution_starts
+                                                    : sicp_revolution_starts;
+  fopt.revolution_scale_icp_starts = c.revolution_scale_icp == "on";
   fopt.refine_starts = c.refine;
   fopt.scale_search_starts = c.scale_search;
   fopt.finish_models = c.finish_models_given || cpd ? c.finish_models : sicp_finish_models;

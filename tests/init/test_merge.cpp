@@ -1,10 +1,13 @@
 // Solves in steps (`Icp::begin`, `Cpd::begin`) against the uninterrupted solve, and the merging
 // of starts that coincide (MultiStartOptions::merging) against the driver without it: a survivor's
 // result is the unmerged solve's, bit for bit.
+#include <cmath>
 #include <limits>
 #include <numbers>
+#include <optional>
 #include <string>
 #include <utility>
+#include <vector>
 
 #include <cadfit/cpd/cpd.hpp>
 #include <cadfit/icp/icp.hpp>
@@ -373,4 +376,146 @@ TEST_CASE("merging: bad pruning settings throw", "[init][merge]") {
   m.prune_ratio = 1.0;
   o.merging = m;
   CHECK_NOTHROW((void)cadfit::multi_start(icp, p.scan, target, o));
+}
+
+namespace {
+/// A vase about the model's z axis sampled on rings of 40 points each (a turn by 90° about z maps
+/// the samples onto themselves up to rounding): radius varying with height, and a base.
+Eigen::Matrix3Xd ring_vase() {
+  constexpr int per_ring = 40, rings = 30, base_rings = 8;
+  Eigen::Matrix3Xd out(3, per_ring * (rings + base_rings));
+  int c = 0;
+  for (int r = 0; r < rings + base_rings; ++r) {
+    const bool base = r >= rings;
+    const double z = base ? 0.0 : (r + 0.5) / rings;
+    const double radius = base ? 0.4 * (r - rings + 0.5) / base_rings : 0.4 + 0.3 * z - 0.2 * z * z;
+    for (int k = 0; k < per_ring; ++k) {
+      const double phi = 2.0 * std::numbers::pi * (k + 0.5 * (r % 2)) / per_ring;
+      out.col(c++) = Eigen::Vector3d(radius * std::cos(phi), radius * std::sin(phi), z);
+    }
+  }
+  return out;
+}
+
+/// The cube starts' classes under turns about z: start j copies the first start i with
+/// R_iᵀz = R_jᵀz (computed here from the signed permutations, not by the library).
+std::vector<std::optional<cadfit::StartCopy>> cube_classes(
+    const std::vector<Eigen::Matrix3d>& rotations) {
+  std::vector<std::optional<cadfit::StartCopy>> out(rotations.size());
+  for (std::size_t j = 0; j < rotations.size(); ++j)
+    for (std::size_t i = 0; i < j; ++i)
+      if (!out[i] && rotations[i].row(2) == rotations[j].row(2)) {
+        out[j] = cadfit::StartCopy{i, rotations[j] * rotations[i].transpose()};
+        break;
+      }
+  return out;
+}
+}  // namespace
+
+TEST_CASE("start copies on a body of revolution: one solve per turn class, the rest turned",
+          "[init][merge]") {
+  const Eigen::Matrix3Xd model = ring_vase();
+  std::mt19937_64 rng(11);
+  // A partial scan (the half facing +x) sampled at random, posed by truth⁻¹.
+  Eigen::Matrix3Xd half(3, 500);
+  for (int k = 0; k < half.cols();) {
+    const double phi = cadfit_test::uniform(rng, -0.5 * std::numbers::pi, 0.5 * std::numbers::pi);
+    const double z = cadfit_test::uniform(rng, 0.0, 1.0);
+    const double r = 0.4 + 0.3 * z - 0.2 * z * z;
+    half.col(k++) = Eigen::Vector3d(r * std::cos(phi), r * std::sin(phi), z);
+  }
+  const Similarity3d truth{
+      Eigen::AngleAxisd(0.7, Eigen::Vector3d(1.0, 1.0, 0.0).normalized()).toRotationMatrix(),
+      Eigen::Vector3d(0.1, -0.2, 0.3), 1.3};
+  const Eigen::Matrix3Xd scan = cadfit_test::apply(truth.inverse(), half);
+  cadfit::ScaleIcp sicp;
+  sicp.estimator.bounds = {0.05, 20.0};
+  const auto target = sicp.prepare(model);
+  cadfit::MultiStartOptions full;
+  full.score_epsilon = 0.03;
+  full.threads = 1;
+  cadfit::MultiStartOptions reduced = full;
+  reduced.copies = cube_classes(reduced.rotations);
+  std::size_t copies = 0;
+  for (const auto& c : reduced.copies) copies += c ? 1 : 0;
+  REQUIRE(copies == 18);  // 6 classes of 4
+  const auto find = [](const cadfit::MultiStartResult& r, std::size_t index) {
+    for (const auto& s : r.starts)
+      if (s.rotation_index == index) return s;
+    FAIL("start " << index << " missing");
+    return cadfit::Start{};
+  };
+  for (const bool merging : {false, true}) {
+    INFO("merging " << merging);
+    cadfit::MultiStartOptions f = full, r = reduced;
+    if (merging) {
+      f.merging = cadfit::StartMerging{};
+      r.merging = cadfit::StartMerging{};
+    }
+    const auto a = cadfit::multi_start(sicp, scan, target, f);
+    const auto b = cadfit::multi_start(sicp, scan, target, r);
+    REQUIRE(b.starts.size() == 24);
+    for (std::size_t j = 0; j < 24; ++j) {
+      const cadfit::Start sj = find(b, j);
+      if (!r.copies[j]) {
+        // A start solved is the full run's, bit for bit (merging: unless the full run merged it).
+        const cadfit::Start fj = find(a, j);
+        if (!fj.merged_into) check_same_bits(sj.result, fj.result);
+        continue;
+      }
+      // A copy reports its class's first start turned, scored there.
+      const cadfit::StartCopy& c = *r.copies[j];
+      const cadfit::Start si = find(b, c.of);
+      REQUIRE(sj.merged_into.has_value());
+      CHECK(*sj.merged_into == (si.merged_into ? *si.merged_into : c.of));
+      if (!si.merged_into) {
+        CHECK(sj.result.transform.rotation == c.turn * si.result.transform.rotation);
+        CHECK(sj.result.transform.translation == c.turn * si.result.transform.translation);
+        CHECK(sj.result.transform.scale == si.result.transform.scale);
+      }
+      CHECK(sj.score ==
+            cadfit::detail::source_inlier_rate(scan, target.index(), sj.result.transform, 0.03));
+    }
+    // The best pose is the full run's up to a turn about the model's z axis: the same axis in
+    // the scan frame, the same scale and centroid distance to the axis, the same score (the
+    // model's rings make the turned solve the solve of the turned start up to rounding; 1e-6
+    // leaves room for the rounding carried through the iterations).
+    const Similarity3d& Ta = a.best().result.transform;
+    const Similarity3d& Tb = b.best().result.transform;
+    const Eigen::Vector3d z = Eigen::Vector3d::UnitZ();
+    CHECK((Ta.rotation.transpose() * z).dot(Tb.rotation.transpose() * z) > 1.0 - 1e-9);
+    CHECK(std::abs(Ta.scale - Tb.scale) < 1e-9 * Ta.scale);
+    CHECK(std::abs(Ta.translation.z() - Tb.translation.z()) < 1e-6);
+    CHECK(std::abs(Ta.translation.head<2>().norm() - Tb.translation.head<2>().norm()) < 1e-6);
+    CHECK(std::abs(a.best().score - b.best().score) < 1e-9);
+    // And it is the truth up to the turn: the axis where the truth puts it.
+    CHECK((Tb.rotation.transpose() * z).dot(truth.rotation.transpose() * z) >
+          std::cos(2.0 * merge_degree));
+    CHECK(std::abs(Tb.scale - truth.scale) < 0.02 * truth.scale);
+  }
+}
+
+TEST_CASE("start copies: bad lists throw", "[init][merge]") {
+  const MergeProblem p = make_merge_problem(3, 200, 100);
+  cadfit::ScaleIcp sicp;
+  const auto target = sicp.prepare(p.model);
+  cadfit::MultiStartOptions o;
+  o.threads = 1;
+  o.initial_guesses = {p.truth, p.truth, p.truth};
+  o.copies.resize(2);  // one entry short
+  CHECK_THROWS_AS(cadfit::multi_start(sicp, p.scan, target, o), cadfit::Error);
+  o.copies.assign(3, std::nullopt);
+  o.copies[1] = cadfit::StartCopy{1, Eigen::Matrix3d::Identity()};  // itself
+  CHECK_THROWS_AS(cadfit::multi_start(sicp, p.scan, target, o), cadfit::Error);
+  o.copies[1] = cadfit::StartCopy{3, Eigen::Matrix3d::Identity()};  // no such start
+  CHECK_THROWS_AS(cadfit::multi_start(sicp, p.scan, target, o), cadfit::Error);
+  o.copies[1] = cadfit::StartCopy{0, Eigen::Matrix3d::Identity()};
+  o.copies[2] = cadfit::StartCopy{1, Eigen::Matrix3d::Identity()};  // a copy of a copy
+  CHECK_THROWS_AS(cadfit::multi_start(sicp, p.scan, target, o), cadfit::Error);
+  o.copies[2] = cadfit::StartCopy{0, 2.0 * Eigen::Matrix3d::Identity()};  // not a rotation
+  CHECK_THROWS_AS(cadfit::multi_start(sicp, p.scan, target, o), cadfit::Error);
+  o.copies[2] = cadfit::StartCopy{0, -Eigen::Matrix3d::Identity()};  // a reflection
+  CHECK_THROWS_AS(cadfit::multi_start(sicp, p.scan, target, o), cadfit::Error);
+  o.copies[2] = cadfit::StartCopy{0, Eigen::Matrix3d::Identity()};
+  CHECK_NOTHROW(cadfit::multi_start(sicp, p.scan, target, o));
 }

@@ -305,6 +305,25 @@ struct FitOptions {
   /// poses agree are merged, so that a start is never reported at its survivor's turn. In
   /// [0, 100]; 2 measured: the demo's cups and bottles pass, every mug fails.
   double merge_turns_revolution = 0.0;
+  /// First-pass starts by class for bodies of revolution (0: off, the default; the same bits):
+  /// for a model that is a body of revolution about its z axis up to this many sampling spacings
+  /// (`LibraryModel::is_revolution_about_z`, measured once per model and kept), two starts whose
+  /// rotations differ by a turn Q about the model's z axis (R_j = Q·R_i: the same model axis in
+  /// the scan frame, R_iᵀz = R_jᵀz) put the same surface at the same place, so only the first of
+  /// each such class is solved and the others are reported as its result turned by Q, merged
+  /// into it from iteration 0 (`MultiStartOptions::copies`). The cube group's 24 starts fall
+  /// into 6 classes of 4, the axis starts (`axis_turns`) into 2 (the axis up and down). Models
+  /// that fail the test (a mug: its handle) keep every start. In [0, 100]; 2 is
+  /// `merge_turns_revolution`'s measured bound (the demo's cups and bottles pass, every mug
+  /// fails). cadfit-demo seeds 1-12 (1 thread) with 2, CPD: top-1 17/18 and 17/18 either way,
+  /// gross misses 2 and 2, median size error 0.60% -> 0.59% and 0.40% -> 0.48%; scale-ICP lost
+  /// two objects of seeds 7-12 (see the README).
+  double revolution_starts = 0.0;
+  /// With `revolution_starts`: the companion scale-ICP starts (`scale_icp_starts`) by the same
+  /// classes too (false, the default: all of them are solved). Measured worse: cadfit-demo seeds
+  /// 7-12, CPD, top-1 17/18 -> 15/18 (seed 9's cup_09 lost to cup_13, seed 11's mug_08 to cup_01)
+  /// with only these classes as with both.
+  bool revolution_scale_icp_starts = false;
   /// Score search (with `evidence`; 0: off): after the other stages, the fits of the
   /// `score_search_models` models that score highest are moved by a pattern search on the score
   /// itself (translation along the camera axes by `score_search_step` × the scan's diagonal,
@@ -756,6 +775,11 @@ inline void check_fit_options(const FitOptions& options) {
   if (!(options.merge_turns_revolution >= 0.0 && options.merge_turns_revolution <= 100.0))
     throw Error(Status::invalid_argument,
                 "fit_detection: merge_turns_revolution must be in [0, 100]");
+  if (!(options.revolution_starts >= 0.0 && options.revolution_starts <= 100.0))
+    throw Error(Status::invalid_argument, "fit_detection: revolution_starts must be in [0, 100]");
+  if (!options.multi_start.copies.empty())
+    throw Error(Status::invalid_argument,
+                "fit_detection: multi_start.copies must be empty (revolution_starts makes them)");
   if (options.cross_starts < 0 || options.turn_starts < 0 || options.axis_turns < 0 ||
       options.flip_starts < 0 || options.flip_turns < 1)
     throw Error(
@@ -884,6 +908,7 @@ void run_starts(const DetectionScan& d, const LibraryModel& model, const FitOpti
         std::min<std::size_t>(static_cast<std::size_t>(options.fine_starts), by.size());
     MultiStartOptions fine = mo;
     fine.initial_guesses.clear();
+    fine.copies.clear();
     for (std::size_t r = 0; r < nf; ++r)
       fine.initial_guesses.push_back(rough[by[r]].result.transform);
     for (Start& st : multi_start(use, scan, target, *model.cell_index(), fine).starts) {
@@ -919,9 +944,12 @@ inline void fit_from_best_start(const LibraryModel& model, std::size_t i, bool c
 /// Whether `model` is a body of revolution about `axis` (a unit vector of the model frame,
 /// through its origin) up to `tolerance` × its sampling spacing: every sample turned by 45°, 90°
 /// and 180° about the axis lies within that distance of a sample (the model's cell index). A
-/// model without a spacing (0) is not.
+/// model without a spacing (0) is not. About the model's z axis the measure is the model's own,
+/// kept from the first ask (`LibraryModel::is_revolution_about_z`: the same test, the same
+/// answer).
 [[nodiscard]] inline bool is_revolution(const LibraryModel& model, const Eigen::Vector3d& axis,
                                         double tolerance) {
+  if (axis.normalized() == Eigen::Vector3d::UnitZ()) return model.is_revolution_about_z(tolerance);
   const double bound = tolerance * model.spacing;
   if (!(bound > 0.0) || model.samples.points.cols() == 0) return false;
   const CellIndex<double>& cells = *model.cell_index();
@@ -934,6 +962,26 @@ inline void fit_from_best_start(const LibraryModel& model, std::size_t i, bool c
         return false;
   }
   return true;
+}
+
+/// The starts of `rotations` (applied to the centred scan, T_model_scan's rotations) that a
+/// turn about the model's z axis makes the same for a body of revolution about it
+/// (`FitOptions::revolution_starts`): start j is a copy of the first start i whose model axis in
+/// the scan frame is its own (R_iᵀz · R_jᵀz ≥ 1 − 1e-9), turned by Q = R_j·R_iᵀ.
+[[nodiscard]] inline std::vector<std::optional<StartCopy>> revolution_copies(
+    const std::vector<Eigen::Matrix3d>& rotations) {
+  std::vector<std::optional<StartCopy>> out(rotations.size());
+  std::vector<std::size_t> firsts;  // the starts solved so far
+  for (std::size_t j = 0; j < rotations.size(); ++j) {
+    const Eigen::Vector3d axis_j = rotations[j].transpose() * Eigen::Vector3d::UnitZ();
+    for (const std::size_t i : firsts)
+      if ((rotations[i].transpose() * Eigen::Vector3d::UnitZ()).dot(axis_j) >= 1.0 - 1e-9) {
+        out[j] = StartCopy{i, rotations[j] * rotations[i].transpose()};
+        break;
+      }
+    if (!out[j]) firsts.push_back(j);
+  }
+  return out;
 }
 
 /// Stage first pass: model `i`'s starts with `solver` (its scale bounded to the model's scale
@@ -953,6 +1001,11 @@ template <Registration Solver>
     msi.merging->turn_axis.reset();
   if (msi.initial_guesses.empty())
     msi.rotations.insert(msi.rotations.end(), d.axis_rotations.begin(), d.axis_rotations.end());
+  std::vector<std::optional<StartCopy>> classes;  // `FitOptions::revolution_starts`
+  if (options.revolution_starts > 0.0 && msi.initial_guesses.empty() &&
+      model.is_revolution_about_z(options.revolution_starts))
+    classes = revolution_copies(msi.rotations);
+  msi.copies = classes;
   Solver s = solver;
   if (Solver::estimates_scale && options.use_scale_window && d.diagonal > 0.0) {
     const double rho = diagonal_of(model.samples.points) / d.diagonal;
@@ -968,7 +1021,18 @@ template <Registration Solver>
       const ScaleIcp icp = polish_icp(options.polish_iterations, m.window);
       MultiStartOptions mss = msi;
       mss.initial_guesses.clear();
+      mss.copies.clear();
       for (const Start& st : m.fits.starts) mss.initial_guesses.push_back(st.initial);
+      if (!classes.empty() && options.revolution_scale_icp_starts) {        // the same classes
+        std::vector<std::size_t> at(classes.size(), m.fits.starts.size());  // by rotation
+        for (std::size_t k = 0; k < m.fits.starts.size(); ++k)
+          at[m.fits.starts[k].rotation_index] = k;
+        mss.copies.resize(m.fits.starts.size());
+        for (std::size_t k = 0; k < m.fits.starts.size(); ++k)
+          if (const auto& c = classes[m.fits.starts[k].rotation_index];
+              c && at[c->of] < m.fits.starts.size())
+            mss.copies[k] = StartCopy{at[c->of], c->turn};
+      }
       // Only the solver's own starts are pruned (`StartMerging::prune_after`): a scale-ICP start
       // that lags part-way still wins at times (demo seed 7's bottle_07).
       if (mss.merging) mss.merging->prune_after = 0;

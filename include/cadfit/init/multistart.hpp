@@ -124,6 +124,17 @@ struct StartMerging {
   double prune_ratio = 0.5;
 };
 
+/// A start that is not solved but reported as a turned copy of another, an option of
+/// `multi_start` (`MultiStartOptions::copies`): where the target is symmetric under the turn Q
+/// (a body of revolution about an axis through the target frame's origin, turned about it), the
+/// start Q·T puts the same surface at the same place as T, so its solve is the other's carried
+/// by the symmetry.
+struct StartCopy {
+  std::size_t of = 0;  ///< index of the start that is solved (itself not a copy)
+  /// The turn Q of the target frame (a rotation): the copy reports T_target_source = Q·T_of.
+  Eigen::Matrix3d turn = Eigen::Matrix3d::Identity();
+};
+
 /// Settings of `multi_start`.
 struct MultiStartOptions {
   /// Initial rotations (applied to the centred source). Default: the 24 of the cube group.
@@ -161,6 +172,15 @@ struct MultiStartOptions {
   /// results are the unmerged solves', the merged starts report theirs. Off by default (the
   /// same bits). Not with `halving` or `stop_at_score`.
   std::optional<StartMerging> merging{};
+  /// When not empty (one entry per start, in the order of `initial_guesses` or `rotations`):
+  /// start j with an entry is not solved; it reports start `of`'s result turned by `turn`
+  /// (T_target_source = turn·T_of; RMSE, fitness, iterations and status `of`'s), scored at that
+  /// pose, and names `of` as the start it was merged into (`Start::merged_into`), as a start
+  /// merged by `StartMerging::turn_axis` does, from iteration 0; with `halving` it shares `of`'s
+  /// rounds and whether it finished, with `stop_at_score` it ran when `of` did. Empty (the
+  /// default): every start is solved. Meant for targets symmetric under the turns (see
+  /// `StartCopy`); the driver does not check the symmetry.
+  std::vector<std::optional<StartCopy>> copies{};
 };
 
 /// One start of the multi-start driver.
@@ -249,6 +269,43 @@ inline void check_merging(const StartMerging& m, const char* who = "multi_start"
   if (!(m.prune_ratio > 0.0 && m.prune_ratio <= 1.0)) bad("prune_ratio must be in (0, 1]");
 }
 
+/// Throws `Error` (invalid_argument) unless `copies` is empty or holds one entry per start
+/// (`count`), each naming another start that is itself no copy, with a finite rotation as its
+/// turn.
+inline void check_copies(const std::vector<std::optional<StartCopy>>& copies, std::size_t count) {
+  if (copies.empty()) return;
+  const auto bad = [](const std::string& what) {
+    throw Error(Status::invalid_argument, "multi_start: copies " + what);
+  };
+  if (copies.size() != count)
+    bad("must hold one entry per start (" + std::to_string(count) + "), got " +
+        std::to_string(copies.size()));
+  for (std::size_t j = 0; j < count; ++j) {
+    if (!copies[j]) continue;
+    const StartCopy& c = *copies[j];
+    if (c.of >= count || c.of == j || copies[c.of])
+      bad("entry " + std::to_string(j) + " must name another start that is no copy");
+    if (!c.turn.allFinite() ||
+        !((c.turn.transpose() * c.turn - Eigen::Matrix3d::Identity()).norm() <= 1e-9) ||
+        !(c.turn.determinant() > 0.0))
+      bad("entry " + std::to_string(j) + ": turn must be a rotation");
+  }
+}
+
+/// `st` as the copy of `root` turned by `Q` (see `MultiStartOptions::copies`): its result, turned,
+/// scored at the turned pose.
+template <SearchIndex TargetIndex>
+void turned_copy(const Start& root, const Eigen::Matrix3d& Q, const Eigen::Matrix3Xd& src,
+                 const TargetIndex& target_points, double epsilon, Start& st) {
+  st.result = root.result;
+  st.merged_into = root.rotation_index;
+  st.finished = root.finished;
+  st.rounds = root.rounds;
+  st.result.transform.rotation = Q * st.result.transform.rotation;
+  st.result.transform.translation = Q * st.result.transform.translation;
+  st.score = source_inlier_rate(src, target_points, st.result.transform, epsilon);
+}
+
 /// Whether poses `a` and `b` (T_target_source) of a source with centroid `c` and RMS radius
 /// `radius` agree within `m`'s tolerances, with variances `va`, `vb` (0 for ICP): the turn Q of
 /// the target frame with b ≈ Q·a (the identity without `StartMerging::turn_axis`), or none.
@@ -328,8 +385,16 @@ void merged_starts(const Solver& solver, const Eigen::Matrix3Xd& src,
     starts[i].result.message = e.what();
     starts[i].score = 0.0;
   };
+  std::vector<char> copied(count, 0);  // `MultiStartOptions::copies`: merged from iteration 0
+  for (std::size_t j = 0; j < options.copies.size(); ++j)
+    if (options.copies[j]) {
+      copied[j] = 1;
+      into[j] = options.copies[j]->of;
+      turn[j] = options.copies[j]->turn;
+    }
   parallel_for(threads, static_cast<std::ptrdiff_t>(count), [&](std::ptrdiff_t k) {
     const auto i = static_cast<std::size_t>(k);
+    if (copied[i]) return;
     try {
       runs[i] = solver.begin(src, target, starts[i].initial);
     } catch (const Error& e) {
@@ -413,6 +478,10 @@ void merged_starts(const Solver& solver, const Eigen::Matrix3Xd& src,
     std::size_t root = into[j];
     for (; into[root] != count; root = into[root]) Q = Q * turn[root];
     Start& st = starts[j];
+    if (copied[j]) {
+      turned_copy(starts[root], Q, src, target_points, options.score_epsilon, st);
+      return;
+    }
     st.result = starts[root].result;
     st.merged_into = starts[root].rotation_index;
     if (!mg.turn_axis) {
@@ -463,7 +532,10 @@ template <bool EstimatesScale>
 /// starts race by successive halving first (see `HalvingSchedule`), and `stop_at_score` applies
 /// to the survivors' final solves. With `options.merging` (solvers that run in steps,
 /// `SteppedRegistration`; not with `halving` or `stop_at_score`, which throw) starts that
-/// coincide part-way are merged (see `StartMerging`); every start is still returned.
+/// coincide part-way are merged (see `StartMerging`); every start is still returned. With
+/// `options.copies`, the copies are not solved but reported turned (see
+/// `MultiStartOptions::copies`; a list of the wrong size, or an entry naming itself, a copy or no
+/// start, or a turn that is no rotation, throws).
 template <Registration Solver, PointCloud Source, SearchIndex TargetIndex>
 [[nodiscard]] MultiStartResult multi_start(const Solver& solver, const Source& source,
                                            const typename Solver::Target& target,
@@ -513,6 +585,7 @@ template <Registration Solver, PointCloud Source, SearchIndex TargetIndex>
                             ? centred_starts<Solver::estimates_scale>(src, target_matrix, opts)
                             : options.initial_guesses;
   const std::size_t count = initials.size();
+  detail::check_copies(options.copies, count);
   std::vector<Start> starts(count);
   std::vector<char> ran(count, 0);
   const int threads = options.threads > 0 ? options.threads : max_threads();
@@ -553,8 +626,10 @@ template <Registration Solver, PointCloud Source, SearchIndex TargetIndex>
                   "multi_start: merging needs a solver that runs in steps (SteppedRegistration)");
     }
   }
-  std::vector<std::size_t> alive(count);
-  for (std::size_t i = 0; i < count; ++i) alive[i] = i;
+  std::vector<std::size_t> alive;  // the starts solved: all but the copies
+  alive.reserve(count);
+  for (std::size_t i = 0; i < count; ++i)
+    if (options.copies.empty() || !options.copies[i]) alive.push_back(i);
   std::vector<Similarity3d> from = initials;  // where each start goes on from
   std::vector<int> spent(count, 0);           // iterations of the halving rounds, per start
   if (options.halving) {
@@ -623,6 +698,15 @@ template <Registration Solver, PointCloud Source, SearchIndex TargetIndex>
       if (reached) break;
     }
   }
+  if (!options.copies.empty())
+    detail::parallel_for(threads, static_cast<std::ptrdiff_t>(count), [&](std::ptrdiff_t k) {
+      const auto j = static_cast<std::size_t>(k);
+      if (!options.copies[j] || !ran[options.copies[j]->of]) return;
+      const StartCopy& c = *options.copies[j];
+      detail::turned_copy(starts[c.of], c.turn, src, target_points, options.score_epsilon,
+                          starts[j]);
+      ran[j] = 1;
+    });
   for (std::size_t i = 0; i < count; ++i)
     if (ran[i]) out.starts.push_back(std::move(starts[i]));
   std::stable_sort(out.starts.begin(), out.starts.end(), [](const Start& a, const Start& b) {

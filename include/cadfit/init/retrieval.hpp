@@ -12,12 +12,17 @@
 #include <concepts>
 #include <cstddef>
 #include <filesystem>
+#include <limits>
 #include <memory>
 #include <mutex>
+#include <numbers>
 #include <optional>
 #include <string>
 #include <utility>
 #include <vector>
+
+#include <Eigen/Core>
+#include <Eigen/Geometry>
 
 #include "cadfit/cloud/cloud.hpp"
 #include "cadfit/cloud/eigen.hpp"
@@ -54,6 +59,15 @@ struct LazyCellIndex {
   std::once_flag once;                             ///< builds `index` once
   std::shared_ptr<const CellIndex<double>> index;  ///< null until then
 };
+
+/// A model's deviation from a body of revolution about its z axis, measured at the first ask
+/// (`LibraryModel::is_revolution_about_z`).
+struct LazyRevolution {
+  std::once_flag once;  ///< measures `squared_deviation` once
+  /// The largest squared distance (model units²) from a sample turned by 45°, 90° or 180° about
+  /// the model's z axis to its nearest sample; NaN until measured.
+  double squared_deviation = std::numeric_limits<double>::quiet_NaN();
+};
 }  // namespace detail
 
 /// One model of a library.
@@ -66,6 +80,9 @@ struct LibraryModel {
   /// The cell index of `cell_index()`, shared by the copies of this model (made anew, e.g.
   /// `std::make_shared<detail::LazyCellIndex>()`, by one that changes `tree` or `samples`).
   std::shared_ptr<detail::LazyCellIndex> cells = std::make_shared<detail::LazyCellIndex>();
+  /// The measure of `is_revolution_about_z`, shared by the copies of this model as `cells` is
+  /// (made anew by one that changes `tree` or `samples`).
+  std::shared_ptr<detail::LazyRevolution> revolution = std::make_shared<detail::LazyRevolution>();
 
   /// An exact nearest-point index of `samples` (`CellIndex` over `tree`, or over a kd-tree of
   /// `samples` when `tree` is null), built at the first call and kept: the library's solves
@@ -79,6 +96,31 @@ struct LibraryModel {
           tree ? tree : std::make_shared<const KdTree<double>>(samples.points));
     });
     return cells->index;
+  }
+
+  /// Whether the model is a body of revolution about its z axis (through its origin) up to
+  /// `tolerance` × `spacing`: every sample turned by 45°, 90° and 180° about the axis lies within
+  /// that distance of a sample (through `cell_index`). The largest such distance is measured at
+  /// the first call (3 nearest-point queries per sample) and kept, so later calls, with any
+  /// tolerance, cost nothing. False for a model without samples or spacing, or for a tolerance
+  /// that is not positive. Thread-safe.
+  [[nodiscard]] bool is_revolution_about_z(double tolerance) const {
+    const double bound = tolerance * spacing;
+    if (!(bound > 0.0) || samples.points.cols() == 0) return false;
+    if (!revolution)
+      throw Error(Status::invalid_argument, "LibraryModel " + name + ": null revolution");
+    std::call_once(revolution->once, [&] {
+      const CellIndex<double>& index = *cell_index();
+      double worst = 0.0;
+      for (const double deg : {45.0, 90.0, 180.0}) {
+        const Eigen::Matrix3d R =
+            Eigen::AngleAxisd(deg * std::numbers::pi / 180.0, Eigen::Vector3d::UnitZ()).matrix();
+        for (Eigen::Index k = 0; k < samples.points.cols(); ++k)
+          worst = std::max(worst, index.nearest(R * samples.points.col(k)).squared_distance);
+      }
+      revolution->squared_deviation = worst;
+    });
+    return !(revolution->squared_deviation > bound * bound);
   }
 };
 
