@@ -101,6 +101,11 @@ void declare_flags(ex::CommandLine& cl, rg::Config& c) {
                 std::to_string(c.fit_options.settle_iterations) +
                 "; 0: off, and such a fit makes the exit status 1)")
       .require([](int n) { return n >= 0 && n <= 100000; }, "--settle must be in [0, 100000]");
+  cl.option("--settle-overlap", c.fit_options.settle_overlap, "F",
+            "share of the scan points the settle's scale-ICP matches, (0, 1] "
+            "(FitOptions::settle_overlap; default 0.9, the scale search's trimming; the "
+            "library's: 1)")
+      .require([](double v) { return v > 0.0 && v <= 1.0; }, "--settle-overlap must be in (0, 1]");
   cl.option("--score-search", c.score_search, "N",
             "pattern search of the pose on the score itself for the N best models of each "
             "detection, 0..100000 (FitOptions::score_search_models; default " +
@@ -218,6 +223,9 @@ void declare_checks(ex::CommandLine& cl) {
 /// was printed.
 bool parse_flags(int argc, char** argv, rg::Config& c) {
   ex::CommandLine cl(rg::tool, summary);
+  // The settle trimmed as the scale search is (FitOptions::settle_overlap): on YCB-Video 000001
+  // the untrimmed settle left the mustard bottle's right fit not_converged (exit 1).
+  c.fit_options.settle_overlap = 0.9;
   declare_flags(cl, c);
   declare_checks(cl);
   if (!cl.parse(argc, argv)) return false;

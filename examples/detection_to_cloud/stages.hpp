@@ -294,6 +294,7 @@ inline FrameResult fit_frame(const Config& c, const FrameInputs& in, Libraries& 
       {"score_search", c.fit_options.score_search_models},
       {"duel", c.fit_options.duel_models},
       {"leader_starts", c.fit_options.leader_starts},
+      {"settle_overlap", c.fit_options.settle_overlap},
       {"leader_presearch", c.fit_options.leader_presearch_levels},
       {"duel_keep_unsettled", c.fit_options.duel_keep_unsettled ? "on" : "off"},
       {"duel_search_turns", c.fit_options.duel_search_turns},

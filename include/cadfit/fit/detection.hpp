@@ -231,6 +231,16 @@ struct FitOptions {
   /// detection.
   int settle_iterations = 100;
   double settle_tolerance = 0.02;  ///< see `settle_iterations` (relative)
+  /// The settle's trimming: the share of scan points (the closest) its scale-ICP matches, in
+  /// (0, 1]. The default 1 (untrimmed) keeps the bits of before. A fit from the scale search
+  /// stopped a solve trimmed to 0.9 (mixed pixels and background at the mask border), and the
+  /// untrimmed settle solves another problem: on YCB-Video 000001 the mustard bottle's
+  /// scale-searched pose (score 0.763, not_converged after 15 rounds) settles untrimmed in 17
+  /// rounds at score 0.732 (below 0.98 × 0.763, so rejected and the fit stays not_converged),
+  /// trimmed to 0.9 in 1 round at 0.763 (the pose was at the trimmed solve's fixed point).
+  /// With the support plane its refined pose settles untrimmed with the scale sliding 1.01 ->
+  /// 1.25 (score 0), trimmed to 0.9 in 9 rounds at 0.753 (fit 0.755). cadfit-rgbd uses 0.9.
+  double settle_overlap = 1.0;
   /// Cross starts (scale-estimating solvers other than scale-ICP, unless
   /// `cross_starts_scale_icp`; 0 turns it off): after every model's first pass,
   /// the best poses (T_camera_model) of the `cross_starts` models that score highest start each
@@ -740,6 +750,8 @@ inline void check_fit_options(const FitOptions& options) {
   if (options.settle_iterations < 0 || !(options.settle_tolerance >= 0.0))
     throw Error(Status::invalid_argument,
                 "fit_detection: settle_iterations and settle_tolerance must be >= 0");
+  if (!(options.settle_overlap > 0.0 && options.settle_overlap <= 1.0))
+    throw Error(Status::invalid_argument, "fit_detection: settle_overlap must be in (0, 1]");
   if (!(options.ambiguity_margin >= 0.0))
     throw Error(Status::invalid_argument, "fit_detection: ambiguity_margin must be >= 0");
   if (!(options.score_search_step > 0.0 && options.score_search_step < 0.5) ||
@@ -1317,15 +1329,16 @@ inline void scale_search_stage(const DetectionScan& d, const LibraryModel& model
 
 /// Stage settle (`FitOptions::settle_iterations`, scale-estimating solvers): a fit whose last
 /// solve stopped at its iteration limit is solved on by scale-ICP (the scale held where the
-/// scale search set it); the settled pose replaces it when that converges and scores at least
-/// (1 − `settle_tolerance`) × the fit's score.
+/// scale search set it, trimmed to `settle_overlap`); the settled pose replaces it when that
+/// converges and scores at least (1 − `settle_tolerance`) × the fit's score.
 inline void settle_stage(const DetectionScan& d, const LibraryModel& model,
                          const FitOptions& options, ModelStarts& m) {
   ModelFit& f = m.fit;
   if (!(options.settle_iterations > 0 && f.status != Status::ok)) return;
   std::optional<ScaleBounds> bounds = m.window;
   if (f.scale_searched) bounds = ScaleBounds{f.T_model_scan.scale, f.T_model_scan.scale};
-  const ScaleIcp icp = polish_icp(options.settle_iterations, bounds);
+  ScaleIcp icp = polish_icp(options.settle_iterations, bounds);
+  icp.rejector.overlap = options.settle_overlap;
   const Result res = icp.solve(d.points, icp.prepare(model.cell_index()), f.T_model_scan);
   if (res.status != Status::ok) return;
   const double inlier = scan_inlier(d, model, res.transform);
