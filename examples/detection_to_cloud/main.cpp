@@ -11,8 +11,8 @@
 // depth image, ranked. JSON: {"detections": [{"index", "class", "points", "best_model",
 // "transform" (4x4, model -> camera), "scale", "score", "ranking": [{"model", "score",
 // "scale"}, ...]} or {"index", "class", "points", "error"}, ...], "method", "score_search",
-// "duel", "leader_starts", "spill_depth_agree_px", "grazing_deg", "axis_turns", "support",
-// "turn_range", "seconds", "cpu_seconds"}; with
+// "duel", "leader_starts", "settle_overlap", "spill_depth_agree_px", "grazing_deg", "axis_turns",
+// "support", "turn_range", "seconds", "cpu_seconds"}; with
 // --turn-range on each detection also has "turn_range_deg" [lo, hi], "turn_ambiguous",
 // "turn_shift_deg", ... With --manifest FRAMES --output OUT.jsonl [--shard i/n]: every frame of the
 // manifest in the shard, one line {"frame", "line", "result": <the JSON above>} (or "error") per
