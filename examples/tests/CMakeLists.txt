@@ -85,6 +85,29 @@ add_test(NAME tool_retrieve_empty_dir COMMAND ${CMAKE_COMMAND}
   "-DCOMMAND=$<TARGET_FILE:cadfit-retrieve>;${data}/pycpd/bunny_source.txt;${CMAKE_CURRENT_SOURCE_DIR}/inputs/no_meshes"
   -DEXPECT_RC=2 "-DREQUIRE_FILES=${data}/pycpd/bunny_source.txt" -DEXPECT_STDERR=mesh -P ${runner})
 
+# cadfit-rgbd itself, with its default flags, on the YCB-Video frames 000001 (mustard bottle,
+# occluded soup can) and 000002 (soup can lying), both methods, against the whole class folders
+# (9 bottles, 8 cans and cups; check_rgbd_real.cmake links them in the build tree): issue 15's
+# goal, each detection's YCB mesh first with its scale within 3% of 1, status ok, exit 0. Skipped
+# without the shared data (failed under CI=true). 9-39 s each in release (42 s of CPU for the
+# four); the ASan job builds no examples, so it runs none of them. With the tool's old flags
+# (--support off --grazing 0 --settle-overlap 1) three of the four fail: 000001 scale-ICP exits 1
+# (the bottle not_converged, the can at scale 0.942), 000001 CPD's can at 0.951, 000002 CPD
+# exits 1 (plasticCup chosen, not_converged); 000002 scale-ICP passes (1.021, margin 0.015).
+if(TARGET cadfit-rgbd)
+  foreach(frame 000001 000002)
+    foreach(method sicp cpd)
+      set(t tool_rgbd_ycb_${frame}_${method})
+      add_test(NAME ${t} COMMAND ${CMAKE_COMMAND} -DRGBD=$<TARGET_FILE:cadfit-rgbd> -DDATA=${data}
+               -DDETECTIONS=${PROJECT_SOURCE_DIR}/tests/pipeline_rgbd/ycb_video_${frame}.txt
+               -DFRAME=${frame} -DMETHOD=${method} -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/${t}
+               -P ${CMAKE_CURRENT_SOURCE_DIR}/check_rgbd_real.cmake)
+      set_tests_properties(${t} PROPERTIES TIMEOUT 300 COST 20 LABELS rgbd_ycb
+                           SKIP_REGULAR_EXPRESSION "shared data absent, test skipped")
+    endforeach()
+  endforeach()
+endif()
+
 # The catalogue of bad and unusual inputs (issue 14) as a test suite: every line of
 # cli_cases.txt is one test cli_<case> that runs a tool and checks its exit code and a regular
 # expression over its stderr (exit 2 must print exactly one line). The small inputs are in
