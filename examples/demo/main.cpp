@@ -179,6 +179,10 @@ bool parse_flags(int argc, char** argv, dm::Config& c) {
             "settle solve of an unconverged fit, at most N scale-ICP rounds (0: off; default " +
                 std::to_string(c.settle) + ")")
       .require([](int n) { return n >= 0; }, "--settle must be >= 0");
+  cl.option("--settle-overlap", c.settle_overlap, "F",
+            "share of the scan points the settle's scale-ICP matches, (0, 1] "
+            "(FitOptions::settle_overlap; default 1, the library's: untrimmed)")
+      .require([](double v) { return v > 0.0 && v <= 1.0; }, "--settle-overlap must be in (0, 1]");
   cl.option("--scale-icp-starts", c.scale_icp_starts, "0|1",
             "CPD: 1 also runs scale-ICP from the same initial rotations and ranks its starts "
             "with CPD's, 0 never (FitOptions::scale_icp_starts, scale_icp_starts_with_evidence; "

@@ -190,6 +190,15 @@ struct Config {
   double cpd_tolerance = 1e-4;
   int settle =
       cadfit::FitOptions{}.settle_iterations;  ///< --settle N: FitOptions::settle_iterations
+  /// --settle-overlap F: FitOptions::settle_overlap, the share of the scan points the settle's
+  /// scale-ICP matches, (0, 1]; the library's 1 (untrimmed) here, cadfit-rgbd's 0.9 helps
+  /// nowhere on the demo's exact depth. Seeds 1-12, 1 thread, against main 397620b (top-1,
+  /// gross misses, median size error, seeds 1-6 | 7-12): 0.9 scale-ICP 18/18, 2, 0.38% -> 17/18,
+  /// 3, 0.71% (seed 1's cup_03 -> mug_10, seed 5's mug_02 9.2 -> 10.1 deg) | 17/18, 1, 0.28% ->
+  /// 17/18, 1, 0.31%; 0.95 scale-ICP 17/18, 1, 0.71% | 16/18, 1, 0.31% (seed 2's mug_06 -> cup_09,
+  /// seed 11's mug_04 -> mug_06); 0.9 CPD the same objects (17/18, 2, 0.59% | 17/18, 2, 0.48%),
+  /// CPU of the fits side by side 39.3 -> 39.1 s | 36.3 -> 37.1 s.
+  double settle_overlap = cadfit::FitOptions{}.settle_overlap;
   /// --scale-icp-starts 0|1: FitOptions::scale_icp_starts and scale_icp_starts_with_evidence
   /// (-1: the library's defaults: on with the view evidence)
   int scale_icp_starts = -1;
@@ -631,6 +640,7 @@ inline MethodRun run_method(const Config& c, const Library& lib, const cadfit::T
   fopt.coarse_iterations = c.coarse_iterations;
   fopt.fine_starts = c.fine_starts;
   fopt.settle_iterations = c.settle;
+  fopt.settle_overlap = c.settle_overlap;
   if (c.scale_icp_starts >= 0) {  // 0: off even with the view evidence; 1: on without it
     fopt.scale_icp_starts = c.scale_icp_starts == 1;
     fopt.scale_icp_starts_with_evidence = c.scale_icp_starts == 1;
