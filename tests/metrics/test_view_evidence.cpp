@@ -269,6 +269,98 @@ TEST_CASE("the scorers of one detection give the per-call metrics bit for bit", 
   CHECK(set > 0);
 }
 
+TEST_CASE("a rendering cache scope renders a pose once, with a fresh rendering's bits",
+          "[view_evidence][render_cache]") {
+  // shared_render_in_window keeps a thread's last renderings while a RenderCacheScope is open:
+  // a kept one is handed out only for the same mesh buffers, pose bits and window, and has the
+  // bits of a fresh render_in_window; outside a scope every call renders.
+  const Frame f = make_frame(false);
+  const auto window = cadfit::mask_window(f.mask, K, 8, 0.25);
+  REQUIRE(window);
+  const auto same = [](const cadfit::WindowRendering& a, const cadfit::WindowRendering& b) {
+    return a.depth.data == b.depth.data && a.depth.width == b.depth.width &&
+           a.drawn.u0 == b.drawn.u0 && a.drawn.v0 == b.drawn.v0 && a.drawn.u1 == b.drawn.u1 &&
+           a.drawn.v1 == b.drawn.v1 && a.window.u0 == b.window.u0 && a.window.v1 == b.window.v1;
+  };
+  cadfit::Similarity3d T = at(1.0, 1.0);
+  T.rotation = Eigen::AngleAxisd(0.3, Eigen::Vector3d(1.0, 2.0, 0.5).normalized()).matrix();
+  T.translation.x() = 0.004;
+  const cadfit::WindowRendering fresh = cadfit::render_in_window(*window, cube, T);
+  REQUIRE(!fresh.drawn.empty());
+  using cadfit::detail::shared_render_in_window;
+  {
+    // no scope: a new rendering every call, the same bits
+    const auto a = shared_render_in_window(*window, cube, T),
+               b = shared_render_in_window(*window, cube, T);
+    CHECK(a != b);
+    CHECK(same(*a, fresh));
+    CHECK(same(*b, fresh));
+  }
+  const auto one_ulp = [](double x) { return std::nextafter(x, 2.0 * x + 1.0); };
+  cadfit::Similarity3d Tx = T, Ts = T, Tr = T;
+  Tx.translation.x() = one_ulp(T.translation.x());
+  Ts.scale = one_ulp(T.scale);
+  Tr.rotation(0, 1) = one_ulp(T.rotation(0, 1));
+  const cadfit::TriangleMeshD copy = cube;  // the same surface in other buffers
+  cadfit::MaskWindow shifted = *window;     // the same size, one pixel to the right
+  shifted.u0 += 1;
+  shifted.u1 += 1;
+  shifted.K.cx -= 1.0;
+  // the duel outside a scope, to compare with the duel reading kept renderings below
+  const auto duel = cadfit::view_duel_scorer(f.depth, f.mask, K, options());
+  const cadfit::LibraryModel model{"cube", cube, {}, nullptr, 0.0};
+  cadfit::Similarity3d Tfar = T;  // a rival a centimetre aside
+  Tfar.translation.x() += 0.01;
+  const cadfit::ViewDuel duel_x = duel(model, T, Tfar), duel_s = duel(model, T, Ts);
+  {
+    const cadfit::detail::RenderCacheScope scope;
+    const auto a = shared_render_in_window(*window, cube, T);
+    CHECK(same(*a, fresh));
+    CHECK(shared_render_in_window(*window, cube, T) == a);  // kept: rendered once
+    {
+      const cadfit::detail::RenderCacheScope nested;  // nests: the same cache
+      CHECK(shared_render_in_window(*window, cube, T) == a);
+    }
+    CHECK(shared_render_in_window(*window, cube, T) == a);  // the inner scope kept it
+    // one ulp of the pose, another mesh or another window: rendered anew, with its own bits
+    for (const cadfit::Similarity3d& U : {Tx, Ts, Tr}) {
+      const auto b = shared_render_in_window(*window, cube, U);
+      CHECK(b != a);
+      CHECK(same(*b, cadfit::render_in_window(*window, cube, U)));
+    }
+    const auto c = shared_render_in_window(*window, copy, T);
+    CHECK(c != a);
+    CHECK(same(*c, fresh));
+    const auto d = shared_render_in_window(shifted, cube, T);
+    CHECK(d != a);
+    CHECK(same(*d, cadfit::render_in_window(shifted, cube, T)));
+    // the least recently used makes room: a, asked for before the five others, is gone
+    const auto e = shared_render_in_window(*window, cube, T);
+    CHECK(e != a);
+    CHECK(same(*e, fresh));
+    CHECK(shared_render_in_window(*window, cube, T) == e);
+    // the duel of two poses reads the kept renderings (the fit once for both rivals): the bits
+    // of the duel outside a scope
+    for (int k = 0; k < 2; ++k) {
+      const cadfit::ViewDuel x = duel(model, T, Tfar), s = duel(model, T, Ts);
+      CHECK(x.differing > 0);
+      CHECK(x.differing == duel_x.differing);
+      CHECK(x.cost_a == duel_x.cost_a);
+      CHECK(x.cost_b == duel_x.cost_b);
+      CHECK(x.preference == duel_x.preference);
+      CHECK(s.differing == duel_s.differing);
+      CHECK(s.cost_a == duel_s.cost_a);
+      CHECK(s.cost_b == duel_s.cost_b);
+    }
+  }
+  // the scope closed: nothing kept
+  const cadfit::detail::RenderCacheScope scope;
+  const auto g = shared_render_in_window(*window, cube, T);
+  CHECK(shared_render_in_window(*window, cube, T) == g);
+  CHECK(same(*g, fresh));
+  CHECK(cadfit::detail::render_cache().entries[1].used == 0);
+}
+
 namespace {
 // The cube's mask with its last `rows` rows (image rows, v growing downward) cut off, or its
 // first `rows` when `top`: a mask drawn a few pixels short of the object at its contact line

@@ -1799,9 +1799,14 @@ template <Registration Solver, PointCloud Scan>
   const int model_threads = by_model ? threads : 1;
   if (by_model) scan.multi_start.threads = 1;
   if (options.refine_starts > 0) (void)scan.cell_index();  // built here, read by every task
+  // Each task renders a pose once (the duel renders its fit once per rival): the library's
+  // meshes stay alive and unchanged for the call (see `detail::RenderCacheScope`).
   const auto each_model = [&](std::size_t count, const auto& task) {
     detail::parallel_tasks(model_threads, static_cast<std::ptrdiff_t>(count),
-                           [&](std::ptrdiff_t k) { task(static_cast<std::size_t>(k)); });
+                           [&](std::ptrdiff_t k) {
+                             const detail::RenderCacheScope cache;
+                             task(static_cast<std::size_t>(k));
+                           });
   };
   std::vector<detail::ModelStarts> models(n);
 
@@ -1893,6 +1898,7 @@ template <Registration Solver, PointCloud Scan>
   if (options.turn_range && options.duel) {
     // The best model's turn range; a moved pose is re-ranked, and a new best goes through it too.
     std::vector<char> ranged(n, 0);
+    const detail::RenderCacheScope cache;
     while (!out.ranking.empty() && !ranged[out.ranking.front().model_index]) {
       ModelFit& best = out.ranking.front();
       ranged[best.model_index] = 1;

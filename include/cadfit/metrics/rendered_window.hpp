@@ -4,7 +4,10 @@
 /// the first step that `depth_consistency` and `view_evidence` share.
 
 #include <algorithm>
+#include <array>
 #include <cmath>
+#include <cstdint>
+#include <memory>
 #include <optional>
 #include <utility>
 
@@ -35,14 +38,14 @@ namespace detail {
 /// `depth_consistency_scorer`, whose window lies inside the evidence's, reads its pixels there
 /// instead of rendering the pose again. Taken once, then dropped.
 struct OfferedRendering {
-  bool valid = false;               ///< holds a rendering not taken yet
-  const void* mesh = nullptr;       ///< the mesh rendered (its address, never read)
-  const void* vertices = nullptr;   ///< its vertex buffer
-  const void* triangles = nullptr;  ///< its triangle buffer
-  Eigen::Index vertex_count = 0;    ///< its vertex count
-  Eigen::Index triangle_count = 0;  ///< its triangle count
-  Similarity3d T_camera_model;      ///< the pose rendered
-  WindowRendering view;             ///< the window and its depth
+  bool valid = false;                           ///< holds a rendering not taken yet
+  const void* mesh = nullptr;                   ///< the mesh rendered (its address, never read)
+  const void* vertices = nullptr;               ///< its vertex buffer
+  const void* triangles = nullptr;              ///< its triangle buffer
+  Eigen::Index vertex_count = 0;                ///< its vertex count
+  Eigen::Index triangle_count = 0;              ///< its triangle count
+  Similarity3d T_camera_model;                  ///< the pose rendered
+  std::shared_ptr<const WindowRendering> view;  ///< the window and its depth
 };
 
 /// Whether the model surface rendered at window pixel (x, y) of `rendered` (camera units; 0: no
@@ -122,9 +125,23 @@ inline bool window_inside(const MaskWindow& inner, const MaskWindow& outer) {
          inner.v0 >= outer.v0 && inner.u1 <= outer.u1 && inner.v1 <= outer.v1;
 }
 
+/// Whether two poses have the same bits (what a rendering of one is a rendering of the other
+/// for; NaN equals nothing).
+[[nodiscard]] inline bool same_pose(const Similarity3d& a, const Similarity3d& b) {
+  return a.scale == b.scale && (a.rotation.array() == b.rotation.array()).all() &&
+         (a.translation.array() == b.translation.array()).all();
+}
+
+/// Whether two windows are the same pixels of the same camera (every field the rendering reads).
+[[nodiscard]] inline bool same_window(const MaskWindow& a, const MaskWindow& b) {
+  return a.u0 == b.u0 && a.v0 == b.v0 && a.u1 == b.u1 && a.v1 == b.v1 && a.K.fx == b.K.fx &&
+         a.K.fy == b.K.fy && a.K.cx == b.K.cx && a.K.cy == b.K.cy && a.K.width == b.K.width &&
+         a.K.height == b.K.height;
+}
+
 /// Leaves `view` (of `mesh` at `T_camera_model`) for the next `take_rendering` on this thread.
 inline void offer_rendering(const TriangleMeshD& mesh, const Similarity3d& T_camera_model,
-                            WindowRendering&& view) {
+                            std::shared_ptr<const WindowRendering> view) {
   OfferedRendering& o = offered_rendering();
   o.valid = true;
   o.mesh = &mesh;
@@ -145,15 +162,12 @@ inline const WindowRendering* take_rendering(const TriangleMeshD& mesh,
   OfferedRendering& o = offered_rendering();
   if (!o.valid) return nullptr;
   o.valid = false;
-  const Similarity3d& T = o.T_camera_model;
   if (o.mesh != &mesh || o.vertices != mesh.vertices.data() ||
       o.triangles != mesh.triangles.data() || o.vertex_count != mesh.vertices.cols() ||
-      o.triangle_count != mesh.triangles.cols() || !(T.scale == T_camera_model.scale) ||
-      !(T.rotation.array() == T_camera_model.rotation.array()).all() ||
-      !(T.translation.array() == T_camera_model.translation.array()).all() ||
-      !window_inside(window, o.view.window))
+      o.triangle_count != mesh.triangles.cols() || !same_pose(o.T_camera_model, T_camera_model) ||
+      !window_inside(window, o.view->window))
     return nullptr;
-  return &o.view;
+  return o.view.get();
 }
 }  // namespace detail
 
@@ -171,6 +185,89 @@ inline const WindowRendering* take_rendering(const TriangleMeshD& mesh,
                         drawn.v1 + window.v0};
   return WindowRendering{window, std::move(renderer).take_depth(), drawn};
 }
+
+namespace detail {
+/// This thread's renderings of the current `RenderCacheScope` (see `shared_render_in_window`):
+/// the last `size` renderings made or asked for, each with what it is of. Entries are only
+/// filled, and looked up, while a scope is open on the thread; the last scope to close empties
+/// it.
+struct RenderCache {
+  /// How many renderings are kept (the duel of a turn range renders its fit once per rival).
+  static constexpr std::size_t size = 4;
+  /// One rendering and what it is of.
+  struct Entry {
+    const void* mesh = nullptr;                   ///< the mesh rendered (its address, never read)
+    const void* vertices = nullptr;               ///< its vertex buffer
+    const void* triangles = nullptr;              ///< its triangle buffer
+    Eigen::Index vertex_count = 0;                ///< its vertex count
+    Eigen::Index triangle_count = 0;              ///< its triangle count
+    Similarity3d T_camera_model;                  ///< the pose rendered
+    std::uint64_t used = 0;                       ///< when it was last made or asked for (0: empty)
+    std::shared_ptr<const WindowRendering> view;  ///< the window and its depth
+  };
+  std::array<Entry, size> entries;  ///< the renderings kept
+  std::uint64_t clock = 0;          ///< counts the look-ups
+  int scopes = 0;                   ///< scopes open on this thread
+};
+
+/// This thread's rendering cache.
+inline RenderCache& render_cache() {
+  thread_local RenderCache cache;
+  return cache;
+}
+
+/// While one lives on a thread, `shared_render_in_window` on that thread keeps its last few
+/// renderings and hands out a kept one for a pose rendered again (the same mesh buffers, pose
+/// bits and window): the same bits, rendered once. Open one only where every mesh rendered
+/// stays alive and unchanged until it closes (`fit_detection`'s tasks: the library's models);
+/// the last to close on a thread drops the renderings. Nests; neither copied nor moved.
+class RenderCacheScope {
+ public:
+  /// Opens a scope on this thread.
+  RenderCacheScope() { ++render_cache().scopes; }
+  /// Closes it; the last one empties the cache.
+  ~RenderCacheScope() {
+    RenderCache& c = render_cache();
+    if (--c.scopes == 0) c.entries = {};
+  }
+  RenderCacheScope(const RenderCacheScope&) = delete;             ///< not copied
+  RenderCacheScope& operator=(const RenderCacheScope&) = delete;  ///< not copied
+};
+
+/// `render_in_window(window, mesh, T_camera_model)`, shared: inside a `RenderCacheScope` a kept
+/// rendering of the same mesh (buffers and counts) at the same pose bits in the same window
+/// when there is one (the least recently used of `RenderCache::size` makes room for a new one),
+/// else a new one; outside any scope always a new one. The same bits either way.
+[[nodiscard]] inline std::shared_ptr<const WindowRendering> shared_render_in_window(
+    const MaskWindow& window, const TriangleMeshD& mesh, const Similarity3d& T_camera_model) {
+  RenderCache& c = render_cache();
+  if (c.scopes == 0)
+    return std::make_shared<const WindowRendering>(render_in_window(window, mesh, T_camera_model));
+  ++c.clock;
+  RenderCache::Entry* oldest = &c.entries[0];
+  for (RenderCache::Entry& e : c.entries) {
+    if (e.used != 0 && e.mesh == &mesh && e.vertices == mesh.vertices.data() &&
+        e.triangles == mesh.triangles.data() && e.vertex_count == mesh.vertices.cols() &&
+        e.triangle_count == mesh.triangles.cols() && same_pose(e.T_camera_model, T_camera_model) &&
+        same_window(e.view->window, window)) {
+      e.used = c.clock;
+      return e.view;
+    }
+    if (e.used < oldest->used) oldest = &e;
+  }
+  auto view =
+      std::make_shared<const WindowRendering>(render_in_window(window, mesh, T_camera_model));
+  *oldest = RenderCache::Entry{&mesh,
+                               mesh.vertices.data(),
+                               mesh.triangles.data(),
+                               mesh.vertices.cols(),
+                               mesh.triangles.cols(),
+                               T_camera_model,
+                               c.clock,
+                               view};
+  return view;
+}
+}  // namespace detail
 
 /// Renders `mesh` at `T_camera_model` (model → camera) in `mask_window(mask, K, margin_px,
 /// margin_fraction)` with a 1 mm near plane (camera units of metres); `std::nullopt` when the

@@ -19,6 +19,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <limits>
+#include <memory>
 #include <numbers>
 #include <optional>
 #include <string>
@@ -270,7 +271,9 @@ template <class T>
                                             const Mask* occluders, bool offer = false) {
   const Mask& mask = outer;
   ViewEvidence e;
-  WindowRendering view = render_in_window(window, mesh, T_camera_model);
+  const std::shared_ptr<const WindowRendering> shared =
+      shared_render_in_window(window, mesh, T_camera_model);
+  const WindowRendering& view = *shared;
   const Image<float>& rendered = view.depth;
   const int wu0 = window.u0, wv0 = window.v0;
   const double scale = options.depth_scale;
@@ -350,7 +353,7 @@ template <class T>
     e.support = std::exp(-0.5 * g * g);
     e.score *= e.support;
   }
-  if (offer) offer_rendering(mesh, T_camera_model, std::move(view));
+  if (offer) offer_rendering(mesh, T_camera_model, shared);
   return e;
 }
 }  // namespace detail
@@ -415,8 +418,11 @@ template <class T>
                                     const TriangleMeshD& mesh_b, const Similarity3d& T_b,
                                     const ViewEvidenceOptions& options, const Mask* occluders) {
   ViewDuel out;
-  const WindowRendering va = render_in_window(window, mesh_a, T_a);
-  const WindowRendering vb = render_in_window(window, mesh_b, T_b);
+  const std::shared_ptr<const WindowRendering> shared_a =
+      shared_render_in_window(window, mesh_a, T_a);
+  const std::shared_ptr<const WindowRendering> shared_b =
+      shared_render_in_window(window, mesh_b, T_b);
+  const WindowRendering &va = *shared_a, &vb = *shared_b;
   const int u0 = window.u0, v0 = window.v0;
   const double scale = options.depth_scale;
   const auto tol = [&](double z) { return options.tolerance + options.tolerance_z2 * z * z; };
