@@ -74,9 +74,10 @@ struct CellIndexOptions {
 /// reads the coordinates from the kd-tree's points); `memory_bytes()` reports the grid's share. The
 /// lists lie in the Morton (Z) order of their cells, so the lists of cells near each other lie near
 /// each other in memory (ICP's queries come in Morton order too: consecutive queries read nearby
-/// lists). Build: one nearest and one radius query a cell. Thread safety: immutable once built,
-/// every query const and safe to call concurrently. Movable; copies share nothing but the kd-tree
-/// (held by `shared_ptr`).
+/// lists). Build: one 8-nearest query a cell and one radius query a 2×2×2 block of cells (the
+/// same lists as a radius query a cell). Thread safety: immutable once built, every query const
+/// and safe to call concurrently. Movable; copies share nothing but the kd-tree (held by
+/// `shared_ptr`).
 template <std::floating_point S = double>
 class CellIndex {
  public:
@@ -367,7 +368,7 @@ class CellIndex {
                                              const Vector3& hi) {
     S r = S(0);
     for (int k = 0; k < 3; ++k) {
-      const S d = std::max({lo(k) - p(k), p(k) - hi(k), S(0)});
+      const S d = std::max(std::max(lo(k) - p(k), p(k) - hi(k)), S(0));
       r += d * d;
     }
     return r;
@@ -475,50 +476,104 @@ class CellIndex {
                                    detail::morton_spread_bits(z) << 2,
                                c);
     std::sort(order.begin(), order.end());
+    // The cells are listed in blocks of 2×2×2 (the cells of one block are consecutive in
+    // Morton order): per cell its cover R (from the centre's nearest points, as the file comment
+    // says), then one radius query per block around the block's centre, wide enough to hold
+    // every cell's ball of radius R + h, whose points, sorted by index once, each cell filters
+    // by the two tests a query per cell would apply (within R + h of the centre, squared as
+    // nanoflann sums it, and not beyond R from the box): the lists of one query per cell,
+    // already in ascending index order.
     std::vector<Neighbor<S>> found;
-    std::vector<std::uint32_t> ids;
+    std::vector<std::uint32_t> block_ids;
     constexpr std::size_t probe = 8;
+    constexpr int block_shift = 3;  // 2×2×2 cells a block
     Neighbor<S> probe_found[probe];
-    for (const auto& cell_in_order : order) {
-      const std::size_t c = cell_in_order.second;
-      const std::size_t x = c % dims_(0), y = c / dims_(0) % dims_(1), z = c / dims_(0) / dims_(1);
-      const Vector3 centre =
-          origin_ +
-          cell * (Vector3(static_cast<S>(x), static_cast<S>(y), static_cast<S>(z)).array() + S(0.5))
-                     .matrix();
-      // R: the least, over the centre's nearest points, of a point's farthest distance to
-      // the cell box; a query in the cell is within R of that point, so its nearest point
-      // lies within R of it, i.e. at most R from the box: the candidates are the points
-      // whose distance to the box is at most R (found among those within R + h of the
-      // centre), with a margin that the round-off of the distances and of the query's cell
-      // lookup cannot cross
-      const Vector3 box_lo = centre.array() - S(0.5) * cell;
-      const Vector3 box_hi = centre.array() + S(0.5) * cell;
-      const std::size_t k = tree_->knn(centre, probe, probe_found);
-      S R = std::numeric_limits<S>::infinity();
-      for (std::size_t j = 0; j < k; ++j)
-        R = std::min(R, far_to_box(point(probe_found[j].index), box_lo, box_hi));
-      cover_squared_[c] = R * R;
-      R += S(1e-6) * cell +
-           S(8) * std::numeric_limits<S>::epsilon() * (R + h + centre.cwiseAbs().sum());
-      tree_->radius(centre, R + h, found, false);
-      // (where R² is subnormal, its relative round-off is unbounded: the square roots decide)
-      const S eps4 = S(4) * std::numeric_limits<S>::epsilon();
-      const bool normal = R * R >= S(16) * std::numeric_limits<S>::min();
-      const S R_squared_lo = normal ? R * R * (S(1) - eps4) : S(-1);
-      const S R_squared_hi = normal ? R * R * (S(1) + eps4) : std::numeric_limits<S>::infinity();
-      std::erase_if(found, [&](const Neighbor<S>& f) {
-        return beyond_box(point(f.index), box_lo, box_hi, R, R_squared_lo, R_squared_hi);
-      });
-      if (found.size() > o.max_candidates) continue;  // left to the kd-tree
-      if (entries_.size() + found.size() >= std::numeric_limits<std::uint32_t>::max())
-        throw Error(Status::invalid_argument, "CellIndex: more than 2^32-1 candidates");
-      ids.clear();
-      for (const Neighbor<S>& f : found) ids.push_back(f.index);
-      std::sort(ids.begin(), ids.end());  // ascending: ties go to the lowest index
-      spans_[c] = {static_cast<std::uint32_t>(entries_.size()),
-                   static_cast<std::uint32_t>(ids.size())};
-      entries_.insert(entries_.end(), ids.begin(), ids.end());
+    struct CellCover {
+      std::size_t c;
+      Vector3 centre, box_lo, box_hi;
+      S R, ball_squared, R_squared_lo, R_squared_hi;
+    };
+    CellCover block[std::size_t{1} << block_shift];
+    for (std::size_t first = 0; first < order.size();) {
+      std::size_t last = first + 1;
+      while (last < order.size() &&
+             order[last].first >> block_shift == order[first].first >> block_shift)
+        ++last;
+      const std::size_t in_block = last - first;
+      Vector3 block_lo = Vector3::Constant(std::numeric_limits<S>::infinity());
+      Vector3 block_hi = -block_lo;
+      for (std::size_t b = 0; b < in_block; ++b) {
+        CellCover& cc = block[b];
+        cc.c = order[first + b].second;
+        const std::size_t c = cc.c;
+        const std::size_t x = c % dims_(0), y = c / dims_(0) % dims_(1),
+                          z = c / dims_(0) / dims_(1);
+        cc.centre =
+            origin_ +
+            cell *
+                (Vector3(static_cast<S>(x), static_cast<S>(y), static_cast<S>(z)).array() + S(0.5))
+                    .matrix();
+        // R: the least, over the centre's nearest points, of a point's farthest distance to
+        // the cell box; a query in the cell is within R of that point, so its nearest point
+        // lies within R of it, i.e. at most R from the box: the candidates are the points
+        // whose distance to the box is at most R (found among those within R + h of the
+        // centre), with a margin that the round-off of the distances and of the query's cell
+        // lookup cannot cross
+        cc.box_lo = cc.centre.array() - S(0.5) * cell;
+        cc.box_hi = cc.centre.array() + S(0.5) * cell;
+        const std::size_t k = tree_->knn(cc.centre, probe, probe_found);
+        S R = std::numeric_limits<S>::infinity();
+        for (std::size_t j = 0; j < k; ++j)
+          R = std::min(R, far_to_box(point(probe_found[j].index), cc.box_lo, cc.box_hi));
+        cover_squared_[c] = R * R;
+        R += S(1e-6) * cell +
+             S(8) * std::numeric_limits<S>::epsilon() * (R + h + cc.centre.cwiseAbs().sum());
+        cc.R = R;
+        // the ball of a radius query of R + h about the centre (`KdTree::radius`: squared
+        // distance < (R + h)²)
+        cc.ball_squared = (R + h) * (R + h);
+        // (where R² is subnormal, its relative round-off is unbounded: the square roots decide)
+        const S eps4 = S(4) * std::numeric_limits<S>::epsilon();
+        const bool normal = R * R >= S(16) * std::numeric_limits<S>::min();
+        cc.R_squared_lo = normal ? R * R * (S(1) - eps4) : S(-1);
+        cc.R_squared_hi = normal ? R * R * (S(1) + eps4) : std::numeric_limits<S>::infinity();
+        block_lo = block_lo.cwiseMin(cc.box_lo);
+        block_hi = block_hi.cwiseMax(cc.box_hi);
+      }
+      // One query holding every cell's ball: radius max(R + h + |centre − block centre|),
+      // widened far beyond the round-off of the distances (relative 1e-9)
+      const Vector3 block_centre = S(0.5) * (block_lo + block_hi);
+      S reach_block = S(0);
+      for (std::size_t b = 0; b < in_block; ++b)
+        reach_block =
+            std::max(reach_block, block[b].R + h + (block[b].centre - block_centre).norm());
+      reach_block = reach_block * (S(1) + S(1e-9)) + S(1e-9) * cell;
+      tree_->radius(block_centre, reach_block, found, false);
+      block_ids.clear();
+      for (const Neighbor<S>& f : found) block_ids.push_back(f.index);
+      std::sort(block_ids.begin(), block_ids.end());  // ascending: ties go to the lowest index
+      const S* pts = points().data();
+      for (std::size_t b = 0; b < in_block; ++b) {
+        const CellCover& cc = block[b];
+        const std::size_t begin = entries_.size();  // the list is appended in place
+        for (const std::uint32_t j : block_ids) {
+          const S* pj = pts + 3 * std::size_t{j};
+          if (!(squared_distance(cc.centre, pj) < cc.ball_squared)) continue;
+          const Vector3 pv(pj[0], pj[1], pj[2]);
+          if (beyond_box(pv, cc.box_lo, cc.box_hi, cc.R, cc.R_squared_lo, cc.R_squared_hi))
+            continue;
+          entries_.push_back(j);
+        }
+        const std::size_t count = entries_.size() - begin;
+        if (count > o.max_candidates) {  // left to the kd-tree
+          entries_.resize(begin);
+          continue;
+        }
+        if (entries_.size() >= std::numeric_limits<std::uint32_t>::max())
+          throw Error(Status::invalid_argument, "CellIndex: more than 2^32-1 candidates");
+        spans_[cc.c] = {static_cast<std::uint32_t>(begin), static_cast<std::uint32_t>(count)};
+      }
+      first = last;
     }
     if (size() <= std::size_t{1} << 16) {
       narrow_entries_.assign(entries_.begin(), entries_.end());
