@@ -183,6 +183,11 @@ bool parse_flags(int argc, char** argv, dm::Config& c) {
             "share of the scan points the settle's scale-ICP matches, (0, 1] "
             "(FitOptions::settle_overlap; default 1, the library's: untrimmed)")
       .require([](double v) { return v > 0.0 && v <= 1.0; }, "--settle-overlap must be in (0, 1]");
+  cl.option("--scale-icp-start-iterations", c.scale_icp_start_iterations, "N",
+            "rounds of CPD's companion scale-ICP starts, 0..100000 "
+            "(FitOptions::scale_icp_start_iterations; default 0, the library's: the polish's)")
+      .require([](int n) { return n >= 0 && n <= 100000; },
+               "--scale-icp-start-iterations must be in [0, 100000]");
   cl.option("--scale-icp-starts", c.scale_icp_starts, "0|1",
             "CPD: 1 also runs scale-ICP from the same initial rotations and ranks its starts "
             "with CPD's, 0 never (FitOptions::scale_icp_starts, scale_icp_starts_with_evidence; "

@@ -199,6 +199,9 @@ struct Config {
   /// seed 11's mug_04 -> mug_06); 0.9 CPD the same objects (17/18, 2, 0.59% | 17/18, 2, 0.48%),
   /// CPU of the fits side by side 39.3 -> 39.1 s | 36.3 -> 37.1 s.
   double settle_overlap = cadfit::FitOptions{}.settle_overlap;
+  /// --scale-icp-start-iterations N: FitOptions::scale_icp_start_iterations, the rounds of CPD's
+  /// companion scale-ICP starts (0: the polish's, the library's default).
+  int scale_icp_start_iterations = cadfit::FitOptions{}.scale_icp_start_iterations;
   /// --scale-icp-starts 0|1: FitOptions::scale_icp_starts and scale_icp_starts_with_evidence
   /// (-1: the library's defaults: on with the view evidence)
   int scale_icp_starts = -1;
@@ -641,6 +644,7 @@ inline MethodRun run_method(const Config& c, const Library& lib, const cadfit::T
   fopt.fine_starts = c.fine_starts;
   fopt.settle_iterations = c.settle;
   fopt.settle_overlap = c.settle_overlap;
+  fopt.scale_icp_start_iterations = c.scale_icp_start_iterations;
   if (c.scale_icp_starts >= 0) {  // 0: off even with the view evidence; 1: on without it
     fopt.scale_icp_starts = c.scale_icp_starts == 1;
     fopt.scale_icp_starts_with_evidence = c.scale_icp_starts == 1;

@@ -11,8 +11,8 @@
 // depth image, ranked. JSON: {"detections": [{"index", "class", "points", "best_model",
 // "transform" (4x4, model -> camera), "scale", "score", "ranking": [{"model", "score",
 // "scale"}, ...]} or {"index", "class", "points", "error"}, ...], "method", "score_search",
-// "duel", "leader_starts", "settle_overlap", "spill_depth_agree_px", "grazing_deg", "axis_turns",
-// "support", "turn_range", "seconds", "cpu_seconds"}; with
+// "duel", "leader_starts", "settle_overlap", "scale_icp_start_iterations", "spill_depth_agree_px",
+// "grazing_deg", "axis_turns", "support", "turn_range", "seconds", "cpu_seconds"}; with
 // --turn-range on each detection also has "turn_range_deg" [lo, hi], "turn_ambiguous",
 // "turn_shift_deg", ... With --manifest FRAMES --output OUT.jsonl [--shard i/n]: every frame of the
 // manifest in the shard, one line {"frame", "line", "result": <the JSON above>} (or "error") per
@@ -186,6 +186,13 @@ void declare_flags(ex::CommandLine& cl, rg::Config& c) {
           "starts with CPD's (CPD's starts can all fall into one wrong orientation); the "
           "default, as the library's with the view evidence "
           "(FitOptions::scale_icp_starts_with_evidence)");
+  cl.option("--scale-icp-start-iterations", c.fit_options.scale_icp_start_iterations, "N",
+            "with --method cpd: rounds of each companion scale-ICP start, 0..100000 "
+            "(FitOptions::scale_icp_start_iterations; default " +
+                std::to_string(c.fit_options.scale_icp_start_iterations) +
+                ", where they converge; 0: the polish's 40, the library's)")
+      .require([](int n) { return n >= 0 && n <= 100000; },
+               "--scale-icp-start-iterations must be in [0, 100000]");
   cl.flag("--no-scale-icp-starts", c.no_scale_icp_starts,
           "with --method cpd: CPD's own starts only (YCB-Video 000001's mustard bottle then ranks "
           "3rd at scale 0.66)");
@@ -226,6 +233,10 @@ bool parse_flags(int argc, char** argv, rg::Config& c) {
   // The settle trimmed as the scale search is (FitOptions::settle_overlap): on YCB-Video 000001
   // the untrimmed settle left the mustard bottle's right fit not_converged (exit 1).
   c.fit_options.settle_overlap = 0.9;
+  // CPD's companion scale-ICP starts run until they converge (FitOptions::
+  // scale_icp_start_iterations): at the polish's 40 rounds YCB-Video 000002's lying can ended end
+  // for end (score 0.620, margin 0.0065 over the 12 oz glass; 100 rounds: 0.686, margin 0.102).
+  c.fit_options.scale_icp_start_iterations = 100;
   declare_flags(cl, c);
   declare_checks(cl);
   if (!cl.parse(argc, argv)) return false;

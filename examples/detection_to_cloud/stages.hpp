@@ -295,6 +295,7 @@ inline FrameResult fit_frame(const Config& c, const FrameInputs& in, Libraries& 
       {"duel", c.fit_options.duel_models},
       {"leader_starts", c.fit_options.leader_starts},
       {"settle_overlap", c.fit_options.settle_overlap},
+      {"scale_icp_start_iterations", c.fit_options.scale_icp_start_iterations},
       {"leader_presearch", c.fit_options.leader_presearch_levels},
       {"duel_keep_unsettled", c.fit_options.duel_keep_unsettled ? "on" : "off"},
       {"duel_search_turns", c.fit_options.duel_search_turns},

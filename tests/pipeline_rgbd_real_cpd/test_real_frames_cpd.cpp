@@ -129,6 +129,7 @@ TEST_CASE(
   CHECK(rejects([](cadfit::FitOptions& f) { f.settle_tolerance = -0.1; }));
   CHECK(rejects([](cadfit::FitOptions& f) { f.settle_overlap = 0.0; }));
   CHECK(rejects([](cadfit::FitOptions& f) { f.settle_overlap = 1.5; }));
+  CHECK(rejects([](cadfit::FitOptions& f) { f.scale_icp_start_iterations = -1; }));
   CHECK(rejects([](cadfit::FitOptions& f) { f.cross_starts = -1; }));
   CHECK(rejects([](cadfit::FitOptions& f) { f.turn_starts = -2; }));
   CHECK(rejects([](cadfit::FitOptions& f) { f.axis_turns = -1; }));

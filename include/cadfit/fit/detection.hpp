@@ -551,6 +551,19 @@ struct FitOptions {
   /// gross misses (> 10° or > 10 mm) 8 -> 4, median size error 11.9% -> 0.87%, CPU of the CPD
   /// fits 140 -> 162 s (+16%; consistency scoring, off -> on: 7/18 -> 9/18, 5 -> 4, 2.9% -> 3.7%).
   bool scale_icp_starts_with_evidence = true;
+  /// Rounds (at most) of each scale-ICP start of `scale_icp_starts` /
+  /// `scale_icp_starts_with_evidence` (CPD's companion starts); 0: `polish_iterations`, the
+  /// default (same bits). At 40 those starts stop unconverged, and CPD's fit of a model is the
+  /// one whose iterate happened to score highest: on YCB-Video 000002 (cadfit-rgbd, the lying
+  /// soup can, 276 points) CPD's own 24 starts score at most 0.001 and the best companion start
+  /// (0.512) has the can end for end (axis 180° from scale-ICP's, 2 cm along it); the later
+  /// stages keep that flip (final 0.620 at x1.020, margin 0.0065 over the 12 oz glass). At 100
+  /// rounds the starts converge (200 gives the same fit): best start 0.655, final 0.686 at
+  /// x1.020, margin 0.102 (50: the glass first; 60: 0.683 at x1.030); cadfit-rgbd uses 100.
+  /// Off in the library: cadfit-demo seeds 1-12 with CPD (1 thread), 0 -> 100 (and 60): seeds
+  /// 1-6 17/18, 2 gross misses, 0.59% either way, seeds 7-12 17/18, 0.48% either way but gross
+  /// misses 2 -> 3 (seed 12's cup_05 upside down, 175°).
+  int scale_icp_start_iterations = 0;
   /// Models in parallel: with `multi_start.threads` ≠ 1 (0: the machine's count) and at least as
   /// many models as threads, `fit_detection` runs each stage for different models on different
   /// threads (each model's starts then on one thread) instead of one model at a time with its
@@ -744,6 +757,9 @@ inline void check_fit_options(const FitOptions& options) {
     throw Error(Status::invalid_argument,
                 "fit_detection: scale search needs starts >= 0, steps >= 0, iterations >= 1 and "
                 "0 < step < 0.5 / steps");
+  if (options.scale_icp_start_iterations < 0)
+    throw Error(Status::invalid_argument,
+                "fit_detection: scale_icp_start_iterations must be >= 0 (0: polish_iterations)");
   if (options.coarse_iterations < 1 || options.fine_starts < 0)
     throw Error(Status::invalid_argument,
                 "fit_detection: coarse_iterations must be >= 1 and fine_starts >= 0");
@@ -1030,7 +1046,9 @@ template <Registration Solver>
   run_starts(d, model, options, ls, prepare_library_model(ls, model), msi, m);
   if constexpr (Solver::estimates_scale && !fits_as_scale_icp<Solver>) {
     if (runs_scale_icp_starts(options) && !m.fits.starts.empty()) {
-      const ScaleIcp icp = polish_icp(options.polish_iterations, m.window);
+      const int rounds = options.scale_icp_start_iterations > 0 ? options.scale_icp_start_iterations
+                                                                : options.polish_iterations;
+      const ScaleIcp icp = polish_icp(rounds, m.window);
       MultiStartOptions mss = msi;
       mss.initial_guesses.clear();
       mss.copies.clear();
