@@ -33,18 +33,43 @@ struct WindowRendering {
 };
 
 namespace detail {
+/// What a rendering is of: a mesh (its address and buffers, never read) at a pose, compared bit
+/// for bit (`of`, `is`). The offer and the cache below key their renderings by it.
+struct RenderedPose {
+  const void* mesh = nullptr;       ///< the mesh rendered (its address, never read)
+  const void* vertices = nullptr;   ///< its vertex buffer
+  const void* triangles = nullptr;  ///< its triangle buffer
+  Eigen::Index vertex_count = 0;    ///< its vertex count
+  Eigen::Index triangle_count = 0;  ///< its triangle count
+  Similarity3d T_camera_model;      ///< the pose rendered
+
+  /// The key of `mesh` rendered at `T`.
+  [[nodiscard]] static RenderedPose of(const TriangleMeshD& mesh, const Similarity3d& T) {
+    return RenderedPose{&mesh,
+                        mesh.vertices.data(),
+                        mesh.triangles.data(),
+                        mesh.vertices.cols(),
+                        mesh.triangles.cols(),
+                        T};
+  }
+  /// Whether this is `mesh` (the same buffers and counts) at exactly `T` (the same bits; NaN
+  /// equals nothing).
+  [[nodiscard]] bool is(const TriangleMeshD& mesh, const Similarity3d& T) const {
+    return this->mesh == &mesh && vertices == mesh.vertices.data() &&
+           triangles == mesh.triangles.data() && vertex_count == mesh.vertices.cols() &&
+           triangle_count == mesh.triangles.cols() && T_camera_model.scale == T.scale &&
+           (T_camera_model.rotation.array() == T.rotation.array()).all() &&
+           (T_camera_model.translation.array() == T.translation.array()).all();
+  }
+};
+
 /// A rendering that `view_evidence_scorer` leaves for the next render-and-compare score of the
 /// same pose on the same thread (`pose_score` asks the view evidence first, then the rescore):
 /// `depth_consistency_scorer`, whose window lies inside the evidence's, reads its pixels there
 /// instead of rendering the pose again. Taken once, then dropped.
 struct OfferedRendering {
   bool valid = false;                           ///< holds a rendering not taken yet
-  const void* mesh = nullptr;                   ///< the mesh rendered (its address, never read)
-  const void* vertices = nullptr;               ///< its vertex buffer
-  const void* triangles = nullptr;              ///< its triangle buffer
-  Eigen::Index vertex_count = 0;                ///< its vertex count
-  Eigen::Index triangle_count = 0;              ///< its triangle count
-  Similarity3d T_camera_model;                  ///< the pose rendered
+  RenderedPose of;                              ///< what it is of
   std::shared_ptr<const WindowRendering> view;  ///< the window and its depth
 };
 
@@ -125,13 +150,6 @@ inline bool window_inside(const MaskWindow& inner, const MaskWindow& outer) {
          inner.v0 >= outer.v0 && inner.u1 <= outer.u1 && inner.v1 <= outer.v1;
 }
 
-/// Whether two poses have the same bits (what a rendering of one is a rendering of the other
-/// for; NaN equals nothing).
-[[nodiscard]] inline bool same_pose(const Similarity3d& a, const Similarity3d& b) {
-  return a.scale == b.scale && (a.rotation.array() == b.rotation.array()).all() &&
-         (a.translation.array() == b.translation.array()).all();
-}
-
 /// Whether two windows are the same pixels of the same camera (every field the rendering reads).
 [[nodiscard]] inline bool same_window(const MaskWindow& a, const MaskWindow& b) {
   return a.u0 == b.u0 && a.v0 == b.v0 && a.u1 == b.u1 && a.v1 == b.v1 && a.K.fx == b.K.fx &&
@@ -144,12 +162,7 @@ inline void offer_rendering(const TriangleMeshD& mesh, const Similarity3d& T_cam
                             std::shared_ptr<const WindowRendering> view) {
   OfferedRendering& o = offered_rendering();
   o.valid = true;
-  o.mesh = &mesh;
-  o.vertices = mesh.vertices.data();
-  o.triangles = mesh.triangles.data();
-  o.vertex_count = mesh.vertices.cols();
-  o.triangle_count = mesh.triangles.cols();
-  o.T_camera_model = T_camera_model;
+  o.of = RenderedPose::of(mesh, T_camera_model);
   o.view = std::move(view);
 }
 
@@ -162,11 +175,7 @@ inline const WindowRendering* take_rendering(const TriangleMeshD& mesh,
   OfferedRendering& o = offered_rendering();
   if (!o.valid) return nullptr;
   o.valid = false;
-  if (o.mesh != &mesh || o.vertices != mesh.vertices.data() ||
-      o.triangles != mesh.triangles.data() || o.vertex_count != mesh.vertices.cols() ||
-      o.triangle_count != mesh.triangles.cols() || !same_pose(o.T_camera_model, T_camera_model) ||
-      !window_inside(window, o.view->window))
-    return nullptr;
+  if (!o.of.is(mesh, T_camera_model) || !window_inside(window, o.view->window)) return nullptr;
   return o.view.get();
 }
 }  // namespace detail
@@ -196,12 +205,7 @@ struct RenderCache {
   static constexpr std::size_t size = 4;
   /// One rendering and what it is of.
   struct Entry {
-    const void* mesh = nullptr;                   ///< the mesh rendered (its address, never read)
-    const void* vertices = nullptr;               ///< its vertex buffer
-    const void* triangles = nullptr;              ///< its triangle buffer
-    Eigen::Index vertex_count = 0;                ///< its vertex count
-    Eigen::Index triangle_count = 0;              ///< its triangle count
-    Similarity3d T_camera_model;                  ///< the pose rendered
+    RenderedPose of;                              ///< what it is of
     std::uint64_t used = 0;                       ///< when it was last made or asked for (0: empty)
     std::shared_ptr<const WindowRendering> view;  ///< the window and its depth
   };
@@ -246,10 +250,7 @@ class RenderCacheScope {
   ++c.clock;
   RenderCache::Entry* oldest = &c.entries[0];
   for (RenderCache::Entry& e : c.entries) {
-    if (e.used != 0 && e.mesh == &mesh && e.vertices == mesh.vertices.data() &&
-        e.triangles == mesh.triangles.data() && e.vertex_count == mesh.vertices.cols() &&
-        e.triangle_count == mesh.triangles.cols() && same_pose(e.T_camera_model, T_camera_model) &&
-        same_window(e.view->window, window)) {
+    if (e.used != 0 && e.of.is(mesh, T_camera_model) && same_window(e.view->window, window)) {
       e.used = c.clock;
       return e.view;
     }
@@ -257,14 +258,7 @@ class RenderCacheScope {
   }
   auto view =
       std::make_shared<const WindowRendering>(render_in_window(window, mesh, T_camera_model));
-  *oldest = RenderCache::Entry{&mesh,
-                               mesh.vertices.data(),
-                               mesh.triangles.data(),
-                               mesh.vertices.cols(),
-                               mesh.triangles.cols(),
-                               T_camera_model,
-                               c.clock,
-                               view};
+  *oldest = RenderCache::Entry{RenderedPose::of(mesh, T_camera_model), c.clock, view};
   return view;
 }
 }  // namespace detail
