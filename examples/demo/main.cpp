@@ -237,6 +237,23 @@ bool parse_flags(int argc, char** argv, dm::Config& c) {
                 std::to_string(c.score_search) +
                 " for CPD; seeds 1-6, scale-ICP, 4 -> 15: top-1 15/18 -> 17/18, gross misses 2 "
                 "-> 1)");
+  cl.option("--score-search-prune", c.score_search_prune, "N",
+            "successive halving in the score search: every searched model gets its first N "
+            "levels, then only those within --score-search-prune-within of the best go on "
+            "(FitOptions::score_search_prune_levels; 0: off; default " +
+                std::to_string(dm::sicp_score_search_prune) +
+                " for scale-ICP, off for CPD; seeds 1-12, scale-ICP: the same objects, "
+                "renders per detection 3210 -> 2647)")
+      .require([](int n) { return n >= 0 && n < cadfit::FitOptions{}.score_search_levels; },
+               "--score-search-prune must be in 0.." +
+                   std::to_string(cadfit::FitOptions{}.score_search_levels - 1));
+  cl.option("--score-search-prune-within", c.score_search_prune_within, "R",
+            "see --score-search-prune: a model goes on when it scores at least (1 - R) x the "
+            "best (FitOptions::score_search_prune_within; default " +
+                std::to_string(dm::sicp_score_search_prune_within) + " for scale-ICP, " +
+                std::to_string(cadfit::FitOptions{}.score_search_prune_within) + " for CPD)")
+      .require([](double r) { return r >= 0 && r <= 1; },
+               "--score-search-prune-within must be in 0..1");
   cl.option("--duel", c.duel, "N",
             "duel of the N best models' poses against their turns about the up axis and their "
             "upside-down twins on the pixels where the renders differ, with the view evidence "

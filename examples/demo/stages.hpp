@@ -124,6 +124,18 @@ inline constexpr std::size_t sicp_fine_search = 2;
 /// CPD keeps 4: with 15 its gross misses go 1 -> 2 on seeds 1-6 (seed 1's mug_04 found, its
 /// handle hidden behind the body and 26 deg off).
 inline constexpr std::size_t sicp_score_search = 15;
+/// Successive halving in the score search for scale-ICP by default (FitOptions::
+/// score_search_prune_levels and score_search_prune_within; --score-search-prune,
+/// --score-search-prune-within): every model gets the first level, then only those within 0.6
+/// (relative) of the best go on with the other two and the axis search. Seeds 1-12, 1 thread,
+/// off -> 1 and 0.6: every scale-ICP object's result the same (top-1 18/18 and 17/18, gross 2
+/// and 1, median size error 0.38% and 0.28%), renders per detection (seeds 1-4) 3210 -> 2647
+/// (score search 1619 -> 1030), CPU of the scale-ICP fits 160.4 -> 148.2 s side by side. With
+/// 0.5, seed 8's true mug_12 (after the first level at 0.47 of the best, chosen after the
+/// search) is pruned and mug_02 chosen. CPD keeps the library's (off): it searches 4 models,
+/// its CPU the same (82.2 -> 83.2 s) and seed 2's mug_04 size error 2.75% -> 3.85%.
+inline constexpr int sicp_score_search_prune = 1;
+inline constexpr double sicp_score_search_prune_within = 0.6;
 /// Models finished for scale-ICP by default (FitOptions::finish_models; --finish-models): the 6
 /// whose best first-pass start scores highest go through the refinement, polish, scale search
 /// and settle; the score search still moves every model (`sicp_score_search`). Seeds 1-6, 1
@@ -222,6 +234,11 @@ struct Config {
   /// unless given, `sicp_score_search` for scale-ICP and 4 for CPD.
   std::size_t score_search = 4;
   bool score_search_given = false;  ///< whether --score-search was given
+  /// --score-search-prune N, --score-search-prune-within R: FitOptions::score_search_prune_levels
+  /// and score_search_prune_within; -1 (the default): `sicp_score_search_prune` and
+  /// `sicp_score_search_prune_within` for scale-ICP, the library's (off) for CPD.
+  int score_search_prune = -1;
+  double score_search_prune_within = -1.0;  ///< see `score_search_prune` (< 0: the default)
   /// --duel N: FitOptions::duel_models (with the view evidence only); --duel-turns N. Seeds
   /// 1-6, 1 thread, 0 -> 4: CPD gross misses 4 -> 1 (seed 2's mug_04 and seed 4's bottle_08
   /// no longer upside down, seed 6's mug_08 handle 27 deg -> right), top-1 14/18 -> 13/18
@@ -675,6 +692,12 @@ inline MethodRun run_method(const Config& c, const Library& lib, const cadfit::T
                             : cpd              ? cadfit::FitOptions{}.fine_search_models
                                                : sicp_fine_search;
   fopt.fine_search_levels = c.fine_search_levels;
+  fopt.score_search_prune_levels = c.score_search_prune >= 0 ? c.score_search_prune
+                                   : cpd ? cadfit::FitOptions{}.score_search_prune_levels
+                                         : sicp_score_search_prune;
+  fopt.score_search_prune_within = c.score_search_prune_within >= 0.0 ? c.score_search_prune_within
+                                   : cpd ? cadfit::FitOptions{}.score_search_prune_within
+                                         : sicp_score_search_prune_within;
   fopt.duel_min_score_share = c.duel_min_share;
   fopt.duel_keep_unsettled = c.duel_keep_unsettled == "on";
   c.turn.apply(fopt);

@@ -6,7 +6,11 @@
 #include <cadfit/pipeline/rgbd.hpp>
 #include <cadfit/sim/tabletop.hpp>
 
+#include <algorithm>
 #include <atomic>
+#include <functional>
+#include <limits>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -171,5 +175,84 @@ TEST_CASE("fit_detection with models in parallel: a scoring error reaches the ca
       CHECK(std::string(e.what()).find("evidence of model 1") != std::string::npos);
     }
     CHECK(calls.load() > 0);
+  }
+}
+
+namespace {
+
+/// The fit of model `index` in `fit`'s ranking.
+const cadfit::ModelFit& fit_of(const cadfit::DetectionFit& fit, std::size_t index) {
+  for (const cadfit::ModelFit& f : fit.ranking)
+    if (f.model_index == index) return f;
+  throw std::runtime_error("no fit of model " + std::to_string(index));
+}
+
+}  // namespace
+
+TEST_CASE("score search halving: pruned models keep their first levels' fit, the rest go on",
+          "[library][threads]") {
+  const ThreadsScene& sc = threads_scene();
+  const ThreadsIcp solver = threads_sicp();
+  const auto options = [&](int levels, int prune, double within) {
+    cadfit::FitOptions fo = all_stages(sc, 1, true);
+    fo.score_search_models = sc.library.size();
+    fo.score_search_levels = levels;
+    fo.score_search_prune_levels = prune;
+    fo.score_search_prune_within = within;
+    return fo;
+  };
+  const cadfit::DetectionFit full =
+      cadfit::fit_detection(sc.cloud, sc.library, solver, options(2, 0, 0.5));
+  const cadfit::DetectionFit first =
+      cadfit::fit_detection(sc.cloud, sc.library, solver, options(1, 0, 0.5));
+  // Every model goes on (within 1): the bits of the search without the halving, its two levels
+  // run as one level and then the second.
+  require_same_fits(full, cadfit::fit_detection(sc.cloud, sc.library, solver, options(2, 1, 1.0)));
+  // A margin between the second and the third best score after the first level: the two best go
+  // on (the fits of the full search), the others keep the first level's fit.
+  std::vector<double> scores;
+  for (const cadfit::ModelFit& f : first.ranking) scores.push_back(f.score);
+  std::sort(scores.begin(), scores.end(), std::greater<>());
+  REQUIRE(scores.size() >= 3);
+  REQUIRE(scores[1] > scores[2]);
+  const double within = 1.0 - 0.5 * (scores[1] + scores[2]) / scores[0];
+  const cadfit::DetectionFit halved =
+      cadfit::fit_detection(sc.cloud, sc.library, solver, options(2, 1, within));
+  std::size_t went_on = 0;
+  for (std::size_t i = 0; i < sc.library.size(); ++i) {
+    INFO("model " << i);
+    const bool on = fit_of(first, i).score >= (1.0 - within) * scores[0];
+    went_on += on ? 1 : 0;
+    const cadfit::ModelFit &got = fit_of(halved, i),
+                           &want = on ? fit_of(full, i) : fit_of(first, i);
+    CHECK(got.score == want.score);
+    CHECK(got.T_camera_model.matrix() == want.T_camera_model.matrix());
+    CHECK(got.score_searched == want.score_searched);
+  }
+  CHECK(went_on == 2);
+  // The survivors by hand: scores 0.8, 0.5, 0.39 and 0.7 (not searched) within 0.5 of the best.
+  std::vector<cadfit::detail::ModelStarts> models(4);
+  const std::vector<double> given{0.5, 0.8, 0.39, 0.7};
+  for (std::size_t i = 0; i < given.size(); ++i) models[i].fit.score = given[i];
+  const std::vector<char> keep =
+      cadfit::detail::score_search_survivors(models, {1, 0, 2, 3}, 3, 0.5);
+  CHECK(keep == std::vector<char>{1, 1, 0, 0});
+  CHECK(cadfit::detail::score_search_survivors(models, {1, 0, 2, 3}, 3, 0.0) ==
+        std::vector<char>{0, 1, 0, 0});
+  // Bad values are refused.
+  cadfit::FitOptions bad;
+  for (const int levels : {-1, bad.score_search_levels, bad.score_search_levels + 1}) {
+    bad.score_search_prune_levels = levels;
+    CHECK_THROWS_AS(cadfit::detail::check_fit_options(bad), cadfit::Error);
+  }
+  bad.score_search_prune_levels = bad.score_search_levels - 1;
+  CHECK_NOTHROW(cadfit::detail::check_fit_options(bad));
+  for (const double w : {-0.01, 1.01, std::numeric_limits<double>::quiet_NaN()}) {
+    bad.score_search_prune_within = w;
+    CHECK_THROWS_AS(cadfit::detail::check_fit_options(bad), cadfit::Error);
+  }
+  for (const double w : {0.0, 1.0}) {
+    bad.score_search_prune_within = w;
+    CHECK_NOTHROW(cadfit::detail::check_fit_options(bad));
   }
 }

@@ -360,6 +360,21 @@ struct FitOptions {
   double score_search_angle = 0.06;  ///< see `score_search_models` (radians)
   int score_search_levels = 3;       ///< see `score_search_models`
   int score_search_sweeps = 4;       ///< sweeps over the moves per level at most
+  /// Successive halving over the score-searched models (`score_search_models`; 0: off, the
+  /// default and the same bits): every score-searched model first gets this many levels of the
+  /// score search (the coarsest), and only those that then score within
+  /// `score_search_prune_within` (relative) of the best of them go on with the other levels and
+  /// the axis search (`axis_search_deg`); the others keep the fit of those first levels (the
+  /// duel, `duel_models`, and the later stages see every model as before). In
+  /// [0, `score_search_levels`).
+  int score_search_prune_levels = 0;
+  /// See `score_search_prune_levels`: a model goes on when its score is at least
+  /// (1 − `score_search_prune_within`) × the best score-searched model's (in [0, 1]; 1: every
+  /// model goes on, the same fits as off). cadfit-demo seeds 1-12 (1 thread), scale-ICP with
+  /// every model searched and 1 level first, 0.6: every object's result as off, 17.5% fewer
+  /// renders per detection (3210 -> 2647, seeds 1-4), 7.6% less CPU of the fits; 0.5 loses seed
+  /// 8's true mug_12 (0.47 of the best after the first level, the best after the search).
+  double score_search_prune_within = 0.6;
   /// Fine search (with `evidence`; 0: off): after the last stage (the leader starts), the
   /// `fine_search_models` models that score highest go on with the score search at
   /// `fine_search_levels` finer levels: the steps of `score_search_step` and
@@ -776,6 +791,13 @@ inline void check_fit_options(const FitOptions& options) {
     throw Error(Status::invalid_argument,
                 "fit_detection: score search needs 0 < step < 0.5, 0 < angle < 1, levels >= 1 "
                 "and sweeps >= 1");
+  if (options.score_search_prune_levels < 0 ||
+      options.score_search_prune_levels >= options.score_search_levels)
+    throw Error(Status::invalid_argument,
+                "fit_detection: score_search_prune_levels must be in [0, score_search_levels)");
+  if (!(options.score_search_prune_within >= 0.0 && options.score_search_prune_within <= 1.0))
+    throw Error(Status::invalid_argument,
+                "fit_detection: score_search_prune_within must be in [0, 1]");
   if (options.duel_turns < 1 || options.duel_iterations < 1 ||
       !(options.duel_min_score_share >= 0.0 && options.duel_min_score_share <= 1.0) ||
       !(options.duel_margin >= 0.0 && options.duel_margin < 1.0) ||
@@ -1449,6 +1471,23 @@ inline void score_search_stage(const DetectionScan& d, const LibraryModel& model
   }
 }
 
+/// The models that go on with the score search after its first levels
+/// (`FitOptions::score_search_prune_levels`): of the `searched` models first in `order`, those
+/// whose fit scores at least (1 − `within`) × the best of them (by model index: 1 goes on, 0
+/// does not; the models not searched are 0).
+[[nodiscard]] inline std::vector<char> score_search_survivors(
+    const std::vector<ModelStarts>& models, const std::vector<std::size_t>& order,
+    std::size_t searched, double within) {
+  std::vector<char> out(models.size(), 0);
+  searched = std::min(searched, order.size());
+  double best = -std::numeric_limits<double>::infinity();
+  for (std::size_t r = 0; r < searched; ++r) best = std::max(best, models[order[r]].fit.score);
+  const double bar = (1.0 - within) * best;
+  for (std::size_t r = 0; r < searched; ++r)
+    out[order[r]] = models[order[r]].fit.score >= bar ? 1 : 0;
+  return out;
+}
+
 /// Stage axis search of one score-searched model (`FitOptions::axis_search_deg`, with the
 /// cloud's axis `d.axis`), after its score search: a fit tilted more than that from the axis is
 /// tilted onto it, then scale-searched (`scale_search_stage`) and score-searched
@@ -1791,7 +1830,9 @@ inline void rank_fits(DetectionFit& out, const FitOptions& options) {
 /// flip starts (`FitOptions::flip_starts`), then
 /// per finished model the visible refinement, the polish, the scale search and the settle
 /// solve, the score search of the leading models (`FitOptions::score_search_models`, with
-/// `evidence`) and their axis search (`FitOptions::axis_search_deg`), the duel
+/// `evidence`; with `FitOptions::score_search_prune_levels` its first levels for all of them,
+/// then the rest for those near the best) and their axis search (`FitOptions::axis_search_deg`),
+/// the duel
 /// (`FitOptions::duel_models`), the leader starts (`FitOptions::leader_starts`), the fine
 /// search of the leading models (`FitOptions::fine_search_models`), the ranking with its
 /// margin, and the turn range of the best model (`FitOptions::turn_range`).
@@ -1858,10 +1899,23 @@ template <Registration Solver, PointCloud Scan>
   const std::size_t searched =
       options.evidence ? std::min(options.score_search_models, n) : std::size_t{0};
   const std::size_t dueled = options.duel ? std::min(options.duel_models, n) : std::size_t{0};
+  // Successive halving (FitOptions::score_search_prune_levels): every searched model's first
+  // levels, then the rest for those near the best. The levels split at a level boundary: the
+  // same steps and moves as one search.
+  const int first_levels = searched > 0 ? options.score_search_prune_levels : 0;
+  std::vector<char> goes_on(n, 1);
+  if (first_levels > 0) {
+    each_model(searched, [&](std::size_t r) {
+      detail::score_search_stage(scan, library[tasks[r]], options, models[tasks[r]], first_levels);
+    });
+    goes_on =
+        detail::score_search_survivors(models, tasks, searched, options.score_search_prune_within);
+  }
   each_model(n, [&](std::size_t r) {
     const std::size_t i = tasks[r];
-    if (r < searched) {
-      detail::score_search_stage(scan, library[i], options, models[i]);
+    if (r < searched && goes_on[i]) {
+      detail::score_search_stage(scan, library[i], options, models[i],
+                                 options.score_search_levels - first_levels, first_levels);
       detail::axis_search_stage(scan, library[i], options, models[i]);
     }
     if (r < dueled && detail::duel_stage(scan, library[i], options, models[i]) && r < searched)
