@@ -595,10 +595,14 @@ namespace detail {
 using ScaleIcp = Icp<ScaledPointToPoint, KdTreeMatcher, Trimmed, Serial, CellIndex<double>>;
 
 /// Whether `Solver`, fitted over a library model (`library_solver`), is that scale-ICP: the
-/// stages that add scale-ICP starts (`scale_icp_starts`, cross starts) skip it.
+/// stages that add scale-ICP starts (`scale_icp_starts`, cross starts) skip it. Scale-ICP with
+/// the scaled point-to-plane step (`ScaledPointToPlane`) counts as scale-ICP here: its starts
+/// are scale-ICP's, solved with another metric.
 template <class Solver>
 inline constexpr bool fits_as_scale_icp =
-    std::is_same_v<decltype(library_solver(std::declval<const Solver&>())), ScaleIcp>;
+    std::is_same_v<decltype(library_solver(std::declval<const Solver&>())), ScaleIcp> ||
+    std::is_same_v<decltype(library_solver(std::declval<const Solver&>())),
+                   Icp<ScaledPointToPlane, KdTreeMatcher, Trimmed, Serial, CellIndex<double>>>;
 
 /// That scale-ICP with `iterations` rounds at most, tolerances 1e-5, scale inside `window`.
 inline ScaleIcp polish_icp(int iterations, const std::optional<ScaleBounds>& window) {

@@ -110,11 +110,11 @@ struct IcpOptions {
 ///
 /// Template parameters are the policy roles (each checked by its concept, so a wrong policy
 /// fails at the call site naming the role): `Estimator` (PointToPoint | PointToPlane |
-/// ScaledPointToPoint), `Matcher` (KdTreeMatcher | BruteForceMatcher | ReciprocalMatcher),
-/// `Rejector` (NoRejection | MaxDistance | Trimmed | Robust<Huber|Tukey|GemanMcClure>),
-/// `Parallel` (Serial | OpenMP), and `Index`, the target's `SearchIndex` (default `KdTree<double>`;
-/// any index over double points that can be built from a cloud, or handed to `prepare` built).
-/// Policy settings are the members of the same name.
+/// ScaledPointToPoint | ScaledPointToPlane), `Matcher` (KdTreeMatcher | BruteForceMatcher |
+/// ReciprocalMatcher), `Rejector` (NoRejection | MaxDistance | Trimmed |
+/// Robust<Huber|Tukey|GemanMcClure>), `Parallel` (Serial | OpenMP), and `Index`, the target's
+/// `SearchIndex` (default `KdTree<double>`; any index over double points that can be built from a
+/// cloud, or handed to `prepare` built). Policy settings are the members of the same name.
 ///
 /// Models `Registration`: `prepare(target)` builds the target's kd-tree (and normals) once;
 /// `solve` is const and safe to call concurrently. Bad input (empty or non-finite clouds,
@@ -191,6 +191,27 @@ struct Icp {
     return t;
   }
 
+  /// Prepares a target from an existing shared index and its known unit normals (column i for
+  /// the index's point i, target frame; e.g. a mesh's face normals), for an estimator that needs
+  /// normals: none are estimated. Throws `Error` for a null index, a normal count that is not
+  /// the index's point count, or non-finite normals.
+  [[nodiscard]] Target prepare(std::shared_ptr<const Index> tree,
+                               const Eigen::Matrix3Xd& normals) const
+      requires(Estimator::needs_target_normals) {
+    if (!tree) throw Error(Status::invalid_argument, "ICP target: null kd-tree");
+    if (normals.cols() != static_cast<Eigen::Index>(index_size(*tree)))
+      throw Error(Status::invalid_argument, "ICP target: " + std::to_string(normals.cols()) +
+                                                " normals for " +
+                                                std::to_string(index_size(*tree)) + " points");
+    if (!normals.allFinite())
+      throw Error(Status::non_finite_input, "ICP target: non-finite normals");
+    Target t;
+    t.tree = std::move(tree);
+    t.centroid = index_centroid(*t.tree);
+    t.normals = normals;
+    return t;
+  }
+
   /// Moves `source` onto the prepared `target` from `T_initial` (T_target_source).
   template <PointCloud C>
   [[nodiscard]] Result solve(const C& source, const Target& target,
@@ -234,6 +255,12 @@ struct Icp {
     if constexpr (Estimator::needs_target_normals) {
       if (target.normals.cols() != static_cast<Eigen::Index>(index_size(target.index())))
         throw Error(Status::invalid_argument, "ICP: the point-to-plane target has no normals");
+    }
+    if constexpr (requires { estimator.point_weight; }) {
+      if (!(estimator.point_weight >= 0.0) || !std::isfinite(estimator.point_weight))
+        throw Error(Status::invalid_argument,
+                    "ICP: the estimator's point_weight must be >= 0, got " +
+                        std::to_string(estimator.point_weight));
     }
     if constexpr (requires { estimator.bounds; }) {
       if (!(estimator.bounds.lo >= 0.0 && estimator.bounds.lo <= estimator.bounds.hi))
@@ -698,11 +725,14 @@ using PointToPointIcp = Icp<PointToPoint>;
 using PointToPlaneIcp = Icp<PointToPlane>;
 /// Scale-ICP (Umeyama with bounded scale).
 using ScaleIcp = Icp<ScaledPointToPoint>;
+/// Scale-ICP with the scaled point-to-plane step (bounded scale).
+using ScalePlaneIcp = Icp<ScaledPointToPlane>;
 /// Trimmed point-to-point ICP.
 using TrimmedIcp = Icp<PointToPoint, KdTreeMatcher, Trimmed>;
 
 static_assert(Registration<PointToPointIcp>);
 static_assert(Registration<ScaleIcp>);
 static_assert(SteppedRegistration<ScaleIcp>);
+static_assert(Registration<ScalePlaneIcp>);
 
 }  // namespace cadfit

@@ -17,6 +17,7 @@
 #include <Eigen/Core>
 
 #include "cadfit/cloud/similarity.hpp"
+#include "cadfit/core/status.hpp"
 #include "cadfit/estimate/normals.hpp"
 #include "cadfit/estimate/point_to_plane.hpp"
 #include "cadfit/estimate/umeyama.hpp"
@@ -76,7 +77,7 @@ using MatchContext = BasicMatchContext<>;
 /// Required: `Sums` (mergeable statistics with `merge(const Sums&)`), `needs_target_normals`,
 /// `estimates_scale`, `make_sums(source_centroid, target_centroid, T)`, `add(sums, p_source,
 /// p_transformed, q, n, w)`, `update(sums, T_current) -> Similarity3d` (may throw `Error`).
-/// Models: `PointToPoint`, `PointToPlane`, `ScaledPointToPoint`.
+/// Models: `PointToPoint`, `PointToPlane`, `ScaledPointToPoint`, `ScaledPointToPlane`.
 template <class E>
 concept IcpEstimator = requires(const E& e, typename E::Sums& sums, const typename E::Sums& csums,
                                 const Eigen::Vector3d& v, const Similarity3d& T) {
@@ -174,6 +175,56 @@ struct PointToPlane {
   /// fewer than 3 pairs or an empty system.
   [[nodiscard]] Similarity3d update(const Sums& s, const Similarity3d& T) const {
     return point_to_plane_step(s) * T;
+  }
+};
+
+/// Scaled point-to-plane: min Σ w [((s R p + t − q)·n)² + λ‖s R p + t − q‖²] over R, t and
+/// s ∈ [bounds.lo, bounds.hi], linearised per iteration about the current transform (7
+/// unknowns: rotation and translation increments and the relative scale increment σ, the
+/// total scale e^σ·s; `scaled_point_to_plane_step`), then T ← ΔT·T. Point-to-plane (Chen &
+/// Medioni 1992) converges in few iterations near the optimum where point-to-point ICP's
+/// convergence is linear; the scale unknown is scale-ICP's (Du et al. 2010). The scale is kept
+/// in `bounds` by a bounded solve (σ held on the bound it would cross, rotation and translation
+/// re-solved), so the step is the exact minimiser of the linearised objective in the window.
+/// λ = `point_weight` adds a point-to-point term that pins what the planes leave free (sliding
+/// along a plane or a cylinder's axis, the scale of a flat patch); 0: pure point-to-plane.
+/// Needs target normals (exact ones for a library model, `detail::prepare_library_model`;
+/// else estimated by `prepare` with `normals`).
+struct ScaledPointToPlane {
+  static constexpr bool needs_target_normals = true;  ///< residuals along the target normals
+  static constexpr bool estimates_scale = true;       ///< solves for s too
+  /// Bounds of the total scale (source → target), as `ScaledPointToPoint::bounds`. Unbounded
+  /// by default.
+  ScaleBounds bounds{};
+  /// λ ≥ 0, the weight of the point-to-point term relative to the plane term (0: none).
+  double point_weight = 0.0;
+  /// How `prepare` estimates target normals when the cloud has none.
+  NormalOptions normals{};
+  using Sums = ScaledPointToPlaneSums;  ///< the 7×7 normal equations
+  /// Empty sums linearised about the target centroid.
+  [[nodiscard]] Sums make_sums(const Eigen::Vector3d&, const Eigen::Vector3d& target_centroid,
+                               const Similarity3d&) const {
+    return Sums(target_centroid, point_weight);
+  }
+  /// Adds the pair (transformed source point pt → q with target normal n) with weight w.
+  void add(Sums& s, const Eigen::Vector3d&, const Eigen::Vector3d& pt, const Eigen::Vector3d& q,
+           const Eigen::Vector3d& n, double w) const {
+    s.add(pt, q, n, w);
+  }
+  /// Squared residual ((p' − q)·n)² + λ‖p' − q‖², the error `Icp` tests for convergence
+  /// (optional member of the Estimator role).
+  [[nodiscard]] double residual2(const Eigen::Vector3d& pt, const Eigen::Vector3d& q,
+                                 const Eigen::Vector3d& n) const {
+    const Eigen::Vector3d d = pt - q;
+    const double r = d.dot(n);
+    return r * r + point_weight * d.squaredNorm();
+  }
+  /// The next transform ΔT·T, ΔT the bounded linearised step. Throws `Error` for fewer than 3
+  /// pairs, a negative or non-finite `point_weight`, or an empty system.
+  [[nodiscard]] Similarity3d update(const Sums& s, const Similarity3d& T) const {
+    if (!(point_weight >= 0.0) || !std::isfinite(point_weight))
+      throw Error(Status::invalid_argument, "ScaledPointToPlane: point_weight must be >= 0");
+    return scaled_point_to_plane_step(s, T.scale, bounds) * T;
   }
 };
 

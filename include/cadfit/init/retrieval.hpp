@@ -275,10 +275,16 @@ template <Registration Solver>
 }
 
 /// `solver`'s target for `model`: its cell index (`LibraryModel::cell_index`) for a solver over
-/// one, its kd-tree for a solver that takes it, else its samples.
+/// one (with the samples' face normals when the solver takes them: exact, none estimated), its
+/// kd-tree for a solver that takes it, else its samples.
 template <Registration Solver>
 typename Solver::Target prepare_library_model(const Solver& solver, const LibraryModel& model) {
-  if constexpr (searches_cells<Solver>) {
+  if constexpr (searches_cells<Solver> &&
+                requires { solver.prepare(model.cell_index(), model.samples.normals); }) {
+    if (model.samples.has_normals())
+      return solver.prepare(model.cell_index(), model.samples.normals);
+    return solver.prepare(model.cell_index());
+  } else if constexpr (searches_cells<Solver>) {
     return solver.prepare(model.cell_index());
   } else if constexpr (requires { solver.prepare(model.tree); }) {
     return solver.prepare(model.tree);
