@@ -20,6 +20,10 @@ namespace cadfit_examples {
 /// Scale-ICP with trimmed correspondences (scan outliers: mixed pixels, table).
 using RgbdScaleIcp =
     cadfit::Icp<cadfit::ScaledPointToPoint, cadfit::KdTreeMatcher, cadfit::Trimmed>;
+/// The same with the scaled point-to-plane step (`RgbdSolverConfig::sicp_metric` "plane"): the
+/// residuals along the model's face normals.
+using RgbdScalePlaneIcp =
+    cadfit::Icp<cadfit::ScaledPointToPlane, cadfit::KdTreeMatcher, cadfit::Trimmed>;
 /// Rigid CPD with scale (the auto Gauss back end).
 using RgbdCpd = cadfit::RigidCpd;
 
@@ -37,16 +41,39 @@ struct RgbdSolverConfig {
   /// CPD: stop when the relative change of the negative log-likelihood is at most this
   /// (`CpdOptions::tolerance`); 0: 1e-4 (cadfit-demo's `--cpd-tolerance`).
   double tolerance = 0.0;
+  /// Scale-ICP's metric for the solver handed to `fit_detection` (its first-pass and flip
+  /// starts; the library's own polish, settle and search stay point-to-point): "point"
+  /// (`ScaledPointToPoint`, Umeyama) or "plane" (`ScaledPointToPlane`, the model's face normals).
+  /// Only cadfit-demo fits with "plane" (its `fit_scan`; `fit_with` takes "point" only, so the
+  /// other tools compile `fit_detection` for one scale-ICP type).
+  std::string sicp_metric = "point";
+  /// With "plane": `ScaledPointToPlane::point_weight`, the point-to-point term's weight (0: none).
+  double plane_point_weight = 0.0;
 };
 
-inline RgbdScaleIcp make_scale_icp(const RgbdSolverConfig& c) {
-  RgbdScaleIcp s;
+/// Scale-ICP's settings of the pipeline (trim, iterations, step tolerances 1e-5, Anderson) on
+/// either of its two estimators.
+template <class Solver>
+Solver make_scale_icp_as(const RgbdSolverConfig& c) {
+  Solver s;
   s.rejector.overlap = c.trim;
   s.options.max_iterations = c.max_iterations > 0 ? c.max_iterations : 60;
   s.options.rotation_epsilon = 1e-5;
   s.options.translation_epsilon = 1e-5;
   s.options.scale_epsilon = 1e-5;
   s.options.anderson.enabled = c.anderson;
+  return s;
+}
+
+/// The pipeline's scale-ICP (point-to-point).
+inline RgbdScaleIcp make_scale_icp(const RgbdSolverConfig& c) {
+  return make_scale_icp_as<RgbdScaleIcp>(c);
+}
+
+/// Scale-ICP with the scaled point-to-plane step (`sicp_metric` "plane").
+inline RgbdScalePlaneIcp make_scale_plane_icp(const RgbdSolverConfig& c) {
+  RgbdScalePlaneIcp s = make_scale_icp_as<RgbdScalePlaneIcp>(c);
+  s.estimator.point_weight = c.plane_point_weight;
   return s;
 }
 
@@ -62,6 +89,8 @@ inline RgbdCpd make_cpd(const RgbdSolverConfig& c) {
 inline cadfit::DetectionFit fit_with(const RgbdSolverConfig& c, const cadfit::CloudD& cloud,
                                      const cadfit::ModelLibrary& library,
                                      const cadfit::FitOptions& options) {
+  if (c.method == "sicp" && c.sicp_metric != "point")  // cadfit-demo's `fit_scan` takes "plane"
+    throw UsageError("fit_with: scale-ICP's metric must be point, got '" + c.sicp_metric + "'");
   if (c.method == "sicp") return cadfit::fit_detection(cloud, library, make_scale_icp(c), options);
   if (c.method == "cpd") return cadfit::fit_detection(cloud, library, make_cpd(c), options);
   throw UsageError("--method must be sicp or cpd, got '" + c.method + "'");

@@ -150,6 +150,18 @@ bool parse_flags(int argc, char** argv, dm::Config& c) {
             "Anderson acceleration of scale-ICP's starts (IcpOptions::anderson; default " +
                 c.anderson + ")")
       .require(ex::is_on_off, "--anderson must be on or off");
+  cl.option("--sicp-metric", c.sicp_metric, "point|plane",
+            "scale-ICP's starts point-to-point (Umeyama) or point-to-plane along the model's "
+            "face normals (ScaledPointToPlane; default " +
+                c.sicp_metric + ")")
+      .require([](const std::string& m) { return m == "point" || m == "plane"; },
+               "--sicp-metric must be point or plane");
+  cl.option("--plane-point-weight", c.plane_point_weight, "L",
+            "with --sicp-metric plane: weight of a point-to-point term "
+            "(ScaledPointToPlane::point_weight; default "
+            "0)")
+      .require([](double l) { return l >= 0 && l <= 1e6; },
+               "--plane-point-weight must be in [0, 1e6]");
   cl.option("--finish-models", c.finish_models, "N",
             "refine, polish and scale-search only the N models whose best start scores highest "
             "(0: all; default " +

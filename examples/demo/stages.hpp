@@ -183,6 +183,12 @@ struct Config {
   std::string revolution_scale_icp = "off";
   /// --anderson on|off: scale-ICP's starts Anderson-accelerated (RgbdSolverConfig::anderson)
   std::string anderson = "off";
+  /// --sicp-metric point|plane: scale-ICP's starts point-to-point (the default) or
+  /// point-to-plane (RgbdSolverConfig::sicp_metric)
+  std::string sicp_metric = "point";
+  /// --plane-point-weight L: with --sicp-metric plane, the point-to-point term's weight
+  /// (RgbdSolverConfig::plane_point_weight; 0: none)
+  double plane_point_weight = 0.0;
   /// --finish-models N: FitOptions::finish_models; unless given, `sicp_finish_models` for
   /// scale-ICP and the library default (all) for CPD.
   std::size_t finish_models = cadfit::FitOptions{}.finish_models;
@@ -490,8 +496,10 @@ inline cadfit::TabletopFrame make_frame(const Config& c, const Library& lib) {
 struct MethodRun {
   std::string method;
   int cloud_points = 0, model_points = 0;
-  int model_cap = 0;      ///< SamplingSpec::max_points (0: off)
-  bool anderson = false;  ///< scale-ICP's starts Anderson-accelerated (false for CPD)
+  int model_cap = 0;                  ///< SamplingSpec::max_points (0: off)
+  bool anderson = false;              ///< scale-ICP's starts Anderson-accelerated (false for CPD)
+  std::string sicp_metric = "point";  ///< scale-ICP's starts' metric ("point" for CPD)
+  double plane_point_weight = 0.0;    ///< with "plane": the point-to-point term's weight
   std::size_t samples_min = 0, samples_max = 0;  ///< samples per model, over the library
   std::vector<ObjectReport> rows;
   std::vector<cadfit::PlacedModel> placed;
@@ -528,6 +536,16 @@ inline void measure(const cadfit::TabletopObject& o, const cadfit::NamedMesh& tr
           nearest, rotation_deg(Rt, cadfit::turned_about_up(best.T_camera_model, a).rotation));
     r.rotation_in_range_deg = nearest;
   }
+}
+
+/// Stage 2 with the configured solver: `ex::fit_with`, or scale-ICP with the scaled
+/// point-to-plane step for `sicp_metric` "plane" (--sicp-metric).
+inline cadfit::DetectionFit fit_scan(const ex::RgbdSolverConfig& sc, const cadfit::CloudD& cloud,
+                                     const cadfit::ModelLibrary& library,
+                                     const cadfit::FitOptions& options) {
+  if (sc.method == "sicp" && sc.sicp_metric == "plane")
+    return cadfit::fit_detection(cloud, library, ex::make_scale_plane_icp(sc), options);
+  return ex::fit_with(sc, cloud, library, options);
 }
 
 /// --diagnose for one object (see `Diagnosis`): `fit` is the pipeline's ranking of `library`
@@ -586,7 +604,7 @@ inline Diagnosis diagnose(const ex::RgbdSolverConfig& sc, const cadfit::CloudD& 
   }
   options.progress = {};
   options.multi_start.initial_guesses = {o.T_camera_model.inverse()};
-  const cadfit::DetectionFit again = ex::fit_with(sc, cloud, library, options);
+  const cadfit::DetectionFit again = fit_scan(sc, cloud, library, options);
   for (const auto& f : again.ranking)
     if (f.model_index == j) d.from_truth = f.score;
   d.from_truth_best = lib.all[lib.class_to_all[k][again.best().model_index]].name;
@@ -606,6 +624,9 @@ inline MethodRun run_method(const Config& c, const Library& lib, const cadfit::T
   if (cpd) sc.max_iterations = 30;
   sc.anderson = !cpd && c.anderson == "on";
   run.anderson = sc.anderson;
+  if (!cpd) sc.sicp_metric = c.sicp_metric, sc.plane_point_weight = c.plane_point_weight;
+  run.sicp_metric = sc.sicp_metric;
+  run.plane_point_weight = sc.plane_point_weight;
   if (c.iterations > 0) sc.max_iterations = c.iterations;
   sc.tolerance = c.cpd_tolerance;
   run.cloud_points = cpd ? cpd_cloud_points : c.cloud_points;
@@ -750,7 +771,7 @@ inline MethodRun run_method(const Config& c, const Library& lib, const cadfit::T
             c.support_tolerance, c.support_sink_tolerance, c.spill_depth_agree_px, c.table_band);
         fopt.duel = ex::view_duel_of(frame.depth_mm, o.detection, K, 0.001, occluders);
       }
-      const cadfit::DetectionFit fit = ex::fit_with(sc, clouds[i].cloud, libraries[k], fopt);
+      const cadfit::DetectionFit fit = fit_scan(sc, clouds[i].cloud, libraries[k], fopt);
       const auto& best = fit.best();
       const std::size_t best_all = lib.class_to_all[k][best.model_index];
       r.best = lib.all[best_all].name;
@@ -925,17 +946,22 @@ inline ex::JsonValue method_json(const MethodRun& run, const Summary& s) {
     o["seconds"] = r.seconds;
     objects.push_back(std::move(o));
   }
-  return {{"objects", std::move(objects)},
-          {"top1_rate", s.top1_rate},
-          {"median_rotation_error_deg", s.rotation},
-          {"median_translation_error_m", s.translation},
-          {"median_size_error", s.size},
-          {"seconds", run.wall},
-          {"cpu_seconds", run.cpu},
-          {"model_cap", run.model_cap},
-          {"anderson", run.anderson},
-          {"model_samples", {run.samples_min, run.samples_max}},
-          {"pass", s.pass}};
+  ex::JsonValue out = {{"objects", std::move(objects)},
+                       {"top1_rate", s.top1_rate},
+                       {"median_rotation_error_deg", s.rotation},
+                       {"median_translation_error_m", s.translation},
+                       {"median_size_error", s.size},
+                       {"seconds", run.wall},
+                       {"cpu_seconds", run.cpu},
+                       {"model_cap", run.model_cap},
+                       {"anderson", run.anderson},
+                       {"model_samples", {run.samples_min, run.samples_max}},
+                       {"pass", s.pass}};
+  if (run.sicp_metric != "point") {  // the report of the default keeps its fields
+    out["sicp_metric"] = run.sicp_metric;
+    out["plane_point_weight"] = run.plane_point_weight;
+  }
+  return out;
 }
 
 /// The report's head: {"seed", "bars": {...}}; "methods" and "pass" follow.
