@@ -105,6 +105,13 @@ bool parse_flags(int argc, char** argv, dm::Config& c) {
             "view-evidence scale search from each model's N best poses (default 2; not with "
             "consistency scoring)")
       .require([](int n) { return n >= 0; }, starts_bar);
+  cl.option("--evidence-starts", c.evidence_starts, "N",
+            "score only each model's N first-pass starts of highest inlier rate with the view "
+            "evidence, the others rank last (FitOptions::evidence_starts; 0: every start; at "
+            "least --refine; default " +
+                std::to_string(dm::cpd_evidence_starts) + " for CPD, " +
+                std::to_string(dm::sicp_evidence_starts) + " for scale-ICP)")
+      .require([](int n) { return n >= 0 && n <= 1000; }, "--evidence-starts must be in 0..1000");
   ex::add_halving_flag(cl, c.halving);
   ex::add_merge_flags(cl, c.merge_starts, c.merge_tolerance, c.merge_turns,
                       std::to_string(dm::cpd_merge_starts) + " for CPD, " +

@@ -136,6 +136,13 @@ inline constexpr std::size_t sicp_score_search = 15;
 /// its CPU the same (82.2 -> 83.2 s) and seed 2's mug_04 size error 2.75% -> 3.85%.
 inline constexpr int sicp_score_search_prune = 1;
 inline constexpr double sicp_score_search_prune_within = 0.6;
+/// First-pass starts scored with the view evidence per model and solver by default
+/// (FitOptions::evidence_starts; --evidence-starts; 0: every start): off. CPD seeds 1-12, 1
+/// thread, 0 -> 8: top-1 17/18 and 17/18, gross 2 and 2 either way, median size error 0.59% ->
+/// 0.50% (1-6) but 0.48% -> 0.70% (7-12: bottles' size, seed 7's bottle_07 0.05% -> 1.42% at a
+/// higher score), CPU of the fits 67.1 -> 55.8 s side by side; 4: top-1 16/18 and 16/18.
+inline constexpr int cpd_evidence_starts = 0;
+inline constexpr int sicp_evidence_starts = 0;  ///< see `cpd_evidence_starts`
 /// Models finished for scale-ICP by default (FitOptions::finish_models; --finish-models): the 6
 /// whose best first-pass start scores highest go through the refinement, polish, scale search
 /// and settle; the score search still moves every model (`sicp_score_search`). Seeds 1-6, 1
@@ -245,6 +252,9 @@ struct Config {
   /// `sicp_score_search_prune_within` for scale-ICP, the library's (off) for CPD.
   int score_search_prune = -1;
   double score_search_prune_within = -1.0;  ///< see `score_search_prune` (< 0: the default)
+  /// --evidence-starts N: FitOptions::evidence_starts; -1 (the default): `cpd_evidence_starts`
+  /// for CPD, `sicp_evidence_starts` for scale-ICP.
+  int evidence_starts = -1;
   /// --duel N: FitOptions::duel_models (with the view evidence only); --duel-turns N. Seeds
   /// 1-6, 1 thread, 0 -> 4: CPD gross misses 4 -> 1 (seed 2's mug_04 and seed 4's bottle_08
   /// no longer upside down, seed 6's mug_08 handle 27 deg -> right), top-1 14/18 -> 13/18
@@ -675,6 +685,9 @@ inline MethodRun run_method(const Config& c, const Library& lib, const cadfit::T
                                                     : sicp_revolution_starts;
   fopt.revolution_scale_icp_starts = c.revolution_scale_icp == "on";
   fopt.refine_starts = c.refine;
+  fopt.evidence_starts = c.evidence_starts >= 0 ? c.evidence_starts
+                         : cpd                  ? cpd_evidence_starts
+                                                : sicp_evidence_starts;
   fopt.scale_search_starts = c.scale_search;
   fopt.finish_models = c.finish_models_given || cpd ? c.finish_models : sicp_finish_models;
   fopt.coarse_points = c.coarse_points;

@@ -256,3 +256,71 @@ TEST_CASE("score search halving: pruned models keep their first levels' fit, the
     CHECK_NOTHROW(cadfit::detail::check_fit_options(bad));
   }
 }
+
+TEST_CASE("evidence_starts: only the best starts by inlier rate are scored, the rest rank last",
+          "[library][threads]") {
+  const ThreadsScene& sc = threads_scene();
+  const ThreadsIcp solver = threads_sicp();
+  // 0 and a count above every model's starts score every start: the same bits.
+  cadfit::FitOptions fo = all_stages(sc, 1, true);
+  const cadfit::DetectionFit all = cadfit::fit_detection(sc.cloud, sc.library, solver, fo);
+  fo.evidence_starts = 1000;
+  require_same_fits(all, cadfit::fit_detection(sc.cloud, sc.library, solver, fo));
+  // With 3: fewer evidence calls, a fit for every model.
+  std::atomic<long> calls{0};
+  const auto counted = [&calls, evidence = fo.evidence](const cadfit::LibraryModel& m,
+                                                        const cadfit::Similarity3d& T) {
+    ++calls;
+    return evidence(m, T);
+  };
+  fo.evidence = counted;
+  fo.evidence_starts = 0;
+  (void)cadfit::fit_detection(sc.cloud, sc.library, solver, fo);
+  const long every = calls.exchange(0);
+  fo.evidence_starts = 3;
+  const cadfit::DetectionFit some = cadfit::fit_detection(sc.cloud, sc.library, solver, fo);
+  CHECK(calls.load() < every);
+  CHECK(some.ranking.size() == sc.library.size());
+  // By hand: 6 starts of inlier rates 0.5, 0.9, 0.2, 0.7, 0.9, 0.6 with the scores deferred; the
+  // view evidence scores x = the pose's translation x, set to give the 0.7 start the best score.
+  cadfit::detail::ModelStarts m;
+  const std::vector<double> inliers{0.5, 0.9, 0.2, 0.7, 0.9, 0.6};
+  const std::vector<double> xs{1.0, 0.1, 1.0, 0.9, 0.2, 1.0};
+  for (std::size_t k = 0; k < inliers.size(); ++k) {
+    cadfit::Start st;
+    st.score = inliers[k];
+    st.result.transform.translation = Eigen::Vector3d(-xs[k], 0, 0);  // T_model_scan
+    m.fits.starts.push_back(st);
+    m.scores.push_back(std::numeric_limits<double>::quiet_NaN());
+  }
+  cadfit::FitOptions hand;
+  hand.evidence_starts = 3;
+  int hand_calls = 0;
+  hand.evidence = [&](const cadfit::LibraryModel&, const cadfit::Similarity3d& T) {
+    ++hand_calls;
+    cadfit::ViewEvidence ev;
+    ev.score = T.translation.x();
+    return ev;
+  };
+  cadfit::detail::score_best_starts(sc.library[0], hand, m);
+  m.rank();
+  CHECK(hand_calls == 3);  // starts 1, 4 and 3 (0.9, 0.9, 0.7): ties in start order
+  CHECK(m.scores[1] == Approx(0.9 * 0.1));
+  CHECK(m.scores[4] == Approx(0.9 * 0.2));
+  CHECK(m.scores[3] == Approx(0.7 * 0.9));
+  for (const std::size_t k : {0, 2, 5}) CHECK(m.scores[k] == 0.0);
+  // The scored ones rank first, among themselves by their score; the unscored 0.6 start (0.6 x
+  // any evidence above 0.3 would beat two of them) is never put ahead of them.
+  CHECK(std::vector<std::size_t>(m.order.begin(), m.order.begin() + 3) ==
+        std::vector<std::size_t>{3, 4, 1});
+  // Bad values are refused: negative, or fewer than refine_starts.
+  cadfit::FitOptions bad;
+  for (const int k : {-1, 1, bad.refine_starts - 1}) {
+    bad.evidence_starts = k;
+    CHECK_THROWS_AS(cadfit::detail::check_fit_options(bad), cadfit::Error);
+  }
+  for (const int k : {0, bad.refine_starts, 24}) {
+    bad.evidence_starts = k;
+    CHECK_NOTHROW(cadfit::detail::check_fit_options(bad));
+  }
+}

@@ -177,6 +177,18 @@ struct FitOptions {
   /// `ModelFit`, and the scale search below runs. Thread-safe as `rescore` must be
   /// (`view_evidence_scorer`'s is).
   std::function<ViewEvidence(const LibraryModel&, const Similarity3d&)> evidence{};
+  /// First-pass starts scored with `evidence` per model and solver (0: every start): each
+  /// model's first-pass starts of each solver (the solver's, then CPD's scale-ICP companions
+  /// apart) are ranked by their scan inlier rate and only the `evidence_starts` best get the full
+  /// score (`rescore` and `evidence`, a rendering each; ranking both together, k = 8: cadfit-demo
+  /// CPD seeds 1-6 median size error 0.56%, apart 0.50%); the others score 0, the evidence's
+  /// lower bound (a scored start at exactly 0 ties with them, in start order), so that they
+  /// rank after every scored start and never disturb the ranking of the scored ones (an upper
+  /// bound would put them ahead of scored starts they may not beat). The stages that read the
+  /// best starts (`refine_starts`, `polish_starts`, `flip_starts`, the scale search) then see
+  /// only scored ones while they take at most this many; 0 or at least `refine_starts`. Off by
+  /// default (0, the same bits).
+  int evidence_starts = 0;
   /// Scale-ICP polish (scale-estimating solvers only; 0 turns it off): the fit so far and each
   /// model's `polish_starts` best starts (by score) are re-fitted by scan → model scale-ICP
   /// (`Icp<ScaledPointToPoint>`, scale inside the scale window, `polish_iterations` rounds) and
@@ -766,6 +778,10 @@ inline std::vector<Eigen::Matrix3d> axis_start_rotations(const Eigen::Vector3d& 
 inline void check_fit_options(const FitOptions& options) {
   if (options.refine_starts < 0)
     throw Error(Status::invalid_argument, "fit_detection: refine_starts must be >= 0");
+  if (options.evidence_starts < 0 ||
+      (options.evidence_starts > 0 && options.evidence_starts < options.refine_starts))
+    throw Error(Status::invalid_argument,
+                "fit_detection: evidence_starts must be 0 or >= refine_starts");
   if (options.polish_starts < 0 || options.polish_iterations < 1)
     throw Error(Status::invalid_argument,
                 "fit_detection: polish_starts must be >= 0 and polish_iterations >= 1");
@@ -922,6 +938,26 @@ struct ModelStarts {
   }
 };
 
+/// The starts of `m` whose score is deferred (NaN, `FitOptions::evidence_starts`) scored: the
+/// `evidence_starts` best by scan inlier rate (ties in start order) get their `pose_score`, the
+/// others 0 (the view evidence's lower bound), so they rank after every scored start.
+inline void score_best_starts(const LibraryModel& model, const FitOptions& options,
+                              ModelStarts& m) {
+  std::vector<std::size_t> pending;
+  for (std::size_t k = 0; k < m.scores.size(); ++k)
+    if (std::isnan(m.scores[k])) pending.push_back(k);
+  if (pending.empty()) return;
+  const std::vector<std::size_t> by = descending_order(
+      pending.size(), [&](std::size_t r) { return m.fits.starts[pending[r]].score; });
+  const std::size_t n =
+      std::min<std::size_t>(static_cast<std::size_t>(options.evidence_starts), by.size());
+  for (std::size_t r = 0; r < by.size(); ++r) {
+    const std::size_t k = pending[by[r]];
+    const Start& st = m.fits.starts[k];
+    m.scores[k] = r < n ? pose_score(options, model, st.result.transform.inverse(), st.score) : 0.0;
+  }
+}
+
 /// The starts of `use` from `mo`'s initial guesses (or rotations), appended to `m`: coarse to
 /// fine when the scan is large enough and the solver has an iteration limit (every start on a
 /// strided `coarse_points` subsample for `coarse_iterations`, scored, the `fine_starts` best
@@ -930,8 +966,11 @@ template <class Use, class Target>
 void run_starts(const DetectionScan& d, const LibraryModel& model, const FitOptions& options,
                 const Use& use, const Target& target, const MultiStartOptions& mo, ModelStarts& m) {
   const Eigen::Matrix3Xd& scan = d.points;
+  const bool defer = options.evidence_starts > 0 && static_cast<bool>(options.evidence);
   const auto add = [&](const Start& st, double inlier) {
-    m.scores.push_back(pose_score(options, model, st.result.transform.inverse(), inlier));
+    // Deferred (`FitOptions::evidence_starts`): scored by `score_best_starts` once all are in.
+    m.scores.push_back(defer ? std::numeric_limits<double>::quiet_NaN()
+                             : pose_score(options, model, st.result.transform.inverse(), inlier));
     m.fits.starts.push_back(st);
     m.fits.starts.back().score = inlier;
   };
@@ -941,6 +980,7 @@ void run_starts(const DetectionScan& d, const LibraryModel& model, const FitOpti
   if (!coarse) {
     for (const Start& st : multi_start(use, scan, target, *model.cell_index(), mo).starts)
       add(st, st.score);
+    score_best_starts(model, options, m);
     return;
   }
   if constexpr (requires(Use u) { u.options.max_iterations; }) {
@@ -976,6 +1016,7 @@ void run_starts(const DetectionScan& d, const LibraryModel& model, const FitOpti
       m.fits.starts.back().score = rough_inliers[by[r]];
       m.scores.push_back(rough_scores[by[r]]);
     }
+    score_best_starts(model, options, m);
   }
 }
 
