@@ -141,6 +141,9 @@ inline constexpr double sicp_score_search_prune_within = 0.6;
 /// thread, 0 -> 8: top-1 17/18 and 17/18, gross 2 and 2 either way, median size error 0.59% ->
 /// 0.50% (1-6) but 0.48% -> 0.70% (7-12: bottles' size, seed 7's bottle_07 0.05% -> 1.42% at a
 /// higher score), CPU of the fits 67.1 -> 55.8 s side by side; 4: top-1 16/18 and 16/18.
+/// Scale-ICP, 0 -> 8: top-1 18/18 -> 17/18 and 17/18 -> 16/18, median size error 0.38% ->
+/// 0.74% (mugs: the handle's turn is the evidence's to tell), CPU 141.7 -> 150.8 s; 12: top-1
+/// 16/18 and 16/18, 0.79% (1-6), 133.0 s.
 inline constexpr int cpd_evidence_starts = 0;
 inline constexpr int sicp_evidence_starts = 0;  ///< see `cpd_evidence_starts`
 /// Models finished for scale-ICP by default (FitOptions::finish_models; --finish-models): the 6
