@@ -16,6 +16,7 @@
 #include <cmath>
 #include <cstddef>
 #include <limits>
+#include <optional>
 #include <string>
 
 #include <Eigen/Core>
@@ -69,6 +70,31 @@ struct PointToPlaneSums {
   }
 };
 
+namespace detail {
+/// Minimum-norm solution of the symmetric positive semi-definite system A x = b: directions
+/// with eigenvalue below `1e-10 × λ_max` are left at 0 (what the data does not constrain stays
+/// unchanged); none when λ_max ≤ 0 (no direction is constrained).
+template <int N>
+[[nodiscard]] std::optional<Eigen::Matrix<double, N, 1>> pseudo_solve(
+    const Eigen::Matrix<double, N, N>& A, const Eigen::Matrix<double, N, 1>& b) {
+  const auto eig = symmetric_eigen(A);
+  const double lmax = eig.values(N - 1);
+  if (!(lmax > 0.0)) return std::nullopt;
+  const Eigen::Matrix<double, N, 1> proj = eig.vectors.transpose() * b;
+  Eigen::Matrix<double, N, 1> x = Eigen::Matrix<double, N, 1>::Zero();
+  for (int k = 0; k < N; ++k)
+    if (eig.values(k) > 1e-10 * lmax) x += eig.vectors.col(k) * (proj(k) / eig.values(k));
+  return x;
+}
+
+/// The rotation by the vector ω (angle ‖ω‖ about ω / ‖ω‖; the identity for ω = 0).
+[[nodiscard]] inline Eigen::Matrix3d rotation_of(const Eigen::Vector3d& omega) {
+  const double angle = omega.norm();
+  if (!(angle > 0.0)) return Eigen::Matrix3d::Identity();
+  return Eigen::AngleAxisd(angle, omega / angle).toRotationMatrix();
+}
+}  // namespace detail
+
 /// Solves one linearised point-to-plane step: the rigid increment ΔT (s = 1) to apply *after*
 /// the transform that produced the p_i, i.e. p ↦ ΔT·p. Throws `Error(too_few_points)` for fewer
 /// than 3 pairs and `Error(degenerate_input)` when no direction is constrained or the system is
@@ -79,21 +105,12 @@ struct PointToPlaneSums {
                                             " correspondences, at least 3 are needed");
   if (!sums.jtj.allFinite() || !sums.jtr.allFinite())
     throw Error(Status::non_finite_input, "point_to_plane_step: non-finite correspondences");
-  const auto eig = detail::symmetric_eigen(sums.jtj);
-  const auto& lambda = eig.values;
-  const double lmax = lambda(5);
-  if (!(lmax > 0.0))
-    throw Error(Status::degenerate_input, "point_to_plane_step: the system is empty");
-  PointToPlaneSums::Vector6d x = PointToPlaneSums::Vector6d::Zero();
-  const PointToPlaneSums::Vector6d proj = eig.vectors.transpose() * (-sums.jtr);
-  for (int k = 0; k < 6; ++k)
-    if (lambda(k) > 1e-10 * lmax) x += eig.vectors.col(k) * (proj(k) / lambda(k));
-  const Eigen::Vector3d omega = x.head<3>();
-  const double angle = omega.norm();
-  Eigen::Matrix3d R = Eigen::Matrix3d::Identity();
-  if (angle > 0.0) R = Eigen::AngleAxisd(angle, omega / angle).toRotationMatrix();
+  const std::optional<PointToPlaneSums::Vector6d> x =
+      detail::pseudo_solve<6>(sums.jtj, PointToPlaneSums::Vector6d(-sums.jtr));
+  if (!x) throw Error(Status::degenerate_input, "point_to_plane_step: the system is empty");
+  const Eigen::Matrix3d R = detail::rotation_of(x->head<3>());
   // p ↦ R (p − c) + c + t
-  return Similarity3d::rigid(R, sums.pivot + x.tail<3>() - R * sums.pivot);
+  return Similarity3d::rigid(R, sums.pivot + x->tail<3>() - R * sums.pivot);
 }
 
 /// Sufficient statistics of the linearised *scaled* point-to-plane problem, optionally with a
@@ -169,23 +186,6 @@ struct ScaledPointToPlaneSums {
   }
 };
 
-namespace detail {
-/// Minimum-norm solution of the symmetric positive semi-definite system A x = b: directions
-/// with eigenvalue below `1e-10 × λ_max` are left at 0 (what the data does not constrain stays
-/// unchanged). Precondition: λ_max > 0.
-template <int N>
-[[nodiscard]] Eigen::Matrix<double, N, 1> pseudo_solve(const Eigen::Matrix<double, N, N>& A,
-                                                       const Eigen::Matrix<double, N, 1>& b) {
-  const auto eig = symmetric_eigen(A);
-  const double lmax = eig.values(N - 1);
-  const Eigen::Matrix<double, N, 1> proj = eig.vectors.transpose() * b;
-  Eigen::Matrix<double, N, 1> x = Eigen::Matrix<double, N, 1>::Zero();
-  for (int k = 0; k < N; ++k)
-    if (eig.values(k) > 1e-10 * lmax) x += eig.vectors.col(k) * (proj(k) / eig.values(k));
-  return x;
-}
-}  // namespace detail
-
 /// Solves one linearised scaled point-to-plane step: the similarity increment ΔT, x ↦ e^σ R(ω)
 /// (x − c) + c + δ, to apply *after* the current transform (whose scale is `current_scale`),
 /// with the total scale e^σ · current_scale kept in `bounds`.
@@ -219,7 +219,11 @@ template <int N>
     throw Error(Status::degenerate_input,
                 "scaled_point_to_plane_step: the system is empty (no constrained direction)");
   using Vector7d = ScaledPointToPlaneSums::Vector7d;
-  Vector7d x = detail::pseudo_solve<7>(sums.jtj, Vector7d(-sums.jtr));
+  const std::optional<Vector7d> free = detail::pseudo_solve<7>(sums.jtj, Vector7d(-sums.jtr));
+  if (!free)
+    throw Error(Status::degenerate_input,
+                "scaled_point_to_plane_step: the system is empty (no constrained direction)");
+  Vector7d x = *free;
   const double free_scale = current_scale * std::exp(x(6));
   const double lo = std::max(bounds.lo, std::numeric_limits<double>::min());
   if (!(free_scale >= lo && free_scale <= bounds.hi)) {
@@ -228,13 +232,11 @@ template <int N>
     const Eigen::Matrix<double, 6, 1> b6 =
         -sums.jtr.head<6>() - sigma * sums.jtj.topRightCorner<6, 1>();
     x.setZero();
-    if (a6.diagonal().maxCoeff() > 0.0) x.head<6>() = detail::pseudo_solve<6>(a6, b6);
+    if (a6.diagonal().maxCoeff() > 0.0)
+      x.head<6>() = detail::pseudo_solve<6>(a6, b6).value_or(Eigen::Matrix<double, 6, 1>::Zero());
     x(6) = sigma;
   }
-  const Eigen::Vector3d omega = x.head<3>();
-  const double angle = omega.norm();
-  Eigen::Matrix3d R = Eigen::Matrix3d::Identity();
-  if (angle > 0.0) R = Eigen::AngleAxisd(angle, omega / angle).toRotationMatrix();
+  const Eigen::Matrix3d R = detail::rotation_of(x.head<3>());
   const double s = std::exp(x(6));
   // p ↦ s R (p − c) + c + δ
   return {R, sums.pivot + x.segment<3>(3) - s * (R * sums.pivot), s};
